@@ -1,0 +1,764 @@
+//! Matrix-free lifted block-Toeplitz operators (paper IV.1–IV.2).
+//!
+//! A [`BlockToeplitz`] is built from Markov parameters `markov[i, j, k] = h_ij(start + k)` of
+//! shape `(ny, nu, L)` (row-major) for trial length `n`; `start <= 0` gives non-causal
+//! coefficients. The lifted matrix it represents is
+//!
+//! ```text
+//! J[i·n + t, j·n + s] = h_ij(t − s),   0 <= t, s < n,
+//! ```
+//!
+//! a truncated finite-time convolution with zero initial and final conditions (IV.1). Lags
+//! with `|t − s| >= n` never appear, so coefficients outside `[1 − n, n − 1]` are dropped, and
+//! leading/trailing zeros of each block are trimmed.
+//!
+//! Two engines apply it:
+//! * **FFT**: the spectrum of every nonzero block is computed once and cached; a product
+//!   transforms each used input channel once, multiply-accumulates per output channel and
+//!   inverse-transforms each used output (`nu + ny` transforms per product). `Jᵀ·e` uses the
+//!   conjugate spectra. The transform length is the smallest 2^a·3^b·5^c·7^d ≥
+//!   `n + max(lag_max, −lag_min)`, which is exactly what rules out circular wrap-around.
+//! * **Direct**: one contiguous multiply-add sweep per coefficient; best for short responses.
+//!
+//! [`Method::Auto`] chooses between them with a rule measured on the project's 2-core machine
+//! (see [`direct_is_faster`]). Blocks that are identically zero are not stored and cost nothing.
+
+use std::fmt;
+use std::sync::Arc;
+
+use num_complex::Complex64;
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+
+use crate::error::{check_finite, CoreError, Result};
+
+/// How products with a [`BlockToeplitz`] are computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// Choose FFT or direct convolution from the measured crossover.
+    Auto,
+    /// FFT with cached block spectra.
+    Fft,
+    /// Direct (time-domain) convolution.
+    Direct,
+}
+
+impl Method {
+    /// Parse `"auto"`, `"fft"` or `"direct"`.
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "auto" => Ok(Method::Auto),
+            "fft" => Ok(Method::Fft),
+            "direct" => Ok(Method::Direct),
+            other => Err(CoreError::InvalidArgument(format!(
+                "method: expected 'auto', 'fft' or 'direct', got {other:?}"
+            ))),
+        }
+    }
+
+    /// The name accepted by [`Method::parse`].
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Auto => "auto",
+            Method::Fft => "fft",
+            Method::Direct => "direct",
+        }
+    }
+}
+
+/// Crossover between direct and FFT products, measured with `cargo bench --bench operators`
+/// (group `crossover`) on the project's 2-core machine: direct convolution wins while the
+/// longest trimmed block response has at most this many coefficients.
+pub const DIRECT_MAX_LEN: usize = 48;
+
+/// The rule [`Method::Auto`] uses: direct convolution when every block's trimmed response is
+/// short (see [`DIRECT_MAX_LEN`]), or when the trial is so short that transforms cannot pay.
+pub fn direct_is_faster(n: usize, max_len: usize) -> bool {
+    max_len <= DIRECT_MAX_LEN || n <= 32
+}
+
+/// One nonzero block: output `out`, input `inp`, coefficients for lags `lo, lo+1, …` stored at
+/// `markov[offset .. offset + len]`.
+#[derive(Debug, Clone, Copy)]
+struct Kernel {
+    out: usize,
+    inp: usize,
+    lo: i64,
+    offset: usize,
+    len: usize,
+}
+
+#[derive(Clone)]
+struct FftEngine {
+    p: usize,
+    r2c: Arc<dyn RealToComplex<f64>>,
+    c2r: Arc<dyn ComplexToReal<f64>>,
+    /// One spectrum per kernel (same order), scaled by 1/p so that products need no rescaling.
+    spectra: Vec<Arc<Vec<Complex64>>>,
+}
+
+impl fmt::Debug for FftEngine {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("FftEngine")
+            .field("p", &self.p)
+            .field("blocks", &self.spectra.len())
+            .finish()
+    }
+}
+
+#[derive(Debug, Clone)]
+enum Engine {
+    Direct,
+    Fft(FftEngine),
+}
+
+/// A lifted block-Toeplitz operator `J` of shape `(ny·n) × (nu·n)`, applied matrix-free.
+///
+/// Lifted vectors are channel-major: `u[j·n + s]` is input channel `j` at sample `s`.
+#[derive(Debug, Clone)]
+pub struct BlockToeplitz {
+    ny: usize,
+    nu: usize,
+    n: usize,
+    start: i64,
+    len: usize,
+    markov: Arc<Vec<f64>>,
+    kernels: Vec<Kernel>,
+    engine: Engine,
+}
+
+/// Smallest `m >= p` with `m = 2^a·3^b·5^c·7^d`, `a >= 1` (even lengths suit real FFTs).
+pub fn fast_len(p: usize) -> usize {
+    let p = p.max(2);
+    let mut best = usize::MAX;
+    let mut f7 = 1usize;
+    while f7 < best {
+        let mut f5 = f7;
+        while f5 < best {
+            let mut f3 = f5;
+            while f3 < best {
+                let mut f2 = f3 * 2;
+                while f2 < p {
+                    f2 *= 2;
+                }
+                best = best.min(f2);
+                f3 *= 3;
+            }
+            f5 *= 5;
+        }
+        f7 *= 7;
+    }
+    best
+}
+
+impl BlockToeplitz {
+    /// Build `J` from Markov parameters `markov` (row-major `(ny, nu, len)`,
+    /// `markov[(i·nu + j)·len + k] = h_ij(start + k)`) for trial length `n`.
+    ///
+    /// Errors: a shape mismatch, an empty dimension, `n == 0`, or a non-finite coefficient.
+    pub fn new(
+        markov: Vec<f64>,
+        ny: usize,
+        nu: usize,
+        len: usize,
+        n: usize,
+        start: i64,
+        method: Method,
+    ) -> Result<Self> {
+        if ny == 0 || nu == 0 || len == 0 {
+            return Err(CoreError::shape(
+                "markov",
+                "(ny >= 1, nu >= 1, L >= 1)",
+                format!("({ny}, {nu}, {len})"),
+            ));
+        }
+        if markov.len() != ny * nu * len {
+            return Err(CoreError::shape(
+                "markov",
+                format!("{} values for ({ny}, {nu}, {len})", ny * nu * len),
+                format!("{} values", markov.len()),
+            ));
+        }
+        if n == 0 {
+            return Err(CoreError::InvalidArgument(
+                "n: the trial length must be >= 1, got 0".into(),
+            ));
+        }
+        if let Some(pos) = markov.iter().position(|v| !v.is_finite()) {
+            let (blk, k) = (pos / len, pos % len);
+            return Err(CoreError::InvalidArgument(format!(
+                "markov is not finite at [{}, {}, {}] (value {})",
+                blk / nu,
+                blk % nu,
+                k,
+                markov[pos]
+            )));
+        }
+        let ni = n as i64;
+        let mut kernels = Vec::new();
+        for i in 0..ny {
+            for j in 0..nu {
+                let base = (i * nu + j) * len;
+                // k such that the lag start + k lies in [1 - n, n - 1]
+                let k_lo = (1 - ni - start).max(0);
+                let k_hi = (ni - 1 - start).min(len as i64 - 1);
+                if k_lo > k_hi {
+                    continue;
+                }
+                let row = &markov[base..base + len];
+                let (k_lo, k_hi) = (k_lo as usize, k_hi as usize);
+                let first = (k_lo..=k_hi).find(|&k| row[k] != 0.0);
+                let Some(first) = first else { continue };
+                let last = (first..=k_hi)
+                    .rev()
+                    .find(|&k| row[k] != 0.0)
+                    .unwrap_or(first);
+                kernels.push(Kernel {
+                    out: i,
+                    inp: j,
+                    lo: start + first as i64,
+                    offset: base + first,
+                    len: last - first + 1,
+                });
+            }
+        }
+        let mut op = BlockToeplitz {
+            ny,
+            nu,
+            n,
+            start,
+            len,
+            markov: Arc::new(markov),
+            kernels,
+            engine: Engine::Direct,
+        };
+        op.engine = op.make_engine(method);
+        Ok(op)
+    }
+
+    fn make_engine(&self, method: Method) -> Engine {
+        let max_len = self.kernels.iter().map(|k| k.len).max().unwrap_or(0);
+        let use_direct = match method {
+            Method::Direct => true,
+            Method::Fft => false,
+            Method::Auto => direct_is_faster(self.n, max_len),
+        };
+        if use_direct || self.kernels.is_empty() {
+            return Engine::Direct;
+        }
+        let lag_max = self
+            .kernels
+            .iter()
+            .map(|k| k.lo + k.len as i64 - 1)
+            .max()
+            .unwrap_or(0);
+        let lag_min = self.kernels.iter().map(|k| k.lo).min().unwrap_or(0);
+        let need = self.n as i64 + lag_max.max(-lag_min).max(0);
+        let p = fast_len(need as usize);
+        let mut planner = RealFftPlanner::<f64>::new();
+        let r2c = planner.plan_fft_forward(p);
+        let c2r = planner.plan_fft_inverse(p);
+        let scale = 1.0 / p as f64;
+        let mut buf = vec![0.0; p];
+        let mut scratch = r2c.make_scratch_vec();
+        let spectra = self
+            .kernels
+            .iter()
+            .map(|k| {
+                buf.fill(0.0);
+                for (idx, &h) in self.markov[k.offset..k.offset + k.len].iter().enumerate() {
+                    let lag = k.lo + idx as i64;
+                    let pos = if lag >= 0 {
+                        lag as usize
+                    } else {
+                        (p as i64 + lag) as usize
+                    };
+                    buf[pos] = h * scale;
+                }
+                let mut spec = r2c.make_output_vec();
+                r2c.process_with_scratch(&mut buf, &mut spec, &mut scratch)
+                    .expect("buffer lengths come from the plan");
+                Arc::new(spec)
+            })
+            .collect();
+        Engine::Fft(FftEngine {
+            p,
+            r2c,
+            c2r,
+            spectra,
+        })
+    }
+
+    /// Number of output channels.
+    pub fn ny(&self) -> usize {
+        self.ny
+    }
+    /// Number of input channels.
+    pub fn nu(&self) -> usize {
+        self.nu
+    }
+    /// Trial length in samples.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+    /// Lag of `markov[.., .., 0]`.
+    pub fn start(&self) -> i64 {
+        self.start
+    }
+    /// Number of Markov parameters per block, `L`.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    /// Always false: an operator has at least one coefficient per block.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+    /// The Markov parameters as given, row-major `(ny, nu, L)`.
+    pub fn markov(&self) -> &[f64] {
+        &self.markov
+    }
+    /// The engine in use: [`Method::Fft`] or [`Method::Direct`].
+    pub fn method(&self) -> Method {
+        match self.engine {
+            Engine::Direct => Method::Direct,
+            Engine::Fft(_) => Method::Fft,
+        }
+    }
+    /// The FFT length, when the FFT engine is in use.
+    pub fn fft_len(&self) -> Option<usize> {
+        match &self.engine {
+            Engine::Fft(e) => Some(e.p),
+            Engine::Direct => None,
+        }
+    }
+    /// Number of blocks that are not identically zero (within the trial's lag range).
+    pub fn nonzero_blocks(&self) -> usize {
+        self.kernels.len()
+    }
+
+    /// The trimmed response of block `(i, j)`: the lag of its first coefficient and the
+    /// coefficients, or `None` for a zero block.
+    pub fn block(&self, i: usize, j: usize) -> Option<(i64, &[f64])> {
+        self.kernels
+            .iter()
+            .find(|k| k.out == i && k.inp == j)
+            .map(|k| (k.lo, &self.markov[k.offset..k.offset + k.len]))
+    }
+
+    /// The same operator with a different engine (spectra are computed if needed).
+    pub fn with_method(&self, method: Method) -> Self {
+        let mut op = self.clone();
+        op.engine = op.make_engine(method);
+        op
+    }
+
+    /// The block-diagonal part: blocks `(i, j)` with `i != j` set to zero (IV-A).
+    pub fn block_diagonal(&self) -> Self {
+        let mut markov = (*self.markov).clone();
+        for i in 0..self.ny {
+            for j in 0..self.nu {
+                if i != j {
+                    let base = (i * self.nu + j) * self.len;
+                    markov[base..base + self.len].fill(0.0);
+                }
+            }
+        }
+        let keep: Vec<usize> = (0..self.kernels.len())
+            .filter(|&q| self.kernels[q].out == self.kernels[q].inp)
+            .collect();
+        let kernels = keep.iter().map(|&q| self.kernels[q]).collect();
+        let engine = match &self.engine {
+            Engine::Direct => Engine::Direct,
+            Engine::Fft(e) => Engine::Fft(FftEngine {
+                p: e.p,
+                r2c: Arc::clone(&e.r2c),
+                c2r: Arc::clone(&e.c2r),
+                spectra: keep.iter().map(|&q| Arc::clone(&e.spectra[q])).collect(),
+            }),
+        };
+        BlockToeplitz {
+            ny: self.ny,
+            nu: self.nu,
+            n: self.n,
+            start: self.start,
+            len: self.len,
+            markov: Arc::new(markov),
+            kernels,
+            engine,
+        }
+    }
+
+    fn check_len(&self, what: &str, data: &[f64], channels: usize, name: &str) -> Result<()> {
+        if data.len() != channels * self.n {
+            return Err(CoreError::shape(
+                what,
+                format!(
+                    "{} values ({name} = {channels} channels × n = {})",
+                    channels * self.n,
+                    self.n
+                ),
+                format!("{} values", data.len()),
+            ));
+        }
+        check_finite(what, data, self.n)
+    }
+
+    /// `y = J·u` for a lifted input `u` (length `nu·n`); returns a lifted output (`ny·n`).
+    pub fn apply(&self, u: &[f64]) -> Result<Vec<f64>> {
+        self.check_len("u", u, self.nu, "nu")?;
+        let mut y = vec![0.0; self.ny * self.n];
+        self.apply_into(u, &mut y, false);
+        Ok(y)
+    }
+
+    /// `x = Jᵀ·e` for a lifted output-space vector `e` (length `ny·n`); returns `nu·n` values.
+    pub fn apply_transpose(&self, e: &[f64]) -> Result<Vec<f64>> {
+        self.check_len("e", e, self.ny, "ny")?;
+        let mut x = vec![0.0; self.nu * self.n];
+        self.apply_into(e, &mut x, true);
+        Ok(x)
+    }
+
+    /// Unchecked product into `out` (overwritten). `transpose` selects `Jᵀ`.
+    /// Lengths must be `nu·n`/`ny·n` (swapped for the transpose); finiteness is not checked.
+    pub fn apply_into(&self, x: &[f64], out: &mut [f64], transpose: bool) {
+        let (n_in, n_out) = if transpose {
+            (self.ny, self.nu)
+        } else {
+            (self.nu, self.ny)
+        };
+        assert_eq!(x.len(), n_in * self.n, "input length");
+        assert_eq!(out.len(), n_out * self.n, "output length");
+        out.fill(0.0);
+        match &self.engine {
+            Engine::Direct => self.direct(x, out, transpose),
+            Engine::Fft(e) => self.fft(e, x, out, n_in, n_out, transpose),
+        }
+    }
+
+    fn direct(&self, x: &[f64], out: &mut [f64], transpose: bool) {
+        let n = self.n;
+        let ni = n as i64;
+        for k in &self.kernels {
+            let (src, dst) = if transpose {
+                (k.out, k.inp)
+            } else {
+                (k.inp, k.out)
+            };
+            let xs = &x[src * n..(src + 1) * n];
+            let ys = &mut out[dst * n..(dst + 1) * n];
+            for (idx, &h) in self.markov[k.offset..k.offset + k.len].iter().enumerate() {
+                if h == 0.0 {
+                    continue;
+                }
+                // forward: y[t] += h(lag) x[t - lag];  transpose: y[s] += h(lag) x[s + lag]
+                let lag = k.lo + idx as i64;
+                let d = if transpose { -lag } else { lag };
+                let t0 = d.max(0) as usize;
+                let t1 = (ni + d).min(ni) as usize;
+                if t1 <= t0 {
+                    continue;
+                }
+                let s0 = (t0 as i64 - d) as usize;
+                for (yt, xs) in ys[t0..t1].iter_mut().zip(&xs[s0..s0 + (t1 - t0)]) {
+                    *yt += h * xs;
+                }
+            }
+        }
+    }
+
+    fn fft(
+        &self,
+        e: &FftEngine,
+        x: &[f64],
+        out: &mut [f64],
+        n_in: usize,
+        n_out: usize,
+        transpose: bool,
+    ) {
+        let n = self.n;
+        let p = e.p;
+        let nf = p / 2 + 1;
+        let mut used = vec![false; n_in];
+        for k in &self.kernels {
+            used[if transpose { k.out } else { k.inp }] = true;
+        }
+        let mut buf = vec![0.0; p];
+        let mut scratch_f = e.r2c.make_scratch_vec();
+        let mut scratch_i = e.c2r.make_scratch_vec();
+        let mut spectra_in: Vec<Vec<Complex64>> = vec![Vec::new(); n_in];
+        for c in 0..n_in {
+            if !used[c] {
+                continue;
+            }
+            buf[..n].copy_from_slice(&x[c * n..(c + 1) * n]);
+            buf[n..].fill(0.0);
+            let mut spec = e.r2c.make_output_vec();
+            e.r2c
+                .process_with_scratch(&mut buf, &mut spec, &mut scratch_f)
+                .expect("buffer lengths come from the plan");
+            spectra_in[c] = spec;
+        }
+        let mut acc = vec![Complex64::new(0.0, 0.0); nf];
+        for c_out in 0..n_out {
+            acc.fill(Complex64::new(0.0, 0.0));
+            let mut any = false;
+            for (q, k) in self.kernels.iter().enumerate() {
+                let (src, dst) = if transpose {
+                    (k.out, k.inp)
+                } else {
+                    (k.inp, k.out)
+                };
+                if dst != c_out {
+                    continue;
+                }
+                any = true;
+                let h = &e.spectra[q];
+                let xs = &spectra_in[src];
+                if transpose {
+                    for ((a, hv), xv) in acc.iter_mut().zip(h.iter()).zip(xs) {
+                        *a += hv.conj() * xv;
+                    }
+                } else {
+                    for ((a, hv), xv) in acc.iter_mut().zip(h.iter()).zip(xs) {
+                        *a += hv * xv;
+                    }
+                }
+            }
+            if !any {
+                continue;
+            }
+            // A real signal's DC and Nyquist bins are real; drop round-off imaginary parts.
+            acc[0].im = 0.0;
+            if p % 2 == 0 {
+                acc[nf - 1].im = 0.0;
+            }
+            e.c2r
+                .process_with_scratch(&mut acc, &mut buf, &mut scratch_i)
+                .expect("buffer lengths come from the plan");
+            out[c_out * n..(c_out + 1) * n].copy_from_slice(&buf[..n]);
+        }
+    }
+
+    /// Apply `J` to `m` lifted input columns stored one after another (`m·nu·n` values);
+    /// returns `m·ny·n` values, column by column. Columns are spread over `threads` threads.
+    pub fn apply_columns(&self, cols: &[f64], m: usize, threads: usize) -> Result<Vec<f64>> {
+        let (ni, no) = (self.nu * self.n, self.ny * self.n);
+        if cols.len() != m * ni {
+            return Err(CoreError::shape(
+                "columns",
+                format!("{} values ({m} columns of nu·n = {ni})", m * ni),
+                format!("{} values", cols.len()),
+            ));
+        }
+        check_finite("columns", cols, self.n)?;
+        let mut out = vec![0.0; m * no];
+        let threads = threads.clamp(1, m.max(1));
+        if threads == 1 {
+            for c in 0..m {
+                self.apply_into(
+                    &cols[c * ni..(c + 1) * ni],
+                    &mut out[c * no..(c + 1) * no],
+                    false,
+                );
+            }
+        } else {
+            let per = m.div_ceil(threads);
+            std::thread::scope(|s| {
+                for (chunk_out, chunk_in) in out.chunks_mut(per * no).zip(cols.chunks(per * ni)) {
+                    s.spawn(move || {
+                        for (o, i) in chunk_out.chunks_mut(no).zip(chunk_in.chunks(ni)) {
+                            self.apply_into(i, o, false);
+                        }
+                    });
+                }
+            });
+        }
+        Ok(out)
+    }
+
+    /// The dense lifted matrix, row-major `(ny·n) × (nu·n)` (IV.2). For tests and small `n`.
+    pub fn to_dense(&self) -> Vec<f64> {
+        let n = self.n;
+        let cols = self.nu * n;
+        let mut d = vec![0.0; self.ny * n * cols];
+        for k in &self.kernels {
+            for (idx, &h) in self.markov[k.offset..k.offset + k.len].iter().enumerate() {
+                let lag = k.lo + idx as i64;
+                for t in 0..n {
+                    let s = t as i64 - lag;
+                    if s >= 0 && (s as usize) < n {
+                        d[(k.out * n + t) * cols + k.inp * n + s as usize] = h;
+                    }
+                }
+            }
+        }
+        d
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dense_mul(d: &[f64], rows: usize, cols: usize, x: &[f64], transpose: bool) -> Vec<f64> {
+        if transpose {
+            let mut y = vec![0.0; cols];
+            for r in 0..rows {
+                for c in 0..cols {
+                    y[c] += d[r * cols + c] * x[r];
+                }
+            }
+            y
+        } else {
+            (0..rows)
+                .map(|r| (0..cols).map(|c| d[r * cols + c] * x[c]).sum())
+                .collect()
+        }
+    }
+
+    /// The definition (IV.1) written out independently of the operator.
+    fn reference_dense(
+        markov: &[f64],
+        ny: usize,
+        nu: usize,
+        len: usize,
+        n: usize,
+        start: i64,
+    ) -> Vec<f64> {
+        let mut d = vec![0.0; ny * n * nu * n];
+        for i in 0..ny {
+            for j in 0..nu {
+                for t in 0..n {
+                    for s in 0..n {
+                        let k = t as i64 - s as i64 - start;
+                        if k >= 0 && (k as usize) < len {
+                            d[(i * n + t) * nu * n + j * n + s] =
+                                markov[(i * nu + j) * len + k as usize];
+                        }
+                    }
+                }
+            }
+        }
+        d
+    }
+
+    #[test]
+    fn fast_len_is_smooth_and_minimal() {
+        assert_eq!(fast_len(1), 2);
+        assert_eq!(fast_len(7), 8);
+        assert_eq!(fast_len(11), 12);
+        assert_eq!(fast_len(2_000_000), 2_000_000);
+        assert_eq!(fast_len(8191), 8192);
+        for p in 2..500 {
+            let m = fast_len(p);
+            assert!(m >= p && m % 2 == 0);
+            let mut r = m;
+            for f in [2, 3, 5, 7] {
+                while r % f == 0 {
+                    r /= f;
+                }
+            }
+            assert_eq!(r, 1, "{m} is not 7-smooth");
+        }
+    }
+
+    #[test]
+    fn siso_small_example() {
+        // h(-1) = 1, h(0) = 2, h(1) = 3, n = 3
+        let op = BlockToeplitz::new(vec![1.0, 2.0, 3.0], 1, 1, 3, 3, -1, Method::Fft).unwrap();
+        let dense = op.to_dense();
+        assert_eq!(dense, vec![2.0, 1.0, 0.0, 3.0, 2.0, 1.0, 0.0, 3.0, 2.0]);
+        let y = op.apply(&[1.0, 0.0, 0.0]).unwrap();
+        let expect = [2.0, 3.0, 0.0];
+        for (a, b) in y.iter().zip(expect) {
+            assert!((a - b).abs() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn engines_match_reference_including_out_of_range_lags() {
+        let (ny, nu, len, n) = (2, 3, 11, 7);
+        for start in [-12i64, -5, 0, 3, 9] {
+            let markov: Vec<f64> = (0..ny * nu * len)
+                .map(|q| ((q * 37 % 17) as f64 - 8.0) / 3.0)
+                .collect();
+            let reference = reference_dense(&markov, ny, nu, len, n, start);
+            for method in [Method::Fft, Method::Direct, Method::Auto] {
+                let op = BlockToeplitz::new(markov.clone(), ny, nu, len, n, start, method).unwrap();
+                assert_eq!(op.to_dense(), reference, "start {start}");
+                let u: Vec<f64> = (0..nu * n).map(|q| (q as f64 * 0.7).sin()).collect();
+                let e: Vec<f64> = (0..ny * n).map(|q| (q as f64 * 1.3).cos()).collect();
+                let y = op.apply(&u).unwrap();
+                let x = op.apply_transpose(&e).unwrap();
+                let yr = dense_mul(&reference, ny * n, nu * n, &u, false);
+                let xr = dense_mul(&reference, ny * n, nu * n, &e, true);
+                for (a, b) in y.iter().zip(&yr).chain(x.iter().zip(&xr)) {
+                    assert!(
+                        (a - b).abs() < 1e-12,
+                        "{method:?} start {start}: {a} vs {b}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn zero_blocks_are_not_stored_and_block_diagonal_drops_coupling() {
+        let (ny, nu, len, n) = (3, 3, 4, 5);
+        let mut markov = vec![0.0; ny * nu * len];
+        markov[0] = 1.0; // (0,0)
+        markov[(nu + 2) * len + 1] = 2.0; // (1,2)
+        markov[(2 * nu + 2) * len + 3] = -1.0; // (2,2)
+        let op = BlockToeplitz::new(markov, ny, nu, len, n, 0, Method::Fft).unwrap();
+        assert_eq!(op.nonzero_blocks(), 3);
+        let bd = op.block_diagonal();
+        assert_eq!(bd.nonzero_blocks(), 2);
+        assert!(bd.block(1, 2).is_none());
+        assert_eq!(bd.block(2, 2), Some((3, &[-1.0][..])));
+        let u: Vec<f64> = (0..nu * n).map(|q| q as f64).collect();
+        let y = bd.apply(&u).unwrap();
+        let yd = bd.with_method(Method::Direct).apply(&u).unwrap();
+        for (a, b) in y.iter().zip(&yd) {
+            assert!((a - b).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn bad_input_is_rejected_with_the_culprit_named() {
+        let err = BlockToeplitz::new(vec![1.0; 5], 1, 2, 3, 4, 0, Method::Auto).unwrap_err();
+        assert!(err.to_string().contains("markov"), "{err}");
+        let err = BlockToeplitz::new(vec![1.0; 3], 1, 1, 3, 0, 0, Method::Auto).unwrap_err();
+        assert!(err.to_string().contains("n:"), "{err}");
+        let err =
+            BlockToeplitz::new(vec![1.0, f64::NAN, 0.0], 1, 1, 3, 4, 0, Method::Auto).unwrap_err();
+        assert!(err.to_string().contains("[0, 0, 1]"), "{err}");
+        let op = BlockToeplitz::new(vec![1.0, 0.5], 1, 1, 2, 4, 0, Method::Auto).unwrap();
+        assert!(matches!(op.apply(&[1.0; 3]), Err(CoreError::Shape { .. })));
+        let err = op.apply(&[1.0, 2.0, f64::INFINITY, 0.0]).unwrap_err();
+        assert_eq!(
+            err,
+            CoreError::NonFinite {
+                what: "u".into(),
+                channel: 0,
+                sample: 2,
+                value: f64::INFINITY
+            }
+        );
+        assert!(Method::parse("dense").is_err());
+    }
+
+    #[test]
+    fn apply_columns_matches_single_products() {
+        let markov: Vec<f64> = (0..2 * 2 * 30).map(|q| ((q % 7) as f64) - 3.0).collect();
+        let op = BlockToeplitz::new(markov, 2, 2, 30, 40, -10, Method::Fft).unwrap();
+        let m = 5;
+        let cols: Vec<f64> = (0..m * 2 * 40).map(|q| (q as f64 * 0.1).sin()).collect();
+        for threads in [1, 2, 8] {
+            let out = op.apply_columns(&cols, m, threads).unwrap();
+            for c in 0..m {
+                let y = op.apply(&cols[c * 80..(c + 1) * 80]).unwrap();
+                assert_eq!(&out[c * 80..(c + 1) * 80], &y[..]);
+            }
+        }
+    }
+}

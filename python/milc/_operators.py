@@ -1,0 +1,329 @@
+"""Lifted signals and the matrix-free block-Toeplitz operator J (paper IV.1–IV.2)."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _milc
+from ._validate import as_float_array, as_int, as_positive_int, as_signal
+
+__all__ = ["BlockToeplitz", "lift", "unlift"]
+
+Method = Literal["auto", "fft", "direct"]
+_METHODS = ("auto", "fft", "direct")
+_DENSE_LIMIT_BYTES = 16 * 2**30
+
+
+def lift(x: ArrayLike) -> NDArray[np.float64]:
+    """Lift a signal of shape (N, c) to a channel-major vector of length N·c (II.2, III.8).
+
+    ``lift(x)[ch*N + t] == x[t, ch]``, i.e. ``x.T.reshape(-1)``.
+    """
+    a = as_float_array("x", x)
+    if a.ndim != 2:
+        raise ValueError(f"x: expected a signal of shape (N, c), got shape {a.shape}")
+    return np.ascontiguousarray(a.T).reshape(-1)
+
+
+def unlift(v: ArrayLike, c: int) -> NDArray[np.float64]:
+    """Inverse of :func:`lift`: a lifted vector of length N·c back to shape (N, c)."""
+    a = as_float_array("v", v)
+    c = as_positive_int("c", c)
+    if a.ndim != 1:
+        raise ValueError(f"v: expected a 1-D lifted vector, got shape {a.shape}")
+    if a.shape[0] % c:
+        raise ValueError(f"v: length {a.shape[0]} is not a multiple of c = {c}")
+    return a.reshape(c, -1).T
+
+
+def _as_markov(markov: Any) -> NDArray[np.float64]:
+    m = as_float_array("markov", markov)
+    if m.ndim == 1:
+        m = m.reshape(1, 1, -1)
+    if m.ndim != 3:
+        raise ValueError(
+            f"markov: expected shape (ny, nu, L), or (L,) for SISO, got shape {m.shape}"
+        )
+    if 0 in m.shape:
+        raise ValueError(f"markov: every dimension must be >= 1, got shape {m.shape}")
+    bad = ~np.isfinite(m)
+    if bad.any():
+        i, j, k = (int(v) for v in np.argwhere(bad)[0])
+        raise ValueError(f"markov is not finite at [{i}, {j}, {k}] (value {m[i, j, k]!r})")
+    m = np.array(m, dtype=np.float64, order="C", copy=True)
+    m.setflags(write=False)
+    return m
+
+
+def _rebuild(markov: NDArray[np.float64], n: int, start: int, method: str) -> BlockToeplitz:
+    return BlockToeplitz(markov, n, start, method=method)  # type: ignore[arg-type]
+
+
+class BlockToeplitz:
+    """The lifted process-sensitivity operator J of a trial of ``n`` samples (IV.1–IV.2).
+
+    ``J[i*n + t, j*n + s] = h_ij(t - s)`` with ``markov[i, j, k] = h_ij(start + k)``: a
+    truncated finite-time convolution with zero initial and final conditions; ``start < 0``
+    gives non-causal coefficients. J is never stored: products use cached FFT spectra of each
+    block (or direct convolution for short responses; ``method="auto"`` picks by a measured
+    crossover). Blocks that are zero cost nothing.
+
+    Parameters
+    ----------
+    markov : array (ny, nu, L), or (L,) for SISO
+        Markov parameters (impulse-response coefficients) in python-control's
+        (outputs, inputs, time) order.
+    n : int
+        Trial length in samples, >= 1.
+    start : int
+        Lag of ``markov[:, :, 0]``; ``start <= 0`` allows non-causal responses.
+    method : {"auto", "fft", "direct"}
+        Product engine.
+
+    Operators are immutable, pickle, and can be shared between threads; the GIL is released
+    during products.
+    """
+
+    __slots__ = ("_op", "_markov", "_requested")
+
+    def __init__(self, markov: ArrayLike, n: int, start: int = 0, *, method: Method = "auto"):
+        m = _as_markov(markov)
+        n = as_positive_int("n", n)
+        start = as_int("start", start)
+        if method not in _METHODS:
+            raise ValueError(f"method: expected one of {_METHODS}, got {method!r}")
+        self._markov = m
+        self._requested: str = method
+        self._op = _milc.BlockToeplitz(m, n, start, method)
+
+    @classmethod
+    def _wrap(cls, op: _milc.BlockToeplitz, markov: NDArray[np.float64], requested: str):
+        obj = cls.__new__(cls)
+        obj._op = op
+        obj._markov = markov
+        obj._requested = requested
+        return obj
+
+    # -- properties ----------------------------------------------------------------------
+    @property
+    def ny(self) -> int:
+        """Number of output channels."""
+        return int(self._op.ny)
+
+    @property
+    def nu(self) -> int:
+        """Number of input channels."""
+        return int(self._op.nu)
+
+    @property
+    def n(self) -> int:
+        """Trial length in samples."""
+        return int(self._op.n)
+
+    @property
+    def start(self) -> int:
+        """Lag of the first Markov parameter (<= 0 for non-causal responses)."""
+        return int(self._op.start)
+
+    @property
+    def markov(self) -> NDArray[np.float64]:
+        """The Markov parameters (ny, nu, L), read-only."""
+        return self._markov
+
+    @property
+    def method(self) -> str:
+        """The product engine in use: ``"fft"`` or ``"direct"``."""
+        return str(self._op.method)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Shape of the lifted matrix, (n·ny, n·nu)."""
+        return (self.n * self.ny, self.n * self.nu)
+
+    @property
+    def nonzero_blocks(self) -> int:
+        """Number of blocks that are not identically zero."""
+        return int(self._op.nonzero_blocks)
+
+    # -- products ------------------------------------------------------------------------
+    def apply(self, u: ArrayLike) -> NDArray[np.float64]:
+        """``y = J u`` for a signal ``u`` of shape (n, nu); returns shape (n, ny)."""
+        a = as_signal("u", u, self.n, self.nu)
+        y = self._op.apply(np.ascontiguousarray(a.T).reshape(-1))
+        return y.reshape(self.ny, self.n).T
+
+    def apply_transpose(self, e: ArrayLike) -> NDArray[np.float64]:
+        """``x = Jᵀ e`` for a signal ``e`` of shape (n, ny); returns shape (n, nu)."""
+        a = as_signal("e", e, self.n, self.ny)
+        x = self._op.apply_transpose(np.ascontiguousarray(a.T).reshape(-1))
+        return x.reshape(self.nu, self.n).T
+
+    def matvec(self, v: ArrayLike) -> NDArray[np.float64]:
+        """``J v`` on a lifted vector of length n·nu (channel-major); returns length n·ny."""
+        a = as_float_array("v", v)
+        if a.shape != (self.n * self.nu,):
+            raise ValueError(f"v: expected shape ({self.n * self.nu},), got {a.shape}")
+        return self.apply(a.reshape(self.nu, self.n).T).T.reshape(-1)
+
+    def rmatvec(self, w: ArrayLike) -> NDArray[np.float64]:
+        """``Jᵀ w`` on a lifted vector of length n·ny; returns length n·nu."""
+        a = as_float_array("w", w)
+        if a.shape != (self.n * self.ny,):
+            raise ValueError(f"w: expected shape ({self.n * self.ny},), got {a.shape}")
+        return self.apply_transpose(a.reshape(self.ny, self.n).T).T.reshape(-1)
+
+    def __matmul__(self, v: ArrayLike) -> NDArray[np.float64]:
+        return self.matvec(v)
+
+    def aslinearoperator(self) -> Any:
+        """A :class:`scipy.sparse.linalg.LinearOperator` on lifted vectors."""
+        from scipy.sparse.linalg import LinearOperator
+
+        return LinearOperator(
+            self.shape, matvec=self.matvec, rmatvec=self.rmatvec, dtype=np.float64
+        )
+
+    def to_dense(self) -> NDArray[np.float64]:
+        """The dense lifted matrix (n·ny, n·nu) in the ordering of (IV.2). Small n only."""
+        nbytes = self.shape[0] * self.shape[1] * 8
+        if nbytes > _DENSE_LIMIT_BYTES:
+            raise MemoryError(
+                f"to_dense: the dense J would take {nbytes / 2**30:.1f} GiB "
+                f"(shape {self.shape}); use apply/apply_transpose instead"
+            )
+        return self._op.to_dense_flat().reshape(self.shape)
+
+    def block_diagonal(self) -> BlockToeplitz:
+        """J with the coupling blocks (i != j) set to zero (paper IV-A)."""
+        m = np.array(self._markov)
+        for i in range(m.shape[0]):
+            for j in range(m.shape[1]):
+                if i != j:
+                    m[i, j, :] = 0.0
+        m.setflags(write=False)
+        return BlockToeplitz._wrap(self._op.block_diagonal(), m, self._requested)
+
+    # -- construction from models ---------------------------------------------------------
+    @classmethod
+    def from_lti(cls, sys: Any, n: int, *, method: Method = "auto") -> BlockToeplitz:
+        """J from a discrete-time LTI model, with L = n Markov parameters h(0..n-1).
+
+        Accepts :class:`scipy.signal.dlti` (TransferFunction, StateSpace, ZerosPolesGain) and
+        python-control ``TransferFunction``/``StateSpace``, SISO and MIMO. Continuous-time
+        models raise ValueError; discretise them first (e.g. ``control.c2d``).
+        """
+        n = as_positive_int("n", n)
+        return cls(markov_parameters(sys, n), n, 0, method=method)
+
+    # -- protocol ------------------------------------------------------------------------
+    def __reduce__(self):
+        return (_rebuild, (np.array(self._markov), self.n, self.start, self._requested))
+
+    def __repr__(self) -> str:
+        return (
+            f"BlockToeplitz(ny={self.ny}, nu={self.nu}, n={self.n}, start={self.start}, "
+            f"L={self._markov.shape[2]}, method={self.method!r})"
+        )
+
+
+def _ss_markov(A: Any, B: Any, C: Any, D: Any, n: int) -> NDArray[np.float64]:
+    """h(0) = D, h(k) = C A^(k-1) B for k = 1..n-1, as (ny, nu, n).
+
+    Powers are advanced in blocks of m steps (A^m applied to m stacked terms at once), so the
+    Python loop runs about n/m + m times.
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.atleast_2d(np.asarray(B, dtype=float))
+    C = np.atleast_2d(np.asarray(C, dtype=float))
+    D = np.atleast_2d(np.asarray(D, dtype=float))
+    ny, nu = D.shape
+    h = np.zeros((n, ny, nu))
+    h[0] = D
+    nx = A.shape[0]
+    if n > 1 and nx > 0:
+        m = max(1, min(n - 1, int(np.sqrt(n)) + 1))
+        P = np.empty((m, nx, nu))
+        P[0] = B
+        for r in range(1, m):
+            P[r] = A @ P[r - 1]
+        Am = np.linalg.matrix_power(A, m)
+        k = 1
+        while k < n:
+            take = min(m, n - k)
+            h[k : k + take] = np.einsum("ab,rbc->rac", C, P[:take])
+            k += take
+            if k < n:
+                P = np.einsum("ab,rbc->rac", Am, P)
+    return np.ascontiguousarray(np.transpose(h, (1, 2, 0)))
+
+
+def _tf_markov(num: Any, den: Any, n: int, where: str) -> NDArray[np.float64]:
+    from scipy.signal import lfilter
+
+    b = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=float)), "f")
+    a = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=float)), "f")
+    if a.size == 0:
+        raise ValueError(f"sys: the denominator of {where} is zero")
+    if b.size == 0:
+        return np.zeros(n)
+    if b.size > a.size:
+        raise ValueError(
+            f"sys: {where} is improper (numerator degree {b.size - 1} > denominator degree "
+            f"{a.size - 1}); a non-causal model needs explicit markov with start < 0"
+        )
+    b = np.concatenate([np.zeros(a.size - b.size), b])
+    impulse = np.zeros(n)
+    impulse[0] = 1.0
+    return lfilter(b, a, impulse)
+
+
+def markov_parameters(sys: Any, n: int) -> NDArray[np.float64]:
+    """Markov parameters h(0..n-1) of a discrete-time LTI model, shape (ny, nu, n).
+
+    These are the true coefficients (python-control's ``impulse_response(sys).outputs * dt``).
+    """
+    n = as_positive_int("n", n)
+    mod = type(sys).__module__
+    if mod.startswith("scipy.signal"):
+        import scipy.signal as sig
+
+        if not isinstance(sys, sig.dlti):
+            raise ValueError(
+                f"sys: expected a discrete-time system, got continuous-time {type(sys).__name__}"
+                " (discretise it first, e.g. with sys.to_discrete(dt))"
+            )
+        ss = sys.to_ss()
+        h = _ss_markov(ss.A, ss.B, ss.C, ss.D, n)
+    elif mod.startswith("control"):
+        import control
+
+        if not isinstance(sys, control.LTI):
+            raise TypeError(f"sys: expected an LTI system, got {type(sys).__name__}")
+        if not sys.isdtime(strict=True):
+            raise ValueError(
+                f"sys: expected a discrete-time system, got continuous-time {type(sys).__name__}"
+                " (discretise it first, e.g. with control.c2d(sys, dt))"
+            )
+        if isinstance(sys, control.StateSpace):
+            h = _ss_markov(sys.A, sys.B, sys.C, sys.D, n)
+        elif isinstance(sys, control.TransferFunction):
+            num = getattr(sys, "num_list", sys.num)
+            den = getattr(sys, "den_list", sys.den)
+            ny, nu = sys.noutputs, sys.ninputs
+            h = np.zeros((ny, nu, n))
+            for i in range(ny):
+                for j in range(nu):
+                    h[i, j] = _tf_markov(num[i][j], den[i][j], n, f"output {i}, input {j}")
+        else:
+            h = _ss_markov(*control.ssdata(control.ss(sys)), n)
+    else:
+        raise TypeError(
+            "sys: expected a scipy.signal.dlti or a python-control TransferFunction/StateSpace,"
+            f" got {type(sys).__name__}"
+        )
+    if not np.all(np.isfinite(h)):
+        raise ValueError("sys: the impulse response is not finite (is the model unstable?)")
+    return h
