@@ -7,11 +7,13 @@ channel-major (:func:`lift`, :func:`unlift`).
 
 from __future__ import annotations
 
+from ._basis import Basis
 from ._errors import ExcitationError
 from ._milc import __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
 
 __all__ = [
+    "Basis",
     "BlockToeplitz",
     "ExcitationError",
     "__version__",

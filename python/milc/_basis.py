@@ -1,0 +1,141 @@
+"""Basis functions: the feedforward parametrisation f = Ψ(r)θ (paper II.7–II.9)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._validate import as_float_array
+
+__all__ = ["Basis"]
+
+
+class Basis:
+    """A basis Ψ of nθ named columns, each an nu-channel signal of n samples (II.8).
+
+    Parameters
+    ----------
+    columns : array (n, nu, nθ)
+        ``columns[:, :, k]`` is basis function k evaluated on the reference.
+    names : sequence of nθ distinct non-empty strings
+        The physical meaning of each θ_k, e.g. ``"m1+m2+m3"`` or ``"m3*b32y"``.
+
+    ``feedforward(θ)`` is f = Ψθ of shape (n, nu); ``lifted()`` is the (n·nu, nθ) matrix in
+    channel-major lifted ordering (III.8). A Basis is immutable and pickles.
+    """
+
+    __slots__ = ("_columns", "_names")
+
+    def __init__(self, columns: ArrayLike, names: Sequence[str]):
+        c = as_float_array("columns", columns)
+        if c.ndim != 3:
+            raise ValueError(f"columns: expected shape (n, nu, ntheta), got shape {c.shape}")
+        if 0 in c.shape:
+            raise ValueError(f"columns: every dimension must be >= 1, got shape {c.shape}")
+        if isinstance(names, str):
+            raise TypeError("names: expected a sequence of strings, got a single string")
+        names = tuple(names)
+        if len(names) != c.shape[2]:
+            raise ValueError(
+                f"names: expected {c.shape[2]} names (one per column), got {len(names)}"
+            )
+        for k, nm in enumerate(names):
+            if not isinstance(nm, str) or not nm:
+                raise TypeError(f"names[{k}]: expected a non-empty string, got {nm!r}")
+        dup = sorted({nm for nm in names if names.count(nm) > 1})
+        if dup:
+            raise ValueError(f"names: column names must be distinct, repeated: {dup}")
+        bad = ~np.isfinite(c)
+        if bad.any():
+            t, ch, k = (int(v) for v in np.argwhere(bad)[0])
+            raise ValueError(
+                f"columns is not finite in column {k} ({names[k]!r}) at sample {t}, "
+                f"channel {ch} (value {c[t, ch, k]!r})"
+            )
+        c = np.array(c, dtype=np.float64, order="C", copy=True)
+        c.setflags(write=False)
+        self._columns = c
+        self._names = names
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return int(self._columns.shape[0])
+
+    @property
+    def nu(self) -> int:
+        """Number of input channels."""
+        return int(self._columns.shape[1])
+
+    @property
+    def ntheta(self) -> int:
+        """Number of parameters θ."""
+        return int(self._columns.shape[2])
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Column names, in θ order."""
+        return self._names
+
+    @property
+    def columns(self) -> NDArray[np.float64]:
+        """The columns (n, nu, nθ), read-only."""
+        return self._columns
+
+    def check_theta(self, theta: ArrayLike, name: str = "theta") -> NDArray[np.float64]:
+        """Validate θ: finite, shape (nθ,). Returns it as float64."""
+        th = as_float_array(name, theta)
+        if th.shape != (self.ntheta,):
+            raise ValueError(f"{name}: expected shape ({self.ntheta},), got {th.shape}")
+        bad = ~np.isfinite(th)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise ValueError(
+                f"{name} is not finite at index {k} ({self._names[k]!r}, value {th[k]!r})"
+            )
+        return th
+
+    def feedforward(self, theta: ArrayLike) -> NDArray[np.float64]:
+        """f = Ψθ, shape (n, nu) (II.9)."""
+        th = self.check_theta(theta)
+        return self._columns @ th
+
+    def lifted(self) -> NDArray[np.float64]:
+        """Ψ in lifted form (n·nu, nθ), channel-major: row ``ch*n + t`` (III.8)."""
+        return np.ascontiguousarray(self._columns.transpose(1, 0, 2)).reshape(-1, self.ntheta)
+
+    def select(self, names: Sequence[str]) -> Basis:
+        """The sub-basis of the named columns, in the given order."""
+        idx = []
+        for nm in names:
+            if nm not in self._names:
+                raise KeyError(f"names: no column {nm!r}; columns are {list(self._names)}")
+            idx.append(self._names.index(nm))
+        return Basis(self._columns[:, :, idx], [self._names[k] for k in idx])
+
+    @staticmethod
+    def concat(*bases: Basis) -> Basis:
+        """Stack the columns of several bases on the same (n, nu) grid."""
+        if not bases:
+            raise ValueError("bases: expected at least one Basis")
+        n, nu = bases[0].n, bases[0].nu
+        for k, b in enumerate(bases):
+            if (b.n, b.nu) != (n, nu):
+                raise ValueError(f"bases[{k}]: expected (n, nu) = ({n}, {nu}), got ({b.n}, {b.nu})")
+        cols = np.concatenate([b.columns for b in bases], axis=2)
+        return Basis(cols, [nm for b in bases for nm in b.names])
+
+    def __reduce__(self):
+        return (Basis, (np.array(self._columns), list(self._names)))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Basis):
+            return NotImplemented
+        return self._names == other._names and np.array_equal(self._columns, other._columns)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return f"Basis(n={self.n}, nu={self.nu}, ntheta={self.ntheta}, names={list(self._names)})"
