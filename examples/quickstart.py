@@ -1,4 +1,4 @@
-"""Build the lifted operator J of a 3-axis closed loop from a python-control model and apply it.
+"""Build the lifted operator J of a coupled 3-axis closed loop from python-control and apply it.
 
 Run: python examples/quickstart.py
 """
@@ -13,11 +13,11 @@ import milc
 fs = 10_000.0
 dt = 1 / fs
 # A coupled 3×3 discrete-time process sensitivity: three damped second-order loops (X, Y, Z)
-# plus weak cross-coupling, as a python-control StateSpace.
+# on the diagonal, each input leaking 5 % into the other axes.
 loops = [control.c2d(control.tf([w**2], [1, 2 * 0.7 * w, w**2]), dt) for w in (940, 940, 1570)]
-diag = control.append(*[control.ss(g) for g in loops])
-coupling = control.ss(np.zeros((0, 0)), np.zeros((0, 3)), np.zeros((3, 0)), np.zeros((3, 3)), dt)
-sys = control.parallel(diag, coupling)
+num = [[(1.0 if i == j else 0.05) * loops[j].num_list[0][0] for j in range(3)] for i in range(3)]
+den = [[loops[j].den_list[0][0] for j in range(3)] for i in range(3)]
+sys = control.tf(num, den, dt)
 
 n = 20_000  # 2 s at 10 kHz
 t0 = time.perf_counter()
@@ -31,5 +31,7 @@ dense_gb = J.shape[0] * J.shape[1] * 8 / 1e9
 print(J)
 print(f"built from python-control in {1e3 * (t1 - t0):.1f} ms; J·f in {1e3 * (t2 - t1):.2f} ms")
 print(f"(a dense J would be {J.shape[0]}×{J.shape[1]} = {dense_gb:.1f} GB)")
-print("peak response per axis:", np.abs(y).max(axis=0))
-print("<J f, e> == <f, Jᵀ e>:", np.isclose(np.vdot(y, y), np.vdot(f, J.apply_transpose(y))))
+print("peak response per axis to a pulse on X:", np.round(np.abs(y).max(axis=0), 4))
+e = np.random.default_rng(0).standard_normal((n, 3))
+lhs, rhs = np.vdot(y, e), np.vdot(f, J.apply_transpose(e))
+print(f"adjoint check <J f, e> = {lhs:.12f}, <f, Jᵀ e> = {rhs:.12f}")

@@ -66,9 +66,11 @@ impl Method {
 }
 
 /// Crossover between direct and FFT products, measured with `cargo bench --bench operators`
-/// (group `crossover`) on the project's 2-core machine: direct convolution wins while the
-/// longest trimmed block response has at most this many coefficients.
-pub const DIRECT_MAX_LEN: usize = 48;
+/// (group `crossover`, 3×3 blocks, N = 10⁴) on the project's 2-core machine: direct 0.83 ms
+/// vs FFT 1.26 ms at L = 8, 1.55 ms vs 1.25 ms at L = 16, 4.9 ms vs 1.06 ms at L = 48.
+/// Direct convolution is used while the longest trimmed block response has at most this many
+/// coefficients.
+pub const DIRECT_MAX_LEN: usize = 12;
 
 /// The rule [`Method::Auto`] uses: direct convolution when every block's trimmed response is
 /// short (see [`DIRECT_MAX_LEN`]), or when the trial is so short that transforms cannot pay.
@@ -487,7 +489,8 @@ impl BlockToeplitz {
         let mut scratch_i = e.c2r.make_scratch_vec();
         let mut spectra_in: Vec<Vec<Complex64>> = vec![Vec::new(); n_in];
         for c in 0..n_in {
-            if !used[c] {
+            // An all-zero input channel (common for basis columns) needs no transform.
+            if !used[c] || x[c * n..(c + 1) * n].iter().all(|&v| v == 0.0) {
                 continue;
             }
             buf[..n].copy_from_slice(&x[c * n..(c + 1) * n]);
@@ -508,12 +511,12 @@ impl BlockToeplitz {
                 } else {
                     (k.inp, k.out)
                 };
-                if dst != c_out {
+                let xs = &spectra_in[src];
+                if dst != c_out || xs.is_empty() {
                     continue;
                 }
                 any = true;
                 let h = &e.spectra[q];
-                let xs = &spectra_in[src];
                 if transpose {
                     for ((a, hv), xv) in acc.iter_mut().zip(h.iter()).zip(xs) {
                         *a += hv.conj() * xv;
@@ -745,6 +748,30 @@ mod tests {
             }
         );
         assert!(Method::parse("dense").is_err());
+    }
+
+    #[test]
+    fn all_zero_input_channels_are_skipped_correctly() {
+        let (ny, nu, len, n) = (3, 3, 9, 12);
+        let markov: Vec<f64> = (0..ny * nu * len)
+            .map(|q| ((q * 13 % 11) as f64) - 5.0)
+            .collect();
+        let reference = reference_dense(&markov, ny, nu, len, n, -4);
+        let op = BlockToeplitz::new(markov, ny, nu, len, n, -4, Method::Fft).unwrap();
+        for zero in 0..nu {
+            let mut u: Vec<f64> = (0..nu * n).map(|q| (q as f64 * 0.3).cos()).collect();
+            u[zero * n..(zero + 1) * n].fill(0.0);
+            let y = op.apply(&u).unwrap();
+            let yr = dense_mul(&reference, ny * n, nu * n, &u, false);
+            for (a, b) in y.iter().zip(&yr) {
+                assert!((a - b).abs() < 1e-12);
+            }
+        }
+        assert!(op
+            .apply(&vec![0.0; nu * n])
+            .unwrap()
+            .iter()
+            .all(|&v| v == 0.0));
     }
 
     #[test]

@@ -29,19 +29,20 @@ fn dense_definition(
     d
 }
 
-fn case() -> impl Strategy<
-    Value = (
-        usize,
-        usize,
-        usize,
-        usize,
-        i64,
-        Vec<f64>,
-        Vec<f64>,
-        Vec<f64>,
-        bool,
-    ),
-> {
+/// (ny, nu, L, n, start, markov, u, e, use_fft)
+type Case = (
+    usize,
+    usize,
+    usize,
+    usize,
+    i64,
+    Vec<f64>,
+    Vec<f64>,
+    Vec<f64>,
+    bool,
+);
+
+fn case() -> impl Strategy<Value = Case> {
     (
         1usize..4,
         1usize..4,
