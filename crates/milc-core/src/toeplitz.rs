@@ -78,6 +78,35 @@ pub fn direct_is_faster(n: usize, max_len: usize) -> bool {
     max_len <= DIRECT_MAX_LEN || n <= 32
 }
 
+/// FFT length from which one product spreads its channel transforms over threads
+/// (below it, thread start-up costs more than it saves).
+pub const PARALLEL_MIN_FFT_LEN: usize = 1 << 16;
+
+fn available_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |v| v.get())
+}
+
+/// `(0..count).map(f)` spread over up to `threads` scoped threads, results in order.
+fn par_map<T: Send, F: Fn(usize) -> T + Sync>(count: usize, threads: usize, f: F) -> Vec<T> {
+    let t = threads.min(count).max(1);
+    if t == 1 {
+        return (0..count).map(f).collect();
+    }
+    let f = &f;
+    let mut parts: Vec<Vec<(usize, T)>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..t)
+            .map(|w| s.spawn(move || (w..count).step_by(t).map(|c| (c, f(c))).collect()))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("worker panicked"))
+            .collect()
+    });
+    let mut all: Vec<(usize, T)> = parts.drain(..).flatten().collect();
+    all.sort_by_key(|(c, _)| *c);
+    all.into_iter().map(|(_, v)| v).collect()
+}
+
 /// One nonzero block: output `out`, input `inp`, coefficients for lags `lo, lo+1, …` stored at
 /// `markov[offset .. offset + len]`.
 #[derive(Debug, Clone, Copy)]
@@ -260,28 +289,30 @@ impl BlockToeplitz {
         let r2c = planner.plan_fft_forward(p);
         let c2r = planner.plan_fft_inverse(p);
         let scale = 1.0 / p as f64;
-        let mut buf = vec![0.0; p];
-        let mut scratch = r2c.make_scratch_vec();
-        let spectra = self
-            .kernels
-            .iter()
-            .map(|k| {
-                buf.fill(0.0);
-                for (idx, &h) in self.markov[k.offset..k.offset + k.len].iter().enumerate() {
-                    let lag = k.lo + idx as i64;
-                    let pos = if lag >= 0 {
-                        lag as usize
-                    } else {
-                        (p as i64 + lag) as usize
-                    };
-                    buf[pos] = h * scale;
-                }
-                let mut spec = r2c.make_output_vec();
-                r2c.process_with_scratch(&mut buf, &mut spec, &mut scratch)
-                    .expect("buffer lengths come from the plan");
-                Arc::new(spec)
-            })
-            .collect();
+        let threads = if p >= PARALLEL_MIN_FFT_LEN {
+            available_threads()
+        } else {
+            1
+        };
+        let spectrum = |q: usize| {
+            let k = &self.kernels[q];
+            let mut buf = vec![0.0; p];
+            for (idx, &h) in self.markov[k.offset..k.offset + k.len].iter().enumerate() {
+                let lag = k.lo + idx as i64;
+                let pos = if lag >= 0 {
+                    lag as usize
+                } else {
+                    (p as i64 + lag) as usize
+                };
+                buf[pos] = h * scale;
+            }
+            let mut scratch = r2c.make_scratch_vec();
+            let mut spec = r2c.make_output_vec();
+            r2c.process_with_scratch(&mut buf, &mut spec, &mut scratch)
+                .expect("buffer lengths come from the plan");
+            Arc::new(spec)
+        };
+        let spectra = par_map(self.kernels.len(), threads, spectrum);
         Engine::Fft(FftEngine {
             p,
             r2c,
@@ -433,7 +464,30 @@ impl BlockToeplitz {
         out.fill(0.0);
         match &self.engine {
             Engine::Direct => self.direct(x, out, transpose),
-            Engine::Fft(e) => self.fft(e, x, out, n_in, n_out, transpose),
+            Engine::Fft(e) => {
+                let threads = if e.p >= PARALLEL_MIN_FFT_LEN {
+                    available_threads()
+                } else {
+                    1
+                };
+                self.fft(e, x, out, n_in, n_out, transpose, threads)
+            }
+        }
+    }
+
+    /// [`apply_into`](Self::apply_into) on the calling thread only (no channel parallelism).
+    pub fn apply_into_seq(&self, x: &[f64], out: &mut [f64], transpose: bool) {
+        let (n_in, n_out) = if transpose {
+            (self.ny, self.nu)
+        } else {
+            (self.nu, self.ny)
+        };
+        assert_eq!(x.len(), n_in * self.n, "input length");
+        assert_eq!(out.len(), n_out * self.n, "output length");
+        out.fill(0.0);
+        match &self.engine {
+            Engine::Direct => self.direct(x, out, transpose),
+            Engine::Fft(e) => self.fft(e, x, out, n_in, n_out, transpose, 1),
         }
     }
 
@@ -476,34 +530,35 @@ impl BlockToeplitz {
         n_in: usize,
         n_out: usize,
         transpose: bool,
+        threads: usize,
     ) {
         let n = self.n;
         let p = e.p;
-        let nf = p / 2 + 1;
         let mut used = vec![false; n_in];
         for k in &self.kernels {
             used[if transpose { k.out } else { k.inp }] = true;
         }
-        let mut buf = vec![0.0; p];
-        let mut scratch_f = e.r2c.make_scratch_vec();
-        let mut scratch_i = e.c2r.make_scratch_vec();
-        let mut spectra_in: Vec<Vec<Complex64>> = vec![Vec::new(); n_in];
-        for c in 0..n_in {
-            // An all-zero input channel (common for basis columns) needs no transform.
-            if !used[c] || x[c * n..(c + 1) * n].iter().all(|&v| v == 0.0) {
-                continue;
+        // 1. transform each used input channel once; an all-zero channel (common for basis
+        //    columns) needs no transform.
+        let forward = |c: usize| -> Vec<Complex64> {
+            let xs = &x[c * n..(c + 1) * n];
+            if !used[c] || xs.iter().all(|&v| v == 0.0) {
+                return Vec::new();
             }
-            buf[..n].copy_from_slice(&x[c * n..(c + 1) * n]);
-            buf[n..].fill(0.0);
+            let mut buf = vec![0.0; p];
+            buf[..n].copy_from_slice(xs);
+            let mut scratch = e.r2c.make_scratch_vec();
             let mut spec = e.r2c.make_output_vec();
             e.r2c
-                .process_with_scratch(&mut buf, &mut spec, &mut scratch_f)
+                .process_with_scratch(&mut buf, &mut spec, &mut scratch)
                 .expect("buffer lengths come from the plan");
-            spectra_in[c] = spec;
-        }
-        let mut acc = vec![Complex64::new(0.0, 0.0); nf];
-        for c_out in 0..n_out {
-            acc.fill(Complex64::new(0.0, 0.0));
+            spec
+        };
+        let spectra_in: Vec<Vec<Complex64>> = par_map(n_in, threads, forward);
+        // 2. per output channel: multiply-accumulate the block spectra, one inverse transform.
+        let backward = |c_out: usize, dst_chunk: &mut [f64]| {
+            let nf = p / 2 + 1;
+            let mut acc = vec![Complex64::new(0.0, 0.0); nf];
             let mut any = false;
             for (q, k) in self.kernels.iter().enumerate() {
                 let (src, dst) = if transpose {
@@ -528,17 +583,41 @@ impl BlockToeplitz {
                 }
             }
             if !any {
-                continue;
+                return;
             }
             // A real signal's DC and Nyquist bins are real; drop round-off imaginary parts.
             acc[0].im = 0.0;
             if p % 2 == 0 {
                 acc[nf - 1].im = 0.0;
             }
+            let mut buf = vec![0.0; p];
+            let mut scratch = e.c2r.make_scratch_vec();
             e.c2r
-                .process_with_scratch(&mut acc, &mut buf, &mut scratch_i)
+                .process_with_scratch(&mut acc, &mut buf, &mut scratch)
                 .expect("buffer lengths come from the plan");
-            out[c_out * n..(c_out + 1) * n].copy_from_slice(&buf[..n]);
+            dst_chunk.copy_from_slice(&buf[..n]);
+        };
+        let mut chunks: Vec<(usize, &mut [f64])> = out.chunks_mut(n).enumerate().collect();
+        if threads <= 1 || n_out <= 1 {
+            for (c, chunk) in chunks {
+                backward(c, chunk);
+            }
+        } else {
+            let t = threads.min(n_out);
+            let mut groups: Vec<Vec<(usize, &mut [f64])>> = (0..t).map(|_| Vec::new()).collect();
+            for (q, item) in chunks.drain(..).enumerate() {
+                groups[q % t].push(item);
+            }
+            let backward = &backward;
+            std::thread::scope(|s| {
+                for group in groups {
+                    s.spawn(move || {
+                        for (c, chunk) in group {
+                            backward(c, chunk);
+                        }
+                    });
+                }
+            });
         }
     }
 
@@ -570,7 +649,7 @@ impl BlockToeplitz {
                 for (chunk_out, chunk_in) in out.chunks_mut(per * no).zip(cols.chunks(per * ni)) {
                     s.spawn(move || {
                         for (o, i) in chunk_out.chunks_mut(no).zip(chunk_in.chunks(ni)) {
-                            self.apply_into(i, o, false);
+                            self.apply_into_seq(i, o, false);
                         }
                     });
                 }
@@ -772,6 +851,28 @@ mod tests {
             .unwrap()
             .iter()
             .all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn channel_parallel_products_match_direct() {
+        let (n, len) = (70_000, 40);
+        let markov: Vec<f64> = (0..9 * len).map(|q| ((q * 7 % 19) as f64) - 9.0).collect();
+        let fft = BlockToeplitz::new(markov, 3, 3, len, n, -15, Method::Fft).unwrap();
+        assert!(fft.fft_len().unwrap() >= PARALLEL_MIN_FFT_LEN);
+        let direct = fft.with_method(Method::Direct);
+        let u: Vec<f64> = (0..3 * n).map(|q| (q as f64 * 0.01).sin()).collect();
+        for transpose in [false, true] {
+            let mut a = vec![0.0; 3 * n];
+            let mut b = vec![0.0; 3 * n];
+            let mut c = vec![0.0; 3 * n];
+            fft.apply_into(&u, &mut a, transpose);
+            fft.apply_into_seq(&u, &mut b, transpose);
+            direct.apply_into(&u, &mut c, transpose);
+            assert_eq!(a, b);
+            for (x, y) in a.iter().zip(&c) {
+                assert!((x - y).abs() < 1e-9, "{x} vs {y}");
+            }
+        }
     }
 
     #[test]
