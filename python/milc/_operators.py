@@ -218,6 +218,40 @@ class BlockToeplitz:
         n = as_positive_int("n", n)
         return cls(markov_parameters(sys, n), n, 0, method=method)
 
+    @classmethod
+    def from_frf(
+        cls,
+        freqs: ArrayLike,
+        H: ArrayLike,
+        n: int,
+        fs: float,
+        f_max: float | None = None,
+        *,
+        taper: float = 0.25,
+        n_noncausal: int | None = None,
+        block_diagonal: bool = False,
+        method: Method = "auto",
+    ) -> BlockToeplitz:
+        """J from a measured FRF by inverse FFT with a tapered cutoff (paper App. C).
+
+        ``freqs`` in Hz, a uniform grid from 0 up to at most fs/2; ``H`` complex (ny, nu,
+        len(freqs)) as python-control's frequency responses (e.g. ``FRF.on_grid()`` of
+        :mod:`milc.ident`); ``f_max=None`` uses the paper's fs/4. Non-causal coefficients
+        land at negative lags. See :func:`milc.ident.impulse_response` for the details and
+        the time-limitedness warning. ``block_diagonal=True`` drops the coupling blocks.
+        """
+        from .ident import impulse_response
+
+        n = as_positive_int("n", n)
+        markov, start = impulse_response(
+            freqs, H, fs, f_max=f_max, taper=taper, n_noncausal=n_noncausal
+        )
+        lo = max(start, 1 - n)
+        hi = min(start + markov.shape[2] - 1, n - 1)
+        markov = markov[:, :, lo - start : hi - start + 1]
+        J = cls(markov, n, lo, method=method)
+        return J.block_diagonal() if block_diagonal else J
+
     # -- protocol ------------------------------------------------------------------------
     def __reduce__(self):
         return (_rebuild, (np.array(self._markov), self.n, self.start, self._requested))

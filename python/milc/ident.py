@@ -503,8 +503,8 @@ def impulse_response(
     ``markov[..., k] = h(start + k)``, lags ``-n_noncausal … length - n_noncausal - 1``
     (defaults: M/8 non-causal lags, length M).
 
-    Emits :class:`TimeLimitWarning` when more than 1e-4 of the response energy lies in the
-    middle of the window (the response has not decayed: use a finer frequency grid).
+    Emits :class:`TimeLimitWarning` when more than 1e-3 of the response energy lies in the
+    middle eighth of the window (the response has not decayed: use a finer frequency grid).
     """
     fs = float(fs)
     if not np.isfinite(fs) or fs <= 0:
@@ -539,7 +539,7 @@ def impulse_response(
         energy = np.sum(hh**2, axis=2)
         mid = np.sum(hh[:, :, m // 2 - m // 16 : m // 2 + m // 16] ** 2, axis=2)
         frac = np.max(mid / np.maximum(energy, 1e-300))
-        if frac > 1e-4:
+        if frac > 1e-3:
             warnings.warn(
                 f"impulse response has not decayed: {frac:.1e} of its energy lies in the middle "
                 "of the window (the FRF grid is too coarse for a time-limited response)",

@@ -1,0 +1,180 @@
+"""milc.ident: multisine design, FRF estimation, impulse response and J from an FRF."""
+
+from __future__ import annotations
+
+import control
+import milc
+import numpy as np
+import pytest
+from milc import ident
+
+FS = 1000.0
+
+
+def system_2x2():
+    """A coupled, stable 2×2 discrete-time system (python-control)."""
+    dt = 1 / FS
+    g = [
+        [control.c2d(control.tf([400.0], [1, 28, 400]), dt),
+         control.c2d(control.tf([60.0], [1, 40, 900]), dt)],
+        [control.c2d(control.tf([-30.0], [1, 30, 600]), dt),
+         control.c2d(control.tf([900.0], [1, 42, 900]), dt)],
+    ]
+    num = [[g[i][j].num_list[0][0] for j in range(2)] for i in range(2)]
+    den = [[g[i][j].den_list[0][0] for j in range(2)] for i in range(2)]
+    return control.tf(num, den, dt)
+
+
+class LinearPlant:
+    """y = J0 f + seeded white noise: the stand-in of a machine for the estimator."""
+
+    def __init__(self, sys, noise=0.0, seed=0):
+        self.sys, self.noise, self.fs = sys, noise, FS
+        self.rng = np.random.default_rng(seed)
+
+    def run(self, reference, f):
+        n = f.shape[0]
+        J = milc.BlockToeplitz.from_lti(self.sys, n)
+        y = J.apply(f) + self.noise * self.rng.standard_normal((n, self.sys.noutputs))
+
+        class R:
+            pass
+
+        r = R()
+        r.y, r.f = y, f
+        return r
+
+
+def true_frf(sys, freqs):
+    resp = control.frequency_response(sys, 2 * np.pi * freqs)
+    return np.asarray(resp.complex).reshape(sys.noutputs, sys.ninputs, -1)
+
+
+@pytest.mark.parametrize("design", ["orthogonal", "one_at_a_time", "zippered"])
+def test_noise_free_multisine_recovers_the_frf(design):
+    sys = system_2x2()
+    ms = ident.multisine(FS, 500, 2.0, 400.0, nu=2, periods=3, transient_periods=4,
+                         design=design, seed=1)
+    data = ident.run_experiment(LinearPlant(sys), ms)
+    frf = ident.estimate_frf(data)
+    H0 = true_frf(sys, frf.freqs)
+    if design == "zippered":
+        # interpolated between each input's own lines: accurate where the FRF is smooth
+        err = np.abs(frf.H - H0) / np.abs(H0).max()
+        assert np.median(err) < 1e-2
+    else:
+        np.testing.assert_allclose(frf.H, H0, atol=1e-9 * np.abs(H0).max())
+        assert np.all(frf.coherence > 1 - 1e-9)
+
+
+def test_noisy_frf_matches_python_control_within_the_noise_bound():
+    sys = system_2x2()
+    ms = ident.multisine(FS, 1000, 1.0, 450.0, nu=2, periods=8, design="orthogonal", seed=3)
+    data = ident.run_experiment(LinearPlant(sys, noise=2e-3, seed=5), ms)
+    frf = ident.estimate_frf(data)
+    H0 = true_frf(sys, frf.freqs)
+    z = np.abs(frf.H - H0) / frf.sigma
+    # |complex Gaussian| / σ exceeds 4 with probability e^-16: none of ~1800 lines should
+    assert np.max(z) < 4.5, np.max(z)
+    assert 0.3 < np.median(z) < 2.0  # the noise estimate is neither too small nor too large
+    coh = frf.coherence
+    assert coh.min() >= 0 and coh.max() <= 1
+
+
+def test_welch_h1_matches_python_control_for_random_excitation():
+    sys = system_2x2()
+    n = 200_000
+    rng = np.random.default_rng(2)
+    f = rng.standard_normal((n, 2))
+    res = LinearPlant(sys, noise=1e-3, seed=7).run(None, f)
+    frf = ident.frf_welch(f, res.y, FS, nperseg=2048)
+    band = (frf.freqs > 1) & (frf.freqs < 400)
+    H0 = true_frf(sys, frf.freqs[band])
+    err = np.abs(frf.H[:, :, band] - H0)
+    # within the H1 random-error bound (4σ) plus the Hann window's leakage bias
+    bound = 4 * frf.sigma[:, :, band] + 0.02 * np.abs(H0).max()
+    assert np.mean(err <= bound) > 0.99
+    low = (frf.freqs > 1) & (frf.freqs < 40)  # where the response is well above the noise
+    assert frf.coherence[:, :, low].min() > 0.95
+
+
+def test_impulse_response_of_exact_frf_and_from_frf_operator():
+    sys = system_2x2()
+    m = 2000
+    freqs = np.arange(m // 2 + 1) * FS / m
+    H = true_frf(sys, freqs)
+    markov, start = ident.impulse_response(freqs, H, FS, f_max=FS / 2 * 0.999, taper=0.0)
+    h_true = milc.markov_parameters(sys, 400)
+    np.testing.assert_allclose(markov[:, :, -start : -start + 400], h_true,
+                               atol=1e-6 * np.abs(h_true).max())
+    # band-limited (default fs/4, tapered): the in-band response of J matches the true one
+    n = 1500
+    J = milc.BlockToeplitz.from_frf(freqs, H, n, FS)
+    J0 = milc.BlockToeplitz.from_lti(sys, n)
+    t = np.arange(n) / FS
+    u = np.zeros((n, 2))
+    u[:, 0] = np.sin(2 * np.pi * 20 * t) * np.hanning(n)
+    u[:, 1] = np.sin(2 * np.pi * 55 * t + 1) * np.hanning(n)
+    y, y0 = J.apply(u), J0.apply(u)
+    assert np.max(np.abs(y - y0)) < 2e-3 * np.max(np.abs(y0))
+    assert J.start < 0  # non-causal lags are kept
+    Jd = milc.BlockToeplitz.from_frf(freqs, H, n, FS, block_diagonal=True)
+    assert Jd.nonzero_blocks == 2
+
+
+def test_time_limitedness_warning():
+    # a lightly damped pole on a coarse grid: the response has not decayed in the window
+    sys = control.c2d(control.tf([1.0], [1, 0.5, 2e4]), 1 / FS)
+    m = 200
+    freqs = np.arange(m // 2 + 1) * FS / m
+    H = true_frf(sys, freqs)
+    with pytest.warns(ident.TimeLimitWarning, match="not decayed"):
+        ident.impulse_response(freqs, H, FS)
+
+
+def test_bad_inputs_name_the_argument():
+    with pytest.raises(ValueError, match="f_max: .* Nyquist"):
+        ident.multisine(FS, 100, 1.0, 600.0)
+    with pytest.raises(ValueError, match="design"):
+        ident.multisine(FS, 100, 10.0, 100.0, design="random")
+    with pytest.raises(ValueError, match="f_min, f_max: no line"):
+        ident.multisine(FS, 10, 1.0, 2.0)
+    ms = ident.multisine(FS, 100, 10.0, 100.0, periods=1)
+    data = ident.run_experiment(LinearPlant(control.tf([1.0], [1, -0.5], 1 / FS)), ms)
+    with pytest.raises(ValueError, match="periods: at least 2"):
+        ident.estimate_frf(data)
+    freqs = np.arange(51) * 10.0
+    H = np.ones((1, 1, 51), dtype=complex)
+    with pytest.raises(ValueError, match="f_max"):
+        ident.impulse_response(freqs, H, FS, f_max=600.0)
+    with pytest.raises(ValueError, match="freqs: expected shape"):
+        ident.impulse_response(freqs[:-1], H, FS)
+    with pytest.raises(ValueError, match="freqs: the grid is not uniform"):
+        ident.impulse_response(np.r_[0.0, np.sort(np.random.default_rng(0).uniform(1, 500, 50))],
+                               H, FS)
+    with pytest.raises(ValueError, match="above fs/2"):
+        ident.impulse_response(np.arange(51) * 20.0, H, FS)
+    Hn = H.copy()
+    Hn[0, 0, 3] = np.nan
+    with pytest.raises(ValueError, match=r"H is not finite at \[0, 0, 3\]"):
+        ident.impulse_response(freqs, Hn, FS)
+    with pytest.raises(ValueError, match="f, y"):
+        ident.frf_welch(np.ones((100, 1)), np.ones((90, 1)), FS)
+
+
+def test_plots_render(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    sys = system_2x2()
+    ms = ident.multisine(FS, 1000, 1.0, 400.0, nu=2, periods=3, transient_periods=2, seed=1)
+    frf = ident.estimate_frf(ident.run_experiment(LinearPlant(sys, noise=1e-5), ms))
+    fig = ident.plot_frf(frf, path=str(tmp_path / "frf.png"))
+    markov, start = ident.impulse_response(frf.freqs_full, frf.on_grid(), FS)
+    fig2 = ident.plot_impulse(markov, start, FS, path=str(tmp_path / "imp.png"))
+    assert (tmp_path / "frf.png").stat().st_size > 1000
+    assert (tmp_path / "imp.png").stat().st_size > 1000
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    plt.close(fig2)
