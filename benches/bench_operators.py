@@ -18,9 +18,10 @@ import subprocess
 import sys
 import time
 
-import milc
 import numpy as np
 import scipy.linalg
+
+import milc
 
 
 def markov(n: int, seed: int = 0) -> tuple[np.ndarray, int]:

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import control
-import milc
 import numpy as np
 import pytest
+
+import milc
 from milc import ident
 
 FS = 1000.0

@@ -6,13 +6,14 @@ import pickle
 import threading
 
 import control
-import milc
 import numpy as np
 import pytest
 import scipy.linalg
 import scipy.signal
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+import milc
 from reference import lift as ref_lift
 from reference import toeplitz_apply, toeplitz_dense
 
