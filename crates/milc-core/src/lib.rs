@@ -10,6 +10,7 @@
 
 #![forbid(unsafe_code)]
 
+pub mod basis;
 pub mod error;
 pub mod toeplitz;
 

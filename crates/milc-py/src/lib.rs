@@ -19,6 +19,7 @@
 //! | `ValueError`                             | `CoreError::{Shape, NonFinite, InvalidArgument}` |
 //! | `milc.ExcitationError` (a `LinAlgError`) | `CoreError::Singular`                  |
 
+mod basis;
 mod error;
 mod operator;
 
@@ -30,5 +31,6 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<operator::PyBlockToeplitz>()?;
     m.add_function(wrap_pyfunction!(operator::direct_max_len, m)?)?;
+    basis::register(m)?;
     Ok(())
 }

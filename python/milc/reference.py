@@ -1,0 +1,616 @@
+"""Setpoints with analytic derivatives up to snap (the references r_j of the paper).
+
+A :class:`Reference` is a set of channels, each an initial value plus a superposition of
+rest-to-rest moves; every move is a piecewise polynomial in time, so position, velocity,
+acceleration, jerk and snap are evaluated *analytically* at any (fractional) time — never
+by finite differences. The sampling grid is ``t_k = t0 + k/fs``, ``k = 0..n-1``
+(``t0 = 0`` unless :meth:`Reference.shifted`).
+
+Constructors
+------------
+- :func:`point_to_point` — one rest-to-rest move per channel: a 7th-order polynomial
+  (``profile="poly7"``, continuous jerk, as the paper's setpoints, Fig. III.1) or a
+  fixed-shape 4th-order profile of 15 equal segments of piecewise-constant snap
+  (``profile="snap"``).
+- :func:`snap_limited` — the time-optimal symmetric 4th-order (snap-limited) profile under
+  bounds on velocity, acceleration, jerk and snap (Lambrechts, Boerlage & Steinbuch 2005).
+- :func:`stack` (channels side by side), ``a + b`` (superposition: sequences of moves),
+  :meth:`Reference.scaled` (e.g. ±5 % setpoint changes), :func:`proportional_yz` (tasks with
+  proportional accelerations r̈y = c·r̈γ, γ = −z/l, paper V.5).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._validate import as_float_array, as_positive_int
+
+__all__ = [
+    "Evaluation",
+    "Reference",
+    "point_to_point",
+    "proportional_yz",
+    "snap_limited",
+    "snap_limited_durations",
+    "stack",
+]
+
+ORDERS = ("pos", "vel", "acc", "jerk", "snap")
+_POLY7 = np.array([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])  # s(u), s(0)=0, s(1)=1
+
+
+@dataclass(frozen=True)
+class _Piece:
+    """A rest-to-rest move: polynomials on ``breaks[i] <= t < breaks[i+1]`` in the normalised
+    local time ``u = (t - breaks[i]) / h[i]``; zero before ``breaks[0]``, ``final`` after."""
+
+    breaks: NDArray[np.float64]  # (m+1,)
+    coefs: NDArray[np.float64]  # (m, deg+1): p(u) = sum_k coefs[i, k] u^k
+    final: float
+
+    def scaled(self, g: float) -> _Piece:
+        return _Piece(self.breaks, self.coefs * g, self.final * g)
+
+    def delayed(self, dt: float) -> _Piece:
+        return _Piece(self.breaks + dt, self.coefs, self.final)
+
+    def evaluate(self, t: NDArray[np.float64], out: NDArray[np.float64]) -> None:
+        """Add derivatives 0..4 at times ``t`` to ``out`` (5, len(t))."""
+        b = self.breaks
+        out[0, t >= b[-1]] += self.final
+        inside = (t >= b[0]) & (t < b[-1])
+        if not inside.any():
+            return
+        ti = t[inside]
+        seg = np.clip(np.searchsorted(b, ti, side="right") - 1, 0, len(b) - 2)
+        h = (b[1:] - b[:-1])[seg]
+        u = (ti - b[seg]) / h
+        c = self.coefs[seg].T  # (deg+1, m_inside)
+        deg = c.shape[0] - 1
+        idx = np.nonzero(inside)[0]
+        for order in range(5):
+            # Horner on the order-th derivative of p(u), then d/dt = (1/h) d/du.
+            acc = np.zeros_like(u)
+            for k in range(deg, order - 1, -1):
+                acc = acc * u + c[k] * (math.factorial(k) / math.factorial(k - order))
+            out[order, idx] += acc / h**order
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Reference derivatives at times ``t``: each of ``pos`` … ``snap`` has shape (len(t), c)."""
+
+    t: NDArray[np.float64]
+    pos: NDArray[np.float64]
+    vel: NDArray[np.float64]
+    acc: NDArray[np.float64]
+    jerk: NDArray[np.float64]
+    snap: NDArray[np.float64]
+
+    def stacked(self) -> NDArray[np.float64]:
+        """All five as one array (5, len(t), c), derivative order first."""
+        return np.stack([self.pos, self.vel, self.acc, self.jerk, self.snap])
+
+
+class Reference:
+    """A multi-channel setpoint r(t) with analytic derivatives, sampled on ``t0 + k/fs``.
+
+    Attributes ``pos``, ``vel``, ``acc``, ``jerk``, ``snap`` are read-only arrays (n, c) on the
+    sampling grid (computed once, then cached); :meth:`at` evaluates at arbitrary times.
+    Build it with :func:`point_to_point`, :func:`snap_limited`, :func:`stack`, ``+``.
+    References are immutable and pickle.
+    """
+
+    __slots__ = ("_initial", "_pieces", "_n", "_fs", "_t0", "_cache")
+
+    def __init__(
+        self,
+        initial: Sequence[float],
+        pieces: Sequence[Sequence[_Piece]],
+        n: int,
+        fs: float,
+        t0: float = 0.0,
+    ):
+        self._initial = tuple(float(v) for v in initial)
+        self._pieces = tuple(tuple(p) for p in pieces)
+        if len(self._pieces) != len(self._initial) or not self._initial:
+            raise ValueError("pieces: expected one list of moves per channel (>= 1 channel)")
+        self._n = as_positive_int("n", n)
+        self._fs = _positive("fs", fs)
+        self._t0 = float(t0)
+        if not math.isfinite(self._t0):
+            raise ValueError(f"t0: expected a finite time, got {t0!r}")
+        self._cache: NDArray[np.float64] | None = None
+
+    # -- grid ------------------------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return self._n
+
+    @property
+    def fs(self) -> float:
+        """Sampling frequency in Hz."""
+        return self._fs
+
+    @property
+    def channels(self) -> int:
+        """Number of channels c."""
+        return len(self._initial)
+
+    @property
+    def t0(self) -> float:
+        """Time of sample 0 in seconds (non-zero after :meth:`shifted`)."""
+        return self._t0
+
+    @property
+    def t(self) -> NDArray[np.float64]:
+        """Sample times ``t0 + k/fs`` (n,)."""
+        return self._t0 + np.arange(self._n) / self._fs
+
+    @property
+    def initial(self) -> NDArray[np.float64]:
+        """Position of each channel before its first move (c,)."""
+        return np.array(self._initial)
+
+    @property
+    def final(self) -> NDArray[np.float64]:
+        """Position of each channel after its last move (c,)."""
+        return np.array(
+            [
+                x0 + sum(p.final for p in ps)
+                for x0, ps in zip(self._initial, self._pieces, strict=True)
+            ]
+        )
+
+    # -- evaluation ------------------------------------------------------------------------
+    def derivatives(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Derivatives of order 0..4 at times ``t`` (seconds): array (5, len(t), c)."""
+        tt = as_float_array("t", t)
+        if tt.ndim != 1:
+            tt = tt.reshape(-1)
+        if not np.all(np.isfinite(tt)):
+            raise ValueError("t: times must be finite")
+        out = np.zeros((5, tt.shape[0], self.channels))
+        buf = np.zeros((5, tt.shape[0]))
+        for ch, (x0, ps) in enumerate(zip(self._initial, self._pieces, strict=True)):
+            buf[:] = 0.0
+            buf[0] = x0
+            for p in ps:
+                p.evaluate(tt, buf)
+            out[:, :, ch] = buf
+        return out
+
+    def at(self, t: ArrayLike) -> Evaluation:
+        """Analytic evaluation at arbitrary times ``t`` in seconds (fractional samples welcome)."""
+        tt = np.atleast_1d(as_float_array("t", t)).reshape(-1)
+        d = self.derivatives(tt)
+        return Evaluation(tt, d[0], d[1], d[2], d[3], d[4])
+
+    def _grid(self) -> NDArray[np.float64]:
+        if self._cache is None:
+            d = self.derivatives(self.t)
+            d.setflags(write=False)
+            self._cache = d
+        return self._cache
+
+    @property
+    def pos(self) -> NDArray[np.float64]:
+        """Position r (n, c)."""
+        return self._grid()[0]
+
+    @property
+    def vel(self) -> NDArray[np.float64]:
+        """Velocity ṙ (n, c)."""
+        return self._grid()[1]
+
+    @property
+    def acc(self) -> NDArray[np.float64]:
+        """Acceleration r̈ (n, c)."""
+        return self._grid()[2]
+
+    @property
+    def jerk(self) -> NDArray[np.float64]:
+        """Jerk d³r/dt³ (n, c)."""
+        return self._grid()[3]
+
+    @property
+    def snap(self) -> NDArray[np.float64]:
+        """Snap d⁴r/dt⁴ (n, c)."""
+        return self._grid()[4]
+
+    def stacked(self) -> NDArray[np.float64]:
+        """Derivatives 0..4 on the grid, one array (5, n, c) (read-only)."""
+        return self._grid()
+
+    # -- transformations -------------------------------------------------------------------
+    def shifted(self, samples: float) -> Reference:
+        """The same trajectory sampled at ``t_k + samples/fs``: r_shifted[k] = r(t_k + s/fs).
+
+        ``samples`` may be fractional; a positive shift looks ahead (time-delay compensation,
+        half a sample compensates a zero-order hold).
+        """
+        s = _finite("samples", samples)
+        return Reference(self._initial, self._pieces, self._n, self._fs, self._t0 + s / self._fs)
+
+    def delayed(self, seconds: ArrayLike) -> Reference:
+        """Every move of each channel starts ``seconds`` later (scalar or one per channel)."""
+        d = _per_channel("seconds", seconds, self.channels)
+        pieces = [[p.delayed(dc) for p in ps] for ps, dc in zip(self._pieces, d, strict=True)]
+        return Reference(self._initial, pieces, self._n, self._fs, self._t0)
+
+    def scaled(self, factor: ArrayLike) -> Reference:
+        """Moves scaled by ``factor`` (scalar or one per channel) about each initial position.
+
+        ``r.scaled([1.05, 0.95, 1.0])`` is the paper's ±5 % setpoint change (III.7): the
+        displacements and all derivatives scale, the initial positions and timing stay.
+        """
+        f = _per_channel("factor", factor, self.channels)
+        pieces = [[p.scaled(fc) for p in ps] for ps, fc in zip(self._pieces, f, strict=True)]
+        return Reference(self._initial, pieces, self._n, self._fs, self._t0)
+
+    def select(self, channels: int | Sequence[int]) -> Reference:
+        """The sub-reference of the given channel index or indices."""
+        idx = [channels] if isinstance(channels, numbers.Integral) else list(channels)
+        for k in idx:
+            if isinstance(k, bool) or not isinstance(k, numbers.Integral):
+                raise TypeError(f"channels: expected integer indices, got {k!r}")
+            if not 0 <= k < self.channels:
+                raise ValueError(f"channels: index {k} out of range for {self.channels} channels")
+        return Reference(
+            [self._initial[k] for k in idx],
+            [self._pieces[k] for k in idx],
+            self._n,
+            self._fs,
+            self._t0,
+        )
+
+    def with_grid(self, n: int | None = None, fs: float | None = None) -> Reference:
+        """The same trajectory on another sampling grid (trial length ``n``, rate ``fs``)."""
+        return Reference(
+            self._initial,
+            self._pieces,
+            self._n if n is None else n,
+            self._fs if fs is None else fs,
+            self._t0,
+        )
+
+    def _check_compatible(self, other: Reference, what: str) -> None:
+        if not isinstance(other, Reference):
+            raise TypeError(f"{what}: expected a Reference, got {type(other).__name__}")
+        if (self._n, self._fs, self._t0) != (other._n, other._fs, other._t0):
+            raise ValueError(
+                f"{what}: grids differ: (n, fs, t0) = {(self._n, self._fs, self._t0)} vs "
+                f"{(other._n, other._fs, other._t0)}"
+            )
+
+    def __add__(self, other: object) -> Reference:
+        """Superposition: initial values and moves add (sequences of moves)."""
+        if not isinstance(other, Reference):
+            return NotImplemented
+        self._check_compatible(other, "other")
+        if other.channels != self.channels:
+            raise ValueError(f"other: expected {self.channels} channels, got {other.channels}")
+        return Reference(
+            [a + b for a, b in zip(self._initial, other._initial, strict=True)],
+            [a + b for a, b in zip(self._pieces, other._pieces, strict=True)],
+            self._n,
+            self._fs,
+            self._t0,
+        )
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Reference, (self._initial, self._pieces, self._n, self._fs, self._t0))
+
+    def __repr__(self) -> str:
+        moves = [len(p) for p in self._pieces]
+        return (
+            f"Reference(channels={self.channels}, n={self._n}, fs={self._fs:g}, "
+            f"t0={self._t0:g}, moves={moves})"
+        )
+
+
+# ---- helpers ---------------------------------------------------------------------------------
+def _finite(name: str, x: Any) -> float:
+    if isinstance(x, bool) or not isinstance(x, numbers.Real):
+        raise TypeError(f"{name}: expected a real number, got {type(x).__name__} {x!r}")
+    v = float(x)
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: expected a finite number, got {v!r}")
+    return v
+
+
+def _positive(name: str, x: Any) -> float:
+    v = _finite(name, x)
+    if v <= 0:
+        raise ValueError(f"{name}: expected a number > 0, got {v!r}")
+    return v
+
+
+def _per_channel(name: str, x: Any, c: int | None = None) -> NDArray[np.float64]:
+    """A scalar or a 1-D sequence; broadcast to ``c`` channels when given."""
+    a = as_float_array(name, x)
+    if a.ndim > 1:
+        raise ValueError(f"{name}: expected a scalar or one value per channel, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: expected finite values, got {a.tolist()!r}")
+    if c is None:
+        return np.atleast_1d(a)
+    if a.ndim == 0:
+        return np.full(c, float(a))
+    if a.shape[0] != c:
+        raise ValueError(
+            f"{name}: expected a scalar or {c} values (one per channel), got {a.shape[0]}"
+        )
+    return a
+
+
+def _broadcast(**kw: Any) -> tuple[int, dict[str, NDArray[np.float64]]]:
+    arrs = {k: _per_channel(k, v) for k, v in kw.items()}
+    sizes = {k: a.shape[0] for k, a in arrs.items() if np.ndim(kw[k]) > 0}
+    c = max(sizes.values(), default=1)
+    for k, s in sizes.items():
+        if s != c:
+            raise ValueError(f"{k}: expected {c} values (one per channel), got {s}")
+    return c, {k: (np.full(c, a[0]) if a.shape[0] == 1 and c > 1 else a) for k, a in arrs.items()}
+
+
+def _check_inside(name: str, end: NDArray[np.float64], n: int, fs: float) -> None:
+    last = (n - 1) / fs
+    for ch, te in enumerate(end):
+        if te > last * (1 + 1e-12) + 1e-15:
+            raise ValueError(
+                f"{name}: the move of channel {ch} ends at t = {te:g} s, after the last sample "
+                f"t = {last:g} s of the trial (n = {n}, fs = {fs:g}; times are in seconds)"
+            )
+
+
+def _poly7_piece(distance: float, duration: float, start: float) -> _Piece:
+    """(Fig. III.1) s(u) = 35u⁴ − 84u⁵ + 70u⁶ − 20u⁷: rest to rest, jerk continuous."""
+    return _Piece(np.array([start, start + duration]), distance * _POLY7[None, :], distance)
+
+
+def _snap_piece(
+    distance: float, t1: float, t2: float, t3: float, t4: float, start: float
+) -> _Piece:
+    """Integrate the 15-segment piecewise-constant snap of the symmetric 4th-order profile.
+
+    Snap pattern (Lambrechts et al. 2005): +s t1, 0 t2, −s t1, 0 t3, −s t1, 0 t2, +s t1,
+    0 t4, then the mirror image with opposite signs. The snap ŝ is chosen such that the
+    profile covers exactly ``distance`` (it equals the bound when the times come from it).
+    """
+    pattern = [
+        (1, t1), (0, t2), (-1, t1), (0, t3), (-1, t1), (0, t2), (1, t1), (0, t4),
+        (-1, t1), (0, t2), (1, t1), (0, t3), (1, t1), (0, t2), (-1, t1),
+    ]  # fmt: skip
+    # distance covered with unit snap: D = s t1 (t1+t2) (Tj + t3) (Ta + t4)
+    tj = 2 * t1 + t2
+    ta = 2 * tj + t3
+    unit = t1 * (t1 + t2) * (tj + t3) * (ta + t4)
+    s = distance / unit
+    breaks = [start]
+    coefs = []
+    x = np.zeros(4)  # pos, vel, acc, jerk at the segment start
+    for sign, h in pattern:
+        if h <= 0:
+            continue
+        sn = sign * s
+        # p(τ) = x0 + x1 τ + x2 τ²/2 + x3 τ³/6 + sn τ⁴/24, τ = u h
+        coefs.append([x[0], x[1] * h, x[2] * h**2 / 2, x[3] * h**3 / 6, sn * h**4 / 24])
+        x = np.array(
+            [
+                x[0] + x[1] * h + x[2] * h**2 / 2 + x[3] * h**3 / 6 + sn * h**4 / 24,
+                x[1] + x[2] * h + x[3] * h**2 / 2 + sn * h**3 / 6,
+                x[2] + x[3] * h + sn * h**2 / 2,
+                x[3] + sn * h,
+            ]
+        )
+        breaks.append(breaks[-1] + h)
+    return _Piece(np.array(breaks), np.array(coefs), distance)
+
+
+def _build(
+    initial: NDArray[np.float64], pieces: list[_Piece | None], n: int, fs: float
+) -> Reference:
+    return Reference(initial, [[p] if p is not None else [] for p in pieces], n, fs)
+
+
+# ---- constructors ----------------------------------------------------------------------------
+def point_to_point(
+    distance: ArrayLike,
+    duration: ArrayLike,
+    start: ArrayLike,
+    n: int,
+    fs: float,
+    initial: ArrayLike = 0.0,
+    profile: str = "poly7",
+) -> Reference:
+    """One rest-to-rest move per channel; every argument a scalar or one value per channel.
+
+    Channel ``ch`` sits at ``initial[ch]`` until ``start[ch]`` (seconds), moves by
+    ``distance[ch]`` in ``duration[ch]`` seconds and rests at ``initial + distance`` until the
+    end of the trial of ``n`` samples at ``fs`` Hz. A move must end within the trial.
+
+    ``profile``:
+      - ``"poly7"`` — r = r0 + D·s(τ/T), s(u) = 35u⁴ − 84u⁵ + 70u⁶ − 20u⁷: velocity,
+        acceleration and jerk vanish at both ends (continuous jerk; the paper's 7th-order
+        setpoints, Fig. III.1); snap jumps at the ends.
+      - ``"snap"`` — the symmetric 4th-order profile of :func:`snap_limited` with all 15
+        segments of equal length T/15 (piecewise-constant snap; continuous jerk).
+    """
+    if not isinstance(profile, str) or profile not in ("poly7", "snap"):
+        raise ValueError(f"profile: expected 'poly7' or 'snap', got {profile!r}")
+    n = as_positive_int("n", n)
+    fs = _positive("fs", fs)
+    c, a = _broadcast(distance=distance, duration=duration, start=start, initial=initial)
+    if np.any(a["duration"] <= 0):
+        raise ValueError(f"duration: expected durations > 0 s, got {a['duration'].tolist()}")
+    if np.any(a["start"] < 0):
+        raise ValueError(f"start: expected start times >= 0 s, got {a['start'].tolist()}")
+    _check_inside("duration", a["start"] + a["duration"], n, fs)
+    pieces: list[_Piece | None] = []
+    for ch in range(c):
+        d, T, t0 = float(a["distance"][ch]), float(a["duration"][ch]), float(a["start"][ch])
+        if d == 0.0:
+            pieces.append(None)
+        elif profile == "poly7":
+            pieces.append(_poly7_piece(d, T, t0))
+        else:
+            h = T / 15
+            pieces.append(_snap_piece(d, h, h, h, h, t0))
+    return _build(a["initial"], pieces, n, fs)
+
+
+def snap_limited_durations(
+    distance: float, vmax: float, amax: float, jmax: float, smax: float
+) -> tuple[float, float, float, float]:
+    """Segment durations (t1, t2, t3, t4) of the time-optimal symmetric 4th-order profile.
+
+    Derived as in Lambrechts, Boerlage & Steinbuch (2005), section 3: snap ±ŝ for t1
+    (jerk ramps), constant jerk for t2, constant acceleration for t3, constant velocity for
+    t4; the move lasts 8 t1 + 4 t2 + 2 t3 + t4. Each duration is the largest the bounds allow
+    given the previous ones, with the later segments zero:
+
+        j = ŝ t1,  a = j (t1 + t2),  v = a (2 t1 + t2 + t3),  D = v (2 (2 t1 + t2) + t3 + t4)
+
+        t1 = min(ĵ/ŝ, √(â/ŝ), ∛(v̂/(2ŝ)), ⁴√(D/(8ŝ)))
+        t2 = min(â/j − t1, root of v = v̂, root of D(t3 = t4 = 0) = D)
+        t3 = min(v̂/a − Tj, root of D(t4 = 0) = D),  Tj = 2 t1 + t2
+        t4 = D/v − (2 Tj + t3)
+
+    ``distance`` may be negative (the profile is mirrored); the bounds must be > 0.
+    """
+    D = abs(_finite("distance", distance))
+    v, a, j, s = (_positive(k, x) for k, x in (("vmax", vmax), ("amax", amax),
+                                                ("jmax", jmax), ("smax", smax)))  # fmt: skip
+    if D == 0:
+        return (0.0, 0.0, 0.0, 0.0)
+    t1 = min(j / s, math.sqrt(a / s), (v / (2 * s)) ** (1 / 3), (D / (8 * s)) ** 0.25)
+    jj = s * t1
+    # t2: acceleration bound; velocity bound (quadratic); distance bound (cubic, monotone).
+    c_acc = a / jj - t1
+    c_vel = (-3 * t1 + math.sqrt(t1 * t1 + 4 * v / jj)) / 2
+
+    def dist2(t2: float) -> float:
+        return 2 * jj * (t1 + t2) * (2 * t1 + t2) ** 2 - D
+
+    c_pos = _root_increasing(dist2, 0.0, max(t1, (D / jj) ** (1 / 3)))
+    t2 = max(0.0, min(c_acc, c_vel, c_pos))
+    acc = jj * (t1 + t2)
+    tj = 2 * t1 + t2
+    c_vel3 = v / acc - tj
+    c_pos3 = (-3 * tj + math.sqrt(tj * tj + 4 * D / acc)) / 2
+    t3 = max(0.0, min(c_vel3, c_pos3))
+    vel = acc * (tj + t3)
+    t4 = max(0.0, D / vel - (2 * tj + t3))
+    return (t1, t2, t3, t4)
+
+
+def _root_increasing(f: Any, lo: float, hi: float) -> float:
+    """Root of an increasing function on [lo, ∞) by bracketing and bisection (to machine eps)."""
+    if f(lo) >= 0:
+        return lo
+    while f(hi) < 0:
+        hi *= 2
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if f(mid) < 0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def snap_limited(
+    distance: ArrayLike,
+    vmax: ArrayLike,
+    amax: ArrayLike,
+    jmax: ArrayLike,
+    smax: ArrayLike,
+    start: ArrayLike,
+    n: int,
+    fs: float,
+    initial: ArrayLike = 0.0,
+) -> Reference:
+    """Time-optimal symmetric snap-limited (4th-order) rest-to-rest moves, one per channel.
+
+    Piecewise-constant snap in (up to) 15 segments whose durations are solved from the bounds
+    |v| <= vmax, |a| <= amax, |j| <= jmax, |s| <= smax (see :func:`snap_limited_durations`,
+    Lambrechts, Boerlage & Steinbuch 2005). Every argument is a scalar or one value per
+    channel; times in seconds; a move must end within the trial. The segment times are not
+    rounded to samples (the profile is evaluated analytically at any time).
+    """
+    n = as_positive_int("n", n)
+    fs = _positive("fs", fs)
+    c, a = _broadcast(distance=distance, vmax=vmax, amax=amax, jmax=jmax, smax=smax,
+                      start=start, initial=initial)  # fmt: skip
+    for k in ("vmax", "amax", "jmax", "smax"):
+        if np.any(a[k] <= 0):
+            raise ValueError(f"{k}: expected bounds > 0, got {a[k].tolist()}")
+    if np.any(a["start"] < 0):
+        raise ValueError(f"start: expected start times >= 0 s, got {a['start'].tolist()}")
+    pieces: list[_Piece | None] = []
+    ends = np.array(a["start"], copy=True)
+    for ch in range(c):
+        d = float(a["distance"][ch])
+        if d == 0.0:
+            pieces.append(None)
+            continue
+        t1, t2, t3, t4 = snap_limited_durations(
+            d, a["vmax"][ch], a["amax"][ch], a["jmax"][ch], a["smax"][ch]
+        )
+        ends[ch] += 8 * t1 + 4 * t2 + 2 * t3 + t4
+        pieces.append(_snap_piece(d, t1, t2, t3, t4, float(a["start"][ch])))
+    _check_inside("distance", ends, n, fs)
+    return _build(a["initial"], pieces, n, fs)
+
+
+def stack(*references: Reference) -> Reference:
+    """Channels of several references on the same grid, side by side (e.g. [rx, ry, rz])."""
+    if not references:
+        raise ValueError("references: expected at least one Reference")
+    first = references[0]
+    for k, r in enumerate(references):
+        first._check_compatible(r, f"references[{k}]")
+    return Reference(
+        [x for r in references for x in r._initial],
+        [p for r in references for p in r._pieces],
+        first.n,
+        first.fs,
+        first.t0,
+    )
+
+
+def proportional_yz(
+    rx: Reference,
+    ry: Reference,
+    c: float,
+    l: float = 0.1,  # noqa: E741
+    z_initial: float = 0.0,
+) -> Reference:
+    """A wire-bonder task [rx, ry, rz] with proportional accelerations r̈y = c·r̈γ (V.5).
+
+    γ = −z/l, so rz = z_initial − (l/c)(ry − ry(0)): the Z moves are the Y moves scaled by
+    −l/c. ``rx`` and ``ry`` are single-channel references on the same grid; ``l`` (m) is the
+    arm length of the plant (default 0.1 m, as :func:`milc._wb_basis.basis`).
+    """
+    cc = _finite("c", c)
+    if cc == 0:
+        raise ValueError("c: expected a non-zero proportionality constant")
+    ll = _positive("l", l)
+    z0 = _finite("z_initial", z_initial)
+    for name, r in (("rx", rx), ("ry", ry)):
+        if not isinstance(r, Reference) or r.channels != 1:
+            raise ValueError(f"{name}: expected a single-channel Reference")
+    rx._check_compatible(ry, "ry")
+    rz = Reference([z0], [[p.scaled(-ll / cc) for p in ry._pieces[0]]], ry.n, ry.fs, ry.t0)
+    return stack(rx, ry, rz)
