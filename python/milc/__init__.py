@@ -7,17 +7,24 @@ channel-major (:func:`lift`, :func:`unlift`).
 
 from __future__ import annotations
 
+from . import reference
 from ._basis import Basis
 from ._errors import ExcitationError
 from ._milc import __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
+from ._trials import TrialHistory, run_trials
+from ._wb_basis import BasisBuilder
 
 __all__ = [
     "Basis",
+    "BasisBuilder",
     "BlockToeplitz",
     "ExcitationError",
+    "TrialHistory",
     "__version__",
     "lift",
     "markov_parameters",
+    "reference",
+    "run_trials",
     "unlift",
 ]

@@ -1,0 +1,220 @@
+"""The trial loop: plant, basis and learning law tied together (paper II.7–II.14, Section III)."""
+
+from __future__ import annotations
+
+import inspect
+import numbers
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._basis import Basis
+
+__all__ = ["TrialHistory", "run_trials"]
+
+
+@dataclass(frozen=True)
+class TrialHistory:
+    """What :func:`run_trials` recorded, trial by trial.
+
+    ``theta`` (trials+1, nθ): θ_0 … θ_trials, the last one learnt from the last trial (basis
+    learners only, else ``None``); ``names`` the θ names (basis learners). ``f`` (trials, n,
+    nu) the feedforward applied, ``e`` and ``y`` (trials, n, ny) errors and outputs;
+    ``max_abs_error`` and ``rms_error`` (trials, ny) per axis. ``references`` the trial
+    references; ``f_next`` the feedforward the learner proposes for the next trial
+    (norm-optimal learners only, else ``None``).
+    """
+
+    theta: NDArray[np.float64] | None
+    names: tuple[str, ...] | None
+    f: NDArray[np.float64]
+    e: NDArray[np.float64]
+    y: NDArray[np.float64] | None
+    max_abs_error: NDArray[np.float64]
+    rms_error: NDArray[np.float64]
+    references: tuple[Any, ...]
+    f_next: NDArray[np.float64] | None = None
+
+    @property
+    def trials(self) -> int:
+        """Number of trials run."""
+        return int(self.e.shape[0])
+
+
+def _is_basis_learner(learner: Any) -> bool:
+    """``update(theta, e, basis)`` → basis learner; ``update(f, e)`` → lifted (norm-optimal)."""
+    flag = getattr(learner, "is_basis_learner", None)
+    if isinstance(flag, bool):
+        return flag
+    update = getattr(learner, "update", None)
+    if not callable(update):
+        raise TypeError(f"learner: {type(learner).__name__} has no update method")
+    try:
+        sig = inspect.signature(update)
+    except (TypeError, ValueError) as exc:  # pragma: no cover - builtins without signature
+        raise TypeError(
+            "learner: cannot inspect update(); set learner.is_basis_learner = True/False"
+        ) from exc
+    kinds = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    required = [p for p in sig.parameters.values() if p.kind in kinds and p.default is p.empty]
+    if len(required) == 3:
+        return True
+    if len(required) == 2:
+        return False
+    raise TypeError(
+        "learner: update must take (theta, e, basis) (basis ILC) or (f, e) (norm-optimal ILC), "
+        f"got update{sig}"
+    )
+
+
+def _signal(name: str, x: Any, n: int | None = None) -> NDArray[np.float64]:
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim != 2 or (n is not None and a.shape[0] != n):
+        want = f"({n}, c)" if n is not None else "(n, c)"
+        raise ValueError(f"{name}: expected shape {want}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        t, ch = (int(v) for v in np.argwhere(~np.isfinite(a))[0])
+        raise ValueError(f"{name} is not finite at sample {t}, channel {ch}")
+    return a
+
+
+def run_trials(
+    plant: Any,
+    learner: Any,
+    basis_for: Callable[[Any], Basis] | None,
+    references: Sequence[Any] | Callable[[int], Any],
+    theta0: ArrayLike | None = None,
+    progress: bool = True,
+    trials: int | None = None,
+) -> TrialHistory:
+    """Run ILC trials: trial 0 with θ0 (default zeros: feedback only), then learn.
+
+    Basis learner (``learner.update(theta, e, basis)``, e.g. ``milc.BasisILC``), with
+    Ψ_j = ``basis_for(r_j)``::
+
+        f_j = Ψ_j θ_j,   e_j = plant.run(r_j, f_j).e,   θ_{j+1} = update(θ_j, e_j, Ψ_j)
+
+    so θ_{j+1} is applied through the basis of the *next* reference, f_{j+1} = Ψ_{j+1}θ_{j+1}
+    (II.7–II.14). Norm-optimal learner (``learner.update(f, e)``, e.g.
+    ``milc.NormOptimalILC``; ``basis_for`` unused): f_0 = 0, f_{j+1} = update(f_j, e_j)
+    (II.6). A learner may declare ``is_basis_learner = True/False``; otherwise the number of
+    required arguments of ``update`` decides.
+
+    ``references`` is a list (one per trial) or a callable ``trial -> reference`` (then
+    ``trials`` is required). ``plant.run(reference, f)`` must return an object with ``.e``
+    (n, ny) and optionally ``.y``. The feedforward of a norm-optimal learner has
+    ``plant.nu`` channels if the plant says so, else as many as the reference has.
+    ``progress`` shows a tqdm bar with the max error per axis.
+    """
+    if callable(references):
+        if trials is None:
+            raise ValueError("trials: required when references is a callable")
+        if isinstance(trials, bool) or not isinstance(trials, numbers.Integral) or trials < 1:
+            raise ValueError(f"trials: expected an integer >= 1, got {trials!r}")
+        n_trials = int(trials)
+        ref_at = references
+    else:
+        refs = list(references)
+        if not refs:
+            raise ValueError("references: expected at least one reference")
+        if trials is not None and trials != len(refs):
+            raise ValueError(f"trials: {trials} given but references has {len(refs)} entries")
+        n_trials = len(refs)
+
+        def ref_at(j: int) -> Any:
+            return refs[j]
+
+    basis_mode = _is_basis_learner(learner)
+    if basis_mode and basis_for is None:
+        raise ValueError("basis_for: required for a basis learner (update(theta, e, basis))")
+    if not basis_mode and theta0 is not None:
+        raise ValueError("theta0: only for basis learners; a norm-optimal learner starts at f = 0")
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=n_trials, disable=not progress, desc="ILC trials", unit="trial")
+    thetas: list[NDArray[np.float64]] = []
+    names: tuple[str, ...] | None = None
+    fs: list[NDArray[np.float64]] = []
+    es: list[NDArray[np.float64]] = []
+    ys: list[NDArray[np.float64]] | None = []
+    used: list[Any] = []
+    theta: NDArray[np.float64] | None = None
+    f: NDArray[np.float64] | None = None
+    n: int | None = None
+    try:
+        for j in range(n_trials):
+            r = ref_at(j)
+            used.append(r)
+            if basis_mode:
+                assert basis_for is not None
+                psi = basis_for(r)
+                if not isinstance(psi, Basis):
+                    raise TypeError(
+                        f"basis_for: expected a milc.Basis, got {type(psi).__name__} (trial {j})"
+                    )
+                if theta is None:
+                    names = psi.names
+                    theta = (
+                        np.zeros(psi.ntheta)
+                        if theta0 is None
+                        else psi.check_theta(theta0, "theta0").copy()
+                    )
+                    thetas.append(theta)
+                elif psi.ntheta != theta.shape[0]:
+                    raise ValueError(
+                        f"basis_for: trial {j} gives {psi.ntheta} columns, trial 0 gave "
+                        f"{theta.shape[0]}"
+                    )
+                f = psi.feedforward(theta)
+            elif f is None:
+                nu = getattr(plant, "nu", None)
+                if not isinstance(nu, numbers.Integral):
+                    nu = int(getattr(r, "channels", 0)) or None
+                if nu is None:
+                    raise ValueError("plant: cannot tell the number of inputs (give plant.nu)")
+                f = np.zeros((int(r.n), int(nu)))
+            assert f is not None
+            if n is None:
+                n = f.shape[0]
+            elif f.shape[0] != n:
+                raise ValueError(f"references: trial {j} has {f.shape[0]} samples, trial 0 had {n}")
+            res = plant.run(r, f)
+            e = _signal(f"plant.run(...).e (trial {j})", res.e, n)
+            y = getattr(res, "y", None)
+            if ys is not None and y is not None:
+                ys.append(_signal(f"plant.run(...).y (trial {j})", y, n))
+            else:
+                ys = None
+            fs.append(np.array(f, dtype=np.float64))
+            es.append(np.array(e))
+            if basis_mode:
+                theta = np.asarray(learner.update(theta, e, psi), dtype=np.float64)
+                if theta.shape != thetas[0].shape or not np.all(np.isfinite(theta)):
+                    raise ValueError(
+                        f"learner.update: trial {j} returned theta of shape {theta.shape}"
+                        + ("" if theta.shape != thetas[0].shape else " with non-finite values")
+                    )
+                thetas.append(theta)
+            else:
+                f = _signal(f"learner.update (trial {j})", learner.update(f, e), n)
+            emax = np.max(np.abs(e), axis=0)
+            bar.set_postfix_str("max|e| " + " ".join(f"{v:.3g}" for v in emax))
+            bar.update(1)
+    finally:
+        bar.close()
+    e_all = np.stack(es)
+    return TrialHistory(
+        theta=np.stack(thetas) if basis_mode else None,
+        names=names,
+        f=np.stack(fs),
+        e=e_all,
+        y=np.stack(ys) if ys else None,
+        max_abs_error=np.max(np.abs(e_all), axis=1),
+        rms_error=np.sqrt(np.mean(e_all**2, axis=1)),
+        references=tuple(used),
+        f_next=None if basis_mode else f,
+    )
