@@ -454,7 +454,7 @@ def point_to_point(
         raise ValueError(f"duration: expected durations > 0 s, got {a['duration'].tolist()}")
     if np.any(a["start"] < 0):
         raise ValueError(f"start: expected start times >= 0 s, got {a['start'].tolist()}")
-    _check_inside("duration", a["start"] + a["duration"], n, fs)
+    _check_inside("duration", np.where(a["distance"] != 0, a["start"] + a["duration"], 0.0), n, fs)
     pieces: list[_Piece | None] = []
     for ch in range(c):
         d, T, t0 = float(a["distance"][ch]), float(a["duration"][ch]), float(a["start"][ch])
