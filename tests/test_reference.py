@@ -240,3 +240,11 @@ def test_other_bad_inputs():
         R.proportional_yz(r, R.stack(r, r), 1.0)
     with pytest.raises(ValueError, match="t"):
         r.at([0.0, float("nan")])
+
+
+@pytest.mark.parametrize("profile", ["poly7", "snap"])
+def test_unsorted_times_match_sorted(profile):
+    r = R.point_to_point([0.01, -0.02], [0.015, 0.01], [0.001, 0.005], 300, FS, profile=profile)
+    t = np.linspace(-0.001, 0.031, 5001)
+    perm = np.random.default_rng(3).permutation(t.size)
+    np.testing.assert_array_equal(r.derivatives(t[perm]), r.derivatives(t)[:, perm])

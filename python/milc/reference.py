@@ -64,23 +64,41 @@ class _Piece:
     def evaluate(self, t: NDArray[np.float64], out: NDArray[np.float64]) -> None:
         """Add derivatives 0..4 at times ``t`` to ``out`` (5, len(t))."""
         b = self.breaks
-        out[0, t >= b[-1]] += self.final
-        inside = (t >= b[0]) & (t < b[-1])
-        if not inside.any():
+        if t.size > 1 and np.all(t[1:] >= t[:-1]):
+            # sorted times (the sampling grid): each segment is a contiguous slice
+            cut = np.searchsorted(t, b, side="left")
+            out[0, cut[-1] :] += self.final
+            for i in range(len(b) - 1):
+                if cut[i + 1] > cut[i]:
+                    sl = slice(int(cut[i]), int(cut[i + 1]))
+                    h = b[i + 1] - b[i]
+                    self._horner((t[sl] - b[i]) / h, self.coefs[i], 1.0 / h, out[:, sl])
             return
-        ti = t[inside]
-        seg = np.clip(np.searchsorted(b, ti, side="right") - 1, 0, len(b) - 2)
-        h = (b[1:] - b[:-1])[seg]
-        u = (ti - b[seg]) / h
-        c = self.coefs[seg].T  # (deg+1, m_inside)
+        out[0, t >= b[-1]] += self.final
+        seg = np.searchsorted(b, t, side="right") - 1
+        for i in range(len(b) - 1):
+            idx = np.nonzero(seg == i)[0]
+            if idx.size:
+                h = b[i + 1] - b[i]
+                part = np.zeros((5, idx.size))
+                self._horner((t[idx] - b[i]) / h, self.coefs[i], 1.0 / h, part)
+                out[:, idx] += part
+
+    @staticmethod
+    def _horner(
+        u: NDArray[np.float64], c: NDArray[np.float64], inv_h: float, out: NDArray[np.float64]
+    ) -> None:
+        """out[k] += d^k/dt^k of p(u) = sum_j c[j] u^j, u = (t - t_i) h^-1, k = 0..4."""
         deg = c.shape[0] - 1
-        idx = np.nonzero(inside)[0]
-        for order in range(5):
-            # Horner on the order-th derivative of p(u), then d/dt = (1/h) d/du.
-            acc = np.zeros_like(u)
-            for k in range(deg, order - 1, -1):
-                acc = acc * u + c[k] * (math.factorial(k) / math.factorial(k - order))
-            out[order, idx] += acc / h**order
+        acc = np.empty_like(u)
+        for order in range(min(5, deg + 1)):
+            fac = [math.factorial(k) / math.factorial(k - order) for k in range(order, deg + 1)]
+            acc.fill(c[deg] * fac[-1])
+            for k in range(deg - 1, order - 1, -1):
+                acc *= u
+                acc += c[k] * fac[k - order]
+            acc *= inv_h**order
+            out[order] += acc
 
 
 @dataclass(frozen=True)

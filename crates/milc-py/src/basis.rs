@@ -33,7 +33,11 @@ fn copy_derivs(derivs: &PyReadonlyArray3<'_, f64>) -> PyResult<(Vec<f64>, usize)
             "derivs: expected shape (5, n, 3), got {sh:?}"
         )));
     }
-    Ok((view.iter().copied().collect(), sh[1]))
+    let data = match view.as_slice() {
+        Some(s) => s.to_vec(),
+        None => view.iter().copied().collect(),
+    };
+    Ok((data, sh[1]))
 }
 
 /// Columns (n, 3, nθ) of the named basis.
