@@ -109,6 +109,7 @@ def run_trials(
     ``plant.nu`` channels if the plant says so, else as many as the reference has.
     ``progress`` shows a tqdm bar with the max error per axis.
     """
+    ref_at: Callable[[int], Any]
     if callable(references):
         if trials is None:
             raise ValueError("trials: required when references is a callable")
@@ -124,8 +125,7 @@ def run_trials(
             raise ValueError(f"trials: {trials} given but references has {len(refs)} entries")
         n_trials = len(refs)
 
-        def ref_at(j: int) -> Any:
-            return refs[j]
+        ref_at = refs.__getitem__
 
     basis_mode = _is_basis_learner(learner)
     if basis_mode and basis_for is None:
@@ -133,7 +133,7 @@ def run_trials(
     if not basis_mode and theta0 is not None:
         raise ValueError("theta0: only for basis learners; a norm-optimal learner starts at f = 0")
 
-    from tqdm import tqdm
+    from tqdm import tqdm  # type: ignore[import-untyped]
 
     bar = tqdm(total=n_trials, disable=not progress, desc="ILC trials", unit="trial")
     thetas: list[NDArray[np.float64]] = []

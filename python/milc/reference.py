@@ -130,7 +130,7 @@ class Reference:
 
     def __init__(
         self,
-        initial: Sequence[float],
+        initial: Sequence[float] | NDArray[np.float64],
         pieces: Sequence[Sequence[_Piece]],
         n: int,
         fs: float,
@@ -276,11 +276,14 @@ class Reference:
 
     def select(self, channels: int | Sequence[int]) -> Reference:
         """The sub-reference of the given channel index or indices."""
-        idx = [channels] if isinstance(channels, numbers.Integral) else list(channels)
-        for k in idx:
+        many = isinstance(channels, (Sequence, np.ndarray))
+        raw: list[Any] = list(channels) if many else [channels]  # type: ignore[arg-type]
+        idx: list[int] = []
+        for k in raw:
             if isinstance(k, bool) or not isinstance(k, numbers.Integral):
                 raise TypeError(f"channels: expected integer indices, got {k!r}")
-            if not 0 <= k < self.channels:
+            idx.append(int(k))
+            if not 0 <= int(k) < self.channels:
                 raise ValueError(f"channels: index {k} out of range for {self.channels} channels")
         return Reference(
             [self._initial[k] for k in idx],
