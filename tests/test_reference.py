@@ -248,3 +248,21 @@ def test_unsorted_times_match_sorted(profile):
     t = np.linspace(-0.001, 0.031, 5001)
     perm = np.random.default_rng(3).permutation(t.size)
     np.testing.assert_array_equal(r.derivatives(t[perm]), r.derivatives(t)[:, perm])
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_snap_limited_discrete_rounds_to_samples_and_keeps_bounds(case):
+    D, v, a, j, s = case
+    fs = 20_000.0
+    t1, t2, t3, t4 = R.snap_limited_durations(D, v, a, j, s)
+    T = 8 * t1 + 4 * t2 + 2 * t3 + t4
+    n = int(np.ceil((T + 0.002) * fs)) + 40
+    r = R.snap_limited(D, v, a, j, s, 0.001, n, fs, discrete=True)
+    piece = r._pieces[0][0]
+    k = (piece.breaks - 0.001) * fs
+    np.testing.assert_allclose(k, np.round(k), atol=1e-6)  # every segment starts on a sample
+    ev = r.at(np.linspace(0.0, (n - 1) / fs, 200_001))
+    for x, b in zip((ev.vel, ev.acc, ev.jerk, ev.snap), (v, a, j, s), strict=True):
+        assert np.max(np.abs(x)) <= b * (1 + 1e-9)
+    assert r.final[0] == D
+    assert (piece.breaks[-1] - piece.breaks[0]) >= T * (1 - 1e-12)

@@ -8,6 +8,8 @@ from types import SimpleNamespace
 import milc
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from milc import reference as R
 from milc._wb_basis import DEFAULT_GEOMETRY, BasisBuilder, basis, basis_names, geometry
 
@@ -220,3 +222,22 @@ def test_builder_terms_and_errors():
         bb.signal(np.zeros(3))
     with pytest.raises(ValueError, match="no columns"):
         BasisBuilder(ref).build()
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    name=st.sampled_from(list(NAMES)),
+    arm=st.floats(0.01, 1.0),
+    lever=st.floats(0.01, 1.0),
+    k=st.tuples(st.floats(0.1, 10), st.floats(0.1, 10), st.floats(0.1, 10)),
+)
+def test_rust_matches_direct_on_random_derivatives(seed, name, arm, lever, k):
+    # arbitrary (not necessarily consistent) derivative arrays exercise every term
+    rng = np.random.default_rng(seed)
+    d = rng.standard_normal((5, 50, 3)) * [[[0.01]], [[0.5]], [[50.0]], [[1e3]], [[1e5]]]
+    prm = SimpleNamespace(l=arm, a=lever, Kx=k[0], Ky=k[1], Kz=k[2], g=9.80665)
+    fake = SimpleNamespace(pos=d[0], vel=d[1], acc=d[2], jerk=d[3], snap=d[4])
+    got = milc._milc.wb_basis(name, d, geometry(prm))
+    want = direct(name, fake, prm)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.max(np.abs(want)))

@@ -561,15 +561,23 @@ def snap_limited(
     n: int,
     fs: float,
     initial: ArrayLike = 0.0,
+    discrete: bool = False,
 ) -> Reference:
     """Time-optimal symmetric snap-limited (4th-order) rest-to-rest moves, one per channel.
 
     Piecewise-constant snap in (up to) 15 segments whose durations are solved from the bounds
     |v| <= vmax, |a| <= amax, |j| <= jmax, |s| <= smax (see :func:`snap_limited_durations`,
     Lambrechts, Boerlage & Steinbuch 2005). Every argument is a scalar or one value per
-    channel; times in seconds; a move must end within the trial. The segment times are not
-    rounded to samples (the profile is evaluated analytically at any time).
+    channel; times in seconds; a move must end within the trial.
+
+    ``discrete=True`` rounds t1 … t4 up to whole samples (1/fs) and lowers the snap so that
+    the distance stays exact (Lambrechts' discrete-time variant): every segment then starts on
+    a sample (if ``start`` does) and the bounds still hold, because the peak snap, jerk,
+    acceleration and velocity, D/(t1(t1+t2)(Tj+t3)(Ta+t4)), D/((t1+t2)(Tj+t3)(Ta+t4)),
+    D/((Tj+t3)(Ta+t4)) and D/(Ta+t4), all decrease when any duration grows.
     """
+    if not isinstance(discrete, bool):
+        raise TypeError(f"discrete: expected a bool, got {type(discrete).__name__}")
     n = as_positive_int("n", n)
     fs = _positive("fs", fs)
     c, a = _broadcast(distance=distance, vmax=vmax, amax=amax, jmax=jmax, smax=smax,
@@ -589,6 +597,8 @@ def snap_limited(
         t1, t2, t3, t4 = snap_limited_durations(
             d, a["vmax"][ch], a["amax"][ch], a["jmax"][ch], a["smax"][ch]
         )
+        if discrete:
+            t1, t2, t3, t4 = (math.ceil(x * fs * (1 - 1e-12)) / fs for x in (t1, t2, t3, t4))
         ends[ch] += 8 * t1 + 4 * t2 + 2 * t3 + t4
         pieces.append(_snap_piece(d, t1, t2, t3, t4, float(a["start"][ch])))
     _check_inside("distance", ends, n, fs)
