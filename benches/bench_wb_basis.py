@@ -52,9 +52,7 @@ def main(n: int) -> None:
     for name in ("siso", "psi1", "psi2", "psi3", "psi4", "psi_m", "psi_l"):
         t_rust = best(lambda name=name: _milc.wb_basis(name, d, geo))
         t_all = best(lambda name=name: basis(name, r, shift=0.5))
-        print(
-            f"  {name:6s} Rust {t_rust * 1e3:8.1f} ms | basis() with reference {t_all * 1e3:8.1f} ms"
-        )
+        print(f"  {name:6s} Rust {t_rust * 1e3:8.1f} ms | basis() {t_all * 1e3:8.1f} ms")
 
 
 if __name__ == "__main__":
