@@ -172,3 +172,10 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match="not finite at sample 3, channel 1"):
         milc.run_trials(NaNPlant(J, THETA, basis_for), DenseBasisILC(J), basis_for, refs(1),
                         progress=False)  # fmt: skip
+
+
+def test_single_reference_instead_of_list():
+    J = make_J()
+    plant = LiftedPlant(J, THETA, basis_for)
+    with pytest.raises(TypeError, match="references"):
+        milc.run_trials(plant, DenseBasisILC(J), basis_for, refs(1)[0], progress=False)

@@ -118,6 +118,11 @@ def run_trials(
         n_trials = int(trials)
         ref_at = references
     else:
+        if not isinstance(references, Sequence):
+            raise TypeError(
+                "references: expected a list of references (one per trial) or a callable "
+                f"trial -> reference, got {type(references).__name__}"
+            )
         refs = list(references)
         if not refs:
             raise ValueError("references: expected at least one reference")

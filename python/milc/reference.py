@@ -46,7 +46,7 @@ ORDERS = ("pos", "vel", "acc", "jerk", "snap")
 _POLY7 = np.array([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])  # s(u), s(0)=0, s(1)=1
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _Piece:
     """A rest-to-rest move: polynomials on ``breaks[i] <= t < breaks[i+1]`` in the normalised
     local time ``u = (t - breaks[i]) / h[i]``; zero before ``breaks[0]``, ``final`` after."""
