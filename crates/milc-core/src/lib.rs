@@ -1,6 +1,7 @@
 //! # milc-core
 //!
-//! The numerical core of milc: matrix-free lifted block-Toeplitz operators (paper IV.1–IV.2).
+//! The numerical core of milc: matrix-free lifted block-Toeplitz operators (paper IV.1–IV.2)
+//! and the wire-bonder basis functions Ψ(r) ([`basis`], III.1–III.13, V.2–V.8).
 //!
 //! Conventions (shared with the Python package): a lifted signal of `c` channels and `n`
 //! samples is a channel-major slice of length `c·n`, `v[ch·n + t] = x_ch(t)`. A lifted operator
