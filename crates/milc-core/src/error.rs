@@ -54,7 +54,10 @@ impl CoreError {
 /// Returns [`CoreError::NonFinite`] naming the first bad channel and sample.
 pub fn check_finite(what: &str, data: &[f64], n: usize) -> Result<()> {
     if let Some(pos) = data.iter().position(|v| !v.is_finite()) {
-        let (channel, sample) = if n == 0 { (0, pos) } else { (pos / n, pos % n) };
+        let (channel, sample) = match pos.checked_div(n) {
+            Some(channel) => (channel, pos % n),
+            None => (0, pos),
+        };
         return Err(CoreError::NonFinite {
             what: what.to_string(),
             channel,
