@@ -266,3 +266,13 @@ def test_snap_limited_discrete_rounds_to_samples_and_keeps_bounds(case):
         assert np.max(np.abs(x)) <= b * (1 + 1e-9)
     assert r.final[0] == D
     assert (piece.breaks[-1] - piece.breaks[0]) >= T * (1 - 1e-12)
+
+
+def test_snap_profile_peaks_closed_form():
+    D, T = 0.01, 0.015
+    h = T / 15
+    r = R.point_to_point(D, T, 0.0, 200, FS, profile="snap")
+    ev = r.at(np.linspace(0, T, 300_001))
+    peaks = [np.max(np.abs(x)) for x in (ev.vel, ev.acc, ev.jerk, ev.snap)]
+    want = [D / (8 * h), D / (32 * h**2), D / (64 * h**3), D / (64 * h**4)]
+    np.testing.assert_allclose(peaks, want, rtol=1e-6)

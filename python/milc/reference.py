@@ -464,7 +464,9 @@ def point_to_point(
         acceleration and jerk vanish at both ends (continuous jerk; the paper's 7th-order
         setpoints, Fig. III.1); snap jumps at the ends.
       - ``"snap"`` — the symmetric 4th-order profile of :func:`snap_limited` with all 15
-        segments of equal length T/15 (piecewise-constant snap; continuous jerk).
+        segments of equal length h = T/15 (piecewise-constant snap; continuous jerk):
+        |snap| = D/(64 h⁴), peak jerk D/(64 h³), acceleration D/(32 h²), velocity D/(8 h)
+        = 1.875 D/T (poly7: 2.1875 D/T).
     """
     if not isinstance(profile, str) or profile not in ("poly7", "snap"):
         raise ValueError(f"profile: expected 'poly7' or 'snap', got {profile!r}")
