@@ -9,6 +9,7 @@ import sys
 import time
 
 import numpy as np
+
 from milc import _milc
 from milc import reference as R
 from milc._wb_basis import basis, geometry

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import pickle
 
-import milc
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+import milc
 from milc import reference as R
 
 FS = 10_000.0

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-import milc
 import numpy as np
 import pytest
+
+import milc
 from milc import reference as R
 from milc._wb_basis import basis
 from reference import lift, toeplitz_dense, unlift

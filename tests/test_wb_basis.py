@@ -5,11 +5,12 @@ from __future__ import annotations
 import pickle
 from types import SimpleNamespace
 
-import milc
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+import milc
 from milc import reference as R
 from milc._wb_basis import DEFAULT_GEOMETRY, BasisBuilder, basis, basis_names, geometry
 

@@ -54,10 +54,7 @@ impl CoreError {
 /// Returns [`CoreError::NonFinite`] naming the first bad channel and sample.
 pub fn check_finite(what: &str, data: &[f64], n: usize) -> Result<()> {
     if let Some(pos) = data.iter().position(|v| !v.is_finite()) {
-        let (channel, sample) = match pos.checked_div(n) {
-            Some(channel) => (channel, pos % n),
-            None => (0, pos),
-        };
+        let (channel, sample) = pos.checked_div(n).map_or((0, pos), |c| (c, pos % n));
         return Err(CoreError::NonFinite {
             what: what.to_string(),
             channel,
