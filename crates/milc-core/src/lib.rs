@@ -1,6 +1,7 @@
 //! # milc-core
 //!
-//! The numerical core of milc: matrix-free lifted block-Toeplitz operators (paper IV.1–IV.2).
+//! The numerical core of milc: matrix-free lifted block-Toeplitz operators (paper IV.1–IV.2),
+//! diagonal weights, basis-function and standard norm-optimal ILC and their analysis.
 //!
 //! Conventions (shared with the Python package): a lifted signal of `c` channels and `n`
 //! samples is a channel-major slice of length `c·n`, `v[ch·n + t] = x_ch(t)`. A lifted operator
@@ -10,8 +11,15 @@
 
 #![forbid(unsafe_code)]
 
+pub mod basis_ilc;
+pub mod circulant;
 pub mod error;
+pub mod norm_optimal;
 pub mod toeplitz;
+pub mod weights;
 
+pub use basis_ilc::{Analysis, BasisIlc, BasisProblem};
 pub use error::{CoreError, Result};
+pub use norm_optimal::{NormOptimalIlc, SolveInfo, Solver};
 pub use toeplitz::{BlockToeplitz, Method};
+pub use weights::Weight;
