@@ -50,3 +50,65 @@ def toeplitz_apply(markov: np.ndarray, n: int, start: int, u: np.ndarray) -> np.
                 if 0 <= m < full.shape[0]:
                     y[t, i] += full[m]
     return y
+
+
+# -- learning laws (II.4)–(II.14), analysis (IV.6)–(IV.12), (V.1) ------------------------------
+
+
+def weight_matrix(w, n: int, c: int) -> np.ndarray:
+    """Dense diagonal weight on the lifted space of c channels × n samples.
+
+    ``w`` is a scalar, a per-channel vector (c,) or a per-sample array (n, c).
+    """
+    w = np.asarray(w, dtype=float)
+    if w.ndim == 0:
+        d = np.full(n * c, float(w))
+    elif w.shape == (c,):
+        d = np.repeat(w, n)
+    else:
+        d = lift(w)
+    return np.diag(d)
+
+
+def excitation_matrix(J, Psi, We, Wf, Wdf) -> np.ndarray:
+    """A = Ψᵀ(JᵀWeJ + Wf + WΔf)Ψ (V.1), all dense."""
+    return Psi.T @ (J.T @ We @ J + Wf + Wdf) @ Psi
+
+
+def basis_gains(J, Psi, We, Wf, Wdf):
+    """(Q, L) of (II.14): Q = A⁻¹Ψᵀ(JᵀWeJ + WΔf)Ψ, L = A⁻¹ΨᵀJᵀWe."""
+    A = excitation_matrix(J, Psi, We, Wf, Wdf)
+    Q = np.linalg.solve(A, Psi.T @ (J.T @ We @ J + Wdf) @ Psi)
+    L = np.linalg.solve(A, Psi.T @ J.T @ We)
+    return Q, L
+
+
+def basis_update(J, Psi, We, Wf, Wdf, theta, e_lifted) -> np.ndarray:
+    """θ_{j+1} = Qθ_j + L e_j (II.13)–(II.14)."""
+    Q, L = basis_gains(J, Psi, We, Wf, Wdf)
+    return Q @ theta + L @ e_lifted
+
+
+def norm_optimal_update(J, We, Wf, Wdf, f_lifted, e_lifted) -> np.ndarray:
+    """f_{j+1} = (JᵀWeJ + Wf + WΔf)⁻¹[(JᵀWeJ + WΔf) f_j + JᵀWe e_j] (II.5)–(II.6)."""
+    K = J.T @ We @ J + Wf + Wdf
+    return np.linalg.solve(K, (J.T @ We @ J + Wdf) @ f_lifted + J.T @ We @ e_lifted)
+
+
+def convergence_matrix(Q, L, J0, Psi) -> np.ndarray:
+    """Q − L J0 Ψ (IV.6)."""
+    return Q - L @ J0 @ Psi
+
+
+def steady_state_error(J, Psi, Q, L, sr_lifted) -> np.ndarray:
+    """e∞ = (I − JΨ(I − Q + LJΨ)⁻¹L) S r (IV.12), model J in the plant."""
+    k = Q.shape[0]
+    M = np.linalg.inv(np.eye(k) - Q + L @ J @ Psi)
+    return (np.eye(J.shape[0]) - J @ Psi @ M @ L) @ sr_lifted
+
+
+def steady_state_error_true(J0, Psi, Q, L, sr_lifted) -> np.ndarray:
+    """Fixed point of (IV.6) with the true J0: θ∞ = (I − Q + LJ0Ψ)⁻¹ L S r, e∞ = S r − J0Ψθ∞."""
+    k = Q.shape[0]
+    theta = np.linalg.solve(np.eye(k) - Q + L @ J0 @ Psi, L @ sr_lifted)
+    return sr_lifted - J0 @ Psi @ theta

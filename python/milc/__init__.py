@@ -9,15 +9,20 @@ from __future__ import annotations
 
 from ._basis import Basis
 from ._errors import ExcitationError
+from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._milc import __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
 
 __all__ = [
     "Basis",
+    "BasisILC",
     "BlockToeplitz",
+    "ConvergenceAnalysis",
     "ExcitationError",
     "__version__",
     "lift",
     "markov_parameters",
+    "NormOptimalILC",
+    "SolveInfo",
     "unlift",
 ]

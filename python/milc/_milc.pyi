@@ -1,4 +1,6 @@
 # Hand-written stub of the compiled extension milc._milc (checked by mypy.stubtest).
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -32,3 +34,45 @@ class BlockToeplitz:
     def with_method(self, method: str) -> BlockToeplitz: ...
 
 def direct_max_len() -> int: ...
+
+class BasisILC:
+    def __new__(
+        cls,
+        op: BlockToeplitz,
+        we: NDArray[np.float64],
+        wf: NDArray[np.float64],
+        wdf: NDArray[np.float64],
+    ) -> BasisILC: ...
+    def prepare(self, psi: NDArray[np.float64], ntheta: int) -> BasisProblem: ...
+
+class BasisProblem:
+    @property
+    def ntheta(self) -> int: ...
+    @property
+    def method(self) -> str: ...
+    def a_flat(self) -> NDArray[np.float64]: ...
+    def update(self, theta: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]: ...
+    def gains(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+    def analyze(
+        self,
+        true_j: BlockToeplitz | None = None,
+        sr: NDArray[np.float64] | None = None,
+        rtol: float = 1e-8,
+    ) -> dict[str, Any]: ...
+
+class NormOptimalILC:
+    def __new__(
+        cls,
+        op: BlockToeplitz,
+        we: NDArray[np.float64],
+        wf: NDArray[np.float64],
+        wdf: NDArray[np.float64],
+        method: str = "auto",
+        tol: float = 1e-10,
+        maxiter: int | None = None,
+    ) -> NormOptimalILC: ...
+    @property
+    def resolved_method(self) -> str: ...
+    def update(
+        self, f: NDArray[np.float64], e: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], tuple[str, int, float, bool]]: ...

@@ -20,6 +20,7 @@
 //! | `milc.ExcitationError` (a `LinAlgError`) | `CoreError::Singular`                  |
 
 mod error;
+mod ilc;
 mod operator;
 
 use pyo3::prelude::*;
@@ -30,5 +31,6 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<operator::PyBlockToeplitz>()?;
     m.add_function(wrap_pyfunction!(operator::direct_max_len, m)?)?;
+    ilc::register(m)?;
     Ok(())
 }
