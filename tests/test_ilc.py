@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import pickle
 
+import milc
 import numpy as np
 import pytest
 import reference as ref
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import milc
 
 RTOL = 1e-9
 

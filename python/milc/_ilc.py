@@ -57,7 +57,8 @@ def _as_weight(name: str, w: Any, n: int, c: int) -> tuple[NDArray[np.float64], 
             else:
                 where = ""
             raise ValueError(
-                f"{name}: weights must be finite and >= 0, got {what} value {float(a[idx])!r}{where}"
+                f"{name}: weights must be finite and >= 0, got {what} value "
+                f"{float(a[idx])!r}{where}"
             )
     kept = np.array(a, dtype=np.float64, copy=True)
     kept.setflags(write=False)

@@ -1,11 +1,12 @@
 # Hand-written stub of the compiled extension milc._milc (checked by mypy.stubtest).
-from typing import Any
+from typing import final
 
 import numpy as np
 from numpy.typing import NDArray
 
 __version__: str
 
+@final
 class BlockToeplitz:
     def __new__(
         cls, markov: NDArray[np.float64], n: int, start: int = 0, method: str = "auto"
@@ -35,6 +36,7 @@ class BlockToeplitz:
 
 def direct_max_len() -> int: ...
 
+@final
 class BasisILC:
     def __new__(
         cls,
@@ -45,6 +47,7 @@ class BasisILC:
     ) -> BasisILC: ...
     def prepare(self, psi: NDArray[np.float64], ntheta: int) -> BasisProblem: ...
 
+@final
 class BasisProblem:
     @property
     def ntheta(self) -> int: ...
@@ -58,8 +61,9 @@ class BasisProblem:
         true_j: BlockToeplitz | None = None,
         sr: NDArray[np.float64] | None = None,
         rtol: float = 1e-8,
-    ) -> dict[str, Any]: ...
+    ) -> dict[str, object]: ...
 
+@final
 class NormOptimalILC:
     def __new__(
         cls,
