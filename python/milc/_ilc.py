@@ -218,8 +218,7 @@ class BasisILC:
         cache = self._cache
         if cache is not None and (cache[0] is basis or cache[0] == basis):
             return cache[1]
-        psi = np.ascontiguousarray(basis.columns.transpose(2, 1, 0)).reshape(-1)
-        prob = self._core.prepare(psi, basis.ntheta)
+        prob = self._core.prepare(basis.columns)
         self._cache = (basis, prob)
         return prob
 

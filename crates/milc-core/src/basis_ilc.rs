@@ -278,7 +278,8 @@ impl Factor {
         }
     }
     fn is_singular(&self) -> bool {
-        !(self.cond() < SINGULAR_COND)
+        // cond() is never NaN: it is +inf for a non-positive smallest eigenvalue
+        self.cond() >= SINGULAR_COND || self.cond().is_nan()
     }
     fn rank(&self) -> usize {
         let t = self.lmax() / SINGULAR_COND;

@@ -32,8 +32,8 @@ impl Weight {
                 String::new()
             } else if values.len() == c {
                 format!(" at channel {pos}")
-            } else if n > 0 {
-                format!(" at channel {}, sample {}", pos / n, pos % n)
+            } else if let Some(ch) = pos.checked_div(n) {
+                format!(" at channel {ch}, sample {}", pos % n)
             } else {
                 String::new()
             };

@@ -4,7 +4,7 @@
 //! sample, lifted) values. Inputs are copied, then the GIL is released for the work.
 
 use milc_core::{BasisIlc, BasisProblem, NormOptimalIlc, Solver, Weight};
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray3};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -47,15 +47,33 @@ impl PyBasisIlc {
         })
     }
 
-    /// JΨ, A and its factorisation for a basis given as nθ lifted columns one after another.
+    /// JΨ, A and its factorisation for a basis given as its columns (n, nu, nθ).
     fn prepare(
         &self,
         py: Python<'_>,
-        psi: PyReadonlyArray1<'_, f64>,
-        ntheta: usize,
+        columns: PyReadonlyArray3<'_, f64>,
     ) -> PyCoreResult<PyBasisProblem> {
-        let psi = psi.as_array().to_vec();
-        let inner = py.detach(|| self.inner.prepare(psi, ntheta))?;
+        let view = columns.as_array();
+        let (n, nu, k) = view.dim();
+        // one pass over the C-ordered source, scattering into nθ·nu contiguous lifted runs
+        let mut psi = vec![0.0; n * nu * k];
+        match view.as_slice() {
+            Some(src) => {
+                for (t, row) in src.chunks_exact(nu * k).enumerate() {
+                    for (ch, vals) in row.chunks_exact(k).enumerate() {
+                        for (c, &v) in vals.iter().enumerate() {
+                            psi[(c * nu + ch) * n + t] = v;
+                        }
+                    }
+                }
+            }
+            None => {
+                for ((t, ch, c), &v) in view.indexed_iter() {
+                    psi[(c * nu + ch) * n + t] = v;
+                }
+            }
+        }
+        let inner = py.detach(|| self.inner.prepare(psi, k))?;
         Ok(PyBasisProblem { inner })
     }
 }
@@ -95,6 +113,7 @@ impl PyBasisProblem {
         Ok(out.into_pyarray(py))
     }
     /// (Q flat row-major nθ×nθ, L flat row-major nθ×ny·n).
+    #[allow(clippy::type_complexity)]
     fn gains<'py>(
         &self,
         py: Python<'py>,
