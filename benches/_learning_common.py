@@ -20,8 +20,13 @@ def _second_order(fn: float, zeta: float, gain: float, n: int) -> np.ndarray:
     return sig.lfilter(np.ravel(num), np.ravel(den), impulse)
 
 
-def markov(n: int) -> np.ndarray:
-    """(3, 3, n): damped second-order loops on the diagonal, weak coupling off it (L = n)."""
+def markov(n: int, noise: float = 1e-9, seed: int = 0) -> np.ndarray:
+    """(3, 3, n): damped second-order loops on the diagonal, weak coupling off it (L = n).
+
+    A noise floor of ``noise``·max|h| on every coefficient stands for the identification
+    noise of an impulse response obtained from a measured FRF (Appendix C); it also replaces
+    the subnormal limit cycle that an IIR filter leaves in a long tail.
+    """
     m = np.zeros((3, 3, n))
     for i in range(3):
         for j in range(3):
@@ -30,6 +35,8 @@ def markov(n: int) -> np.ndarray:
             else:
                 fn, zeta, _ = LOOPS[(i + j) % 3]
                 m[i, j] = _second_order(1.3 * fn, zeta, COUPLING * (1 if i < j else -1), n)
+    if noise:
+        m += noise * np.abs(m).max() * np.random.default_rng(seed).standard_normal(m.shape)
     return m
 
 

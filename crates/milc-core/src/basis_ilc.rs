@@ -64,6 +64,23 @@ fn weighted_gram(x: &[f64], y: &[f64], rows: usize, n: usize, w: &Weight) -> Mat
     if w.is_zero() {
         return out;
     }
+    // Scalar and per-channel weights: one product per channel block, no copies.
+    let per_channel: Option<Vec<f64>> = match w {
+        Weight::Scalar(v) => Some(vec![*v; rows / n]),
+        Weight::Channel(v) => Some(v.clone()),
+        Weight::Sample(_) => None,
+    };
+    if let Some(wc) = per_channel {
+        for (ch, &wv) in wc.iter().enumerate() {
+            if wv == 0.0 {
+                continue;
+            }
+            let xc = MatRef::from_column_major_slice_with_stride(&x[ch * n..], n, kx, rows);
+            let yc = MatRef::from_column_major_slice_with_stride(&y[ch * n..], n, ky, rows);
+            matmul(out.as_mut(), Accum::Add, xc.transpose(), yc, wv, Par::Seq);
+        }
+        return out;
+    }
     let mut wy = Mat::<f64>::zeros(CHUNK.min(rows), ky);
     let mut wv = vec![0.0; CHUNK.min(rows)];
     let mut r0 = 0;
