@@ -10,6 +10,7 @@ from __future__ import annotations
 from . import reference
 from ._basis import Basis
 from ._errors import ExcitationError
+from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._milc import __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
 from ._trials import TrialHistory, run_trials
@@ -18,13 +19,17 @@ from ._wb_basis import BasisBuilder
 __all__ = [
     "Basis",
     "BasisBuilder",
+    "BasisILC",
     "BlockToeplitz",
+    "ConvergenceAnalysis",
     "ExcitationError",
-    "TrialHistory",
-    "__version__",
     "lift",
     "markov_parameters",
+    "NormOptimalILC",
     "reference",
     "run_trials",
+    "SolveInfo",
+    "TrialHistory",
     "unlift",
+    "__version__",
 ]

@@ -43,3 +43,47 @@ def wb_basis(
 ) -> NDArray[np.float64]: ...
 def wb_coupling(derivs: NDArray[np.float64], geometry: _Geometry) -> NDArray[np.float64]: ...
 def wb_basis_names(name: str) -> list[str]: ...
+@final
+class BasisILC:
+    def __new__(
+        cls,
+        op: BlockToeplitz,
+        we: NDArray[np.float64],
+        wf: NDArray[np.float64],
+        wdf: NDArray[np.float64],
+    ) -> BasisILC: ...
+    def prepare(self, columns: NDArray[np.float64]) -> BasisProblem: ...
+
+@final
+class BasisProblem:
+    @property
+    def ntheta(self) -> int: ...
+    @property
+    def method(self) -> str: ...
+    def a_flat(self) -> NDArray[np.float64]: ...
+    def update(self, theta: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]: ...
+    def gains(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+    def analyze(
+        self,
+        true_j: BlockToeplitz | None = None,
+        sr: NDArray[np.float64] | None = None,
+        rtol: float = 1e-8,
+    ) -> dict[str, object]: ...
+
+@final
+class NormOptimalILC:
+    def __new__(
+        cls,
+        op: BlockToeplitz,
+        we: NDArray[np.float64],
+        wf: NDArray[np.float64],
+        wdf: NDArray[np.float64],
+        method: str = "auto",
+        tol: float = 1e-10,
+        maxiter: int | None = None,
+    ) -> NormOptimalILC: ...
+    @property
+    def resolved_method(self) -> str: ...
+    def update(
+        self, f: NDArray[np.float64], e: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], tuple[str, int, float, bool]]: ...

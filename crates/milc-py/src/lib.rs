@@ -21,6 +21,7 @@
 
 mod basis;
 mod error;
+mod ilc;
 mod operator;
 
 use pyo3::prelude::*;
@@ -32,5 +33,6 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<operator::PyBlockToeplitz>()?;
     m.add_function(wrap_pyfunction!(operator::direct_max_len, m)?)?;
     basis::register(m)?;
+    ilc::register(m)?;
     Ok(())
 }
