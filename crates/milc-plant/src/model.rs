@@ -1,0 +1,313 @@
+//! The continuous-time plant: rigid-body dynamics (A.1) in (x, y, γ) plus, in the realistic
+//! fidelity, friction, a polynomial pivot stiffness, flexible modes, force ripple and motor
+//! constants that differ from the nominal ones.
+
+use nalgebra::{Matrix3, SVector, Vector3};
+
+use crate::params::Params;
+
+/// Plant state: `[x, y, γ, ẋ, ẏ, γ̇, ηx, ηy, ηz, η̇x, η̇y, η̇z]` (η: flexible-mode deflections
+/// at the sensors, in output coordinates, metres).
+pub type State = SVector<f64, 12>;
+
+/// Which model runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fidelity {
+    /// Exactly (A.1) under feedback (no delay, no friction, no modes, no noise).
+    Rigid,
+    /// (A.1) plus every switched-on effect of [`Params`].
+    Realistic,
+}
+
+impl Fidelity {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "rigid" => Some(Fidelity::Rigid),
+            "realistic" => Some(Fidelity::Realistic),
+            _ => None,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Fidelity::Rigid => "rigid",
+            Fidelity::Realistic => "realistic",
+        }
+    }
+}
+
+/// The physical meaning of the plant input `u`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputMode {
+    /// `u = [Fx, Fy, a·Fz]` in N, N, N·m: the left-hand sides of (A.1).
+    Force,
+    /// `u = [Ix, Iy, Iz]` in A; forces `K·I` through the motor constants (V.2).
+    Current,
+}
+
+impl InputMode {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "force" => Some(InputMode::Force),
+            "current" => Some(InputMode::Current),
+            _ => None,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            InputMode::Force => "force",
+            InputMode::Current => "current",
+        }
+    }
+}
+
+/// The plant's effective coefficients (effects switched off are zeros).
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub mx: f64,
+    pub my: f64,
+    pub m3: f64,
+    pub by: f64,
+    pub bz: f64,
+    /// I = I3xx + m3 (b32y² + b32z²).
+    pub inertia: f64,
+    pub g: f64,
+    pub l: f64,
+    /// Pivot torque k0 + k1 γ + k2 γ² + k3 γ³.
+    pub k: [f64; 4],
+    pub kv: [f64; 3],
+    pub fc: [f64; 3],
+    pub inv_vc: [f64; 3],
+    pub flexible: bool,
+    /// Mode angular frequencies (rad/s).
+    pub wm: [f64; 3],
+    pub zeta_m: f64,
+    /// Mode participation: η̈ = B q̈_out − 2ζωη̇ − ω²η.
+    pub bmode: Matrix3<f64>,
+    pub ripple: f64,
+    pub ripple_k: f64,
+    /// Plant input → generalised force [Fx, Fy, τ], per channel (plant motor constants).
+    pub in_gain: [f64; 3],
+    /// The same gain with nominal motor constants (what the controller design assumes).
+    pub in_gain_nominal: [f64; 3],
+}
+
+/// Ripple phases per axis (so that the three ripples differ).
+const RIPPLE_PHASE: [f64; 3] = [0.0, 1.1, 2.3];
+
+impl Model {
+    pub fn new(p: &Params, fidelity: Fidelity, input: InputMode) -> Self {
+        let real = fidelity == Fidelity::Realistic;
+        let on = |switch: bool, v: f64| if real && switch { v } else { 0.0 };
+        let nominal = match input {
+            InputMode::Force => [1.0, 1.0, 1.0],
+            InputMode::Current => [p.kx, p.ky, p.a * p.kz],
+        };
+        let mism = [
+            1.0 + on(p.motor_mismatch_on, p.kx_mismatch),
+            1.0 + on(p.motor_mismatch_on, p.ky_mismatch),
+            1.0 + on(p.motor_mismatch_on, p.kz_mismatch),
+        ];
+        let poly = real && p.stiffness_poly_on;
+        let flexible = real && p.flexible_on;
+        let cross = if flexible && p.cross_coupling_on {
+            p.mode_cross
+        } else {
+            0.0
+        };
+        let rho = if flexible { p.mode_rho } else { 0.0 };
+        let mut bmode = Matrix3::from_element(cross);
+        for i in 0..3 {
+            bmode[(i, i)] = rho;
+        }
+        let tau = std::f64::consts::TAU;
+        Model {
+            mx: p.m1 + p.m2 + p.m3,
+            my: p.m2 + p.m3,
+            m3: p.m3,
+            by: p.b32y,
+            bz: p.b32z,
+            inertia: p.i3xx + p.m3 * (p.b32y * p.b32y + p.b32z * p.b32z),
+            g: p.g,
+            l: p.l,
+            k: [
+                if poly { p.k_gamma0 } else { 0.0 },
+                p.k_gamma,
+                if poly { p.k_gamma2 } else { 0.0 },
+                if poly { p.k_gamma3 } else { 0.0 },
+            ],
+            kv: [
+                on(p.friction_viscous_on, p.kvx),
+                on(p.friction_viscous_on, p.kvy),
+                on(p.friction_viscous_on, p.kvz),
+            ],
+            fc: [
+                on(p.friction_coulomb_on, p.fcx),
+                on(p.friction_coulomb_on, p.fcy),
+                on(p.friction_coulomb_on, p.fcz),
+            ],
+            inv_vc: [1.0 / p.coulomb_v, 1.0 / p.coulomb_v, 1.0 / p.coulomb_w],
+            flexible,
+            wm: [tau * p.mode_x, tau * p.mode_y, tau * p.mode_z],
+            zeta_m: p.mode_zeta,
+            bmode,
+            ripple: on(p.ripple_on, p.ripple),
+            ripple_k: tau / p.ripple_pitch,
+            in_gain: [
+                nominal[0] * mism[0],
+                nominal[1] * mism[1],
+                nominal[2] * mism[2],
+            ],
+            in_gain_nominal: nominal,
+        }
+    }
+
+    /// Pivot torque of the spring, k(γ).
+    #[inline]
+    pub fn spring(&self, gamma: f64) -> f64 {
+        let k = &self.k;
+        k[0] + gamma * (k[1] + gamma * (k[2] + gamma * k[3]))
+    }
+
+    /// Input-to-force factor including the position-dependent ripple, per channel.
+    #[inline]
+    pub fn force_factor(&self, s: &State) -> [f64; 3] {
+        let mut f = self.in_gain;
+        if self.ripple != 0.0 {
+            let pos = [s[0], s[1], -self.l * s[2]];
+            for i in 0..3 {
+                f[i] *= 1.0 + self.ripple * (self.ripple_k * pos[i] + RIPPLE_PHASE[i]).sin();
+            }
+        }
+        f
+    }
+
+    /// The vector field ṡ = F(s, u) for a plant input `u` held constant.
+    #[inline]
+    pub fn rhs(&self, s: &State, u: &Vector3<f64>) -> State {
+        let fac = self.force_factor(s);
+        let v = [s[3], s[4], s[5]];
+        let mut f = [u[0] * fac[0], u[1] * fac[1], u[2] * fac[2]];
+        for i in 0..3 {
+            if self.kv[i] != 0.0 {
+                f[i] -= self.kv[i] * v[i];
+            }
+            if self.fc[i] != 0.0 {
+                f[i] -= self.fc[i] * (v[i] * self.inv_vc[i]).tanh();
+            }
+        }
+        let (sg, cg) = s[2].sin_cos();
+        let m3 = self.m3;
+        let h = m3 * (self.by * sg + self.bz * cg);
+        let c = self.by * cg - self.bz * sg;
+        // (A.1) solved for the accelerations: x decoupled; (y, γ) through the 2×2 mass matrix.
+        let ax = f[0] / self.mx;
+        let ry = f[1] - m3 * v[2] * v[2] * c;
+        let rz = f[2] + m3 * self.g * c - self.spring(s[2]);
+        let det = self.my * self.inertia - h * h;
+        let ay = (self.inertia * ry - h * rz) / det;
+        let ag = (self.my * rz - h * ry) / det;
+        let mut d = State::zeros();
+        d[0] = v[0];
+        d[1] = v[1];
+        d[2] = v[2];
+        d[3] = ax;
+        d[4] = ay;
+        d[5] = ag;
+        if self.flexible {
+            let qdd = Vector3::new(ax, ay, -self.l * ag);
+            let drive = self.bmode * qdd;
+            for i in 0..3 {
+                let w = self.wm[i];
+                d[6 + i] = s[9 + i];
+                d[9 + i] = drive[i] - 2.0 * self.zeta_m * w * s[9 + i] - w * w * s[6 + i];
+            }
+        }
+        d
+    }
+
+    /// Sensor outputs [x + ηx, y + ηy, −l·γ + ηz].
+    #[inline]
+    pub fn output(&self, s: &State) -> Vector3<f64> {
+        Vector3::new(s[0] + s[6], s[1] + s[7], -self.l * s[2] + s[8])
+    }
+
+    /// Torque needed to hold the rocker at rest at angle γ (gravity and spring).
+    pub fn hold_torque(&self, gamma: f64) -> f64 {
+        self.spring(gamma) - self.m3 * self.g * (self.by * gamma.cos() - self.bz * gamma.sin())
+    }
+
+    /// The rest angle where spring and gravity balance (Newton from the linear estimate).
+    pub fn equilibrium_gamma(&self) -> Option<f64> {
+        let mut gm = self.m3 * self.g * self.by / self.k[1].max(1e-12);
+        for _ in 0..100 {
+            let r = self.hold_torque(gm);
+            let k = &self.k;
+            let d = k[1]
+                + gm * (2.0 * k[2] + 3.0 * gm * k[3])
+                + self.m3 * self.g * (self.by * gm.sin() + self.bz * gm.cos());
+            if d == 0.0 || !d.is_finite() {
+                return None;
+            }
+            let step = r / d;
+            gm -= step;
+            if step.abs() < 1e-15 {
+                break;
+            }
+        }
+        (self.hold_torque(gm).abs() < 1e-9 && gm.is_finite()).then_some(gm)
+    }
+
+    /// The rest state at output position `pos = [x, y, z]`.
+    pub fn rest_state(&self, pos: &Vector3<f64>) -> State {
+        let mut s = State::zeros();
+        s[0] = pos[0];
+        s[1] = pos[1];
+        s[2] = -pos[2] / self.l;
+        s
+    }
+
+    /// Plant input that holds the plant at rest in `s` (friction is zero at rest).
+    pub fn hold_input(&self, s: &State) -> Vector3<f64> {
+        let fac = self.force_factor(s);
+        Vector3::new(0.0, 0.0, self.hold_torque(s[2]) / fac[2])
+    }
+}
+
+/// One fixed RK4 step of length `h` with the input held constant.
+#[inline]
+pub fn rk4_step(m: &Model, s: &State, u: &Vector3<f64>, h: f64) -> State {
+    let k1 = m.rhs(s, u);
+    let k2 = m.rhs(&(s + k1 * (0.5 * h)), u);
+    let k3 = m.rhs(&(s + k2 * (0.5 * h)), u);
+    let k4 = m.rhs(&(s + k3 * h), u);
+    s + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
+}
+
+/// The rigid-body inverse dynamics (A.1): the generalised forces `[Fx, Fy, a·Fz]` that move
+/// the stage along `(x, y, γ)` with velocities `v` and accelerations `acc`.
+///
+/// `masses = [m1, m2, m3]`, `b = [b32y, b32z]`, `i3xx` the rocker inertia, `k_gamma` the
+/// pivot stiffness.
+pub fn rigid_inverse_dynamics(
+    masses: [f64; 3],
+    b: [f64; 2],
+    i3xx: f64,
+    k_gamma: f64,
+    q: Vector3<f64>,
+    v: Vector3<f64>,
+    acc: Vector3<f64>,
+) -> Vector3<f64> {
+    let [m1, m2, m3] = masses;
+    let [by, bz] = b;
+    let (s, c) = q[2].sin_cos();
+    let p = acc[2] * s + v[2] * v[2] * c;
+    let qq = acc[2] * c - v[2] * v[2] * s;
+    let vv = acc[1] * s - crate::G * c;
+    let w = acc[1] * c + crate::G * s;
+    let inertia = i3xx + m3 * (by * by + bz * bz);
+    Vector3::new(
+        (m1 + m2 + m3) * acc[0],
+        (m2 + m3) * acc[1] + m3 * by * p + m3 * bz * qq,
+        inertia * acc[2] + m3 * by * vv + m3 * bz * w + k_gamma * q[2],
+    )
+}

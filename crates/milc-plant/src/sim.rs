@@ -1,0 +1,802 @@
+//! The sampled closed loop: ZOH plant input with an optional fractional delay, fixed-step
+//! RK4, per-axis discrete feedback, saturation, encoder quantisation and seeded noise; and
+//! its exact linearisation (process sensitivity J0 = S·G as Markov parameters).
+
+use nalgebra::{DMatrix, SMatrix, Vector3};
+use rand_chacha::rand_core::{RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::control::{AxisController, Design};
+use crate::error::{invalid_arg, PlantError, Result, AXES};
+use crate::model::{rk4_step, Fidelity, InputMode, Model, State};
+use crate::params::Params;
+
+/// Ring buffer of the last plant inputs (age 0 = newest).
+#[derive(Debug, Clone)]
+struct Ring {
+    data: Vec<Vector3<f64>>,
+    head: usize,
+}
+
+impl Ring {
+    fn new(len: usize, fill: Vector3<f64>) -> Self {
+        Ring {
+            data: vec![fill; len],
+            head: 0,
+        }
+    }
+    #[inline]
+    fn push(&mut self, u: Vector3<f64>) {
+        self.head = if self.head == 0 {
+            self.data.len() - 1
+        } else {
+            self.head - 1
+        };
+        self.data[self.head] = u;
+    }
+    #[inline]
+    fn get(&self, age: usize) -> Vector3<f64> {
+        let i = self.head + age;
+        let n = self.data.len();
+        self.data[if i >= n { i - n } else { i }]
+    }
+}
+
+/// Standard normal numbers from ChaCha8 (Box–Muller), deterministic per (seed, stream).
+#[derive(Debug)]
+struct Gauss {
+    rng: ChaCha8Rng,
+    spare: Option<f64>,
+}
+
+impl Gauss {
+    fn new(seed: u64, stream: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(stream);
+        Gauss { rng, spare: None }
+    }
+    #[inline]
+    fn uniform(&mut self) -> f64 {
+        ((self.rng.next_u64() >> 11) as f64 + 0.5) * (1.0 / (1u64 << 53) as f64)
+    }
+    #[inline]
+    fn next(&mut self) -> f64 {
+        if let Some(z) = self.spare.take() {
+            return z;
+        }
+        let r = (-2.0 * self.uniform().ln()).sqrt();
+        let (s, c) = (std::f64::consts::TAU * self.uniform()).sin_cos();
+        self.spare = Some(r * s);
+        r * c
+    }
+}
+
+/// Outputs of one closed-loop trial, each flat row-major (n, 3).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trial {
+    /// Measured outputs [x, y, z] (with quantisation and noise in the realistic fidelity).
+    pub y: Vec<f64>,
+    /// Tracking error e = r − y.
+    pub e: Vec<f64>,
+    /// Plant input commanded at each sample, u = sat(C·e + f), before delay and motor mismatch.
+    pub u: Vec<f64>,
+}
+
+/// The virtual wire bonder: plant model, feedback controllers, simulation settings.
+#[derive(Debug, Clone)]
+pub struct WireBonder {
+    params: Params,
+    fidelity: Fidelity,
+    input: InputMode,
+    seed: u64,
+    model: Model,
+    controllers: [AxisController; 3],
+    sat: [f64; 3],
+    delay_int: usize,
+    delay_frac: f64,
+    ts: f64,
+    z_eq: f64,
+}
+
+/// The delayed, ZOH-held plant with its RK4 integrator.
+#[derive(Debug, Clone)]
+struct PlantSim<'a> {
+    m: &'a Model,
+    s: State,
+    ring: Ring,
+    d_int: usize,
+    /// (length, substeps) of the segments within a sample: older input first.
+    seg: [(f64, usize); 2],
+    frac: bool,
+}
+
+impl<'a> PlantSim<'a> {
+    fn new(w: &'a WireBonder, s: State, hist: Vector3<f64>) -> Self {
+        let ns = w.params.substeps;
+        let frac = w.delay_frac > 0.0;
+        let seg = if frac {
+            let n1 = ((ns as f64 * w.delay_frac).round() as usize).max(1);
+            let n2 = ns.saturating_sub(n1).max(1);
+            [(w.delay_frac * w.ts, n1), ((1.0 - w.delay_frac) * w.ts, n2)]
+        } else {
+            [(0.0, 0), (w.ts, ns)]
+        };
+        PlantSim {
+            m: &w.model,
+            s,
+            ring: Ring::new(w.delay_int + 2, hist),
+            d_int: w.delay_int,
+            seg,
+            frac,
+        }
+    }
+
+    /// Apply `u` from now on (after the delay) and integrate one sample.
+    #[inline]
+    fn advance(&mut self, u: Vector3<f64>) {
+        self.ring.push(u);
+        if self.frac {
+            let (h, n) = self.seg[0];
+            let uo = self.ring.get(self.d_int + 1);
+            let hs = h / n as f64;
+            for _ in 0..n {
+                self.s = rk4_step(self.m, &self.s, &uo, hs);
+            }
+        }
+        let (h, n) = self.seg[1];
+        let un = self.ring.get(self.d_int);
+        let hs = h / n as f64;
+        for _ in 0..n {
+            self.s = rk4_step(self.m, &self.s, &un, hs);
+        }
+    }
+}
+
+fn check_signal(name: &str, x: &[f64], n: usize) -> Result<()> {
+    if x.len() != 3 * n {
+        return Err(invalid_arg(
+            name,
+            format!(
+                "expected {} values (n = {n} samples × 3), got {}",
+                3 * n,
+                x.len()
+            ),
+        ));
+    }
+    if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+        return Err(invalid_arg(
+            name,
+            format!("not finite at sample {}, channel {}", i / 3, i % 3),
+        ));
+    }
+    Ok(())
+}
+
+impl WireBonder {
+    /// Build the plant, design the controllers and check that the linearised loop is stable
+    /// at the rest position (0, 0, equilibrium z).
+    pub fn new(params: Params, fidelity: Fidelity, input: InputMode, seed: u64) -> Result<Self> {
+        params.validate()?;
+        let model = Model::new(&params, fidelity, input);
+        let ts = 1.0 / params.fs;
+        let gamma_eq = model
+            .equilibrium_gamma()
+            .ok_or_else(|| PlantError::InvalidParameter {
+                name: "k_gamma".into(),
+                message: "no rest position where the pivot spring balances gravity".into(),
+            })?;
+        let d = Design {
+            lead_ratio: params.lead_ratio,
+            int_ratio: params.int_ratio,
+            lp_ratio: params.lp_ratio,
+            lp_zeta: params.lp_zeta,
+        };
+        let gn = model.in_gain_nominal;
+        let controllers = [
+            AxisController::design(params.bw_x, gn[0] / model.mx, &d, ts),
+            AxisController::design(params.bw_y, gn[1] / model.my, &d, ts),
+            AxisController::design(params.bw_z, -model.l * gn[2] / model.inertia, &d, ts),
+        ];
+        let sat = match input {
+            InputMode::Force => [params.fx_max, params.fy_max, params.a * params.fz_max],
+            InputMode::Current => [
+                params.fx_max / params.kx,
+                params.fy_max / params.ky,
+                params.fz_max / params.kz,
+            ],
+        };
+        let delay = if fidelity == Fidelity::Realistic && params.delay_on {
+            params.delay_samples
+        } else {
+            0.0
+        };
+        let delay_int = delay.floor() as usize;
+        let mut delay_frac = delay - delay_int as f64;
+        if delay_frac < 1e-12 {
+            delay_frac = 0.0;
+        }
+        let w = WireBonder {
+            params,
+            fidelity,
+            input,
+            seed,
+            model,
+            controllers,
+            sat,
+            delay_int,
+            delay_frac,
+            ts,
+            z_eq: 0.0,
+        };
+        let w = WireBonder {
+            z_eq: -w.model.l * gamma_eq,
+            ..w
+        };
+        w.check_stable(&Vector3::new(0.0, 0.0, w.z_eq))?;
+        Ok(w)
+    }
+
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+    pub fn fidelity(&self) -> Fidelity {
+        self.fidelity
+    }
+    pub fn input(&self) -> InputMode {
+        self.input
+    }
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    pub fn fs(&self) -> f64 {
+        self.params.fs
+    }
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+    /// The designed controllers (state at rest).
+    pub fn controllers(&self) -> &[AxisController; 3] {
+        &self.controllers
+    }
+    /// Saturation limits in input units.
+    pub fn saturation(&self) -> [f64; 3] {
+        self.sat
+    }
+    /// The input delay in samples actually used (0 in the rigid fidelity).
+    pub fn delay(&self) -> f64 {
+        self.delay_int as f64 + self.delay_frac
+    }
+
+    /// Z of the bond tip at rest, where pivot spring and gravity balance.
+    pub fn equilibrium_z(&self) -> f64 {
+        self.z_eq
+    }
+
+    /// One closed-loop trial. `r` and `f` are flat row-major (n, 3): reference positions
+    /// [rx, ry, rz] and feedforward added to the controller output at the plant input.
+    /// `trial` selects the noise stream (same seed and trial → same result).
+    ///
+    /// The trial starts at rest at r(0) with the loop in steady state given f(0): the
+    /// integrators hold the input that keeps the plant at rest there.
+    pub fn run(&self, r: &[f64], f: &[f64], trial: u64) -> Result<Trial> {
+        let n = r.len() / 3;
+        if n == 0 {
+            return Err(invalid_arg("reference", "needs at least one sample"));
+        }
+        check_signal("reference", r, n)?;
+        check_signal("f", f, n)?;
+        let m = &self.model;
+        let s0 = m.rest_state(&Vector3::new(r[0], r[1], r[2]));
+        let hold = m.hold_input(&s0);
+        for i in 0..3 {
+            if hold[i].abs() > self.sat[i] {
+                return Err(invalid_arg(
+                    "reference",
+                    format!(
+                        "holding axis {} at rest at r(0) needs input {:.4} beyond the saturation {:.4}",
+                        AXES[i], hold[i], self.sat[i]
+                    ),
+                ));
+            }
+        }
+        let mut ctrl = self.controllers.clone();
+        for i in 0..3 {
+            ctrl[i].set_rest_output(hold[i] - f[i]);
+        }
+        let mut plant = PlantSim::new(self, s0, hold);
+        let real = self.fidelity == Fidelity::Realistic;
+        let quant = real && self.params.quantization_on;
+        let noise_std = if real && self.params.noise_on {
+            self.params.noise_std
+        } else {
+            0.0
+        };
+        let res = self.params.encoder_res;
+        let inv_res = 1.0 / res;
+        let mut gauss = Gauss::new(self.seed, trial);
+        let max_err = self.params.max_error;
+        let mut out = Trial {
+            y: vec![0.0; 3 * n],
+            e: vec![0.0; 3 * n],
+            u: vec![0.0; 3 * n],
+        };
+        for k in 0..n {
+            let mut y = m.output(&plant.s);
+            if noise_std > 0.0 {
+                for i in 0..3 {
+                    y[i] += noise_std * gauss.next();
+                }
+            }
+            if quant {
+                for i in 0..3 {
+                    y[i] = (y[i] * inv_res).round() * res;
+                }
+            }
+            let mut u = Vector3::zeros();
+            for i in 0..3 {
+                let e = r[3 * k + i] - y[i];
+                if !(e.abs() <= max_err) {
+                    return Err(PlantError::Diverged {
+                        axis: AXES[i],
+                        sample: k,
+                        message: if e.is_finite() {
+                            format!(
+                                "|r − y| = {:.3e} m exceeds max_error = {max_err:e} m",
+                                e.abs()
+                            )
+                        } else {
+                            "the state is not finite".to_string()
+                        },
+                    });
+                }
+                let uc = ctrl[i].step(e) + f[3 * k + i];
+                u[i] = uc.clamp(-self.sat[i], self.sat[i]);
+                out.y[3 * k + i] = y[i];
+                out.e[3 * k + i] = e;
+                out.u[3 * k + i] = u[i];
+            }
+            plant.advance(u);
+        }
+        Ok(out)
+    }
+
+    /// Open-loop simulation: plant input `u` (flat (n, 3), held over each sample, delayed in
+    /// the realistic fidelity) from the state `x0 = [x, y, γ, ẋ, ẏ, γ̇]` (flexible modes at
+    /// rest). Returns the noise-free outputs [x, y, z] at t = k·Ts, k = 0..n (n + 1 rows).
+    pub fn simulate_open_loop(&self, u: &[f64], x0: [f64; 6]) -> Result<Vec<f64>> {
+        let n = u.len() / 3;
+        check_signal("u", u, n)?;
+        if let Some(i) = x0.iter().position(|v| !v.is_finite()) {
+            return Err(invalid_arg("x0", format!("not finite at index {i}")));
+        }
+        let mut s = State::zeros();
+        for i in 0..6 {
+            s[i] = x0[i];
+        }
+        let hist = if n > 0 {
+            Vector3::new(u[0], u[1], u[2])
+        } else {
+            Vector3::zeros()
+        };
+        let mut plant = PlantSim::new(self, s, hist);
+        let mut y = Vec::with_capacity(3 * (n + 1));
+        for k in 0..=n {
+            let o = self.model.output(&plant.s);
+            if let Some(i) = (0..3).find(|&i| !o[i].is_finite()) {
+                return Err(PlantError::Diverged {
+                    axis: AXES[i],
+                    sample: k,
+                    message: "the state is not finite".into(),
+                });
+            }
+            y.extend_from_slice(o.as_slice());
+            if k < n {
+                plant.advance(Vector3::new(u[3 * k], u[3 * k + 1], u[3 * k + 2]));
+            }
+        }
+        Ok(y)
+    }
+
+    /// Continuous-time linearisation (A, B) of the plant at rest at output position `pos`,
+    /// by central differences of the vector field (relative accuracy about 1e-9).
+    pub fn linearize(&self, pos: &Vector3<f64>) -> (SMatrix<f64, 12, 12>, SMatrix<f64, 12, 3>) {
+        let m = &self.model;
+        let s0 = m.rest_state(pos);
+        let u0 = m.hold_input(&s0);
+        let mut a = SMatrix::<f64, 12, 12>::zeros();
+        let mut b = SMatrix::<f64, 12, 3>::zeros();
+        for j in 0..12 {
+            let h = 1e-7 * (1.0 + s0[j].abs());
+            let mut sp = s0;
+            let mut sm = s0;
+            sp[j] += h;
+            sm[j] -= h;
+            let col = (m.rhs(&sp, &u0) - m.rhs(&sm, &u0)) / (2.0 * h);
+            a.set_column(j, &col);
+        }
+        for j in 0..3 {
+            let h = 1e-6 * (1.0 + u0[j].abs());
+            let mut up = u0;
+            let mut um = u0;
+            up[j] += h;
+            um[j] -= h;
+            let col = (m.rhs(&s0, &up) - m.rhs(&s0, &um)) / (2.0 * h);
+            b.set_column(j, &col);
+        }
+        if !m.flexible {
+            // The mode states are absent (always zero): give them a stable, undriven dynamics
+            // so that they do not show up as eigenvalues on the unit circle.
+            for i in 0..3 {
+                let w = m.wm[i];
+                a[(6 + i, 9 + i)] = 1.0;
+                a[(9 + i, 6 + i)] = -w * w;
+                a[(9 + i, 9 + i)] = -2.0 * m.zeta_m.max(0.1) * w;
+            }
+        }
+        (a, b)
+    }
+
+    /// The linearised sampled loop at `pos`: ZOH with the (fractional) delay, exact by the
+    /// matrix exponential.
+    fn linear_loop(&self, pos: &Vector3<f64>) -> LinearLoop {
+        let (a, b) = self.linearize(pos);
+        let disc = |h: f64| -> (SMatrix<f64, 12, 12>, SMatrix<f64, 12, 3>) {
+            let mut mm = SMatrix::<f64, 15, 15>::zeros();
+            mm.fixed_view_mut::<12, 12>(0, 0).copy_from(&(a * h));
+            mm.fixed_view_mut::<12, 3>(0, 12).copy_from(&(b * h));
+            let e = mm.exp();
+            (
+                e.fixed_view::<12, 12>(0, 0).into_owned(),
+                e.fixed_view::<12, 3>(0, 12).into_owned(),
+            )
+        };
+        let d = self.delay_frac;
+        let (phi, _) = disc(self.ts);
+        let (phi_b, g0) = disc((1.0 - d) * self.ts);
+        let g1 = if d > 0.0 {
+            phi_b * disc(d * self.ts).1
+        } else {
+            SMatrix::<f64, 12, 3>::zeros()
+        };
+        let mut c = SMatrix::<f64, 3, 12>::zeros();
+        c[(0, 0)] = 1.0;
+        c[(1, 1)] = 1.0;
+        c[(2, 2)] = -self.model.l;
+        for i in 0..3 {
+            c[(i, 6 + i)] = 1.0;
+        }
+        let mut ctrl = self.controllers.clone();
+        ctrl.iter_mut().for_each(|c| c.reset());
+        LinearLoop {
+            phi,
+            g0,
+            g1,
+            c,
+            ctrl,
+            x: SMatrix::<f64, 12, 1>::zeros(),
+            ring: Ring::new(self.delay_int + 2, Vector3::zeros()),
+            d_int: self.delay_int,
+        }
+    }
+
+    /// Markov parameters of the process sensitivity J0 = S·G from f to y (II.1), linearised at
+    /// rest at `pos`: flat row-major (3, 3, n), `h[(i*3 + j)*n + k]` = response of output i at
+    /// sample k to a unit f_j at sample 0 (h(0) = 0: no direct feedthrough).
+    pub fn process_sensitivity(&self, n: usize, pos: &Vector3<f64>) -> Result<Vec<f64>> {
+        if n == 0 {
+            return Err(invalid_arg("n", "must be >= 1"));
+        }
+        if pos.iter().any(|v| !v.is_finite()) {
+            return Err(invalid_arg("position", "must be finite"));
+        }
+        self.check_stable(pos)?;
+        let mut out = vec![0.0; 9 * n];
+        for j in 0..3 {
+            let mut lin = self.linear_loop(pos);
+            for k in 0..n {
+                let mut f = Vector3::zeros();
+                if k == 0 {
+                    f[j] = 1.0;
+                }
+                let y = lin.step(&f);
+                for i in 0..3 {
+                    out[(i * 3 + j) * n + k] = y[i];
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// The spectral radius of the linearised sampled loop at `pos`.
+    pub fn spectral_radius(&self, pos: &Vector3<f64>) -> f64 {
+        let mut lin = self.linear_loop(pos);
+        let a = lin.matrix();
+        let dim = a.nrows();
+        match nalgebra::linalg::Schur::try_new(a, 1e-14, 100_000) {
+            Some(schur) => schur
+                .complex_eigenvalues()
+                .iter()
+                .map(|z| z.norm())
+                .fold(0.0, f64::max),
+            None => {
+                // Power iteration as a fallback.
+                let mut v = DMatrix::<f64>::from_element(dim, 1, 1.0);
+                let a = lin.matrix();
+                let mut r = 0.0;
+                for _ in 0..2000 {
+                    let w = &a * &v;
+                    r = w.norm() / v.norm();
+                    v = w / r.max(1e-300);
+                }
+                r
+            }
+        }
+    }
+
+    fn check_stable(&self, pos: &Vector3<f64>) -> Result<()> {
+        let radius = self.spectral_radius(pos);
+        if radius < 1.0 - 1e-9 && radius.is_finite() {
+            return Ok(());
+        }
+        // Which axis grows most: simulate the linear loop from a perturbed state.
+        let mut lin = self.linear_loop(pos);
+        lin.x[0] = 1e-6;
+        lin.x[1] = 1e-6;
+        lin.x[2] = 1e-5;
+        let mut y = Vector3::zeros();
+        for _ in 0..4000 {
+            y = lin.step(&Vector3::zeros());
+            let nrm = y.amax();
+            if nrm > 1e100 || !nrm.is_finite() {
+                break;
+            }
+        }
+        let axis = (0..3)
+            .max_by(|&i, &j| {
+                y[i].abs()
+                    .partial_cmp(&y[j].abs())
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            })
+            .unwrap_or(0);
+        Err(PlantError::UnstableLoop {
+            axis: AXES[axis],
+            radius,
+            position: [pos[0], pos[1], pos[2]],
+        })
+    }
+}
+
+/// The linearised sampled loop (deviation variables, r = 0).
+#[derive(Debug, Clone)]
+struct LinearLoop {
+    phi: SMatrix<f64, 12, 12>,
+    g0: SMatrix<f64, 12, 3>,
+    g1: SMatrix<f64, 12, 3>,
+    c: SMatrix<f64, 3, 12>,
+    ctrl: [AxisController; 3],
+    x: SMatrix<f64, 12, 1>,
+    ring: Ring,
+    d_int: usize,
+}
+
+impl LinearLoop {
+    /// Same timing as [`WireBonder::run`]: measure, control, apply, advance.
+    fn step(&mut self, f: &Vector3<f64>) -> Vector3<f64> {
+        let y = self.c * self.x;
+        let mut u = Vector3::zeros();
+        for i in 0..3 {
+            u[i] = self.ctrl[i].step(-y[i]) + f[i];
+        }
+        self.ring.push(u);
+        self.x = self.phi * self.x
+            + self.g0 * self.ring.get(self.d_int)
+            + self.g1 * self.ring.get(self.d_int + 1);
+        y
+    }
+
+    fn state_len(&self) -> usize {
+        12 + 3 * (self.d_int + 1) + 18
+    }
+
+    fn get_state(&self) -> Vec<f64> {
+        let mut v = Vec::with_capacity(self.state_len());
+        v.extend_from_slice(self.x.as_slice());
+        for age in 0..=self.d_int {
+            v.extend_from_slice(self.ring.get(age).as_slice());
+        }
+        for c in &self.ctrl {
+            for st in &c.state {
+                v.extend_from_slice(st);
+            }
+        }
+        v
+    }
+
+    fn set_state(&mut self, v: &[f64]) {
+        self.x.copy_from_slice(&v[..12]);
+        let mut o = 12;
+        // ring.get(age) for age 0..=d_int; rebuild by pushing oldest first.
+        for age in (0..=self.d_int).rev() {
+            let idx = o + 3 * age;
+            self.ring.push(Vector3::new(v[idx], v[idx + 1], v[idx + 2]));
+        }
+        o += 3 * (self.d_int + 1);
+        for c in self.ctrl.iter_mut() {
+            for st in c.state.iter_mut() {
+                st[0] = v[o];
+                st[1] = v[o + 1];
+                o += 2;
+            }
+        }
+    }
+
+    /// The closed-loop state-transition matrix (f = 0), by probing the linear step.
+    fn matrix(&mut self) -> DMatrix<f64> {
+        let n = self.state_len();
+        let mut a = DMatrix::zeros(n, n);
+        let mut e = vec![0.0; n];
+        for j in 0..n {
+            e.iter_mut().for_each(|x| *x = 0.0);
+            e[j] = 1.0;
+            self.set_state(&e);
+            self.step(&Vector3::zeros());
+            let col = self.get_state();
+            for i in 0..n {
+                a[(i, j)] = col[i];
+            }
+        }
+        a
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wb(fid: Fidelity) -> WireBonder {
+        WireBonder::new(Params::default(), fid, InputMode::Force, 7).unwrap()
+    }
+
+    fn hold(w: &WireBonder, n: usize) -> Vec<f64> {
+        let z = w.equilibrium_z();
+        (0..n).flat_map(|_| [1e-3, -2e-3, z]).collect()
+    }
+
+    #[test]
+    fn rest_stays_at_rest() {
+        for fid in [Fidelity::Rigid, Fidelity::Realistic] {
+            let w = wb(fid);
+            let r = hold(&w, 2000);
+            let mut p = w.params().clone();
+            p.noise_on = false;
+            p.quantization_on = false;
+            let w = WireBonder::new(p, fid, InputMode::Force, 0).unwrap();
+            let t = w.run(&r, &vec![0.0; r.len()], 0).unwrap();
+            let emax = t.e.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+            assert!(emax < 1e-12, "{fid:?}: {emax}");
+        }
+    }
+
+    #[test]
+    fn realistic_defaults_are_stable() {
+        let w = wb(Fidelity::Realistic);
+        let rho = w.spectral_radius(&Vector3::new(0.0, 0.0, w.equilibrium_z()));
+        assert!(rho < 0.9995, "{rho}");
+        let w = WireBonder::new(
+            Params::default(),
+            Fidelity::Realistic,
+            InputMode::Current,
+            0,
+        )
+        .unwrap();
+        assert!(w.spectral_radius(&Vector3::new(0.0, 0.0, w.equilibrium_z())) < 1.0);
+    }
+
+    #[test]
+    fn pulse_response_matches_process_sensitivity() {
+        for fid in [Fidelity::Rigid, Fidelity::Realistic] {
+            let mut p = Params::default();
+            p.noise_on = false;
+            p.quantization_on = false;
+            let w = WireBonder::new(p, fid, InputMode::Force, 0).unwrap();
+            let n = 600;
+            let pos = Vector3::new(0.0, 0.0, w.equilibrium_z());
+            let h = w.process_sensitivity(n, &pos).unwrap();
+            let r: Vec<f64> = (0..n + 5).flat_map(|_| [0.0, 0.0, pos[2]]).collect();
+            let base = w.run(&r, &vec![0.0; r.len()], 0).unwrap();
+            for j in 0..3 {
+                let eps = [1e-3, 1e-3, 1e-5][j];
+                let mut f = vec![0.0; r.len()];
+                f[5 * 3 + j] = eps;
+                let t = w.run(&r, &f, 0).unwrap();
+                for i in 0..3 {
+                    let hij = &h[(i * 3 + j) * n..(i * 3 + j + 1) * n];
+                    let peak = hij.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+                    let mut err = 0.0f64;
+                    for k in 0..n {
+                        let d = (t.y[(k + 5) * 3 + i] - base.y[(k + 5) * 3 + i]) / eps;
+                        err = err.max((d - hij[k]).abs());
+                    }
+                    if i == j {
+                        assert!(peak > 0.0);
+                    }
+                    let scale = h[(j * 3 + j) * n..(j * 3 + j + 1) * n]
+                        .iter()
+                        .fold(0.0f64, |a, b| a.max(b.abs()));
+                    assert!(
+                        err <= 1e-4 * scale,
+                        "{fid:?} h{i}{j}: err {err:e} vs peak {scale:e}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn unstable_gains_are_rejected_with_the_axis() {
+        let mut p = Params::default();
+        p.bw_z = 700.0;
+        p.lp_ratio = 3.0;
+        let e = WireBonder::new(p, Fidelity::Realistic, InputMode::Force, 0).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            matches!(e, PlantError::UnstableLoop { axis: "Z", .. }),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn divergence_names_axis_and_sample() {
+        let w = wb(Fidelity::Rigid);
+        let r = hold(&w, 500);
+        let mut f = vec![0.0; r.len()];
+        for k in 10..500 {
+            f[3 * k + 1] = 1e6; // saturates at fy_max: a constant 300 N push
+        }
+        let Err(e) = w.run(&r, &f, 0) else {
+            panic!("no divergence")
+        };
+        assert!(matches!(e, PlantError::Diverged { axis: "Y", .. }), "{e}");
+        let mut bad = r.clone();
+        bad[7] = f64::NAN;
+        let e = w.run(&bad, &vec![0.0; r.len()], 0).unwrap_err();
+        assert!(e.to_string().contains("sample 2, channel 1"), "{e}");
+    }
+
+    #[test]
+    fn seeded_noise_is_deterministic() {
+        let w = wb(Fidelity::Realistic);
+        let r = hold(&w, 300);
+        let f = vec![0.0; r.len()];
+        let a = w.run(&r, &f, 3).unwrap();
+        let b = wb(Fidelity::Realistic).run(&r, &f, 3).unwrap();
+        let c = w.run(&r, &f, 4).unwrap();
+        assert_eq!(a, b);
+        assert_ne!(a.y, c.y);
+    }
+
+    #[test]
+    fn equilibrium_balances_spring_and_gravity() {
+        for fid in [Fidelity::Rigid, Fidelity::Realistic] {
+            let w = wb(fid);
+            let g = -w.equilibrium_z() / w.params().l;
+            assert!(w.model().hold_torque(g).abs() < 1e-12);
+            assert!(g > 0.01 && g < 0.05, "{g}");
+        }
+    }
+
+    #[test]
+    fn rigid_open_loop_matches_inverse_dynamics() {
+        // Constant acceleration of X from rest: x = a t²/2 exactly (RK4 is exact here).
+        let w = wb(Fidelity::Rigid);
+        let mx = w.model().mx;
+        let g = -w.equilibrium_z() / w.params().l;
+        let u: Vec<f64> = (0..100).flat_map(|_| [mx * 2.0, 0.0, 0.0]).collect();
+        let y = w
+            .simulate_open_loop(&u, [0.0, 0.0, g, 0.0, 0.0, 0.0])
+            .unwrap();
+        let t = 100.0 / w.fs();
+        assert!((y[300] - t * t).abs() < 1e-14);
+        assert!((y[302] - w.equilibrium_z()).abs() < 1e-13);
+    }
+}
