@@ -10,6 +10,7 @@ from __future__ import annotations
 from ._errors import ExcitationError
 from ._milc import __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
+from . import wirebonder  # noqa: E402  (the virtual wire bonder: milc.wirebonder)
 
 __all__ = [
     "BlockToeplitz",
@@ -18,4 +19,5 @@ __all__ = [
     "lift",
     "markov_parameters",
     "unlift",
+    "wirebonder",
 ]

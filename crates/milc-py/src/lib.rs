@@ -21,6 +21,7 @@
 
 mod error;
 mod operator;
+mod plant;
 
 use pyo3::prelude::*;
 
@@ -30,5 +31,6 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<operator::PyBlockToeplitz>()?;
     m.add_function(wrap_pyfunction!(operator::direct_max_len, m)?)?;
+    plant::register(m)?;
     Ok(())
 }
