@@ -12,7 +12,7 @@ per-axis feedback, simulated in Rust (``milc._milc``): ZOH inputs, fixed-step RK
   (:meth:`WireBonder.process_sensitivity`).
 
 ``fidelity="rigid"`` is exactly (A.1) under feedback. ``fidelity="realistic"`` adds what real
-stages have and the basis functions miss: viscous and (tanh-smoothed) Coulomb friction, a cubic
+stages have and the basis functions miss: viscous and (smoothed) Coulomb friction, a cubic
 pivot-stiffness polynomial, one flexible mode per axis between actuator and sensor, weak
 cross-axis modal coupling, a fractional input delay, position-dependent force ripple, motor
 constants of the plant that differ from the nominal ones, encoder quantisation and seeded
@@ -124,7 +124,7 @@ class Params:
     kvz: float = 2e-3
     """Viscous friction of the pivot in N·m·s/rad."""
     friction_coulomb_on: bool = True
-    """Realistic: Coulomb friction on (smoothed: fc·tanh(v/v_c))."""
+    """Realistic: Coulomb friction on, smoothed: fc·x/√(1 + x²) with x = v/v_c."""
     fcx: float = 0.4
     """Coulomb friction of X in N."""
     fcy: float = 0.3

@@ -184,7 +184,12 @@ impl Model {
     /// The vector field ṡ = F(s, u) for a plant input `u` held constant.
     #[inline]
     pub fn rhs(&self, s: &State, u: &Vector3<f64>) -> State {
-        let fac = self.force_factor(s);
+        self.rhs_with(s, u, &self.force_factor(s))
+    }
+
+    /// The vector field with the input-to-force factor (motor constant × ripple) given.
+    #[inline]
+    pub fn rhs_with(&self, s: &State, u: &Vector3<f64>, fac: &[f64; 3]) -> State {
         let v = [s[3], s[4], s[5]];
         let mut f = [u[0] * fac[0], u[1] * fac[1], u[2] * fac[2]];
         for i in 0..3 {
@@ -192,7 +197,9 @@ impl Model {
                 f[i] -= self.kv[i] * v[i];
             }
             if self.fc[i] != 0.0 {
-                f[i] -= self.fc[i] * (v[i] * self.inv_vc[i]).tanh();
+                // Smoothed sign: x/√(1 + x²) (C∞, like tanh, but cheaper).
+                let x = v[i] * self.inv_vc[i];
+                f[i] -= self.fc[i] * x / (1.0 + x * x).sqrt();
             }
         }
         let (sg, cg) = s[2].sin_cos();
@@ -273,13 +280,16 @@ impl Model {
     }
 }
 
-/// One fixed RK4 step of length `h` with the input held constant.
+/// One fixed RK4 step of length `h` with the input held constant. The force-ripple factor is
+/// evaluated once per step, at its start (it changes by a relative ~v·h/pitch ≈ 1e-3 of a
+/// 1 % ripple within a step); everything else is evaluated at each stage.
 #[inline]
 pub fn rk4_step(m: &Model, s: &State, u: &Vector3<f64>, h: f64) -> State {
-    let k1 = m.rhs(s, u);
-    let k2 = m.rhs(&(s + k1 * (0.5 * h)), u);
-    let k3 = m.rhs(&(s + k2 * (0.5 * h)), u);
-    let k4 = m.rhs(&(s + k3 * h), u);
+    let fac = m.force_factor(s);
+    let k1 = m.rhs_with(s, u, &fac);
+    let k2 = m.rhs_with(&(s + k1 * (0.5 * h)), u, &fac);
+    let k3 = m.rhs_with(&(s + k2 * (0.5 * h)), u, &fac);
+    let k4 = m.rhs_with(&(s + k3 * h), u, &fac);
     s + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
 }
 

@@ -179,7 +179,7 @@ params! {
     kvy: f64 = 6.0,
     /// Viscous friction of the pivot in N·m·s/rad.
     kvz: f64 = 2e-3,
-    /// Realistic: Coulomb friction on (smoothed: fc·tanh(v/v_c)).
+    /// Realistic: Coulomb friction on, smoothed: fc·x/√(1 + x²) with x = v/v_c.
     friction_coulomb_on: bool = true,
     /// Coulomb friction of X in N.
     fcx: f64 = 0.4,

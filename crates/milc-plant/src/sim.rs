@@ -42,7 +42,7 @@ impl Ring {
     }
 }
 
-/// Standard normal numbers from ChaCha8 (Box–Muller), deterministic per (seed, stream).
+/// Standard normal numbers from ChaCha8 (polar method), deterministic per (seed, stream).
 #[derive(Debug)]
 struct Gauss {
     rng: ChaCha8Rng,
@@ -59,15 +59,22 @@ impl Gauss {
     fn uniform(&mut self) -> f64 {
         ((self.rng.next_u64() >> 11) as f64 + 0.5) * (1.0 / (1u64 << 53) as f64)
     }
+    /// Marsaglia's polar method: two normals per accepted pair, no trigonometry.
     #[inline]
     fn next(&mut self) -> f64 {
         if let Some(z) = self.spare.take() {
             return z;
         }
-        let r = (-2.0 * self.uniform().ln()).sqrt();
-        let (s, c) = (std::f64::consts::TAU * self.uniform()).sin_cos();
-        self.spare = Some(r * s);
-        r * c
+        loop {
+            let a = 2.0 * self.uniform() - 1.0;
+            let b = 2.0 * self.uniform() - 1.0;
+            let q = a * a + b * b;
+            if q < 1.0 && q > 0.0 {
+                let m = (-2.0 * q.ln() / q).sqrt();
+                self.spare = Some(b * m);
+                return a * m;
+            }
+        }
     }
 }
 
