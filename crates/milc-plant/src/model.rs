@@ -77,6 +77,10 @@ pub struct Model {
     pub kv: [f64; 3],
     pub fc: [f64; 3],
     pub inv_vc: [f64; 3],
+    /// Any Coulomb friction present.
+    pub coulomb: bool,
+    /// 1/mx.
+    pub inv_mx: f64,
     pub flexible: bool,
     /// Mode angular frequencies (rad/s).
     pub wm: [f64; 3],
@@ -120,7 +124,14 @@ impl Model {
             bmode[(i, i)] = rho;
         }
         let tau = std::f64::consts::TAU;
+        let fc = [
+            on(p.friction_coulomb_on, p.fcx),
+            on(p.friction_coulomb_on, p.fcy),
+            on(p.friction_coulomb_on, p.fcz),
+        ];
         Model {
+            coulomb: fc.iter().any(|&v| v != 0.0),
+            inv_mx: 1.0 / (p.m1 + p.m2 + p.m3),
             mx: p.m1 + p.m2 + p.m3,
             my: p.m2 + p.m3,
             m3: p.m3,
@@ -140,11 +151,7 @@ impl Model {
                 on(p.friction_viscous_on, p.kvy),
                 on(p.friction_viscous_on, p.kvz),
             ],
-            fc: [
-                on(p.friction_coulomb_on, p.fcx),
-                on(p.friction_coulomb_on, p.fcy),
-                on(p.friction_coulomb_on, p.fcz),
-            ],
+            fc,
             inv_vc: [1.0 / p.coulomb_v, 1.0 / p.coulomb_v, 1.0 / p.coulomb_w],
             flexible,
             wm: [tau * p.mode_x, tau * p.mode_y, tau * p.mode_z],
@@ -173,9 +180,9 @@ impl Model {
     pub fn force_factor(&self, s: &State) -> [f64; 3] {
         let mut f = self.in_gain;
         if self.ripple != 0.0 {
-            let pos = [s[0], s[1], -self.l * s[2]];
+            let a = self.ripple_angles(s);
             for i in 0..3 {
-                f[i] *= 1.0 + self.ripple * (self.ripple_k * pos[i] + RIPPLE_PHASE[i]).sin();
+                f[i] *= 1.0 + self.ripple * a[i].sin();
             }
         }
         f
@@ -184,35 +191,52 @@ impl Model {
     /// The vector field ṡ = F(s, u) for a plant input `u` held constant.
     #[inline]
     pub fn rhs(&self, s: &State, u: &Vector3<f64>) -> State {
-        self.rhs_with(s, u, &self.force_factor(s))
+        let (sg, cg) = s[2].sin_cos();
+        self.rhs_core(s, u, &self.force_factor(s), sg, cg)
     }
 
-    /// The vector field with the input-to-force factor (motor constant × ripple) given.
-    #[inline]
-    pub fn rhs_with(&self, s: &State, u: &Vector3<f64>, fac: &[f64; 3]) -> State {
+    /// The vector field with the input-to-force factor (motor constant × ripple) and
+    /// (sin γ, cos γ) given.
+    #[inline(always)]
+    pub fn rhs_core(&self, s: &State, u: &Vector3<f64>, fac: &[f64; 3], sg: f64, cg: f64) -> State {
         let v = [s[3], s[4], s[5]];
         let mut f = [u[0] * fac[0], u[1] * fac[1], u[2] * fac[2]];
         for i in 0..3 {
-            if self.kv[i] != 0.0 {
-                f[i] -= self.kv[i] * v[i];
-            }
-            if self.fc[i] != 0.0 {
-                // Smoothed sign: x/√(1 + x²) (C∞, like tanh, but cheaper).
-                let x = v[i] * self.inv_vc[i];
-                f[i] -= self.fc[i] * x / (1.0 + x * x).sqrt();
-            }
+            f[i] -= self.kv[i] * v[i];
         }
-        let (sg, cg) = s[2].sin_cos();
         let m3 = self.m3;
         let h = m3 * (self.by * sg + self.bz * cg);
         let c = self.by * cg - self.bz * sg;
+        let det = self.my * self.inertia - h * h;
+        // One division per evaluation: 1/det and, for Coulomb friction, 1/√(1 + x_i²).
+        let inv_det = if self.coulomb {
+            // Smoothed sign x/√(1 + x²), x = v/v_c (C∞ like tanh, cheaper).
+            let x = [
+                v[0] * self.inv_vc[0],
+                v[1] * self.inv_vc[1],
+                v[2] * self.inv_vc[2],
+            ];
+            let q = [
+                (1.0 + x[0] * x[0]).sqrt(),
+                (1.0 + x[1] * x[1]).sqrt(),
+                (1.0 + x[2] * x[2]).sqrt(),
+            ];
+            let q01 = q[0] * q[1];
+            let inv = 1.0 / (det * q01 * q[2]);
+            let dq2 = det * q[2];
+            f[0] -= self.fc[0] * x[0] * (inv * dq2 * q[1]);
+            f[1] -= self.fc[1] * x[1] * (inv * dq2 * q[0]);
+            f[2] -= self.fc[2] * x[2] * (inv * det * q01);
+            inv * q01 * q[2]
+        } else {
+            1.0 / det
+        };
         // (A.1) solved for the accelerations: x decoupled; (y, γ) through the 2×2 mass matrix.
-        let ax = f[0] / self.mx;
+        let ax = f[0] * self.inv_mx;
         let ry = f[1] - m3 * v[2] * v[2] * c;
         let rz = f[2] + m3 * self.g * c - self.spring(s[2]);
-        let det = self.my * self.inertia - h * h;
-        let ay = (self.inertia * ry - h * rz) / det;
-        let ag = (self.my * rz - h * ry) / det;
+        let ay = (self.inertia * ry - h * rz) * inv_det;
+        let ag = (self.my * rz - h * ry) * inv_det;
         let mut d = State::zeros();
         d[0] = v[0];
         d[1] = v[1];
@@ -230,6 +254,16 @@ impl Model {
             }
         }
         d
+    }
+
+    /// Ripple angles 2π·pos/pitch + φ of the three axes at state `s`.
+    #[inline]
+    pub fn ripple_angles(&self, s: &State) -> [f64; 3] {
+        [
+            self.ripple_k * s[0] + RIPPLE_PHASE[0],
+            self.ripple_k * s[1] + RIPPLE_PHASE[1],
+            self.ripple_k * (-self.l * s[2]) + RIPPLE_PHASE[2],
+        ]
     }
 
     /// Sensor outputs [x + ηx, y + ηy, −l·γ + ηz].
@@ -280,16 +314,38 @@ impl Model {
     }
 }
 
-/// One fixed RK4 step of length `h` with the input held constant. The force-ripple factor is
-/// evaluated once per step, at its start (it changes by a relative ~v·h/pitch ≈ 1e-3 of a
-/// 1 % ripple within a step); everything else is evaluated at each stage.
-#[inline]
-pub fn rk4_step(m: &Model, s: &State, u: &Vector3<f64>, h: f64) -> State {
-    let fac = m.force_factor(s);
-    let k1 = m.rhs_with(s, u, &fac);
-    let k2 = m.rhs_with(&(s + k1 * (0.5 * h)), u, &fac);
-    let k3 = m.rhs_with(&(s + k2 * (0.5 * h)), u, &fac);
-    let k4 = m.rhs_with(&(s + k3 * h), u, &fac);
+/// (sin(a + d), cos(a + d)) from (sin a, cos a) for a small shift `d`: the angle-addition
+/// formula with the Taylor series of sin d and cos d to d⁷ and d⁸ (truncation below 1e-21
+/// for |d| <= 0.02); larger shifts are evaluated directly.
+#[inline(always)]
+pub fn sincos_shift(a: f64, sa: f64, ca: f64, d: f64) -> (f64, f64) {
+    if d.abs() > 0.02 {
+        return (a + d).sin_cos();
+    }
+    let d2 = d * d;
+    let sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)));
+    let cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
+    (sa * cd + ca * sd, ca * cd - sa * sd)
+}
+
+/// One fixed RK4 step of length `h` with the input held constant and the force factor `fac`
+/// (motor constant × ripple) evaluated at the start of the step (the ripple changes by a
+/// relative ~v·h/pitch ≈ 1e-3 of a 1 % ripple within a step). sin γ and cos γ are exact at
+/// every stage (angle addition from the step's start).
+#[inline(always)]
+pub fn rk4_step(m: &Model, s: &State, u: &Vector3<f64>, h: f64, fac: &[f64; 3]) -> State {
+    let g0 = s[2];
+    let (sg0, cg0) = g0.sin_cos();
+    let k1 = m.rhs_core(s, u, fac, sg0, cg0);
+    let s2 = s + k1 * (0.5 * h);
+    let (sg, cg) = sincos_shift(g0, sg0, cg0, s2[2] - g0);
+    let k2 = m.rhs_core(&s2, u, fac, sg, cg);
+    let s3 = s + k2 * (0.5 * h);
+    let (sg, cg) = sincos_shift(g0, sg0, cg0, s3[2] - g0);
+    let k3 = m.rhs_core(&s3, u, fac, sg, cg);
+    let s4 = s + k3 * h;
+    let (sg, cg) = sincos_shift(g0, sg0, cg0, s4[2] - g0);
+    let k4 = m.rhs_core(&s4, u, fac, sg, cg);
     s + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
 }
 

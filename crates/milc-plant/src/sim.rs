@@ -8,7 +8,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::control::{AxisController, Design};
 use crate::error::{invalid_arg, PlantError, Result, AXES};
-use crate::model::{rk4_step, Fidelity, InputMode, Model, State};
+use crate::model::{rk4_step, sincos_shift, Fidelity, InputMode, Model, State};
 use crate::params::Params;
 
 /// Ring buffer of the last plant inputs (age 0 = newest).
@@ -110,6 +110,9 @@ pub struct WireBonder {
 struct PlantSim<'a> {
     m: &'a Model,
     s: State,
+    /// Ripple angles and their sines/cosines at the last RK4 step start of this sample.
+    rip: [[f64; 3]; 3],
+    rip_valid: bool,
     ring: Ring,
     d_int: usize,
     /// (length, substeps) of the segments within a sample: older input first.
@@ -131,6 +134,8 @@ impl<'a> PlantSim<'a> {
         PlantSim {
             m: &w.model,
             s,
+            rip: [[0.0; 3]; 3],
+            rip_valid: false,
             ring: Ring::new(w.delay_int + 2, hist),
             d_int: w.delay_int,
             seg,
@@ -138,24 +143,72 @@ impl<'a> PlantSim<'a> {
         }
     }
 
+    /// Force factor at the current state: sines of the ripple angles are evaluated directly
+    /// at the first step of each sample and by angle addition at the following steps.
+    #[inline(always)]
+    fn factor(&mut self) -> [f64; 3] {
+        let m = self.m;
+        let mut f = m.in_gain;
+        if m.ripple == 0.0 {
+            return f;
+        }
+        let a = m.ripple_angles(&self.s);
+        let mut sn = [0.0; 3];
+        for i in 0..3 {
+            let (si, ci) = if self.rip_valid {
+                sincos_shift(
+                    self.rip[0][i],
+                    self.rip[1][i],
+                    self.rip[2][i],
+                    a[i] - self.rip[0][i],
+                )
+            } else {
+                a[i].sin_cos()
+            };
+            self.rip[0][i] = a[i];
+            self.rip[1][i] = si;
+            self.rip[2][i] = ci;
+            sn[i] = si;
+        }
+        self.rip_valid = true;
+        for i in 0..3 {
+            f[i] *= 1.0 + m.ripple * sn[i];
+        }
+        f
+    }
+
     /// Apply `u` from now on (after the delay) and integrate one sample.
     #[inline]
     fn advance(&mut self, u: Vector3<f64>) {
         self.ring.push(u);
+        self.rip_valid = false;
         if self.frac {
             let (h, n) = self.seg[0];
             let uo = self.ring.get(self.d_int + 1);
             let hs = h / n as f64;
             for _ in 0..n {
-                self.s = rk4_step(self.m, &self.s, &uo, hs);
+                let fac = self.factor();
+                self.s = rk4_step(self.m, &self.s, &uo, hs, &fac);
             }
         }
         let (h, n) = self.seg[1];
         let un = self.ring.get(self.d_int);
         let hs = h / n as f64;
         for _ in 0..n {
-            self.s = rk4_step(self.m, &self.s, &un, hs);
+            let fac = self.factor();
+            self.s = rk4_step(self.m, &self.s, &un, hs, &fac);
         }
+    }
+}
+
+/// Round to the nearest integer (ties to even) without a libm call: exact for |x| < 2^51.
+#[inline(always)]
+fn round_fast(x: f64) -> f64 {
+    const M: f64 = 6_755_399_441_055_744.0; // 1.5 · 2^52
+    if x.abs() < 1e15 {
+        (x + M) - M
+    } else {
+        x.round()
     }
 }
 
@@ -336,7 +389,7 @@ impl WireBonder {
             }
             if quant {
                 for i in 0..3 {
-                    y[i] = (y[i] * inv_res).round() * res;
+                    y[i] = round_fast(y[i] * inv_res) * res;
                 }
             }
             let mut u = Vector3::zeros();

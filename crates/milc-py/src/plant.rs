@@ -116,7 +116,9 @@ impl PyWireBonder {
             ))
         })?;
         let inp = InputMode::parse(input).ok_or_else(|| {
-            PyValueError::new_err(format!("input: expected 'force' or 'current', got {input:?}"))
+            PyValueError::new_err(format!(
+                "input: expected 'force' or 'current', got {input:?}"
+            ))
         })?;
         let inner = WireBonder::new(p, fid, inp, seed).map_err(PyPlantError)?;
         Ok(PyWireBonder { inner })

@@ -1,0 +1,233 @@
+"""Closed-loop throughput of the virtual wire bonder: Rust core vs a per-sample NumPy/SciPy loop.
+
+Both simulate the *same* realistic model (A.1 plus friction, stiffness polynomial, flexible
+modes with cross coupling, 0.7-sample input delay, force ripple, motor mismatch, encoder
+quantisation and noise) with fixed-step RK4, 2 substeps per sample, and the same discrete
+PID + lead + low-pass controllers. The NumPy loop is checked against the Rust result first
+(noise and quantisation off), then both are timed with every effect on. One core: the Rust
+simulation is single-threaded.
+
+Run: python benches/bench_plant.py [--samples N] [--numpy-samples M]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+from scipy import signal
+
+from milc.wirebonder import AB383_LIKE, Params, WireBonder
+
+
+def septic(t, t0, dur, dist):
+    tau = np.clip((t - t0) / dur, 0.0, 1.0)
+    return dist * (35 * tau**4 - 84 * tau**5 + 70 * tau**6 - 20 * tau**7)
+
+
+def reference(wb: WireBonder, n: int) -> np.ndarray:
+    """Back-and-forth point-to-point moves (X 3 mm, Y 2 mm, Z 2 mm), 80 ms per cycle."""
+    t = np.arange(n) / wb.fs
+    tc = np.mod(t, 0.08)
+    r = np.zeros((n, 3))
+    r[:, 0] = septic(tc, 0.005, 0.025, 3e-3) - septic(tc, 0.045, 0.025, 3e-3)
+    r[:, 1] = septic(tc, 0.007, 0.020, 2e-3) - septic(tc, 0.047, 0.020, 2e-3)
+    r[:, 2] = wb.equilibrium_z() + septic(tc, 0.010, 0.010, 2e-3) - septic(tc, 0.050, 0.010, 2e-3)
+    return r
+
+
+class NumpyWireBonder:
+    """A straightforward NumPy/SciPy implementation of the same realistic closed loop."""
+
+    def __init__(self, p: Params):
+        self.p = p
+        ts = 1.0 / p.fs
+        self.ts = ts
+        self.mx, self.my = p.m1 + p.m2 + p.m3, p.m2 + p.m3
+        self.inertia = p.i3xx + p.m3 * (p.b32y**2 + p.b32z**2)
+        on = lambda sw, v: v if sw else 0.0  # noqa: E731
+        self.k = np.array(
+            [
+                on(p.stiffness_poly_on, p.k_gamma0),
+                p.k_gamma,
+                on(p.stiffness_poly_on, p.k_gamma2),
+                on(p.stiffness_poly_on, p.k_gamma3),
+            ]
+        )
+        self.kv = np.array([p.kvx, p.kvy, p.kvz]) * p.friction_viscous_on
+        self.fc = np.array([p.fcx, p.fcy, p.fcz]) * p.friction_coulomb_on
+        self.inv_vc = 1.0 / np.array([p.coulomb_v, p.coulomb_v, p.coulomb_w])
+        self.flex = p.flexible_on
+        self.wm = 2 * np.pi * np.array([p.mode_x, p.mode_y, p.mode_z])
+        cross = p.mode_cross if (p.flexible_on and p.cross_coupling_on) else 0.0
+        self.bmode = np.full((3, 3), cross)
+        np.fill_diagonal(self.bmode, p.mode_rho if p.flexible_on else 0.0)
+        self.ripple = p.ripple if p.ripple_on else 0.0
+        self.ripple_k = 2 * np.pi / p.ripple_pitch
+        self.phase = np.array([0.0, 1.1, 2.3])
+        mism = np.array([p.kx_mismatch, p.ky_mismatch, p.kz_mismatch]) * p.motor_mismatch_on
+        self.in_gain = 1.0 + mism
+        self.sat = np.array([p.fx_max, p.fy_max, p.a * p.fz_max])
+        d = p.delay_samples if p.delay_on else 0.0
+        self.d_int = int(math.floor(d))
+        self.d_frac = d - self.d_int
+        # controllers: PI × lead × low-pass per axis, Tustin (scipy.signal.bilinear)
+        gains = [1.0 / self.mx, 1.0 / self.my, -p.l / self.inertia]
+        self.gain = np.zeros(3)
+        self.secs = []  # per section: (n0, n1, n2, d1, d2) arrays over the 3 axes
+        per_axis = []
+        for bw, g in zip((p.bw_x, p.bw_y, p.bw_z), gains):
+            wc = 2 * np.pi * bw
+            wi, wz, wp, wl = p.int_ratio * wc, wc / p.lead_ratio, wc * p.lead_ratio, p.lp_ratio * wc
+            tfs = [([1.0, wi], [1.0, 0.0]), ([1 / wz, 1.0], [1 / wp, 1.0]),
+                   ([wl**2], [1.0, 2 * p.lp_zeta * wl, wl**2])]
+            c0 = np.prod([np.polyval(b, 1j * wc) / np.polyval(a, 1j * wc) for b, a in tfs])
+            self.gain[len(per_axis)] = np.sign(g) / (abs(g) / wc**2 * abs(c0))
+            sec = []
+            for b, a in tfs:
+                bz, az = signal.bilinear(b, a, fs=p.fs)
+                bz = np.pad(bz / az[0], (0, 3 - len(bz)))
+                az = np.pad(az / az[0], (0, 3 - len(az)))
+                sec.append((bz, az))
+            per_axis.append(sec)
+        for s in range(3):
+            nn = np.array([per_axis[i][s][0] for i in range(3)])  # (3 axes, 3)
+            dd = np.array([per_axis[i][s][1] for i in range(3)])
+            self.secs.append((nn[:, 0], nn[:, 1], nn[:, 2], dd[:, 1], dd[:, 2]))
+
+    def spring(self, g):
+        k = self.k
+        return k[0] + g * (k[1] + g * (k[2] + g * k[3]))
+
+    def hold_torque(self, g):
+        p = self.p
+        return self.spring(g) - p.m3 * p.g * (p.b32y * math.cos(g) - p.b32z * math.sin(g))
+
+    def factor(self, s):
+        pos = np.array([s[0], s[1], -self.p.l * s[2]])
+        return self.in_gain * (1.0 + self.ripple * np.sin(self.ripple_k * pos + self.phase))
+
+    def rhs(self, s, u, fac):
+        p = self.p
+        v = s[3:6]
+        x = v * self.inv_vc
+        f = u * fac - self.kv * v - self.fc * x / np.sqrt(1.0 + x * x)
+        sg, cg = math.sin(s[2]), math.cos(s[2])
+        h = p.m3 * (p.b32y * sg + p.b32z * cg)
+        c = p.b32y * cg - p.b32z * sg
+        ax = f[0] / self.mx
+        ry = f[1] - p.m3 * v[2] ** 2 * c
+        rz = f[2] + p.m3 * p.g * c - self.spring(s[2])
+        det = self.my * self.inertia - h * h
+        ay = (self.inertia * ry - h * rz) / det
+        ag = (self.my * rz - h * ry) / det
+        d = np.empty(12)
+        d[0:3] = v
+        d[3:6] = ax, ay, ag
+        if self.flex:
+            drive = self.bmode @ np.array([ax, ay, -p.l * ag])
+            d[6:9] = s[9:12]
+            d[9:12] = drive - 2 * p.mode_zeta * self.wm * s[9:12] - self.wm**2 * s[6:9]
+        else:
+            d[6:12] = 0.0
+        return d
+
+    def rk4(self, s, u, h):
+        fac = self.factor(s)
+        k1 = self.rhs(s, u, fac)
+        k2 = self.rhs(s + 0.5 * h * k1, u, fac)
+        k3 = self.rhs(s + 0.5 * h * k2, u, fac)
+        k4 = self.rhs(s + h * k3, u, fac)
+        return s + (h / 6.0) * (k1 + 2 * (k2 + k3) + k4)
+
+    def run(self, r, f, seed=0):
+        p = self.p
+        n = r.shape[0]
+        rng = np.random.default_rng(seed)
+        s = np.zeros(12)
+        s[0], s[1], s[2] = r[0, 0], r[0, 1], -r[0, 2] / p.l
+        hold = np.array([0.0, 0.0, self.hold_torque(s[2]) / self.factor(s)[2]])
+        # controllers at rest with output hold − f(0)
+        state = []
+        out = hold - f[0]
+        x = np.zeros(3)
+        for n0, _n1, n2, _d1, d2 in self.secs:
+            state.append([out - n0 * x, n2 * x - d2 * out])
+            x = out
+        ring = [hold.copy() for _ in range(self.d_int + 2)]
+        if self.d_frac > 0:
+            n1 = max(1, round(p.substeps * self.d_frac))
+            segs = [(self.d_frac * self.ts, n1, self.d_int + 1),
+                    ((1 - self.d_frac) * self.ts, max(1, p.substeps - n1), self.d_int)]
+        else:
+            segs = [(self.ts, p.substeps, self.d_int)]
+        y_out = np.empty((n, 3))
+        noise = p.noise_std if p.noise_on else 0.0
+        res = p.encoder_res
+        for k in range(n):
+            y = np.array([s[0] + s[6], s[1] + s[7], -p.l * s[2] + s[8]])
+            if noise:
+                y = y + noise * rng.standard_normal(3)
+            if p.quantization_on:
+                y = np.round(y / res) * res
+            e = r[k] - y
+            x = self.gain * e
+            for (n0, n1, n2, d1, d2), st in zip(self.secs, state):
+                yy = n0 * x + st[0]
+                st[0] = n1 * x - d1 * yy + st[1]
+                st[1] = n2 * x - d2 * yy
+                x = yy
+            u = np.clip(x + f[k], -self.sat, self.sat)
+            ring.insert(0, u)
+            ring.pop()
+            for h, ns, age in segs:
+                for _ in range(ns):
+                    s = self.rk4(s, ring[age], h / ns)
+            y_out[k] = y
+        return y_out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=2_000_000, help="samples for the Rust run")
+    ap.add_argument("--numpy-samples", type=int, default=20_000, help="samples for NumPy")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+
+    p = AB383_LIKE  # realistic, every effect on, RK4 with p.substeps = 2 substeps
+    assert p.substeps == 2
+    wb = WireBonder(p, fidelity="realistic")
+    ref = NumpyWireBonder(p)
+
+    # 1. same model: compare with noise and quantisation off
+    pq = p.replace(noise_on=False, quantization_on=False)
+    r = reference(wb, 2000)
+    y_rust = WireBonder(pq, fidelity="realistic").run(r).y
+    y_np = NumpyWireBonder(pq).run(r, np.zeros_like(r))
+    dev = np.abs(y_rust - y_np).max() / np.abs(r - r[0]).max()
+    print(f"same model: max |y_rust − y_numpy| / stroke = {dev:.1e} over 2000 samples")
+    assert dev < 1e-9, dev
+
+    # 2. throughput
+    r = reference(wb, args.samples)
+    f = np.zeros_like(r)
+    best = math.inf
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        wb.run(r, f)
+        best = min(best, time.perf_counter() - t0)
+    rust = args.samples / best
+    rn = reference(wb, args.numpy_samples)
+    t0 = time.perf_counter()
+    ref.run(rn, np.zeros_like(rn))
+    numpy_rate = args.numpy_samples / (time.perf_counter() - t0)
+    print("closed-loop simulation, realistic fidelity, RK4 with 2 substeps, one core")
+    print(f"  milc (Rust)      {rust / 1e6:8.3f} M samples/s  ({args.samples} samples, best of {args.repeat})")
+    print(f"  NumPy/SciPy loop {numpy_rate / 1e3:8.3f} k samples/s  ({args.numpy_samples} samples)")
+    print(f"  ratio            {rust / numpy_rate:8.0f} x")
+
+
+if __name__ == "__main__":
+    main()
