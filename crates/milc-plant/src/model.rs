@@ -331,12 +331,18 @@ pub fn sincos_shift(a: f64, sa: f64, ca: f64, d: f64) -> (f64, f64) {
 /// One fixed RK4 step of length `h` with the input held constant and the force factor `fac`
 /// (motor constant × ripple) evaluated at the start of the step (the ripple changes by a
 /// relative ~v·h/pitch ≈ 1e-3 of a 1 % ripple within a step). sin γ and cos γ are exact at
-/// every stage (angle addition from the step's start).
+/// every stage, by angle addition from the reference `(g0, sin g0, cos g0)` (a recent γ).
 #[inline(always)]
-pub fn rk4_step(m: &Model, s: &State, u: &Vector3<f64>, h: f64, fac: &[f64; 3]) -> State {
-    let g0 = s[2];
-    let (sg0, cg0) = g0.sin_cos();
-    let k1 = m.rhs_core(s, u, fac, sg0, cg0);
+pub fn rk4_step_ref(
+    m: &Model,
+    s: &State,
+    u: &Vector3<f64>,
+    h: f64,
+    fac: &[f64; 3],
+    (g0, sg0, cg0): (f64, f64, f64),
+) -> State {
+    let (sg, cg) = sincos_shift(g0, sg0, cg0, s[2] - g0);
+    let k1 = m.rhs_core(s, u, fac, sg, cg);
     let s2 = s + k1 * (0.5 * h);
     let (sg, cg) = sincos_shift(g0, sg0, cg0, s2[2] - g0);
     let k2 = m.rhs_core(&s2, u, fac, sg, cg);
@@ -347,6 +353,13 @@ pub fn rk4_step(m: &Model, s: &State, u: &Vector3<f64>, h: f64, fac: &[f64; 3]) 
     let (sg, cg) = sincos_shift(g0, sg0, cg0, s4[2] - g0);
     let k4 = m.rhs_core(&s4, u, fac, sg, cg);
     s + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
+}
+
+/// One fixed RK4 step (see [`rk4_step_ref`]) with the force factor at the start of the step.
+#[inline]
+pub fn rk4_step(m: &Model, s: &State, u: &Vector3<f64>, h: f64) -> State {
+    let (sg, cg) = s[2].sin_cos();
+    rk4_step_ref(m, s, u, h, &m.force_factor(s), (s[2], sg, cg))
 }
 
 /// The rigid-body inverse dynamics (A.1): the generalised forces `[Fx, Fy, a·Fz]` that move

@@ -8,7 +8,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::control::{AxisController, Design};
 use crate::error::{invalid_arg, PlantError, Result, AXES};
-use crate::model::{rk4_step, sincos_shift, Fidelity, InputMode, Model, State};
+use crate::model::{rk4_step_ref, sincos_shift, Fidelity, InputMode, Model, State};
 use crate::params::Params;
 
 /// Ring buffer of the last plant inputs (age 0 = newest).
@@ -112,7 +112,9 @@ struct PlantSim<'a> {
     s: State,
     /// Ripple angles and their sines/cosines at the last RK4 step start of this sample.
     rip: [[f64; 3]; 3],
-    rip_valid: bool,
+    gam: (f64, f64, f64),
+    fresh: bool,
+    count: u32,
     ring: Ring,
     d_int: usize,
     /// (length, substeps) of the segments within a sample: older input first.
@@ -135,7 +137,9 @@ impl<'a> PlantSim<'a> {
             m: &w.model,
             s,
             rip: [[0.0; 3]; 3],
-            rip_valid: false,
+            gam: (0.0, 0.0, 1.0),
+            fresh: true,
+            count: 0,
             ring: Ring::new(w.delay_int + 2, hist),
             d_int: w.delay_int,
             seg,
@@ -143,8 +147,9 @@ impl<'a> PlantSim<'a> {
         }
     }
 
-    /// Force factor at the current state: sines of the ripple angles are evaluated directly
-    /// at the first step of each sample and by angle addition at the following steps.
+    /// Force factor at the current state. The sines of the ripple angles come from a cache
+    /// refreshed by direct evaluation every [`REFRESH`] samples and by angle addition in
+    /// between (exact to rounding; the refresh bounds the accumulation).
     #[inline(always)]
     fn factor(&mut self) -> [f64; 3] {
         let m = self.m;
@@ -153,53 +158,74 @@ impl<'a> PlantSim<'a> {
             return f;
         }
         let a = m.ripple_angles(&self.s);
-        let mut sn = [0.0; 3];
         for i in 0..3 {
-            let (si, ci) = if self.rip_valid {
+            let (si, ci) = if self.fresh {
+                a[i].sin_cos()
+            } else {
                 sincos_shift(
                     self.rip[0][i],
                     self.rip[1][i],
                     self.rip[2][i],
                     a[i] - self.rip[0][i],
                 )
-            } else {
-                a[i].sin_cos()
             };
             self.rip[0][i] = a[i];
             self.rip[1][i] = si;
             self.rip[2][i] = ci;
-            sn[i] = si;
-        }
-        self.rip_valid = true;
-        for i in 0..3 {
-            f[i] *= 1.0 + m.ripple * sn[i];
+            f[i] *= 1.0 + m.ripple * si;
         }
         f
+    }
+
+    /// (γ, sin γ, cos γ) of a recent state, cached like the ripple.
+    #[inline(always)]
+    fn gamma_ref(&mut self) -> (f64, f64, f64) {
+        let g = self.s[2];
+        let (sg, cg) = if self.fresh {
+            g.sin_cos()
+        } else {
+            sincos_shift(self.gam.0, self.gam.1, self.gam.2, g - self.gam.0)
+        };
+        self.gam = (g, sg, cg);
+        self.gam
+    }
+
+    #[inline(always)]
+    fn step(&mut self, u: &Vector3<f64>, h: f64) {
+        let fac = self.factor();
+        let g = self.gamma_ref();
+        self.fresh = false;
+        self.s = rk4_step_ref(self.m, &self.s, u, h, &fac, g);
     }
 
     /// Apply `u` from now on (after the delay) and integrate one sample.
     #[inline]
     fn advance(&mut self, u: Vector3<f64>) {
         self.ring.push(u);
-        self.rip_valid = false;
+        self.count += 1;
+        if self.count >= REFRESH {
+            self.count = 0;
+            self.fresh = true;
+        }
         if self.frac {
             let (h, n) = self.seg[0];
             let uo = self.ring.get(self.d_int + 1);
             let hs = h / n as f64;
             for _ in 0..n {
-                let fac = self.factor();
-                self.s = rk4_step(self.m, &self.s, &uo, hs, &fac);
+                self.step(&uo, hs);
             }
         }
         let (h, n) = self.seg[1];
         let un = self.ring.get(self.d_int);
         let hs = h / n as f64;
         for _ in 0..n {
-            let fac = self.factor();
-            self.s = rk4_step(self.m, &self.s, &un, hs, &fac);
+            self.step(&un, hs);
         }
     }
 }
+
+/// Samples between direct evaluations of the cached sines and cosines.
+const REFRESH: u32 = 16;
 
 /// Round to the nearest integer (ties to even) without a libm call: exact for |x| < 2^51.
 #[inline(always)]
