@@ -17,9 +17,8 @@ import math
 import time
 
 import numpy as np
-from scipy import signal
-
 from milc.wirebonder import AB383_LIKE, Params, WireBonder
+from scipy import signal
 
 
 def septic(t, t0, dur, dist):
@@ -78,7 +77,7 @@ class NumpyWireBonder:
         self.gain = np.zeros(3)
         self.secs = []  # per section: (n0, n1, n2, d1, d2) arrays over the 3 axes
         per_axis = []
-        for bw, g in zip((p.bw_x, p.bw_y, p.bw_z), gains):
+        for bw, g in zip((p.bw_x, p.bw_y, p.bw_z), gains, strict=True):
             wc = 2 * np.pi * bw
             wi, wz, wp, wl = p.int_ratio * wc, wc / p.lead_ratio, wc * p.lead_ratio, p.lp_ratio * wc
             tfs = [([1.0, wi], [1.0, 0.0]), ([1 / wz, 1.0], [1 / wp, 1.0]),
@@ -174,7 +173,7 @@ class NumpyWireBonder:
                 y = np.round(y / res) * res
             e = r[k] - y
             x = self.gain * e
-            for (n0, n1, n2, d1, d2), st in zip(self.secs, state):
+            for (n0, n1, n2, d1, d2), st in zip(self.secs, state, strict=True):
                 yy = n0 * x + st[0]
                 st[0] = n1 * x - d1 * yy + st[1]
                 st[1] = n2 * x - d2 * yy
@@ -224,7 +223,10 @@ def main() -> None:
     ref.run(rn, np.zeros_like(rn))
     numpy_rate = args.numpy_samples / (time.perf_counter() - t0)
     print("closed-loop simulation, realistic fidelity, RK4 with 2 substeps, one core")
-    print(f"  milc (Rust)      {rust / 1e6:8.3f} M samples/s  ({args.samples} samples, best of {args.repeat})")
+    print(
+        f"  milc (Rust)      {rust / 1e6:8.3f} M samples/s  "
+        f"({args.samples} samples, best of {args.repeat})"
+    )
     print(f"  NumPy/SciPy loop {numpy_rate / 1e3:8.3f} k samples/s  ({args.numpy_samples} samples)")
     print(f"  ratio            {rust / numpy_rate:8.0f} x")
 

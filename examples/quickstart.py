@@ -6,9 +6,8 @@ Run: python examples/quickstart.py
 import time
 
 import control
-import numpy as np
-
 import milc
+import numpy as np
 
 fs = 10_000.0
 dt = 1 / fs

@@ -6,14 +6,13 @@ from __future__ import annotations
 
 import pickle
 
-import numpy as np
-import pytest
-from scipy.integrate import solve_ivp
-
 import milc
 import milc.wirebonder as wbm
+import numpy as np
+import pytest
 from milc import _milc
 from milc.wirebonder import AB383_LIKE, Params, WireBonder
+from scipy.integrate import solve_ivp
 
 P = AB383_LIKE
 

@@ -7,10 +7,10 @@ channel-major (:func:`lift`, :func:`unlift`).
 
 from __future__ import annotations
 
+from . import wirebonder  # the virtual wire bonder: milc.wirebonder
 from ._errors import ExcitationError
 from ._milc import __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
-from . import wirebonder  # noqa: E402  (the virtual wire bonder: milc.wirebonder)
 
 __all__ = [
     "BlockToeplitz",

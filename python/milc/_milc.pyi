@@ -1,9 +1,12 @@
 # Hand-written stub of the compiled extension milc._milc (checked by mypy.stubtest).
+from typing import final
+
 import numpy as np
 from numpy.typing import NDArray
 
 __version__: str
 
+@final
 class BlockToeplitz:
     def __new__(
         cls, markov: NDArray[np.float64], n: int, start: int = 0, method: str = "auto"
@@ -40,6 +43,7 @@ def plant_params_from_toml(
     text: str, base: dict[str, float | int | bool]
 ) -> dict[str, float | int | bool]: ...
 
+@final
 class WireBonderCore:
     def __new__(
         cls,

@@ -81,7 +81,7 @@ class Params:
     """Linear pivot stiffness kγ in N·m/rad."""
     a: float = 0.08
     """Lever arm a of the Z motor in m (third input is the torque a·Fz)."""
-    l: float = 0.1
+    l: float = 0.1  # noqa: E741 - the paper's name
     """Distance l from the pivot to the bond tip in m (z = −l·γ)."""
     g: float = 9.80665
     """Gravitational acceleration in m/s²."""
@@ -227,7 +227,7 @@ class Params:
             text = fh.read()
         base = AB383_LIKE if base is None else base
         try:
-            d = _milc.plant_params_from_toml(text, base.as_dict())
+            d: dict[str, Any] = _milc.plant_params_from_toml(text, base.as_dict())
         except ValueError as exc:
             raise ValueError(f"{os.fspath(path)}: {exc}") from None
         return cls(**d)

@@ -421,7 +421,7 @@ impl WireBonder {
             let mut u = Vector3::zeros();
             for i in 0..3 {
                 let e = r[3 * k + i] - y[i];
-                if !(e.abs() <= max_err) {
+                if e.abs() > max_err || e.is_nan() {
                     return Err(PlantError::Diverged {
                         axis: AXES[i],
                         sample: k,
@@ -753,9 +753,11 @@ mod tests {
         for fid in [Fidelity::Rigid, Fidelity::Realistic] {
             let w = wb(fid);
             let r = hold(&w, 2000);
-            let mut p = w.params().clone();
-            p.noise_on = false;
-            p.quantization_on = false;
+            let p = Params {
+                noise_on: false,
+                quantization_on: false,
+                ..w.params().clone()
+            };
             let w = WireBonder::new(p, fid, InputMode::Force, 0).unwrap();
             let t = w.run(&r, &vec![0.0; r.len()], 0).unwrap();
             let emax = t.e.iter().fold(0.0f64, |a, b| a.max(b.abs()));
@@ -781,9 +783,11 @@ mod tests {
     #[test]
     fn pulse_response_matches_process_sensitivity() {
         for fid in [Fidelity::Rigid, Fidelity::Realistic] {
-            let mut p = Params::default();
-            p.noise_on = false;
-            p.quantization_on = false;
+            let p = Params {
+                noise_on: false,
+                quantization_on: false,
+                ..Params::default()
+            };
             let w = WireBonder::new(p, fid, InputMode::Force, 0).unwrap();
             let n = 600;
             let pos = Vector3::new(0.0, 0.0, w.equilibrium_z());
@@ -820,9 +824,11 @@ mod tests {
 
     #[test]
     fn unstable_gains_are_rejected_with_the_axis() {
-        let mut p = Params::default();
-        p.bw_z = 700.0;
-        p.lp_ratio = 3.0;
+        let p = Params {
+            bw_z: 700.0,
+            lp_ratio: 3.0,
+            ..Params::default()
+        };
         let e = WireBonder::new(p, Fidelity::Realistic, InputMode::Force, 0).unwrap_err();
         let msg = e.to_string();
         assert!(
