@@ -152,6 +152,17 @@ def test_equilibrium_z_balances_spring_and_gravity():
     assert np.abs(tr.e).max() < 1e-15
 
 
+@pytest.mark.parametrize("fidelity", ["rigid", "realistic"])
+def test_a_reference_elsewhere_starts_from_the_loops_steady_state(fidelity):
+    # Z away from equilibrium and a constant f(0) != 0: the integrators hold the plant there.
+    wb = WireBonder(quiet(), fidelity=fidelity)
+    r = hold(wb, 3000, [2e-3, -1e-3, wb.equilibrium_z() + 1.5e-3])
+    f = np.tile([0.5, -0.3, 0.01], (3000, 1))
+    tr = wb.run(r, f)
+    assert np.abs(tr.e).max() < 1e-12
+    assert abs(tr.u[0, 2]) > 1e-3  # the Z input holds the rocker against spring and gravity
+
+
 # -- (A.1) against SciPy ----------------------------------------------------------------
 def test_open_loop_rigid_matches_solve_ivp():
     wb = WireBonder()
