@@ -191,7 +191,7 @@ class NumpyWireBonder:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=2_000_000, help="samples for the Rust run")
-    ap.add_argument("--numpy-samples", type=int, default=20_000, help="samples for NumPy")
+    ap.add_argument("--numpy-samples", type=int, default=10_000, help="samples for NumPy")
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
 
@@ -219,15 +219,21 @@ def main() -> None:
         best = min(best, time.perf_counter() - t0)
     rust = args.samples / best
     rn = reference(wb, args.numpy_samples)
-    t0 = time.perf_counter()
-    ref.run(rn, np.zeros_like(rn))
-    numpy_rate = args.numpy_samples / (time.perf_counter() - t0)
+    best_np = math.inf
+    for _ in range(args.repeat):  # the same best-of-N rule for both
+        t0 = time.perf_counter()
+        ref.run(rn, np.zeros_like(rn))
+        best_np = min(best_np, time.perf_counter() - t0)
+    numpy_rate = args.numpy_samples / best_np
     print("closed-loop simulation, realistic fidelity, RK4 with 2 substeps, one core")
     print(
         f"  milc (Rust)      {rust / 1e6:8.3f} M samples/s  "
         f"({args.samples} samples, best of {args.repeat})"
     )
-    print(f"  NumPy/SciPy loop {numpy_rate / 1e3:8.3f} k samples/s  ({args.numpy_samples} samples)")
+    print(
+        f"  NumPy/SciPy loop {numpy_rate / 1e3:8.3f} k samples/s  "
+        f"({args.numpy_samples} samples, best of {args.repeat})"
+    )
     print(f"  ratio            {rust / numpy_rate:8.0f} x")
 
 

@@ -5,7 +5,14 @@ use milc_plant::{Fidelity, InputMode, Params, WireBonder};
 use std::time::Instant;
 
 fn main() {
-    let w = WireBonder::new(Params::default(), Fidelity::Realistic, InputMode::Force, 0)
+    // Optional overrides for experiments, e.g. MILC_PLANT_TOML="noise_on = false".
+    let p = match std::env::var("MILC_PLANT_TOML") {
+        Ok(t) => Params::default()
+            .override_toml(&t)
+            .expect("valid TOML overrides"),
+        Err(_) => Params::default(),
+    };
+    let w = WireBonder::new(p, Fidelity::Realistic, InputMode::Force, 0)
         .expect("default parameters are valid");
     let n = 2_000_000;
     let z = w.equilibrium_z();

@@ -85,6 +85,9 @@ pub struct Model {
     /// Mode angular frequencies (rad/s).
     pub wm: [f64; 3],
     pub zeta_m: f64,
+    /// 2ζω and ω² of the modes.
+    pub mode_c: [f64; 3],
+    pub mode_k: [f64; 3],
     /// Mode participation: η̈ = B q̈_out − 2ζωη̇ − ω²η.
     pub bmode: Matrix3<f64>,
     pub ripple: f64,
@@ -156,6 +159,16 @@ impl Model {
             flexible,
             wm: [tau * p.mode_x, tau * p.mode_y, tau * p.mode_z],
             zeta_m: p.mode_zeta,
+            mode_c: [
+                2.0 * p.mode_zeta * tau * p.mode_x,
+                2.0 * p.mode_zeta * tau * p.mode_y,
+                2.0 * p.mode_zeta * tau * p.mode_z,
+            ],
+            mode_k: [
+                (tau * p.mode_x).powi(2),
+                (tau * p.mode_y).powi(2),
+                (tau * p.mode_z).powi(2),
+            ],
             bmode,
             ripple: on(p.ripple_on, p.ripple),
             ripple_k: tau / p.ripple_pitch,
@@ -207,30 +220,15 @@ impl Model {
         let m3 = self.m3;
         let h = m3 * (self.by * sg + self.bz * cg);
         let c = self.by * cg - self.bz * sg;
-        let det = self.my * self.inertia - h * h;
-        // One division per evaluation: 1/det and, for Coulomb friction, 1/√(1 + x_i²).
-        let inv_det = if self.coulomb {
+        // Independent divisions keep the dependency chain of an RK4 stage short.
+        let inv_det = 1.0 / (self.my * self.inertia - h * h);
+        if self.coulomb {
             // Smoothed sign x/√(1 + x²), x = v/v_c (C∞ like tanh, cheaper).
-            let x = [
-                v[0] * self.inv_vc[0],
-                v[1] * self.inv_vc[1],
-                v[2] * self.inv_vc[2],
-            ];
-            let q = [
-                (1.0 + x[0] * x[0]).sqrt(),
-                (1.0 + x[1] * x[1]).sqrt(),
-                (1.0 + x[2] * x[2]).sqrt(),
-            ];
-            let q01 = q[0] * q[1];
-            let inv = 1.0 / (det * q01 * q[2]);
-            let dq2 = det * q[2];
-            f[0] -= self.fc[0] * x[0] * (inv * dq2 * q[1]);
-            f[1] -= self.fc[1] * x[1] * (inv * dq2 * q[0]);
-            f[2] -= self.fc[2] * x[2] * (inv * det * q01);
-            inv * q01 * q[2]
-        } else {
-            1.0 / det
-        };
+            for i in 0..3 {
+                let x = v[i] * self.inv_vc[i];
+                f[i] -= self.fc[i] * x / (1.0 + x * x).sqrt();
+            }
+        }
         // (A.1) solved for the accelerations: x decoupled; (y, γ) through the 2×2 mass matrix.
         let ax = f[0] * self.inv_mx;
         let ry = f[1] - m3 * v[2] * v[2] * c;
@@ -248,9 +246,8 @@ impl Model {
             let qdd = Vector3::new(ax, ay, -self.l * ag);
             let drive = self.bmode * qdd;
             for i in 0..3 {
-                let w = self.wm[i];
                 d[6 + i] = s[9 + i];
-                d[9 + i] = drive[i] - 2.0 * self.zeta_m * w * s[9 + i] - w * w * s[6 + i];
+                d[9 + i] = drive[i] - self.mode_c[i] * s[9 + i] - self.mode_k[i] * s[6 + i];
             }
         }
         d
