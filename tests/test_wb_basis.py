@@ -105,8 +105,12 @@ def test_columns_match_direct_numpy(name):
 @pytest.mark.parametrize("name", list(NAMES))
 def test_defaults_without_params(name):
     ref = task()
-    prm = SimpleNamespace(**DEFAULT_GEOMETRY)
+    # params=None is the nominal machine AB383_LIKE (its motor constants are spelled kx, ky, kz)
+    p = milc.wirebonder.AB383_LIKE
+    prm = SimpleNamespace(l=p.l, a=p.a, Kx=p.kx, Ky=p.ky, Kz=p.kz, g=p.g)
     np.testing.assert_allclose(basis(name, ref).columns, direct(name, ref, prm), atol=1e-12)
+    np.testing.assert_array_equal(basis(name, ref).columns, basis(name, ref, p).columns)
+    assert DEFAULT_GEOMETRY["g"] == p.g
 
 
 def test_third_row_units_psi1_vs_psi_m_vs_psi_l():
@@ -134,7 +138,8 @@ def test_fractional_shift_is_analytic(shift):
 
 
 def test_params_duck_typing():
-    assert geometry(None) == (0.1, 0.08, 1.0, 1.0, 1.0, 9.80665)
+    p = milc.wirebonder.AB383_LIKE
+    assert geometry(None) == (p.l, p.a, p.kx, p.ky, p.kz, p.g) == geometry(p)
     no_g = SimpleNamespace(l=0.2, a=0.05, Kx=2.0, Ky=3.0, Kz=4.0, extra="ignored")
     assert geometry(no_g) == (0.2, 0.05, 2.0, 3.0, 4.0, 9.80665)
     assert geometry({"l": 0.2, "a": 0.05, "Kx": 2, "Ky": 3, "Kz": 4, "g": 9.8})[-1] == 9.8

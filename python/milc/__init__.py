@@ -7,7 +7,7 @@ channel-major (:func:`lift`, :func:`unlift`).
 
 from __future__ import annotations
 
-from . import reference
+from . import reference, wirebonder
 from ._basis import Basis
 from ._errors import ExcitationError
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
@@ -31,5 +31,7 @@ __all__ = [
     "SolveInfo",
     "TrialHistory",
     "unlift",
+    "wirebonder",
+    "wirebonder",
     "__version__",
 ]

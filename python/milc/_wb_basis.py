@@ -27,8 +27,8 @@ __all__ = ["BASIS_NAMES", "DEFAULT_GEOMETRY", "BasisBuilder", "basis", "basis_na
 
 BASIS_NAMES = ("siso", "psi1", "psi2", "psi3", "psi4", "psi_m", "psi_l")
 
-#: Used when ``params is None``: arm length l = 0.1 m (γ = −z/l), pivot lever a = 0.08 m,
-#: motor constants Kx = Ky = Kz = 1 N/A (so currents equal forces), g = 9.80665 m/s².
+#: A neutral geometry (l = 0.1 m, a = 0.08 m, unit motor constants, standard g); ``g`` is the
+#: fallback when ``params`` has none. ``params=None`` means ``milc.wirebonder.AB383_LIKE``.
 DEFAULT_GEOMETRY: dict[str, float] = {
     "l": 0.1,
     "a": 0.08,
@@ -44,15 +44,19 @@ def geometry(params: Any = None) -> tuple[float, float, float, float, float, flo
     """``(l, a, Kx, Ky, Kz, g)`` read duck-typed from ``params`` (defaults when ``None``).
 
     ``params`` is any object with attributes ``l``, ``a``, ``Kx``, ``Ky``, ``Kz`` (e.g. a
-    ``milc.wirebonder.Params``) and optionally ``g`` (else 9.80665), or a mapping with those
-    keys. See :data:`DEFAULT_GEOMETRY` for ``params is None``.
+    ``milc.wirebonder.Params``, whose motor constants are spelled ``kx``, ``ky``, ``kz``) and
+    optionally ``g`` (else 9.80665), or a mapping with those keys. ``params=None`` means the
+    nominal machine ``milc.wirebonder.AB383_LIKE``.
     """
     if params is None:
-        return tuple(DEFAULT_GEOMETRY[k] for k in _GEOMETRY_KEYS)  # type: ignore[return-value]
+        from .wirebonder import AB383_LIKE
+
+        params = AB383_LIKE
     get = params.get if isinstance(params, Mapping) else lambda k, d: getattr(params, k, d)
     vals = []
     for k in _GEOMETRY_KEYS:
-        v = get(k, DEFAULT_GEOMETRY["g"] if k == "g" else None)
+        # milc.wirebonder.Params spells the motor constants kx, ky, kz
+        v = get(k, get(k.lower(), DEFAULT_GEOMETRY["g"] if k == "g" else None))
         if v is None:
             raise TypeError(f"params: {type(params).__name__} has no attribute {k!r}")
         if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):

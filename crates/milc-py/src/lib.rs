@@ -23,6 +23,7 @@ mod basis;
 mod error;
 mod ilc;
 mod operator;
+mod plant;
 
 use pyo3::prelude::*;
 
@@ -34,5 +35,6 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(operator::direct_max_len, m)?)?;
     basis::register(m)?;
     ilc::register(m)?;
+    plant::register(m)?;
     Ok(())
 }
