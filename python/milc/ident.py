@@ -55,10 +55,11 @@ class Multisine:
     """A random-phase multisine design for ``nu`` inputs (one period shown per experiment).
 
     ``lines`` are the excited DFT bins of one period (frequency ``lines * fs / n_period``);
-    ``amplitude`` (nu, len(lines)) and ``phase`` (nu, len(lines)) give each input's spectrum;
-    ``mix`` (nexp, nu) multiplies input j in experiment e (orthogonal designs use a DFT matrix;
-    one-at-a-time an identity). ``periods`` steady-state periods follow ``transient_periods``
-    that are discarded by the estimator.
+    ``amplitude`` (nu, len(lines)) and ``phase`` (R, nu, len(lines)) give each input's spectrum
+    in each of R random-phase realisations; ``mix`` (nmix, nu) multiplies input j in pattern e
+    (orthogonal designs use a DFT matrix; one-at-a-time an identity). Experiment ``e`` is
+    realisation ``e // nmix`` with pattern ``e % nmix``. ``periods`` steady-state periods follow
+    ``transient_periods`` that are discarded by the estimator.
     """
 
     fs: float
@@ -79,9 +80,14 @@ class Multisine:
         return int(self.amplitude.shape[0])
 
     @property
+    def realisations(self) -> int:
+        """Number of independent random-phase realisations."""
+        return int(self.phase.shape[0])
+
+    @property
     def n_experiments(self) -> int:
-        """Number of experiments the design needs."""
-        return int(self.mix.shape[0])
+        """Number of experiments the design needs (realisations × patterns)."""
+        return int(self.mix.shape[0] * self.phase.shape[0])
 
     @property
     def freqs(self) -> NDArray[np.float64]:
@@ -101,13 +107,14 @@ class Multisine:
             )
         nf = self.n_period // 2 + 1
         out = np.empty((self.n_period, self.nu))
+        real, pattern = divmod(experiment, self.mix.shape[0])
         for j in range(self.nu):
             spec = np.zeros(nf, dtype=complex)
             on = self.excited[j]
             spec[self.lines[on]] = (
-                self.mix[experiment, j]
+                self.mix[pattern, j]
                 * self.amplitude[j, on]
-                * np.exp(1j * self.phase[j, on])
+                * np.exp(1j * self.phase[real, j, on])
                 * (self.n_period / 2)
             )
             out[:, j] = np.fft.irfft(spec, self.n_period)
@@ -130,6 +137,7 @@ def multisine(
     transient_periods: int = 1,
     design: Design = "orthogonal",
     step: int = 1,
+    realisations: int = 1,
     seed: int = 0,
 ) -> Multisine:
     """Design a random-phase multisine (Schroeder-free, uniformly random phases; seeded).
@@ -148,6 +156,10 @@ def multisine(
         one input each), ``"zippered"`` (one experiment, input j on every nu-th line; the FRF
         is interpolated between each input's lines).
     step : excite every ``step``-th line of the band.
+    realisations : independent random-phase realisations R. With R >= 2 the estimator takes
+        the scatter of H between realisations as its noise: it then includes the nonlinear
+        distortions (which are coherent from period to period but not between phase
+        realisations), the robust method of Pintelon & Schoukens.
     seed : random phases are drawn from ``numpy.random.default_rng(seed)``.
     """
     fs = float(fs)
@@ -190,7 +202,8 @@ def multisine(
     if not np.all(np.isfinite(amp)) or np.any(amp < 0):
         raise ValueError("amplitude: expected finite, non-negative amplitudes")
     rng = np.random.default_rng(seed)
-    phase = rng.uniform(0.0, 2 * np.pi, size=(nu, lines.size))
+    realisations = as_positive_int("realisations", realisations)
+    phase = rng.uniform(0.0, 2 * np.pi, size=(realisations, nu, lines.size))
     excited = np.ones((nu, lines.size), dtype=bool)
     if design == "orthogonal":
         k = np.arange(nu)
@@ -317,9 +330,13 @@ def estimate_frf(data: ExperimentData) -> FRF:
 
     Per excited line k and period p the DFTs U_p(k) (nu × nexp) and Y_p(k) (ny × nexp) are
     averaged over periods; then H(k) = Ȳ(k) Ū(k)⁺ (exact for one-at-a-time and orthogonal
-    designs). The period-to-period scatter gives the noise: σ_H² = Σ_e σ²_Ȳ |(Ū⁺)_e|² and the
-    coherence of output i in the experiment that carries input j most strongly,
-    γ² = |Ȳ|² / mean_p |Y_p|² (1 for noise-free data, → 1/P for pure noise).
+    designs). The period-to-period scatter gives the noise: σ_H² = Σ_e σ²_Ȳ |(Ū⁺)_e|², the
+    variance of the averaged estimate; with R >= 2 phase realisations, H is averaged over them
+    and σ_H² is their scatter / R, which also holds the nonlinear distortions (periodic
+    averaging alone cannot see those: they repeat from period to period). The coherence of
+    each element is the signal-to-noise ratio of one of the M averaged estimates (M = P
+    periods, or R realisations), γ²_ij = |H_ij|² / (|H_ij|² + M σ²_ij): 1 for noise-free
+    linear data, → 0 for an element buried in noise or distortion.
     """
     ms = data.design
     if ms is None:
@@ -352,25 +369,30 @@ def estimate_frf(data: ExperimentData) -> FRF:
     U = spectra(data.f)
     Y = spectra(data.y)
     Um, Ym = U.mean(axis=0), Y.mean(axis=0)  # (ch, nexp, nl)
-    varY = Y.var(axis=0, ddof=1).real / P if P > 1 else np.zeros(Ym.shape)  # variance of mean
-    powY = (np.abs(Y) ** 2).mean(axis=0)
+    varY = Y.var(axis=0, ddof=1).real / P  # variance of the period average
     nl = lines.size
-    H = np.zeros((ny, nu, nl), dtype=complex)
+    R = ms.realisations
+    nmix = ms.mix.shape[0]
+    Hr = np.zeros((R, ny, nu, nl), dtype=complex)
     sig = np.zeros((ny, nu, nl))
-    coh = np.zeros((ny, nu, nl))
     excited = ms.excited
-    for k in range(nl):
-        on = excited[:, k]
-        Uk = Um[on, :, k]  # (nu_on, nexp)
-        pinv = np.linalg.pinv(Uk)  # (nexp, nu_on)
-        Hk = Ym[:, :, k] @ pinv
-        H[:, on, k] = Hk
-        sig[:, on, k] = np.sqrt(varY[:, :, k] @ (np.abs(pinv) ** 2))
-        # the experiment in which each input is strongest
-        e_best = np.argmax(np.abs(Uk), axis=1)
-        for jj, j in enumerate(np.flatnonzero(on)):
-            e = e_best[jj]
-            coh[:, j, k] = np.abs(Ym[:, e, k]) ** 2 / np.maximum(powY[:, e, k], 1e-300)
+    for r in range(R):
+        ex = slice(r * nmix, (r + 1) * nmix)
+        for k in range(nl):
+            on = excited[:, k]
+            pinv = np.linalg.pinv(Um[on, ex, k])  # (nmix, nu_on)
+            Hr[r][:, on, k] = Ym[:, ex, k] @ pinv
+            sig[:, on, k] += varY[:, ex, k] @ (np.abs(pinv) ** 2)
+    H = Hr.mean(axis=0)
+    if R >= 2:
+        # scatter between phase realisations: noise and nonlinear distortion
+        sig = np.sqrt(np.sum(np.abs(Hr - H) ** 2, axis=0) / (R - 1) / R)
+        m_avg = R
+    else:
+        sig = np.sqrt(sig)
+        m_avg = P
+    h2 = np.abs(H) ** 2
+    coh = h2 / np.maximum(h2 + m_avg * sig**2, 1e-300)
     freqs = lines * ms.fs / N
     if ms.design == "zippered":
         # each input is known on its own lines only: interpolate across the others
@@ -503,8 +525,9 @@ def impulse_response(
     ``markov[..., k] = h(start + k)``, lags ``-n_noncausal … length - n_noncausal - 1``
     (defaults: M/8 non-causal lags, length M).
 
-    Emits :class:`TimeLimitWarning` when more than 1e-3 of the response energy lies in the
-    middle eighth of the window (the response has not decayed: use a finer frequency grid).
+    Emits :class:`TimeLimitWarning` when more than 1e-3 of a block's response energy lies in
+    the middle eighth of the window (the response has not decayed: use a finer frequency
+    grid); blocks with less than 1 % of the strongest block's energy are not checked.
     """
     fs = float(fs)
     if not np.isfinite(fs) or fs <= 0:
@@ -538,7 +561,10 @@ def impulse_response(
     if warn:
         energy = np.sum(hh**2, axis=2)
         mid = np.sum(hh[:, :, m // 2 - m // 16 : m // 2 + m // 16] ** 2, axis=2)
-        frac = np.max(mid / np.maximum(energy, 1e-300))
+        # blocks with < 1 % of the strongest block's energy are weak couplings whose estimate
+        # is mostly noise (spread over all lags): they do not decide time-limitedness
+        strong = energy >= 1e-2 * energy.max()
+        frac = np.max(np.where(strong, mid / np.maximum(energy, 1e-300), 0.0))
         if frac > 1e-3:
             warnings.warn(
                 f"impulse response has not decayed: {frac:.1e} of its energy lies in the middle "
