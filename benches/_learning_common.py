@@ -57,7 +57,8 @@ def basis_columns(n: int) -> tuple[np.ndarray, list[str]]:
             amp * (840 - 10080 * s + 25200 * s**2 - 16800 * s**3) / tm**4,
         ]
         d = [np.where(t <= tm, x, 0.0) for x in d]
-        for q, (x, nm) in enumerate(zip([d[1], d[0], d[2], d[3]], ["acc", "vel", "jerk", "snap"])):
+        kinds = ["acc", "vel", "jerk", "snap"]
+        for q, (x, nm) in enumerate(zip([d[1], d[0], d[2], d[3]], kinds, strict=True)):
             cols[:, a, 4 * a + q] = x
             names.append(f"{'xyz'[a]}_{nm}")
     return cols, names
