@@ -50,7 +50,14 @@ pub const GROUP_TOL: f64 = 0.01;
 
 const CHUNK: usize = 4096;
 
-fn threads() -> usize {
+/// Below this many lifted samples in `JΨ` (`nθ·ny·n`) the columns are computed on one
+/// thread: spawning and scheduling cost more than they save on a busy 2-core machine.
+pub const PARALLEL_MIN_WORK: usize = 1 << 18;
+
+fn threads(work: usize) -> usize {
+    if work < PARALLEL_MIN_WORK {
+        return 1;
+    }
     std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1)
@@ -229,7 +236,9 @@ impl BasisIlc {
                 psi[pos]
             )));
         }
-        let jpsi = self.j.apply_columns(&psi, ntheta, threads())?;
+        let jpsi = self
+            .j
+            .apply_columns(&psi, ntheta, threads(ntheta * ny * n))?;
         let wfdf = self.wf.sum(&self.wdf, nu, n);
         let g_e = weighted_gram(&jpsi, &jpsi, ny * n, n, &self.we);
         let g_f = weighted_gram(&psi, &psi, cn, n, &wfdf);
@@ -636,7 +645,7 @@ impl BasisProblem {
                         format!("({}, {}, {})", j0.ny(), j0.nu(), j0.n()),
                     ));
                 }
-                owned = j0.apply_columns(&self.psi, k, threads())?;
+                owned = j0.apply_columns(&self.psi, k, threads(k * self.ny * self.n))?;
                 &owned
             }
             None => &self.jpsi,
