@@ -19,9 +19,11 @@
 //! | `ValueError`                             | `CoreError::{Shape, NonFinite, InvalidArgument}` |
 //! | `milc.ExcitationError` (a `LinAlgError`) | `CoreError::Singular`                  |
 
+mod basis;
 mod error;
 mod ilc;
 mod operator;
+mod plant;
 
 use pyo3::prelude::*;
 
@@ -31,6 +33,8 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<operator::PyBlockToeplitz>()?;
     m.add_function(wrap_pyfunction!(operator::direct_max_len, m)?)?;
+    basis::register(m)?;
     ilc::register(m)?;
+    plant::register(m)?;
     Ok(())
 }
