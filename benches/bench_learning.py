@@ -28,8 +28,9 @@ import numpy as np
 import scipy.linalg
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import milc  # noqa: E402
 from _learning_common import basis_columns, markov, spectral_norm  # noqa: E402
+
+import milc  # noqa: E402
 
 
 def best(fn, repeat: int) -> tuple[float, object]:

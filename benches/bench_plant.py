@@ -17,8 +17,9 @@ import math
 import time
 
 import numpy as np
-from milc.wirebonder import AB383_LIKE, Params, WireBonder
 from scipy import signal
+
+from milc.wirebonder import AB383_LIKE, Params, WireBonder
 
 
 def septic(t, t0, dur, dist):
