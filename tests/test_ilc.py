@@ -396,3 +396,49 @@ def test_property_basis_update_matches_reference(seed, n, start, ntheta, wf, wdf
     got = milc.BasisILC(J, 1.0, wf, wdf).update(theta, e, basis)
     want = ref.basis_update(Jd, Psi, eye, wf * eye, wdf * eye, theta, ref.lift(e))
     assert rel(got, want) <= RTOL
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(2, 16),
+    start=st.integers(-6, 2),
+    wf=st.floats(1e-3, 1.0),
+    wdf=st.floats(0.0, 1.0),
+    method=st.sampled_from(["dense", "cg"]),
+)
+def test_property_norm_optimal_matches_reference(seed, n, start, wf, wdf, method):
+    rng = np.random.default_rng(seed)
+    markov = random_markov(rng, L=8)
+    J = milc.BlockToeplitz(markov, n, start)
+    Jd = ref.toeplitz_dense(markov, n, start)
+    f = rng.standard_normal((n, 3))
+    e = rng.standard_normal((n, 3))
+    eye = np.eye(3 * n)
+    K = Jd.T @ Jd + (wf + wdf) * eye
+    if np.linalg.cond(K) > 1e6:
+        return
+    got = milc.NormOptimalILC(J, 1.0, wf, wdf, method=method, tol=1e-13).update(f, e)
+    want = ref.norm_optimal_update(Jd, eye, wf * eye, wdf * eye, ref.lift(f), ref.lift(e))
+    assert rel(ref.lift(got), want) <= RTOL
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(4, 16), ntheta=st.integers(1, 4))
+def test_property_convergence_matrix_matches_reference(seed, n, ntheta):
+    rng = np.random.default_rng(seed)
+    markov = random_markov(rng, L=8)
+    markov0 = markov * (1 + 0.3 * rng.standard_normal(markov.shape))
+    J, J0 = milc.BlockToeplitz(markov, n, -2), milc.BlockToeplitz(markov0, n, -2)
+    Jd, J0d = ref.toeplitz_dense(markov, n, -2), ref.toeplitz_dense(markov0, n, -2)
+    basis = milc.Basis(rng.standard_normal((n, 3, ntheta)), [str(k) for k in range(ntheta)])
+    eye = np.eye(3 * n)
+    Psi = basis.lifted()
+    A = ref.excitation_matrix(Jd, Psi, eye, 0.1 * eye, 0.2 * eye)
+    if np.linalg.cond(A) > 1e6:
+        return
+    Q, L = ref.basis_gains(Jd, Psi, eye, 0.1 * eye, 0.2 * eye)
+    an = milc.BasisILC(J, 1.0, 0.1, 0.2).analyze(basis, true_J=J0)
+    T = ref.convergence_matrix(Q, L, J0d, Psi)
+    assert rel(an.convergence_matrix, T) <= RTOL
+    assert an.convergence_norm == pytest.approx(np.linalg.norm(T, 2), rel=1e-9)
