@@ -112,3 +112,11 @@ def steady_state_error_true(J0, Psi, Q, L, sr_lifted) -> np.ndarray:
     k = Q.shape[0]
     theta = np.linalg.solve(np.eye(k) - Q + L @ J0 @ Psi, L @ sr_lifted)
     return sr_lifted - J0 @ Psi @ theta
+
+
+def scaled_convergence_norm(T: np.ndarray, A: np.ndarray) -> float:
+    """σ̄ of the convergence matrix in the A-norm, ‖A^½ T A^-½‖₂ (A symmetric positive
+    definite): invariant to the units and any reparametrisation of θ."""
+    lam, V = np.linalg.eigh(A)
+    half = V @ np.diag(np.sqrt(lam)) @ V.T
+    return float(np.linalg.norm(half @ T @ np.linalg.inv(half), 2))

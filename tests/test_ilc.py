@@ -91,11 +91,12 @@ def test_analysis_matches_reference(kind):
     for true_J, true_d in ((None, Jd), (J0, J0d)):
         an = ilc.analyze(basis, true_J=true_J, sr=sr)
         T = ref.convergence_matrix(Q, L, true_d, Psi)
-        assert rel(an.convergence_matrix, T) <= RTOL
-        assert an.convergence_norm == pytest.approx(np.linalg.norm(T, 2), rel=RTOL)
-        assert an.spectral_radius == pytest.approx(max(abs(np.linalg.eigvals(T))), rel=1e-8)
-        assert an.converges == (np.linalg.norm(T, 2) < 1)
         A = ref.excitation_matrix(Jd, Psi, Wem, Wfm, Wdfm)
+        assert rel(an.convergence_matrix, T) <= RTOL
+        norm = ref.scaled_convergence_norm(T, A)
+        assert an.convergence_norm == pytest.approx(norm, rel=RTOL)
+        assert an.spectral_radius == pytest.approx(max(abs(np.linalg.eigvals(T))), rel=1e-8)
+        assert an.converges == (norm < 1)
         sv = np.linalg.svd(A, compute_uv=False)
         assert rel(an.singular_values, sv) <= RTOL
         assert an.cond == pytest.approx(sv[0] / sv[-1], rel=1e-8)
@@ -441,4 +442,4 @@ def test_property_convergence_matrix_matches_reference(seed, n, ntheta):
     an = milc.BasisILC(J, 1.0, 0.1, 0.2).analyze(basis, true_J=J0)
     T = ref.convergence_matrix(Q, L, J0d, Psi)
     assert rel(an.convergence_matrix, T) <= RTOL
-    assert an.convergence_norm == pytest.approx(np.linalg.norm(T, 2), rel=1e-9)
+    assert an.convergence_norm == pytest.approx(ref.scaled_convergence_norm(T, A), rel=1e-9)

@@ -90,7 +90,10 @@ class ConvergenceAnalysis:
     convergence_matrix : (nθ, nθ)
         ``Q − L J0 Ψ`` (IV.6), the trial-to-trial map of θ for the true ``J0``.
     convergence_norm : float
-        ``σ̄(Q − L J0 Ψ)``; θ converges monotonically in the 2-norm if < 1 (IV.9–IV.10).
+        ``σ̄(Q − L J0 Ψ)`` in the A-norm ``‖θ‖²_A = θᵀAθ = ‖JΨθ‖²_We + ‖Ψθ‖²_(Wf+WΔf)``
+        (the weighted size of what θ does); θ converges monotonically in that norm if < 1
+        (IV.9–IV.10). Unlike a 2-norm of raw θ, which mixes kg, N·s/m and N·m/rad³, it does
+        not depend on the units of θ. ``convergence_matrix`` is in raw units.
     spectral_radius : float
         ``ρ(Q − L J0 Ψ)``; θ converges (possibly not monotonically) iff < 1.
     converges : bool

@@ -384,7 +384,10 @@ pub struct BasisProblem {
 pub struct Analysis {
     /// `Q − L·J0·Ψ`, row-major `nθ × nθ` (IV.6).
     pub convergence_matrix: Vec<f64>,
-    /// `σ̄(Q − L·J0·Ψ)` (IV.9).
+    /// `σ̄(Q − L·J0·Ψ)` (IV.9) in the `A`-norm `‖θ‖²_A = θᵀAθ = ‖JΨθ‖²_We + ‖Ψθ‖²_(Wf+WΔf)`:
+    /// the weighted size of the output and feedforward that θ produces. It does not depend on
+    /// the units (or any reparametrisation) of θ, unlike a plain 2-norm of raw θ, which mixes
+    /// kg, N·s/m and N·m/rad³; `< 1` proves monotonic convergence of θ in that norm.
     pub convergence_norm: f64,
     /// `ρ(Q − L·J0·Ψ)`.
     pub spectral_radius: f64,
@@ -656,7 +659,23 @@ impl BasisProblem {
         let c = weighted_gram(&self.jpsi, j0psi, self.ny * self.n, self.n, &self.we);
         let mut t = Mat::from_fn(k, k, |i, j| self.bq[(i, j)] - c[(i, j)]);
         self.fac.solve(t.as_mut());
-        let convergence_norm = t
+        // σ̄ in the A-norm ‖θ‖²_A = θᵀAθ = ‖JΨθ‖²_We + ‖Ψθ‖²_(Wf+WΔf): the weighted size of
+        // what θ does, invariant to the units and any reparametrisation of θ (raw θ mixes kg,
+        // N·m/rad³, …, and a plain 2-norm there says nothing). With A_s = D A D = V Λ Vᵀ,
+        // A = RᵀR for R = Λ^½ Vᵀ D⁻¹, and σ̄_A(T) = σ̄(R T R⁻¹) = σ̄(Λ^½ Vᵀ T_s V Λ^-½) with
+        // T_s = D⁻¹ T D. Directions with λ below 1e-14·λ_max (a singular A) are left out.
+        let d = &self.fac.d;
+        let ts = Mat::from_fn(k, k, |i, j| t[(i, j)] * d[j] / d[i]);
+        let v = &self.fac.v;
+        let lam = &self.fac.lam;
+        let lcut = self.fac.lmax() * 1e-14;
+        let keep: Vec<usize> = (0..lam.len()).filter(|&q| lam[q] > lcut).collect();
+        let vt_ts_v = v.transpose() * &ts * v;
+        let ts = Mat::from_fn(keep.len(), keep.len(), |a, b| {
+            let (p, q) = (keep[a], keep[b]);
+            vt_ts_v[(p, q)] * (lam[p] / lam[q]).sqrt()
+        });
+        let convergence_norm = ts
             .singular_values()
             .ok()
             .and_then(|s| s.first().copied())
