@@ -133,7 +133,17 @@ class Basis:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Basis):
             return NotImplemented
-        return self._names == other._names and np.array_equal(self._columns, other._columns)
+        if self is other:
+            return True
+        a, b = self._columns, other._columns
+        if self._names != other._names or a.shape != b.shape:
+            return False
+        # a strided sample rejects different bases without scanning every element
+        fa, fb = a.reshape(-1), b.reshape(-1)
+        step = max(1, fa.size // 512)
+        if not np.array_equal(fa[::step], fb[::step]):
+            return False
+        return bool(np.array_equal(a, b))
 
     __hash__ = None  # type: ignore[assignment]
 

@@ -86,6 +86,20 @@ fn available_threads() -> usize {
     std::thread::available_parallelism().map_or(1, |v| v.get())
 }
 
+/// Reusable buffers of [`BlockToeplitz::fft_seq`], one set per thread.
+#[derive(Default)]
+struct Workspace {
+    buf: Vec<f64>,
+    acc: Vec<Complex64>,
+    scratch: Vec<Complex64>,
+    spectra: Vec<Complex64>,
+    have: Vec<bool>,
+}
+
+thread_local! {
+    static WORKSPACE: std::cell::RefCell<Workspace> = std::cell::RefCell::new(Workspace::default());
+}
+
 /// `(0..count).map(f)` spread over up to `threads` scoped threads, results in order.
 fn par_map<T: Send, F: Fn(usize) -> T + Sync>(count: usize, threads: usize, f: F) -> Vec<T> {
     let t = threads.min(count).max(1);
@@ -179,6 +193,21 @@ pub fn fast_len(p: usize) -> usize {
         f7 *= 7;
     }
     best
+}
+
+/// The FFT length used for products needing at least `need` points: the next power of two
+/// when it is at most 30 % longer than the smallest 7-smooth length, else that length.
+/// Powers of two cost about 1.4 ns/point against 1.9–2.5 ns/point for mixed radices at
+/// 4·10³–2·10⁴ points (`cargo run --release -p milc-core --example fft_lengths`), so they win
+/// up to a ~1.3× longer transform.
+pub fn transform_len(need: usize) -> usize {
+    let smooth = fast_len(need);
+    let pow2 = need.max(2).next_power_of_two();
+    if pow2 as f64 <= 1.3 * smooth as f64 {
+        pow2
+    } else {
+        smooth
+    }
 }
 
 impl BlockToeplitz {
@@ -284,7 +313,7 @@ impl BlockToeplitz {
             .unwrap_or(0);
         let lag_min = self.kernels.iter().map(|k| k.lo).min().unwrap_or(0);
         let need = self.n as i64 + lag_max.max(-lag_min).max(0);
-        let p = fast_len(need as usize);
+        let p = transform_len(need as usize);
         let mut planner = RealFftPlanner::<f64>::new();
         let r2c = planner.plan_fft_forward(p);
         let c2r = planner.plan_fft_inverse(p);
@@ -470,7 +499,11 @@ impl BlockToeplitz {
                 } else {
                     1
                 };
-                self.fft(e, x, out, n_in, n_out, transpose, threads)
+                if threads > 1 {
+                    self.fft(e, x, out, n_in, n_out, transpose, threads)
+                } else {
+                    self.fft_seq(e, x, out, n_in, n_out, transpose)
+                }
             }
         }
     }
@@ -487,7 +520,7 @@ impl BlockToeplitz {
         out.fill(0.0);
         match &self.engine {
             Engine::Direct => self.direct(x, out, transpose),
-            Engine::Fft(e) => self.fft(e, x, out, n_in, n_out, transpose, 1),
+            Engine::Fft(e) => self.fft_seq(e, x, out, n_in, n_out, transpose),
         }
     }
 
@@ -520,6 +553,101 @@ impl BlockToeplitz {
                 }
             }
         }
+    }
+
+    /// The FFT product on the calling thread, with buffers reused from a per-thread
+    /// workspace (short products are dominated by allocation otherwise).
+    fn fft_seq(
+        &self,
+        e: &FftEngine,
+        x: &[f64],
+        out: &mut [f64],
+        n_in: usize,
+        n_out: usize,
+        transpose: bool,
+    ) {
+        WORKSPACE.with(|ws| {
+            let mut guard = ws.borrow_mut();
+            let ws = &mut *guard;
+            let n = self.n;
+            let p = e.p;
+            let nf = p / 2 + 1;
+            ws.buf.resize(p, 0.0);
+            ws.acc.resize(nf, Complex64::new(0.0, 0.0));
+            let sl = e.r2c.get_scratch_len().max(e.c2r.get_scratch_len());
+            ws.scratch.resize(sl, Complex64::new(0.0, 0.0));
+            ws.spectra.resize(n_in * nf, Complex64::new(0.0, 0.0));
+            ws.have.clear();
+            ws.have.resize(n_in, false);
+            let mut used = [false; 64];
+            let mut used_v = Vec::new();
+            let used: &mut [bool] = if n_in <= 64 {
+                &mut used[..n_in]
+            } else {
+                used_v.resize(n_in, false);
+                &mut used_v
+            };
+            for k in &self.kernels {
+                used[if transpose { k.out } else { k.inp }] = true;
+            }
+            for c in 0..n_in {
+                let xs = &x[c * n..(c + 1) * n];
+                if !used[c] || xs.iter().all(|&v| v == 0.0) {
+                    continue;
+                }
+                ws.buf[..n].copy_from_slice(xs);
+                ws.buf[n..].fill(0.0);
+                e.r2c
+                    .process_with_scratch(
+                        &mut ws.buf,
+                        &mut ws.spectra[c * nf..(c + 1) * nf],
+                        &mut ws.scratch[..e.r2c.get_scratch_len()],
+                    )
+                    .expect("buffer lengths come from the plan");
+                ws.have[c] = true;
+            }
+            for c_out in 0..n_out {
+                ws.acc.fill(Complex64::new(0.0, 0.0));
+                let mut any = false;
+                for (q, k) in self.kernels.iter().enumerate() {
+                    let (src, dst) = if transpose {
+                        (k.out, k.inp)
+                    } else {
+                        (k.inp, k.out)
+                    };
+                    if dst != c_out || !ws.have[src] {
+                        continue;
+                    }
+                    any = true;
+                    let h = &e.spectra[q];
+                    let xs = &ws.spectra[src * nf..(src + 1) * nf];
+                    if transpose {
+                        for ((a, hv), xv) in ws.acc.iter_mut().zip(h.iter()).zip(xs) {
+                            *a += hv.conj() * xv;
+                        }
+                    } else {
+                        for ((a, hv), xv) in ws.acc.iter_mut().zip(h.iter()).zip(xs) {
+                            *a += hv * xv;
+                        }
+                    }
+                }
+                if !any {
+                    continue;
+                }
+                ws.acc[0].im = 0.0;
+                if p % 2 == 0 {
+                    ws.acc[nf - 1].im = 0.0;
+                }
+                e.c2r
+                    .process_with_scratch(
+                        &mut ws.acc,
+                        &mut ws.buf,
+                        &mut ws.scratch[..e.c2r.get_scratch_len()],
+                    )
+                    .expect("buffer lengths come from the plan");
+                out[c_out * n..(c_out + 1) * n].copy_from_slice(&ws.buf[..n]);
+            }
+        });
     }
 
     fn fft(
@@ -741,6 +869,17 @@ mod tests {
                 }
             }
             assert_eq!(r, 1, "{m} is not 7-smooth");
+        }
+    }
+
+    #[test]
+    fn transform_len_prefers_powers_of_two_when_close() {
+        assert_eq!(transform_len(3999), 4096);
+        assert_eq!(transform_len(1_999_999), 2_097_152);
+        assert_eq!(transform_len(4097), 4116); // 2²·3·7³; 8192 would be 2× longer
+        for need in [2usize, 17, 1000, 5001, 65_537] {
+            let m = transform_len(need);
+            assert!(m >= need && m <= 2 * need.max(2));
         }
     }
 
