@@ -4,8 +4,8 @@ Both simulate the *same* realistic model (A.1 plus friction, stiffness polynomia
 modes with cross coupling, 0.7-sample input delay, force ripple, motor mismatch, encoder
 quantisation and noise) with fixed-step RK4, 2 substeps per sample, and the same discrete
 PID + lead + low-pass controllers. The NumPy loop is checked against the Rust result first
-(noise and quantisation off), then both are timed with every effect on. One core: the Rust
-simulation is single-threaded.
+(noise and quantisation off), then both are timed with every effect on, interleaved, best of
+N each. One core: the Rust simulation is single-threaded.
 
 Run: python benches/bench_plant.py [--samples N] [--numpy-samples M]
 """
@@ -190,9 +190,9 @@ class NumpyWireBonder:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--samples", type=int, default=2_000_000, help="samples for the Rust run")
-    ap.add_argument("--numpy-samples", type=int, default=10_000, help="samples for NumPy")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--samples", type=int, default=1_000_000, help="samples for the Rust run")
+    ap.add_argument("--numpy-samples", type=int, default=5_000, help="samples for NumPy")
+    ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
 
     p = AB383_LIKE  # realistic, every effect on, RK4 with p.substeps = 2 substeps
@@ -209,21 +209,20 @@ def main() -> None:
     print(f"same model: max |y_rust − y_numpy| / stroke = {dev:.1e} over 2000 samples")
     assert dev < 1e-9, dev
 
-    # 2. throughput
+    # 2. throughput: Rust and NumPy runs interleaved (the machine may be shared), best of N
     r = reference(wb, args.samples)
     f = np.zeros_like(r)
-    best = math.inf
+    rn = reference(wb, args.numpy_samples)
+    fn = np.zeros_like(rn)
+    best, best_np = math.inf, math.inf
     for _ in range(args.repeat):
         t0 = time.perf_counter()
         wb.run(r, f)
         best = min(best, time.perf_counter() - t0)
-    rust = args.samples / best
-    rn = reference(wb, args.numpy_samples)
-    best_np = math.inf
-    for _ in range(args.repeat):  # the same best-of-N rule for both
         t0 = time.perf_counter()
-        ref.run(rn, np.zeros_like(rn))
+        ref.run(rn, fn)
         best_np = min(best_np, time.perf_counter() - t0)
+    rust = args.samples / best
     numpy_rate = args.numpy_samples / best_np
     print("closed-loop simulation, realistic fidelity, RK4 with 2 substeps, one core")
     print(

@@ -98,6 +98,14 @@ pub struct Model {
     pub in_gain_nominal: [f64; 3],
 }
 
+/// The smoothed sign of Coulomb friction, `x/√(1 + x²)`: odd, monotone, C∞, slope 1 at 0
+/// like tanh and → ±1 for large |x|, so fixed-step RK4 stays accurate through velocity
+/// reversals (and it is cheaper than tanh).
+#[inline(always)]
+pub fn smooth_sign(x: f64) -> f64 {
+    x / (1.0 + x * x).sqrt()
+}
+
 /// Ripple phases per axis (so that the three ripples differ).
 const RIPPLE_PHASE: [f64; 3] = [0.0, 1.1, 2.3];
 
@@ -223,10 +231,9 @@ impl Model {
         // Independent divisions keep the dependency chain of an RK4 stage short.
         let inv_det = 1.0 / (self.my * self.inertia - h * h);
         if self.coulomb {
-            // Smoothed sign x/√(1 + x²), x = v/v_c (C∞ like tanh, cheaper).
             for i in 0..3 {
                 let x = v[i] * self.inv_vc[i];
-                f[i] -= self.fc[i] * x / (1.0 + x * x).sqrt();
+                f[i] -= self.fc[i] * smooth_sign(x);
             }
         }
         // (A.1) solved for the accelerations: x decoupled; (y, γ) through the 2×2 mass matrix.

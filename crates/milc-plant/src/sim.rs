@@ -3,8 +3,9 @@
 //! its exact linearisation (process sensitivity J0 = S·G as Markov parameters).
 
 use nalgebra::{DMatrix, SMatrix, Vector3};
-use rand_chacha::rand_core::{RngCore, SeedableRng};
+use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
 
 use crate::control::{AxisController, Design};
 use crate::error::{invalid_arg, PlantError, Result, AXES};
@@ -42,39 +43,22 @@ impl Ring {
     }
 }
 
-/// Standard normal numbers from ChaCha8 (polar method), deterministic per (seed, stream).
+/// Standard normal numbers (ziggurat of `rand_distr`) from ChaCha8, deterministic per
+/// (seed, stream).
 #[derive(Debug)]
 struct Gauss {
     rng: ChaCha8Rng,
-    spare: Option<f64>,
 }
 
 impl Gauss {
     fn new(seed: u64, stream: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(stream);
-        Gauss { rng, spare: None }
+        Gauss { rng }
     }
-    #[inline]
-    fn uniform(&mut self) -> f64 {
-        ((self.rng.next_u64() >> 11) as f64 + 0.5) * (1.0 / (1u64 << 53) as f64)
-    }
-    /// Marsaglia's polar method: two normals per accepted pair, no trigonometry.
     #[inline]
     fn next(&mut self) -> f64 {
-        if let Some(z) = self.spare.take() {
-            return z;
-        }
-        loop {
-            let a = 2.0 * self.uniform() - 1.0;
-            let b = 2.0 * self.uniform() - 1.0;
-            let q = a * a + b * b;
-            if q < 1.0 && q > 0.0 {
-                let m = (-2.0 * q.ln() / q).sqrt();
-                self.spare = Some(b * m);
-                return a * m;
-            }
-        }
+        StandardNormal.sample(&mut self.rng)
     }
 }
 
