@@ -319,16 +319,25 @@ impl Model {
 }
 
 /// (sin(a + d), cos(a + d)) from (sin a, cos a) for a small shift `d`: the angle-addition
-/// formula with the Taylor series of sin d and cos d to d⁷ and d⁸ (truncation below 1e-21
-/// for |d| <= 0.02); larger shifts are evaluated directly.
+/// formula with the Taylor series of sin d and cos d (to d⁵/d⁶ for |d| <= 1e-3, to d⁷/d⁸ for
+/// |d| <= 0.02; truncation below 1e-21 either way); larger shifts are evaluated directly.
 #[inline(always)]
 pub fn sincos_shift(a: f64, sa: f64, ca: f64, d: f64) -> (f64, f64) {
-    if d.abs() > 0.02 {
-        return (a + d).sin_cos();
-    }
+    let ad = d.abs();
     let d2 = d * d;
-    let sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)));
-    let cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
+    let (sd, cd) = if ad <= 1e-3 {
+        (
+            d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0)),
+            1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0)),
+        )
+    } else if ad <= 0.02 {
+        (
+            d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0))),
+            1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0))),
+        )
+    } else {
+        return (a + d).sin_cos();
+    };
     (sa * cd + ca * sd, ca * cd - sa * sd)
 }
 
@@ -345,7 +354,11 @@ pub fn rk4_step_ref(
     fac: &[f64; 3],
     (g0, sg0, cg0): (f64, f64, f64),
 ) -> State {
-    let (sg, cg) = sincos_shift(g0, sg0, cg0, s[2] - g0);
+    let (sg, cg) = if s[2] == g0 {
+        (sg0, cg0)
+    } else {
+        sincos_shift(g0, sg0, cg0, s[2] - g0)
+    };
     let k1 = m.rhs_core(s, u, fac, sg, cg);
     let s2 = s + k1 * (0.5 * h);
     let (sg, cg) = sincos_shift(g0, sg0, cg0, s2[2] - g0);
