@@ -10,6 +10,8 @@ import milc
 import milc.wirebonder as wbm
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from milc import _milc
 from milc.wirebonder import AB383_LIKE, Params, WireBonder
 from scipy.integrate import solve_ivp
@@ -239,7 +241,9 @@ def test_process_sensitivity_matches_the_plants_pulse_response(fidelity):
         h = J.markov[:, j, :].T
         scale = np.abs(J.markov[j, j]).max()
         err = np.abs(d - h).max(axis=0) / scale
-        assert np.all(err <= 2e-4), (j, err)
+        # rigid: linearisation error only (~2e-8); realistic: plus RK4 vs the exact ZOH
+        # discretisation of the 650–950 Hz modes and the once-per-step ripple (~4e-5)
+        assert np.all(err <= (1e-6 if fidelity == "rigid" else 2e-4)), (j, err)
     # couplings are present: Y–Z through the rocker (A.1), all blocks in realistic
     assert np.abs(J.markov[1, 2]).max() > 1e-3 * np.abs(J.markov[1, 1]).max()
     if fidelity == "realistic":
@@ -334,3 +338,32 @@ def test_reference_object_with_pos_and_trial_fields():
     assert tr.y.shape == tr.e.shape == tr.u.shape == tr.f.shape == (n, 3)
     np.testing.assert_allclose(tr.e, tr.r - tr.y)
     assert tr.t[1] == pytest.approx(1e-4)
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    k0=st.integers(1, 200),
+    channel=st.integers(0, 2),
+    amp=st.floats(0.2, 1.0),
+    sign=st.sampled_from([-1.0, 1.0]),
+)
+def test_superposition_of_small_pulses_follows_j0(k0, channel, amp, sign):
+    # Rigid loop at rest: the response to any small pulse is J0 times the pulse (II.1).
+    wb = WireBonder()
+    n = 300
+    J = _j0_rigid(wb, n)
+    r = hold(wb, n)
+    f = np.zeros((n, 3))
+    f[k0, channel] = sign * amp * [1e-3, 1e-3, 2e-5][channel]
+    dy = wb.run(r, f).y - wb.run(r).y
+    pred = J.apply(f)
+    assert np.abs(dy - pred).max() <= 1e-6 * np.abs(pred).max()
+
+
+_J0_CACHE: dict[int, milc.BlockToeplitz] = {}
+
+
+def _j0_rigid(wb: WireBonder, n: int) -> milc.BlockToeplitz:
+    if n not in _J0_CACHE:
+        _J0_CACHE[n] = wb.process_sensitivity(n)
+    return _J0_CACHE[n]
