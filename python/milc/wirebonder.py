@@ -20,6 +20,7 @@ measurement noise; each is switched by a ``*_on`` parameter of :class:`Params`.
 
 Example::
 
+    import numpy as np
     from milc.wirebonder import WireBonder
     wb = WireBonder(fidelity="realistic")
     r = np.zeros((2000, 3)); r[:, 2] = wb.equilibrium_z()
