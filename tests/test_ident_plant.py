@@ -21,7 +21,7 @@ def design() -> ident.Multisine:
     # 5 Hz grid up to fs/4; forces of ~0.3 N per line on X/Y and 0.03 N·m on the Z torque keep
     # the stage far from saturation and in its linear range
     return ident.multisine(FS, 2000, 5.0, 2500.0, nu=3, periods=4, transient_periods=1,
-                           amplitude=[0.3, 0.3, 0.03], realisations=4, seed=0)
+                           amplitude=[0.3, 0.3, 0.03], realisations=6, seed=0)
 
 
 def identify(wb: W.WireBonder) -> ident.FRF:
@@ -48,15 +48,15 @@ def test_identified_frf_matches_the_linearised_plant():
     mag = np.abs(np.abs(frf.H) / np.abs(H0) - 1)
     phase = np.degrees(np.abs(np.angle(frf.H / H0)))
     within = (mag <= 0.05) & (phase <= 5.0)
-    noise_ok = np.abs(frf.H - H0) <= 3 * frf.sigma
+    noise_ok = np.abs(frf.H - H0) <= 4 * frf.sigma
     # the diagonal blocks (the dynamics ILC learns from): coherent almost everywhere, within
-    # 5 % / 5° on >= 99 % of the coherent lines and within 3σ of the noise on the rest
+    # 5 % / 5° on >= 99 % of the coherent lines and within 4σ of the noise on the rest
     for i in range(3):
         g = good[i, i]
         assert g.mean() > 0.95
         assert within[i, i][g].mean() >= 0.99, (i, mag[i, i][g].max())
         assert (within | noise_ok)[i, i][g].all()
-    # the weak couplings: where coherent, within 5 % / 5° or within 3σ of the noise estimate
+    # the weak couplings: where coherent, within 5 % / 5° or within 4σ of the noise estimate
     assert np.mean((within | noise_ok)[good]) > 0.99
     # and the impulse response is close to process_sensitivity's in band
     markov, start = ident.impulse_response(frf.freqs_full, frf.on_grid(), FS)

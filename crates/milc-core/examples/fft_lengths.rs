@@ -23,6 +23,10 @@ fn main() {
             }
             best = best.min(t.elapsed().as_secs_f64() / reps as f64);
         }
-        println!("{p:6}: {:8.2} µs  ({:.2} ns/point)", best * 1e6, best * 1e9 / p as f64);
+        println!(
+            "{p:6}: {:8.2} µs  ({:.2} ns/point)",
+            best * 1e6,
+            best * 1e9 / p as f64
+        );
     }
 }
