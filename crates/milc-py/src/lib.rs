@@ -27,6 +27,12 @@ mod plant;
 
 use pyo3::prelude::*;
 
+/// mimalloc keeps freed pages for reuse: with glibc's allocator every large temporary (a
+/// lifted JΨ, FFT buffers) is a fresh mmap whose first touch page-faults, which cost ~0.3 ms of
+/// a 0.9 ms basis update at N = 2000 (measured with `examples/prof_prepare.rs`).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// The compiled core of milc. Use the public API in `milc` instead of this module.
 #[pymodule]
 fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
