@@ -1,0 +1,237 @@
+"""Shared machinery of the experiments: plants, references, normalised weights, runs,
+figures, data files and verdicts."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import reference as R
+from .._ilc import BasisILC
+from .._operators import BlockToeplitz
+from .._trials import TrialHistory, run_trials
+from .._wb_basis import basis
+from ..wirebonder import Params, WireBonder
+from ._config import Config
+
+AXES = ("x", "y", "z")
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """One claim of the paper, checked on our data: ``reproduced`` and the measured numbers."""
+
+    experiment: str
+    claim: str
+    reproduced: bool
+    measured: str
+
+
+@dataclass
+class Result:
+    """What one experiment produced (paths relative to the output directory)."""
+
+    name: str
+    title: str
+    figures: list[tuple[str, str]] = field(default_factory=list)
+    tables: list[tuple[str, str]] = field(default_factory=list)
+    verdicts: list[Verdict] = field(default_factory=list)
+    data: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+
+    def verdict(self, claim: str, ok: bool, measured: str) -> None:
+        self.verdicts.append(Verdict(self.name, claim, bool(ok), measured))
+
+
+def um(x: Any) -> str:
+    """Metres as a µm string, per axis when an array."""
+    a = np.atleast_1d(np.asarray(x, dtype=float)) * 1e6
+    return "/".join(f"{v:.3g}" for v in a) + " µm"
+
+
+def fmt(x: Any, p: int = 3) -> str:
+    a = np.atleast_1d(np.asarray(x, dtype=float))
+    return "/".join(f"{v:.{p}g}" for v in a)
+
+
+def md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    def cell(v: Any) -> str:
+        if isinstance(v, (float, np.floating)):
+            return f"{v:.4g}"
+        return str(v)
+
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+class Context:
+    """Configuration, output directory and a cache of runs shared between experiments."""
+
+    def __init__(self, cfg: Config, out: Path):
+        self.cfg = cfg
+        self.out = out
+        self.n: int = cfg["run"]["n"]
+        self.trials: int = cfg["run"]["trials"]
+        self.progress: bool = cfg["run"]["progress"]
+        self.seed: int = cfg["seed"]
+        self.base_params: Params = cfg.params()
+        self._cache: dict[Any, Any] = {}
+
+    # -- plants and references -------------------------------------------------------
+    def params(self, **over: Any) -> Params:
+        return self.base_params.replace(**over) if over else self.base_params
+
+    def plant(self, fidelity: str = "realistic", input: str = "force",  # noqa: A002
+              params: Params | None = None) -> WireBonder:  # fmt: skip
+        """A fresh plant (trial counter at 0, so every run sees the same noise streams)."""
+        return WireBonder(params or self.base_params, fidelity=fidelity, input=input,
+                          seed=self.seed)  # fmt: skip
+
+    def reference(self, wb: WireBonder, scale: Sequence[float] = (1.0, 1.0, 1.0)) -> R.Reference:
+        """The task of [reference]; ``scale`` changes each distance by that factor and its
+        duration by √factor, so the peak acceleration stays the same (Fig. III.7)."""
+        rc = self.cfg["reference"]
+        s = np.asarray(scale, dtype=float)
+        return R.point_to_point(
+            np.asarray(rc["distance"]) * s,
+            np.asarray(rc["duration"]) * np.sqrt(s),
+            rc["start"],
+            self.n,
+            wb.fs,
+            initial=[0.0, 0.0, wb.equilibrium_z()],
+            profile=rc["profile"],
+        )
+
+    def changed_scales(self) -> list[tuple[float, float, float]]:
+        """Setpoint scales of the trials after the change (III.7–III.8): all axes change,
+        then the opposite way, then the same again, then X and Y only."""
+        c = self.cfg["reference"]["change"]
+        up, dn = 1 + c, 1 - c
+        seq = [(up, dn, up), (dn, up, dn), (dn, up, dn), (up, dn, dn)]
+        k = self.cfg["iii7"]["trials_after"]
+        return [seq[i % 4] if i < 4 else seq[2 + i % 2] for i in range(k)]
+
+    def shift(self, wb: WireBonder) -> float:
+        s = self.cfg["reference"]["shift"]
+        return 0.5 + wb.delay if s == "auto" else float(s)
+
+    def basis_for(self, name: str, wb: WireBonder, params: Params | None = None
+                  ) -> Callable[[R.Reference], Any]:  # fmt: skip
+        sh = self.shift(wb)
+        p = params or wb.params
+        return lambda ref: basis(name, ref, p, shift=sh)
+
+    # -- normalisation ---------------------------------------------------------------
+    def scales(self, wb: WireBonder, ref: R.Reference) -> tuple[NDArray[np.float64],
+                                                                NDArray[np.float64]]:  # fmt: skip
+        """(e_scale, f_scale): the feedback-only max error per axis of this plant on ``ref``
+        and the peak of the nominal rigid-model feedforward per input (Ψ1 with the nominal
+        θ in force mode, Ψm in current mode) — the paper's normalisation."""
+        key = ("scales", wb.params, wb.fidelity, wb.input, ref.n, tuple(np.ravel(ref.pos[::97])))
+        if key not in self._cache:
+            fresh = WireBonder(wb.params, fidelity=wb.fidelity, input=wb.input, seed=self.seed)
+            e0 = np.max(np.abs(fresh.run(ref, None, trial=0).e), axis=0)
+            rigid = WireBonder(wb.params, fidelity="rigid", input=wb.input)
+            name = "psi_m" if wb.input == "current" else "psi1"
+            f0 = basis(name, ref, wb.params).feedforward(rigid.true_theta(name))
+            self._cache[key] = (e0, np.max(np.abs(f0), axis=0))
+        return self._cache[key]
+
+    def weights(self, wb: WireBonder, ref: R.Reference, we: float, wf: float,
+                wdf: float = 0.0) -> tuple[Any, Any, Any]:  # fmt: skip
+        """SI weights equivalent to ``we``, ``wf``, ``wdf`` on normalised signals:
+        We = we/e_scale², Wf = wf/f_scale² per channel."""
+        e_s, f_s = self.scales(wb, ref)
+        return we / e_s**2, wf / f_s**2, wdf / f_s**2
+
+    def J(self, wb: WireBonder, full: bool = False) -> BlockToeplitz:
+        key = ("J", wb.params, wb.fidelity, wb.input, self.n, full)
+        if key not in self._cache:
+            j0 = wb.process_sensitivity(self.n)
+            self._cache[key] = j0 if full else j0.block_diagonal()
+        return self._cache[key]
+
+    def cached(self, key: Any, fn: Callable[[], Any]) -> Any:
+        if key not in self._cache:
+            self._cache[key] = fn()
+        return self._cache[key]
+
+    def basis_study(self, name: str, refs: Sequence[R.Reference] | None = None, *,
+                    full_J: bool = False, fidelity: str = "realistic", input: str = "force",  # noqa: A002
+                    params: Params | None = None, basis_params: Params | None = None,
+                    we: float | None = None, wf: float | None = None,
+                    trials: int | None = None, label: str = "") -> dict[str, Any]:  # fmt: skip
+        """Basis ILC on a fresh plant: θ0 = 0 (trial 0 feedback only), the [weights] on
+        normalised signals, J = J0 (block-diagonal unless ``full_J``). Cached by arguments."""
+        w = self.cfg["weights"]
+        we = w["we"] if we is None else we
+        wf = w["wf"] if wf is None else wf
+        key = ("study", name, None if refs is None else tuple(id(r) for r in refs), full_J,
+               fidelity, input, params, basis_params, we, wf, trials)  # fmt: skip
+
+        def go() -> dict[str, Any]:
+            wb = self.plant(fidelity, input, params)
+            rs = list(refs) if refs is not None else [self.reference(wb)] * (trials or self.trials)
+            J = self.J(wb, full_J)
+            We, Wf, Wdf = self.weights(wb, rs[0], we, wf, w["wdf"])
+            learner = BasisILC(J, We, Wf, Wdf)
+            bf = self.basis_for(name, wb, basis_params)
+            h = run_trials(wb, learner, bf, rs, progress=self.progress)
+            a = learner.analyze(bf(rs[0]), true_J=self.J(wb, True))
+            return {"history": h, "plant": wb, "learner": learner, "refs": rs, "analysis": a,
+                    "basis_for": bf, "label": label or name}  # fmt: skip
+
+        return self.cached(key, go)
+
+    # -- outputs ---------------------------------------------------------------------
+    def save_data(self, res: Result, stem: str, **arrays: Any) -> None:
+        path = self.out / res.name / f"{stem}.npz"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path, **{k: np.asarray(v) for k, v in arrays.items()})
+        res.data.append(str(path.relative_to(self.out)))
+
+    def save_fig(self, res: Result, fig: Any, stem: str, caption: str) -> None:
+        import matplotlib.pyplot as plt
+
+        path = self.out / res.name / f"{stem}.png"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        res.figures.append((str(path.relative_to(self.out)), caption))
+
+
+def pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_max_errors(ax: Any, h: TrialHistory, norm: NDArray[np.float64], style: str = "o-",
+                    label: str = "", axes: Sequence[int] = (0, 1, 2)) -> None:  # fmt: skip
+    """Max |e| per trial, normalised per axis by ``norm`` (feedback-only), trials from 1."""
+    k = np.arange(1, h.trials + 1)
+    for c in axes:
+        ax.semilogy(k, h.max_abs_error[:, c] / norm[c], style, ms=3, color=f"C{c}",
+                    label=f"{label}{AXES[c]}")  # fmt: skip
+    ax.set_xlabel("trial")
+    ax.set_ylabel("max |e| / feedback-only max |e|")
+    ax.grid(True, which="both", lw=0.3)
+
+
+def theta_table(names: Sequence[str], learnt: Any, true: Any) -> str:
+    rows = []
+    for nm, a, b in zip(names, learnt, true, strict=True):
+        rel = (a / b - 1) * 100 if b != 0 else math.nan
+        rows.append([f"`{nm}`", f"{a:.5g}", f"{b:.5g}", "—" if math.isnan(rel) else f"{rel:+.1f} %"])
+    return md_table(["θ", "learnt", "plant", "deviation"], rows)

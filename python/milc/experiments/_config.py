@@ -1,0 +1,308 @@
+"""Configuration of ``milc reproduce``: a TOML file on top of the paper's settings.
+
+Every key has a default (the paper's settings where the paper gives one, else the values
+documented beside the key in :data:`DEFAULTS`). A file may override any subset; an unknown
+key, a value of the wrong type or an impossible value raises :class:`ConfigError` naming the
+key *and* the file, before anything is computed or written.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import os
+import sys
+from collections.abc import Callable, Mapping
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["DEFAULTS", "QUICK", "Config", "ConfigError", "load_config"]
+
+
+class ConfigError(ValueError):
+    """A bad configuration: the message names the file and the key."""
+
+
+# Defaults. Lengths in m, times in s, weights on normalised signals (see [weights]).
+DEFAULTS: dict[str, Any] = {
+    "seed": 0,
+    "run": {
+        "n": 3000,  # samples per trial (0.3 s at 10 kHz)
+        "trials": 8,  # trials with the repeated task (paper III.2-III.5: 8 before the change)
+        "progress": True,  # tqdm bars on trials and sweeps
+    },
+    "reference": {
+        # all axes move at once, with different motion and start times (Fig. III.1);
+        # 7th-order profiles; z distance of the bond tip (γ = −z/l)
+        "distance": [0.003, 0.004, -0.002],
+        "duration": [0.03, 0.035, 0.012],
+        "start": [0.02, 0.03, 0.05],
+        "profile": "poly7",
+        "change": 0.05,  # setpoint change of III.7 (±5 %), same peak acceleration
+        "shift": "auto",  # basis time shift in samples: "auto" = 0.5 (ZOH) + plant input delay
+    },
+    "weights": {
+        # the paper's weights act on normalised signals: errors divided by the feedback-only
+        # max error per axis, feedforward by the rigid-model feedforward peak per axis
+        "we": 1.0,
+        "wf": 4e-4,
+        "wdf": 0.0,
+    },
+    "plant": {},  # overrides of milc.wirebonder.Params (AB383_LIKE), e.g. bw_z = 300.0
+    "b1": {"we": 1e10, "wf": 1e-10, "trials": 6},
+    "iii2_5": {"bases": ["psi1", "psi2", "psi3", "psi4"]},
+    "iii7": {"trials_after": 4},
+    "v2": {"c": 0.5, "trials": 8},
+    "d1": {"range": 0.2, "points": 9, "trials": 6},
+    "extra_b": {
+        # a strongly coupled stage: a light Y carriage under a heavy bond head whose centre of
+        # mass sits far from the pivot (Y-γ inertial coupling near 1), strong modal
+        # cross-coupling, and a Z error weighted we_z times more than X and Y
+        "m2": 0.05,
+        "m3": 1.0,
+        "b32y": 0.05,
+        "i3xx": 1e-5,
+        "mode_cross": 1.0,
+        "we_z": 1e4,
+        "wf": 40.0,  # Wf > 0 that restores convergence (normalised; 4e-3 of the Z weight)
+        "trials": 8,
+    },
+}
+
+#: What ``--quick`` changes (shorter trials, coarser sweeps) for CI.
+QUICK: dict[str, Any] = {
+    "run": {"n": 1000, "trials": 6, "progress": False},
+    "iii7": {"trials_after": 3},
+    "v2": {"trials": 6},
+    "d1": {"points": 3, "trials": 4},
+    "extra_b": {"trials": 5},
+    "b1": {"trials": 4},
+}
+
+
+def _pos_int(v: Any) -> str | None:
+    return None if v >= 1 else "expected an integer >= 1"
+
+
+def _nonneg(v: Any) -> str | None:
+    return None if math.isfinite(v) and v >= 0 else "expected a finite number >= 0"
+
+
+def _pos(v: Any) -> str | None:
+    return None if math.isfinite(v) and v > 0 else "expected a finite number > 0"
+
+
+def _frac(v: Any) -> str | None:
+    return None if 0 < v < 0.5 else "expected a fraction 0 < x < 0.5"
+
+
+def _three(check: Callable[[Any], str | None]) -> Callable[[Any], str | None]:
+    def f(v: Any) -> str | None:
+        if len(v) != 3:
+            return f"expected 3 values [x, y, z], got {len(v)}"
+        for k, x in enumerate(v):
+            msg = check(x)
+            if msg:
+                return f"element {k}: {msg}"
+        return None
+
+    return f
+
+
+def _finite(v: Any) -> str | None:
+    return None if math.isfinite(v) else "expected a finite number"
+
+
+def _bases(v: Any) -> str | None:
+    ok = ("siso", "psi1", "psi2", "psi3", "psi4")
+    bad = [b for b in v if b not in ok]
+    if bad or not v:
+        return f"expected a non-empty list of {list(ok)}, got {v!r}"
+    return None
+
+
+def _shift(v: Any) -> str | None:
+    if isinstance(v, str):
+        return None if v == "auto" else "expected \"auto\" or a number of samples"
+    return None if math.isfinite(v) else "expected a finite number of samples"
+
+
+def _profile(v: Any) -> str | None:
+    return None if v in ("poly7", "snap") else "expected \"poly7\" or \"snap\""
+
+
+def _c(v: Any) -> str | None:
+    return None if math.isfinite(v) and v != 0 else "expected a finite non-zero number"
+
+
+def _odd(v: Any) -> str | None:
+    return None if v >= 3 and v % 2 == 1 else "expected an odd integer >= 3 (0 % in the grid)"
+
+
+Num = (int, float)
+# key -> (types, check)
+SCHEMA: dict[str, tuple[Any, Callable[[Any], str | None] | None]] = {
+    "seed": (int, lambda v: None if 0 <= v < 2**63 else "expected 0 <= seed < 2**63"),
+    "run.n": (int, lambda v: None if v >= 200 else "expected an integer >= 200"),
+    "run.trials": (int, lambda v: None if v >= 2 else "expected an integer >= 2"),
+    "run.progress": (bool, None),
+    "reference.distance": (list, _three(_finite)),
+    "reference.duration": (list, _three(_pos)),
+    "reference.start": (list, _three(_nonneg)),
+    "reference.profile": (str, _profile),
+    "reference.change": (Num, _frac),
+    "reference.shift": ((str, int, float), _shift),
+    "weights.we": (Num, _pos),
+    "weights.wf": (Num, _nonneg),
+    "weights.wdf": (Num, _nonneg),
+    "b1.we": (Num, _pos),
+    "b1.wf": (Num, _nonneg),
+    "b1.trials": (int, _pos_int),
+    "iii2_5.bases": (list, _bases),
+    "iii7.trials_after": (int, lambda v: None if v >= 3 else "expected an integer >= 3"),
+    "v2.c": (Num, _c),
+    "v2.trials": (int, _pos_int),
+    "d1.range": (Num, lambda v: None if 0 < v < 0.9 else "expected 0 < range < 0.9"),
+    "d1.points": (int, _odd),
+    "d1.trials": (int, _pos_int),
+    "extra_b.m2": (Num, _pos),
+    "extra_b.m3": (Num, _pos),
+    "extra_b.i3xx": (Num, _pos),
+    "extra_b.we_z": (Num, _pos),
+    "extra_b.b32y": (Num, _finite),
+    "extra_b.mode_cross": (Num, _nonneg),
+    "extra_b.wf": (Num, _pos),
+    "extra_b.trials": (int, _pos_int),
+}
+
+
+class Config(Mapping[str, Any]):
+    """A validated configuration (nested dicts), read-only by convention."""
+
+    def __init__(self, data: dict[str, Any], source: str, quick: bool):
+        self._d = data
+        self.source = source
+        self.quick = quick
+
+    def __getitem__(self, k: str) -> Any:
+        return self._d[k]
+
+    def __iter__(self):  # type: ignore[no-untyped-def]
+        return iter(self._d)
+
+    def __len__(self) -> int:
+        return len(self._d)
+
+    def as_dict(self) -> dict[str, Any]:
+        return copy.deepcopy(self._d)
+
+    def params(self) -> Any:
+        from ..wirebonder import AB383_LIKE
+
+        return AB383_LIKE.replace(**self._d["plant"]) if self._d["plant"] else AB383_LIKE
+
+    def to_toml(self) -> str:
+        """The effective configuration as TOML text (written beside the report)."""
+
+        def val(v: Any) -> str:
+            if isinstance(v, bool):
+                return str(v).lower()
+            if isinstance(v, str):
+                return f'"{v}"'
+            if isinstance(v, list):
+                return "[" + ", ".join(val(x) for x in v) + "]"
+            return repr(v)
+
+        lines = [f"# effective configuration (quick = {str(self.quick).lower()})"]
+        lines += [f"{k} = {val(v)}" for k, v in self._d.items() if not isinstance(v, dict)]
+        for k, v in self._d.items():
+            if isinstance(v, dict):
+                lines.append(f"\n[{k}]")
+                lines += [f"{kk} = {val(vv)}" for kk, vv in v.items()]
+        return "\n".join(lines) + "\n"
+
+
+def _type_name(t: Any) -> str:
+    ts = t if isinstance(t, tuple) else (t,)
+    names = {int: "an integer", float: "a number", bool: "a boolean", str: "a string",
+             list: "an array"}  # fmt: skip
+    return " or ".join(dict.fromkeys(names.get(x, x.__name__) for x in ts))
+
+
+def _merge(base: dict[str, Any], over: Mapping[str, Any], src: str, prefix: str = "") -> None:
+    for k, v in over.items():
+        key = f"{prefix}{k}"
+        if k not in base:
+            known = list(base)
+            close = difflib.get_close_matches(k, known, n=2)
+            hint = f" (did you mean {', '.join(close)}?)" if close else ""
+            where = f"[{prefix[:-1]}]" if prefix else "the top level"
+            raise ConfigError(f"{src}: unknown key {key!r} in {where}{hint}")
+        if isinstance(base[k], dict) and k != "plant":
+            if not isinstance(v, dict):
+                raise ConfigError(f"{src}: {key!r} must be a table [{key}], got {v!r}")
+            _merge(base[k], v, src, key + ".")
+        elif k == "plant":
+            if not isinstance(v, dict):
+                raise ConfigError(f"{src}: 'plant' must be a table [plant], got {v!r}")
+            base[k].update(v)
+        else:
+            base[k] = v
+
+
+def _check(data: dict[str, Any], src: str) -> None:
+    for key, (types, check) in SCHEMA.items():
+        sect, _, name = key.rpartition(".")
+        v = data[sect][name] if sect else data[name]
+        ts = types if isinstance(types, tuple) else (types,)
+        ok = isinstance(v, ts) and not (isinstance(v, bool) and bool not in ts)
+        if ok and isinstance(v, list) and key != "iii2_5.bases":
+            ok = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
+        if ok and key == "iii2_5.bases":
+            ok = all(isinstance(x, str) for x in v)
+        if not ok:
+            raise ConfigError(
+                f"{src}: {key}: expected {_type_name(types)}, got {type(v).__name__} {v!r}"
+            )
+        msg = check(v) if check is not None else None
+        if msg:
+            raise ConfigError(f"{src}: {key}: {msg}, got {v!r}")
+    from ..wirebonder import AB383_LIKE
+
+    try:
+        AB383_LIKE.replace(**data["plant"])
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"{src}: [plant]: {exc}") from None
+    r = data["reference"]
+    fs = float(AB383_LIKE.replace(**data["plant"]).fs)
+    end = max(s + d for s, d in zip(r["start"], r["duration"], strict=True))
+    if end * fs >= data["run"]["n"]:
+        raise ConfigError(
+            f"{src}: reference.start + reference.duration: the moves end at {end:g} s, after the "
+            f"trial of run.n = {data['run']['n']} samples ({data['run']['n'] / fs:g} s)"
+        )
+
+
+def load_config(path: str | os.PathLike[str] | None = None, quick: bool = False) -> Config:
+    """The defaults, then ``--quick`` changes, then the file ``path`` (if any), validated."""
+    data = copy.deepcopy(DEFAULTS)
+    if quick:
+        _merge(data, copy.deepcopy(QUICK), "<--quick>")
+    src = "<defaults>"
+    if path is not None:
+        src = os.fspath(path)
+        try:
+            with open(src, "rb") as fh:
+                over = tomllib.load(fh)
+        except FileNotFoundError:
+            raise ConfigError(f"{src}: no such file") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{src}: not valid TOML: {exc}") from None
+        _merge(data, over, src)
+    _check(data, src)
+    return Config(data, src, quick)
