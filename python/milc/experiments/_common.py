@@ -46,7 +46,10 @@ class Result:
     notes: list[str] = field(default_factory=list)
     seconds: float = 0.0
 
-    def verdict(self, claim: str, ok: bool, measured: str) -> None:
+    def verdict(self, claim: str, ok: Any, measured: str, why: str = "") -> None:
+        """Record a verdict; ``why`` (the likely reason) is appended when not reproduced."""
+        if not ok and why:
+            measured = f"{measured}. Likely reason: {why}"
         self.verdicts.append(Verdict(self.name, claim, bool(ok), measured))
 
 

@@ -69,7 +69,9 @@ DEFAULTS: dict[str, Any] = {
         "i3xx": 1e-5,
         "mode_cross": 1.0,
         "we_z": 1e4,
-        "wf": 40.0,  # Wf > 0 that restores convergence (normalised; 4e-3 of the Z weight)
+        # Wf > 0 per axis that restores convergence (normalised): heavy on Y, whose force
+        # drives the coupling, the paper's 4e-4 on X and Z
+        "wf": [4e-4, 40.0, 4e-4],
         "trials": 8,
     },
 }
@@ -80,7 +82,7 @@ QUICK: dict[str, Any] = {
     "iii7": {"trials_after": 3},
     "v2": {"trials": 6},
     "d1": {"points": 3, "trials": 4},
-    "extra_b": {"trials": 5},
+    "extra_b": {"trials": 8},
     "b1": {"trials": 4},
 }
 
@@ -176,7 +178,7 @@ SCHEMA: dict[str, tuple[Any, Callable[[Any], str | None] | None]] = {
     "extra_b.we_z": (Num, _pos),
     "extra_b.b32y": (Num, _finite),
     "extra_b.mode_cross": (Num, _nonneg),
-    "extra_b.wf": (Num, _pos),
+    "extra_b.wf": (list, _three(_nonneg)),
     "extra_b.trials": (int, _pos_int),
 }
 

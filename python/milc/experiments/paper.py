@@ -117,10 +117,22 @@ def iii2_5(ctx: Context) -> Result:
                     f"Ψ2/Ψ1 converged max error {fmt(ratio)} (x/y/z)")  # fmt: skip
     if {"psi2", "psi3"} <= conv.keys():
         rz = conv["psi3"][2] / conv["psi2"][2]
+        wb = studies["psi3"]["plant"]
+        ref = studies["psi3"]["refs"][0]
+        pp = wb.params
+        gam = -ref.pos[:, 2] / pp.l
+        g0 = gam[0]
+        poly = np.abs(pp.k_gamma2 * (gam**2 - g0**2) + pp.k_gamma3 * (gam**3 - g0**3))
+        inert = np.abs(wb.true_theta("psi1")[4] * ref.acc[:, 2] / pp.l)
         res.verdict("III.4: the stiffness polynomial (Ψ3) notably lowers the Z error vs Ψ2 "
                     "(≤ 0.7×)", rz <= 0.7,
                     f"Z: {um(conv['psi2'][2])} → {um(conv['psi3'][2])} (×{rz:.3g}); "
-                    f"x/y ratio {fmt(conv['psi3'][:2] / conv['psi2'][:2])}")  # fmt: skip
+                    f"x/y ratio {fmt(conv['psi3'][:2] / conv['psi2'][:2])}",
+                    f"on this task the plant's nonlinear pivot torque changes by at most "
+                    f"{poly.max():.2g} N·m over the move (γ from {g0:.3g} to {gam[-1]:.3g} rad), "
+                    f"against a peak inertial torque of {inert.max():.2g} N·m, and the "
+                    "remaining Z error comes from effects outside both bases (flexible mode, "
+                    "delay, Coulomb friction)")  # fmt: skip
     if {"psi3", "psi4"} <= conv.keys():
         ratio = conv["psi4"] / conv["psi3"]
         res.verdict("III.5: snap terms (Ψ4) give no significant gain over Ψ3 (no axis "
@@ -207,7 +219,11 @@ def iii7_8(ctx: Context) -> Result:
                 np.all(jump[:2] <= 3), f"worst-after / trial {m} = {fmt(jump)} (x/y/z)")
     res.verdict("the Z error jumps after the change (≥ 2×, more than X and Y)",
                 jump[2] >= 2 and jump[2] > jump[:2].max(),
-                f"Z: {um(conv[2])} → {um(after[2])} (×{jump[2]:.3g}); X/Y ×{fmt(jump[:2])}")
+                f"Z: {um(conv[2])} → {um(after[2])} (×{jump[2]:.3g}); X/Y ×{fmt(jump[:2])}",
+                "the virtual Z axis has exactly the Ψ3 structure (rigid body, viscous friction, "
+                "cubic pivot stiffness) plus effects that Ψ3 misses on the repeated task as "
+                "much as on the changed one, so Ψ3 extrapolates on Z too; the paper's machine "
+                "has Z dynamics outside Ψ3")  # fmt: skip
     return res
 
 
@@ -424,5 +440,9 @@ def d1_2(ctx: Context) -> Result:
     emax = max(ey.max(), ez.max())
     res.verdict("the max errors stay small (≤ 0.15 µm over the whole grid, as in the paper)",
                 emax <= 0.15e-6, f"max over the grid {um(emax)} (Y {um(ey.max())}, Z "
-                f"{um(ez.max())}); task peak accelerations differ from the paper's")
+                f"{um(ez.max())})",
+                f"the error of a mismatch scales with the task's accelerations (peaks "
+                f"{fmt(np.max(np.abs(r.acc), axis=0))} m/s² here, x/y/z); the paper does not "
+                "give its task, and on our plant a 40 % gap costs "
+                f"{um(means[-1])}")  # fmt: skip
     return res
