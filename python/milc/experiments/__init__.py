@@ -108,7 +108,8 @@ def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
     for r in results:
         for v in r.verdicts:
             mark = "✅ reproduced" if v.reproduced else "❌ not reproduced"
-            lines.append(f"| {r.name} | {v.claim} | {mark} | {v.measured} |")
+            cells = (c.replace("|", "\\|") for c in (v.claim, v.measured))
+            lines.append(f"| {r.name} | {next(cells)} | {mark} | {next(cells)} |")
     for r in results:
         lines += ["", f"## {r.title}", "", f"*`{r.name}`, {r.seconds:.1f} s*", ""]
         for v in r.verdicts:

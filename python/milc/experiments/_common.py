@@ -236,5 +236,6 @@ def theta_table(names: Sequence[str], learnt: Any, true: Any) -> str:
     rows = []
     for nm, a, b in zip(names, learnt, true, strict=True):
         rel = (a / b - 1) * 100 if b != 0 else math.nan
-        rows.append([f"`{nm}`", f"{a:.5g}", f"{b:.5g}", "—" if math.isnan(rel) else f"{rel:+.1f} %"])
+        dev = "—" if math.isnan(rel) else f"{rel:+.1f} %"
+        rows.append([f"`{nm}`", f"{a:.5g}", f"{b:.5g}", dev])
     return md_table(["θ", "learnt", "plant", "deviation"], rows)

@@ -7,8 +7,8 @@ import numpy as np
 
 from .._ilc import BasisILC
 from .._trials import run_trials
-from ._common import Context, Result, fmt, plot_max_errors, pyplot, um
-from .paper import _no_ilc, converged
+from ._common import Context, Result, fmt, md_table, plot_max_errors, pyplot, um
+from .paper import _no_ilc
 
 
 def _changing_refs(ctx: Context) -> list:  # type: ignore[type-arg]
@@ -120,8 +120,8 @@ def extra_b(ctx: Context) -> Result:
                 f0 or f"max error first/min/last {um(e_0[0].max())}, "
                 f"{um(np.min(e_0, axis=0).max())}, {um(e_0[-1].max())}")  # fmt: skip
     res.verdict(f"Wf = {fmt(wf_on)} (normalised, x/y/z) restores convergence (predicted "
-                "ρ < 1; no axis ends above its feedback-only error or 10 % above its minimum over the "
-                "second half of the trials)",
+                "ρ < 1; no axis ends above its feedback-only error or 10 % above its minimum "
+                "over the second half of the trials)",
                 a1.spectral_radius < 1 and settles(e_1), f"ρ = {a1.spectral_radius:.4g}; "
                 + (f1 or f"max error {um(e_1[0])} → {um(e_1[-1])}"))  # fmt: skip
     return res
@@ -153,13 +153,12 @@ def extra_c(ctx: Context) -> Result:
                  f"Ψ1 {um(c1)}, SISO {um(cs)}; worst after: Ψ1 {um(a1)}, SISO {um(as_)}.")
     ctx.save_data(res, "extra_c", siso_max=hs.max_abs_error, psi1_max=h1.max_abs_error,
                   siso_theta=hs.theta, psi1_theta=h1.theta)  # fmt: skip
-    res.tables.append(("SISO-structured θ after trial %d (shared parameters twice)" % m,
-                       "| θ | [y] row | [z] row | Ψ1 (shared) | plant |\n|---|---|---|---|---|\n"
-                       + "\n".join(
-                           f"| `{p}` | {th[p + '[y]']:.4g} | {th[p + '[z]']:.4g} | "
-                           f"{dict(zip(h1.names, h1.theta[m], strict=True))[p]:.4g} | "
-                           f"{dict(zip(h1.names, s1['plant'].true_theta('psi1'), strict=True))[p]:.4g} |"
-                           for p in ("m3*b32y", "m3*b32z"))))
+    th1 = dict(zip(h1.names, h1.theta[m], strict=True))
+    tru = dict(zip(h1.names, s1["plant"].true_theta("psi1"), strict=True))
+    rows = [[f"`{p}`", f"{th[p + '[y]']:.4g}", f"{th[p + '[z]']:.4g}", f"{th1[p]:.4g}",
+             f"{tru[p]:.4g}"] for p in ("m3*b32y", "m3*b32z")]  # fmt: skip
+    res.tables.append((f"SISO-structured θ after trial {m} (shared parameters twice)",
+                       md_table(["θ", "[y] row", "[z] row", "Ψ1 (shared)", "plant"], rows)))
     res.verdict("the SISO structure learns two different values for a parameter it repeats "
                 "(> 5 % apart)", max(gaps.values()) > 0.05,
                 ", ".join(f"{k}: {100 * v:.3g} % apart" for k, v in gaps.items()))

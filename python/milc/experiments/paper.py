@@ -377,7 +377,7 @@ def v2(ctx: Context) -> Result:
                 f"Ψl ×{yz[1, 1]:.4g}")  # fmt: skip
     sc = [a.scaled_cond for a in conds]
     res.verdict("cond(A) grows: Ψ3 (r̈y ≠ c·r̈γ) < Ψm < Ψl (r̈y = c·r̈γ), columns scaled",
-                sc[0] < sc[1] < sc[2], f"{sc[0]:.1e} < {sc[1]:.1e} < {sc[2]:.1e}? (unscaled "
+                sc[0] < sc[1] < sc[2], f"{sc[0]:.1e} < {sc[1]:.1e} < {sc[2]:.1e} (unscaled "
                 f"{', '.join(f'{a.cond:.1e}' for a in conds)}; paper 1e5, 6e8, 2e10)")
     return res
 
@@ -411,8 +411,10 @@ def d1_2(ctx: Context) -> Result:
     plt = pyplot()
     for name, E, fig_no in (("y", ey, "D.1"), ("z", ez, "D.2")):
         fig, ax = plt.subplots(figsize=(4.8, 3.8))
-        im = ax.imshow(E * 1e6, origin="lower", extent=[grid[0] * 100, grid[-1] * 100,
-                       grid[0] * 100, grid[-1] * 100], cmap="viridis", aspect="auto")  # fmt: skip
+        h = 50 * (grid[1] - grid[0])
+        lo, hi = grid[0] * 100 - h, grid[-1] * 100 + h
+        im = ax.imshow(E * 1e6, origin="lower", extent=[lo, hi, lo, hi], cmap="viridis",
+                       aspect="auto")  # fmt: skip
         ax.set_xlabel("Kz error in the basis [%]")
         ax.set_ylabel("Ky error in the basis [%]")
         fig.colorbar(im, ax=ax, label=f"max |e_{name}| after convergence [µm]")

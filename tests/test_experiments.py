@@ -1,0 +1,115 @@
+"""``milc reproduce --quick``: every experiment runs, its verdicts are computed and checked,
+and the report builds (issue 7)."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from milc.experiments import EXPERIMENTS, ConfigError, load_config, reproduce, select
+
+# Claims that do not reproduce on the virtual wire bonder (each verdict says why); every other
+# verdict must read "reproduced".
+NOT_ON_OUR_PLANT = {
+    ("iii2_5", "III.4"),  # the plant's pivot nonlinearity is weak over this task's γ range
+    ("iii7_8", "the Z error jumps"),  # the virtual Z axis is exactly the Ψ3 structure
+    ("d1_2", "the max errors stay small"),  # the error scales with the task's accelerations
+    ("extra_c", "the redundant parameters cost"),
+}
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    cfg = load_config(None, quick=True)
+    results = reproduce(cfg, out)
+    return out, results
+
+
+def _expected(name: str, claim: str) -> bool:
+    return not any(name == n and claim.startswith(c) for n, c in NOT_ON_OUR_PLANT)
+
+
+def test_every_experiment_runs_and_writes_figures_and_data(quick_run):
+    out, results = quick_run
+    assert [r.name for r in results] == list(EXPERIMENTS)
+    for r in results:
+        assert r.verdicts, r.name
+        assert r.figures, r.name
+        assert r.data, r.name
+        for path, caption in r.figures:
+            assert (out / path).stat().st_size > 1000 and caption
+        for path in r.data:
+            with np.load(out / path) as d:
+                assert len(d.files) > 0
+
+
+@pytest.mark.parametrize("name", list(EXPERIMENTS))
+def test_verdicts_in_quick_mode(quick_run, name):
+    _, results = quick_run
+    (res,) = [r for r in results if r.name == name]
+    for v in res.verdicts:
+        assert any(ch.isdigit() for ch in v.measured), v  # measured numbers, not prose
+        assert v.reproduced == _expected(name, v.claim), v
+        if not v.reproduced:
+            assert "Likely reason" in v.measured, v
+
+
+def test_report_and_verdicts_csv(quick_run):
+    out, results = quick_run
+    text = (out / "report.md").read_text(encoding="utf-8")
+    for r in results:
+        for path, _ in r.figures:
+            assert f"]({path})" in text
+        assert r.title in text
+    assert "Table V.1" in text and "cond(A) per parametrisation" in text
+    assert "Learnt θ" in text
+    with open(out / "verdicts.csv", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == sum(len(r.verdicts) for r in results)
+    assert (out / "config.toml").exists()
+    # the effective configuration reads back
+    assert load_config(out / "config.toml").as_dict()["run"]["n"] == 1000
+
+
+def test_runs_are_deterministic(tmp_path):
+    cfg = load_config(None, quick=True)
+    a = reproduce(cfg, tmp_path / "a", only="b1,iii7_8")
+    b = reproduce(cfg, tmp_path / "b", only="b1,iii7_8")
+    measured = [[v.measured for r in run for v in r.verdicts] for run in (a, b)]
+    assert measured[0] == measured[1]
+
+
+def test_select_and_config_errors(tmp_path):
+    assert select("B.1, iii2-5") == ["b1", "iii2_5"]
+    with pytest.raises(ValueError, match="nope"):
+        select("b1,nope")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[weights]\nwff = 1.0\n")
+    with pytest.raises(ConfigError, match=r"bad\.toml.*weights\.wff.*did you mean wf"):
+        load_config(bad)
+    bad.write_text('[run]\nn = "long"\n')
+    with pytest.raises(ConfigError, match=r"bad\.toml: run\.n: expected an integer"):
+        load_config(bad)
+    bad.write_text("[weights]\nwf = -1.0\n")
+    with pytest.raises(ConfigError, match=r"bad\.toml: weights\.wf: expected a finite number >= 0"):
+        load_config(bad)
+    bad.write_text("[plant]\nm1 = -2.0\n")
+    with pytest.raises(ConfigError, match=r"bad\.toml: \[plant\]: .*m1"):
+        load_config(bad)
+    bad.write_text("[plant]\nmass = 2.0\n")
+    with pytest.raises(ConfigError, match=r"bad\.toml: \[plant\]: .*'mass'"):
+        load_config(bad)
+    bad.write_text("[reference]\nstart = [0.0, 0.0, 0.5]\n")
+    with pytest.raises(ConfigError, match=r"bad\.toml: reference\.start"):
+        load_config(bad)
+
+
+def test_config_overrides_apply(tmp_path):
+    good = tmp_path / "good.toml"
+    good.write_text("seed = 3\n[plant]\nbw_z = 300.0\n[d1]\npoints = 5\n")
+    cfg = load_config(good, quick=True)
+    assert cfg["seed"] == 3 and cfg["d1"]["points"] == 5 and cfg.params().bw_z == 300.0
+    assert cfg["run"]["n"] == 1000  # --quick still applies underneath the file
