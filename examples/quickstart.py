@@ -6,8 +6,9 @@ Run: python examples/quickstart.py
 import time
 
 import control
-import milc
 import numpy as np
+
+import milc
 
 fs = 10_000.0
 dt = 1 / fs

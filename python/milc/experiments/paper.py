@@ -151,14 +151,22 @@ def iii6(ctx: Context) -> Result:
     scale = np.max(np.abs(e0), axis=0)
     t = np.arange(ctx.n) / st["plant"].fs * 1e3
     plt = pyplot()
-    fig, axs = plt.subplots(3, 1, figsize=(6, 5.5), sharex=True)
+    fig, grid = plt.subplots(3, 2, figsize=(9, 5.5), sharex=True)
     for c in range(3):
-        axs[c].plot(t, e0[:, c] / scale[c], color="0.7", lw=0.8, label="feedback only")
-        axs[c].plot(t, h.e[k][:, c] / scale[c], color=f"C{c}", lw=0.8, label=f"trial {k + 1}")
-        axs[c].set_ylabel(f"e_{AXES[c]} / max|e0|")
-        axs[c].grid(True, lw=0.3)
-    axs[0].legend(fontsize=7, loc="upper right")
-    axs[2].set_xlabel("time [ms]")
+        ax, zoom = grid[c]
+        ax.plot(t, e0[:, c] / scale[c], color="0.7", lw=0.8, label="feedback only")
+        ax.plot(t, h.e[k][:, c] / scale[c], color=f"C{c}", lw=0.8, label=f"trial {k + 1}")
+        ax.set_ylabel(f"e_{AXES[c]} / max|e0|")
+        ax.grid(True, lw=0.3)
+        zoom.plot(t, h.e[k][:, c] / scale[c], color=f"C{c}", lw=0.8)
+        zoom.set_ylabel(f"trial {k + 1} (zoom)")
+        zoom.grid(True, lw=0.3)
+        sec = zoom.secondary_yaxis("right", functions=(lambda v, s=scale[c]: v * s * 1e6,
+                                                       lambda v, s=scale[c]: v / (s * 1e6)))
+        sec.set_ylabel("µm")
+    grid[0, 0].legend(fontsize=7, loc="upper right")
+    grid[2, 0].set_xlabel("time [ms]")
+    grid[2, 1].set_xlabel("time [ms]")
     fig.tight_layout()
     peak = np.max(np.abs(h.e[k]), axis=0)
     ctx.save_fig(res, fig, "fig_iii6", f"Errors of trial {k + 1} with Ψ3 (colour) and without "
