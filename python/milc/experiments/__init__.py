@@ -124,6 +124,6 @@ def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
             lines += [f"![{Path(path).stem}]({path})", "", f"*{caption}*", ""]
         if r.data:
             lines += ["Data: " + ", ".join(f"`{d}`" for d in r.data), ""]
-    path = out / "report.md"
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
+    report = out / "report.md"
+    report.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return report

@@ -198,7 +198,7 @@ class Context:
     def save_data(self, res: Result, stem: str, **arrays: Any) -> None:
         path = self.out / res.name / f"{stem}.npz"
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, **{k: np.asarray(v) for k, v in arrays.items()})
+        np.savez_compressed(path, **{k: np.asarray(v) for k, v in arrays.items()})  # type: ignore[arg-type]
         res.data.append(str(path.relative_to(self.out)))
 
     def save_fig(self, res: Result, fig: Any, stem: str, caption: str) -> None:

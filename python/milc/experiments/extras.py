@@ -117,13 +117,13 @@ def extra_b(ctx: Context) -> Result:
                 a0.spectral_radius > 1, f"ρ = {a0.spectral_radius:.4g}, "
                 f"σ̄ = {a0.convergence_norm:.4g}")  # fmt: skip
     res.verdict("with Wf = 0 the trials diverge", grows(e_0, f0),
-                f0 or f"max error first/min/last {um(e_0[0].max())}, "
+                f0 if e_0 is None else f"max error first/min/last {um(e_0[0].max())}, "
                 f"{um(np.min(e_0, axis=0).max())}, {um(e_0[-1].max())}")  # fmt: skip
     res.verdict(f"Wf = {fmt(wf_on)} (normalised, x/y/z) restores convergence (predicted "
                 "ρ < 1; no axis ends above its feedback-only error or 10 % above its minimum "
                 "over the second half of the trials)",
                 a1.spectral_radius < 1 and settles(e_1), f"ρ = {a1.spectral_radius:.4g}; "
-                + (f1 or f"max error {um(e_1[0])} → {um(e_1[-1])}"))  # fmt: skip
+                + (f1 if e_1 is None else f"max error {um(e_1[0])} → {um(e_1[-1])}"))  # fmt: skip
     return res
 
 
