@@ -15,6 +15,8 @@ from milc.experiments import EXPERIMENTS, ConfigError, load_config, reproduce, s
 NOT_ON_OUR_PLANT = {
     ("iii2_5", "III.4"),  # the plant's pivot nonlinearity is weak over this task's γ range
     ("iii7_8", "the Z error jumps"),  # the virtual Z axis is exactly the Ψ3 structure
+    ("iii7_8", "only the X and Y"),  # the learnt coupling extrapolates
+    ("v2", "Ψm keeps A well conditioned"),  # Ψm's columns are nearly dependent too
     ("d1_2", "the max errors stay small"),  # the error scales with the task's accelerations
     ("extra_c", "the redundant parameters cost"),
 }
@@ -28,8 +30,15 @@ def quick_run(tmp_path_factory):
     return out, results
 
 
-def _expected(name: str, claim: str) -> bool:
-    return not any(name == n and claim.startswith(c) for n, c in NOT_ON_OUR_PLANT)
+# Decided by noise on our plant (Z does not jump, so "reduces again" compares two trials of the
+# same converged level): checked for measured numbers only.
+EITHER = {("iii7_8", "reduces again")}
+
+
+def _expected(name: str, claim: str) -> bool | None:
+    if any(name == n and c in claim for n, c in EITHER):
+        return None
+    return not any(name == n and c in claim for n, c in NOT_ON_OUR_PLANT)
 
 
 def test_every_experiment_runs_and_writes_figures_and_data(quick_run):
@@ -52,9 +61,12 @@ def test_verdicts_in_quick_mode(quick_run, name):
     (res,) = [r for r in results if r.name == name]
     for v in res.verdicts:
         assert any(ch.isdigit() for ch in v.measured), v  # measured numbers, not prose
-        assert v.reproduced == _expected(name, v.claim), v
+        want = _expected(name, v.claim)
+        assert want is None or v.reproduced == want, v
         if not v.reproduced:
             assert "Likely reason" in v.measured, v
+    if name == "iii7_8":
+        assert len(res.verdicts) == 4  # incl. the repeated and the X/Y-only change (III.8)
 
 
 def test_report_and_verdicts_csv(quick_run):

@@ -58,7 +58,7 @@ DEFAULTS: dict[str, Any] = {
     "iii2_5": {"bases": ["psi1", "psi2", "psi3", "psi4"]},
     "iii7": {"trials_after": 4},
     "v2": {"c": 0.5, "trials": 8},
-    "d1": {"range": 0.2, "points": 9, "trials": 6},
+    "d1": {"range": 0.2, "points": 17, "trials": 6},
     "extra_b": {
         # a strongly coupled stage: a light Y carriage under a heavy bond head whose centre of
         # mass sits far from the pivot (Y-γ inertial coupling near 1), strong modal
@@ -79,7 +79,7 @@ DEFAULTS: dict[str, Any] = {
 #: What ``--quick`` changes (shorter trials, coarser sweeps) for CI.
 QUICK: dict[str, Any] = {
     "run": {"n": 1000, "trials": 6, "progress": False},
-    "iii7": {"trials_after": 3},
+    "iii7": {"trials_after": 4},
     "v2": {"trials": 6},
     "d1": {"points": 3, "trials": 4},
     "extra_b": {"trials": 8},

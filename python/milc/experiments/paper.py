@@ -232,6 +232,24 @@ def iii7_8(ctx: Context) -> Result:
                 "cubic pivot stiffness) plus effects that Ψ3 misses on the repeated task as "
                 "much as on the changed one, so Ψ3 extrapolates on Z too; the paper's machine "
                 "has Z dynamics outside Ψ3")  # fmt: skip
+    scales = ctx.changed_scales()
+    if len(scales) >= 4:
+        E = h.max_abs_error
+        # trial m+3 repeats trial m+2's setpoint; trial m+4 changes X and Y only
+        z10, z11, z12 = E[m + 1, 2], E[m + 2, 2], E[m + 3, 2]
+        res.verdict(f"at trial {m + 3} (setpoint of trial {m + 2} repeated) the Z error "
+                    "reduces again", z11 < z10,
+                    f"Z: trial {m + 2} {um(z10)}, trial {m + 3} {um(z11)}",
+                    f"the Z error did not jump at the change (worst ×{jump[2]:.3g}), so there "
+                    "is no jump to recover from; trial-to-trial changes of this size are the "
+                    "plant's noise and quantisation")  # fmt: skip
+        g = E[m + 3] / E[m + 2]
+        res.verdict(f"at trial {m + 4} only the X and Y setpoints change, yet Z is affected "
+                    "more than X and Y (coupling)", g[2] > g[:2].max() and g[2] > 1.1,
+                    f"trial {m + 4} / trial {m + 3}: ×{fmt(g)} (x/y/z); Z {um(z11)} → "
+                    f"{um(z12)}",
+                    "the coupling terms p, q, v, w are in Ψ3 with their exact physical "
+                    "structure, so the learnt coupling extrapolates to new X/Y setpoints")
     return res
 
 
@@ -339,6 +357,17 @@ def v2(ctx: Context) -> Result:
                        md_table(["parameter", "Ψ3 (r̈y ≠ c·r̈γ)", "Ψm (r̈y = c·r̈γ)",
                                  "Ψl (r̈y = c·r̈γ)"], rows)))  # fmt: skip
     dep = sl["analysis"].dependent
+    cols = sorted(sl["history"].names.index(nm) + 1 for g in dep for nm in g)
+    res.verdict("with r̈y = c·r̈γ, analyze finds columns 3, 6, 8 and 9 of Ψl nearly dependent "
+                "(V.5)", cols == [3, 6, 8, 9], f"nearly dependent groups {dep} = columns "
+                f"{cols}; cond(A) columns scaled {sl['analysis'].scaled_cond:.2g}")
+    depm = sm["analysis"].dependent
+    res.verdict("Ψm keeps A well conditioned when r̈y = c·r̈γ (the paper's argument for Ψm, "
+                "V.5)", not depm, f"analyze: nearly dependent {depm or 'none'}, cond(A) "
+                f"columns scaled {sm['analysis'].scaled_cond:.2g}",
+                "with q ≈ r̈γ and w ≈ r̈y (V.5), Ψm's m3·b32z column ≈ (1/c)·(m2+m3 column) "
+                "+ c·(I column), so Ψm loses excitation too — as the paper's own Table V.1 "
+                "(Ψm's Y mass ×891) shows")
     res.notes.append(f"Nearly dependent columns of Ψl (analyze): {dep or 'none'}; of Ψm: "
                      f"{sm['analysis'].dependent or 'none'}.")  # fmt: skip
     plt = pyplot()
