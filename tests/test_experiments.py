@@ -82,6 +82,8 @@ def test_report_and_verdicts_csv(quick_run):
         rows = list(csv.DictReader(fh))
     assert len(rows) == sum(len(r.verdicts) for r in results)
     assert (out / "config.toml").exists()
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert page.count("<img") == sum(len(r.figures) for r in results) and "<table>" in page
     # the effective configuration reads back
     assert load_config(out / "config.toml").as_dict()["run"]["n"] == 1000
 

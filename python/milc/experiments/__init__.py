@@ -2,13 +2,16 @@
 
 :data:`EXPERIMENTS` maps each name to its function; :func:`reproduce` runs a selection and
 writes, under the output directory, one folder per experiment (PNG figures, ``.npz`` data),
-``verdicts.csv``, ``config.toml`` (the effective configuration) and ``report.md``.
+``verdicts.csv``, ``config.toml`` (the effective configuration), ``report.md`` and
+``report.html`` (the same page, self-contained apart from the figures).
 Every verdict is computed from the data of this run.
 """
 
 from __future__ import annotations
 
 import csv
+import html
+import re
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -72,7 +75,7 @@ def reproduce(cfg: Config, out: str | Path, only: str | Sequence[str] | None = N
 
 
 def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
-    """``verdicts.csv`` and ``report.md`` (figures, tables, verdicts) in ``out``."""
+    """``verdicts.csv``, ``report.md`` and ``report.html`` (figures, tables, verdicts)."""
     with open(out / "verdicts.csv", "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(["experiment", "claim", "reproduced", "measured"])
@@ -98,6 +101,14 @@ def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
         "(Ψ1, or Ψm for currents) on the task",
         "- J: the plant's exact linearised process sensitivity J0 (block-diagonal unless "
         "stated); basis time shift 0.5 sample (ZOH) + the plant's input delay",
+        "- plants: `milc.wirebonder.AB383_LIKE` (illustrative values) with the `[plant]` "
+        "overrides; *realistic* fidelity (friction, pivot-stiffness polynomial, flexible "
+        "modes, cross-coupling, 0.7-sample delay, ripple, motor-constant errors, quantisation, "
+        "noise) for the experiments on the machine, *rigid* (exactly A.1) for the paper's "
+        "simulations B.1 and D.1–D.2; force inputs, currents for V.2 and D.1–D.2",
+        "- references: 7th-order point-to-point moves, all axes at once with different motion "
+        "and start times; setpoint changes scale each distance by 1 ± change and its duration "
+        "by √(1 ± change), keeping the peak acceleration",
         f"- **{n_ok} of {n_all} claims reproduced**",
         "",
         "## Verdicts",
@@ -126,4 +137,58 @@ def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
             lines += ["Data: " + ", ".join(f"`{d}`" for d in r.data), ""]
     report = out / "report.md"
     report.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    (out / "report.html").write_text(_html(lines), encoding="utf-8")
     return report
+
+
+def _inline(text: str) -> str:
+    t = html.escape(text, quote=False).replace("\\|", "|")
+    t = re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
+    t = re.sub(r"\*\*([^*]+)\*\*", r"<b>\1</b>", t)
+    t = re.sub(r"(?<![\w*])\*([^*]+)\*(?![\w*])", r"<i>\1</i>", t)
+    return re.sub(r"\[([^\]]+)\]\(([^)]+)\)", r'<a href="\2">\1</a>', t)
+
+
+def _html(lines: Sequence[str]) -> str:
+    """The report's Markdown subset (headings, lists, tables, images) as one HTML page."""
+    out = ["<!doctype html><meta charset='utf-8'><title>milc reproduce</title>",
+           "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-"
+           "collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px;font-size:90%}"
+           "img{max-width:100%}</style>"]  # fmt: skip
+    in_list = in_table = False
+    for ln in lines:
+        if in_list and not ln.startswith("- "):
+            out.append("</ul>")
+            in_list = False
+        if in_table and not ln.startswith("|"):
+            out.append("</table>")
+            in_table = False
+        if ln.startswith("## "):
+            out.append(f"<h2>{_inline(ln[3:])}</h2>")
+        elif ln.startswith("# "):
+            out.append(f"<h1>{_inline(ln[2:])}</h1>")
+        elif ln.startswith("- "):
+            if not in_list:
+                out.append("<ul>")
+                in_list = True
+            out.append(f"<li>{_inline(ln[2:])}</li>")
+        elif ln.startswith("|"):
+            cells = [c.strip() for c in re.split(r"(?<!\\)\|", ln.strip())[1:-1]]
+            if all(set(c) <= {"-"} for c in cells):
+                continue
+            tag = "th" if not in_table else "td"
+            if not in_table:
+                out.append("<table>")
+                in_table = True
+            out.append("<tr>" + "".join(f"<{tag}>{_inline(c)}</{tag}>" for c in cells) + "</tr>")
+        elif ln.startswith("!["):
+            m = re.match(r"!\[([^\]]*)\]\(([^)]+)\)", ln)
+            if m:
+                out.append(f'<p><img src="{html.escape(m.group(2))}" alt="{m.group(1)}"></p>')
+        elif ln.strip():
+            out.append(f"<p>{_inline(ln)}</p>")
+    if in_list:
+        out.append("</ul>")
+    if in_table:
+        out.append("</table>")
+    return "\n".join(out) + "\n"
