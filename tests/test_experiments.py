@@ -127,3 +127,12 @@ def test_config_overrides_apply(tmp_path):
     cfg = load_config(good, quick=True)
     assert cfg["seed"] == 3 and cfg["d1"]["points"] == 5 and cfg.params().bw_z == 300.0
     assert cfg["run"]["n"] == 1000  # --quick still applies underneath the file
+
+
+def test_identified_model(tmp_path):
+    """run.model = "identified": J from an FRF measured on the plant (App. C)."""
+    cfg_file = tmp_path / "ident.toml"
+    cfg_file.write_text('[run]\nmodel = "identified"\n')
+    (res,) = reproduce(load_config(cfg_file, quick=True), tmp_path / "out", only="iv1")
+    assert all(v.reproduced for v in res.verdicts), res.verdicts
+    assert "identified from an FRF" in (tmp_path / "out" / "report.md").read_text("utf-8")

@@ -156,10 +156,40 @@ class Context:
         return we / e_s**2, wf / f_s**2, wdf / f_s**2
 
     def J(self, wb: WireBonder, full: bool = False) -> BlockToeplitz:
+        """The true J0 of ``wb`` (exact linearisation), full or block-diagonal."""
         key = ("J", wb.params, wb.fidelity, wb.input, self.n, full)
         if key not in self._cache:
             j0 = wb.process_sensitivity(self.n)
             self._cache[key] = j0 if full else j0.block_diagonal()
+        return self._cache[key]
+
+    def model_J(self, wb: WireBonder, full: bool = False) -> BlockToeplitz:
+        """The learning model J per ``run.model``: the true J0 (``"linearised"``) or J from
+        an FRF measured on the plant (``"identified"``, paper App. C: random-phase multisines,
+        4 realisations × 4 periods of 2000 samples, IFFT of the FRF up to fs/4)."""
+        if self.cfg["run"]["model"] == "linearised":
+            return self.J(wb, full)
+        key = ("Jid", wb.params, wb.fidelity, wb.input, self.n, full)
+        if key not in self._cache:
+            import warnings
+
+            from .. import ident
+
+            amp = np.array([0.3, 0.3, 0.03])
+            if wb.input == "current":
+                p = wb.params
+                amp = amp / np.array([p.kx, p.ky, p.a * p.kz])
+            plant = WireBonder(wb.params, fidelity=wb.fidelity, input=wb.input,
+                               seed=self.seed + 1000)  # fmt: skip
+            ms = ident.multisine(plant.fs, 2000, 5.0, 2500.0, nu=3, periods=4, amplitude=amp,
+                                 realisations=4, seed=self.seed)  # fmt: skip
+            rest = np.tile([0.0, 0.0, plant.equilibrium_z()], (ms.n, 1))
+            frf = ident.estimate_frf(ident.run_experiment(plant, ms, rest))
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # time-limitedness is reported, not fatal here
+                self._cache[key] = BlockToeplitz.from_frf(
+                    frf.freqs_full, frf.on_grid(), self.n, plant.fs, block_diagonal=not full
+                )
         return self._cache[key]
 
     def cached(self, key: Any, fn: Callable[[], Any]) -> Any:
@@ -183,7 +213,7 @@ class Context:
         def go() -> dict[str, Any]:
             wb = self.plant(fidelity, input, params)
             rs = list(refs) if refs is not None else [self.reference(wb)] * (trials or self.trials)
-            J = self.J(wb, full_J)
+            J = self.model_J(wb, full_J)
             We, Wf, Wdf = self.weights(wb, rs[0], we, wf, w["wdf"])
             learner = BasisILC(J, We, Wf, Wdf)
             bf = self.basis_for(name, wb, basis_params)

@@ -35,6 +35,9 @@ DEFAULTS: dict[str, Any] = {
         "n": 3000,  # samples per trial (0.3 s at 10 kHz)
         "trials": 8,  # trials with the repeated task (paper III.2-III.5: 8 before the change)
         "progress": True,  # tqdm bars on trials and sweeps
+        # learning model J: "linearised" (the plant's exact J0) or "identified" (from an FRF
+        # measured on the plant with multisines, App. C)
+        "model": "linearised",
     },
     "reference": {
         # all axes move at once, with different motion and start times (Fig. III.1);
@@ -153,6 +156,8 @@ SCHEMA: dict[str, tuple[Any, Callable[[Any], str | None] | None]] = {
     "run.n": (int, lambda v: None if v >= 200 else "expected an integer >= 200"),
     "run.trials": (int, lambda v: None if v >= 2 else "expected an integer >= 2"),
     "run.progress": (bool, None),
+    "run.model": (str, lambda v: None if v in ("linearised", "identified")
+                  else 'expected "linearised" or "identified"'),
     "reference.distance": (list, _three(_finite)),
     "reference.duration": (list, _three(_pos)),
     "reference.start": (list, _three(_nonneg)),

@@ -62,7 +62,7 @@ def extra_b(ctx: Context) -> Result:
     wb = ctx.plant(params=params)
     r = ctx.reference(wb)
     refs = [r] * c["trials"]
-    Jb, J0 = ctx.J(wb, False), ctx.J(wb, True)
+    Jb, J0 = ctx.model_J(wb, False), ctx.J(wb, True)
     bf = ctx.basis_for("psi3", wb)
     out = {}
     wf_on = np.asarray(c["wf"], dtype=float)

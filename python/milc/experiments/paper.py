@@ -49,8 +49,13 @@ def b1(ctx: Context) -> Result:
     red = e0 / el
     res.verdict("errors vanish (max error down by ≥ 100× on every axis)", np.all(red >= 100),
                 f"reduction {fmt(red)}× (x/y/z): {um(e0)} → {um(el)}")  # fmt: skip
+    ident = ctx.cfg["run"]["model"] == "identified"
     res.verdict("learnt θ within 1 % of the model", np.all(rel < 0.01),
-                f"max deviation {100 * rel.max():.3g} % ({h.names[int(np.argmax(rel))]})")
+                f"max deviation {100 * rel.max():.3g} % ({h.names[int(np.argmax(rel))]})",
+                "run.model = \"identified\": J carries the FRF identification error, so the "
+                "update's fixed point is not the model's θ (the paper's B.1 uses the exact "
+                "model)" if ident else "with the exact J0 the fixed point is the model's θ; "
+                "look at the weights (b1.we, b1.wf)")  # fmt: skip
     return res
 
 
@@ -292,7 +297,7 @@ def _no_ilc(ctx: Context, refs):  # type: ignore[no-untyped-def]
     wb = ctx.plant()
     w = ctx.cfg["weights"]
     We, Wf, Wdf = ctx.weights(wb, refs[0], w["we"], w["wf"], w["wdf"])
-    learner = NormOptimalILC(ctx.J(wb, True), We, Wf, Wdf, tol=1e-8, maxiter=2000)
+    learner = NormOptimalILC(ctx.model_J(wb, True), We, Wf, Wdf, tol=1e-8, maxiter=2000)
     return run_trials(wb, learner, None, refs, progress=ctx.progress)
 
 
@@ -427,7 +432,7 @@ def d1_2(ctx: Context) -> Result:
     wb = ctx.plant("rigid", "current")
     r = ctx.reference(wb)
     refs = [r] * c["trials"]
-    J = ctx.J(wb, True)
+    J = ctx.model_J(wb, True)
     bw = ctx.cfg["b1"]
     We, Wf, Wdf = ctx.weights(wb, r, bw["we"], bw["wf"])
     ey = np.zeros((grid.size, grid.size))
