@@ -236,6 +236,8 @@ class Config(Mapping[str, Any]):
 
 def _type_name(t: Any) -> str:
     ts = t if isinstance(t, tuple) else (t,)
+    if float in ts and int in ts and str not in ts:
+        return "a number"
     names = {int: "an integer", float: "a number", bool: "a boolean", str: "a string",
              list: "an array"}  # fmt: skip
     return " or ".join(dict.fromkeys(names.get(x, x.__name__) for x in ts))

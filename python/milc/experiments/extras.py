@@ -53,8 +53,10 @@ def extra_a(ctx: Context) -> Result:
 
 
 def extra_b(ctx: Context) -> Result:
-    """(b) Block-diagonal J with Wf = 0 on a strongly coupled stage: divergence predicted by
-    ``analyze`` before the first trial; Wf > 0 restores convergence."""
+    """(b) Block-diagonal J, Wf = 0, strongly coupled stage: analyze predicts divergence.
+
+    The divergence is predicted by ``analyze`` before the first trial; Wf > 0 restores
+    convergence."""
     res = Result("extra_b", "Extra (b): block-diagonal J, Wf = 0, strongly coupled stage")
     c = ctx.cfg["extra_b"]
     params = ctx.params(m2=c["m2"], m3=c["m3"], b32y=c["b32y"], i3xx=c["i3xx"],
