@@ -1,0 +1,197 @@
+"""The paper's study end to end (``milc reproduce``): experiments, verdicts, report.
+
+:data:`EXPERIMENTS` maps each name to its function; :func:`reproduce` runs a selection and
+writes, under the output directory, one folder per experiment (PNG figures, ``.npz`` data),
+``verdicts.csv``, ``config.toml`` (the effective configuration), ``report.md`` and
+``report.html`` (the same page, self-contained apart from the figures).
+Every verdict is computed from the data of this run.
+"""
+
+from __future__ import annotations
+
+import csv
+import html
+import re
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from . import extras, paper
+from ._common import Context, Result, Verdict
+from ._config import Config, ConfigError, load_config
+
+__all__ = ["EXPERIMENTS", "Config", "ConfigError", "Result", "Verdict", "load_config",
+           "reproduce", "write_report"]  # fmt: skip
+
+EXPERIMENTS: dict[str, Callable[[Context], Result]] = {
+    "b1": paper.b1,
+    "iii2_5": paper.iii2_5,
+    "iii6": paper.iii6,
+    "iii7_8": paper.iii7_8,
+    "iii9": paper.iii9,
+    "iv1": paper.iv1,
+    "v2": paper.v2,
+    "d1_2": paper.d1_2,
+    "extra_a": extras.extra_a,
+    "extra_b": extras.extra_b,
+    "extra_c": extras.extra_c,
+}
+
+
+def select(only: str | Sequence[str] | None) -> list[str]:
+    """Experiment names from ``--only`` (comma-separated); ValueError for unknown names."""
+    if only is None or only == "" or only == []:
+        return list(EXPERIMENTS)
+    names = [s.strip().lower().replace("-", "_").replace(".", "")
+             for s in (only.split(",") if isinstance(only, str) else only) if s.strip()]
+    bad = [n for n in names if n not in EXPERIMENTS]
+    if bad:
+        raise ValueError(f"--only: unknown experiment(s) {bad}; expected some of "
+                         f"{list(EXPERIMENTS)}")  # fmt: skip
+    return [n for n in EXPERIMENTS if n in names]
+
+
+def reproduce(cfg: Config, out: str | Path, only: str | Sequence[str] | None = None,
+              echo: Callable[[str], None] | None = None) -> list[Result]:  # fmt: skip
+    """Run the selected experiments into ``out`` and write the report; returns the results."""
+    names = select(only)
+    outp = Path(out)
+    outp.mkdir(parents=True, exist_ok=True)
+    ctx = Context(cfg, outp)
+    results = []
+    for name in names:
+        t0 = time.perf_counter()
+        res = EXPERIMENTS[name](ctx)
+        res.seconds = time.perf_counter() - t0
+        results.append(res)
+        if echo is not None:
+            for v in res.verdicts:
+                mark = "REPRODUCED" if v.reproduced else "NOT reproduced"
+                echo(f"[{name}] {mark}: {v.claim} — {v.measured}")
+            echo(f"[{name}] done in {res.seconds:.1f} s")
+    (outp / "config.toml").write_text(cfg.to_toml(), encoding="utf-8")
+    write_report(results, outp, cfg)
+    return results
+
+
+def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
+    """``verdicts.csv``, ``report.md`` and ``report.html`` (figures, tables, verdicts)."""
+    with open(out / "verdicts.csv", "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["experiment", "claim", "reproduced", "measured"])
+        for r in results:
+            for v in r.verdicts:
+                w.writerow([v.experiment, v.claim, v.reproduced, v.measured])
+    n_ok = sum(v.reproduced for r in results for v in r.verdicts)
+    n_all = sum(len(r.verdicts) for r in results)
+    lines = [
+        "# milc reproduce: the paper's study on the virtual wire bonder",
+        "",
+        "Paper: *Multivariable Iterative Learning Control for Flexible Tasks with Application "
+        "to Semiconductor Bonding Machines*. Every verdict below is computed from the data of "
+        "this run (`verdicts.csv`); nothing is written in by hand.",
+        "",
+        f"- configuration: `{cfg.source}`{' with --quick' if cfg.quick else ''} "
+        "(effective values in `config.toml`)",
+        f"- trial length {cfg['run']['n']} samples, {cfg['run']['trials']} repeated trials, "
+        f"seed {cfg['seed']}",
+        "- weights: the paper's We, Wf, WΔf act on *normalised* signals; in SI units "
+        "We = we / e_scale² and Wf = wf / f_scale² per axis, with e_scale the feedback-only "
+        "max error of the axis and f_scale the peak of the nominal rigid-model feedforward "
+        "(Ψ1, or Ψm for currents) on the task",
+        ("- J: the plant's exact linearised process sensitivity J0" if cfg["run"]["model"]
+         == "linearised" else "- J: identified from an FRF measured on the plant with "
+         "random-phase multisines (App. C; the analysis uses the true J0)")
+        + " (block-diagonal unless stated); basis time shift 0.5 sample (ZOH) + the plant's "
+        "input delay",
+        "- plants: `milc.wirebonder.AB383_LIKE` (illustrative values) with the `[plant]` "
+        "overrides; *realistic* fidelity (friction, pivot-stiffness polynomial, flexible "
+        "modes, cross-coupling, 0.7-sample delay, ripple, motor-constant errors, quantisation, "
+        "noise) for the experiments on the machine, *rigid* (exactly A.1) for the paper's "
+        "simulations B.1 and D.1–D.2; force inputs, currents for V.2 and D.1–D.2",
+        "- references: 7th-order point-to-point moves, all axes at once with different motion "
+        "and start times; setpoint changes scale each distance by 1 ± change and its duration "
+        "by √(1 ± change), keeping the peak acceleration",
+        f"- **{n_ok} of {n_all} claims reproduced**",
+        "",
+        "## Verdicts",
+        "",
+        "| experiment | claim | verdict | measured |",
+        "|---|---|---|---|",
+    ]
+    for r in results:
+        for v in r.verdicts:
+            mark = "✅ reproduced" if v.reproduced else "❌ not reproduced"
+            cells = (c.replace("|", "\\|") for c in (v.claim, v.measured))
+            lines.append(f"| {r.name} | {next(cells)} | {mark} | {next(cells)} |")
+    for r in results:
+        lines += ["", f"## {r.title}", "", f"*`{r.name}`, {r.seconds:.1f} s*", ""]
+        for v in r.verdicts:
+            mark = "**reproduced**" if v.reproduced else "**not reproduced**"
+            lines.append(f"- {mark}: {v.claim} — {v.measured}")
+        lines.append("")
+        for note in r.notes:
+            lines += [note, ""]
+        for title, table in r.tables:
+            lines += [f"**{title}**", "", table, ""]
+        for path, caption in r.figures:
+            lines += [f"![{Path(path).stem}]({path})", "", f"*{caption}*", ""]
+        if r.data:
+            lines += ["Data: " + ", ".join(f"`{d}`" for d in r.data), ""]
+    report = out / "report.md"
+    report.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    (out / "report.html").write_text(_html(lines), encoding="utf-8")
+    return report
+
+
+def _inline(text: str) -> str:
+    t = html.escape(text, quote=False).replace("\\|", "|")
+    t = re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
+    t = re.sub(r"\*\*([^*]+)\*\*", r"<b>\1</b>", t)
+    t = re.sub(r"(?<![\w*])\*([^*]+)\*(?![\w*])", r"<i>\1</i>", t)
+    return re.sub(r"\[([^\]]+)\]\(([^)]+)\)", r'<a href="\2">\1</a>', t)
+
+
+def _html(lines: Sequence[str]) -> str:
+    """The report's Markdown subset (headings, lists, tables, images) as one HTML page."""
+    out = ["<!doctype html><meta charset='utf-8'><title>milc reproduce</title>",
+           "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-"
+           "collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px;font-size:90%}"
+           "img{max-width:100%}</style>"]  # fmt: skip
+    in_list = in_table = False
+    for ln in lines:
+        if in_list and not ln.startswith("- "):
+            out.append("</ul>")
+            in_list = False
+        if in_table and not ln.startswith("|"):
+            out.append("</table>")
+            in_table = False
+        if ln.startswith("## "):
+            out.append(f"<h2>{_inline(ln[3:])}</h2>")
+        elif ln.startswith("# "):
+            out.append(f"<h1>{_inline(ln[2:])}</h1>")
+        elif ln.startswith("- "):
+            if not in_list:
+                out.append("<ul>")
+                in_list = True
+            out.append(f"<li>{_inline(ln[2:])}</li>")
+        elif ln.startswith("|"):
+            cells = [c.strip() for c in re.split(r"(?<!\\)\|", ln.strip())[1:-1]]
+            if all(set(c) <= {"-"} for c in cells):
+                continue
+            tag = "th" if not in_table else "td"
+            if not in_table:
+                out.append("<table>")
+                in_table = True
+            out.append("<tr>" + "".join(f"<{tag}>{_inline(c)}</{tag}>" for c in cells) + "</tr>")
+        elif ln.startswith("!["):
+            m = re.match(r"!\[([^\]]*)\]\(([^)]+)\)", ln)
+            if m:
+                out.append(f'<p><img src="{html.escape(m.group(2))}" alt="{m.group(1)}"></p>')
+        elif ln.strip():
+            out.append(f"<p>{_inline(ln)}</p>")
+    if in_list:
+        out.append("</ul>")
+    if in_table:
+        out.append("</table>")
+    return "\n".join(out) + "\n"
