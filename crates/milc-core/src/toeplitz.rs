@@ -482,34 +482,17 @@ impl BlockToeplitz {
 
     /// Unchecked product into `out` (overwritten). `transpose` selects `Jᵀ`.
     /// Lengths must be `nu·n`/`ny·n` (swapped for the transpose); finiteness is not checked.
+    /// Long FFT products spread their channel transforms over the available cores.
     pub fn apply_into(&self, x: &[f64], out: &mut [f64], transpose: bool) {
-        let (n_in, n_out) = if transpose {
-            (self.ny, self.nu)
-        } else {
-            (self.nu, self.ny)
-        };
-        assert_eq!(x.len(), n_in * self.n, "input length");
-        assert_eq!(out.len(), n_out * self.n, "output length");
-        out.fill(0.0);
-        match &self.engine {
-            Engine::Direct => self.direct(x, out, transpose),
-            Engine::Fft(e) => {
-                let threads = if e.p >= PARALLEL_MIN_FFT_LEN {
-                    available_threads()
-                } else {
-                    1
-                };
-                if threads > 1 {
-                    self.fft(e, x, out, n_in, n_out, transpose, threads)
-                } else {
-                    self.fft_seq(e, x, out, n_in, n_out, transpose)
-                }
-            }
-        }
+        self.product(x, out, transpose, true);
     }
 
     /// [`apply_into`](Self::apply_into) on the calling thread only (no channel parallelism).
     pub fn apply_into_seq(&self, x: &[f64], out: &mut [f64], transpose: bool) {
+        self.product(x, out, transpose, false);
+    }
+
+    fn product(&self, x: &[f64], out: &mut [f64], transpose: bool, parallel: bool) {
         let (n_in, n_out) = if transpose {
             (self.ny, self.nu)
         } else {
@@ -520,6 +503,11 @@ impl BlockToeplitz {
         out.fill(0.0);
         match &self.engine {
             Engine::Direct => self.direct(x, out, transpose),
+            Engine::Fft(e)
+                if parallel && e.p >= PARALLEL_MIN_FFT_LEN && available_threads() > 1 =>
+            {
+                self.fft(e, x, out, n_in, n_out, transpose, available_threads())
+            }
             Engine::Fft(e) => self.fft_seq(e, x, out, n_in, n_out, transpose),
         }
     }
