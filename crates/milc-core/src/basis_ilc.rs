@@ -236,9 +236,10 @@ impl BasisIlc {
                 psi[pos]
             )));
         }
+        // psi's length and finiteness are checked above
         let jpsi = self
             .j
-            .apply_columns(&psi, ntheta, threads(ntheta * ny * n))?;
+            .apply_columns_unchecked(&psi, ntheta, threads(ntheta * ny * n));
         let wfdf = self.wf.sum(&self.wdf, nu, n);
         let g_e = weighted_gram(&jpsi, &jpsi, ny * n, n, &self.we);
         let g_f = weighted_gram(&psi, &psi, cn, n, &wfdf);
@@ -648,7 +649,8 @@ impl BasisProblem {
                         format!("({}, {}, {})", j0.ny(), j0.nu(), j0.n()),
                     ));
                 }
-                owned = j0.apply_columns(&self.psi, k, threads(k * self.ny * self.n))?;
+                // psi was validated by prepare
+                owned = j0.apply_columns_unchecked(&self.psi, k, threads(k * self.ny * self.n));
                 &owned
             }
             None => &self.jpsi,

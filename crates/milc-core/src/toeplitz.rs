@@ -86,18 +86,51 @@ fn available_threads() -> usize {
     std::thread::available_parallelism().map_or(1, |v| v.get())
 }
 
-/// Reusable buffers of [`BlockToeplitz::fft_seq`], one set per thread.
+/// Reusable buffers of [`BlockToeplitz`]'s FFT products, one set per thread.
 #[derive(Default)]
 struct Workspace {
     buf: Vec<f64>,
     acc: Vec<Complex64>,
     scratch: Vec<Complex64>,
     spectra: Vec<Complex64>,
-    have: Vec<bool>,
 }
 
 thread_local! {
     static WORKSPACE: std::cell::RefCell<Workspace> = std::cell::RefCell::new(Workspace::default());
+}
+
+/// Run `f` with this thread's workspace sized for the transforms of `e`.
+fn with_workspace<R>(e: &FftEngine, f: impl FnOnce(&mut Workspace) -> R) -> R {
+    WORKSPACE.with(|ws| {
+        let mut ws = ws.borrow_mut();
+        let nf = e.p / 2 + 1;
+        ws.buf.resize(e.p, 0.0);
+        ws.acc.resize(nf, Complex64::new(0.0, 0.0));
+        // one scratch serves both plans: the longer of their two lengths
+        let sl = e.r2c.get_scratch_len().max(e.c2r.get_scratch_len());
+        ws.scratch.resize(sl, Complex64::new(0.0, 0.0));
+        f(&mut ws)
+    })
+}
+
+/// Apply `f` to every item, on the calling thread or spread round-robin over `threads`
+/// scoped threads.
+fn run_spread<T: Send, F: Fn(T) + Sync>(items: Vec<T>, threads: usize, f: F) {
+    let t = threads.min(items.len()).max(1);
+    if t == 1 {
+        items.into_iter().for_each(f);
+        return;
+    }
+    let mut groups: Vec<Vec<T>> = (0..t).map(|_| Vec::new()).collect();
+    for (q, item) in items.into_iter().enumerate() {
+        groups[q % t].push(item);
+    }
+    let f = &f;
+    std::thread::scope(|s| {
+        for group in groups {
+            s.spawn(move || group.into_iter().for_each(f));
+        }
+    });
 }
 
 /// `(0..count).map(f)` spread over up to `threads` scoped threads, results in order.
@@ -503,12 +536,14 @@ impl BlockToeplitz {
         out.fill(0.0);
         match &self.engine {
             Engine::Direct => self.direct(x, out, transpose),
-            Engine::Fft(e)
-                if parallel && e.p >= PARALLEL_MIN_FFT_LEN && available_threads() > 1 =>
-            {
-                self.fft(e, x, out, n_in, n_out, transpose, available_threads())
+            Engine::Fft(e) => {
+                let threads = if parallel && e.p >= PARALLEL_MIN_FFT_LEN {
+                    available_threads()
+                } else {
+                    1
+                };
+                self.fft(e, x, out, n_in, transpose, threads)
             }
-            Engine::Fft(e) => self.fft_seq(e, x, out, n_in, n_out, transpose),
         }
     }
 
@@ -543,72 +578,65 @@ impl BlockToeplitz {
         }
     }
 
-    /// The FFT product on the calling thread, with buffers reused from a per-thread
-    /// workspace (short products are dominated by allocation otherwise).
-    fn fft_seq(
+    /// The FFT product: each used, non-zero input channel is transformed once (all-zero
+    /// channels, common for basis columns, are skipped), then per output channel the block
+    /// spectra are multiply-accumulated and inverse-transformed once. Channels are spread over
+    /// `threads` threads; buffers come from a per-thread workspace (short products are
+    /// dominated by allocation otherwise).
+    fn fft(
         &self,
         e: &FftEngine,
         x: &[f64],
         out: &mut [f64],
         n_in: usize,
-        n_out: usize,
         transpose: bool,
+        threads: usize,
     ) {
-        WORKSPACE.with(|ws| {
-            let mut guard = ws.borrow_mut();
-            let ws = &mut *guard;
-            let n = self.n;
-            let p = e.p;
-            let nf = p / 2 + 1;
-            ws.buf.resize(p, 0.0);
-            ws.acc.resize(nf, Complex64::new(0.0, 0.0));
-            let sl = e.r2c.get_scratch_len().max(e.c2r.get_scratch_len());
-            ws.scratch.resize(sl, Complex64::new(0.0, 0.0));
-            ws.spectra.resize(n_in * nf, Complex64::new(0.0, 0.0));
-            ws.have.clear();
-            ws.have.resize(n_in, false);
-            let mut used = [false; 64];
-            let mut used_v = Vec::new();
-            let used: &mut [bool] = if n_in <= 64 {
-                &mut used[..n_in]
-            } else {
-                used_v.resize(n_in, false);
-                &mut used_v
-            };
-            for k in &self.kernels {
-                used[if transpose { k.out } else { k.inp }] = true;
-            }
-            for c in 0..n_in {
-                let xs = &x[c * n..(c + 1) * n];
-                if !used[c] || xs.iter().all(|&v| v == 0.0) {
-                    continue;
-                }
-                ws.buf[..n].copy_from_slice(xs);
+        let n = self.n;
+        let nf = e.p / 2 + 1;
+        let mut used = vec![false; n_in];
+        for k in &self.kernels {
+            used[if transpose { k.out } else { k.inp }] = true;
+        }
+        // the spectra of the inputs live in the calling thread's workspace between the phases
+        let mut spectra = WORKSPACE.with(|ws| std::mem::take(&mut ws.borrow_mut().spectra));
+        spectra.resize(n_in * nf, Complex64::new(0.0, 0.0));
+        let have: Vec<bool> = (0..n_in)
+            .map(|c| used[c] && x[c * n..(c + 1) * n].iter().any(|&v| v != 0.0))
+            .collect();
+        let forward: Vec<(usize, &mut [Complex64])> = spectra
+            .chunks_mut(nf)
+            .enumerate()
+            .filter(|(c, _)| have[*c])
+            .collect();
+        run_spread(forward, threads, |(c, spec)| {
+            with_workspace(e, |ws| {
+                ws.buf[..n].copy_from_slice(&x[c * n..(c + 1) * n]);
                 ws.buf[n..].fill(0.0);
                 e.r2c
-                    .process_with_scratch(
-                        &mut ws.buf,
-                        &mut ws.spectra[c * nf..(c + 1) * nf],
-                        &mut ws.scratch[..e.r2c.get_scratch_len()],
-                    )
+                    .process_with_scratch(&mut ws.buf, spec, &mut ws.scratch)
                     .expect("buffer lengths come from the plan");
-                ws.have[c] = true;
-            }
-            for c_out in 0..n_out {
+            })
+        });
+        let spectra_ref = &spectra;
+        let have = &have;
+        let backward: Vec<(usize, &mut [f64])> = out.chunks_mut(n).enumerate().collect();
+        run_spread(backward, threads, |(c_out, dst)| {
+            with_workspace(e, |ws| {
                 ws.acc.fill(Complex64::new(0.0, 0.0));
                 let mut any = false;
                 for (q, k) in self.kernels.iter().enumerate() {
-                    let (src, dst) = if transpose {
+                    let (src, dst_ch) = if transpose {
                         (k.out, k.inp)
                     } else {
                         (k.inp, k.out)
                     };
-                    if dst != c_out || !ws.have[src] {
+                    if dst_ch != c_out || !have[src] {
                         continue;
                     }
                     any = true;
                     let h = &e.spectra[q];
-                    let xs = &ws.spectra[src * nf..(src + 1) * nf];
+                    let xs = &spectra_ref[src * nf..(src + 1) * nf];
                     if transpose {
                         for ((a, hv), xv) in ws.acc.iter_mut().zip(h.iter()).zip(xs) {
                             *a += hv.conj() * xv;
@@ -620,127 +648,26 @@ impl BlockToeplitz {
                     }
                 }
                 if !any {
-                    continue;
+                    return;
                 }
+                // A real signal's DC and Nyquist bins are real; drop round-off imaginary parts.
                 ws.acc[0].im = 0.0;
-                if p % 2 == 0 {
+                if e.p % 2 == 0 {
                     ws.acc[nf - 1].im = 0.0;
                 }
                 e.c2r
-                    .process_with_scratch(
-                        &mut ws.acc,
-                        &mut ws.buf,
-                        &mut ws.scratch[..e.c2r.get_scratch_len()],
-                    )
+                    .process_with_scratch(&mut ws.acc, &mut ws.buf, &mut ws.scratch)
                     .expect("buffer lengths come from the plan");
-                out[c_out * n..(c_out + 1) * n].copy_from_slice(&ws.buf[..n]);
-            }
+                dst.copy_from_slice(&ws.buf[..n]);
+            })
         });
-    }
-
-    fn fft(
-        &self,
-        e: &FftEngine,
-        x: &[f64],
-        out: &mut [f64],
-        n_in: usize,
-        n_out: usize,
-        transpose: bool,
-        threads: usize,
-    ) {
-        let n = self.n;
-        let p = e.p;
-        let mut used = vec![false; n_in];
-        for k in &self.kernels {
-            used[if transpose { k.out } else { k.inp }] = true;
-        }
-        // 1. transform each used input channel once; an all-zero channel (common for basis
-        //    columns) needs no transform.
-        let forward = |c: usize| -> Vec<Complex64> {
-            let xs = &x[c * n..(c + 1) * n];
-            if !used[c] || xs.iter().all(|&v| v == 0.0) {
-                return Vec::new();
-            }
-            let mut buf = vec![0.0; p];
-            buf[..n].copy_from_slice(xs);
-            let mut scratch = e.r2c.make_scratch_vec();
-            let mut spec = e.r2c.make_output_vec();
-            e.r2c
-                .process_with_scratch(&mut buf, &mut spec, &mut scratch)
-                .expect("buffer lengths come from the plan");
-            spec
-        };
-        let spectra_in: Vec<Vec<Complex64>> = par_map(n_in, threads, forward);
-        // 2. per output channel: multiply-accumulate the block spectra, one inverse transform.
-        let backward = |c_out: usize, dst_chunk: &mut [f64]| {
-            let nf = p / 2 + 1;
-            let mut acc = vec![Complex64::new(0.0, 0.0); nf];
-            let mut any = false;
-            for (q, k) in self.kernels.iter().enumerate() {
-                let (src, dst) = if transpose {
-                    (k.out, k.inp)
-                } else {
-                    (k.inp, k.out)
-                };
-                let xs = &spectra_in[src];
-                if dst != c_out || xs.is_empty() {
-                    continue;
-                }
-                any = true;
-                let h = &e.spectra[q];
-                if transpose {
-                    for ((a, hv), xv) in acc.iter_mut().zip(h.iter()).zip(xs) {
-                        *a += hv.conj() * xv;
-                    }
-                } else {
-                    for ((a, hv), xv) in acc.iter_mut().zip(h.iter()).zip(xs) {
-                        *a += hv * xv;
-                    }
-                }
-            }
-            if !any {
-                return;
-            }
-            // A real signal's DC and Nyquist bins are real; drop round-off imaginary parts.
-            acc[0].im = 0.0;
-            if p % 2 == 0 {
-                acc[nf - 1].im = 0.0;
-            }
-            let mut buf = vec![0.0; p];
-            let mut scratch = e.c2r.make_scratch_vec();
-            e.c2r
-                .process_with_scratch(&mut acc, &mut buf, &mut scratch)
-                .expect("buffer lengths come from the plan");
-            dst_chunk.copy_from_slice(&buf[..n]);
-        };
-        let mut chunks: Vec<(usize, &mut [f64])> = out.chunks_mut(n).enumerate().collect();
-        if threads <= 1 || n_out <= 1 {
-            for (c, chunk) in chunks {
-                backward(c, chunk);
-            }
-        } else {
-            let t = threads.min(n_out);
-            let mut groups: Vec<Vec<(usize, &mut [f64])>> = (0..t).map(|_| Vec::new()).collect();
-            for (q, item) in chunks.drain(..).enumerate() {
-                groups[q % t].push(item);
-            }
-            let backward = &backward;
-            std::thread::scope(|s| {
-                for group in groups {
-                    s.spawn(move || {
-                        for (c, chunk) in group {
-                            backward(c, chunk);
-                        }
-                    });
-                }
-            });
-        }
+        WORKSPACE.with(|ws| ws.borrow_mut().spectra = spectra);
     }
 
     /// Apply `J` to `m` lifted input columns stored one after another (`m·nu·n` values);
     /// returns `m·ny·n` values, column by column. Columns are spread over `threads` threads.
     pub fn apply_columns(&self, cols: &[f64], m: usize, threads: usize) -> Result<Vec<f64>> {
-        let (ni, no) = (self.nu * self.n, self.ny * self.n);
+        let ni = self.nu * self.n;
         if cols.len() != m * ni {
             return Err(CoreError::shape(
                 "columns",
@@ -749,29 +676,25 @@ impl BlockToeplitz {
             ));
         }
         check_finite("columns", cols, self.n)?;
+        Ok(self.apply_columns_unchecked(cols, m, threads))
+    }
+
+    /// [`apply_columns`](Self::apply_columns) for input already validated by the caller:
+    /// lengths are asserted, finiteness is not checked.
+    pub fn apply_columns_unchecked(&self, cols: &[f64], m: usize, threads: usize) -> Vec<f64> {
+        let (ni, no) = (self.nu * self.n, self.ny * self.n);
+        assert_eq!(cols.len(), m * ni, "columns length");
         let mut out = vec![0.0; m * no];
-        let threads = threads.clamp(1, m.max(1));
-        if threads == 1 {
-            for c in 0..m {
-                self.apply_into(
-                    &cols[c * ni..(c + 1) * ni],
-                    &mut out[c * no..(c + 1) * no],
-                    false,
-                );
-            }
+        let items: Vec<(&mut [f64], &[f64])> = out.chunks_mut(no).zip(cols.chunks(ni)).collect();
+        // one product per column; several columns at once never nest channel threads
+        if threads.clamp(1, m.max(1)) == 1 {
+            items
+                .into_iter()
+                .for_each(|(o, i)| self.apply_into(i, o, false));
         } else {
-            let per = m.div_ceil(threads);
-            std::thread::scope(|s| {
-                for (chunk_out, chunk_in) in out.chunks_mut(per * no).zip(cols.chunks(per * ni)) {
-                    s.spawn(move || {
-                        for (o, i) in chunk_out.chunks_mut(no).zip(chunk_in.chunks(ni)) {
-                            self.apply_into_seq(i, o, false);
-                        }
-                    });
-                }
-            });
+            run_spread(items, threads, |(o, i)| self.apply_into_seq(i, o, false));
         }
-        Ok(out)
+        out
     }
 
     /// The dense lifted matrix, row-major `(ny·n) × (nu·n)` (IV.2). For tests and small `n`.
