@@ -24,7 +24,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import as_float_array, as_positive_int
+from ._validate import as_float_array, as_positive_int, check_finite
 
 __all__ = [
     "FRF",
@@ -285,6 +285,13 @@ def run_experiment(
 # ----------------------------------------------------------------------------------------
 # FRF estimation
 # ----------------------------------------------------------------------------------------
+def _interp(x: NDArray, xp: NDArray, fp: NDArray) -> NDArray:
+    """Linear interpolation; complex values by their real and imaginary parts."""
+    if np.iscomplexobj(fp):
+        return np.interp(x, xp, fp.real) + 1j * np.interp(x, xp, fp.imag)
+    return np.interp(x, xp, fp)
+
+
 @dataclass(frozen=True)
 class FRF:
     """A MIMO frequency response estimate.
@@ -318,9 +325,7 @@ class FRF:
         for i in range(ny):
             for j in range(nu):
                 h = self.H[i, j]
-                out[i, j, top] = np.interp(grid[top], self.freqs, h.real) + 1j * np.interp(
-                    grid[top], self.freqs, h.imag
-                )
+                out[i, j, top] = _interp(grid[top], self.freqs, h)
         out[:, :, 0] = out[:, :, 0].real
         return out
 
@@ -400,13 +405,7 @@ def estimate_frf(data: ExperimentData) -> FRF:
             on = excited[j]
             for i in range(ny):
                 for arr in (H, sig, coh):
-                    src = arr[i, j, on]
-                    if np.iscomplexobj(arr):
-                        arr[i, j] = np.interp(freqs, freqs[on], src.real) + 1j * np.interp(
-                            freqs, freqs[on], src.imag
-                        )
-                    else:
-                        arr[i, j] = np.interp(freqs, freqs[on], src)
+                    arr[i, j] = _interp(freqs, freqs[on], arr[i, j, on])
     return FRF(freqs, H, np.clip(coh, 0.0, 1.0), sig, ms.fs, ms.fs / N)
 
 
@@ -435,10 +434,8 @@ def frf_welch(
             f"f, y: expected shapes (n, nu) and (n, ny) with the same n, got {fa.shape}, "
             f"{ya.shape}"
         )
-    for name, a in (("f", fa), ("y", ya)):
-        if not np.all(np.isfinite(a)):
-            t, c = (int(v) for v in np.argwhere(~np.isfinite(a))[0])
-            raise ValueError(f"{name} is not finite at sample {t}, channel {c}")
+    check_finite("f", fa)
+    check_finite("y", ya)
     nperseg = as_positive_int("nperseg", nperseg)
     if nperseg > fa.shape[0]:
         raise ValueError(f"nperseg: {nperseg} exceeds the record length {fa.shape[0]}")
@@ -582,6 +579,17 @@ def impulse_response(
 _AXES = ("x", "y", "z")
 
 
+def _finish(fig, axs, legend: bool, title: str, path: str | None):
+    """Shared tail of the plots: legend in the first panel, title, layout, optional PNG."""
+    if legend:
+        axs[0, 0].legend(fontsize=6)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    if path:
+        fig.savefig(path, dpi=120)
+    return fig
+
+
 def plot_frf(frf: FRF, *, true: FRF | None = None, labels=_AXES, path: str | None = None):
     """The ny×nu Bode magnitude matrix with coherence underneath each panel (Fig. C.1–C.2)."""
     import matplotlib.pyplot as plt
@@ -589,18 +597,18 @@ def plot_frf(frf: FRF, *, true: FRF | None = None, labels=_AXES, path: str | Non
     ny, nu, _ = frf.H.shape
     fig, axs = plt.subplots(ny, nu, figsize=(3.2 * nu, 2.6 * ny), sharex=True, squeeze=False)
     ref = np.max(np.abs(frf.H))
+    pos = frf.freqs > 0  # a log axis
     for i in range(ny):
         for j in range(nu):
             ax = axs[i, j]
-            ax.semilogx(frf.freqs[1:] if frf.freqs[0] == 0 else frf.freqs,
-                        20 * np.log10(np.abs(frf.H[i, j, frf.freqs > 0]) / ref + 1e-300),
+            ax.semilogx(frf.freqs[pos], 20 * np.log10(np.abs(frf.H[i, j, pos]) / ref + 1e-300),
                         lw=1, label="estimate")
             if true is not None:
                 ax.semilogx(true.freqs[true.freqs > 0],
                             20 * np.log10(np.abs(true.H[i, j, true.freqs > 0]) / ref + 1e-300),
                             "k--", lw=0.8, label="true")
             ax2 = ax.twinx()
-            ax2.semilogx(frf.freqs[frf.freqs > 0], frf.coherence[i, j, frf.freqs > 0],
+            ax2.semilogx(frf.freqs[pos], frf.coherence[i, j, pos],
                          color="tab:orange", lw=0.6, alpha=0.7)
             ax2.set_ylim(0, 1.05)
             if j == nu - 1:
@@ -613,13 +621,8 @@ def plot_frf(frf: FRF, *, true: FRF | None = None, labels=_AXES, path: str | Non
                 ax.set_ylabel("|J0| [dB, normalised]", fontsize=7)
             if i == ny - 1:
                 ax.set_xlabel("frequency [Hz]", fontsize=7)
-    if true is not None:
-        axs[0, 0].legend(fontsize=6)
-    fig.suptitle(f"FRF of the process sensitivity (0 dB = {ref:.3g} m/N)", fontsize=9)
-    fig.tight_layout()
-    if path:
-        fig.savefig(path, dpi=120)
-    return fig
+    title = f"FRF of the process sensitivity (0 dB = {ref:.3g} m/N)"
+    return _finish(fig, axs, true is not None, title, path)
 
 
 def plot_impulse(markov: ArrayLike, start: int, fs: float, *, true: ArrayLike | None = None,
@@ -645,10 +648,5 @@ def plot_impulse(markov: ArrayLike, start: int, fs: float, *, true: ArrayLike | 
             ax.tick_params(labelsize=7)
             if i == ny - 1:
                 ax.set_xlabel("time [ms]", fontsize=7)
-    if true is not None:
-        axs[0, 0].legend(fontsize=6)
-    fig.suptitle(f"impulse responses (normalised by {ref:.3g} m/N)", fontsize=9)
-    fig.tight_layout()
-    if path:
-        fig.savefig(path, dpi=120)
-    return fig
+    title = f"impulse responses (normalised by {ref:.3g} m/N)"
+    return _finish(fig, axs, true is not None, title, path)
