@@ -6,7 +6,7 @@ import pickle
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import milc
@@ -409,6 +409,9 @@ def test_property_basis_update_matches_reference(seed, n, start, ntheta, wf, wdf
     method=st.sampled_from(["dense", "cg"]),
 )
 def test_property_norm_optimal_matches_reference(seed, n, start, wf, wdf, method):
+    # start >= n leaves no lag of the trial: J = 0, covered by the next test (there the update
+    # is 0 up to round-off in |f_j|, and a relative error against 0 is meaningless)
+    assume(start < n)
     rng = np.random.default_rng(seed)
     markov = random_markov(rng, L=8)
     J = milc.BlockToeplitz(markov, n, start)
@@ -422,6 +425,21 @@ def test_property_norm_optimal_matches_reference(seed, n, start, wf, wdf, method
     got = milc.NormOptimalILC(J, 1.0, wf, wdf, method=method, tol=1e-13).update(f, e)
     want = ref.norm_optimal_update(Jd, eye, wf * eye, wdf * eye, ref.lift(f), ref.lift(e))
     assert rel(ref.lift(got), want) <= RTOL
+
+
+@pytest.mark.parametrize("method", ["dense", "cg"])
+def test_norm_optimal_with_a_zero_operator(method):
+    """No Markov parameter inside the trial's lag range: J = 0, so (II.6) gives
+    f_{j+1} = WΔf f_j / (Wf + WΔf) whatever the error."""
+    n, wf, wdf = 2, 0.5, 0.25
+    J = milc.BlockToeplitz(np.ones((3, 3, 8)), n, start=2)
+    assert J.nonzero_blocks == 0
+    rng = np.random.default_rng(1)
+    f, e = rng.standard_normal((n, 3)), rng.standard_normal((n, 3))
+    got = milc.NormOptimalILC(J, 1.0, wf, wdf, method=method, tol=1e-13).update(f, e)
+    np.testing.assert_allclose(got, f * wdf / (wf + wdf), rtol=0, atol=1e-15 * np.abs(f).max())
+    got0 = milc.NormOptimalILC(J, 1.0, wf, 0.0, method=method, tol=1e-13).update(f, e)
+    assert np.abs(got0).max() <= 1e-15 * np.abs(f).max()
 
 
 @settings(max_examples=20, deadline=None)

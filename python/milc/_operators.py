@@ -152,13 +152,13 @@ class BlockToeplitz:
     def apply(self, u: ArrayLike) -> NDArray[np.float64]:
         """``y = J u`` for a signal ``u`` of shape (n, nu); returns shape (n, ny)."""
         a = as_signal("u", u, self.n, self.nu)
-        y = self._op.apply(np.ascontiguousarray(a.T).reshape(-1))
+        y = self._op.apply(a)
         return y.reshape(self.ny, self.n).T
 
     def apply_transpose(self, e: ArrayLike) -> NDArray[np.float64]:
         """``x = Jᵀ e`` for a signal ``e`` of shape (n, ny); returns shape (n, nu)."""
         a = as_signal("e", e, self.n, self.ny)
-        x = self._op.apply_transpose(np.ascontiguousarray(a.T).reshape(-1))
+        x = self._op.apply_transpose(a)
         return x.reshape(self.nu, self.n).T
 
     def matvec(self, v: ArrayLike) -> NDArray[np.float64]:

@@ -1,7 +1,7 @@
 //! `milc._milc.BlockToeplitz`: the core operator behind `milc.BlockToeplitz`.
 
-use milc_core::{BlockToeplitz, Method};
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray3};
+use milc_core::{BlockToeplitz, CoreError, Method};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::prelude::*;
 
 use crate::error::PyCoreResult;
@@ -73,24 +73,24 @@ impl PyBlockToeplitz {
         self.inner.markov().to_vec().into_pyarray(py)
     }
 
-    /// y = J·u for a flat lifted u of length nu·n; returns ny·n values.
+    /// y = J·u for a signal u of shape (n, nu); returns the lifted output (ny·n,).
     fn apply<'py>(
         &self,
         py: Python<'py>,
-        u: PyReadonlyArray1<'_, f64>,
+        u: PyReadonlyArray2<'_, f64>,
     ) -> PyCoreResult<Bound<'py, PyArray1<f64>>> {
-        let u = u.as_array().to_vec();
+        let u = lifted("u", &u, self.inner.n(), self.inner.nu())?;
         let y = py.detach(|| self.inner.apply(&u))?;
         Ok(y.into_pyarray(py))
     }
 
-    /// x = Jᵀ·e for a flat lifted e of length ny·n; returns nu·n values.
+    /// x = Jᵀ·e for a signal e of shape (n, ny); returns the lifted result (nu·n,).
     fn apply_transpose<'py>(
         &self,
         py: Python<'py>,
-        e: PyReadonlyArray1<'_, f64>,
+        e: PyReadonlyArray2<'_, f64>,
     ) -> PyCoreResult<Bound<'py, PyArray1<f64>>> {
-        let e = e.as_array().to_vec();
+        let e = lifted("e", &e, self.inner.n(), self.inner.ny())?;
         let x = py.detach(|| self.inner.apply_transpose(&e))?;
         Ok(x.into_pyarray(py))
     }
@@ -114,6 +114,21 @@ impl PyBlockToeplitz {
         let inner = py.detach(|| self.inner.with_method(method));
         Ok(PyBlockToeplitz { inner })
     }
+}
+
+/// Copy a signal (n, c) into an owned channel-major lifted buffer: the one copy made before
+/// the GIL is released (it also does the lifting, so Python need not transpose first).
+fn lifted(what: &str, x: &PyReadonlyArray2<'_, f64>, n: usize, c: usize) -> PyCoreResult<Vec<f64>> {
+    let view = x.as_array();
+    if view.dim() != (n, c) {
+        return Err(CoreError::Shape {
+            what: what.to_string(),
+            expected: format!("({n}, {c})"),
+            got: format!("{:?}", view.dim()),
+        }
+        .into());
+    }
+    Ok(view.t().iter().copied().collect())
 }
 
 /// The measured crossover: direct convolution while every block has at most this many
