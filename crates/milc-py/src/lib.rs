@@ -13,6 +13,7 @@
 //! ## Type mapping
 //! | Python                                   | Rust                                   |
 //! |------------------------------------------|----------------------------------------|
+//! | `numpy.ndarray[float64]` (n, c) signal   | `Vec<f64>`, lifted channel-major while copied |
 //! | `numpy.ndarray[float64]` (n·c,) lifted   | `Vec<f64>`, channel-major              |
 //! | `numpy.ndarray[float64]` (ny, nu, L)     | `Vec<f64>`, row-major                  |
 //! | `str` method names                       | `milc_core::Method`                    |
