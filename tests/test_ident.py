@@ -27,16 +27,19 @@ def system_2x2():
 
 
 class LinearPlant:
-    """y = J0 f + seeded white noise: the stand-in of a machine for the estimator."""
+    """y = T r + J0 f + seeded white noise: the stand-in of a machine for the estimator
+    (``tracking`` T, a system from r to y, or None for T = 0)."""
 
-    def __init__(self, sys, noise=0.0, seed=0):
-        self.sys, self.noise, self.fs = sys, noise, FS
+    def __init__(self, sys, noise=0.0, seed=0, tracking=None):
+        self.sys, self.noise, self.fs, self.tracking = sys, noise, FS, tracking
         self.rng = np.random.default_rng(seed)
 
     def run(self, reference, f):
         n = f.shape[0]
         J = milc.BlockToeplitz.from_lti(self.sys, n)
         y = J.apply(f) + self.noise * self.rng.standard_normal((n, self.sys.noutputs))
+        if self.tracking is not None:
+            y += milc.BlockToeplitz.from_lti(self.tracking, n).apply(reference)
 
         class R:
             pass
@@ -131,6 +134,40 @@ def test_time_limitedness_warning():
     H = true_frf(sys, freqs)
     with pytest.warns(ident.TimeLimitWarning, match="not decayed"):
         ident.impulse_response(freqs, H, FS)
+
+
+def test_a_moving_reference_is_removed_by_the_baseline_run():
+    # y = T r + J0 f with r a ramp: its response is not periodic and swamps the lines unless
+    # a run without excitation is subtracted (baseline=None does so for a moving reference)
+    sys = system_2x2()
+    ms = ident.multisine(FS, 500, 2.0, 400.0, nu=2, periods=3, transient_periods=4, seed=1)
+    tracking = control.tf([[[0.5], [0.0]], [[0.0], [0.5]]], [[[1, -0.5], [1]], [[1], [1, -0.5]]],
+                          1 / FS)
+    ref = ident.scan(ms.n, FS, [0.3, -0.2], [0.0, 1.0])
+    assert ref.shape == (ms.n, 2)
+    np.testing.assert_allclose(ref[ms.n // 2 - 1 : ms.n // 2 + 1].mean(axis=0), [0.0, 1.0])
+    np.testing.assert_allclose(np.diff(ref, axis=0), np.tile([0.3, -0.2], (ms.n - 1, 1)) / FS)
+    plant = LinearPlant(sys, tracking=tracking)
+    H0 = true_frf(sys, ms.freqs)
+    data = ident.run_experiment(plant, ms, ref)
+    assert data.baseline is not None and data.baseline.shape == data.y.shape
+    frf = ident.estimate_frf(data)
+    np.testing.assert_allclose(frf.H, H0, atol=1e-9 * np.abs(H0).max())
+    raw = ident.estimate_frf(ident.run_experiment(plant, ms, ref, baseline=False))
+    assert np.max(np.abs(raw.H - H0) / np.abs(H0)) > 0.5
+    # a constant reference needs no baseline: none is run
+    held = ident.run_experiment(plant, ms, np.tile([0.2, 0.1], (ms.n, 1)))
+    assert held.baseline is None
+    bad = ref.copy()
+    bad[5, 1] = np.inf
+    with pytest.raises(ValueError, match="reference is not finite at sample 5, channel 1"):
+        ident.run_experiment(plant, ms, bad)
+    with pytest.raises(ValueError, match="velocity and center"):
+        ident.scan(10, FS, [1.0, 2.0], [0.0])
+    with pytest.raises(ValueError, match="fs"):
+        ident.scan(10, -1.0, [1.0], [0.0])
+    with pytest.raises(ValueError, match="velocity is not finite"):
+        ident.scan(10, FS, [np.nan], [0.0])
 
 
 def test_bad_inputs_name_the_argument():

@@ -1,7 +1,9 @@
 """From measurement to model on the realistic virtual wire bonder with noise (issue 6).
 
-Multisine experiments (orthogonal MIMO design, several random-phase realisations) → FRF of
-J0 → impulse response → lifted J → basis ILC, compared with the plant's own linearised J0.
+Multisine experiments (orthogonal MIMO design, several random-phase realisations) on a stage
+scanning in X and Y → FRF of J0 → impulse response → lifted J → basis ILC, compared with the
+plant's own linearised J0. Every realistic effect is on (Coulomb friction, modes, delay,
+ripple, mismatch, quantisation, noise).
 """
 
 from __future__ import annotations
@@ -19,16 +21,20 @@ FS, N = 10_000.0, 3000
 
 def design() -> ident.Multisine:
     # 5 Hz grid up to fs/4; forces of ~0.3 N per line on X/Y and 0.03 N·m on the Z torque keep
-    # the stage far from saturation and in its linear range
+    # the stage far from saturation; 12 phase realisations of 4 periods each
     return ident.multisine(FS, 2000, 5.0, 2500.0, nu=3, periods=4, transient_periods=1,
-                           amplitude=[0.3, 0.3, 0.03], realisations=6, seed=0)
+                           amplitude=[0.3, 0.3, 0.03], realisations=12, seed=0)
 
 
 def identify(wb: W.WireBonder) -> ident.FRF:
     ms = design()
-    ref = np.zeros((ms.n, 3))
-    ref[:, 2] = wb.equilibrium_z()
-    return ident.estimate_frf(ident.run_experiment(wb, ms, ref))
+    # X and Y scan at 50 and 40 mm/s (25 and 20 coulomb_v; the excitation's own velocity
+    # peaks near 15 mm/s), so Coulomb friction is a constant force as along a task; Z holds.
+    # A moving reference: run_experiment subtracts a baseline run without excitation.
+    ref = ident.scan(ms.n, FS, [0.05, 0.04, 0.0], [0.0, 0.0, wb.equilibrium_z()])
+    data = ident.run_experiment(wb, ms, ref)
+    assert data.baseline is not None
+    return ident.estimate_frf(data)
 
 
 def true_frf(J0: milc.BlockToeplitz, freqs: np.ndarray) -> np.ndarray:
@@ -36,29 +42,48 @@ def true_frf(J0: milc.BlockToeplitz, freqs: np.ndarray) -> np.ndarray:
     return np.einsum("ijk,fk->ijf", J0.markov, np.exp(-2j * np.pi * np.outer(freqs, k) / FS))
 
 
-def test_identified_frf_matches_the_linearised_plant():
-    # Coulomb friction is smoothed at 2 mm/s and linearises at rest to ~200 N·s/m of damping,
-    # which a multisine experiment does not see: compare with it switched off (the other
-    # realistic effects, noise and quantisation stay on).
-    wb = W.WireBonder(W.AB383_LIKE.replace(friction_coulomb_on=False), fidelity="realistic",
-                      seed=3)
-    frf = identify(wb)
-    H0 = true_frf(wb.process_sensitivity(4000), frf.freqs)
-    good = frf.coherence > 0.9
+@pytest.fixture(scope="module")
+def scanned():
+    wb = W.WireBonder(fidelity="realistic", seed=3)
+    return wb, identify(wb)
+
+
+def compare(frf: ident.FRF, J0: milc.BlockToeplitz):
+    H0 = true_frf(J0, frf.freqs)
     mag = np.abs(np.abs(frf.H) / np.abs(H0) - 1)
     phase = np.degrees(np.abs(np.angle(frf.H / H0)))
     within = (mag <= 0.05) & (phase <= 5.0)
     noise_ok = np.abs(frf.H - H0) <= 4 * frf.sigma
-    # the diagonal blocks (the dynamics ILC learns from): coherent almost everywhere, within
-    # 5 % / 5° on >= 99 % of the coherent lines and within 4σ of the noise on the rest
-    for i in range(3):
-        g = good[i, i]
-        assert g.mean() > 0.95
-        assert within[i, i][g].mean() >= 0.99, (i, mag[i, i][g].max())
-        assert (within | noise_ok)[i, i][g].all()
-    # the weak couplings: where coherent, within 5 % / 5° or within 4σ of the noise estimate
-    assert np.mean((within | noise_ok)[good]) > 0.99
-    # and the impulse response is close to process_sensitivity's in band
+    return H0, mag, within, noise_ok
+
+
+def test_identified_frf_matches_the_linearised_plant(scanned):
+    wb, frf = scanned
+    H0, mag, within, noise_ok = compare(frf, wb.process_sensitivity(4000))
+    good = frf.coherence > 0.9
+    # the well-measured elements (coherent on >= 90 % of the band: the three diagonal
+    # blocks and the X–Z, Y–Z couplings): within 5 % / 5° on >= 99 % of their coherent lines
+    # (measured: 99.6–100 %), the diagonal blocks on every line
+    strong = good.mean(axis=2) >= 0.9
+    assert strong.sum() >= 5 and np.all(np.diag(strong))
+    for i, j in np.argwhere(strong):
+        g = good[i, j]
+        assert within[i, j][g].mean() >= 0.99, (i, j, mag[i, j][g].max())
+        if i == j:
+            assert within[i, i][g].all(), (i, mag[i, i][g].max())
+    # the weak X–Y couplings, coherent on part of the band only: at a coherence of 0.9 the
+    # estimate's own scatter is 1/(3·sqrt(12)) = 10 % of |H|, so there they are held to the
+    # noise: every coherent line of every element is within 5 % / 5° or within 4σ
+    assert (within | noise_ok)[good].all()
+    # the linearisation at rest (Coulomb slope fc/v_c as damping) is not what a scanning
+    # stage shows: the same data reject it
+    _, _, within_rest, _ = compare(frf, wb.process_sensitivity(4000, coulomb="rest"))
+    assert all(within_rest[i, i][good[i, i]].mean() < 0.95 for i in range(3))
+
+
+def test_identified_impulse_response_is_close_to_the_plants(scanned):
+    wb, frf = scanned
+    # the impulse response is close to process_sensitivity's in band
     markov, start = ident.impulse_response(frf.freqs_full, frf.on_grid(), FS)
     J = milc.BlockToeplitz(markov, N, start)
     J0 = wb.process_sensitivity(N)
@@ -70,9 +95,8 @@ def test_identified_frf_matches_the_linearised_plant():
 
 
 @pytest.fixture(scope="module")
-def study():
-    wb = W.WireBonder(fidelity="realistic", seed=3)
-    frf = identify(wb)
+def study(scanned):
+    wb, frf = scanned
     J_id = milc.BlockToeplitz.from_frf(frf.freqs_full, frf.on_grid(), N, FS)
     J0 = wb.process_sensitivity(N)
     z0 = wb.equilibrium_z()

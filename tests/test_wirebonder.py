@@ -230,7 +230,8 @@ def test_process_sensitivity_matches_the_plants_pulse_response(fidelity):
     wb = WireBonder(quiet(), fidelity=fidelity)
     n, k0 = 800, 10
     pos = [1e-3, -1e-3, wb.equilibrium_z() + 5e-4]
-    J = wb.process_sensitivity(n, position=pos)
+    # small pulses on a stage at rest: Coulomb friction acts with its slope at v = 0
+    J = wb.process_sensitivity(n, position=pos, coulomb="rest")
     assert isinstance(J, milc.BlockToeplitz) and J.markov.shape == (3, 3, n)
     assert np.all(J.markov[:, :, 0] == 0)
     r = hold(wb, n + k0, pos)
@@ -265,6 +266,32 @@ def test_process_sensitivity_predicts_a_feedforward_change():
     e0, e1 = wb.run(r, f).e, wb.run(r, f + df).e
     pred = -J.apply(df)  # e_{j+1} − e_j = −J0·Δf (II.1)
     assert np.abs((e1 - e0) - pred).max() <= 0.03 * np.abs(pred).max()
+
+
+def test_sliding_process_sensitivity_predicts_a_change_on_a_scanning_stage():
+    # X and Y scan at 50 and 40 mm/s (>= 20 coulomb_v): Coulomb friction is a constant force
+    # and drops out of J0 ("sliding", the default); the linearisation at rest adds its slope
+    # fc/v_c (~200 N·s/m) as damping and mispredicts. Measured: sliding 0.1 % / 0.9 %,
+    # rest 6 % / 19 % of the predicted peak on X / Y (Z, at rest, is not compared).
+    wb = WireBonder(quiet(), fidelity="realistic")
+    n, k0 = 1500, 3000
+    t = np.arange(k0 + n) / wb.fs
+    r = np.stack([0.05 * t, -0.04 * t, np.full_like(t, wb.equilibrium_z())], axis=1)
+    df = np.zeros((k0 + n, 3))
+    tt = t[:n]
+    df[k0:, 0] = 0.05 * np.sin(2 * np.pi * 40 * tt) * np.hanning(n)
+    df[k0:, 1] = 0.05 * np.sin(2 * np.pi * 70 * tt + 1) * np.hanning(n)
+    de = (wb.run(r, df).e - wb.run(r).e)[k0:, :2]
+
+    def rel_err(coulomb):
+        pred = -wb.process_sensitivity(n, coulomb=coulomb).apply(df[k0:])[:, :2]
+        return np.abs(de - pred).max(axis=0) / np.abs(pred).max(axis=0)
+
+    sliding, rest = rel_err("sliding"), rel_err("rest")
+    assert np.all(sliding <= 0.02), sliding
+    assert np.all(rest >= 0.04), rest
+    with pytest.raises(ValueError, match="coulomb: expected 'sliding' or 'rest'"):
+        wb.process_sensitivity(10, coulomb="moving")
 
 
 # -- errors -----------------------------------------------------------------------------

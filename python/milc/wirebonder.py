@@ -33,7 +33,7 @@ import dataclasses
 import difflib
 import os
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -437,23 +437,40 @@ class WireBonder:
             raise ValueError(f"position: must be finite, got {p}")
         return [float(v) for v in p]
 
-    def process_sensitivity(self, n: int, position: ArrayLike | None = None) -> BlockToeplitz:
+    def process_sensitivity(
+        self,
+        n: int,
+        position: ArrayLike | None = None,
+        coulomb: Literal["sliding", "rest"] = "sliding",
+    ) -> BlockToeplitz:
         """The process sensitivity ``J0 = S·G`` from ``f`` to ``y`` (II.1) as a lifted
         :class:`milc.BlockToeplitz` of ``n`` samples, with all coupling blocks.
 
-        Linearised at rest at ``position = [x, y, z]`` (default: x = y = 0, z at
-        equilibrium): the continuous plant is linearised exactly (central differences of the
-        vector field), discretised with ZOH and the fractional input delay by the matrix
-        exponential, and closed with the same discrete controllers as :meth:`run`.
-        ``markov[i, j, k]`` is output i at sample k after a unit f_j at sample 0 (zero at
-        k = 0: no feedthrough). Quantisation and noise are not part of J0.
+        Linearised at ``position = [x, y, z]`` (default: x = y = 0, z at equilibrium): the
+        continuous plant is linearised exactly (central differences of the vector field),
+        discretised with ZOH and the fractional input delay by the matrix exponential, and
+        closed with the same discrete controllers as :meth:`run`. ``markov[i, j, k]`` is
+        output i at sample k after a unit f_j at sample 0 (zero at k = 0: no feedthrough).
+        Quantisation and noise are not part of J0.
+
+        ``coulomb`` says how the (smoothed) Coulomb friction of the realistic model enters:
+
+        - ``"sliding"`` (default): the stage slides, |v| ≫ ``coulomb_v``, as along an ILC
+          task; the friction force is locally constant and drops out of J0 (the bases learn
+          it as a sign(v) column). This is the J0 of small excitations on a moving stage.
+        - ``"rest"``: the stage stands still and the excitation stays below ``coulomb_v``;
+          the friction then acts as a viscous damping ``fc / coulomb_v`` (about 200 N·s/m on
+          X with the defaults, against kvx = 8).
+
+        Without Coulomb friction (rigid fidelity, or switched off) both are the same.
         """
         n = as_positive_int("n", n)
         pos = self._position(position)
         try:
-            markov = self._core.process_sensitivity(n, pos)
+            markov = self._core.process_sensitivity(n, pos, coulomb)
         except ValueError as exc:
-            raise ValueError(f"params: {exc}") from None
+            msg = str(exc)
+            raise ValueError(msg if msg.startswith("coulomb") else f"params: {msg}") from None
         return BlockToeplitz(markov, n)
 
     def true_theta(self, name: str) -> NDArray[np.float64]:
@@ -538,9 +555,14 @@ class WireBonder:
                 out.append(phys[base])
         return np.asarray(out, dtype=float)
 
-    def spectral_radius(self, position: ArrayLike | None = None) -> float:
-        """Spectral radius of the linearised sampled closed loop at ``position`` (< 1: stable)."""
-        return self._core.spectral_radius(self._position(position))
+    def spectral_radius(
+        self,
+        position: ArrayLike | None = None,
+        coulomb: Literal["sliding", "rest"] = "sliding",
+    ) -> float:
+        """Spectral radius of the linearised sampled closed loop at ``position`` (< 1: stable),
+        Coulomb friction as in :meth:`process_sensitivity`."""
+        return self._core.spectral_radius(self._position(position), coulomb)
 
     # -- pickling, repr ----------------------------------------------------------------
     def __getstate__(self) -> dict[str, Any]:

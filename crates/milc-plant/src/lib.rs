@@ -18,7 +18,7 @@ pub mod params;
 pub mod sim;
 
 pub use error::{PlantError, Result};
-pub use model::{rigid_inverse_dynamics, Fidelity, InputMode, Model, State};
+pub use model::{rigid_inverse_dynamics, Coulomb, Fidelity, InputMode, Model, State};
 pub use params::{Kind, Params, Value};
 pub use sim::{Trial, WireBonder};
 

@@ -19,6 +19,36 @@ pub enum Fidelity {
     Realistic,
 }
 
+/// How Coulomb friction enters a linearisation (it is not differentiable in any useful
+/// sense at v = 0: the smoothed sign has slope fc/v_c there, a large damping).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Coulomb {
+    /// The stage slides (|v| ≫ v_c, as along a move): the friction force is locally
+    /// constant and drops out of the small-signal dynamics; ILC bases learn it as a
+    /// sign(v) feedforward column.
+    #[default]
+    Sliding,
+    /// The stage is at rest and the excitation stays below v_c: the smoothed friction acts
+    /// as a viscous damping fc/v_c.
+    Rest,
+}
+
+impl Coulomb {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "sliding" => Some(Coulomb::Sliding),
+            "rest" => Some(Coulomb::Rest),
+            _ => None,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Coulomb::Sliding => "sliding",
+            Coulomb::Rest => "rest",
+        }
+    }
+}
+
 impl Fidelity {
     pub fn parse(s: &str) -> Option<Self> {
         match s {

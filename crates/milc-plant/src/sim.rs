@@ -9,7 +9,7 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::control::{AxisController, Design};
 use crate::error::{invalid_arg, PlantError, Result, AXES};
-use crate::model::{rk4_step_ref, sincos_shift, Fidelity, InputMode, Model, State};
+use crate::model::{rk4_step_ref, sincos_shift, Coulomb, Fidelity, InputMode, Model, State};
 use crate::params::Params;
 
 /// Ring buffer of the last plant inputs (age 0 = newest).
@@ -302,7 +302,10 @@ impl WireBonder {
             z_eq: -w.model.l * gamma_eq,
             ..w
         };
-        w.check_stable(&Vector3::new(0.0, 0.0, w.z_eq))?;
+        // Stable at rest and while sliding (the less damped of the two).
+        let eq = Vector3::new(0.0, 0.0, w.z_eq);
+        w.check_stable(&eq, Coulomb::Sliding)?;
+        w.check_stable(&eq, Coulomb::Rest)?;
         Ok(w)
     }
 
@@ -468,9 +471,23 @@ impl WireBonder {
     }
 
     /// Continuous-time linearisation (A, B) of the plant at rest at output position `pos`,
-    /// by central differences of the vector field (relative accuracy about 1e-9).
-    pub fn linearize(&self, pos: &Vector3<f64>) -> (SMatrix<f64, 12, 12>, SMatrix<f64, 12, 3>) {
-        let m = &self.model;
+    /// by central differences of the vector field (relative accuracy about 1e-9), with
+    /// Coulomb friction as `coulomb` says.
+    pub fn linearize(
+        &self,
+        pos: &Vector3<f64>,
+        coulomb: Coulomb,
+    ) -> (SMatrix<f64, 12, 12>, SMatrix<f64, 12, 3>) {
+        let sliding;
+        let m = if coulomb == Coulomb::Sliding && self.model.coulomb {
+            sliding = Model {
+                coulomb: false,
+                ..self.model.clone()
+            };
+            &sliding
+        } else {
+            &self.model
+        };
         let s0 = m.rest_state(pos);
         let u0 = m.hold_input(&s0);
         let mut a = SMatrix::<f64, 12, 12>::zeros();
@@ -508,8 +525,8 @@ impl WireBonder {
 
     /// The linearised sampled loop at `pos`: ZOH with the (fractional) delay, exact by the
     /// matrix exponential.
-    fn linear_loop(&self, pos: &Vector3<f64>) -> LinearLoop {
-        let (a, b) = self.linearize(pos);
+    fn linear_loop(&self, pos: &Vector3<f64>, coulomb: Coulomb) -> LinearLoop {
+        let (a, b) = self.linearize(pos, coulomb);
         let disc = |h: f64| -> (SMatrix<f64, 12, 12>, SMatrix<f64, 12, 3>) {
             let mut mm = SMatrix::<f64, 15, 15>::zeros();
             mm.fixed_view_mut::<12, 12>(0, 0).copy_from(&(a * h));
@@ -550,19 +567,25 @@ impl WireBonder {
     }
 
     /// Markov parameters of the process sensitivity J0 = S·G from f to y (II.1), linearised at
-    /// rest at `pos`: flat row-major (3, 3, n), `h[(i*3 + j)*n + k]` = response of output i at
-    /// sample k to a unit f_j at sample 0 (h(0) = 0: no direct feedthrough).
-    pub fn process_sensitivity(&self, n: usize, pos: &Vector3<f64>) -> Result<Vec<f64>> {
+    /// rest at `pos` with Coulomb friction as `coulomb` says: flat row-major (3, 3, n),
+    /// `h[(i*3 + j)*n + k]` = response of output i at sample k to a unit f_j at sample 0
+    /// (h(0) = 0: no direct feedthrough).
+    pub fn process_sensitivity(
+        &self,
+        n: usize,
+        pos: &Vector3<f64>,
+        coulomb: Coulomb,
+    ) -> Result<Vec<f64>> {
         if n == 0 {
             return Err(invalid_arg("n", "must be >= 1"));
         }
         if pos.iter().any(|v| !v.is_finite()) {
             return Err(invalid_arg("position", "must be finite"));
         }
-        self.check_stable(pos)?;
+        self.check_stable(pos, coulomb)?;
         let mut out = vec![0.0; 9 * n];
         for j in 0..3 {
-            let mut lin = self.linear_loop(pos);
+            let mut lin = self.linear_loop(pos, coulomb);
             for k in 0..n {
                 let mut f = Vector3::zeros();
                 if k == 0 {
@@ -577,9 +600,10 @@ impl WireBonder {
         Ok(out)
     }
 
-    /// The spectral radius of the linearised sampled loop at `pos`.
-    pub fn spectral_radius(&self, pos: &Vector3<f64>) -> f64 {
-        let mut lin = self.linear_loop(pos);
+    /// The spectral radius of the linearised sampled loop at `pos`, Coulomb friction as
+    /// `coulomb` says.
+    pub fn spectral_radius(&self, pos: &Vector3<f64>, coulomb: Coulomb) -> f64 {
+        let mut lin = self.linear_loop(pos, coulomb);
         let a = lin.matrix();
         let dim = a.nrows();
         match nalgebra::linalg::Schur::try_new(a, 1e-14, 100_000) {
@@ -603,13 +627,13 @@ impl WireBonder {
         }
     }
 
-    fn check_stable(&self, pos: &Vector3<f64>) -> Result<()> {
-        let radius = self.spectral_radius(pos);
+    fn check_stable(&self, pos: &Vector3<f64>, coulomb: Coulomb) -> Result<()> {
+        let radius = self.spectral_radius(pos, coulomb);
         if radius < 1.0 - 1e-9 && radius.is_finite() {
             return Ok(());
         }
         // Which axis grows most: simulate the linear loop from a perturbed state.
-        let mut lin = self.linear_loop(pos);
+        let mut lin = self.linear_loop(pos, coulomb);
         lin.x[0] = 1e-6;
         lin.x[1] = 1e-6;
         lin.x[2] = 1e-5;
@@ -752,8 +776,10 @@ mod tests {
     #[test]
     fn realistic_defaults_are_stable() {
         let w = wb(Fidelity::Realistic);
-        let rho = w.spectral_radius(&Vector3::new(0.0, 0.0, w.equilibrium_z()));
-        assert!(rho < 0.9995, "{rho}");
+        for c in [Coulomb::Sliding, Coulomb::Rest] {
+            let rho = w.spectral_radius(&Vector3::new(0.0, 0.0, w.equilibrium_z()), c);
+            assert!(rho < 0.9995, "{c:?}: {rho}");
+        }
         let w = WireBonder::new(
             Params::default(),
             Fidelity::Realistic,
@@ -761,7 +787,8 @@ mod tests {
             0,
         )
         .unwrap();
-        assert!(w.spectral_radius(&Vector3::new(0.0, 0.0, w.equilibrium_z())) < 1.0);
+        let eq = Vector3::new(0.0, 0.0, w.equilibrium_z());
+        assert!(w.spectral_radius(&eq, Coulomb::Sliding) < 1.0);
     }
 
     #[test]
@@ -775,7 +802,8 @@ mod tests {
             let w = WireBonder::new(p, fid, InputMode::Force, 0).unwrap();
             let n = 600;
             let pos = Vector3::new(0.0, 0.0, w.equilibrium_z());
-            let h = w.process_sensitivity(n, &pos).unwrap();
+            // tiny pulses at rest: the smoothed Coulomb friction acts as its slope at v = 0
+            let h = w.process_sensitivity(n, &pos, Coulomb::Rest).unwrap();
             let r: Vec<f64> = (0..n + 5).flat_map(|_| [0.0, 0.0, pos[2]]).collect();
             let base = w.run(&r, &vec![0.0; r.len()], 0).unwrap();
             for j in 0..3 {
@@ -804,6 +832,43 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn sliding_linearisation_matches_a_pulse_on_a_moving_stage() {
+        // X scans at 50 mm/s (25 v_c): a pulse on f_x sees no Coulomb damping; the
+        // linearisation at rest (fc/v_c = 200 N·s/m against kv = 8) is far off. (The force
+        // ripple, off here, makes a moving stage time-varying by ±1 %.)
+        let p = Params {
+            noise_on: false,
+            quantization_on: false,
+            ripple_on: false,
+            ..Params::default()
+        };
+        let w = WireBonder::new(p, Fidelity::Realistic, InputMode::Force, 0).unwrap();
+        let (n, k0, v) = (600, 3000, 0.05);
+        let pos = Vector3::new(0.0, 0.0, w.equilibrium_z());
+        let len = k0 + n;
+        let r: Vec<f64> = (0..len)
+            .flat_map(|k| [v * k as f64 / w.fs(), 0.0, pos[2]])
+            .collect();
+        let base = w.run(&r, &vec![0.0; r.len()], 0).unwrap();
+        let eps = 1e-3;
+        let mut f = vec![0.0; r.len()];
+        f[k0 * 3] = eps;
+        let t = w.run(&r, &f, 0).unwrap();
+        let err = |c: Coulomb| {
+            let h = w.process_sensitivity(n, &pos, c).unwrap();
+            let peak = h[..n].iter().fold(0.0f64, |a, b| a.max(b.abs()));
+            (0..n)
+                .map(|k| ((t.y[(k0 + k) * 3] - base.y[(k0 + k) * 3]) / eps - h[k]).abs())
+                .fold(0.0f64, f64::max)
+                / peak
+        };
+        let (sliding, rest) = (err(Coulomb::Sliding), err(Coulomb::Rest));
+        // measured: 1.4e-5 sliding (RK4 vs the exact ZOH), 0.13 at rest
+        assert!(sliding <= 1e-4, "sliding: {sliding:e}");
+        assert!(rest >= 0.05, "rest: {rest:e} vs sliding {sliding:e}");
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! `ValueError`s (they name the parameter, argument, axis or sample). The GIL is released
 //! around every simulation.
 
-use milc_plant::{Fidelity, InputMode, Kind, Params, PlantError, Value, WireBonder};
+use milc_plant::{Coulomb, Fidelity, InputMode, Kind, Params, PlantError, Value, WireBonder};
 use numpy::ndarray::{Array2, Array3};
 use numpy::{IntoPyArray, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
@@ -193,25 +193,38 @@ impl PyWireBonder {
             .into_pyarray(py))
     }
 
-    /// Markov parameters (3, 3, n) of J0 = S·G linearised at rest at `position` [x, y, z].
+    /// Markov parameters (3, 3, n) of J0 = S·G linearised at rest at `position` [x, y, z],
+    /// Coulomb friction as `coulomb` ("sliding" or "rest") says.
     fn process_sensitivity<'py>(
         &self,
         py: Python<'py>,
         n: usize,
         position: [f64; 3],
-    ) -> PlantResult<Bound<'py, PyArray3<f64>>> {
+        coulomb: &str,
+    ) -> PyResult<Bound<'py, PyArray3<f64>>> {
         let pos = nalgebra::Vector3::from(position);
-        let h = py.detach(|| self.inner.process_sensitivity(n, &pos))?;
+        let c = coulomb_arg(coulomb)?;
+        let h = py
+            .detach(|| self.inner.process_sensitivity(n, &pos, c))
+            .map_err(PyPlantError)?;
         Ok(Array3::from_shape_vec((3, 3, n), h)
             .expect("3 × 3 × n")
             .into_pyarray(py))
     }
 
-    /// Spectral radius of the linearised sampled loop at rest at `position`.
-    fn spectral_radius(&self, py: Python<'_>, position: [f64; 3]) -> f64 {
+    /// Spectral radius of the linearised sampled loop at rest at `position`, Coulomb friction
+    /// as `coulomb` says.
+    fn spectral_radius(&self, py: Python<'_>, position: [f64; 3], coulomb: &str) -> PyResult<f64> {
         let pos = nalgebra::Vector3::from(position);
-        py.detach(|| self.inner.spectral_radius(&pos))
+        let c = coulomb_arg(coulomb)?;
+        Ok(py.detach(|| self.inner.spectral_radius(&pos, c)))
     }
+}
+
+fn coulomb_arg(s: &str) -> PyResult<Coulomb> {
+    Coulomb::parse(s).ok_or_else(|| {
+        PyValueError::new_err(format!("coulomb: expected 'sliding' or 'rest', got {s:?}"))
+    })
 }
 
 /// Register the plant's classes and functions in `milc._milc`.

@@ -99,9 +99,11 @@ def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
         "We = we / e_scale² and Wf = wf / f_scale² per axis, with e_scale the feedback-only "
         "max error of the axis and f_scale the peak of the nominal rigid-model feedforward "
         "(Ψ1, or Ψm for currents) on the task",
-        ("- J: the plant's exact linearised process sensitivity J0" if cfg["run"]["model"]
+        ("- J: the plant's exact process sensitivity J0, linearised for a sliding stage "
+         "(Coulomb friction is a constant force there, learnt by the sign(v) columns)"
+         if cfg["run"]["model"]
          == "linearised" else "- J: identified from an FRF measured on the plant with "
-         "random-phase multisines (App. C; the analysis uses the true J0)")
+         "random-phase multisines while X and Y scan (App. C; the analysis uses the true J0)")
         + " (block-diagonal unless stated); basis time shift 0.5 sample (ZOH) + the plant's "
         "input delay",
         "- plants: `milc.wirebonder.AB383_LIKE` (illustrative values) with the `[plant]` "

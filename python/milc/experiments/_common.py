@@ -166,7 +166,9 @@ class Context:
     def model_J(self, wb: WireBonder, full: bool = False) -> BlockToeplitz:
         """The learning model J per ``run.model``: the true J0 (``"linearised"``) or J from
         an FRF measured on the plant (``"identified"``, paper App. C: random-phase multisines,
-        4 realisations × 4 periods of 2000 samples, IFFT of the FRF up to fs/4)."""
+        4 realisations × 4 periods of 2000 samples while X and Y scan at 50 and 40 mm/s, so
+        Coulomb friction stays out of the small-signal dynamics; IFFT of the FRF up to
+        fs/4)."""
         if self.cfg["run"]["model"] == "linearised":
             return self.J(wb, full)
         key = ("Jid", wb.params, wb.fidelity, wb.input, self.n, full)
@@ -183,8 +185,8 @@ class Context:
                                seed=self.seed + 1000)  # fmt: skip
             ms = ident.multisine(plant.fs, 2000, 5.0, 2500.0, nu=3, periods=4, amplitude=amp,
                                  realisations=4, seed=self.seed)  # fmt: skip
-            rest = np.tile([0.0, 0.0, plant.equilibrium_z()], (ms.n, 1))
-            frf = ident.estimate_frf(ident.run_experiment(plant, ms, rest))
+            ref = ident.scan(ms.n, plant.fs, [0.05, 0.04, 0.0], [0.0, 0.0, plant.equilibrium_z()])
+            frf = ident.estimate_frf(ident.run_experiment(plant, ms, ref))
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # time-limitedness is reported, not fatal here
                 self._cache[key] = BlockToeplitz.from_frf(
