@@ -21,9 +21,11 @@ FS, N = 10_000.0, 3000
 
 def design() -> ident.Multisine:
     # 5 Hz grid up to fs/4; forces of ~0.3 N per line on X/Y and 0.03 N·m on the Z torque keep
-    # the stage far from saturation; 12 phase realisations of 4 periods each
+    # the stage far from saturation; 120 phase realisations of 4 periods each: at a coherence
+    # of 0.9 the averaged estimate's scatter is 1/(3·sqrt(R)) of |H| (3 % here, 10 % with
+    # R = 12), so even the weak couplings are held to 5 % / 5° where they are coherent
     return ident.multisine(FS, 2000, 5.0, 2500.0, nu=3, periods=4, transient_periods=1,
-                           amplitude=[0.3, 0.3, 0.03], realisations=12, seed=0)
+                           amplitude=[0.3, 0.3, 0.03], realisations=120, seed=0)
 
 
 def identify(wb: W.WireBonder) -> ident.FRF:
@@ -61,19 +63,16 @@ def test_identified_frf_matches_the_linearised_plant(scanned):
     wb, frf = scanned
     H0, mag, within, noise_ok = compare(frf, wb.process_sensitivity(4000))
     good = frf.coherence > 0.9
-    # the well-measured elements (coherent on >= 90 % of the band: the three diagonal
-    # blocks and the X–Z, Y–Z couplings): within 5 % / 5° on >= 99 % of their coherent lines
-    # (measured: 99.6–100 %), the diagonal blocks on every line
-    strong = good.mean(axis=2) >= 0.9
-    assert strong.sum() >= 5 and np.all(np.diag(strong))
-    for i, j in np.argwhere(strong):
+    # every element within 5 % / 5° on >= 99 % of its coherent lines (measured over four
+    # seeds: 99.5–100 % on the weak X–Y couplings, which are coherent on 12–42 % of the band;
+    # 100 % elsewhere), the diagonal blocks on every line, and every coherent line of every
+    # element within 5 % / 5° or within 4σ of the noise estimate
+    assert np.all(np.diag(good.mean(axis=2)) > 0.99)
+    for i, j in np.argwhere(good.any(axis=2)):
         g = good[i, j]
         assert within[i, j][g].mean() >= 0.99, (i, j, mag[i, j][g].max())
         if i == j:
             assert within[i, i][g].all(), (i, mag[i, i][g].max())
-    # the weak X–Y couplings, coherent on part of the band only: at a coherence of 0.9 the
-    # estimate's own scatter is 1/(3·sqrt(12)) = 10 % of |H|, so there they are held to the
-    # noise: every coherent line of every element is within 5 % / 5° or within 4σ
     assert (within | noise_ok)[good].all()
     # the linearisation at rest (Coulomb slope fc/v_c as damping) is not what a scanning
     # stage shows: the same data reject it
