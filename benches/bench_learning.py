@@ -68,9 +68,11 @@ def basis_small(n: int = 2000) -> dict:
     e = 1e-6 * rng.standard_normal((n, 3))
     theta = rng.standard_normal(12) * 1e-3
     ilc = milc.BasisILC(J, We=1.0, Wf=1e-12, Wdf=0.0)
-    bases = [milc.Basis(cols * (1 + 1e-9 * k), names) for k in range(12)]
+    # a new Ψ every call (the basis is built outside the timing, as the dense side's lifted
+    # Ψ is); 40 calls of ~0.6 ms against 5 of the dense update's ~35 ms
+    bases = [milc.Basis(cols * (1 + 1e-9 * k), names) for k in range(40)]
     it = iter(bases)
-    t_new, th = best(lambda: ilc.update(theta, e, next(it)), 10)
+    t_new, th = best(lambda: ilc.update(theta, e, next(it)), 40)
     b = bases[-1]
     t_cached, _ = best(lambda: ilc.update(theta, e, b), 20)
     t_build, Jd = best(lambda: dense_J(m, n), 3)

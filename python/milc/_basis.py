@@ -26,7 +26,7 @@ class Basis:
     channel-major lifted ordering (III.8). A Basis is immutable and pickles.
     """
 
-    __slots__ = ("_columns", "_names")
+    __slots__ = ("_columns", "_lifted", "_names", "_sample")
 
     def __init__(self, columns: ArrayLike, names: Sequence[str]):
         c = as_float_array("columns", columns)
@@ -54,10 +54,18 @@ class Basis:
                 f"columns is not finite in column {k} ({names[k]!r}) at sample {t}, "
                 f"channel {ch} (value {c[t, ch, k]!r})"
             )
-        c = np.array(c, dtype=np.float64, order="C", copy=True)
-        c.setflags(write=False)
-        self._columns = c
+        # stored once in lifted order (nθ, nu, n), each column-channel run contiguous, the
+        # layout the learning laws read; `columns` is a (n, nu, nθ) view of it
+        lifted = np.ascontiguousarray(c.transpose(2, 1, 0), dtype=np.float64)
+        if lifted is c or np.shares_memory(lifted, c):
+            lifted = lifted.copy()
+        lifted.setflags(write=False)
+        self._lifted = lifted
+        self._columns = lifted.transpose(2, 1, 0)
         self._names = names
+        # a strided sample of the values: equality rejects different bases without a scan
+        flat = lifted.reshape(-1)
+        self._sample = (flat[:: max(1, flat.size // 512)] + 0.0).tobytes()  # -0.0 → 0.0
 
     @property
     def n(self) -> int:
@@ -81,7 +89,8 @@ class Basis:
 
     @property
     def columns(self) -> NDArray[np.float64]:
-        """The columns (n, nu, nθ), read-only."""
+        """The columns (n, nu, nθ), read-only (a view of the lifted-order storage, not
+        C-contiguous)."""
         return self._columns
 
     def check_theta(self, theta: ArrayLike, name: str = "theta") -> NDArray[np.float64]:
@@ -103,8 +112,8 @@ class Basis:
         return self._columns @ th
 
     def lifted(self) -> NDArray[np.float64]:
-        """Ψ in lifted form (n·nu, nθ), channel-major: row ``ch*n + t`` (III.8)."""
-        return np.ascontiguousarray(self._columns.transpose(1, 0, 2)).reshape(-1, self.ntheta)
+        """Ψ in lifted form (n·nu, nθ), channel-major: row ``ch*n + t`` (III.8). A copy."""
+        return np.ascontiguousarray(self._lifted.reshape(self.ntheta, -1).T)
 
     def select(self, names: Sequence[str]) -> Basis:
         """The sub-basis of the named columns, in the given order."""
@@ -135,13 +144,8 @@ class Basis:
             return NotImplemented
         if self is other:
             return True
-        a, b = self._columns, other._columns
-        if self._names != other._names or a.shape != b.shape:
-            return False
-        # a strided sample rejects different bases without scanning every element
-        fa, fb = a.reshape(-1), b.reshape(-1)
-        step = max(1, fa.size // 512)
-        if not np.array_equal(fa[::step], fb[::step]):
+        a, b = self._lifted, other._lifted
+        if self._names != other._names or a.shape != b.shape or self._sample != other._sample:
             return False
         return bool(np.array_equal(a, b))
 

@@ -221,7 +221,7 @@ class BasisILC:
         cache = self._cache
         if cache is not None and (cache[0] is basis or cache[0] == basis):
             return cache[1]
-        prob = self._core.prepare(basis.columns)
+        prob = self._core.prepare(basis._lifted)
         self._cache = (basis, prob)
         return prob
 

@@ -3,7 +3,10 @@
 use milc_core::{BasisIlc, BlockToeplitz, Method, Weight};
 use std::time::Instant;
 fn main() {
-    let n = 2000;
+    let n: usize = std::env::var("N")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2000);
     let ts = 1e-4;
     let mut m = vec![0.0; 9 * n];
     for i in 0..3 {
@@ -46,7 +49,10 @@ fn main() {
         let p2 = psi.clone();
         std::hint::black_box(op.apply_columns(&p2, 12, 1).unwrap());
     });
-    println!("fresh input {t_cols_fresh:.1}");
+    let t_cols2 = best(&mut || {
+        std::hint::black_box(op.apply_columns(&psi, 12, 2).unwrap());
+    });
+    println!("fresh input {t_cols_fresh:.1}; 12 columns on 2 threads {t_cols2:.1} µs");
     let mut out = vec![0.0; 3 * n];
     let t_one = best(&mut || {
         op.apply_into_seq(&psi[..3 * n], &mut out, false);

@@ -51,7 +51,10 @@ pub const GROUP_TOL: f64 = 0.01;
 const CHUNK: usize = 4096;
 
 /// Below this many lifted samples in `JΨ` (`nθ·ny·n`) the columns are computed on one
-/// thread: spawning and scheduling cost more than they save on a busy 2-core machine.
+/// thread. Back to back (a Rust loop), 12 columns at n = 2000 take 275 µs on 2 threads
+/// against 422 µs on one; called from a Python trial loop the pool's second worker is often
+/// asleep and slow to wake on a VM, and the update was no faster (best 598 against 622 µs,
+/// median 727–900 against 681–720 µs), so mid-sized problems stay on one thread.
 pub const PARALLEL_MIN_WORK: usize = 1 << 18;
 
 fn threads(work: usize) -> usize {
@@ -63,9 +66,63 @@ fn threads(work: usize) -> usize {
         .unwrap_or(1)
 }
 
+/// `a · b`, with eight partial sums (vectorises; a single running sum is latency-bound).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (xa, xb) in ca.zip(cb) {
+        for q in 0..8 {
+            acc[q] += xa[q] * xb[q];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
+}
+
+/// Which `(column, channel)` runs of `x` (column-major, `rows = c·n`, `k` columns) hold a
+/// nonzero, `nz[col·c + ch]`; and the first non-finite value's position, if any.
+fn nonzero_runs(x: &[f64], rows: usize, n: usize) -> (Vec<bool>, Option<usize>) {
+    let mut nz = Vec::with_capacity(x.len() / n);
+    let mut bad = false;
+    for run in x.chunks_exact(n) {
+        let (mut any, mut nonfinite) = (false, false);
+        for &v in run {
+            any |= v != 0.0;
+            nonfinite |= !v.is_finite();
+        }
+        nz.push(any);
+        bad |= nonfinite;
+    }
+    debug_assert_eq!(nz.len() * n, x.len());
+    debug_assert_eq!(rows % n, 0);
+    let first = if bad {
+        x.iter().position(|v| !v.is_finite())
+    } else {
+        None
+    };
+    (nz, first)
+}
+
 /// `Xᵀ W Y` for column-major tall matrices `x` (`rows × kx`) and `y` (`rows × ky`) whose
 /// rows are lifted samples of `c = rows / n` channels, `W` diagonal. Streams row chunks.
-fn weighted_gram(x: &[f64], y: &[f64], rows: usize, n: usize, w: &Weight) -> Mat<f64> {
+///
+/// `same_runs`: `x` and `y` are the same matrix and these are its nonzero `(column,
+/// channel)` runs (from [`nonzero_runs`]); with scalar or per-channel weights a channel's
+/// zero runs are skipped (a basis column usually drives one or two channels only).
+fn weighted_gram(
+    x: &[f64],
+    y: &[f64],
+    rows: usize,
+    n: usize,
+    w: &Weight,
+    same_runs: Option<&[bool]>,
+) -> Mat<f64> {
     let (kx, ky) = (x.len() / rows, y.len() / rows);
     let mut out = Mat::<f64>::zeros(kx, ky);
     if w.is_zero() {
@@ -78,10 +135,33 @@ fn weighted_gram(x: &[f64], y: &[f64], rows: usize, n: usize, w: &Weight) -> Mat
         Weight::Sample(_) => None,
     };
     if let Some(wc) = per_channel {
+        let c = rows / n;
+        let mut dense: Vec<(usize, f64)> = Vec::with_capacity(c);
         for (ch, &wv) in wc.iter().enumerate() {
             if wv == 0.0 {
                 continue;
             }
+            if let Some(nz) = same_runs {
+                let used: Vec<usize> = (0..kx).filter(|&col| nz[col * c + ch]).collect();
+                if used.len() < kx {
+                    let run = |col: usize| &x[col * rows + ch * n..col * rows + (ch + 1) * n];
+                    for (a, &i) in used.iter().enumerate() {
+                        for &j in &used[..=a] {
+                            let v = wv * dot(run(i), run(j));
+                            out[(i, j)] += v;
+                            if i != j {
+                                out[(j, i)] += v;
+                            }
+                        }
+                    }
+                    continue;
+                }
+            }
+            dense.push((ch, wv));
+        }
+        // (splitting these by rows over two threads was slower at N = 2000: 107–170 µs
+        // against 62, the worker's wake-up costs more than half the product)
+        for (ch, wv) in dense {
             let xc = MatRef::from_column_major_slice_with_stride(&x[ch * n..], n, kx, rows);
             let yc = MatRef::from_column_major_slice_with_stride(&y[ch * n..], n, ky, rows);
             matmul(out.as_mut(), Accum::Add, xc.transpose(), yc, wv, Par::Seq);
@@ -125,9 +205,7 @@ fn weighted_dot(x: &[f64], v: &[f64], n: usize, w: &Weight) -> Vec<f64> {
     let rows = v.len();
     let mut wv = vec![0.0; rows];
     w.mul(v, &mut wv, n);
-    x.chunks(rows)
-        .map(|col| col.iter().zip(&wv).map(|(a, b)| a * b).sum())
-        .collect()
+    x.chunks(rows).map(|col| dot(col, &wv)).collect()
 }
 
 /// Columns in the span of the eigenvectors `v[:, i]` with `lam[i] <= thresh`, grouped.
@@ -227,7 +305,8 @@ impl BasisIlc {
                 format!("{} values for ntheta = {ntheta}", psi.len()),
             ));
         }
-        if let Some(pos) = psi.iter().position(|v| !v.is_finite()) {
+        let (runs, nonfinite) = nonzero_runs(&psi, cn, n);
+        if let Some(pos) = nonfinite {
             let (k, r) = (pos / cn, pos % cn);
             return Err(CoreError::InvalidArgument(format!(
                 "psi is not finite in column {k} at channel {}, sample {} (value {})",
@@ -241,9 +320,9 @@ impl BasisIlc {
             .j
             .apply_columns_unchecked(&psi, ntheta, threads(ntheta * ny * n));
         let wfdf = self.wf.sum(&self.wdf, nu, n);
-        let g_e = weighted_gram(&jpsi, &jpsi, ny * n, n, &self.we);
-        let g_f = weighted_gram(&psi, &psi, cn, n, &wfdf);
-        let g_df = weighted_gram(&psi, &psi, cn, n, &self.wdf);
+        let g_e = weighted_gram(&jpsi, &jpsi, ny * n, n, &self.we, None);
+        let g_f = weighted_gram(&psi, &psi, cn, n, &wfdf, Some(&runs));
+        let g_df = weighted_gram(&psi, &psi, cn, n, &self.wdf, Some(&runs));
         let a = Mat::from_fn(ntheta, ntheta, |i, j| {
             let (x, y) = (g_e[(i, j)] + g_f[(i, j)], g_e[(j, i)] + g_f[(j, i)]);
             0.5 * (x + y)
@@ -658,7 +737,7 @@ impl BasisProblem {
         if let Some(sr) = sr {
             self.check_output("sr", sr)?;
         }
-        let c = weighted_gram(&self.jpsi, j0psi, self.ny * self.n, self.n, &self.we);
+        let c = weighted_gram(&self.jpsi, j0psi, self.ny * self.n, self.n, &self.we, None);
         let mut t = Mat::from_fn(k, k, |i, j| self.bq[(i, j)] - c[(i, j)]);
         self.fac.solve(t.as_mut());
         // σ̄ in the A-norm ‖θ‖²_A = θᵀAθ = ‖JΨθ‖²_We + ‖Ψθ‖²_(Wf+WΔf): the weighted size of
@@ -815,10 +894,21 @@ mod tests {
     #[test]
     fn update_matches_dense_definition() {
         let (n, k) = (20, 4);
-        let (j, psi, e) = problem(n, k, 7);
+        let (j, dense_psi, e) = problem(n, k, 7);
+        // columns driving one or two channels only: the Grams skip the zero runs
+        let mut sparse_psi = dense_psi.clone();
+        for (r, run) in sparse_psi.chunks_mut(n).enumerate() {
+            if r % 3 != r / 3 % 3 && r != 4 {
+                run.fill(0.0);
+            }
+        }
         let jd = j.to_dense();
         let theta = [0.3, -1.0, 2.0, 0.5];
-        for (we, wf, wdf) in [(1.0, 0.0, 0.0), (2.0, 0.1, 0.5)] {
+        for (psi, (we, wf, wdf)) in [
+            (&dense_psi, (1.0, 0.0, 0.0)),
+            (&dense_psi, (2.0, 0.1, 0.5)),
+            (&sparse_psi, (2.0, 0.1, 0.5)),
+        ] {
             let ilc = BasisIlc::new(
                 j.clone(),
                 Weight::Scalar(we),
@@ -829,7 +919,7 @@ mod tests {
             let p = ilc.prepare(psi.clone(), k).unwrap();
             assert_eq!(p.method(), "cholesky");
             let got = p.update(&theta, &e).unwrap();
-            let want = dense_update(&jd, &psi, 3 * n, k, we, wf, wdf, &theta, &e);
+            let want = dense_update(&jd, psi, 3 * n, k, we, wf, wdf, &theta, &e);
             for (a, b) in got.iter().zip(&want) {
                 assert!((a - b).abs() <= 1e-10 * b.abs().max(1.0), "{a} vs {b}");
             }

@@ -113,43 +113,63 @@ fn with_workspace<R>(e: &FftEngine, f: impl FnOnce(&mut Workspace) -> R) -> R {
     })
 }
 
-/// Apply `f` to every item, on the calling thread or spread round-robin over `threads`
-/// scoped threads.
+/// The workers that share products with the calling thread: one fewer than the cores, so
+/// that caller and workers never outnumber them. They persist, so their per-thread
+/// workspaces stay warm between calls (fresh scoped threads paid for new buffers each time).
+fn pool() -> &'static rayon::ThreadPool {
+    static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
+    POOL.get_or_init(|| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(available_threads().saturating_sub(1).max(1))
+            .thread_name(|i| format!("milc-worker-{i}"))
+            .build()
+            .expect("a thread pool of at least one thread")
+    })
+}
+
+/// Apply `f` to every item, on the calling thread or on it and up to `threads − 1` of the
+/// pool's workers. Items are handed out one at a time from a shared queue, so a worker that
+/// wakes late takes fewer of them instead of holding the caller up.
 fn run_spread<T: Send, F: Fn(T) + Sync>(items: Vec<T>, threads: usize, f: F) {
     let t = threads.min(items.len()).max(1);
     if t == 1 {
         items.into_iter().for_each(f);
         return;
     }
-    let mut groups: Vec<Vec<T>> = (0..t).map(|_| Vec::new()).collect();
-    for (q, item) in items.into_iter().enumerate() {
-        groups[q % t].push(item);
-    }
-    let f = &f;
-    std::thread::scope(|s| {
-        for group in groups {
-            s.spawn(move || group.into_iter().for_each(f));
+    let queue = std::sync::Mutex::new(items.into_iter());
+    let drain = || loop {
+        let next = queue.lock().map(|mut q| q.next()).unwrap_or(None);
+        match next {
+            Some(item) => f(item),
+            None => break,
         }
+    };
+    let drain = &drain;
+    pool().in_place_scope(|s| {
+        for _ in 1..t {
+            s.spawn(move |_| drain());
+        }
+        drain();
     });
 }
 
-/// `(0..count).map(f)` spread over up to `threads` scoped threads, results in order.
+/// `(0..count).map(f)` spread over up to `threads` threads (the calling one and the pool's
+/// workers), results in order.
 fn par_map<T: Send, F: Fn(usize) -> T + Sync>(count: usize, threads: usize, f: F) -> Vec<T> {
     let t = threads.min(count).max(1);
     if t == 1 {
         return (0..count).map(f).collect();
     }
+    let mut parts: Vec<Vec<(usize, T)>> = (0..t).map(|_| Vec::new()).collect();
     let f = &f;
-    let mut parts: Vec<Vec<(usize, T)>> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..t)
-            .map(|w| s.spawn(move || (w..count).step_by(t).map(|c| (c, f(c))).collect()))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("worker panicked"))
-            .collect()
+    let (first, rest) = parts.split_first_mut().expect("t >= 2 parts");
+    pool().in_place_scope(|s| {
+        for (w, part) in rest.iter_mut().enumerate() {
+            s.spawn(move |_| *part = (w + 1..count).step_by(t).map(|c| (c, f(c))).collect());
+        }
+        *first = (0..count).step_by(t).map(|c| (c, f(c))).collect();
     });
-    let mut all: Vec<(usize, T)> = parts.drain(..).flatten().collect();
+    let mut all: Vec<(usize, T)> = parts.into_iter().flatten().collect();
     all.sort_by_key(|(c, _)| *c);
     all.into_iter().map(|(_, v)| v).collect()
 }
@@ -533,9 +553,11 @@ impl BlockToeplitz {
         };
         assert_eq!(x.len(), n_in * self.n, "input length");
         assert_eq!(out.len(), n_out * self.n, "output length");
-        out.fill(0.0);
         match &self.engine {
-            Engine::Direct => self.direct(x, out, transpose),
+            Engine::Direct => {
+                out.fill(0.0);
+                self.direct(x, out, transpose)
+            }
             Engine::Fft(e) => {
                 let threads = if parallel && e.p >= PARALLEL_MIN_FFT_LEN {
                     available_threads()
@@ -623,7 +645,7 @@ impl BlockToeplitz {
         let backward: Vec<(usize, &mut [f64])> = out.chunks_mut(n).enumerate().collect();
         run_spread(backward, threads, |(c_out, dst)| {
             with_workspace(e, |ws| {
-                ws.acc.fill(Complex64::new(0.0, 0.0));
+                // the first contributing block writes the accumulator, the others add to it
                 let mut any = false;
                 for (q, k) in self.kernels.iter().enumerate() {
                     let (src, dst_ch) = if transpose {
@@ -634,20 +656,19 @@ impl BlockToeplitz {
                     if dst_ch != c_out || !have[src] {
                         continue;
                     }
-                    any = true;
                     let h = &e.spectra[q];
                     let xs = &spectra_ref[src * nf..(src + 1) * nf];
-                    if transpose {
-                        for ((a, hv), xv) in ws.acc.iter_mut().zip(h.iter()).zip(xs) {
-                            *a += hv.conj() * xv;
-                        }
-                    } else {
-                        for ((a, hv), xv) in ws.acc.iter_mut().zip(h.iter()).zip(xs) {
-                            *a += hv * xv;
-                        }
+                    let acc = ws.acc.iter_mut().zip(h.iter()).zip(xs);
+                    match (transpose, any) {
+                        (true, true) => acc.for_each(|((a, hv), xv)| *a += hv.conj() * xv),
+                        (true, false) => acc.for_each(|((a, hv), xv)| *a = hv.conj() * xv),
+                        (false, true) => acc.for_each(|((a, hv), xv)| *a += hv * xv),
+                        (false, false) => acc.for_each(|((a, hv), xv)| *a = hv * xv),
                     }
+                    any = true;
                 }
                 if !any {
+                    dst.fill(0.0);
                     return;
                 }
                 // A real signal's DC and Nyquist bins are real; drop round-off imaginary parts.

@@ -47,32 +47,21 @@ impl PyBasisIlc {
         })
     }
 
-    /// JΨ, A and its factorisation for a basis given as its columns (n, nu, nθ).
+    /// JΨ, A and its factorisation for a basis given in lifted order (nθ, nu, n): column k,
+    /// channel ch at `lifted[k, ch, :]` (how `milc.Basis` stores it).
     fn prepare(
         &self,
         py: Python<'_>,
-        columns: PyReadonlyArray3<'_, f64>,
+        lifted: PyReadonlyArray3<'_, f64>,
     ) -> PyCoreResult<PyBasisProblem> {
-        let view = columns.as_array();
-        let (n, nu, k) = view.dim();
-        // one pass over the C-ordered source, scattering into nθ·nu contiguous lifted runs
-        let mut psi = vec![0.0; n * nu * k];
-        match view.as_slice() {
-            Some(src) => {
-                for (t, row) in src.chunks_exact(nu * k).enumerate() {
-                    for (ch, vals) in row.chunks_exact(k).enumerate() {
-                        for (c, &v) in vals.iter().enumerate() {
-                            psi[(c * nu + ch) * n + t] = v;
-                        }
-                    }
-                }
-            }
-            None => {
-                for ((t, ch, c), &v) in view.indexed_iter() {
-                    psi[(c * nu + ch) * n + t] = v;
-                }
-            }
-        }
+        let view = lifted.as_array();
+        let k = view.dim().0;
+        // one copy (the core owns its Ψ); the C-ordered (nθ, nu, n) source is already the
+        // core's layout
+        let psi = match view.as_slice() {
+            Some(src) => src.to_vec(),
+            None => view.iter().copied().collect(),
+        };
         let inner = py.detach(|| self.inner.prepare(psi, k))?;
         Ok(PyBasisProblem { inner })
     }
