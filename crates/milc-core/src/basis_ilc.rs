@@ -318,7 +318,7 @@ impl BasisIlc {
         // psi's length and finiteness are checked above
         let jpsi = self
             .j
-            .apply_columns_unchecked(&psi, ntheta, threads(ntheta * ny * n));
+            .apply_columns_with_runs(&psi, ntheta, threads(ntheta * ny * n), &runs);
         let wfdf = self.wf.sum(&self.wdf, nu, n);
         let g_e = weighted_gram(&jpsi, &jpsi, ny * n, n, &self.we, None);
         let g_f = weighted_gram(&psi, &psi, cn, n, &wfdf, Some(&runs));

@@ -537,15 +537,24 @@ impl BlockToeplitz {
     /// Lengths must be `nu·n`/`ny·n` (swapped for the transpose); finiteness is not checked.
     /// Long FFT products spread their channel transforms over the available cores.
     pub fn apply_into(&self, x: &[f64], out: &mut [f64], transpose: bool) {
-        self.product(x, out, transpose, true);
+        self.product(x, out, transpose, true, None);
     }
 
     /// [`apply_into`](Self::apply_into) on the calling thread only (no channel parallelism).
     pub fn apply_into_seq(&self, x: &[f64], out: &mut [f64], transpose: bool) {
-        self.product(x, out, transpose, false);
+        self.product(x, out, transpose, false, None);
     }
 
-    fn product(&self, x: &[f64], out: &mut [f64], transpose: bool, parallel: bool) {
+    /// `nonzero[c]`, when given, says whether input channel `c` holds a nonzero (the FFT path
+    /// skips its own scan for all-zero channels then).
+    fn product(
+        &self,
+        x: &[f64],
+        out: &mut [f64],
+        transpose: bool,
+        parallel: bool,
+        nonzero: Option<&[bool]>,
+    ) {
         let (n_in, n_out) = if transpose {
             (self.ny, self.nu)
         } else {
@@ -564,7 +573,7 @@ impl BlockToeplitz {
                 } else {
                     1
                 };
-                self.fft(e, x, out, n_in, transpose, threads)
+                self.fft(e, x, out, n_in, transpose, threads, nonzero)
             }
         }
     }
@@ -613,6 +622,7 @@ impl BlockToeplitz {
         n_in: usize,
         transpose: bool,
         threads: usize,
+        nonzero: Option<&[bool]>,
     ) {
         let n = self.n;
         let nf = e.p / 2 + 1;
@@ -624,7 +634,11 @@ impl BlockToeplitz {
         let mut spectra = WORKSPACE.with(|ws| std::mem::take(&mut ws.borrow_mut().spectra));
         spectra.resize(n_in * nf, Complex64::new(0.0, 0.0));
         let have: Vec<bool> = (0..n_in)
-            .map(|c| used[c] && x[c * n..(c + 1) * n].iter().any(|&v| v != 0.0))
+            .map(|c| {
+                used[c]
+                    && nonzero
+                        .map_or_else(|| x[c * n..(c + 1) * n].iter().any(|&v| v != 0.0), |z| z[c])
+            })
             .collect();
         let forward: Vec<(usize, &mut [Complex64])> = spectra
             .chunks_mut(nf)
@@ -703,17 +717,44 @@ impl BlockToeplitz {
     /// [`apply_columns`](Self::apply_columns) for input already validated by the caller:
     /// lengths are asserted, finiteness is not checked.
     pub fn apply_columns_unchecked(&self, cols: &[f64], m: usize, threads: usize) -> Vec<f64> {
+        self.columns(cols, m, threads, None)
+    }
+
+    /// [`apply_columns_unchecked`](Self::apply_columns_unchecked) with the columns' nonzero
+    /// runs known: `runs[col·nu + ch]` is false only if channel `ch` of column `col` is all
+    /// zeros (those channels are not transformed, and not scanned again).
+    pub fn apply_columns_with_runs(
+        &self,
+        cols: &[f64],
+        m: usize,
+        threads: usize,
+        runs: &[bool],
+    ) -> Vec<f64> {
+        assert_eq!(runs.len(), m * self.nu, "runs length");
+        self.columns(cols, m, threads, Some(runs))
+    }
+
+    fn columns(&self, cols: &[f64], m: usize, threads: usize, runs: Option<&[bool]>) -> Vec<f64> {
         let (ni, no) = (self.nu * self.n, self.ny * self.n);
         assert_eq!(cols.len(), m * ni, "columns length");
         let mut out = vec![0.0; m * no];
-        let items: Vec<(&mut [f64], &[f64])> = out.chunks_mut(no).zip(cols.chunks(ni)).collect();
+        let nu = self.nu;
+        let items: Vec<(usize, &mut [f64], &[f64])> = out
+            .chunks_mut(no)
+            .zip(cols.chunks(ni))
+            .enumerate()
+            .map(|(c, (o, i))| (c, o, i))
+            .collect();
+        let nz = |c: usize| runs.map(|r| &r[c * nu..(c + 1) * nu]);
         // one product per column; several columns at once never nest channel threads
         if threads.clamp(1, m.max(1)) == 1 {
             items
                 .into_iter()
-                .for_each(|(o, i)| self.apply_into(i, o, false));
+                .for_each(|(c, o, i)| self.product(i, o, false, true, nz(c)));
         } else {
-            run_spread(items, threads, |(o, i)| self.apply_into_seq(i, o, false));
+            run_spread(items, threads, |(c, o, i)| {
+                self.product(i, o, false, false, nz(c))
+            });
         }
         out
     }
