@@ -325,3 +325,33 @@ def test_fft_and_direct_agree_for_short_responses():
     assert (Jf.method, Jd.method, Ja.method) == ("fft", "direct", "direct")
     u = rng.standard_normal((500, 3))
     assert rel_err(Jf.apply(u), Jd.apply(u)) <= RTOL
+
+
+def _forked_product(J, u, expected, queue):
+    queue.put(bool(np.allclose(J.apply(u), expected, rtol=0, atol=1e-12 * np.abs(expected).max())))
+
+
+def test_long_products_work_in_a_forked_child():
+    # long products share the work with a persistent thread pool; a child forked after the
+    # pool exists has no pool threads and must compute on its own instead of waiting forever
+    import multiprocessing as mp
+    import warnings
+
+    n = 70_000
+    rng = np.random.default_rng(5)
+    J = milc.BlockToeplitz(rng.standard_normal((3, 3, 64)) * np.exp(-np.arange(64) / 8.0), n)
+    assert J._op.fft_len >= 1 << 16  # long enough for the channel transforms to go to the pool
+    u = rng.standard_normal((n, 3))
+    y = J.apply(u)  # builds and uses the pool in this process
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # 3.12+: fork of a threaded process
+        p = ctx.Process(target=_forked_product, args=(J, u, y, q))
+        p.start()
+    p.join(timeout=120)
+    hung = p.is_alive()
+    if hung:
+        p.kill()
+    assert not hung, "the forked child hung in a pooled product"
+    assert p.exitcode == 0 and q.get(timeout=5)

@@ -113,7 +113,7 @@ class Basis:
 
     def lifted(self) -> NDArray[np.float64]:
         """Ψ in lifted form (n·nu, nθ), channel-major: row ``ch*n + t`` (III.8). A copy."""
-        return np.ascontiguousarray(self._lifted.reshape(self.ntheta, -1).T)
+        return np.array(self._lifted.reshape(self.ntheta, -1).T, order="C")
 
     def select(self, names: Sequence[str]) -> Basis:
         """The sub-basis of the named columns, in the given order."""

@@ -291,8 +291,10 @@ def run_experiment(
     ``WireBonder.process_sensitivity(coulomb="sliding")``), but its own response is not
     periodic. ``baseline=True`` then runs the reference once more per experiment without
     excitation and records ``y − y_baseline``, the response to ``f`` (exact for a linear
-    loop; the baseline's noise adds to the noise estimate). ``baseline=None`` (default)
-    does this exactly when the reference is not constant in time.
+    loop; the baseline's noise adds to the noise estimate, and each baseline is a run of
+    the plant: a ``WireBonder`` advances its trial counter, hence its noise stream, twice
+    per experiment). ``baseline=None`` (default) does this exactly when the reference is not
+    constant in time.
     """
     n = excitation.n
     if reference is None:

@@ -116,15 +116,21 @@ fn with_workspace<R>(e: &FftEngine, f: impl FnOnce(&mut Workspace) -> R) -> R {
 /// The workers that share products with the calling thread: one fewer than the cores, so
 /// that caller and workers never outnumber them. They persist, so their per-thread
 /// workspaces stay warm between calls (fresh scoped threads paid for new buffers each time).
-fn pool() -> &'static rayon::ThreadPool {
-    static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
-    POOL.get_or_init(|| {
-        rayon::ThreadPoolBuilder::new()
+///
+/// `None` in a child forked after the pool was built (Python's `multiprocessing` forks by
+/// default on Linux): the child has the pool's handle but not its threads, and waiting for
+/// them would hang, so products there run on the calling thread.
+fn pool() -> Option<&'static rayon::ThreadPool> {
+    static POOL: std::sync::OnceLock<(u32, rayon::ThreadPool)> = std::sync::OnceLock::new();
+    let (pid, pool) = POOL.get_or_init(|| {
+        let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(available_threads().saturating_sub(1).max(1))
             .thread_name(|i| format!("milc-worker-{i}"))
             .build()
-            .expect("a thread pool of at least one thread")
-    })
+            .expect("a thread pool of at least one thread");
+        (std::process::id(), pool)
+    });
+    (*pid == std::process::id()).then_some(pool)
 }
 
 /// Apply `f` to every item, on the calling thread or on it and up to `threads − 1` of the
@@ -132,10 +138,13 @@ fn pool() -> &'static rayon::ThreadPool {
 /// wakes late takes fewer of them instead of holding the caller up.
 fn run_spread<T: Send, F: Fn(T) + Sync>(items: Vec<T>, threads: usize, f: F) {
     let t = threads.min(items.len()).max(1);
-    if t == 1 {
-        items.into_iter().for_each(f);
-        return;
-    }
+    let pool = match pool() {
+        Some(p) if t > 1 => p,
+        _ => {
+            items.into_iter().for_each(f);
+            return;
+        }
+    };
     let queue = std::sync::Mutex::new(items.into_iter());
     let drain = || loop {
         let next = queue.lock().map(|mut q| q.next()).unwrap_or(None);
@@ -145,7 +154,7 @@ fn run_spread<T: Send, F: Fn(T) + Sync>(items: Vec<T>, threads: usize, f: F) {
         }
     };
     let drain = &drain;
-    pool().in_place_scope(|s| {
+    pool.in_place_scope(|s| {
         for _ in 1..t {
             s.spawn(move |_| drain());
         }
@@ -157,13 +166,14 @@ fn run_spread<T: Send, F: Fn(T) + Sync>(items: Vec<T>, threads: usize, f: F) {
 /// workers), results in order.
 fn par_map<T: Send, F: Fn(usize) -> T + Sync>(count: usize, threads: usize, f: F) -> Vec<T> {
     let t = threads.min(count).max(1);
-    if t == 1 {
-        return (0..count).map(f).collect();
-    }
+    let pool = match pool() {
+        Some(p) if t > 1 => p,
+        _ => return (0..count).map(f).collect(),
+    };
     let mut parts: Vec<Vec<(usize, T)>> = (0..t).map(|_| Vec::new()).collect();
     let f = &f;
     let (first, rest) = parts.split_first_mut().expect("t >= 2 parts");
-    pool().in_place_scope(|s| {
+    pool.in_place_scope(|s| {
         for (w, part) in rest.iter_mut().enumerate() {
             s.spawn(move |_| *part = (w + 1..count).step_by(t).map(|c| (c, f(c))).collect());
         }

@@ -3,7 +3,7 @@
 //! channel-major; matrices row-major); weights as 1 (scalar), c (per channel) or c·n (per
 //! sample, lifted) values. Inputs are copied, then the GIL is released for the work.
 
-use milc_core::{BasisIlc, BasisProblem, NormOptimalIlc, Solver, Weight};
+use milc_core::{BasisIlc, BasisProblem, CoreError, NormOptimalIlc, Solver, Weight};
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray3};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -55,7 +55,16 @@ impl PyBasisIlc {
         lifted: PyReadonlyArray3<'_, f64>,
     ) -> PyCoreResult<PyBasisProblem> {
         let view = lifted.as_array();
-        let k = view.dim().0;
+        let (k, nu, n) = view.dim();
+        let (nu0, n0) = (self.inner.operator().nu(), self.inner.operator().n());
+        if (nu, n) != (nu0, n0) {
+            return Err(CoreError::Shape {
+                what: "lifted".into(),
+                expected: format!("(ntheta, nu, n) with nu = {nu0}, n = {n0}"),
+                got: format!("({k}, {nu}, {n})"),
+            }
+            .into());
+        }
         // one copy (the core owns its Ψ); the C-ordered (nθ, nu, n) source is already the
         // core's layout
         let psi = match view.as_slice() {
