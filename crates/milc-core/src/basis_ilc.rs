@@ -161,6 +161,14 @@ fn weighted_gram(
         }
         // (splitting these by rows over two threads was slower at N = 2000: 107–170 µs
         // against 62, the worker's wake-up costs more than half the product)
+        if dense.len() == c && dense.iter().all(|&(_, wv)| wv == dense[0].1) {
+            // one weight for every channel: a single product over all rows (57 µs against
+            // 62 for three per-channel ones at N = 2000, nθ = 12)
+            let xc = MatRef::from_column_major_slice(x, rows, kx);
+            let yc = MatRef::from_column_major_slice(y, rows, ky);
+            matmul(out.as_mut(), Accum::Add, xc.transpose(), yc, dense[0].1, Par::Seq);
+            return out;
+        }
         for (ch, wv) in dense {
             let xc = MatRef::from_column_major_slice_with_stride(&x[ch * n..], n, kx, rows);
             let yc = MatRef::from_column_major_slice_with_stride(&y[ch * n..], n, ky, rows);
