@@ -166,7 +166,14 @@ fn weighted_gram(
             // 62 for three per-channel ones at N = 2000, nθ = 12)
             let xc = MatRef::from_column_major_slice(x, rows, kx);
             let yc = MatRef::from_column_major_slice(y, rows, ky);
-            matmul(out.as_mut(), Accum::Add, xc.transpose(), yc, dense[0].1, Par::Seq);
+            matmul(
+                out.as_mut(),
+                Accum::Add,
+                xc.transpose(),
+                yc,
+                dense[0].1,
+                Par::Seq,
+            );
             return out;
         }
         for (ch, wv) in dense {
