@@ -292,6 +292,8 @@ def test_sliding_process_sensitivity_predicts_a_change_on_a_scanning_stage():
     assert np.all(rest >= 0.04), rest
     with pytest.raises(ValueError, match="coulomb: expected 'sliding' or 'rest'"):
         wb.process_sensitivity(10, coulomb="moving")
+    with pytest.raises(ValueError, match="coulomb: expected 'sliding' or 'rest'"):
+        wb.spectral_radius(coulomb="Rest")
 
 
 # -- errors -----------------------------------------------------------------------------

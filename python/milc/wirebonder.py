@@ -284,6 +284,12 @@ def _as_reference(reference: Any) -> NDArray[np.float64]:
     return as_signal("reference", r, r.shape[0], 3)
 
 
+def _coulomb(coulomb: str) -> str:
+    if coulomb not in ("sliding", "rest"):
+        raise ValueError(f"coulomb: expected 'sliding' or 'rest', got {coulomb!r}")
+    return coulomb
+
+
 class WireBonder:
     """The virtual wire bonder under per-axis feedback (A.1), ready to run trials.
 
@@ -466,11 +472,11 @@ class WireBonder:
         """
         n = as_positive_int("n", n)
         pos = self._position(position)
+        coulomb = _coulomb(coulomb)
         try:
             markov = self._core.process_sensitivity(n, pos, coulomb)
         except ValueError as exc:
-            msg = str(exc)
-            raise ValueError(msg if msg.startswith("coulomb") else f"params: {msg}") from None
+            raise ValueError(f"params: {exc}") from None
         return BlockToeplitz(markov, n)
 
     def true_theta(self, name: str) -> NDArray[np.float64]:
@@ -562,7 +568,7 @@ class WireBonder:
     ) -> float:
         """Spectral radius of the linearised sampled closed loop at ``position`` (< 1: stable),
         Coulomb friction as in :meth:`process_sensitivity`."""
-        return self._core.spectral_radius(self._position(position), coulomb)
+        return self._core.spectral_radius(self._position(position), _coulomb(coulomb))
 
     # -- pickling, repr ----------------------------------------------------------------
     def __getstate__(self) -> dict[str, Any]:

@@ -85,9 +85,9 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     acc.iter().sum::<f64>() + tail
 }
 
-/// Which `(column, channel)` runs of `x` (column-major, `rows = c·n`, `k` columns) hold a
-/// nonzero, `nz[col·c + ch]`; and the first non-finite value's position, if any.
-fn nonzero_runs(x: &[f64], rows: usize, n: usize) -> (Vec<bool>, Option<usize>) {
+/// Which runs of `n` values of `x` hold a nonzero: for `k` lifted columns of `c` channels one
+/// after another, `nz[col·c + ch]`; and the first non-finite value's position, if any.
+fn nonzero_runs(x: &[f64], n: usize) -> (Vec<bool>, Option<usize>) {
     let mut nz = Vec::with_capacity(x.len() / n);
     let mut bad = false;
     for run in x.chunks_exact(n) {
@@ -100,7 +100,6 @@ fn nonzero_runs(x: &[f64], rows: usize, n: usize) -> (Vec<bool>, Option<usize>) 
         bad |= nonfinite;
     }
     debug_assert_eq!(nz.len() * n, x.len());
-    debug_assert_eq!(rows % n, 0);
     let first = if bad {
         x.iter().position(|v| !v.is_finite())
     } else {
@@ -320,7 +319,7 @@ impl BasisIlc {
                 format!("{} values for ntheta = {ntheta}", psi.len()),
             ));
         }
-        let (runs, nonfinite) = nonzero_runs(&psi, cn, n);
+        let (runs, nonfinite) = nonzero_runs(&psi, n);
         if let Some(pos) = nonfinite {
             let (k, r) = (pos / cn, pos % cn);
             return Err(CoreError::InvalidArgument(format!(
@@ -351,6 +350,7 @@ impl BasisIlc {
             n,
             ntheta,
             psi,
+            runs,
             jpsi,
             we: self.we.clone(),
             wfdf,
@@ -466,6 +466,8 @@ pub struct BasisProblem {
     n: usize,
     ntheta: usize,
     psi: Vec<f64>,
+    /// Nonzero `(column, channel)` runs of `psi` (see [`nonzero_runs`]).
+    runs: Vec<bool>,
     jpsi: Vec<f64>,
     we: Weight,
     wfdf: Weight,
@@ -743,8 +745,13 @@ impl BasisProblem {
                         format!("({}, {}, {})", j0.ny(), j0.nu(), j0.n()),
                     ));
                 }
-                // psi was validated by prepare
-                owned = j0.apply_columns_unchecked(&self.psi, k, threads(k * self.ny * self.n));
+                // psi was validated by prepare, which also found its zero runs
+                owned = j0.apply_columns_with_runs(
+                    &self.psi,
+                    k,
+                    threads(k * self.ny * self.n),
+                    &self.runs,
+                );
                 &owned
             }
             None => &self.jpsi,
