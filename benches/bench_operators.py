@@ -112,28 +112,40 @@ def main() -> None:
     sizes_small = [1024, 4096] if args.quick else [1024, 2048, 4096]
     sizes_large = [10_000, 100_000] if args.quick else [10_000, 100_000, 1_000_000]
     repeat = 5 if args.quick else 20
-    print(f"milc {milc.__version__}, numpy {np.__version__}, scipy {scipy.__version__}, "
-          f"{os.cpu_count()} cores; 3×3 blocks, L = N, start = -N/4; best of {repeat}")
+    print(
+        f"milc {milc.__version__}, numpy {np.__version__}, scipy {scipy.__version__}, "
+        f"{os.cpu_count()} cores; 3×3 blocks, L = N, start = -N/4; best of {repeat}"
+    )
     print()
-    print("|     N | milc J·u | milc Jᵀ·e | dense NumPy J@u | 9× matmul_toeplitz "
-          "| vs dense | vs SciPy |")
-    print("|------:|---------:|----------:|----------------:|-------------------:|---------:|---------:|")
+    print(
+        "|     N | milc J·u | milc Jᵀ·e | dense NumPy J@u | 9× matmul_toeplitz "
+        "| vs dense | vs SciPy |"
+    )
+    print(
+        "|------:|---------:|----------:|----------------:|-------------------:|---------:|---------:|"
+    )
     for n in sizes_small:
         r = small(n, repeat)
-        print(f"| {n:5d} | {1e3 * r['milc']:6.3f} ms | {1e3 * r['milc_t']:7.3f} ms | "
-              f"{1e3 * r['dense']:12.2f} ms | {1e3 * r['scipy']:15.2f} ms | "
-              f"{r['dense'] / r['milc']:7.0f}× | {r['scipy'] / r['milc']:7.1f}× |")
+        print(
+            f"| {n:5d} | {1e3 * r['milc']:6.3f} ms | {1e3 * r['milc_t']:7.3f} ms | "
+            f"{1e3 * r['dense']:12.2f} ms | {1e3 * r['scipy']:15.2f} ms | "
+            f"{r['dense'] / r['milc']:7.0f}× | {r['scipy'] / r['milc']:7.1f}× |"
+        )
     print()
     print("|         N | build J | J·u | Jᵀ·e | peak memory (whole process) |")
     print("|----------:|--------:|----:|-----:|----------------------------:|")
     for n in sizes_large:
         out = subprocess.run(
             [sys.executable, __file__, "--child", str(n)],
-            check=True, capture_output=True, text=True,
+            check=True,
+            capture_output=True,
+            text=True,
         ).stdout
         r = json.loads(out.strip().splitlines()[-1])
-        print(f"| {n:9d} | {1e3 * r['build']:.1f} ms | {1e3 * r['apply']:.1f} ms | "
-              f"{1e3 * r['apply_t']:.1f} ms | {r['peak'] / 2**20:.0f} MiB |")
+        print(
+            f"| {n:9d} | {1e3 * r['build']:.1f} ms | {1e3 * r['apply']:.1f} ms | "
+            f"{1e3 * r['apply_t']:.1f} ms | {r['peak'] / 2**20:.0f} MiB |"
+        )
 
 
 if __name__ == "__main__":

@@ -81,8 +81,11 @@ class NumpyWireBonder:
         for bw, g in zip((p.bw_x, p.bw_y, p.bw_z), gains, strict=True):
             wc = 2 * np.pi * bw
             wi, wz, wp, wl = p.int_ratio * wc, wc / p.lead_ratio, wc * p.lead_ratio, p.lp_ratio * wc
-            tfs = [([1.0, wi], [1.0, 0.0]), ([1 / wz, 1.0], [1 / wp, 1.0]),
-                   ([wl**2], [1.0, 2 * p.lp_zeta * wl, wl**2])]
+            tfs = [
+                ([1.0, wi], [1.0, 0.0]),
+                ([1 / wz, 1.0], [1 / wp, 1.0]),
+                ([wl**2], [1.0, 2 * p.lp_zeta * wl, wl**2]),
+            ]
             c0 = np.prod([np.polyval(b, 1j * wc) / np.polyval(a, 1j * wc) for b, a in tfs])
             self.gain[len(per_axis)] = np.sign(g) / (abs(g) / wc**2 * abs(c0))
             sec = []
@@ -159,8 +162,10 @@ class NumpyWireBonder:
         ring = [hold.copy() for _ in range(self.d_int + 2)]
         if self.d_frac > 0:
             n1 = max(1, round(p.substeps * self.d_frac))
-            segs = [(self.d_frac * self.ts, n1, self.d_int + 1),
-                    ((1 - self.d_frac) * self.ts, max(1, p.substeps - n1), self.d_int)]
+            segs = [
+                (self.d_frac * self.ts, n1, self.d_int + 1),
+                ((1 - self.d_frac) * self.ts, max(1, p.substeps - n1), self.d_int),
+            ]
         else:
             segs = [(self.ts, p.substeps, self.d_int)]
         y_out = np.empty((n, 3))

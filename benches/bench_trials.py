@@ -25,12 +25,19 @@ def study() -> tuple[float, float, milc.TrialHistory, W.WireBonder]:
     wb = W.WireBonder(fidelity="realistic", seed=0)
     J = wb.process_sensitivity(N)
     t1 = time.perf_counter()
-    r = R.point_to_point([0.003, 0.004, -0.002], [0.03, 0.035, 0.012], [0.02, 0.03, 0.05],
-                         N, FS, initial=[0.0, 0.0, wb.equilibrium_z()])
+    r = R.point_to_point(
+        [0.003, 0.004, -0.002],
+        [0.03, 0.035, 0.012],
+        [0.02, 0.03, 0.05],
+        N,
+        FS,
+        initial=[0.0, 0.0, wb.equilibrium_z()],
+    )
     e_scale = np.array([7e-5, 6e-5, 1.1e-4])  # feedback-only max errors of this task, m
     learner = milc.BasisILC(J, We=1.0 / e_scale**2, Wf=1e-8)
-    h = milc.run_trials(wb, learner, lambda ref: W.basis("psi3", ref, shift=0.5), [r] * TRIALS,
-                        progress=False)
+    h = milc.run_trials(
+        wb, learner, lambda ref: W.basis("psi3", ref, shift=0.5), [r] * TRIALS, progress=False
+    )
     t2 = time.perf_counter()
     return t1 - t0, t2 - t1, h, wb
 
@@ -43,8 +50,10 @@ def main() -> None:
     t_j = min(r[0] for r in runs)
     t_trials = min(r[1] for r in runs)
     h, wb = runs[0][2], runs[0][3]
-    print(f"12-trial Ψ3 study, realistic plant, N = {N}: J0 build {1e3 * t_j:.1f} ms, "
-          f"12 trials {1e3 * t_trials:.1f} ms, total {1e3 * (t_j + t_trials):.1f} ms (best of 5)")
+    print(
+        f"12-trial Ψ3 study, realistic plant, N = {N}: J0 build {1e3 * t_j:.1f} ms, "
+        f"12 trials {1e3 * t_trials:.1f} ms, total {1e3 * (t_j + t_trials):.1f} ms (best of 5)"
+    )
     print("max |e| per trial [µm] (x, y, z):")
     for k, row in enumerate(h.max_abs_error * 1e6):
         print(f"  trial {k:2d}: " + "  ".join(f"{v:8.3f}" for v in row))
@@ -60,8 +69,12 @@ def main() -> None:
 
         fig, ax = plt.subplots(figsize=(5.5, 3.4))
         for c, lab in enumerate("xyz"):
-            ax.semilogy(h.max_abs_error[:, c] / h.max_abs_error[0, c], "o-", ms=3,
-                        label=f"{lab} (trial 0: {1e6 * h.max_abs_error[0, c]:.0f} µm)")
+            ax.semilogy(
+                h.max_abs_error[:, c] / h.max_abs_error[0, c],
+                "o-",
+                ms=3,
+                label=f"{lab} (trial 0: {1e6 * h.max_abs_error[0, c]:.0f} µm)",
+            )
         ax.set_xlabel("trial")
         ax.set_ylabel("max |e| / feedback-only")
         ax.set_title("Ψ3 basis ILC on the realistic virtual wire bonder, N = 3000", fontsize=9)

@@ -66,6 +66,7 @@ def test_bad_only_and_missing_config(runner, tmp_path):
     out = tmp_path / "never"
     res = runner.invoke(main, ["reproduce", "--only", "b1,zz", "--out", str(out)])
     assert res.exit_code != 0 and "zz" in res.output and not out.exists()
-    res = runner.invoke(main, ["reproduce", "--config", str(tmp_path / "none.toml"),
-                               "--out", str(out)])
+    res = runner.invoke(
+        main, ["reproduce", "--config", str(tmp_path / "none.toml"), "--out", str(out)]
+    )
     assert res.exit_code != 0 and "none.toml" in res.output and not out.exists()

@@ -114,7 +114,9 @@ def test_select_and_config_errors(tmp_path):
     with pytest.raises(ConfigError, match=r"bad\.toml: \[plant\]: .*m1"):
         load_config(bad)
     bad.write_text("[plant]\nmass = 2.0\n")
-    with pytest.raises(ConfigError, match=r"bad\.toml: \[plant\]: .*'mass'"):
+    with pytest.raises(
+        ConfigError, match=r"bad\.toml: \[plant\]: parameter mass: unknown parameter"
+    ):
         load_config(bad)
     bad.write_text("[reference]\nstart = [0.0, 0.0, 0.5]\n")
     with pytest.raises(ConfigError, match=r"bad\.toml: reference\.start"):

@@ -16,10 +16,14 @@ def system_2x2():
     """A coupled, stable 2×2 discrete-time system (python-control)."""
     dt = 1 / FS
     g = [
-        [control.c2d(control.tf([400.0], [1, 28, 400]), dt),
-         control.c2d(control.tf([60.0], [1, 40, 900]), dt)],
-        [control.c2d(control.tf([-30.0], [1, 30, 600]), dt),
-         control.c2d(control.tf([900.0], [1, 42, 900]), dt)],
+        [
+            control.c2d(control.tf([400.0], [1, 28, 400]), dt),
+            control.c2d(control.tf([60.0], [1, 40, 900]), dt),
+        ],
+        [
+            control.c2d(control.tf([-30.0], [1, 30, 600]), dt),
+            control.c2d(control.tf([900.0], [1, 42, 900]), dt),
+        ],
     ]
     num = [[g[i][j].num_list[0][0] for j in range(2)] for i in range(2)]
     den = [[g[i][j].den_list[0][0] for j in range(2)] for i in range(2)]
@@ -57,8 +61,9 @@ def true_frf(sys, freqs):
 @pytest.mark.parametrize("design", ["orthogonal", "one_at_a_time", "zippered"])
 def test_noise_free_multisine_recovers_the_frf(design):
     sys = system_2x2()
-    ms = ident.multisine(FS, 500, 2.0, 400.0, nu=2, periods=3, transient_periods=4,
-                         design=design, seed=1)
+    ms = ident.multisine(
+        FS, 500, 2.0, 400.0, nu=2, periods=3, transient_periods=4, design=design, seed=1
+    )
     data = ident.run_experiment(LinearPlant(sys), ms)
     frf = ident.estimate_frf(data)
     H0 = true_frf(sys, frf.freqs)
@@ -109,8 +114,9 @@ def test_impulse_response_of_exact_frf_and_from_frf_operator():
     H = true_frf(sys, freqs)
     markov, start = ident.impulse_response(freqs, H, FS, f_max=FS / 2 * 0.999, taper=0.0)
     h_true = milc.markov_parameters(sys, 400)
-    np.testing.assert_allclose(markov[:, :, -start : -start + 400], h_true,
-                               atol=1e-6 * np.abs(h_true).max())
+    np.testing.assert_allclose(
+        markov[:, :, -start : -start + 400], h_true, atol=1e-6 * np.abs(h_true).max()
+    )
     # band-limited (default fs/4, tapered): the in-band response of J matches the true one
     n = 1500
     J = milc.BlockToeplitz.from_frf(freqs, H, n, FS)
@@ -141,8 +147,9 @@ def test_a_moving_reference_is_removed_by_the_baseline_run():
     # a run without excitation is subtracted (baseline=None does so for a moving reference)
     sys = system_2x2()
     ms = ident.multisine(FS, 500, 2.0, 400.0, nu=2, periods=3, transient_periods=4, seed=1)
-    tracking = control.tf([[[0.5], [0.0]], [[0.0], [0.5]]], [[[1, -0.5], [1]], [[1], [1, -0.5]]],
-                          1 / FS)
+    tracking = control.tf(
+        [[[0.5], [0.0]], [[0.0], [0.5]]], [[[1, -0.5], [1]], [[1], [1, -0.5]]], 1 / FS
+    )
     ref = ident.scan(ms.n, FS, [0.3, -0.2], [0.0, 1.0])
     assert ref.shape == (ms.n, 2)
     np.testing.assert_allclose(ref[ms.n // 2 - 1 : ms.n // 2 + 1].mean(axis=0), [0.0, 1.0])
@@ -160,7 +167,7 @@ def test_a_moving_reference_is_removed_by_the_baseline_run():
     assert held.baseline is None
     bad = ref.copy()
     bad[5, 1] = np.inf
-    with pytest.raises(ValueError, match="reference is not finite at sample 5, channel 1"):
+    with pytest.raises(ValueError, match="reference is not finite at channel 1, sample 5"):
         ident.run_experiment(plant, ms, bad)
     with pytest.raises(ValueError, match="velocity and center"):
         ident.scan(10, FS, [1.0, 2.0], [0.0])
@@ -188,8 +195,9 @@ def test_bad_inputs_name_the_argument():
     with pytest.raises(ValueError, match="freqs: expected shape"):
         ident.impulse_response(freqs[:-1], H, FS)
     with pytest.raises(ValueError, match="freqs: the grid is not uniform"):
-        ident.impulse_response(np.r_[0.0, np.sort(np.random.default_rng(0).uniform(1, 500, 50))],
-                               H, FS)
+        ident.impulse_response(
+            np.r_[0.0, np.sort(np.random.default_rng(0).uniform(1, 500, 50))], H, FS
+        )
     with pytest.raises(ValueError, match="above fs/2"):
         ident.impulse_response(np.arange(51) * 20.0, H, FS)
     Hn = H.copy()

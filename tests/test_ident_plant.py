@@ -24,8 +24,18 @@ def design() -> ident.Multisine:
     # the stage far from saturation; 120 phase realisations of 4 periods each: at a coherence
     # of 0.9 the averaged estimate's scatter is 1/(3·sqrt(R)) of |H| (3 % here, 10 % with
     # R = 12), so even the weak couplings are held to 5 % / 5° where they are coherent
-    return ident.multisine(FS, 2000, 5.0, 2500.0, nu=3, periods=4, transient_periods=1,
-                           amplitude=[0.3, 0.3, 0.03], realisations=120, seed=0)
+    return ident.multisine(
+        FS,
+        2000,
+        5.0,
+        2500.0,
+        nu=3,
+        periods=4,
+        transient_periods=1,
+        amplitude=[0.3, 0.3, 0.03],
+        realisations=120,
+        seed=0,
+    )
 
 
 def identify(wb: W.WireBonder) -> ident.FRF:
@@ -87,8 +97,12 @@ def test_identified_impulse_response_is_close_to_the_plants(scanned):
     J = milc.BlockToeplitz(markov, N, start)
     J0 = wb.process_sensitivity(N)
     t = np.arange(N) / FS
-    u = np.stack([np.sin(2 * np.pi * f0 * t + ph) for f0, ph in ((40, 0), (120, 1), (300, 2))],
-                 axis=1) * np.hanning(N)[:, None]
+    u = (
+        np.stack(
+            [np.sin(2 * np.pi * f0 * t + ph) for f0, ph in ((40, 0), (120, 1), (300, 2))], axis=1
+        )
+        * np.hanning(N)[:, None]
+    )
     y, y0 = J.apply(u), J0.apply(u)
     assert np.max(np.abs(y - y0)) <= 0.05 * np.max(np.abs(y0))
 
@@ -99,8 +113,14 @@ def study(scanned):
     J_id = milc.BlockToeplitz.from_frf(frf.freqs_full, frf.on_grid(), N, FS)
     J0 = wb.process_sensitivity(N)
     z0 = wb.equilibrium_z()
-    r = R.point_to_point([0.003, 0.004, -0.002], [0.03, 0.035, 0.012], [0.02, 0.03, 0.05], N,
-                         FS, initial=[0.0, 0.0, z0])
+    r = R.point_to_point(
+        [0.003, 0.004, -0.002],
+        [0.03, 0.035, 0.012],
+        [0.02, 0.03, 0.05],
+        N,
+        FS,
+        initial=[0.0, 0.0, z0],
+    )
     return wb, J_id, J0, r
 
 
@@ -116,9 +136,13 @@ def test_basis_ilc_with_the_identified_model_converges_like_the_true_one(study):
         learner = milc.BasisILC(J, We=1.0 / e0**2, Wf=4e-4 / f0**2)
         an = learner.analyze(b, true_J=J0)
         assert an.converges, (name, an.convergence_norm)
-        h = milc.run_trials(W.WireBonder(fidelity="realistic", seed=3), learner,
-                            lambda ref: W.basis("psi3", ref, shift=0.5), [r] * 10,
-                            progress=False)
+        h = milc.run_trials(
+            W.WireBonder(fidelity="realistic", seed=3),
+            learner,
+            lambda ref: W.basis("psi3", ref, shift=0.5),
+            [r] * 10,
+            progress=False,
+        )
         assert np.all(h.max_abs_error[-1] < 0.05 * h.max_abs_error[0])
         final[name] = h.max_abs_error[-3:].max(axis=0)
     assert np.all(final["identified"] <= 1.5 * final["true"]), final

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+import dense as ref
 import milc
-import reference as ref
 
 RTOL = 1e-9
 
@@ -280,9 +280,9 @@ def test_bad_inputs_raise_and_change_nothing():
     good = ilc.update(theta, e, basis)
     bad = e.copy()
     bad[7, 2] = np.nan
-    with pytest.raises(ValueError, match=r"e is not finite at sample 7, channel 2"):
+    with pytest.raises(ValueError, match=r"e is not finite at channel 2, sample 7"):
         ilc.update(theta, bad, basis)
-    with pytest.raises(ValueError, match=r"theta is not finite at index 1 \('c1'"):
+    with pytest.raises(ValueError, match=r'theta is not finite at index 1 \("c1"\)'):
         ilc.update(np.array([0.0, np.inf, 0.0]), e, basis)
     with pytest.raises(ValueError, match=r"theta: expected shape \(3,\)"):
         ilc.update(np.zeros(4), e, basis)
@@ -303,7 +303,7 @@ def test_bad_inputs_raise_and_change_nothing():
             milc.NormOptimalILC(J, **{name: np.full((n, 3), np.nan)})
         with pytest.raises(ValueError, match=rf"{name}: expected a scalar"):
             milc.BasisILC(J, **{name: np.ones(4)})
-    with pytest.raises(ValueError, match=r"Wf: .* negative value -2.0 at sample 3, channel 1"):
+    with pytest.raises(ValueError, match=r"Wf: .* negative value -2 at channel 1, sample 3"):
         w = np.ones((n, 3))
         w[3, 1] = -2.0
         milc.BasisILC(J, Wf=w)
@@ -315,9 +315,9 @@ def test_bad_inputs_raise_and_change_nothing():
     info = nilc.info
     badf = f.copy()
     badf[2, 0] = -np.inf
-    with pytest.raises(ValueError, match=r"f is not finite at sample 2, channel 0"):
+    with pytest.raises(ValueError, match=r"f is not finite at channel 0, sample 2"):
         nilc.update(badf, e)
-    with pytest.raises(ValueError, match=r"e is not finite at sample 7, channel 2"):
+    with pytest.raises(ValueError, match=r"e is not finite at channel 2, sample 7"):
         nilc.update(f, bad)
     assert nilc.info is info
     with pytest.raises(ValueError, match="method"):

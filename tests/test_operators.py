@@ -14,8 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import milc
-from reference import lift as ref_lift
-from reference import toeplitz_apply, toeplitz_dense
+from dense import lift as ref_lift
+from dense import toeplitz_apply, toeplitz_dense
 
 RTOL = 1e-12
 
@@ -163,8 +163,9 @@ def _mimo_ss(dt):
     rng = np.random.default_rng(11)
     A = rng.standard_normal((5, 5))
     A *= 0.9 / max(abs(np.linalg.eigvals(A)))
-    return control.ss(A, rng.standard_normal((5, 3)), rng.standard_normal((2, 5)),
-                      rng.standard_normal((2, 3)), dt)
+    return control.ss(
+        A, rng.standard_normal((5, 3)), rng.standard_normal((2, 5)), rng.standard_normal((2, 3)), dt
+    )
 
 
 @pytest.mark.parametrize("kind", ["ss_mimo", "tf_siso", "tf_mimo", "ss_siso"])
@@ -242,7 +243,9 @@ def test_bad_construction_names_the_argument():
         m = np.ones((1, 2, 4))
         m[0, 1, 2] = np.nan
         milc.BlockToeplitz(m, 5)
-    with pytest.raises(ValueError, match="markov: every dimension"):
+    with pytest.raises(
+        ValueError, match=r"markov: expected shape \(ny >= 1, nu >= 1, L >= 1\), got \(1, 0, 3\)"
+    ):
         milc.BlockToeplitz(np.ones((1, 0, 3)), 5)
     with pytest.raises(ValueError, match="n: expected an integer >= 1, got 0"):
         milc.BlockToeplitz(np.ones(3), 0)
@@ -266,7 +269,7 @@ def test_bad_products_name_the_argument_and_shapes():
         J.apply_transpose(np.ones(10))
     u = np.ones((10, 3))
     u[4, 1] = np.inf
-    with pytest.raises(ValueError, match="u is not finite at sample 4, channel 1"):
+    with pytest.raises(ValueError, match="u is not finite at channel 1, sample 4"):
         J.apply(u)
     siso = milc.BlockToeplitz(np.ones(4), 10)
     with pytest.raises(ValueError, match=r"reshape\(-1, 1\)"):

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import milc
+from dense import lift, toeplitz_dense, unlift
 from milc import reference as R
-from milc._wb_basis import basis
-from reference import lift, toeplitz_dense, unlift
+from milc.wirebonder import basis
 
 FS = 10_000.0
 N = 60
@@ -170,7 +170,7 @@ def test_bad_inputs():
             res.e[3, 1] = np.nan
             return res
 
-    with pytest.raises(ValueError, match="not finite at sample 3, channel 1"):
+    with pytest.raises(ValueError, match="not finite at channel 1, sample 3"):
         milc.run_trials(NaNPlant(J, THETA, basis_for), DenseBasisILC(J), basis_for, refs(1),
                         progress=False)  # fmt: skip
 

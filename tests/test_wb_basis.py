@@ -11,8 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import milc
+from milc import BasisBuilder
 from milc import reference as R
-from milc._wb_basis import DEFAULT_GEOMETRY, BasisBuilder, basis, basis_names, geometry
+from milc.wirebonder import PRESETS, basis, basis_builder, basis_names, basis_spec, constants
 
 FS = 10_000.0
 N = 400
@@ -110,7 +111,6 @@ def test_defaults_without_params(name):
     prm = SimpleNamespace(l=p.l, a=p.a, Kx=p.kx, Ky=p.ky, Kz=p.kz, g=p.g)
     np.testing.assert_allclose(basis(name, ref).columns, direct(name, ref, prm), atol=1e-12)
     np.testing.assert_array_equal(basis(name, ref).columns, basis(name, ref, p).columns)
-    assert DEFAULT_GEOMETRY["g"] == p.g
 
 
 def test_third_row_units_psi1_vs_psi_m_vs_psi_l():
@@ -137,9 +137,14 @@ def test_fractional_shift_is_analytic(shift):
     np.testing.assert_allclose(got.columns, want, rtol=1e-13, atol=1e-9)
 
 
+def geometry(params):
+    return tuple(v for _, v in constants(params))
+
+
 def test_params_duck_typing():
     p = milc.wirebonder.AB383_LIKE
     assert geometry(None) == (p.l, p.a, p.kx, p.ky, p.kz, p.g) == geometry(p)
+    assert [k for k, _ in constants(p)] == ["l", "a", "Kx", "Ky", "Kz", "g"]
     no_g = SimpleNamespace(l=0.2, a=0.05, Kx=2.0, Ky=3.0, Kz=4.0, extra="ignored")
     assert geometry(no_g) == (0.2, 0.05, 2.0, 3.0, 4.0, 9.80665)
     assert geometry({"l": 0.2, "a": 0.05, "Kx": 2, "Ky": 3, "Kz": 4, "g": 9.8})[-1] == 9.8
@@ -155,18 +160,16 @@ def test_bad_inputs():
     ref = task()
     with pytest.raises(ValueError, match="name"):
         basis("psi5", ref)
-    with pytest.raises(ValueError, match="reference"):
-        basis("psi1", ref.select([0, 1]))
     with pytest.raises(TypeError, match="reference"):
         basis("psi1", ref.pos)
     with pytest.raises(ValueError, match="shift"):
         basis("psi1", ref, shift=float("nan"))
     with pytest.raises(TypeError, match="shift"):
         basis("psi1", ref, shift="1")
-    with pytest.raises(ValueError, match="derivs"):
-        milc._milc.wb_basis("psi1", np.zeros((3, 10, 5)), geometry(None))
     with pytest.raises(ValueError, match="name"):
-        milc._milc.wb_basis_names("nope")
+        basis_names("nope")
+    with pytest.raises(ValueError, match=r"reference: expected 3 channels \['x', 'y', 'z'\]"):
+        basis_spec("psi1").evaluate(ref.select([0, 1]))
 
 
 def test_basis_pickles_and_feedforward():
@@ -179,14 +182,14 @@ def test_basis_pickles_and_feedforward():
 
 def test_builder_reproduces_psi1_and_psi3():
     ref = task()
-    bb = BasisBuilder(ref, params=PARAMS, shift=0.5)
+    bb = basis_builder(ref, PARAMS, shift=0.5)
     bb.add("m1+m2+m3", fx="acc_x").add("m2+m3", fy="acc_y")
     bb.add("m3*b32y", fy="p", fz="v").add("m3*b32z", fy="q", fz="w")
     bb.add("I", fz="acc_gamma").add("kgamma", fz="pos_gamma")
     np.testing.assert_allclose(
         bb.build().columns, basis("psi1", ref, PARAMS, shift=0.5).columns, rtol=1e-15, atol=1e-15
     )
-    b3 = BasisBuilder(ref, params=PARAMS)
+    b3 = basis_builder(ref, PARAMS)
     for nm, rows in [
         ("m1+m2+m3", {"fx": "acc_x"}), ("kvx", {"fx": "vel_x"}), ("m2+m3", {"fy": "acc_y"}),
         ("kvy", {"fy": "vel_y"}), ("m3*b32y", {"fy": "p", "fz": "v"}),
@@ -203,21 +206,21 @@ def test_builder_reproduces_psi1_and_psi3():
 
 def test_builder_terms_and_errors():
     ref = task()
-    bb = BasisBuilder(ref, params=PARAMS)
+    bb = basis_builder(ref, PARAMS)
     gm = -ref.pos[:, 2] / PARAMS.l
     np.testing.assert_allclose(bb.signal("pos_gamma*acc_y"), gm * ref.acc[:, 1])
     np.testing.assert_allclose(bb.signal("-2*snap_z"), -2 * ref.snap[:, 2])
-    np.testing.assert_allclose(bb.signal("jerk_1"), ref.jerk[:, 1])
+    np.testing.assert_allclose(bb.signal("jerk_y"), ref.jerk[:, 1])
     np.testing.assert_array_equal(bb.signal(np.arange(N)), np.arange(N))
-    two = BasisBuilder(ref.select([0, 1]), rows=("u0", "u1"), channels=("a", "b"))
+    two = BasisBuilder(ref.select([0, 1]).renamed(("a", "b")), rows=("u0", "u1"))
     b = two.add("c", u1="acc_b^2").add("k", u0=3.0).build()
     np.testing.assert_allclose(b.columns[:, 1, 0], ref.acc[:, 1] ** 2)
     assert b.names == ("c", "k")
-    with pytest.raises(ValueError, match="p"):
+    with pytest.raises(ValueError, match='unknown name "p"'):
         two.signal("p")
-    with pytest.raises(ValueError, match="channel"):
+    with pytest.raises(ValueError, match='unknown name "acc_gamma"'):
         two.signal("acc_gamma")
-    with pytest.raises(ValueError, match="parse"):
+    with pytest.raises(ValueError, match='unknown name "accel_x".*did you mean acc_x'):
         bb.signal("accel_x")
     with pytest.raises(ValueError, match="row"):
         bb.add("x", fw="acc_x")
@@ -228,6 +231,8 @@ def test_builder_terms_and_errors():
         bb.signal(np.zeros(3))
     with pytest.raises(ValueError, match="no columns"):
         BasisBuilder(ref).build()
+    with pytest.raises(ValueError, match="milc.wirebonder.basis_builder"):
+        BasisBuilder(ref).add("m", fx="acc_x")
 
 
 @settings(max_examples=40, deadline=None)
@@ -238,12 +243,36 @@ def test_builder_terms_and_errors():
     lever=st.floats(0.01, 1.0),
     k=st.tuples(st.floats(0.1, 10), st.floats(0.1, 10), st.floats(0.1, 10)),
 )
-def test_rust_matches_direct_on_random_derivatives(seed, name, arm, lever, k):
+def test_table_matches_direct_on_random_derivatives(seed, name, arm, lever, k):
     # arbitrary (not necessarily consistent) derivative arrays exercise every term
     rng = np.random.default_rng(seed)
     d = rng.standard_normal((5, 50, 3)) * [[[0.01]], [[0.5]], [[50.0]], [[1e3]], [[1e5]]]
     prm = SimpleNamespace(l=arm, a=lever, Kx=k[0], Ky=k[1], Kz=k[2], g=9.80665)
     fake = SimpleNamespace(pos=d[0], vel=d[1], acc=d[2], jerk=d[3], snap=d[4])
-    got = milc._milc.wb_basis(name, d, geometry(prm))
+    got = basis_spec(name, prm)._evaluate(d, ("x", "y", "z"), {}).transpose(2, 1, 0)
     want = direct(name, fake, prm)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.max(np.abs(want)))
+
+
+def test_every_table_names_its_physics_and_rows():
+    wb = milc.wirebonder.WireBonder(fidelity="rigid")
+    phys = wb.physical_parameters()
+    for name, p in PRESETS.items():
+        assert p.names == basis_names(name) == tuple(NAMES[name])
+        for c in p.columns:
+            assert c.terms and all(r in ("fx", "fy", "fz") for r, _ in c.terms), (name, c)
+            if c.parameter is not None:
+                used = milc._milc.check_terms([c.parameter], list(phys))[0]
+                assert used, (name, c)
+
+
+def test_spec_round_trips_and_evaluates_like_the_preset():
+    import json
+
+    spec = basis_spec("psi3", PARAMS, shift=0.5)
+    again = milc.BasisSpec.from_dict(json.loads(json.dumps(spec.to_dict())))
+    assert again == spec
+    ref = task()
+    assert again.evaluate(ref) == basis("psi3", ref, PARAMS, shift=0.5)
+    # channel names are positional for the presets: a renamed reference gives the same basis
+    assert basis("psi3", ref.renamed(("a", "b", "c")), PARAMS) == basis("psi3", ref, PARAMS)

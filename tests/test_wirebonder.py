@@ -14,7 +14,6 @@ from scipy.integrate import solve_ivp
 
 import milc
 import milc.wirebonder as wbm
-from milc import _milc
 from milc.wirebonder import AB383_LIKE, Params, WireBonder
 
 P = AB383_LIKE
@@ -97,15 +96,24 @@ def quiet(**changes):
 
 
 # -- parameters -------------------------------------------------------------------------
-def test_python_defaults_are_the_rust_defaults():
-    assert AB383_LIKE.as_dict() == _milc.plant_default_params()
-    assert set(AB383_LIKE.as_dict()) == set(_milc.plant_param_docs())
+def test_params_come_from_the_plant_table():
+    fields = Params.fields()
+    assert [f[0] for f in fields] == list(AB383_LIKE.as_dict())
+    assert {f[0]: f[2] for f in fields} == AB383_LIKE.as_dict()
+    for name, kind, default, doc in fields:
+        assert {"float": float, "int": int, "bool": bool}[kind] is type(default), name
+        assert type(getattr(AB383_LIKE, name)) is type(default)
+        assert doc and getattr(Params, name).__doc__.strip() == doc, name
+    assert Params() == AB383_LIKE and hash(Params()) == hash(AB383_LIKE)
+    assert Params(m1=2.0) != AB383_LIKE and repr(Params(m1=2.0)) == "Params(m1=2.0)"
+    with pytest.raises(AttributeError):
+        AB383_LIKE.m1 = 3.0  # type: ignore[misc]
 
 
 def test_replace_and_validation_name_the_parameter():
     p = P.replace(m1=2.0, noise_on=False, substeps=4)
     assert (p.m1, p.noise_on, p.substeps, P.m1) == (2.0, False, 4, 1.2)
-    with pytest.raises(ValueError, match="unknown parameter 'mass1'"):
+    with pytest.raises(ValueError, match="parameter mass1: unknown parameter"):
         P.replace(mass1=2.0)
     with pytest.raises(ValueError, match="bw_z"):
         P.replace(bw_z=-1.0)
@@ -190,8 +198,9 @@ def test_open_loop_rigid_matches_solve_ivp():
     s = np.array([0.0, 0.0, g0, 0.0, 0.0, 0.0])
     ref = [s[:3] * [1, 1, -p.l]]
     for k in range(n):  # ZOH: integrate each hold interval separately
-        sol = solve_ivp(f, (k / fs, (k + 1) / fs), s, args=(u[k],), method="DOP853",
-                        rtol=1e-13, atol=1e-16)
+        sol = solve_ivp(
+            f, (k / fs, (k + 1) / fs), s, args=(u[k],), method="DOP853", rtol=1e-13, atol=1e-16
+        )
         s = sol.y[:, -1]
         ref.append(s[:3] * [1, 1, -p.l])
     ref = np.array(ref)
@@ -290,9 +299,9 @@ def test_sliding_process_sensitivity_predicts_a_change_on_a_scanning_stage():
     sliding, rest = rel_err("sliding"), rel_err("rest")
     assert np.all(sliding <= 0.02), sliding
     assert np.all(rest >= 0.04), rest
-    with pytest.raises(ValueError, match="coulomb: expected 'sliding' or 'rest'"):
+    with pytest.raises(ValueError, match=r'coulomb: expected one of \["sliding", "rest"\]'):
         wb.process_sensitivity(10, coulomb="moving")
-    with pytest.raises(ValueError, match="coulomb: expected 'sliding' or 'rest'"):
+    with pytest.raises(ValueError, match=r'coulomb: expected one of \["sliding", "rest"\]'):
         wb.spectral_radius(coulomb="Rest")
 
 
@@ -300,19 +309,21 @@ def test_sliding_process_sensitivity_predicts_a_change_on_a_scanning_stage():
 def test_bad_input_raises_clear_errors():
     wb = WireBonder()
     r = hold(wb, 100)
-    with pytest.raises(ValueError, match=r"reference: expected positions of shape \(n, 3\)"):
+    with pytest.raises(ValueError, match=r"reference: expected shape \(100, 3\), got \(100, 2\)"):
         wb.run(r[:, :2])
-    with pytest.raises(ValueError, match="did you mean r.T"):
+    with pytest.raises(
+        ValueError, match=r"got \(3, 100\) \(time runs along axis 0: did you mean x.T\?\)"
+    ):
         wb.run(r.T)
     with pytest.raises(ValueError, match=r"f: expected shape \(100, 3\)"):
         wb.run(r, np.zeros((99, 3)))
     bad = r.copy()
     bad[7, 1] = np.nan
-    with pytest.raises(ValueError, match="reference is not finite at sample 7, channel 1"):
+    with pytest.raises(ValueError, match="reference is not finite at channel 1, sample 7"):
         wb.run(bad)
     f = np.zeros((100, 3))
     f[3, 2] = np.inf
-    with pytest.raises(ValueError, match="f is not finite at sample 3, channel 2"):
+    with pytest.raises(ValueError, match="f is not finite at channel 2, sample 3"):
         wb.run(r, f)
     with pytest.raises(ValueError, match="position"):
         wb.process_sensitivity(10, position=[0, 0])
@@ -323,9 +334,9 @@ def test_bad_input_raises_clear_errors():
 
 
 def test_unstable_gains_are_rejected_naming_the_axis():
-    with pytest.raises(ValueError, match="params: the closed loop is unstable.*axis Z"):
+    with pytest.raises(milc.SimulationError, match="the closed loop is unstable.*axis Z"):
         WireBonder(P.replace(bw_z=700.0, lp_ratio=3.0), fidelity="realistic")
-    with pytest.raises(ValueError, match="unstable.*axis X"):
+    with pytest.raises(RuntimeError, match="unstable.*axis X"):
         WireBonder(P.replace(bw_x=700.0, lead_ratio=1.0, lp_ratio=3.0), fidelity="realistic")
 
 
@@ -334,7 +345,7 @@ def test_divergence_names_axis_and_sample():
     r = hold(wb, 400)
     f = np.zeros((400, 3))
     f[50:, 0] = 1e6  # saturates at fx_max: a constant push
-    with pytest.raises(ValueError, match=r"diverged on axis X at sample \d+"):
+    with pytest.raises(milc.SimulationError, match=r"diverged on axis X at sample \d+"):
         wb.run(r, f)
 
 

@@ -2,36 +2,56 @@
 
 The lifted process-sensitivity operator J (paper IV.1–IV.2) is :class:`BlockToeplitz`,
 applied matrix-free. Signals are float64 arrays of shape (N, channels); lifted vectors are
-channel-major (:func:`lift`, :func:`unlift`).
+channel-major (:func:`lift`, :func:`unlift`). Bases Ψ(r) are :class:`Basis` objects, built
+from terms over a reference with :class:`BasisBuilder` or from a :class:`BasisSpec`; the
+learning laws are :class:`BasisILC` (II.7–II.14) and :class:`NormOptimalILC` (II.4–II.6).
+
+Submodules: :mod:`milc.reference` (setpoints), :mod:`milc.ident` (FRF identification),
+:mod:`milc.wirebonder` (the virtual machine and the paper's bases), :mod:`milc.experiments`
+(the paper reproduced; imported on first use).
 """
 
 from __future__ import annotations
 
-from . import reference, wirebonder
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from . import ident, reference, wirebonder
 from ._basis import Basis
-from ._errors import ExcitationError
+from ._builder import BasisBuilder, BasisSpec
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
-from ._milc import __version__
+from ._milc import ExcitationError, SimulationError, __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
 from ._trials import TrialHistory, run_trials
-from ._wb_basis import BasisBuilder
+
+if TYPE_CHECKING:
+    from . import experiments
 
 __all__ = [
     "Basis",
     "BasisBuilder",
     "BasisILC",
+    "BasisSpec",
     "BlockToeplitz",
     "ConvergenceAnalysis",
     "ExcitationError",
-    "lift",
-    "markov_parameters",
     "NormOptimalILC",
-    "reference",
-    "run_trials",
+    "SimulationError",
     "SolveInfo",
     "TrialHistory",
+    "__version__",
+    "experiments",
+    "ident",
+    "lift",
+    "markov_parameters",
+    "reference",
+    "run_trials",
     "unlift",
     "wirebonder",
-    "wirebonder",
-    "__version__",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "experiments":
+        return importlib.import_module(".experiments", __name__)
+    raise AttributeError(f"module 'milc' has no attribute {name!r}")

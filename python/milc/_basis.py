@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _milc
 from ._validate import as_float_array
 
 __all__ = ["Basis"]
@@ -32,14 +34,31 @@ class Basis:
         c = as_float_array("columns", columns)
         if c.ndim != 3:
             raise ValueError(f"columns: expected shape (n, nu, ntheta), got shape {c.shape}")
-        if 0 in c.shape:
-            raise ValueError(f"columns: every dimension must be >= 1, got shape {c.shape}")
+        # stored once in lifted order (nθ, nu, n), each column-channel run contiguous, the
+        # layout the learning laws read; `columns` is a (n, nu, nθ) view of it
+        lifted = np.ascontiguousarray(c.transpose(2, 1, 0), dtype=np.float64)
+        if lifted is c or np.shares_memory(lifted, c):
+            lifted = lifted.copy()
+        self._init(lifted, names)
+
+    @classmethod
+    def _from_lifted(cls, lifted: NDArray[np.float64], names: Sequence[str]) -> Basis:
+        """A basis from columns already in lifted order (nθ, nu, n), owned by the caller
+        and handed over (not copied)."""
+        obj = cls.__new__(cls)
+        obj._init(np.ascontiguousarray(lifted, dtype=np.float64), names)
+        return obj
+
+    def _init(self, lifted: NDArray[np.float64], names: Sequence[str]) -> None:
+        if 0 in lifted.shape:
+            shape = lifted.shape[::-1]
+            raise ValueError(f"columns: every dimension must be >= 1, got shape {shape}")
         if isinstance(names, str):
             raise TypeError("names: expected a sequence of strings, got a single string")
         names = tuple(names)
-        if len(names) != c.shape[2]:
+        if len(names) != lifted.shape[0]:
             raise ValueError(
-                f"names: expected {c.shape[2]} names (one per column), got {len(names)}"
+                f"names: expected {lifted.shape[0]} names (one per column), got {len(names)}"
             )
         for k, nm in enumerate(names):
             if not isinstance(nm, str) or not nm:
@@ -47,18 +66,7 @@ class Basis:
         dup = sorted({nm for nm in names if names.count(nm) > 1})
         if dup:
             raise ValueError(f"names: column names must be distinct, repeated: {dup}")
-        bad = ~np.isfinite(c)
-        if bad.any():
-            t, ch, k = (int(v) for v in np.argwhere(bad)[0])
-            raise ValueError(
-                f"columns is not finite in column {k} ({names[k]!r}) at sample {t}, "
-                f"channel {ch} (value {c[t, ch, k]!r})"
-            )
-        # stored once in lifted order (nθ, nu, n), each column-channel run contiguous, the
-        # layout the learning laws read; `columns` is a (n, nu, nθ) view of it
-        lifted = np.ascontiguousarray(c.transpose(2, 1, 0), dtype=np.float64)
-        if lifted is c or np.shares_memory(lifted, c):
-            lifted = lifted.copy()
+        _milc.check_columns("columns", lifted, list(names))
         lifted.setflags(write=False)
         self._lifted = lifted
         self._columns = lifted.transpose(2, 1, 0)
@@ -91,25 +99,20 @@ class Basis:
     def columns(self) -> NDArray[np.float64]:
         """The columns (n, nu, nθ), read-only (a view of the lifted-order storage, not
         C-contiguous)."""
-        return self._columns
+        return np.asarray(self._columns)
 
     def check_theta(self, theta: ArrayLike, name: str = "theta") -> NDArray[np.float64]:
         """Validate θ: finite, shape (nθ,). Returns it as float64."""
         th = as_float_array(name, theta)
         if th.shape != (self.ntheta,):
             raise ValueError(f"{name}: expected shape ({self.ntheta},), got {th.shape}")
-        bad = ~np.isfinite(th)
-        if bad.any():
-            k = int(np.argmax(bad))
-            raise ValueError(
-                f"{name} is not finite at index {k} ({self._names[k]!r}, value {th[k]!r})"
-            )
+        _milc.check_finite(name, th, list(self._names))
         return th
 
     def feedforward(self, theta: ArrayLike) -> NDArray[np.float64]:
         """f = Ψθ, shape (n, nu) (II.9)."""
         th = self.check_theta(theta)
-        return self._columns @ th
+        return np.asarray(self._columns @ th)
 
     def lifted(self) -> NDArray[np.float64]:
         """Ψ in lifted form (n·nu, nθ), channel-major: row ``ch*n + t`` (III.8). A copy."""
@@ -136,7 +139,7 @@ class Basis:
         cols = np.concatenate([b.columns for b in bases], axis=2)
         return Basis(cols, [nm for b in bases for nm in b.names])
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[Any, ...]:
         return (Basis, (np.array(self._columns), list(self._names)))
 
     def __eq__(self, other: object) -> bool:

@@ -19,8 +19,7 @@ import numpy as np
 from . import reference as R
 from ._ilc import BasisILC
 from ._trials import TrialHistory, run_trials
-from ._wb_basis import basis
-from .wirebonder import AB383_LIKE, WireBonder
+from .wirebonder import AB383_LIKE, WireBonder, basis
 
 __all__ = ["run_demo"]
 
@@ -69,8 +68,10 @@ def run_demo(out: str | Path = "milc-demo", seed: int = 0, trials: int = TRIALS,
     for nm, a, b in zip(h.names or (), h.theta[-1] if h.theta is not None else (), true,
                         strict=True):  # fmt: skip
         echo(f"  {nm:10s} {a:12.5g} {b:12.5g}")
-    echo("  (m1+m2+m3 and m2+m3 absorb the plant's motor-constant errors, +3 % / −2 %; the "
-         "friction and stiffness-polynomial terms trade off against unmodelled effects)")
+    echo(
+        "  (m1+m2+m3 and m2+m3 absorb the plant's motor-constant errors, +3 % / −2 %; the "
+        "friction and stiffness-polynomial terms trade off against unmodelled effects)"
+    )
     path = _plot(h, trials, Path(out))
     echo("")
     echo(f"convergence figure: {path}")

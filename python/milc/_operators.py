@@ -8,13 +8,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
-from ._validate import as_float_array, as_int, as_positive_int, as_signal
+from ._validate import as_float_array, as_positive_int
 
 __all__ = ["BlockToeplitz", "lift", "unlift"]
 
 Method = Literal["auto", "fft", "direct"]
-_METHODS = ("auto", "fft", "direct")
-_DENSE_LIMIT_BYTES = 16 * 2**30
 
 
 def lift(x: ArrayLike) -> NDArray[np.float64]:
@@ -36,7 +34,7 @@ def unlift(v: ArrayLike, c: int) -> NDArray[np.float64]:
         raise ValueError(f"v: expected a 1-D lifted vector, got shape {a.shape}")
     if a.shape[0] % c:
         raise ValueError(f"v: length {a.shape[0]} is not a multiple of c = {c}")
-    return a.reshape(c, -1).T
+    return np.asarray(a.reshape(c, -1).T)
 
 
 def _as_markov(markov: Any) -> NDArray[np.float64]:
@@ -47,19 +45,17 @@ def _as_markov(markov: Any) -> NDArray[np.float64]:
         raise ValueError(
             f"markov: expected shape (ny, nu, L), or (L,) for SISO, got shape {m.shape}"
         )
-    if 0 in m.shape:
-        raise ValueError(f"markov: every dimension must be >= 1, got shape {m.shape}")
-    bad = ~np.isfinite(m)
-    if bad.any():
-        i, j, k = (int(v) for v in np.argwhere(bad)[0])
-        raise ValueError(f"markov is not finite at [{i}, {j}, {k}] (value {m[i, j, k]!r})")
-    m = np.array(m, dtype=np.float64, order="C", copy=True)
-    m.setflags(write=False)
-    return m
+    return np.ascontiguousarray(m)
 
 
 def _rebuild(markov: NDArray[np.float64], n: int, start: int, method: str) -> BlockToeplitz:
     return BlockToeplitz(markov, n, start, method=method)  # type: ignore[arg-type]
+
+
+def _read_only(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A view that cannot be made writeable (its base is read-only)."""
+    a.setflags(write=False)
+    return np.asarray(a.view())
 
 
 class BlockToeplitz:
@@ -90,20 +86,15 @@ class BlockToeplitz:
     __slots__ = ("_op", "_markov", "_requested")
 
     def __init__(self, markov: ArrayLike, n: int, start: int = 0, *, method: Method = "auto"):
-        m = _as_markov(markov)
-        n = as_positive_int("n", n)
-        start = as_int("start", start)
-        if method not in _METHODS:
-            raise ValueError(f"method: expected one of {_METHODS}, got {method!r}")
-        self._markov = m
+        self._op = _milc.BlockToeplitz(_as_markov(markov), n, start, method)
+        self._markov = _read_only(self._op.markov())
         self._requested: str = method
-        self._op = _milc.BlockToeplitz(m, n, start, method)
 
     @classmethod
-    def _wrap(cls, op: _milc.BlockToeplitz, markov: NDArray[np.float64], requested: str):
+    def _wrap(cls, op: _milc.BlockToeplitz, requested: str) -> BlockToeplitz:
         obj = cls.__new__(cls)
         obj._op = op
-        obj._markov = markov
+        obj._markov = _read_only(op.markov())
         obj._requested = requested
         return obj
 
@@ -131,7 +122,7 @@ class BlockToeplitz:
     @property
     def markov(self) -> NDArray[np.float64]:
         """The Markov parameters (ny, nu, L), read-only."""
-        return self._markov
+        return np.asarray(self._markov.view())
 
     @property
     def method(self) -> str:
@@ -151,29 +142,25 @@ class BlockToeplitz:
     # -- products ------------------------------------------------------------------------
     def apply(self, u: ArrayLike) -> NDArray[np.float64]:
         """``y = J u`` for a signal ``u`` of shape (n, nu); returns shape (n, ny)."""
-        a = as_signal("u", u, self.n, self.nu)
-        y = self._op.apply(a)
-        return y.reshape(self.ny, self.n).T
+        return self._op.apply(as_float_array("u", u))
 
     def apply_transpose(self, e: ArrayLike) -> NDArray[np.float64]:
         """``x = Jᵀ e`` for a signal ``e`` of shape (n, ny); returns shape (n, nu)."""
-        a = as_signal("e", e, self.n, self.ny)
-        x = self._op.apply_transpose(a)
-        return x.reshape(self.nu, self.n).T
+        return self._op.apply_transpose(as_float_array("e", e))
 
     def matvec(self, v: ArrayLike) -> NDArray[np.float64]:
         """``J v`` on a lifted vector of length n·nu (channel-major); returns length n·ny."""
         a = as_float_array("v", v)
         if a.shape != (self.n * self.nu,):
             raise ValueError(f"v: expected shape ({self.n * self.nu},), got {a.shape}")
-        return self.apply(a.reshape(self.nu, self.n).T).T.reshape(-1)
+        return np.asarray(self.apply(a.reshape(self.nu, self.n).T).T.reshape(-1))
 
     def rmatvec(self, w: ArrayLike) -> NDArray[np.float64]:
         """``Jᵀ w`` on a lifted vector of length n·ny; returns length n·nu."""
         a = as_float_array("w", w)
         if a.shape != (self.n * self.ny,):
             raise ValueError(f"w: expected shape ({self.n * self.ny},), got {a.shape}")
-        return self.apply_transpose(a.reshape(self.ny, self.n).T).T.reshape(-1)
+        return np.asarray(self.apply_transpose(a.reshape(self.ny, self.n).T).T.reshape(-1))
 
     def __matmul__(self, v: ArrayLike) -> NDArray[np.float64]:
         return self.matvec(v)
@@ -187,24 +174,13 @@ class BlockToeplitz:
         )
 
     def to_dense(self) -> NDArray[np.float64]:
-        """The dense lifted matrix (n·ny, n·nu) in the ordering of (IV.2). Small n only."""
-        nbytes = self.shape[0] * self.shape[1] * 8
-        if nbytes > _DENSE_LIMIT_BYTES:
-            raise MemoryError(
-                f"to_dense: the dense J would take {nbytes / 2**30:.1f} GiB "
-                f"(shape {self.shape}); use apply/apply_transpose instead"
-            )
-        return self._op.to_dense_flat().reshape(self.shape)
+        """The dense lifted matrix (n·ny, n·nu) in the ordering of (IV.2). Small n only:
+        ``MemoryError`` (stating the bytes) beyond 16 GiB."""
+        return self._op.to_dense()
 
     def block_diagonal(self) -> BlockToeplitz:
         """J with the coupling blocks (i != j) set to zero (paper IV-A)."""
-        m = np.array(self._markov)
-        for i in range(m.shape[0]):
-            for j in range(m.shape[1]):
-                if i != j:
-                    m[i, j, :] = 0.0
-        m.setflags(write=False)
-        return BlockToeplitz._wrap(self._op.block_diagonal(), m, self._requested)
+        return BlockToeplitz._wrap(self._op.block_diagonal(), self._requested)
 
     # -- construction from models ---------------------------------------------------------
     @classmethod
@@ -253,7 +229,7 @@ class BlockToeplitz:
         return J.block_diagonal() if block_diagonal else J
 
     # -- protocol ------------------------------------------------------------------------
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[Any, ...]:
         return (_rebuild, (np.array(self._markov), self.n, self.start, self._requested))
 
     def __repr__(self) -> str:
@@ -311,7 +287,7 @@ def _tf_markov(num: Any, den: Any, n: int, where: str) -> NDArray[np.float64]:
     b = np.concatenate([np.zeros(a.size - b.size), b])
     impulse = np.zeros(n)
     impulse[0] = 1.0
-    return lfilter(b, a, impulse)
+    return np.asarray(lfilter(b, a, impulse), dtype=np.float64)
 
 
 def markov_parameters(sys: Any, n: int) -> NDArray[np.float64]:
@@ -352,7 +328,8 @@ def markov_parameters(sys: Any, n: int) -> NDArray[np.float64]:
                 for j in range(nu):
                     h[i, j] = _tf_markov(num[i][j], den[i][j], n, f"output {i}, input {j}")
         else:
-            h = _ss_markov(*control.ssdata(control.ss(sys)), n)
+            A, B, C, D = control.ssdata(control.ss(sys))
+            h = _ss_markov(A, B, C, D, n)
     else:
         raise TypeError(
             "sys: expected a scipy.signal.dlti or a python-control TransferFunction/StateSpace,"

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._basis import Basis
+from ._validate import as_float_array, as_signal
 
 __all__ = ["TrialHistory", "run_trials"]
 
@@ -70,15 +71,10 @@ def _is_basis_learner(learner: Any) -> bool:
     )
 
 
-def _signal(name: str, x: Any, n: int | None = None) -> NDArray[np.float64]:
-    a = np.asarray(x, dtype=np.float64)
-    if a.ndim != 2 or (n is not None and a.shape[0] != n):
-        want = f"({n}, c)" if n is not None else "(n, c)"
-        raise ValueError(f"{name}: expected shape {want}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        t, ch = (int(v) for v in np.argwhere(~np.isfinite(a))[0])
-        raise ValueError(f"{name} is not finite at sample {t}, channel {ch}")
-    return a
+def _signal(name: str, x: Any, n: int) -> NDArray[np.float64]:
+    """A finite (n, c) signal with any number of channels c."""
+    a = as_float_array(name, x)
+    return as_signal(name, a, n, a.shape[1] if a.ndim == 2 else 1)
 
 
 def run_trials(
@@ -138,7 +134,7 @@ def run_trials(
     if not basis_mode and theta0 is not None:
         raise ValueError("theta0: only for basis learners; a norm-optimal learner starts at f = 0")
 
-    from tqdm import tqdm  # type: ignore[import-untyped]
+    from tqdm import tqdm
 
     bar = tqdm(total=n_trials, disable=not progress, desc="ILC trials", unit="trial")
     thetas: list[NDArray[np.float64]] = []

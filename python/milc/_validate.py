@@ -1,25 +1,20 @@
-"""Argument checking shared by the public API: clear errors that name the culprit."""
+"""Argument conversion shared by the public API.
+
+Python converts types here (dtypes, integers, bools); shape and value checks of signals are
+the core's (``milc._milc.check_signal``), so their messages are written once, in Rust, in one
+order: argument, channel, sample.
+"""
 
 from __future__ import annotations
 
-import numbers
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["as_signal", "as_positive_int", "as_int", "check_finite"]
+from . import _milc
 
-
-def check_finite(name: str, a: NDArray[np.float64]) -> None:
-    """Raise ValueError naming the first non-finite entry of ``a``."""
-    if not np.all(np.isfinite(a)):
-        idx = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
-        if a.ndim == 2:
-            where = f"sample {idx[0]}, channel {idx[1]}"
-        else:
-            where = f"index {idx}"
-        raise ValueError(f"{name} is not finite at {where} (value {a[idx]!r})")
+__all__ = ["as_float_array", "as_int", "as_positive_int", "as_signal", "check_finite"]
 
 
 def as_float_array(name: str, x: Any) -> NDArray[np.float64]:
@@ -35,30 +30,28 @@ def as_float_array(name: str, x: Any) -> NDArray[np.float64]:
     return np.asarray(a, dtype=np.float64)
 
 
-def as_signal(name: str, x: Any, n: int, channels: int) -> NDArray[np.float64]:
-    """Check that ``x`` is a finite real signal of shape exactly (n, channels)."""
+def check_finite(name: str, a: NDArray[np.float64]) -> None:
+    """Raise ValueError naming the first non-finite entry of ``a`` (the core's message; a
+    2-D array is a signal: channel and sample)."""
+    a = np.asarray(a, dtype=np.float64)
+    if a.ndim == 2:
+        _milc.check_signal(name, a, None, a.shape[1])
+    else:
+        _milc.check_finite(name, a)
+
+
+def as_signal(name: str, x: Any, n: int | None, channels: int) -> NDArray[np.float64]:
+    """A finite real signal of shape exactly (n, channels) (any n when ``n`` is None)."""
     a = as_float_array(name, x)
-    if a.shape != (n, channels):
-        hint = ""
-        if a.ndim == 1 and channels == 1 and a.shape[0] == n:
-            hint = " (a SISO signal is 2-D: use x.reshape(-1, 1))"
-        elif a.ndim == 2 and a.shape == (channels, n):
-            hint = " (time runs along axis 0: did you mean x.T?)"
-        raise ValueError(f"{name}: expected shape ({n}, {channels}), got {a.shape}{hint}")
-    check_finite(name, a)
+    _milc.check_signal(name, a, n, channels)
     return a
 
 
-def as_int(name: str, x: Any) -> int:
-    """An integer argument (bool rejected)."""
-    if isinstance(x, bool) or not isinstance(x, numbers.Integral):
-        raise TypeError(f"{name}: expected an integer, got {type(x).__name__} {x!r}")
-    return int(x)
+def as_int(name: str, x: Any, lo: int | None = None, hi: int | None = None) -> int:
+    """An integer argument (bool rejected: TypeError), in ``[lo, hi]`` (ValueError)."""
+    return int(_milc.check_int(name, x, lo, hi))
 
 
 def as_positive_int(name: str, x: Any) -> int:
     """An integer argument >= 1."""
-    v = as_int(name, x)
-    if v < 1:
-        raise ValueError(f"{name}: expected an integer >= 1, got {v}")
-    return v
+    return as_int(name, x, 1)

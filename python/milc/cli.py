@@ -1,4 +1,4 @@
-"""The ``milc`` command: ``milc demo`` and ``milc reproduce`` (issue 7)."""
+"""The ``milc`` command: ``milc demo`` and ``milc reproduce``."""
 
 from __future__ import annotations
 
@@ -18,14 +18,33 @@ def main() -> None:
 
 
 @main.command()
-@click.option("--out", default="milc-demo", show_default=True, type=click.Path(file_okay=False),
-              help="Directory for the convergence figure.")
-@click.option("--seed", default=0, show_default=True, type=click.IntRange(0),
-              help="Seed of the plant's measurement noise.")
-@click.option("--trials", default=8, show_default=True, type=click.IntRange(2, 100),
-              help="Trials on the repeated task before the ±5 % setpoint change.")
-@click.option("--progress/--no-progress", default=True, show_default=True,
-              help="Show a progress bar over the trials.")
+@click.option(
+    "--out",
+    default="milc-demo",
+    show_default=True,
+    type=click.Path(file_okay=False),
+    help="Directory for the convergence figure.",
+)
+@click.option(
+    "--seed",
+    default=0,
+    show_default=True,
+    type=click.IntRange(0),
+    help="Seed of the plant's measurement noise.",
+)
+@click.option(
+    "--trials",
+    default=8,
+    show_default=True,
+    type=click.IntRange(2, 100),
+    help="Trials on the repeated task before the ±5 % setpoint change.",
+)
+@click.option(
+    "--progress/--no-progress",
+    default=True,
+    show_default=True,
+    help="Show a progress bar over the trials.",
+)
 def demo(out: str, seed: int, trials: int, progress: bool) -> None:
     """MIMO basis ILC with Ψ3 on the realistic virtual wire bonder (under a minute)."""
     from ._demo import run_demo
@@ -34,13 +53,27 @@ def demo(out: str, seed: int, trials: int, progress: bool) -> None:
 
 
 @main.command()
-@click.option("--out", default="milc-report", show_default=True,
-              type=click.Path(file_okay=False), help="Output directory of the report.")
-@click.option("--only", default=None, metavar="NAMES",
-              help="Comma-separated experiments (default: all), e.g. b1,iii2_5,v2.")
+@click.option(
+    "--out",
+    default="milc-report",
+    show_default=True,
+    type=click.Path(file_okay=False),
+    help="Output directory of the report.",
+)
+@click.option(
+    "--only",
+    default=None,
+    metavar="NAMES",
+    help="Comma-separated experiments (default: all), e.g. b1,iii2_5,v2.",
+)
 @click.option("--quick", is_flag=True, help="Short trials and coarse sweeps (CI).")
-@click.option("--config", "config", default=None, type=click.Path(dir_okay=False),
-              help="TOML file overriding the paper's settings.")
+@click.option(
+    "--config",
+    "config",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="TOML file overriding the paper's settings.",
+)
 @click.option("--list", "list_", is_flag=True, help="List the experiments and exit.")
 def reproduce(out: str, only: str | None, quick: bool, config: str | None, list_: bool) -> None:
     """Run the paper's experiments; write figures, data, verdicts and report.md to OUT."""

@@ -126,7 +126,7 @@ class Reference:
     References are immutable and pickle.
     """
 
-    __slots__ = ("_initial", "_pieces", "_n", "_fs", "_t0", "_cache")
+    __slots__ = ("_initial", "_pieces", "_n", "_fs", "_t0", "_names", "_cache")
 
     def __init__(
         self,
@@ -135,6 +135,7 @@ class Reference:
         n: int,
         fs: float,
         t0: float = 0.0,
+        names: Sequence[str] | None = None,
     ):
         self._initial = tuple(float(v) for v in initial)
         self._pieces = tuple(tuple(p) for p in pieces)
@@ -145,7 +146,20 @@ class Reference:
         self._t0 = float(t0)
         if not math.isfinite(self._t0):
             raise ValueError(f"t0: expected a finite time, got {t0!r}")
+        self._names = channel_names(names, len(self._initial))
         self._cache: NDArray[np.float64] | None = None
+
+    def _like(self, initial: Any = None, pieces: Any = None, t0: float | None = None,
+              n: int | None = None, fs: float | None = None) -> Reference:  # fmt: skip
+        """A reference with this one's grid and names, some parts replaced."""
+        return Reference(
+            self._initial if initial is None else initial,
+            self._pieces if pieces is None else pieces,
+            self._n if n is None else n,
+            self._fs if fs is None else fs,
+            self._t0 if t0 is None else t0,
+            self._names,
+        )
 
     # -- grid ------------------------------------------------------------------------------
     @property
@@ -162,6 +176,16 @@ class Reference:
     def channels(self) -> int:
         """Number of channels c."""
         return len(self._initial)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Channel names (default ``x, y, z`` for up to three channels, else ``c0, c1, …``);
+        basis terms refer to them, e.g. ``acc_x``."""
+        return self._names
+
+    def renamed(self, names: Sequence[str]) -> Reference:
+        """The same reference with other channel names."""
+        return Reference(self._initial, self._pieces, self._n, self._fs, self._t0, names)
 
     @property
     def t0(self) -> float:
@@ -222,27 +246,27 @@ class Reference:
     @property
     def pos(self) -> NDArray[np.float64]:
         """Position r (n, c)."""
-        return self._grid()[0]
+        return np.asarray(self._grid()[0])
 
     @property
     def vel(self) -> NDArray[np.float64]:
         """Velocity ṙ (n, c)."""
-        return self._grid()[1]
+        return np.asarray(self._grid()[1])
 
     @property
     def acc(self) -> NDArray[np.float64]:
         """Acceleration r̈ (n, c)."""
-        return self._grid()[2]
+        return np.asarray(self._grid()[2])
 
     @property
     def jerk(self) -> NDArray[np.float64]:
         """Jerk d³r/dt³ (n, c)."""
-        return self._grid()[3]
+        return np.asarray(self._grid()[3])
 
     @property
     def snap(self) -> NDArray[np.float64]:
         """Snap d⁴r/dt⁴ (n, c)."""
-        return self._grid()[4]
+        return np.asarray(self._grid()[4])
 
     def stacked(self) -> NDArray[np.float64]:
         """Derivatives 0..4 on the grid, one array (5, n, c) (read-only)."""
@@ -256,13 +280,13 @@ class Reference:
         half a sample compensates a zero-order hold).
         """
         s = _finite("samples", samples)
-        return Reference(self._initial, self._pieces, self._n, self._fs, self._t0 + s / self._fs)
+        return self._like(t0=self._t0 + s / self._fs)
 
     def delayed(self, seconds: ArrayLike) -> Reference:
         """Every move of each channel starts ``seconds`` later (scalar or one per channel)."""
         d = _per_channel("seconds", seconds, self.channels)
         pieces = [[p.delayed(dc) for p in ps] for ps, dc in zip(self._pieces, d, strict=True)]
-        return Reference(self._initial, pieces, self._n, self._fs, self._t0)
+        return self._like(pieces=pieces)
 
     def scaled(self, factor: ArrayLike) -> Reference:
         """Moves scaled by ``factor`` (scalar or one per channel) about each initial position.
@@ -272,7 +296,7 @@ class Reference:
         """
         f = _per_channel("factor", factor, self.channels)
         pieces = [[p.scaled(fc) for p in ps] for ps, fc in zip(self._pieces, f, strict=True)]
-        return Reference(self._initial, pieces, self._n, self._fs, self._t0)
+        return self._like(pieces=pieces)
 
     def select(self, channels: int | Sequence[int]) -> Reference:
         """The sub-reference of the given channel index or indices."""
@@ -291,17 +315,12 @@ class Reference:
             self._n,
             self._fs,
             self._t0,
+            [self._names[k] for k in idx],
         )
 
     def with_grid(self, n: int | None = None, fs: float | None = None) -> Reference:
         """The same trajectory on another sampling grid (trial length ``n``, rate ``fs``)."""
-        return Reference(
-            self._initial,
-            self._pieces,
-            self._n if n is None else n,
-            self._fs if fs is None else fs,
-            self._t0,
-        )
+        return self._like(n=n, fs=fs)
 
     def _check_compatible(self, other: Reference, what: str) -> None:
         if not isinstance(other, Reference):
@@ -319,26 +338,42 @@ class Reference:
         self._check_compatible(other, "other")
         if other.channels != self.channels:
             raise ValueError(f"other: expected {self.channels} channels, got {other.channels}")
-        return Reference(
-            [a + b for a, b in zip(self._initial, other._initial, strict=True)],
-            [a + b for a, b in zip(self._pieces, other._pieces, strict=True)],
-            self._n,
-            self._fs,
-            self._t0,
+        return self._like(
+            initial=[a + b for a, b in zip(self._initial, other._initial, strict=True)],
+            pieces=[a + b for a, b in zip(self._pieces, other._pieces, strict=True)],
         )
 
     def __reduce__(self) -> tuple[Any, ...]:
-        return (Reference, (self._initial, self._pieces, self._n, self._fs, self._t0))
+        return (Reference, (self._initial, self._pieces, self._n, self._fs, self._t0, self._names))
 
     def __repr__(self) -> str:
         moves = [len(p) for p in self._pieces]
         return (
-            f"Reference(channels={self.channels}, n={self._n}, fs={self._fs:g}, "
+            f"Reference(channels={self.channels}, names={list(self._names)}, n={self._n}, "
+            f"fs={self._fs:g}, "
             f"t0={self._t0:g}, moves={moves})"
         )
 
 
 # ---- helpers ---------------------------------------------------------------------------------
+def channel_names(names: Sequence[str] | None, c: int) -> tuple[str, ...]:
+    """Channel names: ``names`` checked (c distinct names of letters, digits and ``_``), or
+    the defaults ``x, y, z`` for up to three channels, ``c0, c1, …`` for more."""
+    if names is None:
+        return ("x", "y", "z")[:c] if c <= 3 else tuple(f"c{k}" for k in range(c))
+    if isinstance(names, str):
+        raise TypeError("names: expected a sequence of channel names, got a single string")
+    out = tuple(names)
+    if len(out) != c:
+        raise ValueError(f"names: expected {c} channel names, got {len(out)}")
+    for k, nm in enumerate(out):
+        if not isinstance(nm, str) or not nm or not all(ch.isalnum() or ch == "_" for ch in nm):
+            raise ValueError(f"names[{k}]: expected a name of letters, digits and '_', got {nm!r}")
+    if len(set(out)) != c:
+        raise ValueError(f"names: channel names must be distinct, got {list(out)}")
+    return out
+
+
 def _finite(name: str, x: Any) -> float:
     if isinstance(x, bool) or not isinstance(x, numbers.Real):
         raise TypeError(f"{name}: expected a real number, got {type(x).__name__} {x!r}")
@@ -438,9 +473,14 @@ def _snap_piece(
 
 
 def _build(
-    initial: NDArray[np.float64], pieces: list[_Piece | None], n: int, fs: float
+    initial: NDArray[np.float64],
+    pieces: list[_Piece | None],
+    n: int,
+    fs: float,
+    names: Sequence[str] | None,
 ) -> Reference:
-    return Reference(initial, [[p] if p is not None else [] for p in pieces], n, fs)
+    moves = [[p] if p is not None else [] for p in pieces]
+    return Reference(initial, moves, n, fs, names=names)
 
 
 # ---- constructors ----------------------------------------------------------------------------
@@ -452,12 +492,14 @@ def point_to_point(
     fs: float,
     initial: ArrayLike = 0.0,
     profile: str = "poly7",
+    names: Sequence[str] | None = None,
 ) -> Reference:
     """One rest-to-rest move per channel; every argument a scalar or one value per channel.
 
     Channel ``ch`` sits at ``initial[ch]`` until ``start[ch]`` (seconds), moves by
     ``distance[ch]`` in ``duration[ch]`` seconds and rests at ``initial + distance`` until the
     end of the trial of ``n`` samples at ``fs`` Hz. A move must end within the trial.
+    ``names`` are the channel names (default ``x, y, z``, see :attr:`Reference.names`).
 
     ``profile``:
       - ``"poly7"`` — r = r0 + D·s(τ/T), s(u) = 35u⁴ − 84u⁵ + 70u⁶ − 20u⁷: velocity,
@@ -488,7 +530,7 @@ def point_to_point(
         else:
             h = T / 15
             pieces.append(_snap_piece(d, h, h, h, h, t0))
-    return _build(a["initial"], pieces, n, fs)
+    return _build(a["initial"], pieces, n, fs, names)
 
 
 def snap_limited_durations(
@@ -522,7 +564,7 @@ def snap_limited_durations(
     c_vel = (-3 * t1 + math.sqrt(t1 * t1 + 4 * v / jj)) / 2
 
     def dist2(t2: float) -> float:
-        return 2 * jj * (t1 + t2) * (2 * t1 + t2) ** 2 - D
+        return float(2 * jj * (t1 + t2) * (2 * t1 + t2) ** 2 - D)
 
     c_pos = _root_increasing(dist2, 0.0, max(t1, (D / jj) ** (1 / 3)))
     t2 = max(0.0, min(c_acc, c_vel, c_pos))
@@ -564,6 +606,7 @@ def snap_limited(
     fs: float,
     initial: ArrayLike = 0.0,
     discrete: bool = False,
+    names: Sequence[str] | None = None,
 ) -> Reference:
     """Time-optimal symmetric snap-limited (4th-order) rest-to-rest moves, one per channel.
 
@@ -604,22 +647,29 @@ def snap_limited(
         ends[ch] += 8 * t1 + 4 * t2 + 2 * t3 + t4
         pieces.append(_snap_piece(d, t1, t2, t3, t4, float(a["start"][ch])))
     _check_inside("distance", ends, n, fs)
-    return _build(a["initial"], pieces, n, fs)
+    return _build(a["initial"], pieces, n, fs, names)
 
 
-def stack(*references: Reference) -> Reference:
-    """Channels of several references on the same grid, side by side (e.g. [rx, ry, rz])."""
+def stack(*references: Reference, names: Sequence[str] | None = None) -> Reference:
+    """Channels of several references on the same grid, side by side (e.g. [rx, ry, rz]).
+
+    ``names`` default: the channels' own names when they are distinct, else the defaults
+    (``x, y, z`` for three channels)."""
     if not references:
         raise ValueError("references: expected at least one Reference")
     first = references[0]
     for k, r in enumerate(references):
         first._check_compatible(r, f"references[{k}]")
+    if names is None:
+        own = [nm for r in references for nm in r.names]
+        names = own if len(set(own)) == len(own) else None
     return Reference(
         [x for r in references for x in r._initial],
         [p for r in references for p in r._pieces],
         first.n,
         first.fs,
         first.t0,
+        names,
     )
 
 
@@ -634,7 +684,7 @@ def proportional_yz(
 
     γ = −z/l, so rz = z_initial − (l/c)(ry − ry(0)): the Z moves are the Y moves scaled by
     −l/c. ``rx`` and ``ry`` are single-channel references on the same grid; ``l`` (m) is the
-    arm length of the plant (default 0.1 m, as :func:`milc._wb_basis.basis`).
+    arm length of the plant (default 0.1 m, as :data:`milc.wirebonder.AB383_LIKE`).
     """
     cc = _finite("c", c)
     if cc == 0:

@@ -64,11 +64,15 @@ fn learning(c: &mut Criterion) {
         )
         .expect("weights");
         let psi = basis(n);
+        let names: Vec<String> = (0..12).map(|k| format!("theta{k}")).collect();
         let e: Vec<f64> = (0..3 * n).map(|q| (q as f64 * 0.01).sin() * 1e-6).collect();
         group.bench_with_input(BenchmarkId::new("prepare", n), &n, |b, _| {
-            b.iter(|| ilc.prepare(black_box(psi.clone()), 12).expect("prepare"))
+            b.iter(|| {
+                ilc.prepare(black_box(psi.clone()), names.clone())
+                    .expect("prepare")
+            })
         });
-        let prob = ilc.prepare(psi.clone(), 12).expect("prepare");
+        let prob = ilc.prepare(psi.clone(), names.clone()).expect("prepare");
         let theta = [1e-3; 12];
         group.bench_with_input(BenchmarkId::new("update", n), &n, |b, _| {
             b.iter(|| {

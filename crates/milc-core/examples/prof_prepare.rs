@@ -64,8 +64,9 @@ fn main() {
         Weight::Scalar(0.0),
     )
     .unwrap();
+    let names: Vec<String> = (0..12).map(|k| format!("theta{k}")).collect();
     let t_prep = best(&mut || {
-        std::hint::black_box(ilc.prepare(psi.clone(), 12).unwrap());
+        std::hint::black_box(ilc.prepare(psi.clone(), names.clone()).unwrap());
     });
     let t_clone = best(&mut || {
         std::hint::black_box(psi.clone());

@@ -10,291 +10,34 @@
 //!
 //! computed matrix-free: `JΨ` costs `nθ` operator products (done once per basis, see
 //! [`BasisIlc::prepare`]), everything after that is `nθ×nθ` work plus one pass over `e_j`.
-//! `L` is formed only on request ([`BasisProblem::gains`]).
-//!
-//! ## Numerics
-//! * Columns are scaled, `A_s = D A D` with `D = diag(A)^(-1/2)` (a zero column keeps
-//!   `d = 1`), before anything is factored.
-//! * If the scaled condition number (from the eigenvalues of `A_s`) is below
-//!   [`FALLBACK_COND`], `A_s` is factored by Cholesky.
-//! * Otherwise the stacked whitened matrix `M_s = [We^½ JΨ; (Wf + WΔf)^½ Ψ] D` (with
-//!   `M_sᵀM_s = A_s`) is reduced to its `R` factor by a streamed Householder QR (row chunks,
-//!   no tall matrix is stored) and the SVD of `R` gives the spectrum of `A_s` without squaring
-//!   the condition number; solves then use that SVD (semi-normal equations with the accurate
-//!   `R`).
-//! * `A` is singular when the scaled condition number is at least [`SINGULAR_COND`]; the
-//!   columns in the span of the corresponding eigenvectors form the dependent groups (see
-//!   [`dependent_groups`]).
+//! `L` is formed only on request ([`BasisProblem::gains`]). How `A` is factored, and when it
+//! counts as singular, is in [`crate::factor`]; the Gram products in [`crate::gram`].
 
 use faer::linalg::matmul::matmul;
-use faer::linalg::solvers::{Llt, Solve};
-use faer::{Accum, Mat, MatRef, Par, Side};
+use faer::linalg::solvers::Solve;
+use faer::{Accum, Mat, MatRef, Par};
 
-use crate::error::{CoreError, Result};
+use crate::error::{check_finite, check_finite_vector, CoreError, Result};
+use crate::factor::{dependent_groups, Factor, Stack, SINGULAR_COND};
+use crate::gram::{nonzero_runs, weighted_dot, weighted_gram};
+use crate::parallel::threads_for_work;
 use crate::toeplitz::BlockToeplitz;
-use crate::weights::Weight;
+use crate::weights::{Weight, Weights};
 
-/// Scaled condition number of `A` above which the Cholesky path is abandoned for the QR/SVD
-/// of the stacked whitened matrix.
-pub const FALLBACK_COND: f64 = 1e8;
-/// Scaled condition number of `A` from which it is treated as singular (`1/(100·eps)`-ish:
-/// beyond it the solution has no correct digits in the weak directions).
-pub const SINGULAR_COND: f64 = 1e14;
-/// Default eigenvalue ratio `λ_i(A_s)/λ_max(A_s)` below which the analysis reports columns
-/// as nearly dependent.
-pub const DEPENDENT_RTOL: f64 = 1e-8;
-/// A column belongs to a dependent group when its squared weight in the near-null space
-/// (the diagonal of the projector onto it) exceeds this; two columns are in the same group
-/// when their projector entry exceeds it in magnitude.
-pub const GROUP_TOL: f64 = 0.01;
-
-const CHUNK: usize = 4096;
-
-/// Below this many lifted samples in `JΨ` (`nθ·ny·n`) the columns are computed on one
-/// thread. Back to back (a Rust loop), 12 columns at n = 2000 take 275 µs on 2 threads
-/// against 422 µs on one; called from a Python trial loop the pool's second worker is often
-/// asleep and slow to wake on a VM, and the update was no faster (best 598 against 622 µs,
-/// median 727–900 against 681–720 µs), so mid-sized problems stay on one thread.
-pub const PARALLEL_MIN_WORK: usize = 1 << 18;
-
-fn threads(work: usize) -> usize {
-    if work < PARALLEL_MIN_WORK {
-        return 1;
-    }
-    std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
-}
-
-/// `a · b`, with eight partial sums (vectorises; a single running sum is latency-bound).
-#[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let tail: f64 = ca
-        .remainder()
-        .iter()
-        .zip(cb.remainder())
-        .map(|(x, y)| x * y)
-        .sum();
-    for (xa, xb) in ca.zip(cb) {
-        for q in 0..8 {
-            acc[q] += xa[q] * xb[q];
-        }
-    }
-    acc.iter().sum::<f64>() + tail
-}
-
-/// Which runs of `n` values of `x` hold a nonzero: for `k` lifted columns of `c` channels one
-/// after another, `nz[col·c + ch]`; and the first non-finite value's position, if any.
-fn nonzero_runs(x: &[f64], n: usize) -> (Vec<bool>, Option<usize>) {
-    let mut nz = Vec::with_capacity(x.len() / n);
-    let mut bad = false;
-    for run in x.chunks_exact(n) {
-        let (mut any, mut nonfinite) = (false, false);
-        for &v in run {
-            any |= v != 0.0;
-            nonfinite |= !v.is_finite();
-        }
-        nz.push(any);
-        bad |= nonfinite;
-    }
-    debug_assert_eq!(nz.len() * n, x.len());
-    let first = if bad {
-        x.iter().position(|v| !v.is_finite())
-    } else {
-        None
-    };
-    (nz, first)
-}
-
-/// `Xᵀ W Y` for column-major tall matrices `x` (`rows × kx`) and `y` (`rows × ky`) whose
-/// rows are lifted samples of `c = rows / n` channels, `W` diagonal. Streams row chunks.
-///
-/// `same_runs`: `x` and `y` are the same matrix and these are its nonzero `(column,
-/// channel)` runs (from [`nonzero_runs`]); with scalar or per-channel weights a channel's
-/// zero runs are skipped (a basis column usually drives one or two channels only).
-fn weighted_gram(
-    x: &[f64],
-    y: &[f64],
-    rows: usize,
-    n: usize,
-    w: &Weight,
-    same_runs: Option<&[bool]>,
-) -> Mat<f64> {
-    let (kx, ky) = (x.len() / rows, y.len() / rows);
-    let mut out = Mat::<f64>::zeros(kx, ky);
-    if w.is_zero() {
-        return out;
-    }
-    // Scalar and per-channel weights: one product per channel block, no copies.
-    let per_channel: Option<Vec<f64>> = match w {
-        Weight::Scalar(v) => Some(vec![*v; rows / n]),
-        Weight::Channel(v) => Some(v.clone()),
-        Weight::Sample(_) => None,
-    };
-    if let Some(wc) = per_channel {
-        let c = rows / n;
-        let mut dense: Vec<(usize, f64)> = Vec::with_capacity(c);
-        for (ch, &wv) in wc.iter().enumerate() {
-            if wv == 0.0 {
-                continue;
-            }
-            if let Some(nz) = same_runs {
-                let used: Vec<usize> = (0..kx).filter(|&col| nz[col * c + ch]).collect();
-                if used.len() < kx {
-                    let run = |col: usize| &x[col * rows + ch * n..col * rows + (ch + 1) * n];
-                    for (a, &i) in used.iter().enumerate() {
-                        for &j in &used[..=a] {
-                            let v = wv * dot(run(i), run(j));
-                            out[(i, j)] += v;
-                            if i != j {
-                                out[(j, i)] += v;
-                            }
-                        }
-                    }
-                    continue;
-                }
-            }
-            dense.push((ch, wv));
-        }
-        // (splitting these by rows over two threads was slower at N = 2000: 107–170 µs
-        // against 62, the worker's wake-up costs more than half the product)
-        if dense.len() == c && dense.iter().all(|&(_, wv)| wv == dense[0].1) {
-            // one weight for every channel: a single product over all rows (57 µs against
-            // 62 for three per-channel ones at N = 2000, nθ = 12)
-            let xc = MatRef::from_column_major_slice(x, rows, kx);
-            let yc = MatRef::from_column_major_slice(y, rows, ky);
-            matmul(
-                out.as_mut(),
-                Accum::Add,
-                xc.transpose(),
-                yc,
-                dense[0].1,
-                Par::Seq,
-            );
-            return out;
-        }
-        for (ch, wv) in dense {
-            let xc = MatRef::from_column_major_slice_with_stride(&x[ch * n..], n, kx, rows);
-            let yc = MatRef::from_column_major_slice_with_stride(&y[ch * n..], n, ky, rows);
-            matmul(out.as_mut(), Accum::Add, xc.transpose(), yc, wv, Par::Seq);
-        }
-        return out;
-    }
-    let mut wy = Mat::<f64>::zeros(CHUNK.min(rows), ky);
-    let mut wv = vec![0.0; CHUNK.min(rows)];
-    let mut r0 = 0;
-    while r0 < rows {
-        let r1 = (r0 + CHUNK).min(rows);
-        let h = r1 - r0;
-        for (q, v) in wv[..h].iter_mut().enumerate() {
-            let r = r0 + q;
-            *v = w.at(r / n, r % n, n);
-        }
-        if wv[..h].iter().any(|v| *v != 0.0) {
-            for l in 0..ky {
-                let col = &y[l * rows + r0..l * rows + r1];
-                for q in 0..h {
-                    wy[(q, l)] = wv[q] * col[q];
-                }
-            }
-            let xc = MatRef::from_column_major_slice_with_stride(&x[r0..], h, kx, rows);
-            matmul(
-                out.as_mut(),
-                Accum::Add,
-                xc.transpose(),
-                wy.as_ref().subrows(0, h),
-                1.0,
-                Par::Seq,
-            );
-        }
-        r0 = r1;
-    }
-    out
-}
-
-/// `Xᵀ (W v)` for a column-major `x` (`rows × k`) and a lifted vector `v`.
-fn weighted_dot(x: &[f64], v: &[f64], n: usize, w: &Weight) -> Vec<f64> {
-    let rows = v.len();
-    let mut wv = vec![0.0; rows];
-    w.mul(v, &mut wv, n);
-    x.chunks(rows).map(|col| dot(col, &wv)).collect()
-}
-
-/// Columns in the span of the eigenvectors `v[:, i]` with `lam[i] <= thresh`, grouped.
-///
-/// With `V0` those eigenvectors, `P = V0 V0ᵀ` is the projector onto the near-null space (it
-/// does not depend on the basis chosen inside a repeated eigenvalue). Column `i` is involved
-/// when `P_ii > GROUP_TOL`; involved columns `i`, `j` are linked when `|P_ij| > GROUP_TOL`;
-/// the groups are the connected components, each sorted, ordered by their first column.
-pub fn dependent_groups(v: MatRef<'_, f64>, lam: &[f64], thresh: f64) -> Vec<Vec<usize>> {
-    let k = v.nrows();
-    let null: Vec<usize> = (0..lam.len()).filter(|&i| lam[i] <= thresh).collect();
-    if null.is_empty() {
-        return Vec::new();
-    }
-    let p = |i: usize, j: usize| -> f64 { null.iter().map(|&q| v[(i, q)] * v[(j, q)]).sum() };
-    let involved: Vec<bool> = (0..k).map(|i| p(i, i) > GROUP_TOL).collect();
-    let mut label = vec![usize::MAX; k];
-    let mut groups = Vec::new();
-    for s in 0..k {
-        if !involved[s] || label[s] != usize::MAX {
-            continue;
-        }
-        let g = groups.len();
-        let mut stack = vec![s];
-        label[s] = g;
-        let mut members = Vec::new();
-        while let Some(i) = stack.pop() {
-            members.push(i);
-            for j in 0..k {
-                if involved[j] && label[j] == usize::MAX && p(i, j).abs() > GROUP_TOL {
-                    label[j] = g;
-                    stack.push(j);
-                }
-            }
-        }
-        members.sort_unstable();
-        groups.push(members);
-    }
-    groups
-}
+pub use crate::factor::{DEPENDENT_RTOL, FALLBACK_COND, GROUP_TOL};
 
 /// The learning law's data that do not depend on a basis: `J` and the weights.
 #[derive(Debug, Clone)]
 pub struct BasisIlc {
     j: BlockToeplitz,
-    we: Weight,
-    wf: Weight,
-    wdf: Weight,
-}
-
-fn check_weight(name: &str, w: &Weight, c: usize, n: usize) -> Result<()> {
-    let ok = match w {
-        Weight::Scalar(_) => true,
-        Weight::Channel(v) => v.len() == c,
-        Weight::Sample(v) => v.len() == c * n,
-    };
-    if ok {
-        Ok(())
-    } else {
-        Err(CoreError::shape(
-            name,
-            format!("a scalar, {c} or {} values", c * n),
-            "a different length",
-        ))
-    }
+    w: Weights,
 }
 
 impl BasisIlc {
     /// `We` acts on the `ny` outputs, `Wf` and `WΔf` on the `nu` inputs.
     pub fn new(j: BlockToeplitz, we: Weight, wf: Weight, wdf: Weight) -> Result<Self> {
-        let (ny, nu, n) = (j.ny(), j.nu(), j.n());
-        check_weight("We", &we, ny, n)?;
-        check_weight("Wf", &wf, nu, n)?;
-        check_weight("Wdf", &wdf, nu, n)?;
-        Ok(BasisIlc { j, we, wf, wdf })
+        let w = Weights::new(&j, we, wf, wdf)?;
+        Ok(BasisIlc { j, w })
     }
 
     /// The model `J`.
@@ -302,16 +45,22 @@ impl BasisIlc {
         &self.j
     }
 
-    /// Compute `JΨ`, `A`, `Q`'s numerator and the factorisation for a basis `psi` given as
-    /// `ntheta` lifted columns one after another (`ntheta·nu·n` values, column `k` at
+    /// The weights.
+    pub fn weights(&self) -> &Weights {
+        &self.w
+    }
+
+    /// Compute `JΨ`, `A`, `Q`'s numerator and the factorisation for a basis `psi` of named
+    /// columns given one after another (`names.len()·nu·n` values, column `k` at
     /// `psi[k·nu·n ..]`, channel-major inside). Reuse the result while `J` and `Ψ` are
     /// unchanged: updates then cost `O(nθ·(ny·n + nθ²))`.
     ///
     /// A singular `A` is not an error here (the analysis still works); [`BasisProblem::update`]
     /// and [`BasisProblem::gains`] report it.
-    pub fn prepare(&self, psi: Vec<f64>, ntheta: usize) -> Result<BasisProblem> {
+    pub fn prepare(&self, psi: Vec<f64>, names: Vec<String>) -> Result<BasisProblem> {
         let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
         let cn = nu * n;
+        let ntheta = names.len();
         if ntheta == 0 || psi.len() != ntheta * cn {
             return Err(CoreError::shape(
                 "psi",
@@ -319,24 +68,16 @@ impl BasisIlc {
                 format!("{} values for ntheta = {ntheta}", psi.len()),
             ));
         }
-        let (runs, nonfinite) = nonzero_runs(&psi, n);
-        if let Some(pos) = nonfinite {
-            let (k, r) = (pos / cn, pos % cn);
-            return Err(CoreError::InvalidArgument(format!(
-                "psi is not finite in column {k} at channel {}, sample {} (value {})",
-                r / n,
-                r % n,
-                psi[pos]
-            )));
-        }
+        check_columns("psi", &psi, n, nu, &names)?;
+        let (runs, _) = nonzero_runs(&psi, n);
         // psi's length and finiteness are checked above
-        let jpsi = self
-            .j
-            .apply_columns_with_runs(&psi, ntheta, threads(ntheta * ny * n), &runs);
-        let wfdf = self.wf.sum(&self.wdf, nu, n);
-        let g_e = weighted_gram(&jpsi, &jpsi, ny * n, n, &self.we, None);
+        let jpsi =
+            self.j
+                .apply_columns_with_runs(&psi, ntheta, threads_for_work(ntheta * ny * n), &runs);
+        let wfdf = self.w.wf_plus_wdf(nu, n);
+        let g_e = weighted_gram(&jpsi, &jpsi, ny * n, n, &self.w.we, None);
         let g_f = weighted_gram(&psi, &psi, cn, n, &wfdf, Some(&runs));
-        let g_df = weighted_gram(&psi, &psi, cn, n, &self.wdf, Some(&runs));
+        let g_df = weighted_gram(&psi, &psi, cn, n, &self.w.wdf, Some(&runs));
         let a = Mat::from_fn(ntheta, ntheta, |i, j| {
             let (x, y) = (g_e[(i, j)] + g_f[(i, j)], g_e[(j, i)] + g_f[(j, i)]);
             0.5 * (x + y)
@@ -344,116 +85,43 @@ impl BasisIlc {
         let bq = Mat::from_fn(ntheta, ntheta, |i, j| {
             0.5 * (g_e[(i, j)] + g_e[(j, i)] + g_df[(i, j)] + g_df[(j, i)])
         });
-        let mut prob = BasisProblem {
+        let fac = Factor::new(
+            &a,
+            &Stack {
+                parts: [(&jpsi, ny * n, &self.w.we), (&psi, cn, &wfdf)],
+                n,
+            },
+        );
+        Ok(BasisProblem {
             ny,
             nu,
             n,
-            ntheta,
+            names,
             psi,
             runs,
             jpsi,
-            we: self.we.clone(),
-            wfdf,
+            we: self.w.we.clone(),
             a,
             bq,
-            fac: Factor::default(),
-        };
-        prob.fac = prob.factor();
-        Ok(prob)
+            fac,
+        })
     }
 }
 
-/// Factorisation of the scaled `A_s = D A D`.
-#[derive(Debug)]
-struct Factor {
-    d: Vec<f64>,
-    llt: Option<Llt<f64>>,
-    /// Eigenvectors of `A_s` (columns), eigenvalues ascending in `lam`.
-    v: Mat<f64>,
-    lam: Vec<f64>,
-    method: &'static str,
-}
-
-impl Default for Factor {
-    fn default() -> Self {
-        Factor {
-            d: Vec::new(),
-            llt: None,
-            v: Mat::zeros(0, 0),
-            lam: Vec::new(),
-            method: "cholesky",
-        }
-    }
-}
-
-impl Factor {
-    fn lmax(&self) -> f64 {
-        self.lam.last().copied().unwrap_or(0.0)
-    }
-    fn cond(&self) -> f64 {
-        let lmin = self.lam.first().copied().unwrap_or(0.0);
-        if lmin <= 0.0 {
-            f64::INFINITY
-        } else {
-            self.lmax() / lmin
-        }
-    }
-    fn is_singular(&self) -> bool {
-        // cond() is never NaN: it is +inf for a non-positive smallest eigenvalue
-        self.cond() >= SINGULAR_COND || self.cond().is_nan()
-    }
-    fn rank(&self) -> usize {
-        let t = self.lmax() / SINGULAR_COND;
-        if self.lmax() <= 0.0 {
-            return 0;
-        }
-        self.lam.iter().filter(|&&l| l > t).count()
-    }
-    /// `x = A⁻¹ rhs` in place (`rhs` is `nθ × k`); the pseudo-inverse (eigenvalues at most
-    /// `λ_max/SINGULAR_COND` dropped) when `A` is singular.
-    fn solve(&self, mut rhs: faer::MatMut<'_, f64>) {
-        let k = self.d.len();
-        for c in 0..rhs.ncols() {
-            for i in 0..k {
-                rhs[(i, c)] *= self.d[i];
-            }
-        }
-        if let Some(llt) = &self.llt {
-            llt.solve_in_place(rhs.as_mut());
-        } else {
-            let t = self.lmax() / SINGULAR_COND;
-            let mut y = Mat::<f64>::zeros(k, rhs.ncols());
-            matmul(
-                y.as_mut(),
-                Accum::Replace,
-                self.v.transpose(),
-                rhs.as_ref(),
-                1.0,
-                Par::Seq,
-            );
-            for i in 0..k {
-                let s = if self.lam[i] > t && self.lam[i] > 0.0 {
-                    1.0 / self.lam[i]
-                } else {
-                    0.0
-                };
-                for c in 0..y.ncols() {
-                    y[(i, c)] *= s;
-                }
-            }
-            matmul(
-                rhs.as_mut(),
-                Accum::Replace,
-                self.v.as_ref(),
-                y.as_ref(),
-                1.0,
-                Par::Seq,
-            );
-        }
-        for c in 0..rhs.ncols() {
-            for i in 0..k {
-                rhs[(i, c)] *= self.d[i];
-            }
+/// Check that `ntheta` lifted basis columns (`nu` channels of `n` samples each, one after
+/// another) are finite; the error names the column (index and name), channel and sample.
+pub fn check_columns(what: &str, psi: &[f64], n: usize, nu: usize, names: &[String]) -> Result<()> {
+    let cn = nu * n;
+    match psi.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(pos) => {
+            let (k, r) = (pos / cn, pos % cn);
+            let name = names.get(k).map_or(String::new(), |s| format!(" ({s:?})"));
+            Err(CoreError::NonFinite {
+                what: what.into(),
+                at: format!("column {k}{name}, channel {}, sample {}", r / n, r % n),
+                value: psi[pos],
+            })
         }
     }
 }
@@ -464,13 +132,12 @@ pub struct BasisProblem {
     ny: usize,
     nu: usize,
     n: usize,
-    ntheta: usize,
+    names: Vec<String>,
     psi: Vec<f64>,
     /// Nonzero `(column, channel)` runs of `psi` (see [`nonzero_runs`]).
     runs: Vec<bool>,
     jpsi: Vec<f64>,
     we: Weight,
-    wfdf: Weight,
     a: Mat<f64>,
     bq: Mat<f64>,
     fac: Factor,
@@ -488,7 +155,7 @@ pub struct Analysis {
     pub convergence_norm: f64,
     /// `ρ(Q − L·J0·Ψ)`.
     pub spectral_radius: f64,
-    /// Monotonic convergence of θ in the 2-norm: `σ̄ < 1` (IV.9)–(IV.10).
+    /// Monotonic convergence of θ in the `A`-norm: `σ̄ < 1` (IV.9)–(IV.10).
     pub converges: bool,
     /// `A ≻ 0` (IV.11): the scaled condition number is below [`SINGULAR_COND`].
     pub positive_definite: bool,
@@ -513,7 +180,23 @@ pub struct Analysis {
 impl BasisProblem {
     /// Number of basis columns `nθ`.
     pub fn ntheta(&self) -> usize {
-        self.ntheta
+        self.names.len()
+    }
+    /// Number of output channels of `J`.
+    pub fn ny(&self) -> usize {
+        self.ny
+    }
+    /// Number of input channels (rows of Ψ).
+    pub fn nu(&self) -> usize {
+        self.nu
+    }
+    /// Trial length in samples.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+    /// The column names, in θ order.
+    pub fn names(&self) -> &[String] {
+        &self.names
     }
     /// `A` (V.1), row-major.
     pub fn a(&self) -> Vec<f64> {
@@ -528,120 +211,75 @@ impl BasisProblem {
         self.fac.method
     }
 
-    fn factor(&self) -> Factor {
-        let k = self.ntheta;
-        let d: Vec<f64> = (0..k)
-            .map(|i| {
-                let a = self.a[(i, i)];
-                if a > 0.0 {
-                    1.0 / a.sqrt()
-                } else {
-                    1.0
-                }
-            })
+    /// Columns whose every channel is identically zero on this task.
+    pub fn zero_columns(&self) -> Vec<usize> {
+        (0..self.ntheta())
+            .filter(|&k| !self.runs[k * self.nu..(k + 1) * self.nu].iter().any(|&r| r))
+            .collect()
+    }
+
+    fn quoted(&self, idx: &[usize]) -> String {
+        let names: Vec<String> = idx
+            .iter()
+            .map(|&k| format!("{:?}", self.names[k]))
             .collect();
-        let a_s = Mat::from_fn(k, k, |i, j| d[i] * self.a[(i, j)] * d[j]);
-        let mut fac = Factor {
-            d,
-            ..Factor::default()
-        };
-        if let Ok(eig) = a_s.self_adjoint_eigen(Side::Lower) {
-            fac.lam = eig.S().column_vector().iter().copied().collect();
-            fac.v = eig.U().to_owned();
-            fac.method = "cholesky";
-            if fac.cond() < FALLBACK_COND {
-                if let Ok(llt) = a_s.llt(Side::Lower) {
-                    fac.llt = Some(llt);
-                    return fac;
-                }
-            }
-        }
-        // Ill-conditioned: the spectrum from the stacked whitened matrix, not from A.
-        let r = self.stacked_r(&fac.d);
-        fac.method = "qr-svd";
-        match r.svd() {
-            Ok(svd) => {
-                let s: Vec<f64> = svd.S().column_vector().iter().copied().collect();
-                // descending σ → ascending λ = σ²
-                fac.lam = s.iter().rev().map(|v| v * v).collect();
-                fac.v = Mat::from_fn(k, k, |i, j| svd.V()[(i, k - 1 - j)]);
-            }
-            Err(_) => {
-                // keep the eigen-decomposition of A_s (an SVD of a finite k×k matrix does not
-                // fail in practice)
-            }
-        }
-        fac
+        format!("[{}]", names.join(", "))
     }
 
-    /// `R` of the QR factorisation of `M_s = [We^½ JΨ; (Wf+WΔf)^½ Ψ] D`, streamed by rows.
-    fn stacked_r(&self, d: &[f64]) -> Mat<f64> {
-        let k = self.ntheta;
-        let mut r = Mat::<f64>::zeros(k, k);
-        let parts: [(&[f64], usize, &Weight); 2] = [
-            (&self.jpsi, self.ny * self.n, &self.we),
-            (&self.psi, self.nu * self.n, &self.wfdf),
-        ];
-        let n = self.n;
-        for (x, rows, w) in parts {
-            if w.is_zero() {
-                continue;
-            }
-            let mut r0 = 0;
-            while r0 < rows {
-                let r1 = (r0 + CHUNK).min(rows);
-                let h = r1 - r0;
-                let sw: Vec<f64> = (r0..r1).map(|q| w.at(q / n, q % n, n).sqrt()).collect();
-                let block = Mat::from_fn(k + h, k, |i, j| {
-                    if i < k {
-                        r[(i, j)]
-                    } else {
-                        sw[i - k] * x[j * rows + r0 + i - k] * d[j]
-                    }
-                });
-                r = block.qr().thin_R().to_owned();
-                r0 = r1;
-            }
-        }
-        r
-    }
-
+    /// The singular-`A` error: which columns are identically zero on this task and which
+    /// are nearly dependent, each with the remedy that applies to it.
     fn singular_error(&self) -> CoreError {
         let groups = dependent_groups(
             self.fac.v.as_ref(),
             &self.fac.lam,
             self.fac.lmax() / SINGULAR_COND,
         );
+        let zero = self.zero_columns();
+        let (zero_groups, dep_groups): (Vec<_>, Vec<_>) = groups
+            .iter()
+            .cloned()
+            .partition(|g| g.iter().all(|k| zero.contains(k)));
+        let mut causes = Vec::new();
+        if !zero_groups.is_empty() {
+            let cols: Vec<usize> = zero_groups.iter().flatten().copied().collect();
+            causes.push(format!(
+                "columns {} are identically zero on this task, so no trial of it can learn \
+                 them (a larger Wf does not help): drop them, or learn them on a task that \
+                 moves what they describe",
+                self.quoted(&cols)
+            ));
+        }
+        if !dep_groups.is_empty() {
+            let gs: Vec<String> = dep_groups.iter().map(|g| self.quoted(g)).collect();
+            causes.push(format!(
+                "the columns of each group [{}] are nearly linearly dependent on this task: \
+                 add Wf > 0 (it picks the smallest θ), change the reference so that it \
+                 excites them independently, or drop one column of each group",
+                gs.join(", ")
+            ));
+        }
         CoreError::Singular {
             message: format!(
                 "A = Ψᵀ(JᵀWeJ + Wf + WΔf)Ψ (V.1) is singular (scaled condition number {:.3e} \
-                 >= {SINGULAR_COND:.0e}, rank {} of {}): the task does not excite the basis \
-                 columns {groups:?} independently",
+                 >= {SINGULAR_COND:.0e}, rank {} of {}): {}",
                 self.fac.cond(),
                 self.fac.rank(),
-                self.ntheta
+                self.ntheta(),
+                causes.join("; ")
             ),
             groups,
         }
     }
 
     fn check_theta(&self, theta: &[f64]) -> Result<()> {
-        if theta.len() != self.ntheta {
+        if theta.len() != self.ntheta() {
             return Err(CoreError::shape(
                 "theta",
-                format!("{} values", self.ntheta),
-                format!("{} values", theta.len()),
+                format!("({},)", self.ntheta()),
+                format!("({},)", theta.len()),
             ));
         }
-        if let Some(k) = theta.iter().position(|v| !v.is_finite()) {
-            return Err(CoreError::NonFinite {
-                what: "theta".into(),
-                channel: 0,
-                sample: k,
-                value: theta[k],
-            });
-        }
-        Ok(())
+        check_finite_vector("theta", theta, Some(&self.names))
     }
 
     fn check_output(&self, what: &str, e: &[f64]) -> Result<()> {
@@ -653,7 +291,7 @@ impl BasisProblem {
                 format!("{} values", e.len()),
             ));
         }
-        crate::error::check_finite(what, e, self.n)
+        check_finite(what, e, self.n)
     }
 
     /// `θ_{j+1} = Qθ_j + Le_j` (II.13)–(II.14), computed as
@@ -666,7 +304,7 @@ impl BasisProblem {
             return Err(self.singular_error());
         }
         let g = weighted_dot(&self.jpsi, e, self.n, &self.we);
-        let k = self.ntheta;
+        let k = self.ntheta();
         let mut rhs = Mat::from_fn(k, 1, |i, _| {
             g[i] + (0..k).map(|l| self.bq[(i, l)] * theta[l]).sum::<f64>()
         });
@@ -675,7 +313,7 @@ impl BasisProblem {
     }
 
     fn inverse(&self) -> Mat<f64> {
-        let mut inv = Mat::<f64>::identity(self.ntheta, self.ntheta);
+        let mut inv = Mat::<f64>::identity(self.ntheta(), self.ntheta());
         self.fac.solve(inv.as_mut());
         inv
     }
@@ -689,7 +327,7 @@ impl BasisProblem {
         self.fac.solve(q.as_mut());
         let inv = self.inverse();
         let rows = self.ny * self.n;
-        let k = self.ntheta;
+        let k = self.ntheta();
         // Lᵀ (rows × k, column-major) = (We·JΨ)·A⁻ᵀ; its column-major data is L row-major.
         let mut wj = vec![0.0; rows * k];
         for c in 0..k {
@@ -734,7 +372,7 @@ impl BasisProblem {
                 "rtol: expected a finite value >= 0, got {rtol}"
             )));
         }
-        let k = self.ntheta;
+        let k = self.ntheta();
         let owned;
         let j0psi: &[f64] = match true_j {
             Some(j0) => {
@@ -749,7 +387,7 @@ impl BasisProblem {
                 owned = j0.apply_columns_with_runs(
                     &self.psi,
                     k,
-                    threads(k * self.ny * self.n),
+                    threads_for_work(k * self.ny * self.n),
                     &self.runs,
                 );
                 &owned
@@ -857,6 +495,10 @@ mod tests {
         ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
     }
 
+    fn names(k: usize) -> Vec<String> {
+        (0..k).map(|i| format!("c{i}")).collect()
+    }
+
     fn problem(n: usize, ntheta: usize, seed: u64) -> (BlockToeplitz, Vec<f64>, Vec<f64>) {
         let mut s = seed;
         let len = 9;
@@ -938,7 +580,7 @@ mod tests {
                 Weight::Scalar(wdf),
             )
             .unwrap();
-            let p = ilc.prepare(psi.clone(), k).unwrap();
+            let p = ilc.prepare(psi.clone(), names(k)).unwrap();
             assert_eq!(p.method(), "cholesky");
             let got = p.update(&theta, &e).unwrap();
             let want = dense_update(&jd, psi, 3 * n, k, we, wf, wdf, &theta, &e);
@@ -966,7 +608,7 @@ mod tests {
             Weight::Scalar(0.0),
         )
         .unwrap();
-        let p = ilc.prepare(psi.clone(), k).unwrap();
+        let p = ilc.prepare(psi.clone(), names(k)).unwrap();
         let an = p.analyze(None, None, DEPENDENT_RTOL).unwrap();
         assert!(an.convergence_norm < 1e-12, "{}", an.convergence_norm);
         assert!(an.converges && an.positive_definite && an.rank == k);
@@ -989,7 +631,7 @@ mod tests {
             Weight::Scalar(0.0),
         )
         .unwrap();
-        let p = ilc.prepare(psi, k).unwrap();
+        let p = ilc.prepare(psi, names(k)).unwrap();
         assert_eq!(p.method(), "qr-svd");
         match p.update(&[0.0; 4], &e) {
             Err(CoreError::Singular { groups, .. }) => {
@@ -1015,18 +657,14 @@ mod tests {
             Weight::Scalar(0.0),
         )
         .unwrap();
-        let p = ilc.prepare(psi, k).unwrap();
+        let p = ilc.prepare(psi, names(k)).unwrap();
         e[n + 5] = f64::NAN;
         let err = p.update(&[0.0, 0.0], &e).unwrap_err();
         assert!(matches!(
             err,
-            CoreError::NonFinite {
-                channel: 1,
-                sample: 5,
-                ..
-            }
+            CoreError::NonFinite { ref at, .. } if at == "channel 1, sample 5"
         ));
         let err = p.update(&[0.0, f64::INFINITY], &e).unwrap_err();
-        assert!(matches!(err, CoreError::NonFinite { sample: 1, .. }));
+        assert!(err.to_string().contains("index 1 (\"c1\")"), "{err}");
     }
 }

@@ -16,7 +16,8 @@ use std::sync::Arc;
 use num_complex::Complex64;
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 
-use crate::toeplitz::{fast_len, BlockToeplitz};
+use crate::fft::fast_len;
+use crate::toeplitz::BlockToeplitz;
 
 const RIDGE: f64 = 1e-10;
 

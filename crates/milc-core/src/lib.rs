@@ -2,26 +2,41 @@
 //!
 //! The numerical core of milc: matrix-free lifted block-Toeplitz operators (paper IV.1–IV.2),
 //! diagonal weights, basis-function and standard norm-optimal ILC and their analysis, and the
-//! wire-bonder basis functions Ψ(r) ([`basis`], III.1–III.13, V.2–V.8).
+//! term language in which bases Ψ(r) are written ([`terms`], II.8).
 //!
 //! Conventions (shared with the Python package): a lifted signal of `c` channels and `n`
 //! samples is a channel-major slice of length `c·n`, `v[ch·n + t] = x_ch(t)`. A lifted operator
 //! `J` maps `nu` input channels to `ny` output channels with
 //! `J[i·n + t, j·n + s] = h_ij(t − s)`, a truncated finite-time convolution with zero initial
 //! and final conditions; `h_ij` may be non-causal.
+//!
+//! | module | holds |
+//! |---|---|
+//! | [`toeplitz`] | the operator `J` and its products (FFT or direct) |
+//! | [`fft`], [`parallel`] | transform lengths, cached spectra, workspaces; the worker pool |
+//! | [`weights`] | We, Wf, WΔf |
+//! | [`basis_ilc`], [`factor`], [`gram`] | basis-function ILC (II.13–II.14), the factorisation of A (V.1), its Gram products |
+//! | [`norm_optimal`], [`circulant`] | standard norm-optimal ILC (II.6) and its preconditioner |
+//! | [`terms`] | expressions over a reference's signals; bases evaluated from them |
+//! | [`error`] | the error type and the checks whose messages every layer shares |
 
 #![forbid(unsafe_code)]
 
-pub mod basis;
 pub mod basis_ilc;
 pub mod circulant;
 pub mod error;
+pub mod factor;
+pub mod fft;
+pub mod gram;
 pub mod norm_optimal;
+pub mod parallel;
+pub mod terms;
 pub mod toeplitz;
 pub mod weights;
 
 pub use basis_ilc::{Analysis, BasisIlc, BasisProblem};
 pub use error::{CoreError, Result};
 pub use norm_optimal::{NormOptimalIlc, SolveInfo, Solver};
+pub use terms::{BasisSpec, Scope, Term};
 pub use toeplitz::{BlockToeplitz, Method};
-pub use weights::Weight;
+pub use weights::{Weight, Weights};

@@ -25,8 +25,9 @@ use faer::{Accum, Mat, MatRef, Par, Side};
 
 use crate::circulant::CirculantPreconditioner;
 use crate::error::{check_finite, CoreError, Result};
+use crate::gram::{dot, norm};
 use crate::toeplitz::BlockToeplitz;
-use crate::weights::Weight;
+use crate::weights::{Weight, Weights};
 
 /// Largest number of lifted unknowns `nu·n` for which [`Solver::Auto`] uses the dense path.
 pub const DENSE_AUTO_MAX: usize = 768;
@@ -45,6 +46,9 @@ pub enum Solver {
 }
 
 impl Solver {
+    /// The names [`Solver::parse`] accepts, in the order of the variants.
+    pub const NAMES: [&'static str; 3] = ["auto", "dense", "cg"];
+
     /// Parse `"auto"`, `"dense"` or `"cg"`.
     pub fn parse(name: &str) -> Result<Self> {
         match name {
@@ -52,17 +56,23 @@ impl Solver {
             "dense" => Ok(Solver::Dense),
             "cg" => Ok(Solver::Cg),
             other => Err(CoreError::InvalidArgument(format!(
-                "method: expected 'auto', 'dense' or 'cg', got {other:?}"
+                "method: expected one of {:?}, got {other:?}",
+                Solver::NAMES
             ))),
         }
+    }
+
+    /// The name accepted by [`Solver::parse`].
+    pub fn name(self) -> &'static str {
+        Solver::NAMES[self as usize]
     }
 }
 
 /// What the last solve did.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolveInfo {
-    /// `"dense"` or `"cg"`.
-    pub method: &'static str,
+    /// [`Solver::Dense`] or [`Solver::Cg`]: the solver that ran.
+    pub method: Solver,
     /// CG iterations (0 for dense).
     pub iterations: usize,
     /// True relative residual `‖b − KΔ‖/‖b‖` (0 when `b = 0`).
@@ -85,14 +95,6 @@ pub struct NormOptimalIlc {
     precond: OnceLock<Arc<CirculantPreconditioner>>,
 }
 
-fn norm(v: &[f64]) -> f64 {
-    v.iter().map(|x| x * x).sum::<f64>().sqrt()
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
 impl NormOptimalIlc {
     /// `We` on the `ny` outputs, `Wf`, `WΔf` on the `nu` inputs; `tol` is the relative
     /// residual of the CG solve; `maxiter` caps CG iterations (default [`DEFAULT_MAXITER`]).
@@ -105,9 +107,7 @@ impl NormOptimalIlc {
         tol: f64,
         maxiter: Option<usize>,
     ) -> Result<Self> {
-        // reuse the shape checks of the basis law
-        let b = crate::basis_ilc::BasisIlc::new(j.clone(), we.clone(), wf.clone(), wdf.clone())?;
-        drop(b);
+        let Weights { we, wf, wdf } = Weights::new(&j, we, wf, wdf)?;
         if !(tol.is_finite() && tol > 0.0) {
             return Err(CoreError::InvalidArgument(format!(
                 "tol: expected a finite value > 0, got {tol}"
@@ -154,14 +154,7 @@ impl NormOptimalIlc {
         self.we.mul(tmp, tmp2, n);
         self.j.apply_into(tmp2, y, true);
         if !self.wfdf.is_zero() {
-            match &self.wfdf {
-                Weight::Scalar(w) => y.iter_mut().zip(x).for_each(|(a, b)| *a += w * b),
-                w => {
-                    for (q, (a, b)) in y.iter_mut().zip(x).enumerate() {
-                        *a += w.at(q / n, q % n, n) * b;
-                    }
-                }
-            }
+            self.wfdf.mul_add(x, y, n);
         }
     }
 
@@ -234,10 +227,7 @@ impl NormOptimalIlc {
         b.iter_mut().zip(&wf_f).for_each(|(x, y)| *x -= y);
         let bnorm = norm(&b);
         let (delta, info) = if bnorm == 0.0 {
-            let method = match self.resolved_solver() {
-                Solver::Dense => "dense",
-                _ => "cg",
-            };
+            let method = self.resolved_solver();
             (
                 vec![0.0; nu * n],
                 SolveInfo {
@@ -276,7 +266,7 @@ impl NormOptimalIlc {
         Ok((
             x,
             SolveInfo {
-                method: "dense",
+                method: Solver::Dense,
                 iterations: 0,
                 residual: res,
                 converged: res <= self.tol.max(1e-8),
@@ -335,7 +325,7 @@ impl NormOptimalIlc {
         (
             x,
             SolveInfo {
-                method: "cg",
+                method: Solver::Cg,
                 iterations: it,
                 residual: rel,
                 converged: rel <= self.tol,
@@ -377,8 +367,8 @@ mod tests {
         };
         let (fd, id) = mk(Solver::Dense).update(&f, &e).unwrap();
         let (fc, ic) = mk(Solver::Cg).update(&f, &e).unwrap();
-        assert_eq!(id.method, "dense");
-        assert_eq!(ic.method, "cg");
+        assert_eq!(id.method, Solver::Dense);
+        assert_eq!(ic.method, Solver::Cg);
         assert!(ic.converged && ic.iterations > 0, "{ic:?}");
         let scale = norm(&fd);
         for (a, b) in fd.iter().zip(&fc) {

@@ -20,16 +20,17 @@
 //!   `n + max(lag_max, −lag_min)`, which is exactly what rules out circular wrap-around.
 //! * **Direct**: one contiguous multiply-add sweep per coefficient; best for short responses.
 //!
-//! [`Method::Auto`] chooses between them with a rule measured on the project's 2-core machine
-//! (see [`direct_is_faster`]). Blocks that are identically zero are not stored and cost nothing.
+//! [`Method::Auto`] chooses between them with a measured rule (see
+//! [`direct_is_faster`]). Blocks that are identically zero are not stored and cost nothing.
 
-use std::fmt;
 use std::sync::Arc;
 
 use num_complex::Complex64;
-use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+use realfft::RealFftPlanner;
 
 use crate::error::{check_finite, CoreError, Result};
+use crate::fft::{transform_len, with_workspace, FftEngine, PARALLEL_MIN_FFT_LEN, WORKSPACE};
+use crate::parallel::{available_threads, par_map, run_spread};
 
 /// How products with a [`BlockToeplitz`] are computed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -43,6 +44,9 @@ pub enum Method {
 }
 
 impl Method {
+    /// The names [`Method::parse`] accepts, in the order of the variants.
+    pub const NAMES: [&'static str; 3] = ["auto", "fft", "direct"];
+
     /// Parse `"auto"`, `"fft"` or `"direct"`.
     pub fn parse(name: &str) -> Result<Self> {
         match name {
@@ -50,138 +54,31 @@ impl Method {
             "fft" => Ok(Method::Fft),
             "direct" => Ok(Method::Direct),
             other => Err(CoreError::InvalidArgument(format!(
-                "method: expected 'auto', 'fft' or 'direct', got {other:?}"
+                "method: expected one of {:?}, got {other:?}",
+                Method::NAMES
             ))),
         }
     }
 
     /// The name accepted by [`Method::parse`].
     pub fn name(self) -> &'static str {
-        match self {
-            Method::Auto => "auto",
-            Method::Fft => "fft",
-            Method::Direct => "direct",
-        }
+        Method::NAMES[self as usize]
     }
 }
 
 /// Crossover between direct and FFT products, measured with `cargo bench --bench operators`
-/// (group `crossover`, 3×3 blocks, N = 10⁴) on the project's 2-core machine: direct 0.83 ms
-/// vs FFT 1.26 ms at L = 8, 1.55 ms vs 1.25 ms at L = 16, 4.9 ms vs 1.06 ms at L = 48.
-/// Direct convolution is used while the longest trimmed block response has at most this many
+/// (group `crossover`, 3×3 blocks, N = 10⁴; figures in `docs/benchmarks.md`): direct
+/// convolution is used while the longest trimmed block response has at most this many
 /// coefficients.
 pub const DIRECT_MAX_LEN: usize = 12;
+
+/// Largest dense lifted matrix [`BlockToeplitz::try_to_dense`] builds, in bytes.
+pub const DENSE_LIMIT_BYTES: u128 = 16 << 30;
 
 /// The rule [`Method::Auto`] uses: direct convolution when every block's trimmed response is
 /// short (see [`DIRECT_MAX_LEN`]), or when the trial is so short that transforms cannot pay.
 pub fn direct_is_faster(n: usize, max_len: usize) -> bool {
     max_len <= DIRECT_MAX_LEN || n <= 32
-}
-
-/// FFT length from which one product spreads its channel transforms over threads
-/// (below it, thread start-up costs more than it saves).
-pub const PARALLEL_MIN_FFT_LEN: usize = 1 << 16;
-
-fn available_threads() -> usize {
-    std::thread::available_parallelism().map_or(1, |v| v.get())
-}
-
-/// Reusable buffers of [`BlockToeplitz`]'s FFT products, one set per thread.
-#[derive(Default)]
-struct Workspace {
-    buf: Vec<f64>,
-    acc: Vec<Complex64>,
-    scratch: Vec<Complex64>,
-    spectra: Vec<Complex64>,
-}
-
-thread_local! {
-    static WORKSPACE: std::cell::RefCell<Workspace> = std::cell::RefCell::new(Workspace::default());
-}
-
-/// Run `f` with this thread's workspace sized for the transforms of `e`.
-fn with_workspace<R>(e: &FftEngine, f: impl FnOnce(&mut Workspace) -> R) -> R {
-    WORKSPACE.with(|ws| {
-        let mut ws = ws.borrow_mut();
-        let nf = e.p / 2 + 1;
-        ws.buf.resize(e.p, 0.0);
-        ws.acc.resize(nf, Complex64::new(0.0, 0.0));
-        // one scratch serves both plans: the longer of their two lengths
-        let sl = e.r2c.get_scratch_len().max(e.c2r.get_scratch_len());
-        ws.scratch.resize(sl, Complex64::new(0.0, 0.0));
-        f(&mut ws)
-    })
-}
-
-/// The workers that share products with the calling thread: one fewer than the cores, so
-/// that caller and workers never outnumber them. They persist, so their per-thread
-/// workspaces stay warm between calls (fresh scoped threads paid for new buffers each time).
-///
-/// `None` in a child forked after the pool was built (Python's `multiprocessing` forks by
-/// default on Linux): the child has the pool's handle but not its threads, and waiting for
-/// them would hang, so products there run on the calling thread.
-fn pool() -> Option<&'static rayon::ThreadPool> {
-    static POOL: std::sync::OnceLock<(u32, rayon::ThreadPool)> = std::sync::OnceLock::new();
-    let (pid, pool) = POOL.get_or_init(|| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(available_threads().saturating_sub(1).max(1))
-            .thread_name(|i| format!("milc-worker-{i}"))
-            .build()
-            .expect("a thread pool of at least one thread");
-        (std::process::id(), pool)
-    });
-    (*pid == std::process::id()).then_some(pool)
-}
-
-/// Apply `f` to every item, on the calling thread or on it and up to `threads − 1` of the
-/// pool's workers. Items are handed out one at a time from a shared queue, so a worker that
-/// wakes late takes fewer of them instead of holding the caller up.
-fn run_spread<T: Send, F: Fn(T) + Sync>(items: Vec<T>, threads: usize, f: F) {
-    let t = threads.min(items.len()).max(1);
-    let pool = match pool() {
-        Some(p) if t > 1 => p,
-        _ => {
-            items.into_iter().for_each(f);
-            return;
-        }
-    };
-    let queue = std::sync::Mutex::new(items.into_iter());
-    let drain = || loop {
-        let next = queue.lock().map(|mut q| q.next()).unwrap_or(None);
-        match next {
-            Some(item) => f(item),
-            None => break,
-        }
-    };
-    let drain = &drain;
-    pool.in_place_scope(|s| {
-        for _ in 1..t {
-            s.spawn(move |_| drain());
-        }
-        drain();
-    });
-}
-
-/// `(0..count).map(f)` spread over up to `threads` threads (the calling one and the pool's
-/// workers), results in order.
-fn par_map<T: Send, F: Fn(usize) -> T + Sync>(count: usize, threads: usize, f: F) -> Vec<T> {
-    let t = threads.min(count).max(1);
-    let pool = match pool() {
-        Some(p) if t > 1 => p,
-        _ => return (0..count).map(f).collect(),
-    };
-    let mut parts: Vec<Vec<(usize, T)>> = (0..t).map(|_| Vec::new()).collect();
-    let f = &f;
-    let (first, rest) = parts.split_first_mut().expect("t >= 2 parts");
-    pool.in_place_scope(|s| {
-        for (w, part) in rest.iter_mut().enumerate() {
-            s.spawn(move |_| *part = (w + 1..count).step_by(t).map(|c| (c, f(c))).collect());
-        }
-        *first = (0..count).step_by(t).map(|c| (c, f(c))).collect();
-    });
-    let mut all: Vec<(usize, T)> = parts.into_iter().flatten().collect();
-    all.sort_by_key(|(c, _)| *c);
-    all.into_iter().map(|(_, v)| v).collect()
 }
 
 /// One nonzero block: output `out`, input `inp`, coefficients for lags `lo, lo+1, …` stored at
@@ -193,24 +90,6 @@ struct Kernel {
     lo: i64,
     offset: usize,
     len: usize,
-}
-
-#[derive(Clone)]
-struct FftEngine {
-    p: usize,
-    r2c: Arc<dyn RealToComplex<f64>>,
-    c2r: Arc<dyn ComplexToReal<f64>>,
-    /// One spectrum per kernel (same order), scaled by 1/p so that products need no rescaling.
-    spectra: Vec<Arc<Vec<Complex64>>>,
-}
-
-impl fmt::Debug for FftEngine {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_struct("FftEngine")
-            .field("p", &self.p)
-            .field("blocks", &self.spectra.len())
-            .finish()
-    }
 }
 
 #[derive(Debug, Clone)]
@@ -232,45 +111,6 @@ pub struct BlockToeplitz {
     markov: Arc<Vec<f64>>,
     kernels: Vec<Kernel>,
     engine: Engine,
-}
-
-/// Smallest `m >= p` with `m = 2^a·3^b·5^c·7^d`, `a >= 1` (even lengths suit real FFTs).
-pub fn fast_len(p: usize) -> usize {
-    let p = p.max(2);
-    let mut best = usize::MAX;
-    let mut f7 = 1usize;
-    while f7 < best {
-        let mut f5 = f7;
-        while f5 < best {
-            let mut f3 = f5;
-            while f3 < best {
-                let mut f2 = f3 * 2;
-                while f2 < p {
-                    f2 *= 2;
-                }
-                best = best.min(f2);
-                f3 *= 3;
-            }
-            f5 *= 5;
-        }
-        f7 *= 7;
-    }
-    best
-}
-
-/// The FFT length used for products needing at least `need` points: the next power of two
-/// when it is at most 30 % longer than the smallest 7-smooth length, else that length.
-/// Powers of two cost about 1.4 ns/point against 1.9–2.5 ns/point for mixed radices at
-/// 4·10³–2·10⁴ points (`cargo run --release -p milc-core --example fft_lengths`), so they win
-/// up to a ~1.3× longer transform.
-pub fn transform_len(need: usize) -> usize {
-    let smooth = fast_len(need);
-    let pow2 = need.max(2).next_power_of_two();
-    if pow2 as f64 <= 1.3 * smooth as f64 {
-        pow2
-    } else {
-        smooth
-    }
 }
 
 impl BlockToeplitz {
@@ -769,6 +609,18 @@ impl BlockToeplitz {
         out
     }
 
+    /// [`to_dense`](Self::to_dense) when the matrix fits in [`DENSE_LIMIT_BYTES`], else a
+    /// [`CoreError::TooLarge`] stating the bytes it would need.
+    pub fn try_to_dense(&self) -> Result<Vec<f64>> {
+        crate::error::checked_len(
+            "the dense J",
+            &[self.ny, self.n, self.nu, self.n],
+            8,
+            DENSE_LIMIT_BYTES,
+        )?;
+        Ok(self.to_dense())
+    }
+
     /// The dense lifted matrix, row-major `(ny·n) × (nu·n)` (IV.2). For tests and small `n`.
     pub fn to_dense(&self) -> Vec<f64> {
         let n = self.n;
@@ -833,37 +685,6 @@ mod tests {
             }
         }
         d
-    }
-
-    #[test]
-    fn fast_len_is_smooth_and_minimal() {
-        assert_eq!(fast_len(1), 2);
-        assert_eq!(fast_len(7), 8);
-        assert_eq!(fast_len(11), 12);
-        assert_eq!(fast_len(2_000_000), 2_000_000);
-        assert_eq!(fast_len(8191), 8192);
-        for p in 2..500 {
-            let m = fast_len(p);
-            assert!(m >= p && m % 2 == 0);
-            let mut r = m;
-            for f in [2, 3, 5, 7] {
-                while r % f == 0 {
-                    r /= f;
-                }
-            }
-            assert_eq!(r, 1, "{m} is not 7-smooth");
-        }
-    }
-
-    #[test]
-    fn transform_len_prefers_powers_of_two_when_close() {
-        assert_eq!(transform_len(3999), 4096);
-        assert_eq!(transform_len(1_999_999), 2_097_152);
-        assert_eq!(transform_len(4097), 4116); // 2²·3·7³; 8192 would be 2× longer
-        for need in [2usize, 17, 1000, 5001, 65_537] {
-            let m = transform_len(need);
-            assert!(m >= need && m <= 2 * need.max(2));
-        }
     }
 
     #[test]
@@ -943,8 +764,7 @@ mod tests {
             err,
             CoreError::NonFinite {
                 what: "u".into(),
-                channel: 0,
-                sample: 2,
+                at: "channel 0, sample 2".into(),
                 value: f64::INFINITY
             }
         );

@@ -1,10 +1,12 @@
 //! Diagonal weights We, Wf, WΔf of the norm-optimal cost (II.4).
 //!
 //! A weight is diagonal in the lifted space and given as a scalar (the same on every channel
-//! and sample), one value per channel, or one value per sample and channel (lifted,
-//! channel-major `c·n` values). Every value must be finite and `>= 0`.
+//! and sample), one value per channel, or one value per sample and channel. Every value must
+//! be finite and `>= 0`. [`Weights`] holds the three weights of one learning law, checked
+//! against the operator's channels.
 
-use crate::error::{CoreError, Result};
+use crate::error::{fmt_shape, CoreError, Result};
+use crate::toeplitz::BlockToeplitz;
 
 /// A diagonal weight on a `c`-channel signal of `n` samples.
 #[derive(Debug, Clone, PartialEq)]
@@ -17,39 +19,105 @@ pub enum Weight {
     Sample(Vec<f64>),
 }
 
-impl Weight {
-    /// Build a weight from `values`: 1 value (scalar), `c` values (per channel) or `c·n`
-    /// values (per sample, channel-major). `name` is used in error messages.
-    pub fn from_values(name: &str, values: Vec<f64>, c: usize, n: usize) -> Result<Self> {
-        if let Some(pos) = values.iter().position(|v| !v.is_finite() || *v < 0.0) {
+fn check_values(name: &str, values: &[f64], at: impl Fn(usize) -> String) -> Result<()> {
+    match values.iter().position(|v| !v.is_finite() || *v < 0.0) {
+        None => Ok(()),
+        Some(pos) => {
             let v = values[pos];
             let kind = if v.is_finite() {
                 "negative"
             } else {
                 "not finite"
             };
-            let at = if values.len() == 1 {
-                String::new()
-            } else if values.len() == c {
-                format!(" at channel {pos}")
-            } else if let Some(ch) = pos.checked_div(n) {
-                format!(" at channel {ch}, sample {}", pos % n)
-            } else {
-                String::new()
-            };
-            return Err(CoreError::InvalidArgument(format!(
-                "{name}: weights must be finite and >= 0, got {kind} value {v}{at}"
-            )));
+            Err(CoreError::InvalidArgument(format!(
+                "{name}: weights must be finite and >= 0, got {kind} value {v}{}",
+                at(pos)
+            )))
         }
+    }
+}
+
+impl Weight {
+    /// A weight as given from an array of `shape` holding `values` (row-major): `()` or `(1,)`
+    /// a scalar, `(c,)` one value per channel, `(n, c)` one per sample (time along axis 0,
+    /// the signal convention). `name` is used in error messages.
+    pub fn from_array(
+        name: &str,
+        values: &[f64],
+        shape: &[usize],
+        c: usize,
+        n: usize,
+    ) -> Result<Self> {
+        let count: usize = shape.iter().product();
+        if count != values.len() {
+            return Err(CoreError::shape(
+                name,
+                format!("{count} values for shape {}", fmt_shape(shape)),
+                format!("{} values", values.len()),
+            ));
+        }
+        match shape {
+            [] | [1] => {
+                check_values(name, values, |_| String::new())?;
+                Ok(Weight::Scalar(values[0]))
+            }
+            [k] if *k == c => {
+                check_values(name, values, |p| format!(" at channel {p}"))?;
+                Ok(Weight::Channel(values.to_vec()))
+            }
+            [t, k] if *t == n && *k == c => {
+                check_values(name, values, |p| {
+                    format!(" at channel {}, sample {}", p % c, p / c)
+                })?;
+                let mut lifted = vec![0.0; n * c];
+                for (p, &v) in values.iter().enumerate() {
+                    lifted[(p % c) * n + p / c] = v;
+                }
+                Ok(Weight::Sample(lifted))
+            }
+            _ => Err(CoreError::InvalidArgument(format!(
+                "{name}: expected a scalar, shape ({c},) (per channel) or ({n}, {c}) (per \
+                 sample), got shape {}",
+                fmt_shape(shape)
+            ))),
+        }
+    }
+
+    /// Build a weight from `values`: 1 value (scalar), `c` values (per channel) or `c·n`
+    /// values (per sample, lifted channel-major). `name` is used in error messages.
+    pub fn from_values(name: &str, values: Vec<f64>, c: usize, n: usize) -> Result<Self> {
         match values.len() {
-            1 => Ok(Weight::Scalar(values[0])),
-            l if l == c => Ok(Weight::Channel(values)),
-            l if l == c * n => Ok(Weight::Sample(values)),
+            1 => Weight::from_array(name, &values, &[], c, n),
+            l if l == c => Weight::from_array(name, &values, &[c], c, n),
+            l if l == c * n => {
+                check_values(name, &values, |p| {
+                    format!(" at channel {}, sample {}", p / n, p % n)
+                })?;
+                Ok(Weight::Sample(values))
+            }
             l => Err(CoreError::shape(
                 name,
                 format!("1, {c} (per channel) or {} (per sample) values", c * n),
                 format!("{l} values"),
             )),
+        }
+    }
+
+    /// Check that this weight fits `c` channels of `n` samples.
+    pub fn check_fits(&self, name: &str, c: usize, n: usize) -> Result<()> {
+        let ok = match self {
+            Weight::Scalar(_) => true,
+            Weight::Channel(v) => v.len() == c,
+            Weight::Sample(v) => v.len() == c * n,
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(CoreError::shape(
+                name,
+                format!("a scalar, {c} or {} values", c * n),
+                "a different length",
+            ))
         }
     }
 
@@ -92,6 +160,18 @@ impl Weight {
         }
     }
 
+    /// `y += W·x` for a lifted `x` of `c` channels × `n` samples.
+    pub fn mul_add(&self, x: &[f64], y: &mut [f64], n: usize) {
+        match self {
+            Weight::Scalar(w) => y.iter_mut().zip(x).for_each(|(a, b)| *a += w * b),
+            w => {
+                for (q, (a, b)) in y.iter_mut().zip(x).enumerate() {
+                    *a += w.at(q / n, q % n, n) * b;
+                }
+            }
+        }
+    }
+
     /// The full lifted diagonal (`c·n` values).
     pub fn diagonal(&self, c: usize, n: usize) -> Vec<f64> {
         (0..c * n).map(|q| self.at(q / n, q % n, n)).collect()
@@ -126,6 +206,34 @@ impl Weight {
     }
 }
 
+/// The weights of (II.4) for one operator: `We` on its `ny` outputs, `Wf` and `WΔf` on its
+/// `nu` inputs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Weights {
+    /// Error weight We.
+    pub we: Weight,
+    /// Feedforward weight Wf.
+    pub wf: Weight,
+    /// Feedforward-change weight WΔf.
+    pub wdf: Weight,
+}
+
+impl Weights {
+    /// The three weights, checked against the channels and trial length of `j`.
+    pub fn new(j: &BlockToeplitz, we: Weight, wf: Weight, wdf: Weight) -> Result<Self> {
+        let (ny, nu, n) = (j.ny(), j.nu(), j.n());
+        we.check_fits("We", ny, n)?;
+        wf.check_fits("Wf", nu, n)?;
+        wdf.check_fits("Wdf", nu, n)?;
+        Ok(Weights { we, wf, wdf })
+    }
+
+    /// `Wf + WΔf` on `nu` channels of `n` samples.
+    pub fn wf_plus_wdf(&self, nu: usize, n: usize) -> Weight {
+        self.wf.sum(&self.wdf, nu, n)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -150,5 +258,28 @@ mod tests {
         let err = Weight::from_values("Wdf", vec![1.0; 5], 3, 4).unwrap_err();
         assert!(matches!(err, CoreError::Shape { .. }));
         assert!(Weight::from_values("We", vec![f64::NAN], 3, 4).is_err());
+    }
+
+    #[test]
+    fn arrays_as_given() {
+        // (n, c) row-major: value at sample t, channel ch is t*10 + ch
+        let (n, c) = (4, 3);
+        let vals: Vec<f64> = (0..n * c).map(|p| ((p / c) * 10 + p % c) as f64).collect();
+        let w = Weight::from_array("We", &vals, &[n, c], c, n).unwrap();
+        assert_eq!(w.at(2, 3, n), 32.0);
+        let mut bad = vals.clone();
+        bad[2 * c + 1] = -1.0;
+        let e = Weight::from_array("We", &bad, &[n, c], c, n).unwrap_err();
+        assert!(e.to_string().ends_with("at channel 1, sample 2"), "{e}");
+        let e = Weight::from_array("Wf", &[1.0; 2], &[2], c, n).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("(3,) (per channel) or (4, 3) (per sample), got shape (2,)"),
+            "{e}"
+        );
+        assert_eq!(
+            Weight::from_array("We", &[2.0], &[], c, n).unwrap(),
+            Weight::Scalar(2.0)
+        );
     }
 }

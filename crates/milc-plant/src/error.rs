@@ -36,9 +36,12 @@ pub enum PlantError {
         sample: usize,
         message: String,
     },
-    /// A TOML parameter file could not be read.
-    #[error("parameter file: {0}")]
-    Toml(String),
+    /// A TOML parameter file (or text) could not be read.
+    #[error("{file}: {message}")]
+    Toml { file: String, message: String },
+    /// An error of the numerical core (a shape or non-finite signal, say).
+    #[error(transparent)]
+    Core(#[from] milc_core::CoreError),
 }
 
 /// `Result` with [`PlantError`].

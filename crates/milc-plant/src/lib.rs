@@ -13,6 +13,7 @@
 
 pub mod control;
 pub mod error;
+pub mod linear;
 pub mod model;
 pub mod params;
 pub mod sim;

@@ -4,6 +4,7 @@
 
 use nalgebra::{Matrix3, SVector, Vector3};
 
+use crate::error::{invalid_arg, Result};
 use crate::params::Params;
 
 /// Plant state: `[x, y, γ, ẋ, ẏ, γ̇, ηx, ηy, ηz, η̇x, η̇y, η̇z]` (η: flexible-mode deflections
@@ -33,37 +34,37 @@ pub enum Coulomb {
     Rest,
 }
 
-impl Coulomb {
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "sliding" => Some(Coulomb::Sliding),
-            "rest" => Some(Coulomb::Rest),
-            _ => None,
+/// An option of the plant chosen by name: the names it accepts and its parser, in one place.
+macro_rules! named_option {
+    ($ty:ident, $arg:literal, [$($variant:ident => $name:literal),+ $(,)?]) => {
+        impl $ty {
+            /// The names [`Self::parse`] accepts.
+            pub const NAMES: &'static [&'static str] = &[$($name),+];
+
+            /// Parse a name; the error names the argument and the accepted names.
+            pub fn parse(s: &str) -> Result<Self> {
+                match s {
+                    $($name => Ok($ty::$variant),)+
+                    other => Err(invalid_arg(
+                        $arg,
+                        format!("expected one of {:?}, got {other:?}", Self::NAMES),
+                    )),
+                }
+            }
+
+            /// The name accepted by [`Self::parse`].
+            pub fn name(self) -> &'static str {
+                match self {
+                    $($ty::$variant => $name,)+
+                }
+            }
         }
-    }
-    pub fn name(self) -> &'static str {
-        match self {
-            Coulomb::Sliding => "sliding",
-            Coulomb::Rest => "rest",
-        }
-    }
+    };
 }
 
-impl Fidelity {
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "rigid" => Some(Fidelity::Rigid),
-            "realistic" => Some(Fidelity::Realistic),
-            _ => None,
-        }
-    }
-    pub fn name(self) -> &'static str {
-        match self {
-            Fidelity::Rigid => "rigid",
-            Fidelity::Realistic => "realistic",
-        }
-    }
-}
+named_option!(Coulomb, "coulomb", [Sliding => "sliding", Rest => "rest"]);
+named_option!(Fidelity, "fidelity", [Rigid => "rigid", Realistic => "realistic"]);
+named_option!(InputMode, "input", [Force => "force", Current => "current"]);
 
 /// The physical meaning of the plant input `u`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -72,22 +73,6 @@ pub enum InputMode {
     Force,
     /// `u = [Ix, Iy, Iz]` in A; forces `K·I` through the motor constants (V.2).
     Current,
-}
-
-impl InputMode {
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "force" => Some(InputMode::Force),
-            "current" => Some(InputMode::Current),
-            _ => None,
-        }
-    }
-    pub fn name(self) -> &'static str {
-        match self {
-            InputMode::Force => "force",
-            InputMode::Current => "current",
-        }
-    }
 }
 
 /// The plant's effective coefficients (effects switched off are zeros).
@@ -217,6 +202,46 @@ impl Model {
             ],
             in_gain_nominal: nominal,
         }
+    }
+
+    /// The plant's physical parameters by name, as they act in this fidelity (effects that
+    /// are switched off, or absent from the rigid model, are 0): `mx = m1+m2+m3`,
+    /// `my = m2+m3`, `m3`, `b32y`, `b32z`, `inertia = I3xx + m3(b32y² + b32z²)`, the pivot
+    /// polynomial `k_gamma0 … k_gamma3`, viscous `kvx, kvy, kvz` and Coulomb `fcx, fcy, fcz`
+    /// friction, `g`, `l`; the input gains `gain_x, gain_y, gain_z` (plant input → generalised
+    /// force, with the plant's motor constants) and `nominal_x, nominal_y, nominal_z` (with the
+    /// nominal ones: 1 in force mode, Kx, Ky, a·Kz in current mode); `flexible` is 1 when the
+    /// flexible modes are on.
+    pub fn physical_parameters(&self) -> Vec<(&'static str, f64)> {
+        let mut v = vec![
+            ("mx", self.mx),
+            ("my", self.my),
+            ("m3", self.m3),
+            ("b32y", self.by),
+            ("b32z", self.bz),
+            ("inertia", self.inertia),
+            ("k_gamma0", self.k[0]),
+            ("k_gamma", self.k[1]),
+            ("k_gamma2", self.k[2]),
+            ("k_gamma3", self.k[3]),
+            ("kvx", self.kv[0]),
+            ("kvy", self.kv[1]),
+            ("kvz", self.kv[2]),
+            ("fcx", self.fc[0]),
+            ("fcy", self.fc[1]),
+            ("fcz", self.fc[2]),
+            ("g", self.g),
+            ("l", self.l),
+        ];
+        for i in 0..3 {
+            v.push((["gain_x", "gain_y", "gain_z"][i], self.in_gain[i]));
+            v.push((
+                ["nominal_x", "nominal_y", "nominal_z"][i],
+                self.in_gain_nominal[i],
+            ));
+        }
+        v.push(("flexible", f64::from(u8::from(self.flexible))));
+        v
     }
 
     /// Pivot torque of the spring, k(γ).

@@ -17,6 +17,16 @@ pub enum Value {
     Bool(bool),
 }
 
+impl std::fmt::Display for Value {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Value::Float(x) => write!(f, "the number {x}"),
+            Value::Int(i) => write!(f, "the integer {i}"),
+            Value::Bool(b) => write!(f, "the bool {b}"),
+        }
+    }
+}
+
 /// The kind of a parameter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
@@ -37,7 +47,10 @@ impl ParamType for f64 {
         match v {
             Value::Float(x) => Ok(x),
             Value::Int(i) => Ok(i as f64),
-            Value::Bool(_) => Err(invalid_param(name, "expected a number, got a bool")),
+            Value::Bool(b) => Err(invalid_param(
+                name,
+                format!("expected a number, got the bool {b}"),
+            )),
         }
     }
     fn to_value(self) -> Value {
@@ -53,7 +66,7 @@ impl ParamType for usize {
             Value::Float(x) if x >= 0.0 && x.fract() == 0.0 && x < 1e15 => Ok(x as usize),
             _ => Err(invalid_param(
                 name,
-                format!("expected an integer >= 0, got {v:?}"),
+                format!("expected an integer >= 0, got {v}"),
             )),
         }
     }
@@ -67,7 +80,7 @@ impl ParamType for bool {
     fn from_value(name: &str, v: Value) -> Result<Self> {
         match v {
             Value::Bool(b) => Ok(b),
-            _ => Err(invalid_param(name, format!("expected a bool, got {v:?}"))),
+            _ => Err(invalid_param(name, format!("expected a bool, got {v}"))),
         }
     }
     fn to_value(self) -> Value {
@@ -111,136 +124,176 @@ macro_rules! params {
                         self.$name = <$ty as ParamType>::from_value(name, v)?;
                         Ok(())
                     } )*
-                    _ => Err(invalid_param(name, "unknown parameter name")),
+                    _ => Err(unknown_param(name)),
                 }
             }
         }
     };
 }
 
-params! {
-    /// Sample rate of the feedback loop in Hz.
-    fs: f64 = 10_000.0,
-    /// X-carriage mass m1 in kg (moves in x only).
-    m1: f64 = 1.2,
-    /// Y-carriage mass m2 in kg (moves in x and y).
-    m2: f64 = 0.8,
-    /// Bond-head (Z rocker) mass m3 in kg (moves in x, y and rotates by γ).
-    m3: f64 = 0.25,
-    /// Centre of mass of the rocker from the pivot along y, b32y, in m.
-    b32y: f64 = 0.015,
-    /// Centre of mass of the rocker from the pivot along z, b32z, in m.
-    b32z: f64 = 0.008,
-    /// Rocker inertia about its own centre of mass, I3xx, in kg·m².
-    i3xx: f64 = 2e-4,
-    /// Linear pivot stiffness kγ in N·m/rad.
-    k_gamma: f64 = 1.5,
-    /// Lever arm a of the Z motor in m (third input is the torque a·Fz).
-    a: f64 = 0.08,
-    /// Distance l from the pivot to the bond tip in m (z = −l·γ).
-    l: f64 = 0.1,
-    /// Gravitational acceleration in m/s².
-    g: f64 = 9.80665,
-    /// Nominal motor constant Kx in N/A (current mode, V.2).
-    kx: f64 = 25.0,
-    /// Nominal motor constant Ky in N/A.
-    ky: f64 = 25.0,
-    /// Nominal motor constant Kz in N/A (torque = a·Kz·Iz).
-    kz: f64 = 12.0,
-    /// Feedback bandwidth (crossover) of X in Hz.
-    bw_x: f64 = 150.0,
-    /// Feedback bandwidth of Y in Hz.
-    bw_y: f64 = 150.0,
-    /// Feedback bandwidth of Z in Hz.
-    bw_z: f64 = 250.0,
-    /// Lead filter: zero at bw/lead_ratio, pole at bw·lead_ratio.
-    lead_ratio: f64 = 3.0,
-    /// Integrator zero at int_ratio·bw.
-    int_ratio: f64 = 0.15,
-    /// Second-order low-pass at lp_ratio·bw.
-    lp_ratio: f64 = 6.0,
-    /// Damping ratio of the low-pass.
-    lp_zeta: f64 = 0.7,
-    /// Saturation of the X force in N (in current mode: fx_max/Kx amperes).
-    fx_max: f64 = 300.0,
-    /// Saturation of the Y force in N.
-    fy_max: f64 = 300.0,
-    /// Saturation of the Z motor force in N (torque a·fz_max).
-    fz_max: f64 = 60.0,
-    /// RK4 substeps per sample (fixed step).
-    substeps: usize = 2,
-    /// A trial is declared diverged when |r − y| exceeds this on any axis, in m.
-    max_error: f64 = 0.05,
-    /// Realistic: viscous friction (kvx, kvy, kvz) on.
-    friction_viscous_on: bool = true,
-    /// Viscous friction of X in N·s/m.
-    kvx: f64 = 8.0,
-    /// Viscous friction of Y in N·s/m.
-    kvy: f64 = 6.0,
-    /// Viscous friction of the pivot in N·m·s/rad.
-    kvz: f64 = 2e-3,
-    /// Realistic: Coulomb friction on, smoothed: fc·x/√(1 + x²) with x = v/v_c.
-    friction_coulomb_on: bool = true,
-    /// Coulomb friction of X in N.
-    fcx: f64 = 0.4,
-    /// Coulomb friction of Y in N.
-    fcy: f64 = 0.3,
-    /// Coulomb friction of the pivot in N·m.
-    fcz: f64 = 1e-3,
-    /// Smoothing velocity of Coulomb friction on X and Y, in m/s.
-    coulomb_v: f64 = 2e-3,
-    /// Smoothing angular velocity of Coulomb friction on the pivot, in rad/s.
-    coulomb_w: f64 = 2e-2,
-    /// Realistic: nonlinear pivot stiffness k0 + kγ·γ + k2·γ² + k3·γ³ on.
-    stiffness_poly_on: bool = true,
-    /// Constant pivot torque (preload) k0 in N·m.
-    k_gamma0: f64 = 5e-3,
-    /// Quadratic pivot stiffness k2 in N·m/rad².
-    k_gamma2: f64 = 3.0,
-    /// Cubic pivot stiffness k3 in N·m/rad³.
-    k_gamma3: f64 = 150.0,
-    /// Realistic: one flexible mode per axis between actuator and sensor on.
-    flexible_on: bool = true,
-    /// Frequency of the X flexible mode in Hz.
-    mode_x: f64 = 650.0,
-    /// Frequency of the Y flexible mode in Hz.
-    mode_y: f64 = 800.0,
-    /// Frequency of the Z flexible mode in Hz.
-    mode_z: f64 = 950.0,
-    /// Damping ratio of the flexible modes.
-    mode_zeta: f64 = 0.03,
-    /// Modal participation ρ of each axis' own acceleration: sensor = rigid + η with η̈ + 2ζωη̇ + ω²η = ρ·q̈, so y/q = 1 + ρs²/(s² + 2ζωs + ω²).
-    mode_rho: f64 = 0.05,
-    /// Realistic: weak cross-axis flexible coupling on.
-    cross_coupling_on: bool = true,
-    /// Participation of the other axes' accelerations in each axis' mode.
-    mode_cross: f64 = 0.01,
-    /// Realistic: input delay on.
-    delay_on: bool = true,
-    /// Input delay in samples (fractional allowed), between controller and actuator.
-    delay_samples: f64 = 0.7,
-    /// Realistic: position-dependent force ripple on.
-    ripple_on: bool = true,
-    /// Relative force-ripple amplitude: F·(1 + ripple·sin(2π·pos/ripple_pitch + φ_axis)).
-    ripple: f64 = 0.01,
-    /// Magnetic pitch of the force ripple in m (position in output coordinates).
-    ripple_pitch: f64 = 0.012,
-    /// Realistic: motor constants of the plant differ from the nominal ones.
-    motor_mismatch_on: bool = true,
-    /// Relative error of the plant's Kx: K_plant = K·(1 + kx_mismatch).
-    kx_mismatch: f64 = 0.03,
-    /// Relative error of the plant's Ky.
-    ky_mismatch: f64 = -0.02,
-    /// Relative error of the plant's Kz.
-    kz_mismatch: f64 = 0.04,
-    /// Realistic: encoder quantisation on.
-    quantization_on: bool = true,
-    /// Encoder resolution in m (all three outputs).
-    encoder_res: f64 = 5e-9,
-    /// Realistic: seeded measurement noise on.
-    noise_on: bool = true,
-    /// Standard deviation of the measurement noise in m.
-    noise_std: f64 = 2e-9,
+/// Calls `$callback! { /// doc\n name: type = default, … }` with the table of every
+/// parameter: the one place the parameters, their kinds, defaults and docs are written. The
+/// Python bridge generates `milc.wirebonder.Params` from it.
+#[macro_export]
+macro_rules! for_each_param {
+    ($callback:ident) => {
+        $callback! {
+        /// Sample rate of the feedback loop in Hz.
+        fs: f64 = 10_000.0,
+        /// X-carriage mass m1 in kg (moves in x only).
+        m1: f64 = 1.2,
+        /// Y-carriage mass m2 in kg (moves in x and y).
+        m2: f64 = 0.8,
+        /// Bond-head (Z rocker) mass m3 in kg (moves in x, y and rotates by γ).
+        m3: f64 = 0.25,
+        /// Centre of mass of the rocker from the pivot along y, b32y, in m.
+        b32y: f64 = 0.015,
+        /// Centre of mass of the rocker from the pivot along z, b32z, in m.
+        b32z: f64 = 0.008,
+        /// Rocker inertia about its own centre of mass, I3xx, in kg·m².
+        i3xx: f64 = 2e-4,
+        /// Linear pivot stiffness kγ in N·m/rad.
+        k_gamma: f64 = 1.5,
+        /// Lever arm a of the Z motor in m (third input is the torque a·Fz).
+        a: f64 = 0.08,
+        /// Distance l from the pivot to the bond tip in m (z = −l·γ).
+        l: f64 = 0.1,
+        /// Gravitational acceleration in m/s².
+        g: f64 = 9.80665,
+        /// Nominal motor constant Kx in N/A (current mode, V.2).
+        kx: f64 = 25.0,
+        /// Nominal motor constant Ky in N/A.
+        ky: f64 = 25.0,
+        /// Nominal motor constant Kz in N/A (torque = a·Kz·Iz).
+        kz: f64 = 12.0,
+        /// Feedback bandwidth (crossover) of X in Hz.
+        bw_x: f64 = 150.0,
+        /// Feedback bandwidth of Y in Hz.
+        bw_y: f64 = 150.0,
+        /// Feedback bandwidth of Z in Hz.
+        bw_z: f64 = 250.0,
+        /// Lead filter: zero at bw/lead_ratio, pole at bw·lead_ratio.
+        lead_ratio: f64 = 3.0,
+        /// Integrator zero at int_ratio·bw.
+        int_ratio: f64 = 0.15,
+        /// Second-order low-pass at lp_ratio·bw.
+        lp_ratio: f64 = 6.0,
+        /// Damping ratio of the low-pass.
+        lp_zeta: f64 = 0.7,
+        /// Saturation of the X force in N (in current mode: fx_max/Kx amperes).
+        fx_max: f64 = 300.0,
+        /// Saturation of the Y force in N.
+        fy_max: f64 = 300.0,
+        /// Saturation of the Z motor force in N (torque a·fz_max).
+        fz_max: f64 = 60.0,
+        /// RK4 substeps per sample (fixed step).
+        substeps: usize = 2,
+        /// A trial is declared diverged when |r − y| exceeds this on any axis, in m.
+        max_error: f64 = 0.05,
+        /// Realistic: viscous friction (kvx, kvy, kvz) on.
+        friction_viscous_on: bool = true,
+        /// Viscous friction of X in N·s/m.
+        kvx: f64 = 8.0,
+        /// Viscous friction of Y in N·s/m.
+        kvy: f64 = 6.0,
+        /// Viscous friction of the pivot in N·m·s/rad.
+        kvz: f64 = 2e-3,
+        /// Realistic: Coulomb friction on, smoothed: fc·x/√(1 + x²) with x = v/v_c.
+        friction_coulomb_on: bool = true,
+        /// Coulomb friction of X in N.
+        fcx: f64 = 0.4,
+        /// Coulomb friction of Y in N.
+        fcy: f64 = 0.3,
+        /// Coulomb friction of the pivot in N·m.
+        fcz: f64 = 1e-3,
+        /// Smoothing velocity of Coulomb friction on X and Y, in m/s.
+        coulomb_v: f64 = 2e-3,
+        /// Smoothing angular velocity of Coulomb friction on the pivot, in rad/s.
+        coulomb_w: f64 = 2e-2,
+        /// Realistic: nonlinear pivot stiffness k0 + kγ·γ + k2·γ² + k3·γ³ on.
+        stiffness_poly_on: bool = true,
+        /// Constant pivot torque (preload) k0 in N·m.
+        k_gamma0: f64 = 5e-3,
+        /// Quadratic pivot stiffness k2 in N·m/rad².
+        k_gamma2: f64 = 3.0,
+        /// Cubic pivot stiffness k3 in N·m/rad³.
+        k_gamma3: f64 = 150.0,
+        /// Realistic: one flexible mode per axis between actuator and sensor on.
+        flexible_on: bool = true,
+        /// Frequency of the X flexible mode in Hz.
+        mode_x: f64 = 650.0,
+        /// Frequency of the Y flexible mode in Hz.
+        mode_y: f64 = 800.0,
+        /// Frequency of the Z flexible mode in Hz.
+        mode_z: f64 = 950.0,
+        /// Damping ratio of the flexible modes.
+        mode_zeta: f64 = 0.03,
+        /// Modal participation ρ of each axis' own acceleration: sensor = rigid + η with η̈ + 2ζωη̇ + ω²η = ρ·q̈, so y/q = 1 + ρs²/(s² + 2ζωs + ω²).
+        mode_rho: f64 = 0.05,
+        /// Realistic: weak cross-axis flexible coupling on.
+        cross_coupling_on: bool = true,
+        /// Participation of the other axes' accelerations in each axis' mode.
+        mode_cross: f64 = 0.01,
+        /// Realistic: input delay on.
+        delay_on: bool = true,
+        /// Input delay in samples (fractional allowed), between controller and actuator.
+        delay_samples: f64 = 0.7,
+        /// Realistic: position-dependent force ripple on.
+        ripple_on: bool = true,
+        /// Relative force-ripple amplitude: F·(1 + ripple·sin(2π·pos/ripple_pitch + φ_axis)).
+        ripple: f64 = 0.01,
+        /// Magnetic pitch of the force ripple in m (position in output coordinates).
+        ripple_pitch: f64 = 0.012,
+        /// Realistic: motor constants of the plant differ from the nominal ones.
+        motor_mismatch_on: bool = true,
+        /// Relative error of the plant's Kx: K_plant = K·(1 + kx_mismatch).
+        kx_mismatch: f64 = 0.03,
+        /// Relative error of the plant's Ky.
+        ky_mismatch: f64 = -0.02,
+        /// Relative error of the plant's Kz.
+        kz_mismatch: f64 = 0.04,
+        /// Realistic: encoder quantisation on.
+        quantization_on: bool = true,
+        /// Encoder resolution in m (all three outputs).
+        encoder_res: f64 = 5e-9,
+        /// Realistic: seeded measurement noise on.
+        noise_on: bool = true,
+        /// Standard deviation of the measurement noise in m.
+        noise_std: f64 = 2e-9,
+        }
+    };
+}
+
+for_each_param!(params);
+
+/// The error for an unknown parameter name, with the closest known names.
+fn unknown_param(name: &str) -> PlantError {
+    let close: Vec<&str> = Params::FIELDS
+        .iter()
+        .map(|f| f.0)
+        .filter(|k| edit_distance(k, name) <= 2 || (name.len() > 2 && k.contains(name)))
+        .take(3)
+        .collect();
+    let hint = if close.is_empty() {
+        String::new()
+    } else {
+        format!(" (did you mean {}?)", close.join(", "))
+    };
+    invalid_param(name, format!("unknown parameter{hint}"))
+}
+
+fn edit_distance(a: &str, b: &str) -> usize {
+    let (a, b): (Vec<char>, Vec<char>) = (a.chars().collect(), b.chars().collect());
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for i in 1..=a.len() {
+        let mut cur = vec![i; b.len() + 1];
+        for j in 1..=b.len() {
+            let sub = prev[j - 1] + usize::from(a[i - 1] != b[j - 1]);
+            cur[j] = sub.min(prev[j] + 1).min(cur[j - 1] + 1);
+        }
+        prev = cur;
+    }
+    prev[b.len()]
 }
 
 impl Params {
@@ -253,16 +306,41 @@ impl Params {
     /// Parse TOML (`name = value` lines, all optional, unknown names rejected) on top of the
     /// defaults; the result is validated.
     pub fn from_toml_str(text: &str) -> Result<Self> {
-        let p: Params = toml::from_str(text).map_err(|e| PlantError::Toml(e.to_string()))?;
-        p.validate()?;
-        Ok(p)
+        Params::default().override_toml(text)
+    }
+
+    /// These parameters with overrides read from the TOML file `path` (unknown names
+    /// rejected, the result validated); errors name the file.
+    pub fn override_toml_file(&self, path: &std::path::Path) -> Result<Self> {
+        let shown = path.display().to_string();
+        let text = std::fs::read(path).map_err(|e| PlantError::Toml {
+            file: shown.clone(),
+            message: e.to_string(),
+        })?;
+        let text = String::from_utf8(text).map_err(|e| PlantError::Toml {
+            file: shown.clone(),
+            message: format!("not UTF-8 text: {e}"),
+        })?;
+        self.override_toml(&text).map_err(|e| match e {
+            PlantError::Toml { message, .. } => PlantError::Toml {
+                file: shown,
+                message,
+            },
+            other => PlantError::Toml {
+                file: shown,
+                message: other.to_string(),
+            },
+        })
     }
 
     /// These parameters with overrides read from TOML text (unknown names rejected).
     pub fn override_toml(&self, text: &str) -> Result<Self> {
         let table: toml::Table = text
             .parse()
-            .map_err(|e: toml::de::Error| PlantError::Toml(e.to_string()))?;
+            .map_err(|e: toml::de::Error| PlantError::Toml {
+                file: "<TOML text>".into(),
+                message: e.to_string(),
+            })?;
         let mut p = self.clone();
         for (k, v) in table {
             let v = match v {

@@ -1,28 +1,39 @@
-//! `milc._milc.BasisILC`, `BasisProblem`, `NormOptimalILC`: the learning laws behind
-//! `milc.BasisILC` and `milc.NormOptimalILC`. Arrays cross as flat float64 vectors (lifted,
-//! channel-major; matrices row-major); weights as 1 (scalar), c (per channel) or c·n (per
-//! sample, lifted) values. Inputs are copied, then the GIL is released for the work.
+//! `milc._milc.BasisILC`, `BasisProblem`, `NormOptimalILC` and their typed results
+//! `ConvergenceAnalysis` and `SolveInfo`: the learning laws behind `milc.BasisILC` and
+//! `milc.NormOptimalILC`. Signals cross as (n, c) arrays, weights as given (a scalar, (c,) or
+//! (n, c)); inputs are copied, then the GIL is released for the work.
 
-use milc_core::{BasisIlc, BasisProblem, CoreError, NormOptimalIlc, Solver, Weight};
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray3};
+use milc_core::{BasisIlc, BasisProblem, BlockToeplitz, NormOptimalIlc, Solver, Weight};
+use numpy::ndarray::Array2;
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray3, PyReadonlyArrayDyn,
+};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::PyTuple;
 
-use crate::error::PyCoreResult;
+use crate::convert::{lifted_signal, signal_array, weight};
+use crate::error::{Error, Result};
+use crate::ints::size_arg;
 use crate::operator::PyBlockToeplitz;
 
 fn weights(
-    op: &milc_core::BlockToeplitz,
-    we: PyReadonlyArray1<'_, f64>,
-    wf: PyReadonlyArray1<'_, f64>,
-    wdf: PyReadonlyArray1<'_, f64>,
-) -> PyCoreResult<(Weight, Weight, Weight)> {
+    op: &BlockToeplitz,
+    we: PyReadonlyArrayDyn<'_, f64>,
+    wf: PyReadonlyArrayDyn<'_, f64>,
+    wdf: PyReadonlyArrayDyn<'_, f64>,
+) -> Result<(Weight, Weight, Weight)> {
     let (ny, nu, n) = (op.ny(), op.nu(), op.n());
     Ok((
-        Weight::from_values("We", we.as_array().to_vec(), ny, n)?,
-        Weight::from_values("Wf", wf.as_array().to_vec(), nu, n)?,
-        Weight::from_values("Wdf", wdf.as_array().to_vec(), nu, n)?,
+        weight("We", &we, ny, n)?,
+        weight("Wf", &wf, nu, n)?,
+        weight("Wdf", &wdf, nu, n)?,
     ))
+}
+
+fn square(py: Python<'_>, v: Vec<f64>, k: usize) -> Bound<'_, PyArray2<f64>> {
+    Array2::from_shape_vec((k, k), v)
+        .expect("k·k values")
+        .into_pyarray(py)
 }
 
 /// Basis-function norm-optimal ILC (II.14): J and the weights.
@@ -37,10 +48,10 @@ impl PyBasisIlc {
     #[new]
     fn new(
         op: PyRef<'_, PyBlockToeplitz>,
-        we: PyReadonlyArray1<'_, f64>,
-        wf: PyReadonlyArray1<'_, f64>,
-        wdf: PyReadonlyArray1<'_, f64>,
-    ) -> PyCoreResult<Self> {
+        we: PyReadonlyArrayDyn<'_, f64>,
+        wf: PyReadonlyArrayDyn<'_, f64>,
+        wdf: PyReadonlyArrayDyn<'_, f64>,
+    ) -> Result<Self> {
         let (we, wf, wdf) = weights(&op.inner, we, wf, wdf)?;
         Ok(PyBasisIlc {
             inner: BasisIlc::new(op.inner.clone(), we, wf, wdf)?,
@@ -48,30 +59,30 @@ impl PyBasisIlc {
     }
 
     /// JΨ, A and its factorisation for a basis given in lifted order (nθ, nu, n): column k,
-    /// channel ch at `lifted[k, ch, :]` (how `milc.Basis` stores it).
+    /// channel ch at `lifted[k, ch, :]` (how `milc.Basis` stores it), with its column names.
     fn prepare(
         &self,
         py: Python<'_>,
         lifted: PyReadonlyArray3<'_, f64>,
-    ) -> PyCoreResult<PyBasisProblem> {
+        names: Vec<String>,
+    ) -> Result<PyBasisProblem> {
         let view = lifted.as_array();
         let (k, nu, n) = view.dim();
         let (nu0, n0) = (self.inner.operator().nu(), self.inner.operator().n());
-        if (nu, n) != (nu0, n0) {
-            return Err(CoreError::Shape {
-                what: "lifted".into(),
-                expected: format!("(ntheta, nu, n) with nu = {nu0}, n = {n0}"),
-                got: format!("({k}, {nu}, {n})"),
-            }
+        if (nu, n) != (nu0, n0) || k != names.len() {
+            return Err(milc_core::CoreError::shape(
+                "basis",
+                format!("(ntheta, nu, n) = ({}, {nu0}, {n0})", names.len()),
+                format!("({k}, {nu}, {n})"),
+            )
             .into());
         }
-        // one copy (the core owns its Ψ); the C-ordered (nθ, nu, n) source is already the
-        // core's layout
+        // one copy (the core owns its Ψ); the C-ordered (nθ, nu, n) source is the core's layout
         let psi = match view.as_slice() {
             Some(src) => src.to_vec(),
             None => view.iter().copied().collect(),
         };
-        let inner = py.detach(|| self.inner.prepare(psi, k))?;
+        let inner = py.detach(|| self.inner.prepare(psi, names))?;
         Ok(PyBasisProblem { inner })
     }
 }
@@ -83,71 +94,282 @@ pub struct PyBasisProblem {
     inner: BasisProblem,
 }
 
+impl PyBasisProblem {
+    fn named<T>(&self, r: milc_core::Result<T>) -> Result<T> {
+        r.map_err(|e| Error::from(e).with_names(self.inner.names()))
+    }
+}
+
 #[pymethods]
 impl PyBasisProblem {
+    /// The column names, in θ order.
     #[getter]
-    fn ntheta(&self) -> usize {
-        self.inner.ntheta()
+    fn names(&self) -> Vec<String> {
+        self.inner.names().to_vec()
     }
-    /// "cholesky" or "qr-svd".
-    #[getter]
-    fn method(&self) -> &'static str {
-        self.inner.method()
-    }
-    /// A (V.1), flat row-major.
-    fn a_flat<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.inner.a().into_pyarray(py)
-    }
-    /// θ_{j+1} from θ_j (nθ,) and the lifted e_j (ny·n,).
+
+    /// θ_{j+1} from θ_j (nθ,) and e_j (n, ny).
     fn update<'py>(
         &self,
         py: Python<'py>,
         theta: PyReadonlyArray1<'_, f64>,
-        e: PyReadonlyArray1<'_, f64>,
-    ) -> PyCoreResult<Bound<'py, PyArray1<f64>>> {
+        e: PyReadonlyArrayDyn<'_, f64>,
+    ) -> Result<Bound<'py, PyArray1<f64>>> {
         let theta = theta.as_array().to_vec();
-        let e = e.as_array().to_vec();
-        let out = py.detach(|| self.inner.update(&theta, &e))?;
+        let (ny, n) = (self.inner.ny(), self.inner.n());
+        let e = lifted_signal("e", &e, n, ny)?;
+        let out = py.detach(|| self.named(self.inner.update(&theta, &e)))?;
         Ok(out.into_pyarray(py))
     }
-    /// (Q flat row-major nθ×nθ, L flat row-major nθ×ny·n).
+
+    /// (Q (nθ, nθ), L (nθ, ny·n) in lifted order).
     #[allow(clippy::type_complexity)]
     fn gains<'py>(
         &self,
         py: Python<'py>,
-    ) -> PyCoreResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
-        let (q, l) = py.detach(|| self.inner.gains())?;
-        Ok((q.into_pyarray(py), l.into_pyarray(py)))
+    ) -> Result<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+        let (q, l) = py.detach(|| self.named(self.inner.gains()))?;
+        let k = self.inner.ntheta();
+        let cols = l.len() / k;
+        let l = Array2::from_shape_vec((k, cols), l).expect("k·rows values");
+        Ok((square(py, q, k), l.into_pyarray(py)))
     }
-    /// The analysis (IV.6)–(IV.12), (V.1) as a dict.
-    #[pyo3(signature = (true_j=None, sr=None, rtol=1e-8))]
-    fn analyze<'py>(
+
+    /// The analysis (IV.6)–(IV.12), (V.1).
+    #[pyo3(signature = (true_j=None, sr=None, rtol=milc_core::basis_ilc::DEPENDENT_RTOL))]
+    fn analyze(
         &self,
-        py: Python<'py>,
+        py: Python<'_>,
         true_j: Option<PyRef<'_, PyBlockToeplitz>>,
-        sr: Option<PyReadonlyArray1<'_, f64>>,
+        sr: Option<PyReadonlyArrayDyn<'_, f64>>,
         rtol: f64,
-    ) -> PyResult<Bound<'py, PyDict>> {
+    ) -> Result<PyConvergenceAnalysis> {
         let j0 = true_j.map(|j| j.inner.clone());
-        let sr = sr.map(|s| s.as_array().to_vec());
-        let an = py
-            .detach(|| self.inner.analyze(j0.as_ref(), sr.as_deref(), rtol))
-            .map_err(crate::error::PyCoreError::from)?;
-        let d = PyDict::new(py);
-        d.set_item("convergence_matrix", an.convergence_matrix.into_pyarray(py))?;
-        d.set_item("convergence_norm", an.convergence_norm)?;
-        d.set_item("spectral_radius", an.spectral_radius)?;
-        d.set_item("converges", an.converges)?;
-        d.set_item("positive_definite", an.positive_definite)?;
-        d.set_item("singular_values", an.singular_values.into_pyarray(py))?;
-        d.set_item("cond", an.cond)?;
-        d.set_item("scaled_cond", an.scaled_cond)?;
-        d.set_item("rank", an.rank)?;
-        d.set_item("dependent", an.dependent)?;
-        d.set_item("e_inf", an.e_inf.map(|v| v.into_pyarray(py)))?;
-        d.set_item("theta_inf", an.theta_inf.map(|v| v.into_pyarray(py)))?;
-        d.set_item("method", an.method)?;
-        Ok(d)
+        let (ny, n) = (self.inner.ny(), self.inner.n());
+        let sr = match sr {
+            Some(s) => Some(lifted_signal("sr", &s, n, ny)?),
+            None => None,
+        };
+        let an = py.detach(|| self.named(self.inner.analyze(j0.as_ref(), sr.as_deref(), rtol)))?;
+        let names = self.inner.names();
+        let k = names.len();
+        Ok(PyConvergenceAnalysis {
+            convergence_matrix: square(py, an.convergence_matrix, k).unbind(),
+            convergence_norm: an.convergence_norm,
+            spectral_radius: an.spectral_radius,
+            converges: an.converges,
+            positive_definite: an.positive_definite,
+            singular_values: an.singular_values.into_pyarray(py).unbind(),
+            cond: an.cond,
+            scaled_cond: an.scaled_cond,
+            rank: an.rank,
+            dependent: an
+                .dependent
+                .iter()
+                .map(|g| g.iter().map(|&i| names[i].clone()).collect())
+                .collect(),
+            e_inf: an.e_inf.map(|v| signal_array(py, v, n, ny).unbind()),
+            theta_inf: an.theta_inf.map(|v| v.into_pyarray(py).unbind()),
+            method: an.method.to_string(),
+        })
+    }
+}
+
+/// Result of `milc.BasisILC.analyze` (IV.6–IV.12, V.1).
+///
+/// Attributes
+/// ----------
+/// convergence_matrix : (nθ, nθ)
+///     ``Q − L J0 Ψ`` (IV.6), the trial-to-trial map of θ for the true ``J0``, in raw units.
+/// convergence_norm : float
+///     ``σ̄(Q − L J0 Ψ)`` in the A-norm ``‖θ‖²_A = θᵀAθ = ‖JΨθ‖²_We + ‖Ψθ‖²_(Wf+WΔf)``
+///     (the weighted size of what θ does); θ converges monotonically in that norm if < 1
+///     (IV.9–IV.10). It does not depend on the units of θ (raw θ mixes kg, N·s/m, N·m/rad³).
+/// spectral_radius : float
+///     ``ρ(Q − L J0 Ψ)``; θ converges (possibly not monotonically) iff < 1.
+/// converges : bool
+///     ``convergence_norm < 1`` (IV.9–IV.10).
+/// positive_definite : bool
+///     ``A ≻ 0`` (IV.11) numerically: the column-scaled condition number of A is below
+///     ``1e14``. With ``J0 = J`` this guarantees convergence.
+/// singular_values : (nθ,)
+///     Singular values of A = Ψᵀ(JᵀWeJ + Wf + WΔf)Ψ (V.1), descending, unscaled.
+/// cond : float
+///     ``σ_max(A)/σ_min(A)`` (V.1), unscaled (as in the paper's Table V.1).
+/// scaled_cond : float
+///     Condition number of A after scaling its columns to unit diagonal.
+/// rank : int
+///     Numerical rank of A after column scaling (tolerance: scaled cond 1e14).
+/// dependent : list of lists of str
+///     Groups of nearly dependent basis columns, by name (eigenvalues of the scaled A below
+///     ``rtol``·λ_max).
+/// e_inf : (n, ny) or None
+///     Steady-state error (IV.12) for the given ``S r``; None without ``sr`` (or when
+///     ``I − Q + L J0 Ψ`` is singular).
+/// theta_inf : (nθ,) or None
+///     The limit θ∞ = (I − Q + L J0 Ψ)⁻¹ L S r.
+/// method : str
+///     How A was factored: ``"cholesky"`` or ``"qr-svd"`` (ill-conditioned fallback).
+#[pyclass(name = "ConvergenceAnalysis", module = "milc", frozen, get_all)]
+#[derive(Debug)]
+pub struct PyConvergenceAnalysis {
+    convergence_matrix: Py<PyArray2<f64>>,
+    convergence_norm: f64,
+    spectral_radius: f64,
+    converges: bool,
+    positive_definite: bool,
+    singular_values: Py<PyArray1<f64>>,
+    cond: f64,
+    scaled_cond: f64,
+    rank: usize,
+    dependent: Vec<Vec<String>>,
+    e_inf: Option<Py<PyArray2<f64>>>,
+    theta_inf: Option<Py<PyArray1<f64>>>,
+    method: String,
+}
+
+#[pymethods]
+impl PyConvergenceAnalysis {
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        convergence_matrix: Py<PyArray2<f64>>,
+        convergence_norm: f64,
+        spectral_radius: f64,
+        converges: bool,
+        positive_definite: bool,
+        singular_values: Py<PyArray1<f64>>,
+        cond: f64,
+        scaled_cond: f64,
+        rank: usize,
+        dependent: Vec<Vec<String>>,
+        e_inf: Option<Py<PyArray2<f64>>>,
+        theta_inf: Option<Py<PyArray1<f64>>>,
+        method: String,
+    ) -> Self {
+        PyConvergenceAnalysis {
+            convergence_matrix,
+            convergence_norm,
+            spectral_radius,
+            converges,
+            positive_definite,
+            singular_values,
+            cond,
+            scaled_cond,
+            rank,
+            dependent,
+            e_inf,
+            theta_inf,
+            method,
+        }
+    }
+
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let py = slf.py();
+        let s = slf.get();
+        let items: Vec<Bound<'py, PyAny>> = vec![
+            s.convergence_matrix.bind(py).clone().into_any(),
+            s.convergence_norm.into_pyobject(py)?.into_any(),
+            s.spectral_radius.into_pyobject(py)?.into_any(),
+            pyo3::types::PyBool::new(py, s.converges)
+                .to_owned()
+                .into_any(),
+            pyo3::types::PyBool::new(py, s.positive_definite)
+                .to_owned()
+                .into_any(),
+            s.singular_values.bind(py).clone().into_any(),
+            s.cond.into_pyobject(py)?.into_any(),
+            s.scaled_cond.into_pyobject(py)?.into_any(),
+            s.rank.into_pyobject(py)?.into_any(),
+            s.dependent.clone().into_pyobject(py)?.into_any(),
+            s.e_inf
+                .as_ref()
+                .map(|a| a.bind(py).clone())
+                .into_pyobject(py)?
+                .into_any(),
+            s.theta_inf
+                .as_ref()
+                .map(|a| a.bind(py).clone())
+                .into_pyobject(py)?
+                .into_any(),
+            s.method.clone().into_pyobject(py)?.into_any(),
+        ];
+        let args = PyTuple::new(py, items)?;
+        Ok((slf.get_type().into_any(), args))
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "ConvergenceAnalysis(convergence_norm={:.4}, spectral_radius={:.4}, converges={}, \
+             positive_definite={}, cond={:.3e}, rank={}, dependent={:?}, method={:?})",
+            self.convergence_norm,
+            self.spectral_radius,
+            if self.converges { "True" } else { "False" },
+            if self.positive_definite {
+                "True"
+            } else {
+                "False"
+            },
+            self.cond,
+            self.rank,
+            self.dependent,
+            self.method
+        )
+    }
+}
+
+/// What the last `milc.NormOptimalILC.update` solve did.
+///
+/// ``method`` is ``"dense"`` or ``"cg"``, ``iterations`` the CG iterations (0 for dense),
+/// ``residual`` the true relative residual ``‖b − KΔ‖/‖b‖`` of the increment system, and
+/// ``converged`` whether it reached ``tol``.
+#[pyclass(
+    name = "SolveInfo",
+    module = "milc",
+    frozen,
+    get_all,
+    eq,
+    skip_from_py_object
+)]
+#[derive(Debug, Clone, PartialEq)]
+pub struct PySolveInfo {
+    method: String,
+    iterations: usize,
+    residual: f64,
+    converged: bool,
+}
+
+#[pymethods]
+impl PySolveInfo {
+    #[new]
+    fn new(method: String, iterations: usize, residual: f64, converged: bool) -> Self {
+        PySolveInfo {
+            method,
+            iterations,
+            residual,
+            converged,
+        }
+    }
+
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let s = slf.get();
+        let args =
+            (s.method.clone(), s.iterations, s.residual, s.converged).into_pyobject(slf.py())?;
+        Ok((slf.get_type().into_any(), args))
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "SolveInfo(method={:?}, iterations={}, residual={:e}, converged={})",
+            self.method,
+            self.iterations,
+            self.residual,
+            if self.converged { "True" } else { "False" }
+        )
     }
 }
 
@@ -164,14 +386,18 @@ impl PyNormOptimalIlc {
     #[pyo3(signature = (op, we, wf, wdf, method="auto", tol=1e-10, maxiter=None))]
     fn new(
         op: PyRef<'_, PyBlockToeplitz>,
-        we: PyReadonlyArray1<'_, f64>,
-        wf: PyReadonlyArray1<'_, f64>,
-        wdf: PyReadonlyArray1<'_, f64>,
+        we: PyReadonlyArrayDyn<'_, f64>,
+        wf: PyReadonlyArrayDyn<'_, f64>,
+        wdf: PyReadonlyArrayDyn<'_, f64>,
         method: &str,
         tol: f64,
-        maxiter: Option<usize>,
-    ) -> PyCoreResult<Self> {
+        maxiter: Option<&Bound<'_, PyAny>>,
+    ) -> Result<Self> {
         let solver = Solver::parse(method)?;
+        let maxiter = match maxiter {
+            Some(m) => Some(size_arg("maxiter", m, 1)?),
+            None => None,
+        };
         let (we, wf, wdf) = weights(&op.inner, we, wf, wdf)?;
         let inner = NormOptimalIlc::new(op.inner.clone(), we, wf, wdf, solver, tol, maxiter)?;
         Ok(PyNormOptimalIlc { inner })
@@ -180,26 +406,29 @@ impl PyNormOptimalIlc {
     /// "dense" or "cg": what "auto" resolves to for this problem.
     #[getter]
     fn resolved_method(&self) -> &'static str {
-        match self.inner.resolved_solver() {
-            Solver::Dense => "dense",
-            _ => "cg",
-        }
+        self.inner.resolved_solver().name()
     }
 
-    /// (f_{j+1} lifted, (method, iterations, residual, converged)).
-    #[allow(clippy::type_complexity)]
+    /// (f_{j+1} (n, nu), SolveInfo) from f_j (n, nu) and e_j (n, ny).
     fn update<'py>(
         &self,
         py: Python<'py>,
-        f: PyReadonlyArray1<'_, f64>,
-        e: PyReadonlyArray1<'_, f64>,
-    ) -> PyCoreResult<(Bound<'py, PyArray1<f64>>, (&'static str, usize, f64, bool))> {
-        let f = f.as_array().to_vec();
-        let e = e.as_array().to_vec();
+        f: PyReadonlyArrayDyn<'_, f64>,
+        e: PyReadonlyArrayDyn<'_, f64>,
+    ) -> Result<(Bound<'py, PyArray2<f64>>, PySolveInfo)> {
+        let op = self.inner.operator();
+        let (n, nu, ny) = (op.n(), op.nu(), op.ny());
+        let f = lifted_signal("f", &f, n, nu)?;
+        let e = lifted_signal("e", &e, n, ny)?;
         let (out, info) = py.detach(|| self.inner.update(&f, &e))?;
         Ok((
-            out.into_pyarray(py),
-            (info.method, info.iterations, info.residual, info.converged),
+            signal_array(py, out, n, nu),
+            PySolveInfo {
+                method: info.method.name().to_string(),
+                iterations: info.iterations,
+                residual: info.residual,
+                converged: info.converged,
+            },
         ))
     }
 }
@@ -208,5 +437,9 @@ impl PyNormOptimalIlc {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyBasisIlc>()?;
     m.add_class::<PyBasisProblem>()?;
-    m.add_class::<PyNormOptimalIlc>()
+    m.add_class::<PyNormOptimalIlc>()?;
+    m.add_class::<PyConvergenceAnalysis>()?;
+    m.add_class::<PySolveInfo>()?;
+    m.add("SOLVERS", Solver::NAMES.to_vec())?;
+    Ok(())
 }

@@ -1,8 +1,9 @@
 //! # milc-py: the extension module `milc._milc`
 //!
-//! A thin bridge: conversions, error mapping and nothing else. Logic lives in `milc-core` and
-//! `milc-plant`; argument checking with user-facing messages lives in the Python package
-//! (`python/milc`), which is the public API. The core re-checks everything it relies on.
+//! A thin bridge: conversions and the one error mapping ([`error`]), nothing else. Logic,
+//! checks and their messages live in `milc-core` and `milc-plant`; the Python package
+//! (`python/milc`) is the public API and converts Python types (dtypes, sequences) before it
+//! calls in here.
 //!
 //! ## GIL strategy
 //! Every NumPy input is copied into an owned Rust buffer while the GIL is held (a borrowed
@@ -11,26 +12,31 @@
 //! Results are handed back to NumPy without a further copy (`into_pyarray`).
 //!
 //! ## Type mapping
-//! | Python                                   | Rust                                   |
-//! |------------------------------------------|----------------------------------------|
-//! | `numpy.ndarray[float64]` (n, c) signal   | `Vec<f64>`, lifted channel-major while copied |
-//! | `numpy.ndarray[float64]` (n·c,) lifted   | `Vec<f64>`, channel-major              |
-//! | `numpy.ndarray[float64]` (ny, nu, L)     | `Vec<f64>`, row-major                  |
-//! | `str` method names                       | `milc_core::Method`                    |
-//! | `ValueError`                             | `CoreError::{Shape, NonFinite, InvalidArgument}` |
-//! | `milc.ExcitationError` (a `LinAlgError`) | `CoreError::Singular`                  |
+//! | Python                                       | Rust                                      |
+//! |----------------------------------------------|-------------------------------------------|
+//! | `numpy.ndarray[float64]` (n, c) signal       | `Vec<f64>`, lifted channel-major while copied (shape checked by the core) |
+//! | `numpy.ndarray[float64]` (n, c) result       | a transposed view of the lifted `Vec<f64>` |
+//! | weight: scalar, (c,) or (n, c)               | `milc_core::Weight` (`Weight::from_array`) |
+//! | `numpy.ndarray[float64]` (ny, nu, L)         | `Vec<f64>`, row-major                     |
+//! | `str` option names                           | `Method`, `Solver`, `Fidelity`, `InputMode`, `Coulomb` (parsed by the crates) |
+//! | `int` sizes, seeds                           | `usize`/`u64`, range-checked (`ValueError`, never `OverflowError`) |
+//! | `milc.wirebonder.Params`                     | `milc_plant::Params` (generated from its table) |
+//! | `milc.ConvergenceAnalysis`, `milc.SolveInfo` | `milc_core::Analysis`, `milc_core::SolveInfo` |
+//! | `ValueError`, `MemoryError`, `milc.ExcitationError`, `milc.SimulationError` | `CoreError`, `PlantError` (see [`error`]) |
 
-mod basis;
+mod convert;
 mod error;
 mod ilc;
+mod ints;
 mod operator;
 mod plant;
+mod terms;
 
 use pyo3::prelude::*;
 
-/// mimalloc keeps freed pages for reuse: with glibc's allocator every large temporary (a
-/// lifted JΨ, FFT buffers) is a fresh mmap whose first touch page-faults, which cost ~0.3 ms of
-/// a 0.9 ms basis update at N = 2000 (measured with `examples/prof_prepare.rs`).
+/// mimalloc keeps freed pages for reuse: with the system allocator every large temporary (a
+/// lifted JΨ, FFT buffers) is a fresh mapping whose first touch page-faults, a measurable
+/// part of a basis update (see `docs/benchmarks.md`).
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
@@ -38,10 +44,12 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 #[pymodule]
 fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    error::register(m)?;
     m.add_class::<operator::PyBlockToeplitz>()?;
-    m.add_function(wrap_pyfunction!(operator::direct_max_len, m)?)?;
-    basis::register(m)?;
+    m.add("METHODS", milc_core::Method::NAMES.to_vec())?;
+    m.add_function(wrap_pyfunction!(ints::check_int, m)?)?;
     ilc::register(m)?;
     plant::register(m)?;
+    terms::register(m)?;
     Ok(())
 }

@@ -1,13 +1,16 @@
 //! `milc._milc.BlockToeplitz`: the core operator behind `milc.BlockToeplitz`.
 
-use milc_core::{BlockToeplitz, CoreError, Method};
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray2, PyReadonlyArray3};
+use milc_core::{BlockToeplitz, Method};
+use numpy::ndarray::Array3;
+use numpy::{IntoPyArray, PyArray2, PyArray3, PyReadonlyArray3, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
 
-use crate::error::PyCoreResult;
+use crate::convert::{lifted_signal, signal_array};
+use crate::error::Result;
+use crate::ints::{int_arg, size_arg};
 
-/// Matrix-free lifted block-Toeplitz operator (IV.1–IV.2). Lifted vectors are flat,
-/// channel-major float64 arrays. Build it through `milc.BlockToeplitz`.
+/// Matrix-free lifted block-Toeplitz operator (IV.1–IV.2). Signals are (n, channels)
+/// float64 arrays. Build it through `milc.BlockToeplitz`.
 #[pyclass(name = "BlockToeplitz", module = "milc._milc", frozen)]
 #[derive(Debug)]
 pub struct PyBlockToeplitz {
@@ -17,20 +20,24 @@ pub struct PyBlockToeplitz {
 #[pymethods]
 impl PyBlockToeplitz {
     #[new]
-    #[pyo3(signature = (markov, n, start=0, method="auto"))]
+    #[pyo3(signature = (markov, n, start=None, method="auto"))]
     fn new(
         py: Python<'_>,
         markov: PyReadonlyArray3<'_, f64>,
-        n: usize,
-        start: i64,
+        n: &Bound<'_, PyAny>,
+        start: Option<&Bound<'_, PyAny>>,
         method: &str,
-    ) -> PyCoreResult<Self> {
+    ) -> Result<Self> {
         let method = Method::parse(method)?;
+        let n = size_arg("n", n, 1)?;
+        let start = match start {
+            Some(s) => int_arg("start", s, i64::MIN as i128, i64::MAX as i128)? as i64,
+            None => 0,
+        };
         let view = markov.as_array();
-        let shape = view.shape().to_vec();
+        let (ny, nu, len) = view.dim();
         let data: Vec<f64> = view.iter().copied().collect();
-        let inner =
-            py.detach(|| BlockToeplitz::new(data, shape[0], shape[1], shape[2], n, start, method))?;
+        let inner = py.detach(|| BlockToeplitz::new(data, ny, nu, len, n, start, method))?;
         Ok(PyBlockToeplitz { inner })
     }
 
@@ -50,15 +57,12 @@ impl PyBlockToeplitz {
     fn start(&self) -> i64 {
         self.inner.start()
     }
-    #[getter]
-    fn len(&self) -> usize {
-        self.inner.len()
-    }
     /// "fft" or "direct": the engine in use.
     #[getter]
     fn method(&self) -> &'static str {
         self.inner.method().name()
     }
+    /// The FFT length, or None for direct convolution.
     #[getter]
     fn fft_len(&self) -> Option<usize> {
         self.inner.fft_len()
@@ -68,37 +72,48 @@ impl PyBlockToeplitz {
         self.inner.nonzero_blocks()
     }
 
-    /// The Markov parameters as given, flat row-major (ny·nu·L,).
-    fn markov_flat<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.inner.markov().to_vec().into_pyarray(py)
+    /// The Markov parameters (ny, nu, L), a new array.
+    fn markov<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        let (ny, nu, len) = (self.inner.ny(), self.inner.nu(), self.inner.len());
+        Array3::from_shape_vec((ny, nu, len), self.inner.markov().to_vec())
+            .expect("ny·nu·L values")
+            .into_pyarray(py)
     }
 
-    /// y = J·u for a signal u of shape (n, nu); returns the lifted output (ny·n,).
+    /// y = J·u for a signal u of shape (n, nu); returns y (n, ny).
     fn apply<'py>(
         &self,
         py: Python<'py>,
-        u: PyReadonlyArray2<'_, f64>,
-    ) -> PyCoreResult<Bound<'py, PyArray1<f64>>> {
-        let u = lifted("u", &u, self.inner.n(), self.inner.nu())?;
+        u: PyReadonlyArrayDyn<'_, f64>,
+    ) -> Result<Bound<'py, PyArray2<f64>>> {
+        let (n, nu, ny) = (self.inner.n(), self.inner.nu(), self.inner.ny());
+        let u = lifted_signal("u", &u, n, nu)?;
         let y = py.detach(|| self.inner.apply(&u))?;
-        Ok(y.into_pyarray(py))
+        Ok(signal_array(py, y, n, ny))
     }
 
-    /// x = Jᵀ·e for a signal e of shape (n, ny); returns the lifted result (nu·n,).
+    /// x = Jᵀ·e for a signal e of shape (n, ny); returns x (n, nu).
     fn apply_transpose<'py>(
         &self,
         py: Python<'py>,
-        e: PyReadonlyArray2<'_, f64>,
-    ) -> PyCoreResult<Bound<'py, PyArray1<f64>>> {
-        let e = lifted("e", &e, self.inner.n(), self.inner.ny())?;
+        e: PyReadonlyArrayDyn<'_, f64>,
+    ) -> Result<Bound<'py, PyArray2<f64>>> {
+        let (n, nu, ny) = (self.inner.n(), self.inner.nu(), self.inner.ny());
+        let e = lifted_signal("e", &e, n, ny)?;
         let x = py.detach(|| self.inner.apply_transpose(&e))?;
-        Ok(x.into_pyarray(py))
+        Ok(signal_array(py, x, n, nu))
     }
 
-    /// The dense lifted matrix, flat row-major ((ny·n)·(nu·n),).
-    fn to_dense_flat<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        let d = py.detach(|| self.inner.to_dense());
-        d.into_pyarray(py)
+    /// The dense lifted matrix (ny·n, nu·n) (IV.2).
+    fn to_dense<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyArray2<f64>>> {
+        let (rows, cols) = (
+            self.inner.ny() * self.inner.n(),
+            self.inner.nu() * self.inner.n(),
+        );
+        let d = py.detach(|| self.inner.try_to_dense())?;
+        Ok(numpy::ndarray::Array2::from_shape_vec((rows, cols), d)
+            .expect("rows·cols values")
+            .into_pyarray(py))
     }
 
     /// The block-diagonal part (off-diagonal blocks dropped), sharing cached spectra.
@@ -107,33 +122,4 @@ impl PyBlockToeplitz {
             inner: self.inner.block_diagonal(),
         }
     }
-
-    /// The same operator with another engine ("auto", "fft" or "direct").
-    fn with_method(&self, py: Python<'_>, method: &str) -> PyCoreResult<Self> {
-        let method = Method::parse(method)?;
-        let inner = py.detach(|| self.inner.with_method(method));
-        Ok(PyBlockToeplitz { inner })
-    }
-}
-
-/// Copy a signal (n, c) into an owned channel-major lifted buffer: the one copy made before
-/// the GIL is released (it also does the lifting, so Python need not transpose first).
-fn lifted(what: &str, x: &PyReadonlyArray2<'_, f64>, n: usize, c: usize) -> PyCoreResult<Vec<f64>> {
-    let view = x.as_array();
-    if view.dim() != (n, c) {
-        return Err(CoreError::Shape {
-            what: what.to_string(),
-            expected: format!("({n}, {c})"),
-            got: format!("{:?}", view.dim()),
-        }
-        .into());
-    }
-    Ok(view.t().iter().copied().collect())
-}
-
-/// The measured crossover: direct convolution while every block has at most this many
-/// coefficients.
-#[pyfunction]
-pub fn direct_max_len() -> usize {
-    milc_core::toeplitz::DIRECT_MAX_LEN
 }

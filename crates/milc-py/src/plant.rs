@@ -1,32 +1,22 @@
-//! `milc._milc.WireBonderCore`: the virtual wire bonder of `milc-plant` behind
-//! `milc.wirebonder.WireBonder`, plus parameter helpers. Errors of `milc-plant` become
-//! `ValueError`s (they name the parameter, argument, axis or sample). The GIL is released
-//! around every simulation.
+//! `milc._milc.Params` and `milc._milc.WireBonderCore`: the virtual wire bonder of
+//! `milc-plant` behind `milc.wirebonder`. `Params` is generated from the plant's parameter
+//! table (`milc_plant::for_each_param!`): names, kinds, defaults, docs and range checks are
+//! the plant's. The GIL is released around every simulation.
 
-use milc_plant::{Coulomb, Fidelity, InputMode, Kind, Params, PlantError, Value, WireBonder};
+use std::collections::hash_map::DefaultHasher;
+use std::hash::{Hash, Hasher};
+use std::path::PathBuf;
+
+use milc_plant::{Coulomb, Fidelity, InputMode, Kind, Params, Value, WireBonder};
 use numpy::ndarray::{Array2, Array3};
-use numpy::{IntoPyArray, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
-use pyo3::exceptions::PyValueError;
+use numpy::{IntoPyArray, PyArray2, PyArray3, PyReadonlyArrayDyn};
+use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyInt};
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyTuple, PyType};
 
-/// A plant error on its way to Python.
-#[derive(Debug)]
-pub struct PyPlantError(pub PlantError);
-
-impl From<PlantError> for PyPlantError {
-    fn from(e: PlantError) -> Self {
-        PyPlantError(e)
-    }
-}
-
-impl From<PyPlantError> for PyErr {
-    fn from(e: PyPlantError) -> PyErr {
-        PyValueError::new_err(e.0.to_string())
-    }
-}
-
-type PlantResult<T> = Result<T, PyPlantError>;
+use crate::convert::contiguous;
+use crate::error::Result;
+use crate::ints::int_arg;
 
 fn value_to_py<'py>(py: Python<'py>, v: Value) -> PyResult<Bound<'py, PyAny>> {
     Ok(match v {
@@ -36,65 +26,198 @@ fn value_to_py<'py>(py: Python<'py>, v: Value) -> PyResult<Bound<'py, PyAny>> {
     })
 }
 
-fn params_to_dict<'py>(py: Python<'py>, p: &Params) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    for &(name, _, _) in Params::FIELDS {
-        if let Some(v) = p.get(name) {
-            d.set_item(name, value_to_py(py, v)?)?;
-        }
+/// A Python value for parameter `name`: bools (Python's or NumPy's), integers, numbers.
+fn py_to_value(name: &str, v: &Bound<'_, PyAny>) -> PyResult<Value> {
+    let ty = v.get_type();
+    let tname = ty.name()?.to_string();
+    let numpy_bool =
+        (tname == "bool_" || tname == "bool") && ty.module()?.to_string().starts_with("numpy");
+    if v.is_instance_of::<PyBool>() || numpy_bool {
+        return Ok(Value::Bool(v.is_truthy()?));
     }
-    Ok(d)
+    if v.is_instance_of::<PyInt>() || (!v.is_instance_of::<PyFloat>() && v.hasattr("__index__")?) {
+        if let Ok(i) = v.call_method0("__index__")?.extract::<i64>() {
+            return Ok(Value::Int(i));
+        }
+        return Ok(Value::Float(v.extract::<f64>()?));
+    }
+    if v.is_instance_of::<PyFloat>() || v.hasattr("__float__")? {
+        return Ok(Value::Float(v.extract::<f64>()?));
+    }
+    Err(PyTypeError::new_err(format!(
+        "parameter {name}: expected a number or a bool, got {tname} {}",
+        v.repr()?
+    )))
 }
 
-fn params_from_dict(d: &Bound<'_, PyDict>) -> PyResult<Params> {
-    let mut p = Params::default();
-    for (k, v) in d.iter() {
-        let name: String = k.extract()?;
-        let value = if v.is_instance_of::<PyBool>() {
-            Value::Bool(v.extract()?)
-        } else if v.is_instance_of::<PyInt>() {
-            Value::Int(v.extract()?)
-        } else {
-            Value::Float(v.extract()?)
-        };
-        p.set(&name, value).map_err(PyPlantError)?;
+fn apply_kwargs(mut p: Params, kwargs: Option<&Bound<'_, PyDict>>) -> Result<Params> {
+    if let Some(kw) = kwargs {
+        for (k, v) in kw.iter() {
+            let name: String = k.extract()?;
+            let value = py_to_value(&name, &v)?;
+            p.set(&name, value)?;
+        }
     }
-    p.validate().map_err(PyPlantError)?;
+    p.validate()?;
     Ok(p)
 }
 
-/// The default (AB383-like, illustrative) parameters as a dict.
-#[pyfunction]
-pub fn plant_default_params(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
-    params_to_dict(py, &Params::default())
-}
-
-/// `{name: (kind, doc)}` of every parameter; kind is "float", "int" or "bool".
-#[pyfunction]
-pub fn plant_param_docs(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
-    let d = PyDict::new(py);
-    for &(name, kind, doc) in Params::FIELDS {
-        let k = match kind {
-            Kind::Float => "float",
-            Kind::Int => "int",
-            Kind::Bool => "bool",
-        };
-        d.set_item(name, (k, doc))?;
+fn kind_name(k: Kind) -> &'static str {
+    match k {
+        Kind::Float => "float",
+        Kind::Int => "int",
+        Kind::Bool => "bool",
     }
-    Ok(d)
 }
 
-/// Parameters from TOML text on top of `base` (unknown names rejected), as a dict.
-#[pyfunction]
-pub fn plant_params_from_toml<'py>(
-    py: Python<'py>,
-    text: &str,
-    base: &Bound<'py, PyDict>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let p = params_from_dict(base)?
-        .override_toml(text)
-        .map_err(PyPlantError)?;
-    params_to_dict(py, &p)
+macro_rules! py_params {
+    ($( #[doc = $doc:literal] $name:ident : $ty:ty = $default:expr ),* $(,)?) => {
+        /// Every parameter of the virtual wire bonder (SI units), immutable.
+        ///
+        /// ``Params()`` are the defaults :data:`milc.wirebonder.AB383_LIKE`: *illustrative*
+        /// values of an AB383-like bonder, physically consistent but not the real machine's
+        /// (those are confidential). ``Params(m1=2.0, flexible_on=False)`` overrides some.
+        /// The rigid model (A.1) uses the masses ``m1, m2, m3``, the rocker geometry
+        /// ``b32y, b32z``, the inertia ``i3xx``, the pivot stiffness ``k_gamma``, the lever
+        /// ``a`` and the tip distance ``l``; motor constants ``kx, ky, kz`` enter in current
+        /// mode (V.2). The ``*_on`` switches act only in the realistic fidelity.
+        ///
+        /// Change values with :meth:`replace` (unknown names are rejected), load them from
+        /// TOML with :meth:`from_toml`; every range is checked on construction (``ValueError``
+        /// naming the parameter). :meth:`fields` lists names, kinds, defaults and docs.
+        #[pyclass(name = "Params", module = "milc.wirebonder", frozen, skip_from_py_object)]
+        #[derive(Debug, Clone)]
+        pub struct PyParams {
+            pub inner: Params,
+        }
+
+        #[pymethods]
+        impl PyParams {
+            $(
+                #[doc = $doc]
+                #[getter]
+                fn $name(&self) -> $ty {
+                    self.inner.$name
+                }
+            )*
+
+            #[new]
+            #[pyo3(signature = (**kwargs))]
+            fn new(kwargs: Option<&Bound<'_, PyDict>>) -> Result<Self> {
+                Ok(PyParams { inner: apply_kwargs(Params::default(), kwargs)? })
+            }
+
+            /// A copy with ``changes`` applied; unknown names and impossible values raise
+            /// ``ValueError``.
+            #[pyo3(signature = (**changes))]
+            fn replace(&self, changes: Option<&Bound<'_, PyDict>>) -> Result<Self> {
+                Ok(PyParams { inner: apply_kwargs(self.inner.clone(), changes)? })
+            }
+
+            /// All parameters as a plain dict, in declaration order.
+            fn as_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+                let d = PyDict::new(py);
+                for &(name, _, _) in Params::FIELDS {
+                    if let Some(v) = self.inner.get(name) {
+                        d.set_item(name, value_to_py(py, v)?)?;
+                    }
+                }
+                Ok(d)
+            }
+
+            /// Parameters from a TOML file of ``name = value`` lines on top of ``base``
+            /// (default :data:`milc.wirebonder.AB383_LIKE`); errors name the file and the
+            /// parameter.
+            #[staticmethod]
+            #[pyo3(signature = (path, base=None))]
+            fn from_toml(path: PathBuf, base: Option<PyRef<'_, Self>>) -> Result<Self> {
+                let base = base.map_or_else(Params::default, |b| b.inner.clone());
+                Ok(PyParams { inner: base.override_toml_file(&path)? })
+            }
+
+            /// The parameters as TOML text (read back by :meth:`from_toml`).
+            fn to_toml(&self) -> String {
+                self.inner.to_toml_string()
+            }
+
+            /// ``(name, kind, default, doc)`` of every parameter; kind is ``"float"``,
+            /// ``"int"`` or ``"bool"``.
+            #[classmethod]
+            fn fields<'py>(cls: &Bound<'py, PyType>) -> PyResult<Vec<Bound<'py, PyTuple>>> {
+                let py = cls.py();
+                let d = Params::default();
+                Params::FIELDS
+                    .iter()
+                    .map(|&(name, kind, doc)| {
+                        let v = value_to_py(py, d.get(name).expect("a known field"))?;
+                        (name, kind_name(kind), v, doc).into_pyobject(py)
+                    })
+                    .collect()
+            }
+
+            fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+                other
+                    .cast::<PyParams>()
+                    .is_ok_and(|o| o.get().inner == self.inner)
+            }
+
+            fn __hash__(&self) -> u64 {
+                let mut h = DefaultHasher::new();
+                for &(name, _, _) in Params::FIELDS {
+                    match self.inner.get(name) {
+                        Some(Value::Float(x)) => (x + 0.0).to_bits().hash(&mut h),
+                        Some(Value::Int(i)) => i.hash(&mut h),
+                        Some(Value::Bool(b)) => b.hash(&mut h),
+                        None => {}
+                    }
+                }
+                h.finish()
+            }
+
+            fn __getnewargs_ex__<'py>(
+                &self,
+                py: Python<'py>,
+            ) -> PyResult<(Bound<'py, PyTuple>, Bound<'py, PyDict>)> {
+                Ok((PyTuple::empty(py), self.as_dict(py)?))
+            }
+
+            fn __repr__(&self) -> String {
+                let d = Params::default();
+                let changed: Vec<String> = Params::FIELDS
+                    .iter()
+                    .filter_map(|&(name, _, _)| {
+                        let v = self.inner.get(name)?;
+                        (Some(v) != d.get(name)).then(|| match v {
+                            Value::Float(x) => format!("{name}={x:?}"),
+                            Value::Int(i) => format!("{name}={i}"),
+                            Value::Bool(b) => {
+                                format!("{name}={}", if b { "True" } else { "False" })
+                            }
+                        })
+                    })
+                    .collect();
+                format!("Params({})", changed.join(", "))
+            }
+        }
+    };
+}
+
+milc_plant::for_each_param!(py_params);
+
+/// Positions `(n, 3)` (time along axis 0) copied row-major, checked by the core.
+fn rows3(what: &str, x: &PyReadonlyArrayDyn<'_, f64>) -> Result<Vec<f64>> {
+    let view = x.as_array();
+    let shape = view.shape();
+    let n = match shape {
+        [n, 3] => *n,
+        [3, n] => *n,
+        [n, ..] => *n,
+        [] => 0,
+    };
+    milc_core::error::check_signal_shape(what, shape, n, 3)?;
+    let data = contiguous(&view);
+    milc_core::error::check_finite_rows(what, &data, 3)?;
+    Ok(data)
 }
 
 /// Core of `milc.wirebonder.WireBonder`. Signals are float64 arrays of shape (n, 3).
@@ -107,20 +230,20 @@ pub struct PyWireBonder {
 #[pymethods]
 impl PyWireBonder {
     #[new]
-    #[pyo3(signature = (params, fidelity="rigid", input="force", seed=0))]
-    fn new(params: &Bound<'_, PyDict>, fidelity: &str, input: &str, seed: u64) -> PyResult<Self> {
-        let p = params_from_dict(params)?;
-        let fid = Fidelity::parse(fidelity).ok_or_else(|| {
-            PyValueError::new_err(format!(
-                "fidelity: expected 'rigid' or 'realistic', got {fidelity:?}"
-            ))
-        })?;
-        let inp = InputMode::parse(input).ok_or_else(|| {
-            PyValueError::new_err(format!(
-                "input: expected 'force' or 'current', got {input:?}"
-            ))
-        })?;
-        let inner = WireBonder::new(p, fid, inp, seed).map_err(PyPlantError)?;
+    #[pyo3(signature = (params, fidelity="rigid", input="force", seed=None))]
+    fn new(
+        params: PyRef<'_, PyParams>,
+        fidelity: &str,
+        input: &str,
+        seed: Option<&Bound<'_, PyAny>>,
+    ) -> Result<Self> {
+        let fid = Fidelity::parse(fidelity)?;
+        let inp = InputMode::parse(input)?;
+        let seed = match seed {
+            Some(s) => int_arg("seed", s, 0, u64::MAX as i128)? as u64,
+            None => 0,
+        };
+        let inner = WireBonder::new(params.inner.clone(), fid, inp, seed)?;
         Ok(PyWireBonder { inner })
     }
 
@@ -143,22 +266,31 @@ impl PyWireBonder {
         self.inner.equilibrium_z()
     }
 
+    /// The plant's physical parameters by name as they act in this fidelity (see
+    /// `milc_plant::Model::physical_parameters`).
+    fn physical_parameters(&self) -> Vec<(&'static str, f64)> {
+        self.inner.model().physical_parameters()
+    }
+
     /// One closed-loop trial: returns (y, e, u), each (n, 3).
     #[allow(clippy::type_complexity)]
     fn run<'py>(
         &self,
         py: Python<'py>,
-        r: PyReadonlyArray2<'_, f64>,
-        f: PyReadonlyArray2<'_, f64>,
-        trial: u64,
-    ) -> PlantResult<(
+        r: PyReadonlyArrayDyn<'_, f64>,
+        f: PyReadonlyArrayDyn<'_, f64>,
+        trial: &Bound<'_, PyAny>,
+    ) -> Result<(
         Bound<'py, PyArray2<f64>>,
         Bound<'py, PyArray2<f64>>,
         Bound<'py, PyArray2<f64>>,
     )> {
-        let r: Vec<f64> = r.as_array().iter().copied().collect();
-        let f: Vec<f64> = f.as_array().iter().copied().collect();
+        let r = rows3("reference", &r)?;
         let n = r.len() / 3;
+        let fv = f.as_array();
+        milc_core::error::check_signal_shape("f", fv.shape(), n, 3)?;
+        let f = contiguous(&fv);
+        let trial = int_arg("trial", trial, 0, u64::MAX as i128)? as u64;
         let t = py.detach(|| self.inner.run(&r, &f, trial))?;
         let shape = |v: Vec<f64>| Array2::from_shape_vec((n, 3), v).expect("n × 3");
         Ok((
@@ -172,20 +304,10 @@ impl PyWireBonder {
     fn simulate_open_loop<'py>(
         &self,
         py: Python<'py>,
-        u: PyReadonlyArray2<'_, f64>,
-        x0: PyReadonlyArray1<'_, f64>,
-    ) -> PlantResult<Bound<'py, PyArray2<f64>>> {
-        let u: Vec<f64> = u.as_array().iter().copied().collect();
-        let x: Vec<f64> = x0.as_array().iter().copied().collect();
-        let mut x0 = [0.0; 6];
-        if x.len() != 6 {
-            return Err(PlantError::InvalidArgument {
-                name: "x0".into(),
-                message: format!("expected 6 values, got {}", x.len()),
-            }
-            .into());
-        }
-        x0.copy_from_slice(&x);
+        u: PyReadonlyArrayDyn<'_, f64>,
+        x0: [f64; 6],
+    ) -> Result<Bound<'py, PyArray2<f64>>> {
+        let u = rows3("u", &u)?;
         let n = u.len() / 3;
         let y = py.detach(|| self.inner.simulate_open_loop(&u, x0))?;
         Ok(Array2::from_shape_vec((n + 1, 3), y)
@@ -193,45 +315,39 @@ impl PyWireBonder {
             .into_pyarray(py))
     }
 
-    /// Markov parameters (3, 3, n) of J0 = S·G linearised at rest at `position` [x, y, z],
-    /// Coulomb friction as `coulomb` ("sliding" or "rest") says.
+    /// Markov parameters (3, 3, n) of J0 = S·G linearised at `position` [x, y, z], Coulomb
+    /// friction as `coulomb` ("sliding" or "rest") says.
     fn process_sensitivity<'py>(
         &self,
         py: Python<'py>,
-        n: usize,
+        n: &Bound<'_, PyAny>,
         position: [f64; 3],
         coulomb: &str,
-    ) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    ) -> Result<Bound<'py, PyArray3<f64>>> {
+        let n = crate::ints::size_arg("n", n, 1)?;
         let pos = nalgebra::Vector3::from(position);
-        let c = coulomb_arg(coulomb)?;
-        let h = py
-            .detach(|| self.inner.process_sensitivity(n, &pos, c))
-            .map_err(PyPlantError)?;
+        let c = Coulomb::parse(coulomb)?;
+        let h = py.detach(|| self.inner.process_sensitivity(n, &pos, c))?;
         Ok(Array3::from_shape_vec((3, 3, n), h)
             .expect("3 × 3 × n")
             .into_pyarray(py))
     }
 
-    /// Spectral radius of the linearised sampled loop at rest at `position`, Coulomb friction
-    /// as `coulomb` says.
-    fn spectral_radius(&self, py: Python<'_>, position: [f64; 3], coulomb: &str) -> PyResult<f64> {
+    /// Spectral radius of the linearised sampled loop at `position`, Coulomb friction as
+    /// `coulomb` says.
+    fn spectral_radius(&self, py: Python<'_>, position: [f64; 3], coulomb: &str) -> Result<f64> {
         let pos = nalgebra::Vector3::from(position);
-        let c = coulomb_arg(coulomb)?;
+        let c = Coulomb::parse(coulomb)?;
         Ok(py.detach(|| self.inner.spectral_radius(&pos, c)))
     }
 }
 
-fn coulomb_arg(s: &str) -> PyResult<Coulomb> {
-    Coulomb::parse(s).ok_or_else(|| {
-        PyValueError::new_err(format!("coulomb: expected 'sliding' or 'rest', got {s:?}"))
-    })
-}
-
-/// Register the plant's classes and functions in `milc._milc`.
+/// Register the plant's classes in `milc._milc`.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyParams>()?;
     m.add_class::<PyWireBonder>()?;
-    m.add_function(wrap_pyfunction!(plant_default_params, m)?)?;
-    m.add_function(wrap_pyfunction!(plant_param_docs, m)?)?;
-    m.add_function(wrap_pyfunction!(plant_params_from_toml, m)?)?;
+    m.add("FIDELITIES", Fidelity::NAMES.to_vec())?;
+    m.add("INPUTS", InputMode::NAMES.to_vec())?;
+    m.add("COULOMB", Coulomb::NAMES.to_vec())?;
     Ok(())
 }

@@ -42,8 +42,11 @@ def select(only: str | Sequence[str] | None) -> list[str]:
     """Experiment names from ``--only`` (comma-separated); ValueError for unknown names."""
     if only is None or only == "" or only == []:
         return list(EXPERIMENTS)
-    names = [s.strip().lower().replace("-", "_").replace(".", "")
-             for s in (only.split(",") if isinstance(only, str) else only) if s.strip()]
+    names = [
+        s.strip().lower().replace("-", "_").replace(".", "")
+        for s in (only.split(",") if isinstance(only, str) else only)
+        if s.strip()
+    ]
     bad = [n for n in names if n not in EXPERIMENTS]
     if bad:
         raise ValueError(f"--only: unknown experiment(s) {bad}; expected some of "
@@ -99,11 +102,13 @@ def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
         "We = we / e_scale² and Wf = wf / f_scale² per axis, with e_scale the feedback-only "
         "max error of the axis and f_scale the peak of the nominal rigid-model feedforward "
         "(Ψ1, or Ψm for currents) on the task",
-        ("- J: the plant's exact process sensitivity J0, linearised for a sliding stage "
-         "(Coulomb friction is a constant force there, learnt by the sign(v) columns)"
-         if cfg["run"]["model"]
-         == "linearised" else "- J: identified from an FRF measured on the plant with "
-         "random-phase multisines while X and Y scan (App. C; the analysis uses the true J0)")
+        (
+            "- J: the plant's exact process sensitivity J0, linearised for a sliding stage "
+            "(Coulomb friction is a constant force there, learnt by the sign(v) columns)"
+            if cfg["run"]["model"] == "linearised"
+            else "- J: identified from an FRF measured on the plant with "
+            "random-phase multisines while X and Y scan (App. C; the analysis uses the true J0)"
+        )
         + " (block-diagonal unless stated); basis time shift 0.5 sample (ZOH) + the plant's "
         "input delay",
         "- plants: `milc.wirebonder.AB383_LIKE` (illustrative values) with the `[plant]` "

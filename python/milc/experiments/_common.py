@@ -7,7 +7,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,8 +16,7 @@ from .. import reference as R
 from .._ilc import BasisILC
 from .._operators import BlockToeplitz
 from .._trials import TrialHistory, run_trials
-from .._wb_basis import basis
-from ..wirebonder import Params, WireBonder
+from ..wirebonder import Params, WireBonder, basis
 from ._config import Config
 
 AXES = ("x", "y", "z")
@@ -146,7 +145,7 @@ class Context:
             name = "psi_m" if wb.input == "current" else "psi1"
             f0 = basis(name, ref, wb.params).feedforward(rigid.true_theta(name))
             self._cache[key] = (e0, np.max(np.abs(f0), axis=0))
-        return self._cache[key]
+        return cast(tuple[NDArray[np.float64], NDArray[np.float64]], self._cache[key])
 
     def weights(self, wb: WireBonder, ref: R.Reference, we: float, wf: float,
                 wdf: float = 0.0) -> tuple[Any, Any, Any]:  # fmt: skip
@@ -161,7 +160,7 @@ class Context:
         if key not in self._cache:
             j0 = wb.process_sensitivity(self.n)
             self._cache[key] = j0 if full else j0.block_diagonal()
-        return self._cache[key]
+        return cast(BlockToeplitz, self._cache[key])
 
     def model_J(self, wb: WireBonder, full: bool = False) -> BlockToeplitz:
         """The learning model J per ``run.model``: the true J0 (``"linearised"``) or J from
@@ -192,7 +191,7 @@ class Context:
                 self._cache[key] = BlockToeplitz.from_frf(
                     frf.freqs_full, frf.on_grid(), self.n, plant.fs, block_diagonal=not full
                 )
-        return self._cache[key]
+        return cast(BlockToeplitz, self._cache[key])
 
     def cached(self, key: Any, fn: Callable[[], Any]) -> Any:
         if key not in self._cache:
@@ -224,7 +223,7 @@ class Context:
             return {"history": h, "plant": wb, "learner": learner, "refs": rs, "analysis": a,
                     "basis_for": bf, "label": label or name}  # fmt: skip
 
-        return self.cached(key, go)
+        return cast(dict[str, Any], self.cached(key, go))
 
     # -- outputs ---------------------------------------------------------------------
     def save_data(self, res: Result, stem: str, **arrays: Any) -> None:

@@ -133,12 +133,12 @@ def _bases(v: Any) -> str | None:
 
 def _shift(v: Any) -> str | None:
     if isinstance(v, str):
-        return None if v == "auto" else "expected \"auto\" or a number of samples"
+        return None if v == "auto" else 'expected "auto" or a number of samples'
     return None if math.isfinite(v) else "expected a finite number of samples"
 
 
 def _profile(v: Any) -> str | None:
-    return None if v in ("poly7", "snap") else "expected \"poly7\" or \"snap\""
+    return None if v in ("poly7", "snap") else 'expected "poly7" or "snap"'
 
 
 def _c(v: Any) -> str | None:
@@ -156,8 +156,12 @@ SCHEMA: dict[str, tuple[Any, Callable[[Any], str | None] | None]] = {
     "run.n": (int, lambda v: None if v >= 200 else "expected an integer >= 200"),
     "run.trials": (int, lambda v: None if v >= 2 else "expected an integer >= 2"),
     "run.progress": (bool, None),
-    "run.model": (str, lambda v: None if v in ("linearised", "identified")
-                  else 'expected "linearised" or "identified"'),
+    "run.model": (
+        str,
+        lambda v: (
+            None if v in ("linearised", "identified") else 'expected "linearised" or "identified"'
+        ),
+    ),
     "reference.distance": (list, _three(_finite)),
     "reference.duration": (list, _three(_pos)),
     "reference.start": (list, _three(_nonneg)),

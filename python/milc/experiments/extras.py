@@ -3,7 +3,10 @@
 
 from __future__ import annotations
 
+from typing import Any, cast
+
 import numpy as np
+from numpy.typing import NDArray
 
 from .._ilc import BasisILC
 from .._trials import run_trials
@@ -15,9 +18,10 @@ def _changing_refs(ctx: Context) -> list:  # type: ignore[type-arg]
     if "iii7_refs" not in ctx._cache:
         wb0 = ctx.plant()
         r = ctx.reference(wb0)
-        ctx._cache["iii7_refs"] = [r] * ctx.trials + [ctx.reference(wb0, s)
-                                                      for s in ctx.changed_scales()]
-    return ctx._cache["iii7_refs"]
+        ctx._cache["iii7_refs"] = [r] * ctx.trials + [
+            ctx.reference(wb0, s) for s in ctx.changed_scales()
+        ]
+    return cast(list[Any], ctx._cache["iii7_refs"])
 
 
 def extra_a(ctx: Context) -> Result:
@@ -37,18 +41,29 @@ def extra_a(ctx: Context) -> Result:
     fig.tight_layout()
     jb = np.max(hb.max_abs_error[m:], axis=0) / hb.max_abs_error[m - 1]
     js = np.max(hs.max_abs_error[m:], axis=0) / hs.max_abs_error[m - 1]
-    ctx.save_fig(res, fig, "fig_extra_a", f"X and Y max errors, normalised by feedback only "
-                 f"({um(e0[:2])}), for basis ILC Ψ3 (o) and standard ILC (s); the setpoint "
-                 f"changes from trial {m + 1} on. Trial {m}: Ψ3 {um(hb.max_abs_error[m - 1, :2])}"
-                 f", standard {um(hs.max_abs_error[m - 1, :2])}; first changed trial: Ψ3 "
-                 f"{um(hb.max_abs_error[m, :2])}, standard {um(hs.max_abs_error[m, :2])}.")
+    ctx.save_fig(
+        res,
+        fig,
+        "fig_extra_a",
+        f"X and Y max errors, normalised by feedback only "
+        f"({um(e0[:2])}), for basis ILC Ψ3 (o) and standard ILC (s); the setpoint "
+        f"changes from trial {m + 1} on. Trial {m}: Ψ3 {um(hb.max_abs_error[m - 1, :2])}"
+        f", standard {um(hs.max_abs_error[m - 1, :2])}; first changed trial: Ψ3 "
+        f"{um(hb.max_abs_error[m, :2])}, standard {um(hs.max_abs_error[m, :2])}.",
+    )
     ctx.save_data(res, "extra_a", standard_max=hs.max_abs_error, basis_max=hb.max_abs_error)
     ch_b, ch_s = hb.max_abs_error[m, :2], hs.max_abs_error[m, :2]
-    res.verdict("standard ILC does not extrapolate: its X/Y error jumps ≥ 3× at the change",
-                np.all(js[:2] >= 3), f"standard worst-after / trial {m} = {fmt(js[:2])} (x/y)")
-    res.verdict("basis ILC (Ψ3) extrapolates better: lower X/Y error than standard ILC on the "
-                "first changed trial", np.all(ch_b < ch_s),
-                f"Ψ3 {um(ch_b)} vs standard {um(ch_s)} (x/y); Ψ3 jump ×{fmt(jb[:2])}")
+    res.verdict(
+        "standard ILC does not extrapolate: its X/Y error jumps ≥ 3× at the change",
+        np.all(js[:2] >= 3),
+        f"standard worst-after / trial {m} = {fmt(js[:2])} (x/y)",
+    )
+    res.verdict(
+        "basis ILC (Ψ3) extrapolates better: lower X/Y error than standard ILC on the "
+        "first changed trial",
+        np.all(ch_b < ch_s),
+        f"Ψ3 {um(ch_b)} vs standard {um(ch_s)} (x/y); Ψ3 jump ×{fmt(jb[:2])}",
+    )
     return res
 
 
@@ -59,8 +74,9 @@ def extra_b(ctx: Context) -> Result:
     convergence."""
     res = Result("extra_b", "Extra (b): block-diagonal J, Wf = 0, strongly coupled stage")
     c = ctx.cfg["extra_b"]
-    params = ctx.params(m2=c["m2"], m3=c["m3"], b32y=c["b32y"], i3xx=c["i3xx"],
-                        mode_cross=c["mode_cross"])
+    params = ctx.params(
+        m2=c["m2"], m3=c["m3"], b32y=c["b32y"], i3xx=c["i3xx"], mode_cross=c["mode_cross"]
+    )
     wb = ctx.plant(params=params)
     r = ctx.reference(wb)
     refs = [r] * c["trials"]
@@ -90,30 +106,44 @@ def extra_b(ctx: Context) -> Result:
         e0 = err[0] if e0 is None else e0
         t = np.arange(1, err.shape[0] + 1)
         for ch in range(3):
-            ax.semilogy(t, err[:, ch] / e0[ch], ["o-", "x--"][k], ms=3, color=f"C{ch}",
-                        label=f"{label} {'xyz'[ch]} (ρ = {a.spectral_radius:.3g})")
+            ax.semilogy(
+                t,
+                err[:, ch] / e0[ch],
+                ["o-", "x--"][k],
+                ms=3,
+                color=f"C{ch}",
+                label=f"{label} {'xyz'[ch]} (ρ = {a.spectral_radius:.3g})",
+            )
     ax.set_xlabel("trial")
     ax.set_ylabel("max |e| / feedback-only")
     ax.grid(True, which="both", lw=0.3)
     ax.legend(fontsize=6, ncol=2)
     fig.tight_layout()
-    ctx.save_fig(res, fig, "fig_extra_b", f"Ψ3 with block-diagonal J on a strongly coupled "
-                 f"stage (m2 = {c['m2']:g} kg, m3 = {c['m3']:g} kg, b32y = {c['b32y']:g} m, I3xx = "
-                 f"{c['i3xx']:g} kg·m², modal cross-coupling {c['mode_cross']:g}; Z error "
-                 f"weighted {c['we_z']:g}× more); ρ(Q − L J0 Ψ) from analyze before trial 1.")
+    ctx.save_fig(
+        res,
+        fig,
+        "fig_extra_b",
+        f"Ψ3 with block-diagonal J on a strongly coupled "
+        f"stage (m2 = {c['m2']:g} kg, m3 = {c['m3']:g} kg, b32y = {c['b32y']:g} m, I3xx = "
+        f"{c['i3xx']:g} kg·m², modal cross-coupling {c['mode_cross']:g}; Z error "
+        f"weighted {c['we_z']:g}× more); ρ(Q − L J0 Ψ) from analyze before trial 1.",
+    )
     (a0, e_0, f0), (a1, e_1, f1) = out.values()
     ctx.save_data(res, "extra_b", rho=np.array([a0.spectral_radius, a1.spectral_radius]),
                   norm=np.array([a0.convergence_norm, a1.convergence_norm]),
                   max_error_wf0=np.zeros(0) if e_0 is None else e_0,
                   max_error_wf=np.zeros(0) if e_1 is None else e_1)  # fmt: skip
 
-    def grows(err, failed):  # type: ignore[no-untyped-def]
+    def grows(err: NDArray[np.float64] | None, failed: str) -> bool:
         return err is None or bool(np.any(err[-1] > 2 * np.min(err, axis=0)))
 
-    def settles(err):  # type: ignore[no-untyped-def]
-        half = err[err.shape[0] // 2:]
-        return err is not None and bool(np.all(err[-1] <= err[0])) and bool(
-            np.all(err[-1] <= 1.1 * np.min(half, axis=0)))
+    def settles(err: NDArray[np.float64] | None) -> bool:
+        if err is None:
+            return False
+        half = err[err.shape[0] // 2 :]
+        return bool(np.all(err[-1] <= err[0])) and bool(
+            np.all(err[-1] <= 1.1 * np.min(half, axis=0))
+        )
 
     res.verdict("analyze predicts divergence before the first trial (Wf = 0: ρ(Q − L J0 Ψ) > 1)",
                 a0.spectral_radius > 1, f"ρ = {a0.spectral_radius:.4g}, "
@@ -150,28 +180,42 @@ def extra_c(ctx: Context) -> Result:
     fig.tight_layout()
     c1, cs = h1.max_abs_error[m - 1], hs.max_abs_error[m - 1]
     a1, as_ = np.max(h1.max_abs_error[m:], axis=0), np.max(hs.max_abs_error[m:], axis=0)
-    ctx.save_fig(res, fig, "fig_extra_c", f"SISO-structured Ψ (nθ = 8, x) vs Ψ1 (nθ = 6, o) on "
-                 f"the realistic plant; the setpoint changes from trial {m + 1} on. Trial {m}: "
-                 f"Ψ1 {um(c1)}, SISO {um(cs)}; worst after: Ψ1 {um(a1)}, SISO {um(as_)}.")
+    ctx.save_fig(
+        res,
+        fig,
+        "fig_extra_c",
+        f"SISO-structured Ψ (nθ = 8, x) vs Ψ1 (nθ = 6, o) on "
+        f"the realistic plant; the setpoint changes from trial {m + 1} on. Trial {m}: "
+        f"Ψ1 {um(c1)}, SISO {um(cs)}; worst after: Ψ1 {um(a1)}, SISO {um(as_)}.",
+    )
     ctx.save_data(res, "extra_c", siso_max=hs.max_abs_error, psi1_max=h1.max_abs_error,
                   siso_theta=hs.theta, psi1_theta=h1.theta)  # fmt: skip
     th1 = dict(zip(h1.names, h1.theta[m], strict=True))
     tru = dict(zip(h1.names, s1["plant"].true_theta("psi1"), strict=True))
     rows = [[f"`{p}`", f"{th[p + '[y]']:.4g}", f"{th[p + '[z]']:.4g}", f"{th1[p]:.4g}",
              f"{tru[p]:.4g}"] for p in ("m3*b32y", "m3*b32z")]  # fmt: skip
-    res.tables.append((f"SISO-structured θ after trial {m} (shared parameters twice)",
-                       md_table(["θ", "[y] row", "[z] row", "Ψ1 (shared)", "plant"], rows)))
-    res.verdict("the SISO structure learns two different values for a parameter it repeats "
-                "(> 5 % apart)", max(gaps.values()) > 0.05,
-                ", ".join(f"{k}: {100 * v:.3g} % apart" for k, v in gaps.items()))
+    res.tables.append(
+        (
+            f"SISO-structured θ after trial {m} (shared parameters twice)",
+            md_table(["θ", "[y] row", "[z] row", "Ψ1 (shared)", "plant"], rows),
+        )
+    )
+    res.verdict(
+        "the SISO structure learns two different values for a parameter it repeats (> 5 % apart)",
+        max(gaps.values()) > 0.05,
+        ", ".join(f"{k}: {100 * v:.3g} % apart" for k, v in gaps.items()),
+    )
     cost_s, cost_1 = (as_ / cs), (a1 / c1)
-    res.verdict("the redundant parameters cost at the setpoint change: SISO's Y/Z errors grow "
-                "more than Ψ1's", np.all(as_[1:] > a1[1:]),
-                f"worst after the change: SISO {um(as_[1:])} vs Ψ1 {um(a1[1:])} (y/z); "
-                f"growth SISO ×{fmt(cost_s[1:])}, Ψ1 ×{fmt(cost_1[1:])}",
-                "on this plant both bases leave errors dominated by what neither models "
-                "(friction, flexible modes, delay: Ψ2/Ψ3 remove most of them), which changes "
-                "little with a ±5 % setpoint; the extra freedom of the SISO structure even fits "
-                "the Z row better")
+    res.verdict(
+        "the redundant parameters cost at the setpoint change: SISO's Y/Z errors grow "
+        "more than Ψ1's",
+        np.all(as_[1:] > a1[1:]),
+        f"worst after the change: SISO {um(as_[1:])} vs Ψ1 {um(a1[1:])} (y/z); "
+        f"growth SISO ×{fmt(cost_s[1:])}, Ψ1 ×{fmt(cost_1[1:])}",
+        "on this plant both bases leave errors dominated by what neither models "
+        "(friction, flexible modes, delay: Ψ2/Ψ3 remove most of them), which changes "
+        "little with a ±5 % setpoint; the extra freedom of the SISO structure even fits "
+        "the Z row better",
+    )
     res.notes.append(f"SISO uses nθ = {len(hs.names)}, Ψ1 nθ = {len(h1.names)}.")
     return res

@@ -7,20 +7,23 @@ error (trial 1, θ0 = 0), like the paper's figures; the SI values are in the cap
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import NDArray
 
 from .. import reference as R
 from .._ilc import BasisILC, NormOptimalILC
-from .._trials import run_trials
+from .._trials import TrialHistory, run_trials
 from ._common import AXES, Context, Result, fmt, md_table, plot_max_errors, pyplot, theta_table, um
 
 PRETTY = {"siso": "Ψ_SISO", "psi1": "Ψ1", "psi2": "Ψ2", "psi3": "Ψ3", "psi4": "Ψ4",
           "psi_m": "Ψm", "psi_l": "Ψl"}  # fmt: skip
 
 
-def converged(h, k: int = 3) -> np.ndarray:  # type: ignore[no-untyped-def]
+def converged(h: TrialHistory, k: int = 3) -> NDArray[np.float64]:
     """Converged max error per axis: the mean of the last ``k`` trials' max |e| (noise)."""
-    return np.mean(h.max_abs_error[-k:], axis=0)
+    return np.asarray(np.mean(h.max_abs_error[-k:], axis=0))
 
 
 def b1(ctx: Context) -> Result:
@@ -83,8 +86,16 @@ def iii2_5(ctx: Context) -> Result:
                      f"{PRETTY[b]}. Feedback only: {um(e0)}; converged (mean of the last 3 "
                      f"trials): {um(conv[b])}.")  # fmt: skip
         a = st["analysis"]
-        rows.append([PRETTY[b], len(h.names), *(f"{v * 1e6:.3g}" for v in conv[b]),
-                     f"{a.cond:.2e}", f"{a.scaled_cond:.2e}", f"{a.spectral_radius:.3g}"])
+        rows.append(
+            [
+                PRETTY[b],
+                len(h.names),
+                *(f"{v * 1e6:.3g}" for v in conv[b]),
+                f"{a.cond:.2e}",
+                f"{a.scaled_cond:.2e}",
+                f"{a.spectral_radius:.3g}",
+            ]
+        )
         ctx.save_data(res, b, max_abs_error=h.max_abs_error, theta=h.theta,
                       names=np.array(h.names))  # fmt: skip
     assert e0 is not None
@@ -166,8 +177,10 @@ def iii6(ctx: Context) -> Result:
         zoom.plot(t, h.e[k][:, c] / scale[c], color=f"C{c}", lw=0.8)
         zoom.set_ylabel(f"trial {k + 1} (zoom)")
         zoom.grid(True, lw=0.3)
-        sec = zoom.secondary_yaxis("right", functions=(lambda v, s=scale[c]: v * s * 1e6,
-                                                       lambda v, s=scale[c]: v / (s * 1e6)))
+        sec = zoom.secondary_yaxis(
+            "right",
+            functions=(lambda v, s=scale[c]: v * s * 1e6, lambda v, s=scale[c]: v / (s * 1e6)),
+        )
         sec.set_ylabel("µm")
     grid[0, 0].legend(fontsize=7, loc="upper right")
     grid[2, 0].set_xlabel("time [ms]")
@@ -206,7 +219,7 @@ def iii7_8(ctx: Context) -> Result:
     for c in range(3):
         base = r.pos[:, c] - r.pos[0, c]
         span = np.max(np.abs(base))
-        for j, rr in enumerate(refs[m - 1:]):
+        for j, rr in enumerate(refs[m - 1 :]):
             axs[c].plot(t, (rr.pos[:, c] - rr.pos[0, c]) / span, lw=0.9,
                         label=f"trial {m + j}")  # fmt: skip
         axs[c].set_ylabel(f"r_{AXES[c]} (norm.)")
@@ -228,8 +241,11 @@ def iii7_8(ctx: Context) -> Result:
                  f"trial {m}: {um(conv)}, worst after the change: {um(after)}.")  # fmt: skip
     ctx.save_data(res, "iii7_8", max_abs_error=h.max_abs_error, theta=h.theta,
                   scales=np.array(ctx.changed_scales()))  # fmt: skip
-    res.verdict("X and Y errors stay small after the change (≤ 3× their converged error)",
-                np.all(jump[:2] <= 3), f"worst-after / trial {m} = {fmt(jump)} (x/y/z)")
+    res.verdict(
+        "X and Y errors stay small after the change (≤ 3× their converged error)",
+        np.all(jump[:2] <= 3),
+        f"worst-after / trial {m} = {fmt(jump)} (x/y/z)",
+    )
     res.verdict("the Z error jumps after the change (≥ 2×, more than X and Y)",
                 jump[2] >= 2 and jump[2] > jump[:2].max(),
                 f"Z: {um(conv[2])} → {um(after[2])} (×{jump[2]:.3g}); X/Y ×{fmt(jump[:2])}",
@@ -249,12 +265,14 @@ def iii7_8(ctx: Context) -> Result:
                     "is no jump to recover from; trial-to-trial changes of this size are the "
                     "plant's noise and quantisation")  # fmt: skip
         g = E[m + 3] / E[m + 2]
-        res.verdict(f"at trial {m + 4} only the X and Y setpoints change, yet Z is affected "
-                    "more than X and Y (coupling)", g[2] > g[:2].max() and g[2] > 1.1,
-                    f"trial {m + 4} / trial {m + 3}: ×{fmt(g)} (x/y/z); Z {um(z11)} → "
-                    f"{um(z12)}",
-                    "the coupling terms p, q, v, w are in Ψ3 with their exact physical "
-                    "structure, so the learnt coupling extrapolates to new X/Y setpoints")
+        res.verdict(
+            f"at trial {m + 4} only the X and Y setpoints change, yet Z is affected "
+            "more than X and Y (coupling)",
+            g[2] > g[:2].max() and g[2] > 1.1,
+            f"trial {m + 4} / trial {m + 3}: ×{fmt(g)} (x/y/z); Z {um(z11)} → {um(z12)}",
+            "the coupling terms p, q, v, w are in Ψ3 with their exact physical "
+            "structure, so the learnt coupling extrapolates to new X/Y setpoints",
+        )
     return res
 
 
@@ -293,7 +311,7 @@ def iii9(ctx: Context) -> Result:
     return res
 
 
-def _no_ilc(ctx: Context, refs):  # type: ignore[no-untyped-def]
+def _no_ilc(ctx: Context, refs: Sequence[R.Reference]) -> TrialHistory:
     wb = ctx.plant()
     w = ctx.cfg["weights"]
     We, Wf, Wdf = ctx.weights(wb, refs[0], w["we"], w["wf"], w["wdf"])
@@ -363,16 +381,22 @@ def v2(ctx: Context) -> Result:
                                  "Ψl (r̈y = c·r̈γ)"], rows)))  # fmt: skip
     dep = sl["analysis"].dependent
     cols = sorted(sl["history"].names.index(nm) + 1 for g in dep for nm in g)
-    res.verdict("with r̈y = c·r̈γ, analyze finds columns 3, 6, 8 and 9 of Ψl nearly dependent "
-                "(V.5)", cols == [3, 6, 8, 9], f"nearly dependent groups {dep} = columns "
-                f"{cols}; cond(A) columns scaled {sl['analysis'].scaled_cond:.2g}")
+    res.verdict(
+        "with r̈y = c·r̈γ, analyze finds columns 3, 6, 8 and 9 of Ψl nearly dependent (V.5)",
+        cols == [3, 6, 8, 9],
+        f"nearly dependent groups {dep} = columns "
+        f"{cols}; cond(A) columns scaled {sl['analysis'].scaled_cond:.2g}",
+    )
     depm = sm["analysis"].dependent
-    res.verdict("Ψm keeps A well conditioned when r̈y = c·r̈γ (the paper's argument for Ψm, "
-                "V.5)", not depm, f"analyze: nearly dependent {depm or 'none'}, cond(A) "
-                f"columns scaled {sm['analysis'].scaled_cond:.2g}",
-                "with q ≈ r̈γ and w ≈ r̈y (V.5), Ψm's m3·b32z column ≈ (1/c)·(m2+m3 column) "
-                "+ c·(I column), so Ψm loses excitation too — as the paper's own Table V.1 "
-                "(Ψm's Y mass ×891) shows")
+    res.verdict(
+        "Ψm keeps A well conditioned when r̈y = c·r̈γ (the paper's argument for Ψm, V.5)",
+        not depm,
+        f"analyze: nearly dependent {depm or 'none'}, cond(A) "
+        f"columns scaled {sm['analysis'].scaled_cond:.2g}",
+        "with q ≈ r̈γ and w ≈ r̈y (V.5), Ψm's m3·b32z column ≈ (1/c)·(m2+m3 column) "
+        "+ c·(I column), so Ψm loses excitation too — as the paper's own Table V.1 "
+        "(Ψm's Y mass ×891) shows",
+    )
     res.notes.append(f"Nearly dependent columns of Ψl (analyze): {dep or 'none'}; of Ψm: "
                      f"{sm['analysis'].dependent or 'none'}.")  # fmt: skip
     plt = pyplot()
@@ -385,8 +409,13 @@ def v2(ctx: Context) -> Result:
         axs[k].grid(True, lw=0.3)
     axs[2].set_xlabel("time [ms]")
     fig.tight_layout()
-    ctx.save_fig(res, fig, "fig_v1", f"Fig. V.1: references with r̈y = c·r̈γ, c = {c['c']:g} "
-                 f"(z moves {1e3 * (prop.pos[-1, 2] - prop.pos[0, 2]):.3g} mm), normalised.")
+    ctx.save_fig(
+        res,
+        fig,
+        "fig_v1",
+        f"Fig. V.1: references with r̈y = c·r̈γ, c = {c['c']:g} "
+        f"(z moves {1e3 * (prop.pos[-1, 2] - prop.pos[0, 2]):.3g} mm), normalised.",
+    )
     fig, ax = plt.subplots(figsize=(5.5, 3.4))
     e0 = hm.max_abs_error[0]
     plot_max_errors(ax, hm, e0, "o-", "Ψm ")
@@ -401,26 +430,39 @@ def v2(ctx: Context) -> Result:
                   theta_m=hm.theta, theta_l=hl.theta,
                   cond=np.array([a.cond for a in conds]),
                   scaled_cond=np.array([a.scaled_cond for a in conds]))  # fmt: skip
-    res.verdict("the errors still converge with both Ψm and Ψl (converged ≤ 20 % of "
-                "feedback-only on every axis)", np.all(cm <= 0.2 * e0) and np.all(cl <= 0.2 * e0),
-                f"Ψm {fmt(cm / e0)}, Ψl {fmt(cl / e0)} of feedback-only (x/y/z)")
+    res.verdict(
+        "the errors still converge with both Ψm and Ψl (converged ≤ 20 % of "
+        "feedback-only on every axis)",
+        np.all(cm <= 0.2 * e0) and np.all(cl <= 0.2 * e0),
+        f"Ψm {fmt(cm / e0)}, Ψl {fmt(cl / e0)} of feedback-only (x/y/z)",
+    )
     rat = cl / cm
-    res.verdict("Ψm and Ψl perform similarly (converged errors within a factor 2)",
-                np.all((rat >= 0.5) & (rat <= 2)), f"Ψl/Ψm {fmt(rat)} (x/y/z)")
+    res.verdict(
+        "Ψm and Ψl perform similarly (converged errors within a factor 2)",
+        np.all((rat >= 0.5) & (rat <= 2)),
+        f"Ψl/Ψm {fmt(rat)} (x/y/z)",
+    )
     mx = np.array(phys["Mass x"][1:]) / phys["Mass x"][0]
-    res.verdict("the X mass is unaffected (within 5 % of Ψ3's)", np.all(np.abs(mx - 1) <= 0.05),
-                f"Ψm {mx[0]:.4g}, Ψl {mx[1]:.4g} (paper: 1.01, 1.004)")
+    res.verdict(
+        "the X mass is unaffected (within 5 % of Ψ3's)",
+        np.all(np.abs(mx - 1) <= 0.05),
+        f"Ψm {mx[0]:.4g}, Ψl {mx[1]:.4g} (paper: 1.01, 1.004)",
+    )
     yz = np.array([phys[k][1:] for k in ("Mass y", "Inertia z")]) / np.array(
-        [[phys[k][0]] for k in ("Mass y", "Inertia z")])
+        [[phys[k][0]] for k in ("Mass y", "Inertia z")]
+    )
     res.verdict("the learnt Y mass and Z inertia are far off their physical values (ratio "
                 "outside [0.5, 2], sign included; "
                 "both parametrisations; paper ×891–×6904)", np.all((yz < 0.5) | (yz > 2)),
                 f"Y mass Ψm ×{yz[0, 0]:.4g}, Ψl ×{yz[0, 1]:.4g}; Z inertia Ψm ×{yz[1, 0]:.4g}, "
                 f"Ψl ×{yz[1, 1]:.4g}")  # fmt: skip
     sc = [a.scaled_cond for a in conds]
-    res.verdict("cond(A) grows: Ψ3 (r̈y ≠ c·r̈γ) < Ψm < Ψl (r̈y = c·r̈γ), columns scaled",
-                sc[0] < sc[1] < sc[2], f"{sc[0]:.1e} < {sc[1]:.1e} < {sc[2]:.1e} (unscaled "
-                f"{', '.join(f'{a.cond:.1e}' for a in conds)}; paper 1e5, 6e8, 2e10)")
+    res.verdict(
+        "cond(A) grows: Ψ3 (r̈y ≠ c·r̈γ) < Ψm < Ψl (r̈y = c·r̈γ), columns scaled",
+        sc[0] < sc[1] < sc[2],
+        f"{sc[0]:.1e} < {sc[1]:.1e} < {sc[2]:.1e} (unscaled "
+        f"{', '.join(f'{a.cond:.1e}' for a in conds)}; paper 1e5, 6e8, 2e10)",
+    )
     return res
 
 
@@ -437,7 +479,7 @@ def d1_2(ctx: Context) -> Result:
     We, Wf, Wdf = ctx.weights(wb, r, bw["we"], bw["wf"])
     ey = np.zeros((grid.size, grid.size))
     ez = np.zeros_like(ey)
-    from tqdm import tqdm  # type: ignore[import-untyped]
+    from tqdm import tqdm
 
     bar = tqdm(total=grid.size**2, disable=not ctx.progress, desc="D.1 sweep", unit="run")
     p = wb.params
@@ -461,9 +503,14 @@ def d1_2(ctx: Context) -> Result:
         ax.set_ylabel("Ky error in the basis [%]")
         fig.colorbar(im, ax=ax, label=f"max |e_{name}| after convergence [µm]")
         fig.tight_layout()
-        ctx.save_fig(res, fig, f"fig_{fig_no.replace('.', '')}", f"Fig. {fig_no}: {name.upper()} "
-                     f"max error after {c['trials']} trials (rigid plant, currents, Ψm with "
-                     f"mis-set Ky, Kz; We = {bw['we']:g}, Wf = {bw['wf']:g} normalised).")
+        ctx.save_fig(
+            res,
+            fig,
+            f"fig_{fig_no.replace('.', '')}",
+            f"Fig. {fig_no}: {name.upper()} "
+            f"max error after {c['trials']} trials (rigid plant, currents, Ψm with "
+            f"mis-set Ky, Kz; We = {bw['we']:g}, Wf = {bw['wf']:g} normalised).",
+        )
     ctx.save_data(res, "d1_2", grid=grid, max_error_y=ey, max_error_z=ez)
     diag = np.diag(ey) + np.diag(ez)
     mid = grid.size // 2
@@ -477,10 +524,13 @@ def d1_2(ctx: Context) -> Result:
     gaps = np.unique(np.round(gap, 9))
     means = np.array([tot[np.isclose(gap, g)].mean() for g in gaps])
     mono = np.all(np.diff(means) > 0)
-    res.verdict("the error grows with the difference of the percentages (mean error increases "
-                "with |ΔKy − ΔKz|)", mono, "mean |e_y|+|e_z| by gap "
-                + ", ".join(f"{100 * g:.0f} %: {v * 1e6:.3g} µm" for g, v in zip(gaps, means,
-                                                                                 strict=True)))
+    res.verdict(
+        "the error grows with the difference of the percentages (mean error increases "
+        "with |ΔKy − ΔKz|)",
+        mono,
+        "mean |e_y|+|e_z| by gap "
+        + ", ".join(f"{100 * g:.0f} %: {v * 1e6:.3g} µm" for g, v in zip(gaps, means, strict=True)),
+    )
     emax = max(ey.max(), ez.max())
     res.verdict("the max errors stay small (≤ 0.15 µm over the whole grid, as in the paper)",
                 emax <= 0.15e-6, f"max over the grid {um(emax)} (Y {um(ey.max())}, Z "

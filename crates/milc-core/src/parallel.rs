@@ -1,0 +1,100 @@
+//! The persistent worker pool shared by long products, and the thread-count rules.
+//!
+//! Long FFT products spread their channel transforms, and basis problems their column
+//! products, over the calling thread and the pool's workers. Small problems stay on the
+//! calling thread: waking a worker costs more than it saves (the thresholds are measured by
+//! the benchmarks in `docs/benchmarks.md`).
+
+/// The number of cores this process may use.
+pub fn available_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |v| v.get())
+}
+
+/// Lifted samples of work (e.g. `nθ·ny·n` for the `nθ` column products of a basis) below
+/// which a batch of products runs on the calling thread alone.
+pub const PARALLEL_MIN_WORK: usize = 1 << 18;
+
+/// Threads for a batch of `work` lifted samples: 1 below [`PARALLEL_MIN_WORK`], else every
+/// core.
+pub fn threads_for_work(work: usize) -> usize {
+    if work < PARALLEL_MIN_WORK {
+        1
+    } else {
+        available_threads()
+    }
+}
+
+/// The workers that share products with the calling thread: one fewer than the cores, so
+/// that caller and workers never outnumber them. They persist, so their per-thread
+/// workspaces stay warm between calls (fresh scoped threads paid for new buffers each time).
+///
+/// `None` in a child forked after the pool was built (Python's `multiprocessing` forks by
+/// default on Linux): the child has the pool's handle but not its threads, and waiting for
+/// them would hang, so products there run on the calling thread.
+pub(crate) fn pool() -> Option<&'static rayon::ThreadPool> {
+    static POOL: std::sync::OnceLock<(u32, rayon::ThreadPool)> = std::sync::OnceLock::new();
+    let (pid, pool) = POOL.get_or_init(|| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(available_threads().saturating_sub(1).max(1))
+            .thread_name(|i| format!("milc-worker-{i}"))
+            .build()
+            .expect("a thread pool of at least one thread");
+        (std::process::id(), pool)
+    });
+    (*pid == std::process::id()).then_some(pool)
+}
+
+/// Apply `f` to every item, on the calling thread or on it and up to `threads − 1` of the
+/// pool's workers. Items are handed out one at a time from a shared queue, so a worker that
+/// wakes late takes fewer of them instead of holding the caller up.
+pub(crate) fn run_spread<T: Send, F: Fn(T) + Sync>(items: Vec<T>, threads: usize, f: F) {
+    let t = threads.min(items.len()).max(1);
+    let pool = match pool() {
+        Some(p) if t > 1 => p,
+        _ => {
+            items.into_iter().for_each(f);
+            return;
+        }
+    };
+    let queue = std::sync::Mutex::new(items.into_iter());
+    let drain = || loop {
+        let next = queue.lock().map(|mut q| q.next()).unwrap_or(None);
+        match next {
+            Some(item) => f(item),
+            None => break,
+        }
+    };
+    let drain = &drain;
+    pool.in_place_scope(|s| {
+        for _ in 1..t {
+            s.spawn(move |_| drain());
+        }
+        drain();
+    });
+}
+
+/// `(0..count).map(f)` spread over up to `threads` threads (the calling one and the pool's
+/// workers), results in order.
+pub(crate) fn par_map<T: Send, F: Fn(usize) -> T + Sync>(
+    count: usize,
+    threads: usize,
+    f: F,
+) -> Vec<T> {
+    let t = threads.min(count).max(1);
+    let pool = match pool() {
+        Some(p) if t > 1 => p,
+        _ => return (0..count).map(f).collect(),
+    };
+    let mut parts: Vec<Vec<(usize, T)>> = (0..t).map(|_| Vec::new()).collect();
+    let f = &f;
+    let (first, rest) = parts.split_first_mut().expect("t >= 2 parts");
+    pool.in_place_scope(|s| {
+        for (w, part) in rest.iter_mut().enumerate() {
+            s.spawn(move |_| *part = (w + 1..count).step_by(t).map(|c| (c, f(c))).collect());
+        }
+        *first = (0..count).step_by(t).map(|c| (c, f(c))).collect();
+    });
+    let mut all: Vec<(usize, T)> = parts.into_iter().flatten().collect();
+    all.sort_by_key(|(c, _)| *c);
+    all.into_iter().map(|(_, v)| v).collect()
+}

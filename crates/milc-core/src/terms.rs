@@ -1,0 +1,786 @@
+//! Terms: small expressions over the signals of a reference, and bases evaluated from them.
+//!
+//! A basis column puts one *term* on each input row (II.8): `f = Ψθ` with
+//! `Ψ[:, row, k] = term_{k,row}(r)`. A term is an expression in this grammar:
+//!
+//! ```text
+//! expr    := product (('+' | '-') product)*
+//! product := unary (('*' | '/') unary)*
+//! unary   := ('-' | '+') unary | power
+//! power   := atom (('^' | '**') unary)?        exponent: a scalar (number or constant)
+//! atom    := number | name | name '(' expr ')' | '(' expr ')'
+//! ```
+//!
+//! Functions: `sign` (0 at 0), `abs`, `sin`, `cos`, `tanh`, `exp`, `sqrt`. Names are the
+//! signals and constants of a [`Scope`]: for a reference with channel names `x, y, …` the
+//! derivatives `pos_x, vel_x, acc_x, jerk_x, snap_x, …` (see [`Scope::from_derivatives`]),
+//! plus named signals and constants the caller adds, plus a basis's definitions (derived
+//! signals such as a pivot angle, evaluated in order). Examples: `acc_x`, `vel_y^2`,
+//! `sign(vel_y)`, `-9.81*pos_gamma`, `acc_y*cos(pos_gamma) + g*sin(pos_gamma)`.
+
+use std::collections::HashMap;
+
+use crate::error::{CoreError, Result};
+
+/// Functions a term may call.
+pub const FUNCTIONS: [&str; 7] = ["sign", "abs", "sin", "cos", "tanh", "exp", "sqrt"];
+
+/// The derivative orders a reference provides, in order 0..4.
+pub const ORDERS: [&str; 5] = ["pos", "vel", "acc", "jerk", "snap"];
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Op {
+    Add,
+    Sub,
+    Mul,
+    Div,
+    Pow,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Node {
+    Num(f64),
+    Var(String),
+    Neg(Box<Node>),
+    Bin(Op, Box<Node>, Box<Node>),
+    Call(usize, Box<Node>),
+}
+
+/// A parsed term (see the module docs for the grammar).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Term {
+    text: String,
+    root: Node,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Tok {
+    Num(f64),
+    Name(String),
+    Sym(char),
+    Pow,
+    End,
+}
+
+struct Parser<'a> {
+    text: &'a str,
+    toks: Vec<(Tok, usize)>,
+    at: usize,
+}
+
+fn is_name_start(c: char) -> bool {
+    c.is_ascii_alphabetic() || c == '_'
+}
+
+fn is_name_char(c: char) -> bool {
+    c.is_ascii_alphanumeric() || c == '_'
+}
+
+/// True when `name` can be written in a term (letters, digits and `_`, not starting with a
+/// digit, not a function name).
+pub fn is_name(name: &str) -> bool {
+    let mut cs = name.chars();
+    cs.next().is_some_and(is_name_start) && cs.all(is_name_char) && !FUNCTIONS.contains(&name)
+}
+
+fn tokenize(text: &str) -> Result<Vec<(Tok, usize)>> {
+    let err = |pos: usize, msg: &str| {
+        CoreError::InvalidArgument(format!("term {text:?}: {msg} at position {pos}"))
+    };
+    let b: Vec<char> = text.chars().collect();
+    let mut toks = Vec::new();
+    let mut i = 0;
+    while i < b.len() {
+        let c = b[i];
+        if c.is_whitespace() {
+            i += 1;
+        } else if c.is_ascii_digit()
+            || (c == '.' && b.get(i + 1).is_some_and(|d| d.is_ascii_digit()))
+        {
+            let s = i;
+            while i < b.len() && (b[i].is_ascii_digit() || b[i] == '.') {
+                i += 1;
+            }
+            if i < b.len() && (b[i] == 'e' || b[i] == 'E') {
+                let mut j = i + 1;
+                if j < b.len() && (b[j] == '+' || b[j] == '-') {
+                    j += 1;
+                }
+                if j < b.len() && b[j].is_ascii_digit() {
+                    i = j;
+                    while i < b.len() && b[i].is_ascii_digit() {
+                        i += 1;
+                    }
+                }
+            }
+            let lit: String = b[s..i].iter().collect();
+            let v: f64 = lit
+                .parse()
+                .map_err(|_| err(s, &format!("bad number {lit:?}")))?;
+            toks.push((Tok::Num(v), s));
+        } else if is_name_start(c) {
+            let s = i;
+            while i < b.len() && is_name_char(b[i]) {
+                i += 1;
+            }
+            toks.push((Tok::Name(b[s..i].iter().collect()), s));
+        } else if c == '*' && b.get(i + 1) == Some(&'*') {
+            toks.push((Tok::Pow, i));
+            i += 2;
+        } else if c == '^' {
+            toks.push((Tok::Pow, i));
+            i += 1;
+        } else if "+-*/()".contains(c) {
+            toks.push((Tok::Sym(c), i));
+            i += 1;
+        } else {
+            return Err(err(i, &format!("unexpected character {c:?}")));
+        }
+    }
+    toks.push((Tok::End, b.len()));
+    Ok(toks)
+}
+
+impl Parser<'_> {
+    fn peek(&self) -> &Tok {
+        &self.toks[self.at].0
+    }
+    fn pos(&self) -> usize {
+        self.toks[self.at].1
+    }
+    fn next(&mut self) -> Tok {
+        let t = self.toks[self.at].0.clone();
+        if self.at + 1 < self.toks.len() {
+            self.at += 1;
+        }
+        t
+    }
+    fn fail(&self, msg: &str) -> CoreError {
+        let pos = self.pos();
+        let at = if matches!(self.peek(), Tok::End) {
+            "at the end".to_string()
+        } else {
+            format!("at position {pos}")
+        };
+        CoreError::InvalidArgument(format!("term {:?}: {msg} {at}", self.text))
+    }
+    fn expr(&mut self) -> Result<Node> {
+        let mut lhs = self.product()?;
+        loop {
+            let op = match self.peek() {
+                Tok::Sym('+') => Op::Add,
+                Tok::Sym('-') => Op::Sub,
+                _ => return Ok(lhs),
+            };
+            self.next();
+            lhs = Node::Bin(op, Box::new(lhs), Box::new(self.product()?));
+        }
+    }
+    fn product(&mut self) -> Result<Node> {
+        let mut lhs = self.unary()?;
+        loop {
+            let op = match self.peek() {
+                Tok::Sym('*') => Op::Mul,
+                Tok::Sym('/') => Op::Div,
+                _ => return Ok(lhs),
+            };
+            self.next();
+            lhs = Node::Bin(op, Box::new(lhs), Box::new(self.unary()?));
+        }
+    }
+    fn unary(&mut self) -> Result<Node> {
+        match self.peek() {
+            Tok::Sym('-') => {
+                self.next();
+                Ok(Node::Neg(Box::new(self.unary()?)))
+            }
+            Tok::Sym('+') => {
+                self.next();
+                self.unary()
+            }
+            _ => self.power(),
+        }
+    }
+    fn power(&mut self) -> Result<Node> {
+        let base = self.atom()?;
+        if matches!(self.peek(), Tok::Pow) {
+            self.next();
+            let exp = self.unary()?;
+            return Ok(Node::Bin(Op::Pow, Box::new(base), Box::new(exp)));
+        }
+        Ok(base)
+    }
+    fn atom(&mut self) -> Result<Node> {
+        match self.peek().clone() {
+            Tok::Num(v) => {
+                self.next();
+                Ok(Node::Num(v))
+            }
+            Tok::Name(name) => {
+                self.next();
+                if matches!(self.peek(), Tok::Sym('(')) {
+                    let Some(f) = FUNCTIONS.iter().position(|&g| g == name) else {
+                        return Err(CoreError::InvalidArgument(format!(
+                            "term {:?}: unknown function {name:?}; functions are {FUNCTIONS:?}",
+                            self.text
+                        )));
+                    };
+                    self.next();
+                    let arg = self.expr()?;
+                    if !matches!(self.peek(), Tok::Sym(')')) {
+                        return Err(self.fail("expected ')'"));
+                    }
+                    self.next();
+                    return Ok(Node::Call(f, Box::new(arg)));
+                }
+                if FUNCTIONS.contains(&name.as_str()) {
+                    return Err(CoreError::InvalidArgument(format!(
+                        "term {:?}: {name:?} is a function: write {name}(…)",
+                        self.text
+                    )));
+                }
+                Ok(Node::Var(name))
+            }
+            Tok::Sym('(') => {
+                self.next();
+                let e = self.expr()?;
+                if !matches!(self.peek(), Tok::Sym(')')) {
+                    return Err(self.fail("expected ')'"));
+                }
+                self.next();
+                Ok(e)
+            }
+            _ => Err(self.fail("expected a number, a name, a function call or '('")),
+        }
+    }
+}
+
+/// A value during evaluation: a scalar, or one value per sample.
+#[derive(Debug, Clone)]
+enum Val {
+    S(f64),
+    V(Vec<f64>),
+}
+
+fn map1(v: Val, f: impl Fn(f64) -> f64) -> Val {
+    match v {
+        Val::S(a) => Val::S(f(a)),
+        Val::V(mut a) => {
+            a.iter_mut().for_each(|x| *x = f(*x));
+            Val::V(a)
+        }
+    }
+}
+
+fn map2(a: Val, b: Val, f: impl Fn(f64, f64) -> f64) -> Val {
+    match (a, b) {
+        (Val::S(x), Val::S(y)) => Val::S(f(x, y)),
+        (Val::V(mut x), Val::S(y)) => {
+            x.iter_mut().for_each(|v| *v = f(*v, y));
+            Val::V(x)
+        }
+        (Val::S(x), Val::V(mut y)) => {
+            y.iter_mut().for_each(|v| *v = f(x, *v));
+            Val::V(y)
+        }
+        (Val::V(mut x), Val::V(y)) => {
+            x.iter_mut().zip(&y).for_each(|(v, w)| *v = f(*v, *w));
+            Val::V(x)
+        }
+    }
+}
+
+fn sign(x: f64) -> f64 {
+    if x > 0.0 {
+        1.0
+    } else if x < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+impl Term {
+    /// Parse `text`; the error says what was expected where.
+    pub fn parse(text: &str) -> Result<Term> {
+        if text.trim().is_empty() {
+            return Err(CoreError::InvalidArgument(
+                "term: empty; expected an expression such as \"acc_x\"".into(),
+            ));
+        }
+        let toks = tokenize(text)?;
+        let mut p = Parser { text, toks, at: 0 };
+        let root = p.expr()?;
+        if !matches!(p.peek(), Tok::End) {
+            return Err(p.fail("expected an operator"));
+        }
+        Ok(Term {
+            text: text.to_string(),
+            root,
+        })
+    }
+
+    /// The text the term was parsed from.
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+
+    /// The names the term refers to (distinct, in order of appearance).
+    pub fn names(&self) -> Vec<String> {
+        fn walk(n: &Node, out: &mut Vec<String>) {
+            match n {
+                Node::Num(_) => {}
+                Node::Var(s) => {
+                    if !out.contains(s) {
+                        out.push(s.clone());
+                    }
+                }
+                Node::Neg(a) | Node::Call(_, a) => walk(a, out),
+                Node::Bin(_, a, b) => {
+                    walk(a, out);
+                    walk(b, out);
+                }
+            }
+        }
+        let mut out = Vec::new();
+        walk(&self.root, &mut out);
+        out
+    }
+
+    fn eval(&self, node: &Node, scope: &Scope<'_>) -> Result<Val> {
+        Ok(match node {
+            Node::Num(v) => Val::S(*v),
+            Node::Var(name) => match scope.lookup(name) {
+                Some(Lookup::Constant(v)) => Val::S(v),
+                Some(Lookup::Signal(s)) => Val::V(s.to_vec()),
+                None => return Err(scope.unknown(&self.text, name)),
+            },
+            Node::Neg(a) => map1(self.eval(a, scope)?, |x| -x),
+            Node::Call(f, a) => {
+                let v = self.eval(a, scope)?;
+                match FUNCTIONS[*f] {
+                    "sign" => map1(v, sign),
+                    "abs" => map1(v, f64::abs),
+                    "sin" => map1(v, f64::sin),
+                    "cos" => map1(v, f64::cos),
+                    "tanh" => map1(v, f64::tanh),
+                    "exp" => map1(v, f64::exp),
+                    _ => map1(v, f64::sqrt),
+                }
+            }
+            Node::Bin(op, a, b) => {
+                let (x, y) = (self.eval(a, scope)?, self.eval(b, scope)?);
+                match op {
+                    Op::Add => map2(x, y, |p, q| p + q),
+                    Op::Sub => map2(x, y, |p, q| p - q),
+                    Op::Mul => map2(x, y, |p, q| p * q),
+                    Op::Div => map2(x, y, |p, q| p / q),
+                    Op::Pow => {
+                        let Val::S(e) = y else {
+                            return Err(CoreError::InvalidArgument(format!(
+                                "term {:?}: an exponent must be a number or a constant, not a \
+                                 signal",
+                                self.text
+                            )));
+                        };
+                        if e.fract() == 0.0 && e.abs() <= 64.0 {
+                            let k = e as i32;
+                            map1(x, |v| v.powi(k))
+                        } else {
+                            map1(x, |v| v.powf(e))
+                        }
+                    }
+                }
+            }
+        })
+    }
+
+    /// The term's `n` samples in `scope` (a constant term is broadcast). `what` names the
+    /// term in a non-finite error, e.g. `column "kvx", row "fx"`.
+    pub fn evaluate(&self, scope: &Scope<'_>, what: &str) -> Result<Vec<f64>> {
+        let v = match self.eval(&self.root, scope)? {
+            Val::S(c) => vec![c; scope.n],
+            Val::V(v) => v,
+        };
+        if let Some(t) = v.iter().position(|x| !x.is_finite()) {
+            return Err(CoreError::NonFinite {
+                what: format!("term {:?}{what}", self.text),
+                at: format!("sample {t}"),
+                value: v[t],
+            });
+        }
+        Ok(v)
+    }
+
+    /// The term's value when every name it uses is a constant of `scope`.
+    pub fn evaluate_scalar(&self, scope: &Scope<'_>) -> Result<f64> {
+        match self.eval(&self.root, scope)? {
+            Val::S(c) if c.is_finite() => Ok(c),
+            Val::S(c) => Err(CoreError::NonFinite {
+                what: format!("term {:?}", self.text),
+                at: "its value".into(),
+                value: c,
+            }),
+            Val::V(_) => Err(CoreError::InvalidArgument(format!(
+                "term {:?}: expected a constant expression, got one over signals",
+                self.text
+            ))),
+        }
+    }
+}
+
+enum Lookup<'s> {
+    Constant(f64),
+    Signal(&'s [f64]),
+}
+
+/// The names a term can use: signals of `n` samples and constants.
+#[derive(Debug, Clone, Default)]
+pub struct Scope<'a> {
+    n: usize,
+    signals: Vec<(String, std::borrow::Cow<'a, [f64]>)>,
+    constants: Vec<(String, f64)>,
+    index: HashMap<String, (bool, usize)>,
+}
+
+impl<'a> Scope<'a> {
+    /// An empty scope for signals of `n` samples.
+    pub fn new(n: usize) -> Self {
+        Scope {
+            n,
+            ..Scope::default()
+        }
+    }
+
+    /// The derivatives of a reference: `derivs` row-major `(5, n, c)` (order 0..4 = pos, vel,
+    /// acc, jerk, snap), channel `ch` named `channels[ch]`, give the signals
+    /// `{order}_{channel}`.
+    pub fn from_derivatives(derivs: &[f64], n: usize, channels: &[String]) -> Result<Scope<'a>> {
+        let c = channels.len();
+        if derivs.len() != 5 * n * c {
+            return Err(CoreError::shape(
+                "derivs",
+                format!("(5, {n}, {c}) = {} values", 5 * n * c),
+                format!("{} values", derivs.len()),
+            ));
+        }
+        crate::error::check_finite_rows("reference derivatives", derivs, c)?;
+        let mut scope = Scope::new(n);
+        for (ch, name) in channels.iter().enumerate() {
+            if name.is_empty() || !name.chars().all(is_name_char) {
+                return Err(CoreError::invalid(
+                    "channels",
+                    format!("{name:?} is not a name (letters, digits and '_')"),
+                ));
+            }
+            for (k, order) in ORDERS.iter().enumerate() {
+                let v: Vec<f64> = (0..n).map(|t| derivs[(k * n + t) * c + ch]).collect();
+                scope.add_signal(&format!("{order}_{name}"), v)?;
+            }
+        }
+        Ok(scope)
+    }
+
+    /// Number of samples of every signal.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    fn check_new(&self, name: &str) -> Result<()> {
+        if !is_name(name) {
+            return Err(CoreError::invalid(
+                "signals",
+                format!(
+                    "{name:?} is not a usable name (letters, digits and '_', not starting with a \
+                     digit, not one of {FUNCTIONS:?})"
+                ),
+            ));
+        }
+        if self.index.contains_key(name) {
+            return Err(CoreError::invalid(
+                "signals",
+                format!("{name:?} is defined twice"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Add a signal of `n` samples.
+    pub fn add_signal(
+        &mut self,
+        name: &str,
+        values: impl Into<std::borrow::Cow<'a, [f64]>>,
+    ) -> Result<()> {
+        self.check_new(name)?;
+        let values = values.into();
+        if values.len() != self.n {
+            return Err(CoreError::shape(
+                &format!("signal {name:?}"),
+                format!("({},)", self.n),
+                format!("({},)", values.len()),
+            ));
+        }
+        if let Some(t) = values.iter().position(|v| !v.is_finite()) {
+            return Err(CoreError::NonFinite {
+                what: format!("signal {name:?}"),
+                at: format!("sample {t}"),
+                value: values[t],
+            });
+        }
+        self.index
+            .insert(name.to_string(), (true, self.signals.len()));
+        self.signals.push((name.to_string(), values));
+        Ok(())
+    }
+
+    /// Add a constant.
+    pub fn add_constant(&mut self, name: &str, value: f64) -> Result<()> {
+        self.check_new(name)?;
+        if !value.is_finite() {
+            return Err(CoreError::NonFinite {
+                what: format!("constant {name:?}"),
+                at: "its value".into(),
+                value,
+            });
+        }
+        self.index
+            .insert(name.to_string(), (false, self.constants.len()));
+        self.constants.push((name.to_string(), value));
+        Ok(())
+    }
+
+    /// Evaluate `term` and add it as a signal (or a constant, when it is one) named `name`.
+    pub fn define(&mut self, name: &str, term: &Term) -> Result<()> {
+        self.check_new(name)?;
+        match term.eval(&term.root, self)? {
+            Val::S(c) => self.add_constant(name, c),
+            Val::V(v) => {
+                if let Some(t) = v.iter().position(|x| !x.is_finite()) {
+                    return Err(CoreError::NonFinite {
+                        what: format!("definition {name:?} = {:?}", term.text),
+                        at: format!("sample {t}"),
+                        value: v[t],
+                    });
+                }
+                self.add_signal(name, v)
+            }
+        }
+    }
+
+    fn lookup(&self, name: &str) -> Option<Lookup<'_>> {
+        self.index.get(name).map(|&(signal, i)| {
+            if signal {
+                Lookup::Signal(&self.signals[i].1)
+            } else {
+                Lookup::Constant(self.constants[i].1)
+            }
+        })
+    }
+
+    /// Every name, signals first, in the order they were added.
+    pub fn names(&self) -> Vec<&str> {
+        self.signals
+            .iter()
+            .map(|(s, _)| s.as_str())
+            .chain(self.constants.iter().map(|(s, _)| s.as_str()))
+            .collect()
+    }
+
+    fn unknown(&self, text: &str, name: &str) -> CoreError {
+        let known = self.names();
+        let close: Vec<&str> = known
+            .iter()
+            .copied()
+            .filter(|k| similar(k, name))
+            .take(3)
+            .collect();
+        let hint = if close.is_empty() {
+            String::new()
+        } else {
+            format!(" (did you mean {}?)", close.join(", "))
+        };
+        CoreError::InvalidArgument(format!(
+            "term {text:?}: unknown name {name:?}{hint}; names are {}",
+            known.join(", ")
+        ))
+    }
+
+    /// Check that every name `term` uses is known here (without evaluating it).
+    pub fn check(&self, term: &Term) -> Result<()> {
+        for name in term.names() {
+            if !self.index.contains_key(&name) {
+                return Err(self.unknown(&term.text, &name));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Names that differ by one edit, or share a prefix before `_` and a suffix after it.
+fn similar(a: &str, b: &str) -> bool {
+    let (a, b): (Vec<char>, Vec<char>) = (a.chars().collect(), b.chars().collect());
+    let (n, m) = (a.len(), b.len());
+    let mut prev: Vec<usize> = (0..=m).collect();
+    for i in 1..=n {
+        let mut cur = vec![i; m + 1];
+        for j in 1..=m {
+            let sub = prev[j - 1] + usize::from(a[i - 1] != b[j - 1]);
+            cur[j] = sub.min(prev[j] + 1).min(cur[j - 1] + 1);
+        }
+        prev = cur;
+    }
+    prev[m] <= 1 + usize::from(n.max(m) > 6)
+}
+
+/// A basis described by terms: rows (the input channels), definitions of derived signals
+/// (evaluated in order, each may use the previous ones), and named columns with one optional
+/// term per row (no term: zero on that row).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BasisSpec {
+    /// Row (input channel) names.
+    pub rows: Vec<String>,
+    /// Derived signals `name = term`.
+    pub definitions: Vec<(String, Term)>,
+    /// Columns in θ order: name and one optional term per row.
+    pub columns: Vec<(String, Vec<Option<Term>>)>,
+}
+
+impl BasisSpec {
+    /// Evaluate the basis in `scope` (to which the definitions are added): the columns in
+    /// lifted order, row-major `(nθ, nu, n)` (column `k`, row `r` at `[(k·nu + r)·n ..]`).
+    pub fn evaluate(&self, scope: &mut Scope<'_>) -> Result<Vec<f64>> {
+        let (nu, n) = (self.rows.len(), scope.n);
+        for (k, (name, terms)) in self.columns.iter().enumerate() {
+            if terms.len() != nu {
+                return Err(CoreError::shape(
+                    &format!("column {k} ({name:?})"),
+                    format!("one term or none per row ({nu} rows)"),
+                    format!("{} entries", terms.len()),
+                ));
+            }
+        }
+        for (name, term) in &self.definitions {
+            scope.define(name, term)?;
+        }
+        let len = crate::error::checked_len(
+            "basis",
+            &[self.columns.len(), nu, n],
+            8,
+            u128::from(u64::MAX),
+        )?;
+        let mut out = vec![0.0; len];
+        for (k, (name, terms)) in self.columns.iter().enumerate() {
+            for (r, term) in terms.iter().enumerate() {
+                if let Some(term) = term {
+                    let what = format!(" of column {name:?}, row {:?}", self.rows[r]);
+                    let v = term.evaluate(scope, &what)?;
+                    out[(k * nu + r) * n..(k * nu + r + 1) * n].copy_from_slice(&v);
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scope() -> Scope<'static> {
+        let (n, c) = (4, 2);
+        // pos = t, vel = -1, acc = ch, jerk = 0, snap = 2
+        let mut d = vec![0.0; 5 * n * c];
+        for t in 0..n {
+            for ch in 0..c {
+                d[t * c + ch] = t as f64;
+                d[(n + t) * c + ch] = -1.0;
+                d[(2 * n + t) * c + ch] = ch as f64;
+                d[(4 * n + t) * c + ch] = 2.0;
+            }
+        }
+        let mut s = Scope::from_derivatives(&d, n, &["x".into(), "y".into()]).unwrap();
+        s.add_constant("g", 9.5).unwrap();
+        s
+    }
+
+    fn eval(text: &str) -> Vec<f64> {
+        Term::parse(text).unwrap().evaluate(&scope(), "").unwrap()
+    }
+
+    #[test]
+    fn grammar_and_functions() {
+        assert_eq!(eval("pos_x"), vec![0.0, 1.0, 2.0, 3.0]);
+        assert_eq!(eval("1 + 2*pos_x^2"), vec![1.0, 3.0, 9.0, 19.0]);
+        assert_eq!(eval("-pos_x**2"), vec![0.0, -1.0, -4.0, -9.0]);
+        assert_eq!(eval("2^-1*snap_y"), vec![1.0; 4]);
+        assert_eq!(eval("sign(pos_x - 1.5)"), vec![-1.0, -1.0, 1.0, 1.0]);
+        assert_eq!(eval("sign(pos_x - 1)")[1], 0.0);
+        assert_eq!(eval("abs(vel_x)*acc_y"), vec![1.0; 4]);
+        assert_eq!(eval("g"), vec![9.5; 4]);
+        assert_eq!(eval("(pos_x + 1)/2"), vec![0.5, 1.0, 1.5, 2.0]);
+        assert_eq!(eval("1e-1*10"), vec![1.0; 4]);
+        let v = eval("sin(pos_x)*cos(pos_x)");
+        assert!((v[2] - 2f64.sin() * 2f64.cos()).abs() < 1e-16);
+        assert_eq!(
+            Term::parse("a*sign(b) + a").unwrap().names(),
+            vec!["a", "b"]
+        );
+    }
+
+    #[test]
+    fn errors_say_what_and_where() {
+        let e = Term::parse("acc_x*").unwrap_err().to_string();
+        assert!(e.contains("at the end"), "{e}");
+        let e = Term::parse("acc_x $ 2").unwrap_err().to_string();
+        assert!(e.contains("'$' at position 6"), "{e}");
+        let e = Term::parse("sgn(vel_x)").unwrap_err().to_string();
+        assert!(e.contains("unknown function \"sgn\""), "{e}");
+        let e = Term::parse("acc_x acc_y").unwrap_err().to_string();
+        assert!(e.contains("expected an operator at position 6"), "{e}");
+        let s = scope();
+        let e = Term::parse("acc_q")
+            .unwrap()
+            .evaluate(&s, "")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("unknown name \"acc_q\"") && e.contains("did you mean"),
+            "{e}"
+        );
+        let e = Term::parse("1/(pos_x - 2)")
+            .unwrap()
+            .evaluate(&s, " of column \"c\"");
+        let e = e.unwrap_err().to_string();
+        assert!(
+            e.contains("of column \"c\" is not finite at sample 2"),
+            "{e}"
+        );
+        let e = Term::parse("2^pos_x")
+            .unwrap()
+            .evaluate(&s, "")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("exponent"), "{e}");
+        assert!(Term::parse("  ").is_err());
+        assert!(Scope::new(2).add_signal("sign", vec![0.0; 2]).is_err());
+    }
+
+    #[test]
+    fn basis_spec_in_lifted_order() {
+        let mut s = scope();
+        let t = |x: &str| Some(Term::parse(x).unwrap());
+        let spec = BasisSpec {
+            rows: vec!["fx".into(), "fy".into()],
+            definitions: vec![("twice".into(), Term::parse("2*pos_x").unwrap())],
+            columns: vec![
+                ("a".into(), vec![t("twice"), None]),
+                ("b".into(), vec![t("1"), t("acc_y")]),
+            ],
+        };
+        let out = spec.evaluate(&mut s).unwrap();
+        assert_eq!(&out[..4], &[0.0, 2.0, 4.0, 6.0]);
+        assert_eq!(&out[4..8], &[0.0; 4]);
+        assert_eq!(&out[8..12], &[1.0; 4]);
+        assert_eq!(&out[12..], &[1.0; 4]);
+    }
+}

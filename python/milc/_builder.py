@@ -1,0 +1,356 @@
+"""Bases Ψ(r) written as terms over a reference's signals (II.8): :class:`BasisSpec`, the
+serialisable description, and :class:`BasisBuilder`, which composes one column by column.
+
+A *term* is an expression over the signals of the (time-shifted) reference: for a reference
+with channel names ``x, y, …`` the derivatives ``pos_x, vel_x, acc_x, jerk_x, snap_x``, … ;
+numbers; ``+ - * /``, powers ``^`` (or ``**``) with a numeric exponent; the functions
+``sign``, ``abs``, ``sin``, ``cos``, ``tanh``, ``exp``, ``sqrt``; named constants and derived
+signals (``definitions``) of the basis. Examples: ``"acc_x"``, ``"vel_y^2"``,
+``"sign(vel_y)"``, ``"-9.81*pos_z"``, ``"acc_x*pos_y"``. Terms are parsed and evaluated by the
+core (``milc._milc``), which also writes every error message.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, TypeAlias
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _milc
+from ._basis import Basis
+from .reference import Reference
+
+__all__ = ["BasisBuilder", "BasisSpec"]
+
+#: A term: an expression string, a number, an array of n samples, or a callable of the
+#: shifted reference returning one.
+Term: TypeAlias = str | float | ArrayLike | Callable[[Reference], ArrayLike]
+
+
+def _shift(shift: Any) -> float:
+    if isinstance(shift, bool) or not isinstance(shift, numbers.Real):
+        raise TypeError(f"shift: expected a number of samples, got {type(shift).__name__}")
+    if not math.isfinite(shift):
+        raise ValueError(f"shift: expected a finite number of samples, got {shift!r}")
+    return float(shift)
+
+
+def _names(what: str, names: Any) -> tuple[str, ...]:
+    if isinstance(names, str) or not isinstance(names, Sequence) or not names:
+        raise TypeError(f"{what}: expected a non-empty sequence of names, got {names!r}")
+    out = tuple(names)
+    for k, nm in enumerate(out):
+        if not isinstance(nm, str) or not nm:
+            raise TypeError(f"{what}[{k}]: expected a non-empty string, got {nm!r}")
+    if len(set(out)) != len(out):
+        raise ValueError(f"{what}: expected distinct names, got {list(out)}")
+    return out
+
+
+def _derivatives(reference: Any, shift: float) -> NDArray[np.float64]:
+    if not isinstance(reference, Reference):
+        raise TypeError(
+            f"reference: expected a milc.reference.Reference, got {type(reference).__name__} "
+            "(for sampled setpoints use milc.reference.Reference.from_samples)"
+        )
+    ref = reference if shift == 0 else reference.shifted(shift)
+    return np.ascontiguousarray(ref.stacked())
+
+
+@dataclass(frozen=True)
+class BasisSpec:
+    """A basis described by terms: evaluated on any reference with :meth:`evaluate`.
+
+    Attributes
+    ----------
+    rows : tuple of str
+        The input channels Ψ's rows drive (``nu`` of them).
+    columns : tuple of (name, ((row, term), ...))
+        The columns in θ order; rows without a term are zero.
+    definitions : tuple of (name, term)
+        Derived signals, evaluated in order before the columns (each may use the previous).
+    constants : tuple of (name, value)
+        Named numbers the terms may use.
+    shift : float
+        Time shift in samples: the basis is evaluated on the reference at ``t + shift/fs``
+        (time-delay compensation; half a sample compensates a zero-order hold).
+    channels : tuple of str or None
+        Names the terms use for the reference's channels, in order (None: the reference's
+        own :attr:`~milc.reference.Reference.names`).
+
+    A spec holds only strings and numbers: :meth:`to_dict` and :meth:`from_dict` round-trip
+    it through JSON or TOML.
+    """
+
+    rows: tuple[str, ...]
+    columns: tuple[tuple[str, tuple[tuple[str, str], ...]], ...]
+    definitions: tuple[tuple[str, str], ...] = ()
+    constants: tuple[tuple[str, float], ...] = ()
+    shift: float = 0.0
+    channels: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        rows = _names("rows", self.rows)
+        cols = tuple(
+            (str(c), tuple((str(r), str(t)) for r, t in terms)) for c, terms in self.columns
+        )
+        if not cols:
+            raise ValueError("columns: expected at least one column")
+        _names("columns", [c for c, _ in cols])
+        for c, terms in cols:
+            if not terms:
+                raise ValueError(f"column {c!r}: expected a term for at least one row")
+            for r, _ in terms:
+                if r not in rows:
+                    raise ValueError(f"column {c!r}: unknown row {r!r}; rows are {list(rows)}")
+        object.__setattr__(self, "rows", rows)
+        object.__setattr__(self, "columns", cols)
+        object.__setattr__(
+            self, "definitions", tuple((str(k), str(t)) for k, t in self.definitions)
+        )
+        object.__setattr__(self, "constants", tuple((str(k), float(v)) for k, v in self.constants))
+        object.__setattr__(self, "shift", _shift(self.shift))
+        if self.channels is not None:
+            object.__setattr__(self, "channels", _names("channels", self.channels))
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Column names, in θ order."""
+        return tuple(c for c, _ in self.columns)
+
+    @property
+    def ntheta(self) -> int:
+        """Number of columns."""
+        return len(self.columns)
+
+    def evaluate(
+        self, reference: Reference, signals: Mapping[str, ArrayLike] | None = None
+    ) -> Basis:
+        """Ψ on ``reference`` (shifted by :attr:`shift`) → :class:`milc.Basis` (n, nu, nθ).
+
+        ``signals`` adds named arrays of n samples the terms may use.
+        """
+        d = _derivatives(reference, self.shift)
+        channels = reference.names if self.channels is None else self.channels
+        if len(channels) != d.shape[2]:
+            raise ValueError(
+                f"reference: expected {len(channels)} channels {list(channels)}, got {d.shape[2]}"
+            )
+        extra = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in (signals or {}).items()}
+        return Basis._from_lifted(self._evaluate(d, channels, extra), self.names)
+
+    def _evaluate(
+        self,
+        derivs: NDArray[np.float64],
+        channels: Sequence[str],
+        signals: Mapping[str, NDArray[np.float64]],
+    ) -> NDArray[np.float64]:
+        """The columns in lifted order (nθ, nu, n) from the reference's derivatives (5, n, c)
+        at the shifted times."""
+        row_idx = {r: i for i, r in enumerate(self.rows)}
+        cols = []
+        for c, terms in self.columns:
+            per_row: list[str | None] = [None] * len(self.rows)
+            for r, t in terms:
+                per_row[row_idx[r]] = t
+            cols.append((c, per_row))
+        return _milc.evaluate_basis(
+            derivs, list(channels), list(self.rows), list(self.definitions), cols,
+            list(signals.items()), list(self.constants),
+        )  # fmt: skip
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (lists, dicts, strings, numbers) for JSON or TOML."""
+        return {
+            "rows": list(self.rows),
+            "columns": [{"name": c, "terms": dict(terms)} for c, terms in self.columns],
+            "definitions": [{"name": k, "term": t} for k, t in self.definitions],
+            "constants": dict(self.constants),
+            "shift": self.shift,
+            "channels": None if self.channels is None else list(self.channels),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> BasisSpec:
+        """The spec :meth:`to_dict` wrote."""
+        return cls(
+            rows=tuple(d["rows"]),
+            columns=tuple((c["name"], tuple(dict(c["terms"]).items())) for c in d["columns"]),
+            definitions=tuple((x["name"], x["term"]) for x in d.get("definitions", ())),
+            constants=tuple(dict(d.get("constants", {})).items()),
+            shift=d.get("shift", 0.0),
+            channels=None if d.get("channels") is None else tuple(d["channels"]),
+        )
+
+
+class BasisBuilder:
+    """Compose a basis column by column from a reference.
+
+    >>> r = milc.reference.point_to_point([0.01, 0.02], 0.05, 0.0, 2000, 1e4)  # x, y
+    >>> b = milc.BasisBuilder(r, shift=0.5)               # rows x, y (the channels)
+    >>> b.add("mx", x="acc_x").add("my", y="acc_y").add("fc_y", y="sign(vel_y)")
+    >>> b.add("coupling", x="acc_y", y="acc_x")           # one θ, two rows
+    >>> psi = b.build()                                  # milc.Basis (2000, 2, 4)
+
+    Parameters
+    ----------
+    reference : milc.reference.Reference
+        The setpoint; terms use its channel names (:attr:`Reference.names`).
+    rows : sequence of str, optional
+        Names of the nu input rows of Ψ (default: one per reference channel, named alike).
+    shift : float
+        Time-delay compensation in samples (fractional allowed): terms are evaluated at
+        ``t + shift/fs``; half a sample compensates a zero-order hold.
+    signals : mapping name → array (n,), optional
+        Extra named signals the terms may use (on the unshifted grid: shift them yourself).
+    constants : mapping name → float, optional
+        Named numbers the terms may use.
+    definitions : sequence of (name, term), optional
+        Derived signals, evaluated in order (e.g. ``("gamma", "-pos_z/0.1")``).
+
+    A term (see :mod:`milc._builder`) is an expression string, a number, an array of n samples
+    or a callable of the shifted reference. :meth:`spec` gives the serialisable
+    :class:`BasisSpec` when every term is a string or number.
+    """
+
+    def __init__(
+        self,
+        reference: Reference,
+        rows: Sequence[str] | None = None,
+        shift: float = 0.0,
+        *,
+        signals: Mapping[str, ArrayLike] | None = None,
+        constants: Mapping[str, float] | None = None,
+        definitions: Sequence[tuple[str, str]] = (),
+    ):
+        self._shift = _shift(shift)
+        self._d = _derivatives(reference, self._shift)
+        self._reference = reference
+        self._n = int(self._d.shape[1])
+        self._rows = reference.names if rows is None else _names("rows", rows)
+        self._channels = reference.names
+        self._signals: dict[str, NDArray[np.float64]] = {}
+        for k, v in (signals or {}).items():
+            self._signals[str(k)] = self._array(f"signals[{k!r}]", v)
+        self._constants = {str(k): float(v) for k, v in (constants or {}).items()}
+        self._definitions = tuple((str(k), str(t)) for k, t in definitions)
+        self._known = [f"{o}_{c}" for c in self._channels for o in _milc.ORDERS]
+        self._known += list(self._signals) + list(self._constants)
+        for k, t in self._definitions:
+            _milc.check_terms([t], self._known)
+            self._known.append(k)
+        self._columns: list[tuple[str, dict[str, str]]] = []
+        self._opaque: list[str] = []
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return self._n
+
+    @property
+    def rows(self) -> tuple[str, ...]:
+        """Row (input channel) names."""
+        return tuple(self._rows)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Column names added so far, in θ order."""
+        return tuple(c for c, _ in self._columns)
+
+    def _array(self, what: str, a: Any) -> NDArray[np.float64]:
+        arr = np.asarray(a)
+        if np.iscomplexobj(arr):
+            raise TypeError(f"{what}: expected real values, got complex dtype {arr.dtype}")
+        if arr.dtype.kind not in "biuf":
+            raise TypeError(f"{what}: expected a real numeric array, got dtype {arr.dtype}")
+        arr = np.asarray(arr, dtype=np.float64)
+        if arr.ndim == 0:
+            arr = np.full(self._n, float(arr))
+        if arr.shape != (self._n,):
+            raise ValueError(f"{what}: expected a scalar or shape ({self._n},), got {arr.shape}")
+        return arr
+
+    def _term(self, what: str, term: Any) -> str:
+        """A term as text for the core; arrays and callables become hidden signals."""
+        if isinstance(term, str):
+            _milc.check_terms([term], self._known)
+            return term
+        if isinstance(term, numbers.Real) and not isinstance(term, bool):
+            return repr(float(term))
+        if callable(term):
+            shifted = self._reference if self._shift == 0 else self._reference.shifted(self._shift)
+            term = term(shifted)
+        name = f"_array{len(self._signals)}"
+        self._signals[name] = self._array(what, term)
+        self._known.append(name)
+        self._opaque.append(what)
+        return name
+
+    def add(self, name: str, terms: Mapping[str, Term] | None = None, **rows: Term) -> BasisBuilder:
+        """Append column ``name`` with a term on each named row (others zero); returns the
+        builder, so calls chain: ``b.add("m3*b32y", fy="p", fz="v")`` or
+        ``b.add("k", {"fz": "pos_gamma"})``."""
+        if not isinstance(name, str) or not name:
+            raise TypeError(f"name: expected a non-empty string, got {name!r}")
+        if name in self.names:
+            raise ValueError(f"name: column {name!r} already added")
+        spec = dict(terms or {})
+        spec.update(rows)
+        if not spec:
+            raise ValueError(f"{name}: expected a term for at least one row of {list(self._rows)}")
+        col: dict[str, str] = {}
+        for row, term in spec.items():
+            if row not in self._rows:
+                hint = ""
+                if row in ("fx", "fy", "fz"):
+                    hint = (" (the wire-bonder rows fx, fy, fz, with terms p, q, v, w and "
+                            "pos_gamma, are in milc.wirebonder.basis_builder)")  # fmt: skip
+                raise ValueError(f"{name}: unknown row {row!r}; rows are {list(self._rows)}{hint}")
+            col[row] = self._term(f"column {name!r}, row {row!r}", term)
+        self._columns.append((name, col))
+        return self
+
+    def _spec(self) -> BasisSpec:
+        return BasisSpec(
+            rows=tuple(self._rows),
+            columns=tuple((c, tuple(t.items())) for c, t in self._columns),
+            definitions=self._definitions,
+            constants=tuple(self._constants.items()),
+            shift=self._shift,
+            channels=tuple(self._channels),
+        )
+
+    def spec(self) -> BasisSpec:
+        """The serialisable :class:`BasisSpec` of the columns added so far (every term must be
+        a string or a number)."""
+        if self._opaque:
+            raise ValueError(
+                f"spec: {self._opaque[0]} is an array or a callable, which a spec cannot hold; "
+                "write it as a term string or pass it as a named signal"
+            )
+        if not self._columns:
+            raise ValueError("no columns added: call add(...) first")
+        return self._spec()
+
+    def signal(self, term: Term) -> NDArray[np.float64]:
+        """A term evaluated on the (shifted) sample times: array (n,)."""
+        text = self._term("term", term)
+        spec = BasisSpec(
+            rows=(self._rows[0],), columns=(("term", ((self._rows[0], text),)),),
+            definitions=self._definitions, constants=tuple(self._constants.items()),
+        )  # fmt: skip
+        return np.asarray(spec._evaluate(self._d, self._channels, self._signals)[0, 0])
+
+    def build(self) -> Basis:
+        """The :class:`milc.Basis` (n, nu, nθ) of the columns added so far."""
+        if not self._columns:
+            raise ValueError("no columns added: call add(...) first")
+        spec = self._spec()
+        return Basis._from_lifted(
+            spec._evaluate(self._d, self._channels, self._signals), spec.names
+        )

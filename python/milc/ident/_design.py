@@ -1,0 +1,203 @@
+"""Excitation design: random-phase multisines for MIMO FRF measurements (App. C)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validate import as_positive_int
+
+__all__ = ["Design", "Multisine", "multisine"]
+
+Design = Literal["orthogonal", "one_at_a_time", "zippered"]
+
+
+@dataclass(frozen=True)
+class Multisine:
+    """A random-phase multisine design for ``nu`` inputs (one period shown per experiment).
+
+    ``lines`` are the excited DFT bins of one period (frequency ``lines * fs / n_period``);
+    ``amplitude`` (nu, len(lines)) and ``phase`` (R, nu, len(lines)) give each input's spectrum
+    in each of R random-phase realisations; ``mix`` (nmix, nu) multiplies input j in pattern e
+    (orthogonal designs use a DFT matrix; one-at-a-time an identity). Experiment ``e`` is
+    realisation ``e // nmix`` with pattern ``e % nmix``. ``periods`` steady-state periods follow
+    ``transient_periods`` that are discarded by the estimator.
+    """
+
+    fs: float
+    n_period: int
+    lines: NDArray[np.int64]
+    amplitude: NDArray[np.float64]
+    phase: NDArray[np.float64]
+    mix: NDArray[np.complex128]
+    periods: int
+    transient_periods: int
+    design: str
+    seed: int
+    excited: NDArray[np.bool_] = field(repr=False)
+
+    @property
+    def nu(self) -> int:
+        """Number of inputs."""
+        return int(self.amplitude.shape[0])
+
+    @property
+    def realisations(self) -> int:
+        """Number of independent random-phase realisations."""
+        return int(self.phase.shape[0])
+
+    @property
+    def n_experiments(self) -> int:
+        """Number of experiments the design needs (realisations × patterns)."""
+        return int(self.mix.shape[0] * self.phase.shape[0])
+
+    @property
+    def freqs(self) -> NDArray[np.float64]:
+        """Excited frequencies in Hz."""
+        return self.lines * self.fs / self.n_period
+
+    @property
+    def n(self) -> int:
+        """Samples per experiment, transients included."""
+        return self.n_period * (self.periods + self.transient_periods)
+
+    def period(self, experiment: int = 0) -> NDArray[np.float64]:
+        """One period of experiment ``experiment``, shape (n_period, nu)."""
+        if not 0 <= experiment < self.n_experiments:
+            raise ValueError(
+                f"experiment: expected 0 <= experiment < {self.n_experiments}, got {experiment}"
+            )
+        nf = self.n_period // 2 + 1
+        out = np.empty((self.n_period, self.nu))
+        real, pattern = divmod(experiment, self.mix.shape[0])
+        for j in range(self.nu):
+            spec = np.zeros(nf, dtype=complex)
+            on = self.excited[j]
+            spec[self.lines[on]] = (
+                self.mix[pattern, j]
+                * self.amplitude[j, on]
+                * np.exp(1j * self.phase[real, j, on])
+                * (self.n_period / 2)
+            )
+            out[:, j] = np.fft.irfft(spec, self.n_period)
+        return out
+
+    def signal(self, experiment: int = 0) -> NDArray[np.float64]:
+        """The whole excitation of one experiment, shape (n, nu): transients + periods."""
+        return np.tile(self.period(experiment), (self.periods + self.transient_periods, 1))
+
+
+def multisine(
+    fs: float,
+    n_period: int,
+    f_min: float,
+    f_max: float,
+    *,
+    nu: int = 1,
+    amplitude: float | ArrayLike | Callable[[NDArray[np.float64]], ArrayLike] = 1.0,
+    periods: int = 4,
+    transient_periods: int = 1,
+    design: Design = "orthogonal",
+    step: int = 1,
+    realisations: int = 1,
+    seed: int = 0,
+) -> Multisine:
+    """Design a random-phase multisine (Schroeder-free, uniformly random phases; seeded).
+
+    Parameters
+    ----------
+    fs, n_period : sample frequency (Hz) and samples per period; the grid is fs / n_period.
+    f_min, f_max : band of excited lines (Hz), 0 < f_min <= f_max < fs/2.
+    nu : number of inputs.
+    amplitude : the amplitude of each sine (per input channel a scalar, or a function of the
+        frequency in Hz returning amplitudes, e.g. to shape the spectrum).
+    periods : steady-state periods to record (>= 2 for a noise estimate).
+    transient_periods : leading periods discarded by the estimator (>= 0).
+    design : how the inputs are separated: ``"orthogonal"`` (nu experiments, all inputs
+        excited with a DFT-matrix sign pattern: best SNR), ``"one_at_a_time"`` (nu experiments,
+        one input each), ``"zippered"`` (one experiment, input j on every nu-th line; the FRF
+        is interpolated between each input's lines).
+    step : excite every ``step``-th line of the band.
+    realisations : independent random-phase realisations R. With R >= 2 the estimator takes
+        the scatter of H between realisations as its noise: it then includes the nonlinear
+        distortions (which are coherent from period to period but not between phase
+        realisations), the robust method of Pintelon & Schoukens.
+    seed : random phases are drawn from ``numpy.random.default_rng(seed)``.
+    """
+    fs = float(fs)
+    n_period = as_positive_int("n_period", n_period)
+    nu = as_positive_int("nu", nu)
+    step = as_positive_int("step", step)
+    periods = as_positive_int("periods", periods)
+    if (
+        isinstance(transient_periods, bool)
+        or int(transient_periods) != transient_periods
+        or (transient_periods < 0)
+    ):
+        raise ValueError(f"transient_periods: expected an integer >= 0, got {transient_periods!r}")
+    if not np.isfinite(fs) or fs <= 0:
+        raise ValueError(f"fs: expected a positive sample frequency, got {fs}")
+    df = fs / n_period
+    if not (0 < f_min <= f_max):
+        raise ValueError(f"f_min, f_max: expected 0 < f_min <= f_max, got {f_min}, {f_max}")
+    if f_max >= fs / 2:
+        raise ValueError(f"f_max: {f_max} Hz is not below the Nyquist frequency {fs / 2} Hz")
+    lines = np.arange(int(np.ceil(f_min / df)), int(np.floor(f_max / df)) + 1, step)
+    lines = lines[(lines > 0) & (lines < n_period / 2)]
+    if lines.size == 0:
+        raise ValueError(
+            f"f_min, f_max: no line of the grid {df:g} Hz lies in [{f_min}, {f_max}] Hz"
+        )
+    freqs = lines * df
+    if callable(amplitude):
+        freqs64 = np.asarray(freqs, dtype=np.float64)
+        amp1 = np.broadcast_to(np.asarray(amplitude(freqs64), dtype=np.float64), freqs.shape)
+        amp = np.tile(amp1, (nu, 1))
+    else:
+        a = np.asarray(amplitude, dtype=float)
+        if a.ndim == 0:
+            amp = np.full((nu, lines.size), float(a))
+        elif a.shape == (nu,):
+            amp = np.repeat(a[:, None], lines.size, axis=1)
+        else:
+            raise ValueError(
+                f"amplitude: expected a scalar, one value per input ({nu},) or a function, "
+                f"got shape {a.shape}"
+            )
+    if not np.all(np.isfinite(amp)) or np.any(amp < 0):
+        raise ValueError("amplitude: expected finite, non-negative amplitudes")
+    rng = np.random.default_rng(seed)
+    realisations = as_positive_int("realisations", realisations)
+    phase = rng.uniform(0.0, 2 * np.pi, size=(realisations, nu, lines.size))
+    excited = np.ones((nu, lines.size), dtype=bool)
+    if design == "orthogonal":
+        k = np.arange(nu)
+        mix = np.exp(-2j * np.pi * np.outer(k, k) / nu)  # DFT matrix: well conditioned
+        if nu <= 2:
+            mix = mix.real.astype(complex)  # ±1 patterns (Hadamard)
+    elif design == "one_at_a_time":
+        mix = np.eye(nu, dtype=complex)
+    elif design == "zippered":
+        mix = np.ones((1, nu), dtype=complex)
+        excited = (np.arange(lines.size)[None, :] % nu) == np.arange(nu)[:, None]
+    else:
+        raise ValueError(
+            f"design: expected 'orthogonal', 'one_at_a_time' or 'zippered', got {design!r}"
+        )
+    return Multisine(
+        fs=fs,
+        n_period=n_period,
+        lines=lines,
+        amplitude=amp,
+        phase=phase,
+        mix=mix,
+        periods=periods,
+        transient_periods=int(transient_periods),
+        design=design,
+        seed=seed,
+        excited=excited,
+    )

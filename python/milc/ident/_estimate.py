@@ -1,0 +1,199 @@
+"""FRF estimation: periodic averaging of multisine experiments, and Welch H1 for arbitrary
+excitation."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validate import as_float_array, as_positive_int, check_finite
+from ._experiment import ExperimentData
+
+__all__ = ["FRF", "estimate_frf", "frf_welch"]
+
+
+def _interp(x: NDArray[Any], xp: NDArray[Any], fp: NDArray[Any]) -> NDArray[Any]:
+    """Linear interpolation; complex values by their real and imaginary parts."""
+    if np.iscomplexobj(fp):
+        return np.asarray(np.interp(x, xp, fp.real) + 1j * np.interp(x, xp, fp.imag))
+    return np.asarray(np.interp(x, xp, fp))
+
+
+@dataclass(frozen=True)
+class FRF:
+    """A MIMO frequency response estimate.
+
+    ``freqs`` (nf,) in Hz; ``H`` (ny, nu, nf) complex; ``coherence`` (ny, nu, nf) in [0, 1];
+    ``sigma`` (ny, nu, nf) the standard deviation of the estimate of H (noise); ``fs``;
+    ``df`` the spacing of the uniform grid the lines live on (``freqs = k * df``).
+    """
+
+    freqs: NDArray[np.float64]
+    H: NDArray[np.complex128]
+    coherence: NDArray[np.float64]
+    sigma: NDArray[np.float64]
+    fs: float
+    df: float
+
+    @property
+    def freqs_full(self) -> NDArray[np.float64]:
+        """The uniform grid 0, df, …, fs/2 on which :meth:`on_grid` gives H."""
+        m = int(round(self.fs / self.df))
+        return np.arange(m // 2 + 1, dtype=np.float64) * self.df
+
+    def on_grid(self) -> NDArray[np.complex128]:
+        """H on :attr:`freqs_full`: lines between measured ones are interpolated (real and
+        imaginary parts), below the first line H is held at the first line's value, above the
+        last it is zero (an impulse response then needs a cutoff below the last line)."""
+        grid = self.freqs_full
+        ny, nu, _ = self.H.shape
+        out = np.zeros((ny, nu, grid.size), dtype=complex)
+        top = grid <= self.freqs[-1] + 1e-9 * self.df
+        for i in range(ny):
+            for j in range(nu):
+                h = self.H[i, j]
+                out[i, j, top] = _interp(grid[top], self.freqs, h)
+        out[:, :, 0] = out[:, :, 0].real
+        return out
+
+
+def estimate_frf(data: ExperimentData) -> FRF:
+    """FRF of J0 from periodic multisine experiments (averaging over steady-state periods).
+
+    Per excited line k and period p the DFTs U_p(k) (nu × nexp) and Y_p(k) (ny × nexp) are
+    averaged over periods; then H(k) = Ȳ(k) Ū(k)⁺ (exact for one-at-a-time and orthogonal
+    designs). The period-to-period scatter gives the noise: σ_H² = Σ_e σ²_Ȳ |(Ū⁺)_e|², the
+    variance of the averaged estimate; with R >= 2 phase realisations, H is averaged over them
+    and σ_H² is their scatter / R, which also holds the nonlinear distortions (periodic
+    averaging alone cannot see those: they repeat from period to period). The coherence of
+    each element is the signal-to-noise ratio of one of the M averaged estimates (M = P
+    periods, or R realisations), γ²_ij = |H_ij|² / (|H_ij|² + M σ²_ij): 1 for noise-free
+    linear data, → 0 for an element buried in noise or distortion.
+    """
+    ms = data.design
+    if ms is None:
+        raise ValueError("data: estimate_frf needs experiments from a Multisine design")
+    nexp, n, nu = data.f.shape
+    if data.y.shape[:2] != (nexp, n):
+        raise ValueError(
+            f"data.y: expected shape ({nexp}, {n}, ny) to match data.f, got {data.y.shape}"
+        )
+    for name, a in (("data.f", data.f), ("data.y", data.y)):
+        for e in range(a.shape[0]):
+            check_finite(f"{name}[{e}]", a[e])
+    P, T, N = ms.periods, ms.transient_periods, ms.n_period
+    if n != N * (P + T):
+        raise ValueError(
+            f"data: expected {N * (P + T)} samples per experiment for this design, got {n}"
+        )
+    if P < 2:
+        raise ValueError(f"periods: at least 2 steady-state periods are needed, got {P}")
+    ny = data.y.shape[2]
+    lines = ms.lines
+
+    def spectra(x: NDArray[np.float64]) -> NDArray[np.complex128]:
+        # (nexp, P, N, ch) -> (P, ch, nexp, lines)
+        per = x[:, T * N :, :].reshape(nexp, P, N, x.shape[2])
+        X = np.fft.rfft(per, axis=2)[:, :, lines, :]
+        return np.transpose(X, (1, 3, 0, 2))
+
+    U = spectra(data.f)
+    Y = spectra(data.y)
+    Um, Ym = U.mean(axis=0), Y.mean(axis=0)  # (ch, nexp, nl)
+    varY = Y.var(axis=0, ddof=1).real / P  # variance of the period average
+    nl = lines.size
+    R = ms.realisations
+    nmix = ms.mix.shape[0]
+    Hr = np.zeros((R, ny, nu, nl), dtype=complex)
+    sig = np.zeros((ny, nu, nl))
+    excited = ms.excited
+    for r in range(R):
+        ex = slice(r * nmix, (r + 1) * nmix)
+        for k in range(nl):
+            on = excited[:, k]
+            pinv = np.linalg.pinv(Um[on, ex, k])  # (nmix, nu_on)
+            Hr[r][:, on, k] = Ym[:, ex, k] @ pinv
+            sig[:, on, k] += varY[:, ex, k] @ (np.abs(pinv) ** 2)
+    H = Hr.mean(axis=0)
+    if R >= 2:
+        # scatter between phase realisations: noise and nonlinear distortion
+        sig = np.sqrt(np.sum(np.abs(Hr - H) ** 2, axis=0) / (R - 1) / R)
+        m_avg = R
+    else:
+        sig = np.sqrt(sig)
+        m_avg = P
+    h2 = np.abs(H) ** 2
+    coh = h2 / np.maximum(h2 + m_avg * sig**2, 1e-300)
+    freqs = lines * ms.fs / N
+    if ms.design == "zippered":
+        # each input is known on its own lines only: interpolate across the others
+        for j in range(nu):
+            on = excited[j]
+            for i in range(ny):
+                for arr in (H, sig, coh):
+                    arr[i, j] = _interp(freqs, freqs[on], arr[i, j, on])
+    return FRF(freqs, H, np.clip(coh, 0.0, 1.0), sig, ms.fs, ms.fs / N)
+
+
+def frf_welch(
+    f: ArrayLike,
+    y: ArrayLike,
+    fs: float,
+    *,
+    nperseg: int = 1024,
+    window: str = "hann",
+    noverlap: int | None = None,
+) -> FRF:
+    """H1 estimate of a MIMO FRF from arbitrary excitation with Welch averaging.
+
+    Cross spectra with :func:`scipy.signal.csd`: H(f) = S_yf(f) S_ff(f)⁻¹ (H1). The coherence
+    is the multiple coherence of each output (repeated over inputs); the noise is the random
+    error of H1, σ ≈ |H| √((1 − γ²) / (2 γ² n_avg)) (Bendat & Piersol).
+    ``f`` (n, nu) excitation, ``y`` (n, ny) response.
+    """
+    from scipy.signal import csd
+
+    fa = as_float_array("f", f)
+    ya = as_float_array("y", y)
+    if fa.ndim != 2 or ya.ndim != 2 or fa.shape[0] != ya.shape[0]:
+        raise ValueError(
+            f"f, y: expected shapes (n, nu) and (n, ny) with the same n, got {fa.shape}, {ya.shape}"
+        )
+    check_finite("f", fa)
+    check_finite("y", ya)
+    nperseg = as_positive_int("nperseg", nperseg)
+    if nperseg > fa.shape[0]:
+        raise ValueError(f"nperseg: {nperseg} exceeds the record length {fa.shape[0]}")
+    nu, ny = fa.shape[1], ya.shape[1]
+    kw = dict(fs=fs, window=window, nperseg=nperseg, noverlap=noverlap, detrend=False)
+    freqs, _ = csd(fa[:, 0], fa[:, 0], **kw)
+    Sff = np.zeros((freqs.size, nu, nu), dtype=complex)
+    Syf = np.zeros((freqs.size, ny, nu), dtype=complex)
+    Syy = np.zeros((freqs.size, ny))
+    for a in range(nu):
+        for b in range(nu):
+            Sff[:, a, b] = csd(fa[:, a], fa[:, b], **kw)[1]
+    for i in range(ny):
+        Syy[:, i] = csd(ya[:, i], ya[:, i], **kw)[1].real
+        for b in range(nu):
+            # csd(x, y) = E[conj(X) Y]: S_{f_b, y_i}; H1 uses S_yf with the same convention
+            Syf[:, i, b] = csd(fa[:, b], ya[:, i], **kw)[1]
+    H = np.zeros((ny, nu, freqs.size), dtype=complex)
+    coh = np.zeros((ny, nu, freqs.size))
+    ok = np.linalg.cond(Sff) < 1e12
+    for k in np.flatnonzero(ok):
+        # S_fy = E[conj(F) Y] (nu × ny) = S_ff H^T with S_ff[a, b] = E[conj(F_a) F_b]
+        Hk = np.linalg.solve(Sff[k], Syf[k].T).T
+        H[:, :, k] = Hk
+        coh_out = np.einsum("ib,ba,ia->i", Hk, Sff[k].T, Hk.conj()).real / np.maximum(
+            Syy[k], 1e-300
+        )
+        coh[:, :, k] = np.clip(coh_out, 0, 1)[:, None]
+    nstep = nperseg - (nperseg // 2 if noverlap is None else noverlap)
+    n_avg = max(1, 1 + (fa.shape[0] - nperseg) // nstep)
+    sig = np.abs(H) * np.sqrt((1 - coh) / np.maximum(2 * coh * n_avg, 1e-300))
+    sig[:, :, ~ok] = np.inf
+    return FRF(freqs, H, coh, sig, float(fs), float(freqs[1] - freqs[0]))
