@@ -7,7 +7,7 @@ axis). Timings are the minimum over repeats (the machine is shared).
     python benches/bench_learning.py            # everything (~1–2 min)
     python benches/bench_learning.py --skip-big # without the N = 10⁶ and N = 10⁵ cases
 
-Targets (issue 3): basis update at N = 2000 >= 20× faster than dense NumPy with J prebuilt
+Targets: basis update at N = 2000 >= 20× faster than dense NumPy with J prebuilt
 and >= 200× counting the dense J build; N = 10⁶ update from a new Ψ <= 3 s and <= 2 GB;
 standard norm-optimal ILC (Wf = 1e-6·σ̄(J)²) at N = 2000 >= 50× faster than the dense NumPy
 solve; N = 10⁵ <= 10 s to relative residual 1e-8.
@@ -69,7 +69,7 @@ def basis_small(n: int = 2000) -> dict:
     theta = rng.standard_normal(12) * 1e-3
     ilc = milc.BasisILC(J, We=1.0, Wf=1e-12, Wdf=0.0)
     # a new Ψ every call (the basis is built outside the timing, as the dense side's lifted
-    # Ψ is); 40 calls of ~0.6 ms against 5 of the dense update's ~35 ms
+    # Ψ is); 40 calls of milc's fast update against 5 of the slow dense one
     bases = [milc.Basis(cols * (1 + 1e-9 * k), names) for k in range(40)]
     it = iter(bases)
     t_new, th = best(lambda: ilc.update(theta, e, next(it)), 40)

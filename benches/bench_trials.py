@@ -1,4 +1,4 @@
-"""A 12-trial Ψ3 study on the realistic virtual wire bonder at N = 3000 (issue 5 target: <= 0.2 s).
+"""A 12-trial Ψ3 study on the realistic virtual wire bonder at N = 3000.
 
 Run: python benches/bench_trials.py [--plot docs/trials_psi3.png]
 

@@ -1,4 +1,5 @@
-"""Timing of reference evaluation and wire-bonder basis evaluation (Rust vs NumPy).
+"""Timing of reference evaluation and wire-bonder basis evaluation (the core's term
+evaluation of the preset tables vs the same arithmetic in NumPy).
 
 Run: python benches/bench_wb_basis.py [N]   (default N = 10**6)
 """
@@ -10,9 +11,8 @@ import time
 
 import numpy as np
 
-from milc import _milc
 from milc import reference as R
-from milc._wb_basis import basis, geometry
+from milc.wirebonder import BASIS_NAMES, basis, basis_spec, constants
 
 
 def best(f, k=5):
@@ -43,17 +43,19 @@ def numpy_psi1(d, geo):
 def main(n: int) -> None:
     fs = float(n)  # a one-second trial
     r = R.point_to_point([0.01, 0.02, -0.004], [0.3, 0.5, 0.4], [0.1, 0.2, 0.3], n, fs)
-    geo = geometry(None)
+    geo = tuple(v for _, v in constants(None))
     print(f"N = {n}")
     t = best(lambda: r.shifted(0.5).stacked())
-    print(f"  reference pos..snap, 3 channels, shifted: {t * 1e3:8.1f} ms")
+    print(f"  reference pos..snap, 3 channels, shifted: {t * 1e3:8.2f} ms")
     d = np.ascontiguousarray(r.shifted(0.5).stacked())
     t = best(lambda: numpy_psi1(d, geo))
-    print(f"  NumPy psi1 (same arithmetic):             {t * 1e3:8.1f} ms")
-    for name in ("siso", "psi1", "psi2", "psi3", "psi4", "psi_m", "psi_l"):
-        t_rust = best(lambda name=name: _milc.wb_basis(name, d, geo))
+    print(f"  NumPy psi1 (same arithmetic):             {t * 1e3:8.2f} ms")
+    xyz = ("x", "y", "z")
+    for name in BASIS_NAMES:
+        spec = basis_spec(name, shift=0.5)
+        t_rust = best(lambda spec=spec: spec._evaluate(d, xyz, {}))
         t_all = best(lambda name=name: basis(name, r, shift=0.5))
-        print(f"  {name:6s} Rust {t_rust * 1e3:8.1f} ms | basis() {t_all * 1e3:8.1f} ms")
+        print(f"  {name:6s} core {t_rust * 1e3:8.2f} ms | basis() {t_all * 1e3:8.2f} ms")
 
 
 if __name__ == "__main__":

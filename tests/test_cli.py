@@ -1,4 +1,4 @@
-"""The ``milc`` console script: ``milc demo`` and ``milc reproduce`` (issue 7)."""
+"""The ``milc`` console script: ``milc demo`` and ``milc reproduce``."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """``milc reproduce --quick``: every experiment runs, its verdicts are computed and checked,
-and the report builds (issue 7)."""
+and the report builds."""
 
 from __future__ import annotations
 

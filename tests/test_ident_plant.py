@@ -1,4 +1,4 @@
-"""From measurement to model on the realistic virtual wire bonder with noise (issue 6).
+"""From measurement to model on the realistic virtual wire bonder with noise.
 
 Multisine experiments (orthogonal MIMO design, several random-phase realisations) on a stage
 scanning in X and Y → FRF of J0 → impulse response → lifted J → basis ILC, compared with the

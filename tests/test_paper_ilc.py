@@ -1,4 +1,4 @@
-"""The paper's findings on the virtual wire bonder (issue 5): App. B, III.7–III.8, V.2, III.A.
+"""The paper's findings on the virtual wire bonder: App. B, III.7–III.8, V.2, III.A.
 
 Every trial uses the half-sample time-delay compensation of the basis (``shift=0.5``): a
 zero-order hold delays the applied force by half a sample on average, and without it the

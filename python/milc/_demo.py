@@ -68,8 +68,10 @@ def run_demo(out: str | Path = "milc-demo", seed: int = 0, trials: int = TRIALS,
     for nm, a, b in zip(h.names or (), h.theta[-1] if h.theta is not None else (), true,
                         strict=True):  # fmt: skip
         echo(f"  {nm:10s} {a:12.5g} {b:12.5g}")
+    phys = wb.physical_parameters()
+    errs = " / ".join(f"{100 * (phys[f'gain_{ax}'] - 1):+.3g} %" for ax in "xy")
     echo(
-        "  (m1+m2+m3 and m2+m3 absorb the plant's motor-constant errors, +3 % / −2 %; the "
+        f"  (m1+m2+m3 and m2+m3 absorb the plant's motor-constant errors, {errs}; the "
         "friction and stiffness-polynomial terms trade off against unmodelled effects)"
     )
     path = _plot(h, trials, Path(out))

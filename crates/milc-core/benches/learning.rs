@@ -1,4 +1,4 @@
-//! Criterion benchmarks of the learning laws (issue 3).
+//! Criterion benchmarks of the learning laws.
 //!
 //! * `basis/prepare`: `JΨ`, `A` and its factorisation for a new basis (3×3, L = N, nθ = 12).
 //! * `basis/update`: one update `θ_{j+1} = Qθ_j + Le_j` with the cached problem.

@@ -1,4 +1,4 @@
-//! Criterion benchmarks of the lifted block-Toeplitz operator (issue: foundation).
+//! Criterion benchmarks of the lifted block-Toeplitz operator.
 //!
 //! * `apply` / `apply_transpose`: 3×3 blocks, L = N, N ∈ {10³, 10⁴, 10⁵, 10⁶}.
 //! * `crossover`: direct vs FFT at N = 10⁴ for short responses; the measured crossover is

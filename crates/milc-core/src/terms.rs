@@ -18,7 +18,9 @@
 //! signals such as a pivot angle, evaluated in order). Examples: `acc_x`, `vel_y^2`,
 //! `sign(vel_y)`, `-9.81*pos_gamma`, `acc_y*cos(pos_gamma) + g*sin(pos_gamma)`.
 
-use std::collections::HashMap;
+use std::borrow::Cow;
+use std::cell::OnceCell;
+use std::collections::{HashMap, HashSet};
 
 use crate::error::{CoreError, Result};
 
@@ -255,16 +257,18 @@ impl Parser<'_> {
     }
 }
 
-/// A value during evaluation: a scalar, or one value per sample.
+/// A value during evaluation: a scalar, a signal of the scope (borrowed), or one computed.
 #[derive(Debug, Clone)]
-enum Val {
+enum Val<'s> {
     S(f64),
+    R(&'s [f64]),
     V(Vec<f64>),
 }
 
-fn map1(v: Val, f: impl Fn(f64) -> f64) -> Val {
+fn map1(v: Val<'_>, f: impl Fn(f64) -> f64) -> Val<'static> {
     match v {
         Val::S(a) => Val::S(f(a)),
+        Val::R(a) => Val::V(a.iter().map(|&x| f(x)).collect()),
         Val::V(mut a) => {
             a.iter_mut().for_each(|x| *x = f(*x));
             Val::V(a)
@@ -272,7 +276,7 @@ fn map1(v: Val, f: impl Fn(f64) -> f64) -> Val {
     }
 }
 
-fn map2(a: Val, b: Val, f: impl Fn(f64, f64) -> f64) -> Val {
+fn map2(a: Val<'_>, b: Val<'_>, f: impl Fn(f64, f64) -> f64) -> Val<'static> {
     match (a, b) {
         (Val::S(x), Val::S(y)) => Val::S(f(x, y)),
         (Val::V(mut x), Val::S(y)) => {
@@ -287,6 +291,17 @@ fn map2(a: Val, b: Val, f: impl Fn(f64, f64) -> f64) -> Val {
             x.iter_mut().zip(&y).for_each(|(v, w)| *v = f(*v, *w));
             Val::V(x)
         }
+        (Val::V(mut x), Val::R(y)) => {
+            x.iter_mut().zip(y).for_each(|(v, w)| *v = f(*v, *w));
+            Val::V(x)
+        }
+        (Val::R(x), Val::V(mut y)) => {
+            y.iter_mut().zip(x).for_each(|(w, v)| *w = f(*v, *w));
+            Val::V(y)
+        }
+        (Val::R(x), Val::S(y)) => Val::V(x.iter().map(|&v| f(v, y)).collect()),
+        (Val::S(x), Val::R(y)) => Val::V(y.iter().map(|&v| f(x, v)).collect()),
+        (Val::R(x), Val::R(y)) => Val::V(x.iter().zip(y).map(|(&v, &w)| f(v, w)).collect()),
     }
 }
 
@@ -347,12 +362,12 @@ impl Term {
         out
     }
 
-    fn eval(&self, node: &Node, scope: &Scope<'_>) -> Result<Val> {
+    fn eval<'s>(&self, node: &Node, scope: &'s Scope<'_>) -> Result<Val<'s>> {
         Ok(match node {
             Node::Num(v) => Val::S(*v),
             Node::Var(name) => match scope.lookup(name) {
                 Some(Lookup::Constant(v)) => Val::S(v),
-                Some(Lookup::Signal(s)) => Val::V(s.to_vec()),
+                Some(Lookup::Signal(s)) => Val::R(s),
                 None => return Err(scope.unknown(&self.text, name)),
             },
             Node::Neg(a) => map1(self.eval(a, scope)?, |x| -x),
@@ -400,6 +415,7 @@ impl Term {
     pub fn evaluate(&self, scope: &Scope<'_>, what: &str) -> Result<Vec<f64>> {
         let v = match self.eval(&self.root, scope)? {
             Val::S(c) => vec![c; scope.n],
+            Val::R(v) => v.to_vec(),
             Val::V(v) => v,
         };
         if let Some(t) = v.iter().position(|x| !x.is_finite()) {
@@ -421,7 +437,7 @@ impl Term {
                 at: "its value".into(),
                 value: c,
             }),
-            Val::V(_) => Err(CoreError::InvalidArgument(format!(
+            Val::R(_) | Val::V(_) => Err(CoreError::InvalidArgument(format!(
                 "term {:?}: expected a constant expression, got one over signals",
                 self.text
             ))),
@@ -434,11 +450,26 @@ enum Lookup<'s> {
     Signal(&'s [f64]),
 }
 
+/// A signal of a scope.
+#[derive(Debug, Clone)]
+enum Signal<'a> {
+    Values(Cow<'a, [f64]>),
+    /// Every `stride`-th value of `data` from `start`, copied out on first use.
+    Strided {
+        data: &'a [f64],
+        start: usize,
+        stride: usize,
+        cell: OnceCell<Vec<f64>>,
+    },
+    /// A definition that no term of the basis uses: known, never evaluated.
+    Skipped,
+}
+
 /// The names a term can use: signals of `n` samples and constants.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct Scope<'a> {
     n: usize,
-    signals: Vec<(String, std::borrow::Cow<'a, [f64]>)>,
+    signals: Vec<(String, Signal<'a>)>,
     constants: Vec<(String, f64)>,
     index: HashMap<String, (bool, usize)>,
 }
@@ -448,14 +479,24 @@ impl<'a> Scope<'a> {
     pub fn new(n: usize) -> Self {
         Scope {
             n,
-            ..Scope::default()
+            signals: Vec::new(),
+            constants: Vec::new(),
+            index: HashMap::new(),
         }
+    }
+
+    fn push_signal(&mut self, name: &str, s: Signal<'a>) -> Result<()> {
+        self.check_new(name)?;
+        self.index
+            .insert(name.to_string(), (true, self.signals.len()));
+        self.signals.push((name.to_string(), s));
+        Ok(())
     }
 
     /// The derivatives of a reference: `derivs` row-major `(5, n, c)` (order 0..4 = pos, vel,
     /// acc, jerk, snap), channel `ch` named `channels[ch]`, give the signals
-    /// `{order}_{channel}`.
-    pub fn from_derivatives(derivs: &[f64], n: usize, channels: &[String]) -> Result<Scope<'a>> {
+    /// `{order}_{channel}` (each copied out of `derivs` when a term first uses it).
+    pub fn from_derivatives(derivs: &'a [f64], n: usize, channels: &[String]) -> Result<Scope<'a>> {
         let c = channels.len();
         if derivs.len() != 5 * n * c {
             return Err(CoreError::shape(
@@ -474,8 +515,13 @@ impl<'a> Scope<'a> {
                 ));
             }
             for (k, order) in ORDERS.iter().enumerate() {
-                let v: Vec<f64> = (0..n).map(|t| derivs[(k * n + t) * c + ch]).collect();
-                scope.add_signal(&format!("{order}_{name}"), v)?;
+                let s = Signal::Strided {
+                    data: derivs,
+                    start: k * n * c + ch,
+                    stride: c,
+                    cell: OnceCell::new(),
+                };
+                scope.push_signal(&format!("{order}_{name}"), s)?;
             }
         }
         Ok(scope)
@@ -527,10 +573,7 @@ impl<'a> Scope<'a> {
                 value: values[t],
             });
         }
-        self.index
-            .insert(name.to_string(), (true, self.signals.len()));
-        self.signals.push((name.to_string(), values));
-        Ok(())
+        self.push_signal(name, Signal::Values(values))
     }
 
     /// Add a constant.
@@ -552,29 +595,38 @@ impl<'a> Scope<'a> {
     /// Evaluate `term` and add it as a signal (or a constant, when it is one) named `name`.
     pub fn define(&mut self, name: &str, term: &Term) -> Result<()> {
         self.check_new(name)?;
-        match term.eval(&term.root, self)? {
-            Val::S(c) => self.add_constant(name, c),
-            Val::V(v) => {
-                if let Some(t) = v.iter().position(|x| !x.is_finite()) {
-                    return Err(CoreError::NonFinite {
-                        what: format!("definition {name:?} = {:?}", term.text),
-                        at: format!("sample {t}"),
-                        value: v[t],
-                    });
-                }
-                self.add_signal(name, v)
-            }
+        let v = match term.eval(&term.root, self)? {
+            Val::S(c) => return self.add_constant(name, c),
+            Val::R(v) => v.to_vec(),
+            Val::V(v) => v,
+        };
+        if let Some(t) = v.iter().position(|x| !x.is_finite()) {
+            return Err(CoreError::NonFinite {
+                what: format!("definition {name:?} = {:?}", term.text),
+                at: format!("sample {t}"),
+                value: v[t],
+            });
         }
+        self.add_signal(name, v)
     }
 
     fn lookup(&self, name: &str) -> Option<Lookup<'_>> {
-        self.index.get(name).map(|&(signal, i)| {
-            if signal {
-                Lookup::Signal(&self.signals[i].1)
-            } else {
-                Lookup::Constant(self.constants[i].1)
-            }
-        })
+        let &(signal, i) = self.index.get(name)?;
+        if !signal {
+            return Some(Lookup::Constant(self.constants[i].1));
+        }
+        match &self.signals[i].1 {
+            Signal::Values(v) => Some(Lookup::Signal(v)),
+            Signal::Strided {
+                data,
+                start,
+                stride,
+                cell,
+            } => Some(Lookup::Signal(cell.get_or_init(|| {
+                (0..self.n).map(|t| data[start + t * stride]).collect()
+            }))),
+            Signal::Skipped => None,
+        }
     }
 
     /// Every name, signals first, in the order they were added.
@@ -659,8 +711,24 @@ impl BasisSpec {
                 ));
             }
         }
+        // only the definitions some column needs (directly or through another) are evaluated
+        let mut needed: HashSet<String> = self
+            .columns
+            .iter()
+            .flat_map(|(_, terms)| terms.iter().flatten().flat_map(Term::names))
+            .collect();
+        for (name, term) in self.definitions.iter().rev() {
+            if needed.contains(name) {
+                needed.extend(term.names());
+            }
+        }
         for (name, term) in &self.definitions {
-            scope.define(name, term)?;
+            scope.check(term)?;
+            if needed.contains(name) {
+                scope.define(name, term)?;
+            } else {
+                scope.push_signal(name, Signal::Skipped)?;
+            }
         }
         let len = crate::error::checked_len(
             "basis",
@@ -698,7 +766,8 @@ mod tests {
                 d[(4 * n + t) * c + ch] = 2.0;
             }
         }
-        let mut s = Scope::from_derivatives(&d, n, &["x".into(), "y".into()]).unwrap();
+        let d: &'static [f64] = Box::leak(d.into_boxed_slice());
+        let mut s = Scope::from_derivatives(d, n, &["x".into(), "y".into()]).unwrap();
         s.add_constant("g", 9.5).unwrap();
         s
     }

@@ -1,4 +1,4 @@
-"""Three experiments beyond the paper (issue 7): (a) standard ILC does not extrapolate,
+"""Three experiments beyond the paper: (a) standard ILC does not extrapolate,
 (b) block-diagonal J with Wf = 0 on a strongly coupled stage, (c) SISO-structured Ψ vs Ψ1."""
 
 from __future__ import annotations

@@ -38,10 +38,12 @@ CHANNELS = ("x", "y", "z")
 #: Derived signals: the pivot angle γ = −z/l and its derivatives, the coupling terms (III.5).
 DEFINITIONS: tuple[tuple[str, str], ...] = (
     *((f"{o}_gamma", f"-{o}_z/l") for o in ("pos", "vel", "acc", "jerk", "snap")),
-    ("p", "acc_gamma*sin(pos_gamma) + vel_gamma^2*cos(pos_gamma)"),
-    ("q", "acc_gamma*cos(pos_gamma) - vel_gamma^2*sin(pos_gamma)"),
-    ("v", "acc_y*sin(pos_gamma) - g*cos(pos_gamma)"),
-    ("w", "acc_y*cos(pos_gamma) + g*sin(pos_gamma)"),
+    ("sin_gamma", "sin(pos_gamma)"),
+    ("cos_gamma", "cos(pos_gamma)"),
+    ("p", "acc_gamma*sin_gamma + vel_gamma^2*cos_gamma"),
+    ("q", "acc_gamma*cos_gamma - vel_gamma^2*sin_gamma"),
+    ("v", "acc_y*sin_gamma - g*cos_gamma"),
+    ("w", "acc_y*cos_gamma + g*sin_gamma"),
 )
 
 
