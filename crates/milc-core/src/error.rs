@@ -85,6 +85,37 @@ pub fn integer_out_of_range(what: &str, got: &str, lo: i128, hi: i128) -> CoreEr
     CoreError::InvalidArgument(format!("{what}: expected an integer {range}, got {got}"))
 }
 
+/// Levenshtein distance between two names.
+pub fn edit_distance(a: &str, b: &str) -> usize {
+    let (a, b): (Vec<char>, Vec<char>) = (a.chars().collect(), b.chars().collect());
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for i in 1..=a.len() {
+        let mut cur = vec![i; b.len() + 1];
+        for j in 1..=b.len() {
+            let sub = prev[j - 1] + usize::from(a[i - 1] != b[j - 1]);
+            cur[j] = sub.min(prev[j] + 1).min(cur[j - 1] + 1);
+        }
+        prev = cur;
+    }
+    prev[b.len()]
+}
+
+/// `" (did you mean a, b?)"` for the (at most three) `candidates` close to `name`: one or two
+/// edits away (two only for longer names), or containing it; empty when none is.
+pub fn did_you_mean<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) -> String {
+    let limit = 1 + usize::from(name.chars().count() > 4);
+    let close: Vec<&str> = candidates
+        .into_iter()
+        .filter(|k| edit_distance(k, name) <= limit || (name.len() > 2 && k.contains(name)))
+        .take(3)
+        .collect();
+    if close.is_empty() {
+        String::new()
+    } else {
+        format!(" (did you mean {}?)", close.join(", "))
+    }
+}
+
 /// `1.5 GiB`-style size.
 pub fn human_bytes(bytes: u128) -> String {
     let units = ["bytes", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];

@@ -640,17 +640,7 @@ impl<'a> Scope<'a> {
 
     fn unknown(&self, text: &str, name: &str) -> CoreError {
         let known = self.names();
-        let close: Vec<&str> = known
-            .iter()
-            .copied()
-            .filter(|k| similar(k, name))
-            .take(3)
-            .collect();
-        let hint = if close.is_empty() {
-            String::new()
-        } else {
-            format!(" (did you mean {}?)", close.join(", "))
-        };
+        let hint = crate::error::did_you_mean(name, known.iter().copied());
         CoreError::InvalidArgument(format!(
             "term {text:?}: unknown name {name:?}{hint}; names are {}",
             known.join(", ")
@@ -666,22 +656,6 @@ impl<'a> Scope<'a> {
         }
         Ok(())
     }
-}
-
-/// Names that differ by one edit, or share a prefix before `_` and a suffix after it.
-fn similar(a: &str, b: &str) -> bool {
-    let (a, b): (Vec<char>, Vec<char>) = (a.chars().collect(), b.chars().collect());
-    let (n, m) = (a.len(), b.len());
-    let mut prev: Vec<usize> = (0..=m).collect();
-    for i in 1..=n {
-        let mut cur = vec![i; m + 1];
-        for j in 1..=m {
-            let sub = prev[j - 1] + usize::from(a[i - 1] != b[j - 1]);
-            cur[j] = sub.min(prev[j] + 1).min(cur[j - 1] + 1);
-        }
-        prev = cur;
-    }
-    prev[m] <= 1 + usize::from(n.max(m) > 6)
 }
 
 /// A basis described by terms: rows (the input channels), definitions of derived signals

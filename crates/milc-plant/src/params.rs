@@ -268,32 +268,8 @@ for_each_param!(params);
 
 /// The error for an unknown parameter name, with the closest known names.
 fn unknown_param(name: &str) -> PlantError {
-    let close: Vec<&str> = Params::FIELDS
-        .iter()
-        .map(|f| f.0)
-        .filter(|k| edit_distance(k, name) <= 2 || (name.len() > 2 && k.contains(name)))
-        .take(3)
-        .collect();
-    let hint = if close.is_empty() {
-        String::new()
-    } else {
-        format!(" (did you mean {}?)", close.join(", "))
-    };
+    let hint = milc_core::error::did_you_mean(name, Params::FIELDS.iter().map(|f| f.0));
     invalid_param(name, format!("unknown parameter{hint}"))
-}
-
-fn edit_distance(a: &str, b: &str) -> usize {
-    let (a, b): (Vec<char>, Vec<char>) = (a.chars().collect(), b.chars().collect());
-    let mut prev: Vec<usize> = (0..=b.len()).collect();
-    for i in 1..=a.len() {
-        let mut cur = vec![i; b.len() + 1];
-        for j in 1..=b.len() {
-            let sub = prev[j - 1] + usize::from(a[i - 1] != b[j - 1]);
-            cur[j] = sub.min(prev[j] + 1).min(cur[j - 1] + 1);
-        }
-        prev = cur;
-    }
-    prev[b.len()]
 }
 
 impl Params {

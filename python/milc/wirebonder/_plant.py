@@ -1,31 +1,4 @@
-"""The virtual wire bonder: rigid-body model (A.1) or a realistic stage under feedback.
-
-A three-axis bond head (X carriage, Y carriage, Z rocker about a pivot) under discrete
-per-axis feedback, simulated in Rust (``milc._milc``): ZOH inputs, fixed-step RK4, saturation.
-
-* Inputs ``u`` (and the feedforward ``f``) are ``[Fx, Fy, a·Fz]`` in N, N, N·m in force mode,
-  the left-hand sides of (A.1), or ``[Ix, Iy, Iz]`` in A in current mode, with
-  ``F = K·I`` through the motor constants (V.2).
-* Outputs are ``[x, y, z]`` in m with ``z = −l·γ``; references ``r = [rx, ry, rz]``.
-* ``f`` is added to the controller output at the plant input, so the error is
-  ``e = S·r − J0·f`` (II.1) with the process sensitivity ``J0 = S·G``
-  (:meth:`WireBonder.process_sensitivity`).
-
-``fidelity="rigid"`` is exactly (A.1) under feedback. ``fidelity="realistic"`` adds what real
-stages have and the basis functions miss: viscous and (smoothed) Coulomb friction, a cubic
-pivot-stiffness polynomial, one flexible mode per axis between actuator and sensor, weak
-cross-axis modal coupling, a fractional input delay, position-dependent force ripple, motor
-constants of the plant that differ from the nominal ones, encoder quantisation and seeded
-measurement noise; each is switched by a ``*_on`` parameter of :class:`Params`.
-
-Example::
-
-    import numpy as np
-    from milc.wirebonder import WireBonder
-    wb = WireBonder(fidelity="realistic")
-    r = np.zeros((2000, 3)); r[:, 2] = wb.equilibrium_z()
-    trial = wb.run(r, np.zeros((2000, 3)))     # trial.y, trial.e, trial.u, trial.f
-"""
+"""The virtual wire bonder under feedback (see :mod:`milc.wirebonder`): trials, J0, true θ."""
 
 from __future__ import annotations
 
