@@ -4,7 +4,7 @@
 
 use milc_core::error::{check_finite, check_signal_shape, fmt_shape};
 use milc_core::{CoreError, Weight};
-use numpy::ndarray::{Array2, ArrayViewD};
+use numpy::ndarray::{Array2, ArrayViewD, Ix2};
 use numpy::{IntoPyArray, PyArray2, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
 
@@ -20,7 +20,15 @@ pub fn lifted_signal(
 ) -> Result<Vec<f64>> {
     let view = x.as_array();
     check_signal_shape(what, view.shape(), n, c)?;
-    let out: Vec<f64> = view.t().iter().copied().collect();
+    // a fixed-dimension view: iterating a dynamic-dimension one costs an index vector per
+    // element
+    let view = view
+        .into_dimensionality::<Ix2>()
+        .expect("the shape was checked");
+    let mut out = Vec::with_capacity(n * c);
+    for col in view.columns() {
+        out.extend(col.iter().copied());
+    }
     check_finite(what, &out, n)?;
     Ok(out)
 }
@@ -50,7 +58,11 @@ pub fn weight(name: &str, w: &PyReadonlyArrayDyn<'_, f64>, c: usize, n: usize) -
 pub fn contiguous(view: &ArrayViewD<'_, f64>) -> Vec<f64> {
     match view.as_slice() {
         Some(s) => s.to_vec(),
-        None => view.iter().copied().collect(),
+        None => match view.view().into_dimensionality::<Ix2>() {
+            // rows one after another, without a dynamic index per element
+            Ok(v2) => v2.rows().into_iter().flat_map(|r| r.to_vec()).collect(),
+            Err(_) => view.iter().copied().collect(),
+        },
     }
 }
 

@@ -5,7 +5,7 @@
 use std::borrow::Cow;
 
 use milc_core::terms::{BasisSpec, Scope, Term};
-use numpy::ndarray::{Array3, Dimension};
+use numpy::ndarray::Array3;
 use numpy::{IntoPyArray, PyArray3, PyReadonlyArray1, PyReadonlyArray3, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
 
@@ -167,24 +167,35 @@ pub fn check_finite(
     names: Option<Vec<String>>,
 ) -> Result<()> {
     let view = x.as_array();
-    if let (Some(names), Some(v)) = (names, view.as_slice()) {
+    let data = contiguous(&view);
+    if let Some(names) = names {
         return Ok(milc_core::error::check_finite_vector(
             what,
-            v,
+            &data,
             Some(&names),
         )?);
     }
-    match view.indexed_iter().find(|(_, v)| !v.is_finite()) {
+    match data.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
-        Some((idx, &v)) => Err(milc_core::CoreError::NonFinite {
-            what: what.to_string(),
-            at: match idx.slice() {
-                [k] => format!("index {k}"),
-                many => format!("index {}", milc_core::error::fmt_shape(many)),
-            },
-            value: v,
+        Some(pos) => {
+            // the row-major multi-index of the flat position
+            let shape = view.shape();
+            let mut idx = vec![0; shape.len()];
+            let mut rest = pos;
+            for (k, &d) in shape.iter().enumerate().rev() {
+                idx[k] = rest % d.max(1);
+                rest /= d.max(1);
+            }
+            Err(milc_core::CoreError::NonFinite {
+                what: what.to_string(),
+                at: match idx.as_slice() {
+                    [k] => format!("index {k}"),
+                    many => format!("index {}", milc_core::error::fmt_shape(many)),
+                },
+                value: data[pos],
+            }
+            .into())
         }
-        .into()),
     }
 }
 
