@@ -120,3 +120,19 @@ def scaled_convergence_norm(T: np.ndarray, A: np.ndarray) -> float:
     lam, V = np.linalg.eigh(A)
     half = V @ np.diag(np.sqrt(lam)) @ V.T
     return float(np.linalg.norm(half @ T @ np.linalg.inv(half), 2))
+
+
+def restricted_basis_update(J, Psi, We, Wf, Wdf, theta, e_lifted, rtol):
+    """The update with unexcited directions kept: θ + D V_k Λ_k⁻¹ V_kᵀ D (b − Aθ), where
+    A_s = D A D = V Λ Vᵀ (D = diag(A)^-½, 1 on zero columns), V_k the eigenvectors with
+    λ > rtol·λ_max, b = Ψᵀ(JᵀWeJ + WΔf)Ψθ + ΨᵀJᵀWe e; the θ of zero columns unchanged."""
+    A = excitation_matrix(J, Psi, We, Wf, Wdf)
+    b = Psi.T @ (J.T @ We @ J + Wdf) @ Psi @ theta + Psi.T @ J.T @ We @ e_lifted
+    diag = np.diag(A)
+    d = np.where(diag > 0, 1 / np.sqrt(np.where(diag > 0, diag, 1.0)), 1.0)
+    lam, V = np.linalg.eigh(d[:, None] * A * d[None, :])
+    keep = lam > rtol * lam.max()
+    P = (d[:, None] * V[:, keep]) @ np.diag(1 / lam[keep]) @ (V[:, keep].T * d[None, :])
+    step = P @ (b - A @ theta)
+    step[~np.any(Psi != 0, axis=0)] = 0.0
+    return theta + step

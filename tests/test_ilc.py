@@ -184,7 +184,7 @@ def test_proportional_and_zero_columns_are_reported_by_name():
     cols[:, :, 2] = -2.5 * cols[:, :, 0]
     cols[:, :, 3] = 0.0
     b = milc.Basis(cols, ["m1", "m2", "m3b", "kz"])
-    ilc = milc.BasisILC(J)
+    ilc = milc.BasisILC(J, unexcited="raise")  # the paper's law
     with pytest.raises(milc.ExcitationError) as exc:
         ilc.update(np.zeros(4), np.ones((n, 3)), b)
     assert isinstance(exc.value, np.linalg.LinAlgError)
@@ -215,7 +215,7 @@ def test_ill_conditioned_fallback_matches_reference():
     cols = np.array(basis.columns)
     cols[:, :, 3] = cols[:, :, 1] + 1e-5 * rng.standard_normal((n, 3))
     b = milc.Basis(cols, list("abcd"))
-    ilc = milc.BasisILC(J, We=1.0, Wf=1e-9)
+    ilc = milc.BasisILC(J, We=1.0, Wf=1e-9, unexcited="raise")
     an = ilc.analyze(b)
     assert an.method == "qr-svd" and an.positive_definite
     e = rng.standard_normal((n, 3))

@@ -20,8 +20,9 @@ from . import ident, reference, wirebonder
 from ._basis import Basis
 from ._builder import BasisBuilder, BasisSpec
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
-from ._milc import ExcitationError, SimulationError, __version__
+from ._milc import ExcitationError, ExcitationWarning, SimulationError, __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
+from ._theta import Theta
 from ._trials import TrialHistory, run_trials
 
 if TYPE_CHECKING:
@@ -35,9 +36,11 @@ __all__ = [
     "BlockToeplitz",
     "ConvergenceAnalysis",
     "ExcitationError",
+    "ExcitationWarning",
     "NormOptimalILC",
     "SimulationError",
     "SolveInfo",
+    "Theta",
     "TrialHistory",
     "__version__",
     "experiments",

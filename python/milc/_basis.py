@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
+from ._theta import align
 from ._validate import as_float_array
 
 __all__ = ["Basis"]
@@ -101,16 +102,14 @@ class Basis:
         C-contiguous)."""
         return np.asarray(self._columns)
 
-    def check_theta(self, theta: ArrayLike, name: str = "theta") -> NDArray[np.float64]:
-        """Validate θ: finite, shape (nθ,). Returns it as float64."""
-        th = as_float_array(name, theta)
-        if th.shape != (self.ntheta,):
-            raise ValueError(f"{name}: expected shape ({self.ntheta},), got {th.shape}")
-        _milc.check_finite(name, th, list(self._names))
-        return th
+    def check_theta(self, theta: Any, name: str = "theta") -> NDArray[np.float64]:
+        """θ as float64 values in this basis' column order: a bare array (nθ,) is taken in
+        that order, a :class:`milc.Theta` or a mapping name → value is matched by name
+        (reordered; different names are an error naming them). Finite values only."""
+        return align(theta, self._names, name)[0]
 
-    def feedforward(self, theta: ArrayLike) -> NDArray[np.float64]:
-        """f = Ψθ, shape (n, nu) (II.9)."""
+    def feedforward(self, theta: Any) -> NDArray[np.float64]:
+        """f = Ψθ, shape (n, nu) (II.9); θ as in :meth:`check_theta`."""
         th = self.check_theta(theta)
         return np.asarray(self._columns @ th)
 

@@ -13,11 +13,13 @@ from numpy.typing import ArrayLike, NDArray
 from . import _milc
 from ._basis import Basis
 from ._operators import BlockToeplitz
+from ._theta import Theta, align
 from ._validate import as_float_array
 
 __all__ = ["BasisILC", "ConvergenceAnalysis", "NormOptimalILC", "SolveInfo"]
 
 Solver = Literal["auto", "dense", "cg"]
+Unexcited = Literal["freeze", "raise"]
 
 ConvergenceAnalysis = _milc.ConvergenceAnalysis
 SolveInfo = _milc.SolveInfo
@@ -56,23 +58,65 @@ class BasisILC:
     We, Wf, Wdf : float, (c,) or (n, c)
         Diagonal weights of (II.4) on the error (c = ny), the feedforward and its change
         (c = nu): a scalar, one value per channel, or one per sample and channel. >= 0.
+    unexcited : {"freeze", "raise"}
+        What an update does with the directions of θ the trial does not excite — basis
+        columns that are identically zero on the task (an axis that does not move), and the
+        near-null directions of A (nearly dependent columns): ``"freeze"`` (default) keeps
+        them and updates the rest (a :class:`milc.ExcitationWarning` names them, once per
+        learner and set of directions); ``"raise"`` is the paper's law, for which a singular A
+        is an :class:`milc.ExcitationError`.
+    rtol : float
+        The eigenvalue ratio λ/λ_max of the column-scaled A at or below which a direction is
+        not excited (default 1e-8, the tolerance of :attr:`ConvergenceAnalysis.dependent`).
+
+    The restricted law (``"freeze"``): with D the column scaling, A_s = D A D = V Λ Vᵀ,
+    V_keep the eigenvectors with λ > rtol·λ_max and b_j = (JΨ)ᵀWe(JΨθ_j + e_j) + ΨᵀWΔfΨθ_j,
+
+        θ_{j+1} = θ_j + D V_keep Λ_keep⁻¹ V_keepᵀ D (b_j − Aθ_j)
+
+    the minimiser of the cost (II.4) over the θ that differ from θ_j only in excited
+    directions (θ = θ_j + D V_keep δ makes the cost ½δᵀΛ_keep δ − δᵀV_keepᵀD(b_j − Aθ_j) +
+    const). The θ of zero columns, and the components of D⁻¹θ along the other eigenvectors,
+    keep their values exactly. With every direction excited (V_keep = V) it is
+    θ_j + A⁻¹(b_j − Aθ_j) = A⁻¹b_j, exactly (II.13)–(II.14).
 
     Numerics: A's columns are scaled to unit diagonal, factored by Cholesky, and when the
     scaled condition number exceeds 1e8 the spectrum and solve come from a QR/SVD of the
-    stacked whitened matrix ``[We^½ JΨ; (Wf + WΔf)^½ Ψ]`` instead. A scaled condition
-    number >= 1e14 is singular: :class:`milc.ExcitationError` names the dependent columns.
-    Objects pickle (the cache is rebuilt on demand).
+    stacked whitened matrix ``[We^½ JΨ; (Wf + WΔf)^½ Ψ]`` instead. With ``"raise"`` a scaled
+    condition number >= 1e14 is singular: :class:`milc.ExcitationError` names the columns and
+    says, for each cause, what helps. Objects pickle (the cache is rebuilt on demand).
     """
 
-    __slots__ = ("_J", "_weights", "_core", "_cache")
+    __slots__ = ("_J", "_weights", "_core", "_cache", "_unexcited", "_rtol", "_warned")
+    _J: BlockToeplitz
+    _weights: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+    _core: _milc.BasisILC
+    _cache: tuple[Basis, _milc.BasisProblem] | None
+    _unexcited: str
+    _rtol: float
+    _warned: set[tuple[tuple[str, ...], ...]]
 
-    def __init__(self, J: BlockToeplitz, We: Any = 1.0, Wf: Any = 0.0, Wdf: Any = 0.0) -> None:
+    def __init__(
+        self,
+        J: BlockToeplitz,
+        We: Any = 1.0,
+        Wf: Any = 0.0,
+        Wdf: Any = 0.0,
+        *,
+        unexcited: Unexcited = "freeze",
+        rtol: float = 1e-8,
+    ) -> None:
         J = _check_J(J)
         w = (_weight("We", We), _weight("Wf", Wf), _weight("Wdf", Wdf))
-        self._core = _milc.BasisILC(J._op, *w)
+        if isinstance(rtol, bool) or not isinstance(rtol, numbers.Real):
+            raise TypeError(f"rtol: expected a float, got {type(rtol).__name__}")
+        self._core = _milc.BasisILC(J._op, *w, unexcited, float(rtol))
         self._J = J
         self._weights = w
-        self._cache: tuple[Basis, _milc.BasisProblem] | None = None
+        self._unexcited = unexcited
+        self._rtol = float(rtol)
+        self._cache = None
+        self._warned = set()
 
     @property
     def J(self) -> BlockToeplitz:
@@ -94,6 +138,11 @@ class BasisILC:
         """The feedforward-change weight WΔf as given."""
         return self._weights[2]
 
+    @property
+    def unexcited(self) -> str:
+        """``"freeze"`` or ``"raise"``: what updates do with unexcited directions."""
+        return self._unexcited
+
     def _problem(self, basis: Basis) -> _milc.BasisProblem:
         if not isinstance(basis, Basis):
             raise TypeError(f"basis: expected a milc.Basis, got {type(basis).__name__}")
@@ -109,17 +158,34 @@ class BasisILC:
         self._cache = (basis, prob)
         return prob
 
-    def update(self, theta: ArrayLike, e: ArrayLike, basis: Basis) -> NDArray[np.float64]:
-        """θ_{j+1} = Qθ_j + L e_j (II.13–II.14).
+    def frozen(self, basis: Basis) -> list[list[str]]:
+        """The groups of columns whose directions an update on ``basis`` keeps with
+        ``unexcited="freeze"`` (zero columns alone, then nearly dependent groups); empty when
+        the task excites every direction."""
+        found = self._problem(basis).frozen()
+        return [] if found is None else found[0]
 
-        ``theta`` (nθ,) produced the trial's feedforward, ``e`` (n, ny) is its error, and
-        ``basis`` is Ψ evaluated on that trial's reference. Computed as
+    def update(self, theta: Any, e: ArrayLike, basis: Basis) -> Any:
+        """θ_{j+1} from θ_j (II.13–II.14, or the restricted law of ``unexcited="freeze"``).
+
+        ``theta`` produced the trial's feedforward: an array (nθ,) in the basis' column
+        order, or a :class:`milc.Theta` (or mapping name → value) matched to the basis by
+        name; the result has the same form. ``e`` (n, ny) is the trial's error and ``basis``
+        is Ψ evaluated on that trial's reference. Computed as
         ``A⁻¹[(JΨ)ᵀWe(JΨθ_j + e_j) + ΨᵀWΔfΨθ_j]``. Nothing changes on bad input.
         """
         if not isinstance(basis, Basis):
             raise TypeError(f"basis: expected a milc.Basis, got {type(basis).__name__}")
-        th = basis.check_theta(theta)
-        return self._problem(basis).update(np.ascontiguousarray(th), as_float_array("e", e))
+        th, named = align(theta, basis.names)
+        prob = self._problem(basis)
+        found = prob.frozen()
+        if found is not None:
+            key = tuple(tuple(g) for g in found[0])
+            if key not in self._warned:
+                self._warned.add(key)
+                warnings.warn(found[1], _milc.ExcitationWarning, stacklevel=2)
+        out = prob.update(np.ascontiguousarray(th), as_float_array("e", e))
+        return Theta(out, basis.names) if named else out
 
     def gains(self, basis: Basis) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(Q, L) of (II.14): Q (nθ, nθ), L (nθ, n·ny) in lifted (channel-major) ordering.
@@ -134,29 +200,50 @@ class BasisILC:
         true_J: BlockToeplitz | None = None,
         sr: ArrayLike | None = None,
         *,
-        rtol: float = 1e-8,
+        rtol: float | None = None,
     ) -> ConvergenceAnalysis:
         """Convergence and excitation analysis before a trial (IV.6–IV.12, V.1).
 
-        ``true_J`` is the true J0 (default: the model J); ``sr`` (n, ny) is ``S r``, the
-        error of a trial without feedforward, for the steady state e∞ (IV.12; with J0 in
-        the plant: θ∞ = (I − Q + L J0 Ψ)⁻¹ L S r, e∞ = S r − J0 Ψ θ∞). ``rtol`` is the
-        eigenvalue ratio λ/λ_max of the column-scaled A below which columns are reported in
-        ``dependent`` (default 1e-8, i.e. a scaled condition number above 1e8). A singular A
-        is analysed with its pseudo-inverse (the minimum-norm update) instead of raising.
+        ``true_J`` is the true J0 (default: the model J). ``sr`` (n, ny) is ``S r``, the
+        error of a trial without feedforward, for the steady state e∞ (IV.12; with J0 in the
+        plant: θ∞ = (I − Q + L J0 Ψ)⁻¹ L S r, e∞ = S r − J0 Ψ θ∞). ``rtol`` (default: the
+        learner's) is the eigenvalue ratio λ/λ_max of the column-scaled A below which
+        columns are reported in ``dependent``. A singular A is analysed with its
+        pseudo-inverse (the minimum-norm update) instead of raising.
+
+        With ``unexcited="freeze"`` the analysis is of the restricted law: ``frozen`` names
+        the directions an update keeps, the convergence figures are those of the excited
+        directions (the frozen ones are invariant: T acts as the identity on them and they
+        do not feed the rest), and θ∞ keeps the frozen directions at 0 (θ0 = 0).
+
+        When e∞ holds: the forecast assumes the error is linear in f — e = S r − J0 f with
+        the J0 given — so no stick-slip or other friction that changes with the feedforward,
+        no saturation, no input-dependent nonlinearity; where friction dominates a slowly
+        moving axis the measured converged error can be far below or above it. ``sr`` from
+        measurements: the error of a trial with f = 0 (feedback only), averaged over a few
+        trials to lower the noise; it must be the same task (reference) as the forecast's.
         """
         prob = self._problem(basis)
         j0 = None if true_J is None else _check_J(true_J)._op
         sr_a = None if sr is None else as_float_array("sr", sr)
-        if isinstance(rtol, bool) or not isinstance(rtol, numbers.Real):
+        if rtol is not None and (isinstance(rtol, bool) or not isinstance(rtol, numbers.Real)):
             raise TypeError(f"rtol: expected a float, got {type(rtol).__name__}")
-        return prob.analyze(j0, sr_a, float(rtol))
+        return prob.analyze(j0, sr_a, None if rtol is None else float(rtol))
 
     def __reduce__(self) -> tuple[Any, ...]:
-        return (BasisILC, (self._J, *(np.array(w) for w in self._weights)))
+        return (
+            _rebuild_basis_ilc,
+            (self._J, *(np.array(w) for w in self._weights), self._unexcited, self._rtol),
+        )
 
     def __repr__(self) -> str:
-        return f"BasisILC(J={self._J!r})"
+        return f"BasisILC(J={self._J!r}, unexcited={self._unexcited!r})"
+
+
+def _rebuild_basis_ilc(
+    J: BlockToeplitz, We: Any, Wf: Any, Wdf: Any, unexcited: Unexcited, rtol: float
+) -> BasisILC:
+    return BasisILC(J, We, Wf, Wdf, unexcited=unexcited, rtol=rtol)
 
 
 class NormOptimalILC:

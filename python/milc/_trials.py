@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._basis import Basis
+from ._theta import Theta
 from ._validate import as_float_array, as_signal
 
 __all__ = ["TrialHistory", "run_trials"]
@@ -26,7 +27,9 @@ class TrialHistory:
     nu) the feedforward applied, ``e`` and ``y`` (trials, n, ny) errors and outputs;
     ``max_abs_error`` and ``rms_error`` (trials, ny) per axis. ``references`` the trial
     references; ``f_next`` the feedforward the learner proposes for the next trial
-    (norm-optimal learners only, else ``None``).
+    (norm-optimal learners only, else ``None``). A history attached to an exception
+    (``exc.history``) holds the trials completed before it; there ``theta`` has one row per
+    trial when the failing step was the update after the last one.
     """
 
     theta: NDArray[np.float64] | None
@@ -43,6 +46,12 @@ class TrialHistory:
     def trials(self) -> int:
         """Number of trials run."""
         return int(self.e.shape[0])
+
+    def named_theta(self, j: int = -1) -> Theta:
+        """θ_j with its names (default: the last one)."""
+        if self.theta is None or self.names is None:
+            raise ValueError("named_theta: only for basis learners")
+        return Theta(self.theta[j], self.names)
 
 
 def _is_basis_learner(learner: Any) -> bool:
@@ -103,7 +112,12 @@ def run_trials(
     ``trials`` is required). ``plant.run(reference, f)`` must return an object with ``.e``
     (n, ny) and optionally ``.y``. The feedforward of a norm-optimal learner has
     ``plant.nu`` channels if the plant says so, else as many as the reference has.
-    ``progress`` shows a tqdm bar with the max error per axis.
+    ``progress`` shows a tqdm bar with the max error per axis. θ is kept in the column order
+    of the first trial's basis and matched by name when a later basis orders its columns
+    differently (a basis with other names is an error).
+
+    No work is lost: when a trial, the basis or the learner fails, the exception carries the
+    trials completed so far as ``exc.history`` (a :class:`TrialHistory`).
     """
     ref_at: Callable[[int], Any]
     if callable(references):
@@ -146,6 +160,21 @@ def run_trials(
     theta: NDArray[np.float64] | None = None
     f: NDArray[np.float64] | None = None
     n: int | None = None
+
+    def record() -> TrialHistory:
+        e_all = np.stack(es) if es else np.zeros((0, 0, 0))
+        return TrialHistory(
+            theta=np.stack(thetas) if basis_mode and thetas else None,
+            names=names,
+            f=np.stack(fs) if fs else np.zeros((0, 0, 0)),
+            e=e_all,
+            y=np.stack(ys) if ys else None,
+            max_abs_error=np.max(np.abs(e_all), axis=1) if es else np.zeros((0, 0)),
+            rms_error=np.sqrt(np.mean(e_all**2, axis=1)) if es else np.zeros((0, 0)),
+            references=tuple(used[: len(es)]),
+            f_next=None if basis_mode else f,
+        )
+
     try:
         for j in range(n_trials):
             r = ref_at(j)
@@ -165,12 +194,14 @@ def run_trials(
                         else psi.check_theta(theta0, "theta0").copy()
                     )
                     thetas.append(theta)
-                elif psi.ntheta != theta.shape[0]:
-                    raise ValueError(
-                        f"basis_for: trial {j} gives {psi.ntheta} columns, trial 0 gave "
-                        f"{theta.shape[0]}"
-                    )
-                f = psi.feedforward(theta)
+                elif psi.names != names:
+                    if sorted(psi.names) != sorted(names or ()):
+                        raise ValueError(
+                            f"basis_for: trial {j} gives columns {list(psi.names)}, trial 0 "
+                            f"gave {list(names or ())}"
+                        )
+                current = theta if psi.names == names else Theta(theta, names or ())
+                f = psi.feedforward(current)
             elif f is None:
                 nu = getattr(plant, "nu", None)
                 if not isinstance(nu, numbers.Integral):
@@ -193,7 +224,10 @@ def run_trials(
             fs.append(np.array(f, dtype=np.float64))
             es.append(np.array(e))
             if basis_mode:
-                theta = np.asarray(learner.update(theta, e, psi), dtype=np.float64)
+                new = learner.update(current, e, psi)
+                if isinstance(new, Theta):
+                    new = new.reordered(names or ())
+                theta = np.asarray(new, dtype=np.float64)
                 if theta.shape != thetas[0].shape or not np.all(np.isfinite(theta)):
                     raise ValueError(
                         f"learner.update: trial {j} returned theta of shape {theta.shape}"
@@ -205,17 +239,9 @@ def run_trials(
             emax = np.max(np.abs(e), axis=0)
             bar.set_postfix_str("max|e| " + " ".join(f"{v:.3g}" for v in emax))
             bar.update(1)
+    except BaseException as exc:
+        exc.history = record()  # type: ignore[attr-defined]
+        raise
     finally:
         bar.close()
-    e_all = np.stack(es)
-    return TrialHistory(
-        theta=np.stack(thetas) if basis_mode else None,
-        names=names,
-        f=np.stack(fs),
-        e=e_all,
-        y=np.stack(ys) if ys else None,
-        max_abs_error=np.max(np.abs(e_all), axis=1),
-        rms_error=np.sqrt(np.mean(e_all**2, axis=1)),
-        references=tuple(used),
-        f_next=None if basis_mode else f,
-    )
+    return record()

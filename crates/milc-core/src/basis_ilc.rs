@@ -26,6 +26,86 @@ use crate::weights::{Weight, Weights};
 
 pub use crate::factor::{DEPENDENT_RTOL, FALLBACK_COND, GROUP_TOL};
 
+/// How a basis update treats the directions of θ the trial does not excite: columns that are
+/// identically zero on the task, and the near-null directions of `A` (V.1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Unexcited {
+    /// Keep them: update θ only in the excited directions ([`BasisProblem::update_frozen`]).
+    Freeze,
+    /// A singular `A` is an error ([`CoreError::Singular`]); ill-conditioned ones are solved.
+    Raise,
+}
+
+impl Unexcited {
+    /// The names [`Unexcited::parse`] accepts.
+    pub const NAMES: [&'static str; 2] = ["freeze", "raise"];
+
+    /// Parse `"freeze"` or `"raise"`.
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "freeze" => Ok(Unexcited::Freeze),
+            "raise" => Ok(Unexcited::Raise),
+            other => Err(CoreError::InvalidArgument(format!(
+                "unexcited: expected one of {:?}, got {other:?}",
+                Unexcited::NAMES
+            ))),
+        }
+    }
+}
+
+/// What an update with [`Unexcited::Freeze`] keeps, for one basis and tolerance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frozen {
+    /// Columns identically zero on the task: their θ are kept exactly.
+    pub zero: Vec<usize>,
+    /// Groups of nearly dependent columns: the combinations of their θ in the near-null space
+    /// of the scaled `A` are kept.
+    pub dependent: Vec<Vec<usize>>,
+    /// Eigen-indices (of the scaled `A`) that are updated.
+    keep: Vec<usize>,
+    ntheta: usize,
+}
+
+impl Frozen {
+    fn none(ntheta: usize) -> Self {
+        Frozen {
+            zero: Vec::new(),
+            dependent: Vec::new(),
+            keep: (0..ntheta).collect(),
+            ntheta,
+        }
+    }
+
+    /// True when every direction is excited (the update is exactly (II.13)).
+    pub fn is_empty(&self) -> bool {
+        self.keep.len() == self.ntheta
+    }
+
+    /// The zero columns as groups of one, then the dependent groups.
+    pub fn groups(&self) -> Vec<Vec<usize>> {
+        if self.is_empty() {
+            return Vec::new();
+        }
+        self.zero
+            .iter()
+            .map(|&k| vec![k])
+            .chain(self.dependent.iter().cloned())
+            .collect()
+    }
+}
+
+/// Check a tolerance `rtol` of [`BasisProblem::frozen`] and [`BasisProblem::analyze`]: finite,
+/// in `[0, 1)`.
+pub fn check_rtol(rtol: f64) -> Result<()> {
+    if rtol.is_finite() && (0.0..1.0).contains(&rtol) {
+        Ok(())
+    } else {
+        Err(CoreError::InvalidArgument(format!(
+            "rtol: expected a finite value in [0, 1), got {rtol}"
+        )))
+    }
+}
+
 /// The learning law's data that do not depend on a basis: `J` and the weights.
 #[derive(Debug, Clone)]
 pub struct BasisIlc {
@@ -146,6 +226,10 @@ pub struct BasisProblem {
 /// The result of [`BasisProblem::analyze`] (IV.6)–(IV.12), (V.1).
 #[derive(Debug, Clone)]
 pub struct Analysis {
+    /// The groups of columns whose directions an update with [`Unexcited::Freeze`] keeps
+    /// (columns identically zero on the task, each alone, then nearly dependent groups); empty
+    /// for [`Unexcited::Raise`]. The convergence figures then describe the excited rest.
+    pub frozen: Vec<Vec<usize>>,
     /// `Q − L·J0·Ψ`, row-major `nθ × nθ` (IV.6).
     pub convergence_matrix: Vec<f64>,
     /// `σ̄(Q − L·J0·Ψ)` (IV.9) in the `A`-norm `‖θ‖²_A = θᵀAθ = ‖JΨθ‖²_We + ‖Ψθ‖²_(Wf+WΔf)`:
@@ -216,6 +300,108 @@ impl BasisProblem {
         (0..self.ntheta())
             .filter(|&k| !self.runs[k * self.nu..(k + 1) * self.nu].iter().any(|&r| r))
             .collect()
+    }
+
+    /// What an update with [`Unexcited::Freeze`] keeps at tolerance `rtol` (the eigenvalue
+    /// ratio `λ/λ_max` of the scaled `A` at or below which a direction is not excited, as in
+    /// [`Analysis::dependent`]).
+    pub fn frozen(&self, rtol: f64) -> Result<Frozen> {
+        check_rtol(rtol)?;
+        Ok(self.frozen_set(rtol))
+    }
+
+    fn frozen_set(&self, rtol: f64) -> Frozen {
+        let k = self.ntheta();
+        let zero = self.zero_columns();
+        let cut = self.fac.lmax() * rtol;
+        let lam = &self.fac.lam;
+        let keep: Vec<usize> = (0..k).filter(|&q| lam[q] > cut && lam[q] > 0.0).collect();
+        if keep.len() == k {
+            return Frozen::none(k);
+        }
+        let dependent = dependent_groups(self.fac.v.as_ref(), lam, cut)
+            .into_iter()
+            .filter(|g| !g.iter().all(|c| zero.contains(c)))
+            .collect();
+        Frozen {
+            zero,
+            dependent,
+            keep,
+            ntheta: k,
+        }
+    }
+
+    /// The warning text for what `frozen` keeps (names, causes and what it means).
+    pub fn frozen_message(&self, frozen: &Frozen) -> String {
+        let mut parts = Vec::new();
+        if !frozen.zero.is_empty() {
+            parts.push(format!(
+                "columns {} are identically zero on this task: their θ are kept",
+                self.quoted(&frozen.zero)
+            ));
+        }
+        if !frozen.dependent.is_empty() {
+            let gs: Vec<String> = frozen.dependent.iter().map(|g| self.quoted(g)).collect();
+            parts.push(format!(
+                "the task does not excite the columns of each group [{}] independently: the \
+                 combinations of their θ it cannot see are kept",
+                gs.join(", ")
+            ));
+        }
+        format!(
+            "basis ILC updates θ only in the directions this task excites ({} of {}): {}",
+            frozen.keep.len(),
+            self.ntheta(),
+            parts.join("; ")
+        )
+    }
+
+    /// `δθ = P r` with `P = D V_keep Λ_keep⁻¹ V_keepᵀ D`, the inverse of `A` on the excited
+    /// directions (zero on the frozen ones; exactly zero on the zero columns).
+    fn restricted_step(&self, r: &[f64], fz: &Frozen) -> Vec<f64> {
+        let (d, v, lam) = (&self.fac.d, &self.fac.v, &self.fac.lam);
+        let k = self.ntheta();
+        let dr: Vec<f64> = (0..k).map(|i| d[i] * r[i]).collect();
+        let mut out = vec![0.0; k];
+        for &q in &fz.keep {
+            let y = (0..k).map(|i| v[(i, q)] * dr[i]).sum::<f64>() / lam[q];
+            for i in 0..k {
+                out[i] += d[i] * v[(i, q)] * y;
+            }
+        }
+        fz.zero.iter().for_each(|&i| out[i] = 0.0);
+        out
+    }
+
+    /// The update with unexcited directions kept: θ_{j+1} = θ_j + P(b_j − Aθ_j), with
+    /// b_j = (JΨ)ᵀWe(JΨθ_j + e_j) + ΨᵀWΔfΨθ_j (so that P = A⁻¹ gives (II.13)) and `P` the
+    /// inverse of `A` on the directions the task excites (see [`BasisProblem::frozen`]).
+    ///
+    /// It minimises the cost (II.4) over the θ that differ from θ_j only in excited
+    /// directions: with φ = D⁻¹θ, A_s = D A D = V Λ Vᵀ and θ = θ_j + D V_keep δ, the cost is
+    /// ½δᵀΛ_keep δ − δᵀV_keepᵀD(b_j − Aθ_j) + const, minimal at δ = Λ_keep⁻¹V_keepᵀD(b_j − Aθ_j).
+    /// The components of φ along the frozen eigenvectors, and the θ of zero columns, keep
+    /// their values exactly. With every direction excited this is exactly [`update`](Self::update).
+    pub fn update_frozen(&self, theta: &[f64], e: &[f64], rtol: f64) -> Result<Vec<f64>> {
+        check_rtol(rtol)?;
+        let fz = self.frozen_set(rtol);
+        if fz.is_empty() {
+            return self.update(theta, e);
+        }
+        self.check_theta(theta)?;
+        self.check_output("e", e)?;
+        let k = self.ntheta();
+        let g = weighted_dot(&self.jpsi, e, self.n, &self.we);
+        // b − Aθ = (JΨ)ᵀWe e + (bq − A) θ
+        let r: Vec<f64> = (0..k)
+            .map(|i| {
+                g[i] + (0..k)
+                    .map(|l| (self.bq[(i, l)] - self.a[(i, l)]) * theta[l])
+                    .sum::<f64>()
+            })
+            .collect();
+        let step = self.restricted_step(&r, &fz);
+        Ok(theta.iter().zip(&step).map(|(t, s)| t + s).collect())
     }
 
     fn quoted(&self, idx: &[usize]) -> String {
@@ -366,13 +552,14 @@ impl BasisProblem {
         true_j: Option<&BlockToeplitz>,
         sr: Option<&[f64]>,
         rtol: f64,
+        unexcited: Unexcited,
     ) -> Result<Analysis> {
-        if !(rtol.is_finite() && rtol >= 0.0) {
-            return Err(CoreError::InvalidArgument(format!(
-                "rtol: expected a finite value >= 0, got {rtol}"
-            )));
-        }
+        check_rtol(rtol)?;
         let k = self.ntheta();
+        let fz = match unexcited {
+            Unexcited::Freeze => self.frozen_set(rtol),
+            Unexcited::Raise => Frozen::none(k),
+        };
         let owned;
         let j0psi: &[f64] = match true_j {
             Some(j0) => {
@@ -398,33 +585,62 @@ impl BasisProblem {
             self.check_output("sr", sr)?;
         }
         let c = weighted_gram(&self.jpsi, j0psi, self.ny * self.n, self.n, &self.we, None);
-        let mut t = Mat::from_fn(k, k, |i, j| self.bq[(i, j)] - c[(i, j)]);
-        self.fac.solve(t.as_mut());
+        // (IV.6): T = A⁻¹(bq − C0) = Q − L·J0·Ψ; with frozen directions the restricted law
+        // θ_{j+1} = θ_j + P(b_j − Aθ_j) gives T = I + P(bq − C0 − A) (see `update_frozen`)
+        let t = if fz.is_empty() {
+            let mut t = Mat::from_fn(k, k, |i, j| self.bq[(i, j)] - c[(i, j)]);
+            self.fac.solve(t.as_mut());
+            t
+        } else {
+            let mut t = Mat::<f64>::identity(k, k);
+            for j in 0..k {
+                let col: Vec<f64> = (0..k)
+                    .map(|i| self.bq[(i, j)] - c[(i, j)] - self.a[(i, j)])
+                    .collect();
+                for (i, dv) in self.restricted_step(&col, &fz).into_iter().enumerate() {
+                    t[(i, j)] += dv;
+                }
+            }
+            t
+        };
         // σ̄ in the A-norm ‖θ‖²_A = θᵀAθ = ‖JΨθ‖²_We + ‖Ψθ‖²_(Wf+WΔf): the weighted size of
         // what θ does, invariant to the units and any reparametrisation of θ (raw θ mixes kg,
         // N·m/rad³, …, and a plain 2-norm there says nothing). With A_s = D A D = V Λ Vᵀ,
         // A = RᵀR for R = Λ^½ Vᵀ D⁻¹, and σ̄_A(T) = σ̄(R T R⁻¹) = σ̄(Λ^½ Vᵀ T_s V Λ^-½) with
-        // T_s = D⁻¹ T D. Directions with λ below 1e-14·λ_max (a singular A) are left out.
+        // T_s = D⁻¹ T D. Directions with λ below 1e-14·λ_max (a singular A) are left out, and
+        // the frozen ones: T acts as the identity on them, and the figures are those of the
+        // excited block, which they do not feed (T is block-triangular in the eigenbasis).
         let d = &self.fac.d;
         let ts = Mat::from_fn(k, k, |i, j| t[(i, j)] * d[j] / d[i]);
         let v = &self.fac.v;
         let lam = &self.fac.lam;
         let lcut = self.fac.lmax() * 1e-14;
-        let keep: Vec<usize> = (0..lam.len()).filter(|&q| lam[q] > lcut).collect();
+        let keep: Vec<usize> = if fz.is_empty() {
+            (0..lam.len()).filter(|&q| lam[q] > lcut).collect()
+        } else {
+            fz.keep.clone()
+        };
         let vt_ts_v = v.transpose() * &ts * v;
-        let ts = Mat::from_fn(keep.len(), keep.len(), |a, b| {
+        let block = Mat::from_fn(keep.len(), keep.len(), |a, b| vt_ts_v[(keep[a], keep[b])]);
+        let weighted = Mat::from_fn(keep.len(), keep.len(), |a, b| {
             let (p, q) = (keep[a], keep[b]);
             vt_ts_v[(p, q)] * (lam[p] / lam[q]).sqrt()
         });
-        let convergence_norm = ts
+        let convergence_norm = weighted
             .singular_values()
             .ok()
             .and_then(|s| s.first().copied())
             .unwrap_or(f64::NAN);
-        let spectral_radius = t
-            .eigenvalues()
-            .map(|ev| ev.iter().map(|z| z.norm()).fold(0.0, f64::max))
-            .unwrap_or(f64::NAN);
+        let radius_of = |m: &Mat<f64>| {
+            m.eigenvalues()
+                .map(|ev| ev.iter().map(|z| z.norm()).fold(0.0, f64::max))
+                .unwrap_or(f64::NAN)
+        };
+        let spectral_radius = if fz.is_empty() {
+            radius_of(&t)
+        } else {
+            radius_of(&block)
+        };
         let singular_values = self.a.singular_values().unwrap_or_default();
         let smax = singular_values.first().copied().unwrap_or(0.0);
         let smin = singular_values.last().copied().unwrap_or(0.0);
@@ -438,11 +654,28 @@ impl BasisProblem {
         let (mut e_inf, mut theta_inf) = (None, None);
         if let Some(sr) = sr {
             let g = weighted_dot(&self.jpsi, sr, self.n, &self.we);
-            let mut ls = Mat::from_fn(k, 1, |i, _| g[i]);
-            self.fac.solve(ls.as_mut());
-            let m = Mat::from_fn(k, k, |i, j| f64::from(u8::from(i == j)) - t[(i, j)]);
-            let th = m.full_piv_lu().solve(ls.as_ref());
-            let th: Vec<f64> = (0..k).map(|i| th[(i, 0)]).collect();
+            let th: Vec<f64> = if fz.is_empty() {
+                let mut ls = Mat::from_fn(k, 1, |i, _| g[i]);
+                self.fac.solve(ls.as_mut());
+                let m = Mat::from_fn(k, k, |i, j| f64::from(u8::from(i == j)) - t[(i, j)]);
+                let th = m.full_piv_lu().solve(ls.as_ref());
+                (0..k).map(|i| th[(i, 0)]).collect()
+            } else {
+                // the frozen directions stay where θ0 = 0 put them; the excited ones solve
+                // (I − T11) z = Λ⁻¹ V_keepᵀ D g in the eigenbasis, θ∞ = D V_keep z
+                let nk = keep.len();
+                let h = Mat::from_fn(nk, 1, |a, _| {
+                    let q = keep[a];
+                    (0..k).map(|i| v[(i, q)] * d[i] * g[i]).sum::<f64>() / lam[q]
+                });
+                let m = Mat::from_fn(nk, nk, |a, b| f64::from(u8::from(a == b)) - block[(a, b)]);
+                let z = m.full_piv_lu().solve(h.as_ref());
+                let mut th: Vec<f64> = (0..k)
+                    .map(|i| d[i] * (0..nk).map(|a| v[(i, keep[a])] * z[(a, 0)]).sum::<f64>())
+                    .collect();
+                fz.zero.iter().for_each(|&i| th[i] = 0.0);
+                th
+            };
             if th.iter().all(|v| v.is_finite()) {
                 let rows = self.ny * self.n;
                 let mut e = sr.to_vec();
@@ -455,7 +688,9 @@ impl BasisProblem {
                 theta_inf = Some(th);
             }
         }
+        let frozen = fz.groups();
         Ok(Analysis {
+            frozen,
             convergence_matrix: row_major(t.as_ref()),
             convergence_norm,
             spectral_radius,
@@ -609,7 +844,9 @@ mod tests {
         )
         .unwrap();
         let p = ilc.prepare(psi.clone(), names(k)).unwrap();
-        let an = p.analyze(None, None, DEPENDENT_RTOL).unwrap();
+        let an = p
+            .analyze(None, None, DEPENDENT_RTOL, Unexcited::Raise)
+            .unwrap();
         assert!(an.convergence_norm < 1e-12, "{}", an.convergence_norm);
         assert!(an.converges && an.positive_definite && an.rank == k);
         assert!(an.dependent.is_empty());
@@ -639,11 +876,81 @@ mod tests {
             }
             other => panic!("expected Singular, got {other:?}"),
         }
-        let an = p.analyze(None, None, DEPENDENT_RTOL).unwrap();
+        let an = p
+            .analyze(None, None, DEPENDENT_RTOL, Unexcited::Raise)
+            .unwrap();
         assert_eq!(an.rank, 2);
         assert!(!an.positive_definite);
         assert_eq!(an.dependent, vec![vec![0, 2], vec![3]]);
         assert!(an.cond.is_infinite() || an.cond > 1e14);
+    }
+
+    #[test]
+    fn freezing_keeps_zero_columns_and_unexcited_directions() {
+        let (n, k) = (16, 4);
+        let (j, mut psi, e) = problem(n, k, 11);
+        let cn = 3 * n;
+        for r in 0..cn {
+            psi[2 * cn + r] = 2.0 * psi[r]; // column 2 = 2 × column 0
+            psi[3 * cn + r] = 0.0; // column 3 is zero
+        }
+        let ilc = BasisIlc::new(
+            j,
+            Weight::Scalar(1.0),
+            Weight::Scalar(0.0),
+            Weight::Scalar(0.0),
+        )
+        .unwrap();
+        let p = ilc.prepare(psi, names(k)).unwrap();
+        let fz = p.frozen(DEPENDENT_RTOL).unwrap();
+        assert_eq!(fz.zero, vec![3]);
+        assert_eq!(fz.dependent, vec![vec![0, 2]]);
+        assert_eq!(fz.groups(), vec![vec![3], vec![0, 2]]);
+        let msg = p.frozen_message(&fz);
+        assert!(
+            msg.contains("\"c3\"") && msg.contains("[\"c0\", \"c2\"]"),
+            "{msg}"
+        );
+        let theta = [0.5, -1.0, 2.0, 7.0];
+        let next = p.update_frozen(&theta, &e, DEPENDENT_RTOL).unwrap();
+        assert_eq!(next[3], 7.0);
+        // column 2 = 2·column 0: the scaled columns are equal, the task sees φ0 + φ2
+        // (φ = D⁻¹θ) and the near-null direction φ0 − φ2 = θ0/d0 − θ2/d2 is kept
+        let d0 = p.fac.d[0];
+        let d2 = p.fac.d[2];
+        let kept = |t: &[f64]| t[0] / d0 - t[2] / d2;
+        assert!((kept(&next) - kept(&theta)).abs() < 1e-9 * kept(&theta).abs().max(1.0));
+        assert!(matches!(
+            p.update(&theta, &e),
+            Err(CoreError::Singular { .. })
+        ));
+        let an = p
+            .analyze(None, None, DEPENDENT_RTOL, Unexcited::Freeze)
+            .unwrap();
+        assert_eq!(an.frozen, vec![vec![3], vec![0, 2]]);
+        assert!(an.convergence_norm < 1e-9, "{}", an.convergence_norm);
+        assert!(an.spectral_radius < 1e-9, "{}", an.spectral_radius);
+    }
+
+    #[test]
+    fn freezing_with_everything_excited_is_the_plain_update() {
+        let (n, k) = (16, 3);
+        let (j, psi, e) = problem(n, k, 13);
+        let ilc = BasisIlc::new(
+            j,
+            Weight::Scalar(1.0),
+            Weight::Scalar(0.1),
+            Weight::Scalar(0.2),
+        )
+        .unwrap();
+        let p = ilc.prepare(psi, names(k)).unwrap();
+        assert!(p.frozen(DEPENDENT_RTOL).unwrap().is_empty());
+        let theta = [0.3, 0.2, -0.1];
+        assert_eq!(
+            p.update_frozen(&theta, &e, DEPENDENT_RTOL).unwrap(),
+            p.update(&theta, &e).unwrap()
+        );
+        assert!(p.frozen(1.0).is_err() && p.frozen(f64::NAN).is_err());
     }
 
     #[test]

@@ -34,7 +34,7 @@ pub mod terms;
 pub mod toeplitz;
 pub mod weights;
 
-pub use basis_ilc::{Analysis, BasisIlc, BasisProblem};
+pub use basis_ilc::{Analysis, BasisIlc, BasisProblem, Frozen, Unexcited};
 pub use error::{CoreError, Result};
 pub use norm_optimal::{NormOptimalIlc, SolveInfo, Solver};
 pub use terms::{BasisSpec, Scope, Term};

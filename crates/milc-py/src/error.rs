@@ -32,6 +32,15 @@ pyo3::create_exception!(
 
 pyo3::create_exception!(
     milc,
+    ExcitationWarning,
+    pyo3::exceptions::PyUserWarning,
+    "A basis ILC update keeps directions of θ the trial does not excite (unexcited=\"freeze\"):\n\n\
+     columns identically zero on the task, or combinations of nearly dependent columns. The \
+     message names them and says which is which."
+);
+
+pyo3::create_exception!(
+    milc,
     SimulationError,
     PyRuntimeError,
     "A simulation cannot run or did not finish: the closed loop is unstable, or a trial \
@@ -126,5 +135,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     exc.setattr("groups", pyo3::types::PyTuple::empty(py))?;
     m.add("ExcitationError", exc)?;
     m.add("SimulationError", py.get_type::<SimulationError>())?;
+    m.add("ExcitationWarning", py.get_type::<ExcitationWarning>())?;
     Ok(())
 }

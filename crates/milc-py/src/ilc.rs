@@ -3,7 +3,7 @@
 //! `milc.NormOptimalILC`. Signals cross as (n, c) arrays, weights as given (a scalar, (c,) or
 //! (n, c)); inputs are copied, then the GIL is released for the work.
 
-use milc_core::{BasisIlc, BasisProblem, BlockToeplitz, NormOptimalIlc, Solver, Weight};
+use milc_core::{BasisIlc, BasisProblem, BlockToeplitz, NormOptimalIlc, Solver, Unexcited, Weight};
 use numpy::ndarray::Array2;
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray3, PyReadonlyArrayDyn,
@@ -36,25 +36,35 @@ fn square(py: Python<'_>, v: Vec<f64>, k: usize) -> Bound<'_, PyArray2<f64>> {
         .into_pyarray(py)
 }
 
-/// Basis-function norm-optimal ILC (II.14): J and the weights.
+/// Basis-function norm-optimal ILC (II.14): J, the weights, and what updates do with
+/// unexcited directions ("freeze" or "raise", tolerance `rtol`).
 #[pyclass(name = "BasisILC", module = "milc._milc", frozen)]
 #[derive(Debug)]
 pub struct PyBasisIlc {
     inner: BasisIlc,
+    mode: Unexcited,
+    rtol: f64,
 }
 
 #[pymethods]
 impl PyBasisIlc {
     #[new]
+    #[pyo3(signature = (op, we, wf, wdf, unexcited="freeze", rtol=milc_core::basis_ilc::DEPENDENT_RTOL))]
     fn new(
         op: PyRef<'_, PyBlockToeplitz>,
         we: PyReadonlyArrayDyn<'_, f64>,
         wf: PyReadonlyArrayDyn<'_, f64>,
         wdf: PyReadonlyArrayDyn<'_, f64>,
+        unexcited: &str,
+        rtol: f64,
     ) -> Result<Self> {
+        let mode = Unexcited::parse(unexcited)?;
+        milc_core::basis_ilc::check_rtol(rtol)?;
         let (we, wf, wdf) = weights(&op.inner, we, wf, wdf)?;
         Ok(PyBasisIlc {
             inner: BasisIlc::new(op.inner.clone(), we, wf, wdf)?,
+            mode,
+            rtol,
         })
     }
 
@@ -83,15 +93,21 @@ impl PyBasisIlc {
             None => view.iter().copied().collect(),
         };
         let inner = py.detach(|| self.inner.prepare(psi, names))?;
-        Ok(PyBasisProblem { inner })
+        Ok(PyBasisProblem {
+            inner,
+            mode: self.mode,
+            rtol: self.rtol,
+        })
     }
 }
 
-/// One basis's cached learning problem.
+/// One basis's cached learning problem (with its learner's unexcited mode and tolerance).
 #[pyclass(name = "BasisProblem", module = "milc._milc", frozen)]
 #[derive(Debug)]
 pub struct PyBasisProblem {
     inner: BasisProblem,
+    mode: Unexcited,
+    rtol: f64,
 }
 
 impl PyBasisProblem {
@@ -108,18 +124,44 @@ impl PyBasisProblem {
         self.inner.names().to_vec()
     }
 
-    /// θ_{j+1} from θ_j (nθ,) and e_j (n, ny).
+    /// θ_{j+1} from θ_j (nθ,) and e_j (n, ny): (II.13) with "raise", the restricted law
+    /// (directions at or below `rtol` kept) with "freeze".
     fn update<'py>(
         &self,
         py: Python<'py>,
         theta: PyReadonlyArray1<'_, f64>,
         e: PyReadonlyArrayDyn<'_, f64>,
     ) -> Result<Bound<'py, PyArray1<f64>>> {
+        let (mode, rtol) = (self.mode, self.rtol);
         let theta = theta.as_array().to_vec();
         let (ny, n) = (self.inner.ny(), self.inner.n());
         let e = lifted_signal("e", &e, n, ny)?;
-        let out = py.detach(|| self.named(self.inner.update(&theta, &e)))?;
+        let out = py.detach(|| {
+            self.named(match mode {
+                Unexcited::Raise => self.inner.update(&theta, &e),
+                Unexcited::Freeze => self.inner.update_frozen(&theta, &e, rtol),
+            })
+        })?;
         Ok(out.into_pyarray(py))
+    }
+
+    /// What an update with unexcited="freeze" keeps: (groups of column names, message), or
+    /// None when every direction is excited (or the mode is "raise").
+    fn frozen(&self) -> Result<Option<(Vec<Vec<String>>, String)>> {
+        if self.mode == Unexcited::Raise {
+            return Ok(None);
+        }
+        let fz = self.inner.frozen(self.rtol)?;
+        if fz.is_empty() {
+            return Ok(None);
+        }
+        let names = self.inner.names();
+        let groups = fz
+            .groups()
+            .iter()
+            .map(|g| g.iter().map(|&i| names[i].clone()).collect())
+            .collect();
+        Ok(Some((groups, self.inner.frozen_message(&fz))))
     }
 
     /// (Q (nθ, nθ), L (nθ, ny·n) in lifted order).
@@ -135,25 +177,35 @@ impl PyBasisProblem {
         Ok((square(py, q, k), l.into_pyarray(py)))
     }
 
-    /// The analysis (IV.6)–(IV.12), (V.1).
-    #[pyo3(signature = (true_j=None, sr=None, rtol=milc_core::basis_ilc::DEPENDENT_RTOL))]
+    /// The analysis (IV.6)–(IV.12), (V.1) of this problem's law; `rtol` (default: the
+    /// learner's) the tolerance of `dependent` and of the frozen directions.
+    #[pyo3(signature = (true_j=None, sr=None, rtol=None))]
     fn analyze(
         &self,
         py: Python<'_>,
         true_j: Option<PyRef<'_, PyBlockToeplitz>>,
         sr: Option<PyReadonlyArrayDyn<'_, f64>>,
-        rtol: f64,
+        rtol: Option<f64>,
     ) -> Result<PyConvergenceAnalysis> {
+        let (mode, rtol) = (self.mode, rtol.unwrap_or(self.rtol));
         let j0 = true_j.map(|j| j.inner.clone());
         let (ny, n) = (self.inner.ny(), self.inner.n());
         let sr = match sr {
             Some(s) => Some(lifted_signal("sr", &s, n, ny)?),
             None => None,
         };
-        let an = py.detach(|| self.named(self.inner.analyze(j0.as_ref(), sr.as_deref(), rtol)))?;
+        let an =
+            py.detach(|| self.named(self.inner.analyze(j0.as_ref(), sr.as_deref(), rtol, mode)))?;
         let names = self.inner.names();
+        let by_name = |groups: &[Vec<usize>]| -> Vec<Vec<String>> {
+            groups
+                .iter()
+                .map(|g| g.iter().map(|&i| names[i].clone()).collect())
+                .collect()
+        };
         let k = names.len();
         Ok(PyConvergenceAnalysis {
+            frozen: by_name(&an.frozen),
             convergence_matrix: square(py, an.convergence_matrix, k).unbind(),
             convergence_norm: an.convergence_norm,
             spectral_radius: an.spectral_radius,
@@ -163,11 +215,7 @@ impl PyBasisProblem {
             cond: an.cond,
             scaled_cond: an.scaled_cond,
             rank: an.rank,
-            dependent: an
-                .dependent
-                .iter()
-                .map(|g| g.iter().map(|&i| names[i].clone()).collect())
-                .collect(),
+            dependent: by_name(&an.dependent),
             e_inf: an.e_inf.map(|v| signal_array(py, v, n, ny).unbind()),
             theta_inf: an.theta_inf.map(|v| v.into_pyarray(py).unbind()),
             method: an.method.to_string(),
@@ -210,6 +258,11 @@ impl PyBasisProblem {
 ///     The limit θ∞ = (I − Q + L J0 Ψ)⁻¹ L S r.
 /// method : str
 ///     How A was factored: ``"cholesky"`` or ``"qr-svd"`` (ill-conditioned fallback).
+/// frozen : list of lists of str
+///     With ``unexcited="freeze"``: the groups of columns whose directions an update keeps
+///     (columns identically zero on the task, each alone, then nearly dependent groups); the
+///     convergence figures above then describe the excited rest, on which the frozen
+///     directions do not act. Empty with ``"raise"``.
 #[pyclass(name = "ConvergenceAnalysis", module = "milc", frozen, get_all)]
 #[derive(Debug)]
 pub struct PyConvergenceAnalysis {
@@ -226,11 +279,13 @@ pub struct PyConvergenceAnalysis {
     e_inf: Option<Py<PyArray2<f64>>>,
     theta_inf: Option<Py<PyArray1<f64>>>,
     method: String,
+    frozen: Vec<Vec<String>>,
 }
 
 #[pymethods]
 impl PyConvergenceAnalysis {
     #[new]
+    #[pyo3(signature = (convergence_matrix, convergence_norm, spectral_radius, converges, positive_definite, singular_values, cond, scaled_cond, rank, dependent, e_inf, theta_inf, method, frozen=Vec::new()))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         convergence_matrix: Py<PyArray2<f64>>,
@@ -246,8 +301,10 @@ impl PyConvergenceAnalysis {
         e_inf: Option<Py<PyArray2<f64>>>,
         theta_inf: Option<Py<PyArray1<f64>>>,
         method: String,
+        frozen: Vec<Vec<String>>,
     ) -> Self {
         PyConvergenceAnalysis {
+            frozen,
             convergence_matrix,
             convergence_norm,
             spectral_radius,
@@ -295,6 +352,7 @@ impl PyConvergenceAnalysis {
                 .into_pyobject(py)?
                 .into_any(),
             s.method.clone().into_pyobject(py)?.into_any(),
+            s.frozen.clone().into_pyobject(py)?.into_any(),
         ];
         let args = PyTuple::new(py, items)?;
         Ok((slf.get_type().into_any(), args))
@@ -303,7 +361,8 @@ impl PyConvergenceAnalysis {
     fn __repr__(&self) -> String {
         format!(
             "ConvergenceAnalysis(convergence_norm={:.4}, spectral_radius={:.4}, converges={}, \
-             positive_definite={}, cond={:.3e}, rank={}, dependent={:?}, method={:?})",
+             positive_definite={}, cond={:.3e}, rank={}, dependent={:?}, method={:?}, \
+             frozen={:?})",
             self.convergence_norm,
             self.spectral_radius,
             if self.converges { "True" } else { "False" },
@@ -315,7 +374,8 @@ impl PyConvergenceAnalysis {
             self.cond,
             self.rank,
             self.dependent,
-            self.method
+            self.method,
+            self.frozen
         )
     }
 }
@@ -441,5 +501,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyConvergenceAnalysis>()?;
     m.add_class::<PySolveInfo>()?;
     m.add("SOLVERS", Solver::NAMES.to_vec())?;
+    m.add("UNEXCITED", Unexcited::NAMES.to_vec())?;
     Ok(())
 }

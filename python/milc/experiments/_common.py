@@ -216,7 +216,7 @@ class Context:
             rs = list(refs) if refs is not None else [self.reference(wb)] * (trials or self.trials)
             J = self.model_J(wb, full_J)
             We, Wf, Wdf = self.weights(wb, rs[0], we, wf, w["wdf"])
-            learner = BasisILC(J, We, Wf, Wdf)
+            learner = BasisILC(J, We, Wf, Wdf, unexcited="raise")  # the paper's law
             bf = self.basis_for(name, wb, basis_params)
             h = run_trials(wb, learner, bf, rs, progress=self.progress)
             a = learner.analyze(bf(rs[0]), true_J=self.J(wb, True))

@@ -88,7 +88,7 @@ def extra_b(ctx: Context) -> Result:
         We, Wf, _ = ctx.weights(wb, r, ctx.cfg["weights"]["we"], 1.0)
         Wf = Wf * wf
         We = We * np.array([1.0, 1.0, c["we_z"]])
-        learner = BasisILC(Jb, We, Wf, 0.0)
+        learner = BasisILC(Jb, We, Wf, 0.0, unexcited="raise")
         a = learner.analyze(bf(r), true_J=J0)
         plant = ctx.plant(params=params)
         try:

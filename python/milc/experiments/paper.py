@@ -487,7 +487,8 @@ def d1_2(ctx: Context) -> Result:
         for k, dz in enumerate(grid):
             bp = p.replace(ky=p.ky * (1 + dy), kz=p.kz * (1 + dz))
             plant = ctx.plant("rigid", "current")
-            h = run_trials(plant, BasisILC(J, We, Wf, Wdf), ctx.basis_for("psi_m", plant, bp),
+            h = run_trials(plant, BasisILC(J, We, Wf, Wdf, unexcited="raise"),
+                           ctx.basis_for("psi_m", plant, bp),
                            refs, progress=False)  # fmt: skip
             ey[i, k], ez[i, k] = h.max_abs_error[-1, 1], h.max_abs_error[-1, 2]
             bar.update(1)
