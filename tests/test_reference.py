@@ -277,3 +277,103 @@ def test_snap_profile_peaks_closed_form():
     peaks = [np.max(np.abs(x)) for x in (ev.vel, ev.acc, ev.jerk, ev.snap)]
     want = [D / (8 * h), D / (32 * h**2), D / (64 * h**3), D / (64 * h**4)]
     np.testing.assert_allclose(peaks, want, rtol=1e-6)
+
+
+# -- references from samples ---------------------------------------------------------------
+def _rel(a, b):
+    return np.max(np.abs(a - b), axis=0) / np.max(np.abs(b), axis=0)
+
+
+def test_from_samples_is_exact_for_polynomials_of_its_degree():
+    fs, n = 1000.0, 60
+    T = (n - 1) / fs
+    t = np.arange(n) / fs
+    c = np.array([0.1, -0.3, 2.0, 5.0, -4.0, 9.0, -6.0, 2.5])  # degree 7 in τ = t/T
+    poly = np.polynomial.Polynomial(c, domain=[0, T], window=[0, 1])
+
+    def errors(degree):
+        r = R.Reference.from_samples(poly(t)[:, None], fs, names=["q"], degree=degree)
+        tt = t[:-1] + 0.37 / fs  # between the samples, too
+        d = r.derivatives(tt)
+        want = [poly.deriv(k)(tt) for k in range(5)]
+        return r, [np.max(np.abs(d[k, :, 0] - w)) / np.max(np.abs(w)) for k, w in enumerate(want)]
+
+    r, exact = errors(7)
+    assert r.names == ("q",) and r.n == n and r.fs == fs
+    # exact but for the rounding of the spline's solve, which the derivatives amplify
+    assert max(exact) <= 1e-7, exact
+    # a spline of lower degree is not exact for this polynomial
+    assert min(np.array(errors(5)[1][1:]) / np.array(exact[1:])) >= 1e4
+
+
+def test_from_samples_accuracy_on_smooth_and_on_poly7_profiles():
+    fs, n = 10_000.0, 3000
+    t = np.arange(n) / fs
+    w = 2 * np.pi * 20
+    sine = R.Reference.from_samples(np.sin(w * t)[:, None], fs)
+    inner = slice(20, n - 20)
+    bounds = [1e-15, 1e-12, 1e-9, 5e-8, 2e-5]  # the docstring's figures, with margin
+    for order, name in enumerate(R.ORDERS):
+        got = getattr(sine, name)[inner, 0]
+        want = w**order * np.sin(w * t[inner] + order * np.pi / 2)
+        assert np.max(np.abs(got - want)) / w**order <= bounds[order], name
+    moves = R.point_to_point([3e-3, 4e-3, -2e-3], [0.03, 0.035, 0.012], [0.02, 0.03, 0.05], n, fs)
+    sampled = R.Reference.from_samples(moves.pos, fs)
+    ends = np.array([[0.02, 0.05], [0.03, 0.065], [0.05, 0.062]])
+    far = np.all(np.abs(t[:, None, None] - ends[None]) > 30 / fs, axis=2)  # (n, 3)
+    near = [1e-15, 3e-6, 1e-4, 0.05, 0.6]
+    away = [1e-15, 3e-12, 2e-9, 3e-7, 1e-5]
+    for order, name in enumerate(R.ORDERS):
+        err = np.abs(getattr(sampled, name) - getattr(moves, name))
+        peak = np.max(np.abs(getattr(moves, name)), axis=0)
+        assert np.all(np.max(err, axis=0) / peak <= near[order]), name
+        assert np.all(np.max(np.where(far, err, 0), axis=0) / peak <= away[order]), name
+
+
+def test_from_samples_with_given_derivatives_matches_them_at_the_samples():
+    fs, n = 10_000.0, 1500
+    moves = R.point_to_point([3e-3, -1e-3], [0.03, 0.05], [0.01, 0.02], n, fs)
+    given = {"vel": moves.vel, "acc": moves.acc, "jerk": moves.jerk, "snap": moves.snap}
+    r = R.Reference.from_samples(moves.pos, fs, derivatives=given)
+    for name in R.ORDERS:
+        np.testing.assert_allclose(getattr(r, name), getattr(moves, name), rtol=0,
+                                   atol=1e-12 * np.max(np.abs(getattr(moves, name))))  # fmt: skip
+    vel_only = R.Reference.from_samples(moves.pos, fs, derivatives={"vel": moves.vel})
+    np.testing.assert_allclose(vel_only.vel, moves.vel, atol=1e-14)
+
+
+def test_a_sampled_setpoint_gives_the_same_shifted_basis_as_the_analytic_one():
+    fs, n = 10_000.0, 3000
+    moves = R.point_to_point([3e-3, 4e-3], [0.03, 0.035], [0.02, 0.03], n, fs)
+    sampled = R.Reference.from_samples(moves.pos, fs)
+
+    def psi(r):
+        b = milc.BasisBuilder(r, shift=0.5)
+        return b.add("mx", x="acc_x").add("fc_y", y="sign(vel_y)").add("c", y="jerk_x").build()
+
+    a, b = psi(moves).columns, psi(sampled).columns
+    assert np.max(np.abs(a[:, 0, 0] - b[:, 0, 0])) <= 1e-4 * np.max(np.abs(a[:, 0, 0]))
+    assert np.array_equal(a[:, 1, 1], b[:, 1, 1]) or np.mean(a[:, 1, 1] != b[:, 1, 1]) < 0.01
+
+
+def test_from_samples_rejects_what_it_cannot_use():
+    fs = 1000.0
+    good = np.zeros((50, 2))
+    with pytest.raises(ValueError, match=r"pos is not finite at channel 1, sample 3"):
+        bad = good.copy()
+        bad[3, 1] = np.nan
+        R.Reference.from_samples(bad, fs)
+    with pytest.raises(ValueError, match="degree"):
+        R.Reference.from_samples(good, fs, degree=6)
+    with pytest.raises(ValueError, match="more than 7 samples"):
+        R.Reference.from_samples(np.zeros((5, 1)), fs)
+    with pytest.raises(ValueError, match=r"\['acc'\] given without the lower orders"):
+        R.Reference.from_samples(good, fs, derivatives={"acc": good})
+    with pytest.raises(ValueError, match="unknown orders"):
+        R.Reference.from_samples(good, fs, derivatives={"accel": good})
+    with pytest.raises(ValueError, match=r"derivatives\['vel'\]: expected shape \(50, 2\)"):
+        R.Reference.from_samples(good, fs, derivatives={"vel": good[:10]})
+    with pytest.raises(ValueError, match="fs"):
+        R.Reference.from_samples(good, -1.0)
+    with pytest.raises(ValueError, match="names"):
+        R.Reference.from_samples(good, fs, names=["x", "x"])

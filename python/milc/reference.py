@@ -23,13 +23,14 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _milc
 from ._validate import as_float_array, as_positive_int
 
 __all__ = [
@@ -64,6 +65,17 @@ class _Piece:
     def evaluate(self, t: NDArray[np.float64], out: NDArray[np.float64]) -> None:
         """Add derivatives 0..4 at times ``t`` to ``out`` (5, len(t))."""
         b = self.breaks
+        if len(b) > 65:
+            # many segments (a sampled setpoint): each time gathers its segment's polynomial
+            seg = np.searchsorted(b, t, side="right") - 1
+            out[0, seg >= len(b) - 1] += self.final
+            inside = np.flatnonzero((seg >= 0) & (seg < len(b) - 1))
+            si = seg[inside]
+            h = b[si + 1] - b[si]
+            part = np.zeros((5, inside.size))
+            self._horner((t[inside] - b[si]) / h, self.coefs[si].T, 1.0 / h, part)
+            out[:, inside] += part
+            return
         if t.size > 1 and np.all(t[1:] >= t[:-1]):
             # sorted times (the sampling grid): each segment is a contiguous slice
             cut = np.searchsorted(t, b, side="left")
@@ -86,14 +98,15 @@ class _Piece:
 
     @staticmethod
     def _horner(
-        u: NDArray[np.float64], c: NDArray[np.float64], inv_h: float, out: NDArray[np.float64]
+        u: NDArray[np.float64], c: NDArray[np.float64], inv_h: Any, out: NDArray[np.float64]
     ) -> None:
-        """out[k] += d^k/dt^k of p(u) = sum_j c[j] u^j, u = (t - t_i) h^-1, k = 0..4."""
+        """out[k] += d^k/dt^k of p(u) = sum_j c[j] u^j, u = (t - t_i) h^-1, k = 0..4 (``c[j]``
+        and ``inv_h`` scalars, or one per time)."""
         deg = c.shape[0] - 1
         acc = np.empty_like(u)
         for order in range(min(5, deg + 1)):
             fac = [math.factorial(k) / math.factorial(k - order) for k in range(order, deg + 1)]
-            acc.fill(c[deg] * fac[-1])
+            acc[...] = c[deg] * fac[-1]
             for k in range(deg - 1, order - 1, -1):
                 acc *= u
                 acc += c[k] * fac[k - order]
@@ -272,6 +285,73 @@ class Reference:
         """Derivatives 0..4 on the grid, one array (5, n, c) (read-only)."""
         return self._grid()
 
+    # -- from samples ------------------------------------------------------------------------
+    @classmethod
+    def from_samples(
+        cls,
+        pos: ArrayLike,
+        fs: float,
+        *,
+        derivatives: Mapping[str, ArrayLike] | None = None,
+        names: Sequence[str] | None = None,
+        t0: float = 0.0,
+        degree: int = 7,
+    ) -> Reference:
+        """A reference from sampled positions (n, c): a logger's setpoint, or one's own
+        trajectory generator's, on the grid ``t0 + k/fs``.
+
+        Without ``derivatives`` each channel becomes the interpolating spline of ``degree``
+        (odd, default 7) through its samples, with not-a-knot end conditions
+        (:func:`scipy.interpolate.make_interp_spline`), as piecewise polynomials: velocity …
+        snap are its analytic derivatives, and :meth:`shifted` (time-delay compensation,
+        fractional samples) evaluates it between the samples; where the samples stay exactly
+        equal (a setpoint at rest) it is held exactly constant. The spline reproduces every
+        polynomial of degree <= ``degree`` exactly, so the paper's 7th-order moves are exact
+        within a move; where the profile itself is less smooth than the spline (a poly7
+        move's snap jumps at its start and end) the derivatives are smeared over a few
+        samples. Measured at 10 kHz (``tests/test_reference.py``), relative to each
+        derivative's peak: on a 20 Hz sine velocity 3e-13, acceleration 8e-11, jerk 7e-9,
+        snap 3e-6; on poly7 moves of 12–35 ms, 30 samples away from a move's start or end
+        2e-12, 8e-10, 1e-7, 4e-6, and at them up to 1e-6, 4e-5, 2e-2, 0.5 (the snap's jump).
+
+        ``derivatives`` may give ``"vel"``, ``"acc"``, ``"jerk"`` and ``"snap"`` (each (n, c),
+        the lower orders present for every higher one): each channel is then the piecewise
+        Hermite polynomial of degree 2m − 1 that matches the m given orders (position
+        included) at every sample, and orders above the given ones are its derivatives.
+
+        Before ``t0`` the reference holds its first sample; beyond the last sample the last
+        piece is extrapolated for one sample period (a look-ahead of up to one sample), then
+        the reference holds there.
+        """
+        from scipy.interpolate import make_interp_spline
+
+        p = as_float_array("pos", pos)
+        if p.ndim == 1:
+            p = p.reshape(-1, 1)
+        if p.ndim != 2 or p.shape[0] < 2 or p.shape[1] < 1:
+            raise ValueError(f"pos: expected positions of shape (n >= 2, c >= 1), got {p.shape}")
+        n, c = p.shape
+        _milc.check_signal("pos", p, n, c)
+        rate = _positive("fs", fs)
+        start = _finite("t0", t0)
+        k = as_positive_int("degree", degree)
+        if k % 2 == 0 or not 3 <= k <= 15:
+            raise ValueError(f"degree: expected an odd degree in [3, 15], got {k}")
+        given = _given_derivatives(derivatives, n, c)
+        if not given and n <= k:
+            raise ValueError(f"pos: a spline of degree {k} needs more than {k} samples, got {n}")
+        t = start + np.arange(n) / rate
+        pieces = []
+        for ch in range(c):
+            y = p[:, ch] - p[0, ch]
+            if given:
+                ders = np.stack([y, *(g[:, ch] for g in given)])
+                pieces.append(_hermite_piece(t, ders, t[-1] + 1 / rate))
+            else:
+                spline = make_interp_spline(t, y, k=k)
+                pieces.append(_flat_at_rest(_piece_from_spline(spline, t[-1] + 1 / rate), t, y, k))
+        return cls(p[0], [[pc] for pc in pieces], n, rate, start, names)
+
     # -- transformations -------------------------------------------------------------------
     def shifted(self, samples: float) -> Reference:
         """The same trajectory sampled at ``t_k + samples/fs``: r_shifted[k] = r(t_k + s/fs).
@@ -372,6 +452,103 @@ def channel_names(names: Sequence[str] | None, c: int) -> tuple[str, ...]:
     if len(set(out)) != c:
         raise ValueError(f"names: channel names must be distinct, got {list(out)}")
     return out
+
+
+def _given_derivatives(
+    derivatives: Mapping[str, ArrayLike] | None, n: int, c: int
+) -> list[NDArray[np.float64]]:
+    """The given derivatives in order vel, acc, …, checked: (n, c), finite, no gaps."""
+    if derivatives is None:
+        return []
+    if not isinstance(derivatives, Mapping):
+        raise TypeError(
+            f"derivatives: expected a mapping such as {{'vel': …, 'acc': …}}, got "
+            f"{type(derivatives).__name__}"
+        )
+    unknown = [k for k in derivatives if k not in ORDERS[1:]]
+    if unknown:
+        raise ValueError(
+            f"derivatives: unknown orders {unknown}; expected some of {list(ORDERS[1:])}"
+        )
+    out = []
+    for order in ORDERS[1:]:
+        if order not in derivatives:
+            break
+        a = as_float_array(f"derivatives[{order!r}]", derivatives[order])
+        if a.ndim == 1 and c == 1:
+            a = a.reshape(-1, 1)
+        _milc.check_signal(f"derivatives[{order!r}]", a, n, c)
+        out.append(a)
+    missing = [k for k in derivatives if k not in ORDERS[1 : 1 + len(out)]]
+    if missing:
+        raise ValueError(
+            f"derivatives: {missing} given without the lower orders; give "
+            f"{list(ORDERS[1 : 1 + len(out) + 1])} …"
+        )
+    return out
+
+
+def _hermite_piece(t: NDArray[np.float64], ders: NDArray[np.float64], end: float) -> _Piece:
+    """The piecewise Hermite polynomial of degree 2m − 1 matching derivatives 0..m−1
+    (``ders`` (m, n)) at every sample, in the normalised local time u = (t − t_i)/h; extended
+    to ``end`` by the last piece. With c_q the coefficient of u^q, the m lower ones are
+    y_i^(q) h^q / q!; the m upper ones solve Σ_q q!/(q−k)! c_q = y_{i+1}^(k) h^k, k < m."""
+    m = ders.shape[0]
+    deg = 2 * m - 1
+    breaks = np.append(t, end)
+    h = np.diff(breaks)[: t.size - 1]
+    fact = np.array([math.factorial(q) for q in range(deg + 1)], dtype=np.float64)
+    scale = h[:, None] ** np.arange(m)[None, :]  # (n-1, m): h^k
+    lower = ders[:, :-1].T * scale / fact[:m]
+    # conditions at u = 1: Σ_q falling(q, k) c_q = y^(k)(t_{i+1}) h^k
+    fall = np.array([[fact[q] / fact[q - kk] if q >= kk else 0.0 for q in range(deg + 1)]
+                     for kk in range(m)])  # fmt: skip
+    rhs = ders[:, 1:].T * scale - lower @ fall[:, :m].T
+    upper = np.linalg.solve(fall[:, m:], rhs.T).T
+    coefs = np.concatenate([lower, upper], axis=1)
+    # the last sample: its derivatives extrapolated over one more sample period (a Taylor
+    # polynomial of degree m − 1 padded with zeros)
+    h_last = end - t[-1]
+    last = np.zeros(deg + 1)
+    last[:m] = ders[:, -1] * h_last ** np.arange(m) / fact[:m]
+    coefs = np.vstack([coefs, last])
+    return _Piece(breaks, np.ascontiguousarray(coefs), float(np.sum(last)))
+
+
+def _flat_at_rest(piece: _Piece, t: NDArray[np.float64], y: NDArray[np.float64], k: int) -> _Piece:
+    """The spline held exactly constant on the intervals between samples that lie in a run of
+    equal samples reaching ``k`` + 1 samples beyond both ends of the interval: a setpoint at
+    rest stays at rest (the spline's ringing from a distant move, ~1e-12 of the move there,
+    would otherwise give sign(vel) = ±1 where the velocity is 0)."""
+    n = y.size
+    # start[i]: the first sample of the run of equal samples that contains sample i
+    new_run = np.concatenate([[True], y[1:] != y[:-1]])
+    start = np.maximum.accumulate(np.where(new_run, np.arange(n), 0))
+    coefs = np.array(piece.coefs)
+    left = np.searchsorted(t, piece.breaks[:-1], side="left")
+    lo = np.maximum(0, left - k)
+    hi = np.minimum(n - 1, left + 1 + k)
+    flat = (start[hi] <= lo) & (left < n - 1)
+    if not np.any(flat):
+        return piece
+    coefs[flat] = 0.0
+    coefs[flat, 0] = y[left[flat]]
+    return _Piece(piece.breaks, coefs, piece.final)
+
+
+def _piece_from_spline(spline: Any, end: float) -> _Piece:
+    """A move from a SciPy ``BSpline``: one polynomial per knot interval, its Taylor
+    coefficients the spline's derivatives at the interval's left end (evaluated by the
+    B-spline itself, which takes any degree); extended to ``end`` by the last interval's
+    polynomial, ``final`` its value there."""
+    k = int(spline.k)
+    knots = np.unique(spline.t[k : spline.t.size - k])
+    breaks = np.append(knots[:-1], end)
+    h = np.diff(breaks)
+    fact = np.array([math.factorial(q) for q in range(k + 1)], dtype=np.float64)
+    ders = np.stack([spline(knots[:-1], nu=q) for q in range(k + 1)], axis=1)  # (m, k+1)
+    coefs = ders / fact[None, :] * h[:, None] ** np.arange(k + 1)[None, :]
+    return _Piece(breaks, np.ascontiguousarray(coefs), float(np.sum(coefs[-1])))
 
 
 def _finite(name: str, x: Any) -> float:
