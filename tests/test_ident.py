@@ -36,14 +36,16 @@ class LinearPlant:
 
     def __init__(self, sys, noise=0.0, seed=0, tracking=None):
         self.sys, self.noise, self.fs, self.tracking = sys, noise, FS, tracking
+        self.ny, self.nu = sys.noutputs, sys.ninputs
         self.rng = np.random.default_rng(seed)
 
     def run(self, reference, f):
+        assert isinstance(reference, milc.reference.Reference)  # the one plant protocol
         n = f.shape[0]
         J = milc.BlockToeplitz.from_lti(self.sys, n)
         y = J.apply(f) + self.noise * self.rng.standard_normal((n, self.sys.noutputs))
         if self.tracking is not None:
-            y += milc.BlockToeplitz.from_lti(self.tracking, n).apply(reference)
+            y += milc.BlockToeplitz.from_lti(self.tracking, n).apply(reference.pos)
 
         class R:
             pass
@@ -95,7 +97,8 @@ def test_welch_h1_matches_python_control_for_random_excitation():
     n = 200_000
     rng = np.random.default_rng(2)
     f = rng.standard_normal((n, 2))
-    res = LinearPlant(sys, noise=1e-3, seed=7).run(None, f)
+    still = milc.reference.Reference.constant([0.0, 0.0], f.shape[0], FS)
+    res = LinearPlant(sys, noise=1e-3, seed=7).run(still, f)
     frf = ident.frf_welch(f, res.y, FS, nperseg=2048)
     band = (frf.freqs > 1) & (frf.freqs < 400)
     H0 = true_frf(sys, frf.freqs[band])
@@ -151,9 +154,11 @@ def test_a_moving_reference_is_removed_by_the_baseline_run():
         [[[0.5], [0.0]], [[0.0], [0.5]]], [[[1, -0.5], [1]], [[1], [1, -0.5]]], 1 / FS
     )
     ref = ident.scan(ms.n, FS, [0.3, -0.2], [0.0, 1.0])
-    assert ref.shape == (ms.n, 2)
-    np.testing.assert_allclose(ref[ms.n // 2 - 1 : ms.n // 2 + 1].mean(axis=0), [0.0, 1.0])
-    np.testing.assert_allclose(np.diff(ref, axis=0), np.tile([0.3, -0.2], (ms.n - 1, 1)) / FS)
+    assert isinstance(ref, milc.reference.Reference) and ref.pos.shape == (ms.n, 2)
+    pos = ref.pos
+    np.testing.assert_allclose(pos[ms.n // 2 - 1 : ms.n // 2 + 1].mean(axis=0), [0.0, 1.0])
+    np.testing.assert_allclose(np.diff(pos, axis=0), np.tile([0.3, -0.2], (ms.n - 1, 1)) / FS)
+    np.testing.assert_allclose(ref.vel[:-1], np.tile([0.3, -0.2], (ms.n - 1, 1)))
     plant = LinearPlant(sys, tracking=tracking)
     H0 = true_frf(sys, ms.freqs)
     data = ident.run_experiment(plant, ms, ref)
@@ -165,7 +170,10 @@ def test_a_moving_reference_is_removed_by_the_baseline_run():
     # a constant reference needs no baseline: none is run
     held = ident.run_experiment(plant, ms, np.tile([0.2, 0.1], (ms.n, 1)))
     assert held.baseline is None
-    bad = ref.copy()
+    # sampled positions work too (through Reference.from_samples): the same FRF
+    sampled = ident.estimate_frf(ident.run_experiment(plant, ms, pos))
+    np.testing.assert_allclose(sampled.H, H0, atol=1e-8 * np.abs(H0).max())
+    bad = pos.copy()
     bad[5, 1] = np.inf
     with pytest.raises(ValueError, match="reference is not finite at channel 1, sample 5"):
         ident.run_experiment(plant, ms, bad)
@@ -224,3 +232,23 @@ def test_plots_render(tmp_path):
 
     plt.close(fig)
     plt.close(fig2)
+
+
+def test_estimate_frf_from_logged_arrays_and_a_described_design():
+    sys = system_2x2()
+    ms = ident.multisine(FS, 500, 2.0, 400.0, nu=2, periods=3, realisations=2, seed=4)
+    data = ident.run_experiment(LinearPlant(sys, noise=1e-4, seed=1), ms)
+    want = ident.estimate_frf(data)
+    # what a log keeps: f, y, the sample rate and the design's description
+    described = ident.Multisine.describe(FS, 500, ms.lines, nu=2, periods=3, realisations=2)
+    logged = ident.ExperimentData(f=np.array(data.f), y=np.array(data.y), fs=FS, design=described)
+    got = ident.estimate_frf(logged)
+    np.testing.assert_allclose(got.H, want.H, rtol=1e-12)
+    np.testing.assert_allclose(got.sigma, want.sigma, rtol=1e-9)
+    # and a design persisted as plain data
+    import json
+
+    again = ident.Multisine.from_dict(json.loads(json.dumps(ms.to_dict())))
+    np.testing.assert_array_equal(again.signal(3), ms.signal(3))
+    with pytest.raises(ValueError, match="lines"):
+        ident.Multisine.describe(FS, 500, [0, 3], nu=2, periods=3)

@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import _milc
 from ._validate import as_float_array, as_positive_int
 
-__all__ = ["BlockToeplitz", "lift", "unlift"]
+__all__ = ["BlockToeplitz", "lift", "markov_parameters", "state_space", "unlift"]
 
 Method = Literal["auto", "fft", "direct"]
 
@@ -290,36 +290,65 @@ def _tf_markov(num: Any, den: Any, n: int, where: str) -> NDArray[np.float64]:
     return np.asarray(lfilter(b, a, impulse), dtype=np.float64)
 
 
-def markov_parameters(sys: Any, n: int) -> NDArray[np.float64]:
-    """Markov parameters h(0..n-1) of a discrete-time LTI model, shape (ny, nu, n).
-
-    These are the true coefficients (python-control's ``impulse_response(sys).outputs * dt``).
-    """
-    n = as_positive_int("n", n)
+def _check_discrete(sys: Any, what: str) -> None:
+    """TypeError for a model milc does not read, ValueError for a continuous-time one."""
     mod = type(sys).__module__
     if mod.startswith("scipy.signal"):
         import scipy.signal as sig
 
         if not isinstance(sys, sig.dlti):
             raise ValueError(
-                f"sys: expected a discrete-time system, got continuous-time {type(sys).__name__}"
-                " (discretise it first, e.g. with sys.to_discrete(dt))"
+                f"{what}: expected a discrete-time system, got continuous-time "
+                f"{type(sys).__name__} (discretise it first, e.g. with sys.to_discrete(dt))"
             )
-        ss = sys.to_ss()
-        h = _ss_markov(ss.A, ss.B, ss.C, ss.D, n)
-    elif mod.startswith("control"):
+        return
+    if mod.startswith("control"):
         import control
 
         if not isinstance(sys, control.LTI):
-            raise TypeError(f"sys: expected an LTI system, got {type(sys).__name__}")
+            raise TypeError(f"{what}: expected an LTI system, got {type(sys).__name__}")
         if not sys.isdtime(strict=True):
             raise ValueError(
-                f"sys: expected a discrete-time system, got continuous-time {type(sys).__name__}"
-                " (discretise it first, e.g. with control.c2d(sys, dt))"
+                f"{what}: expected a discrete-time system, got continuous-time "
+                f"{type(sys).__name__} (discretise it first, e.g. with control.c2d(sys, dt))"
             )
-        if isinstance(sys, control.StateSpace):
-            h = _ss_markov(sys.A, sys.B, sys.C, sys.D, n)
-        elif isinstance(sys, control.TransferFunction):
+        return
+    raise TypeError(
+        f"{what}: expected a scipy.signal.dlti or a python-control TransferFunction/StateSpace,"
+        f" got {type(sys).__name__}"
+    )
+
+
+def state_space(sys: Any, what: str = "sys") -> tuple[NDArray[np.float64], ...]:
+    """(A, B, C, D, dt) of a discrete-time LTI model (SciPy ``dlti`` or python-control);
+    python-control converts transfer functions (MIMO ones need its optional slycot: give
+    MIMO models as state space)."""
+    _check_discrete(sys, what)
+    if type(sys).__module__.startswith("scipy.signal"):
+        ss = sys.to_ss()
+        mats = (ss.A, ss.B, ss.C, ss.D)
+        dt = ss.dt
+    else:
+        import control
+
+        mats = control.ssdata(sys if isinstance(sys, control.StateSpace) else control.ss(sys))
+        dt = sys.dt
+    A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=np.float64)) for m in mats)
+    return A, B, C, D, np.asarray(float(dt))
+
+
+def markov_parameters(sys: Any, n: int) -> NDArray[np.float64]:
+    """Markov parameters h(0..n-1) of a discrete-time LTI model, shape (ny, nu, n).
+
+    These are the true coefficients (python-control's ``impulse_response(sys).outputs * dt``).
+    """
+    n = as_positive_int("n", n)
+    _check_discrete(sys, "sys")
+    if type(sys).__module__.startswith("control"):
+        import control
+
+        if isinstance(sys, control.TransferFunction):
+            # term by term: exact, and no MIMO realisation needed
             num = getattr(sys, "num_list", sys.num)
             den = getattr(sys, "den_list", sys.den)
             ny, nu = sys.noutputs, sys.ninputs
@@ -327,14 +356,12 @@ def markov_parameters(sys: Any, n: int) -> NDArray[np.float64]:
             for i in range(ny):
                 for j in range(nu):
                     h[i, j] = _tf_markov(num[i][j], den[i][j], n, f"output {i}, input {j}")
-        else:
-            A, B, C, D = control.ssdata(control.ss(sys))
-            h = _ss_markov(A, B, C, D, n)
-    else:
-        raise TypeError(
-            "sys: expected a scipy.signal.dlti or a python-control TransferFunction/StateSpace,"
-            f" got {type(sys).__name__}"
-        )
+            return _finite_markov(h)
+    A, B, C, D, _ = state_space(sys)
+    return _finite_markov(_ss_markov(A, B, C, D, n))
+
+
+def _finite_markov(h: NDArray[np.float64]) -> NDArray[np.float64]:
     if not np.all(np.isfinite(h)):
         raise ValueError("sys: the impulse response is not finite (is the model unstable?)")
     return h

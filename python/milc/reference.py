@@ -285,6 +285,39 @@ class Reference:
         """Derivatives 0..4 on the grid, one array (5, n, c) (read-only)."""
         return self._grid()
 
+    @classmethod
+    def constant(
+        cls, values: ArrayLike, n: int, fs: float, *, names: Sequence[str] | None = None
+    ) -> Reference:
+        """A reference that stays at ``values`` (one per channel) for ``n`` samples."""
+        v = _per_channel("values", values)
+        return cls(v, [[] for _ in v], n, fs, names=names)
+
+    @classmethod
+    def ramp(
+        cls,
+        start: ArrayLike,
+        velocity: ArrayLike,
+        n: int,
+        fs: float,
+        *,
+        names: Sequence[str] | None = None,
+    ) -> Reference:
+        """Constant velocity over the trial: ``start + velocity·t`` for t = 0 … (n − 1)/fs
+        (one value per channel, or scalars), held after the last sample."""
+        n = as_positive_int("n", n)
+        fs = _positive("fs", fs)
+        c, a = _broadcast(start=start, velocity=velocity)
+        T = (n - 1) / fs
+        pieces: list[_Piece | None] = []
+        for ch in range(c):
+            v = float(a["velocity"][ch])
+            if v == 0.0 or T == 0.0:
+                pieces.append(None)
+            else:
+                pieces.append(_Piece(np.array([0.0, T]), np.array([[0.0, v * T]]), v * T))
+        return _build(a["start"], pieces, n, fs, names)
+
     # -- from samples ------------------------------------------------------------------------
     @classmethod
     def from_samples(

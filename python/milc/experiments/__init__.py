@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from . import extras, paper
+from . import extras, paper, unexcited
 from ._common import Context, Result, Verdict
 from ._config import Config, ConfigError, load_config
 
@@ -35,6 +35,7 @@ EXPERIMENTS: dict[str, Callable[[Context], Result]] = {
     "extra_a": extras.extra_a,
     "extra_b": extras.extra_b,
     "extra_c": extras.extra_c,
+    "extra_d": unexcited.extra_d,
 }
 
 

@@ -202,21 +202,23 @@ class Context:
                     full_J: bool = False, fidelity: str = "realistic", input: str = "force",  # noqa: A002
                     params: Params | None = None, basis_params: Params | None = None,
                     we: float | None = None, wf: float | None = None,
-                    trials: int | None = None, label: str = "") -> dict[str, Any]:  # fmt: skip
+                    trials: int | None = None, label: str = "",
+                    unexcited: str = "raise") -> dict[str, Any]:  # fmt: skip
         """Basis ILC on a fresh plant: θ0 = 0 (trial 0 feedback only), the [weights] on
-        normalised signals, J = J0 (block-diagonal unless ``full_J``). Cached by arguments."""
+        normalised signals, J = J0 (block-diagonal unless ``full_J``); the paper's law
+        (``unexcited="raise"``) unless told. Cached by arguments."""
         w = self.cfg["weights"]
         we = w["we"] if we is None else we
         wf = w["wf"] if wf is None else wf
         key = ("study", name, None if refs is None else tuple(id(r) for r in refs), full_J,
-               fidelity, input, params, basis_params, we, wf, trials)  # fmt: skip
+               fidelity, input, params, basis_params, we, wf, trials, unexcited)  # fmt: skip
 
         def go() -> dict[str, Any]:
             wb = self.plant(fidelity, input, params)
             rs = list(refs) if refs is not None else [self.reference(wb)] * (trials or self.trials)
             J = self.model_J(wb, full_J)
             We, Wf, Wdf = self.weights(wb, rs[0], we, wf, w["wdf"])
-            learner = BasisILC(J, We, Wf, Wdf, unexcited="raise")  # the paper's law
+            learner = BasisILC(J, We, Wf, Wdf, unexcited=unexcited)  # type: ignore[arg-type]
             bf = self.basis_for(name, wb, basis_params)
             h = run_trials(wb, learner, bf, rs, progress=self.progress)
             a = learner.analyze(bf(rs[0]), true_J=self.J(wb, True))

@@ -62,6 +62,9 @@ DEFAULTS: dict[str, Any] = {
     "iii7": {"trials_after": 4},
     "v2": {"c": 0.5, "trials": 8},
     "d1": {"range": 0.2, "points": 17, "trials": 6},
+    # V.2's task learnt with the unexcited directions kept, then a change to a task that
+    # excites every direction: trials after the change
+    "extra_d": {"trials_after": 3},
     "extra_b": {
         # a strongly coupled stage: a light Y carriage under a heavy bond head whose centre of
         # mass sits far from the pivot (Y-γ inertial coupling near 1), strong modal
@@ -189,6 +192,7 @@ SCHEMA: dict[str, tuple[Any, Callable[[Any], str | None] | None]] = {
     "extra_b.mode_cross": (Num, _nonneg),
     "extra_b.wf": (list, _three(_nonneg)),
     "extra_b.trials": (int, _pos_int),
+    "extra_d.trials_after": (int, lambda v: None if v >= 2 else "expected an integer >= 2"),
 }
 
 

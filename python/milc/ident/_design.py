@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -64,6 +64,66 @@ class Multisine:
     def n(self) -> int:
         """Samples per experiment, transients included."""
         return self.n_period * (self.periods + self.transient_periods)
+
+    @classmethod
+    def describe(
+        cls,
+        fs: float,
+        n_period: int,
+        lines: ArrayLike,
+        *,
+        nu: int,
+        periods: int,
+        transient_periods: int = 1,
+        realisations: int = 1,
+        design: Design = "orthogonal",
+    ) -> Multisine:
+        """The description of a multisine that :func:`estimate_frf` needs, from what a log
+        of its experiments records: the sample rate, the period length, the excited DFT lines
+        of a period, the number of inputs, of periods (and transient periods), of phase
+        realisations, and the design; experiments in the order of :meth:`signal` (realisation
+        by realisation, each with its input patterns). The estimator takes the excitation
+        itself from the logged ``f``, so amplitudes and phases are not needed (here 1 and 0)."""
+        ln = np.asarray(lines)
+        if ln.ndim != 1 or ln.size == 0 or ln.dtype.kind not in "iu":
+            raise ValueError(f"lines: expected a non-empty vector of integer DFT lines, got {ln!r}")
+        n_period = as_positive_int("n_period", n_period)
+        if np.any(ln <= 0) or np.any(ln >= n_period / 2):
+            raise ValueError(f"lines: expected lines in (0, n_period/2) = (0, {n_period / 2})")
+        nu = as_positive_int("nu", nu)
+        r = as_positive_int("realisations", realisations)
+        mix, excited = _patterns(design, nu, ln.size)
+        return cls(
+            fs=float(fs), n_period=n_period, lines=ln.astype(np.int64),
+            amplitude=np.ones((nu, ln.size)), phase=np.zeros((r, nu, ln.size)), mix=mix,
+            periods=as_positive_int("periods", periods),
+            transient_periods=int(transient_periods), design=design, seed=0, excited=excited,
+        )  # fmt: skip
+
+    def to_dict(self) -> dict[str, Any]:
+        """The design as plain data (lists and numbers) for JSON or TOML; :meth:`from_dict`
+        reads it back."""
+        return {
+            "fs": self.fs, "n_period": self.n_period, "lines": self.lines.tolist(),
+            "amplitude": self.amplitude.tolist(), "phase": self.phase.tolist(),
+            "mix_re": self.mix.real.tolist(), "mix_im": self.mix.imag.tolist(),
+            "periods": self.periods, "transient_periods": self.transient_periods,
+            "design": self.design, "seed": self.seed, "excited": self.excited.tolist(),
+        }  # fmt: skip
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Multisine:
+        """The design :meth:`to_dict` wrote."""
+        return cls(
+            fs=float(d["fs"]), n_period=int(d["n_period"]),
+            lines=np.asarray(d["lines"], dtype=np.int64),
+            amplitude=np.asarray(d["amplitude"], dtype=np.float64),
+            phase=np.asarray(d["phase"], dtype=np.float64),
+            mix=np.asarray(d["mix_re"], dtype=np.float64) + 1j * np.asarray(d["mix_im"]),
+            periods=int(d["periods"]), transient_periods=int(d["transient_periods"]),
+            design=str(d["design"]), seed=int(d["seed"]),
+            excited=np.asarray(d["excited"], dtype=bool),
+        )  # fmt: skip
 
     def period(self, experiment: int = 0) -> NDArray[np.float64]:
         """One period of experiment ``experiment``, shape (n_period, nu)."""
@@ -173,21 +233,7 @@ def multisine(
     rng = np.random.default_rng(seed)
     realisations = as_positive_int("realisations", realisations)
     phase = rng.uniform(0.0, 2 * np.pi, size=(realisations, nu, lines.size))
-    excited = np.ones((nu, lines.size), dtype=bool)
-    if design == "orthogonal":
-        k = np.arange(nu)
-        mix = np.exp(-2j * np.pi * np.outer(k, k) / nu)  # DFT matrix: well conditioned
-        if nu <= 2:
-            mix = mix.real.astype(complex)  # ±1 patterns (Hadamard)
-    elif design == "one_at_a_time":
-        mix = np.eye(nu, dtype=complex)
-    elif design == "zippered":
-        mix = np.ones((1, nu), dtype=complex)
-        excited = (np.arange(lines.size)[None, :] % nu) == np.arange(nu)[:, None]
-    else:
-        raise ValueError(
-            f"design: expected 'orthogonal', 'one_at_a_time' or 'zippered', got {design!r}"
-        )
+    mix, excited = _patterns(design, nu, lines.size)
     return Multisine(
         fs=fs,
         n_period=n_period,
@@ -201,3 +247,25 @@ def multisine(
         seed=seed,
         excited=excited,
     )
+
+
+def _patterns(
+    design: str, nu: int, nlines: int
+) -> tuple[NDArray[np.complex128], NDArray[np.bool_]]:
+    """The input patterns ``mix`` (nmix, nu) of a design and which lines each input excites."""
+    excited = np.ones((nu, nlines), dtype=bool)
+    if design == "orthogonal":
+        k = np.arange(nu)
+        mix = np.exp(-2j * np.pi * np.outer(k, k) / nu)  # DFT matrix: well conditioned
+        if nu <= 2:
+            mix = mix.real.astype(complex)  # ±1 patterns (Hadamard)
+    elif design == "one_at_a_time":
+        mix = np.eye(nu, dtype=complex)
+    elif design == "zippered":
+        mix = np.ones((1, nu), dtype=complex)
+        excited = (np.arange(nlines)[None, :] % nu) == np.arange(nu)[:, None]
+    else:
+        raise ValueError(
+            f"design: expected 'orthogonal', 'one_at_a_time' or 'zippered', got {design!r}"
+        )
+    return mix, excited

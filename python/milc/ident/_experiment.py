@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_float_array, as_positive_int, check_finite
+from ..reference import Reference
 from ._design import Multisine
 
 __all__ = ["ExperimentData", "run_experiment", "scan"]
@@ -31,18 +32,16 @@ class ExperimentData:
     baseline: NDArray[np.float64] | None = None
 
 
-def scan(n: int, fs: float, velocity: ArrayLike, center: ArrayLike) -> NDArray[np.float64]:
-    """A constant-velocity reference (n, channels) for identification on a moving stage:
-    ``center + velocity·(t − t_mid)``, at ``center`` halfway through the record.
+def scan(n: int, fs: float, velocity: ArrayLike, center: ArrayLike) -> Reference:
+    """A constant-velocity reference of ``n`` samples for identification on a moving stage:
+    ``center + velocity·(t − t_mid)``, at ``center`` halfway through the record (one value
+    per channel).
 
     Scanning faster than the excitation's own velocity keeps every sample sliding, so
     Coulomb friction is a constant force and the FRF is that of
     ``WireBonder.process_sensitivity(coulomb="sliding")``; give 0 for an axis that holds.
     """
     n = as_positive_int("n", n)
-    fs = float(fs)
-    if not (np.isfinite(fs) and fs > 0):
-        raise ValueError(f"fs: must be a positive sampling frequency, got {fs}")
     v = np.atleast_1d(as_float_array("velocity", velocity))
     c = np.atleast_1d(as_float_array("center", center))
     if v.ndim != 1 or c.shape != v.shape:
@@ -51,24 +50,25 @@ def scan(n: int, fs: float, velocity: ArrayLike, center: ArrayLike) -> NDArray[n
         )
     check_finite("velocity", v)
     check_finite("center", c)
-    t = (np.arange(n) - (n - 1) / 2) / fs
-    return c + np.outer(t, v)
+    return Reference.ramp(c - v * (n - 1) / (2 * float(fs)), v, n, fs)
 
 
 def run_experiment(
     plant: Any,
     excitation: Multisine,
-    reference: ArrayLike | None = None,
+    reference: Reference | ArrayLike | None = None,
     *,
     baseline: bool | None = None,
     progress: bool = False,
 ) -> ExperimentData:
     """Inject each experiment of ``excitation`` at the feedforward input of ``plant``.
 
-    ``plant.run(reference, f)`` must return an object with ``.y`` (n, ny). ``reference``
-    (n, ny) positions (default: all zeros) is followed during the experiment; it must be the
-    same length as the excitation. With a constant reference the recorded output is
-    ``y = S0 r + J0 f``, and the estimator discards the transient periods.
+    ``plant`` is a :class:`milc.plants.Plant`: ``plant.run(reference, f)`` gets a
+    :class:`milc.reference.Reference` and returns an object with ``.y`` (n, ny). ``reference``
+    (a Reference, or positions (n, ny) taken through ``Reference.from_samples``; default: all
+    zeros, ``plant.ny`` channels) is followed during the experiment; it must be as long as
+    the excitation. With a constant reference the recorded output is ``y = S0 r + J0 f``, and
+    the estimator discards the transient periods.
 
     A moving reference keeps friction out of the small-signal dynamics (a stage scanning at
     constant velocity sees Coulomb friction as a constant force, see
@@ -81,20 +81,24 @@ def run_experiment(
     constant in time.
     """
     n = excitation.n
-    if reference is None:
-        r = None
-    else:
-        r = as_float_array("reference", getattr(reference, "pos", reference))
-        if r.ndim != 2 or r.shape[0] != n:
-            raise ValueError(f"reference: expected shape ({n}, channels), got {r.shape}")
-        check_finite("reference", r)
-    if baseline is None:
-        baseline = r is not None and bool(np.any(np.ptp(r, axis=0) > 0))
     fs_plant = getattr(plant, "fs", excitation.fs)
     if abs(float(fs_plant) - excitation.fs) > 1e-9 * excitation.fs:
         raise ValueError(
             f"excitation: designed for fs = {excitation.fs} Hz but the plant runs at {fs_plant} Hz"
         )
+    if reference is None:
+        ny = getattr(plant, "ny", excitation.nu)
+        ref = Reference.constant(np.zeros(int(ny)), n, excitation.fs)
+    elif isinstance(reference, Reference):
+        ref = reference
+    else:
+        pos = as_float_array("reference", reference)
+        check_finite("reference", pos)
+        ref = Reference.from_samples(pos, excitation.fs)
+    if ref.n != n:
+        raise ValueError(f"reference: expected {n} samples (the excitation's), got {ref.n}")
+    if baseline is None:
+        baseline = bool(np.any(ref.vel != 0))
     fs_list, ys, y0s = [], [], []
     it = range(excitation.n_experiments)
     if progress:
@@ -103,10 +107,9 @@ def run_experiment(
         it = tqdm(it, desc="experiments")
     for e in it:
         f = excitation.signal(e)
-        rr = np.zeros((n, f.shape[1])) if r is None else r
-        y = np.asarray(plant.run(rr, f).y, dtype=float)
+        y = np.asarray(plant.run(ref, f).y, dtype=float)
         if baseline:
-            y0 = np.asarray(plant.run(rr, np.zeros_like(f)).y, dtype=float)
+            y0 = np.asarray(plant.run(ref, np.zeros_like(f)).y, dtype=float)
             y0s.append(y0)
             y = y - y0
         fs_list.append(f)
