@@ -72,13 +72,13 @@ def test_no_module_imports_one_that_imports_it_back():
 
 
 def test_every_public_name_is_exported_once_and_resolves():
-    for mod in (milc, milc.wirebonder, milc.ident, milc.reference):
+    for mod in (milc, milc.wirebonder, milc.ident, milc.reference, milc.plants):
         names = list(mod.__all__)
         assert len(names) == len(set(names)), mod.__name__
         for n in names:
             assert getattr(mod, n) is not None, (mod.__name__, n)
     # every public submodule is reachable from `import milc`
-    for sub in ("ident", "reference", "wirebonder", "experiments"):
+    for sub in ("ident", "plants", "reference", "wirebonder", "experiments"):
         assert getattr(milc, sub).__name__ == f"milc.{sub}"
 
 

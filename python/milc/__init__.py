@@ -7,6 +7,7 @@ from terms over a reference with :class:`BasisBuilder` or from a :class:`BasisSp
 learning laws are :class:`BasisILC` (II.7–II.14) and :class:`NormOptimalILC` (II.4–II.6).
 
 Submodules: :mod:`milc.reference` (setpoints), :mod:`milc.ident` (FRF identification),
+:mod:`milc.plants` (the plant protocol, a closed loop from one's own models),
 :mod:`milc.wirebonder` (the virtual machine and the paper's bases), :mod:`milc.experiments`
 (the paper reproduced; imported on first use).
 """
@@ -16,7 +17,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from . import ident, reference, wirebonder
+from . import ident, plants, reference, wirebonder
 from ._basis import Basis
 from ._builder import BasisBuilder, BasisSpec
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
@@ -24,6 +25,7 @@ from ._milc import ExcitationError, ExcitationWarning, SimulationError, __versio
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
 from ._theta import Theta
 from ._trials import TrialHistory, run_trials
+from .plants import Plant
 
 if TYPE_CHECKING:
     from . import experiments
@@ -38,6 +40,7 @@ __all__ = [
     "ExcitationError",
     "ExcitationWarning",
     "NormOptimalILC",
+    "Plant",
     "SimulationError",
     "SolveInfo",
     "Theta",
@@ -47,6 +50,7 @@ __all__ = [
     "ident",
     "lift",
     "markov_parameters",
+    "plants",
     "reference",
     "run_trials",
     "unlift",
