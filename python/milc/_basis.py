@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
 from ._theta import align
-from ._validate import as_float_array
+from ._validate import as_float_array, as_names
 
 __all__ = ["Basis"]
 
@@ -54,19 +54,7 @@ class Basis:
         if 0 in lifted.shape:
             shape = lifted.shape[::-1]
             raise ValueError(f"columns: every dimension must be >= 1, got shape {shape}")
-        if isinstance(names, str):
-            raise TypeError("names: expected a sequence of strings, got a single string")
-        names = tuple(names)
-        if len(names) != lifted.shape[0]:
-            raise ValueError(
-                f"names: expected {lifted.shape[0]} names (one per column), got {len(names)}"
-            )
-        for k, nm in enumerate(names):
-            if not isinstance(nm, str) or not nm:
-                raise TypeError(f"names[{k}]: expected a non-empty string, got {nm!r}")
-        dup = sorted({nm for nm in names if names.count(nm) > 1})
-        if dup:
-            raise ValueError(f"names: column names must be distinct, repeated: {dup}")
+        names = as_names("names", names, lifted.shape[0])
         _milc.check_columns("columns", lifted, list(names))
         lifted.setflags(write=False)
         self._lifted = lifted

@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
 from ._basis import Basis
+from ._validate import as_names
 from .reference import Reference
 
 __all__ = ["BasisBuilder", "BasisSpec"]
@@ -38,18 +39,6 @@ def _shift(shift: Any) -> float:
     if not math.isfinite(shift):
         raise ValueError(f"shift: expected a finite number of samples, got {shift!r}")
     return float(shift)
-
-
-def _names(what: str, names: Any) -> tuple[str, ...]:
-    if isinstance(names, str) or not isinstance(names, Sequence) or not names:
-        raise TypeError(f"{what}: expected a non-empty sequence of names, got {names!r}")
-    out = tuple(names)
-    for k, nm in enumerate(out):
-        if not isinstance(nm, str) or not nm:
-            raise TypeError(f"{what}[{k}]: expected a non-empty string, got {nm!r}")
-    if len(set(out)) != len(out):
-        raise ValueError(f"{what}: expected distinct names, got {list(out)}")
-    return out
 
 
 def _derivatives(reference: Any, shift: float) -> NDArray[np.float64]:
@@ -95,13 +84,13 @@ class BasisSpec:
     channels: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
-        rows = _names("rows", self.rows)
+        rows = as_names("rows", self.rows)
         cols = tuple(
             (str(c), tuple((str(r), str(t)) for r, t in terms)) for c, terms in self.columns
         )
         if not cols:
             raise ValueError("columns: expected at least one column")
-        _names("columns", [c for c, _ in cols])
+        as_names("columns", [c for c, _ in cols])
         for c, terms in cols:
             if not terms:
                 raise ValueError(f"column {c!r}: expected a term for at least one row")
@@ -116,7 +105,7 @@ class BasisSpec:
         object.__setattr__(self, "constants", tuple((str(k), float(v)) for k, v in self.constants))
         object.__setattr__(self, "shift", _shift(self.shift))
         if self.channels is not None:
-            object.__setattr__(self, "channels", _names("channels", self.channels))
+            object.__setattr__(self, "channels", as_names("channels", self.channels))
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -232,7 +221,7 @@ class BasisBuilder:
         self._d = _derivatives(reference, self._shift)
         self._reference = reference
         self._n = int(self._d.shape[1])
-        self._rows = reference.names if rows is None else _names("rows", rows)
+        self._rows = reference.names if rows is None else as_names("rows", rows)
         self._channels = reference.names
         self._signals: dict[str, NDArray[np.float64]] = {}
         for k, v in (signals or {}).items():

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
-from ._validate import as_float_array
+from ._validate import as_float_array, as_names
 
 __all__ = ["Theta", "align"]
 
@@ -29,18 +29,10 @@ class Theta:
     __slots__ = ("_names", "_values")
 
     def __init__(self, values: ArrayLike, names: Sequence[str]):
-        if isinstance(names, str):
-            raise TypeError("names: expected a sequence of names, got a single string")
-        nm = tuple(names)
+        nm = as_names("names", names)
         v = np.array(as_float_array("values", values), dtype=np.float64, copy=True)
         if v.shape != (len(nm),):
             raise ValueError(f"values: expected shape ({len(nm)},) (one per name), got {v.shape}")
-        for k, s in enumerate(nm):
-            if not isinstance(s, str) or not s:
-                raise TypeError(f"names[{k}]: expected a non-empty string, got {s!r}")
-        dup = sorted({s for s in nm if nm.count(s) > 1})
-        if dup:
-            raise ValueError(f"names: expected distinct names, repeated: {dup}")
         _milc.check_finite("values", v, list(nm))
         v.setflags(write=False)
         self._names = nm

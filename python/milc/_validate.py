@@ -7,6 +7,7 @@ order: argument, channel, sample.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -14,7 +15,7 @@ from numpy.typing import NDArray
 
 from . import _milc
 
-__all__ = ["as_float_array", "as_int", "as_positive_int", "as_signal", "check_finite"]
+__all__ = ["as_float_array", "as_int", "as_names", "as_positive_int", "as_signal", "check_finite"]
 
 
 def as_float_array(name: str, x: Any) -> NDArray[np.float64]:
@@ -55,3 +56,22 @@ def as_int(name: str, x: Any, lo: int | None = None, hi: int | None = None) -> i
 def as_positive_int(name: str, x: Any) -> int:
     """An integer argument >= 1."""
     return as_int(name, x, 1)
+
+
+def as_names(what: str, names: Any, count: int | None = None) -> tuple[str, ...]:
+    """Distinct non-empty strings (``count`` of them when given), as a tuple: TypeError for a
+    single string or a non-string, ValueError for a wrong count or a repeated name."""
+    if isinstance(names, str) or not isinstance(names, Sequence):
+        raise TypeError(f"{what}: expected a sequence of names, got {names!r}")
+    out = tuple(names)
+    if count is not None and len(out) != count:
+        raise ValueError(f"{what}: expected {count} names, got {len(out)}")
+    if not out:
+        raise ValueError(f"{what}: expected at least one name")
+    for k, nm in enumerate(out):
+        if not isinstance(nm, str) or not nm:
+            raise TypeError(f"{what}[{k}]: expected a non-empty string, got {nm!r}")
+    dup = sorted({nm for nm in out if out.count(nm) > 1})
+    if dup:
+        raise ValueError(f"{what}: expected distinct names, repeated: {dup}")
+    return out

@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
-from ._validate import as_float_array, as_positive_int
+from ._validate import as_float_array, as_names, as_positive_int
 
 __all__ = [
     "Evaluation",
@@ -474,16 +474,10 @@ def channel_names(names: Sequence[str] | None, c: int) -> tuple[str, ...]:
     the defaults ``x, y, z`` for up to three channels, ``c0, c1, …`` for more."""
     if names is None:
         return ("x", "y", "z")[:c] if c <= 3 else tuple(f"c{k}" for k in range(c))
-    if isinstance(names, str):
-        raise TypeError("names: expected a sequence of channel names, got a single string")
-    out = tuple(names)
-    if len(out) != c:
-        raise ValueError(f"names: expected {c} channel names, got {len(out)}")
+    out = as_names("names", names, c)
     for k, nm in enumerate(out):
-        if not isinstance(nm, str) or not nm or not all(ch.isalnum() or ch == "_" for ch in nm):
+        if not all(ch.isalnum() or ch == "_" for ch in nm):
             raise ValueError(f"names[{k}]: expected a name of letters, digits and '_', got {nm!r}")
-    if len(set(out)) != c:
-        raise ValueError(f"names: channel names must be distinct, got {list(out)}")
     return out
 
 

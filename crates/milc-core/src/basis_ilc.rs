@@ -730,6 +730,17 @@ mod tests {
         ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
     }
 
+    /// A basis law with scalar weights.
+    fn law(j: BlockToeplitz, we: f64, wf: f64, wdf: f64) -> BasisIlc {
+        BasisIlc::new(
+            j,
+            Weight::Scalar(we),
+            Weight::Scalar(wf),
+            Weight::Scalar(wdf),
+        )
+        .unwrap()
+    }
+
     fn names(k: usize) -> Vec<String> {
         (0..k).map(|i| format!("c{i}")).collect()
     }
@@ -808,13 +819,7 @@ mod tests {
             (&dense_psi, (2.0, 0.1, 0.5)),
             (&sparse_psi, (2.0, 0.1, 0.5)),
         ] {
-            let ilc = BasisIlc::new(
-                j.clone(),
-                Weight::Scalar(we),
-                Weight::Scalar(wf),
-                Weight::Scalar(wdf),
-            )
-            .unwrap();
+            let ilc = law(j.clone(), we, wf, wdf);
             let p = ilc.prepare(psi.clone(), names(k)).unwrap();
             assert_eq!(p.method(), "cholesky");
             let got = p.update(&theta, &e).unwrap();
@@ -836,13 +841,7 @@ mod tests {
     fn exact_model_converges_in_one_update() {
         let (n, k) = (16, 3);
         let (j, psi, _) = problem(n, k, 3);
-        let ilc = BasisIlc::new(
-            j.clone(),
-            Weight::Scalar(1.0),
-            Weight::Scalar(0.0),
-            Weight::Scalar(0.0),
-        )
-        .unwrap();
+        let ilc = law(j.clone(), 1.0, 0.0, 0.0);
         let p = ilc.prepare(psi.clone(), names(k)).unwrap();
         let an = p
             .analyze(None, None, DEPENDENT_RTOL, Unexcited::Raise)
@@ -861,13 +860,7 @@ mod tests {
             psi[2 * cn + r] = -3.0 * psi[r];
             psi[3 * cn + r] = 0.0;
         }
-        let ilc = BasisIlc::new(
-            j,
-            Weight::Scalar(1.0),
-            Weight::Scalar(0.0),
-            Weight::Scalar(0.0),
-        )
-        .unwrap();
+        let ilc = law(j, 1.0, 0.0, 0.0);
         let p = ilc.prepare(psi, names(k)).unwrap();
         assert_eq!(p.method(), "qr-svd");
         match p.update(&[0.0; 4], &e) {
@@ -894,13 +887,7 @@ mod tests {
             psi[2 * cn + r] = 2.0 * psi[r]; // column 2 = 2 × column 0
             psi[3 * cn + r] = 0.0; // column 3 is zero
         }
-        let ilc = BasisIlc::new(
-            j,
-            Weight::Scalar(1.0),
-            Weight::Scalar(0.0),
-            Weight::Scalar(0.0),
-        )
-        .unwrap();
+        let ilc = law(j, 1.0, 0.0, 0.0);
         let p = ilc.prepare(psi, names(k)).unwrap();
         let fz = p.frozen(DEPENDENT_RTOL).unwrap();
         assert_eq!(fz.zero, vec![3]);
@@ -936,13 +923,7 @@ mod tests {
     fn freezing_with_everything_excited_is_the_plain_update() {
         let (n, k) = (16, 3);
         let (j, psi, e) = problem(n, k, 13);
-        let ilc = BasisIlc::new(
-            j,
-            Weight::Scalar(1.0),
-            Weight::Scalar(0.1),
-            Weight::Scalar(0.2),
-        )
-        .unwrap();
+        let ilc = law(j, 1.0, 0.1, 0.2);
         let p = ilc.prepare(psi, names(k)).unwrap();
         assert!(p.frozen(DEPENDENT_RTOL).unwrap().is_empty());
         let theta = [0.3, 0.2, -0.1];
@@ -957,13 +938,7 @@ mod tests {
     fn nonfinite_inputs_are_named() {
         let (n, k) = (8, 2);
         let (j, psi, mut e) = problem(n, k, 9);
-        let ilc = BasisIlc::new(
-            j,
-            Weight::Scalar(1.0),
-            Weight::Scalar(0.0),
-            Weight::Scalar(0.0),
-        )
-        .unwrap();
+        let ilc = law(j, 1.0, 0.0, 0.0);
         let p = ilc.prepare(psi, names(k)).unwrap();
         e[n + 5] = f64::NAN;
         let err = p.update(&[0.0, 0.0], &e).unwrap_err();
