@@ -1,9 +1,14 @@
-"""Basis ILC on a machine that is not a wire bonder: a 2-axis H-gantry at 4 kHz.
+"""
+Your own machine: a 2-axis gantry
+=================================
+
+Basis ILC on a machine that is not a wire bonder: a 2-axis H-gantry at 4 kHz. ::
 
     python examples/gantry.py            # 12 trials, 1.5 s each
     python examples/gantry.py --quick    # CI size
 
 The machine, rehearsed on a model of it (:class:`milc.plants.ClosedLoop`):
+
 - X: a two-mass axis (motor 2 kg, load 3 kg through a spring: a 120 Hz resonance, an
   anti-resonance at 76 Hz), encoder on the motor; viscous friction 15 N·s/m;
 - Y: a 4 kg carriage with viscous (10 N·s/m) and Coulomb friction (3 N, smoothed over
@@ -136,7 +141,26 @@ def main(quick: bool = False, echo: Any = print) -> dict[str, Any]:
     return result
 
 
+def plot(result: dict[str, Any]) -> Any:
+    """Max error per trial and axis, log scale, with the trial kinds marked."""
+    import matplotlib.pyplot as plt
+
+    h = result["history"]
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    trials = np.arange(1, h.max_abs_error.shape[0] + 1)
+    for k, name in enumerate(["x", "y"]):
+        ax.semilogy(trials, h.max_abs_error[:, k] * 1e6, "o-", label=name)
+    ax.set(xlabel="trial", ylabel="max |e| (µm)", title="gantry: basis ILC from a measured FRF")
+    ax.annotate("new setpoint", (trials[-1], h.max_abs_error[-1, 1] * 1e6), ha="right")
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(description="Basis ILC on a 2-axis H-gantry at 4 kHz.")
     p.add_argument("--quick", action="store_true", help="CI size")
-    main(p.parse_args().quick)
+    plot(main(p.parse_args().quick))
+    import matplotlib.pyplot as plt
+
+    plt.show()

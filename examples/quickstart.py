@@ -1,11 +1,17 @@
-"""Build the lifted operator J of a coupled 3-axis closed loop from python-control and apply it.
+"""
+The lifted operator J from python-control
+=========================================
 
-Run: python examples/quickstart.py
+Build the lifted operator J of a coupled 3-axis closed loop from a python-control model and
+apply it, matrix-free, to a force pulse: J is 60 000 × 60 000 here and never stored.
+
+Run: ``python examples/quickstart.py``
 """
 
 import time
 
 import control
+import matplotlib.pyplot as plt
 import numpy as np
 
 import milc
@@ -35,3 +41,14 @@ print("peak response per axis to a pulse on X:", np.round(np.abs(y).max(axis=0),
 e = np.random.default_rng(0).standard_normal((n, 3))
 lhs, rhs = np.vdot(y, e), np.vdot(f, J.apply_transpose(e))
 print(f"adjoint check <J f, e> = {lhs:.12f}, <f, Jᵀ e> = {rhs:.12f}")
+
+# %%
+# The response of each axis to the pulse on X: the diagonal loop, and 5 % leaking into Y, Z.
+fig, ax = plt.subplots(figsize=(7, 3))
+t_ms = np.arange(400) / fs * 1e3
+for k, name in enumerate("xyz"):
+    ax.plot(t_ms, y[:400, k], label=name)
+ax.set(xlabel="time (ms)", ylabel="output", title="J·f for a force pulse on X")
+ax.legend()
+fig.tight_layout()
+plt.show()

@@ -38,3 +38,74 @@ def test_docs_link_nothing_outside_the_repository():
                 continue
             resolved = (path.parent / target).resolve()
             assert resolved.is_relative_to(ROOT) and resolved.exists(), (path.name, target)
+
+
+def public_objects():
+    """(qualified name, object) of every public name of milc and its public submodules, and of
+    the public methods and properties of its classes."""
+    import importlib
+    import inspect
+
+    import milc
+
+    modules = ["milc"] + [f"milc.{n}" for n in milc.__all__ if inspect.ismodule(getattr(milc, n))]
+    out = []
+    for mn in modules:
+        m = importlib.import_module(mn)
+        for n in m.__all__:
+            obj = getattr(m, n)
+            if inspect.ismodule(obj) or n == "__version__":
+                continue
+            out.append((f"{mn}.{n}", obj))
+    return out
+
+
+def test_api_reference_lists_every_public_name():
+    documented, module = set(), None
+    lines = (ROOT / "docs" / "api.rst").read_text(encoding="utf-8").splitlines()
+    in_summary = False
+    for line in lines:
+        if m := re.match(r"\.\. currentmodule:: (\S+)", line):
+            module = m.group(1)
+        if line.startswith(".. autosummary::"):
+            in_summary = True
+        elif in_summary and re.match(r"   [A-Za-z_]\w*$", line):
+            documented.add(f"{module}.{line.strip()}")
+        elif in_summary and line and not line.startswith("   "):
+            in_summary = False
+    missing = sorted(q for q, _ in public_objects() if q not in documented)
+    assert not missing, f"public names missing from docs/api.rst: {missing}"
+
+
+def test_docstrings_parse_as_numpydoc():
+    """A paragraph after a Parameters section belongs under Notes: numpydoc would otherwise
+    read it as parameters (the reference would show it as a parameter name)."""
+    import inspect
+    import warnings
+
+    from numpydoc.docscrape import NumpyDocString
+
+    seen, bad = set(), []
+    todo = []
+    for qual, obj in public_objects():
+        if id(obj) in seen:
+            continue
+        seen.add(id(obj))
+        todo.append((qual, obj))
+        if inspect.isclass(obj):
+            for an, a in vars(obj).items():
+                if not an.startswith("_") or an == "__init__":
+                    todo.append((f"{qual}.{an}", getattr(getattr(a, "fget", a), "__func__", a)))
+    for qual, obj in todo:
+        doc = inspect.getdoc(obj)
+        if not doc or isinstance(obj, (str, int, float, tuple, dict)):
+            continue
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            parsed = NumpyDocString(doc)
+        bad += [(qual, str(w.message)) for w in caught]
+        for section in ("Parameters", "Returns", "Yields", "Raises", "Attributes"):
+            for p in parsed[section]:
+                if not re.fullmatch(r"[\w*]+(\s*,\s*[\w*]+)*|", p.name.strip()):
+                    bad.append((qual, f"{section}: {p.name[:60]!r}"))
+    assert not bad, bad

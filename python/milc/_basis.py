@@ -25,8 +25,19 @@ class Basis:
     names : sequence of nθ distinct non-empty strings
         The physical meaning of each θ_k, e.g. ``"m1+m2+m3"`` or ``"m3*b32y"``.
 
+    Notes
+    -----
     ``feedforward(θ)`` is f = Ψθ of shape (n, nu); ``lifted()`` is the (n·nu, nθ) matrix in
     channel-major lifted ordering (III.8). A Basis is immutable and pickles.
+
+    Examples
+    --------
+    >>> import numpy as np, milc
+    >>> psi = milc.Basis(np.ones((4, 1, 2)), ["a", "b"])  # (n, nu, nθ)
+    >>> psi
+    Basis(n=4, nu=1, ntheta=2, names=['a', 'b'])
+    >>> psi.feedforward({"b": 2.0, "a": 1.0}).ravel()  # f = Ψθ, θ matched by name
+    array([3., 3., 3., 3.])
     """
 
     __slots__ = ("_columns", "_lifted", "_names", "_sample")

@@ -72,6 +72,8 @@ class BasisSpec:
         Names the terms use for the reference's channels, in order (None: the reference's
         own :attr:`~milc.reference.Reference.names`).
 
+    Notes
+    -----
     A spec holds only strings and numbers: :meth:`to_dict` and :meth:`from_dict` round-trip
     it through JSON or TOML.
     """
@@ -178,13 +180,7 @@ class BasisSpec:
 
 
 class BasisBuilder:
-    """Compose a basis column by column from a reference.
-
-    >>> r = milc.reference.point_to_point([0.01, 0.02], 0.05, 0.0, 2000, 1e4)  # x, y
-    >>> b = milc.BasisBuilder(r, shift=0.5)               # rows x, y (the channels)
-    >>> b.add("mx", x="acc_x").add("my", y="acc_y").add("fc_y", y="sign(vel_y)")
-    >>> b.add("coupling", x="acc_y", y="acc_x")           # one θ, two rows
-    >>> psi = b.build()                                  # milc.Basis (2000, 2, 4)
+    """Compose a basis column by column from a reference (examples below).
 
     Parameters
     ----------
@@ -202,9 +198,26 @@ class BasisBuilder:
     definitions : sequence of (name, term), optional
         Derived signals, evaluated in order (e.g. ``("gamma", "-pos_z/0.1")``).
 
+    Notes
+    -----
     A term (see :mod:`milc._builder`) is an expression string, a number, an array of n samples
     or a callable of the shifted reference. :meth:`spec` gives the serialisable
     :class:`BasisSpec` when every term is a string or number.
+
+    Examples
+    --------
+    A two-axis stage: masses, Coulomb friction on Y, and a coupling whose one θ acts on both
+    rows; the terms are written over the reference's channel names ``x`` and ``y``.
+
+    >>> import milc
+    >>> r = milc.reference.point_to_point([0.01, 0.02], 0.05, 0.0, 2000, 1e4, names=["x", "y"])
+    >>> b = milc.BasisBuilder(r, shift=0.5)  # rows x, y (the channels); ZOH compensated
+    >>> b.add("mx", x="acc_x").add("my", y="acc_y").add("fc_y", y="sign(vel_y)")
+    BasisBuilder(n=2000, rows=['x', 'y'], shift=0.5, columns=['mx', 'my', 'fc_y'])
+    >>> b.add("coupling", x="acc_y", y="acc_x").build()
+    Basis(n=2000, nu=2, ntheta=4, names=['mx', 'my', 'fc_y', 'coupling'])
+    >>> b.spec().to_dict()["columns"][3]  # serialisable: JSON, TOML
+    {'name': 'coupling', 'terms': {'x': 'acc_y', 'y': 'acc_x'}}
     """
 
     def __init__(
@@ -334,6 +347,10 @@ class BasisBuilder:
             definitions=self._definitions, constants=tuple(self._constants.items()),
         )  # fmt: skip
         return np.asarray(spec._evaluate(self._d, self._channels, self._signals)[0, 0])
+
+    def __repr__(self) -> str:
+        return (f"BasisBuilder(n={self._n}, rows={list(self._rows)}, shift={self._shift:g}, "
+                f"columns={list(self.names)})")  # fmt: skip
 
     def build(self) -> Basis:
         """The :class:`milc.Basis` (n, nu, nθ) of the columns added so far."""

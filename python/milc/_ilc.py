@@ -69,6 +69,8 @@ class BasisILC:
         The eigenvalue ratio λ/λ_max of the column-scaled A at or below which a direction is
         not excited (default 1e-8, the tolerance of :attr:`ConvergenceAnalysis.dependent`).
 
+    Notes
+    -----
     The restricted law (``"freeze"``): with D the column scaling, A_s = D A D = V Λ Vᵀ,
     V_keep the eigenvectors with λ > rtol·λ_max and b_j = (JΨ)ᵀWe(JΨθ_j + e_j) + ΨᵀWΔfΨθ_j,
 
@@ -85,6 +87,23 @@ class BasisILC:
     stacked whitened matrix ``[We^½ JΨ; (Wf + WΔf)^½ Ψ]`` instead. With ``"raise"`` a scaled
     condition number >= 1e14 is singular: :class:`milc.ExcitationError` names the columns and
     says, for each cause, what helps. Objects pickle (the cache is rebuilt on demand).
+
+    Examples
+    --------
+    On a first-order lag J, an error that a known θ would cancel is learnt in one update
+    (Wf tiny, WΔf = 0):
+
+    >>> import numpy as np, milc
+    >>> from milc import reference as R
+    >>> r = R.point_to_point(0.01, 0.05, 0.01, 100, 1000.0)
+    >>> basis = milc.BasisBuilder(r).add("m", x="acc_x").add("kv", x="vel_x").build()
+    >>> J = milc.BlockToeplitz(0.5 ** np.arange(1, 40), 100)
+    >>> learner = milc.BasisILC(J, We=1.0, Wf=1e-12)
+    >>> e = J.apply(basis.feedforward([2.0, 0.1]))  # the error of trial 0 (f = 0)
+    >>> learner.update(np.zeros(2), e, basis)
+    array([2. , 0.1])
+    >>> learner.analyze(basis).converges  # (IV.9), here with J0 = J
+    True
     """
 
     __slots__ = ("_J", "_weights", "_core", "_cache", "_unexcited", "_rtol", "_warned")
@@ -268,7 +287,19 @@ class NormOptimalILC:
     maxiter : int or None
         CG iteration cap (None: 5000). A solve that stops above ``tol`` warns.
 
+    Notes
+    -----
     After :meth:`update`, :attr:`info` describes the solve (method, iterations, residual).
+
+    Examples
+    --------
+    >>> import numpy as np, milc
+    >>> J = milc.BlockToeplitz(0.5 ** np.arange(1, 30), 200)
+    >>> ilc = milc.NormOptimalILC(J, We=1.0, Wf=1e-6)
+    >>> e = np.sin(np.linspace(0, 6, 200))[:, None]
+    >>> f = ilc.update(np.zeros((200, 1)), e)  # (II.6)
+    >>> f.shape, ilc.info.converged
+    ((200, 1), True)
     """
 
     __slots__ = ("_J", "_weights", "_method", "_tol", "_maxiter", "_core", "_info")

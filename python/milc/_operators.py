@@ -19,6 +19,17 @@ def lift(x: ArrayLike) -> NDArray[np.float64]:
     """Lift a signal of shape (N, c) to a channel-major vector of length N·c (II.2, III.8).
 
     ``lift(x)[ch*N + t] == x[t, ch]``, i.e. ``x.T.reshape(-1)``.
+
+    Examples
+    --------
+    >>> import numpy as np, milc
+    >>> x = np.arange(6.0).reshape(3, 2)  # 3 samples of 2 channels
+    >>> milc.lift(x)
+    array([0., 2., 4., 1., 3., 5.])
+    >>> milc.unlift(milc.lift(x), 2)
+    array([[0., 1.],
+           [2., 3.],
+           [4., 5.]])
     """
     a = as_float_array("x", x)
     if a.ndim != 2:
@@ -79,8 +90,33 @@ class BlockToeplitz:
     method : {"auto", "fft", "direct"}
         Product engine.
 
+    Notes
+    -----
     Operators are immutable, pickle, and can be shared between threads; the GIL is released
     during products.
+
+    Examples
+    --------
+    A causal SISO response h(0..2) on a trial of 4 samples, and a non-causal one with
+    coefficients at lags -1, 0, 1:
+
+    >>> import numpy as np, milc
+    >>> J = milc.BlockToeplitz([1.0, 0.5, 0.25], 4)
+    >>> J
+    BlockToeplitz(ny=1, nu=1, n=4, start=0, L=3, method='direct')
+    >>> J.apply(np.ones((4, 1))).ravel()
+    array([1.  , 1.5 , 1.75, 1.75])
+    >>> milc.BlockToeplitz([0.5, 1.0, 0.5], 4, start=-1).to_dense()
+    array([[1. , 0.5, 0. , 0. ],
+           [0.5, 1. , 0.5, 0. ],
+           [0. , 0.5, 1. , 0.5],
+           [0. , 0. , 0.5, 1. ]])
+
+    The transpose is applied matrix-free too: ``<J u, v> = <u, Jᵀ v>``.
+
+    >>> u, v = np.random.default_rng(0).standard_normal((2, 4, 1))
+    >>> bool(np.isclose(np.vdot(J.apply(u), v), np.vdot(u, J.apply_transpose(v))))
+    True
     """
 
     __slots__ = ("_op", "_markov", "_requested")
@@ -341,6 +377,12 @@ def markov_parameters(sys: Any, n: int) -> NDArray[np.float64]:
     """Markov parameters h(0..n-1) of a discrete-time LTI model, shape (ny, nu, n).
 
     These are the true coefficients (python-control's ``impulse_response(sys).outputs * dt``).
+
+    Examples
+    --------
+    >>> import scipy.signal, milc
+    >>> milc.markov_parameters(scipy.signal.dlti([1.0], [1.0, -0.5], dt=1e-3), 5)
+    array([[[0.   , 1.   , 0.5  , 0.25 , 0.125]]])
     """
     n = as_positive_int("n", n)
     _check_discrete(sys, "sys")

@@ -17,13 +17,19 @@ __all__ = ["Theta", "align"]
 class Theta:
     """Basis parameters θ with their column names: f = Ψθ (II.9).
 
-    >>> th = milc.Theta([2.25, 8.0], ["m1+m2+m3", "kvx"])
-    >>> th["kvx"], np.asarray(th), th.as_dict()
-
     A ``Theta`` is immutable and pickles; ``np.asarray(theta)`` gives its values (read-only).
     :meth:`milc.BasisILC.update` and :meth:`milc.Basis.feedforward` take a ``Theta`` (or a
     mapping name → value) and match it to the basis by name: a different order is reordered, a
     different set of names is an error naming what is missing and what is unexpected.
+
+    Examples
+    --------
+    >>> import milc
+    >>> theta = milc.Theta([2.0, 0.1], ["m", "kv"])
+    >>> theta
+    Theta({'m': 2, 'kv': 0.1})
+    >>> theta["kv"], theta.names
+    (0.1, ('m', 'kv'))
     """
 
     __slots__ = ("_names", "_values")

@@ -118,6 +118,26 @@ def run_trials(
 
     No work is lost: when a trial, the basis or the learner fails, the exception carries the
     trials completed so far as ``exc.history`` (a :class:`TrialHistory`).
+
+    Examples
+    --------
+    Four trials of Ψ1 basis ILC on the rigid virtual wire bonder: trial 0 is feedback only.
+
+    >>> import numpy as np, milc
+    >>> from milc import reference as R, wirebonder as W
+    >>> wb = W.WireBonder()
+    >>> r = R.point_to_point([3e-3, 4e-3, -2e-3], [0.03, 0.035, 0.012], [0.02, 0.03, 0.05],
+    ...                      1000, wb.fs, initial=[0, 0, wb.equilibrium_z()])
+    >>> We, Wf = 1 / np.array([7e-5, 6e-5, 1e-4]) ** 2, 4e-4 / np.array([57.0, 27.0, 0.3]) ** 2
+    >>> learner = milc.BasisILC(wb.process_sensitivity(1000), We=We, Wf=Wf)
+    >>> h = milc.run_trials(wb, learner, lambda ref: W.basis("psi1", ref, shift=0.5), [r] * 4,
+    ...                     progress=False)
+    >>> (h.max_abs_error[0] * 1e6).round(1)  # µm per axis, trial 0 (feedback only)
+    array([ 71. ,  63.3, 112.8])
+    >>> (h.max_abs_error[-1] * 1e6).round(2)  # after three updates
+    array([0.03, 0.02, 0.05])
+    >>> round(h.named_theta()["m1+m2+m3"], 3)  # the X mass, kg
+    2.249
     """
     ref_at: Callable[[int], Any]
     if callable(references):

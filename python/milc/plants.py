@@ -102,6 +102,8 @@ class ClosedLoop:
     seed : int
         Seed of the noise; trial k of this object uses noise stream k.
 
+    Notes
+    -----
     Per sample k: ``y_k = C_G x_k + noise``, ``e_k = r_k − y_k``, ``u_k = C(e)_k + f_k +
     force(t_k, y_k, v_k)``, then the states advance. A trial starts in the loop's steady
     state at ``r(0)`` and ``f(0)``. :meth:`process_sensitivity` gives J0 = (I + GC)⁻¹G from

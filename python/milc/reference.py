@@ -355,6 +355,20 @@ class Reference:
         Before ``t0`` the reference holds its first sample; beyond the last sample the last
         piece is extrapolated for one sample period (a look-ahead of up to one sample), then
         the reference holds there.
+
+        Examples
+        --------
+        A setpoint logged by one's own trajectory generator, at rest before and after the move:
+
+        >>> import numpy as np
+        >>> from milc.reference import Reference
+        >>> u = np.linspace(0, 1, 100)
+        >>> pos = 1e-3 * np.r_[np.zeros(50), u**2 * (3 - 2 * u), np.ones(50)]
+        >>> r = Reference.from_samples(pos[:, None], 1000.0, names=["x"])
+        >>> r
+        Reference(channels=1, names=['x'], n=200, fs=1000, t0=0, moves=[1])
+        >>> bool(np.allclose(r.pos[:, 0], pos, atol=1e-15))  # the samples are kept
+        True
         """
         from scipy.interpolate import make_interp_spline
 
@@ -711,8 +725,20 @@ def point_to_point(
         setpoints, Fig. III.1); snap jumps at the ends.
       - ``"snap"`` — the symmetric 4th-order profile of :func:`snap_limited` with all 15
         segments of equal length h = T/15 (piecewise-constant snap; continuous jerk):
-        |snap| = D/(64 h⁴), peak jerk D/(64 h³), acceleration D/(32 h²), velocity D/(8 h)
+        ``|snap| = D/(64 h⁴)``, peak jerk D/(64 h³), acceleration D/(32 h²), velocity D/(8 h)
         = 1.875 D/T (poly7: 2.1875 D/T).
+
+    Examples
+    --------
+    Two axes, 10 mm and −5 mm, starting at 10 and 20 ms, sampled at 10 kHz:
+
+    >>> from milc import reference as R
+    >>> r = R.point_to_point([0.01, -0.005], [0.05, 0.04], [0.01, 0.02], 1000, 1e4,
+    ...                      names=["x", "y"])
+    >>> r
+    Reference(channels=2, names=['x', 'y'], n=1000, fs=10000, t0=0, moves=[1, 1])
+    >>> r.at(0.035).pos  # halfway through X's move
+    array([[ 0.005     , -0.00121511]])
     """
     if not isinstance(profile, str) or profile not in ("poly7", "snap"):
         raise ValueError(f"profile: expected 'poly7' or 'snap', got {profile!r}")
@@ -815,9 +841,9 @@ def snap_limited(
     """Time-optimal symmetric snap-limited (4th-order) rest-to-rest moves, one per channel.
 
     Piecewise-constant snap in (up to) 15 segments whose durations are solved from the bounds
-    |v| <= vmax, |a| <= amax, |j| <= jmax, |s| <= smax (see :func:`snap_limited_durations`,
-    Lambrechts, Boerlage & Steinbuch 2005). Every argument is a scalar or one value per
-    channel; times in seconds; a move must end within the trial.
+    ``|v| <= vmax``, ``|a| <= amax``, ``|j| <= jmax``, ``|s| <= smax`` (see
+    :func:`snap_limited_durations`, Lambrechts, Boerlage & Steinbuch 2005). Every argument is
+    a scalar or one value per channel; times in seconds; a move must end within the trial.
 
     ``discrete=True`` rounds t1 … t4 up to whole samples (1/fs) and lowers the snap so that
     the distance stays exact (Lambrechts' discrete-time variant): every segment then starts on

@@ -188,7 +188,7 @@ macro_rules! for_each_param {
         fz_max: f64 = 60.0,
         /// RK4 substeps per sample (fixed step).
         substeps: usize = 2,
-        /// A trial is declared diverged when |r − y| exceeds this on any axis, in m.
+        /// A trial is declared diverged when the magnitude of r − y exceeds this on an axis, in m.
         max_error: f64 = 0.05,
         /// Realistic: viscous friction (kvx, kvy, kvz) on.
         friction_viscous_on: bool = true,

@@ -2,12 +2,13 @@
 
 The paper measures the FRF of the process sensitivity J0 = S0·G with random-phase multisines
 and Welch averaging, and takes J from the inverse Fourier transform of FRF data up to half
-the Nyquist frequency (Appendix C). This module chains the whole way:
+the Nyquist frequency (Appendix C). This module chains the whole way (``plant`` any
+:class:`milc.Plant`, ``reference`` the setpoint it follows meanwhile)::
 
->>> ms = multisine(fs=10e3, n_period=2000, f_min=5, f_max=2500, nu=3, periods=6)
->>> data = run_experiment(plant, ms, reference)            # any plant with .run(r, f)
->>> frf = estimate_frf(data)                                # periodic averaging
->>> J = milc.BlockToeplitz.from_frf(frf.freqs_full, frf.on_grid(), n, fs)
+    ms = multisine(fs=10e3, n_period=2000, f_min=5, f_max=2500, nu=3, periods=6)
+    data = run_experiment(plant, ms, reference)
+    frf = estimate_frf(data)                                # periodic averaging
+    J = milc.BlockToeplitz.from_frf(frf.freqs_full, frf.on_grid(), n, fs)
 
 Conventions: ``freqs`` in Hz; ``H`` complex of shape (ny, nu, nf) as python-control's
 frequency responses; an FRF is the DTFT of the Markov parameters,

@@ -187,6 +187,16 @@ def multisine(
         distortions (which are coherent from period to period but not between phase
         realisations), the robust method of Pintelon & Schoukens.
     seed : random phases are drawn from ``numpy.random.default_rng(seed)``.
+
+    Examples
+    --------
+    Two inputs, lines every 5 Hz from 10 to 200 Hz, three periods after one transient period,
+    orthogonal across the two experiments:
+
+    >>> from milc import ident
+    >>> ms = ident.multisine(1000.0, 200, 10.0, 200.0, nu=2, periods=3)
+    >>> ms.n, ms.n_experiments, ms.signal(0).shape
+    (800, 2, (800, 2))
     """
     fs = float(fs)
     n_period = as_positive_int("n_period", n_period)

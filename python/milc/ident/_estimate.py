@@ -65,12 +65,12 @@ def estimate_frf(data: ExperimentData) -> FRF:
 
     Per excited line k and period p the DFTs U_p(k) (nu × nexp) and Y_p(k) (ny × nexp) are
     averaged over periods; then H(k) = Ȳ(k) Ū(k)⁺ (exact for one-at-a-time and orthogonal
-    designs). The period-to-period scatter gives the noise: σ_H² = Σ_e σ²_Ȳ |(Ū⁺)_e|², the
+    designs). The period-to-period scatter gives the noise: ``σ_H² = Σ_e σ²_Ȳ |(Ū⁺)_e|²``, the
     variance of the averaged estimate; with R >= 2 phase realisations, H is averaged over them
     and σ_H² is their scatter / R, which also holds the nonlinear distortions (periodic
     averaging alone cannot see those: they repeat from period to period). The coherence of
     each element is the signal-to-noise ratio of one of the M averaged estimates (M = P
-    periods, or R realisations), γ²_ij = |H_ij|² / (|H_ij|² + M σ²_ij): 1 for noise-free
+    periods, or R realisations), ``γ²_ij = |H_ij|² / (|H_ij|² + M σ²_ij)``: 1 for noise-free
     linear data, → 0 for an element buried in noise or distortion.
     """
     ms = data.design
@@ -151,7 +151,7 @@ def frf_welch(
 
     Cross spectra with :func:`scipy.signal.csd`: H(f) = S_yf(f) S_ff(f)⁻¹ (H1). The coherence
     is the multiple coherence of each output (repeated over inputs); the noise is the random
-    error of H1, σ ≈ |H| √((1 − γ²) / (2 γ² n_avg)) (Bendat & Piersol).
+    error of H1, ``σ ≈ |H| √((1 − γ²) / (2 γ² n_avg))`` (Bendat & Piersol).
     ``f`` (n, nu) excitation, ``y`` (n, ny) response.
     """
     from scipy.signal import csd

@@ -63,6 +63,8 @@ class WireBonder:
         Seed of the measurement noise, 0 <= seed < 2**64; trial ``k`` uses noise stream
         ``k``, so the same seed gives the same sequence of trials.
 
+    Notes
+    -----
     The feedback per axis is a PID with lead and low-pass designed for the bandwidths
     ``bw_x, bw_y, bw_z`` on the nominal rigid axis (the Z gain is negative as z = −l·γ),
     discretised by Tustin. :class:`milc.SimulationError` is raised if the linearised loop is
@@ -154,6 +156,8 @@ class WireBonder:
         trial : int, optional
             Noise-stream index; default: the next one of this object (0, 1, 2, …).
 
+        Notes
+        -----
         The trial starts at rest at ``r(0)`` with the loop in steady state given ``f(0)``
         (the integrators hold the input that keeps the stage there). Raises ``ValueError``
         for bad shapes or non-finite values and :class:`milc.SimulationError` if the
@@ -205,7 +209,7 @@ class WireBonder:
 
         ``coulomb`` says how the (smoothed) Coulomb friction of the realistic model enters:
 
-        - ``"sliding"`` (default): the stage slides, |v| ≫ ``coulomb_v``, as along an ILC
+        - ``"sliding"`` (default): the stage slides, ``|v| ≫ coulomb_v``, as along an ILC
           task; the friction force is locally constant and drops out of J0 (the bases learn
           it as a sign(v) column). This is the J0 of small excitations on a moving stage.
         - ``"rest"``: the stage stands still and the excitation stays below ``coulomb_v``;
