@@ -172,16 +172,27 @@ class NormOptimalILC:
     We, Wf, Wdf : float, (c,) or (n, c)
         Diagonal weights, as in :class:`BasisILC`.
     method : {"auto", "dense", "cg"}
-        ``"dense"``: K formed from the dense J and factored once by Cholesky (cached).
+        ``"dense"``: K formed from the matrix-free products and factored once by Cholesky
+        (cached: every trial solves the same K), refined against the matrix-free residual.
         ``"cg"``: conjugate gradients with the matrix-free J, preconditioned by the
-        circulant (per-frequency nu×nu) approximation ``HᴴWeH + Wf + WΔf``.
+        circulant (per-frequency nu×nu) approximation ``HᴴWeH + Wf + WΔf``; the first solve's
+        outlying Ritz vectors are recycled by every later one (deflation, see
+        :attr:`SolveInfo.deflation`). On a breakdown (K singular to working precision),
+        stagnation, ``maxiter``, or once it has cost about as much as a dense solve, CG falls
+        back to the dense solver where K fits the core's memory limit (:attr:`SolveInfo.fallback` says
+        why), else raises :class:`ExcitationError` stating the residual reached.
         ``"auto"``: dense while n·nu <= 768, CG otherwise.
     tol : float
-        Relative residual at which CG stops (the true residual is checked).
+        Relative residual the solve must reach (the true residual, computed afresh).
     maxiter : int or None
-        CG iteration cap (None: 5000). A solve that stops above ``tol`` warns.
+        CG iteration cap (None: 5000).
 
-    After :meth:`update`, :attr:`info` describes the solve (method, iterations, residual).
+    The solvers are invariant to the scale of the weights and of the signals (weights of
+    1e-170 or 1e200 give the update of weights of 1). A K that is singular (an input sample
+    that reaches no weighted output, where Wf + WΔf = 0) raises :class:`ExcitationError`
+    naming the channel and sample, for every method. A dense answer that stops above ``tol``
+    (K ill-conditioned near working precision) warns. After :meth:`update`, :attr:`info`
+    describes the solve.
     """
 
     __slots__ = ("_J", "_weights", "_method", "_tol", "_maxiter", "_core", "_info")
@@ -231,6 +242,11 @@ class NormOptimalILC:
         return str(self._core.resolved_method)
 
     @property
+    def recycled_dim(self) -> int:
+        """Dimension of the Krylov subspace recycled from the first CG solve (0: none yet)."""
+        return int(self._core.recycled_dim)
+
+    @property
     def info(self) -> SolveInfo | None:
         """The last solve's :class:`SolveInfo` (None before the first update)."""
         return self._info
@@ -244,8 +260,8 @@ class NormOptimalILC:
         if not info.converged:
             warnings.warn(
                 f"NormOptimalILC: the {info.method} solve stopped at relative residual "
-                f"{info.residual:.3e} > tol = {self._tol:.1e} after {info.iterations} "
-                "iterations",
+                f"{info.residual:.3e} > tol = {self._tol:.1e}"
+                + (f" ({info.fallback})" if info.fallback else ""),
                 RuntimeWarning,
                 stacklevel=2,
             )

@@ -1,8 +1,12 @@
 //! Circulant (per-frequency `nu×nu`) approximation of `JᵀWeJ + Wf + WΔf`, used as the
 //! preconditioner of the standard norm-optimal ILC solve (II.5)–(II.6).
 //!
-//! Every block response `h_ij(l)`, `|l| < n`, is wrapped onto a circle of length
-//! `m = fast_len(n)` (`c_ij[l mod m] += h_ij(l)`), giving block spectra `H(ω_k)` (`ny×nu`).
+//! Every block response `h_ij(l)`, `|l| < n`, is placed on a circle of length `m` long enough
+//! that no two lags of the trial overlap (`m >= n + max lag + max anticausal lag`, the
+//! operator's own product length), so that the lifted `J` is exactly a principal block of the
+//! block circulant; this gives block spectra `H(ω_k)` (`ny×nu`). (A circle of length `≈ n`
+//! wraps the tail of a slowly decaying response onto its head: on lightly damped responses
+//! that doubled the iterations, `docs/benchmarks.md`.)
 //! With per-channel mean weights, the symbol is
 //! `M(ω_k) = H(ω_k)ᴴ We H(ω_k) + Wf + WΔf` (Hermitian `nu×nu`), and the preconditioner is
 //! `z = Eᵀ C⁻¹ E r`: pad `r` to `m` samples, multiply each frequency by `M(ω_k)⁻¹`, truncate.
@@ -16,7 +20,7 @@ use std::sync::Arc;
 use num_complex::Complex64;
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 
-use crate::fft::fast_len;
+use crate::fft::transform_len;
 use crate::toeplitz::BlockToeplitz;
 
 const RIDGE: f64 = 1e-10;
@@ -102,6 +106,8 @@ pub struct CirculantPreconditioner {
     c2r: Arc<dyn ComplexToReal<f64>>,
     /// `M(ω_k)⁻¹ / m`, row-major `nu×nu` per bin.
     inv: Vec<Complex64>,
+    /// `max_k ‖H(ω_k)‖_F`, an upper bound of `‖J‖₂`.
+    gain_bound: f64,
 }
 
 impl fmt::Debug for CirculantPreconditioner {
@@ -115,16 +121,38 @@ impl fmt::Debug for CirculantPreconditioner {
 }
 
 impl CirculantPreconditioner {
+    /// The circle length that embeds every lag of `j`'s trial without overlap.
+    pub fn embedding_len(j: &BlockToeplitz) -> usize {
+        let (mut lag_max, mut lag_min) = (0i64, 0i64);
+        for i in 0..j.ny() {
+            for c in 0..j.nu() {
+                if let Some((lo, coeffs)) = j.block(i, c) {
+                    lag_min = lag_min.min(lo);
+                    lag_max = lag_max.max(lo + coeffs.len() as i64 - 1);
+                }
+            }
+        }
+        transform_len(j.n() + (lag_max - lag_min) as usize)
+    }
+
     /// Build from `J`, the per-channel mean of `We` (`ny` values) and of `Wf + WΔf` (`nu`).
     pub fn new(j: &BlockToeplitz, we: &[f64], wfdf: &[f64]) -> Self {
         let (ny, nu, n) = (j.ny(), j.nu(), j.n());
-        let m = fast_len(n);
+        let m = Self::embedding_len(j);
         let nf = m / 2 + 1;
         let spectra = block_spectra(j, m);
         let mut inv = Vec::with_capacity(nf * nu * nu);
         let mut mk = vec![Complex64::new(0.0, 0.0); nu * nu];
         let scale = 1.0 / m as f64;
+        let mut gain2 = 0.0f64;
         for k in 0..nf {
+            gain2 = gain2.max(
+                spectra
+                    .iter()
+                    .flatten()
+                    .map(|h| h[k].norm_sqr())
+                    .sum::<f64>(),
+            );
             mk.fill(Complex64::new(0.0, 0.0));
             for i in 0..ny {
                 for a in 0..nu {
@@ -162,7 +190,14 @@ impl CirculantPreconditioner {
             r2c: planner.plan_fft_forward(m),
             c2r: planner.plan_fft_inverse(m),
             inv,
+            gain_bound: gain2.sqrt(),
         }
+    }
+
+    /// An upper bound of `‖J‖₂`: the largest Frobenius norm of the block spectra (the lifted
+    /// `J` is a principal block of the circulant whose symbol they are).
+    pub fn gain_bound(&self) -> f64 {
+        self.gain_bound
     }
 
     /// The circle length `m`.
@@ -224,6 +259,7 @@ mod tests {
         // pure gain: the preconditioner is exactly (4 + 1)⁻¹ (ridge aside)
         let g = BlockToeplitz::new(vec![2.0], 1, 1, 1, 6, 0, Method::Direct).unwrap();
         let p = CirculantPreconditioner::new(&g, &[1.0], &[1.0]);
+        assert!((p.gain_bound() - 2.0).abs() < 1e-14);
         let r = [1.0, -2.0, 3.0, 0.5, 0.0, 1.0];
         let mut z = [0.0; 6];
         p.apply(&r, &mut z);

@@ -6,26 +6,52 @@
 //! ```
 //!
 //! The increment form is solved, so the solver's relative residual is that of
-//! `K Δ = JᵀWe e_j − Wf f_j`. Two solvers:
-//! * **dense**: `K` formed from the dense `J` and factored by Cholesky once per object
-//!   (cached), for small problems and as the reference;
-//! * **cg**: preconditioned conjugate gradients with the matrix-free `J` (one `J` and one `Jᵀ`
-//!   product per iteration) and the circulant preconditioner of
-//!   [`crate::circulant::CirculantPreconditioner`] (cached). The recursive residual is
-//!   replaced by the true one before stopping, so the reported residual is
-//!   `‖b − KΔ‖/‖b‖` computed afresh.
+//! `K Δ = JᵀWe e_j − Wf f_j`.
+//!
+//! **Scaling.** The solution does not change when every weight is multiplied by one factor,
+//! nor when `e` and `f` are: the solvers work on the scaled system `K̂ Δ̂ = b̂` with the
+//! weights divided by `ω = max(max We·max|h|², max(Wf + WΔf))`, `e`, `f` divided by their
+//! largest magnitude and `b̂` normalised to unit length, so that no norm or stopping test
+//! underflows or overflows whatever the units (weights of 1e-170 or 1e200 give the answer of
+//! weights of 1). The reported residual `‖b̂ − K̂Δ̂‖` is the relative residual of the original
+//! system.
+//!
+//! **Singularity.** An input sample that reaches no weighted output sample (`We·J` has a zero
+//! column, e.g. the last sample under a delay) where `Wf + WΔf = 0` makes `K` singular; this
+//! is found from the operator's structure before any solve and raised as
+//! [`CoreError::Singular`], naming the channel and sample. A numerically singular `K` is
+//! raised by the dense factorisation (a pivot below `len·ε` of the largest diagonal).
+//!
+//! Two solvers:
+//! * **dense**: `K̂` formed column by column from the matrix-free products and factored by
+//!   Cholesky once per object (cached: every trial solves the same `K`); solves are refined
+//!   against the matrix-free residual until it reaches `tol` or stops improving;
+//! * **cg**: preconditioned conjugate gradients with the matrix-free `J` and the circulant
+//!   preconditioner of [`crate::circulant::CirculantPreconditioner`] (cached). The first
+//!   solve keeps its Lanczos vectors; the outlying eigenvectors of the preconditioned
+//!   operator found there are recycled by every later solve ([`crate::recycle`]). CG stops
+//!   when the true residual (computed afresh, never the recursive one) reaches `tol`, and
+//!   gives up on a breakdown (`pᵀKp` not safely positive: `K` is singular to working
+//!   precision along `p`), on stagnation (the best residual has not halved for as many
+//!   iterations as it took to reach it, at least [`STAGNATION_MIN`]), at `maxiter`, when it
+//!   has spent the work of a dense solve, or early when its rate of convergence so far
+//!   predicts far more iterations than that budget. It then falls back to
+//!   the dense solver where `K` fits in [`DENSE_FALLBACK_MAX_BYTES`], else raises
+//!   [`CoreError::Singular`] stating the residual reached. [`SolveInfo`] says what ran.
 //!
 //! [`Solver::Auto`] uses dense while `nu·n <= DENSE_AUTO_MAX`.
 
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 
-use faer::linalg::matmul::matmul;
-use faer::linalg::solvers::{Llt, Solve};
-use faer::{Accum, Mat, MatRef, Par, Side};
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::cholesky::llt::{factor as llt_factor, solve as llt_solve};
+use faer::{Mat, MatMut, MatRef, Par};
 
 use crate::circulant::CirculantPreconditioner;
-use crate::error::{check_finite, CoreError, Result};
+use crate::error::{check_finite, checked_len, human_bytes, CoreError, Result};
 use crate::gram::{dot, norm};
+use crate::parallel::{run_spread, threads_for_work};
+use crate::recycle::{Deflation, LanczosStore, MAX_BYTES as RECYCLE_MAX_BYTES, MAX_VECTORS};
 use crate::toeplitz::BlockToeplitz;
 use crate::weights::{Weight, Weights};
 
@@ -33,6 +59,18 @@ use crate::weights::{Weight, Weights};
 pub const DENSE_AUTO_MAX: usize = 768;
 /// Default iteration cap of the CG solver.
 pub const DEFAULT_MAXITER: usize = 5000;
+/// Largest dense `K` (bytes) that CG falls back to, and that `method="dense"` builds.
+pub const DENSE_FALLBACK_MAX_BYTES: u128 = 1 << 30;
+/// Fewest iterations of the stagnation window.
+pub const STAGNATION_MIN: usize = 100;
+/// CG gives up early when its rate of convergence predicts more than this many times its
+/// budget of iterations.
+const PREDICTION_MARGIN: f64 = 4.0;
+/// Dense refinement steps at most.
+const REFINE_STEPS: usize = 4;
+/// Cost of one dense Cholesky flop in units of one FFT-product flop (the dense factor runs
+/// near peak, a product's transforms do not): measured by `benches/bench_hard.py`.
+const DENSE_FLOP_COST: f64 = 0.5;
 
 /// How the `nu·n` linear system is solved.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,7 +79,7 @@ pub enum Solver {
     Auto,
     /// Dense Cholesky of `K`.
     Dense,
-    /// Circulant-preconditioned conjugate gradients.
+    /// Circulant-preconditioned conjugate gradients with recycling, dense fallback.
     Cg,
 }
 
@@ -69,35 +107,114 @@ impl Solver {
 }
 
 /// What the last solve did.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct SolveInfo {
-    /// [`Solver::Dense`] or [`Solver::Cg`]: the solver that ran.
+    /// [`Solver::Dense`] or [`Solver::Cg`]: the solver whose answer was returned.
     pub method: Solver,
-    /// CG iterations (0 for dense).
+    /// CG iterations run (also those of a CG attempt that fell back to dense; 0 for dense).
     pub iterations: usize,
-    /// True relative residual `‖b − KΔ‖/‖b‖` (0 when `b = 0`).
+    /// True relative residual `‖b − KΔ‖/‖b‖` of the returned answer (0 when `b = 0`).
     pub residual: f64,
-    /// Whether `residual <= tol` (always true for dense unless `K` is badly conditioned).
+    /// Whether `residual <= tol`.
     pub converged: bool,
+    /// Dimension of the recycled Krylov subspace the CG solve used (0: none).
+    pub deflation: usize,
+    /// Why CG handed over to the dense solver, when it did.
+    pub fallback: Option<String>,
+}
+
+/// Why a CG run stopped short of `tol`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Stop {
+    Converged,
+    MaxIter,
+    Budget,
+    Stagnated,
+    Predicted(usize),
+    Breakdown,
+    RoundOff,
+}
+
+impl Stop {
+    fn describe(self, maxiter: usize, budget: usize) -> String {
+        match self {
+            Stop::Converged => "converged".into(),
+            Stop::MaxIter => format!("maxiter = {maxiter} reached"),
+            Stop::Budget => format!(
+                "slower than the dense solve: {budget} iterations cost about as much as \
+                 factoring K"
+            ),
+            Stop::Stagnated => "stagnated: the residual stopped decreasing".into(),
+            Stop::Predicted(p) => format!(
+                "its rate of convergence needs about {p} iterations, over {}",
+                if budget < maxiter {
+                    format!("the cost of the dense solve ({budget} iterations)")
+                } else {
+                    format!("maxiter = {maxiter}")
+                }
+            ),
+            Stop::Breakdown => {
+                "K is singular to working precision along a search direction (pᵀKp <= \
+                 len·ε·‖K‖·‖p‖²)"
+                    .into()
+            }
+            Stop::RoundOff => "the residual reached the round-off floor of the products".into(),
+        }
+    }
+}
+
+/// A dense Cholesky factor of the scaled `K̂` (lower triangle of a column-major `len × len`).
+struct DenseFactor {
+    l: Vec<f64>,
+    len: usize,
+}
+
+impl std::fmt::Debug for DenseFactor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DenseFactor").field("len", &self.len).finish()
+    }
 }
 
 /// Standard norm-optimal ILC on a matrix-free `J`.
 #[derive(Debug)]
 pub struct NormOptimalIlc {
     j: BlockToeplitz,
+    /// `We/ω`, `Wf/ω`, `(Wf + WΔf)/ω` (module docs).
     we: Weight,
     wf: Weight,
     wfdf: Weight,
     solver: Solver,
     tol: f64,
     maxiter: usize,
-    dense: OnceLock<std::result::Result<Arc<Llt<f64>>, CoreError>>,
+    structure: OnceLock<Result<()>>,
+    dense: OnceLock<Result<Arc<DenseFactor>>>,
     precond: OnceLock<Arc<CirculantPreconditioner>>,
+    recycled: Mutex<Option<Arc<Deflation>>>,
+}
+
+fn weight_max(w: &Weight) -> f64 {
+    match w {
+        Weight::Scalar(v) => *v,
+        Weight::Channel(v) | Weight::Sample(v) => v.iter().fold(0.0, |a, b| a.max(*b)),
+    }
+}
+
+fn weight_scaled(w: &Weight, s: f64) -> Weight {
+    match w {
+        Weight::Scalar(v) => Weight::Scalar(v * s),
+        Weight::Channel(v) => Weight::Channel(v.iter().map(|x| x * s).collect()),
+        Weight::Sample(v) => Weight::Sample(v.iter().map(|x| x * s).collect()),
+    }
+}
+
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |a, x| a.max(x.abs()))
 }
 
 impl NormOptimalIlc {
     /// `We` on the `ny` outputs, `Wf`, `WΔf` on the `nu` inputs; `tol` is the relative
-    /// residual of the CG solve; `maxiter` caps CG iterations (default [`DEFAULT_MAXITER`]).
+    /// residual the solve must reach; `maxiter` caps CG iterations (default
+    /// [`DEFAULT_MAXITER`]).
     pub fn new(
         j: BlockToeplitz,
         we: Weight,
@@ -119,6 +236,26 @@ impl NormOptimalIlc {
             ));
         }
         let (nu, n) = (j.nu(), j.n());
+        let hmax = (0..j.ny())
+            .flat_map(|i| (0..nu).map(move |c| (i, c)))
+            .filter_map(|(i, c)| j.block(i, c).map(|(_, h)| max_abs(h)))
+            .fold(0.0f64, f64::max);
+        let omega = (weight_max(&we) * hmax * hmax)
+            .max(weight_max(&wf))
+            .max(weight_max(&wdf));
+        if !omega.is_finite() {
+            return Err(CoreError::InvalidArgument(format!(
+                "We: the weights times max|h|² = {hmax:e}² overflow float64 (largest We {:e}); \
+                 rescale the weights",
+                weight_max(&we)
+            )));
+        }
+        let inv = if omega > 0.0 { 1.0 / omega } else { 1.0 };
+        let (we, wf, wdf) = (
+            weight_scaled(&we, inv),
+            weight_scaled(&wf, inv),
+            weight_scaled(&wdf, inv),
+        );
         let wfdf = wf.sum(&wdf, nu, n);
         Ok(NormOptimalIlc {
             j,
@@ -128,8 +265,10 @@ impl NormOptimalIlc {
             solver,
             tol,
             maxiter: maxiter.unwrap_or(DEFAULT_MAXITER),
+            structure: OnceLock::new(),
             dense: OnceLock::new(),
             precond: OnceLock::new(),
+            recycled: Mutex::new(None),
         })
     }
 
@@ -147,60 +286,207 @@ impl NormOptimalIlc {
         }
     }
 
-    /// `y = K x = JᵀWeJ x + (Wf + WΔf) x` (matrix-free; `tmp` has `ny·n` values).
-    fn kmul(&self, x: &[f64], y: &mut [f64], tmp: &mut [f64], tmp2: &mut [f64]) {
+    /// Dimension of the Krylov subspace recycled from the first CG solve (0: none yet).
+    pub fn recycled_dim(&self) -> usize {
+        self.recycled
+            .lock()
+            .ok()
+            .and_then(|g| g.as_ref().map(|d| d.dim()))
+            .unwrap_or(0)
+    }
+
+    /// Bytes of the dense `K` (its Cholesky factor is built in place).
+    fn dense_bytes(&self) -> u128 {
+        let len = (self.j.nu() * self.j.n()) as u128;
+        len * len * 8
+    }
+
+    /// `y = K̂ x` (matrix-free; `tmp`, `tmp2` have `ny·n` values).
+    fn kmul(&self, x: &[f64], y: &mut [f64], tmp: &mut [f64], tmp2: &mut [f64], seq: bool) {
         let n = self.j.n();
-        self.j.apply_into(x, tmp, false);
+        if seq {
+            self.j.apply_into_seq(x, tmp, false);
+        } else {
+            self.j.apply_into(x, tmp, false);
+        }
         self.we.mul(tmp, tmp2, n);
-        self.j.apply_into(tmp2, y, true);
+        if seq {
+            self.j.apply_into_seq(tmp2, y, true);
+        } else {
+            self.j.apply_into(tmp2, y, true);
+        }
         if !self.wfdf.is_zero() {
             self.wfdf.mul_add(x, y, n);
         }
     }
 
-    fn dense_factor(&self) -> Result<Arc<Llt<f64>>> {
-        self.dense
-            .get_or_init(|| {
-                let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
-                let (rows, cols) = (ny * n, nu * n);
-                let d = self.j.to_dense();
-                let jd = MatRef::from_row_major_slice(&d, rows, cols);
-                let we = self.we.diagonal(ny, n);
-                let wj = Mat::from_fn(rows, cols, |r, c| we[r] * jd[(r, c)]);
-                let mut k = Mat::<f64>::zeros(cols, cols);
-                matmul(
-                    k.as_mut(),
-                    Accum::Replace,
-                    jd.transpose(),
-                    wj.as_ref(),
-                    1.0,
-                    Par::Seq,
-                );
-                let wfdf = self.wfdf.diagonal(nu, n);
-                for (c, w) in wfdf.iter().enumerate() {
-                    k[(c, c)] += w;
+    /// `‖b − K̂x‖` into `r`.
+    fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) -> f64 {
+        let (ny, n) = (self.j.ny(), self.j.n());
+        let mut t1 = vec![0.0; ny * n];
+        let mut t2 = vec![0.0; ny * n];
+        self.kmul(x, r, &mut t1, &mut t2, false);
+        r.iter_mut().zip(b).for_each(|(ri, bi)| *ri = bi - *ri);
+        norm(r)
+    }
+
+    /// Which input samples reach a weighted output sample (`We·J` column nonzero), lifted.
+    fn reached(&self) -> Vec<bool> {
+        let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
+        let mut hit = vec![false; nu * n];
+        for i in 0..ny {
+            for c in 0..nu {
+                let Some((lo, h)) = self.j.block(i, c) else {
+                    continue;
+                };
+                let hit_c = &mut hit[c * n..(c + 1) * n];
+                // prefix counts of nonzero coefficients, and of positive weights of output i
+                let mut hc = vec![0usize; h.len() + 1];
+                for (k, v) in h.iter().enumerate() {
+                    hc[k + 1] = hc[k] + usize::from(*v != 0.0);
                 }
-                k.llt(Side::Lower)
-                    .map(Arc::new)
-                    .map_err(|_| CoreError::Singular {
-                        message: "JᵀWeJ + Wf + WΔf (II.6) is not positive definite: J does not \
-                              excite every input sample; use Wf > 0"
-                            .into(),
+                // per-sample weights and a response with interior zeros: a direct scan, when
+                // it is cheap enough (else the sample counts as reached)
+                let dense_h = hc[h.len()] == h.len() || n.saturating_mul(h.len()) > 1 << 27;
+                let wpos: Option<Vec<usize>> = match &self.we {
+                    Weight::Scalar(w) if *w > 0.0 => None,
+                    Weight::Channel(w) if w[i] > 0.0 => None,
+                    Weight::Scalar(_) | Weight::Channel(_) => continue,
+                    Weight::Sample(w) => {
+                        let mut wc = vec![0usize; n + 1];
+                        for t in 0..n {
+                            wc[t + 1] = wc[t] + usize::from(w[i * n + t] > 0.0);
+                        }
+                        Some(wc)
+                    }
+                };
+                let hi = lo + h.len() as i64 - 1;
+                for (s, flag) in hit_c.iter_mut().enumerate() {
+                    if *flag {
+                        continue;
+                    }
+                    let si = s as i64;
+                    // outputs t in [0, n) see lag t − s in [lo, hi]
+                    let (t0, t1) = ((si + lo).max(0), (si + hi).min(n as i64 - 1));
+                    if t0 > t1 {
+                        continue;
+                    }
+                    *flag = match &wpos {
+                        None => hc[(t1 - si - lo) as usize + 1] > hc[(t0 - si - lo) as usize],
+                        Some(wc) if dense_h => wc[t1 as usize + 1] > wc[t0 as usize],
+                        Some(_) => {
+                            let w = match &self.we {
+                                Weight::Sample(w) => &w[i * n..(i + 1) * n],
+                                _ => unreachable!("wpos is only built for per-sample weights"),
+                            };
+                            (t0..=t1).any(|t| w[t as usize] > 0.0 && h[(t - si - lo) as usize] != 0.0)
+                        }
+                    };
+                }
+            }
+        }
+        hit
+    }
+
+    /// [`CoreError::Singular`] when an input sample neither reaches a weighted output nor
+    /// carries a weight `Wf + WΔf > 0` (cached).
+    fn check_structure(&self) -> Result<()> {
+        self.structure
+            .get_or_init(|| {
+                let n = self.j.n();
+                let hit = self.reached();
+                let idle: Vec<usize> = (0..hit.len())
+                    .filter(|&q| !hit[q] && self.wfdf.at(q / n, q % n, n) == 0.0)
+                    .collect();
+                match idle.first() {
+                    None => Ok(()),
+                    Some(&q) => Err(CoreError::Singular {
+                        message: format!(
+                            "JᵀWeJ + Wf + WΔf (II.6) is singular: input channel {}, sample {} \
+                             reaches no weighted output sample (We·J is zero there) and has \
+                             Wf + WΔf = 0 ({} such input samples); use Wf > 0",
+                            q / n,
+                            q % n,
+                            idle.len()
+                        ),
                         groups: Vec::new(),
-                    })
+                    }),
+                }
             })
             .clone()
     }
 
-    fn preconditioner(&self) -> Arc<CirculantPreconditioner> {
-        Arc::clone(self.precond.get_or_init(|| {
-            let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
-            Arc::new(CirculantPreconditioner::new(
-                &self.j,
-                &self.we.channel_means(ny, n),
-                &self.wfdf.channel_means(nu, n),
-            ))
-        }))
+    fn dense_factor(&self) -> Result<Arc<DenseFactor>> {
+        self.dense
+            .get_or_init(|| {
+                let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
+                let len = nu * n;
+                checked_len(
+                    "the dense K = JᵀWeJ + Wf + WΔf",
+                    &[len, len],
+                    8,
+                    DENSE_FALLBACK_MAX_BYTES,
+                )?;
+                // columns K̂ e_s, spread over the cores in chunks of columns
+                let mut k = vec![0.0; len * len];
+                let chunk = 32usize;
+                let items: Vec<(usize, &mut [f64])> = k
+                    .chunks_mut(chunk * len)
+                    .enumerate()
+                    .map(|(q, c)| (q * chunk, c))
+                    .collect();
+                let threads = threads_for_work(len * ny * n / 64);
+                run_spread(items, threads, |(first, cols)| {
+                    let (mut e, mut t1, mut t2) =
+                        (vec![0.0; len], vec![0.0; ny * n], vec![0.0; ny * n]);
+                    for (q, col) in cols.chunks_mut(len).enumerate() {
+                        let s = first + q;
+                        e[s] = 1.0;
+                        self.kmul(&e, col, &mut t1, &mut t2, true);
+                        e[s] = 0.0;
+                    }
+                });
+                // the symmetric part of the computed columns, in the lower triangle
+                for c in 0..len {
+                    for r in c + 1..len {
+                        k[c * len + r] = 0.5 * (k[c * len + r] + k[r * len + c]);
+                    }
+                }
+                let dmax = (0..len).map(|i| k[i * len + i]).fold(0.0f64, f64::max);
+                let par = Par::Seq;
+                let mut mem = MemBuffer::new(llt_factor::cholesky_in_place_scratch::<f64>(
+                    len,
+                    par,
+                    Default::default(),
+                ));
+                let singular = |detail: String| CoreError::Singular {
+                    message: format!(
+                        "JᵀWeJ + Wf + WΔf (II.6) is singular to working precision ({detail}): \
+                         J does not excite every input sample; use Wf > 0"
+                    ),
+                    groups: Vec::new(),
+                };
+                llt_factor::cholesky_in_place(
+                    MatMut::from_column_major_slice_mut(&mut k, len, len),
+                    Default::default(),
+                    par,
+                    MemStack::new(&mut mem),
+                    Default::default(),
+                )
+                .map_err(|_| singular("a Cholesky pivot is not positive".into()))?;
+                let pmin = (0..len)
+                    .map(|i| k[i * len + i] * k[i * len + i])
+                    .fold(f64::MAX, f64::min);
+                let floor = len as f64 * f64::EPSILON * dmax;
+                if !(pmin > floor) {
+                    return Err(singular(format!(
+                        "smallest Cholesky pivot {:.1e} of the largest diagonal entry",
+                        pmin / dmax
+                    )));
+                }
+                Ok(Arc::new(DenseFactor { l: k, len }))
+            })
+            .clone()
     }
 
     /// `f_{j+1}` (II.6) from the lifted `f_j` (`nu·n`) and `e_j` (`ny·n`), with the solve's
@@ -217,120 +503,333 @@ impl NormOptimalIlc {
             }
             check_finite(what, v, n)?;
         }
-        // b = JᵀWe e − Wf f
-        let mut we_e = vec![0.0; ny * n];
-        self.we.mul(e, &mut we_e, n);
-        let mut b = vec![0.0; nu * n];
-        self.j.apply_into(&we_e, &mut b, true);
-        let mut wf_f = vec![0.0; nu * n];
-        self.wf.mul(f, &mut wf_f, n);
-        b.iter_mut().zip(&wf_f).for_each(|(x, y)| *x -= y);
-        let bnorm = norm(&b);
-        let (delta, info) = if bnorm == 0.0 {
-            let method = self.resolved_solver();
+        self.check_structure()?;
+        let method = self.resolved_solver();
+        let zero = |method| {
             (
-                vec![0.0; nu * n],
+                f.to_vec(),
                 SolveInfo {
                     method,
                     iterations: 0,
                     residual: 0.0,
                     converged: true,
+                    deflation: 0,
+                    fallback: None,
                 },
             )
-        } else {
-            match self.resolved_solver() {
-                Solver::Dense => self.solve_dense(&b, bnorm)?,
-                _ => self.solve_cg(&b, bnorm),
-            }
         };
-        let out = f.iter().zip(&delta).map(|(a, d)| a + d).collect();
+        // b̂ = JᵀŴe ê − Ŵf f̂ with ê, f̂ scaled by their largest magnitude
+        let s = max_abs(e).max(max_abs(f));
+        if s == 0.0 {
+            return Ok(zero(method));
+        }
+        let inv = 1.0 / s;
+        let es: Vec<f64> = e.iter().map(|v| v * inv).collect();
+        let mut we_e = vec![0.0; ny * n];
+        self.we.mul(&es, &mut we_e, n);
+        let mut b = vec![0.0; nu * n];
+        self.j.apply_into(&we_e, &mut b, true);
+        let fs: Vec<f64> = f.iter().map(|v| v * inv).collect();
+        let mut wf_f = vec![0.0; nu * n];
+        self.wf.mul(&fs, &mut wf_f, n);
+        b.iter_mut().zip(&wf_f).for_each(|(x, y)| *x -= y);
+        let beta = norm(&b);
+        if beta == 0.0 {
+            return Ok(zero(method));
+        }
+        b.iter_mut().for_each(|v| *v /= beta);
+        let (delta, info) = match method {
+            Solver::Dense => self.solve_dense(&b, 0, None)?,
+            _ => self.solve_cg(&b)?,
+        };
+        // Δ = s·β·Δ̂
+        let out: Vec<f64> = f
+            .iter()
+            .zip(&delta)
+            .map(|(a, d)| a + s * (beta * d))
+            .collect();
+        check_finite("the updated f (f + Δ overflows float64)", &out, n)?;
         Ok((out, info))
     }
 
-    fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) -> f64 {
-        let (ny, n) = (self.j.ny(), self.j.n());
-        let mut t1 = vec![0.0; ny * n];
-        let mut t2 = vec![0.0; ny * n];
-        self.kmul(x, r, &mut t1, &mut t2);
-        r.iter_mut().zip(b).for_each(|(ri, bi)| *ri = bi - *ri);
-        norm(r)
-    }
-
-    fn solve_dense(&self, b: &[f64], bnorm: f64) -> Result<(Vec<f64>, SolveInfo)> {
-        let llt = self.dense_factor()?;
-        let mut x = Mat::from_fn(b.len(), 1, |i, _| b[i]);
-        llt.solve_in_place(x.as_mut());
-        let x: Vec<f64> = x.col(0).iter().copied().collect();
-        let mut r = vec![0.0; b.len()];
-        let res = self.residual(b, &x, &mut r) / bnorm;
+    fn solve_dense(
+        &self,
+        b: &[f64],
+        iterations: usize,
+        fallback: Option<String>,
+    ) -> Result<(Vec<f64>, SolveInfo)> {
+        let fac = self.dense_factor()?;
+        let len = b.len();
+        let solve = |v: &mut [f64]| {
+            llt_solve::solve_in_place(
+                MatRef::from_column_major_slice(&fac.l, fac.len, fac.len),
+                MatMut::from_column_major_slice_mut(v, len, 1),
+                Par::Seq,
+                MemStack::new(&mut MemBuffer::new(StackReq::EMPTY)),
+            );
+        };
+        let mut x = b.to_vec();
+        solve(&mut x);
+        let mut r = vec![0.0; len];
+        let mut res = self.residual(b, &x, &mut r);
+        // refinement against the matrix-free K̂ (the factor is of K̂ formed in round-off)
+        for _ in 0..REFINE_STEPS {
+            if res <= self.tol {
+                break;
+            }
+            let mut d = r.clone();
+            solve(&mut d);
+            let trial: Vec<f64> = x.iter().zip(&d).map(|(a, b)| a + b).collect();
+            let mut r2 = vec![0.0; len];
+            let res2 = self.residual(b, &trial, &mut r2);
+            if res2 >= res {
+                break;
+            }
+            (x, r, res) = (trial, r2, res2);
+        }
         Ok((
             x,
             SolveInfo {
                 method: Solver::Dense,
-                iterations: 0,
+                iterations,
                 residual: res,
-                converged: res <= self.tol.max(1e-8),
+                converged: res <= self.tol,
+                deflation: 0,
+                fallback,
             },
         ))
     }
 
-    fn solve_cg(&self, b: &[f64], bnorm: f64) -> (Vec<f64>, SolveInfo) {
+    fn preconditioner(&self) -> Arc<CirculantPreconditioner> {
+        Arc::clone(self.precond.get_or_init(|| {
+            let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
+            Arc::new(CirculantPreconditioner::new(
+                &self.j,
+                &self.we.channel_means(ny, n),
+                &self.wfdf.channel_means(nu, n),
+            ))
+        }))
+    }
+
+    /// CG iterations that cost about as much as building and factoring the dense `K̂`.
+    fn dense_budget(&self, m: usize) -> usize {
+        let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
+        let len = (nu * n) as f64;
+        let mf = m as f64;
+        // one iteration: J and Jᵀ (nu + ny forward, ny + nu inverse transforms), P (nu + nu)
+        let transforms = (2 * (nu + ny) + 2 * nu) as f64;
+        let iter_flops = transforms * 2.5 * mf * mf.log2().max(1.0) + 8.0 * len;
+        // building K̂ column by column: about half an iteration per column
+        let build = 0.5 * len;
+        let factor = DENSE_FLOP_COST * len * len * len / 3.0 / iter_flops;
+        (build + factor).min(usize::MAX as f64 / 2.0) as usize
+    }
+
+    fn solve_cg(&self, b: &[f64]) -> Result<(Vec<f64>, SolveInfo)> {
+        let fits = self.dense_bytes() <= DENSE_FALLBACK_MAX_BYTES;
+        if let Some(Ok(_)) = self.dense.get() {
+            // an earlier fallback left the factor: a dense solve is the cheapest
+            return self.solve_dense(
+                b,
+                0,
+                Some("the dense factor of an earlier fallback is cached".into()),
+            );
+        }
+        let pc = self.preconditioner();
+        let defl = self.recycled.lock().ok().and_then(|g| g.clone());
+        let budget = if fits {
+            self.dense_budget(pc.len()).min(self.maxiter)
+        } else {
+            self.maxiter
+        };
+        let run = self.pcg(b, &pc, defl.as_deref(), budget, fits);
+        let (x, its, res, stop, store) = run;
+        if stop == Stop::Converged {
+            if defl.is_none() {
+                self.recycle(store, its);
+            }
+            return Ok((
+                x,
+                SolveInfo {
+                    method: Solver::Cg,
+                    iterations: its,
+                    residual: res,
+                    converged: true,
+                    deflation: defl.map_or(0, |d| d.dim()),
+                    fallback: None,
+                },
+            ));
+        }
+        let why = format!(
+            "cg stopped at relative residual {res:.3e} > tol = {:.1e} after {its} iterations: {}",
+            self.tol,
+            stop.describe(self.maxiter, budget)
+        );
+        if fits {
+            return self.solve_dense(b, its, Some(why));
+        }
+        Err(CoreError::Singular {
+            message: format!(
+                "NormOptimalILC: {why}; the dense fallback needs {} (limit {}); raise Wf, tol or \
+                 maxiter",
+                human_bytes(self.dense_bytes()),
+                human_bytes(DENSE_FALLBACK_MAX_BYTES)
+            ),
+            groups: Vec::new(),
+        })
+    }
+
+    /// Keep the outlying Ritz vectors of a first solve (once per object).
+    fn recycle(&self, store: Option<LanczosStore>, its: usize) {
+        let Some(store) = store else { return };
+        if its < crate::recycle::MIN_LANCZOS {
+            return;
+        }
+        let len = self.j.nu() * self.j.n();
+        let k_max = MAX_VECTORS.min(RECYCLE_MAX_BYTES / Deflation::bytes(len, 1));
+        let Some(w) = store.outlying_ritz_vectors(k_max) else {
+            return;
+        };
+        drop(store);
+        let (ny, n) = (self.j.ny(), self.j.n());
+        let mut kw = Mat::<f64>::zeros(len, w.ncols());
+        let (mut t1, mut t2) = (vec![0.0; ny * n], vec![0.0; ny * n]);
+        let mut out = vec![0.0; len];
+        for c in 0..w.ncols() {
+            let col: Vec<f64> = w.col(c).iter().copied().collect();
+            self.kmul(&col, &mut out, &mut t1, &mut t2, false);
+            for (r, v) in out.iter().enumerate() {
+                kw[(r, c)] = *v;
+            }
+        }
+        if let Some(d) = Deflation::new(w, kw) {
+            if let Ok(mut g) = self.recycled.lock() {
+                if g.is_none() {
+                    *g = Some(Arc::new(d));
+                }
+            }
+        }
+    }
+
+    /// Preconditioned CG on `K̂ x = b` (`‖b‖ = 1`): the answer, iterations, true residual,
+    /// why it stopped, and (first solves) the Lanczos vectors.
+    fn pcg(
+        &self,
+        b: &[f64],
+        pc: &CirculantPreconditioner,
+        defl: Option<&Deflation>,
+        budget: usize,
+        may_fall_back: bool,
+    ) -> (Vec<f64>, usize, f64, Stop, Option<LanczosStore>) {
         let (ny, n) = (self.j.ny(), self.j.n());
         let len = b.len();
-        let pc = self.preconditioner();
         let (mut t1, mut t2) = (vec![0.0; ny * n], vec![0.0; ny * n]);
+        let mut scratch = vec![0.0; len];
+        let precond = |r: &[f64], z: &mut [f64], u: &mut [f64]| match defl {
+            Some(d) => d.apply(r, z, u, |a, o| pc.apply(a, o)),
+            None => pc.apply(r, z),
+        };
+        let mut store = defl.is_none().then(|| LanczosStore::new(len));
         let mut x = vec![0.0; len];
         let mut r = b.to_vec();
+        if let Some(d) = defl {
+            d.start(b, &mut x, &mut r);
+        }
         let mut z = vec![0.0; len];
         let mut q = vec![0.0; len];
+        let knorm = {
+            let g = pc.gain_bound();
+            weight_max(&self.we) * g * g + weight_max(&self.wfdf)
+        };
+        let tiny = len as f64 * f64::EPSILON * knorm;
+        let target = self.tol;
         let mut it = 0;
-        let target = self.tol * bnorm;
-        let mut res = bnorm;
+        let mut res = norm(&r);
+        let (mut mark_res, mut mark_it) = (res, 0usize);
+        let mut stop: Stop;
         // Outer loop: restart from the true residual whenever the recursive one says "done".
-        while it < self.maxiter {
-            pc.apply(&r, &mut z);
+        'outer: loop {
+            precond(&r, &mut z, &mut scratch);
             let mut p = z.clone();
             let mut rz = dot(&r, &z);
             let mut rec = norm(&r);
-            while it < self.maxiter && rec > target {
-                self.kmul(&p, &mut q, &mut t1, &mut t2);
+            if let Some(s) = store.as_mut() {
+                s.push_vector(&z, rz);
+            }
+            while rec > target {
+                if it >= budget {
+                    stop = if it >= self.maxiter {
+                        Stop::MaxIter
+                    } else {
+                        Stop::Budget
+                    };
+                    break 'outer;
+                }
+                self.kmul(&p, &mut q, &mut t1, &mut t2, false);
                 let pq = dot(&p, &q);
-                if pq <= 0.0 || !pq.is_finite() {
-                    break;
+                if !(pq.is_finite() && pq > tiny * dot(&p, &p)) || !(rz > 0.0) {
+                    stop = Stop::Breakdown;
+                    break 'outer;
                 }
                 let alpha = rz / pq;
                 x.iter_mut().zip(&p).for_each(|(xi, pi)| *xi += alpha * pi);
                 r.iter_mut().zip(&q).for_each(|(ri, qi)| *ri -= alpha * qi);
                 it += 1;
                 rec = norm(&r);
+                if rec < 0.5 * mark_res {
+                    (mark_res, mark_it) = (rec, it);
+                } else if may_fall_back && it - mark_it > STAGNATION_MIN.max(mark_it) {
+                    stop = Stop::Stagnated;
+                    break 'outer;
+                }
+                if it % STAGNATION_MIN == 0 && it >= 2 * STAGNATION_MIN && mark_res < 1.0 {
+                    // log-linear extrapolation of the best residual so far (pessimistic for
+                    // CG's superlinear phase, hence the margin)
+                    let predicted = it as f64 * target.ln() / mark_res.ln();
+                    if predicted > PREDICTION_MARGIN * budget as f64 {
+                        stop = Stop::Predicted(predicted.min(1e18) as usize);
+                        break 'outer;
+                    }
+                }
                 if rec <= target {
+                    if let Some(s) = store.as_mut() {
+                        s.push_coefficients(alpha, 0.0);
+                    }
                     break;
                 }
-                pc.apply(&r, &mut z);
+                precond(&r, &mut z, &mut scratch);
                 let rz_new = dot(&r, &z);
                 let beta = rz_new / rz;
+                if let Some(s) = store.as_mut() {
+                    s.push_coefficients(alpha, beta);
+                    s.push_vector(&z, rz_new);
+                }
                 rz = rz_new;
                 p.iter_mut()
                     .zip(&z)
                     .for_each(|(pi, zi)| *pi = zi + beta * *pi);
             }
+            if let Some(s) = store.as_mut() {
+                s.close();
+            }
             let prev = res;
             res = self.residual(b, &x, &mut r);
-            if res <= target || res >= 0.5 * prev {
-                // converged, or no further progress possible (round-off floor)
+            if res <= target {
+                stop = Stop::Converged;
+                break;
+            }
+            if res >= 0.5 * prev {
+                stop = Stop::RoundOff;
                 break;
             }
         }
-        let rel = res / bnorm;
-        (
-            x,
-            SolveInfo {
-                method: Solver::Cg,
-                iterations: it,
-                residual: rel,
-                converged: rel <= self.tol,
-            },
-        )
+        if stop != Stop::Converged {
+            res = self.residual(b, &x, &mut r);
+            if res <= target {
+                stop = Stop::Converged;
+            }
+        }
+        (x, it, res, stop, store)
     }
 }
 
@@ -339,9 +838,8 @@ mod tests {
     use super::*;
     use crate::toeplitz::Method;
 
-    #[test]
-    fn cg_and_dense_agree_and_match_the_closed_form() {
-        let (n, len) = (40, 12);
+    fn problem(n: usize) -> (BlockToeplitz, Vec<f64>, Vec<f64>) {
+        let len = 12;
         let markov: Vec<f64> = (0..9 * len)
             .map(|q| {
                 let k = (q % len) as f64;
@@ -353,20 +851,27 @@ mod tests {
         let j = BlockToeplitz::new(markov, 3, 3, len, n, -2, Method::Auto).unwrap();
         let f: Vec<f64> = (0..3 * n).map(|q| (q as f64 * 0.3).sin()).collect();
         let e: Vec<f64> = (0..3 * n).map(|q| (q as f64 * 0.17).cos()).collect();
-        let mk = |s| {
-            NormOptimalIlc::new(
-                j.clone(),
-                Weight::Channel(vec![1.0, 2.0, 0.5]),
-                Weight::Scalar(1e-3),
-                Weight::Scalar(0.1),
-                s,
-                1e-12,
-                None,
-            )
-            .unwrap()
-        };
-        let (fd, id) = mk(Solver::Dense).update(&f, &e).unwrap();
-        let (fc, ic) = mk(Solver::Cg).update(&f, &e).unwrap();
+        (j, f, e)
+    }
+
+    fn ilc(j: &BlockToeplitz, w: f64, s: Solver) -> NormOptimalIlc {
+        NormOptimalIlc::new(
+            j.clone(),
+            Weight::Channel(vec![w, 2.0 * w, 0.5 * w]),
+            Weight::Scalar(1e-3 * w),
+            Weight::Scalar(0.1 * w),
+            s,
+            1e-12,
+            None,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn cg_and_dense_agree_and_match_the_closed_form() {
+        let (j, f, e) = problem(40);
+        let (fd, id) = ilc(&j, 1.0, Solver::Dense).update(&f, &e).unwrap();
+        let (fc, ic) = ilc(&j, 1.0, Solver::Cg).update(&f, &e).unwrap();
         assert_eq!(id.method, Solver::Dense);
         assert_eq!(ic.method, Solver::Cg);
         assert!(ic.converged && ic.iterations > 0, "{ic:?}");
@@ -374,6 +879,45 @@ mod tests {
         for (a, b) in fd.iter().zip(&fc) {
             assert!((a - b).abs() <= 1e-9 * scale, "{a} vs {b}");
         }
-        assert_eq!(mk(Solver::Auto).resolved_solver(), Solver::Dense);
+        assert_eq!(ilc(&j, 1.0, Solver::Auto).resolved_solver(), Solver::Dense);
+    }
+
+    #[test]
+    fn weights_scaled_by_one_factor_give_the_same_update() {
+        let (j, f, e) = problem(40);
+        for s in [Solver::Dense, Solver::Cg] {
+            let (want, _) = ilc(&j, 1.0, s).update(&f, &e).unwrap();
+            for w in [1e-170, 1e-300, 1e200, 1e300] {
+                let (got, info) = ilc(&j, w, s).update(&f, &e).unwrap();
+                assert!(info.converged && info.residual > 0.0, "{w}: {info:?}");
+                let d = norm(&got.iter().zip(&want).map(|(a, b)| a - b).collect::<Vec<_>>());
+                assert!(d <= 1e-9 * norm(&want), "{s:?} {w}: {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn an_unreached_sample_without_wf_is_singular_for_every_solver() {
+        // two-sample delay: the last two inputs reach no output
+        let j = BlockToeplitz::new(vec![0.0, 0.0, 1.0], 1, 1, 3, 50, 0, Method::Auto).unwrap();
+        for s in [Solver::Dense, Solver::Cg] {
+            let ilc = NormOptimalIlc::new(
+                j.clone(),
+                Weight::Scalar(1.0),
+                Weight::Scalar(0.0),
+                Weight::Scalar(0.0),
+                s,
+                1e-10,
+                None,
+            )
+            .unwrap();
+            let err = ilc.update(&[0.0; 50], &[1.0; 50]).unwrap_err();
+            assert!(
+                err.to_string()
+                    .contains("input channel 0, sample 48 reaches no weighted output sample")
+                    && err.to_string().contains("(2 such input samples)"),
+                "{err}"
+            );
+        }
     }
 }

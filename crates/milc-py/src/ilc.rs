@@ -322,9 +322,12 @@ impl PyConvergenceAnalysis {
 
 /// What the last `milc.NormOptimalILC.update` solve did.
 ///
-/// ``method`` is ``"dense"`` or ``"cg"``, ``iterations`` the CG iterations (0 for dense),
-/// ``residual`` the true relative residual ``‖b − KΔ‖/‖b‖`` of the increment system, and
-/// ``converged`` whether it reached ``tol``.
+/// ``method`` is the solver whose answer was returned (``"dense"`` or ``"cg"``),
+/// ``iterations`` the CG iterations run (also those of a CG attempt that fell back to dense),
+/// ``residual`` the true relative residual ``‖b − KΔ‖/‖b‖`` of the increment system computed
+/// afresh, ``converged`` whether it reached ``tol``, ``deflation`` the dimension of the Krylov
+/// subspace recycled from the first CG solve (0: none), and ``fallback`` why CG handed over
+/// to the dense solver (None when it did not).
 #[pyclass(
     name = "SolveInfo",
     module = "milc",
@@ -339,17 +342,42 @@ pub struct PySolveInfo {
     iterations: usize,
     residual: f64,
     converged: bool,
+    deflation: usize,
+    fallback: Option<String>,
+}
+
+impl From<milc_core::SolveInfo> for PySolveInfo {
+    fn from(info: milc_core::SolveInfo) -> Self {
+        PySolveInfo {
+            method: info.method.name().to_string(),
+            iterations: info.iterations,
+            residual: info.residual,
+            converged: info.converged,
+            deflation: info.deflation,
+            fallback: info.fallback,
+        }
+    }
 }
 
 #[pymethods]
 impl PySolveInfo {
     #[new]
-    fn new(method: String, iterations: usize, residual: f64, converged: bool) -> Self {
+    #[pyo3(signature = (method, iterations, residual, converged, deflation=0, fallback=None))]
+    fn new(
+        method: String,
+        iterations: usize,
+        residual: f64,
+        converged: bool,
+        deflation: usize,
+        fallback: Option<String>,
+    ) -> Self {
         PySolveInfo {
             method,
             iterations,
             residual,
             converged,
+            deflation,
+            fallback,
         }
     }
 
@@ -357,18 +385,31 @@ impl PySolveInfo {
         slf: &Bound<'py, Self>,
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
         let s = slf.get();
-        let args =
-            (s.method.clone(), s.iterations, s.residual, s.converged).into_pyobject(slf.py())?;
+        let args = (
+            s.method.clone(),
+            s.iterations,
+            s.residual,
+            s.converged,
+            s.deflation,
+            s.fallback.clone(),
+        )
+            .into_pyobject(slf.py())?;
         Ok((slf.get_type().into_any(), args))
     }
 
     fn __repr__(&self) -> String {
         format!(
-            "SolveInfo(method={:?}, iterations={}, residual={:e}, converged={})",
+            "SolveInfo(method={:?}, iterations={}, residual={:e}, converged={}, deflation={}, \
+             fallback={})",
             self.method,
             self.iterations,
             self.residual,
-            if self.converged { "True" } else { "False" }
+            if self.converged { "True" } else { "False" },
+            self.deflation,
+            match &self.fallback {
+                Some(s) => format!("{s:?}"),
+                None => "None".into(),
+            }
         )
     }
 }
@@ -409,6 +450,12 @@ impl PyNormOptimalIlc {
         self.inner.resolved_solver().name()
     }
 
+    /// Dimension of the Krylov subspace recycled from the first CG solve (0: none yet).
+    #[getter]
+    fn recycled_dim(&self) -> usize {
+        self.inner.recycled_dim()
+    }
+
     /// (f_{j+1} (n, nu), SolveInfo) from f_j (n, nu) and e_j (n, ny).
     fn update<'py>(
         &self,
@@ -421,15 +468,7 @@ impl PyNormOptimalIlc {
         let f = lifted_signal("f", &f, n, nu)?;
         let e = lifted_signal("e", &e, n, ny)?;
         let (out, info) = py.detach(|| self.inner.update(&f, &e))?;
-        Ok((
-            signal_array(py, out, n, nu),
-            PySolveInfo {
-                method: info.method.name().to_string(),
-                iterations: info.iterations,
-                residual: info.residual,
-                converged: info.converged,
-            },
-        ))
+        Ok((signal_array(py, out, n, nu), info.into()))
     }
 }
 
