@@ -171,7 +171,9 @@ struct DenseFactor {
 
 impl std::fmt::Debug for DenseFactor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("DenseFactor").field("len", &self.len).finish()
+        f.debug_struct("DenseFactor")
+            .field("len", &self.len)
+            .finish()
     }
 }
 
@@ -379,7 +381,8 @@ impl NormOptimalIlc {
                                 Weight::Sample(w) => &w[i * n..(i + 1) * n],
                                 _ => unreachable!("wpos is only built for per-sample weights"),
                             };
-                            (t0..=t1).any(|t| w[t as usize] > 0.0 && h[(t - si - lo) as usize] != 0.0)
+                            (t0..=t1)
+                                .any(|t| w[t as usize] > 0.0 && h[(t - si - lo) as usize] != 0.0)
                         }
                     };
                 }
@@ -478,7 +481,7 @@ impl NormOptimalIlc {
                     .map(|i| k[i * len + i] * k[i * len + i])
                     .fold(f64::MAX, f64::min);
                 let floor = len as f64 * f64::EPSILON * dmax;
-                if !(pmin > floor) {
+                if pmin.is_nan() || pmin <= floor {
                     return Err(singular(format!(
                         "smallest Cholesky pivot {:.1e} of the largest diagonal entry",
                         pmin / dmax
@@ -767,7 +770,8 @@ impl NormOptimalIlc {
                 }
                 self.kmul(&p, &mut q, &mut t1, &mut t2, false);
                 let pq = dot(&p, &q);
-                if !(pq.is_finite() && pq > tiny * dot(&p, &p)) || !(rz > 0.0) {
+                let pp = dot(&p, &p);
+                if !pq.is_finite() || pq <= tiny * pp || rz.is_nan() || rz <= 0.0 {
                     stop = Stop::Breakdown;
                     break 'outer;
                 }
@@ -890,7 +894,12 @@ mod tests {
             for w in [1e-170, 1e-300, 1e200, 1e300] {
                 let (got, info) = ilc(&j, w, s).update(&f, &e).unwrap();
                 assert!(info.converged && info.residual > 0.0, "{w}: {info:?}");
-                let d = norm(&got.iter().zip(&want).map(|(a, b)| a - b).collect::<Vec<_>>());
+                let d = norm(
+                    &got.iter()
+                        .zip(&want)
+                        .map(|(a, b)| a - b)
+                        .collect::<Vec<_>>(),
+                );
                 assert!(d <= 1e-9 * norm(&want), "{s:?} {w}: {d}");
             }
         }

@@ -60,7 +60,7 @@ impl LanczosStore {
 
     /// Record iteration `i`'s preconditioned residual `z` with `rz = rᵀz`, before its step.
     pub fn push_vector(&mut self, z: &[f64], rz: f64) {
-        if !self.open || self.vectors() >= self.cap || !(rz > 0.0) {
+        if !self.open || self.vectors() >= self.cap || rz.is_nan() || rz <= 0.0 {
             self.open = false;
             return;
         }
@@ -153,7 +153,7 @@ fn orthonormalise(w: Mat<f64>) -> Option<Mat<f64>> {
     for c in 0..k {
         let mut v: Vec<f64> = w.col(c).iter().copied().collect();
         let n0 = dot(&v, &v).sqrt();
-        if !(n0 > 0.0) {
+        if n0.is_nan() || n0 <= 0.0 {
             continue;
         }
         for _ in 0..2 {
@@ -205,8 +205,10 @@ impl Deflation {
         let llt = sym.llt(Side::Lower).ok()?;
         let l = llt.L().to_owned();
         let dmax = (0..k).map(|i| sym[(i, i)]).fold(0.0f64, f64::max);
-        let pmin = (0..k).map(|i| l[(i, i)] * l[(i, i)]).fold(f64::MAX, f64::min);
-        if !(pmin > 1e-12 * dmax) {
+        let pmin = (0..k)
+            .map(|i| l[(i, i)] * l[(i, i)])
+            .fold(f64::MAX, f64::min);
+        if pmin.is_nan() || pmin <= 1e-12 * dmax {
             return None;
         }
         Some(Deflation { w, kw, e_chol: l })

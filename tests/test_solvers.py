@@ -1,0 +1,226 @@
+"""Honest solves of standard norm-optimal ILC (II.6): scale invariance, singularity, CG's
+fallback to the dense solver, recycling across trials, and a SolveInfo that tells the truth."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+import dense as ref
+import milc
+
+RTOL = 1e-9
+
+
+def rel(a, b) -> float:
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return float(np.linalg.norm(a - b) / np.linalg.norm(b))
+
+
+def decaying(rng, n_lags=15, coupling=0.3):
+    k = np.arange(n_lags)
+    m = rng.standard_normal((3, 3, n_lags)) * np.exp(-k / 4.0)
+    m *= np.where(np.eye(3, dtype=bool), 1.0, coupling)[:, :, None]
+    return m
+
+
+def sigma_max(J, iters=60) -> float:
+    """σ̄(J) by power iteration on JᵀJ (a dense SVD is slow on a shared machine)."""
+    v = np.random.default_rng(0).standard_normal((J.n, J.nu))
+    s = 0.0
+    for _ in range(iters):
+        w = J.apply_transpose(J.apply(v))
+        s = float(np.sqrt(np.linalg.norm(w) / np.linalg.norm(v)))
+        v = w / np.linalg.norm(w)
+    return s
+
+
+def reference(J, We, Wf, Wdf, f, e):
+    n = J.n
+    Jd = J.to_dense()
+    Wem, Wfm, Wdfm = (ref.weight_matrix(w, n, c) for w, c in ((We, J.ny), (Wf, J.nu), (Wdf, J.nu)))
+    want = ref.norm_optimal_update(Jd, Wem, Wfm, Wdfm, ref.lift(f), ref.lift(e))
+    return ref.unlift(want, J.nu)
+
+
+def true_residual(J, We, Wf, Wdf, f, e, out) -> float:
+    """‖b − KΔ‖/‖b‖ of the increment system, dense."""
+    n = J.n
+    Jd = J.to_dense()
+    Wem, Wfm, Wdfm = (ref.weight_matrix(w, n, c) for w, c in ((We, J.ny), (Wf, J.nu), (Wdf, J.nu)))
+    K = Jd.T @ Wem @ Jd + Wfm + Wdfm
+    b = Jd.T @ Wem @ ref.lift(e) - Wfm @ ref.lift(f)
+    return float(np.linalg.norm(b - K @ (ref.lift(out) - ref.lift(f))) / np.linalg.norm(b))
+
+
+@pytest.mark.parametrize("method", ["dense", "cg", "auto"])
+@pytest.mark.parametrize("w", [1e-170, 1e-300, 1e200, 1e300])
+def test_weights_of_any_scale_give_the_update_of_the_scaled_problem(method, w):
+    rng = np.random.default_rng(1)
+    n = 60
+    J = milc.BlockToeplitz(decaying(rng), n, -3)
+    f, e = rng.standard_normal((n, 3)), rng.standard_normal((n, 3))
+    we, wf = np.array([1.0, 2.0, 0.5]), 1e-2 * rng.uniform(0.5, 1.5, (n, 3))
+    want = reference(J, we, wf, 0.1, f, e)
+    nilc = milc.NormOptimalILC(J, w * we, w * wf, w * 0.1, method=method, tol=1e-12)
+    got = nilc.update(f, e)
+    info = nilc.info
+    assert rel(got, want) <= RTOL, info
+    assert info.converged and 0.0 < info.residual <= 1e-12
+    assert not np.array_equal(got, f)
+
+
+@pytest.mark.parametrize("method", ["dense", "cg"])
+@pytest.mark.parametrize("s", [1e-300, 1e250])
+def test_signals_of_any_scale_give_a_scaled_update(method, s):
+    rng = np.random.default_rng(2)
+    n = 50
+    J = milc.BlockToeplitz(decaying(rng), n)
+    f, e = rng.standard_normal((n, 3)), rng.standard_normal((n, 3))
+    nilc = milc.NormOptimalILC(J, 1.0, 1e-3, 0.0, method=method, tol=1e-12)
+    want = nilc.update(f, e)
+    got = nilc.update(s * f, s * e)
+    assert rel(got / s, want) <= RTOL
+    assert nilc.info.converged and nilc.info.residual > 0.0
+
+
+def test_an_update_that_overflows_is_an_error_not_inf():
+    # a gain of 1e-3 asks for f ≈ 1e3·e: beyond float64 for e = 1e308
+    J = milc.BlockToeplitz(np.array([[[1e-3, 5e-4]]]), 8)
+    with pytest.raises(ValueError, match=r"the updated f \(f \+ Δ overflows float64\) is not"):
+        milc.NormOptimalILC(J, 1.0, 1e-12).update(np.zeros((8, 1)), np.full((8, 1), 1e308))
+
+
+@pytest.mark.parametrize("method", ["dense", "cg", "auto"])
+def test_zero_leading_coefficient_without_wf_is_singular_for_every_method(method):
+    rng = np.random.default_rng(3)
+    n = 300
+    m = decaying(rng)
+    m[:, 1, 0] = 0.0  # input 1: its last sample reaches no output (start = 0)
+    J = milc.BlockToeplitz(m, n)
+    nilc = milc.NormOptimalILC(J, We=1.0, Wf=0.0, method=method)
+    with pytest.raises(milc.ExcitationError, match=r"input channel 1, sample 299 reaches no"):
+        nilc.update(np.zeros((n, 3)), rng.standard_normal((n, 3)))
+    assert nilc.info is None
+
+
+def test_a_zero_error_weight_on_the_outputs_a_sample_reaches_is_singular():
+    # a pure one-sample delay with We = 0 on the last output sample: input n − 2 reaches
+    # only that sample, input n − 1 none
+    n = 20
+    J = milc.BlockToeplitz(np.array([[[0.0, 1.0]]]), n)
+    we = np.ones((n, 1))
+    we[-1] = 0.0
+    with pytest.raises(milc.ExcitationError, match=r"sample 18 .*\(2 such input samples\)"):
+        milc.NormOptimalILC(J, We=we, method="cg").update(np.zeros((n, 1)), np.ones((n, 1)))
+
+
+@pytest.mark.parametrize("method", ["cg", "dense"])
+def test_numerically_singular_k_raises_excitation_error(method):
+    """Wf = 0 and a very smooth response: every input sample reaches an output, but JᵀJ is
+    singular to working precision. CG cannot solve it and falls back to dense, which raises."""
+    n = 200
+    k = np.arange(60)
+    h = np.exp(-0.5 * ((k - 30) / 8.0) ** 2)
+    J = milc.BlockToeplitz(h[None, None, :], n, -30)
+    nilc = milc.NormOptimalILC(J, We=1.0, Wf=0.0, method=method, tol=1e-10)
+    rng = np.random.default_rng(4)
+    with pytest.raises(milc.ExcitationError, match="singular to working precision"):
+        nilc.update(np.zeros((n, 1)), rng.standard_normal((n, 1)))
+
+
+def structureless(rng, n, coupling=0.3):
+    m = rng.standard_normal((3, 3, n)) * (1 + np.arange(n) / 20.0) ** -0.5
+    return m * np.where(np.eye(3, dtype=bool), 1.0, coupling)[:, :, None]
+
+
+def test_cg_on_a_structureless_operator_falls_back_to_dense_and_says_so():
+    rng = np.random.default_rng(5)
+    n = 300
+    m = structureless(rng, n)
+    J = milc.BlockToeplitz(m, n)
+    wf = 1e-6 * sigma_max(J) ** 2
+    nilc = milc.NormOptimalILC(J, 1.0, wf, 0.0, method="cg", tol=1e-10)
+    f, e = rng.standard_normal((n, 3)), rng.standard_normal((n, 3))
+    got = nilc.update(f, e)
+    info = nilc.info
+    assert info.method == "dense" and info.iterations > 0, info
+    assert info.fallback.startswith("cg stopped at relative residual")
+    assert info.converged and info.residual <= 1e-10
+    assert rel(got, reference(J, 1.0, wf, 0.0, f, e)) <= RTOL
+    assert true_residual(J, 1.0, wf, 0.0, f, e, got) <= 1e-9
+    # the next trial uses the cached factor directly
+    f2, e2 = rng.standard_normal((n, 3)), rng.standard_normal((n, 3))
+    got2 = nilc.update(f2, e2)
+    assert nilc.info.method == "dense" and nilc.info.iterations == 0
+    assert "cached" in nilc.info.fallback
+    assert rel(got2, reference(J, 1.0, wf, 0.0, f2, e2)) <= RTOL
+
+
+def test_cg_that_cannot_converge_and_cannot_fall_back_raises_with_the_residual():
+    # nu·n = 12 000: the dense K would need 1.07 GiB, over the fallback limit
+    rng = np.random.default_rng(6)
+    n = 12_000
+    h = rng.standard_normal(n) * (1 + np.arange(n) / 20.0) ** -0.5
+    J = milc.BlockToeplitz(h[None, None, :], n)
+    nilc = milc.NormOptimalILC(J, 1.0, 1e-8, method="cg", tol=1e-12, maxiter=40)
+    with pytest.raises(
+        milc.ExcitationError,
+        match=r"cg stopped at relative residual \S+ > tol = 1\.0e-12 after 40 iterations: "
+        r"maxiter = 40 reached; the dense fallback needs 1\.1 GiB \(limit 1\.0 GiB\)",
+    ):
+        nilc.update(np.zeros((n, 1)), rng.standard_normal((n, 1)))
+    assert nilc.info is None
+
+
+def lightly_damped(n, rng, modes=4):
+    """3×3 sum of lightly damped discrete modes (poles at radius 0.995–0.999)."""
+    k = np.arange(n)
+    m = np.zeros((3, 3, n))
+    for i in range(3):
+        for j in range(3):
+            for _ in range(modes):
+                r, w = rng.uniform(0.995, 0.999), rng.uniform(0.02, 2.5)
+                m[i, j] += (1.0 if i == j else 0.1) * rng.uniform(0.2, 1) * r**k * np.sin(w * k)
+    return m
+
+
+def test_later_solves_recycle_the_first_krylov_space_and_stay_exact():
+    rng = np.random.default_rng(7)
+    n = 400
+    J = milc.BlockToeplitz(lightly_damped(n, rng), n)
+    Jd = J.to_dense()
+    wf = 1e-6 * sigma_max(J) ** 2
+    K = Jd.T @ Jd + wf * np.eye(3 * n)
+    nilc = milc.NormOptimalILC(J, 1.0, wf, 0.0, method="cg", tol=1e-11)
+    assert nilc.recycled_dim == 0
+    its = []
+    for trial in range(3):
+        f, e = rng.standard_normal((n, 3)), rng.standard_normal((n, 3))
+        got = nilc.update(f, e)
+        info = nilc.info
+        assert info.method == "cg" and info.converged and info.fallback is None, info
+        b = Jd.T @ ref.lift(e) - wf * ref.lift(f)
+        delta = np.linalg.solve(K, b)
+        assert rel(ref.lift(got) - ref.lift(f), delta) <= 1e-8
+        assert rel(got, ref.unlift(ref.lift(f) + delta, 3)) <= RTOL
+        # the reported residual is the true one
+        res = np.linalg.norm(b - K @ (ref.lift(got) - ref.lift(f))) / np.linalg.norm(b)
+        assert res == pytest.approx(info.residual, rel=0.05, abs=1e-14)
+        assert info.deflation == (0 if trial == 0 else nilc.recycled_dim)
+        its.append(info.iterations)
+    assert nilc.recycled_dim > 0
+    assert max(its[1:]) < 0.6 * its[0], its
+
+
+def test_solve_info_fields_pickle_and_repr():
+    info = milc.SolveInfo("dense", 12, 1e-13, True, 0, "cg stopped at ...")
+    assert info.fallback == "cg stopped at ..." and info.deflation == 0
+    assert pickle.loads(pickle.dumps(info)) == info
+    assert "fallback='cg stopped at ...'" not in repr(info)  # Rust-style quoting
+    assert 'fallback="cg stopped at ..."' in repr(info)
+    plain = milc.SolveInfo("cg", 3, 1e-11, True)
+    assert plain.deflation == 0 and plain.fallback is None
+    assert repr(plain).endswith("deflation=0, fallback=None)")
