@@ -179,8 +179,9 @@ class NormOptimalILC:
         outlying Ritz vectors are recycled by every later one (deflation, see
         :attr:`SolveInfo.deflation`). On a breakdown (K singular to working precision),
         stagnation, ``maxiter``, or once it has cost about as much as a dense solve, CG falls
-        back to the dense solver where K fits the core's memory limit (:attr:`SolveInfo.fallback` says
-        why), else raises :class:`ExcitationError` stating the residual reached.
+        back to the dense solver where K fits the core's memory limit
+        (:attr:`SolveInfo.fallback` says why), else raises :class:`ExcitationError` stating
+        the residual reached.
         ``"auto"``: dense while n·nu <= 768, CG otherwise.
     tol : float
         Relative residual the solve must reach (the true residual, computed afresh).
