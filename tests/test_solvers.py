@@ -7,6 +7,7 @@ import pickle
 
 import numpy as np
 import pytest
+import scipy.sparse.linalg
 
 import dense as ref
 import milc
@@ -26,15 +27,13 @@ def decaying(rng, n_lags=15, coupling=0.3):
     return m
 
 
-def sigma_max(J, iters=60) -> float:
-    """σ̄(J) by power iteration on JᵀJ (a dense SVD is slow on a shared machine)."""
-    v = np.random.default_rng(0).standard_normal((J.n, J.nu))
-    s = 0.0
-    for _ in range(iters):
-        w = J.apply_transpose(J.apply(v))
-        s = float(np.sqrt(np.linalg.norm(w) / np.linalg.norm(v)))
-        v = w / np.linalg.norm(w)
-    return s
+def sigma_max(J) -> float:
+    """σ̄(J) by ARPACK on the matrix-free operator (a dense SVD is slow on a shared machine)."""
+    op = scipy.sparse.linalg.LinearOperator(
+        J.shape, matvec=lambda v: J.matvec(np.ravel(v)), rmatvec=lambda v: J.rmatvec(np.ravel(v))
+    )
+    v0 = np.ones(min(op.shape))
+    return float(scipy.sparse.linalg.svds(op, k=1, v0=v0, return_singular_vectors=False)[0])
 
 
 def reference(J, We, Wf, Wdf, f, e):

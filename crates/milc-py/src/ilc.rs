@@ -348,14 +348,9 @@ pub struct PySolveInfo {
 
 impl From<milc_core::SolveInfo> for PySolveInfo {
     fn from(info: milc_core::SolveInfo) -> Self {
-        PySolveInfo {
-            method: info.method.name().to_string(),
-            iterations: info.iterations,
-            residual: info.residual,
-            converged: info.converged,
-            deflation: info.deflation,
-            fallback: info.fallback,
-        }
+        let method = info.method.name().to_string();
+        let (its, res, conv) = (info.iterations, info.residual, info.converged);
+        PySolveInfo::new(method, its, res, conv, info.deflation, info.fallback)
     }
 }
 
