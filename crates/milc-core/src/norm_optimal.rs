@@ -68,8 +68,9 @@ pub const STAGNATION_MIN: usize = 100;
 const PREDICTION_MARGIN: f64 = 4.0;
 /// Dense refinement steps at most.
 const REFINE_STEPS: usize = 4;
-/// Cost of one dense Cholesky flop in units of one FFT-product flop (the dense factor runs
-/// near peak, a product's transforms do not): measured by `benches/bench_hard.py`.
+/// Cost of one dense Cholesky flop in units of one flop of a CG iteration's transforms (the
+/// dense factor runs near peak, the transforms do not): the measured ratio is in
+/// `docs/benchmarks.md` (hard operators).
 const DENSE_FLOP_COST: f64 = 0.5;
 
 /// How the `nu·n` linear system is solved.
