@@ -23,6 +23,7 @@ from ._builder import BasisBuilder, BasisSpec
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._milc import ExcitationError, ExcitationWarning, SimulationError, __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
+from ._sweep import SweepFailure, SweepResult, sweep
 from ._theta import Theta
 from ._trials import TrialHistory, run_trials
 from .plants import Plant
@@ -43,6 +44,8 @@ __all__ = [
     "Plant",
     "SimulationError",
     "SolveInfo",
+    "SweepFailure",
+    "SweepResult",
     "Theta",
     "TrialHistory",
     "__version__",
@@ -53,6 +56,7 @@ __all__ = [
     "plants",
     "reference",
     "run_trials",
+    "sweep",
     "unlift",
     "wirebonder",
 ]

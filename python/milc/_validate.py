@@ -15,7 +15,8 @@ from numpy.typing import NDArray
 
 from . import _milc
 
-__all__ = ["as_float_array", "as_int", "as_names", "as_positive_int", "as_signal", "check_finite"]
+__all__ = ["as_float_array", "as_int", "as_names", "as_positive_int", "as_seed", "as_signal",
+           "check_finite"]  # fmt: skip
 
 
 def as_float_array(name: str, x: Any) -> NDArray[np.float64]:
@@ -75,3 +76,15 @@ def as_names(what: str, names: Any, count: int | None = None) -> tuple[str, ...]
     if dup:
         raise ValueError(f"{what}: expected distinct names, repeated: {dup}")
     return out
+
+
+def as_seed(name: str, x: Any) -> int | None:
+    """A seed for ``numpy.random.SeedSequence``: None, or an integer >= 0 of any size (bool
+    rejected: TypeError)."""
+    if x is None:
+        return None
+    if isinstance(x, bool) or not isinstance(x, (int, np.integer)):
+        raise TypeError(f"{name}: expected an integer >= 0 or None, got {type(x).__name__}")
+    if x < 0:
+        raise ValueError(f"{name}: expected an integer >= 0, got {x}")
+    return int(x)

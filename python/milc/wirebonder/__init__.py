@@ -47,6 +47,7 @@ from ._bases import (
 )
 from ._params import AB383_LIKE, Params
 from ._plant import Trial, WireBonder
+from ._population import SPREAD, population
 
 __all__ = [
     "AB383_LIKE",
@@ -54,6 +55,7 @@ __all__ = [
     "Column",
     "PRESETS",
     "Params",
+    "SPREAD",
     "Preset",
     "Trial",
     "WireBonder",
@@ -62,4 +64,5 @@ __all__ = [
     "basis_names",
     "basis_spec",
     "constants",
+    "population",
 ]

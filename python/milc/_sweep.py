@@ -1,0 +1,400 @@
+"""Sweeps: one function evaluated over a grid of points, serially, on local processes or on
+any :class:`concurrent.futures.Executor` (a Dask cluster through ``Client.get_executor()``).
+
+Every point gets its own random generator, seeded from
+``numpy.random.SeedSequence(seed).spawn(n_points)`` in the order of the points, so a result
+never depends on which worker ran a point, in what order, or how many workers there were.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import hashlib
+import itertools
+import multiprocessing
+import os
+import pickle
+import tempfile
+import time
+import traceback
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._validate import as_int, as_seed
+
+__all__ = ["SweepFailure", "SweepResult", "resolve_executor", "sweep"]
+
+#: Name of the single variable when ``fn`` returns something other than a mapping.
+VALUE = "value"
+#: Name of the one axis of a grid given as a sequence of points.
+POINT_AXIS = "point"
+#: Checkpoint file: magic line, then the SHA-256 of the payload, then the payload (a pickle).
+_MAGIC = b"milc-sweep-checkpoint 1\n"
+#: Seconds between checkpoint writes while points complete (and always at the end).
+CHECKPOINT_INTERVAL = 2.0
+#: Times a local process pool that lost a worker is rebuilt before the points still pending
+#: are recorded as failures.
+POOL_RESTARTS = 2
+
+
+@dataclass(frozen=True)
+class SweepFailure:
+    """A point whose evaluation raised: its grid index, the point, the error and traceback."""
+
+    index: tuple[int, ...]
+    point: Any
+    error: str
+    traceback: str = ""
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """The outcome of :func:`sweep`, labelled by the grid's axes.
+
+    ``axes`` maps each axis name to its coordinates (in grid order; a grid given as a
+    sequence of points has the one axis ``"point"``), ``shape`` is the grid's shape,
+    ``points`` the points in C order and ``outputs`` what ``fn`` returned for each (``None``
+    where it failed). ``result[name]`` stacks one variable over the grid: an array of shape
+    ``shape + variable shape``, NaN where a point failed. ``failures`` lists the points that
+    raised; ``seed`` is the root entropy of the per-point seeds (pass it back to
+    :func:`sweep` to repeat the sweep bit for bit).
+    """
+
+    axes: dict[str, NDArray[Any]]
+    shape: tuple[int, ...]
+    points: list[Any]
+    outputs: list[Any]
+    failures: list[SweepFailure] = field(default_factory=list)
+    seed: int = 0
+
+    @property
+    def ok(self) -> NDArray[np.bool_]:
+        """Boolean array of the grid's shape: True where the point was evaluated."""
+        mask = np.ones(len(self.points), dtype=bool)
+        for f in self.failures:
+            mask[int(np.ravel_multi_index(f.index, self.shape))] = False
+        return mask.reshape(self.shape)
+
+    @property
+    def variables(self) -> tuple[str, ...]:
+        """Names of the variables ``fn`` returned (``("value",)`` for a non-mapping)."""
+        for out in self.outputs:
+            if out is not None:
+                return tuple(out) if isinstance(out, Mapping) else (VALUE,)
+        return ()
+
+    def __getitem__(self, name: str) -> NDArray[Any]:
+        if name not in self.variables:
+            raise KeyError(f"{name!r}: not a variable of this sweep; it has {self.variables}")
+        vals = [None if o is None else (o[name] if isinstance(o, Mapping) else o)
+                for o in self.outputs]  # fmt: skip
+        arrays = [None if v is None else np.asarray(v) for v in vals]
+        first = next(a for a in arrays if a is not None)
+        for k, a in enumerate(arrays):
+            if a is not None and a.shape != first.shape:
+                raise ValueError(
+                    f"{name!r}: point {np.unravel_index(k, self.shape)} has shape {a.shape}, "
+                    f"other points {first.shape}: only equal shapes stack"
+                )
+        dtype = first.dtype if all(a is not None for a in arrays) else np.result_type(
+            first.dtype, np.float64
+        )  # fmt: skip
+        out = np.full((len(arrays), *first.shape), np.nan if dtype.kind in "fc" else 0, dtype)
+        for k, a in enumerate(arrays):
+            if a is not None:
+                out[k] = a
+        return out.reshape(self.shape + first.shape)
+
+    def to_xarray(self) -> Any:
+        """The stacked variables as an ``xarray.Dataset`` (needs xarray), with the grid's
+        axes as coordinates, the extra dimensions of a variable named ``{name}_dim{k}``, and
+        the boolean variable ``ok``."""
+        try:
+            import xarray as xr
+        except ImportError as exc:  # pragma: no cover - depends on the environment
+            raise ImportError("SweepResult.to_xarray needs xarray: pip install xarray") from exc
+        dims = list(self.axes)
+        data: dict[str, Any] = {"ok": (dims, self.ok)}
+        for name in self.variables:
+            a = self[name]
+            data[name] = (dims + [f"{name}_dim{k}" for k in range(a.ndim - len(dims))], a)
+        return xr.Dataset(data, coords={k: np.asarray(v) for k, v in self.axes.items()},
+                          attrs={"seed": str(self.seed), "failures": len(self.failures)})  # fmt: skip
+
+
+def _grid(grid: Any) -> tuple[dict[str, NDArray[Any]], tuple[int, ...], list[Any]]:
+    """Axes, shape and points (C order) of a mapping of named axes or a sequence of points."""
+    if isinstance(grid, Mapping):
+        if not grid:
+            raise ValueError("grid: expected at least one axis")
+        axes: dict[str, NDArray[Any]] = {}
+        values: list[list[Any]] = []
+        for name, vals in grid.items():
+            if not isinstance(name, str) or not name:
+                raise TypeError(f"grid: axis names must be non-empty strings, got {name!r}")
+            if isinstance(vals, (str, bytes)) or not isinstance(vals, (Sequence, np.ndarray)):
+                raise TypeError(f"grid[{name!r}]: expected a sequence of values, got "
+                                f"{type(vals).__name__}")  # fmt: skip
+            vs = list(vals)
+            if not vs:
+                raise ValueError(f"grid[{name!r}]: expected at least one value")
+            values.append(vs)
+            try:
+                axes[name] = np.asarray(vs)
+            except ValueError:  # ragged values: keep them as objects
+                axes[name] = np.array(vs, dtype=object)
+        names = list(grid)
+        points = [dict(zip(names, combo, strict=True)) for combo in itertools.product(*values)]
+        return axes, tuple(len(v) for v in values), points
+    if isinstance(grid, (str, bytes)) or not isinstance(grid, (Sequence, np.ndarray)):
+        raise TypeError(f"grid: expected a mapping of named axes or a sequence of points, got "
+                        f"{type(grid).__name__}")  # fmt: skip
+    points = list(grid)
+    if not points:
+        raise ValueError("grid: expected at least one point")
+    return {POINT_AXIS: np.arange(len(points))}, (len(points),), points
+
+
+def _evaluate(fn: Callable[[Any, np.random.Generator], Any], point: Any,
+              seq: np.random.SeedSequence) -> tuple[bool, Any, str]:  # fmt: skip
+    """Run one point in a worker: ``(True, output, "")`` or ``(False, error, traceback)``."""
+    try:
+        return True, fn(point, np.random.default_rng(seq)), ""
+    except Exception as exc:
+        return False, f"{type(exc).__name__}: {exc}", traceback.format_exc()
+
+
+def resolve_executor(executor: Any) -> tuple[cf.Executor | None, bool]:
+    """``(executor, owned)`` from :func:`sweep`'s ``executor`` argument: ``None`` (serial),
+    an int (that many local processes, a pool the caller must shut down: ``owned``), or an
+    :class:`concurrent.futures.Executor` (used as it is)."""
+    if executor is None:
+        return None, False
+    if isinstance(executor, cf.Executor):
+        return executor, False
+    if isinstance(executor, (int, np.integer)) and not isinstance(executor, bool):
+        k = as_int("executor", executor, 1)
+        return _local_pool(k), True
+    raise TypeError("executor: expected None, an int (local processes) or a "
+                    f"concurrent.futures.Executor, got {type(executor).__name__}")  # fmt: skip
+
+
+def _local_pool(workers: int) -> cf.ProcessPoolExecutor:
+    # forkserver: children do not inherit the parent's threads (the Rust core's, a GUI's)
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    return cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+
+
+class _Checkpoint:
+    """Completed points on disk, rewritten atomically (temp file, fsync, rename)."""
+
+    def __init__(self, path: str | os.PathLike[str], key: str, entropy: int | None):
+        self.path = Path(path)
+        self.key = key
+        self.done: dict[int, tuple[bool, Any, str]] = {}
+        self.entropy = entropy
+        self._last = 0.0
+        if self.path.exists():
+            self._load()
+
+    def _load(self) -> None:
+        raw = self.path.read_bytes()
+        head, _, rest = raw.partition(b"\n")
+        digest, _, payload = rest.partition(b"\n")
+        if head + b"\n" != _MAGIC:
+            raise ValueError(f"checkpoint: {self.path} is not a sweep checkpoint")
+        if hashlib.sha256(payload).hexdigest().encode() != digest:
+            raise ValueError(f"checkpoint: {self.path} is corrupt (checksum mismatch)")
+        state = pickle.loads(payload)
+        if state["key"] != self.key:
+            raise ValueError(f"checkpoint: {self.path} belongs to a sweep over other points")
+        if self.entropy is not None and state["entropy"] != self.entropy:
+            raise ValueError(f"checkpoint: {self.path} was written with seed "
+                             f"{state['entropy']}, this sweep has seed {self.entropy}")  # fmt: skip
+        self.entropy = state["entropy"]
+        # points that failed are tried again
+        self.done = {i: o for i, o in state["done"].items() if o[0]}
+
+    def save(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now - self._last < CHECKPOINT_INTERVAL:
+            return
+        self._last = now
+        payload = pickle.dumps({"key": self.key, "entropy": self.entropy, "done": self.done})
+        data = _MAGIC + hashlib.sha256(payload).hexdigest().encode() + b"\n" + payload
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=self.path.name + ".")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, self.path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+
+def _points_key(points: list[Any]) -> str:
+    try:
+        return hashlib.sha256(pickle.dumps(points)).hexdigest()
+    except Exception as exc:
+        raise TypeError(f"grid: points must be picklable for a checkpoint ({exc})") from None
+
+
+def sweep(
+    fn: Callable[[Any, np.random.Generator], Any],
+    grid: Mapping[str, Sequence[Any]] | Sequence[Any],
+    executor: int | cf.Executor | None = None,
+    seed: int | None = None,
+    progress: bool = True,
+    checkpoint: str | os.PathLike[str] | None = None,
+) -> SweepResult:
+    """Evaluate ``fn(point, rng)`` at every point of ``grid``, anywhere, reproducibly.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(point, rng) -> output``: a mapping of variable names to numbers or arrays (each
+        stacked over the grid by ``result[name]``), or any other object (the variable
+        ``"value"``). Must be picklable (a module-level function or a
+        :func:`functools.partial` of one) unless ``executor`` is None.
+    grid : mapping or sequence
+        A mapping of named axes ``{"ky": [...], "kz": [...]}``, evaluated over their outer
+        product (points are dicts ``{"ky": v, "kz": w}``), or a sequence of points (one axis
+        ``"point"``).
+    executor : None, int or concurrent.futures.Executor, optional
+        None: serial, in this process. An int: that many local processes (a pool created and
+        shut down here). Any :class:`concurrent.futures.Executor`, e.g. a Dask cluster's
+        ``distributed.Client(address).get_executor()``.
+    seed : int, optional
+        Root of the per-point seeds; None draws fresh entropy (stored in ``result.seed``).
+    progress : bool, default True
+        A tqdm bar over the points.
+    checkpoint : path, optional
+        A file that keeps the points done; a sweep over the same points resumes from it
+        (evaluating only what is missing, retrying failed points), written atomically.
+
+    Returns
+    -------
+    SweepResult
+        Outputs labelled by the grid's axes, failures with their point and error.
+
+    Raises
+    ------
+    TypeError
+        ``grid`` or ``executor`` of the wrong type.
+    ValueError
+        An empty grid or axis, ``executor`` < 1, or a ``checkpoint`` that belongs to another
+        sweep (other points or seed) or is corrupt.
+
+    Notes
+    -----
+    Point ``k`` (C order over the grid) gets ``numpy.random.default_rng(children[k])`` with
+    ``children = numpy.random.SeedSequence(seed).spawn(n_points)``: its random stream does
+    not depend on the executor, on the number of workers or on the order in which points
+    complete, so the outputs are bitwise identical however the sweep is run. A point whose
+    ``fn`` raises is recorded in ``result.failures`` (index, point, error, traceback) and
+    its outputs are NaN; the other points go on. Under Dask a task whose worker dies is
+    rerun on another worker; a local pool that loses a process is rebuilt (up to
+    :data:`POOL_RESTARTS` times) for the points still pending.
+
+    Examples
+    --------
+    >>> import milc
+    >>> def noisy_square(point, rng):
+    ...     return {"y": point["x"] ** 2, "noise": rng.normal()}
+    >>> res = milc.sweep(noisy_square, {"x": [1.0, 2.0, 3.0]}, seed=1, progress=False)
+    >>> res["y"]
+    array([1., 4., 9.])
+    >>> bool((res["noise"] == milc.sweep(noisy_square, {"x": [1.0, 2.0, 3.0]}, seed=1,
+    ...                                  progress=False)["noise"]).all())
+    True
+    """
+    if not callable(fn):
+        raise TypeError(f"fn: expected a callable fn(point, rng), got {type(fn).__name__}")
+    axes, shape, points = _grid(grid)
+    seed = as_seed("seed", seed)
+    n = len(points)
+    ck = _Checkpoint(checkpoint, _points_key(points), seed) if checkpoint is not None else None
+    root = np.random.SeedSequence(ck.entropy if ck is not None and ck.entropy is not None
+                                  else seed)  # fmt: skip
+    entropy = int(root.entropy)  # type: ignore[arg-type]
+    if ck is not None:
+        ck.entropy = entropy
+    seqs = root.spawn(n)
+    done: dict[int, tuple[bool, Any, str]] = dict(ck.done) if ck is not None else {}
+    todo = [k for k in range(n) if k not in done]
+    ex, owned = resolve_executor(executor)
+    pool = [ex]  # the executor in use (a broken local pool is replaced)
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=n, initial=n - len(todo), disable=not progress, desc="sweep", unit="point")
+
+    def record(k: int, outcome: tuple[bool, Any, str]) -> None:
+        done[k] = outcome
+        bar.update(1)
+        if ck is not None:
+            ck.done[k] = outcome
+            ck.save()
+
+    try:
+        if ex is None:
+            for k in todo:
+                record(k, _evaluate(fn, points[k], seqs[k]))
+        else:
+            for k, outcome in _run_parallel(pool, owned, fn, points, seqs, todo, executor):
+                record(k, outcome)
+    finally:
+        bar.close()
+        if ck is not None:
+            ck.save(force=True)
+        if owned and pool[0] is not None:
+            pool[0].shutdown(wait=True, cancel_futures=True)
+    outputs: list[Any] = [None] * n
+    failures = []
+    for k in range(n):
+        ok, out, tb = done[k]
+        if ok:
+            outputs[k] = out
+        else:
+            idx = tuple(int(i) for i in np.unravel_index(k, shape))
+            failures.append(SweepFailure(idx, points[k], str(out), tb))
+    return SweepResult(axes, shape, points, outputs, failures, entropy)
+
+
+def _run_parallel(pool: list[cf.Executor | None], owned: bool, fn: Any, points: list[Any],
+                  seqs: list[np.random.SeedSequence], todo: list[int],
+                  spec: Any) -> Iterator[tuple[int, tuple[bool, Any, str]]]:  # fmt: skip
+    """Submit the pending points, yield ``(index, outcome)`` as they complete; a broken local
+    pool is rebuilt for what is still pending."""
+    pending = list(todo)
+    restarts = 0
+    while pending:
+        ex = pool[0]
+        assert ex is not None
+        futures = {ex.submit(_evaluate, fn, points[k], seqs[k]): k for k in pending}
+        broken: list[int] = []
+        for fut in cf.as_completed(futures):
+            k = futures[fut]
+            try:
+                yield k, fut.result()
+            except cf.process.BrokenProcessPool:
+                broken.append(k)
+            except Exception as exc:  # the task itself could not run (pickling, lost worker)
+                yield k, (False, f"{type(exc).__name__}: {exc}", traceback.format_exc())
+        pending = sorted(broken)
+        if pending:
+            if not owned or restarts >= POOL_RESTARTS:
+                for k in pending:
+                    yield k, (False, "BrokenProcessPool: a worker process died", "")
+                return
+            restarts += 1
+            ex.shutdown(wait=True, cancel_futures=True)
+            pool[0] = resolve_executor(spec)[0]

@@ -1,0 +1,258 @@
+"""``milc.sweep``: labelled results, per-point seeds, identical results serially, on a local
+process pool and on a Dask cluster, recorded failures, dead workers, checkpoints."""
+
+from __future__ import annotations
+
+import functools
+import os
+import pickle
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import milc
+from milc import _sweep
+from milc import wirebonder as W
+
+GRID = {"x": [0.5, 1.0, 2.0], "k": [1, 2]}
+
+
+def machine(point, rng):
+    """Random numbers and a short noisy simulation on the realistic plant (Rust)."""
+    wb = W.WireBonder(W.Params(m1=1.2 * point["x"]), fidelity="realistic",
+                      seed=int(rng.integers(2**31)))  # fmt: skip
+    r = np.zeros((300, 3))
+    r[:, 0] = 1e-4 * point["k"] * np.sin(np.linspace(0, 3, 300)) ** 2
+    r[:, 2] = wb.equilibrium_z()
+    e = wb.run(r, None).e
+    return {"draw": rng.standard_normal(4) * point["x"], "max_e": np.abs(e).max(axis=0)}
+
+
+def fails_at_two(point, rng):
+    if point["x"] == 2.0:
+        raise ValueError("x = 2 is not allowed")
+    return machine(point, rng)
+
+
+def dies_once(point, rng, marker):
+    """Kills its own worker process the first time it meets x = 1, k = 2."""
+    if point == {"x": 1.0, "k": 2} and not os.path.exists(marker):
+        Path(marker).write_text("died")
+        os._exit(1)
+    return machine(point, rng)
+
+
+CALLS: list[object] = []
+
+
+def counted(point, rng):
+    CALLS.append(point)
+    return machine(point, rng)
+
+
+def interrupts_at(point, rng, stop):
+    if point == stop:
+        raise KeyboardInterrupt
+    return counted(point, rng)
+
+
+def same(a, b):
+    assert a.shape == b.shape and a.axes.keys() == b.axes.keys()
+    assert a.seed == b.seed
+    for name in ("draw", "max_e"):
+        np.testing.assert_array_equal(a[name], b[name])  # bitwise, NaN where failed
+
+
+@pytest.fixture(scope="module")
+def serial():
+    return milc.sweep(machine, GRID, seed=7, progress=False)
+
+
+def test_labelled_result_and_seeds_from_seed_sequence(serial):
+    assert serial.shape == (3, 2)
+    assert list(serial.axes) == ["x", "k"]
+    np.testing.assert_array_equal(serial.axes["x"], GRID["x"])
+    assert serial["draw"].shape == (3, 2, 4) and serial["max_e"].shape == (3, 2, 3)
+    assert serial.variables == ("draw", "max_e") and serial.ok.all() and not serial.failures
+    kids = np.random.SeedSequence(7).spawn(6)
+    for k, point in enumerate(serial.points):
+        i, j = np.unravel_index(k, serial.shape)
+        assert point == {"x": GRID["x"][i], "k": GRID["k"][j]}
+        ref = machine(point, np.random.default_rng(kids[k]))
+        np.testing.assert_array_equal(serial["draw"][i, j], ref["draw"])
+        np.testing.assert_array_equal(serial["max_e"][i, j], ref["max_e"])
+    # the seed is the sweep's: another seed, other draws
+    other = milc.sweep(machine, GRID, seed=8, progress=False)
+    assert not np.array_equal(other["draw"], serial["draw"])
+    # no seed: fresh entropy, stored so the sweep can be repeated
+    fresh = milc.sweep(machine, GRID, progress=False)
+    same(milc.sweep(machine, GRID, seed=fresh.seed, progress=False), fresh)
+
+
+def test_sequence_of_points_and_plain_outputs():
+    res = milc.sweep(lambda p, rng: p * 10 + rng.integers(0, 1), [1, 2, 3], progress=False)
+    assert res.shape == (3,) and list(res.axes) == ["point"] and res.variables == ("value",)
+    np.testing.assert_array_equal(res["value"], [10, 20, 30])
+
+
+def test_local_pool_bitwise_identical(serial):
+    same(milc.sweep(machine, GRID, executor=2, seed=7, progress=False), serial)
+    same(milc.sweep(machine, GRID, executor=1, seed=7, progress=False), serial)
+
+
+def test_failures_recorded_with_point_and_error(serial):
+    for ex in (None, 2):
+        res = milc.sweep(fails_at_two, GRID, executor=ex, seed=7, progress=False)
+        assert [f.index for f in res.failures] == [(2, 0), (2, 1)]
+        assert [f.point for f in res.failures] == [{"x": 2.0, "k": 1}, {"x": 2.0, "k": 2}]
+        assert res.failures[0].error == "ValueError: x = 2 is not allowed"
+        assert "fails_at_two" in res.failures[0].traceback
+        assert res.ok.tolist() == [[True, True], [True, True], [False, False]]
+        assert np.isnan(res["draw"][2]).all()
+        np.testing.assert_array_equal(res["draw"][:2], serial["draw"][:2])
+
+
+def test_local_pool_survives_a_dead_worker(serial, tmp_path):
+    fn = functools.partial(dies_once, marker=str(tmp_path / "marker"))
+    res = milc.sweep(fn, GRID, executor=2, seed=7, progress=False)
+    assert (tmp_path / "marker").exists()
+    same(res, serial)
+
+
+def test_checkpoint_resumes_and_retries_failures(serial, tmp_path):
+    ck = tmp_path / "sub" / "sweep.ckpt"
+    stop = {"x": 1.0, "k": 2}  # point 3 of 6
+    with pytest.raises(KeyboardInterrupt):
+        milc.sweep(functools.partial(interrupts_at, stop=stop), GRID, seed=7, progress=False,
+                   checkpoint=ck)  # fmt: skip
+    assert ck.exists() and not list(ck.parent.glob("*.ckpt.*"))  # no temp file left
+    CALLS.clear()
+    res = milc.sweep(counted, GRID, seed=7, progress=False, checkpoint=ck)
+    assert CALLS == serial.points[3:]  # only the missing points
+    same(res, serial)
+    # the seed travels with the checkpoint
+    CALLS.clear()
+    same(milc.sweep(counted, GRID, progress=False, checkpoint=ck), serial)
+    assert CALLS == []
+    # failed points are kept as failures, then tried again on resume
+    ck2 = tmp_path / "f.ckpt"
+    assert len(milc.sweep(fails_at_two, GRID, seed=7, progress=False,
+                          checkpoint=ck2).failures) == 2  # fmt: skip
+    CALLS.clear()
+    same(milc.sweep(counted, GRID, seed=7, progress=False, checkpoint=ck2), serial)
+    assert CALLS == serial.points[4:]
+
+
+def test_checkpoint_of_another_sweep_or_corrupt(tmp_path):
+    ck = tmp_path / "s.ckpt"
+    milc.sweep(machine, GRID, seed=7, progress=False, checkpoint=ck)
+    with pytest.raises(ValueError, match="other points"):
+        milc.sweep(machine, {"x": [0.5]}, seed=7, progress=False, checkpoint=ck)
+    with pytest.raises(ValueError, match="seed 7, this sweep has seed 8"):
+        milc.sweep(machine, GRID, seed=8, progress=False, checkpoint=ck)
+    raw = bytearray(ck.read_bytes())
+    raw[-3] ^= 0xFF
+    ck.write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match="corrupt"):
+        milc.sweep(machine, GRID, seed=7, progress=False, checkpoint=ck)
+    (tmp_path / "other").write_bytes(b"hello\nworld\n")
+    with pytest.raises(ValueError, match="not a sweep checkpoint"):
+        milc.sweep(machine, GRID, checkpoint=tmp_path / "other", progress=False)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "exc", "match"),
+    [
+        ({"grid": {}}, ValueError, "grid: expected at least one axis"),
+        ({"grid": []}, ValueError, "grid: expected at least one point"),
+        ({"grid": {"x": []}}, ValueError, r"grid\['x'\]: expected at least one value"),
+        ({"grid": {"x": 3}}, TypeError, r"grid\['x'\]: expected a sequence"),
+        ({"grid": {1: [1]}}, TypeError, "axis names"),
+        ({"grid": "abc"}, TypeError, "grid: expected a mapping"),
+        ({"executor": 0}, ValueError, "executor"),
+        ({"executor": "dask"}, TypeError, "executor: expected None, an int"),
+        ({"executor": True}, TypeError, "executor"),
+        ({"seed": -1}, ValueError, "seed"),
+        ({"fn": 3}, TypeError, "fn: expected a callable"),
+    ],
+)
+def test_bad_arguments(kwargs, exc, match):
+    args = {"fn": machine, "grid": GRID, "progress": False} | kwargs
+    with pytest.raises(exc, match=match):
+        milc.sweep(**args)
+
+
+def test_result_accessors(serial):
+    with pytest.raises(KeyError, match="not a variable"):
+        serial["nope"]
+    res = milc.sweep(lambda p, rng: np.zeros(p), [1, 2], progress=False)
+    with pytest.raises(ValueError, match="only equal shapes stack"):
+        res["value"]
+    assert pickle.loads(pickle.dumps(serial)).points == serial.points
+
+
+def test_to_xarray(serial):
+    xr = pytest.importorskip("xarray")
+    ds = serial.to_xarray()
+    assert isinstance(ds, xr.Dataset)
+    assert ds["draw"].dims == ("x", "k", "draw_dim0")
+    np.testing.assert_array_equal(ds["max_e"].values, serial["max_e"])
+    np.testing.assert_array_equal(ds["x"].values, GRID["x"])
+    assert bool(ds["ok"].all())
+
+
+# -- Dask ------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def dask_client():
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, worker_dashboard_address=None)  # fmt: skip
+    client = distributed.Client(cluster, timeout=60)
+    client.wait_for_workers(2, timeout=60)
+    yield client
+    client.close()
+    cluster.close()
+
+
+def _with_timeout(fn, seconds=120.0):
+    box: dict[str, object] = {}
+
+    def run():
+        try:
+            box["value"] = fn()
+        except BaseException as exc:  # reported in the test's thread
+            box["error"] = exc
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    t.join(seconds)
+    assert not t.is_alive(), f"the sweep did not finish within {seconds} s"
+    if "error" in box:
+        raise box["error"]  # type: ignore[misc]
+    return box["value"]
+
+
+def test_dask_bitwise_identical_and_failures(serial, dask_client):
+    ex = dask_client.get_executor()
+    same(_with_timeout(lambda: milc.sweep(machine, GRID, executor=ex, seed=7,
+                                          progress=False)), serial)  # fmt: skip
+    res = _with_timeout(lambda: milc.sweep(fails_at_two, GRID, executor=ex, seed=7,
+                                           progress=False))  # fmt: skip
+    assert [f.index for f in res.failures] == [(2, 0), (2, 1)]
+    assert res.failures[0].error == "ValueError: x = 2 is not allowed"
+
+
+def test_dask_survives_a_killed_worker(serial, dask_client, tmp_path):
+    fn = functools.partial(dies_once, marker=str(tmp_path / "marker"))
+    ex = dask_client.get_executor()
+    res = _with_timeout(lambda: milc.sweep(fn, GRID, executor=ex, seed=7, progress=False))
+    assert (tmp_path / "marker").exists()
+    same(res, serial)
+
+
+def test_resolve_executor_for_the_cli():
+    assert _sweep.resolve_executor(None) == (None, False)
