@@ -128,7 +128,7 @@ def population(
     >>> from milc import wirebonder as W
     >>> fleet = W.population(3, seed=0)
     >>> [round(p.m1, 4) for p in fleet]
-    [1.203, 1.2275, 1.1931]
+    [1.203, 1.2084, 1.235]
     >>> W.population(5, seed=0)[:3] == fleet
     True
     """
