@@ -19,6 +19,8 @@ NOT_ON_OUR_PLANT = {
     ("v2", "Ψm keeps A well conditioned"),  # Ψm's columns are nearly dependent too
     ("d1_2", "the max errors stay small"),  # the error scales with the task's accelerations
     ("extra_c", "the redundant parameters cost"),
+    ("extra_d_grid", "the max errors stay small"),  # as d1_2
+    ("extra_fleet", "≥ 95 % of the fleet"),  # the converged Z error varies with the delay
 }
 
 

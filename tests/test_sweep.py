@@ -21,8 +21,9 @@ GRID = {"x": [0.5, 1.0, 2.0], "k": [1, 2]}
 
 def machine(point, rng):
     """Random numbers and a short noisy simulation on the realistic plant (Rust)."""
-    wb = W.WireBonder(W.Params(m1=1.2 * point["x"]), fidelity="realistic",
-                      seed=int(rng.integers(2**31)))  # fmt: skip
+    wb = W.WireBonder(
+        W.Params(m1=1.2 * point["x"]), fidelity="realistic", seed=int(rng.integers(2**31))
+    )
     r = np.zeros((300, 3))
     r[:, 0] = 1e-4 * point["k"] * np.sin(np.linspace(0, 3, 300)) ** 2
     r[:, 2] = wb.equilibrium_z()
@@ -125,8 +126,9 @@ def test_checkpoint_resumes_and_retries_failures(serial, tmp_path):
     ck = tmp_path / "sub" / "sweep.ckpt"
     stop = {"x": 1.0, "k": 2}  # point 3 of 6
     with pytest.raises(KeyboardInterrupt):
-        milc.sweep(functools.partial(interrupts_at, stop=stop), GRID, seed=7, progress=False,
-                   checkpoint=ck)  # fmt: skip
+        milc.sweep(
+            functools.partial(interrupts_at, stop=stop), GRID, seed=7, progress=False, checkpoint=ck
+        )
     assert ck.exists() and not list(ck.parent.glob("*.ckpt.*"))  # no temp file left
     CALLS.clear()
     res = milc.sweep(counted, GRID, seed=7, progress=False, checkpoint=ck)
@@ -138,8 +140,7 @@ def test_checkpoint_resumes_and_retries_failures(serial, tmp_path):
     assert CALLS == []
     # failed points are kept as failures, then tried again on resume
     ck2 = tmp_path / "f.ckpt"
-    assert len(milc.sweep(fails_at_two, GRID, seed=7, progress=False,
-                          checkpoint=ck2).failures) == 2  # fmt: skip
+    assert len(milc.sweep(fails_at_two, GRID, seed=7, progress=False, checkpoint=ck2).failures) == 2
     CALLS.clear()
     same(milc.sweep(counted, GRID, seed=7, progress=False, checkpoint=ck2), serial)
     assert CALLS == serial.points[4:]
@@ -209,8 +210,13 @@ def test_to_xarray(serial):
 @pytest.fixture(scope="module")
 def dask_client():
     distributed = pytest.importorskip("distributed")
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, worker_dashboard_address=None)  # fmt: skip
+    cluster = distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        worker_dashboard_address=None,
+    )
     client = distributed.Client(cluster, timeout=60)
     client.wait_for_workers(2, timeout=60)
     yield client
@@ -238,10 +244,11 @@ def _with_timeout(fn, seconds=120.0):
 
 def test_dask_bitwise_identical_and_failures(serial, dask_client):
     ex = dask_client.get_executor()
-    same(_with_timeout(lambda: milc.sweep(machine, GRID, executor=ex, seed=7,
-                                          progress=False)), serial)  # fmt: skip
-    res = _with_timeout(lambda: milc.sweep(fails_at_two, GRID, executor=ex, seed=7,
-                                           progress=False))  # fmt: skip
+    same(
+        _with_timeout(lambda: milc.sweep(machine, GRID, executor=ex, seed=7, progress=False)),
+        serial,
+    )
+    res = _with_timeout(lambda: milc.sweep(fails_at_two, GRID, executor=ex, seed=7, progress=False))
     assert [f.index for f in res.failures] == [(2, 0), (2, 1)]
     assert res.failures[0].error == "ValueError: x = 2 is not allowed"
 

@@ -91,8 +91,9 @@ class SweepResult:
     def __getitem__(self, name: str) -> NDArray[Any]:
         if name not in self.variables:
             raise KeyError(f"{name!r}: not a variable of this sweep; it has {self.variables}")
-        vals = [None if o is None else (o[name] if isinstance(o, Mapping) else o)
-                for o in self.outputs]  # fmt: skip
+        vals = [
+            None if o is None else (o[name] if isinstance(o, Mapping) else o) for o in self.outputs
+        ]
         arrays = [None if v is None else np.asarray(v) for v in vals]
         first = next(a for a in arrays if a is not None)
         for k, a in enumerate(arrays):
@@ -101,9 +102,11 @@ class SweepResult:
                     f"{name!r}: point {np.unravel_index(k, self.shape)} has shape {a.shape}, "
                     f"other points {first.shape}: only equal shapes stack"
                 )
-        dtype = first.dtype if all(a is not None for a in arrays) else np.result_type(
-            first.dtype, np.float64
-        )  # fmt: skip
+        dtype = (
+            first.dtype
+            if all(a is not None for a in arrays)
+            else np.result_type(first.dtype, np.float64)
+        )
         out = np.full((len(arrays), *first.shape), np.nan if dtype.kind in "fc" else 0, dtype)
         for k, a in enumerate(arrays):
             if a is not None:
@@ -123,8 +126,11 @@ class SweepResult:
         for name in self.variables:
             a = self[name]
             data[name] = (dims + [f"{name}_dim{k}" for k in range(a.ndim - len(dims))], a)
-        return xr.Dataset(data, coords={k: np.asarray(v) for k, v in self.axes.items()},
-                          attrs={"seed": str(self.seed), "failures": len(self.failures)})  # fmt: skip
+        return xr.Dataset(
+            data,
+            coords={k: np.asarray(v) for k, v in self.axes.items()},
+            attrs={"seed": str(self.seed), "failures": len(self.failures)},
+        )
 
 
 def _grid(grid: Any) -> tuple[dict[str, NDArray[Any]], tuple[int, ...], list[Any]]:
@@ -138,8 +144,9 @@ def _grid(grid: Any) -> tuple[dict[str, NDArray[Any]], tuple[int, ...], list[Any
             if not isinstance(name, str) or not name:
                 raise TypeError(f"grid: axis names must be non-empty strings, got {name!r}")
             if isinstance(vals, (str, bytes)) or not isinstance(vals, (Sequence, np.ndarray)):
-                raise TypeError(f"grid[{name!r}]: expected a sequence of values, got "
-                                f"{type(vals).__name__}")  # fmt: skip
+                raise TypeError(
+                    f"grid[{name!r}]: expected a sequence of values, got {type(vals).__name__}"
+                )
             vs = list(vals)
             if not vs:
                 raise ValueError(f"grid[{name!r}]: expected at least one value")
@@ -152,16 +159,19 @@ def _grid(grid: Any) -> tuple[dict[str, NDArray[Any]], tuple[int, ...], list[Any
         points = [dict(zip(names, combo, strict=True)) for combo in itertools.product(*values)]
         return axes, tuple(len(v) for v in values), points
     if isinstance(grid, (str, bytes)) or not isinstance(grid, (Sequence, np.ndarray)):
-        raise TypeError(f"grid: expected a mapping of named axes or a sequence of points, got "
-                        f"{type(grid).__name__}")  # fmt: skip
+        raise TypeError(
+            f"grid: expected a mapping of named axes or a sequence of points, got "
+            f"{type(grid).__name__}"
+        )
     points = list(grid)
     if not points:
         raise ValueError("grid: expected at least one point")
     return {POINT_AXIS: np.arange(len(points))}, (len(points),), points
 
 
-def _evaluate(fn: Callable[[Any, np.random.Generator], Any], point: Any,
-              seq: np.random.SeedSequence) -> tuple[bool, Any, str]:  # fmt: skip
+def _evaluate(
+    fn: Callable[[Any, np.random.Generator], Any], point: Any, seq: np.random.SeedSequence
+) -> tuple[bool, Any, str]:
     """Run one point in a worker: ``(True, output, "")`` or ``(False, error, traceback)``."""
     try:
         return True, fn(point, np.random.default_rng(seq)), ""
@@ -180,8 +190,10 @@ def resolve_executor(executor: Any) -> tuple[cf.Executor | None, bool]:
     if isinstance(executor, (int, np.integer)) and not isinstance(executor, bool):
         k = as_int("executor", executor, 1)
         return _local_pool(k), True
-    raise TypeError("executor: expected None, an int (local processes) or a "
-                    f"concurrent.futures.Executor, got {type(executor).__name__}")  # fmt: skip
+    raise TypeError(
+        "executor: expected None, an int (local processes) or a "
+        f"concurrent.futures.Executor, got {type(executor).__name__}"
+    )
 
 
 def _local_pool(workers: int) -> cf.ProcessPoolExecutor:
@@ -215,8 +227,10 @@ class _Checkpoint:
         if state["key"] != self.key:
             raise ValueError(f"checkpoint: {self.path} belongs to a sweep over other points")
         if self.entropy is not None and state["entropy"] != self.entropy:
-            raise ValueError(f"checkpoint: {self.path} was written with seed "
-                             f"{state['entropy']}, this sweep has seed {self.entropy}")  # fmt: skip
+            raise ValueError(
+                f"checkpoint: {self.path} was written with seed "
+                f"{state['entropy']}, this sweep has seed {self.entropy}"
+            )
         self.entropy = state["entropy"]
         # points that failed are tried again
         self.done = {i: o for i, o in state["done"].items() if o[0]}
@@ -323,8 +337,7 @@ def sweep(
     seed = as_seed("seed", seed)
     n = len(points)
     ck = _Checkpoint(checkpoint, _points_key(points), seed) if checkpoint is not None else None
-    root = np.random.SeedSequence(ck.entropy if ck is not None and ck.entropy is not None
-                                  else seed)  # fmt: skip
+    root = np.random.SeedSequence(ck.entropy if ck is not None and ck.entropy is not None else seed)
     entropy = int(root.entropy)  # type: ignore[arg-type]
     if ck is not None:
         ck.entropy = entropy
@@ -369,9 +382,15 @@ def sweep(
     return SweepResult(axes, shape, points, outputs, failures, entropy)
 
 
-def _run_parallel(pool: list[cf.Executor | None], owned: bool, fn: Any, points: list[Any],
-                  seqs: list[np.random.SeedSequence], todo: list[int],
-                  spec: Any) -> Iterator[tuple[int, tuple[bool, Any, str]]]:  # fmt: skip
+def _run_parallel(
+    pool: list[cf.Executor | None],
+    owned: bool,
+    fn: Any,
+    points: list[Any],
+    seqs: list[np.random.SeedSequence],
+    todo: list[int],
+    spec: Any,
+) -> Iterator[tuple[int, tuple[bool, Any, str]]]:
     """Submit the pending points, yield ``(index, outcome)`` as they complete; a broken local
     pool is rebuilt for what is still pending."""
     pending = list(todo)

@@ -15,8 +15,9 @@ import re
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
-from . import extras, paper, unexcited
+from . import extras, fleet, paper, unexcited
 from ._common import Context, Result, Verdict
 from ._config import Config, ConfigError, load_config
 
@@ -36,6 +37,8 @@ EXPERIMENTS: dict[str, Callable[[Context], Result]] = {
     "extra_b": extras.extra_b,
     "extra_c": extras.extra_c,
     "extra_d": unexcited.extra_d,
+    "extra_d_grid": fleet.extra_d_grid,
+    "extra_fleet": fleet.extra_fleet,
 }
 
 
@@ -56,12 +59,15 @@ def select(only: str | Sequence[str] | None) -> list[str]:
 
 
 def reproduce(cfg: Config, out: str | Path, only: str | Sequence[str] | None = None,
-              echo: Callable[[str], None] | None = None) -> list[Result]:  # fmt: skip
-    """Run the selected experiments into ``out`` and write the report; returns the results."""
+              echo: Callable[[str], None] | None = None,
+              executor: Any = None) -> list[Result]:  # fmt: skip
+    """Run the selected experiments into ``out`` and write the report; returns the results.
+    ``executor`` is where the sweeps run (see :func:`milc.sweep`: None, an int, an
+    executor); it changes no number of the report."""
     names = select(only)
     outp = Path(out)
     outp.mkdir(parents=True, exist_ok=True)
-    ctx = Context(cfg, outp)
+    ctx = Context(cfg, outp, executor)
     results = []
     for name in names:
         t0 = time.perf_counter()

@@ -77,8 +77,9 @@ def md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
 class Context:
     """Configuration, output directory and a cache of runs shared between experiments."""
 
-    def __init__(self, cfg: Config, out: Path):
+    def __init__(self, cfg: Config, out: Path, executor: Any = None):
         self.cfg = cfg
+        self.executor = executor  # where sweeps run: see milc.sweep
         self.out = out
         self.n: int = cfg["run"]["n"]
         self.trials: int = cfg["run"]["trials"]

@@ -65,6 +65,11 @@ DEFAULTS: dict[str, Any] = {
     # V.2's task learnt with the unexcited directions kept, then a change to a task that
     # excites every direction: trials after the change
     "extra_d": {"trials_after": 3},
+    # App. D's grid at 1 % resolution over d1.range (41 points: ±20 %), rigid and realistic
+    "d_grid": {"points": 41},
+    # the fleet: machines drawn by milc.wirebonder.population, trials per policy, and the
+    # tolerance as a multiple of the nominal machine's converged max error per axis
+    "fleet": {"machines": 1000, "trials": 6, "tolerance": 2.0},
     "extra_b": {
         # a strongly coupled stage: a light Y carriage under a heavy bond head whose centre of
         # mass sits far from the pivot (Y-γ inertial coupling near 1), strong modal
@@ -90,6 +95,8 @@ QUICK: dict[str, Any] = {
     "d1": {"points": 3, "trials": 4},
     "extra_b": {"trials": 8},
     "b1": {"trials": 4},
+    "d_grid": {"points": 5},
+    "fleet": {"machines": 50, "trials": 4},
 }
 
 
@@ -193,6 +200,10 @@ SCHEMA: dict[str, tuple[Any, Callable[[Any], str | None] | None]] = {
     "extra_b.wf": (list, _three(_nonneg)),
     "extra_b.trials": (int, _pos_int),
     "extra_d.trials_after": (int, lambda v: None if v >= 2 else "expected an integer >= 2"),
+    "d_grid.points": (int, _odd),
+    "fleet.machines": (int, _pos_int),
+    "fleet.trials": (int, lambda v: None if v >= 2 else "expected an integer >= 2"),
+    "fleet.tolerance": (Num, _pos),
 }
 
 

@@ -13,9 +13,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import reference as R
-from .._ilc import BasisILC, NormOptimalILC
+from .._ilc import NormOptimalILC
 from .._trials import TrialHistory, run_trials
 from ._common import AXES, Context, Result, fmt, md_table, plot_max_errors, pyplot, theta_table, um
+from .fleet import d_figures, d_grid, d_verdicts
 
 PRETTY = {"siso": "Ψ_SISO", "psi1": "Ψ1", "psi2": "Ψ2", "psi3": "Ψ3", "psi4": "Ψ4",
           "psi_m": "Ψm", "psi_l": "Ψl"}  # fmt: skip
@@ -469,75 +470,9 @@ def v2(ctx: Context) -> Result:
 def d1_2(ctx: Context) -> Result:
     """App. D, Figs. D.1–D.2: Ky, Kz of the basis (Ψm) off by [−20, 20] %, rigid plant."""
     res = Result("d1_2", "App. D (Figs. D.1–D.2): unknown motor constants in Ψm")
-    c = ctx.cfg["d1"]
-    grid = np.linspace(-c["range"], c["range"], c["points"])
-    wb = ctx.plant("rigid", "current")
-    r = ctx.reference(wb)
-    refs = [r] * c["trials"]
-    J = ctx.model_J(wb, True)
-    bw = ctx.cfg["b1"]
-    We, Wf, Wdf = ctx.weights(wb, r, bw["we"], bw["wf"])
-    ey = np.zeros((grid.size, grid.size))
-    ez = np.zeros_like(ey)
-    from tqdm import tqdm
-
-    bar = tqdm(total=grid.size**2, disable=not ctx.progress, desc="D.1 sweep", unit="run")
-    p = wb.params
-    for i, dy in enumerate(grid):
-        for k, dz in enumerate(grid):
-            bp = p.replace(ky=p.ky * (1 + dy), kz=p.kz * (1 + dz))
-            plant = ctx.plant("rigid", "current")
-            h = run_trials(plant, BasisILC(J, We, Wf, Wdf, unexcited="raise"),
-                           ctx.basis_for("psi_m", plant, bp),
-                           refs, progress=False)  # fmt: skip
-            ey[i, k], ez[i, k] = h.max_abs_error[-1, 1], h.max_abs_error[-1, 2]
-            bar.update(1)
-    bar.close()
-    plt = pyplot()
-    for name, E, fig_no in (("y", ey, "D.1"), ("z", ez, "D.2")):
-        fig, ax = plt.subplots(figsize=(4.8, 3.8))
-        h = 50 * (grid[1] - grid[0])
-        lo, hi = grid[0] * 100 - h, grid[-1] * 100 + h
-        im = ax.imshow(E * 1e6, origin="lower", extent=[lo, hi, lo, hi], cmap="viridis",
-                       aspect="auto")  # fmt: skip
-        ax.set_xlabel("Kz error in the basis [%]")
-        ax.set_ylabel("Ky error in the basis [%]")
-        fig.colorbar(im, ax=ax, label=f"max |e_{name}| after convergence [µm]")
-        fig.tight_layout()
-        ctx.save_fig(
-            res,
-            fig,
-            f"fig_{fig_no.replace('.', '')}",
-            f"Fig. {fig_no}: {name.upper()} "
-            f"max error after {c['trials']} trials (rigid plant, currents, Ψm with "
-            f"mis-set Ky, Kz; We = {bw['we']:g}, Wf = {bw['wf']:g} normalised).",
-        )
+    grid, ey, ez = d_grid(ctx, "rigid", ctx.cfg["d1"]["points"])
+    d_figures(ctx, res, grid, ey, ez, "rigid")
     ctx.save_data(res, "d1_2", grid=grid, max_error_y=ey, max_error_z=ez)
-    diag = np.diag(ey) + np.diag(ez)
-    mid = grid.size // 2
-    nominal = diag[mid]
-    tot = ey + ez
-    gap = np.abs(grid[:, None] - grid[None, :])
-    ok_diag = np.all(diag <= 1.5 * nominal + 1e-9)
-    res.verdict("equal percentages leave the error unchanged (diagonal ≤ 1.5× nominal + 1 nm)",
-                ok_diag, f"max |e_y|+|e_z| on the diagonal {um(diag.max())} vs nominal "
-                f"{um(nominal)}")  # fmt: skip
-    gaps = np.unique(np.round(gap, 9))
-    means = np.array([tot[np.isclose(gap, g)].mean() for g in gaps])
-    mono = np.all(np.diff(means) > 0)
-    res.verdict(
-        "the error grows with the difference of the percentages (mean error increases "
-        "with |ΔKy − ΔKz|)",
-        mono,
-        "mean |e_y|+|e_z| by gap "
-        + ", ".join(f"{100 * g:.0f} %: {v * 1e6:.3g} µm" for g, v in zip(gaps, means, strict=True)),
-    )
-    emax = max(ey.max(), ez.max())
-    res.verdict("the max errors stay small (≤ 0.15 µm over the whole grid, as in the paper)",
-                emax <= 0.15e-6, f"max over the grid {um(emax)} (Y {um(ey.max())}, Z "
-                f"{um(ez.max())})",
-                f"the error of a mismatch scales with the task's accelerations (peaks "
-                f"{fmt(np.max(np.abs(r.acc), axis=0))} m/s² here, x/y/z); the paper does not "
-                "give its task, and on our plant a 40 % gap costs "
-                f"{um(means[-1])}")  # fmt: skip
+    r = ctx.reference(ctx.plant("rigid", "current"))
+    d_verdicts(res, grid, ey, ez, np.max(np.abs(r.acc), axis=0))
     return res

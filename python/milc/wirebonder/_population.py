@@ -51,12 +51,14 @@ def _spread(spread: Mapping[str, Any] | None) -> dict[str, tuple[str, float]]:
     if spread is None:
         return table
     if not isinstance(spread, Mapping):
-        raise TypeError(f"spread: expected a mapping of parameter names to σ, got "
-                        f"{type(spread).__name__}")  # fmt: skip
+        raise TypeError(
+            f"spread: expected a mapping of parameter names to σ, got {type(spread).__name__}"
+        )
     for name, sigma in spread.items():
         if name not in table:
-            raise ValueError(f"spread: {name!r} is not a spread parameter; expected some of "
-                             f"{list(SPREAD)}")  # fmt: skip
+            raise ValueError(
+                f"spread: {name!r} is not a spread parameter; expected some of {list(SPREAD)}"
+            )
         if isinstance(sigma, bool) or not isinstance(sigma, (int, float, np.number)):
             raise TypeError(f"spread[{name!r}]: expected a number, got {type(sigma).__name__}")
         kind = table[name][0]
