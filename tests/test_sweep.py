@@ -261,5 +261,47 @@ def test_dask_survives_a_killed_worker(serial, dask_client, tmp_path):
     same(res, serial)
 
 
-def test_resolve_executor_for_the_cli():
-    assert _sweep.resolve_executor(None) == (None, False)
+def test_reproduce_same_numbers_serial_local_and_dask(dask_client, tmp_path):
+    from click.testing import CliRunner
+
+    from milc.cli import main
+
+    addr = dask_client.scheduler.address.replace("tcp://", "dask://")
+    runs = {"serial": [], "local": ["--workers", "2"], "dask": ["--executor", addr]}
+    data = {}
+    for name, extra in runs.items():
+        out = tmp_path / name
+        args = ["reproduce", "--quick", "--only", "extra_fleet", "--out", str(out), *extra]
+        res = _with_timeout(lambda a=args: CliRunner().invoke(main, a))
+        assert res.exit_code == 0, res.output
+        with np.load(out / "extra_fleet" / "extra_fleet.npz") as d:
+            data[name] = {k: d[k] for k in ("from_nominal", "from_zero", "params")}
+    for name in ("local", "dask"):
+        for k, v in data["serial"].items():
+            np.testing.assert_array_equal(data[name][k], v)
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        (["--workers", "2", "--executor", "dask://x:1"], "exclude each other"),
+        (["--executor", "nowhere"], "expected dask://HOST:PORT"),
+        (["--workers", "0"], "--workers"),
+    ],
+)
+def test_reproduce_bad_executor_options(tmp_path, extra, match):
+    from click.testing import CliRunner
+
+    from milc.cli import main
+
+    args = ["reproduce", "--quick", "--only", "b1", "--out", str(tmp_path / "o"), *extra]
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 2 and match in res.output
+    assert not (tmp_path / "o").exists()
+
+
+def test_connect_dask_bad_address():
+    with pytest.raises(ValueError, match="address: expected dask://HOST:PORT"):
+        _sweep.connect_dask("127.0.0.1:8786")
+    with pytest.raises(TypeError, match="address"):
+        _sweep.connect_dask(8786)

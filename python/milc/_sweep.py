@@ -264,7 +264,7 @@ def _points_key(points: list[Any]) -> str:
 
 def sweep(
     fn: Callable[[Any, np.random.Generator], Any],
-    grid: Mapping[str, Sequence[Any]] | Sequence[Any],
+    grid: Mapping[str, Sequence[Any] | NDArray[Any]] | Sequence[Any],
     executor: int | cf.Executor | None = None,
     seed: int | None = None,
     progress: bool = True,
@@ -346,7 +346,7 @@ def sweep(
     todo = [k for k in range(n) if k not in done]
     ex, owned = resolve_executor(executor)
     pool = [ex]  # the executor in use (a broken local pool is replaced)
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     bar = tqdm(total=n, initial=n - len(todo), disable=not progress, desc="sweep", unit="point")
 
@@ -417,3 +417,23 @@ def _run_parallel(
             restarts += 1
             ex.shutdown(wait=True, cancel_futures=True)
             pool[0] = resolve_executor(spec)[0]
+
+
+def connect_dask(address: str) -> tuple[cf.Executor, Any]:
+    """``(executor, client)`` for the Dask scheduler at ``address`` (``dask://HOST:PORT``,
+    or a Dask address such as ``tcp://HOST:PORT``); close the client when done. Needs
+    ``distributed`` (``pip install "milc-ilc[fleet]"``)."""
+    if not isinstance(address, str):
+        raise TypeError(f"address: expected a string, got {type(address).__name__}")
+    scheme, sep, rest = address.partition("://")
+    if not sep or not rest or scheme not in ("dask", "tcp", "tls", "inproc", "ws", "wss"):
+        raise ValueError(f"address: expected dask://HOST:PORT, got {address!r}")
+    try:
+        import distributed
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError(
+            'a Dask executor needs distributed: pip install "milc-ilc[fleet]"'
+        ) from exc
+    make: Any = distributed.Client
+    client = make(f"tcp://{rest}" if scheme == "dask" else address, timeout=30)
+    return client.get_executor(), client

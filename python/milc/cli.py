@@ -75,7 +75,21 @@ def demo(out: str, seed: int, trials: int, progress: bool) -> None:
     help="TOML file overriding the paper's settings.",
 )
 @click.option("--list", "list_", is_flag=True, help="List the experiments and exit.")
-def reproduce(out: str, only: str | None, quick: bool, config: str | None, list_: bool) -> None:
+@click.option(
+    "--workers",
+    default=None,
+    type=click.IntRange(1),
+    help="Run the sweeps on K local processes (default: serially).",
+)
+@click.option(
+    "--executor",
+    "executor",
+    default=None,
+    metavar="dask://ADDRESS",
+    help="Run the sweeps on the Dask cluster whose scheduler is at ADDRESS.",
+)
+def reproduce(out: str, only: str | None, quick: bool, config: str | None, list_: bool,
+              workers: int | None, executor: str | None) -> None:  # fmt: skip
     """Run the paper's experiments; write figures, data, verdicts and report.md to OUT."""
     from .experiments import EXPERIMENTS, ConfigError, load_config, select
     from .experiments import reproduce as run
@@ -91,7 +105,24 @@ def reproduce(out: str, only: str | None, quick: bool, config: str | None, list_
     except (ConfigError, ValueError) as exc:
         click.echo(f"milc reproduce: error: {exc}", err=True)
         sys.exit(2)
-    results = run(cfg, Path(out), only=only, echo=click.echo)
+    if workers is not None and executor is not None:
+        click.echo("milc reproduce: error: --workers and --executor exclude each other", err=True)
+        sys.exit(2)
+    ex: object = workers
+    client = None
+    if executor is not None:
+        from ._sweep import connect_dask
+
+        try:
+            ex, client = connect_dask(executor)
+        except (ValueError, OSError, ImportError) as exc:
+            click.echo(f"milc reproduce: error: --executor: {exc}", err=True)
+            sys.exit(2)
+    try:
+        results = run(cfg, Path(out), only=only, echo=click.echo, executor=ex)
+    finally:
+        if client is not None:
+            client.close()
     n_ok = sum(v.reproduced for r in results for v in r.verdicts)
     n_all = sum(len(r.verdicts) for r in results)
     click.echo(f"{n_ok} of {n_all} claims reproduced; report: {Path(out) / 'report.md'}")

@@ -287,7 +287,7 @@ def _rank_correlation(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray
 
 def trials_needed(within: NDArray[np.bool_]) -> NDArray[np.float64]:
     """First trial (1-based) within the tolerance per machine, ``inf`` if none."""
-    first = np.argmax(within, axis=1).astype(float) + 1
+    first: NDArray[np.float64] = np.argmax(within, axis=1).astype(float) + 1
     first[~within.any(axis=1)] = np.inf
     return first
 
