@@ -1,0 +1,100 @@
+"""The fleet study's sweep on this machine: serial, local processes, a Dask cluster.
+
+Run: python benches/bench_fleet.py [--machines 150] [--workers 2] [--repeat 2]
+
+Times ``milc.sweep`` over the machines of the fleet study (``milc reproduce --only
+extra_fleet``, full settings: N = 3000, 6 trials from the nominal θ and 6 from θ = 0 per
+machine) serially, on ``--workers`` local processes (a pool started by the sweep, and one
+started beforehand) and on a ``distributed.LocalCluster`` of as many single-threaded worker
+processes started beforehand (as an existing cluster would be). Prints the best of
+``--repeat`` runs, the speed-ups against serial and Dask's overhead against the warm local
+pool, and checks that every run gives the same numbers bit for bit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import milc
+from milc._sweep import _local_pool
+from milc.experiments import load_config
+from milc.experiments._common import Context
+from milc.experiments.fleet import fleet_machine
+from milc.wirebonder import population
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--machines", type=int, default=150)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=2)
+    args = ap.parse_args()
+    cfg = load_config(None)
+    ctx = Context(cfg, Path("."))
+    ctx.progress = False
+    theta = tuple(float(v) for v in ctx.basis_study("psi3")["history"].theta[-1])
+    machines = population(args.machines, seed=0)
+    fn = functools.partial(fleet_machine, cfg, theta)
+
+    def run(executor: Any) -> tuple[float, milc.SweepResult]:
+        best, res = np.inf, None
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            res = milc.sweep(fn, machines, executor=executor, seed=0, progress=False)
+            best = min(best, time.perf_counter() - t0)
+        assert res is not None and not res.failures
+        return best, res
+
+    print(
+        f"fleet sweep: {args.machines} machines, N = {cfg['run']['n']}, "
+        f"{2 * cfg['fleet']['trials']} trials per machine; {os.cpu_count()} cores; "
+        f"load before: {os.getloadavg()[0]:.2f}"
+    )
+    t_serial, ref = run(None)
+    print(
+        f"  serial:                          {t_serial:6.2f} s "
+        f"({1e3 * t_serial / args.machines:.1f} ms per machine)"
+    )
+    t_cold, r_cold = run(args.workers)
+    pool = _local_pool(args.workers)
+    list(pool.map(abs, range(args.workers)))  # start the processes
+    t_warm, r_warm = run(pool)
+    pool.shutdown()
+    import distributed
+
+    with (
+        distributed.LocalCluster(
+            n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        client.wait_for_workers(args.workers)
+        t_dask, r_dask = run(client.get_executor())
+    for r in (r_cold, r_warm, r_dask):
+        for k in ("from_nominal", "from_zero"):
+            np.testing.assert_array_equal(r[k], ref[k])
+    print(
+        f"  {args.workers} local processes (pool started by sweep): {t_cold:6.2f} s, "
+        f"speed-up {t_serial / t_cold:.2f}×"
+    )
+    print(
+        f"  {args.workers} local processes (warm pool):  {t_warm:6.2f} s, "
+        f"speed-up {t_serial / t_warm:.2f}×"
+    )
+    print(
+        f"  Dask LocalCluster, {args.workers} workers:     {t_dask:6.2f} s, "
+        f"speed-up {t_serial / t_dask:.2f}×, overhead vs warm pool "
+        f"{100 * (t_dask / t_warm - 1):+.1f} %"
+    )
+    print(f"  identical results bit for bit: yes; load after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
