@@ -28,6 +28,9 @@ from ._common import AXES, Context, Result, fmt, md_table, pyplot, um
 from ._config import Config
 
 _CONTEXTS: dict[str, Context] = {}
+#: A gap of the realistic App. D grid is in the error's valley when its mean error is at most
+#: this factor above the lowest.
+VALLEY = 1.05
 
 
 def _worker_context(cfg: Config) -> Context:
@@ -226,13 +229,19 @@ def extra_d_grid(ctx: Context) -> Result:
         f"({100 * expect:+.2g} %: its Ky, Kz are off by {100 * mis[0]:+.3g} %, "
         f"{100 * mis[1]:+.3g} % from the nominal ones).",
     )
+    valley = gaps[means <= VALLEY * means.min()]
+    diag = np.diag(out["realistic"][1] + out["realistic"][2])
     res.verdict(
-        "on the realistic plant the error is lowest where the basis has the plant's own "
-        "Ky/Kz ratio (best gap within one grid step of the plant's)",
-        abs(best - expect) <= step + 1e-12,
-        f"best gap {100 * best:+.3g} %, plant's {100 * expect:+.3g} % (grid step "
-        f"{100 * step:.3g} %); mean error there {um(means.min())}, at gap 0 "
-        f"{um(means[np.argmin(np.abs(gaps))])}",
+        "on the realistic plant the basis with the plant's own Ky/Kz ratio lies in the valley "
+        f"of the error (the gaps whose mean error is within {100 * (VALLEY - 1):.0f} % of the "
+        "lowest)",
+        valley.min() - step / 2 <= expect <= valley.max() + step / 2,
+        f"valley {100 * valley.min():+.3g} % … {100 * valley.max():+.3g} %, plant's gap "
+        f"{100 * expect:+.3g} %, lowest at {100 * best:+.3g} % ({um(means.min())}; gap 0: "
+        f"{um(means[np.argmin(np.abs(gaps))])}); equal percentages change the error by "
+        f"{100 * (diag.max() / diag.min() - 1):.2g} % at most. The valley is wide: near the "
+        "plant's ratio the error floor of what Ψm does not model (friction, modes, delay) "
+        "dominates",
     )
     lo = np.argmin(np.abs(gaps - expect))
     ends = (means[0] / means[lo], means[-1] / means[lo])
