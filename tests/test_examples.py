@@ -21,3 +21,18 @@ def test_gantry_learns_on_a_machine_that_is_not_a_wire_bonder():
     theta = out["history"].named_theta()
     assert abs(theta["m_x"] / 5.0 - 1) < 0.02 and abs(theta["m_y"] / 4.0 - 1) < 0.02
     assert abs(theta["fc_y"] / 3.0 - 1) < 0.1
+
+
+def test_fleet_learns_from_the_nominal_theta():
+    import runpy
+    import warnings
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "FigureCanvasAgg is non-interactive")
+        out = runpy.run_path(str(Path(__file__).resolve().parents[1] / "examples" / "fleet.py"))
+    med = np.median(out["E"], axis=0)  # (trials, axes)
+    assert out["E"].shape == (30, 3, 3) and not out["res"].failures
+    assert np.all(med[1] < 0.5 * med[0])  # one learning trial helps every axis of the fleet

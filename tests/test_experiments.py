@@ -20,7 +20,9 @@ NOT_ON_OUR_PLANT = {
     ("d1_2", "the max errors stay small"),  # the error scales with the task's accelerations
     ("extra_c", "the redundant parameters cost"),
     ("extra_d_grid", "the max errors stay small"),  # as d1_2
-    ("extra_fleet", "≥ 95 % of the fleet"),  # the converged Z error varies with the delay
+    # --quick (N = 1000, 4 trials): 78 % on Z, whose converged error grows with the delay;
+    # the full run (6 trials) reaches 97 %
+    ("extra_fleet", "≥ 95 % of the fleet"),
 }
 
 
