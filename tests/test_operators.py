@@ -155,7 +155,25 @@ def test_matvec_and_linear_operator_use_lifted_vectors():
     np.testing.assert_allclose(J @ v, D @ v, atol=1e-12)
     op = J.aslinearoperator()
     np.testing.assert_allclose(op.rmatvec(w), D.T @ w, atol=1e-12)
+    np.testing.assert_allclose(op.matvec(v[:, None]), (D @ v)[:, None], atol=1e-12)
     assert op.shape == (40, 60)
+
+
+def test_scipy_solvers_run_on_the_linear_operator():
+    """svds passes (N, 1) vectors; lsqr solves least squares through matvec and rmatvec."""
+    import scipy.sparse.linalg as sla
+
+    rng = np.random.default_rng(9)
+    m = random_markov(rng, 2, 2, 10)
+    J = milc.BlockToeplitz(m, 30, -2)
+    D = toeplitz_dense(m, 30, -2)
+    op = J.aslinearoperator()
+    top = sla.svds(op, k=2, v0=np.ones(60), return_singular_vectors=False)
+    np.testing.assert_allclose(np.sort(top), np.linalg.svd(D, compute_uv=False)[:2][::-1],
+                               rtol=1e-8)  # fmt: skip
+    b = rng.standard_normal(60)
+    x = sla.lsqr(op, b, atol=1e-14, btol=1e-14, iter_lim=2000)[0]
+    np.testing.assert_allclose(x, np.linalg.lstsq(D, b, rcond=None)[0], rtol=1e-6, atol=1e-8)
 
 
 # -- from_lti -------------------------------------------------------------------------------

@@ -29,9 +29,7 @@ def decaying(rng, n_lags=15, coupling=0.3):
 
 def sigma_max(J) -> float:
     """σ̄(J) by ARPACK on the matrix-free operator (a dense SVD is slow on a shared machine)."""
-    op = scipy.sparse.linalg.LinearOperator(
-        J.shape, matvec=lambda v: J.matvec(np.ravel(v)), rmatvec=lambda v: J.rmatvec(np.ravel(v))
-    )
+    op = J.aslinearoperator()
     v0 = np.ones(min(op.shape))
     return float(scipy.sparse.linalg.svds(op, k=1, v0=v0, return_singular_vectors=False)[0])
 

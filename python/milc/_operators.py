@@ -202,12 +202,18 @@ class BlockToeplitz:
         return self.matvec(v)
 
     def aslinearoperator(self) -> Any:
-        """A :class:`scipy.sparse.linalg.LinearOperator` on lifted vectors."""
+        """A :class:`scipy.sparse.linalg.LinearOperator` on lifted vectors: SciPy's solvers
+        (``svds``, ``lsqr``, ``gmres``, …) work on J matrix-free. It takes vectors of shape
+        (n·nu,) or (n·nu, 1), as SciPy passes both."""
         from scipy.sparse.linalg import LinearOperator
 
-        return LinearOperator(
-            self.shape, matvec=self.matvec, rmatvec=self.rmatvec, dtype=np.float64
-        )
+        def matvec(v: ArrayLike) -> NDArray[np.float64]:
+            return self.matvec(np.ravel(v))
+
+        def rmatvec(w: ArrayLike) -> NDArray[np.float64]:
+            return self.rmatvec(np.ravel(w))
+
+        return LinearOperator(self.shape, matvec=matvec, rmatvec=rmatvec, dtype=np.float64)
 
     def to_dense(self) -> NDArray[np.float64]:
         """The dense lifted matrix (n·ny, n·nu) in the ordering of (IV.2). Small n only:
