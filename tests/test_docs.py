@@ -1,5 +1,5 @@
-"""The documentation's examples run: the README's, and every block of docs/guide.md that is
-not marked as a sketch."""
+"""The documentation's examples run: the README's, and every block of the user guide
+(docs/guide/) that is not marked as a sketch."""
 
 from __future__ import annotations
 
@@ -22,17 +22,24 @@ def test_readme_example_runs_and_learns(capsys):
     assert out.splitlines()[0] == "True"
 
 
-GUIDE = [b for b in blocks(ROOT / "docs" / "guide.md") if not b.startswith("# a sketch")]
+GUIDE = [
+    (page.name, b)
+    for page in sorted((ROOT / "docs" / "guide").glob("*.md"))
+    for b in blocks(page)
+    if not b.startswith("# a sketch")
+]
 
 
-@pytest.mark.parametrize("k", range(len(GUIDE)))
-def test_guide_examples_run(k, tmp_path, monkeypatch):
+@pytest.mark.parametrize(
+    ("page", "code"), GUIDE, ids=[f"{p}-{k}" for k, (p, _) in enumerate(GUIDE)]
+)
+def test_guide_examples_run(page, code, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    exec(compile(GUIDE[k], f"docs/guide.md block {k}", "exec"), {})
+    exec(compile(code, f"docs/guide/{page}", "exec"), {})
 
 
 def test_docs_link_nothing_outside_the_repository():
-    for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+    for path in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]:
         for target in re.findall(r"\]\(([^)#]+)", path.read_text(encoding="utf-8")):
             if target.startswith(("http://", "https://")):
                 continue
