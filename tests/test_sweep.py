@@ -177,6 +177,7 @@ def test_checkpoint_of_another_sweep_or_corrupt(tmp_path):
         ({"executor": True}, TypeError, "executor"),
         ({"seed": -1}, ValueError, "seed"),
         ({"fn": 3}, TypeError, "fn: expected a callable"),
+        ({"fn": lambda p, rng: p, "executor": 2}, TypeError, "fn: must be picklable"),
     ],
 )
 def test_bad_arguments(kwargs, exc, match):

@@ -303,7 +303,8 @@ def sweep(
     Raises
     ------
     TypeError
-        ``grid`` or ``executor`` of the wrong type.
+        ``grid`` or ``executor`` of the wrong type, or ``fn`` not picklable for local
+        processes.
     ValueError
         An empty grid or axis, ``executor`` < 1, or a ``checkpoint`` that belongs to another
         sweep (other points or seed) or is corrupt.
@@ -344,6 +345,14 @@ def sweep(
     seqs = root.spawn(n)
     done: dict[int, tuple[bool, Any, str]] = dict(ck.done) if ck is not None else {}
     todo = [k for k in range(n) if k not in done]
+    if isinstance(executor, (int, np.integer, cf.ProcessPoolExecutor)):
+        try:
+            pickle.dumps(fn)
+        except Exception as exc:
+            raise TypeError(
+                "fn: must be picklable to run on local processes (a module-level function "
+                f"or a functools.partial of one): {exc}"
+            ) from None
     ex, owned = resolve_executor(executor)
     pool = [ex]  # the executor in use (a broken local pool is replaced)
     from tqdm import tqdm
