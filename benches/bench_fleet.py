@@ -30,6 +30,14 @@ from milc.experiments.fleet import fleet_machine
 from milc.wirebonder import population
 
 
+def timed(fn: Any, point: Any, rng: np.random.Generator) -> dict[str, Any]:
+    """``fn``'s outputs and the CPU seconds its process spent on them (load-independent)."""
+    c0 = time.process_time()
+    out = dict(fn(point, rng))
+    out["cpu"] = time.process_time() - c0
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--machines", type=int, default=150)
@@ -41,7 +49,7 @@ def main() -> None:
     ctx.progress = False
     theta = tuple(float(v) for v in ctx.basis_study("psi3")["history"].theta[-1])
     machines = population(args.machines, seed=0)
-    fn = functools.partial(fleet_machine, cfg, theta)
+    fn = functools.partial(timed, functools.partial(fleet_machine, cfg, theta))
 
     def run(executor: Any) -> tuple[float, milc.SweepResult]:
         best, res = np.inf, None
@@ -92,6 +100,15 @@ def main() -> None:
         f"  Dask LocalCluster, {args.workers} workers:     {t_dask:6.2f} s, "
         f"speed-up {t_serial / t_dask:.2f}×, overhead vs warm pool "
         f"{100 * (t_dask / t_warm - 1):+.1f} %"
+    )
+    cpu = {
+        name: float(r["cpu"].sum())
+        for name, r in (("serial", ref), ("pool", r_warm), ("dask", r_dask))
+    }
+    print(
+        f"  CPU seconds spent in the points: serial {cpu['serial']:.2f}, warm pool "
+        f"{cpu['pool']:.2f}, Dask {cpu['dask']:.2f} (the same work wherever it runs: "
+        "wall-clock ratios below the worker count come from the machine's load)"
     )
     print(f"  identical results bit for bit: yes; load after: {os.getloadavg()[0]:.2f}")
 
