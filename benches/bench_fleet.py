@@ -38,6 +38,29 @@ def timed(fn: Any, point: Any, rng: np.random.Generator) -> dict[str, Any]:
     return out
 
 
+def burn(n: int) -> int:
+    """Pure-Python busy work: the control of what two processes can gain on this machine."""
+    s = 0
+    for i in range(n):
+        s += i * i
+    return s
+
+
+def headroom(workers: int, n: int = 5_000_000) -> float:
+    """Speed-up of ``workers`` processes of :func:`burn` against one process doing it all,
+    now: ≈ ``workers`` on an idle machine, ≈ 1 when other work holds the cores."""
+    t0 = time.perf_counter()
+    for _ in range(workers):
+        burn(n)
+    t1 = time.perf_counter()
+    with _local_pool(workers) as pool:
+        list(pool.map(abs, range(workers)))
+        t2 = time.perf_counter()
+        list(pool.map(burn, [n] * workers))
+        t3 = time.perf_counter()
+    return (t1 - t0) / (t3 - t2)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--machines", type=int, default=150)
@@ -64,6 +87,10 @@ def main() -> None:
         f"fleet sweep: {args.machines} machines, N = {cfg['run']['n']}, "
         f"{2 * cfg['fleet']['trials']} trials per machine; {os.cpu_count()} cores; "
         f"load before: {os.getloadavg()[0]:.2f}"
+    )
+    print(
+        f"  control, busy loop on {args.workers} processes vs 1: "
+        f"{headroom(args.workers):.2f}× (what this machine offers now)"
     )
     t_serial, ref = run(None)
     print(
@@ -110,7 +137,10 @@ def main() -> None:
         f"{cpu['pool']:.2f}, Dask {cpu['dask']:.2f} (the same work wherever it runs: "
         "wall-clock ratios below the worker count come from the machine's load)"
     )
-    print(f"  identical results bit for bit: yes; load after: {os.getloadavg()[0]:.2f}")
+    print(
+        f"  control again: {headroom(args.workers):.2f}×; identical results bit for bit: yes; "
+        f"load after: {os.getloadavg()[0]:.2f}"
+    )
 
 
 if __name__ == "__main__":
