@@ -220,10 +220,16 @@ def test_ill_conditioned_fallback_matches_reference():
     assert an.method == "qr-svd" and an.positive_definite
     e = rng.standard_normal((n, 3))
     theta = rng.standard_normal(4)
-    eye = np.eye(3 * n)
-    want = ref.basis_update(Jd, b.lifted(), eye, 1e-9 * eye, 0 * eye, theta, ref.lift(e))
-    # cond(A) ~ 1e10: agreement to what the conditioning allows
-    assert rel(ilc.update(theta, e, b), want) <= 1e-5
+    # cond(A) ~ 4e10: forming Q and L (the dense reference's route) loses ~1e-5, so the
+    # reference is the update's least-squares form, solved by SVD on the stack, whose
+    # condition number is only the square root of A's: θ⁺ minimises
+    # ‖JΨθ⁺ − (JΨθ + e)‖² + Wf‖Ψθ⁺‖² (II.13 with We = I, WΔf = 0)
+    P = b.lifted()
+    JP = Jd @ P
+    stack = np.vstack([JP, np.sqrt(1e-9) * P])
+    rhs = np.concatenate([JP @ theta + ref.lift(e), np.zeros(P.shape[0])])
+    want = np.linalg.lstsq(stack, rhs, rcond=None)[0]
+    assert rel(ilc.update(theta, e, b), want) <= 1e-7
 
 
 @pytest.mark.parametrize("method", ["dense", "cg", "auto"])

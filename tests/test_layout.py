@@ -111,7 +111,7 @@ def test_version_comes_from_cargo():
         for line in cargo.splitlines()
         if line.startswith("version")
     )
-    assert milc.__version__ == version == importlib.metadata.version("milc")
+    assert milc.__version__ == version == importlib.metadata.version("milc-ilc")
     pyproject = (ROOT.parents[1] / "pyproject.toml").read_text(encoding="utf-8")
     assert 'dynamic = ["version"]' in pyproject and "\nversion =" not in pyproject
 
