@@ -18,8 +18,10 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 from . import ident, plants, reference, wirebonder
+from . import io
 from ._basis import Basis
 from ._builder import BasisBuilder, BasisSpec
+from ._campaign import Campaign, CampaignFileError, Decision, GuardError, Guards
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._milc import ExcitationError, ExcitationWarning, SimulationError, __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
@@ -36,6 +38,11 @@ __all__ = [
     "BasisILC",
     "BasisSpec",
     "BlockToeplitz",
+    "Campaign",
+    "CampaignFileError",
+    "Decision",
+    "GuardError",
+    "Guards",
     "ConvergenceAnalysis",
     "ExcitationError",
     "ExcitationWarning",
@@ -48,6 +55,7 @@ __all__ = [
     "__version__",
     "experiments",
     "ident",
+    "io",
     "lift",
     "markov_parameters",
     "plants",

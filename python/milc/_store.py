@@ -1,0 +1,175 @@
+"""Atomic, checksummed, locked files: the storage under :class:`milc.Campaign`.
+
+A store is one zip archive of ``manifest.json`` (plain JSON) and NumPy ``.npy`` arrays, so
+any language with a zip and a JSON reader can open it (NumPy's ``.npy`` header is a short
+text line). The manifest lists the SHA-256 of every array member and its own SHA-256 (of
+its canonical JSON without that field). Writes go to a temporary file in the same folder,
+are flushed and fsynced, then renamed over the old file (``os.replace``) and the folder is
+fsynced: a crash at any moment leaves the old file or the new one. An exclusive
+``fcntl.flock`` on a side file ``<path>.lock`` serialises writers across processes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import io
+import json
+import os
+import time
+import zipfile
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["StoreError", "file_lock", "read_store", "write_atomic", "write_store"]
+
+MANIFEST = "manifest.json"
+
+
+class StoreError(ValueError):
+    """A file that is not a readable, intact store (truncated, altered, foreign)."""
+
+
+def _canonical(d: Mapping[str, Any]) -> bytes:
+    return json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _sha(b: bytes) -> str:
+    return hashlib.sha256(b).hexdigest()
+
+
+def _npy(a: NDArray[Any]) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, np.ascontiguousarray(a), allow_pickle=False)
+    return buf.getvalue()
+
+
+def _fsync_dir(folder: Path) -> None:
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically: temporary file in the same folder, fsync,
+    ``os.replace``, fsync of the folder."""
+    p = Path(path)
+    folder = p.parent if str(p.parent) else Path(".")
+    tmp = folder / f".{p.name}.{os.getpid()}.{time.monotonic_ns()}.tmp"
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    _fsync_dir(folder)
+
+
+def remove_stale_temporaries(path: str | os.PathLike[str]) -> None:
+    """Delete temporary files a killed writer of ``path`` left behind (call with the lock)."""
+    p = Path(path)
+    folder = p.parent if str(p.parent) else Path(".")
+    for tmp in folder.glob(f".{p.name}.*.tmp"):
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def write_store(
+    path: str | os.PathLike[str], manifest: Mapping[str, Any], arrays: Mapping[str, NDArray[Any]]
+) -> str:
+    """Write a store atomically; returns the manifest's SHA-256."""
+    blobs = {f"{k}.npy": _npy(v) for k, v in arrays.items()}
+    body = dict(manifest)
+    body["checksums"] = {k: _sha(b) for k, b in sorted(blobs.items())}
+    body.pop("sha256", None)
+    digest = _sha(_canonical(body))
+    body["sha256"] = digest
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        z.writestr(MANIFEST, json.dumps(body, indent=1, allow_nan=False))
+        for k, b in blobs.items():
+            z.writestr(k, b)
+    write_atomic(path, buf.getvalue())
+    return digest
+
+
+def read_store(
+    path: str | os.PathLike[str],
+) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
+    """The manifest and the arrays of a store, every checksum verified; StoreError naming
+    the file and what is wrong otherwise."""
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise StoreError(f"{p}: no such file") from None
+    except OSError as exc:
+        raise StoreError(f"{p}: cannot read: {exc.strerror}") from None
+    try:
+        with zipfile.ZipFile(io.BytesIO(raw)) as z:
+            names = set(z.namelist())
+            if MANIFEST not in names:
+                raise StoreError(f"{p}: not a milc file (no {MANIFEST} inside)")
+            body = json.loads(z.read(MANIFEST))
+            if not isinstance(body, dict):
+                raise StoreError(f"{p}: {MANIFEST} is not a JSON object")
+            sums = body.get("checksums")
+            stored = body.pop("sha256", None)
+            if not isinstance(sums, dict) or stored != _sha(_canonical(body)):
+                raise StoreError(f"{p}: the manifest's SHA-256 does not match (altered file)")
+            arrays: dict[str, NDArray[Any]] = {}
+            for member, want in sums.items():
+                if member not in names:
+                    raise StoreError(f"{p}: member {member!r} is missing")
+                b = z.read(member)
+                if _sha(b) != want:
+                    raise StoreError(f"{p}: member {member!r}: SHA-256 mismatch (altered file)")
+                arrays[member.removesuffix(".npy")] = np.load(io.BytesIO(b), allow_pickle=False)
+    except StoreError:
+        raise
+    except (zipfile.BadZipFile, zipfile.LargeZipFile) as exc:
+        raise StoreError(f"{p}: damaged or truncated archive ({exc})") from None
+    except Exception as exc:  # any decoder failure on a damaged file
+        raise StoreError(f"{p}: damaged file ({type(exc).__name__}: {exc})") from None
+    return body, arrays
+
+
+@contextlib.contextmanager
+def file_lock(path: str | os.PathLike[str], timeout: float) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``<path>.lock``; TimeoutError after ``timeout`` s.
+
+    The kernel releases the lock when the holder dies, so a killed process never leaves a
+    campaign locked.
+    """
+    lock = Path(f"{os.fspath(path)}.lock")
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() >= deadline:
+                    raise TimeoutError(
+                        f"{path}: another process is learning into this campaign (lock "
+                        f"{lock} held for more than {timeout:g} s); try again when it is done"
+                    ) from None
+                time.sleep(0.02)
+        try:
+            yield
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)

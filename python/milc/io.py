@@ -1,0 +1,489 @@
+"""Trial logs in, feedforward out: the files a motion controller exchanges with milc.
+
+:func:`read_trial` reads a logged trial from CSV (a header row of column names), NumPy
+``.npz``, MATLAB ``.mat`` v5 (SciPy) or v7.3 / HDF5 (``.mat``, ``.h5``, ``.hdf5``; needs
+the optional ``h5py``: ``pip install milc-ilc[hdf5]``). A :class:`Mapping` (usually a TOML
+file) says which column holds the setpoint r, the measured output y or the error e, and the
+applied feedforward f of each axis, their units, and the sample rate.
+:func:`write_feedforward` writes a feedforward as CSV, ``.mat`` (v5) or ``.npz``, atomically.
+
+A mapping TOML::
+
+    fs = 10000.0                 # Hz; or: time = "t" (a column of sample times in s)
+    [axes.x]
+    r = "rx"                     # setpoint column
+    y = "x"                      # measured output (or: e = "ex", the error r − y)
+    f = "fx"                     # applied feedforward (optional)
+    unit = "um"                  # unit of r, y, e (m, mm, um, µm, nm, rad, mrad, urad)
+    f_unit = "N"                 # unit of f (N, mN, N*m, A, mA, V, or a number)
+
+Without a mapping the columns are ``r_<axis>``, ``y_<axis>`` or ``e_<axis>`` and ``f_<axis>``
+in SI units, with a time column ``t`` (or ``fs`` stored in the ``.npz`` / ``.mat``).
+"""
+
+from __future__ import annotations
+
+import csv
+import io as _io
+import math
+import numbers
+import os
+from collections.abc import Mapping as AbcMapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._store import write_atomic
+from .reference import Reference
+
+__all__ = ["Mapping", "TrialLog", "TrialLogError", "read_mapping", "read_trial", "write_feedforward"]
+
+#: Unit → factor to SI.
+UNITS: dict[str, float] = {
+    "m": 1.0, "mm": 1e-3, "um": 1e-6, "µm": 1e-6, "nm": 1e-9,
+    "rad": 1.0, "mrad": 1e-3, "urad": 1e-6, "µrad": 1e-6,
+    "N": 1.0, "mN": 1e-3, "N*m": 1.0, "Nm": 1.0, "A": 1.0, "mA": 1e-3, "V": 1.0,
+}  # fmt: skip
+
+SIGNALS = ("r", "y", "e", "f")
+SUFFIXES = {".csv": "csv", ".npz": "npz", ".mat": "mat", ".h5": "hdf5", ".hdf5": "hdf5"}
+
+
+class TrialLogError(ValueError):
+    """A trial log or mapping that cannot be used (naming the file, column and sample)."""
+
+
+def _unit(where: str, u: Any) -> float:
+    if isinstance(u, numbers.Real) and not isinstance(u, bool):
+        if not (math.isfinite(u) and u != 0):
+            raise TrialLogError(f"{where}: expected a finite non-zero scale, got {u!r}")
+        return float(u)
+    if not isinstance(u, str) or u not in UNITS:
+        raise TrialLogError(f"{where}: unknown unit {u!r}; expected one of {list(UNITS)} or a number")
+    return UNITS[u]
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One axis of a :class:`Mapping`: column names of r, y, e, f (None: absent) and the
+    factors to SI units of r/y/e and of f."""
+
+    name: str
+    r: str | None = None
+    y: str | None = None
+    e: str | None = None
+    f: str | None = None
+    scale: float = 1.0
+    f_scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class Mapping:
+    """Which columns of a trial log hold r, y or e, and f of each axis (see :mod:`milc.io`).
+
+    Parameters
+    ----------
+    axes : tuple of Axis
+        In channel order.
+    fs : float or None
+        The sample rate in Hz (None: from ``time`` or the file's ``fs``).
+    time : str or None
+        A column of sample times in s, uniformly spaced.
+    source : str
+        Where the mapping came from (for messages).
+    """
+
+    axes: tuple[Axis, ...]
+    fs: float | None = None
+    time: str | None = None
+    source: str = "mapping"
+
+    @classmethod
+    def from_dict(cls, d: AbcMapping[str, Any], source: str = "mapping") -> Mapping:
+        """A mapping from plain data (the parsed TOML)."""
+        extra = sorted(set(d) - {"fs", "time", "axes"})
+        if extra:
+            raise TrialLogError(f"{source}: unknown keys {extra}; expected fs, time, axes")
+        axes_d = d.get("axes")
+        if not isinstance(axes_d, AbcMapping) or not axes_d:
+            raise TrialLogError(f"{source}: expected an [axes.<name>] table per axis")
+        axes = []
+        for name, a in axes_d.items():
+            where = f"{source}: axes.{name}"
+            if not isinstance(a, AbcMapping):
+                raise TrialLogError(f"{where}: expected a table")
+            bad = sorted(set(a) - {*SIGNALS, "unit", "f_unit"})
+            if bad:
+                raise TrialLogError(f"{where}: unknown keys {bad}")
+            for k in SIGNALS:
+                if k in a and not (isinstance(a[k], str) and a[k]):
+                    raise TrialLogError(f"{where}.{k}: expected a column name, got {a[k]!r}")
+            if "r" not in a:
+                raise TrialLogError(f"{where}: the setpoint column 'r' is required")
+            if "y" not in a and "e" not in a:
+                raise TrialLogError(f"{where}: give the output column 'y' or the error 'e'")
+            axes.append(Axis(str(name), a.get("r"), a.get("y"), a.get("e"), a.get("f"),
+                             _unit(f"{where}.unit", a.get("unit", "m")),
+                             _unit(f"{where}.f_unit", a.get("f_unit", 1.0))))  # fmt: skip
+        fs = d.get("fs")
+        if fs is not None and (
+            isinstance(fs, bool) or not isinstance(fs, numbers.Real) or not fs > 0
+            or not math.isfinite(fs)
+        ):  # fmt: skip
+            raise TrialLogError(f"{source}: fs: expected a sample rate > 0 in Hz, got {fs!r}")
+        time = d.get("time")
+        if time is not None and not isinstance(time, str):
+            raise TrialLogError(f"{source}: time: expected a column name, got {time!r}")
+        return cls(tuple(axes), None if fs is None else float(fs), time, source)
+
+    @classmethod
+    def default(cls, columns: list[str], source: str) -> Mapping:
+        """The mapping of columns ``r_<axis>``, ``y_<axis>``/``e_<axis>``, ``f_<axis>``, ``t``."""
+        names = [c[2:] for c in columns if c.startswith("r_") and len(c) > 2]
+        if not names:
+            raise TrialLogError(
+                f"{source}: no mapping given and no columns r_<axis> found (columns: "
+                f"{columns[:12]})"
+            )
+        axes = {
+            a: {k: f"{k}_{a}" for k in SIGNALS if f"{k}_{a}" in columns} for a in names
+        }
+        return cls.from_dict(
+            {"axes": axes, **({"time": "t"} if "t" in columns else {})}, f"{source} (default)"
+        )
+
+
+def read_mapping(path: str | os.PathLike[str]) -> Mapping:
+    """A :class:`Mapping` from a TOML file."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+        import tomli as tomllib  # type: ignore[no-redef]
+    p = Path(path)
+    try:
+        d = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise TrialLogError(f"{p}: no such file") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise TrialLogError(f"{p}: not valid TOML ({exc})") from None
+    return Mapping.from_dict(d, str(p))
+
+
+@dataclass(frozen=True)
+class TrialLog:
+    """A logged trial in SI units: ``r`` (n, c) setpoint, ``e`` (n, c) error ``r − y``,
+    ``y`` and ``f`` (n, c) or None, ``fs`` in Hz, ``axes`` the channel names, ``source``
+    the file."""
+
+    r: NDArray[np.float64]
+    e: NDArray[np.float64]
+    y: NDArray[np.float64] | None
+    f: NDArray[np.float64] | None
+    fs: float
+    axes: tuple[str, ...]
+    source: str
+
+    @property
+    def n(self) -> int:
+        """Samples."""
+        return int(self.r.shape[0])
+
+    @property
+    def reference(self) -> Reference:
+        """The setpoint as a :class:`milc.reference.Reference` (spline through the samples,
+        :meth:`Reference.from_samples`)."""
+        return Reference.from_samples(self.r, self.fs, names=list(self.axes))
+
+
+def _kind(p: Path, fmt: str | None) -> str:
+    if fmt is not None:
+        if fmt not in set(SUFFIXES.values()):
+            raise TrialLogError(f"format: expected one of {sorted(set(SUFFIXES.values()))}, got {fmt!r}")
+        return fmt
+    k = SUFFIXES.get(p.suffix.lower())
+    if k is None:
+        raise TrialLogError(f"{p}: unknown file type {p.suffix!r}; expected {list(SUFFIXES)}")
+    return k
+
+
+def _read_columns(p: Path, kind: str) -> dict[str, Any]:
+    """The file's columns (name → array), and ``fs`` when the file stores it."""
+    try:
+        if kind == "csv":
+            text = p.read_text(encoding="utf-8-sig")
+            rows = list(csv.reader(_io.StringIO(text)))
+            if not rows or not rows[0]:
+                raise TrialLogError(f"{p}: empty file (expected a header row of column names)")
+            header = [h.strip() for h in rows[0]]
+            if len(set(header)) != len(header):
+                raise TrialLogError(f"{p}: repeated column names in the header")
+            data = [r for r in rows[1:] if r]
+            cols: dict[str, Any] = {h: [] for h in header}
+            for i, row in enumerate(data):
+                if len(row) != len(header):
+                    raise TrialLogError(
+                        f"{p}: row {i + 2} has {len(row)} fields, the header {len(header)}"
+                    )
+                for h, v in zip(header, row, strict=True):
+                    cols[h].append(v)
+            out: dict[str, Any] = {}
+            for h, vals in cols.items():
+                try:
+                    out[h] = np.array([float(v) for v in vals], dtype=np.float64)
+                except ValueError:
+                    j = next(k for k, v in enumerate(vals) if not _is_float(v))
+                    raise TrialLogError(
+                        f"{p}: column {h!r}, sample {j}: {vals[j]!r} is not a number"
+                    ) from None
+            return out
+        if kind == "npz":
+            with np.load(p, allow_pickle=False) as z:
+                return {k: z[k] for k in z.files}
+        if kind == "mat":
+            from scipy.io import loadmat
+            from scipy.io.matlab import MatReadError
+
+            try:
+                d = loadmat(p, squeeze_me=True)
+            except NotImplementedError:  # v7.3: HDF5 inside
+                return _read_hdf5(p)
+            except MatReadError as exc:
+                raise TrialLogError(f"{p}: not a readable MATLAB file ({exc})") from None
+            return {k: v for k, v in d.items() if not k.startswith("__")}
+        return _read_hdf5(p)
+    except TrialLogError:
+        raise
+    except FileNotFoundError:
+        raise TrialLogError(f"{p}: no such file") from None
+    except Exception as exc:  # a damaged file: any decoder's failure
+        raise TrialLogError(f"{p}: cannot read ({type(exc).__name__}: {exc})") from None
+
+
+def _is_float(v: str) -> bool:
+    try:
+        float(v)
+    except ValueError:
+        return False
+    return True
+
+
+def _read_hdf5(p: Path) -> dict[str, Any]:
+    try:
+        import h5py
+    except ModuleNotFoundError:
+        raise TrialLogError(
+            f"{p}: HDF5 / MATLAB v7.3 files need h5py (pip install milc-ilc[hdf5])"
+        ) from None
+    out: dict[str, Any] = {}
+    with h5py.File(p, "r") as h:
+        for k, v in h.items():
+            if isinstance(v, h5py.Dataset):
+                out[k] = np.asarray(v[()])
+        for k, v in h.attrs.items():
+            out.setdefault(k, v)
+    return out
+
+
+def _column(p: Path, cols: dict[str, Any], name: str, n: int | None) -> NDArray[np.float64]:
+    if name not in cols:
+        raise TrialLogError(f"{p}: column {name!r} is missing (columns: {sorted(cols)[:12]})")
+    a = np.asarray(cols[name])
+    if a.dtype.kind not in "biuf":
+        raise TrialLogError(f"{p}: column {name!r}: expected numbers, got dtype {a.dtype}")
+    a = np.asarray(a, dtype=np.float64)
+    if a.ndim == 2 and 1 in a.shape:
+        a = a.reshape(-1)
+    if a.ndim != 1:
+        raise TrialLogError(f"{p}: column {name!r}: expected a vector, got shape {a.shape}")
+    if n is not None and a.shape[0] != n:
+        raise TrialLogError(f"{p}: column {name!r} has {a.shape[0]} samples, expected {n}")
+    bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size:
+        raise TrialLogError(f"{p}: column {name!r}, sample {int(bad[0])}: {a[bad[0]]} is not finite")
+    return a
+
+
+def read_trial(
+    path: str | os.PathLike[str],
+    mapping: Mapping | str | os.PathLike[str] | AbcMapping[str, Any] | None = None,
+    *,
+    fs: float | None = None,
+    format: str | None = None,  # noqa: A002
+) -> TrialLog:
+    """Read a logged trial.
+
+    Parameters
+    ----------
+    path : str or path
+        A ``.csv`` (header row of names), ``.npz``, ``.mat`` (v5, or v7.3 with h5py),
+        ``.h5`` / ``.hdf5`` file of equally long columns.
+    mapping : Mapping, path of a TOML file, mapping of plain data, or None
+        Which columns are r, y or e, and f per axis (see :mod:`milc.io`); None: the
+        default names ``r_<axis>``, ``y_<axis>``, ``e_<axis>``, ``f_<axis>``, ``t``.
+    fs : float, optional
+        The expected sample rate (e.g. the campaign's): a log whose rate differs is an error.
+    format : {"csv", "npz", "mat", "hdf5"}, optional
+        Overrides the file suffix.
+
+    Returns
+    -------
+    TrialLog
+
+    Raises
+    ------
+    TrialLogError
+        A missing file or column, a column of the wrong length, a non-finite or non-numeric
+        sample, a non-uniform time column, an unknown or missing sample rate, one that
+        differs from ``fs``: the message names the file, the column and the sample.
+
+    Examples
+    --------
+    >>> import numpy as np, milc, tempfile, os
+    >>> path = os.path.join(tempfile.mkdtemp(), "trial.csv")
+    >>> t = np.arange(20) / 1000.0
+    >>> np.savetxt(path, np.c_[t, t, t - 1e-6], delimiter=",", header="t,r_x,y_x", comments="")
+    >>> log = milc.io.read_trial(path)
+    >>> log.fs, log.axes, float(log.e[3, 0])
+    (1000.0, ('x',), 1e-06)
+    """
+    p = Path(path)
+    kind = _kind(p, format)
+    cols = _read_columns(p, kind)
+    if isinstance(mapping, Mapping):
+        m = mapping
+    elif isinstance(mapping, AbcMapping):
+        m = Mapping.from_dict(mapping)
+    elif mapping is None:
+        m = Mapping.default(list(cols), str(p))
+    else:
+        m = read_mapping(mapping)
+    first = m.axes[0].r
+    assert first is not None
+    n = _column(p, cols, first, None).shape[0]
+    if n < 2:
+        raise TrialLogError(f"{p}: column {first!r}: expected at least 2 samples, got {n}")
+    rate = m.fs
+    if m.time is not None:
+        t = _column(p, cols, m.time, n)
+        dt = np.diff(t)
+        step = float(np.median(dt))
+        if not step > 0:
+            raise TrialLogError(f"{p}: column {m.time!r}: times do not increase")
+        off = np.flatnonzero(np.abs(dt - step) > 1e-6 * step)
+        if off.size:
+            raise TrialLogError(
+                f"{p}: column {m.time!r}, sample {int(off[0]) + 1}: not on a uniform grid "
+                f"(step {dt[off[0]]:g} s against {step:g} s)"
+            )
+        from_t = 1.0 / step
+        if rate is not None and abs(from_t - rate) > 1e-6 * rate:
+            raise TrialLogError(
+                f"{p}: column {m.time!r} gives {from_t:g} Hz, the mapping says fs = {rate:g} Hz"
+            )
+        rate = rate if rate is not None else float(np.round(from_t, 6))
+    if rate is None and "fs" in cols:
+        v = np.asarray(cols["fs"], dtype=np.float64).reshape(-1)
+        if v.size == 1 and np.isfinite(v[0]) and v[0] > 0:
+            rate = float(v[0])
+    if rate is None:
+        raise TrialLogError(f"{p}: the sample rate is unknown (give fs or a time column)")
+    if fs is not None and abs(rate - fs) > 1e-9 * fs:
+        raise TrialLogError(f"{p}: sample rate {rate:g} Hz differs from the expected {fs:g} Hz")
+    r, e, y, f = [], [], [], []
+    has_y = all(a.y is not None for a in m.axes)
+    has_f = all(a.f is not None for a in m.axes)
+    for a in m.axes:
+        assert a.r is not None
+        ra = _column(p, cols, a.r, n) * a.scale
+        r.append(ra)
+        ya = None if a.y is None else _column(p, cols, a.y, n) * a.scale
+        if ya is not None:
+            y.append(ya)
+        if a.e is not None:
+            e.append(_column(p, cols, a.e, n) * a.scale)
+        else:
+            assert ya is not None
+            e.append(ra - ya)
+        if has_f and a.f is not None:
+            f.append(_column(p, cols, a.f, n) * a.f_scale)
+    return TrialLog(
+        r=np.stack(r, axis=1), e=np.stack(e, axis=1),
+        y=np.stack(y, axis=1) if has_y else None, f=np.stack(f, axis=1) if has_f else None,
+        fs=float(rate), axes=tuple(a.name for a in m.axes), source=str(p),
+    )  # fmt: skip
+
+
+def write_feedforward(
+    path: str | os.PathLike[str],
+    f: ArrayLike,
+    fs: float,
+    names: Any = None,
+    *,
+    format: str | None = None,  # noqa: A002
+) -> Path:
+    """Write a feedforward (n, nu) atomically as CSV, ``.mat`` (v5) or ``.npz``.
+
+    Parameters
+    ----------
+    path : str or path
+        The suffix picks the format (``.csv``, ``.mat``, ``.npz``) unless ``format`` is given.
+    f : array (n, nu)
+        The feedforward, input units.
+    fs : float
+        Sample rate in Hz: CSV gets a time column ``t``, ``.mat`` / ``.npz`` a scalar ``fs``.
+    names : sequence of str, optional
+        Channel names (default ``f0, f1, …``); columns or variables of that name.
+    format : {"csv", "mat", "npz"}, optional
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    ValueError
+        Non-finite values, wrong shape, unknown format.
+
+    Examples
+    --------
+    >>> import numpy as np, milc, tempfile, os
+    >>> path = os.path.join(tempfile.mkdtemp(), "ff.csv")
+    >>> _ = milc.io.write_feedforward(path, np.ones((3, 2)), 1000.0, ["fx", "fy"])
+    >>> milc.io.read_trial(path, {"axes": {"x": {"r": "fx", "e": "fy"}}, "time": "t"}).fs
+    1000.0
+    """
+    from ._validate import as_float_array, check_finite
+
+    p = Path(path)
+    a = as_float_array("f", f)
+    if a.ndim == 1:
+        a = a.reshape(-1, 1)
+    if a.ndim != 2:
+        raise ValueError(f"f: expected shape (n, nu), got {a.shape}")
+    check_finite("f", a)
+    nm = [f"f{k}" for k in range(a.shape[1])] if names is None else [str(x) for x in names]
+    if len(nm) != a.shape[1]:
+        raise ValueError(f"names: expected {a.shape[1]} names, got {len(nm)}")
+    kind = format or {".csv": "csv", ".mat": "mat", ".npz": "npz"}.get(p.suffix.lower())
+    if kind not in ("csv", "mat", "npz"):
+        raise ValueError(f"path: unknown feedforward format {p.suffix!r}; expected .csv, .mat, .npz")
+    buf = _io.BytesIO()
+    t = np.arange(a.shape[0]) / float(fs)
+    if kind == "csv":
+        lines = [",".join(["t", *nm])]
+        lines += [",".join(repr(float(v)) for v in (t[k], *a[k])) for k in range(a.shape[0])]
+        data = ("\n".join(lines) + "\n").encode()
+    elif kind == "npz":
+        np.savez(buf, fs=np.float64(fs), **{k: a[:, j] for j, k in enumerate(nm)})
+        data = buf.getvalue()
+    else:
+        from scipy.io import savemat
+
+        savemat(buf, {"fs": float(fs), "t": t, **{k: a[:, j] for j, k in enumerate(nm)}})
+        data = buf.getvalue()
+    write_atomic(p, data)
+    return p
