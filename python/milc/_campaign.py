@@ -74,8 +74,9 @@ class Guards:
         units per second. None: no limit.
     predicted_growth : float or None
         Refuse a learning step when the model predicts the next trial's error norm
-        ``‖e − JΨΔθ‖_We`` above this factor times the measured ``‖e‖_We`` (default 1: the
-        step must not be predicted to make the error grow). None: no check.
+        ``‖e − JΨΔθ‖_We`` above this factor times the measured ``‖e‖_We`` (default 1.05: the
+        step must not be predicted to make the error grow by more than the few per cent the
+        weight Wf may trade near convergence). None: no check.
     growth : float or None
         Measured-growth guard: when a trial's ``‖e‖_We`` exceeds this factor times the best
         trial's on the same task, θ rolls back to the θ of that best trial and the step
@@ -109,7 +110,7 @@ class Guards:
 
     amplitude: tuple[float, ...] | None = None
     slew: tuple[float, ...] | None = None
-    predicted_growth: float | None = 1.0
+    predicted_growth: float | None = 1.05
     growth: float | None = 2.0
     shrink: float = 0.5
     min_step: float = 1.0 / 64
@@ -610,14 +611,14 @@ class Campaign:
         ------
         GuardError
             ``f`` is non-finite or beyond an amplitude or slew limit (naming the channel and
-            the first sample), or the last decision refused.
+            the first sample).
+
+        Notes
+        -----
+        After a refused decision θ is unchanged, so this is the feedforward of the previous
+        trial: the machine may keep running it (the refused step's feedforward never
+        exists).
         """
-        if theta is None and self._s.history and self._s.history[-1].refused:
-            raise GuardError(
-                "feedforward: the last decision refused ("
-                + "; ".join(self._s.history[-1].reasons)
-                + "); learn from a new trial or roll back first"
-            )
         psi = self.basis(reference)
         th = self.theta if theta is None else theta
         f = psi.feedforward(th)
