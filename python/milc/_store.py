@@ -107,8 +107,8 @@ def write_store(
 def read_store(
     path: str | os.PathLike[str],
 ) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
-    """The manifest and the arrays of a store, every checksum verified; StoreError naming
-    the file and what is wrong otherwise."""
+    """The manifest (with its ``sha256``) and the arrays of a store, every checksum
+    verified; StoreError naming the file and what is wrong otherwise."""
     p = Path(path)
     try:
         raw = p.read_bytes()
@@ -128,6 +128,7 @@ def read_store(
             stored = body.pop("sha256", None)
             if not isinstance(sums, dict) or stored != _sha(_canonical(body)):
                 raise StoreError(f"{p}: the manifest's SHA-256 does not match (altered file)")
+            body["sha256"] = stored
             arrays: dict[str, NDArray[Any]] = {}
             for member, want in sums.items():
                 if member not in names:
