@@ -798,7 +798,7 @@ class Campaign:
                         action = "refuse"
                 if action == "learn":
                     reasons.append(
-                        f"learn: step {s.step:g}"
+                        f"step {s.step:g}"
                         + ("" if predicted is None else f", forecast ‖e‖_We = {predicted:.4g}")
                     )
         if action != "refuse":

@@ -1,4 +1,4 @@
-"""The ``milc`` command: ``milc demo`` and ``milc reproduce``."""
+"""The ``milc`` command: ``milc demo``, ``milc reproduce`` and ``milc campaign``."""
 
 from __future__ import annotations
 
@@ -96,6 +96,11 @@ def reproduce(out: str, only: str | None, quick: bool, config: str | None, list_
     n_all = sum(len(r.verdicts) for r in results)
     click.echo(f"{n_ok} of {n_all} claims reproduced; report: {Path(out) / 'report.md'}")
     click.echo(f"elapsed: {time.perf_counter() - t0:.1f} s")
+
+
+from ._campaign_cli import campaign  # noqa: E402  (milc campaign init|learn|status|rollback)
+
+main.add_command(campaign)
 
 
 if __name__ == "__main__":  # pragma: no cover

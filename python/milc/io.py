@@ -123,8 +123,6 @@ class Mapping:
                     raise TrialLogError(f"{where}.{k}: expected a column name, got {a[k]!r}")
             if "r" not in a:
                 raise TrialLogError(f"{where}: the setpoint column 'r' is required")
-            if "y" not in a and "e" not in a:
-                raise TrialLogError(f"{where}: give the output column 'y' or the error 'e'")
             axes.append(Axis(str(name), a.get("r"), a.get("y"), a.get("e"), a.get("f"),
                              _unit(f"{where}.unit", a.get("unit", "m")),
                              _unit(f"{where}.f_unit", a.get("f_unit", 1.0))))  # fmt: skip
@@ -143,6 +141,7 @@ class Mapping:
     def default(cls, columns: list[str], source: str) -> Mapping:
         """The mapping of columns ``r_<axis>``, ``y_<axis>``/``e_<axis>``, ``f_<axis>``, ``t``."""
         names = [c[2:] for c in columns if c.startswith("r_") and len(c) > 2]
+        # ``Mapping.default`` maps every r_<axis> column and the matching y_, e_, f_ ones
         if not names:
             raise TrialLogError(
                 f"{source}: no mapping given and no columns r_<axis> found (columns: "
@@ -312,6 +311,7 @@ def read_trial(
     *,
     fs: float | None = None,
     format: str | None = None,  # noqa: A002
+    output: bool = True,
 ) -> TrialLog:
     """Read a logged trial.
 
@@ -327,6 +327,9 @@ def read_trial(
         The expected sample rate (e.g. the campaign's): a log whose rate differs is an error.
     format : {"csv", "npz", "mat", "hdf5"}, optional
         Overrides the file suffix.
+    output : bool
+        Require y or e per axis (default); False reads a setpoint alone (``e`` has no
+        channels then), e.g. the next trial's reference.
 
     Returns
     -------
@@ -392,6 +395,12 @@ def read_trial(
         raise TrialLogError(f"{p}: the sample rate is unknown (give fs or a time column)")
     if fs is not None and abs(rate - fs) > 1e-9 * fs:
         raise TrialLogError(f"{p}: sample rate {rate:g} Hz differs from the expected {fs:g} Hz")
+    if output:
+        for a in m.axes:
+            if a.y is None and a.e is None:
+                raise TrialLogError(
+                    f"{m.source}: axes.{a.name}: give the output column 'y' or the error 'e'"
+                )
     r, e, y, f = [], [], [], []
     has_y = all(a.y is not None for a in m.axes)
     has_f = all(a.f is not None for a in m.axes)
@@ -404,13 +413,12 @@ def read_trial(
             y.append(ya)
         if a.e is not None:
             e.append(_column(p, cols, a.e, n) * a.scale)
-        else:
-            assert ya is not None
+        elif ya is not None:
             e.append(ra - ya)
         if has_f and a.f is not None:
             f.append(_column(p, cols, a.f, n) * a.f_scale)
     return TrialLog(
-        r=np.stack(r, axis=1), e=np.stack(e, axis=1),
+        r=np.stack(r, axis=1), e=np.stack(e, axis=1) if e else np.zeros((n, 0)),
         y=np.stack(y, axis=1) if has_y else None, f=np.stack(f, axis=1) if has_f else None,
         fs=float(rate), axes=tuple(a.name for a in m.axes), source=str(p),
     )  # fmt: skip
