@@ -21,7 +21,7 @@ EOF
 
 cat > basis.toml <<'EOF'
 preset = "psi3"   # the wire bonder's 12 physical parameters (III.12)
-shift = 0.5       # half a sample: the zero-order hold
+shift = 1.2       # samples: half a sample (zero-order hold) + the 0.7-sample input delay
 EOF
 cat > learn.toml <<'EOF'
 We = [2.04e8, 2.78e8, 1.0e8]          # 1/(70 µm)², 1/(60 µm)², 1/(100 µm)²

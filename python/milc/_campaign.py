@@ -153,12 +153,15 @@ class Guards:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Guards:
-        """The guards :meth:`to_dict` wrote (unknown keys are an error naming them)."""
+        """The guards :meth:`to_dict` wrote, or a ``[guards]`` TOML table, where ``false``
+        switches an optional guard off (TOML has no None). Unknown keys are an error naming
+        them."""
         known = {f.name for f in fields(cls)}
         extra = sorted(set(d) - known)
         if extra:
             raise ValueError(f"guards: unknown settings {extra}; known are {sorted(known)}")
-        return cls(**dict(d))
+        off = {"amplitude", "slew", "predicted_growth", "growth", "tolerance", "patience"}
+        return cls(**{k: (None if v is False and k in off else v) for k, v in d.items()})
 
     def check(self, f: NDArray[np.float64], fs: float, rows: Sequence[str]) -> str | None:
         """The first reason ``f`` (n, nu) may not leave milc, or None when it may."""

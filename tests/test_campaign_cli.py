@@ -1,0 +1,138 @@
+"""``milc campaign``: a campaign driven only through files and the command line equals the
+in-memory loop; exit codes 0 / 2 / 3 / 4, and a refused feedforward is never written."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import milc
+from milc import _store
+from milc import reference as R
+from milc import wirebonder as W
+from milc.cli import main
+
+N = 800
+HEADER = "t,r_x,r_y,r_z,y_x,y_y,y_z,f_x,f_y,f_z"
+WE, WF = 1 / np.array([7e-5, 6e-5, 1e-4]) ** 2, 4e-4 / np.array([57.0, 27.0, 0.3]) ** 2
+
+
+def _task(wb: W.WireBonder, scale: float = 1.0) -> R.Reference:
+    return R.point_to_point([3e-3 * scale, 4e-3, -2e-3], [0.02, 0.025, 0.01],
+                            [0.01, 0.01, 0.02], N, wb.fs, initial=[0, 0, wb.equilibrium_z()])  # fmt: skip
+
+
+def _log(path, tr) -> None:
+    """The controller's log of a trial: t, r, y, f as CSV, every digit kept."""
+    np.savetxt(path, np.c_[tr.t, tr.r, tr.y, tr.f], delimiter=",", header=HEADER,
+               comments="", fmt="%.17g")  # fmt: skip
+
+
+def _ff(path) -> np.ndarray:
+    return np.loadtxt(path, delimiter=",", skiprows=1)[:, 1:]
+
+
+@pytest.fixture
+def files(tmp_path):
+    wb = W.WireBonder(fidelity="realistic")
+    np.savez(tmp_path / "model.npz", markov=wb.process_sensitivity(N).block_diagonal().markov,
+             fs=wb.fs, n=N)  # fmt: skip
+    (tmp_path / "basis.toml").write_text('preset = "psi3"\nshift = 1.2\n')
+    we, wf = (", ".join(repr(float(v)) for v in w) for w in (WE, WF))
+    (tmp_path / "learn.toml").write_text(
+        f"We = [{we}]\nWf = [{wf}]\n"
+        "[guards]\ngrowth = false\npatience = false\npredicted_growth = false\n"
+    )
+    return tmp_path
+
+
+def _init(runner, d, *extra):
+    res = runner.invoke(main, ["campaign", "init", str(d / "s.milc"), "--model",
+                               str(d / "model.npz"), "--basis", str(d / "basis.toml"), *extra])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    return d / "s.milc"
+
+
+def test_cli_campaign_equals_the_in_memory_loop(files):
+    runner = CliRunner()
+    state = _init(runner, files, "--config", str(files / "learn.toml"))
+    wb_cli, wb_mem = W.WireBonder(fidelity="realistic"), W.WireBonder(fidelity="realistic")
+    r = _task(wb_cli)
+    learner = milc.BasisILC(milc.Campaign.open(state).model, WE, WF)
+    psi = W.basis("psi3", R.Reference.from_samples(r.pos, wb_cli.fs), shift=1.2)
+    theta = np.zeros(psi.ntheta)
+    f = np.zeros((N, 3))
+    for k in range(10):
+        _log(files / f"trial{k}.csv", wb_cli.run(r, f, trial=k))
+        res = runner.invoke(main, ["campaign", "learn", str(state), str(files / f"trial{k}.csv"),
+                                   "--out", str(files / "ff.csv")])  # fmt: skip
+        assert res.exit_code == 0, res.output
+        f = _ff(files / "ff.csv")
+        theta = learner.update(theta, wb_mem.run(r, psi.feedforward(theta), trial=k).e, psi)
+    c = milc.Campaign.open(state)
+    assert len(c.history) == 10 and {d.action for d in c.history} == {"learn"}
+    np.testing.assert_allclose(c.theta.values, theta, rtol=0, atol=1e-12)
+    first, last = c.history[0].max_error, c.history[-1].max_error
+    assert max(last) < 0.05 * min(first)
+    res = runner.invoke(main, ["campaign", "status", str(state), "--plot", str(files / "s.png")])
+    assert res.exit_code == 0 and "m1+m2+m3" in res.output and "learn" in res.output
+    assert (files / "s.png").stat().st_size > 1000
+    res = runner.invoke(main, ["campaign", "rollback", str(state), "--to", "2"])
+    assert res.exit_code == 0 and "trial 2's θ restored" in res.output
+    assert milc.Campaign.open(state).theta.values.tolist() == list(c.history[2].theta_before)
+
+
+def test_cli_exit_codes_and_nothing_written_on_refusal(files):
+    runner = CliRunner()
+    (files / "learn.toml").write_text("[guards]\namplitude = [60.0, 30.0, 1e-3]\n")
+    state = _init(runner, files, "--config", str(files / "learn.toml"))
+    wb = W.WireBonder(fidelity="realistic")
+    _log(files / "t0.csv", wb.run(_task(wb), np.zeros((N, 3)), trial=0))
+    out = files / "ff.csv"
+
+    def learn(log, *extra):
+        return runner.invoke(main, ["campaign", "learn", str(state), str(log), "--out",
+                                    str(out), *extra])  # fmt: skip
+
+    res = learn(files / "t0.csv")  # the z torque the step needs is beyond 1e-3 N·m
+    assert res.exit_code == 3 and "amplitude: f channel 2 (fz)" in res.output
+    assert not out.exists() and milc.Campaign.open(state).history[-1].refused
+    # NaN in the log: the reader names file, column and sample; bad input, nothing written
+    text = (files / "t0.csv").read_text().splitlines()
+    row = text[101].split(",")
+    row[5] = "nan"
+    (files / "nan.csv").write_text("\n".join([*text[:101], ",".join(row), *text[102:]]) + "\n")
+    res = learn(files / "nan.csv")
+    assert res.exit_code == 2 and "column 'y_y', sample 100" in res.output and not out.exists()
+    res = learn(files / "missing.csv")
+    assert res.exit_code == 2 and "no such file" in res.output
+    (files / "map.toml").write_text('fs = 5000.0\n[axes.x]\nr = "r_x"\ny = "y_x"\n')
+    res = learn(files / "t0.csv", "--mapping", str(files / "map.toml"))
+    assert res.exit_code == 2 and "differs" in res.output
+    with _store.file_lock(state, 1.0):
+        res = learn(files / "t0.csv", "--lock-timeout", "0.1")
+    assert res.exit_code == 4 and "another process" in res.output and not out.exists()
+    res = runner.invoke(main, ["campaign", "init", str(state), "--model", str(files / "model.npz"),
+                               "--basis", str(files / "basis.toml")])  # fmt: skip
+    assert res.exit_code == 2 and "exists" in res.output
+    (files / "bad.milc").write_bytes(state.read_bytes()[:100])
+    res = runner.invoke(main, ["campaign", "status", str(files / "bad.milc")])
+    assert res.exit_code == 2 and "truncated" in res.output
+
+
+def test_cli_predicted_divergence_refuses(files):
+    runner = CliRunner()
+    wb = W.WireBonder(fidelity="realistic")
+    theta0 = dict(zip(W.basis_names("psi3"), wb.true_theta("psi3").tolist(), strict=True))
+    (files / "learn.toml").write_text(
+        "Wf = 1e6\n[theta0]\n" + "".join(f'"{k}" = {v!r}\n' for k, v in theta0.items())
+    )
+    state = _init(runner, files, "--config", str(files / "learn.toml"))
+    r = _task(wb)
+    f = milc.Campaign.open(state).feedforward(R.Reference.from_samples(r.pos, wb.fs))
+    _log(files / "t0.csv", wb.run(r, f, trial=0))
+    res = runner.invoke(main, ["campaign", "learn", str(state), str(files / "t0.csv"), "--out",
+                               str(files / "ff.csv")])  # fmt: skip
+    assert res.exit_code == 3 and "predicted growth" in res.output
+    assert not (files / "ff.csv").exists()
