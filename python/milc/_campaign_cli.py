@@ -7,6 +7,7 @@ process holds its lock).
 
 from __future__ import annotations
 
+import io
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -48,7 +49,7 @@ def read_model(path: str, n: int | None = None) -> tuple[Any, float]:
 
     p = Path(path)
     try:
-        with np.load(p, allow_pickle=False) as z:
+        with np.load(io.BytesIO(p.read_bytes()), allow_pickle=False) as z:
             d = {k: z[k] for k in z.files}
     except FileNotFoundError:
         raise ValueError(f"model {p}: no such file") from None

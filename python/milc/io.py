@@ -239,14 +239,14 @@ def _read_columns(p: Path, kind: str) -> dict[str, Any]:
                     ) from None
             return out
         if kind == "npz":
-            with np.load(p, allow_pickle=False) as z:
+            with np.load(_io.BytesIO(p.read_bytes()), allow_pickle=False) as z:
                 return {k: z[k] for k in z.files}
         if kind == "mat":
             from scipy.io import loadmat
             from scipy.io.matlab import MatReadError
 
             try:
-                d = loadmat(p, squeeze_me=True)
+                d = loadmat(_io.BytesIO(p.read_bytes()), squeeze_me=True)
             except NotImplementedError:  # v7.3: HDF5 inside
                 return _read_hdf5(p)
             except MatReadError as exc:
