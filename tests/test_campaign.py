@@ -14,9 +14,9 @@ import zipfile
 
 import numpy as np
 import pytest
-from dense import basis_update, lift, toeplitz_dense, weight_matrix
 
 import milc
+from dense import basis_update, lift, toeplitz_dense, weight_matrix
 from milc import _store
 from milc import reference as R
 

@@ -19,8 +19,9 @@ WE, WF = 1 / np.array([7e-5, 6e-5, 1e-4]) ** 2, 4e-4 / np.array([57.0, 27.0, 0.3
 
 
 def _task(wb: W.WireBonder, scale: float = 1.0) -> R.Reference:
+    z0 = wb.equilibrium_z()
     return R.point_to_point([3e-3 * scale, 4e-3, -2e-3], [0.02, 0.025, 0.01],
-                            [0.01, 0.01, 0.02], N, wb.fs, initial=[0, 0, wb.equilibrium_z()])  # fmt: skip
+                            [0.01, 0.01, 0.02], N, wb.fs, initial=[0, 0, z0])  # fmt: skip
 
 
 def _log(path, tr) -> None:
@@ -48,8 +49,8 @@ def files(tmp_path):
 
 
 def _init(runner, d, *extra):
-    res = runner.invoke(main, ["campaign", "init", str(d / "s.milc"), "--model",
-                               str(d / "model.npz"), "--basis", str(d / "basis.toml"), *extra])  # fmt: skip
+    args = ["--model", str(d / "model.npz"), "--basis", str(d / "basis.toml"), *extra]
+    res = runner.invoke(main, ["campaign", "init", str(d / "s.milc"), *args])
     assert res.exit_code == 0, res.output
     return d / "s.milc"
 

@@ -129,7 +129,10 @@ def test_other_bad_inputs(tmp_path):
 def test_feedforward_writers_round_trip(tmp_path, suffix):
     f = np.c_[FX, FY, -FY]
     path = mio.write_feedforward(tmp_path / f"ff{suffix}", f, FS, ["fx", "fy", "fz"])
-    m = {"axes": {k: {"r": k} for k in ("fx", "fy", "fz")}, "time": "t" if suffix == ".csv" else None}
+    m = {
+        "axes": {k: {"r": k} for k in ("fx", "fy", "fz")},
+        "time": "t" if suffix == ".csv" else None,
+    }
     if suffix != ".csv":
         del m["time"]
     log = mio.read_trial(path, m, output=False)

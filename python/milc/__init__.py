@@ -17,8 +17,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from . import ident, plants, reference, wirebonder
-from . import io
+from . import ident, io, plants, reference, wirebonder
 from ._basis import Basis
 from ._builder import BasisBuilder, BasisSpec
 from ._campaign import Campaign, CampaignFileError, Decision, GuardError, Guards

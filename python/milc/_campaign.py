@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from ._basis import Basis
 from ._builder import BasisSpec
@@ -49,9 +49,10 @@ def _opt_positive(name: str, v: Any) -> float | None:
         return None
     if isinstance(v, bool) or not isinstance(v, numbers.Real):
         raise TypeError(f"{name}: expected a number or None, got {type(v).__name__}")
-    if not (math.isfinite(v) and v > 0):
+    x = float(v)
+    if not (math.isfinite(x) and x > 0):
         raise ValueError(f"{name}: expected a finite number > 0, got {v!r}")
-    return float(v)
+    return x
 
 
 def _limits(name: str, v: Any) -> tuple[float, ...] | None:
@@ -161,7 +162,8 @@ class Guards:
         if extra:
             raise ValueError(f"guards: unknown settings {extra}; known are {sorted(known)}")
         off = {"amplitude", "slew", "predicted_growth", "growth", "tolerance", "patience"}
-        return cls(**{k: (None if v is False and k in off else v) for k, v in d.items()})
+        kw: dict[str, Any] = {k: (None if v is False and k in off else v) for k, v in d.items()}
+        return cls(**kw)
 
     def check(self, f: NDArray[np.float64], fs: float, rows: Sequence[str]) -> str | None:
         """The first reason ``f`` (n, nu) may not leave milc, or None when it may."""
@@ -230,7 +232,7 @@ class Decision:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Decision:
         """The decision :meth:`to_dict` wrote."""
-        kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()}
+        kw: dict[str, Any] = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()}
         return cls(**kw)
 
 
@@ -729,22 +731,22 @@ class Campaign:
         s, g = self._s, self._s.guards
         k = len(s.history)
         theta = self._thetas()[-1]
-        base = {"trial": k, "theta_before": _tuple(theta), "time": _now(), "task": ""}
+        base: dict[str, Any] = {"trial": k, "theta_before": _tuple(theta), "time": _now()}
         bad = np.argwhere(~np.isfinite(e))
         if bad.size:
             t, ch = (int(v) for v in bad[0])
             why = f"finite: e channel {ch}, sample {t} is {e[t, ch]}: the trial is not used"
             return Decision(action="refuse", reasons=(why,), theta_after=_tuple(theta),
-                            step=s.step, **base)  # type: ignore[arg-type]  # fmt: skip
+                            step=s.step, **base)  # fmt: skip
         task = _task_digest(ref)
         base["task"] = task
-        stats = {
-            "max_error": _tuple(np.max(np.abs(e), axis=0)),
+        max_error = _tuple(np.max(np.abs(e), axis=0))
+        norm = self._norm(e)
+        stats: dict[str, Any] = {
+            "max_error": max_error,
             "rms_error": _tuple(np.sqrt(np.mean(e**2, axis=0))),
-            "error_norm": self._norm(e),
+            "error_norm": norm,
         }
-        norm = stats["error_norm"]
-        assert isinstance(norm, float)
         reasons: list[str] = []
         if task != s.task:
             if s.task is not None:
@@ -769,7 +771,7 @@ class Campaign:
             s.stall = 0 if improved else s.stall + 1
             tol = g.tolerance
             within = tol is not None and all(
-                m <= t for m, t in zip(stats["max_error"], np.broadcast_to(tol, (e.shape[1],)))  # type: ignore[arg-type]
+                m <= t for m, t in zip(max_error, np.broadcast_to(tol, (e.shape[1],)), strict=True)
             )
             if s.frozen or within or (g.patience is not None and s.stall >= g.patience):
                 if within and not s.frozen:
@@ -805,14 +807,14 @@ class Campaign:
                         + ("" if predicted is None else f", forecast ‖e‖_We = {predicted:.4g}")
                     )
         if action != "refuse":
-            why = g.check(psi_next.feedforward(new), s.fs, s.spec.rows)
-            if why is not None:
-                reasons.append(why)
+            limit = g.check(psi_next.feedforward(new), s.fs, s.spec.rows)
+            if limit is not None:
+                reasons.append(limit)
                 action = "refuse"
         if action == "refuse":
             new = theta
         return Decision(action=action, reasons=tuple(reasons), theta_after=_tuple(new),
-                        predicted_norm=predicted, step=s.step, **stats, **base)  # type: ignore[arg-type]  # fmt: skip
+                        predicted_norm=predicted, step=s.step, **stats, **base)  # fmt: skip
 
     def rollback(self, k: int | None = None) -> Decision:
         """Restore the θ that trial ``k`` of :attr:`history` ran with (default: the best
@@ -938,5 +940,7 @@ def _load(p: Path) -> tuple[_State, str]:
             if not np.array_equal(np.asarray(d.theta_after), thetas[j + 1]):
                 raise ValueError(f"theta row {j + 1} differs from decision {j}")
     except (KeyError, TypeError, ValueError, IndexError) as exc:
-        raise CampaignFileError(f"{p}: inconsistent campaign ({type(exc).__name__}: {exc})") from None
+        raise CampaignFileError(
+            f"{p}: inconsistent campaign ({type(exc).__name__}: {exc})"
+        ) from None
     return state, digest

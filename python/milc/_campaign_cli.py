@@ -27,18 +27,14 @@ def _fail(code: int, msg: str) -> NoReturn:
 
 
 def _toml(path: str | None, what: str) -> dict[str, Any]:
+    from .io import TrialLogError, read_toml
+
     if path is None:
         return {}
     try:
-        import tomllib
-    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-        import tomli as tomllib  # type: ignore[no-redef]
-    try:
-        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        _fail(EXIT_BAD_INPUT, f"{what} {path}: no such file")
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        _fail(EXIT_BAD_INPUT, f"{what} {path}: not valid TOML ({exc})")
+        return read_toml(path, what)
+    except TrialLogError as exc:
+        _fail(EXIT_BAD_INPUT, str(exc))
 
 
 def read_model(path: str, n: int | None = None) -> tuple[Any, float]:
@@ -90,12 +86,25 @@ def campaign() -> None:
 
 @campaign.command()
 @click.argument("state", type=click.Path(dir_okay=False))
-@click.option("--model", required=True, type=click.Path(dir_okay=False),
-              help="Markov parameters or an FRF (.npz: markov | freqs, H; fs; n).")
-@click.option("--basis", "basis", required=True, type=click.Path(dir_okay=False),
-              help="Basis TOML: preset = \"psi3\" (and shift), or rows and [columns].")
-@click.option("--config", default=None, type=click.Path(dir_okay=False),
-              help="Learning TOML: We, Wf, Wdf, theta0, [guards], [units].")
+@click.option(
+    "--model",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Markov parameters or an FRF (.npz: markov | freqs, H; fs; n).",
+)
+@click.option(
+    "--basis",
+    "basis",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help='Basis TOML: preset = "psi3" (and shift), or rows and [columns].',
+)
+@click.option(
+    "--config",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="Learning TOML: We, Wf, Wdf, theta0, [guards], [units].",
+)
 @click.option("--n", "n", default=None, type=click.IntRange(1), help="Samples per trial.")
 @click.option("--force", is_flag=True, help="Replace an existing STATE.")
 def init(state: str, model: str, basis: str, config: str | None, n: int | None,
@@ -125,15 +134,32 @@ def init(state: str, model: str, basis: str, config: str | None, n: int | None,
 @campaign.command()
 @click.argument("state", type=click.Path(dir_okay=False))
 @click.argument("trial_log", type=click.Path(dir_okay=False))
-@click.option("--mapping", default=None, type=click.Path(dir_okay=False),
-              help="Mapping TOML of the log's columns (default: r_<axis>, y_<axis>, f_<axis>, t).")
-@click.option("--next-reference", "next_reference", default=None,
-              type=click.Path(dir_okay=False),
-              help="The next trial's setpoint (a log with r columns; default: the trial's).")
-@click.option("--out", required=True, type=click.Path(dir_okay=False),
-              help="The next feedforward (.csv, .mat or .npz); written only if no guard refuses.")
-@click.option("--lock-timeout", default=30.0, show_default=True, type=click.FloatRange(0),
-              help="Seconds to wait for another process's lock.")
+@click.option(
+    "--mapping",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="Mapping TOML of the log's columns (default: r_<axis>, y_<axis>, f_<axis>, t).",
+)
+@click.option(
+    "--next-reference",
+    "next_reference",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="The next trial's setpoint (a log with r columns; default: the trial's).",
+)
+@click.option(
+    "--out",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="The next feedforward (.csv, .mat or .npz); written only if no guard refuses.",
+)
+@click.option(
+    "--lock-timeout",
+    default=30.0,
+    show_default=True,
+    type=click.FloatRange(0),
+    help="Seconds to wait for another process's lock.",
+)
 def learn(state: str, trial_log: str, mapping: str | None, next_reference: str | None,
           out: str, lock_timeout: float) -> None:  # fmt: skip
     """Learn from TRIAL_LOG and write the next feedforward to --out."""
@@ -163,8 +189,12 @@ def learn(state: str, trial_log: str, mapping: str | None, next_reference: str |
 
 @campaign.command()
 @click.argument("state", type=click.Path(dir_okay=False))
-@click.option("--plot", default=None, type=click.Path(dir_okay=False),
-              help="Write a PNG of the max error per axis and trial.")
+@click.option(
+    "--plot",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="Write a PNG of the max error per axis and trial.",
+)
 def status(state: str, plot: str | None) -> None:
     """Print the trials, decisions and θ of STATE."""
     from ._campaign import Campaign
@@ -203,8 +233,13 @@ def _plot(c: Any, path: str) -> None:
 
 @campaign.command()
 @click.argument("state", type=click.Path(dir_okay=False))
-@click.option("--to", "to", default=None, type=click.IntRange(0),
-              help="Trial whose θ to restore (default: the best trial on the current task).")
+@click.option(
+    "--to",
+    "to",
+    default=None,
+    type=click.IntRange(0),
+    help="Trial whose θ to restore (default: the best trial on the current task).",
+)
 def rollback(state: str, to: int | None) -> None:
     """Restore an earlier θ of STATE."""
     from ._campaign import Campaign

@@ -28,6 +28,7 @@ import io as _io
 import math
 import numbers
 import os
+import sys
 from collections.abc import Mapping as AbcMapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +40,14 @@ from numpy.typing import ArrayLike, NDArray
 from ._store import write_atomic
 from .reference import Reference
 
-__all__ = ["Mapping", "TrialLog", "TrialLogError", "read_mapping", "read_trial", "write_feedforward"]
+__all__ = [
+    "Mapping",
+    "TrialLog",
+    "TrialLogError",
+    "read_mapping",
+    "read_trial",
+    "write_feedforward",
+]
 
 #: Unit → factor to SI.
 UNITS: dict[str, float] = {
@@ -58,11 +66,13 @@ class TrialLogError(ValueError):
 
 def _unit(where: str, u: Any) -> float:
     if isinstance(u, numbers.Real) and not isinstance(u, bool):
-        if not (math.isfinite(u) and u != 0):
+        if not (math.isfinite(float(u)) and u != 0):
             raise TrialLogError(f"{where}: expected a finite non-zero scale, got {u!r}")
         return float(u)
     if not isinstance(u, str) or u not in UNITS:
-        raise TrialLogError(f"{where}: unknown unit {u!r}; expected one of {list(UNITS)} or a number")
+        raise TrialLogError(
+            f"{where}: unknown unit {u!r}; expected one of {list(UNITS)} or a number"
+        )
     return UNITS[u]
 
 
@@ -128,8 +138,8 @@ class Mapping:
                              _unit(f"{where}.f_unit", a.get("f_unit", 1.0))))  # fmt: skip
         fs = d.get("fs")
         if fs is not None and (
-            isinstance(fs, bool) or not isinstance(fs, numbers.Real) or not fs > 0
-            or not math.isfinite(fs)
+            isinstance(fs, bool) or not isinstance(fs, numbers.Real)
+            or not (math.isfinite(float(fs)) and float(fs) > 0)
         ):  # fmt: skip
             raise TrialLogError(f"{source}: fs: expected a sample rate > 0 in Hz, got {fs!r}")
         time = d.get("time")
@@ -147,28 +157,31 @@ class Mapping:
                 f"{source}: no mapping given and no columns r_<axis> found (columns: "
                 f"{columns[:12]})"
             )
-        axes = {
-            a: {k: f"{k}_{a}" for k in SIGNALS if f"{k}_{a}" in columns} for a in names
-        }
+        axes = {a: {k: f"{k}_{a}" for k in SIGNALS if f"{k}_{a}" in columns} for a in names}
         return cls.from_dict(
             {"axes": axes, **({"time": "t"} if "t" in columns else {})}, f"{source} (default)"
         )
 
 
-def read_mapping(path: str | os.PathLike[str]) -> Mapping:
-    """A :class:`Mapping` from a TOML file."""
-    try:
+def read_toml(path: str | os.PathLike[str], what: str = "file") -> dict[str, Any]:
+    """A TOML file as plain data; TrialLogError naming ``what`` and the file otherwise."""
+    if sys.version_info >= (3, 11):
         import tomllib
-    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-        import tomli as tomllib  # type: ignore[no-redef]
+    else:  # pragma: no cover
+        import tomli as tomllib
     p = Path(path)
     try:
-        d = tomllib.loads(p.read_text(encoding="utf-8"))
+        d: dict[str, Any] = tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise TrialLogError(f"{p}: no such file") from None
+        raise TrialLogError(f"{what} {p}: no such file") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise TrialLogError(f"{p}: not valid TOML ({exc})") from None
-    return Mapping.from_dict(d, str(p))
+        raise TrialLogError(f"{what} {p}: not valid TOML ({exc})") from None
+    return d
+
+
+def read_mapping(path: str | os.PathLike[str]) -> Mapping:
+    """A :class:`Mapping` from a TOML file."""
+    return Mapping.from_dict(read_toml(path, "mapping"), str(path))
 
 
 @dataclass(frozen=True)
@@ -200,7 +213,9 @@ class TrialLog:
 def _kind(p: Path, fmt: str | None) -> str:
     if fmt is not None:
         if fmt not in set(SUFFIXES.values()):
-            raise TrialLogError(f"format: expected one of {sorted(set(SUFFIXES.values()))}, got {fmt!r}")
+            raise TrialLogError(
+                f"format: expected one of {sorted(set(SUFFIXES.values()))}, got {fmt!r}"
+            )
         return fmt
     k = SUFFIXES.get(p.suffix.lower())
     if k is None:
@@ -271,7 +286,7 @@ def _is_float(v: str) -> bool:
 
 def _read_hdf5(p: Path) -> dict[str, Any]:
     try:
-        import h5py
+        import h5py  # type: ignore[import-untyped]
     except ModuleNotFoundError:
         raise TrialLogError(
             f"{p}: HDF5 / MATLAB v7.3 files need h5py (pip install milc-ilc[hdf5])"
@@ -301,7 +316,9 @@ def _column(p: Path, cols: dict[str, Any], name: str, n: int | None) -> NDArray[
         raise TrialLogError(f"{p}: column {name!r} has {a.shape[0]} samples, expected {n}")
     bad = np.flatnonzero(~np.isfinite(a))
     if bad.size:
-        raise TrialLogError(f"{p}: column {name!r}, sample {int(bad[0])}: {a[bad[0]]} is not finite")
+        raise TrialLogError(
+            f"{p}: column {name!r}, sample {int(bad[0])}: {a[bad[0]]} is not finite"
+        )
     return a
 
 
@@ -478,7 +495,9 @@ def write_feedforward(
         raise ValueError(f"names: expected {a.shape[1]} names, got {len(nm)}")
     kind = format or {".csv": "csv", ".mat": "mat", ".npz": "npz"}.get(p.suffix.lower())
     if kind not in ("csv", "mat", "npz"):
-        raise ValueError(f"path: unknown feedforward format {p.suffix!r}; expected .csv, .mat, .npz")
+        raise ValueError(
+            f"path: unknown feedforward format {p.suffix!r}; expected .csv, .mat, .npz"
+        )
     buf = _io.BytesIO()
     t = np.arange(a.shape[0]) / float(fs)
     if kind == "csv":
@@ -486,7 +505,8 @@ def write_feedforward(
         lines += [",".join(repr(float(v)) for v in (t[k], *a[k])) for k in range(a.shape[0])]
         data = ("\n".join(lines) + "\n").encode()
     elif kind == "npz":
-        np.savez(buf, fs=np.float64(fs), **{k: a[:, j] for j, k in enumerate(nm)})
+        cols: dict[str, Any] = {k: a[:, j] for j, k in enumerate(nm)}
+        np.savez(buf, fs=np.float64(fs), **cols)
         data = buf.getvalue()
     else:
         from scipy.io import savemat
