@@ -185,7 +185,7 @@ class Guards:
                 t, ch = (int(v) for v in np.argwhere(over)[0])
                 worst = float(np.max(np.abs(sig[:, ch])))
                 return (
-                    f"{what}: f channel {ch} ({rows[ch]}) exceeds {lim_a[ch]:g}{unit} from "
+                    f"{what}: f channel {ch} ({rows[ch]}) exceeds {lim_a[ch]:g}{unit} at "
                     f"sample {t} (peak {worst:.4g}{unit})"
                 )
         return None
@@ -768,7 +768,9 @@ class Campaign:
             improved = best_norm is None or norm < best_norm * (1 - g.min_improvement)
             if best_norm is None or norm < best_norm:
                 s.best = k
-            s.stall = 0 if improved else s.stall + 1
+            # only a trial run with a freshly learnt θ can show progress or the lack of it
+            learnt = bool(s.history) and s.history[-1].action == "learn"
+            s.stall = 0 if improved else s.stall + int(learnt)
             tol = g.tolerance
             within = tol is not None and all(
                 m <= t for m, t in zip(max_error, np.broadcast_to(tol, (e.shape[1],)), strict=True)
@@ -809,7 +811,7 @@ class Campaign:
         if action != "refuse":
             limit = g.check(psi_next.feedforward(new), s.fs, s.spec.rows)
             if limit is not None:
-                reasons.append(limit)
+                reasons = [x for x in reasons if not x.startswith("step ")] + [limit]
                 action = "refuse"
         if action == "refuse":
             new = theta

@@ -41,6 +41,7 @@ from ._store import write_atomic
 from .reference import Reference
 
 __all__ = [
+    "Axis",
     "Mapping",
     "TrialLog",
     "TrialLogError",
