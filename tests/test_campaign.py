@@ -14,6 +14,8 @@ import zipfile
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import milc
 from dense import basis_update, lift, toeplitz_dense, weight_matrix
@@ -141,6 +143,21 @@ def test_nonfinite_trial_is_refused_and_recorded(tmp_path):
     assert milc.Campaign.open(c.path).history[-1].action == "refuse"
 
 
+def test_a_trial_run_with_another_feedforward_is_refused(tmp_path):
+    c, plant = _new(tmp_path)
+    plant.noise = 1e-5
+    r = _ref()
+    c.learn(plant.error(r, c.feedforward(r)), r)
+    f = c.feedforward(r)
+    stale = np.zeros_like(f)  # the machine ran the previous (zero) feedforward file
+    trial = type("Log", (), {"e": plant.error(r, stale), "f": stale, "reference": r})()
+    d = c.learn(trial)
+    assert d.refused and d.reasons[0].startswith("applied: the trial's f channel 0 (x)")
+    assert d.theta_after == d.theta_before
+    trial.f, trial.e = f * (1 + 1e-9), plant.error(r, f)  # logged with rounding: accepted
+    assert c.learn(trial).action == "learn"
+
+
 def test_amplitude_and_slew_limits_refuse_the_step(tmp_path):
     c, plant = _new(tmp_path, guards={"amplitude": [1e3, 1e-6]})
     r = _ref()
@@ -247,6 +264,51 @@ def test_truncated_and_bit_flipped_files_give_a_clear_error(tmp_path):
             assert milc.Campaign.open(bad).history == c.history
     with pytest.raises(milc.CampaignFileError, match="no such file"):
         milc.Campaign.open(tmp_path / "missing.milc")
+
+
+def test_a_failed_write_changes_nothing(tmp_path, monkeypatch):
+    c, plant = _new(tmp_path)
+    r = _ref()
+    before = c.path.read_bytes()
+
+    def full_disk(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(milc._campaign, "write_store", full_disk)
+    with pytest.raises(OSError, match="No space"):
+        c.learn(plant.error(r, c.feedforward(r)), r)
+    assert c.history == () and c.path.read_bytes() == before
+
+
+@settings(max_examples=30, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])  # fmt: skip
+@given(data=st.data())
+def test_campaign_reader_fuzzed(tmp_path, data):
+    """Any cut, flip or splice of a campaign file: the campaign, or a CampaignFileError."""
+    path = tmp_path / "f.milc"
+    if not _FUZZ_SOURCE:
+        c, plant = _new(tmp_path, "src.milc")
+        c.learn(plant.error(_ref(), c.feedforward(_ref())), _ref())
+        _FUZZ_SOURCE.append((c.path.read_bytes(), c.history))
+    raw, history = _FUZZ_SOURCE[0]
+    k = data.draw(st.integers(0, len(raw) - 1))
+    how = data.draw(st.sampled_from(["cut", "flip", "splice"]))
+    if how == "cut":
+        mutated = raw[:k]
+    elif how == "flip":
+        mutated = raw[:k] + bytes([raw[k] ^ (1 << data.draw(st.integers(0, 7)))]) + raw[k + 1 :]
+    else:
+        mutated = raw[:k] + data.draw(st.binary(min_size=1, max_size=30)) + raw[k:]
+    path.write_bytes(mutated)
+    try:
+        opened = milc.Campaign.open(path)
+    except milc.CampaignFileError as exc:
+        assert str(path) in str(exc)
+    else:
+        assert opened.history == history
+
+
+_FUZZ_SOURCE: list[tuple[bytes, tuple[milc.Decision, ...]]] = []
 
 
 def _write_schema_1(path, markov, spec, names, thetas, history):

@@ -94,6 +94,11 @@ class Guards:
         best by less than ``min_improvement`` (relative); default 3. None: never.
     min_improvement : float
         Relative improvement of ``‖e‖_We`` that counts as progress (default 0.02).
+    applied : float or None
+        When the trial reports the feedforward it applied (``trial.f``), refuse the trial if
+        that differs from the campaign's ``Ψ(r)θ`` by more than this fraction of the
+        channel's peak (default 1e-6): the trial did not run with the campaign's θ (a stale
+        or wrong feedforward file). None: no check.
 
     Notes
     -----
@@ -118,6 +123,7 @@ class Guards:
     tolerance: tuple[float, ...] | None = None
     patience: int | None = 3
     min_improvement: float = 0.02
+    applied: float | None = 1e-6
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "amplitude", _limits("amplitude", self.amplitude))
@@ -147,6 +153,7 @@ class Guards:
         if isinstance(mi, bool) or not isinstance(mi, numbers.Real) or not 0 <= mi < 1:
             raise ValueError(f"min_improvement: expected a number in [0, 1), got {mi!r}")
         object.__setattr__(self, "min_improvement", float(mi))
+        object.__setattr__(self, "applied", _opt_positive("applied", self.applied))
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data for JSON or TOML."""
@@ -161,7 +168,8 @@ class Guards:
         extra = sorted(set(d) - known)
         if extra:
             raise ValueError(f"guards: unknown settings {extra}; known are {sorted(known)}")
-        off = {"amplitude", "slew", "predicted_growth", "growth", "tolerance", "patience"}
+        off = {"amplitude", "slew", "predicted_growth", "growth", "tolerance", "patience",
+               "applied"}  # fmt: skip
         kw: dict[str, Any] = {k: (None if v is False and k in off else v) for k, v in d.items()}
         return cls(**kw)
 
@@ -361,7 +369,8 @@ class Campaign:
     (1 until a measured-growth rollback halves it, see :class:`Guards`). A trial with
     non-finite errors, a step the model predicts to make the error grow, or a θ whose
     feedforward on the next reference breaks a limit is refused: θ stays, the decision is
-    recorded, and no feedforward may be written.
+    recorded, and no feedforward may be written. A trial whose logged feedforward is not the
+    campaign's Ψθ is refused too: it did not run with the campaign's θ.
 
     Examples
     --------
@@ -646,9 +655,10 @@ class Campaign:
             self._s, self._digest = state, digest
             self._learner = keep if same_model else None
 
-    def _save(self) -> None:
+    def _save(self, state: _State) -> None:
         remove_stale_temporaries(self._path)
-        self._digest = write_store(self._path, *_dump(self._s))
+        self._digest = write_store(self._path, *_dump(state))
+        self._s = state
 
     def _norm(self, e: NDArray[np.float64]) -> float:
         w = self._s.weights["We"]
@@ -689,7 +699,8 @@ class Campaign:
 
         Notes
         -----
-        The policy, in order: a non-finite error refuses; on a new task frozen learning
+        The policy, in order: a non-finite error, or an applied feedforward ``trial.f``
+        that is not the campaign's Ψθ (``guards.applied``), refuses; on a new task frozen learning
         resumes and the best trial is forgotten; a measured ``‖e‖_We`` beyond
         ``guards.growth`` times the best rolls θ back to the best trial's and multiplies the
         step factor by ``guards.shrink``; within ``guards.tolerance``, or after
@@ -702,11 +713,13 @@ class Campaign:
         nxt = ref if next_reference is None else next_reference
         psi = self.basis(ref)
         psi_next = self.basis(nxt) if nxt is not ref else psi
+        f_applied = getattr(trial, "f", None)
         with file_lock(self._path, self._lock_timeout):
             self._sync()
-            d = self._decide(e, ref, psi, psi_next)
-            self._s.history.append(d)
-            self._save()
+            work = replace(self._s, history=list(self._s.history))
+            d = self._decide(work, e, f_applied, ref, psi, psi_next)
+            work.history.append(d)
+            self._save(work)  # the object's state advances only once the file has
         return d
 
     def _trial(self, trial: Any, reference: Reference | None) -> tuple[Any, Reference]:
@@ -726,11 +739,18 @@ class Campaign:
         return e, reference
 
     def _decide(
-        self, e: NDArray[np.float64], ref: Reference, psi: Basis, psi_next: Basis
+        self,
+        s: _State,
+        e: NDArray[np.float64],
+        f_applied: Any,
+        ref: Reference,
+        psi: Basis,
+        psi_next: Basis,
     ) -> Decision:
-        s, g = self._s, self._s.guards
+        """The decision on one trial; updates the policy state of ``s`` (a working copy)."""
+        g = s.guards
         k = len(s.history)
-        theta = self._thetas()[-1]
+        theta = np.array(s.history[-1].theta_after) if s.history else s.theta0
         base: dict[str, Any] = {"trial": k, "theta_before": _tuple(theta), "time": _now()}
         bad = np.argwhere(~np.isfinite(e))
         if bad.size:
@@ -738,6 +758,11 @@ class Campaign:
             why = f"finite: e channel {ch}, sample {t} is {e[t, ch]}: the trial is not used"
             return Decision(action="refuse", reasons=(why,), theta_after=_tuple(theta),
                             step=s.step, **base)  # fmt: skip
+        if f_applied is not None and g.applied is not None:
+            why = _applied_mismatch(psi.feedforward(theta), f_applied, g.applied, s.spec.rows)
+            if why is not None:
+                return Decision(action="refuse", reasons=(why,), theta_after=_tuple(theta),
+                                step=s.step, **base)  # fmt: skip
         task = _task_digest(ref)
         base["task"] = task
         max_error = _tuple(np.max(np.abs(e), axis=0))
@@ -829,7 +854,7 @@ class Campaign:
         """
         with file_lock(self._path, self._lock_timeout):
             self._sync()
-            s = self._s
+            s = replace(self._s, history=list(self._s.history))
             if k is None:
                 k = s.best if s.best is not None else -1
             if isinstance(k, bool) or not isinstance(k, numbers.Integral):
@@ -837,7 +862,7 @@ class Campaign:
             if not -1 <= k < len(s.history):
                 raise ValueError(f"k: expected a trial in [0, {len(s.history) - 1}], got {k}")
             target = s.theta0 if k == -1 else np.array(s.history[int(k)].theta_before)
-            theta = self._thetas()[-1]
+            theta = np.array(s.history[-1].theta_after) if s.history else s.theta0
             where = "θ_0" if k == -1 else f"trial {k}'s θ"
             d = Decision(
                 trial=len(s.history), action="restore", reasons=(f"rollback: {where} restored",),
@@ -847,7 +872,7 @@ class Campaign:
             s.history.append(d)
             s.frozen = False
             s.stall = 0
-            self._save()
+            self._save(s)
         return d
 
     def with_guards(self, guards: Guards) -> None:
@@ -856,8 +881,7 @@ class Campaign:
             raise TypeError(f"guards: expected a milc.Guards, got {type(guards).__name__}")
         with file_lock(self._path, self._lock_timeout):
             self._sync()
-            self._s.guards = replace(guards)
-            self._save()
+            self._save(replace(self._s, guards=guards))
 
     def summary(self) -> str:
         """A text table of the decisions: trial, action, max |e| per axis, ‖e‖_We, reasons."""
@@ -875,6 +899,27 @@ class Campaign:
     def __repr__(self) -> str:
         return (f"Campaign({str(self._path)!r}, trials={len(self._s.history)}, "
                 f"ntheta={len(self.names)})")  # fmt: skip
+
+
+def _applied_mismatch(
+    issued: NDArray[np.float64], applied: Any, rtol: float, rows: Sequence[str]
+) -> str | None:
+    """Why the feedforward a trial applied is not the one the campaign issued, or None."""
+    f = as_float_array("trial.f", applied)
+    if f.shape != issued.shape:
+        return f"applied: the trial's f has shape {f.shape}, the campaign's Ψθ {issued.shape}"
+    diff = np.abs(f - issued)
+    scale = np.maximum(np.max(np.abs(f), axis=0), np.max(np.abs(issued), axis=0))
+    over = diff > rtol * scale
+    over |= ~np.isfinite(diff)
+    if not over.any():
+        return None
+    t, ch = (int(v) for v in np.argwhere(over)[0])
+    return (
+        f"applied: the trial's f channel {ch} ({rows[ch]}) differs from the campaign's Ψθ at "
+        f"sample {t} ({f[t, ch]:.6g} against {issued[t, ch]:.6g}): the trial did not run with "
+        "the campaign's θ, so it is not used"
+    )
 
 
 def _align(theta: Any, names: Sequence[str], what: str) -> NDArray[np.float64]:
