@@ -759,9 +759,9 @@ class Campaign:
             return Decision(action="refuse", reasons=(why,), theta_after=_tuple(theta),
                             step=s.step, **base)  # fmt: skip
         if f_applied is not None and g.applied is not None:
-            why = _applied_mismatch(psi.feedforward(theta), f_applied, g.applied, s.spec.rows)
-            if why is not None:
-                return Decision(action="refuse", reasons=(why,), theta_after=_tuple(theta),
+            stale = _applied_mismatch(psi.feedforward(theta), f_applied, g.applied, s.spec.rows)
+            if stale is not None:
+                return Decision(action="refuse", reasons=(stale,), theta_after=_tuple(theta),
                                 step=s.step, **base)  # fmt: skip
         task = _task_digest(ref)
         base["task"] = task
