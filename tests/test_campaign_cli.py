@@ -137,3 +137,22 @@ def test_cli_predicted_divergence_refuses(files):
                                str(files / "ff.csv")])  # fmt: skip
     assert res.exit_code == 3 and "predicted growth" in res.output
     assert not (files / "ff.csv").exists()
+
+
+def test_cli_next_reference_gets_the_feedforward_of_the_next_task(files):
+    runner = CliRunner()
+    state = _init(runner, files)
+    wb = W.WireBonder(fidelity="realistic")
+    _log(files / "t0.csv", wb.run(_task(wb), np.zeros((N, 3)), trial=0))
+    nxt = _task(wb, 1.2)
+    np.savetxt(files / "next.csv", np.c_[np.arange(N) / wb.fs, nxt.pos], delimiter=",",
+               header="t,r_x,r_y,r_z", comments="", fmt="%.17g")  # fmt: skip
+    res = runner.invoke(main, ["campaign", "learn", str(state), str(files / "t0.csv"),
+                               "--next-reference", str(files / "next.csv"),
+                               "--out", str(files / "ff.npz")])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    c = milc.Campaign.open(state)
+    want = c.feedforward(R.Reference.from_samples(nxt.pos, wb.fs))
+    with np.load(files / "ff.npz") as z:
+        np.testing.assert_array_equal(np.c_[z["fx"], z["fy"], z["fz"]], want)
+        assert float(z["fs"]) == wb.fs

@@ -884,7 +884,7 @@ class Campaign:
             self._save(replace(self._s, guards=guards))
 
     def summary(self) -> str:
-        """A text table of the decisions: trial, action, max |e| per axis, ‖e‖_We, reasons."""
+        """A text table of the decisions: trial, action, max ``|e|`` per axis, ‖e‖_We, reasons."""
         lines = [f"campaign {self._path} ({len(self._s.history)} decisions, "
                  f"basis {self._s.preset or 'custom'}, step {self._s.step:g}"
                  + (", frozen" if self._s.frozen else "") + ")"]  # fmt: skip

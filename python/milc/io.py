@@ -420,12 +420,14 @@ def read_trial(
                     f"{m.source}: axes.{a.name}: give the output column 'y' or the error 'e'"
                 )
     r, e, y, f = [], [], [], []
-    has_y = all(a.y is not None for a in m.axes)
-    has_f = all(a.f is not None for a in m.axes)
+    has_y = output and all(a.y is not None for a in m.axes)
+    has_f = output and all(a.f is not None for a in m.axes)
     for a in m.axes:
         assert a.r is not None
         ra = _column(p, cols, a.r, n) * a.scale
         r.append(ra)
+        if not output:  # a setpoint alone: the other columns need not be there
+            continue
         ya = None if a.y is None else _column(p, cols, a.y, n) * a.scale
         if ya is not None:
             y.append(ya)
