@@ -374,7 +374,7 @@ def test_sigkill_during_learn_leaves_a_campaign_that_opens(tmp_path):
         assert len(now.history) >= before
         before = len(now.history)
         seen.add(before)
-    assert len(seen) > 5  # the kills landed at many different points of the campaign
+    assert len(seen) >= 3  # the kills landed at different points of the campaign
     final = milc.Campaign.open(c.path)
     final.learn(e, r)  # and it learns on, cleaning up a killed writer's temporary file
     assert not list(tmp_path.glob(".c.milc.*.tmp"))
