@@ -1,0 +1,70 @@
+"""What a learning campaign costs per trial on top of the learning law.
+
+Run: python benches/bench_campaign.py
+
+Ψ3 on the realistic virtual wire bonder at N = 3000: the in-memory ``BasisILC.update`` alone,
+``Campaign.learn`` (reload check, guards, forecast, the file written atomically with fsync,
+under the lock), ``Campaign.open``, and ``milc campaign learn`` as a fresh process reading a CSV
+log and writing the CSV feedforward (interpreter start and imports included). Best of 5.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import milc
+from milc import reference as R
+from milc import wirebonder as W
+
+N = 3000
+WE, WF = 1 / np.array([7e-5, 6e-5, 1e-4]) ** 2, 4e-4 / np.array([57.0, 27.0, 0.3]) ** 2
+
+
+def best(fn, repeat: int = 5) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main() -> None:
+    wb = W.WireBonder(fidelity="realistic")
+    r = R.point_to_point([3e-3, 4e-3, -2e-3], [0.03, 0.035, 0.012], [0.02, 0.03, 0.05], N,
+                         wb.fs, initial=[0, 0, wb.equilibrium_z()])  # fmt: skip
+    ref = R.Reference.from_samples(r.pos, wb.fs)
+    J = wb.process_sensitivity(N).block_diagonal()
+    off = {"growth": None, "patience": None, "predicted_growth": None, "applied": None}
+    work = Path(tempfile.mkdtemp())
+    c = milc.Campaign.create(work / "s.milc", J, {"preset": "psi3", "shift": 1.2}, fs=wb.fs,
+                             We=WE, Wf=WF, guards=off)  # fmt: skip
+    trial = wb.run(r, c.feedforward(ref))
+    psi = c.basis(ref)
+    c.learner.update(np.zeros(psi.ntheta), trial.e, psi)  # JΨ cached, as in a campaign
+    t_update = best(lambda: c.learner.update(np.zeros(psi.ntheta), trial.e, psi))
+    t_learn = best(lambda: c.learn(trial.e, ref))
+    t_open = best(lambda: milc.Campaign.open(c.path))
+    np.savetxt(work / "t.csv", np.c_[trial.t, trial.r, trial.y], delimiter=",", comments="",
+               header="t,r_x,r_y,r_z,y_x,y_y,y_z", fmt="%.17g")  # fmt: skip
+    cmd = [sys.executable, "-m", "milc.cli", "campaign", "learn", str(work / "s.milc"),
+           str(work / "t.csv"), "--out", str(work / "ff.csv")]  # fmt: skip
+    t_cli = best(lambda: subprocess.run(cmd, check=True, capture_output=True), repeat=3)
+    size = os.path.getsize(c.path)
+    trials = len(milc.Campaign.open(c.path).history)
+    print(f"N = {N}, Ψ3 (12 θ), {trials} decisions in the file at the end ({size / 1e3:.0f} kB)")
+    print(f"BasisILC.update (JΨ cached)        {t_update * 1e3:8.2f} ms")
+    print(f"Campaign.learn (guards, fsync'd)   {t_learn * 1e3:8.2f} ms")
+    print(f"Campaign.open                      {t_open * 1e3:8.2f} ms")
+    print(f"milc campaign learn (new process)  {t_cli * 1e3:8.0f} ms")
+
+
+if __name__ == "__main__":
+    main()
