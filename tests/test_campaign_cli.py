@@ -156,3 +156,20 @@ def test_cli_next_reference_gets_the_feedforward_of_the_next_task(files):
     with np.load(files / "ff.npz") as z:
         np.testing.assert_array_equal(np.c_[z["fx"], z["fy"], z["fz"]], want)
         assert float(z["fs"]) == wb.fs
+
+
+def test_cli_init_from_an_frf_keeps_it(files):
+    runner = CliRunner()
+    wb = W.WireBonder()
+    h = wb.process_sensitivity(N).block_diagonal().markov
+    freqs = np.fft.rfftfreq(2 * N, 1 / wb.fs)
+    H = np.fft.rfft(h, 2 * N, axis=2)  # the FRF of the loop, on a fine grid
+    np.savez(files / "frf.npz", freqs=freqs, H=H, fs=wb.fs, n=N)
+    args = ["--model", str(files / "frf.npz"), "--basis", str(files / "basis.toml")]
+    res = runner.invoke(main, ["campaign", "init", str(files / "f.milc"), *args])
+    assert res.exit_code == 0, res.output
+    c = milc.Campaign.open(files / "f.milc")
+    want = milc.BlockToeplitz.from_frf(freqs, H, N, wb.fs)
+    np.testing.assert_array_equal(c.model.markov, want.markov)
+    assert c.model.start == want.start and c.frf is not None
+    np.testing.assert_array_equal(c.frf[1], H)

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from ._basis import Basis
 from ._builder import BasisSpec
@@ -323,6 +323,7 @@ class _State:
     stall: int = 0
     created: str = ""
     units: dict[str, Any] = field(default_factory=dict)
+    frf: tuple[NDArray[np.float64], NDArray[np.complex128]] | None = None
 
 
 def _migrate_1(m: dict[str, Any]) -> dict[str, Any]:
@@ -356,10 +357,11 @@ class Campaign:
     File format (schema 2): a zip archive holding ``manifest.json`` and ``.npy`` arrays
     (``markov``: the Markov parameters (ny, nu, L) of J, IV.1–IV.2; ``We``, ``Wf``,
     ``Wdf``: the weights of II.4; ``theta``: θ_0 then the θ after each decision, one row
-    each). The manifest holds ``format`` (``"milc-campaign"``), ``schema``, the model's
-    ``n``, ``start``, ``fs``, the basis (its :class:`BasisSpec` as plain data and the
-    preset's name), θ's names, the guards, the policy state (step factor, frozen, task,
-    best trial), every decision (:class:`Decision`) and the SHA-256 of each array and of
+    each; ``frf_freqs``, ``frf_H``: the FRF the model came from, when given). The manifest
+    holds ``format`` (``"milc-campaign"``), ``schema``, the model's ``n``, ``start``,
+    ``fs``, the basis (its :class:`BasisSpec` as plain data and the preset's name), θ's
+    names, the guards, the policy state (step factor, frozen, task, best trial), every
+    decision (:class:`Decision`) and the SHA-256 of each array and of
     itself. Why this format: it needs nothing beyond the standard library and NumPy to write
     and read (``unzip`` and any JSON and ``.npy`` reader open it without milc), it is one
     file that renames atomically, and the checksums catch truncation and bit flips. Older
@@ -415,6 +417,7 @@ class Campaign:
         unexcited: Literal["freeze", "raise"] = "freeze",
         rtol: float = 1e-8,
         units: Mapping[str, Any] | None = None,
+        frf: tuple[ArrayLike, ArrayLike] | None = None,
         overwrite: bool = False,
     ) -> Campaign:
         """Start a campaign in the file ``path``.
@@ -438,6 +441,9 @@ class Campaign:
             θ of the first trial (default zeros: feedback only).
         unexcited, rtol
             As in :class:`BasisILC`.
+        frf : (freqs, H), optional
+            The measured FRF the model came from (freqs in Hz, complex H (ny, nu, F)), kept
+            in the file beside the Markov parameters.
         units : mapping, optional
             Free-form unit notes stored with the campaign (e.g. ``{"y": "m", "f": "N"}``).
         overwrite : bool
@@ -477,7 +483,7 @@ class Campaign:
                      "Wdf": np.array(learner.Wdf)},
             unexcited=unexcited, rtol=float(rtol), spec=spec, preset=preset, guards=g,
             theta0=np.array(th0, dtype=np.float64), created=_now(),
-            units=dict(units or {}),
+            units=dict(units or {}), frf=_frf(frf),
         )  # fmt: skip
         with file_lock(p, 10.0):
             if p.exists() and not overwrite:
@@ -568,6 +574,11 @@ class Campaign:
     def model(self) -> BlockToeplitz:
         """The model J."""
         return self.learner.J
+
+    @property
+    def frf(self) -> tuple[NDArray[np.float64], NDArray[np.complex128]] | None:
+        """The measured FRF ``(freqs, H)`` the model came from, when the campaign keeps one."""
+        return self._s.frf
 
     @property
     def learner(self) -> BasisILC:
@@ -922,6 +933,17 @@ def _applied_mismatch(
     )
 
 
+def _frf(frf: Any) -> tuple[NDArray[np.float64], NDArray[np.complex128]] | None:
+    if frf is None:
+        return None
+    freqs, H = frf
+    f = np.array(as_float_array("frf freqs", freqs), dtype=np.float64)
+    h = np.array(H, dtype=np.complex128)
+    if f.ndim != 1 or h.ndim != 3 or h.shape[2] != f.shape[0]:
+        raise ValueError(f"frf: expected freqs (F,) and H (ny, nu, F), got {f.shape}, {h.shape}")
+    return f, h
+
+
 def _align(theta: Any, names: Sequence[str], what: str) -> NDArray[np.float64]:
     from ._theta import align
 
@@ -935,7 +957,8 @@ def _dump(s: _State) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
         "schema": SCHEMA,
         "milc_version": __version__,
         "created": s.created,
-        "model": {"kind": "markov", "n": s.n, "start": s.start, "fs": s.fs},
+        "model": {"kind": "markov" if s.frf is None else "frf", "n": s.n, "start": s.start,
+                  "fs": s.fs},
         "learner": {"unexcited": s.unexcited, "rtol": s.rtol},
         "basis": {"preset": s.preset, "spec": s.spec.to_dict()},
         "names": list(s.spec.names),
@@ -945,7 +968,9 @@ def _dump(s: _State) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
                    "stall": s.stall},
         "history": [d.to_dict() for d in s.history],
     }  # fmt: skip
-    arrays = {"markov": s.markov, "theta": thetas, **s.weights}
+    arrays: dict[str, NDArray[Any]] = {"markov": s.markov, "theta": thetas, **s.weights}
+    if s.frf is not None:
+        arrays["frf_freqs"], arrays["frf_H"] = s.frf
     return manifest, arrays
 
 
@@ -979,6 +1004,7 @@ def _load(p: Path) -> tuple[_State, str]:
             step=float(pol["step"]), frozen=bool(pol["frozen"]), task=pol["task"],
             best=pol["best"], stall=int(pol["stall"]), created=str(m.get("created", "")),
             units=dict(m.get("units", {})),
+            frf=(arrays["frf_freqs"], arrays["frf_H"]) if mod["kind"] == "frf" else None,
         )  # fmt: skip
         thetas = arrays["theta"]
         if thetas.shape != (len(state.history) + 1, state.spec.ntheta):

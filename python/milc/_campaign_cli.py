@@ -37,10 +37,10 @@ def _toml(path: str | None, what: str) -> dict[str, Any]:
         _fail(EXIT_BAD_INPUT, str(exc))
 
 
-def read_model(path: str, n: int | None = None) -> tuple[Any, float]:
+def read_model(path: str, n: int | None = None) -> tuple[Any, float, Any]:
     """The model J and fs from an ``.npz`` of Markov parameters (``markov`` (ny, nu, L),
     ``fs``, optional ``start`` and ``n``) or of an FRF (``freqs`` in Hz, complex ``H``
-    (ny, nu, F), ``fs``, ``n``, optional ``f_max``)."""
+    (ny, nu, F), ``fs``, ``n``, optional ``f_max``); the third item is the FRF or None."""
     from ._operators import BlockToeplitz
 
     p = Path(path)
@@ -59,10 +59,11 @@ def read_model(path: str, n: int | None = None) -> tuple[Any, float]:
             raise ValueError(f"model {p}: give the trial length as 'n' in the file or --n")
         n = int(d["n"])
     if "markov" in d:
-        return BlockToeplitz(d["markov"], n, int(d.get("start", 0))), fs
+        return BlockToeplitz(d["markov"], n, int(d.get("start", 0))), fs, None
     if "freqs" in d and "H" in d:
         f_max = float(d["f_max"]) if "f_max" in d else None
-        return BlockToeplitz.from_frf(d["freqs"], d["H"], n, fs, f_max), fs
+        J = BlockToeplitz.from_frf(d["freqs"], d["H"], n, fs, f_max)
+        return J, fs, (d["freqs"], d["H"])
     raise ValueError(f"model {p}: expected 'markov' or 'freqs' and 'H' (found {sorted(d)})")
 
 
@@ -119,11 +120,12 @@ def init(state: str, model: str, basis: str, config: str | None, n: int | None,
         _fail(EXIT_BAD_INPUT, f"config {config}: unknown keys {extra}")
 
     def run() -> Any:
-        J, fs = read_model(model, n)
+        J, fs, frf = read_model(model, n)
         return Campaign.create(
             state, J, basis_d, fs=fs, We=cfg.get("We", 1.0), Wf=cfg.get("Wf", 0.0),
             Wdf=cfg.get("Wdf", 0.0), guards=cfg.get("guards"), theta0=cfg.get("theta0"),
-            unexcited=cfg.get("unexcited", "freeze"), units=cfg.get("units"), overwrite=force,
+            unexcited=cfg.get("unexcited", "freeze"), units=cfg.get("units"), frf=frf,
+            overwrite=force,
         )  # fmt: skip
 
     c = _guarded(run)
@@ -162,7 +164,11 @@ def init(state: str, model: str, basis: str, config: str | None, n: int | None,
 )
 def learn(state: str, trial_log: str, mapping: str | None, next_reference: str | None,
           out: str, lock_timeout: float) -> None:  # fmt: skip
-    """Learn from TRIAL_LOG and write the next feedforward to --out."""
+    """Learn from TRIAL_LOG and write the next feedforward to --out.
+
+    After a freeze the feedforward is the frozen θ's, after a rollback the best trial's; a
+    refused step writes nothing (exit 3): the machine keeps the feedforward it has.
+    """
     from . import io
     from ._campaign import Campaign, GuardError
 
