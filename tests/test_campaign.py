@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from mutations import mutate
 
 import milc
 from dense import basis_update, lift, toeplitz_dense, weight_matrix
@@ -291,14 +292,7 @@ def test_campaign_reader_fuzzed(tmp_path, data):
         c.learn(plant.error(_ref(), c.feedforward(_ref())), _ref())
         _FUZZ_SOURCE.append((c.path.read_bytes(), c.history))
     raw, history = _FUZZ_SOURCE[0]
-    k = data.draw(st.integers(0, len(raw) - 1))
-    how = data.draw(st.sampled_from(["cut", "flip", "splice"]))
-    if how == "cut":
-        mutated = raw[:k]
-    elif how == "flip":
-        mutated = raw[:k] + bytes([raw[k] ^ (1 << data.draw(st.integers(0, 7)))]) + raw[k + 1 :]
-    else:
-        mutated = raw[:k] + data.draw(st.binary(min_size=1, max_size=30)) + raw[k:]
+    mutated = mutate(raw, data)
     path.write_bytes(mutated)
     try:
         opened = milc.Campaign.open(path)

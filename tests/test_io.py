@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from mutations import mutate
 
 import milc
 from milc import io as mio
@@ -159,14 +160,7 @@ def test_readers_fuzzed_on_malformed_files(tmp_path, data):
         _SOURCES.extend((p.suffix, p.read_bytes()) for _, p in _writers(src))
     sources = _SOURCES
     suffix, raw = data.draw(st.sampled_from(sources))
-    how = data.draw(st.sampled_from(["cut", "flip", "splice"]))
-    k = data.draw(st.integers(0, max(len(raw) - 1, 0)))
-    if how == "cut":
-        mutated = raw[:k]
-    elif how == "flip":
-        mutated = raw[:k] + bytes([raw[k] ^ (1 << data.draw(st.integers(0, 7)))]) + raw[k + 1 :]
-    else:
-        mutated = raw[:k] + data.draw(st.binary(max_size=40)) + raw[k:]
+    mutated = mutate(raw, data)
     path = tmp_path / f"fuzz{suffix}"
     path.write_bytes(mutated)
     try:
