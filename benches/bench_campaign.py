@@ -14,10 +14,10 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from bench_operators import best_of
 
 import milc
 from milc import reference as R
@@ -25,15 +25,6 @@ from milc import wirebonder as W
 
 N = 3000
 WE, WF = 1 / np.array([7e-5, 6e-5, 1e-4]) ** 2, 4e-4 / np.array([57.0, 27.0, 0.3]) ** 2
-
-
-def best(fn, repeat: int = 5) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main() -> None:
@@ -49,14 +40,14 @@ def main() -> None:
     trial = wb.run(r, c.feedforward(ref))
     psi = c.basis(ref)
     c.learner.update(np.zeros(psi.ntheta), trial.e, psi)  # JΨ cached, as in a campaign
-    t_update = best(lambda: c.learner.update(np.zeros(psi.ntheta), trial.e, psi))
-    t_learn = best(lambda: c.learn(trial.e, ref))
-    t_open = best(lambda: milc.Campaign.open(c.path))
+    t_update = best_of(lambda: c.learner.update(np.zeros(psi.ntheta), trial.e, psi), 5)
+    t_learn = best_of(lambda: c.learn(trial.e, ref), 5)
+    t_open = best_of(lambda: milc.Campaign.open(c.path), 5)
     np.savetxt(work / "t.csv", np.c_[trial.t, trial.r, trial.y], delimiter=",", comments="",
                header="t,r_x,r_y,r_z,y_x,y_y,y_z", fmt="%.17g")  # fmt: skip
     cmd = [sys.executable, "-m", "milc.cli", "campaign", "learn", str(work / "s.milc"),
            str(work / "t.csv"), "--out", str(work / "ff.csv")]  # fmt: skip
-    t_cli = best(lambda: subprocess.run(cmd, check=True, capture_output=True), repeat=3)
+    t_cli = best_of(lambda: subprocess.run(cmd, check=True, capture_output=True), 3)
     size = os.path.getsize(c.path)
     trials = len(milc.Campaign.open(c.path).history)
     print(f"N = {N}, Ψ3 (12 θ), {trials} decisions in the file at the end ({size / 1e3:.0f} kB)")
