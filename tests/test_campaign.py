@@ -10,6 +10,7 @@ import subprocess
 import sys
 import textwrap
 import time
+import warnings
 import zipfile
 
 import numpy as np
@@ -353,7 +354,9 @@ def test_sigkill_during_learn_leaves_a_campaign_that_opens(tmp_path):
     rng = np.random.default_rng(2)
     before = 0
     for _ in range(kills):
-        pid = os.fork()
+        with warnings.catch_warnings():  # Python >= 3.12 warns on fork with threads alive:
+            warnings.simplefilter("ignore", DeprecationWarning)  # the child only learns, then
+            pid = os.fork()  # is killed; a deadlock there would end the same way
         if pid == 0:  # pragma: no cover - the child learns until it is killed
             try:
                 cc = milc.Campaign.open(c.path)
