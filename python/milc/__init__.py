@@ -26,6 +26,7 @@ from ._operators import BlockToeplitz, lift, markov_parameters, unlift
 from ._theta import Theta
 from ._trials import TrialHistory, run_trials
 from .plants import Plant
+from ._rational import Denominator, RationalBasisILC, RationalReport
 
 if TYPE_CHECKING:
     from . import experiments
@@ -37,10 +38,13 @@ __all__ = [
     "BasisSpec",
     "BlockToeplitz",
     "ConvergenceAnalysis",
+    "Denominator",
     "ExcitationError",
     "ExcitationWarning",
     "NormOptimalILC",
     "Plant",
+    "RationalBasisILC",
+    "RationalReport",
     "SimulationError",
     "SolveInfo",
     "Theta",

@@ -247,3 +247,9 @@ class ClosedLoop:
 
     def __repr__(self) -> str:
         return f"ClosedLoop(ny={self._ny}, nu={self._nu}, fs={self._fs:g})"
+
+
+# the two-mass axis builds on ClosedLoop, so it is imported after it
+from ._two_mass import TwoMassAxis, two_mass_axis  # noqa: E402
+
+__all__ += ["TwoMassAxis", "two_mass_axis"]

@@ -1,0 +1,757 @@
+"""Rational basis functions: f = A(θ_a)⁻¹ B(θ_b) r, numerator and denominator both linear in
+their parameters, learnt by an inner iteration per trial (the paper's future-work direction,
+after Bolder & Oomen, IEEE TCST 2015, and van Zundert, Bolder & Oomen, Automatica 2016).
+
+The numerator B(θ_b) r = Ψθ_b is a :class:`milc.Basis` (built with :class:`milc.BasisBuilder`
+on the trial's reference); the denominator A(θ_a) = 1 + Σ_k θ_a,k ξ_k acts on the feedforward
+itself, ξ_k a derivative filter (central differences) of one or more input rows.
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _milc
+from ._basis import Basis
+from ._ilc import BasisILC, ConvergenceAnalysis, _check_J, _weight
+from ._operators import BlockToeplitz
+from ._theta import Theta, align
+from ._validate import as_float_array, as_int, as_names
+
+__all__ = ["Denominator", "RationalBasisILC", "RationalReport"]
+
+Method = Literal["sk", "iv"]
+Unstable = Literal["reflect", "noncausal"]
+METHODS = ("sk", "iv")
+UNSTABLE = ("reflect", "noncausal")
+
+#: Central-difference stencils of the derivative filters ξ, coefficients of x[t + l] for the
+#: lags l = -2 … 2, before the factor fs^order.
+STENCILS: dict[str, tuple[int, tuple[float, ...]]] = {
+    "vel": (1, (0.0, -0.5, 0.0, 0.5, 0.0)),
+    "acc": (2, (0.0, 1.0, -2.0, 1.0, 0.0)),
+    "jerk": (3, (-0.5, 1.0, 0.0, -1.0, 0.5)),
+    "snap": (4, (1.0, -4.0, 6.0, -4.0, 1.0)),
+}
+LAG = 2  # the stencils span the lags -LAG … LAG
+
+
+def _choice(name: str, value: Any, options: Sequence[str]) -> str:
+    if not isinstance(value, str):
+        raise TypeError(f"{name}: expected one of {list(options)}, got {type(value).__name__}")
+    if value not in options:
+        raise ValueError(f"{name}: expected one of {list(options)}, got {value!r}")
+    return value
+
+
+def _real(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name}: expected a float, got {type(value).__name__}")
+    v = float(value)
+    if not np.isfinite(v) or v <= 0:
+        raise ValueError(f"{name}: expected a finite value > 0, got {value!r}")
+    return v
+
+
+class Denominator:
+    """The denominator A(θ_a) = 1 + Σ_k θ_a,k ξ_k of a rational basis, acting on the
+    feedforward f (n, nu).
+
+    Parameters
+    ----------
+    columns : mapping name → {row: order}
+        One θ_a per entry, in θ order; on each named row it multiplies the derivative
+        ``order`` of that row's feedforward, an order of the basis builder's vocabulary:
+        ``"vel"``, ``"acc"``, ``"jerk"`` or ``"snap"`` (d/dt … d⁴/dt⁴).
+    rows : sequence of str
+        Names of the nu input rows (those of the numerator's :class:`milc.BasisBuilder`).
+    fs : float
+        Sample rate in Hz: the derivatives are central differences with step 1/fs.
+
+    Notes
+    -----
+    The derivative filters are central differences (lags −2 … 2, no delay), so per row
+    A is a Laurent polynomial a(q) = Σ_l α_l q^l with a(1) = 1 (the derivatives vanish at
+    DC). Its inverse is applied as the stable filter: the roots of q^LAG a(q) inside the unit
+    circle causally, those outside anti-causally (backwards in time; see
+    :class:`RationalBasisILC`'s ``unstable``), with zero initial and final conditions.
+
+    Examples
+    --------
+    A(θ_a) = 1 + a1·d/dt + a2·d²/dt² on the row ``x``:
+
+    >>> import milc
+    >>> den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=1e3)
+    >>> den
+    Denominator(rows=['x'], columns={'a1': {'x': 'vel'}, 'a2': {'x': 'acc'}}, fs=1000)
+    >>> den.coefficients([0.0, 1e-6])[0]  # α_l of x[t + l], l = -2 … 2
+    array([ 0.   ,  1.   , -1.   ,  1.   ,  0.   ])
+    """
+
+    __slots__ = ("_columns", "_rows", "_fs", "_stencil")
+
+    def __init__(
+        self, columns: Mapping[str, Mapping[str, str]], rows: Sequence[str], fs: float
+    ) -> None:
+        self._rows = as_names("rows", rows)
+        self._fs = _real("fs", fs)
+        if not isinstance(columns, Mapping):
+            raise TypeError(
+                f"columns: expected a mapping name -> {{row: order}}, got {type(columns).__name__}"
+            )
+        names = as_names("columns", list(columns))
+        cols: dict[str, dict[str, str]] = {}
+        # stencil[k, r, :] the coefficients of column k on row r (lags -LAG … LAG)
+        stencil = np.zeros((len(names), len(self._rows), 2 * LAG + 1))
+        for k, name in enumerate(names):
+            terms = columns[name]
+            if not isinstance(terms, Mapping) or not terms:
+                raise ValueError(f"column {name!r}: expected a mapping row -> order, got {terms!r}")
+            cols[name] = {}
+            for row, order in terms.items():
+                if row not in self._rows:
+                    raise ValueError(
+                        f"column {name!r}: unknown row {row!r}; rows are {list(self._rows)}"
+                    )
+                if not isinstance(order, str) or order not in STENCILS:
+                    raise ValueError(
+                        f"column {name!r}, row {row!r}: expected an order of {list(STENCILS)}, "
+                        f"got {order!r}"
+                    )
+                power, coef = STENCILS[order]
+                stencil[k, self._rows.index(row)] = np.asarray(coef) * self._fs**power
+                cols[name][str(row)] = order
+        self._columns = cols
+        self._stencil = stencil
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The θ_a names, in order."""
+        return tuple(self._columns)
+
+    @property
+    def rows(self) -> tuple[str, ...]:
+        """The input rows."""
+        return self._rows
+
+    @property
+    def fs(self) -> float:
+        """Sample rate in Hz."""
+        return self._fs
+
+    @property
+    def columns(self) -> dict[str, dict[str, str]]:
+        """The columns as given: name → {row: order} (a copy)."""
+        return {k: dict(v) for k, v in self._columns.items()}
+
+    def coefficients(self, theta_a: ArrayLike) -> NDArray[np.float64]:
+        """α (nu, 2·LAG + 1): per row the coefficients of x[t + l], l = −LAG … LAG, of
+        a(q) = 1 + Σ_k θ_a,k ξ_k(q)."""
+        th = as_float_array("theta_a", theta_a)
+        if th.shape != (len(self._columns),):
+            raise ValueError(f"theta_a: expected shape ({len(self._columns)},), got {th.shape}")
+        alpha = np.einsum("k,krl->rl", th, self._stencil)
+        alpha[:, LAG] += 1.0
+        return np.asarray(alpha)
+
+    def derivative(self, k: int, f: NDArray[np.float64]) -> NDArray[np.float64]:
+        """ξ_k f: column k's derivative filter on the feedforward f (n, nu) (zero outside the
+        trial)."""
+        return _fir(self._stencil[k], f)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Denominator):
+            return NotImplemented
+        return (self._columns, self._rows, self._fs) == (other._columns, other._rows, other._fs)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Denominator, (self.columns, list(self._rows), self._fs))
+
+    def __repr__(self) -> str:
+        return f"Denominator(rows={list(self._rows)}, columns={self._columns}, fs={self._fs:g})"
+
+
+def _fir(alpha: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """out[t, r] = Σ_l alpha[r, l + LAG] x[t + l, r] (zero outside 0 … n−1); x (n, nu, …)."""
+    n = x.shape[0]
+    pad = np.zeros((n + 2 * LAG, *x.shape[1:]))
+    pad[LAG : LAG + n] = x
+    out = np.zeros_like(x, dtype=np.float64)
+    extra = (slice(None),) + (None,) * (x.ndim - 2)
+    for i in range(2 * LAG + 1):
+        a = alpha[:, i]
+        if np.any(a):
+            out += a[extra] * pad[i : i + n]
+    return out
+
+
+@dataclass(frozen=True)
+class _RowInverse:
+    """The stable inverse of one row's a(q): causal poly (q⁻¹), anti-causal poly (q), gain,
+    and the shift q^s."""
+
+    causal: NDArray[np.float64]
+    anticausal: NDArray[np.float64]
+    gain: float
+    shift: int
+    roots: NDArray[np.complex128]
+
+
+def _row_inverse(alpha: NDArray[np.float64]) -> _RowInverse:
+    """Factor q^LAG a(q) = p·Π(q − z_i) and split the roots at the unit circle (roots with
+    |z| < 1 causal, the others anti-causal)."""
+    poly = alpha[::-1]  # coefficient of z^m is alpha[m], highest first
+    nz = np.flatnonzero(poly)
+    poly = poly[nz[0] :]
+    roots = np.roots(poly) if poly.size > 1 else np.zeros(0, dtype=complex)
+    inside = roots[np.abs(roots) < 1.0]
+    outside = roots[np.abs(roots) >= 1.0]
+    gain = float(np.real(poly[0] * np.prod(-outside)))
+    return _RowInverse(
+        causal=np.real(np.poly(inside)) if inside.size else np.ones(1),
+        anticausal=np.real(np.poly(1.0 / outside)) if outside.size else np.ones(1),
+        gain=gain,
+        shift=LAG - inside.size,
+        roots=roots.astype(np.complex128),
+    )
+
+
+def _apply_inverse(inv: Sequence[_RowInverse], x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A(θ_a)⁻¹ x per row, x (n, nu, …): the stable inverse of each row's filter."""
+    from scipy.signal import lfilter
+
+    n = x.shape[0]
+    out = np.empty_like(x, dtype=np.float64)
+    for r, ri in enumerate(inv):
+        h = x[:, r]
+        if ri.causal.size > 1:
+            h = lfilter([1.0], ri.causal, h, axis=0)
+        if ri.anticausal.size > 1:
+            h = lfilter([1.0], ri.anticausal, h[::-1], axis=0)[::-1]
+        h = h / ri.gain
+        s = ri.shift
+        if s == 0:
+            out[:, r] = h
+        elif s > 0:  # q^s: advance
+            out[: n - s, r] = h[s:]
+            out[n - s :, r] = 0.0
+        else:
+            out[-s:, r] = h[: n + s]
+            out[:-s, r] = 0.0
+    return out
+
+
+def _reflected_alpha(alpha: NDArray[np.float64]) -> tuple[NDArray[np.float64], int]:
+    """The row's coefficients with the roots outside the unit circle reflected inside
+    (z → 1/z̄), scaled to a(1) = 1; and how many roots moved."""
+    poly = alpha[::-1]
+    nz = np.flatnonzero(poly)
+    lead = nz[0]
+    roots = np.roots(poly[lead:])
+    out_mask = np.abs(roots) >= 1.0
+    if not np.any(out_mask):
+        return alpha, 0
+    roots = roots.copy()
+    roots[out_mask] = 1.0 / np.conj(roots[out_mask]) * (1.0 - 1e-9)
+    new = np.real(np.poly(roots))
+    new *= np.sum(alpha) / np.sum(new)
+    full = np.zeros_like(poly)
+    full[lead:] = new
+    return full[::-1], int(np.count_nonzero(out_mask))
+
+
+@dataclass(frozen=True)
+class RationalReport:
+    """What the inner iteration of one :meth:`RationalBasisILC.update` did.
+
+    Attributes
+    ----------
+    method : str
+        ``"sk"`` or ``"iv"``; ``steps_used`` names the method of each inner iteration (an
+        ``"iv"`` update takes an ``"sk"`` step while the instruments vanish, e.g. from θ = 0).
+    iterations : int
+        Inner iterations run (<= ``inner_iterations``).
+    converged : bool
+        Whether the last scaled step was <= ``tol``.
+    steps : tuple of float
+        Scaled step ‖D⁻¹Δθ‖ / ‖D⁻¹θ‖ of each inner iteration (D the column scaling).
+    costs : tuple of float
+        The cost (II.4) of the rational feedforward, at θ_j and after each inner iteration,
+        with the linear error model e(θ) = e_j − J(f(θ) − f_j).
+    steps_used : tuple of str
+        The method of each inner iteration.
+    reflected : int
+        Denominator roots outside the unit circle that were reflected inside (``unstable=
+        "reflect"``), over all inner iterations; 0 with ``"noncausal"``.
+    stabilised : tuple of str
+        One message per inner iteration whose denominator had to be stabilised.
+    poles : tuple of tuple of complex
+        Per row, the roots (z-plane) of q^2·a(q) at the returned θ_a: the poles of the
+        learnt feedforward filter.
+    frozen : tuple of str
+        θ names no inner iteration could move (their regressors vanish on this trial).
+    """
+
+    method: str
+    iterations: int
+    converged: bool
+    steps: tuple[float, ...]
+    costs: tuple[float, ...]
+    steps_used: tuple[str, ...]
+    reflected: int
+    stabilised: tuple[str, ...]
+    poles: tuple[tuple[complex, ...], ...]
+    frozen: tuple[str, ...]
+
+
+class RationalBasisILC:
+    """ILC with rational basis functions, f_j = A(θ_a,j)⁻¹ Ψ θ_b,j.
+
+    The numerator is a basis Ψ on the trial's reference (as in :class:`milc.BasisILC`,
+    (II.7)–(II.9)); the :class:`Denominator` A(θ_a) = 1 + Σ θ_a,k ξ_k filters the
+    feedforward, so f can hold the poles of an inverse plant (a flexible axis'
+    anti-resonance). θ = [θ_b, θ_a]: the numerator's names, then the denominator's.
+
+    Each update minimises the cost (II.4) of the next trial, with the error model of
+    (II.4)–(II.6) ``e(θ) = y − J f(θ)``, ``y = e_j + J f_j``::
+
+        V(θ) = ‖y − J f(θ)‖²_We + ‖f(θ)‖²_Wf + ‖f(θ) − f_j‖²_WΔf
+
+    which is not quadratic in θ_a: an inner iteration linearises it around θ⁽ⁱ⁾ (R = A(θ_a⁽ⁱ⁾)⁻¹,
+    f⁽ⁱ⁾ = RΨθ_b⁽ⁱ⁾, F = [RΨ, −Rξ_k f⁽ⁱ⁾] the Jacobian of f):
+
+    - ``method="sk"`` (Steiglitz–McBride / Sanathanan–Koerner): the denominator fixed at its
+      last value, the error model A(θ_a)-multiplied and prefiltered by R,
+      ε(θ) = R[A(θ_a) y − JΨθ_b] = Ry − Φθ with Φ = [R JΨ, −Rξ_k y], linear in θ; solve
+      ``(ΦᵀWeΦ + Fᵀ(Wf+WΔf)F)θ = ΦᵀWe Ry + …`` (the f-terms with f ≈ f⁽ⁱ⁾ + F(θ − θ⁽ⁱ⁾)).
+      ε equals the error where θ_a is unchanged, so its fixed point has e-independent
+      regressors: it is biased unless the error can vanish.
+    - ``method="iv"`` (instrumental variables): the same Φ, but the normal equations
+      multiplied by the instruments Z = JF (the true gradient of the error) instead of Φ:
+      ``(ZᵀWeΦ + Fᵀ(Wf+WΔf)F)θ = ZᵀWe Ry + …``; at its fixed point ZᵀWe e + … = 0, the
+      gradient of V: the optimal fixed point.
+
+    Parameters
+    ----------
+    J : BlockToeplitz
+        Model of the process sensitivity J0 (IV.1–IV.2), square (ny == nu: the error model
+        commutes A with J, row i of the feedforward driving output i).
+    denominator : Denominator
+        The denominator's filters; its rows are the nu input rows.
+    We, Wf, Wdf : float, (c,) or (n, c)
+        Diagonal weights of (II.4), as in :class:`milc.BasisILC`.
+    method : {"iv", "sk"}
+        The inner iteration (above).
+    inner_iterations : int
+        Maximum inner iterations per update, >= 1 (default 5).
+    tol : float
+        Stop when the scaled step ‖D⁻¹Δθ‖/‖D⁻¹θ‖ <= tol (default 1e-10).
+    unstable : {"reflect", "noncausal"}
+        A denominator with roots outside the unit circle: ``"reflect"`` (default) moves them
+        to 1/z̄ (same magnitude response up to a gain, the filter stays causal) and refits
+        θ_a to the reflected polynomial (when that is outside the span of the denominator's
+        filters, the step towards the new θ_a is shortened until the roots are inside), and
+        says so in the report; ``"noncausal"`` keeps them and applies that factor of A⁻¹
+        backwards in time (stable non-causal inversion: pre-actuation).
+
+    Notes
+    -----
+    Matrix-free: JΨ (nθ_b products) is cached per basis; an ``"sk"`` inner iteration needs no
+    further products with J but the cost's one, an ``"iv"`` one nθ + 1. The inner iterations
+    start at θ_j; a zero θ_b gives zero instruments for θ_a, so ``"iv"`` takes SK steps until
+    they are non-zero. Regressors that vanish on a trial (a row that does not move) keep their
+    θ. Boundary effects: A⁻¹ is applied with zero initial and final conditions, so the
+    linearisations are exact for tasks at rest near both ends of the trial.
+    :meth:`analyze` linearises the (IV) update around θ.
+
+    Examples
+    --------
+    A first-order lag J whose error is that of a known rational feedforward: two updates of
+    five inner iterations recover it.
+
+    >>> import numpy as np, milc
+    >>> r = milc.reference.point_to_point(0.01, 0.1, 0.02, 400, 1000.0)
+    >>> basis = milc.BasisBuilder(r).add("b1", x="acc_x").add("b2", x="jerk_x").build()
+    >>> den = milc.Denominator({"a1": {"x": "vel"}}, rows=["x"], fs=1000.0)
+    >>> J = milc.BlockToeplitz(0.5 ** np.arange(1, 40), 400)
+    >>> learner = milc.RationalBasisILC(J, den, We=1.0, Wf=1e-14)
+    >>> true = np.array([2.0, 0.01, 0.004])
+    >>> e0 = J.apply(learner.feedforward(true, basis))  # the error of trial 0 (f = 0)
+    >>> theta = learner.update(np.zeros(3), e0, basis)
+    >>> e1 = e0 - J.apply(learner.feedforward(theta, basis))
+    >>> theta = learner.update(theta, e1, basis)
+    >>> np.allclose(theta, true, rtol=1e-6), learner.report.method
+    (True, 'iv')
+    """
+
+    __slots__ = (
+        "_J", "_den", "_weights", "_method", "_inner", "_tol", "_unstable", "_cache", "_report",
+    )  # fmt: skip
+
+    def __init__(
+        self,
+        J: BlockToeplitz,
+        denominator: Denominator,
+        We: Any = 1.0,
+        Wf: Any = 0.0,
+        Wdf: Any = 0.0,
+        *,
+        method: Method = "iv",
+        inner_iterations: int = 5,
+        tol: float = 1e-10,
+        unstable: Unstable = "reflect",
+    ) -> None:
+        J = _check_J(J)
+        if not isinstance(denominator, Denominator):
+            raise TypeError(
+                f"denominator: expected a milc.Denominator, got {type(denominator).__name__}"
+            )
+        if len(denominator.rows) != J.nu:
+            raise ValueError(
+                f"denominator: expected {J.nu} rows to match J's inputs, got "
+                f"{len(denominator.rows)} ({list(denominator.rows)})"
+            )
+        self._method = _choice("method", method, METHODS)
+        if J.ny != J.nu:
+            raise ValueError(
+                f"J: expected as many outputs as inputs (the inner iteration filters output i "
+                f"by row i's denominator), got ny = {J.ny}, nu = {J.nu}"
+            )
+        self._unstable = _choice("unstable", unstable, UNSTABLE)
+        self._inner = as_int("inner_iterations", inner_iterations, 1, 10_000)
+        if isinstance(tol, bool) or not isinstance(tol, numbers.Real):
+            raise TypeError(f"tol: expected a float, got {type(tol).__name__}")
+        if not float(tol) >= 0:
+            raise ValueError(f"tol: expected a value >= 0, got {tol!r}")
+        self._tol = float(tol)
+        w = (_weight("We", We), _weight("Wf", Wf), _weight("Wdf", Wdf))
+        full = (
+            _full_weight("We", w[0], J.n, J.ny),
+            _full_weight("Wf", w[1], J.n, J.nu),
+            _full_weight("Wdf", w[2], J.n, J.nu),
+        )
+        self._J = J
+        self._den = denominator
+        self._weights = (w, full)
+        self._cache: tuple[Basis, NDArray[np.float64]] | None = None
+        self._report: RationalReport | None = None
+
+    # -- properties ----------------------------------------------------------------------
+    @property
+    def J(self) -> BlockToeplitz:
+        """The model J."""
+        return self._J
+
+    @property
+    def denominator(self) -> Denominator:
+        """The denominator A(θ_a)."""
+        return self._den
+
+    @property
+    def method(self) -> str:
+        """``"iv"`` or ``"sk"``."""
+        return self._method
+
+    @property
+    def inner_iterations(self) -> int:
+        """Maximum inner iterations per update."""
+        return self._inner
+
+    @property
+    def tol(self) -> float:
+        """Step tolerance of the inner iteration."""
+        return self._tol
+
+    @property
+    def unstable(self) -> str:
+        """``"reflect"`` or ``"noncausal"``."""
+        return self._unstable
+
+    @property
+    def report(self) -> RationalReport | None:
+        """The last update's :class:`RationalReport` (None before the first update)."""
+        return self._report
+
+    # -- the rational feedforward -------------------------------------------------------
+    def names(self, basis: Basis) -> tuple[str, ...]:
+        """θ's names on ``basis``: the numerator's, then the denominator's."""
+        self._check_basis(basis)
+        return basis.names + self._den.names
+
+    def _check_basis(self, basis: Any) -> Basis:
+        if not isinstance(basis, Basis):
+            raise TypeError(f"basis: expected a milc.Basis, got {type(basis).__name__}")
+        if (basis.n, basis.nu) != (self._J.n, self._J.nu):
+            raise ValueError(
+                f"basis: expected (n, nu) = ({self._J.n}, {self._J.nu}) to match J, "
+                f"got ({basis.n}, {basis.nu})"
+            )
+        clash = sorted(set(basis.names) & set(self._den.names))
+        if clash:
+            raise ValueError(f"basis: column names {clash} are also denominator names")
+        return basis
+
+    def _theta(self, theta: Any, basis: Basis) -> tuple[NDArray[np.float64], bool]:
+        th, named = align(theta, self.names(basis))
+        return np.array(th, dtype=np.float64), named
+
+    def _inverse(self, theta_a: NDArray[np.float64]) -> list[_RowInverse]:
+        alpha = self._den.coefficients(theta_a)
+        return [_row_inverse(a) for a in alpha]
+
+    def feedforward(self, theta: Any, basis: Basis) -> NDArray[np.float64]:
+        """f = A(θ_a)⁻¹ Ψ θ_b, shape (n, nu); θ an array in :meth:`names` order or a
+        :class:`milc.Theta` / mapping matched by name. A denominator with roots outside the
+        unit circle is applied as the stable non-causal inverse."""
+        self._check_basis(basis)
+        th, _ = self._theta(theta, basis)
+        nb = basis.ntheta
+        return _apply_inverse(self._inverse(th[nb:]), basis.feedforward(th[:nb]))
+
+    def _jpsi(self, basis: Basis) -> NDArray[np.float64]:
+        cache = self._cache
+        if cache is not None and (cache[0] is basis or cache[0] == basis):
+            return cache[1]
+        cols = basis.columns
+        jpsi = np.stack([self._J.apply(cols[:, :, k]) for k in range(basis.ntheta)], axis=2)
+        self._cache = (basis, jpsi)
+        return jpsi
+
+    def _jacobian(
+        self, th: NDArray[np.float64], basis: Basis, inv: list[_RowInverse]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(f(θ), F = ∂f/∂θ (n, nu, nθ))."""
+        nb = basis.ntheta
+        rpsi = _apply_inverse(inv, np.asarray(basis.columns))
+        f = rpsi @ th[:nb]
+        fa = [-_apply_inverse(inv, self._den.derivative(k, f)) for k in range(len(th) - nb)]
+        F = np.concatenate([rpsi, np.stack(fa, axis=2)], axis=2) if fa else rpsi
+        return f, F
+
+    def _cost(self, y: NDArray[np.float64], f: NDArray[np.float64], fj: NDArray[np.float64]) -> float:
+        We, Wf, Wdf = self._weights[1]
+        e = y - self._J.apply(f)
+        return float(np.sum(We * e**2) + np.sum(Wf * f**2) + np.sum(Wdf * (f - fj) ** 2))
+
+    def update(self, theta: Any, e: ArrayLike, basis: Basis) -> Any:
+        """θ_{j+1} from θ_j and the trial's error e_j (n, ny) on ``basis`` (Ψ on the trial's
+        reference): the inner iteration's result. ``theta`` as in :meth:`feedforward`; the
+        result has the same form. Sets :attr:`report`. Nothing changes on bad input."""
+        self._check_basis(basis)
+        th, named = self._theta(theta, basis)
+        e_arr = as_float_array("e", e)
+        _milc.check_signal("e", e_arr, self._J.n, self._J.ny)
+        nb, na = basis.ntheta, len(self._den.names)
+        names = self.names(basis)
+        inv = self._inverse(th[nb:])
+        if any(np.any(np.abs(ri.roots) >= 1.0) for ri in inv) and self._unstable == "reflect":
+            raise ValueError(
+                "theta: the denominator has roots outside the unit circle (|z| >= 1); with "
+                "unstable='reflect' the applied feedforward must come from a stable one"
+            )
+        We, Wf, Wdf = self._weights[1]
+        wf_sum = Wf + Wdf
+        fj = _apply_inverse(inv, basis.feedforward(th[:nb]))
+        y = e_arr + self._J.apply(fj)
+        jpsi = self._jpsi(basis)
+        dy = [self._den.derivative(k, y) for k in range(na)]  # ξ_k y, fixed in the loop
+        costs = [self._cost(y, fj, fj)]
+        steps: list[float] = []
+        used: list[str] = []
+        messages: list[str] = []
+        reflected = 0
+        moved = np.zeros(nb + na, dtype=bool)
+        converged = False
+        cur = th
+        for _ in range(self._inner):
+            f_p, F = self._jacobian(cur, basis, inv)
+            c = f_p - F @ cur  # f(θ) ≈ Fθ + c
+            # the SK regressors: ε(θ) = R y − Φθ, Φ = [R JΨ, −R ξ_k y] (A commuted with J)
+            ry = _apply_inverse(inv, y)
+            phi_a = [-_apply_inverse(inv, dy[k])[:, :, None] for k in range(na)]
+            phi = np.concatenate([_apply_inverse(inv, jpsi), *phi_a], axis=2)
+            step_method = self._method
+            if step_method == "iv":
+                Z = np.stack([self._J.apply(F[:, :, k]) for k in range(nb + na)], axis=2)
+                if na and not np.any(Z[:, :, nb:]):
+                    step_method, Z = "sk", phi
+            else:
+                Z = phi
+            used.append(step_method)
+            Zl = Z.reshape(-1, nb + na)
+            Fl = F.reshape(-1, nb + na)
+            M = Zl.T @ (We.reshape(-1, 1) * phi.reshape(-1, nb + na))
+            M += Fl.T @ (wf_sum.reshape(-1, 1) * Fl)
+            rhs = Zl.T @ (We.reshape(-1) * ry.reshape(-1))
+            rhs -= Fl.T @ (Wf.reshape(-1) * c.reshape(-1))
+            rhs += Fl.T @ (Wdf.reshape(-1) * (fj - c).reshape(-1))
+            new, active, scale = _solve(M, rhs, cur, names)
+            moved |= active
+            # keep the denominator stable
+            new, n_ref, msg = self._stabilise(new, cur, nb)
+            reflected += n_ref
+            if msg:
+                messages.append(msg)
+            inv = self._inverse(new[nb:])
+            d = (new - cur) / scale
+            step = float(np.linalg.norm(d) / max(np.linalg.norm(new / scale), 1e-300))
+            steps.append(step)
+            cur = new
+            costs.append(self._cost(y, _apply_inverse(inv, basis.feedforward(cur[:nb])), fj))
+            if step <= self._tol:
+                converged = True
+                break
+        self._report = RationalReport(
+            method=self._method,
+            iterations=len(steps),
+            converged=converged,
+            steps=tuple(steps),
+            costs=tuple(costs),
+            steps_used=tuple(used),
+            reflected=reflected,
+            stabilised=tuple(messages),
+            poles=tuple(tuple(complex(z) for z in ri.roots) for ri in inv),
+            frozen=tuple(nm for nm, m in zip(names, moved, strict=True) if not m),
+        )
+        return Theta(cur, names) if named else cur
+
+    def _stabilise(
+        self, new: NDArray[np.float64], prev: NDArray[np.float64], nb: int
+    ) -> tuple[NDArray[np.float64], int, str]:
+        """θ with a denominator whose roots are inside the unit circle (``"reflect"``)."""
+        if self._unstable != "reflect" or new.size == nb:
+            return new, 0, ""
+        alpha = self._den.coefficients(new[nb:])
+        count = 0
+        target = alpha.copy()
+        for r in range(alpha.shape[0]):
+            target[r], k = _reflected_alpha(alpha[r])
+            count += k
+        if not count:
+            return new, 0, ""
+        # refit θ_a: α − δ0 = Σ_k θ_a,k stencil_k, all rows at once
+        st = self._den._stencil.reshape(len(self._den.names), -1).T
+        goal = target.copy()
+        goal[:, LAG] -= 1.0
+        fit = np.linalg.lstsq(st, goal.reshape(-1), rcond=None)[0]
+        out = new.copy()
+        out[nb:] = fit
+        if _stable(self._den.coefficients(fit)):
+            return out, count, f"reflected {count} denominator root(s) inside the unit circle"
+        # outside the span: shorten the step from the previous (stable) θ_a
+        t = 1.0
+        for _ in range(60):
+            t *= 0.5
+            out[nb:] = prev[nb:] + t * (new[nb:] - prev[nb:])
+            if _stable(self._den.coefficients(out[nb:])):
+                break
+        else:  # pragma: no cover - prev is stable, so a small enough step is
+            out[nb:] = prev[nb:]
+        return out, count, (
+            f"{count} denominator root(s) outside the unit circle; the reflected polynomial "
+            f"is outside the denominator's span, the step was shortened to {t:.3g}"
+        )
+
+    # -- analysis ------------------------------------------------------------------------
+    def jacobian(self, theta: Any, basis: Basis) -> Basis:
+        """The rational feedforward's tangent basis at θ: columns ∂f/∂θ = [A⁻¹Ψ,
+        −A⁻¹ξ_k f] (n, nu, nθ), named as θ."""
+        self._check_basis(basis)
+        th, _ = self._theta(theta, basis)
+        _, F = self._jacobian(th, basis, self._inverse(th[basis.ntheta :]))
+        return Basis(F, self.names(basis))
+
+    def analyze(
+        self,
+        theta: Any,
+        basis: Basis,
+        true_J: BlockToeplitz | None = None,
+        sr: ArrayLike | None = None,
+    ) -> ConvergenceAnalysis:
+        """Convergence and excitation of the update linearised around θ (IV.6–IV.12, V.1).
+
+        The converged (IV) update is, to first order around θ, the basis-function law (II.14)
+        with the tangent basis :meth:`jacobian`; this is :meth:`milc.BasisILC.analyze` of it
+        (``true_J``: J0, default J; ``sr`` = S r for e∞ of that linearised law). Zero
+        tangent columns (θ_b = 0 makes the denominator's vanish) are reported frozen.
+        """
+        (w, _) = self._weights
+        lin = BasisILC(self._J, *w, unexcited="freeze")
+        return lin.analyze(self.jacobian(theta, basis), true_J, sr)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        w = self._weights[0]
+        return (
+            _rebuild,
+            (self._J, self._den, *(np.array(x) for x in w), self._method, self._inner,
+             self._tol, self._unstable),
+        )  # fmt: skip
+
+    def __repr__(self) -> str:
+        return (
+            f"RationalBasisILC(J={self._J!r}, denominator={list(self._den.names)}, "
+            f"method={self._method!r})"
+        )
+
+
+def _rebuild(
+    J: BlockToeplitz, den: Denominator, We: Any, Wf: Any, Wdf: Any, method: Method,
+    inner: int, tol: float, unstable: Unstable,
+) -> RationalBasisILC:  # fmt: skip
+    return RationalBasisILC(
+        J, den, We, Wf, Wdf, method=method, inner_iterations=inner, tol=tol, unstable=unstable
+    )
+
+
+def _stable(alpha: NDArray[np.float64]) -> bool:
+    return all(np.all(np.abs(_row_inverse(a).roots) < 1.0) for a in alpha)
+
+
+def _full_weight(name: str, w: NDArray[np.float64], n: int, c: int) -> NDArray[np.float64]:
+    """A diagonal weight (scalar, (c,) or (n, c)) as an (n, c) array; values finite, >= 0."""
+    if w.ndim == 0:
+        full = np.full((n, c), float(w))
+    elif w.shape == (c,):
+        full = np.broadcast_to(w, (n, c)).copy()
+    elif w.shape == (n, c):
+        full = np.array(w)
+    else:
+        raise ValueError(f"{name}: expected a scalar, shape ({c},) or ({n}, {c}), got {w.shape}")
+    if not np.all(np.isfinite(full)) or np.any(full < 0):
+        raise ValueError(f"{name}: expected finite values >= 0")
+    return full
+
+
+def _solve(
+    M: NDArray[np.float64], rhs: NDArray[np.float64], cur: NDArray[np.float64],
+    names: Sequence[str],
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]:  # fmt: skip
+    """θ from the scaled normal equations; columns with a zero diagonal keep their value.
+    Returns (θ, the moved columns, the column scaling D)."""
+    diag = np.abs(np.diag(M))
+    active = diag > 1e-300 * max(float(diag.max(initial=0.0)), 1e-300)
+    active &= diag > 0
+    scale = np.ones_like(diag)
+    scale[active] = 1.0 / np.sqrt(diag[active])
+    out = cur.copy()
+    if not np.any(active):
+        return out, active, scale
+    idx = np.flatnonzero(active)
+    Ms = M[np.ix_(idx, idx)] * scale[idx][:, None] * scale[idx][None, :]
+    r = rhs[idx] - M[np.ix_(idx, np.flatnonzero(~active))] @ cur[~active]
+    cond = np.linalg.cond(Ms)
+    if not cond < 1e14:
+        raise _milc.ExcitationError(
+            f"the rational update is singular (scaled condition number {cond:.3g}) in the "
+            f"columns {[names[k] for k in idx]}: the trial does not excite them independently"
+        )
+    out[idx] = scale[idx] * np.linalg.solve(Ms, scale[idx] * r)
+    return out, active, scale
