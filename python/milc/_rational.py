@@ -91,7 +91,7 @@ class Denominator:
     >>> den
     Denominator(rows=['x'], columns={'a1': {'x': 'vel'}, 'a2': {'x': 'acc'}}, fs=1000)
     >>> den.coefficients([0.0, 1e-6])[0]  # α_l of x[t + l], l = -2 … 2
-    array([ 0.   ,  1.   , -1.   ,  1.   ,  0.   ])
+    array([ 0.,  1., -1.,  1.,  0.])
     """
 
     __slots__ = ("_columns", "_rows", "_fs", "_stencil")
@@ -374,22 +374,22 @@ class RationalBasisILC:
 
     Examples
     --------
-    A first-order lag J whose error is that of a known rational feedforward: two updates of
-    five inner iterations recover it.
+    A first-order lag J whose error is that of a known rational feedforward (a 50 Hz pole
+    pair): one update recovers it.
 
     >>> import numpy as np, milc
     >>> r = milc.reference.point_to_point(0.01, 0.1, 0.02, 400, 1000.0)
     >>> basis = milc.BasisBuilder(r).add("b1", x="acc_x").add("b2", x="jerk_x").build()
-    >>> den = milc.Denominator({"a1": {"x": "vel"}}, rows=["x"], fs=1000.0)
+    >>> den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=1e3)
     >>> J = milc.BlockToeplitz(0.5 ** np.arange(1, 40), 400)
     >>> learner = milc.RationalBasisILC(J, den, We=1.0, Wf=1e-14)
-    >>> true = np.array([2.0, 0.01, 0.004])
+    >>> true = np.array([2.0, 0.01, 2e-3, 1e-5])  # [b1, b2, a1, a2]
     >>> e0 = J.apply(learner.feedforward(true, basis))  # the error of trial 0 (f = 0)
-    >>> theta = learner.update(np.zeros(3), e0, basis)
-    >>> e1 = e0 - J.apply(learner.feedforward(theta, basis))
-    >>> theta = learner.update(theta, e1, basis)
-    >>> np.allclose(theta, true, rtol=1e-6), learner.report.method
-    (True, 'iv')
+    >>> theta = learner.update(np.zeros(4), e0, basis)
+    >>> bool(np.allclose(theta, true, rtol=1e-9))
+    True
+    >>> learner.report.steps_used, learner.report.converged  # SK first: θ_b = 0 at θ_j
+    (('sk', 'iv'), True)
     """
 
     __slots__ = (

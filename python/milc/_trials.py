@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._basis import Basis
-from ._theta import Theta
+from ._theta import Theta, align
 from ._validate import as_float_array, as_signal
 
 __all__ = ["TrialHistory", "run_trials"]
@@ -103,7 +103,9 @@ def run_trials(
         f_j = Ψ_j θ_j,   e_j = plant.run(r_j, f_j).e,   θ_{j+1} = update(θ_j, e_j, Ψ_j)
 
     so θ_{j+1} is applied through the basis of the *next* reference, f_{j+1} = Ψ_{j+1}θ_{j+1}
-    (II.7–II.14). Norm-optimal learner (``learner.update(f, e)``, e.g.
+    (II.7–II.14). A learner with ``names(basis)`` and ``feedforward(theta, basis)`` (e.g.
+    :class:`milc.RationalBasisILC`) parametrises f itself: θ has its names, f_j its
+    ``feedforward(θ_j, Ψ_j)``. Norm-optimal learner (``learner.update(f, e)``, e.g.
     ``milc.NormOptimalILC``; ``basis_for`` unused): f_0 = 0, f_{j+1} = update(f_j, e_j)
     (II.6). A learner may declare ``is_basis_learner = True/False``; otherwise the number of
     required arguments of ``update`` decides.
@@ -206,22 +208,25 @@ def run_trials(
                     raise TypeError(
                         f"basis_for: expected a milc.Basis, got {type(psi).__name__} (trial {j})"
                     )
+                # a learner with its own parametrisation (rational bases) names θ and makes f
+                own = callable(getattr(learner, "feedforward", None))
+                psi_names = learner.names(psi) if own else psi.names
                 if theta is None:
-                    names = psi.names
+                    names = psi_names
                     theta = (
-                        np.zeros(psi.ntheta)
+                        np.zeros(len(psi_names))
                         if theta0 is None
-                        else psi.check_theta(theta0, "theta0").copy()
+                        else np.array(align(theta0, psi_names, "theta0")[0], dtype=np.float64)
                     )
                     thetas.append(theta)
-                elif psi.names != names:
-                    if sorted(psi.names) != sorted(names or ()):
+                elif psi_names != names:
+                    if sorted(psi_names) != sorted(names or ()):
                         raise ValueError(
-                            f"basis_for: trial {j} gives columns {list(psi.names)}, trial 0 "
+                            f"basis_for: trial {j} gives columns {list(psi_names)}, trial 0 "
                             f"gave {list(names or ())}"
                         )
-                current = theta if psi.names == names else Theta(theta, names or ())
-                f = psi.feedforward(current)
+                current = theta if psi_names == names else Theta(theta, names or ())
+                f = learner.feedforward(current, psi) if own else psi.feedforward(current)
             elif f is None:
                 nu = getattr(plant, "nu", None)
                 if not isinstance(nu, numbers.Integral):
