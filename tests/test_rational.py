@@ -95,7 +95,8 @@ def dense_update(J, Psi, orders, rows_of, theta, e, We, Wf, Wdf, method, iters):
         Phi = np.column_stack([Rm @ Jd @ P] + [-Rm @ X @ y for X in Xi])
         Z = Jd @ F if method == "iv" and np.any(F[:, nb:]) else Phi
         M = Z.T @ (we[:, None] * Phi) + F.T @ ((wf + wdf)[:, None] * F)
-        rhs = Z.T @ (we * (Rm @ y)) - F.T @ (wf * c) + F.T @ (wdf * (fj - c))
+        eps0 = y + Phi[:, nb:] @ cur[nb:]  # ε(θ) = y + R(A(θ_a) − A(θ_a⁽ⁱ⁾))y − RJΨθ_b
+        rhs = Z.T @ (we * eps0) - F.T @ (wf * c) + F.T @ (wdf * (fj - c))
         cur = np.linalg.solve(M, rhs)
     return cur
 

@@ -330,14 +330,16 @@ class RationalBasisILC:
 
     - ``method="sk"`` (Steiglitz–McBride / Sanathanan–Koerner): the denominator fixed at its
       last value, the error model A(θ_a)-multiplied and prefiltered by R,
-      ε(θ) = R[A(θ_a) y − JΨθ_b] = Ry − Φθ with Φ = [R JΨ, −Rξ_k y], linear in θ; solve
-      ``(ΦᵀWeΦ + Fᵀ(Wf+WΔf)F)θ = ΦᵀWe Ry + …`` (the f-terms with f ≈ f⁽ⁱ⁾ + F(θ − θ⁽ⁱ⁾)).
-      ε equals the error where θ_a is unchanged, so its fixed point has e-independent
-      regressors: it is biased unless the error can vanish.
+      ε(θ) = R[A(θ_a) y − JΨθ_b], written ε(θ) = y + R(A(θ_a) − A(θ_a⁽ⁱ⁾))y − RJΨθ_b =
+      ε0 − Φθ with Φ = [R JΨ, −Rξ_k y] (equal in infinite time; this form is the error
+      exactly wherever θ_a = θ_a⁽ⁱ⁾), linear in θ; solve ``(ΦᵀWeΦ + Fᵀ(Wf+WΔf)F)θ = ΦᵀWe ε0
+      + …`` (the f-terms with f ≈ f⁽ⁱ⁾ + F(θ − θ⁽ⁱ⁾)). Its regressors hold the measured y,
+      not the model's: the fixed point is biased unless the error can vanish.
     - ``method="iv"`` (instrumental variables): the same Φ, but the normal equations
       multiplied by the instruments Z = JF (the true gradient of the error) instead of Φ:
-      ``(ZᵀWeΦ + Fᵀ(Wf+WΔf)F)θ = ZᵀWe Ry + …``; at its fixed point ZᵀWe e + … = 0, the
-      gradient of V: the optimal fixed point.
+      ``(ZᵀWeΦ + Fᵀ(Wf+WΔf)F)θ = ZᵀWe ε0 + …``; at its fixed point ZᵀWe e + … = 0, the
+      gradient of V: the optimal fixed point (exactly for a causal J, whose product with the
+      causal A⁻¹ commutes on a finite trial).
 
     Parameters
     ----------
@@ -574,10 +576,11 @@ class RationalBasisILC:
         for _ in range(self._inner):
             f_p, F = self._jacobian(cur, basis, inv)
             c = f_p - F @ cur  # f(θ) ≈ Fθ + c
-            # the SK regressors: ε(θ) = R y − Φθ, Φ = [R JΨ, −R ξ_k y] (A commuted with J)
-            ry = _apply_inverse(inv, y)
+            # the SK error model ε(θ) = y + R(A(θ_a) − A(θ_a⁽ⁱ⁾))y − RJΨθ_b = ε0 − Φθ with
+            # Φ = [R JΨ, −R ξ_k y] (A commuted with J)
             phi_a = [-_apply_inverse(inv, dy[k])[:, :, None] for k in range(na)]
             phi = np.concatenate([_apply_inverse(inv, jpsi), *phi_a], axis=2)
+            ry = y + phi[:, :, nb:] @ cur[nb:]
             step_method = self._method
             if step_method == "iv":
                 Z = np.stack([self._J.apply(F[:, :, k]) for k in range(nb + na)], axis=2)

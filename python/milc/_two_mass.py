@@ -100,6 +100,7 @@ def two_mass_axis(
     damping: float = 0.02,
     kv: float = 5.0,
     bandwidth: float = 12.0,
+    coulomb: float = 0.0,
     noise_std: float = 0.0,
     seed: int = 0,
 ) -> TwoMassAxis:
@@ -120,6 +121,9 @@ def two_mass_axis(
     bandwidth : float
         Crossover of the PID + lead feedback on the motor position in Hz (tuned on the total
         mass; below the anti-resonance).
+    coulomb : float
+        Coulomb friction of the motor in N (smoothed over 1 mm/s): a force law of the loop,
+        outside the rational inverse (0: none, the inverse is exact).
     noise_std : float
         White measurement noise on the encoder in m.
     seed : int
@@ -128,7 +132,7 @@ def two_mass_axis(
     Returns
     -------
     TwoMassAxis
-        The closed loop (a :class:`Plant`), with its exact inverse.
+        The closed loop (a :class:`Plant`), with its exact inverse (of the linear loop).
 
     Raises
     ------
@@ -163,8 +167,11 @@ def two_mass_axis(
         raise TypeError(f"damping: expected a float, got {type(damping).__name__}")
     if not 0 < damping < 1:
         raise ValueError(f"damping: expected a value in (0, 1), got {damping!r}")
-    if isinstance(kv, bool) or not isinstance(kv, (int, float)) or not kv >= 0:
-        raise ValueError(f"kv: expected a finite value >= 0, got {kv!r}")
+    for name, v in (("kv", kv), ("coulomb", coulomb)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise TypeError(f"{name}: expected a float, got {type(v).__name__}")
+        if not (math.isfinite(v) and v >= 0):
+            raise ValueError(f"{name}: expected a finite value >= 0, got {v!r}")
     m1, m2 = float(m_motor), float(m_load)
     k = m2 * (2 * np.pi * f_antiresonance) ** 2
     c = 2 * damping * np.sqrt(k * m2)
@@ -192,4 +199,10 @@ def two_mass_axis(
     params = {"m1": m1, "m2": m2, "k": float(k), "c": float(c), "kv": float(kv),
               "f_antiresonance": float(f_antiresonance),
               "f_resonance": float(np.sqrt(k * (m1 + m2) / (m1 * m2)) / (2 * np.pi))}  # fmt: skip
-    return TwoMassAxis(G, C, params, noise_std=noise_std, seed=seed)
+    fc = float(coulomb)
+
+    def friction(t: float, y: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+        return -fc * np.tanh(v / 1e-3)
+
+    return TwoMassAxis(G, C, params, force=friction if fc else None, noise_std=noise_std,
+                       seed=seed)  # fmt: skip
