@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from . import extras, paper, unexcited
+from . import rational as rational_extras
 from ._common import Context, Result, Verdict
 from ._config import Config, ConfigError, load_config
 
@@ -36,6 +37,8 @@ EXPERIMENTS: dict[str, Callable[[Context], Result]] = {
     "extra_b": extras.extra_b,
     "extra_c": extras.extra_c,
     "extra_d": unexcited.extra_d,
+    "extra_rational": rational_extras.extra_rational,
+    "extra_sk_iv": rational_extras.extra_sk_iv,
 }
 
 
