@@ -9,6 +9,7 @@ itself, ξ_k a derivative filter (central differences) of one or more input rows
 
 from __future__ import annotations
 
+import functools
 import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -186,10 +187,8 @@ def _fir(alpha: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float
     pad[LAG : LAG + n] = x
     out = np.zeros_like(x, dtype=np.float64)
     extra = (slice(None),) + (None,) * (x.ndim - 2)
-    for i in range(2 * LAG + 1):
-        a = alpha[:, i]
-        if np.any(a):
-            out += a[extra] * pad[i : i + n]
+    for i in np.flatnonzero(np.any(alpha != 0, axis=0)):
+        out += alpha[:, i][extra] * pad[i : i + n]
     return out
 
 
@@ -207,7 +206,13 @@ class _RowInverse:
 
 def _row_inverse(alpha: NDArray[np.float64]) -> _RowInverse:
     """Factor q^LAG a(q) = p·Π(q − z_i) and split the roots at the unit circle (roots with
-    |z| < 1 causal, the others anti-causal)."""
+    |z| < 1 causal, the others anti-causal). Cached: the inner iteration asks again."""
+    return _row_inverse_of(np.asarray(alpha, dtype=np.float64).tobytes())
+
+
+@functools.lru_cache(maxsize=64)
+def _row_inverse_of(key: bytes) -> _RowInverse:
+    alpha = np.frombuffer(key, dtype=np.float64)
     poly = alpha[::-1]  # coefficient of z^m is alpha[m], highest first
     nz = np.flatnonzero(poly)
     poly = poly[nz[0] :]
@@ -232,11 +237,15 @@ def _apply_inverse(inv: Sequence[_RowInverse], x: NDArray[np.float64]) -> NDArra
     out = np.empty_like(x, dtype=np.float64)
     for r, ri in enumerate(inv):
         h = x[:, r]
+        b = [1.0 / ri.gain]
         if ri.causal.size > 1:
-            h = lfilter([1.0], ri.causal, h, axis=0)
+            h = lfilter(b, ri.causal, h, axis=0)
+            b = [1.0]
         if ri.anticausal.size > 1:
-            h = lfilter([1.0], ri.anticausal, h[::-1], axis=0)[::-1]
-        h = h / ri.gain
+            h = lfilter(b, ri.anticausal, h[::-1], axis=0)[::-1]
+            b = [1.0]
+        if b[0] != 1.0:
+            h = h * b[0]
         s = ri.shift
         if s == 0:
             out[:, r] = h
@@ -253,13 +262,11 @@ def _reflected_alpha(alpha: NDArray[np.float64]) -> tuple[NDArray[np.float64], i
     """The row's coefficients with the roots outside the unit circle reflected inside
     (z → 1/z̄), scaled to a(1) = 1; and how many roots moved."""
     poly = alpha[::-1]
-    nz = np.flatnonzero(poly)
-    lead = nz[0]
-    roots = np.roots(poly[lead:])
+    lead = np.flatnonzero(poly)[0]
+    roots = np.array(_row_inverse(alpha).roots)
     out_mask = np.abs(roots) >= 1.0
     if not np.any(out_mask):
         return alpha, 0
-    roots = roots.copy()
     roots[out_mask] = 1.0 / np.conj(roots[out_mask]) * (1.0 - 1e-9)
     new = np.real(np.poly(roots))
     new *= np.sum(alpha) / np.sum(new)
@@ -538,9 +545,11 @@ class RationalBasisILC:
         F = np.concatenate([rpsi, np.stack(fa, axis=2)], axis=2) if fa else rpsi
         return f, F
 
-    def _cost(self, y: NDArray[np.float64], f: NDArray[np.float64], fj: NDArray[np.float64]) -> float:
+    def _cost(
+        self, e: NDArray[np.float64], f: NDArray[np.float64], fj: NDArray[np.float64]
+    ) -> float:
+        """(II.4) of the error e, feedforward f and previous feedforward fj."""
         We, Wf, Wdf = self._weights[1]
-        e = y - self._J.apply(f)
         return float(np.sum(We * e**2) + np.sum(Wf * f**2) + np.sum(Wdf * (f - fj) ** 2))
 
     def update(self, theta: Any, e: ArrayLike, basis: Basis) -> Any:
@@ -561,11 +570,16 @@ class RationalBasisILC:
             )
         We, Wf, Wdf = self._weights[1]
         wf_sum = Wf + Wdf
-        fj = _apply_inverse(inv, basis.feedforward(th[:nb]))
+        psi = np.asarray(basis.columns)
+        fj = _apply_inverse(inv, psi @ th[:nb])
         y = e_arr + self._J.apply(fj)
         jpsi = self._jpsi(basis)
-        dy = [self._den.derivative(k, y) for k in range(na)]  # ξ_k y, fixed in the loop
-        costs = [self._cost(y, fj, fj)]
+        dy = [self._den.derivative(k, y)[:, :, None] for k in range(na)]  # ξ_k y
+        # what R filters every inner iteration, in one pass: [Ψ, JΨ, ξ_k y]
+        stack = np.concatenate([psi, jpsi, *dy], axis=2)
+        # J RΨ = R JΨ exactly when both are causal and R acts alike on every channel
+        commutes = self._J.start >= 0 and self._J.nu == 1
+        costs = [self._cost(e_arr, fj, fj)]
         steps: list[float] = []
         used: list[str] = []
         messages: list[str] = []
@@ -573,27 +587,35 @@ class RationalBasisILC:
         moved = np.zeros(nb + na, dtype=bool)
         converged = False
         cur = th
+        filt = _apply_inverse(inv, stack)
         for _ in range(self._inner):
-            f_p, F = self._jacobian(cur, basis, inv)
+            rpsi, rjpsi, rdy = filt[:, :, :nb], filt[:, :, nb : 2 * nb], filt[:, :, 2 * nb :]
+            f_p = rpsi @ cur[:nb]
+            xi_f = [self._den.derivative(k, f_p)[:, :, None] for k in range(na)]
+            fa = -_apply_inverse(inv, np.concatenate(xi_f, axis=2)) if na else rpsi[:, :, :0]
+            F = np.concatenate([rpsi, fa], axis=2)  # ∂f/∂θ at θ⁽ⁱ⁾
             c = f_p - F @ cur  # f(θ) ≈ Fθ + c
             # the SK error model ε(θ) = y + R(A(θ_a) − A(θ_a⁽ⁱ⁾))y − RJΨθ_b = ε0 − Φθ with
             # Φ = [R JΨ, −R ξ_k y] (A commuted with J)
-            phi_a = [-_apply_inverse(inv, dy[k])[:, :, None] for k in range(na)]
-            phi = np.concatenate([_apply_inverse(inv, jpsi), *phi_a], axis=2)
-            ry = y + phi[:, :, nb:] @ cur[nb:]
+            phi = np.concatenate([rjpsi, -rdy], axis=2)
+            eps0 = y + phi[:, :, nb:] @ cur[nb:]
             step_method = self._method
+            Z = phi
             if step_method == "iv":
-                Z = np.stack([self._J.apply(F[:, :, k]) for k in range(nb + na)], axis=2)
-                if na and not np.any(Z[:, :, nb:]):
-                    step_method, Z = "sk", phi
-            else:
-                Z = phi
+                # instruments Z = JF
+                za = np.stack([self._J.apply(fa[:, :, k]) for k in range(na)], axis=2)
+                if na and not np.any(za):
+                    step_method = "sk"
+                else:
+                    zb = rjpsi if commutes and _causal(inv) else np.stack(
+                        [self._J.apply(rpsi[:, :, k]) for k in range(nb)], axis=2)  # fmt: skip
+                    Z = np.concatenate([zb, za], axis=2)
             used.append(step_method)
             Zl = Z.reshape(-1, nb + na)
             Fl = F.reshape(-1, nb + na)
             M = Zl.T @ (We.reshape(-1, 1) * phi.reshape(-1, nb + na))
             M += Fl.T @ (wf_sum.reshape(-1, 1) * Fl)
-            rhs = Zl.T @ (We.reshape(-1) * ry.reshape(-1))
+            rhs = Zl.T @ (We.reshape(-1) * eps0.reshape(-1))
             rhs -= Fl.T @ (Wf.reshape(-1) * c.reshape(-1))
             rhs += Fl.T @ (Wdf.reshape(-1) * (fj - c).reshape(-1))
             new, active, scale = _solve(M, rhs, cur, names)
@@ -608,7 +630,11 @@ class RationalBasisILC:
             step = float(np.linalg.norm(d) / max(np.linalg.norm(new / scale), 1e-300))
             steps.append(step)
             cur = new
-            costs.append(self._cost(y, _apply_inverse(inv, basis.feedforward(cur[:nb])), fj))
+            filt = _apply_inverse(inv, stack)
+            f_new = filt[:, :, :nb] @ cur[:nb]
+            jf = filt[:, :, nb : 2 * nb] @ cur[:nb] if commutes and _causal(inv) else (
+                self._J.apply(f_new))  # fmt: skip
+            costs.append(self._cost(y - jf, f_new, fj))
             if step <= self._tol:
                 converged = True
                 break
@@ -712,6 +738,11 @@ def _rebuild(
     return RationalBasisILC(
         J, den, We, Wf, Wdf, method=method, inner_iterations=inner, tol=tol, unstable=unstable
     )
+
+
+def _causal(inv: Sequence[_RowInverse]) -> bool:
+    """Whether A⁻¹ is causal on every row (no anti-causal factor, no advance)."""
+    return all(ri.anticausal.size == 1 and ri.shift <= 0 for ri in inv)
 
 
 def _stable(alpha: NDArray[np.float64]) -> bool:
