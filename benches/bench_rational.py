@@ -32,21 +32,32 @@ def main(n: int) -> None:
     axis = milc.plants.two_mass_axis()
     r = R.point_to_point(0.01, 0.06, 0.05, n, axis.fs)
     b = milc.BasisBuilder(r, shift=0.5)
-    for name, term in (("b0", "pos_x"), ("b1", "vel_x"), ("b2", "acc_x"), ("b3", "jerk_x"),
-                       ("b4", "snap_x"), ("fc", "tanh(vel_x/0.001)")):  # fmt: skip
+    for name, term in (
+        ("b0", "pos_x"),
+        ("b1", "vel_x"),
+        ("b2", "acc_x"),
+        ("b3", "jerk_x"),
+        ("b4", "snap_x"),
+        ("fc", "tanh(vel_x/0.001)"),
+    ):
         b.add(name, x=term)
     basis = b.build()
     J = axis.process_sensitivity(n)
     e = axis.run(r).e
-    theta = np.concatenate([[0.0], np.asarray(axis.rational_theta)[:4], [0.0],
-                            np.asarray(axis.rational_theta)[4:]]) * 0.9  # fmt: skip
+    theta = (
+        np.concatenate(
+            [[0.0], np.asarray(axis.rational_theta)[:4], [0.0], np.asarray(axis.rational_theta)[4:]]
+        )
+        * 0.9
+    )
     print(f"N = {n}, nθ = {basis.ntheta} + 2, J: {J!r}")
     print("                                          wall ms    CPU ms")
     t_j = best(lambda: J.apply(e), 50)
     print(f"  one product J·u:                       {t_j[0] * 1e3:8.3f}  {t_j[1] * 1e3:8.3f}")
     for method in ("sk", "iv"):
-        ln = milc.RationalBasisILC(J, axis.denominator(), We=1e6, Wf=1e-12, method=method,
-                                   inner_iterations=5, tol=0.0)  # fmt: skip
+        ln = milc.RationalBasisILC(
+            J, axis.denominator(), We=1e6, Wf=1e-12, method=method, inner_iterations=5, tol=0.0
+        )
         ln.update(theta, e, basis)  # JΨ cached, as in a trial loop on one task
         t = best(lambda ln=ln: ln.update(theta, e, basis))
         print(f"  rational {method}, 5 inner iterations:  {t[0] * 1e3:8.3f}  {t[1] * 1e3:8.3f}")

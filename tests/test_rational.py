@@ -12,8 +12,12 @@ import milc
 from milc import reference as R
 
 FS = 1000.0
-ORDERS = {"vel": (1, [-0.5, 0.0, 0.5]), "acc": (2, [1.0, -2.0, 1.0]),
-          "jerk": (3, [-0.5, 1.0, 0.0, -1.0, 0.5]), "snap": (4, [1.0, -4.0, 6.0, -4.0, 1.0])}  # fmt: skip
+ORDERS = {
+    "vel": (1, [-0.5, 0.0, 0.5]),
+    "acc": (2, [1.0, -2.0, 1.0]),
+    "jerk": (3, [-0.5, 1.0, 0.0, -1.0, 0.5]),
+    "snap": (4, [1.0, -4.0, 6.0, -4.0, 1.0]),
+}
 
 
 # -- dense reference, written from the equations ---------------------------------------------
@@ -222,13 +226,23 @@ def test_sk_is_biased_iv_is_optimal():
 
     fixed = {}
     for method in ("sk", "iv"):
-        lm = milc.RationalBasisILC(J, axis.denominator(), We=1.0, method=method,
-                                   inner_iterations=50, tol=1e-13)  # fmt: skip
+        lm = milc.RationalBasisILC(
+            J, axis.denominator(), We=1.0, method=method, inner_iterations=50, tol=1e-13
+        )
         fixed[method] = lm.update(true, e0 - J.apply(lm.feedforward(true, basis)), basis)
         assert lm.report.converged and lm.report.reflected == 0
     scale = np.abs(true)
-    opt = least_squares(lambda z: residual(z * scale), fixed["sk"] / scale, xtol=1e-15,
-                        ftol=1e-15, gtol=1e-15, x_scale="jac").x * scale  # fmt: skip
+    opt = (
+        least_squares(
+            lambda z: residual(z * scale),
+            fixed["sk"] / scale,
+            xtol=1e-15,
+            ftol=1e-15,
+            gtol=1e-15,
+            x_scale="jac",
+        ).x
+        * scale
+    )
     np.testing.assert_allclose(fixed["iv"], opt, rtol=1e-5)
     assert np.max(np.abs(gradient_cosines(fixed["iv"]))) < 1e-8
     assert np.max(np.abs(gradient_cosines(fixed["sk"]))) > 1e-3

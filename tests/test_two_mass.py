@@ -11,8 +11,14 @@ import milc
 def continuous_G(p, s):
     """Motor position / force of the two-mass axis, from its equations of motion."""
     m1, m2, k, c, kv = p["m1"], p["m2"], p["k"], p["c"], p["kv"]
-    A = np.array([[0, 1, 0, 0], [-k / m1, -(c + kv) / m1, k / m1, c / m1],
-                  [0, 0, 0, 1], [k / m2, c / m2, -k / m2, -c / m2]])  # fmt: skip
+    A = np.array(
+        [
+            [0, 1, 0, 0],
+            [-k / m1, -(c + kv) / m1, k / m1, c / m1],
+            [0, 0, 0, 1],
+            [k / m2, c / m2, -k / m2, -c / m2],
+        ]
+    )
     B = np.array([0, 1 / m1, 0, 0])
     return np.array([np.linalg.solve(si * np.eye(4) - A, B)[0] for si in s])
 
@@ -43,10 +49,16 @@ def test_is_a_plant_with_the_process_sensitivity():
 
 @pytest.mark.parametrize(
     ("kw", "exc"),
-    [({"fs": 0.0}, ValueError), ({"m_load": -1.0}, ValueError), ({"damping": 1.5}, ValueError),
-     ({"f_antiresonance": "30"}, TypeError), ({"kv": -1.0}, ValueError), ({"coulomb": True}, TypeError),
-     ({"bandwidth": float("nan")}, ValueError)],
-)  # fmt: skip
+    [
+        ({"fs": 0.0}, ValueError),
+        ({"m_load": -1.0}, ValueError),
+        ({"damping": 1.5}, ValueError),
+        ({"f_antiresonance": "30"}, TypeError),
+        ({"kv": -1.0}, ValueError),
+        ({"coulomb": True}, TypeError),
+        ({"bandwidth": float("nan")}, ValueError),
+    ],
+)
 def test_bad_input(kw, exc):
     with pytest.raises(exc, match=next(iter(kw))):
         milc.plants.two_mass_axis(**kw)

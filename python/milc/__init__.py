@@ -23,10 +23,10 @@ from ._builder import BasisBuilder, BasisSpec
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._milc import ExcitationError, ExcitationWarning, SimulationError, __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
+from ._rational import Denominator, RationalBasisILC, RationalReport
 from ._theta import Theta
 from ._trials import TrialHistory, run_trials
 from .plants import Plant
-from ._rational import Denominator, RationalBasisILC, RationalReport
 
 if TYPE_CHECKING:
     from . import experiments

@@ -96,6 +96,10 @@ class Denominator:
     """
 
     __slots__ = ("_columns", "_rows", "_fs", "_stencil")
+    _columns: dict[str, dict[str, str]]
+    _rows: tuple[str, ...]
+    _fs: float
+    _stencil: NDArray[np.float64]
 
     def __init__(
         self, columns: Mapping[str, Mapping[str, str]], rows: Sequence[str], fs: float
@@ -402,8 +406,25 @@ class RationalBasisILC:
     """
 
     __slots__ = (
-        "_J", "_den", "_weights", "_method", "_inner", "_tol", "_unstable", "_cache", "_report",
-    )  # fmt: skip
+        "_J",
+        "_den",
+        "_weights",
+        "_method",
+        "_inner",
+        "_tol",
+        "_unstable",
+        "_cache",
+        "_report",
+    )
+    _J: BlockToeplitz
+    _den: Denominator
+    _weights: tuple[tuple[NDArray[np.float64], ...], tuple[NDArray[np.float64], ...]]
+    _method: str
+    _inner: int
+    _tol: float
+    _unstable: str
+    _cache: tuple[Basis, NDArray[np.float64]] | None
+    _report: RationalReport | None
 
     def __init__(
         self,
@@ -450,8 +471,8 @@ class RationalBasisILC:
         self._J = J
         self._den = denominator
         self._weights = (w, full)
-        self._cache: tuple[Basis, NDArray[np.float64]] | None = None
-        self._report: RationalReport | None = None
+        self._cache = None
+        self._report = None
 
     # -- properties ----------------------------------------------------------------------
     @property
@@ -607,8 +628,11 @@ class RationalBasisILC:
                 if na and not np.any(za):
                     step_method = "sk"
                 else:
-                    zb = rjpsi if commutes and _causal(inv) else np.stack(
-                        [self._J.apply(rpsi[:, :, k]) for k in range(nb)], axis=2)  # fmt: skip
+                    zb = (
+                        rjpsi
+                        if commutes and _causal(inv)
+                        else np.stack([self._J.apply(rpsi[:, :, k]) for k in range(nb)], axis=2)
+                    )
                     Z = np.concatenate([zb, za], axis=2)
             used.append(step_method)
             Zl = Z.reshape(-1, nb + na)
@@ -632,8 +656,11 @@ class RationalBasisILC:
             cur = new
             filt = _apply_inverse(inv, stack)
             f_new = filt[:, :, :nb] @ cur[:nb]
-            jf = filt[:, :, nb : 2 * nb] @ cur[:nb] if commutes and _causal(inv) else (
-                self._J.apply(f_new))  # fmt: skip
+            jf = (
+                filt[:, :, nb : 2 * nb] @ cur[:nb]
+                if commutes and _causal(inv)
+                else (self._J.apply(f_new))
+            )
             costs.append(self._cost(y - jf, f_new, fj))
             if step <= self._tol:
                 converged = True
@@ -684,9 +711,13 @@ class RationalBasisILC:
                 break
         else:  # pragma: no cover - prev is stable, so a small enough step is
             out[nb:] = prev[nb:]
-        return out, count, (
-            f"{count} denominator root(s) outside the unit circle; the reflected polynomial "
-            f"is outside the denominator's span, the step was shortened to {t:.3g}"
+        return (
+            out,
+            count,
+            (
+                f"{count} denominator root(s) outside the unit circle; the reflected polynomial "
+                f"is outside the denominator's span, the step was shortened to {t:.3g}"
+            ),
         )
 
     # -- analysis ------------------------------------------------------------------------
@@ -720,9 +751,16 @@ class RationalBasisILC:
         w = self._weights[0]
         return (
             _rebuild,
-            (self._J, self._den, *(np.array(x) for x in w), self._method, self._inner,
-             self._tol, self._unstable),
-        )  # fmt: skip
+            (
+                self._J,
+                self._den,
+                *(np.array(x) for x in w),
+                self._method,
+                self._inner,
+                self._tol,
+                self._unstable,
+            ),
+        )
 
     def __repr__(self) -> str:
         return (
@@ -732,9 +770,16 @@ class RationalBasisILC:
 
 
 def _rebuild(
-    J: BlockToeplitz, den: Denominator, We: Any, Wf: Any, Wdf: Any, method: Method,
-    inner: int, tol: float, unstable: Unstable,
-) -> RationalBasisILC:  # fmt: skip
+    J: BlockToeplitz,
+    den: Denominator,
+    We: Any,
+    Wf: Any,
+    Wdf: Any,
+    method: Method,
+    inner: int,
+    tol: float,
+    unstable: Unstable,
+) -> RationalBasisILC:
     return RationalBasisILC(
         J, den, We, Wf, Wdf, method=method, inner_iterations=inner, tol=tol, unstable=unstable
     )
@@ -765,9 +810,11 @@ def _full_weight(name: str, w: NDArray[np.float64], n: int, c: int) -> NDArray[n
 
 
 def _solve(
-    M: NDArray[np.float64], rhs: NDArray[np.float64], cur: NDArray[np.float64],
+    M: NDArray[np.float64],
+    rhs: NDArray[np.float64],
+    cur: NDArray[np.float64],
     names: Sequence[str],
-) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]:  # fmt: skip
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]:
     """θ from the scaled normal equations; columns with a zero diagonal keep their value.
     Returns (θ, the moved columns, the column scaling D)."""
     diag = np.abs(np.diag(M))
@@ -785,7 +832,7 @@ def _solve(
     if not cond < 1e14:
         raise _milc.ExcitationError(
             f"the rational update is singular (scaled condition number {cond:.3g}) in the "
-            f"columns {[names[k] for k in idx]}: the trial does not excite them independently"
+            f"columns {[names[int(k)] for k in idx]}: the trial does not excite them independently"
         )
     out[idx] = scale[idx] * np.linalg.solve(Ms, scale[idx] * r)
     return out, active, scale

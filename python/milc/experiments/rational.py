@@ -14,7 +14,7 @@ from .. import reference as R
 from .._ilc import BasisILC
 from .._rational import RationalBasisILC
 from .._trials import run_trials
-from .._two_mass import TwoMassAxis, two_mass_axis
+from ..plants import TwoMassAxis, two_mass_axis
 from ._common import Context, Result, fmt, md_table, pyplot, theta_table
 
 #: sizes: (trial length in samples, repeated trials); the move: distance (m), duration (s)
@@ -48,6 +48,7 @@ def extra_rational(ctx: Context) -> Result:
     hr = run_trials(axis, rational, axis.numerator_basis, refs, progress=ctx.progress)
     poly = BasisILC(J, We, Wf)
     hp = run_trials(axis, poly, axis.polynomial_basis, refs, progress=ctx.progress)
+    assert hr.theta is not None and hp.theta is not None
     er, ep = hr.max_abs_error[:, 0], hp.max_abs_error[:, 0]
     true = np.asarray(axis.rational_theta)
     learnt = hr.theta[m]
@@ -78,37 +79,74 @@ def extra_rational(ctx: Context) -> Result:
     fig.tight_layout()
     p = axis.params
     ctx.save_fig(
-        res, fig, "fig_extra_rational",
+        res,
+        fig,
+        "fig_extra_rational",
         f"Left: max error per trial on the two-mass axis (anti-resonance "
         f"{p['f_antiresonance']:g} Hz, resonance {p['f_resonance']:.3g} Hz, encoder on the "
         f"motor; feedback only {e0 * 1e6:.3g} µm); trials {m + 1}–{m + 2}: the move "
         f"{CHANGES[0]:g}× and {CHANGES[1]:g}× as long. Right: the learnt feedforward filters "
         "against the exact inverse.",
-    )  # fmt: skip
-    ctx.save_data(res, "extra_rational", rational_max=hr.max_abs_error, polynomial_max=hp.max_abs_error,
-                  rational_theta=hr.theta, polynomial_theta=hp.theta, true_theta=true,
-                  freqs=freqs, fr_true=fr_true, fr_rational=fr_rat, fr_polynomial=fr_poly)  # fmt: skip
-    res.tables.append((f"Rational θ after trial {m} vs the exact inverse G⁻¹ = B/A",
-                       theta_table(hr.names or (), learnt, true)))  # fmt: skip
-    rows = [["converged (trial %d)" % m, f"{ep[m - 1] * 1e6:.4g}", f"{er[m - 1] * 1e6:.4g}",
-             fmt(ep[m - 1] / er[m - 1])]]  # fmt: skip
+    )
+    ctx.save_data(
+        res,
+        "extra_rational",
+        rational_max=hr.max_abs_error,
+        polynomial_max=hp.max_abs_error,
+        rational_theta=hr.theta,
+        polynomial_theta=hp.theta,
+        true_theta=true,
+        freqs=freqs,
+        fr_true=fr_true,
+        fr_rational=fr_rat,
+        fr_polynomial=fr_poly,
+    )
+    res.tables.append(
+        (
+            f"Rational θ after trial {m} vs the exact inverse G⁻¹ = B/A",
+            theta_table(hr.names or (), learnt, true),
+        )
+    )
+    rows = [
+        [
+            f"converged (trial {m})",
+            f"{ep[m - 1] * 1e6:.4g}",
+            f"{er[m - 1] * 1e6:.4g}",
+            fmt(ep[m - 1] / er[m - 1]),
+        ]
+    ]
     for j, sc in enumerate(CHANGES):
-        rows.append([f"move {sc:g}× as long", f"{ep[m + j] * 1e6:.4g}", f"{er[m + j] * 1e6:.4g}",
-                     fmt(ep[m + j] / er[m + j])])  # fmt: skip
-    res.tables.append(("Max error (µm)", md_table(["trial", "polynomial", "rational", "ratio"],
-                                                  rows)))  # fmt: skip
+        rows.append(
+            [
+                f"move {sc:g}× as long",
+                f"{ep[m + j] * 1e6:.4g}",
+                f"{er[m + j] * 1e6:.4g}",
+                fmt(ep[m + j] / er[m + j]),
+            ]
+        )
+    res.tables.append(
+        ("Max error (µm)", md_table(["trial", "polynomial", "rational", "ratio"], rows))
+    )
     conv = ep[m - 1] / er[m - 1]
-    res.verdict("the rational basis converges to a max error ≥ 10× below the polynomial one's",
-                conv >= 10, f"polynomial {ep[m - 1] * 1e6:.3g} µm, rational "
-                f"{er[m - 1] * 1e6:.3g} µm (×{conv:.3g})")  # fmt: skip
-    res.verdict("the learnt rational θ is the exact inverse within 1 %", np.all(dev < 0.01),
-                "largest deviation " + f"{100 * dev.max():.3g} % ({(hr.names or ())[int(np.argmax(dev))]})")  # fmt: skip
+    res.verdict(
+        "the rational basis converges to a max error ≥ 10× below the polynomial one's",
+        conv >= 10,
+        f"polynomial {ep[m - 1] * 1e6:.3g} µm, rational {er[m - 1] * 1e6:.3g} µm (×{conv:.3g})",
+    )
+    res.verdict(
+        "the learnt rational θ is the exact inverse within 1 %",
+        np.all(dev < 0.01),
+        "largest deviation " + f"{100 * dev.max():.3g} % ({(hr.names or ())[int(np.argmax(dev))]})",
+    )
     jr = er[m:] / er[m - 1]
     jp = ep[m:] / ep[m - 1]
-    res.verdict("at the ±20 % changed moves the rational error stays ≥ 10× below the "
-                "polynomial one's (it extrapolates)", np.all(ep[m:] >= 10 * er[m:]),
-                f"changed moves: polynomial {fmt(ep[m:] * 1e6)} µm (×{fmt(jp)} its converged), "
-                f"rational {fmt(er[m:] * 1e6)} µm (×{fmt(jr)})")  # fmt: skip
+    res.verdict(
+        "at the ±20 % changed moves the rational error stays ≥ 10× below the "
+        "polynomial one's (it extrapolates)",
+        np.all(ep[m:] >= 10 * er[m:]),
+        f"changed moves: polynomial {fmt(ep[m:] * 1e6)} µm (×{fmt(jp)} its converged), "
+        f"rational {fmt(er[m:] * 1e6)} µm (×{fmt(jr)})",
+    )
     return res
 
 
@@ -125,8 +163,9 @@ def _fixed_points(
     out: dict[str, NDArray[np.float64]] = {}
     reports: dict[str, Any] = {}
     for method in ("sk", "iv"):
-        ln = RationalBasisILC(J, axis.denominator(), 1.0 / scale_e**2, method=method,
-                              inner_iterations=200, tol=1e-12)  # type: ignore[arg-type]  # fmt: skip
+        ln = RationalBasisILC(
+            J, axis.denominator(), 1.0 / scale_e**2, method=method, inner_iterations=200, tol=1e-12
+        )
         out[method] = np.asarray(ln.update(np.zeros(6), e0, basis))
         reports[method] = ln.report
     true = np.abs(np.asarray(axis.rational_theta))
@@ -136,8 +175,9 @@ def _fixed_points(
 
     best = None
     for start in out.values():  # the optimum from both fixed points: keep the lower cost
-        sol = least_squares(residual, start / true, xtol=1e-15, ftol=1e-15, gtol=1e-15,
-                            x_scale="jac")  # fmt: skip
+        sol = least_squares(
+            residual, start / true, xtol=1e-15, ftol=1e-15, gtol=1e-15, x_scale="jac"
+        )
         if best is None or sol.cost < best.cost:
             best = sol
     assert best is not None
@@ -163,9 +203,13 @@ def extra_sk_iv(ctx: Context) -> Result:
     x = np.arange(len(names))
     for j, m in enumerate(("sk", "iv")):
         ax1.bar(x + (j - 0.5) * 0.38, np.maximum(rel[m], 1e-16), 0.38, label=m.upper())
-        ax2.semilogy(np.arange(len(reports[m].costs)),
-                     np.asarray(reports[m].costs) / c_opt - 1 + 1e-16, "o-", ms=3,
-                     label=m.upper())  # fmt: skip
+        ax2.semilogy(
+            np.arange(len(reports[m].costs)),
+            np.asarray(reports[m].costs) / c_opt - 1 + 1e-16,
+            "o-",
+            ms=3,
+            label=m.upper(),
+        )
     ax1.set_yscale("log")
     ax1.set_xticks(x, names)
     ax1.set(ylabel="|θ / θ_opt − 1|")
@@ -175,28 +219,54 @@ def extra_sk_iv(ctx: Context) -> Result:
     ax2.legend(fontsize=7)
     fig.tight_layout()
     ctx.save_fig(
-        res, fig, "fig_extra_sk_iv",
+        res,
+        fig,
+        "fig_extra_sk_iv",
         "Left: distance of each method's fixed point from the optimum of the cost (found by "
         "SciPy's least squares from both fixed points), per parameter. Right: the cost over "
         "the inner iterations of one update from θ = 0 (RationalReport.costs). Data: a "
         "feedback-only trial of the two-mass axis with 0.3 N Coulomb friction and 50 nm "
         "encoder noise.",
-    )  # fmt: skip
-    ctx.save_data(res, "extra_sk_iv", sk=fixed["sk"], iv=fixed["iv"], optimum=opt,
-                  sk_costs=np.asarray(reports["sk"].costs),
-                  iv_costs=np.asarray(reports["iv"].costs), optimum_cost=c_opt)  # fmt: skip
-    rows = [[f"`{nm}`", f"{opt[k]:.6g}", f"{fixed['sk'][k]:.6g}", f"{rel['sk'][k]:.2e}",
-             f"{fixed['iv'][k]:.6g}", f"{rel['iv'][k]:.2e}"] for k, nm in enumerate(names)]  # fmt: skip
-    res.tables.append(("Fixed points vs the optimum", md_table(
-        ["θ", "optimum", "SK", "SK rel. dev.", "IV", "IV rel. dev."], rows)))  # fmt: skip
-    res.verdict("IV's fixed point is the optimum of the cost (parameters within 1e-6, cost "
-                "within 1e-9 relative)",
-                rel["iv"].max() < 1e-6 and abs(extra["iv"]) < 1e-9,
-                f"IV: max rel. deviation {rel['iv'].max():.2e}, cost +{extra['iv']:.2e}; "
-                f"{reports['iv'].iterations} inner iterations")  # fmt: skip
-    res.verdict("SK's fixed point is biased: its cost is above the optimum and its parameters "
-                "differ (> 1e-5 relative)",
-                extra["sk"] > 1e-9 and rel["sk"].max() > 1e-5,
-                f"SK: max rel. deviation {rel['sk'].max():.2e}, cost +{extra['sk']:.2e}; "
-                f"{reports['sk'].iterations} inner iterations")  # fmt: skip
+    )
+    ctx.save_data(
+        res,
+        "extra_sk_iv",
+        sk=fixed["sk"],
+        iv=fixed["iv"],
+        optimum=opt,
+        sk_costs=np.asarray(reports["sk"].costs),
+        iv_costs=np.asarray(reports["iv"].costs),
+        optimum_cost=c_opt,
+    )
+    rows = [
+        [
+            f"`{nm}`",
+            f"{opt[k]:.6g}",
+            f"{fixed['sk'][k]:.6g}",
+            f"{rel['sk'][k]:.2e}",
+            f"{fixed['iv'][k]:.6g}",
+            f"{rel['iv'][k]:.2e}",
+        ]
+        for k, nm in enumerate(names)
+    ]
+    res.tables.append(
+        (
+            "Fixed points vs the optimum",
+            md_table(["θ", "optimum", "SK", "SK rel. dev.", "IV", "IV rel. dev."], rows),
+        )
+    )
+    res.verdict(
+        "IV's fixed point is the optimum of the cost (parameters within 1e-6, cost "
+        "within 1e-9 relative)",
+        rel["iv"].max() < 1e-6 and abs(extra["iv"]) < 1e-9,
+        f"IV: max rel. deviation {rel['iv'].max():.2e}, cost +{extra['iv']:.2e}; "
+        f"{reports['iv'].iterations} inner iterations",
+    )
+    res.verdict(
+        "SK's fixed point is biased: its cost is above the optimum and its parameters "
+        "differ (> 1e-5 relative)",
+        extra["sk"] > 1e-9 and rel["sk"].max() > 1e-5,
+        f"SK: max rel. deviation {rel['sk'].max():.2e}, cost +{extra['sk']:.2e}; "
+        f"{reports['sk'].iterations} inner iterations",
+    )
     return res
