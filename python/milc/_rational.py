@@ -24,6 +24,7 @@ from ._ilc import BasisILC, ConvergenceAnalysis, _check_J, _weight
 from ._operators import BlockToeplitz
 from ._theta import Theta, align
 from ._validate import as_float_array, as_int, as_names
+from .reference import _positive
 
 __all__ = ["Denominator", "RationalBasisILC", "RationalReport"]
 
@@ -49,15 +50,6 @@ def _choice(name: str, value: Any, options: Sequence[str]) -> str:
     if value not in options:
         raise ValueError(f"{name}: expected one of {list(options)}, got {value!r}")
     return value
-
-
-def _real(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{name}: expected a float, got {type(value).__name__}")
-    v = float(value)
-    if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name}: expected a finite value > 0, got {value!r}")
-    return v
 
 
 class Denominator:
@@ -105,7 +97,7 @@ class Denominator:
         self, columns: Mapping[str, Mapping[str, str]], rows: Sequence[str], fs: float
     ) -> None:
         self._rows = as_names("rows", rows)
-        self._fs = _real("fs", fs)
+        self._fs = _positive("fs", fs)
         if not isinstance(columns, Mapping):
             raise TypeError(
                 f"columns: expected a mapping name -> {{row: order}}, got {type(columns).__name__}"
@@ -463,10 +455,11 @@ class RationalBasisILC:
             raise ValueError(f"tol: expected a value >= 0, got {tol!r}")
         self._tol = float(tol)
         w = (_weight("We", We), _weight("Wf", Wf), _weight("Wdf", Wdf))
+        _milc.BasisILC(J._op, *w, "freeze", 1e-8)  # the core checks the weights
         full = (
-            _full_weight("We", w[0], J.n, J.ny),
-            _full_weight("Wf", w[1], J.n, J.nu),
-            _full_weight("Wdf", w[2], J.n, J.nu),
+            _full_weight(w[0], J.n, J.ny),
+            _full_weight(w[1], J.n, J.nu),
+            _full_weight(w[2], J.n, J.nu),
         )
         self._J = J
         self._den = denominator
@@ -794,19 +787,9 @@ def _stable(alpha: NDArray[np.float64]) -> bool:
     return all(np.all(np.abs(_row_inverse(a).roots) < 1.0) for a in alpha)
 
 
-def _full_weight(name: str, w: NDArray[np.float64], n: int, c: int) -> NDArray[np.float64]:
-    """A diagonal weight (scalar, (c,) or (n, c)) as an (n, c) array; values finite, >= 0."""
-    if w.ndim == 0:
-        full = np.full((n, c), float(w))
-    elif w.shape == (c,):
-        full = np.broadcast_to(w, (n, c)).copy()
-    elif w.shape == (n, c):
-        full = np.array(w)
-    else:
-        raise ValueError(f"{name}: expected a scalar, shape ({c},) or ({n}, {c}), got {w.shape}")
-    if not np.all(np.isfinite(full)) or np.any(full < 0):
-        raise ValueError(f"{name}: expected finite values >= 0")
-    return full
+def _full_weight(w: NDArray[np.float64], n: int, c: int) -> NDArray[np.float64]:
+    """A diagonal weight the core accepted (scalar, (c,) or (n, c)) as an (n, c) array."""
+    return np.array(np.broadcast_to(w, (n, c)), dtype=np.float64)
 
 
 def _solve(

@@ -18,7 +18,6 @@ setpoints). The virtual wire bonder (:class:`milc.wirebonder.WireBonder`) and
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
@@ -33,7 +32,7 @@ from ._operators import BlockToeplitz, _ss_markov, state_space
 from ._rational import Denominator
 from ._theta import Theta
 from ._validate import as_float_array, as_int, as_signal
-from .reference import Reference
+from .reference import Reference, _finite, _positive
 
 __all__ = ["ClosedLoop", "Plant", "PlantTrial", "Trial", "TwoMassAxis", "two_mass_axis"]
 
@@ -405,27 +404,19 @@ def two_mass_axis(
     """
     from scipy.signal import cont2discrete, dlti
 
-    vals = {
-        "fs": fs,
-        "m_motor": m_motor,
-        "m_load": m_load,
-        "f_antiresonance": f_antiresonance,
-        "bandwidth": bandwidth,
-    }
-    for name, v in vals.items():
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise TypeError(f"{name}: expected a float, got {type(v).__name__}")
-        if not (math.isfinite(v) and v > 0):
-            raise ValueError(f"{name}: expected a finite value > 0, got {v!r}")
-    if isinstance(damping, bool) or not isinstance(damping, (int, float)):
-        raise TypeError(f"damping: expected a float, got {type(damping).__name__}")
-    if not 0 < damping < 1:
+    for name, v in (
+        ("fs", fs),
+        ("m_motor", m_motor),
+        ("m_load", m_load),
+        ("f_antiresonance", f_antiresonance),
+        ("bandwidth", bandwidth),
+    ):
+        _positive(name, v)
+    if not 0 < _finite("damping", damping) < 1:
         raise ValueError(f"damping: expected a value in (0, 1), got {damping!r}")
     for name, v in (("kv", kv), ("coulomb", coulomb)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise TypeError(f"{name}: expected a float, got {type(v).__name__}")
-        if not (math.isfinite(v) and v >= 0):
-            raise ValueError(f"{name}: expected a finite value >= 0, got {v!r}")
+        if _finite(name, v) < 0:
+            raise ValueError(f"{name}: expected a number >= 0, got {v!r}")
     m1, m2 = float(m_motor), float(m_load)
     k = m2 * (2 * np.pi * f_antiresonance) ** 2
     c = 2 * damping * np.sqrt(k * m2)
