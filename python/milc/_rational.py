@@ -374,8 +374,11 @@ class RationalBasisILC:
     start at θ_j; a zero θ_b gives zero instruments for θ_a, so ``"iv"`` takes SK steps until
     they are non-zero. Regressors that vanish on a trial (a row that does not move) keep their
     θ. Boundary effects: A⁻¹ is applied with zero initial and final conditions, so the
-    linearisations are exact for tasks at rest near both ends of the trial.
-    :meth:`analyze` linearises the (IV) update around θ.
+    linearisations are exact for tasks at rest near both ends of the trial. A MIMO J with
+    coupling blocks does not commute with a denominator that differs between rows: there the
+    error model ε is an approximation, and IV's fixed point is near the optimum, not at it
+    (exact for SISO, and for a causal block-diagonal J). :meth:`analyze` linearises the (IV)
+    update around θ.
 
     Examples
     --------
