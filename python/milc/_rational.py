@@ -586,7 +586,10 @@ class RationalBasisILC:
                 "unstable='reflect' the applied feedforward must come from a stable one"
             )
         We, Wf, Wdf = self._weights[1]
-        wf_sum = Wf + Wdf
+        we_l = We.reshape(-1)
+        wf_l, wdf_l = Wf.reshape(-1), Wdf.reshape(-1)
+        wsum_l = wf_l + wdf_l
+        f_terms = bool(np.any(wsum_l))
         psi = np.asarray(basis.columns)
         fj = _apply_inverse(inv, psi @ th[:nb])
         y = e_arr + self._J.apply(fj)
@@ -633,11 +636,12 @@ class RationalBasisILC:
             used.append(step_method)
             Zl = Z.reshape(-1, nb + na)
             Fl = F.reshape(-1, nb + na)
-            M = Zl.T @ (We.reshape(-1, 1) * phi.reshape(-1, nb + na))
-            M += Fl.T @ (wf_sum.reshape(-1, 1) * Fl)
-            rhs = Zl.T @ (We.reshape(-1) * eps0.reshape(-1))
-            rhs -= Fl.T @ (Wf.reshape(-1) * c.reshape(-1))
-            rhs += Fl.T @ (Wdf.reshape(-1) * (fj - c).reshape(-1))
+            M = Zl.T @ (we_l[:, None] * phi.reshape(-1, nb + na))
+            rhs = Zl.T @ (we_l * eps0.reshape(-1))
+            if f_terms:
+                M += Fl.T @ (wsum_l[:, None] * Fl)
+                cl = c.reshape(-1)
+                rhs += Fl.T @ (wdf_l * (fj.reshape(-1) - cl) - wf_l * cl)
             new, active, scale = _solve(M, rhs, cur, names)
             moved |= active
             # keep the denominator stable
