@@ -24,6 +24,7 @@ from ._campaign import Campaign, CampaignFileError, Decision, GuardError, Guards
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._milc import ExcitationError, ExcitationWarning, SimulationError, __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
+from ._rational import Denominator, RationalBasisILC, RationalReport
 from ._theta import Theta
 from ._trials import TrialHistory, run_trials
 from .plants import Plant
@@ -43,10 +44,13 @@ __all__ = [
     "GuardError",
     "Guards",
     "ConvergenceAnalysis",
+    "Denominator",
     "ExcitationError",
     "ExcitationWarning",
     "NormOptimalILC",
     "Plant",
+    "RationalBasisILC",
+    "RationalReport",
     "SimulationError",
     "SolveInfo",
     "Theta",

@@ -287,7 +287,7 @@ def _is_float(v: str) -> bool:
 
 def _read_hdf5(p: Path) -> dict[str, Any]:
     try:
-        import h5py  # type: ignore[import-untyped]
+        import h5py
     except ModuleNotFoundError:
         raise TrialLogError(
             f"{p}: HDF5 / MATLAB v7.3 files need h5py (pip install milc-ilc[hdf5])"
