@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._ilc import BasisILC
+from .._milc import SimulationError
 from .._trials import run_trials
 from ._common import Context, Result, fmt, md_table, plot_max_errors, pyplot, um
 from .paper import _no_ilc
@@ -91,11 +92,14 @@ def extra_b(ctx: Context) -> Result:
         learner = BasisILC(Jb, We, Wf, 0.0, unexcited="raise")
         a = learner.analyze(bf(r), true_J=J0)
         plant = ctx.plant(params=params)
+        err: NDArray[np.float64] | None
         try:
             h = run_trials(plant, learner, bf, refs, progress=ctx.progress)
             err, failed = h.max_abs_error, ""
-        except ValueError as exc:  # the simulation diverged (|e| beyond max_error)
-            err, failed = None, str(exc).splitlines()[0]
+        except SimulationError as exc:  # a trial diverged (|e| beyond max_error)
+            done = getattr(exc, "history", None)  # the trials before it (run_trials)
+            err = None if done is None or not len(done.max_abs_error) else done.max_abs_error
+            failed = f"trial {0 if err is None else err.shape[0] + 1}: {str(exc).splitlines()[0]}"
         out[label] = (a, err, failed)
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 3.4))
@@ -148,14 +152,17 @@ def extra_b(ctx: Context) -> Result:
     res.verdict("analyze predicts divergence before the first trial (Wf = 0: ρ(Q − L J0 Ψ) > 1)",
                 a0.spectral_radius > 1, f"ρ = {a0.spectral_radius:.4g}, "
                 f"σ̄ = {a0.convergence_norm:.4g}")  # fmt: skip
-    res.verdict("with Wf = 0 the trials diverge", grows(e_0, f0),
-                f0 if e_0 is None else f"max error first/min/last {um(e_0[0].max())}, "
-                f"{um(np.min(e_0, axis=0).max())}, {um(e_0[-1].max())}")  # fmt: skip
+    res.verdict("with Wf = 0 the trials diverge", grows(e_0, f0) or bool(f0),
+                (f0 + "; " if f0 else "") + ("" if e_0 is None else
+                f"max error first/min/last {um(e_0[0].max())}, "
+                f"{um(np.min(e_0, axis=0).max())}, {um(e_0[-1].max())}"))  # fmt: skip
     res.verdict(f"Wf = {fmt(wf_on)} (normalised, x/y/z) restores convergence (predicted "
                 "ρ < 1; no axis ends above its feedback-only error or 10 % above its minimum "
                 "over the second half of the trials)",
-                a1.spectral_radius < 1 and settles(e_1), f"ρ = {a1.spectral_radius:.4g}; "
-                + (f1 if e_1 is None else f"max error {um(e_1[0])} → {um(e_1[-1])}"))  # fmt: skip
+                a1.spectral_radius < 1 and not f1 and settles(e_1),
+                f"ρ = {a1.spectral_radius:.4g}; "
+                + (f1 if e_1 is None or f1
+                   else f"max error {um(e_1[0])} → {um(e_1[-1])}"))  # fmt: skip
     return res
 
 
