@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
 from ._theta import align
-from ._validate import as_float_array, as_names
+from ._validate import as_float_array, as_names, frozen
 
 __all__ = ["Basis"]
 
@@ -67,7 +67,7 @@ class Basis:
             raise ValueError(f"columns: every dimension must be >= 1, got shape {shape}")
         names = as_names("names", names, lifted.shape[0])
         _milc.check_columns("columns", lifted, list(names))
-        lifted.setflags(write=False)
+        lifted = frozen(lifted)
         self._lifted = lifted
         self._columns = lifted.transpose(2, 1, 0)
         self._names = names

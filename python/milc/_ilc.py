@@ -14,7 +14,7 @@ from . import _milc
 from ._basis import Basis
 from ._operators import BlockToeplitz
 from ._theta import Theta, align
-from ._validate import as_float_array
+from ._validate import as_float_array, frozen
 
 __all__ = ["BasisILC", "ConvergenceAnalysis", "NormOptimalILC", "SolveInfo"]
 
@@ -28,9 +28,7 @@ SolveInfo = _milc.SolveInfo
 def _weight(name: str, w: Any) -> NDArray[np.float64]:
     """A weight as given (scalar, (c,) or (n, c)), converted to a read-only float64 copy; the
     core checks its shape and values."""
-    a = np.array(as_float_array(name, w), dtype=np.float64, copy=True)
-    a.setflags(write=False)
-    return a
+    return frozen(as_float_array(name, w))
 
 
 def _check_J(J: Any) -> BlockToeplitz:

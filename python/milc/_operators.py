@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
-from ._validate import as_float_array, as_positive_int
+from ._validate import as_float_array, as_positive_int, check_size, frozen
 
 __all__ = ["BlockToeplitz", "lift", "markov_parameters", "state_space", "unlift"]
 
@@ -61,12 +61,6 @@ def _as_markov(markov: Any) -> NDArray[np.float64]:
 
 def _rebuild(markov: NDArray[np.float64], n: int, start: int, method: str) -> BlockToeplitz:
     return BlockToeplitz(markov, n, start, method=method)  # type: ignore[arg-type]
-
-
-def _read_only(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    """A view that cannot be made writeable (its base is read-only)."""
-    a.setflags(write=False)
-    return np.asarray(a.view())
 
 
 class BlockToeplitz:
@@ -123,14 +117,14 @@ class BlockToeplitz:
 
     def __init__(self, markov: ArrayLike, n: int, start: int = 0, *, method: Method = "auto"):
         self._op = _milc.BlockToeplitz(_as_markov(markov), n, start, method)
-        self._markov = _read_only(self._op.markov())
+        self._markov = frozen(self._op.markov())
         self._requested: str = method
 
     @classmethod
     def _wrap(cls, op: _milc.BlockToeplitz, requested: str) -> BlockToeplitz:
         obj = cls.__new__(cls)
         obj._op = op
-        obj._markov = _read_only(op.markov())
+        obj._markov = frozen(op.markov())
         obj._requested = requested
         return obj
 
@@ -292,6 +286,7 @@ def _ss_markov(A: Any, B: Any, C: Any, D: Any, n: int) -> NDArray[np.float64]:
     C = np.atleast_2d(np.asarray(C, dtype=float))
     D = np.atleast_2d(np.asarray(D, dtype=float))
     ny, nu = D.shape
+    check_size("markov", (2, n, ny, nu))
     h = np.zeros((n, ny, nu))
     h[0] = D
     nx = A.shape[0]
@@ -400,6 +395,7 @@ def markov_parameters(sys: Any, n: int) -> NDArray[np.float64]:
             num = getattr(sys, "num_list", sys.num)
             den = getattr(sys, "den_list", sys.den)
             ny, nu = sys.noutputs, sys.ninputs
+            check_size("markov", (2, ny, nu, n))
             h = np.zeros((ny, nu, n))
             for i in range(ny):
                 for j in range(nu):

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
-from ._validate import as_float_array, as_names
+from ._validate import as_float_array, as_names, frozen
 
 __all__ = ["Theta", "align"]
 
@@ -40,9 +40,8 @@ class Theta:
         if v.shape != (len(nm),):
             raise ValueError(f"values: expected shape ({len(nm)},) (one per name), got {v.shape}")
         _milc.check_finite("values", v, list(nm))
-        v.setflags(write=False)
         self._names = nm
-        self._values = v
+        self._values = frozen(v)
 
     @classmethod
     def from_mapping(cls, m: Mapping[str, float]) -> Theta:

@@ -15,7 +15,16 @@ from numpy.typing import NDArray
 
 from . import _milc
 
-__all__ = ["as_float_array", "as_int", "as_names", "as_positive_int", "as_signal", "check_finite"]
+__all__ = [
+    "as_float_array",
+    "as_int",
+    "as_names",
+    "as_positive_int",
+    "as_signal",
+    "check_finite",
+    "check_size",
+    "frozen",
+]
 
 
 def as_float_array(name: str, x: Any) -> NDArray[np.float64]:
@@ -56,6 +65,20 @@ def as_int(name: str, x: Any, lo: int | None = None, hi: int | None = None) -> i
 def as_positive_int(name: str, x: Any) -> int:
     """An integer argument >= 1."""
     return as_int(name, x, 1)
+
+
+def check_size(what: str, shape: Sequence[int], itemsize: int = 8) -> None:
+    """MemoryError stating the bytes when an array of ``shape`` would not fit in the core's
+    memory budget (the machine's physical memory), checked before allocating it."""
+    _milc.check_size(what, [int(d) for d in shape], itemsize)
+
+
+def frozen(a: Any) -> NDArray[Any]:
+    """A read-only copy of ``a`` that cannot be made writeable again: its memory belongs to
+    an immutable ``bytes`` object, so neither the array nor any view of it, nor its ``base``,
+    accepts ``setflags(write=True)``."""
+    c = np.ascontiguousarray(a)
+    return np.frombuffer(c.tobytes(), dtype=c.dtype).reshape(c.shape)
 
 
 def as_names(what: str, names: Any, count: int | None = None) -> tuple[str, ...]:

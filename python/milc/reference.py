@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
-from ._validate import as_float_array, as_names, as_positive_int
+from ._validate import as_float_array, as_names, as_positive_int, check_size, frozen
 
 __all__ = [
     "Evaluation",
@@ -208,6 +208,7 @@ class Reference:
     @property
     def t(self) -> NDArray[np.float64]:
         """Sample times ``t0 + k/fs`` (n,)."""
+        check_size("reference grid", (2, self._n))
         return self._t0 + np.arange(self._n) / self._fs
 
     @property
@@ -233,14 +234,23 @@ class Reference:
             tt = tt.reshape(-1)
         if not np.all(np.isfinite(tt)):
             raise ValueError("t: times must be finite")
+        check_size("reference derivatives", (6, tt.shape[0], self.channels))
         out = np.zeros((5, tt.shape[0], self.channels))
         buf = np.zeros((5, tt.shape[0]))
-        for ch, (x0, ps) in enumerate(zip(self._initial, self._pieces, strict=True)):
-            buf[:] = 0.0
-            buf[0] = x0
-            for p in ps:
-                p.evaluate(tt, buf)
-            out[:, :, ch] = buf
+        with np.errstate(over="ignore", invalid="ignore"):
+            for ch, (x0, ps) in enumerate(zip(self._initial, self._pieces, strict=True)):
+                buf[:] = 0.0
+                buf[0] = x0
+                for p in ps:
+                    p.evaluate(tt, buf)
+                out[:, :, ch] = buf
+        if not np.all(np.isfinite(out)):
+            q, k, ch = (int(v) for v in np.argwhere(~np.isfinite(out))[0])
+            raise ValueError(
+                f"reference: the {ORDERS[q]} of channel {ch} ({self._names[ch]!r}) is not "
+                f"finite at t = {tt[k]!r} s (index {k}): a distance, a duration or a bound is "
+                "too extreme for float64"
+            )
         return out
 
     def at(self, t: ArrayLike) -> Evaluation:
@@ -251,9 +261,7 @@ class Reference:
 
     def _grid(self) -> NDArray[np.float64]:
         if self._cache is None:
-            d = self.derivatives(self.t)
-            d.setflags(write=False)
-            self._cache = d
+            self._cache = frozen(self.derivatives(self.t))
         return self._cache
 
     @property

@@ -19,10 +19,12 @@
 //! | [`norm_optimal`], [`circulant`], [`recycle`] | standard norm-optimal ILC (II.6), its preconditioner, the Krylov subspace recycled across trials |
 //! | [`terms`] | expressions over a reference's signals; bases evaluated from them |
 //! | [`error`] | the error type and the checks whose messages every layer shares |
+//! | [`budget`] | the memory budget sizes are checked against before allocating |
 
 #![forbid(unsafe_code)]
 
 pub mod basis_ilc;
+pub mod budget;
 pub mod circulant;
 pub mod error;
 pub mod factor;

@@ -704,13 +704,7 @@ impl BasisSpec {
                 scope.push_signal(name, Signal::Skipped)?;
             }
         }
-        let len = crate::error::checked_len(
-            "basis",
-            &[self.columns.len(), nu, n],
-            8,
-            u128::from(u64::MAX),
-        )?;
-        let mut out = vec![0.0; len];
+        let mut out = crate::budget::zeros("basis", &[self.columns.len(), nu, n])?;
         for (k, (name, terms)) in self.columns.iter().enumerate() {
             for (r, term) in terms.iter().enumerate() {
                 if let Some(term) = term {

@@ -28,6 +28,7 @@ use std::sync::Arc;
 use num_complex::Complex64;
 use realfft::RealFftPlanner;
 
+use crate::budget;
 use crate::error::{check_finite, CoreError, Result};
 use crate::fft::{transform_len, with_workspace, FftEngine, PARALLEL_MIN_FFT_LEN, WORKSPACE};
 use crate::parallel::{available_threads, par_map, run_spread};
@@ -134,10 +135,11 @@ impl BlockToeplitz {
                 format!("({ny}, {nu}, {len})"),
             ));
         }
-        if markov.len() != ny * nu * len {
+        let count = budget::bytes_of(&[ny, nu, len], 1);
+        if markov.len() as u128 != count {
             return Err(CoreError::shape(
                 "markov",
-                format!("{} values for ({ny}, {nu}, {len})", ny * nu * len),
+                format!("{count} values for ({ny}, {nu}, {len})"),
                 format!("{} values", markov.len()),
             ));
         }
@@ -156,14 +158,21 @@ impl BlockToeplitz {
                 markov[pos]
             )));
         }
-        let ni = n as i64;
+        let ni = budget::check_count("n", n as u128)? as i128;
+        // the lifted input and output of a product must fit, whatever the engine
+        budget::check_bytes(
+            "the operator J",
+            budget::bytes_of(&[n, ny + nu], 8),
+            || format!("input and output signals of {n} samples, {nu} + {ny} channels"),
+        )?;
+        let (start_w, len_w) = (i128::from(start), len as i128);
         let mut kernels = Vec::new();
         for i in 0..ny {
             for j in 0..nu {
                 let base = (i * nu + j) * len;
-                // k such that the lag start + k lies in [1 - n, n - 1]
-                let k_lo = (1 - ni - start).max(0);
-                let k_hi = (ni - 1 - start).min(len as i64 - 1);
+                // k such that the lag start + k lies in [1 - n, n - 1] (in i128: no overflow)
+                let k_lo = (1 - ni - start_w).max(0);
+                let k_hi = (ni - 1 - start_w).min(len_w - 1);
                 if k_lo > k_hi {
                     continue;
                 }
@@ -178,7 +187,8 @@ impl BlockToeplitz {
                 kernels.push(Kernel {
                     out: i,
                     inp: j,
-                    lo: start + first as i64,
+                    // within [1 - n, n - 1], so it fits i64
+                    lo: (start_w + first as i128) as i64,
                     offset: base + first,
                     len: last - first + 1,
                 });
@@ -194,11 +204,11 @@ impl BlockToeplitz {
             kernels,
             engine: Engine::Direct,
         };
-        op.engine = op.make_engine(method);
+        op.engine = op.make_engine(method)?;
         Ok(op)
     }
 
-    fn make_engine(&self, method: Method) -> Engine {
+    fn make_engine(&self, method: Method) -> Result<Engine> {
         let max_len = self.kernels.iter().map(|k| k.len).max().unwrap_or(0);
         let use_direct = match method {
             Method::Direct => true,
@@ -206,7 +216,7 @@ impl BlockToeplitz {
             Method::Auto => direct_is_faster(self.n, max_len),
         };
         if use_direct || self.kernels.is_empty() {
-            return Engine::Direct;
+            return Ok(Engine::Direct);
         }
         let lag_max = self
             .kernels
@@ -215,8 +225,19 @@ impl BlockToeplitz {
             .max()
             .unwrap_or(0);
         let lag_min = self.kernels.iter().map(|k| k.lo).min().unwrap_or(0);
-        let need = self.n as i64 + lag_max.max(-lag_min).max(0);
-        let p = transform_len(need as usize);
+        let need = self.n + lag_max.max(-lag_min).max(0) as usize;
+        // the cached spectra and a product's workspace, checked before the length is
+        // planned (p >= need) and again with the planned length
+        let fft_bytes = |p: usize| budget::bytes_of(&[self.kernels.len() + 3, p / 2 + 1], 16);
+        let detail = |p: usize| {
+            format!(
+                "{} block spectra of an FFT of length {p} and a workspace",
+                self.kernels.len()
+            )
+        };
+        budget::check_bytes("the operator J", fft_bytes(need), || detail(need))?;
+        let p = transform_len(need);
+        budget::check_bytes("the operator J", fft_bytes(p), || detail(p))?;
         let mut planner = RealFftPlanner::<f64>::new();
         let r2c = planner.plan_fft_forward(p);
         let c2r = planner.plan_fft_inverse(p);
@@ -245,12 +266,12 @@ impl BlockToeplitz {
             Arc::new(spec)
         };
         let spectra = par_map(self.kernels.len(), threads, spectrum);
-        Engine::Fft(FftEngine {
+        Ok(Engine::Fft(FftEngine {
             p,
             r2c,
             c2r,
             spectra,
-        })
+        }))
     }
 
     /// Number of output channels.
@@ -310,10 +331,12 @@ impl BlockToeplitz {
     }
 
     /// The same operator with a different engine (spectra are computed if needed).
-    pub fn with_method(&self, method: Method) -> Self {
+    ///
+    /// Errors: the FFT engine's spectra would not fit in the memory budget.
+    pub fn with_method(&self, method: Method) -> Result<Self> {
         let mut op = self.clone();
-        op.engine = op.make_engine(method);
-        op
+        op.engine = op.make_engine(method)?;
+        Ok(op)
     }
 
     /// The block-diagonal part: blocks `(i, j)` with `i != j` set to zero (IV-A).
@@ -742,7 +765,7 @@ mod tests {
         assert_eq!(bd.block(2, 2), Some((3, &[-1.0][..])));
         let u: Vec<f64> = (0..nu * n).map(|q| q as f64).collect();
         let y = bd.apply(&u).unwrap();
-        let yd = bd.with_method(Method::Direct).apply(&u).unwrap();
+        let yd = bd.with_method(Method::Direct).unwrap().apply(&u).unwrap();
         for (a, b) in y.iter().zip(&yd) {
             assert!((a - b).abs() < 1e-12);
         }
@@ -801,7 +824,7 @@ mod tests {
         let markov: Vec<f64> = (0..9 * len).map(|q| ((q * 7 % 19) as f64) - 9.0).collect();
         let fft = BlockToeplitz::new(markov, 3, 3, len, n, -15, Method::Fft).unwrap();
         assert!(fft.fft_len().unwrap() >= PARALLEL_MIN_FFT_LEN);
-        let direct = fft.with_method(Method::Direct);
+        let direct = fft.with_method(Method::Direct).unwrap();
         let u: Vec<f64> = (0..3 * n).map(|q| (q as f64 * 0.01).sin()).collect();
         for transpose in [false, true] {
             let mut a = vec![0.0; 3 * n];

@@ -109,7 +109,7 @@ proptest! {
     #[test]
     fn engines_agree_and_block_diagonal_is_the_diagonal((ny, nu, len, n, start, markov, u, _e, _f) in case()) {
         let fft = BlockToeplitz::new(markov.clone(), ny, nu, len, n, start, Method::Fft).unwrap();
-        let direct = fft.with_method(Method::Direct);
+        let direct = fft.with_method(Method::Direct).unwrap();
         let a = fft.apply(&u).unwrap();
         let b = direct.apply(&u).unwrap();
         for (p, q) in a.iter().zip(&b) {

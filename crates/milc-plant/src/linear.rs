@@ -120,11 +120,8 @@ impl WireBonder {
         if n == 0 {
             return Err(invalid_arg("n", "must be >= 1"));
         }
-        if pos.iter().any(|v| !v.is_finite()) {
-            return Err(invalid_arg("position", "must be finite"));
-        }
+        let mut out = milc_core::budget::zeros("process_sensitivity", &[3, 3, n])?;
         self.check_stable(pos, coulomb)?;
-        let mut out = vec![0.0; 9 * n];
         for j in 0..3 {
             let mut lin = self.linear_loop(pos, coulomb);
             for k in 0..n {
@@ -143,7 +140,28 @@ impl WireBonder {
 
     /// The spectral radius of the linearised sampled loop at `pos`, Coulomb friction as
     /// `coulomb` says.
-    pub fn spectral_radius(&self, pos: &Vector3<f64>, coulomb: Coulomb) -> f64 {
+    ///
+    /// Errors: a non-finite position, or a linearisation that is not finite there (the
+    /// message names the cause).
+    pub fn spectral_radius(&self, pos: &Vector3<f64>, coulomb: Coulomb) -> Result<f64> {
+        if pos.iter().any(|v| !v.is_finite()) {
+            return Err(invalid_arg("position", "must be finite"));
+        }
+        let radius = self.spectral_radius_unchecked(pos, coulomb);
+        if radius.is_finite() {
+            return Ok(radius);
+        }
+        Err(invalid_arg(
+            "position",
+            format!(
+                "the loop linearised at [{}, {}, {}] is not finite (spectral radius {radius}): \
+                 the position is outside the range the model's stiffness and geometry allow",
+                pos[0], pos[1], pos[2]
+            ),
+        ))
+    }
+
+    fn spectral_radius_unchecked(&self, pos: &Vector3<f64>, coulomb: Coulomb) -> f64 {
         let mut lin = self.linear_loop(pos, coulomb);
         let a = lin.matrix();
         let dim = a.nrows();
@@ -169,8 +187,8 @@ impl WireBonder {
     }
 
     pub(crate) fn check_stable(&self, pos: &Vector3<f64>, coulomb: Coulomb) -> Result<()> {
-        let radius = self.spectral_radius(pos, coulomb);
-        if radius < 1.0 - 1e-9 && radius.is_finite() {
+        let radius = self.spectral_radius(pos, coulomb)?;
+        if radius < 1.0 - 1e-9 {
             return Ok(());
         }
         // Which axis grows most: simulate the linear loop from a perturbed state.

@@ -501,7 +501,9 @@ mod tests {
     fn realistic_defaults_are_stable() {
         let w = wb(Fidelity::Realistic);
         for c in [Coulomb::Sliding, Coulomb::Rest] {
-            let rho = w.spectral_radius(&Vector3::new(0.0, 0.0, w.equilibrium_z()), c);
+            let rho = w
+                .spectral_radius(&Vector3::new(0.0, 0.0, w.equilibrium_z()), c)
+                .unwrap();
             assert!(rho < 0.9995, "{c:?}: {rho}");
         }
         let w = WireBonder::new(
@@ -512,7 +514,7 @@ mod tests {
         )
         .unwrap();
         let eq = Vector3::new(0.0, 0.0, w.equilibrium_z());
-        assert!(w.spectral_radius(&eq, Coulomb::Sliding) < 1.0);
+        assert!(w.spectral_radius(&eq, Coulomb::Sliding).unwrap() < 1.0);
     }
 
     #[test]

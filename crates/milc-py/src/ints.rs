@@ -46,3 +46,19 @@ pub fn check_int(
 ) -> Result<i128> {
     int_arg(name, x, lo.unwrap_or(i128::MIN), hi.unwrap_or(i128::MAX))
 }
+
+/// `milc._milc.check_size(what, shape, itemsize=8)`: `MemoryError` stating the bytes when an
+/// array of `shape` (non-negative integers, any size) would not fit in the core's memory
+/// budget (`milc_core::budget`), `ValueError` when a dimension cannot be indexed.
+#[pyfunction]
+#[pyo3(signature = (what, shape, itemsize=8))]
+pub fn check_size(what: &str, shape: Vec<Bound<'_, PyAny>>, itemsize: usize) -> Result<()> {
+    let mut dims = Vec::with_capacity(shape.len());
+    for (k, d) in shape.iter().enumerate() {
+        let v = int_arg(&format!("{what}: dimension {k}"), d, 0, i128::MAX)?;
+        // a dimension beyond usize saturates: the budget check then fails with its bytes
+        dims.push(usize::try_from(v).unwrap_or(usize::MAX));
+    }
+    milc_core::budget::budget_len(what, &dims, itemsize)?;
+    Ok(())
+}

@@ -48,6 +48,7 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<operator::PyBlockToeplitz>()?;
     m.add("METHODS", milc_core::Method::NAMES.to_vec())?;
     m.add_function(wrap_pyfunction!(ints::check_int, m)?)?;
+    m.add_function(wrap_pyfunction!(ints::check_size, m)?)?;
     ilc::register(m)?;
     plant::register(m)?;
     terms::register(m)?;

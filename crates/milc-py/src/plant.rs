@@ -338,7 +338,7 @@ impl PyWireBonder {
     fn spectral_radius(&self, py: Python<'_>, position: [f64; 3], coulomb: &str) -> Result<f64> {
         let pos = nalgebra::Vector3::from(position);
         let c = Coulomb::parse(coulomb)?;
-        Ok(py.detach(|| self.inner.spectral_radius(&pos, c)))
+        Ok(py.detach(|| self.inner.spectral_radius(&pos, c))?)
     }
 }
 

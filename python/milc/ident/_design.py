@@ -9,7 +9,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_positive_int
+from .._validate import as_float_array, as_int, as_positive_int, check_size, frozen
 
 __all__ = ["Design", "Multisine", "multisine"]
 
@@ -39,6 +39,12 @@ class Multisine:
     design: str
     seed: int
     excited: NDArray[np.bool_] = field(repr=False)
+
+    def __post_init__(self) -> None:
+        # the design's arrays are read-only copies: the experiments and their estimate must
+        # agree with the design they were run from
+        for name in ("lines", "amplitude", "phase", "mix", "excited"):
+            object.__setattr__(self, name, frozen(getattr(self, name)))
 
     @property
     def nu(self) -> int:
@@ -92,12 +98,16 @@ class Multisine:
             raise ValueError(f"lines: expected lines in (0, n_period/2) = (0, {n_period / 2})")
         nu = as_positive_int("nu", nu)
         r = as_positive_int("realisations", realisations)
+        periods = as_positive_int("periods", periods)
+        transient_periods = as_int("transient_periods", transient_periods, 0)
+        check_size("multisine", _design_shape(n_period, periods, transient_periods, nu, r))
+        check_size("multisine lines", (r + 3, nu, ln.size))
         mix, excited = _patterns(design, nu, ln.size)
         return cls(
-            fs=float(fs), n_period=n_period, lines=ln.astype(np.int64),
+            fs=_sample_rate(fs), n_period=n_period, lines=ln.astype(np.int64),
             amplitude=np.ones((nu, ln.size)), phase=np.zeros((r, nu, ln.size)), mix=mix,
-            periods=as_positive_int("periods", periods),
-            transient_periods=int(transient_periods), design=design, seed=0, excited=excited,
+            periods=periods, transient_periods=transient_periods, design=design, seed=0,
+            excited=excited,
         )  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
@@ -127,10 +137,7 @@ class Multisine:
 
     def period(self, experiment: int = 0) -> NDArray[np.float64]:
         """One period of experiment ``experiment``, shape (n_period, nu)."""
-        if not 0 <= experiment < self.n_experiments:
-            raise ValueError(
-                f"experiment: expected 0 <= experiment < {self.n_experiments}, got {experiment}"
-            )
+        experiment = as_int("experiment", experiment, 0, self.n_experiments - 1)
         nf = self.n_period // 2 + 1
         out = np.empty((self.n_period, self.nu))
         real, pattern = divmod(experiment, self.mix.shape[0])
@@ -198,25 +205,25 @@ def multisine(
     >>> ms.n, ms.n_experiments, ms.signal(0).shape
     (800, 2, (800, 2))
     """
-    fs = float(fs)
+    fs = _sample_rate(fs)
     n_period = as_positive_int("n_period", n_period)
     nu = as_positive_int("nu", nu)
     step = as_positive_int("step", step)
     periods = as_positive_int("periods", periods)
-    if (
-        isinstance(transient_periods, bool)
-        or int(transient_periods) != transient_periods
-        or (transient_periods < 0)
-    ):
-        raise ValueError(f"transient_periods: expected an integer >= 0, got {transient_periods!r}")
-    if not np.isfinite(fs) or fs <= 0:
-        raise ValueError(f"fs: expected a positive sample frequency, got {fs}")
+    transient_periods = as_int("transient_periods", transient_periods, 0)
+    realisations = as_positive_int("realisations", realisations)
+    seed = as_int("seed", seed, 0)
+    check_size("multisine", _design_shape(n_period, periods, transient_periods, nu, realisations))
     df = fs / n_period
+    f_min = float(as_float_array("f_min", f_min))
+    f_max = float(as_float_array("f_max", f_max))
     if not (0 < f_min <= f_max):
         raise ValueError(f"f_min, f_max: expected 0 < f_min <= f_max, got {f_min}, {f_max}")
     if f_max >= fs / 2:
         raise ValueError(f"f_max: {f_max} Hz is not below the Nyquist frequency {fs / 2} Hz")
-    lines = np.arange(int(np.ceil(f_min / df)), int(np.floor(f_max / df)) + 1, step)
+    first, last = int(np.ceil(f_min / df)), int(np.floor(f_max / df))
+    check_size("multisine lines", (realisations + 3, nu, max(0, last - first) // step + 1))
+    lines = np.arange(first, last + 1, step)
     lines = lines[(lines > 0) & (lines < n_period / 2)]
     if lines.size == 0:
         raise ValueError(
@@ -228,7 +235,7 @@ def multisine(
         amp1 = np.broadcast_to(np.asarray(amplitude(freqs64), dtype=np.float64), freqs.shape)
         amp = np.tile(amp1, (nu, 1))
     else:
-        a = np.asarray(amplitude, dtype=float)
+        a = as_float_array("amplitude", amplitude)
         if a.ndim == 0:
             amp = np.full((nu, lines.size), float(a))
         elif a.shape == (nu,):
@@ -241,9 +248,15 @@ def multisine(
     if not np.all(np.isfinite(amp)) or np.any(amp < 0):
         raise ValueError("amplitude: expected finite, non-negative amplitudes")
     rng = np.random.default_rng(seed)
-    realisations = as_positive_int("realisations", realisations)
     phase = rng.uniform(0.0, 2 * np.pi, size=(realisations, nu, lines.size))
     mix, excited = _patterns(design, nu, lines.size)
+    zero = np.argwhere(excited & (amp == 0))
+    if zero.size:
+        j, k = (int(v) for v in zero[0])
+        raise ValueError(
+            f"amplitude: input {j} has amplitude 0 at {freqs[k]:g} Hz, a line it must excite "
+            "(zero excitation leaves the FRF undetermined there)"
+        )
     return Multisine(
         fs=fs,
         n_period=n_period,
@@ -272,6 +285,11 @@ def _patterns(
     elif design == "one_at_a_time":
         mix = np.eye(nu, dtype=complex)
     elif design == "zippered":
+        if nlines < nu:
+            raise ValueError(
+                f"design: a zippered design gives input j every {nu}-th line, so it needs "
+                f"at least nu = {nu} lines, got {nlines} (widen the band or use 'orthogonal')"
+            )
         mix = np.ones((1, nu), dtype=complex)
         excited = (np.arange(nlines)[None, :] % nu) == np.arange(nu)[:, None]
     else:
@@ -279,3 +297,17 @@ def _patterns(
             f"design: expected 'orthogonal', 'one_at_a_time' or 'zippered', got {design!r}"
         )
     return mix, excited
+
+
+def _sample_rate(fs: Any) -> float:
+    v = float(as_float_array("fs", fs))
+    if not np.isfinite(v) or v <= 0:
+        raise ValueError(f"fs: expected a positive sample frequency, got {v}")
+    return v
+
+
+def _design_shape(
+    n_period: int, periods: int, transient_periods: int, nu: int, realisations: int
+) -> tuple[int, ...]:
+    """The shape whose size bounds what a design allocates: every experiment's signal."""
+    return (n_period, periods + transient_periods, nu, max(nu, 1) * realisations)

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array, as_positive_int, check_finite
+from .._validate import as_float_array, as_int, check_finite
 from ._experiment import ExperimentData
 
 __all__ = ["FRF", "estimate_frf", "frf_welch"]
@@ -110,6 +110,7 @@ def estimate_frf(data: ExperimentData) -> FRF:
     Hr = np.zeros((R, ny, nu, nl), dtype=complex)
     sig = np.zeros((ny, nu, nl))
     excited = ms.excited
+    _check_excited(Um, excited, nmix, lines * ms.fs / N)
     for r in range(R):
         ex = slice(r * nmix, (r + 1) * nmix)
         for k in range(nl):
@@ -164,9 +165,14 @@ def frf_welch(
         )
     check_finite("f", fa)
     check_finite("y", ya)
-    nperseg = as_positive_int("nperseg", nperseg)
+    nperseg = as_int("nperseg", nperseg, 2)
     if nperseg > fa.shape[0]:
         raise ValueError(f"nperseg: {nperseg} exceeds the record length {fa.shape[0]}")
+    if noverlap is not None:
+        noverlap = as_int("noverlap", noverlap, 0, nperseg - 1)
+    fs = float(as_float_array("fs", fs))
+    if not np.isfinite(fs) or fs <= 0:
+        raise ValueError(f"fs: expected a positive sample frequency, got {fs}")
     nu, ny = fa.shape[1], ya.shape[1]
     kw = dict(fs=fs, window=window, nperseg=nperseg, noverlap=noverlap, detrend=False)
     freqs, _ = csd(fa[:, 0], fa[:, 0], **kw)
@@ -184,6 +190,11 @@ def frf_welch(
     H = np.zeros((ny, nu, freqs.size), dtype=complex)
     coh = np.zeros((ny, nu, freqs.size))
     ok = np.linalg.cond(Sff) < 1e12
+    if not np.any(ok):
+        raise ValueError(
+            "f: the excitation's cross spectrum is singular at every frequency (an input is "
+            "zero, or inputs are dependent): the FRF is undetermined"
+        )
     for k in np.flatnonzero(ok):
         # S_fy = E[conj(F) Y] (nu × ny) = S_ff H^T with S_ff[a, b] = E[conj(F_a) F_b]
         Hk = np.linalg.solve(Sff[k], Syf[k].T).T
@@ -197,3 +208,22 @@ def frf_welch(
     sig = np.abs(H) * np.sqrt((1 - coh) / np.maximum(2 * coh * n_avg, 1e-300))
     sig[:, :, ~ok] = np.inf
     return FRF(freqs, H, coh, sig, float(fs), float(freqs[1] - freqs[0]))
+
+
+def _check_excited(
+    Um: NDArray[np.complex128], excited: NDArray[np.bool_], nmix: int, freqs: NDArray[Any]
+) -> None:
+    """ValueError when the measured excitation Ū (nu, nexp, lines) leaves an input unexcited
+    at a line it should excite (zero, or dependent across the experiments of a realisation)."""
+    scale = float(np.max(np.abs(Um), initial=0.0))
+    for r in range(Um.shape[1] // nmix):
+        ex = slice(r * nmix, (r + 1) * nmix)
+        for k in range(Um.shape[2]):
+            on = excited[:, k]
+            sv = np.linalg.svd(Um[on, ex, k], compute_uv=False)
+            if scale == 0.0 or sv.size == 0 or sv[-1] <= 1e-12 * scale:
+                inputs = np.flatnonzero(on).tolist()
+                raise ValueError(
+                    f"data.f: the excitation of inputs {inputs} is zero or dependent at "
+                    f"{freqs[k]:g} Hz (realisation {r}): the FRF is undetermined there"
+                )

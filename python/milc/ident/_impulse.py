@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array, as_positive_int
+from .._validate import as_float_array, as_int, as_positive_int, check_size
 
 __all__ = ["TimeLimitWarning", "impulse_response"]
 
@@ -79,6 +79,7 @@ def impulse_response(
         raise ValueError(f"f_max: expected 0 < f_max <= fs/2 = {fs / 2} Hz, got {f_max}")
     if not 0 <= taper < 1:
         raise ValueError(f"taper: expected 0 <= taper < 1, got {taper}")
+    check_size("impulse response window", h.shape[:2] + (2 * m + 2,))
     full = np.zeros(h.shape[:2] + (m // 2 + 1,), dtype=complex)
     full[:, :, : fr.size] = h
     grid = np.arange(m // 2 + 1) * fs / m
@@ -92,7 +93,7 @@ def impulse_response(
     if m % 2 == 0:
         full[:, :, -1] = full[:, :, -1].real
     hh = np.fft.irfft(full, m, axis=2)
-    n_nc = m // 8 if n_noncausal is None else int(n_noncausal)
+    n_nc = m // 8 if n_noncausal is None else as_int("n_noncausal", n_noncausal, 0)
     length = m if length is None else as_positive_int("length", length)
     if not 0 <= n_nc < m or length > m or n_nc > length:
         raise ValueError(
