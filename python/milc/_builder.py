@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
 from ._basis import Basis
-from ._validate import as_names
+from ._validate import as_names, as_real
 from .reference import Reference
 
 __all__ = ["BasisBuilder", "BasisSpec"]
@@ -104,7 +104,11 @@ class BasisSpec:
         object.__setattr__(
             self, "definitions", tuple((str(k), str(t)) for k, t in self.definitions)
         )
-        object.__setattr__(self, "constants", tuple((str(k), float(v)) for k, v in self.constants))
+        object.__setattr__(
+            self,
+            "constants",
+            tuple((str(k), as_real(f"constants[{k!r}]", v)) for k, v in self.constants),
+        )
         object.__setattr__(self, "shift", _shift(self.shift))
         if self.channels is not None:
             object.__setattr__(self, "channels", as_names("channels", self.channels))
@@ -239,7 +243,9 @@ class BasisBuilder:
         self._signals: dict[str, NDArray[np.float64]] = {}
         for k, v in (signals or {}).items():
             self._signals[str(k)] = self._array(f"signals[{k!r}]", v)
-        self._constants = {str(k): float(v) for k, v in (constants or {}).items()}
+        self._constants = {
+            str(k): as_real(f"constants[{k!r}]", v) for k, v in (constants or {}).items()
+        }
         self._definitions = tuple((str(k), str(t)) for k, t in definitions)
         self._known = [f"{o}_{c}" for c in self._channels for o in _milc.ORDERS]
         self._known += list(self._signals) + list(self._constants)

@@ -20,6 +20,7 @@ __all__ = [
     "as_int",
     "as_names",
     "as_positive_int",
+    "as_real",
     "as_signal",
     "check_finite",
     "check_size",
@@ -38,6 +39,18 @@ def as_float_array(name: str, x: Any) -> NDArray[np.float64]:
     if a.dtype.kind not in "biuf":
         raise TypeError(f"{name}: expected a real numeric array, got dtype {a.dtype}")
     return np.asarray(a, dtype=np.float64)
+
+
+def as_real(name: str, x: Any) -> float:
+    """A finite real scalar: TypeError for complex or non-numeric input (never a silent cast
+    that drops an imaginary part), ValueError for NaN or ±Inf."""
+    a = as_float_array(name, x)
+    if a.ndim != 0:
+        raise TypeError(f"{name}: expected a real number, got an array of shape {a.shape}")
+    v = float(a)
+    if not np.isfinite(v):
+        raise ValueError(f"{name}: expected a finite number, got {v!r}")
+    return v
 
 
 def check_finite(name: str, a: NDArray[np.float64]) -> None:

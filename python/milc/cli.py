@@ -29,7 +29,7 @@ def main() -> None:
     "--seed",
     default=0,
     show_default=True,
-    type=click.IntRange(0),
+    type=click.IntRange(0, 2**64 - 1),
     help="Seed of the plant's measurement noise.",
 )
 @click.option(
@@ -49,7 +49,11 @@ def demo(out: str, seed: int, trials: int, progress: bool) -> None:
     """MIMO basis ILC with Ψ3 on the realistic virtual wire bonder (under a minute)."""
     from ._demo import run_demo
 
-    run_demo(out, seed=seed, trials=trials, progress=progress, echo=click.echo)
+    try:
+        run_demo(out, seed=seed, trials=trials, progress=progress, echo=click.echo)
+    except (OSError, ValueError, RuntimeError, MemoryError) as exc:
+        click.echo(f"milc demo: error: {exc}", err=True)
+        sys.exit(1)
 
 
 @main.command()
@@ -77,7 +81,7 @@ def demo(out: str, seed: int, trials: int, progress: bool) -> None:
 @click.option("--list", "list_", is_flag=True, help="List the experiments and exit.")
 def reproduce(out: str, only: str | None, quick: bool, config: str | None, list_: bool) -> None:
     """Run the paper's experiments; write figures, data, verdicts and report.md to OUT."""
-    from .experiments import EXPERIMENTS, ConfigError, load_config, select
+    from .experiments import EXPERIMENTS, ConfigError, RunError, load_config, select
     from .experiments import reproduce as run
 
     if list_:
@@ -91,7 +95,14 @@ def reproduce(out: str, only: str | None, quick: bool, config: str | None, list_
     except (ConfigError, ValueError) as exc:
         click.echo(f"milc reproduce: error: {exc}", err=True)
         sys.exit(2)
-    results = run(cfg, Path(out), only=only, echo=click.echo)
+    try:
+        results = run(cfg, Path(out), only=only, echo=click.echo)
+    except (ConfigError, OSError) as exc:
+        click.echo(f"milc reproduce: error: {exc}", err=True)
+        sys.exit(2)
+    except RunError as exc:
+        click.echo(f"milc reproduce: error: {exc} (nothing was written to {out})", err=True)
+        sys.exit(1)
     n_ok = sum(v.reproduced for r in results for v in r.verdicts)
     n_all = sum(len(r.verdicts) for r in results)
     click.echo(f"{n_ok} of {n_all} claims reproduced; report: {Path(out) / 'report.md'}")

@@ -56,8 +56,21 @@ class _Piece:
     coefs: NDArray[np.float64]  # (m, deg+1): p(u) = sum_k coefs[i, k] u^k
     final: float
 
+    def __post_init__(self) -> None:
+        if not (
+            np.all(np.isfinite(self.breaks))
+            and np.all(np.isfinite(self.coefs))
+            and math.isfinite(self.final)
+        ):
+            raise ValueError(
+                f"reference: a move of distance {self.final!r} from t = {float(self.breaks[0])!r}"
+                " s has a polynomial that is not finite: a distance, a duration or a factor is "
+                "too extreme for float64"
+            )
+
     def scaled(self, g: float) -> _Piece:
-        return _Piece(self.breaks, self.coefs * g, self.final * g)
+        with np.errstate(over="ignore", invalid="ignore"):
+            return _Piece(self.breaks, self.coefs * g, self.final * g)
 
     def delayed(self, dt: float) -> _Piece:
         return _Piece(self.breaks + dt, self.coefs, self.final)
@@ -248,7 +261,7 @@ class Reference:
             q, k, ch = (int(v) for v in np.argwhere(~np.isfinite(out))[0])
             raise ValueError(
                 f"reference: the {ORDERS[q]} of channel {ch} ({self._names[ch]!r}) is not "
-                f"finite at t = {tt[k]!r} s (index {k}): a distance, a duration or a bound is "
+                f"finite at t = {float(tt[k])!r} s (index {k}): a distance, a duration or a bound is "
                 "too extreme for float64"
             )
         return out
@@ -656,7 +669,9 @@ def _check_inside(name: str, end: NDArray[np.float64], n: int, fs: float) -> Non
 
 def _poly7_piece(distance: float, duration: float, start: float) -> _Piece:
     """(Fig. III.1) s(u) = 35u⁴ − 84u⁵ + 70u⁶ − 20u⁷: rest to rest, jerk continuous."""
-    return _Piece(np.array([start, start + duration]), distance * _POLY7[None, :], distance)
+    with np.errstate(over="ignore", invalid="ignore"):
+        coefs = distance * _POLY7[None, :]
+    return _Piece(np.array([start, start + duration]), coefs, distance)
 
 
 def _snap_piece(

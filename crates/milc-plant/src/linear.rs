@@ -154,7 +154,7 @@ impl WireBonder {
         Err(invalid_arg(
             "position",
             format!(
-                "the loop linearised at [{}, {}, {}] is not finite (spectral radius {radius}): \
+                "the loop linearised at [{:?}, {:?}, {:?}] is not finite (spectral radius {radius}): \
                  the position is outside the range the model's stiffness and geometry allow",
                 pos[0], pos[1], pos[2]
             ),

@@ -20,9 +20,10 @@ from . import extras, paper, unexcited
 from . import rational as rational_extras
 from ._common import Context, Result, Verdict
 from ._config import Config, ConfigError, load_config
+from ._preflight import RunError, preflight, staging
 
-__all__ = ["EXPERIMENTS", "Config", "ConfigError", "Result", "Verdict", "load_config",
-           "reproduce", "write_report"]  # fmt: skip
+__all__ = ["EXPERIMENTS", "Config", "ConfigError", "Result", "RunError", "Verdict",
+           "load_config", "reproduce", "write_report"]  # fmt: skip
 
 EXPERIMENTS: dict[str, Callable[[Context], Result]] = {
     "b1": paper.b1,
@@ -51,6 +52,9 @@ def select(only: str | Sequence[str] | None) -> list[str]:
         for s in (only.split(",") if isinstance(only, str) else only)
         if s.strip()
     ]
+    if not names:
+        raise ValueError(f"--only: {only!r} names no experiment; expected some of "
+                         f"{list(EXPERIMENTS)}")  # fmt: skip
     bad = [n for n in names if n not in EXPERIMENTS]
     if bad:
         raise ValueError(f"--only: unknown experiment(s) {bad}; expected some of "
@@ -60,24 +64,33 @@ def select(only: str | Sequence[str] | None) -> list[str]:
 
 def reproduce(cfg: Config, out: str | Path, only: str | Sequence[str] | None = None,
               echo: Callable[[str], None] | None = None) -> list[Result]:  # fmt: skip
-    """Run the selected experiments into ``out`` and write the report; returns the results."""
+    """Run the selected experiments into ``out`` and write the report; returns the results.
+
+    Everything the configuration implies is constructed first (:func:`preflight`: a
+    :class:`ConfigError` naming key and file); the run writes into a temporary folder beside
+    ``out`` that replaces ``out`` only when every experiment has finished, so a failure
+    (:class:`RunError`, naming the experiment) leaves nothing half-written."""
     names = select(only)
-    outp = Path(out)
-    outp.mkdir(parents=True, exist_ok=True)
-    ctx = Context(cfg, outp)
     results = []
-    for name in names:
-        t0 = time.perf_counter()
-        res = EXPERIMENTS[name](ctx)
-        res.seconds = time.perf_counter() - t0
-        results.append(res)
-        if echo is not None:
-            for v in res.verdicts:
-                mark = "REPRODUCED" if v.reproduced else "NOT reproduced"
-                echo(f"[{name}] {mark}: {v.claim} — {v.measured}")
-            echo(f"[{name}] done in {res.seconds:.1f} s")
-    (outp / "config.toml").write_text(cfg.to_toml(), encoding="utf-8")
-    write_report(results, outp, cfg)
+    with staging(out) as outp:
+        ctx = Context(cfg, outp)
+        preflight(ctx, names)
+        for name in names:
+            t0 = time.perf_counter()
+            try:
+                res = EXPERIMENTS[name](ctx)
+            except Exception as exc:
+                cause = (str(exc).strip().splitlines() or [""])[0]
+                raise RunError(f"[{name}] failed: {type(exc).__name__}: {cause}") from exc
+            res.seconds = time.perf_counter() - t0
+            results.append(res)
+            if echo is not None:
+                for v in res.verdicts:
+                    mark = "REPRODUCED" if v.reproduced else "NOT reproduced"
+                    echo(f"[{name}] {mark}: {v.claim} — {v.measured}")
+                echo(f"[{name}] done in {res.seconds:.1f} s")
+        (outp / "config.toml").write_text(cfg.to_toml(), encoding="utf-8")
+        write_report(results, outp, cfg)
     return results
 
 

@@ -320,6 +320,10 @@ def load_config(path: str | os.PathLike[str] | None = None, quick: bool = False)
             raise ConfigError(f"{src}: no such file") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{src}: not valid TOML: {exc}") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"{src}: not UTF-8 text (TOML files are UTF-8): {exc}") from None
+        except OSError as exc:
+            raise ConfigError(f"{src}: cannot read: {exc.strerror or exc}") from None
         _merge(data, over, src)
     _check(data, src)
     return Config(data, src, quick)
