@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._basis import Basis
 from ._theta import Theta, align
-from ._validate import as_float_array, as_signal
+from ._validate import as_float_array, as_int, as_signal
 
 __all__ = ["TrialHistory", "run_trials"]
 
@@ -145,9 +145,7 @@ def run_trials(
     if callable(references):
         if trials is None:
             raise ValueError("trials: required when references is a callable")
-        if isinstance(trials, bool) or not isinstance(trials, numbers.Integral) or trials < 1:
-            raise ValueError(f"trials: expected an integer >= 1, got {trials!r}")
-        n_trials = int(trials)
+        n_trials = as_int("trials", trials, 1)
         ref_at = references
     else:
         if not isinstance(references, Sequence):

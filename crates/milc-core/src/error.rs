@@ -186,6 +186,17 @@ pub fn check_finite(what: &str, data: &[f64], n: usize) -> Result<()> {
     }
 }
 
+/// Check that a result computed from finite inputs is finite: a value beyond `f64` is an
+/// [`CoreError::InvalidArgument`] saying the product overflows, naming channel and sample.
+pub fn check_overflow(what: &str, data: &[f64], n: usize) -> Result<()> {
+    check_finite(what, data, n).map_err(|e| match e {
+        CoreError::NonFinite { what, at, value } => CoreError::InvalidArgument(format!(
+            "{what} overflows float64 at {at} (value {value}): the inputs are too large"
+        )),
+        other => other,
+    })
+}
+
 /// Check that a row-major `(n, c)` signal (time along the first axis) is finite; the error
 /// names the channel and the sample.
 pub fn check_finite_rows(what: &str, data: &[f64], c: usize) -> Result<()> {

@@ -29,7 +29,7 @@ use num_complex::Complex64;
 use realfft::RealFftPlanner;
 
 use crate::budget;
-use crate::error::{check_finite, CoreError, Result};
+use crate::error::{check_finite, check_overflow, CoreError, Result};
 use crate::fft::{transform_len, with_workspace, FftEngine, PARALLEL_MIN_FFT_LEN, WORKSPACE};
 use crate::parallel::{available_threads, par_map, run_spread};
 
@@ -395,6 +395,7 @@ impl BlockToeplitz {
         self.check_len("u", u, self.nu, "nu")?;
         let mut y = vec![0.0; self.ny * self.n];
         self.apply_into(u, &mut y, false);
+        check_overflow("J·u", &y, self.n)?;
         Ok(y)
     }
 
@@ -403,6 +404,7 @@ impl BlockToeplitz {
         self.check_len("e", e, self.ny, "ny")?;
         let mut x = vec![0.0; self.nu * self.n];
         self.apply_into(e, &mut x, true);
+        check_overflow("Jᵀ·e", &x, self.n)?;
         Ok(x)
     }
 
@@ -584,7 +586,9 @@ impl BlockToeplitz {
             ));
         }
         check_finite("columns", cols, self.n)?;
-        Ok(self.apply_columns_unchecked(cols, m, threads))
+        let out = self.apply_columns_unchecked(cols, m, threads);
+        check_overflow("J·columns", &out, self.n)?;
+        Ok(out)
     }
 
     /// [`apply_columns`](Self::apply_columns) for input already validated by the caller:
