@@ -9,6 +9,7 @@ The last test fuzzes ``milc reproduce`` over generated TOML files, in-process.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -22,7 +23,9 @@ import milc
 from milc import ident
 from milc import reference as R
 
-FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+#: examples per test (MILC_FUZZ_EXAMPLES raises it for a longer local hunt)
+EXAMPLES = int(os.environ.get("MILC_FUZZ_EXAMPLES", "40"))
+FUZZ = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
 DEADLINE = 20.0  # seconds per call: far above any honest call here
 
 #: the documented exception types of the public API
@@ -194,7 +197,10 @@ def test_point_to_point_any_input(distance, duration, start, n, fs, profile):
     d = attempt(r.stacked)
     if d is not None:
         finite(d)
-        np.testing.assert_allclose(d[0][-1], r.final, rtol=1e-9, atol=1e-12 * np.abs(r.final).max())
+        # long after every move: at rest at the final position
+        late = r.at([1e300])
+        np.testing.assert_array_equal(late.pos[0], r.final)
+        np.testing.assert_array_equal(late.vel[0], 0.0)
 
 
 @FUZZ

@@ -172,6 +172,11 @@ class Reference:
         self._t0 = float(t0)
         if not math.isfinite(self._t0):
             raise ValueError(f"t0: expected a finite time, got {t0!r}")
+        if not math.isfinite(self._t0 + (self._n - 1) / self._fs):
+            raise ValueError(
+                f"n, fs: the last sample time t0 + (n - 1)/fs is not finite "
+                f"(n = {self._n}, fs = {self._fs!r})"
+            )
         self._names = channel_names(names, len(self._initial))
         self._cache: NDArray[np.float64] | None = None
 
@@ -690,27 +695,35 @@ def _snap_piece(
     # distance covered with unit snap: D = s t1 (t1+t2) (Tj + t3) (Ta + t4)
     tj = 2 * t1 + t2
     ta = 2 * tj + t3
-    unit = t1 * (t1 + t2) * (tj + t3) * (ta + t4)
-    s = distance / unit
-    breaks = [start]
-    coefs = []
-    x = np.zeros(4)  # pos, vel, acc, jerk at the segment start
-    for sign, h in pattern:
-        if h <= 0:
-            continue
-        sn = sign * s
-        # p(τ) = x0 + x1 τ + x2 τ²/2 + x3 τ³/6 + sn τ⁴/24, τ = u h
-        coefs.append([x[0], x[1] * h, x[2] * h**2 / 2, x[3] * h**3 / 6, sn * h**4 / 24])
-        x = np.array(
-            [
-                x[0] + x[1] * h + x[2] * h**2 / 2 + x[3] * h**3 / 6 + sn * h**4 / 24,
-                x[1] + x[2] * h + x[3] * h**2 / 2 + sn * h**3 / 6,
-                x[2] + x[3] * h + sn * h**2 / 2,
-                x[3] + sn * h,
-            ]
+    with np.errstate(all="ignore"):
+        unit = np.float64(t1) * (t1 + t2) * (tj + t3) * (ta + t4)
+        s = float(np.float64(distance) / unit) if unit > 0 else math.inf
+    if not math.isfinite(s):
+        raise ValueError(
+            f"reference: the snap of a move of distance {distance!r} in {ta + t4:g} s is not "
+            "finite in float64: a distance, a duration or a bound is too extreme"
         )
-        breaks.append(breaks[-1] + h)
-    return _Piece(np.array(breaks), np.array(coefs), distance)
+    with np.errstate(all="ignore"):  # an overflow becomes inf: _Piece says so
+        breaks = [start]
+        coefs = []
+        x = np.zeros(4)  # pos, vel, acc, jerk at the segment start
+        for sign, hf in pattern:
+            if hf <= 0:
+                continue
+            h = np.float64(hf)  # inf on overflow (then ValueError), never OverflowError
+            sn = sign * s
+            # p(τ) = x0 + x1 τ + x2 τ²/2 + x3 τ³/6 + sn τ⁴/24, τ = u h
+            coefs.append([x[0], x[1] * h, x[2] * h**2 / 2, x[3] * h**3 / 6, sn * h**4 / 24])
+            x = np.array(
+                [
+                    x[0] + x[1] * h + x[2] * h**2 / 2 + x[3] * h**3 / 6 + sn * h**4 / 24,
+                    x[1] + x[2] * h + x[3] * h**2 / 2 + sn * h**3 / 6,
+                    x[2] + x[3] * h + sn * h**2 / 2,
+                    x[3] + sn * h,
+                ]
+            )
+            breaks.append(breaks[-1] + h)
+        return _Piece(np.array(breaks), np.array(coefs), distance)
 
 
 def _build(
@@ -772,7 +785,11 @@ def point_to_point(
         raise ValueError(f"duration: expected durations > 0 s, got {a['duration'].tolist()}")
     if np.any(a["start"] < 0):
         raise ValueError(f"start: expected start times >= 0 s, got {a['start'].tolist()}")
-    _check_inside("duration", np.where(a["distance"] != 0, a["start"] + a["duration"], 0.0), n, fs)
+    with np.errstate(over="ignore"):
+        end = a["start"] + a["duration"]
+    if not np.all(np.isfinite(end)):
+        raise ValueError(f"start, duration: the moves end at {end.tolist()} s, beyond float64")
+    _check_inside("duration", np.where(a["distance"] != 0, end, 0.0), n, fs)
     pieces: list[_Piece | None] = []
     for ch in range(c):
         d, T, t0 = float(a["distance"][ch]), float(a["duration"][ch]), float(a["start"][ch])

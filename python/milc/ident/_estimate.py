@@ -159,9 +159,10 @@ def frf_welch(
 
     fa = as_float_array("f", f)
     ya = as_float_array("y", y)
-    if fa.ndim != 2 or ya.ndim != 2 or fa.shape[0] != ya.shape[0]:
+    if fa.ndim != 2 or ya.ndim != 2 or fa.shape[0] != ya.shape[0] or 0 in fa.shape + ya.shape:
         raise ValueError(
-            f"f, y: expected shapes (n, nu) and (n, ny) with the same n, got {fa.shape}, {ya.shape}"
+            f"f, y: expected shapes (n, nu) and (n, ny) with the same n >= 1 and nu, ny >= 1, "
+            f"got {fa.shape}, {ya.shape}"
         )
     check_finite("f", fa)
     check_finite("y", ya)
