@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from dense import lift, toeplitz_dense
 from guard import within
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -235,16 +235,31 @@ def test_frf_welch_any_input(f, y, fs, nperseg):
 
 # -- the command line --------------------------------------------------------------------
 
-CONFIG_VALUES = st.one_of(
-    st.sampled_from([0, 1, -1, 200, 2**63, 2**64, 0.5, 1e300, -1e300, "auto", "x", True]),
-    st.lists(st.sampled_from([0.0, 0.003, -0.002, 1e-9, 0.05, 1e3, -1.0]), max_size=4),
+_LENGTHS = [0.0, 0.003, -0.002, 1e-9, 0.05, 3.0, 1e300]
+#: (table, key) -> plausible and extreme values: most configurations pass validation, so the
+#: run itself (its dry construction, its staging) is fuzzed too
+CONFIG = {
+    ("", "seed"): st.sampled_from([0, 7, -1, 2**63, 2**64, 1.5]),
+    ("run", "n"): st.sampled_from([1000, 400, 199, 2**63]),
+    ("run", "trials"): st.sampled_from([2, 3, 1, 2**40]),
+    ("reference", "distance"): st.lists(st.sampled_from(_LENGTHS), min_size=2, max_size=4),
+    ("reference", "duration"): st.lists(st.sampled_from([0.01, 0.02, 1e-9, 0.0, 1e300]),
+                                        min_size=3, max_size=3),  # fmt: skip
+    ("reference", "start"): st.lists(st.sampled_from([0.0, 0.01, -1.0, 1e300]), min_size=3,
+                                     max_size=3),  # fmt: skip
+    ("reference", "change"): st.sampled_from([0.05, 0.4, 0.0, 0.5, math.nan]),
+    ("reference", "shift"): st.sampled_from(["auto", 0.0, 2.5, 1e300, "x"]),
+    ("weights", "we"): st.sampled_from([1.0, 1e-300, 1e300, 0.0, -1.0]),
+    ("weights", "wf"): st.sampled_from([4e-4, 0.0, 1e300, 1e-300]),
+    ("plant", "m1"): st.sampled_from([0.5, 1000.0, 1e-300, 0.0, -1.0]),
+    ("plant", "bw_z"): st.sampled_from([300.0, 1e6, 1.0, 0.0]),
+    ("plant", "substeps"): st.sampled_from([1, 4, 0, 2**64]),
+    ("plant", "nosuch"): st.just(1.0),
+    ("iv1", "x"): st.just(1),
+}
+CONFIG_ENTRIES = st.sampled_from(sorted(CONFIG)).flatmap(
+    lambda k: st.tuples(st.just(k), CONFIG[k])
 )
-CONFIG_KEYS = st.sampled_from([
-    ("", "seed"), ("run", "n"), ("run", "trials"), ("run", "model"), ("reference", "distance"),
-    ("reference", "duration"), ("reference", "start"), ("reference", "change"),
-    ("reference", "shift"), ("weights", "we"), ("weights", "wf"), ("plant", "m1"),
-    ("plant", "bw_z"), ("plant", "substeps"), ("b1", "trials"), ("nosuch", "key"),
-])  # fmt: skip
 
 
 def _toml_value(v):
@@ -257,9 +272,10 @@ def _toml_value(v):
     return repr(v) if not isinstance(v, float) or math.isfinite(v) else "nan"
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=list(HealthCheck))
-@given(entries=st.lists(st.tuples(CONFIG_KEYS, CONFIG_VALUES), min_size=1, max_size=3),
-       junk=st.sampled_from([b"", b"\xff\xfe", b"[[[", b"x = = 1"]))  # fmt: skip
+@settings(max_examples=max(6, EXAMPLES // 3), deadline=None,
+          suppress_health_check=list(HealthCheck))  # fmt: skip
+@given(entries=st.lists(CONFIG_ENTRIES, min_size=1, max_size=3),
+       junk=st.sampled_from([b""] * 6 + [b"\xff\xfe", b"[[[", b"x = = 1"]))  # fmt: skip
 def test_reproduce_over_generated_configs(tmp_path_factory, entries, junk):
     from click.testing import CliRunner
 
@@ -277,6 +293,7 @@ def test_reproduce_over_generated_configs(tmp_path_factory, entries, junk):
     out = tmp / "out"
     args = ["reproduce", "--quick", "--only", "iv1", "--config", str(cfg), "--out", str(out)]
     res = within(120.0, CliRunner().invoke, main, args)
+    event(f"exit {res.exit_code}")
     if res.exit_code == 0:
         assert (out / "report.md").exists()
         return

@@ -90,8 +90,8 @@ def _check_plant(ctx: Context, src: str, fidelity: str, inp: str, extra: str | N
             f"{src}: {_REFERENCE_KEYS} with {keys}: the feedback-only trial on the "
             f"{fidelity} plant fails: {exc}"
         ) from None
-    except ValueError as exc:
-        raise ConfigError(f"{src}: {_REFERENCE_KEYS}: {exc}") from None
+    except (ValueError, MemoryError) as exc:
+        raise ConfigError(f"{src}: run.n, {_REFERENCE_KEYS}: {exc}") from None
     for what, scale in (("feedback-only max error", e_s), ("rigid-model feedforward peak", f_s)):
         bad = np.flatnonzero(~(np.isfinite(scale) & (scale > 0)))
         if bad.size:
