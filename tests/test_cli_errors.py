@@ -39,8 +39,10 @@ def test_settings_that_cannot_run_fail_before_anything_is_written(runner, tmp_pa
     cfg = tmp_path / "bad.toml"
     cfg.write_text(toml)
     out = tmp_path / "out"
-    line = _fails(runner, ["reproduce", "--quick", "--only", "b1,iii2_5", "--config", str(cfg),
-                           "--out", str(out)])  # fmt: skip
+    line = _fails(
+        runner,
+        ["reproduce", "--quick", "--only", "b1,iii2_5", "--config", str(cfg), "--out", str(out)],
+    )
     assert line.startswith("milc reproduce: error: ") and str(cfg) in line, line
     for w in words:
         assert w in line, line
@@ -56,8 +58,7 @@ def test_selection_and_files(runner, tmp_path):
     assert str(cfg) in line and "not UTF-8" in line
     blocker = tmp_path / "file"
     blocker.write_text("")
-    line = _fails(runner, ["reproduce", "--quick", "--only", "iv1", "--out",
-                           str(blocker / "out")])  # fmt: skip
+    line = _fails(runner, ["reproduce", "--quick", "--only", "iv1", "--out", str(blocker / "out")])
     assert "--out: cannot create" in line
     res = runner.invoke(main, ["reproduce", "--quick", "--only", "iv1", "--out", str(blocker)])
     assert res.exit_code == 2 and "is a file" in res.output  # click's own check

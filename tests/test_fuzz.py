@@ -13,13 +13,13 @@ import os
 
 import numpy as np
 import pytest
-from dense import lift, toeplitz_dense
 from guard import within
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import milc
+from dense import lift, toeplitz_dense
 from milc import ident
 from milc import reference as R
 
@@ -32,8 +32,20 @@ DEADLINE = 20.0  # seconds per call: far above any honest call here
 BAD_INPUT = (ValueError, TypeError, MemoryError)
 SINGULAR = (milc.ExcitationError,)
 
-EXTREME_FLOATS = [0.0, -0.0, 5e-324, 1e-300, 1e-170, 1e170, 1e300, 1.7e308, -1e300,
-                  math.inf, -math.inf, math.nan]  # fmt: skip
+EXTREME_FLOATS = [
+    0.0,
+    -0.0,
+    5e-324,
+    1e-300,
+    1e-170,
+    1e170,
+    1e300,
+    1.7e308,
+    -1e300,
+    math.inf,
+    -math.inf,
+    math.nan,
+]
 EXTREME_INTS = [-(2**64), -(2**63), -1, 0, 1, 2, 2**31, 2**40, 2**62, 2**63, 2**64, 2**70]
 
 floats = st.one_of(
@@ -44,8 +56,18 @@ floats = st.one_of(
 moderate = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
 ints = st.one_of(st.sampled_from(EXTREME_INTS), st.integers(-5, 64))
 dtypes = st.sampled_from(
-    [np.float64, np.float32, np.float16, np.int64, np.int8, np.uint16, np.bool_,
-     np.complex128, np.object_, np.str_]  # fmt: skip
+    [
+        np.float64,
+        np.float32,
+        np.float16,
+        np.int64,
+        np.int8,
+        np.uint16,
+        np.bool_,
+        np.complex128,
+        np.object_,
+        np.str_,
+    ]
 )
 
 
@@ -106,19 +128,25 @@ def test_block_toeplitz_any_input(markov, n, start, u):
     assert y.shape == (J.n, J.ny)
     if J.n <= 40 and np.all(np.abs(J.markov) < 1e100) and np.all(np.abs(u.astype(float)) < 1e100):
         Jd = toeplitz_dense(J.markov, J.n, J.start)
-        np.testing.assert_allclose(lift(y), Jd @ lift(np.asarray(u, dtype=float)), atol=1e-9 * (
-            1 + np.abs(Jd).sum() * np.abs(u.astype(float)).max(initial=0)))  # fmt: skip
+        np.testing.assert_allclose(
+            lift(y),
+            Jd @ lift(np.asarray(u, dtype=float)),
+            atol=1e-9 * (1 + np.abs(Jd).sum() * np.abs(u.astype(float)).max(initial=0)),
+        )
 
 
 @FUZZ
 @given(
-    markov=hnp.arrays(np.float64, st.tuples(st.integers(1, 2), st.integers(1, 2), st.integers(1, 8)),
-                      elements=st.one_of(moderate, st.sampled_from(EXTREME_FLOATS))),
+    markov=hnp.arrays(
+        np.float64,
+        st.tuples(st.integers(1, 2), st.integers(1, 2), st.integers(1, 8)),
+        elements=st.one_of(moderate, st.sampled_from(EXTREME_FLOATS)),
+    ),
     n=st.integers(1, 30),
     start=st.integers(-10, 10),
     scale=st.sampled_from([1.0, 1e-300, 1e150, 1e300]),
     method=st.sampled_from(["auto", "fft", "direct", "fast", 3]),
-)  # fmt: skip
+)
 def test_products_are_finite_and_exact(markov, n, start, scale, method):
     J = attempt(milc.BlockToeplitz, markov, n, start, method=method)
     if J is None:
@@ -154,8 +182,15 @@ weights = st.one_of(floats, arrays(max_dims=2, max_side=4))
 
 
 @FUZZ
-@given(we=weights, wf=weights, wdf=weights, e=arrays(max_dims=2, max_side=8),
-       method=st.sampled_from(["auto", "dense", "cg", "qr"]), tol=floats, maxiter=ints)  # fmt: skip
+@given(
+    we=weights,
+    wf=weights,
+    wdf=weights,
+    e=arrays(max_dims=2, max_side=8),
+    method=st.sampled_from(["auto", "dense", "cg", "qr"]),
+    tol=floats,
+    maxiter=ints,
+)
 def test_norm_optimal_any_weights(we, wf, wdf, e, method, tol, maxiter):
     J = milc.BlockToeplitz(np.array([0.0, 1.0, 0.5, 0.25]), 8)
     ilc = attempt(milc.NormOptimalILC, J, we, wf, wdf, method=method, tol=tol, maxiter=maxiter)
@@ -168,8 +203,13 @@ def test_norm_optimal_any_weights(we, wf, wdf, e, method, tol, maxiter):
 
 
 @FUZZ
-@given(we=weights, wf=weights, theta=arrays(max_dims=1, max_side=3),
-       e=arrays(max_dims=2, max_side=8), unexcited=st.sampled_from(["freeze", "raise", "x"]))  # fmt: skip
+@given(
+    we=weights,
+    wf=weights,
+    theta=arrays(max_dims=1, max_side=3),
+    e=arrays(max_dims=2, max_side=8),
+    unexcited=st.sampled_from(["freeze", "raise", "x"]),
+)
 def test_basis_ilc_any_weights(we, wf, theta, e, unexcited):
     J = milc.BlockToeplitz(np.array([0.0, 1.0, 0.5]), 8)
     t = np.arange(8.0)
@@ -188,8 +228,14 @@ def test_basis_ilc_any_weights(we, wf, theta, e, unexcited):
 
 
 @FUZZ
-@given(distance=st.one_of(floats, arrays(max_dims=1, max_side=3)), duration=floats,
-       start=floats, n=ints, fs=floats, profile=st.sampled_from(["poly7", "snap", "cubic"]))  # fmt: skip
+@given(
+    distance=st.one_of(floats, arrays(max_dims=1, max_side=3)),
+    duration=floats,
+    start=floats,
+    n=ints,
+    fs=floats,
+    profile=st.sampled_from(["poly7", "snap", "cubic"]),
+)
 def test_point_to_point_any_input(distance, duration, start, n, fs, profile):
     r = attempt(R.point_to_point, distance, duration, start, n, fs, profile=profile)
     if r is None or r.n > 100_000:
@@ -204,14 +250,34 @@ def test_point_to_point_any_input(distance, duration, start, n, fs, profile):
 
 
 @FUZZ
-@given(fs=floats, n_period=ints, f_min=floats, f_max=floats, nu=st.integers(-1, 4),
-       periods=ints, amplitude=st.one_of(floats, arrays(max_dims=1, max_side=4)),
-       design=st.sampled_from(["orthogonal", "one_at_a_time", "zippered", "x"]),
-       realisations=ints, step=ints)  # fmt: skip
-def test_multisine_any_input(fs, n_period, f_min, f_max, nu, periods, amplitude, design,
-                             realisations, step):  # fmt: skip
-    ms = attempt(ident.multisine, fs, n_period, f_min, f_max, nu=nu, periods=periods,
-                 amplitude=amplitude, design=design, realisations=realisations, step=step)  # fmt: skip
+@given(
+    fs=floats,
+    n_period=ints,
+    f_min=floats,
+    f_max=floats,
+    nu=st.integers(-1, 4),
+    periods=ints,
+    amplitude=st.one_of(floats, arrays(max_dims=1, max_side=4)),
+    design=st.sampled_from(["orthogonal", "one_at_a_time", "zippered", "x"]),
+    realisations=ints,
+    step=ints,
+)
+def test_multisine_any_input(
+    fs, n_period, f_min, f_max, nu, periods, amplitude, design, realisations, step
+):
+    ms = attempt(
+        ident.multisine,
+        fs,
+        n_period,
+        f_min,
+        f_max,
+        nu=nu,
+        periods=periods,
+        amplitude=amplitude,
+        design=design,
+        realisations=realisations,
+        step=step,
+    )
     if ms is None or ms.n * ms.nu > 1_000_000:
         return
     x = attempt(ms.signal, ms.n_experiments - 1)
@@ -222,8 +288,9 @@ def test_multisine_any_input(fs, n_period, f_min, f_max, nu, periods, amplitude,
 
 
 @FUZZ
-@given(f=arrays(max_dims=2, max_side=40), y=arrays(max_dims=2, max_side=40), fs=floats,
-       nperseg=ints)  # fmt: skip
+@given(
+    f=arrays(max_dims=2, max_side=40), y=arrays(max_dims=2, max_side=40), fs=floats, nperseg=ints
+)
 def test_frf_welch_any_input(f, y, fs, nperseg):
     with __import__("warnings").catch_warnings():
         # SciPy's own note that a segment is longer than the record is not ours to raise
@@ -243,10 +310,12 @@ CONFIG = {
     ("run", "n"): st.sampled_from([1000, 400, 199, 2**63]),
     ("run", "trials"): st.sampled_from([2, 3, 1, 2**40]),
     ("reference", "distance"): st.lists(st.sampled_from(_LENGTHS), min_size=2, max_size=4),
-    ("reference", "duration"): st.lists(st.sampled_from([0.01, 0.02, 1e-9, 0.0, 1e300]),
-                                        min_size=3, max_size=3),  # fmt: skip
-    ("reference", "start"): st.lists(st.sampled_from([0.0, 0.01, -1.0, 1e300]), min_size=3,
-                                     max_size=3),  # fmt: skip
+    ("reference", "duration"): st.lists(
+        st.sampled_from([0.01, 0.02, 1e-9, 0.0, 1e300]), min_size=3, max_size=3
+    ),
+    ("reference", "start"): st.lists(
+        st.sampled_from([0.0, 0.01, -1.0, 1e300]), min_size=3, max_size=3
+    ),
     ("reference", "change"): st.sampled_from([0.05, 0.4, 0.0, 0.5, math.nan]),
     ("reference", "shift"): st.sampled_from(["auto", 0.0, 2.5, 1e300, "x"]),
     ("weights", "we"): st.sampled_from([1.0, 1e-300, 1e300, 0.0, -1.0]),
@@ -257,9 +326,7 @@ CONFIG = {
     ("plant", "nosuch"): st.just(1.0),
     ("iv1", "x"): st.just(1),
 }
-CONFIG_ENTRIES = st.sampled_from(sorted(CONFIG)).flatmap(
-    lambda k: st.tuples(st.just(k), CONFIG[k])
-)
+CONFIG_ENTRIES = st.sampled_from(sorted(CONFIG)).flatmap(lambda k: st.tuples(st.just(k), CONFIG[k]))
 
 
 def _toml_value(v):
@@ -272,10 +339,13 @@ def _toml_value(v):
     return repr(v) if not isinstance(v, float) or math.isfinite(v) else "nan"
 
 
-@settings(max_examples=max(6, EXAMPLES // 3), deadline=None,
-          suppress_health_check=list(HealthCheck))  # fmt: skip
-@given(entries=st.lists(CONFIG_ENTRIES, min_size=1, max_size=3),
-       junk=st.sampled_from([b""] * 6 + [b"\xff\xfe", b"[[[", b"x = = 1"]))  # fmt: skip
+@settings(
+    max_examples=max(6, EXAMPLES // 3), deadline=None, suppress_health_check=list(HealthCheck)
+)
+@given(
+    entries=st.lists(CONFIG_ENTRIES, min_size=1, max_size=3),
+    junk=st.sampled_from([b""] * 6 + [b"\xff\xfe", b"[[[", b"x = = 1"]),
+)
 def test_reproduce_over_generated_configs(tmp_path_factory, entries, junk):
     from click.testing import CliRunner
 

@@ -18,8 +18,14 @@ EXTREME = [2**31, 2**40, 2**62, 2**63, 2**64, -1]
 
 _SYS = scipy.signal.dlti([1.0], [1.0, -0.5], dt=1e-3)
 _REF = R.Reference.ramp([0.0], [1.0], 50, 1000.0)
-_REF3 = R.point_to_point([1e-3, 1e-3, 0.0], 0.01, 0.005, 200, 10_000.0,
-                         initial=[0.0, 0.0, wb.WireBonder().equilibrium_z()])  # fmt: skip
+_REF3 = R.point_to_point(
+    [1e-3, 1e-3, 0.0],
+    0.01,
+    0.005,
+    200,
+    10_000.0,
+    initial=[0.0, 0.0, wb.WireBonder().equilibrium_z()],
+)
 _MS = ident.multisine(1000.0, 200, 10.0, 200.0, nu=2, periods=3)
 _FREQS = np.linspace(0.0, 500.0, 101)
 _H = np.ones((1, 1, 101), dtype=complex)
@@ -35,7 +41,9 @@ ENTRY_POINTS = {
     "BlockToeplitz(n)": lambda k: milc.BlockToeplitz(np.ones((1, 1, 20)), k),
     "BlockToeplitz(n) MIMO": lambda k: milc.BlockToeplitz(np.ones((3, 3, 20)), k),
     "BlockToeplitz(n, fft)": lambda k: milc.BlockToeplitz(np.ones(20), k, method="fft"),
-    "BlockToeplitz(start)": lambda k: milc.BlockToeplitz(np.ones(20), 10, k).apply(np.ones((10, 1))),
+    "BlockToeplitz(start)": lambda k: milc.BlockToeplitz(np.ones(20), 10, k).apply(
+        np.ones((10, 1))
+    ),
     "BlockToeplitz(-start)": lambda k: milc.BlockToeplitz(np.ones(20), 10, -k).nonzero_blocks,
     "BlockToeplitz.from_lti(n)": lambda k: milc.BlockToeplitz.from_lti(_SYS, k),
     "BlockToeplitz.from_frf(n)": lambda k: milc.BlockToeplitz.from_frf(_FREQS, _H, k, 1000.0),
@@ -77,10 +85,14 @@ ENTRY_POINTS = {
         1000.0, 200, [3, 4], nu=2, periods=2, realisations=k
     ),
     "scan(n)": lambda k: ident.scan(k, 1000.0, [0.01], [0.0]).pos,
-    "frf_welch(nperseg)": lambda k: ident.frf_welch(np.ones((64, 1)), np.ones((64, 1)), 1e3,
-                                                    nperseg=k),  # fmt: skip
+    "frf_welch(nperseg)": lambda k: ident.frf_welch(
+        np.ones((64, 1)), np.ones((64, 1)), 1e3, nperseg=k
+    ),
     "frf_welch(noverlap)": lambda k: ident.frf_welch(
-        np.random.default_rng(0).normal(size=(64, 1)), np.ones((64, 1)), 1e3, nperseg=16,
+        np.random.default_rng(0).normal(size=(64, 1)),
+        np.ones((64, 1)),
+        1e3,
+        nperseg=16,
         noverlap=k,
     ),
     "impulse_response(length)": lambda k: ident.impulse_response(_FREQS, _H, 1000.0, length=k),
@@ -102,9 +114,16 @@ ENTRY_POINTS = {
 
 #: a valid value for each entry point (default 1): the call works, so the extreme values
 #: test the integer, not a mistake in the call
-VALID = {"Reference.select": 0, "snap_limited(n)": 1000, "point_to_point(n)": 100, "impulse_response(length)": 100,
-         "multisine(n_period)": 200, "Multisine.describe(n_period)": 200,
-         "Reference.from_samples(degree)": 3, "frf_welch(nperseg)": 16}  # fmt: skip
+VALID = {
+    "Reference.select": 0,
+    "snap_limited(n)": 1000,
+    "point_to_point(n)": 100,
+    "impulse_response(length)": 100,
+    "multisine(n_period)": 200,
+    "Multisine.describe(n_period)": 200,
+    "Reference.from_samples(degree)": 3,
+    "frf_welch(nperseg)": 16,
+}
 
 
 @pytest.mark.parametrize("name", list(ENTRY_POINTS))

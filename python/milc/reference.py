@@ -266,8 +266,8 @@ class Reference:
             q, k, ch = (int(v) for v in np.argwhere(~np.isfinite(out))[0])
             raise ValueError(
                 f"reference: the {ORDERS[q]} of channel {ch} ({self._names[ch]!r}) is not "
-                f"finite at t = {float(tt[k])!r} s (index {k}): a distance, a duration or a bound is "
-                "too extreme for float64"
+                f"finite at t = {float(tt[k])!r} s (index {k}): a distance, a duration or a "
+                "bound is too extreme for float64"
             )
         return out
 

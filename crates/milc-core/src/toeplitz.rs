@@ -160,11 +160,9 @@ impl BlockToeplitz {
         }
         let ni = budget::check_count("n", n as u128)? as i128;
         // the lifted input and output of a product must fit, whatever the engine
-        budget::check_bytes(
-            "the operator J",
-            budget::bytes_of(&[n, ny + nu], 8),
-            || format!("input and output signals of {n} samples, {nu} + {ny} channels"),
-        )?;
+        budget::check_bytes("the operator J", budget::bytes_of(&[n, ny + nu], 8), || {
+            format!("input and output signals of {n} samples, {nu} + {ny} channels")
+        })?;
         let (start_w, len_w) = (i128::from(start), len as i128);
         let mut kernels = Vec::new();
         for i in 0..ny {
