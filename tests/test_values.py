@@ -93,6 +93,13 @@ def test_integers_out_of_range_are_value_errors_and_non_integers_type_errors():
         ident.Multisine.describe(1000.0, 200, [3, 4], nu=1, periods=2, transient_periods=1.5)
     with pytest.raises(ValueError, match="seed: expected an integer >= 0"):
         ident.multisine(1000.0, 200, 10.0, 200.0, seed=-1)
+    z = np.zeros((2, 4, 1))
+    history = milc.TrialHistory(np.zeros((3, 2)), ("a", "b"), z, z, z, z[:, 0], z[:, 0], ())
+    assert history.named_theta(-3).names == ("a", "b")
+    with pytest.raises(ValueError, match=r"j: expected an integer in \[-3, 2\], got 3"):
+        history.named_theta(3)
+    with pytest.raises(TypeError, match="j: expected an integer"):
+        history.named_theta(1.0)
 
 
 # -- silent truncation or mutation -------------------------------------------------------

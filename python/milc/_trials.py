@@ -51,7 +51,8 @@ class TrialHistory:
         """θ_j with its names (default: the last one)."""
         if self.theta is None or self.names is None:
             raise ValueError("named_theta: only for basis learners")
-        return Theta(self.theta[j], self.names)
+        k = len(self.theta)
+        return Theta(self.theta[as_int("j", j, -k, k - 1)], self.names)
 
 
 def _is_basis_learner(learner: Any) -> bool:
