@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import reference as R
 from .._milc import SimulationError
 from ._common import Context
 from ._config import ConfigError
@@ -42,6 +43,8 @@ _PLANTS: dict[str, tuple[tuple[str, str, str | None], ...]] = {
     "extra_b": (("realistic", "force", "extra_b"),),
 }
 _DEFAULT_PLANT = (("realistic", "force", None),)
+#: Experiments on V.2's task (r̈y = c·r̈γ).
+_PROPORTIONAL = ("v2", "extra_d")
 _EXTRA_B_PARAMS = ("m2", "m3", "b32y", "i3xx", "mode_cross")
 
 _REFERENCE_KEYS = "reference.distance, reference.duration, reference.start"
@@ -64,6 +67,14 @@ def preflight(ctx: Context, names: Sequence[str]) -> None:
                 continue
             seen.add(spec)
             _check_plant(ctx, src, *spec)
+    if any(name in _PROPORTIONAL for name in names):
+        wb = ctx.plant(input="current")
+        free = ctx.reference(wb)
+        try:
+            R.proportional_yz(free.select(0), free.select(1), ctx.cfg["v2"]["c"],
+                              l=wb.params.l, z_initial=wb.equilibrium_z()).stacked()  # fmt: skip
+        except (ValueError, MemoryError) as exc:
+            raise ConfigError(f"{src}: v2.c with {_REFERENCE_KEYS}: {exc}") from None
 
 
 def _check_plant(ctx: Context, src: str, fidelity: str, inp: str, extra: str | None) -> None:
