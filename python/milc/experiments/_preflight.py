@@ -41,6 +41,9 @@ _PLANTS: dict[str, tuple[tuple[str, str, str | None], ...]] = {
     "v2": (("realistic", "current", None),),
     "d1_2": (("rigid", "current", None),),
     "extra_b": (("realistic", "force", "extra_b"),),
+    # the two-mass axis of the rational-basis experiments is built from their own settings
+    "extra_rational": (),
+    "extra_sk_iv": (),
 }
 _DEFAULT_PLANT = (("realistic", "force", None),)
 #: Experiments on V.2's task (r̈y = c·r̈γ).
