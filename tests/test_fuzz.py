@@ -22,6 +22,7 @@ import milc
 from dense import lift, toeplitz_dense
 from milc import ident
 from milc import reference as R
+from milc.experiments._config import toml_value
 
 #: examples per test (MILC_FUZZ_EXAMPLES raises it for a longer local hunt)
 EXAMPLES = int(os.environ.get("MILC_FUZZ_EXAMPLES", "40"))
@@ -329,16 +330,6 @@ CONFIG = {
 CONFIG_ENTRIES = st.sampled_from(sorted(CONFIG)).flatmap(lambda k: st.tuples(st.just(k), CONFIG[k]))
 
 
-def _toml_value(v):
-    if isinstance(v, bool):
-        return str(v).lower()
-    if isinstance(v, str):
-        return f'"{v}"'
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return repr(v) if not isinstance(v, float) or math.isfinite(v) else "nan"
-
-
 @settings(
     max_examples=max(6, EXAMPLES // 3), deadline=None, suppress_health_check=list(HealthCheck)
 )
@@ -354,9 +345,9 @@ def test_reproduce_over_generated_configs(tmp_path_factory, entries, junk):
     tables: dict[str, dict[str, object]] = {}
     for (table, key), value in entries:
         tables.setdefault(table, {})[key] = value
-    text = "".join(f"{k} = {_toml_value(v)}\n" for k, v in tables.pop("", {}).items())
+    text = "".join(f"{k} = {toml_value(v)}\n" for k, v in tables.pop("", {}).items())
     for table, kv in tables.items():
-        text += f"[{table}]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in kv.items())
+        text += f"[{table}]\n" + "".join(f"{k} = {toml_value(v)}\n" for k, v in kv.items())
     tmp = tmp_path_factory.mktemp("cfg")
     cfg = tmp / "c.toml"
     cfg.write_bytes(text.encode() + junk)

@@ -223,15 +223,7 @@ class Config(Mapping[str, Any]):
 
     def to_toml(self) -> str:
         """The effective configuration as TOML text (written beside the report)."""
-
-        def val(v: Any) -> str:
-            if isinstance(v, bool):
-                return str(v).lower()
-            if isinstance(v, str):
-                return f'"{v}"'
-            if isinstance(v, list):
-                return "[" + ", ".join(val(x) for x in v) + "]"
-            return repr(v)
+        val = toml_value
 
         lines = [f"# effective configuration (quick = {str(self.quick).lower()})"]
         lines += [f"{k} = {val(v)}" for k, v in self._d.items() if not isinstance(v, dict)]
@@ -240,6 +232,17 @@ class Config(Mapping[str, Any]):
                 lines.append(f"\n[{k}]")
                 lines += [f"{kk} = {val(vv)}" for kk, vv in v.items()]
         return "\n".join(lines) + "\n"
+
+
+def toml_value(v: Any) -> str:
+    """A value (bool, string, number, list of them) as TOML text."""
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, list):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    return repr(v)
 
 
 def _type_name(t: Any) -> str:
