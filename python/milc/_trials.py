@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._basis import Basis
 from ._theta import Theta, align
-from ._validate import as_float_array, as_signal
+from ._validate import as_float_array, as_int, as_signal
 
 __all__ = ["TrialHistory", "run_trials"]
 
@@ -51,7 +51,8 @@ class TrialHistory:
         """θ_j with its names (default: the last one)."""
         if self.theta is None or self.names is None:
             raise ValueError("named_theta: only for basis learners")
-        return Theta(self.theta[j], self.names)
+        k = len(self.theta)
+        return Theta(self.theta[as_int("j", j, -k, k - 1)], self.names)
 
 
 def _is_basis_learner(learner: Any) -> bool:
@@ -145,9 +146,7 @@ def run_trials(
     if callable(references):
         if trials is None:
             raise ValueError("trials: required when references is a callable")
-        if isinstance(trials, bool) or not isinstance(trials, numbers.Integral) or trials < 1:
-            raise ValueError(f"trials: expected an integer >= 1, got {trials!r}")
-        n_trials = int(trials)
+        n_trials = as_int("trials", trials, 1)
         ref_at = references
     else:
         if not isinstance(references, Sequence):

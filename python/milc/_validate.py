@@ -15,7 +15,17 @@ from numpy.typing import NDArray
 
 from . import _milc
 
-__all__ = ["as_float_array", "as_int", "as_names", "as_positive_int", "as_signal", "check_finite"]
+__all__ = [
+    "as_float_array",
+    "as_int",
+    "as_names",
+    "as_positive_int",
+    "as_real",
+    "as_signal",
+    "check_finite",
+    "check_size",
+    "frozen",
+]
 
 
 def as_float_array(name: str, x: Any) -> NDArray[np.float64]:
@@ -29,6 +39,18 @@ def as_float_array(name: str, x: Any) -> NDArray[np.float64]:
     if a.dtype.kind not in "biuf":
         raise TypeError(f"{name}: expected a real numeric array, got dtype {a.dtype}")
     return np.asarray(a, dtype=np.float64)
+
+
+def as_real(name: str, x: Any) -> float:
+    """A finite real scalar: TypeError for complex or non-numeric input (never a silent cast
+    that drops an imaginary part), ValueError for NaN or ±Inf."""
+    a = as_float_array(name, x)
+    if a.ndim != 0:
+        raise TypeError(f"{name}: expected a real number, got an array of shape {a.shape}")
+    v = float(a)
+    if not np.isfinite(v):
+        raise ValueError(f"{name}: expected a finite number, got {v!r}")
+    return v
 
 
 def check_finite(name: str, a: NDArray[np.float64]) -> None:
@@ -56,6 +78,20 @@ def as_int(name: str, x: Any, lo: int | None = None, hi: int | None = None) -> i
 def as_positive_int(name: str, x: Any) -> int:
     """An integer argument >= 1."""
     return as_int(name, x, 1)
+
+
+def check_size(what: str, shape: Sequence[int], itemsize: int = 8) -> None:
+    """MemoryError stating the bytes when an array of ``shape`` would not fit in the core's
+    memory budget (the machine's physical memory), checked before allocating it."""
+    _milc.check_size(what, [int(d) for d in shape], itemsize)
+
+
+def frozen(a: Any) -> NDArray[Any]:
+    """A read-only copy of ``a`` that cannot be made writeable again: its memory belongs to
+    an immutable ``bytes`` object, so neither the array nor any view of it, nor its ``base``,
+    accepts ``setflags(write=True)``."""
+    c = np.ascontiguousarray(a)
+    return np.frombuffer(c.tobytes(), dtype=c.dtype).reshape(c.shape)
 
 
 def as_names(what: str, names: Any, count: int | None = None) -> tuple[str, ...]:
