@@ -17,12 +17,14 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from . import ident, plants, reference, wirebonder
+from . import ident, io, plants, reference, wirebonder
 from ._basis import Basis
 from ._builder import BasisBuilder, BasisSpec
+from ._campaign import Campaign, CampaignFileError, Decision, GuardError, Guards
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._milc import ExcitationError, ExcitationWarning, SimulationError, __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
+from ._rational import Denominator, RationalBasisILC, RationalReport
 from ._sweep import SweepFailure, SweepResult, sweep
 from ._theta import Theta
 from ._trials import TrialHistory, run_trials
@@ -37,11 +39,19 @@ __all__ = [
     "BasisILC",
     "BasisSpec",
     "BlockToeplitz",
+    "Campaign",
+    "CampaignFileError",
+    "Decision",
+    "GuardError",
+    "Guards",
     "ConvergenceAnalysis",
+    "Denominator",
     "ExcitationError",
     "ExcitationWarning",
     "NormOptimalILC",
     "Plant",
+    "RationalBasisILC",
+    "RationalReport",
     "SimulationError",
     "SolveInfo",
     "SweepFailure",
@@ -51,6 +61,7 @@ __all__ = [
     "__version__",
     "experiments",
     "ident",
+    "io",
     "lift",
     "markov_parameters",
     "plants",

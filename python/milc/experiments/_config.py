@@ -234,15 +234,7 @@ class Config(Mapping[str, Any]):
 
     def to_toml(self) -> str:
         """The effective configuration as TOML text (written beside the report)."""
-
-        def val(v: Any) -> str:
-            if isinstance(v, bool):
-                return str(v).lower()
-            if isinstance(v, str):
-                return f'"{v}"'
-            if isinstance(v, list):
-                return "[" + ", ".join(val(x) for x in v) + "]"
-            return repr(v)
+        val = toml_value
 
         lines = [f"# effective configuration (quick = {str(self.quick).lower()})"]
         lines += [f"{k} = {val(v)}" for k, v in self._d.items() if not isinstance(v, dict)]
@@ -251,6 +243,17 @@ class Config(Mapping[str, Any]):
                 lines.append(f"\n[{k}]")
                 lines += [f"{kk} = {val(vv)}" for kk, vv in v.items()]
         return "\n".join(lines) + "\n"
+
+
+def toml_value(v: Any) -> str:
+    """A value (bool, string, number, list of them) as TOML text."""
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, list):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    return repr(v)
 
 
 def _type_name(t: Any) -> str:
@@ -331,6 +334,10 @@ def load_config(path: str | os.PathLike[str] | None = None, quick: bool = False)
             raise ConfigError(f"{src}: no such file") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{src}: not valid TOML: {exc}") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"{src}: not UTF-8 text (TOML files are UTF-8): {exc}") from None
+        except OSError as exc:
+            raise ConfigError(f"{src}: cannot read: {exc.strerror or exc}") from None
         _merge(data, over, src)
     _check(data, src)
     return Config(data, src, quick)
