@@ -29,6 +29,16 @@ from milc.experiments._common import Context
 from milc.experiments.fleet import fleet_machine
 from milc.wirebonder import population
 
+#: Dask configuration of the "tuned" workers.
+TUNED = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.nanny.pre-spawn-environ": {
+        "OMP_NUM_THREADS": 1,
+        "MKL_NUM_THREADS": 1,
+        "OPENBLAS_NUM_THREADS": 1,
+    },
+}
+
 
 def timed(fn: Any, point: Any, rng: np.random.Generator) -> dict[str, Any]:
     """``fn``'s outputs and the CPU seconds its process spent on them (load-independent)."""
@@ -102,17 +112,28 @@ def main() -> None:
     list(pool.map(abs, range(args.workers)))  # start the processes
     t_warm, r_warm = run(pool)
     pool.shutdown()
+    import dask
     import distributed
 
-    with (
-        distributed.LocalCluster(
-            n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None
-        ) as cluster,
-        distributed.Client(cluster) as client,
-    ):
-        client.wait_for_workers(args.workers)
-        t_dask, r_dask = run(client.get_executor())
-    for r in (r_cold, r_warm, r_dask):
+    t_dask: dict[str, float] = {}
+    r_dask: dict[str, milc.SweepResult] = {}
+    # Dask's defaults, then workers tuned for this workload: the statistical profiler off
+    # (it samples every thread's stack every 10 ms) and glibc's default malloc trimming (the
+    # nanny's MALLOC_TRIM_THRESHOLD_=65536 returns memory to the system after every trial)
+    for label, conf in (("default", {}), ("tuned", TUNED)):
+        with (
+            dask.config.set(conf),
+            distributed.LocalCluster(
+                n_workers=args.workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+            ) as cluster,
+            distributed.Client(cluster) as client,
+        ):
+            client.wait_for_workers(args.workers)
+            t_dask[label], r_dask[label] = run(client.get_executor())
+    for r in (r_cold, r_warm, *r_dask.values()):
         for k in ("from_nominal", "from_zero"):
             np.testing.assert_array_equal(r[k], ref[k])
     print(
@@ -123,19 +144,15 @@ def main() -> None:
         f"  {args.workers} local processes (warm pool):  {t_warm:6.2f} s, "
         f"speed-up {t_serial / t_warm:.2f}×"
     )
+    for label, t in t_dask.items():
+        print(
+            f"  Dask LocalCluster, {args.workers} workers, {label}: {t:6.2f} s, speed-up "
+            f"{t_serial / t:.2f}×, overhead vs warm pool {100 * (t / t_warm - 1):+.1f} %"
+        )
+    cpu = {"serial": ref, "warm pool": r_warm, **{f"Dask {k}": v for k, v in r_dask.items()}}
     print(
-        f"  Dask LocalCluster, {args.workers} workers:     {t_dask:6.2f} s, "
-        f"speed-up {t_serial / t_dask:.2f}×, overhead vs warm pool "
-        f"{100 * (t_dask / t_warm - 1):+.1f} %"
-    )
-    cpu = {
-        name: float(r["cpu"].sum())
-        for name, r in (("serial", ref), ("pool", r_warm), ("dask", r_dask))
-    }
-    print(
-        f"  CPU seconds spent in the points: serial {cpu['serial']:.2f}, warm pool "
-        f"{cpu['pool']:.2f}, Dask {cpu['dask']:.2f} (the same work wherever it runs: "
-        "wall-clock ratios below the worker count come from the machine's load)"
+        "  CPU seconds spent in the points: "
+        + ", ".join(f"{k} {float(v['cpu'].sum()):.2f}" for k, v in cpu.items())
     )
     print(
         f"  control again: {headroom(args.workers):.2f}×; identical results bit for bit: yes; "
