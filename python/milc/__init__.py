@@ -25,6 +25,7 @@ from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._milc import ExcitationError, ExcitationWarning, SimulationError, __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
 from ._rational import Denominator, RationalBasisILC, RationalReport
+from ._select import Selection, SelectionStep, candidate_library, select_basis
 from ._theta import Theta
 from ._trials import TrialHistory, run_trials
 from .plants import Plant
@@ -51,6 +52,10 @@ __all__ = [
     "Plant",
     "RationalBasisILC",
     "RationalReport",
+    "Selection",
+    "SelectionStep",
+    "candidate_library",
+    "select_basis",
     "SimulationError",
     "SolveInfo",
     "Theta",

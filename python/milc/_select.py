@@ -1,0 +1,481 @@
+"""Automatic basis selection from trial data: a candidate library of builder terms and a
+group-sparse greedy selector on the lifted problem (II.8, II.13–II.14, V.1).
+
+Each candidate is one column of Ψ, a *group* of terms on one or more rows that enter (and
+leave) the basis together. The selector fits the measured error of a few trials with the
+learnt feedforward, adds the candidate that most lowers the weighted residual (orthogonal
+matching pursuit on the whitened ``We^½ JΨ``), and judges every step on held-out setpoints.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import _milc
+from ._builder import BasisSpec
+from ._operators import BlockToeplitz
+from ._theta import Theta
+from ._trials import TrialHistory
+from ._validate import as_float_array, as_int, as_names, as_signal
+from .reference import Reference
+
+__all__ = ["Selection", "SelectionStep", "candidate_library", "select_basis"]
+
+#: Derivative orders of every axis a candidate library offers (``pos`` is a stiffness term).
+_ORDERS = tuple(o for o in _milc.ORDERS if o != "pos")
+
+
+def candidate_library(
+    channels: Sequence[str],
+    rows: Sequence[str] | None = None,
+    *,
+    powers: Sequence[int] = (1, 2, 3),
+    snap: bool = True,
+    friction: bool = True,
+    cross: bool = True,
+    offset: bool = True,
+    shift: float = 0.0,
+) -> BasisSpec:
+    """A candidate set of builder terms for :func:`select_basis`, as one :class:`BasisSpec`.
+
+    Parameters
+    ----------
+    channels : sequence of str
+        The reference's channel names (``x, y, z``, …); the terms use ``pos_x``, ``vel_x``, ….
+    rows : sequence of str, optional
+        The input rows of Ψ, one per channel in the same order (default: the channels). Row
+        k is the input that drives channel k (its own axis).
+    powers : sequence of int
+        Exponents p >= 1 of the position terms ``pos_c^p`` of every axis on every row
+        (stiffness, position-dependent forces).
+    snap : bool
+        Include ``snap_c`` (the 4th derivative) besides ``vel_c``, ``acc_c``, ``jerk_c``.
+    friction : bool
+        Include ``sign(vel_k)`` on each row k (Coulomb friction of its own axis).
+    cross : bool
+        Include products ``pos_a*pos_b`` (a < b) and ``acc_a*pos_b`` (a ≠ b) on every row:
+        position-dependent coupling and inertia.
+    offset : bool
+        Include a constant on each row (gravity, a bias force).
+    shift : float
+        Time shift in samples of the spec (:attr:`BasisSpec.shift`).
+
+    Returns
+    -------
+    BasisSpec
+        One column per candidate, named ``"row:term"``.
+
+    Raises
+    ------
+    ValueError
+        Repeated or empty names, a row count that differs from the channel count, or a
+        power < 1.
+    TypeError
+        A name that is not a string, a power that is not an integer.
+
+    Notes
+    -----
+    On every row: the derivatives ``vel, acc, jerk (, snap)`` of every axis (mass, damping,
+    cross-axis inertia coupling), ``pos_c^p`` for every axis and power, then the optional
+    groups. With c channels and the defaults that is c·(4c + 3c + c(c−1)/2 + c(c−1) + 2)
+    candidates (96 for three axes).
+
+    Examples
+    --------
+    >>> import milc
+    >>> lib = milc.candidate_library(["x", "y"], powers=(1,), snap=False, cross=False)
+    >>> lib.ntheta, lib.names[:4]
+    (20, ('x:vel_x', 'x:acc_x', 'x:jerk_x', 'x:vel_y'))
+    """
+    ch = as_names("channels", channels)
+    rw = ch if rows is None else as_names("rows", rows, len(ch))
+    pw = []
+    for k, p in enumerate(powers):
+        pw.append(as_int(f"powers[{k}]", p, 1))
+    orders = _ORDERS if snap else tuple(o for o in _ORDERS if o != "snap")
+    terms: list[tuple[str, str]] = []
+    for k, row in enumerate(rw):
+        own: list[str] = [f"{o}_{c}" for c in ch for o in orders]
+        own += [f"pos_{c}" if p == 1 else f"pos_{c}^{p}" for c in ch for p in pw]
+        if cross:
+            own += [f"pos_{a}*pos_{b}" for i, a in enumerate(ch) for b in ch[i + 1 :]]
+            own += [f"acc_{a}*pos_{b}" for a in ch for b in ch if a != b]
+        if friction:
+            own.append(f"sign(vel_{ch[k]})")
+        if offset:
+            own.append("1")
+        terms += [(row, t) for t in own]
+    return BasisSpec(
+        rows=rw,
+        columns=tuple((f"{r}:{t}", ((r, t),)) for r, t in terms),
+        shift=shift,
+        channels=ch,
+    )
+
+
+@dataclass(frozen=True)
+class SelectionStep:
+    """One greedy step of :func:`select_basis`.
+
+    Attributes
+    ----------
+    name : str
+        The candidate added.
+    terms : tuple of (row, term)
+        Its terms (the group that entered the basis together).
+    train_error : float
+        Weighted residual ‖We^½(e₀ − JΨθ)‖ (with the Wf rows) of the fit on the training
+        trials after the step.
+    validation_error : float
+        Weighted error ‖We^½(e₀ − JΨθ)‖ predicted on the held-out trials with that θ.
+    reduction : float
+        How much this step lowered the validation error (negative: it raised it).
+    cond : float
+        Condition number of the column-scaled A = Ψᵀ(JᵀWeJ + Wf)Ψ (V.1) of the basis so far.
+    dependent : tuple of str
+        Candidates left out at this step because, on the training trials, they are (to
+        ``rtol``) in the span of the columns already chosen.
+    kept : bool
+        Whether the step is part of the selected basis.
+    """
+
+    name: str
+    terms: tuple[tuple[str, str], ...]
+    train_error: float
+    validation_error: float
+    reduction: float
+    cond: float
+    dependent: tuple[str, ...]
+    kept: bool
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The result of :func:`select_basis` (immutable).
+
+    Attributes
+    ----------
+    spec : BasisSpec
+        The selected basis, in the order chosen: evaluate it on any reference
+        (:meth:`BasisSpec.evaluate`) for :class:`BasisILC`, :func:`run_trials` or a campaign.
+    theta : Theta
+        Its parameters fitted on the training trials.
+    steps : tuple of SelectionStep
+        Every step taken, the kept ones first; the last ones (``kept=False``) are those that
+        did not improve the validation error enough.
+    baseline : float
+        Validation error of the feedforward-free trial (no basis).
+    unexcited : tuple of str
+        Candidates identically zero on the training trials (never eligible).
+    candidates : int
+        Number of candidates offered.
+    """
+
+    spec: BasisSpec
+    theta: Theta
+    steps: tuple[SelectionStep, ...]
+    baseline: float
+    unexcited: tuple[str, ...]
+    candidates: int
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The selected columns, in the order chosen."""
+        return self.spec.names
+
+    def table(self) -> str:
+        """The steps as a text table: candidate, θ, validation error and its reduction,
+        cond(A), number of dependent candidates, kept or not."""
+        th = dict(zip(self.theta.names, np.asarray(self.theta.values).tolist(), strict=True))
+        lines = [
+            f"{'candidate':<22} {'theta':>11} {'validation':>11} {'reduction':>11} "
+            f"{'cond(A)':>9} {'dep':>4}  kept",
+            f"{'(none)':<22} {'':>11} {self.baseline:11.4g} {'':>11} {'':>9} {'':>4}",
+        ]
+        for s in self.steps:
+            t = f"{th[s.name]:11.4g}" if s.name in th else f"{'':>11}"
+            lines.append(
+                f"{s.name:<22} {t} {s.validation_error:11.4g} {s.reduction:11.4g} "
+                f"{s.cond:9.3g} {len(s.dependent):4d}  {'yes' if s.kept else 'no'}"
+            )
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return (
+            f"Selection(names={list(self.names)}, validation={self.validation_error:.4g}, "
+            f"baseline={self.baseline:.4g}, candidates={self.candidates})"
+        )
+
+    @property
+    def validation_error(self) -> float:
+        """Validation error of the selected basis (the baseline when nothing was kept)."""
+        kept = [s for s in self.steps if s.kept]
+        return kept[-1].validation_error if kept else self.baseline
+
+
+def _trials(what: str, data: Any) -> list[tuple[Reference, Any, Any]]:
+    if isinstance(data, TrialHistory):
+        return [(data.references[j], data.f[j], data.e[j]) for j in range(data.trials)]
+    if isinstance(data, (str, bytes)) or not isinstance(data, Sequence):
+        raise TypeError(
+            f"{what}: expected a milc.TrialHistory or a sequence of (reference, f, e), "
+            f"got {type(data).__name__}"
+        )
+    if not data:
+        raise ValueError(f"{what}: expected at least one trial")
+    out = []
+    for j, t in enumerate(data):
+        if not isinstance(t, Sequence) or len(t) != 3:
+            raise TypeError(f"{what}[{j}]: expected a tuple (reference, f, e)")
+        out.append((t[0], t[1], t[2]))
+    return out
+
+
+def _weight(name: str, w: Any, n: int, c: int) -> NDArray[np.float64]:
+    a = as_float_array(name, w)
+    if a.ndim > 2 or (a.ndim >= 1 and a.shape[-1] != c) or (a.ndim == 2 and a.shape[0] != n):
+        raise ValueError(f"{name}: expected a scalar, shape ({c},) or ({n}, {c}), got {a.shape}")
+    if not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise ValueError(f"{name}: expected finite values >= 0")
+    return np.sqrt(np.broadcast_to(a, (n, c)))
+
+
+class _Lifted:
+    """The whitened stack ``[We^½ JΨ_k; Wf^½ Ψ_k]`` of every candidate k over a set of
+    trials (K, M), and the target ``[We^½ e₀; 0]`` (M,), with e₀ = e + J f the error the
+    model predicts without feedforward. nθ products with J per trial, no N×N matrix."""
+
+    def __init__(
+        self,
+        what: str,
+        J: BlockToeplitz,
+        cand: BasisSpec,
+        trials: list[tuple[Reference, Any, Any]],
+        we: NDArray[np.float64],
+        wf: NDArray[np.float64] | None,
+    ) -> None:
+        n, ny, nu = J.n, J.ny, J.nu
+        blocks: list[NDArray[np.float64]] = []
+        target: list[NDArray[np.float64]] = []
+        for j, (ref, f, e) in enumerate(trials):
+            if not isinstance(ref, Reference):
+                raise TypeError(
+                    f"{what}[{j}]: expected a milc.reference.Reference, got {type(ref).__name__}"
+                )
+            if ref.n != n:
+                raise ValueError(f"{what}[{j}]: reference has n = {ref.n}, J has n = {n}")
+            fj = as_signal(f"{what}[{j}].f", f, n, nu)
+            ej = as_signal(f"{what}[{j}].e", e, n, ny)
+            psi = cand.evaluate(ref)._lifted  # (K, nu, n)
+            jpsi = np.stack([J.apply(psi[k].T) for k in range(psi.shape[0])])  # (K, n, ny)
+            g = (jpsi * we).transpose(0, 2, 1).reshape(psi.shape[0], -1)
+            t = ((ej + J.apply(fj)) * we).T.reshape(-1)
+            if wf is not None:
+                g = np.concatenate([g, (psi * wf.T).reshape(psi.shape[0], -1)], axis=1)
+                t = np.concatenate([t, np.zeros(n * nu)])
+            blocks.append(g)
+            target.append(t)
+        self.G = np.concatenate(blocks, axis=1)
+        self.y = np.concatenate(target)
+
+
+def _fit(G: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Least squares θ of ``G.T θ ≈ y`` (G is (s, M)), on column-scaled G."""
+    scale = np.linalg.norm(G, axis=1)
+    th = np.linalg.lstsq((G / scale[:, None]).T, y, rcond=None)[0]
+    return np.asarray(th / scale)
+
+
+def _cond(G: NDArray[np.float64]) -> float:
+    """cond of the column-scaled A = G Gᵀ (σ_max/σ_min of the scaled G, squared)."""
+    s = np.linalg.svd(G / np.linalg.norm(G, axis=1)[:, None], compute_uv=False)
+    return math.inf if s[-1] == 0 else float((s[0] / s[-1]) ** 2)
+
+
+def select_basis(
+    J: BlockToeplitz,
+    candidates: BasisSpec,
+    train: Any,
+    validate: Any,
+    *,
+    We: Any = 1.0,
+    Wf: Any = 0.0,
+    max_terms: int | None = None,
+    tol: float = 1e-2,
+    patience: int = 2,
+    rtol: float = 1e-8,
+) -> Selection:
+    """Choose a small basis from ``candidates`` by greedy group-sparse selection on trial data.
+
+    Parameters
+    ----------
+    J : BlockToeplitz
+        The model of J0 (IV.1–IV.2), ny outputs, nu inputs (nu = the candidates' rows).
+    candidates : BasisSpec
+        The candidate columns (e.g. :func:`candidate_library`); each column is a group of
+        terms that enters the basis whole.
+    train, validate : TrialHistory or sequence of (reference, f, e)
+        Measured trials: the reference, the feedforward f (n, nu) applied and the error e
+        (n, ny) measured. ``train`` fits θ; ``validate`` should hold *other* setpoints: each
+        step is judged by the error it predicts there (extrapolation, not fit).
+    We, Wf : float, (c,) or (n, c)
+        The ILC weights of (II.4) on the error (c = ny) and the feedforward (c = nu), >= 0.
+    max_terms : int, optional
+        At most this many columns (default: all candidates).
+    tol : float
+        A step counts as an improvement when it lowers the best validation error so far by
+        more than the fraction ``tol`` of it.
+    patience : int
+        Stop after this many steps in a row without an improvement.
+    rtol : float
+        A candidate whose component orthogonal to the chosen columns has a relative norm
+        below ``sqrt(rtol)`` is dependent (λ/λ_max < rtol of the scaled A, as in
+        :class:`BasisILC`) and is skipped.
+
+    Returns
+    -------
+    Selection
+        The selected :class:`BasisSpec` (the steps up to the last improvement), θ, and the
+        table of steps.
+
+    Raises
+    ------
+    TypeError
+        ``J`` not a :class:`BlockToeplitz`, ``candidates`` not a :class:`BasisSpec`, trials
+        not (reference, f, e).
+    ValueError
+        No trials, shapes that do not match J, rows of the candidates ≠ nu, bad weights or
+        settings, or no candidate excited by the training trials.
+
+    Notes
+    -----
+    With e₀ = e + J f the error a trial would have without feedforward (the model's
+    prediction, exact when J = J0), the fit of basis S is θ_S = argmin ‖We^½(e₀ − JΨ_Sθ)‖² +
+    ‖Wf^½Ψ_Sθ‖², the converged θ of the ILC with WΔf = 0 (II.13–II.14) on those trials. Step
+    s adds the candidate k that minimises the residual of θ_{S∪k}: with r the residual and
+    g̃_k the whitened column ``[We^½JΨ_k; Wf^½Ψ_k]`` orthogonalised against the chosen ones,
+    k = argmax (g̃_kᵀ r)² / ‖g̃_k‖² (orthogonal matching pursuit). JΨ_k costs one product
+    with J per candidate and trial. The selection ends after ``patience`` steps without an
+    improvement of the validation error, at ``max_terms``, when no independent candidate is
+    left, or when the training residual vanishes; the basis is the prefix up to the best
+    validation error.
+
+    Examples
+    --------
+    A mass-damper whose error a mass and a friction term explain: the selector finds them.
+
+    >>> import numpy as np, milc
+    >>> from milc import reference as R
+    >>> J = milc.BlockToeplitz(0.5 ** np.arange(1, 30), 400)
+    >>> lib = milc.candidate_library(["x"])
+    >>> def trial(d):
+    ...     r = R.point_to_point(d, 0.02, 0.005, 400, 1e4)
+    ...     f_true = lib.evaluate(r).select(["x:acc_x", "x:sign(vel_x)"]).feedforward([2.0, 0.3])
+    ...     return r, np.zeros((400, 1)), J.apply(f_true)
+    >>> sel = milc.select_basis(J, lib, [trial(0.01), trial(-0.02)], [trial(0.015)])
+    >>> sel.names
+    ('x:acc_x', 'x:sign(vel_x)')
+    >>> np.round(sel.theta.values, 6)
+    array([2. , 0.3])
+    """
+    if not isinstance(J, BlockToeplitz):
+        raise TypeError(f"J: expected a milc.BlockToeplitz, got {type(J).__name__}")
+    if not isinstance(candidates, BasisSpec):
+        raise TypeError(f"candidates: expected a milc.BasisSpec, got {type(candidates).__name__}")
+    if len(candidates.rows) != J.nu:
+        raise ValueError(
+            f"candidates: {len(candidates.rows)} rows {list(candidates.rows)}, J has nu = {J.nu}"
+        )
+    K = candidates.ntheta
+    max_s = K if max_terms is None else as_int("max_terms", max_terms, 1)
+    patience = as_int("patience", patience, 1)
+    for nm, v in (("tol", tol), ("rtol", rtol)):
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            raise TypeError(f"{nm}: expected a float, got {type(v).__name__}")
+        if not 0 <= v < 1:
+            raise ValueError(f"{nm}: expected a value in [0, 1), got {v!r}")
+    we = _weight("We", We, J.n, J.ny)
+    wf_a = _weight("Wf", Wf, J.n, J.nu)
+    wf = wf_a if np.any(wf_a > 0) else None
+    tr = _Lifted("train", J, candidates, _trials("train", train), we, wf)
+    va = _Lifted("validate", J, candidates, _trials("validate", validate), we, None)
+
+    names = candidates.names
+    gnorm = np.linalg.norm(tr.G, axis=1)
+    unexcited = tuple(names[k] for k in range(K) if gnorm[k] == 0)
+    if len(unexcited) == K:
+        raise ValueError("candidates: none is excited by the training trials (all zero)")
+    baseline = float(np.linalg.norm(va.y))
+    R = tr.G.copy()  # candidates orthogonalised against the chosen columns
+    res = tr.y.copy()
+    chosen: list[int] = []
+    eligible = gnorm > 0
+    steps: list[SelectionStep] = []
+    best, best_at, since = baseline, 0, 0
+    ynorm = float(np.linalg.norm(tr.y))
+    while len(chosen) < max_s:
+        rn = np.linalg.norm(R, axis=1)
+        dep = eligible & (rn <= math.sqrt(rtol) * gnorm)
+        eligible &= ~dep
+        if not eligible.any() or float(np.linalg.norm(res)) <= 1e-10 * ynorm:
+            break
+        score = np.where(eligible, (R @ res) ** 2 / np.where(eligible, rn, 1.0) ** 2, -1.0)
+        k = int(np.argmax(score))
+        chosen.append(k)
+        eligible[k] = False
+        q = R[k] / rn[k]
+        R -= np.outer(R @ q, q)
+        R -= np.outer(R @ q, q)  # re-orthogonalise (Gram–Schmidt twice)
+        res -= (q @ res) * q
+        th = _fit(tr.G[chosen], tr.y)
+        ve = float(np.linalg.norm(va.y - va.G[chosen].T @ th))
+        prev = steps[-1].validation_error if steps else baseline
+        steps.append(
+            SelectionStep(
+                name=names[k],
+                terms=candidates.columns[k][1],
+                train_error=float(np.linalg.norm(tr.y - tr.G[chosen].T @ th)),
+                validation_error=ve,
+                reduction=prev - ve,
+                cond=_cond(tr.G[chosen]),
+                dependent=tuple(names[i] for i in np.flatnonzero(dep)),
+                kept=False,
+            )
+        )
+        if ve < (1.0 - tol) * best:
+            best, best_at, since = ve, len(chosen), 0
+        else:
+            since += 1
+            if since >= patience:
+                break
+    if best_at == 0:
+        raise ValueError(
+            "validate: no candidate lowers the validation error of the feedforward-free "
+            f"trials ({baseline:.4g}) by more than the fraction tol = {tol:g}"
+        )
+    kept_idx = chosen[:best_at]
+    theta = _fit(tr.G[kept_idx], tr.y)
+    spec = BasisSpec(
+        rows=candidates.rows,
+        columns=tuple(candidates.columns[k] for k in kept_idx),
+        definitions=candidates.definitions,
+        constants=candidates.constants,
+        shift=candidates.shift,
+        channels=candidates.channels,
+    )
+    steps = [replace(s, kept=i < best_at) for i, s in enumerate(steps)]
+    return Selection(
+        spec=spec,
+        theta=Theta(theta, spec.names),
+        steps=tuple(steps),
+        baseline=baseline,
+        unexcited=unexcited,
+        candidates=K,
+    )
