@@ -129,16 +129,15 @@ def test_greedy_steps_match_a_dense_transcription() -> None:
     th = np.array([sel.theta.values[sel.names.index(k)] for k in sel.names])
     kept = list(sel.names)
     pv = np.sqrt(milc.lift(we))[:, None] * (Jd @ lib.evaluate(r).select(kept).lifted())
-    np.testing.assert_allclose(
-        np.linalg.norm(v - pv @ th), sel.validation_error, rtol=1e-8
-    )
+    np.testing.assert_allclose(np.linalg.norm(v - pv @ th), sel.validation_error, rtol=1e-8)
     assert psi.shape == (n, len(names))
     # cond(A) of the column-scaled A = Ψᵀ(JᵀWeJ + Wf)Ψ of the first two columns
     G = np.vstack(
         [
             np.vstack(
                 [
-                    np.sqrt(milc.lift(we))[:, None] * (Jd @ lib.evaluate(rr).select(names[:2]).lifted()),
+                    np.sqrt(milc.lift(we))[:, None]
+                    * (Jd @ lib.evaluate(rr).select(names[:2]).lifted()),
                     np.sqrt(1e-3) * lib.evaluate(rr).select(names[:2]).lifted(),
                 ]
             )
@@ -208,7 +207,14 @@ def test_candidate_library_contents() -> None:
         assert t in names
     small = milc.candidate_library(["x"], ["fx"], powers=(1,), snap=False, cross=False)
     assert small.rows == ("fx",)
-    assert small.names == ("fx:vel_x", "fx:acc_x", "fx:jerk_x", "fx:pos_x", "fx:sign(vel_x)", "fx:1")
+    assert small.names == (
+        "fx:vel_x",
+        "fx:acc_x",
+        "fx:jerk_x",
+        "fx:pos_x",
+        "fx:sign(vel_x)",
+        "fx:1",
+    )
 
 
 def test_bad_inputs() -> None:

@@ -286,17 +286,17 @@ class _Lifted:
         self.y = np.concatenate(target)
 
 
-def _fit(G: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Least squares θ of ``G.T θ ≈ y`` (G is (s, M)), on column-scaled G."""
-    scale = np.linalg.norm(G, axis=1)
-    th = np.linalg.lstsq((G / scale[:, None]).T, y, rcond=None)[0]
-    return np.asarray(th / scale)
-
-
-def _cond(G: NDArray[np.float64]) -> float:
-    """cond of the column-scaled A = G Gᵀ (σ_max/σ_min of the scaled G, squared)."""
-    s = np.linalg.svd(G / np.linalg.norm(G, axis=1)[:, None], compute_uv=False)
-    return math.inf if s[-1] == 0 else float((s[0] / s[-1]) ** 2)
+def _fit(
+    Q: NDArray[np.float64], G: NDArray[np.float64], y: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], float]:
+    """θ of ``G.T θ ≈ y`` (least squares; G (s, M)) through the orthonormal basis Q (s, M)
+    of its rows, and cond of the column-scaled A = G Gᵀ (V.1): with G.T = Q.T C, C = Q Gᵀ
+    (s×s), θ solves C θ = Q y and cond(A_s) = (σ_max/σ_min)² of C scaled."""
+    C = Q @ G.T
+    scale = np.linalg.norm(C, axis=0)
+    th = np.linalg.lstsq(C / scale, Q @ y, rcond=None)[0] / scale
+    sv = np.linalg.svd(C / scale, compute_uv=False)
+    return np.asarray(th), math.inf if sv[-1] == 0 else float((sv[0] / sv[-1]) ** 2)
 
 
 def select_basis(
@@ -416,12 +416,13 @@ def select_basis(
     R = tr.G.copy()  # candidates orthogonalised against the chosen columns
     res = tr.y.copy()
     chosen: list[int] = []
+    Q = np.zeros((0, tr.G.shape[1]))
     eligible = gnorm > 0
     steps: list[SelectionStep] = []
     best, best_at, since = baseline, 0, 0
     ynorm = float(np.linalg.norm(tr.y))
     while len(chosen) < max_s:
-        rn = np.linalg.norm(R, axis=1)
+        rn = np.sqrt(np.einsum("km,km->k", R, R))
         dep = eligible & (rn <= math.sqrt(rtol) * gnorm)
         eligible &= ~dep
         if not eligible.any() or float(np.linalg.norm(res)) <= 1e-10 * ynorm:
@@ -430,11 +431,12 @@ def select_basis(
         k = int(np.argmax(score))
         chosen.append(k)
         eligible[k] = False
-        q = R[k] / rn[k]
+        q = R[k] - Q.T @ (Q @ R[k])  # re-orthogonalised against the chosen ones
+        q /= np.linalg.norm(q)
         R -= np.outer(R @ q, q)
-        R -= np.outer(R @ q, q)  # re-orthogonalise (Gram–Schmidt twice)
         res -= (q @ res) * q
-        th = _fit(tr.G[chosen], tr.y)
+        Q = np.vstack([Q, q])
+        th, cond = _fit(Q, tr.G[chosen], tr.y)
         ve = float(np.linalg.norm(va.y - va.G[chosen].T @ th))
         prev = steps[-1].validation_error if steps else baseline
         steps.append(
@@ -444,7 +446,7 @@ def select_basis(
                 train_error=float(np.linalg.norm(tr.y - tr.G[chosen].T @ th)),
                 validation_error=ve,
                 reduction=prev - ve,
-                cond=_cond(tr.G[chosen]),
+                cond=cond,
                 dependent=tuple(names[i] for i in np.flatnonzero(dep)),
                 kept=False,
             )
@@ -461,7 +463,7 @@ def select_basis(
             f"trials ({baseline:.4g}) by more than the fraction tol = {tol:g}"
         )
     kept_idx = chosen[:best_at]
-    theta = _fit(tr.G[kept_idx], tr.y)
+    theta = _fit(Q[:best_at], tr.G[kept_idx], tr.y)[0]
     spec = BasisSpec(
         rows=candidates.rows,
         columns=tuple(candidates.columns[k] for k in kept_idx),
