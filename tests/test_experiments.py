@@ -19,6 +19,8 @@ NOT_ON_OUR_PLANT = {
     ("v2", "Ψm keeps A well conditioned"),  # Ψm's columns are nearly dependent too
     ("d1_2", "the max errors stay small"),  # the error scales with the task's accelerations
     ("extra_c", "the redundant parameters cost"),
+    ("extra_select", "keeps every axis within 3×"),  # see the verdict's likely reason
+    ("extra_select", "within 1.5× of Ψ3's"),
 }
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from . import extras, paper, unexcited
 from . import rational as rational_extras
+from . import selection as selection_extras
 from ._common import Context, Result, Verdict
 from ._config import Config, ConfigError, load_config
 
@@ -39,6 +40,7 @@ EXPERIMENTS: dict[str, Callable[[Context], Result]] = {
     "extra_d": unexcited.extra_d,
     "extra_rational": rational_extras.extra_rational,
     "extra_sk_iv": rational_extras.extra_sk_iv,
+    "extra_select": selection_extras.extra_select,
 }
 
 
