@@ -9,24 +9,13 @@ Run: python benches/bench_select.py [N] [fidelity]   (default N = 3000, fidelity
 from __future__ import annotations
 
 import sys
-import time
 
 import numpy as np
+from bench_rational import best  # best wall and CPU time of k runs
 
 import milc
 from milc import reference as R
 from milc import wirebonder as W
-
-
-def best(f, k=3):
-    """Best wall time and best CPU time of this process, seconds."""
-    wall = cpu = np.inf
-    for _ in range(k):
-        t0, c0 = time.perf_counter(), time.process_time()
-        f()
-        wall = min(wall, time.perf_counter() - t0)
-        cpu = min(cpu, time.process_time() - c0)
-    return wall, cpu
 
 
 def main(n: int, fidelity: str) -> None:
@@ -49,8 +38,8 @@ def main(n: int, fidelity: str) -> None:
     Wf = 4e-4 / np.array([57.0, 27.0, 0.3]) ** 2
     print(f"N = {n}, {lib.ntheta} candidates, {len(train)} + {len(valid)} trials, J: {J!r}")
     psis = [lib.evaluate(r).columns for r, _, _ in train + valid]
-    t_j = best(lambda: [J.apply(p[:, :, k]) for p in psis for k in range(lib.ntheta)])
-    t_sel = best(lambda: milc.select_basis(J, lib, train, valid, We=We, Wf=Wf))
+    t_j = best(lambda: [J.apply(p[:, :, k]) for p in psis for k in range(lib.ntheta)], 3)
+    t_sel = best(lambda: milc.select_basis(J, lib, train, valid, We=We, Wf=Wf), 3)
     sel = milc.select_basis(J, lib, train, valid, We=We, Wf=Wf)
     prods = lib.ntheta * len(psis)
     print("                                          wall ms    CPU ms")
