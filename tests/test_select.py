@@ -241,6 +241,12 @@ def test_bad_inputs() -> None:
         milc.select_basis(J, milc.candidate_library(["x"]), train, valid)
     with pytest.raises(ValueError, match="train: expected at least one trial"):
         milc.select_basis(J, LIB, [], valid)
+    empty = milc.TrialHistory(
+        theta=None, names=None, f=np.zeros((0, N, 2)), e=np.zeros((0, N, 2)), y=None,
+        max_abs_error=np.zeros((0, 2)), rms_error=np.zeros((0, 2)), references=(),
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="train: expected at least one trial"):
+        milc.select_basis(J, LIB, empty, valid)
     with pytest.raises(TypeError, match="validate: expected a milc.TrialHistory"):
         milc.select_basis(J, LIB, train, None)
     with pytest.raises(TypeError, match=r"train\[0\]: expected a tuple"):

@@ -221,20 +221,21 @@ class Selection:
 
 
 def _trials(what: str, data: Any) -> list[tuple[Reference, Any, Any]]:
+    out = []
     if isinstance(data, TrialHistory):
-        return [(data.references[j], data.f[j], data.e[j]) for j in range(data.trials)]
-    if isinstance(data, (str, bytes)) or not isinstance(data, Sequence):
+        out = [(data.references[j], data.f[j], data.e[j]) for j in range(data.trials)]
+    elif isinstance(data, (str, bytes)) or not isinstance(data, Sequence):
         raise TypeError(
             f"{what}: expected a milc.TrialHistory or a sequence of (reference, f, e), "
             f"got {type(data).__name__}"
         )
-    if not data:
+    else:
+        for j, t in enumerate(data):
+            if not isinstance(t, Sequence) or len(t) != 3:
+                raise TypeError(f"{what}[{j}]: expected a tuple (reference, f, e)")
+            out.append((t[0], t[1], t[2]))
+    if not out:
         raise ValueError(f"{what}: expected at least one trial")
-    out = []
-    for j, t in enumerate(data):
-        if not isinstance(t, Sequence) or len(t) != 3:
-            raise TypeError(f"{what}[{j}]: expected a tuple (reference, f, e)")
-        out.append((t[0], t[1], t[2]))
     return out
 
 
