@@ -28,7 +28,7 @@ def main(n: int, fidelity: str) -> None:
         )
 
     J = wb.process_sensitivity(n)
-    lib = milc.candidate_library(["x", "y", "z"], snap=False, cross=False, shift=0.5)
+    lib = milc.candidate_library(["x", "y", "z"], snap=False, cross=False, acc_pos=False, shift=0.5)
     zero = np.zeros((n, 3))
     train = [
         (r, zero, wb.run(r, zero).e) for r in (ref(3e-3, 4e-3, -2e-3), ref(-2e-3, 5e-3, -1e-3))

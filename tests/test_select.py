@@ -57,7 +57,7 @@ def test_recovers_a_sparse_feedforward_noise_free() -> None:
     )
     assert sel.validation_error < 1e-8 * sel.baseline
     assert all(s.kept for s in sel.steps[: len(TRUE)])
-    assert sel.candidates == LIB.ntheta == 38
+    assert sel.candidates == LIB.ntheta == 42
 
 
 def test_recovers_a_sparse_feedforward_with_noise() -> None:
@@ -201,11 +201,21 @@ def test_trial_history_is_accepted() -> None:
 
 def test_candidate_library_contents() -> None:
     lib = milc.candidate_library(["x", "y", "z"])
-    assert lib.ntheta == 96
+    assert lib.ntheta == 105
     names = set(lib.names)
-    for t in ("z:snap_x", "x:pos_y^3", "y:pos_x*pos_z", "z:acc_x*pos_y", "y:sign(vel_y)", "x:1"):
+    for t in (
+        "z:snap_x",
+        "x:pos_y^3",
+        "y:pos_x*pos_z",
+        "z:acc_x*pos_y",
+        "x:acc_z*pos_z",
+        "y:sign(vel_y)",
+        "x:1",
+    ):
         assert t in names
-    small = milc.candidate_library(["x"], ["fx"], powers=(1,), snap=False, cross=False)
+    small = milc.candidate_library(
+        ["x"], ["fx"], powers=(1,), snap=False, cross=False, acc_pos=False
+    )
     assert small.rows == ("fx",)
     assert small.names == (
         "fx:vel_x",

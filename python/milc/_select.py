@@ -40,6 +40,7 @@ def candidate_library(
     snap: bool = True,
     friction: bool = True,
     cross: bool = True,
+    acc_pos: bool = True,
     offset: bool = True,
     shift: float = 0.0,
 ) -> BasisSpec:
@@ -60,8 +61,11 @@ def candidate_library(
     friction : bool
         Include ``sign(vel_k)`` on each row k (Coulomb friction of its own axis).
     cross : bool
-        Include products ``pos_a*pos_b`` (a < b) and ``acc_a*pos_b`` (a ≠ b) on every row:
-        position-dependent coupling and inertia.
+        Include products ``pos_a*pos_b`` (a < b) of positions on every row.
+    acc_pos : bool
+        Include products ``acc_a*pos_b`` of every axis pair (a = b too) on every row: an
+        inertia coupling that depends on the position, a force constant that varies with the
+        stroke.
     offset : bool
         Include a constant on each row (gravity, a bias force).
     shift : float
@@ -84,13 +88,14 @@ def candidate_library(
     -----
     On every row: the derivatives ``vel, acc, jerk (, snap)`` of every axis (mass, damping,
     cross-axis inertia coupling), ``pos_c^p`` for every axis and power, then the optional
-    groups. With c channels and the defaults that is c·(4c + 3c + c(c−1)/2 + c(c−1) + 2)
-    candidates (96 for three axes).
+    groups. With c channels and the defaults that is c·(4c + 3c + c(c−1)/2 + c² + 2)
+    candidates (105 for three axes).
 
     Examples
     --------
     >>> import milc
-    >>> lib = milc.candidate_library(["x", "y"], powers=(1,), snap=False, cross=False)
+    >>> lib = milc.candidate_library(["x", "y"], powers=(1,), snap=False, cross=False,
+    ...                              acc_pos=False)
     >>> lib.ntheta, lib.names[:4]
     (20, ('x:vel_x', 'x:acc_x', 'x:jerk_x', 'x:vel_y'))
     """
@@ -106,7 +111,8 @@ def candidate_library(
         own += [f"pos_{c}" if p == 1 else f"pos_{c}^{p}" for c in ch for p in pw]
         if cross:
             own += [f"pos_{a}*pos_{b}" for i, a in enumerate(ch) for b in ch[i + 1 :]]
-            own += [f"acc_{a}*pos_{b}" for a in ch for b in ch if a != b]
+        if acc_pos:
+            own += [f"acc_{a}*pos_{b}" for a in ch for b in ch]
         if friction:
             own.append(f"sign(vel_{ch[k]})")
         if offset:

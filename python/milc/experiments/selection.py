@@ -41,7 +41,9 @@ def extra_select(ctx: Context) -> Result:
         fresh = ctx.plant()
         return ref, zero, fresh.run(ref, zero).e
 
-    lib = candidate_library(AXES, ("fx", "fy", "fz"), cross=False, shift=ctx.shift(wb))
+    lib = candidate_library(
+        AXES, ("fx", "fy", "fz"), cross=False, acc_pos=False, shift=ctx.shift(wb)
+    )
     train = [feedback_only(s) for s in TRAIN]
     held = [feedback_only(s) for s in HELD_OUT]
     t0 = time.perf_counter()
