@@ -273,7 +273,7 @@ def test_bad_inputs() -> None:
         milc.select_basis(J, LIB, [(None, f, e)], valid)
     with pytest.raises(ValueError, match="We: expected a scalar"):
         milc.select_basis(J, LIB, train, valid, We=np.ones(3))
-    with pytest.raises(ValueError, match="Wf: expected finite values >= 0"):
+    with pytest.raises(ValueError, match="Wf: weights must be finite and >= 0"):
         milc.select_basis(J, LIB, train, valid, Wf=-1.0)
     with pytest.raises(ValueError, match="max_terms"):
         milc.select_basis(J, LIB, train, valid, max_terms=0)

@@ -20,10 +20,11 @@ from numpy.typing import NDArray
 
 from . import _milc
 from ._builder import BasisSpec
+from ._ilc import BasisILC
 from ._operators import BlockToeplitz
 from ._theta import Theta
 from ._trials import TrialHistory
-from ._validate import as_float_array, as_int, as_names, as_signal
+from ._validate import as_int, as_names, as_signal
 from .reference import Reference
 
 __all__ = ["Selection", "SelectionStep", "candidate_library", "select_basis"]
@@ -245,15 +246,6 @@ def _trials(what: str, data: Any) -> list[tuple[Reference, Any, Any]]:
     return out
 
 
-def _weight(name: str, w: Any, n: int, c: int) -> NDArray[np.float64]:
-    a = as_float_array(name, w)
-    if a.ndim > 2 or (a.ndim >= 1 and a.shape[-1] != c) or (a.ndim == 2 and a.shape[0] != n):
-        raise ValueError(f"{name}: expected a scalar, shape ({c},) or ({n}, {c}), got {a.shape}")
-    if not np.all(np.isfinite(a)) or np.any(a < 0):
-        raise ValueError(f"{name}: expected finite values >= 0")
-    return np.sqrt(np.broadcast_to(a, (n, c)))
-
-
 class _Lifted:
     """The whitened stack ``[We^½ JΨ_k; Wf^½ Ψ_k]`` of every candidate k over a set of
     trials (K, M), and the target ``[We^½ e₀; 0]`` (M,), with e₀ = e + J f the error the
@@ -392,8 +384,7 @@ def select_basis(
     >>> np.round(sel.theta.values, 6)
     array([2. , 0.3])
     """
-    if not isinstance(J, BlockToeplitz):
-        raise TypeError(f"J: expected a milc.BlockToeplitz, got {type(J).__name__}")
+    law = BasisILC(J, We, Wf)  # the law whose converged fit this is: checks J and the weights
     if not isinstance(candidates, BasisSpec):
         raise TypeError(f"candidates: expected a milc.BasisSpec, got {type(candidates).__name__}")
     if len(candidates.rows) != J.nu:
@@ -408,8 +399,8 @@ def select_basis(
             raise TypeError(f"{nm}: expected a float, got {type(v).__name__}")
         if not 0 <= v < 1:
             raise ValueError(f"{nm}: expected a value in [0, 1), got {v!r}")
-    we = _weight("We", We, J.n, J.ny)
-    wf_a = _weight("Wf", Wf, J.n, J.nu)
+    we = np.sqrt(np.broadcast_to(law.We, (J.n, J.ny)))
+    wf_a = np.sqrt(np.broadcast_to(law.Wf, (J.n, J.nu)))
     wf = wf_a if np.any(wf_a > 0) else None
     tr = _Lifted("train", J, candidates, _trials("train", train), we, wf)
     va = _Lifted("validate", J, candidates, _trials("validate", validate), we, None)
