@@ -351,7 +351,8 @@ def select_basis(
         not (reference, f, e).
     ValueError
         No trials, shapes that do not match J, rows of the candidates ≠ nu, bad weights or
-        settings, or no candidate excited by the training trials.
+        settings, no candidate excited by the training trials, or none that lowers the
+        validation error by the fraction ``tol``.
 
     Notes
     -----
