@@ -31,3 +31,18 @@ def test_two_mass_rational_learns_the_inverse_and_extrapolates():
     assert hr.max_abs_error[m - 1, 0] * 100 < hp.max_abs_error[m - 1, 0]
     assert np.all(hr.max_abs_error[m:, 0] * 100 < hp.max_abs_error[m:, 0])
     np.testing.assert_allclose(hr.theta[m], np.asarray(out["axis"].rational_theta), rtol=0.01)
+
+
+def test_fleet_learns_from_the_nominal_theta():
+    import runpy
+    import warnings
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "FigureCanvasAgg is non-interactive")
+        out = runpy.run_path(str(Path(__file__).resolve().parents[1] / "examples" / "fleet.py"))
+    med = np.median(out["E"], axis=0)  # (trials, axes)
+    assert out["E"].shape == (30, 3, 3) and not out["res"].failures
+    assert np.all(med[1] < 0.5 * med[0])  # one learning trial helps every axis of the fleet

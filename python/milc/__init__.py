@@ -26,6 +26,7 @@ from ._milc import ExcitationError, ExcitationWarning, SimulationError, __versio
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
 from ._rational import Denominator, RationalBasisILC, RationalReport
 from ._select import Selection, SelectionStep, candidate_library, select_basis
+from ._sweep import SweepFailure, SweepResult, sweep
 from ._theta import Theta
 from ._trials import TrialHistory, run_trials
 from .plants import Plant
@@ -58,6 +59,8 @@ __all__ = [
     "select_basis",
     "SimulationError",
     "SolveInfo",
+    "SweepFailure",
+    "SweepResult",
     "Theta",
     "TrialHistory",
     "__version__",
@@ -69,6 +72,7 @@ __all__ = [
     "plants",
     "reference",
     "run_trials",
+    "sweep",
     "unlift",
     "wirebonder",
 ]

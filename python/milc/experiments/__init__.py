@@ -15,8 +15,9 @@ import re
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
-from . import extras, paper, unexcited
+from . import extras, fleet, paper, unexcited
 from . import rational as rational_extras
 from . import selection as selection_extras
 from ._common import Context, Result, Verdict
@@ -42,6 +43,8 @@ EXPERIMENTS: dict[str, Callable[[Context], Result]] = {
     "extra_rational": rational_extras.extra_rational,
     "extra_sk_iv": rational_extras.extra_sk_iv,
     "extra_select": selection_extras.extra_select,
+    "extra_d_grid": fleet.extra_d_grid,
+    "extra_fleet": fleet.extra_fleet,
 }
 
 
@@ -65,17 +68,20 @@ def select(only: str | Sequence[str] | None) -> list[str]:
 
 
 def reproduce(cfg: Config, out: str | Path, only: str | Sequence[str] | None = None,
-              echo: Callable[[str], None] | None = None) -> list[Result]:  # fmt: skip
+              echo: Callable[[str], None] | None = None,
+              executor: Any = None) -> list[Result]:  # fmt: skip
     """Run the selected experiments into ``out`` and write the report; returns the results.
 
     Everything the configuration implies is constructed first (:func:`preflight`: a
     :class:`ConfigError` naming key and file); the run writes into a temporary folder beside
     ``out`` that replaces ``out`` only when every experiment has finished, so a failure
-    (:class:`RunError`, naming the experiment) leaves nothing half-written."""
+    (:class:`RunError`, naming the experiment) leaves nothing half-written. ``executor`` is
+    where the sweeps run (see :func:`milc.sweep`: None, an int, an executor); it changes no
+    number of the report."""
     names = select(only)
     results = []
     with staging(out) as outp:
-        ctx = Context(cfg, outp)
+        ctx = Context(cfg, outp, executor)
         preflight(ctx, names)
         for name in names:
             t0 = time.perf_counter()

@@ -44,6 +44,7 @@ _PLANTS: dict[str, tuple[tuple[str, str, str | None], ...]] = {
     # the two-mass axis of the rational-basis experiments is built from their own settings
     "extra_rational": (),
     "extra_sk_iv": (),
+    "extra_d_grid": (("rigid", "current", None), ("realistic", "current", None)),
 }
 _DEFAULT_PLANT = (("realistic", "force", None),)
 #: Experiments on V.2's task (r̈y = c·r̈γ).

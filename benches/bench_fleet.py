@@ -1,0 +1,164 @@
+"""The fleet study's sweep on this machine: serial, local processes, a Dask cluster.
+
+Run: python benches/bench_fleet.py [--machines 150] [--workers 2] [--repeat 2]
+
+Times ``milc.sweep`` over the machines of the fleet study (``milc reproduce --only
+extra_fleet``, full settings: N = 3000, 6 trials from the nominal θ and 6 from θ = 0 per
+machine) serially, on ``--workers`` local processes (a pool started by the sweep, and one
+started beforehand) and on a ``distributed.LocalCluster`` of as many single-threaded worker
+processes started beforehand (as an existing cluster would be). Prints the best of
+``--repeat`` runs, the speed-ups against serial and Dask's overhead against the warm local
+pool, and checks that every run gives the same numbers bit for bit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import milc
+from milc._sweep import _local_pool
+from milc.experiments import load_config
+from milc.experiments._common import Context
+from milc.experiments.fleet import fleet_machine
+from milc.wirebonder import population
+
+#: Dask configuration of the "tuned" workers.
+TUNED = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.nanny.pre-spawn-environ": {
+        "OMP_NUM_THREADS": 1,
+        "MKL_NUM_THREADS": 1,
+        "OPENBLAS_NUM_THREADS": 1,
+    },
+}
+
+
+def timed(fn: Any, point: Any, rng: np.random.Generator) -> dict[str, Any]:
+    """``fn``'s outputs and the CPU seconds its process spent on them (load-independent)."""
+    c0 = time.process_time()
+    out = dict(fn(point, rng))
+    out["cpu"] = time.process_time() - c0
+    return out
+
+
+def burn(n: int) -> int:
+    """Pure-Python busy work: the control of what two processes can gain on this machine."""
+    s = 0
+    for i in range(n):
+        s += i * i
+    return s
+
+
+def headroom(workers: int, n: int = 5_000_000) -> float:
+    """Speed-up of ``workers`` processes of :func:`burn` against one process doing it all,
+    now: ≈ ``workers`` on an idle machine, ≈ 1 when other work holds the cores."""
+    t0 = time.perf_counter()
+    for _ in range(workers):
+        burn(n)
+    t1 = time.perf_counter()
+    with _local_pool(workers) as pool:
+        list(pool.map(abs, range(workers)))
+        t2 = time.perf_counter()
+        list(pool.map(burn, [n] * workers))
+        t3 = time.perf_counter()
+    return (t1 - t0) / (t3 - t2)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--machines", type=int, default=150)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=2)
+    args = ap.parse_args()
+    cfg = load_config(None)
+    ctx = Context(cfg, Path("."))
+    ctx.progress = False
+    theta = tuple(float(v) for v in ctx.basis_study("psi3")["history"].theta[-1])
+    machines = population(args.machines, seed=0)
+    fn = functools.partial(timed, functools.partial(fleet_machine, cfg, theta))
+
+    def run(executor: Any) -> tuple[float, milc.SweepResult]:
+        best, res = np.inf, None
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            res = milc.sweep(fn, machines, executor=executor, seed=0, progress=False)
+            best = min(best, time.perf_counter() - t0)
+        assert res is not None and not res.failures
+        return best, res
+
+    print(
+        f"fleet sweep: {args.machines} machines, N = {cfg['run']['n']}, "
+        f"{2 * cfg['fleet']['trials']} trials per machine; {os.cpu_count()} cores; "
+        f"load before: {os.getloadavg()[0]:.2f}"
+    )
+    print(
+        f"  control, busy loop on {args.workers} processes vs 1: "
+        f"{headroom(args.workers):.2f}× (what this machine offers now)"
+    )
+    t_serial, ref = run(None)
+    print(
+        f"  serial:                          {t_serial:6.2f} s "
+        f"({1e3 * t_serial / args.machines:.1f} ms per machine)"
+    )
+    t_cold, r_cold = run(args.workers)
+    pool = _local_pool(args.workers)
+    list(pool.map(abs, range(args.workers)))  # start the processes
+    t_warm, r_warm = run(pool)
+    pool.shutdown()
+    import dask
+    import distributed
+
+    t_dask: dict[str, float] = {}
+    r_dask: dict[str, milc.SweepResult] = {}
+    # Dask's defaults, then workers tuned for this workload: the statistical profiler off
+    # (it samples every thread's stack every 10 ms) and glibc's default malloc trimming (the
+    # nanny's MALLOC_TRIM_THRESHOLD_=65536 returns memory to the system after every trial)
+    for label, conf in (("default", {}), ("tuned", TUNED)):
+        with (
+            dask.config.set(conf),
+            distributed.LocalCluster(
+                n_workers=args.workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+            ) as cluster,
+            distributed.Client(cluster) as client,
+        ):
+            client.wait_for_workers(args.workers)
+            t_dask[label], r_dask[label] = run(client.get_executor())
+    for r in (r_cold, r_warm, *r_dask.values()):
+        for k in ("from_nominal", "from_zero"):
+            np.testing.assert_array_equal(r[k], ref[k])
+    print(
+        f"  {args.workers} local processes (pool started by sweep): {t_cold:6.2f} s, "
+        f"speed-up {t_serial / t_cold:.2f}×"
+    )
+    print(
+        f"  {args.workers} local processes (warm pool):  {t_warm:6.2f} s, "
+        f"speed-up {t_serial / t_warm:.2f}×"
+    )
+    for label, t in t_dask.items():
+        print(
+            f"  Dask LocalCluster, {args.workers} workers, {label}: {t:6.2f} s, speed-up "
+            f"{t_serial / t:.2f}×, overhead vs warm pool {100 * (t / t_warm - 1):+.1f} %"
+        )
+    cpu = {"serial": ref, "warm pool": r_warm, **{f"Dask {k}": v for k, v in r_dask.items()}}
+    print(
+        "  CPU seconds spent in the points: "
+        + ", ".join(f"{k} {float(v['cpu'].sum()):.2f}" for k, v in cpu.items())
+    )
+    print(
+        f"  control again: {headroom(args.workers):.2f}×; identical results bit for bit: yes; "
+        f"load after: {os.getloadavg()[0]:.2f}"
+    )
+
+
+if __name__ == "__main__":
+    main()
