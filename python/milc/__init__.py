@@ -21,6 +21,15 @@ from . import ident, plants, reference, wirebonder
 from ._basis import Basis
 from ._builder import BasisBuilder, BasisSpec
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
+from ._laws import (
+    Filter,
+    FilterILC,
+    GradientILC,
+    design_inverse,
+    design_lowpass,
+    design_pd,
+    model_free_gradient,
+)
 from ._milc import ExcitationError, ExcitationWarning, SimulationError, __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
 from ._theta import Theta
@@ -46,6 +55,13 @@ __all__ = [
     "Theta",
     "TrialHistory",
     "__version__",
+    "Filter",
+    "FilterILC",
+    "GradientILC",
+    "design_inverse",
+    "design_lowpass",
+    "design_pd",
+    "model_free_gradient",
     "experiments",
     "ident",
     "lift",
