@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 from . import ident, plants, reference, wirebonder
 from ._basis import Basis
 from ._builder import BasisBuilder, BasisSpec
+from ._constrained import ConstrainedBasisILC, ConstrainedInfo, ConstrainedNormOptimalILC, Limits
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._laws import (
     Filter,
@@ -62,6 +63,10 @@ __all__ = [
     "design_lowpass",
     "design_pd",
     "model_free_gradient",
+    "ConstrainedBasisILC",
+    "ConstrainedInfo",
+    "ConstrainedNormOptimalILC",
+    "Limits",
     "experiments",
     "ident",
     "lift",

@@ -186,6 +186,14 @@ class NormOptimalILC:
     def recycled_dim(self) -> int: ...
     def update(self, f: _F, e: _F) -> tuple[_F, SolveInfo]: ...
 
+# -- constrained updates (crates/milc-py/src/constrained.rs) ------------------------------
+def basis_update_limited(
+    problem: BasisProblem, theta_star: _F, psi: _F, amplitude: list[float], rate: list[float]
+) -> tuple[_F, _F, _F, int, str, int]: ...
+def norm_optimal_update_limited(
+    ilc: NormOptimalILC, f_star: _F, amplitude: list[float], rate: list[float]
+) -> tuple[_F, _F, _F, int, str, int]: ...
+
 # -- the virtual wire bonder (crates/milc-py/src/plant.rs) ---------------------------------
 @final
 class Params:

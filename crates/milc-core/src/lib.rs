@@ -17,6 +17,7 @@
 //! | [`weights`] | We, Wf, WΔf |
 //! | [`basis_ilc`], [`factor`], [`gram`] | basis-function ILC (II.13–II.14), the factorisation of A (V.1), its Gram products |
 //! | [`norm_optimal`], [`circulant`], [`recycle`] | standard norm-optimal ILC (II.6), its preconditioner, the Krylov subspace recycled across trials |
+//! | [`constrained`] | norm-optimal and basis updates under amplitude and rate limits (a QP, Clarabel) |
 //! | [`terms`] | expressions over a reference's signals; bases evaluated from them |
 //! | [`error`] | the error type and the checks whose messages every layer shares |
 
@@ -24,6 +25,7 @@
 
 pub mod basis_ilc;
 pub mod circulant;
+pub mod constrained;
 pub mod error;
 pub mod factor;
 pub mod fft;

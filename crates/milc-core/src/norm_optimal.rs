@@ -186,6 +186,8 @@ pub struct NormOptimalIlc {
     we: Weight,
     wf: Weight,
     wfdf: Weight,
+    /// ω, the common factor the weights were divided by.
+    omega: f64,
     solver: Solver,
     tol: f64,
     maxiter: usize,
@@ -265,6 +267,7 @@ impl NormOptimalIlc {
             we,
             wf,
             wfdf,
+            omega: 1.0 / inv,
             solver,
             tol,
             maxiter: maxiter.unwrap_or(DEFAULT_MAXITER),
@@ -273,6 +276,11 @@ impl NormOptimalIlc {
             precond: OnceLock::new(),
             recycled: Mutex::new(None),
         })
+    }
+
+    /// ω: the internal weights are the given ones divided by it (see [`Self::dense_k`]).
+    pub fn weight_scale(&self) -> f64 {
+        self.omega
     }
 
     /// The model `J`.
@@ -420,42 +428,50 @@ impl NormOptimalIlc {
             .clone()
     }
 
+    /// The dense `K = JᵀWeJ + Wf + WΔf` (II.6) of the internally rescaled weights (the
+    /// weights divided by ω = [`Self::weight_scale`], which leaves every minimiser unchanged),
+    /// column-major (`nu·n` columns), symmetrised into the lower triangle.
+    pub fn dense_k(&self) -> Result<Vec<f64>> {
+        let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
+        let len = nu * n;
+        checked_len(
+            "the dense K = JᵀWeJ + Wf + WΔf",
+            &[len, len],
+            8,
+            DENSE_FALLBACK_MAX_BYTES,
+        )?;
+        // columns K̂ e_s, spread over the cores in chunks of columns
+        let mut k = vec![0.0; len * len];
+        let chunk = 32usize;
+        let items: Vec<(usize, &mut [f64])> = k
+            .chunks_mut(chunk * len)
+            .enumerate()
+            .map(|(q, c)| (q * chunk, c))
+            .collect();
+        let threads = threads_for_work(len * ny * n / 64);
+        run_spread(items, threads, |(first, cols)| {
+            let (mut e, mut t1, mut t2) = (vec![0.0; len], vec![0.0; ny * n], vec![0.0; ny * n]);
+            for (q, col) in cols.chunks_mut(len).enumerate() {
+                let s = first + q;
+                e[s] = 1.0;
+                self.kmul(&e, col, &mut t1, &mut t2, true);
+                e[s] = 0.0;
+            }
+        });
+        // the symmetric part of the computed columns, in the lower triangle
+        for c in 0..len {
+            for r in c + 1..len {
+                k[c * len + r] = 0.5 * (k[c * len + r] + k[r * len + c]);
+            }
+        }
+        Ok(k)
+    }
+
     fn dense_factor(&self) -> Result<Arc<DenseFactor>> {
         self.dense
             .get_or_init(|| {
-                let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
-                let len = nu * n;
-                checked_len(
-                    "the dense K = JᵀWeJ + Wf + WΔf",
-                    &[len, len],
-                    8,
-                    DENSE_FALLBACK_MAX_BYTES,
-                )?;
-                // columns K̂ e_s, spread over the cores in chunks of columns
-                let mut k = vec![0.0; len * len];
-                let chunk = 32usize;
-                let items: Vec<(usize, &mut [f64])> = k
-                    .chunks_mut(chunk * len)
-                    .enumerate()
-                    .map(|(q, c)| (q * chunk, c))
-                    .collect();
-                let threads = threads_for_work(len * ny * n / 64);
-                run_spread(items, threads, |(first, cols)| {
-                    let (mut e, mut t1, mut t2) =
-                        (vec![0.0; len], vec![0.0; ny * n], vec![0.0; ny * n]);
-                    for (q, col) in cols.chunks_mut(len).enumerate() {
-                        let s = first + q;
-                        e[s] = 1.0;
-                        self.kmul(&e, col, &mut t1, &mut t2, true);
-                        e[s] = 0.0;
-                    }
-                });
-                // the symmetric part of the computed columns, in the lower triangle
-                for c in 0..len {
-                    for r in c + 1..len {
-                        k[c * len + r] = 0.5 * (k[c * len + r] + k[r * len + c]);
-                    }
-                }
+                let len = self.j.nu() * self.j.n();
+                let mut k = self.dense_k()?;
                 let dmax = (0..len).map(|i| k[i * len + i]).fold(0.0f64, f64::max);
                 let par = Par::Seq;
                 let mut mem = MemBuffer::new(llt_factor::cholesky_in_place_scratch::<f64>(

@@ -105,7 +105,7 @@ impl PyBasisIlc {
 #[pyclass(name = "BasisProblem", module = "milc._milc", frozen)]
 #[derive(Debug)]
 pub struct PyBasisProblem {
-    inner: BasisProblem,
+    pub(crate) inner: BasisProblem,
     mode: Unexcited,
     rtol: f64,
 }
@@ -473,7 +473,7 @@ impl PySolveInfo {
 #[pyclass(name = "NormOptimalILC", module = "milc._milc", frozen)]
 #[derive(Debug)]
 pub struct PyNormOptimalIlc {
-    inner: NormOptimalIlc,
+    pub(crate) inner: NormOptimalIlc,
 }
 
 #[pymethods]

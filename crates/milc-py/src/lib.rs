@@ -24,6 +24,7 @@
 //! | `milc.ConvergenceAnalysis`, `milc.SolveInfo` | `milc_core::Analysis`, `milc_core::SolveInfo` |
 //! | `ValueError`, `MemoryError`, `milc.ExcitationError`, `milc.SimulationError` | `CoreError`, `PlantError` (see [`error`]) |
 
+mod constrained;
 mod convert;
 mod error;
 mod ilc;
@@ -51,5 +52,6 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     ilc::register(m)?;
     plant::register(m)?;
     terms::register(m)?;
+    constrained::register(m)?;
     Ok(())
 }

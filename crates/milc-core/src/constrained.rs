@@ -1,0 +1,405 @@
+//! Constrained ILC: the norm-optimal and basis-function updates (II.4–II.14) subject to
+//! per-channel amplitude and rate limits on the next feedforward, as a convex QP.
+//!
+//! Both laws minimise the cost (II.4) of the next trial, a convex quadratic
+//! `½xᵀHx − gᵀx + const` in their variables x (θ with `H = A` (V.1) for basis ILC, f with
+//! `H = K = JᵀWeJ + Wf + WΔf` for norm-optimal ILC), whose unconstrained minimiser `x*` is
+//! the update of the unconstrained law; so `g = H x*`. The limits are linear in x through the
+//! lifted map `f = Ψx` (Ψ = I for norm-optimal ILC):
+//!
+//! ```text
+//! |f_c(t)| <= amplitude_c                   0 <= t < n
+//! |f_c(t) − f_c(t−1)| <= step_c             1 <= t < n
+//! ```
+//!
+//! When `x*` satisfies them it is returned unchanged (the unconstrained update, exactly);
+//! otherwise the QP is solved by the interior-point solver Clarabel and its answer polished:
+//! the active set read from Clarabel's duals is solved exactly from the KKT equations
+//! `[H Caᵀ; Ca 0][x; ν] = [g; da]`, kept when it is feasible with multipliers of the right
+//! signs (it then satisfies the KKT conditions to rounding), else Clarabel's answer stands.
+//! `f = 0` always satisfies the limits, so the QP is always feasible.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use faer::linalg::solvers::Solve;
+use faer::Mat;
+
+use crate::error::{CoreError, Result};
+
+/// Per-channel limits on a feedforward of `nu` channels (`f64::INFINITY`: none).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Limits {
+    amplitude: Vec<f64>,
+    step: Vec<f64>,
+}
+
+impl Limits {
+    /// `amplitude` and `step` (the largest change from one sample to the next), one value
+    /// per channel, each > 0 (or +∞).
+    pub fn new(nu: usize, amplitude: Vec<f64>, step: Vec<f64>) -> Result<Self> {
+        for (what, v) in [("amplitude", &amplitude), ("rate", &step)] {
+            if v.len() != nu {
+                return Err(CoreError::InvalidArgument(format!(
+                    "{what}: expected {nu} limits (one per input channel), got {}",
+                    v.len()
+                )));
+            }
+            if let Some((c, x)) = v.iter().enumerate().find(|(_, x)| !(**x > 0.0)) {
+                return Err(CoreError::InvalidArgument(format!(
+                    "{what}: expected limits > 0 (or inf for none), got {x} at channel {c}"
+                )));
+            }
+        }
+        Ok(Limits { amplitude, step })
+    }
+
+    /// Number of channels.
+    pub fn nu(&self) -> usize {
+        self.amplitude.len()
+    }
+
+    /// The worst violation `max(|f| − amplitude, |Δf| − step, 0)` of a lifted f (nu·n).
+    pub fn violation(&self, f: &[f64], n: usize) -> f64 {
+        let mut worst = 0.0f64;
+        for c in 0..self.nu() {
+            let x = &f[c * n..(c + 1) * n];
+            for t in 0..n {
+                worst = worst.max(x[t].abs() - self.amplitude[c]);
+                if t > 0 {
+                    worst = worst.max((x[t] - x[t - 1]).abs() - self.step[c]);
+                }
+            }
+        }
+        worst
+    }
+}
+
+/// The answer of a constrained update.
+#[derive(Clone, Debug)]
+pub struct Constrained {
+    /// The variables x (θ or lifted f).
+    pub x: Vec<f64>,
+    /// Multipliers of the amplitude limits, lifted (nu·n): > 0 at an upper limit, < 0 at a
+    /// lower one, 0 where inactive; `H x − g + Ψᵀ(ν_amp + Dᵀν_rate) = 0`.
+    pub amplitude_multipliers: Vec<f64>,
+    /// Multipliers of the rate limits, lifted (nu·n), entry t for `f(t) − f(t−1)` (t = 0: 0).
+    pub rate_multipliers: Vec<f64>,
+    /// Number of active limits.
+    pub active: usize,
+    /// `"unconstrained"` (no limit binds: x = x*), `"polished"` (exact KKT solution) or
+    /// `"interior-point"` (Clarabel's answer).
+    pub method: &'static str,
+    /// Clarabel's iterations (0 when it did not run).
+    pub iterations: u32,
+}
+
+/// One limit row: `lo <= row·x <= hi`, its kind (0 amplitude, 1 rate) and lifted index.
+struct Row {
+    coef: Vec<f64>,
+    bound: f64,
+    kind: u8,
+    at: usize,
+}
+
+fn rows(psi: &[f64], k: usize, n: usize, limits: &Limits) -> Vec<Row> {
+    // psi is row-major (nu·n, k): row ch·n + t is f_ch(t)'s coefficients
+    let row = |r: usize| &psi[r * k..(r + 1) * k];
+    let mut out = Vec::new();
+    for c in 0..limits.nu() {
+        if limits.amplitude[c].is_finite() {
+            for t in 0..n {
+                out.push(Row {
+                    coef: row(c * n + t).to_vec(),
+                    bound: limits.amplitude[c],
+                    kind: 0,
+                    at: c * n + t,
+                });
+            }
+        }
+        if limits.step[c].is_finite() {
+            for t in 1..n {
+                let (a, b) = (row(c * n + t), row(c * n + t - 1));
+                out.push(Row {
+                    coef: a.iter().zip(b).map(|(x, y)| x - y).collect(),
+                    bound: limits.step[c],
+                    kind: 1,
+                    at: c * n + t,
+                });
+            }
+        }
+    }
+    out
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Minimise `½xᵀHx − (Hx*)ᵀx` subject to the limits on `f = Ψx`.
+///
+/// `h` is H (k×k, symmetric; its lower triangle is read, column-major), `x_star` the
+/// unconstrained minimiser, `psi` the lifted map row-major (nu·n, k) (for Ψ = I pass the
+/// identity).
+pub fn constrained_update(
+    h: &[f64],
+    x_star: &[f64],
+    psi: &[f64],
+    n: usize,
+    limits: &Limits,
+) -> Result<Constrained> {
+    let k = x_star.len();
+    let nu = limits.nu();
+    if h.len() != k * k || psi.len() != nu * n * k {
+        return Err(CoreError::InvalidArgument(format!(
+            "constrained update: H has {} values for {k} variables and Ψ {} for {nu}·{n}×{k}",
+            h.len(),
+            psi.len()
+        )));
+    }
+    let hm = Mat::from_fn(k, k, |i, j| {
+        let (r, c) = if i >= j { (i, j) } else { (j, i) };
+        h[c * k + r]
+    });
+    let g: Vec<f64> = (0..k)
+        .map(|i| (0..k).map(|j| hm[(i, j)] * x_star[j]).sum())
+        .collect();
+    let f_of = |x: &[f64]| -> Vec<f64> {
+        (0..nu * n)
+            .map(|r| dot(&psi[r * k..(r + 1) * k], x))
+            .collect()
+    };
+    let empty = |x: Vec<f64>, method, iterations, active| Constrained {
+        x,
+        amplitude_multipliers: vec![0.0; nu * n],
+        rate_multipliers: vec![0.0; nu * n],
+        active,
+        method,
+        iterations,
+    };
+    if limits.violation(&f_of(x_star), n) <= 0.0 {
+        return Ok(empty(x_star.to_vec(), "unconstrained", 0, 0));
+    }
+    let lim = rows(psi, k, n, limits);
+    let m = lim.len();
+    // Clarabel: min ½xᵀPx + qᵀx, A x + s = b, s >= 0 with A = [C; −C], b = [hi; −lo]
+    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], Vec::new(), Vec::new());
+    for j in 0..k {
+        for i in 0..=j {
+            let v = hm[(i, j)];
+            if v != 0.0 {
+                rowval.push(i);
+                nzval.push(v);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    let p = CscMatrix::new(k, k, colptr, rowval, nzval);
+    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], Vec::new(), Vec::new());
+    for j in 0..k {
+        for (i, r) in lim.iter().enumerate() {
+            if r.coef[j] != 0.0 {
+                rowval.push(i);
+                nzval.push(r.coef[j]);
+            }
+        }
+        for (i, r) in lim.iter().enumerate() {
+            if r.coef[j] != 0.0 {
+                rowval.push(m + i);
+                nzval.push(-r.coef[j]);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    let a = CscMatrix::new(2 * m, k, colptr, rowval, nzval);
+    let b: Vec<f64> = lim.iter().chain(lim.iter()).map(|r| r.bound).collect();
+    let q: Vec<f64> = g.iter().map(|x| -x).collect();
+    let cones = [SupportedConeT::NonnegativeConeT(2 * m)];
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .tol_gap_abs(1e-10)
+        .tol_gap_rel(1e-10)
+        .tol_feas(1e-10)
+        .max_iter(200)
+        .build()
+        .map_err(|e| CoreError::InvalidArgument(format!("constrained update: {e}")))?;
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
+        .map_err(|e| CoreError::InvalidArgument(format!("constrained update: {e:?}")))?;
+    solver.solve();
+    let sol = &solver.solution;
+    if !matches!(
+        sol.status,
+        SolverStatus::Solved
+            | SolverStatus::AlmostSolved
+            | SolverStatus::MaxIterations
+            | SolverStatus::InsufficientProgress
+    ) {
+        return Err(CoreError::Singular {
+            message: format!(
+                "constrained update: the QP solver stopped with status {:?}",
+                sol.status
+            ),
+            groups: Vec::new(),
+        });
+    }
+    let iterations = sol.iterations;
+    let x_ip = sol.x.clone();
+    // multipliers of Cx <= hi and −Cx <= −lo: ν = z_hi − z_lo
+    let nu_ip: Vec<f64> = (0..m).map(|i| sol.z[i] - sol.z[m + i]).collect();
+    let zmax = nu_ip.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+    let mut candidates: Vec<usize> = (0..m)
+        .filter(|&i| {
+            let cx = dot(&lim[i].coef, &x_ip);
+            let scale = lim[i].bound;
+            nu_ip[i].abs() > 1e-7 * zmax.max(f64::MIN_POSITIVE)
+                || (lim[i].bound - cx.abs()) <= 1e-9 * scale
+        })
+        .collect();
+    // largest multipliers first; keep a linearly independent set of rows (dependent active
+    // rows, e.g. a symmetric profile at both of its peaks, get multiplier 0)
+    candidates.sort_by(|&a, &b| nu_ip[b].abs().total_cmp(&nu_ip[a].abs()));
+    let active = independent_rows(&lim, &candidates, k);
+    let finish = |x: Vec<f64>, nu_rows: &[f64], method| {
+        let mut out = empty(x, method, iterations, 0);
+        for (i, r) in lim.iter().enumerate() {
+            if nu_rows[i] != 0.0 {
+                out.active += 1;
+            }
+            match r.kind {
+                0 => out.amplitude_multipliers[r.at] = nu_rows[i],
+                _ => out.rate_multipliers[r.at] = nu_rows[i],
+            }
+        }
+        out
+    };
+    if let Some((x, nu_rows)) = polish(&hm, &g, &lim, &active, &x_ip) {
+        return Ok(finish(x, &nu_rows, "polished"));
+    }
+    let cleaned: Vec<f64> = (0..m)
+        .map(|i| if active.contains(&i) { nu_ip[i] } else { 0.0 })
+        .collect();
+    Ok(finish(x_ip, &cleaned, "interior-point"))
+}
+
+/// The rows of `order`, in that order, that are linearly independent of those kept before
+/// them (modified Gram–Schmidt on the coefficient vectors; at most `k`).
+fn independent_rows(lim: &[Row], order: &[usize], k: usize) -> Vec<usize> {
+    let mut basis: Vec<Vec<f64>> = Vec::new();
+    let mut keep = Vec::new();
+    for &i in order {
+        if keep.len() == k {
+            break;
+        }
+        let mut v = lim[i].coef.clone();
+        let norm0 = dot(&v, &v).sqrt();
+        if norm0 == 0.0 {
+            continue;
+        }
+        for q in &basis {
+            let c = dot(q, &v);
+            v.iter_mut().zip(q).for_each(|(x, y)| *x -= c * y);
+        }
+        let norm = dot(&v, &v).sqrt();
+        if norm > 1e-9 * norm0 {
+            v.iter_mut().for_each(|x| *x /= norm);
+            basis.push(v);
+            keep.push(i);
+        }
+    }
+    keep
+}
+
+/// The exact solution of the equality-constrained problem on the active set, if it is
+/// feasible and its multipliers have the signs of their sides.
+fn polish(
+    h: &Mat<f64>,
+    g: &[f64],
+    lim: &[Row],
+    active: &[usize],
+    x_ip: &[f64],
+) -> Option<(Vec<f64>, Vec<f64>)> {
+    let k = g.len();
+    let na = active.len();
+    // the side of each active row from the interior-point answer
+    let side: Vec<f64> = active
+        .iter()
+        .map(|&i| dot(&lim[i].coef, x_ip).signum())
+        .collect();
+    let dim = k + na;
+    let kkt = Mat::from_fn(dim, dim, |i, j| match (i < k, j < k) {
+        (true, true) => h[(i, j)],
+        (true, false) => lim[active[j - k]].coef[i],
+        (false, true) => lim[active[i - k]].coef[j],
+        (false, false) => 0.0,
+    });
+    let rhs = Mat::from_fn(dim, 1, |i, _| {
+        if i < k {
+            g[i]
+        } else {
+            side[i - k] * lim[active[i - k]].bound
+        }
+    });
+    let sol = kkt.partial_piv_lu().solve(&rhs);
+    let x: Vec<f64> = (0..k).map(|i| sol[(i, 0)]).collect();
+    if !x.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    // stationarity residual of the solve (a singular KKT matrix gives garbage)
+    let gmax = g.iter().fold(1e-300f64, |s, v| s.max(v.abs()));
+    let mut nu_rows = vec![0.0; lim.len()];
+    for (a, &i) in active.iter().enumerate() {
+        let v = sol[(k + a, 0)];
+        if v * side[a] < -1e-9 * gmax {
+            return None; // a multiplier pulling the wrong way: not the optimum's active set
+        }
+        nu_rows[i] = v;
+    }
+    let mut res = 0.0f64;
+    for i in 0..k {
+        let mut r = -g[i];
+        for j in 0..k {
+            r += h[(i, j)] * x[j];
+        }
+        for (a, &row) in active.iter().enumerate() {
+            r += lim[row].coef[i] * sol[(k + a, 0)];
+        }
+        res = res.max(r.abs());
+    }
+    if !(res <= 1e-9 * gmax) {
+        return None;
+    }
+    for r in lim {
+        let cx = dot(&r.coef, &x);
+        if cx.abs() > r.bound * (1.0 + 1e-12) {
+            return None;
+        }
+    }
+    Some((x, nu_rows))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn box_qp_clips_a_diagonal_problem() {
+        // H = I, x* = (2, 0.5), |x| <= 1: the answer is (1, 0.5), ν = (1, 0)
+        let lim = Limits::new(2, vec![1.0, 1.0], vec![f64::INFINITY; 2]).unwrap();
+        let h = [1.0, 0.0, 0.0, 1.0];
+        let out = constrained_update(&h, &[2.0, 0.5], &[1.0, 0.0, 0.0, 1.0], 1, &lim).unwrap();
+        assert_eq!(out.method, "polished");
+        assert!((out.x[0] - 1.0).abs() < 1e-14 && (out.x[1] - 0.5).abs() < 1e-14);
+        assert!((out.amplitude_multipliers[0] - 1.0).abs() < 1e-12);
+        assert_eq!(out.active, 1);
+        let free = constrained_update(&h, &[0.3, -0.2], &[1.0, 0.0, 0.0, 1.0], 1, &lim).unwrap();
+        assert_eq!((free.method, free.x), ("unconstrained", vec![0.3, -0.2]));
+    }
+
+    #[test]
+    fn limits_reject_bad_values() {
+        assert!(Limits::new(2, vec![1.0], vec![1.0, 1.0]).is_err());
+        assert!(Limits::new(1, vec![0.0], vec![1.0]).is_err());
+        assert!(Limits::new(1, vec![f64::NAN], vec![1.0]).is_err());
+    }
+}

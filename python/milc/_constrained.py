@@ -1,0 +1,285 @@
+"""Constrained ILC: the norm-optimal (II.4–II.6) and basis-function (II.7–II.14) updates
+subject to per-channel amplitude and rate limits on the next feedforward, a convex QP solved
+in the core (Clarabel, then an exact polish on the active set)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _milc
+from ._basis import Basis
+from ._ilc import BasisILC, NormOptimalILC, Unexcited
+from ._operators import BlockToeplitz
+from ._theta import Theta, align
+from ._validate import as_float_array
+
+__all__ = ["ConstrainedBasisILC", "ConstrainedInfo", "ConstrainedNormOptimalILC", "Limits"]
+
+
+def _per_channel(name: str, v: Any, nu: int) -> list[float]:
+    if v is None:
+        return [float("inf")] * nu
+    a = np.array(as_float_array(name, v), dtype=np.float64, ndmin=1)
+    if a.ndim != 1 or a.size not in (1, nu):
+        raise ValueError(f"{name}: expected a scalar or {nu} limits (one per input channel)")
+    return [float(x) for x in np.broadcast_to(a, (nu,))]
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Per-channel limits on the feedforward f (n, nu) a constrained update may propose.
+
+    Parameters
+    ----------
+    amplitude : float, (nu,) or None
+        ``|f_c(t)| <= amplitude_c`` (e.g. a current or force limit); None: no limit; ``inf``
+        for a channel without one.
+    rate : float, (nu,) or None
+        ``|f_c(t) − f_c(t−1)|·fs <= rate_c`` (units per second), for 1 <= t < n.
+    fs : float or None
+        Sample rate in Hz (required with ``rate``).
+
+    Raises
+    ------
+    ValueError
+        ``rate`` without ``fs`` (at construction); limits <= 0, NaN or of the wrong length
+        (at the first update, which knows nu).
+
+    Examples
+    --------
+    >>> import milc
+    >>> milc.Limits(amplitude=[2.0, 2.0, 1.5], rate=1e3, fs=10e3).steps(3)
+    ([2.0, 2.0, 1.5], [0.1, 0.1, 0.1])
+    """
+
+    amplitude: Any = None
+    rate: Any = None
+    fs: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.rate is not None and self.fs is None:
+            raise ValueError("fs: required with a rate limit (the rate is per second)")
+        if self.fs is not None and not float(self.fs) > 0:
+            raise ValueError(f"fs: expected a sample rate > 0, got {self.fs}")
+
+    def steps(self, nu: int) -> tuple[list[float], list[float]]:
+        """(amplitude per channel, largest change per sample per channel); inf: none."""
+        amp = _per_channel("amplitude", self.amplitude, nu)
+        rate = _per_channel("rate", self.rate, nu)
+        fs = 1.0 if self.fs is None else float(self.fs)
+        return amp, [r / fs for r in rate]
+
+
+@dataclass(frozen=True)
+class ConstrainedInfo:
+    """What the last constrained update did.
+
+    ``method``: ``"unconstrained"`` (no limit binds: the unconstrained update, exactly),
+    ``"polished"`` (the QP's solution from the exact KKT equations of its active set) or
+    ``"interior-point"`` (Clarabel's answer, when the polish was not accepted); ``active``
+    the number of active limits; ``iterations`` Clarabel's. ``amplitude_multipliers`` and
+    ``rate_multipliers`` (n, nu) are the Lagrange multipliers ν of ½·(II.4): > 0 at an upper
+    limit, < 0 at a lower one, 0 where inactive; the rate multiplier at sample t belongs to
+    ``f(t) − f(t−1)`` (t = 0: 0), so that ``H x − g + Ψᵀ(ν_amp + Dᵀν_rate) = 0``.
+    """
+
+    method: str
+    active: int
+    iterations: int
+    amplitude_multipliers: NDArray[np.float64]
+    rate_multipliers: NDArray[np.float64]
+
+
+def _check_limits(limits: Any) -> Limits:
+    if not isinstance(limits, Limits):
+        raise TypeError(f"limits: expected a milc.Limits, got {type(limits).__name__}")
+    return limits
+
+
+class ConstrainedBasisILC:
+    """Basis-function ILC (II.13–II.14) with amplitude and rate limits on f = Ψθ.
+
+    Minimises the cost (II.4) of the next trial over θ (nθ variables) subject to
+    ``|Ψθ| <= amplitude`` and ``|ΔΨθ| <= rate/fs`` per channel and sample (2·N·nu linear
+    constraints at most): the QP ``min ½θᵀAθ − (Aθ*)ᵀθ`` with A of (V.1) and θ* the
+    unconstrained update of :class:`milc.BasisILC`.
+
+    Parameters
+    ----------
+    J : BlockToeplitz
+    We, Wf, Wdf : float, (c,) or (n, c)
+        Weights, as in :class:`milc.BasisILC`.
+    limits : Limits
+    unexcited, rtol
+        As in :class:`milc.BasisILC` (the unconstrained update θ*).
+
+    Raises
+    ------
+    TypeError
+        ``limits`` of another type.
+
+    Notes
+    -----
+    When θ* satisfies every limit it is returned unchanged — the constrained law is then
+    exactly :class:`milc.BasisILC`. The limits are imposed on ``basis_next`` (default: the
+    trial's basis, right for a repeating task): pass the next trial's basis when the task
+    changes. ``f = 0`` satisfies every limit, so the QP always has a solution. After
+    :meth:`update`, :attr:`info` says what was done.
+
+    Examples
+    --------
+    >>> import numpy as np, milc
+    >>> from milc import reference as R
+    >>> r = R.point_to_point(0.01, 0.05, 0.01, 100, 1000.0)
+    >>> basis = milc.BasisBuilder(r).add("m", x="acc_x").build()
+    >>> J = milc.BlockToeplitz(0.5 ** np.arange(1, 40), 100)
+    >>> e = J.apply(basis.feedforward([2.0]))
+    >>> peak = float(np.max(np.abs(basis.feedforward([2.0]))))
+    >>> ilc = milc.ConstrainedBasisILC(J, Wf=1e-12, limits=milc.Limits(amplitude=peak / 2))
+    >>> ilc.update(np.zeros(1), e, basis).round(9), ilc.info.method
+    (array([1.]), 'polished')
+    """
+
+    __slots__ = ("_ilc", "_limits", "_info")
+    is_basis_learner = True
+
+    def __init__(
+        self,
+        J: BlockToeplitz,
+        We: Any = 1.0,
+        Wf: Any = 0.0,
+        Wdf: Any = 0.0,
+        *,
+        limits: Limits,
+        unexcited: Unexcited = "freeze",
+        rtol: float = 1e-8,
+    ) -> None:
+        self._limits = _check_limits(limits)
+        self._ilc = BasisILC(J, We, Wf, Wdf, unexcited=unexcited, rtol=rtol)
+        self._limits.steps(J.nu)
+        self._info: ConstrainedInfo | None = None
+
+    @property
+    def limits(self) -> Limits:
+        """The limits."""
+        return self._limits
+
+    @property
+    def unconstrained(self) -> BasisILC:
+        """The unconstrained learner (θ*)."""
+        return self._ilc
+
+    @property
+    def info(self) -> ConstrainedInfo | None:
+        """The last update's :class:`ConstrainedInfo` (None before the first)."""
+        return self._info
+
+    def update(
+        self, theta: Any, e: ArrayLike, basis: Basis, basis_next: Basis | None = None
+    ) -> Any:
+        """θ_{j+1} under the limits on ``basis_next``·θ_{j+1} (arguments as
+        :meth:`milc.BasisILC.update`). Nothing changes on bad input."""
+        nxt = basis if basis_next is None else basis_next
+        if not isinstance(nxt, Basis):
+            raise TypeError(f"basis_next: expected a milc.Basis, got {type(nxt).__name__}")
+        th, named = align(theta, basis.names)
+        star = np.asarray(self._ilc.update(th, e, basis), dtype=np.float64)
+        prob = self._ilc._problem(basis)
+        psi = np.ascontiguousarray(_next_columns(nxt, basis.names))
+        amp, step = self._limits.steps(basis.nu)
+        x, am, rm, active, method, iters = _milc.basis_update_limited(prob, star, psi, amp, step)
+        self._info = ConstrainedInfo(method, int(active), int(iters), am, rm)
+        return Theta(x, basis.names) if named else x
+
+    def __repr__(self) -> str:
+        return f"ConstrainedBasisILC(J={self._ilc.J!r}, limits={self._limits!r})"
+
+
+def _next_columns(basis: Basis, names: tuple[str, ...]) -> NDArray[np.float64]:
+    """The lifted basis (n·nu, nθ) with its columns in the order of ``names``."""
+    if tuple(basis.names) == tuple(names):
+        return basis.lifted()
+    if sorted(basis.names) != sorted(names):
+        raise ValueError(f"basis_next: expected the columns {list(names)}, got {list(basis.names)}")
+    order = [list(basis.names).index(nm) for nm in names]
+    return basis.lifted()[:, order]
+
+
+class ConstrainedNormOptimalILC:
+    """Standard norm-optimal ILC (II.4–II.6) with amplitude and rate limits on f.
+
+    The QP ``min ½fᵀKf − (Kf*)ᵀf``, ``K = JᵀWeJ + Wf + WΔf`` formed densely (n·nu
+    variables: for trials of up to a few thousand samples·inputs), with f* the unconstrained
+    update of :class:`milc.NormOptimalILC`; when f* satisfies every limit it is returned
+    unchanged.
+
+    Parameters
+    ----------
+    J : BlockToeplitz
+    We, Wf, Wdf : float, (c,) or (n, c)
+        Weights, as in :class:`milc.NormOptimalILC`.
+    limits : Limits
+
+    Raises
+    ------
+    TypeError
+        ``limits`` of another type.
+
+    Examples
+    --------
+    >>> import numpy as np, milc
+    >>> J = milc.BlockToeplitz(0.5 ** np.arange(1, 30), 100)
+    >>> ilc = milc.ConstrainedNormOptimalILC(J, Wf=1e-6, limits=milc.Limits(amplitude=0.5))
+    >>> f = ilc.update(np.zeros((100, 1)), np.ones((100, 1)))
+    >>> bool(np.max(np.abs(f)) <= 0.5 + 1e-9), ilc.info.method
+    (True, 'polished')
+    """
+
+    __slots__ = ("_ilc", "_limits", "_info")
+    is_basis_learner = False
+
+    def __init__(
+        self,
+        J: BlockToeplitz,
+        We: Any = 1.0,
+        Wf: Any = 0.0,
+        Wdf: Any = 0.0,
+        *,
+        limits: Limits,
+    ) -> None:
+        self._limits = _check_limits(limits)
+        self._ilc = NormOptimalILC(J, We, Wf, Wdf, method="dense")
+        self._limits.steps(J.nu)
+        self._info: ConstrainedInfo | None = None
+
+    @property
+    def limits(self) -> Limits:
+        """The limits."""
+        return self._limits
+
+    @property
+    def unconstrained(self) -> NormOptimalILC:
+        """The unconstrained learner (f*)."""
+        return self._ilc
+
+    @property
+    def info(self) -> ConstrainedInfo | None:
+        """The last update's :class:`ConstrainedInfo` (None before the first)."""
+        return self._info
+
+    def update(self, f: ArrayLike, e: ArrayLike) -> NDArray[np.float64]:
+        """f_{j+1} (n, nu) under the limits. Nothing changes on bad input."""
+        star = self._ilc.update(f, e)
+        amp, step = self._limits.steps(self._ilc.J.nu)
+        x, am, rm, active, method, iters = _milc.norm_optimal_update_limited(
+            self._ilc._core, star, amp, step
+        )
+        self._info = ConstrainedInfo(method, int(active), int(iters), am, rm)
+        return x
+
+    def __repr__(self) -> str:
+        return f"ConstrainedNormOptimalILC(J={self._ilc.J!r}, limits={self._limits!r})"
