@@ -268,3 +268,58 @@ def test_model_free_gradient_equals_the_transpose_mimo_and_counts_trials():
         milc.model_free_gradient(plant, pos, f, trial.e)
     with pytest.raises(ValueError, match="^amplitude"):
         milc.model_free_gradient(plant, r, f, trial.e, amplitude=0.0)
+
+
+# -- robust convergence from a measured FRF ---------------------------------------------------
+
+
+def siso_frf(sigma_rel=0.01):
+    from milc.ident import FRF
+
+    f = np.linspace(1.0, 450.0, 90)
+    z = np.exp(-2j * np.pi * f / FS)
+    H = (0.1 * z / (1 - 0.9 * z))[None, None]
+    return FRF(f, H, np.ones(H.shape), sigma_rel * np.abs(H), FS, f[1] - f[0]), z
+
+
+def test_robust_convergence_of_filter_ilc_is_the_dense_per_line_formula():
+    frf, z = siso_frf()
+    Q = milc.design_lowpass(100.0, FS)
+    L = milc.design_pd(0.5, 0.0, FS, lead=1)
+    out = milc.robust_convergence(frf, milc.FilterILC(Q, L), k=2.0)
+    b, a = sig.butter(2, 100.0, fs=FS)
+    _, hq = sig.freqz(b, a, frf.freqs, fs=FS)
+    q = np.abs(hq) ** 2
+    lw = 0.5 / z  # the lead: e^{+jω}
+    H = frf.H[0, 0]
+    np.testing.assert_allclose(out.nominal, np.abs(q * (1 - lw * H)), atol=1e-12)
+    np.testing.assert_allclose(
+        out.upper, out.nominal + np.abs(q * lw) * 2.0 * frf.sigma[0, 0], atol=1e-12
+    )
+    assert out.converges and out.max_upper < 1
+    # a gain too large diverges at low frequencies: verdicts say so line by line
+    bad = milc.robust_convergence(frf, milc.FilterILC(None, milc.design_pd(25.0, 0.0, FS)))
+    assert not bad.converges and "violated" in set(bad.verdict)
+    # a wide band turns marginal lines into "uncertain"
+    wide, _ = siso_frf(sigma_rel=0.5)
+    mid = milc.robust_convergence(wide, milc.FilterILC(Q, L))
+    assert "uncertain" in set(mid.verdict)
+
+
+def test_robust_convergence_of_norm_optimal_ilc_matches_the_lifted_law_for_long_trials():
+    frf, z = siso_frf(sigma_rel=0.0)
+    n = 400
+    J = milc.BlockToeplitz(0.1 * 0.9 ** np.arange(0, 200) * (np.arange(200) >= 0), n, start=1)
+    ilc = milc.NormOptimalILC(J, We=1.0, Wf=1e-3, Wdf=1e-2)
+    out = milc.robust_convergence(frf, ilc)
+    Hm = 0.1 * z / (1 - 0.9 * z)
+    M = np.abs(Hm) ** 2 + 1e-3 + 1e-2
+    T = (np.abs(Hm) ** 2 + 1e-2) / M - np.conj(Hm) * Hm / M  # J0 = J: T = WΔf / M
+    np.testing.assert_allclose(out.nominal, np.abs(T), rtol=1e-6)
+    assert out.converges
+    with pytest.raises(ValueError, match="^We"):
+        milc.robust_convergence(frf, milc.NormOptimalILC(J, We=np.ones((n, 1))))
+    with pytest.raises(TypeError, match="^learner"):
+        milc.robust_convergence(frf, milc.GradientILC(J))
+    with pytest.raises(TypeError, match="^frf"):
+        milc.robust_convergence(frf.H, ilc)

@@ -33,6 +33,7 @@ from ._laws import (
 )
 from ._milc import ExcitationError, ExcitationWarning, SimulationError, __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
+from ._robust import RobustConvergence, robust_convergence
 from ._theta import Theta
 from ._trials import TrialHistory, run_trials
 from .plants import Plant
@@ -67,6 +68,8 @@ __all__ = [
     "ConstrainedInfo",
     "ConstrainedNormOptimalILC",
     "Limits",
+    "RobustConvergence",
+    "robust_convergence",
     "experiments",
     "ident",
     "lift",
