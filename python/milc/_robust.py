@@ -162,7 +162,8 @@ def robust_convergence(frf: Any, learner: Any, *, k: float = 3.0) -> RobustConve
         T = np.linalg.solve(M, G + np.diag(wdf)) - B @ H0
     else:
         raise TypeError(
-            f"learner: expected a milc.FilterILC or a milc.NormOptimalILC, got {type(learner).__name__}"
+            "learner: expected a milc.FilterILC or a milc.NormOptimalILC, got "
+            f"{type(learner).__name__}"
         )
     nominal = np.linalg.norm(T, ord=2, axis=(1, 2))
     upper = nominal + np.linalg.norm(B, ord=2, axis=(1, 2)) * band
