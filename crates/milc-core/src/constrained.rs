@@ -46,7 +46,7 @@ impl Limits {
                     v.len()
                 )));
             }
-            if let Some((c, x)) = v.iter().enumerate().find(|(_, x)| !(**x > 0.0)) {
+            if let Some((c, x)) = v.iter().enumerate().find(|(_, x)| x.is_nan() || **x <= 0.0) {
                 return Err(CoreError::InvalidArgument(format!(
                     "{what}: expected limits > 0 (or inf for none), got {x} at channel {c}"
                 )));
@@ -366,7 +366,7 @@ fn polish(
         }
         res = res.max(r.abs());
     }
-    if !(res <= 1e-9 * gmax) {
+    if res.is_nan() || res > 1e-9 * gmax {
         return None;
     }
     for r in lim {

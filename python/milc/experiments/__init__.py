@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from . import extras, paper, unexcited
+from . import extras, laws, paper, unexcited
 from ._common import Context, Result, Verdict
 from ._config import Config, ConfigError, load_config
 
@@ -36,6 +36,7 @@ EXPERIMENTS: dict[str, Callable[[Context], Result]] = {
     "extra_b": extras.extra_b,
     "extra_c": extras.extra_c,
     "extra_d": unexcited.extra_d,
+    "extra_e": laws.extra_e,
 }
 
 
