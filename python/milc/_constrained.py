@@ -100,7 +100,30 @@ def _check_limits(limits: Any) -> Limits:
     return limits
 
 
-class ConstrainedBasisILC:
+class _Constrained:
+    """What both constrained learners share: the limits, the unconstrained learner, info."""
+
+    __slots__ = ("_ilc", "_limits", "_info")
+    _ilc: Any
+
+    def _setup(self, limits: Any, ilc: Any, nu: int) -> None:
+        self._limits = _check_limits(limits)
+        self._limits.steps(nu)
+        self._ilc = ilc
+        self._info: ConstrainedInfo | None = None
+
+    @property
+    def limits(self) -> Limits:
+        """The limits."""
+        return self._limits
+
+    @property
+    def info(self) -> ConstrainedInfo | None:
+        """The last update's :class:`ConstrainedInfo` (None before the first)."""
+        return self._info
+
+
+class ConstrainedBasisILC(_Constrained):
     """Basis-function ILC (II.13–II.14) with amplitude and rate limits on f = Ψθ.
 
     Minimises the cost (II.4) of the next trial over θ (nθ variables) subject to
@@ -144,7 +167,7 @@ class ConstrainedBasisILC:
     (array([1.]), 'polished')
     """
 
-    __slots__ = ("_ilc", "_limits", "_info")
+    __slots__ = ()
     is_basis_learner = True
 
     def __init__(
@@ -158,25 +181,12 @@ class ConstrainedBasisILC:
         unexcited: Unexcited = "freeze",
         rtol: float = 1e-8,
     ) -> None:
-        self._limits = _check_limits(limits)
-        self._ilc = BasisILC(J, We, Wf, Wdf, unexcited=unexcited, rtol=rtol)
-        self._limits.steps(J.nu)
-        self._info: ConstrainedInfo | None = None
-
-    @property
-    def limits(self) -> Limits:
-        """The limits."""
-        return self._limits
+        self._setup(limits, BasisILC(J, We, Wf, Wdf, unexcited=unexcited, rtol=rtol), J.nu)
 
     @property
     def unconstrained(self) -> BasisILC:
         """The unconstrained learner (θ*)."""
-        return self._ilc
-
-    @property
-    def info(self) -> ConstrainedInfo | None:
-        """The last update's :class:`ConstrainedInfo` (None before the first)."""
-        return self._info
+        return self._ilc  # type: ignore[no-any-return]
 
     def update(
         self, theta: Any, e: ArrayLike, basis: Basis, basis_next: Basis | None = None
@@ -209,7 +219,7 @@ def _next_columns(basis: Basis, names: tuple[str, ...]) -> NDArray[np.float64]:
     return basis.lifted()[:, order]
 
 
-class ConstrainedNormOptimalILC:
+class ConstrainedNormOptimalILC(_Constrained):
     """Standard norm-optimal ILC (II.4–II.6) with amplitude and rate limits on f.
 
     The QP ``min ½fᵀKf − (Kf*)ᵀf``, ``K = JᵀWeJ + Wf + WΔf`` formed densely (n·nu
@@ -239,7 +249,7 @@ class ConstrainedNormOptimalILC:
     (True, 'polished')
     """
 
-    __slots__ = ("_ilc", "_limits", "_info")
+    __slots__ = ()
     is_basis_learner = False
 
     def __init__(
@@ -251,25 +261,12 @@ class ConstrainedNormOptimalILC:
         *,
         limits: Limits,
     ) -> None:
-        self._limits = _check_limits(limits)
-        self._ilc = NormOptimalILC(J, We, Wf, Wdf, method="dense")
-        self._limits.steps(J.nu)
-        self._info: ConstrainedInfo | None = None
-
-    @property
-    def limits(self) -> Limits:
-        """The limits."""
-        return self._limits
+        self._setup(limits, NormOptimalILC(J, We, Wf, Wdf, method="dense"), J.nu)
 
     @property
     def unconstrained(self) -> NormOptimalILC:
         """The unconstrained learner (f*)."""
-        return self._ilc
-
-    @property
-    def info(self) -> ConstrainedInfo | None:
-        """The last update's :class:`ConstrainedInfo` (None before the first)."""
-        return self._info
+        return self._ilc  # type: ignore[no-any-return]
 
     def update(self, f: ArrayLike, e: ArrayLike) -> NDArray[np.float64]:
         """f_{j+1} (n, nu) under the limits. Nothing changes on bad input."""

@@ -17,6 +17,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._operators import BlockToeplitz
 from ._validate import as_float_array, as_int, as_signal, check_finite
+from .reference import _finite as _real
+from .reference import _positive
 
 __all__ = [
     "Filter",
@@ -29,20 +31,15 @@ __all__ = [
 ]
 
 
-def _real(name: str, x: Any) -> float:
-    if isinstance(x, bool) or not isinstance(x, numbers.Real):
-        raise TypeError(f"{name}: expected a float, got {type(x).__name__}")
-    v = float(x)
-    if not np.isfinite(v):
-        raise ValueError(f"{name}: expected a finite value, got {v}")
-    return v
-
-
-def _positive(name: str, x: Any) -> float:
-    v = _real(name, x)
-    if not v > 0:
-        raise ValueError(f"{name}: expected a value > 0, got {v}")
-    return v
+def _error_weight(We: Any, n: int, ny: int) -> NDArray[np.float64]:
+    """A diagonal error weight (scalar, (ny,) or (n, ny), >= 0) as an (n, ny) array."""
+    w = as_float_array("We", We)
+    if w.ndim > 2 or (w.ndim == 1 and w.shape != (ny,)) or (w.ndim == 2 and w.shape != (n, ny)):
+        raise ValueError(f"We: expected a scalar, ({ny},) or ({n}, {ny}), got shape {w.shape}")
+    check_finite("We", np.atleast_1d(w))
+    if np.any(w < 0):
+        raise ValueError("We: expected weights >= 0")
+    return np.broadcast_to(w, (n, ny)).astype(np.float64)
 
 
 def _coefficients(name: str, c: Any) -> NDArray[np.float64]:
@@ -507,18 +504,8 @@ class GradientILC:
     def __init__(self, J: BlockToeplitz, beta: float | None = None, We: Any = 1.0) -> None:
         if not isinstance(J, BlockToeplitz):
             raise TypeError(f"J: expected a milc.BlockToeplitz, got {type(J).__name__}")
-        w = as_float_array("We", We)
-        if w.ndim == 1 and w.shape != (J.ny,) or w.ndim == 2 and w.shape != (J.n, J.ny):
-            raise ValueError(
-                f"We: expected a scalar, ({J.ny},) or ({J.n}, {J.ny}), got shape {w.shape}"
-            )
-        if w.ndim > 2:
-            raise ValueError(f"We: expected a scalar, ({J.ny},) or ({J.n}, {J.ny}), got {w.shape}")
-        check_finite("We", np.atleast_1d(w))
-        if np.any(w < 0):
-            raise ValueError("We: expected weights >= 0")
         self._J = J
-        self._w = np.broadcast_to(w, (J.n, J.ny)).astype(np.float64)
+        self._w = _error_weight(We, J.n, J.ny)
         self._sigma: float | None = None
         self._beta = self.sigma_max**-2 if beta is None else _positive("beta", beta)
 
@@ -671,12 +658,7 @@ def model_free_gradient(
     n = pos.shape[0]
     ff = as_signal("f", as_float_array("f", f), n, nu)
     ee = as_signal("e", as_float_array("e", e), n, ny)
-    w = as_float_array("We", We)
-    if w.ndim > 2 or (w.ndim == 1 and w.shape != (ny,)) or (w.ndim == 2 and w.shape != (n, ny)):
-        raise ValueError(f"We: expected a scalar, ({ny},) or ({n}, {ny}), got shape {w.shape}")
-    check_finite("We", np.atleast_1d(w))
-    if np.any(w < 0):
-        raise ValueError("We: expected weights >= 0")
+    w = _error_weight(We, n, ny)
     if pattern is None:
         pat = np.ones((ny, nu), dtype=bool)
     else:
@@ -686,7 +668,7 @@ def model_free_gradient(
         if pat.shape != (ny, nu):
             raise ValueError(f"pattern: expected shape ({ny}, {nu}), got {pat.shape}")
     amp = None if amplitude is None else _positive("amplitude", amplitude)
-    x = np.broadcast_to(w, (n, ny)) * ee  # We e
+    x = w * ee  # We e
     rev = x[::-1]  # P(We e)
     scale = np.ones(ny)
     if amp is not None:

@@ -89,7 +89,8 @@ def extra_e(ctx: Context) -> Result:
         ctx.plant(), NextTask(), psi3["basis_for"], refs, progress=ctx.progress
     )
     e0 = hist["norm-optimal"].max_abs_error[0]
-    rows, worst_of = [], {}
+    rows: list[list[Any]] = []
+    worst_of: dict[str, Any] = {}
     for name, h in hist.items():
         norm = h.max_abs_error / e0
         worst = np.max(norm, axis=1)
