@@ -300,8 +300,8 @@ def design_lowpass(cutoff: float, fs: float, order: int = 2, *, zero_phase: bool
     order : int
         Butterworth order, 1..8.
     zero_phase : bool
-        Forward-backward (default): Q(e^{jω}) = |B(e^{jω})|² = 1/(1 + (ω/ω_c)^{2·order})² in
-        the analogue prototype's warped frequency, real and >= 0, −6 dB (1/2) at the cutoff,
+        Forward-backward (default): ``Q(e^{jω}) = |B(e^{jω})|² = 1/(1 + (ω/ω_c)^{2·order})``
+        in the analogue prototype's warped frequency, real and >= 0, −6 dB (1/2) at the cutoff,
         falling twice as fast (in dB) as the one-way filter; otherwise the causal filter B.
 
     Returns
@@ -459,7 +459,7 @@ def design_inverse(
 
 
 class GradientILC:
-    """Gradient ILC: ``f_{j+1} = f_j + β·JᵀWe e_j``, steepest descent on ||e_{j+1}||²_We.
+    """Gradient ILC: ``f_{j+1} = f_j + β·JᵀWe e_j``, steepest descent on ``||e_{j+1}||²_We``.
 
     Parameters
     ----------
