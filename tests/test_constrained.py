@@ -132,3 +132,23 @@ def test_constrained_bad_inputs():
         milc.ConstrainedNormOptimalILC(J, Wf=1e-3, limits=milc.Limits(1.0)).update(
             np.zeros((30, 1)), np.ones((29, 1))
         )
+
+
+def test_constrained_basis_ilc_keeps_a_column_the_task_does_not_move():
+    from milc import reference as R
+
+    r = R.point_to_point([0.01, 0.0], 0.05, 0.01, 200, FS)  # Y does not move: acc_y = 0
+    basis = (
+        milc.BasisBuilder(r).add("m", x="acc_x").add("my", y="acc_y").add("kv", x="vel_x").build()
+    )
+    h = 0.5 ** np.arange(1, 30)
+    z = np.zeros_like(h)
+    J = milc.BlockToeplitz(np.array([[h, z], [z, h]]), 200)
+    e = J.apply(basis.feedforward([2.0, 0.0, 0.1]))
+    peak = np.max(np.abs(basis.feedforward([2.0, 0.0, 0.1])))
+    ilc = milc.ConstrainedBasisILC(J, Wf=1e-9, limits=milc.Limits(amplitude=peak / 2))
+    with pytest.warns(milc.ExcitationWarning):
+        theta = ilc.update(np.array([0.0, 0.7, 0.0]), e, basis)
+    assert theta[1] == pytest.approx(0.7, abs=1e-12)  # kept, as the unconstrained law keeps it
+    assert np.max(np.abs(basis.feedforward(theta))) <= peak / 2 + 1e-9
+    assert ilc.info is not None and ilc.info.active > 0

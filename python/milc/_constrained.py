@@ -150,7 +150,9 @@ class ConstrainedBasisILC(_Constrained):
     When θ* satisfies every limit it is returned unchanged — the constrained law is then
     exactly :class:`milc.BasisILC`. The limits are imposed on ``basis_next`` (default: the
     trial's basis, right for a repeating task): pass the next trial's basis when the task
-    changes. ``f = 0`` satisfies every limit, so the QP always has a solution. After
+    changes. ``f = 0`` satisfies every limit, so the QP always has a solution; directions of
+    θ the cost does not see (a column that is zero on the task) keep their values in θ* (the
+    QP adds ½ε‖θ − θ*‖², ε = 1e-12·max diag(A)). After
     :meth:`update`, :attr:`info` says what was done.
 
     Examples

@@ -17,7 +17,8 @@
 //! the active set read from Clarabel's duals is solved exactly from the KKT equations
 //! `[H Caᵀ; Ca 0][x; ν] = [g; da]`, kept when it is feasible with multipliers of the right
 //! signs (it then satisfies the KKT conditions to rounding), else Clarabel's answer stands.
-//! `f = 0` always satisfies the limits, so the QP is always feasible.
+//! `f = 0` always satisfies the limits, so the QP is always feasible. A regularisation
+//! ½ε‖x − x*‖², ε = 1e-12·max diag(H), keeps directions the cost does not see at x*.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -158,9 +159,14 @@ pub fn constrained_update(
             psi.len()
         )));
     }
+    // ½ε‖x − x*‖² with ε = 1e-12·max diag(H) pins the directions the cost does not see
+    // (basis columns that are zero on the task) at x*, and leaves the others unchanged to
+    // about 1e-12 relative
+    let dmax = (0..k).map(|i| h[i * k + i]).fold(0.0f64, f64::max);
+    let eps = 1e-12 * dmax;
     let hm = Mat::from_fn(k, k, |i, j| {
         let (r, c) = if i >= j { (i, j) } else { (j, i) };
-        h[c * k + r]
+        h[c * k + r] + if i == j { eps } else { 0.0 }
     });
     let g: Vec<f64> = (0..k)
         .map(|i| (0..k).map(|j| hm[(i, j)] * x_star[j]).sum())
@@ -390,7 +396,7 @@ mod tests {
         let out = constrained_update(&h, &[2.0, 0.5], &[1.0, 0.0, 0.0, 1.0], 1, &lim).unwrap();
         assert_eq!(out.method, "polished");
         assert!((out.x[0] - 1.0).abs() < 1e-14 && (out.x[1] - 0.5).abs() < 1e-14);
-        assert!((out.amplitude_multipliers[0] - 1.0).abs() < 1e-12);
+        assert!((out.amplitude_multipliers[0] - 1.0).abs() < 1e-10); // (1 + ε)(2 − 1)
         assert_eq!(out.active, 1);
         let free = constrained_update(&h, &[0.3, -0.2], &[1.0, 0.0, 0.0, 1.0], 1, &lim).unwrap();
         assert_eq!((free.method, free.x), ("unconstrained", vec![0.3, -0.2]));
