@@ -558,7 +558,7 @@ def _sigma_max(J: BlockToeplitz, sw: NDArray[np.float64]) -> float:
 
     op = LinearOperator((n * ny, n * nu), matvec=mv, rmatvec=rmv, dtype=np.float64)
     v0 = np.ones(min(op.shape))
-    s = svds(op, k=1, return_singular_vectors=False, v0=v0, tol=1e-10)
+    s = svds(op, k=1, return_singular_vectors=False, v0=v0, tol=1e-8)
     return float(s[0])
 
 

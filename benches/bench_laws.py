@@ -1,0 +1,88 @@
+"""Filter, gradient and constrained ILC updates on the 3×3 loops of bench_learning.py.
+
+Prints, for each law, the time of one update (minimum over repeats) beside the unconstrained
+norm-optimal and basis updates; the constrained rows say whether a limit was active.
+
+    python benches/bench_laws.py
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from _learning_common import FS, markov
+
+import milc
+
+
+def best(fn: Callable[[], Any], repeats: int = 5) -> float:
+    out = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t)
+    return min(out)
+
+
+def main() -> None:
+    rng = np.random.default_rng(0)
+    rows = []
+    for n in (2000, 10_000):
+        J = milc.BlockToeplitz(markov(n), n)
+        e = rng.standard_normal((n, 3)) * 1e-6
+        f = rng.standard_normal((n, 3)) * 0.1
+        Q = milc.design_lowpass(FS / 20, FS)
+        fil = milc.FilterILC(Q, milc.design_pd(0.5, 1e-4, FS, lead=2))
+        rows.append((f"FilterILC (zero-phase Q, PD L), N = {n}", best(lambda: fil.update(f, e))))
+        inv = milc.FilterILC(Q, milc.design_inverse(J))
+        rows.append((f"FilterILC (inverse-model L), N = {n}", best(lambda: inv.update(f, e))))
+        t = time.perf_counter()
+        grad = milc.GradientILC(J)
+        rows.append((f"GradientILC: β from σ̄(J) (ARPACK), N = {n}", time.perf_counter() - t))
+        rows.append((f"GradientILC update, N = {n}", best(lambda: grad.update(f, e))))
+    # constrained basis update: nθ = 12 random smooth columns, N = 2000
+    n = 2000
+    J = milc.BlockToeplitz(markov(n), n)
+    t = np.linspace(0, 1, n)
+    cols = np.stack(
+        [np.stack([np.sin((k + 1) * np.pi * t + c) for c in range(3)], axis=1) for k in range(12)],
+        axis=2,
+    )
+    basis = milc.Basis(cols, [f"c{k}" for k in range(12)])
+    theta_true = rng.standard_normal(12)
+    e = J.apply(basis.feedforward(theta_true))
+    free = milc.BasisILC(J, Wf=1e-8, unexcited="raise")
+    free.update(np.zeros(12), e, basis)
+    rows.append(("BasisILC update (cached JΨ), N = 2000, nθ = 12",
+                 best(lambda: free.update(np.zeros(12), e, basis))))  # fmt: skip
+    peak = np.max(np.abs(basis.feedforward(theta_true)), axis=0)
+    lim = milc.Limits(amplitude=0.8 * peak)
+    cons = milc.ConstrainedBasisILC(J, Wf=1e-8, limits=lim, unexcited="raise")
+    cons.update(np.zeros(12), e, basis)
+    info = cons.info
+    rows.append((f"ConstrainedBasisILC, N = 2000, nθ = 12, 6000 limits ({info.method}, "
+                 f"{info.active} active, {info.iterations} IPM iterations)",
+                 best(lambda: cons.update(np.zeros(12), e, basis), 3)))  # fmt: skip
+    # constrained norm-optimal: N·nu = 600
+    n = 200
+    J = milc.BlockToeplitz(markov(n), n)
+    e = rng.standard_normal((n, 3)) * 1e-6
+    nopt = milc.NormOptimalILC(J, Wf=1e-8, method="dense")
+    f0 = np.zeros((n, 3))
+    fstar = nopt.update(f0, e)
+    rows.append(("NormOptimalILC update (dense), N·nu = 600", best(lambda: nopt.update(f0, e))))
+    lim = milc.Limits(amplitude=0.5 * np.max(np.abs(fstar), axis=0))
+    cn = milc.ConstrainedNormOptimalILC(J, Wf=1e-8, limits=lim)
+    cn.update(f0, e)
+    info = cn.info
+    rows.append((f"ConstrainedNormOptimalILC, N·nu = 600 ({info.method}, {info.active} active, "
+                 f"{info.iterations} IPM iterations)", best(lambda: cn.update(f0, e), 3)))  # fmt: skip
+    for name, sec in rows:
+        print(f"| {name} | {sec * 1e3:.2f} ms |")
+
+
+if __name__ == "__main__":
+    main()
