@@ -36,13 +36,25 @@ def main() -> None:
         f = rng.standard_normal((n, 3)) * 0.1
         Q = milc.design_lowpass(FS / 20, FS)
         fil = milc.FilterILC(Q, milc.design_pd(0.5, 1e-4, FS, lead=2))
-        rows.append((f"FilterILC (zero-phase Q, PD L), N = {n}", best(lambda: fil.update(f, e))))
+        rows.append(
+            (
+                f"FilterILC (zero-phase Q, PD L), N = {n}",
+                best(lambda fil=fil, f=f, e=e: fil.update(f, e)),
+            )
+        )
         inv = milc.FilterILC(Q, milc.design_inverse(J))
-        rows.append((f"FilterILC (inverse-model L), N = {n}", best(lambda: inv.update(f, e))))
+        rows.append(
+            (
+                f"FilterILC (inverse-model L), N = {n}",
+                best(lambda inv=inv, f=f, e=e: inv.update(f, e)),
+            )
+        )
         t = time.perf_counter()
         grad = milc.GradientILC(J)
         rows.append((f"GradientILC: β from σ̄(J) (ARPACK), N = {n}", time.perf_counter() - t))
-        rows.append((f"GradientILC update, N = {n}", best(lambda: grad.update(f, e))))
+        rows.append(
+            (f"GradientILC update, N = {n}", best(lambda grad=grad, f=f, e=e: grad.update(f, e)))
+        )
     # constrained basis update: nθ = 12 random smooth columns, N = 2000
     n = 2000
     J = milc.BlockToeplitz(markov(n), n)
@@ -78,8 +90,11 @@ def main() -> None:
     cn = milc.ConstrainedNormOptimalILC(J, Wf=1e-8, limits=lim)
     cn.update(f0, e)
     info = cn.info
-    rows.append((f"ConstrainedNormOptimalILC, N·nu = 600 ({info.method}, {info.active} active, "
-                 f"{info.iterations} IPM iterations)", best(lambda: cn.update(f0, e), 3)))  # fmt: skip
+    label = (
+        f"ConstrainedNormOptimalILC, N·nu = 600 ({info.method}, {info.active} active, "
+        f"{info.iterations} IPM iterations)"
+    )
+    rows.append((label, best(lambda: cn.update(f0, e), 3)))
     for name, sec in rows:
         print(f"| {name} | {sec * 1e3:.2f} ms |")
 
