@@ -17,9 +17,10 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from . import ident, plants, reference, wirebonder
+from . import ident, io, plants, reference, wirebonder
 from ._basis import Basis
 from ._builder import BasisBuilder, BasisSpec
+from ._campaign import Campaign, CampaignFileError, Decision, GuardError, Guards
 from ._constrained import ConstrainedBasisILC, ConstrainedInfo, ConstrainedNormOptimalILC, Limits
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._laws import (
@@ -33,6 +34,7 @@ from ._laws import (
 )
 from ._milc import ExcitationError, ExcitationWarning, SimulationError, __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
+from ._rational import Denominator, RationalBasisILC, RationalReport
 from ._robust import RobustConvergence, robust_convergence
 from ._theta import Theta
 from ._trials import TrialHistory, run_trials
@@ -47,11 +49,19 @@ __all__ = [
     "BasisILC",
     "BasisSpec",
     "BlockToeplitz",
+    "Campaign",
+    "CampaignFileError",
+    "Decision",
+    "GuardError",
+    "Guards",
     "ConvergenceAnalysis",
+    "Denominator",
     "ExcitationError",
     "ExcitationWarning",
     "NormOptimalILC",
     "Plant",
+    "RationalBasisILC",
+    "RationalReport",
     "SimulationError",
     "SolveInfo",
     "Theta",
@@ -72,6 +82,7 @@ __all__ = [
     "robust_convergence",
     "experiments",
     "ident",
+    "io",
     "lift",
     "markov_parameters",
     "plants",

@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
-from ._validate import as_float_array, as_names, as_positive_int
+from ._validate import as_float_array, as_names, as_positive_int, check_size, frozen
 
 __all__ = [
     "Evaluation",
@@ -56,8 +56,21 @@ class _Piece:
     coefs: NDArray[np.float64]  # (m, deg+1): p(u) = sum_k coefs[i, k] u^k
     final: float
 
+    def __post_init__(self) -> None:
+        if not (
+            np.all(np.isfinite(self.breaks))
+            and np.all(np.isfinite(self.coefs))
+            and math.isfinite(self.final)
+        ):
+            raise ValueError(
+                f"reference: a move of distance {self.final!r} from t = {float(self.breaks[0])!r}"
+                " s has a polynomial that is not finite: a distance, a duration or a factor is "
+                "too extreme for float64"
+            )
+
     def scaled(self, g: float) -> _Piece:
-        return _Piece(self.breaks, self.coefs * g, self.final * g)
+        with np.errstate(over="ignore", invalid="ignore"):
+            return _Piece(self.breaks, self.coefs * g, self.final * g)
 
     def delayed(self, dt: float) -> _Piece:
         return _Piece(self.breaks + dt, self.coefs, self.final)
@@ -159,6 +172,11 @@ class Reference:
         self._t0 = float(t0)
         if not math.isfinite(self._t0):
             raise ValueError(f"t0: expected a finite time, got {t0!r}")
+        if not math.isfinite(self._t0 + (self._n - 1) / self._fs):
+            raise ValueError(
+                f"n, fs: the last sample time t0 + (n - 1)/fs is not finite "
+                f"(n = {self._n}, fs = {self._fs!r})"
+            )
         self._names = channel_names(names, len(self._initial))
         self._cache: NDArray[np.float64] | None = None
 
@@ -208,6 +226,7 @@ class Reference:
     @property
     def t(self) -> NDArray[np.float64]:
         """Sample times ``t0 + k/fs`` (n,)."""
+        check_size("reference grid", (2, self._n))
         return self._t0 + np.arange(self._n) / self._fs
 
     @property
@@ -233,14 +252,23 @@ class Reference:
             tt = tt.reshape(-1)
         if not np.all(np.isfinite(tt)):
             raise ValueError("t: times must be finite")
+        check_size("reference derivatives", (6, tt.shape[0], self.channels))
         out = np.zeros((5, tt.shape[0], self.channels))
         buf = np.zeros((5, tt.shape[0]))
-        for ch, (x0, ps) in enumerate(zip(self._initial, self._pieces, strict=True)):
-            buf[:] = 0.0
-            buf[0] = x0
-            for p in ps:
-                p.evaluate(tt, buf)
-            out[:, :, ch] = buf
+        with np.errstate(over="ignore", invalid="ignore"):
+            for ch, (x0, ps) in enumerate(zip(self._initial, self._pieces, strict=True)):
+                buf[:] = 0.0
+                buf[0] = x0
+                for p in ps:
+                    p.evaluate(tt, buf)
+                out[:, :, ch] = buf
+        if not np.all(np.isfinite(out)):
+            q, k, ch = (int(v) for v in np.argwhere(~np.isfinite(out))[0])
+            raise ValueError(
+                f"reference: the {ORDERS[q]} of channel {ch} ({self._names[ch]!r}) is not "
+                f"finite at t = {float(tt[k])!r} s (index {k}): a distance, a duration or a "
+                "bound is too extreme for float64"
+            )
         return out
 
     def at(self, t: ArrayLike) -> Evaluation:
@@ -251,9 +279,7 @@ class Reference:
 
     def _grid(self) -> NDArray[np.float64]:
         if self._cache is None:
-            d = self.derivatives(self.t)
-            d.setflags(write=False)
-            self._cache = d
+            self._cache = frozen(self.derivatives(self.t))
         return self._cache
 
     @property
@@ -648,7 +674,9 @@ def _check_inside(name: str, end: NDArray[np.float64], n: int, fs: float) -> Non
 
 def _poly7_piece(distance: float, duration: float, start: float) -> _Piece:
     """(Fig. III.1) s(u) = 35u⁴ − 84u⁵ + 70u⁶ − 20u⁷: rest to rest, jerk continuous."""
-    return _Piece(np.array([start, start + duration]), distance * _POLY7[None, :], distance)
+    with np.errstate(over="ignore", invalid="ignore"):
+        coefs = distance * _POLY7[None, :]
+    return _Piece(np.array([start, start + duration]), coefs, distance)
 
 
 def _snap_piece(
@@ -667,27 +695,35 @@ def _snap_piece(
     # distance covered with unit snap: D = s t1 (t1+t2) (Tj + t3) (Ta + t4)
     tj = 2 * t1 + t2
     ta = 2 * tj + t3
-    unit = t1 * (t1 + t2) * (tj + t3) * (ta + t4)
-    s = distance / unit
-    breaks = [start]
-    coefs = []
-    x = np.zeros(4)  # pos, vel, acc, jerk at the segment start
-    for sign, h in pattern:
-        if h <= 0:
-            continue
-        sn = sign * s
-        # p(τ) = x0 + x1 τ + x2 τ²/2 + x3 τ³/6 + sn τ⁴/24, τ = u h
-        coefs.append([x[0], x[1] * h, x[2] * h**2 / 2, x[3] * h**3 / 6, sn * h**4 / 24])
-        x = np.array(
-            [
-                x[0] + x[1] * h + x[2] * h**2 / 2 + x[3] * h**3 / 6 + sn * h**4 / 24,
-                x[1] + x[2] * h + x[3] * h**2 / 2 + sn * h**3 / 6,
-                x[2] + x[3] * h + sn * h**2 / 2,
-                x[3] + sn * h,
-            ]
+    with np.errstate(all="ignore"):
+        unit = np.float64(t1) * (t1 + t2) * (tj + t3) * (ta + t4)
+        s = float(np.float64(distance) / unit) if unit > 0 else math.inf
+    if not math.isfinite(s):
+        raise ValueError(
+            f"reference: the snap of a move of distance {distance!r} in {ta + t4:g} s is not "
+            "finite in float64: a distance, a duration or a bound is too extreme"
         )
-        breaks.append(breaks[-1] + h)
-    return _Piece(np.array(breaks), np.array(coefs), distance)
+    with np.errstate(all="ignore"):  # an overflow becomes inf: _Piece says so
+        breaks = [start]
+        coefs = []
+        x = np.zeros(4)  # pos, vel, acc, jerk at the segment start
+        for sign, hf in pattern:
+            if hf <= 0:
+                continue
+            h = np.float64(hf)  # inf on overflow (then ValueError), never OverflowError
+            sn = sign * s
+            # p(τ) = x0 + x1 τ + x2 τ²/2 + x3 τ³/6 + sn τ⁴/24, τ = u h
+            coefs.append([x[0], x[1] * h, x[2] * h**2 / 2, x[3] * h**3 / 6, sn * h**4 / 24])
+            x = np.array(
+                [
+                    x[0] + x[1] * h + x[2] * h**2 / 2 + x[3] * h**3 / 6 + sn * h**4 / 24,
+                    x[1] + x[2] * h + x[3] * h**2 / 2 + sn * h**3 / 6,
+                    x[2] + x[3] * h + sn * h**2 / 2,
+                    x[3] + sn * h,
+                ]
+            )
+            breaks.append(breaks[-1] + h)
+        return _Piece(np.array(breaks), np.array(coefs), distance)
 
 
 def _build(
@@ -749,7 +785,11 @@ def point_to_point(
         raise ValueError(f"duration: expected durations > 0 s, got {a['duration'].tolist()}")
     if np.any(a["start"] < 0):
         raise ValueError(f"start: expected start times >= 0 s, got {a['start'].tolist()}")
-    _check_inside("duration", np.where(a["distance"] != 0, a["start"] + a["duration"], 0.0), n, fs)
+    with np.errstate(over="ignore"):
+        end = a["start"] + a["duration"]
+    if not np.all(np.isfinite(end)):
+        raise ValueError(f"start, duration: the moves end at {end.tolist()} s, beyond float64")
+    _check_inside("duration", np.where(a["distance"] != 0, end, 0.0), n, fs)
     pieces: list[_Piece | None] = []
     for ch in range(c):
         d, T, t0 = float(a["distance"][ch]), float(a["duration"][ch]), float(a["start"][ch])

@@ -20,10 +20,12 @@
 //! | [`constrained`] | norm-optimal and basis updates under amplitude and rate limits (a QP, Clarabel) |
 //! | [`terms`] | expressions over a reference's signals; bases evaluated from them |
 //! | [`error`] | the error type and the checks whose messages every layer shares |
+//! | [`budget`] | the memory budget sizes are checked against before allocating |
 
 #![forbid(unsafe_code)]
 
 pub mod basis_ilc;
+pub mod budget;
 pub mod circulant;
 pub mod constrained;
 pub mod error;
