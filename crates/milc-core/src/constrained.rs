@@ -189,11 +189,20 @@ pub fn constrained_update(
     }
     let lim = rows(psi, k, n, limits);
     let m = lim.len();
-    // Clarabel: min ½xᵀPx + qᵀx, A x + s = b, s >= 0 with A = [C; −C], b = [hi; −lo]
+    // Clarabel: min ½yᵀPy + qᵀy, A y + s = b, s >= 0 with A = [C; −C]·sx, b = [hi; −lo], on
+    // the scaled variables x = sx·y (sx = |x*|∞) and the objective divided by c, so that its
+    // absolute tolerances mean the same whatever the units of the signals and weights
+    let sx = x_star
+        .iter()
+        .fold(0.0f64, |a, v| a.max(v.abs()))
+        .max(f64::MIN_POSITIVE);
+    let hmax = (0..k).map(|i| hm[(i, i)]).fold(0.0f64, f64::max) * sx * sx;
+    let gmax = g.iter().fold(0.0f64, |a, v| a.max(v.abs())) * sx;
+    let c = hmax.max(gmax).max(f64::MIN_POSITIVE);
     let (mut colptr, mut rowval, mut nzval) = (vec![0usize], Vec::new(), Vec::new());
     for j in 0..k {
         for i in 0..=j {
-            let v = hm[(i, j)];
+            let v = hm[(i, j)] * sx * sx / c;
             if v != 0.0 {
                 rowval.push(i);
                 nzval.push(v);
@@ -207,20 +216,20 @@ pub fn constrained_update(
         for (i, r) in lim.iter().enumerate() {
             if r.coef[j] != 0.0 {
                 rowval.push(i);
-                nzval.push(r.coef[j]);
+                nzval.push(r.coef[j] * sx);
             }
         }
         for (i, r) in lim.iter().enumerate() {
             if r.coef[j] != 0.0 {
                 rowval.push(m + i);
-                nzval.push(-r.coef[j]);
+                nzval.push(-r.coef[j] * sx);
             }
         }
         colptr.push(rowval.len());
     }
     let a = CscMatrix::new(2 * m, k, colptr, rowval, nzval);
     let b: Vec<f64> = lim.iter().chain(lim.iter()).map(|r| r.bound).collect();
-    let q: Vec<f64> = g.iter().map(|x| -x).collect();
+    let q: Vec<f64> = g.iter().map(|x| -x * sx / c).collect();
     let cones = [SupportedConeT::NonnegativeConeT(2 * m)];
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
@@ -250,9 +259,9 @@ pub fn constrained_update(
         });
     }
     let iterations = sol.iterations;
-    let x_ip = sol.x.clone();
+    let x_ip: Vec<f64> = sol.x.iter().map(|y| y * sx).collect();
     // multipliers of Cx <= hi and −Cx <= −lo: ν = z_hi − z_lo
-    let nu_ip: Vec<f64> = (0..m).map(|i| sol.z[i] - sol.z[m + i]).collect();
+    let nu_ip: Vec<f64> = (0..m).map(|i| c * (sol.z[i] - sol.z[m + i])).collect();
     let zmax = nu_ip.iter().fold(0.0f64, |s, v| s.max(v.abs()));
     let mut candidates: Vec<usize> = (0..m)
         .filter(|&i| {
@@ -316,8 +325,10 @@ fn independent_rows(lim: &[Row], order: &[usize], k: usize) -> Vec<usize> {
     keep
 }
 
-/// The exact solution of the equality-constrained problem on the active set, if it is
-/// feasible and its multipliers have the signs of their sides.
+/// The exact solution of the equality-constrained problem on an active set, refined by a few
+/// primal active-set steps from the interior-point guess (a row whose multiplier pulls the
+/// wrong way leaves, the most violated row enters), if it ends feasible with multipliers of
+/// the right signs.
 fn polish(
     h: &Mat<f64>,
     g: &[f64],
@@ -326,62 +337,98 @@ fn polish(
     x_ip: &[f64],
 ) -> Option<(Vec<f64>, Vec<f64>)> {
     let k = g.len();
-    let na = active.len();
-    // the side of each active row from the interior-point answer
-    let side: Vec<f64> = active
+    let gmax = g.iter().fold(1e-300f64, |s, v| s.max(v.abs()));
+    // (row, side) with the side of each active row from the interior-point answer
+    let mut act: Vec<(usize, f64)> = active
         .iter()
-        .map(|&i| dot(&lim[i].coef, x_ip).signum())
+        .map(|&i| (i, dot(&lim[i].coef, x_ip).signum()))
         .collect();
-    let dim = k + na;
+    for _ in 0..(4 + 2 * active.len()).min(64) {
+        let (x, nu) = kkt_solve(h, g, lim, &act)?;
+        // a multiplier pulling the wrong way: that row leaves
+        let worst = act
+            .iter()
+            .zip(&nu)
+            .enumerate()
+            .map(|(a, ((_, side), v))| (a, v * side))
+            .min_by(|p, q| p.1.total_cmp(&q.1));
+        if let Some((a, v)) = worst {
+            if v < -1e-9 * gmax {
+                act.remove(a);
+                continue;
+            }
+        }
+        // the most violated inactive row enters
+        let mut enter: Option<(usize, f64, f64)> = None;
+        for (i, r) in lim.iter().enumerate() {
+            let cx = dot(&r.coef, &x);
+            let over = cx.abs() / r.bound - 1.0;
+            if over > 1e-12 && enter.is_none_or(|(_, _, o)| over > o) {
+                enter = Some((i, cx.signum(), over));
+            }
+        }
+        if let Some((i, side, _)) = enter {
+            if act.iter().any(|&(r, _)| r == i) || act.len() >= k {
+                return None;
+            }
+            act.push((i, side));
+            continue;
+        }
+        // stationarity residual of the solve (a singular KKT matrix gives garbage)
+        let mut res = 0.0f64;
+        for i in 0..k {
+            let mut r = -g[i];
+            for j in 0..k {
+                r += h[(i, j)] * x[j];
+            }
+            for (&(row, _), v) in act.iter().zip(&nu) {
+                r += lim[row].coef[i] * v;
+            }
+            res = res.max(r.abs());
+        }
+        if res.is_nan() || res > 1e-9 * gmax {
+            return None;
+        }
+        let mut nu_rows = vec![0.0; lim.len()];
+        for (&(row, _), v) in act.iter().zip(&nu) {
+            nu_rows[row] = *v;
+        }
+        return Some((x, nu_rows));
+    }
+    None
+}
+
+/// `[H Caᵀ; Ca 0][x; ν] = [g; side·bound]` on the rows `act`: (x, ν), None if not finite.
+fn kkt_solve(
+    h: &Mat<f64>,
+    g: &[f64],
+    lim: &[Row],
+    act: &[(usize, f64)],
+) -> Option<(Vec<f64>, Vec<f64>)> {
+    let k = g.len();
+    let dim = k + act.len();
     let kkt = Mat::from_fn(dim, dim, |i, j| match (i < k, j < k) {
         (true, true) => h[(i, j)],
-        (true, false) => lim[active[j - k]].coef[i],
-        (false, true) => lim[active[i - k]].coef[j],
+        (true, false) => lim[act[j - k].0].coef[i],
+        (false, true) => lim[act[i - k].0].coef[j],
         (false, false) => 0.0,
     });
     let rhs = Mat::from_fn(dim, 1, |i, _| {
         if i < k {
             g[i]
         } else {
-            side[i - k] * lim[active[i - k]].bound
+            let (row, side) = act[i - k];
+            side * lim[row].bound
         }
     });
     let sol = kkt.partial_piv_lu().solve(&rhs);
     let x: Vec<f64> = (0..k).map(|i| sol[(i, 0)]).collect();
-    if !x.iter().all(|v| v.is_finite()) {
-        return None;
+    let nu: Vec<f64> = (0..act.len()).map(|a| sol[(k + a, 0)]).collect();
+    if x.iter().chain(&nu).all(|v| v.is_finite()) {
+        Some((x, nu))
+    } else {
+        None
     }
-    // stationarity residual of the solve (a singular KKT matrix gives garbage)
-    let gmax = g.iter().fold(1e-300f64, |s, v| s.max(v.abs()));
-    let mut nu_rows = vec![0.0; lim.len()];
-    for (a, &i) in active.iter().enumerate() {
-        let v = sol[(k + a, 0)];
-        if v * side[a] < -1e-9 * gmax {
-            return None; // a multiplier pulling the wrong way: not the optimum's active set
-        }
-        nu_rows[i] = v;
-    }
-    let mut res = 0.0f64;
-    for i in 0..k {
-        let mut r = -g[i];
-        for j in 0..k {
-            r += h[(i, j)] * x[j];
-        }
-        for (a, &row) in active.iter().enumerate() {
-            r += lim[row].coef[i] * sol[(k + a, 0)];
-        }
-        res = res.max(r.abs());
-    }
-    if res.is_nan() || res > 1e-9 * gmax {
-        return None;
-    }
-    for r in lim {
-        let cx = dot(&r.coef, &x);
-        if cx.abs() > r.bound * (1.0 + 1e-12) {
-            return None;
-        }
-    }
-    Some((x, nu_rows))
 }
 
 #[cfg(test)]
