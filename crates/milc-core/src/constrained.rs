@@ -343,7 +343,13 @@ fn polish(
         .iter()
         .map(|&i| (i, dot(&lim[i].coef, x_ip).signum()))
         .collect();
-    for _ in 0..(4 + 2 * active.len()).min(64) {
+    // each step is a dense LU of the KKT matrix: few steps where it is large
+    let steps = if k + active.len() > 300 {
+        3
+    } else {
+        (4 + 2 * active.len()).min(64)
+    };
+    for _ in 0..steps {
         let (x, nu) = kkt_solve(h, g, lim, &act)?;
         // a multiplier pulling the wrong way: that row leaves
         let worst = act
