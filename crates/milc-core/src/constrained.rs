@@ -189,20 +189,11 @@ pub fn constrained_update(
     }
     let lim = rows(psi, k, n, limits);
     let m = lim.len();
-    // Clarabel: min ½yᵀPy + qᵀy, A y + s = b, s >= 0 with A = [C; −C]·sx, b = [hi; −lo], on
-    // the scaled variables x = sx·y (sx = |x*|∞) and the objective divided by c, so that its
-    // absolute tolerances mean the same whatever the units of the signals and weights
-    let sx = x_star
-        .iter()
-        .fold(0.0f64, |a, v| a.max(v.abs()))
-        .max(f64::MIN_POSITIVE);
-    let hmax = (0..k).map(|i| hm[(i, i)]).fold(0.0f64, f64::max) * sx * sx;
-    let gmax = g.iter().fold(0.0f64, |a, v| a.max(v.abs())) * sx;
-    let c = hmax.max(gmax).max(f64::MIN_POSITIVE);
+    // Clarabel: min ½xᵀPx + qᵀx, A x + s = b, s >= 0 with A = [C; −C], b = [hi; −lo]
     let (mut colptr, mut rowval, mut nzval) = (vec![0usize], Vec::new(), Vec::new());
     for j in 0..k {
         for i in 0..=j {
-            let v = hm[(i, j)] * sx * sx / c;
+            let v = hm[(i, j)];
             if v != 0.0 {
                 rowval.push(i);
                 nzval.push(v);
@@ -216,26 +207,23 @@ pub fn constrained_update(
         for (i, r) in lim.iter().enumerate() {
             if r.coef[j] != 0.0 {
                 rowval.push(i);
-                nzval.push(r.coef[j] * sx);
+                nzval.push(r.coef[j]);
             }
         }
         for (i, r) in lim.iter().enumerate() {
             if r.coef[j] != 0.0 {
                 rowval.push(m + i);
-                nzval.push(-r.coef[j] * sx);
+                nzval.push(-r.coef[j]);
             }
         }
         colptr.push(rowval.len());
     }
     let a = CscMatrix::new(2 * m, k, colptr, rowval, nzval);
     let b: Vec<f64> = lim.iter().chain(lim.iter()).map(|r| r.bound).collect();
-    let q: Vec<f64> = g.iter().map(|x| -x * sx / c).collect();
+    let q: Vec<f64> = g.iter().map(|x| -x).collect();
     let cones = [SupportedConeT::NonnegativeConeT(2 * m)];
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
-        .tol_gap_abs(1e-10)
-        .tol_gap_rel(1e-10)
-        .tol_feas(1e-10)
         .max_iter(200)
         .build()
         .map_err(|e| CoreError::InvalidArgument(format!("constrained update: {e}")))?;
@@ -259,9 +247,9 @@ pub fn constrained_update(
         });
     }
     let iterations = sol.iterations;
-    let x_ip: Vec<f64> = sol.x.iter().map(|y| y * sx).collect();
+    let x_ip = sol.x.clone();
     // multipliers of Cx <= hi and −Cx <= −lo: ν = z_hi − z_lo
-    let nu_ip: Vec<f64> = (0..m).map(|i| c * (sol.z[i] - sol.z[m + i])).collect();
+    let nu_ip: Vec<f64> = (0..m).map(|i| sol.z[i] - sol.z[m + i]).collect();
     let zmax = nu_ip.iter().fold(0.0f64, |s, v| s.max(v.abs()));
     let mut candidates: Vec<usize> = (0..m)
         .filter(|&i| {
@@ -288,7 +276,12 @@ pub fn constrained_update(
         }
         out
     };
-    if let Some((x, nu_rows)) = polish(&hm, &g, &lim, &active, &x_ip) {
+    // the active set read from the interior-point answer, else built up from none (the
+    // most violated row enters, a row pulling the wrong way leaves): cheap for basis ILC
+    let from_none = if k <= 300 { 8 * k + 16 } else { 0 };
+    let found = polish(&hm, &g, &lim, &active, &x_ip, None)
+        .or_else(|| polish(&hm, &g, &lim, &[], x_star, Some(from_none)));
+    if let Some((x, nu_rows)) = found {
         return Ok(finish(x, &nu_rows, "polished"));
     }
     let cleaned: Vec<f64> = (0..m)
@@ -335,6 +328,7 @@ fn polish(
     lim: &[Row],
     active: &[usize],
     x_ip: &[f64],
+    steps: Option<usize>,
 ) -> Option<(Vec<f64>, Vec<f64>)> {
     let k = g.len();
     let gmax = g.iter().fold(1e-300f64, |s, v| s.max(v.abs()));
@@ -344,11 +338,11 @@ fn polish(
         .map(|&i| (i, dot(&lim[i].coef, x_ip).signum()))
         .collect();
     // each step is a dense LU of the KKT matrix: few steps where it is large
-    let steps = if k + active.len() > 300 {
+    let steps = steps.unwrap_or(if k + active.len() > 300 {
         3
     } else {
         (4 + 2 * active.len()).min(64)
-    };
+    });
     for _ in 0..steps {
         let (x, nu) = kkt_solve(h, g, lim, &act)?;
         // a multiplier pulling the wrong way: that row leaves
@@ -367,6 +361,9 @@ fn polish(
         // the most violated inactive row enters
         let mut enter: Option<(usize, f64, f64)> = None;
         for (i, r) in lim.iter().enumerate() {
+            if act.iter().any(|&(row, _)| row == i) {
+                continue; // on its limit by construction (to rounding)
+            }
             let cx = dot(&r.coef, &x);
             let over = cx.abs() / r.bound - 1.0;
             if over > 1e-12 && enter.is_none_or(|(_, _, o)| over > o) {
@@ -374,25 +371,26 @@ fn polish(
             }
         }
         if let Some((i, side, _)) = enter {
-            if act.iter().any(|&(r, _)| r == i) || act.len() >= k {
+            if act.len() >= k {
                 return None;
             }
             act.push((i, side));
             continue;
         }
         // stationarity residual of the solve (a singular KKT matrix gives garbage)
-        let mut res = 0.0f64;
+        let (mut res, mut scale) = (0.0f64, gmax);
         for i in 0..k {
             let mut r = -g[i];
             for j in 0..k {
                 r += h[(i, j)] * x[j];
+                scale = scale.max((h[(i, j)] * x[j]).abs());
             }
             for (&(row, _), v) in act.iter().zip(&nu) {
                 r += lim[row].coef[i] * v;
             }
             res = res.max(r.abs());
         }
-        if res.is_nan() || res > 1e-9 * gmax {
+        if res.is_nan() || res > 1e-9 * scale {
             return None;
         }
         let mut nu_rows = vec![0.0; lim.len()];
