@@ -17,7 +17,8 @@
 //! the active set read from Clarabel's duals is solved exactly from the KKT equations
 //! `[H Caᵀ; Ca 0][x; ν] = [g; da]`, kept when it is feasible with multipliers of the right
 //! signs (it then satisfies the KKT conditions to rounding), else Clarabel's answer stands.
-//! `f = 0` always satisfies the limits, so the QP is always feasible. A regularisation
+//! `f = 0` always satisfies the limits, so the QP is always feasible (and an interior-point
+//! answer that oversteps a limit by the solver's tolerance is scaled towards it). A regularisation
 //! ½ε‖x − x*‖², ε = 1e-12·max diag(H), keeps directions the cost does not see at x*.
 
 use clarabel::algebra::CscMatrix;
@@ -287,6 +288,20 @@ pub fn constrained_update(
     let cleaned: Vec<f64> = (0..m)
         .map(|i| if active.contains(&i) { nu_ip[i] } else { 0.0 })
         .collect();
+    // the interior-point answer meets the limits to the solver's tolerance only: scaled
+    // towards f = 0 (feasible, the limits are symmetric) until it meets every one exactly
+    let lambda = lim
+        .iter()
+        .map(|r| {
+            let cx = dot(&r.coef, &x_ip).abs();
+            if cx > r.bound {
+                r.bound / cx
+            } else {
+                1.0
+            }
+        })
+        .fold(1.0f64, f64::min);
+    let x_ip: Vec<f64> = x_ip.iter().map(|v| v * lambda).collect();
     Ok(finish(x_ip, &cleaned, "interior-point"))
 }
 
