@@ -21,10 +21,21 @@ from . import ident, io, plants, reference, wirebonder
 from ._basis import Basis
 from ._builder import BasisBuilder, BasisSpec
 from ._campaign import Campaign, CampaignFileError, Decision, GuardError, Guards
+from ._constrained import ConstrainedBasisILC, ConstrainedInfo, ConstrainedNormOptimalILC, Limits
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
+from ._laws import (
+    Filter,
+    FilterILC,
+    GradientILC,
+    design_inverse,
+    design_lowpass,
+    design_pd,
+    model_free_gradient,
+)
 from ._milc import ExcitationError, ExcitationWarning, SimulationError, __version__
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
 from ._rational import Denominator, RationalBasisILC, RationalReport
+from ._robust import RobustConvergence, robust_convergence
 from ._select import Selection, SelectionStep, candidate_library, select_basis
 from ._sweep import SweepFailure, SweepResult, sweep
 from ._theta import Theta
@@ -64,6 +75,19 @@ __all__ = [
     "Theta",
     "TrialHistory",
     "__version__",
+    "Filter",
+    "FilterILC",
+    "GradientILC",
+    "design_inverse",
+    "design_lowpass",
+    "design_pd",
+    "model_free_gradient",
+    "ConstrainedBasisILC",
+    "ConstrainedInfo",
+    "ConstrainedNormOptimalILC",
+    "Limits",
+    "RobustConvergence",
+    "robust_convergence",
     "experiments",
     "ident",
     "io",

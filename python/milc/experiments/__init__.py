@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from . import extras, fleet, paper, unexcited
+from . import extras, fleet, laws, paper, unexcited
 from . import rational as rational_extras
 from . import selection as selection_extras
 from ._common import Context, Result, Verdict
@@ -45,6 +45,7 @@ EXPERIMENTS: dict[str, Callable[[Context], Result]] = {
     "extra_select": selection_extras.extra_select,
     "extra_d_grid": fleet.extra_d_grid,
     "extra_fleet": fleet.extra_fleet,
+    "extra_e": laws.extra_e,
 }
 
 
