@@ -376,3 +376,22 @@ def test_long_products_work_in_a_forked_child():
         p.kill()
     assert not hung, "the forked child hung in a pooled product"
     assert p.exitcode == 0 and q.get(timeout=5)
+
+
+@pytest.mark.parametrize("peak", [5e-324, 1e-200, 1e200])
+@pytest.mark.parametrize("method", ["fft", "direct"])
+def test_products_are_exact_for_coefficients_far_from_one(peak, method):
+    # subnormal or huge coefficients: the FFT's spectra (h/p) must not underflow or overflow
+    # where the product itself is representable
+    rng = np.random.default_rng(4)
+    markov = peak * np.abs(rng.standard_normal((2, 2, 40))).round(0).clip(1, None)
+    n = 64
+    J = milc.BlockToeplitz(markov, n, -3, method=method)
+    u = rng.standard_normal((n, 2)) * (1e150 if peak < 1 else 1e-150)
+    dense = toeplitz_dense(markov, n, -3)
+    for got, want in (
+        (J.apply(u), dense @ ref_lift(u)),
+        (J.apply_transpose(u), dense.T @ ref_lift(u)),
+    ):
+        assert np.all(np.isfinite(want)) and np.abs(want).max() > 0
+        np.testing.assert_allclose(ref_lift(got), want, rtol=0, atol=1e-12 * np.abs(want).max())

@@ -77,6 +77,11 @@ pub(crate) fn with_workspace<R>(e: &FftEngine, f: impl FnOnce(&mut Workspace) ->
     })
 }
 
+/// Coefficient magnitudes within which spectra are computed from the coefficients as they
+/// are; outside, from the coefficients divided by the largest one.
+pub(crate) const FFT_SAFE_MIN: f64 = 1e-150;
+pub(crate) const FFT_SAFE_MAX: f64 = 1e150;
+
 #[derive(Clone)]
 pub(crate) struct FftEngine {
     pub(crate) p: usize,
@@ -84,6 +89,9 @@ pub(crate) struct FftEngine {
     pub(crate) c2r: Arc<dyn ComplexToReal<f64>>,
     /// One spectrum per kernel (same order), scaled by 1/p so that products need no rescaling.
     pub(crate) spectra: Vec<Arc<Vec<Complex64>>>,
+    /// The largest coefficient's magnitude where the spectra were computed from the
+    /// coefficients divided by it (far from 1), else 1: products are multiplied by it.
+    pub(crate) unscale: f64,
 }
 
 impl fmt::Debug for FftEngine {

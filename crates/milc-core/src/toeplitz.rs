@@ -30,7 +30,10 @@ use realfft::RealFftPlanner;
 
 use crate::budget;
 use crate::error::{check_finite, check_overflow, CoreError, Result};
-use crate::fft::{transform_len, with_workspace, FftEngine, PARALLEL_MIN_FFT_LEN, WORKSPACE};
+use crate::fft::{
+    transform_len, with_workspace, FftEngine, FFT_SAFE_MAX, FFT_SAFE_MIN, PARALLEL_MIN_FFT_LEN,
+    WORKSPACE,
+};
 use crate::parallel::{available_threads, par_map, run_spread};
 
 /// How products with a [`BlockToeplitz`] are computed.
@@ -239,6 +242,15 @@ impl BlockToeplitz {
         let mut planner = RealFftPlanner::<f64>::new();
         let r2c = planner.plan_fft_forward(p);
         let c2r = planner.plan_fft_inverse(p);
+        // Coefficients far from 1 (subnormal, or near overflow) are transformed divided by
+        // their largest magnitude and the products multiplied back, so that neither the
+        // spectra (h/p) nor the products underflow or overflow where the result does not.
+        let peak = self.markov.iter().fold(0.0_f64, |m, h| m.max(h.abs()));
+        let unscale = if peak > 0.0 && !(FFT_SAFE_MIN..=FFT_SAFE_MAX).contains(&peak) {
+            peak
+        } else {
+            1.0
+        };
         let scale = 1.0 / p as f64;
         let threads = if p >= PARALLEL_MIN_FFT_LEN {
             available_threads()
@@ -255,7 +267,7 @@ impl BlockToeplitz {
                 } else {
                     (p as i64 + lag) as usize
                 };
-                buf[pos] = h * scale;
+                buf[pos] = h / unscale * scale;
             }
             let mut scratch = r2c.make_scratch_vec();
             let mut spec = r2c.make_output_vec();
@@ -269,6 +281,7 @@ impl BlockToeplitz {
             r2c,
             c2r,
             spectra,
+            unscale,
         }))
     }
 
@@ -359,6 +372,7 @@ impl BlockToeplitz {
                 r2c: Arc::clone(&e.r2c),
                 c2r: Arc::clone(&e.c2r),
                 spectra: keep.iter().map(|&q| Arc::clone(&e.spectra[q])).collect(),
+                unscale: e.unscale,
             }),
         };
         BlockToeplitz {
@@ -566,7 +580,13 @@ impl BlockToeplitz {
                 e.c2r
                     .process_with_scratch(&mut ws.acc, &mut ws.buf, &mut ws.scratch)
                     .expect("buffer lengths come from the plan");
-                dst.copy_from_slice(&ws.buf[..n]);
+                if e.unscale == 1.0 {
+                    dst.copy_from_slice(&ws.buf[..n]);
+                } else {
+                    for (d, b) in dst.iter_mut().zip(&ws.buf[..n]) {
+                        *d = b * e.unscale;
+                    }
+                }
             })
         });
         WORKSPACE.with(|ws| ws.borrow_mut().spectra = spectra);
