@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _milc
 from ._operators import BlockToeplitz
 from ._validate import as_float_array, as_int, as_signal, check_finite
 from .reference import _finite as _real
@@ -32,14 +33,9 @@ __all__ = [
 
 
 def _error_weight(We: Any, n: int, ny: int) -> NDArray[np.float64]:
-    """A diagonal error weight (scalar, (ny,) or (n, ny), >= 0) as an (n, ny) array."""
-    w = as_float_array("We", We)
-    if w.ndim > 2 or (w.ndim == 1 and w.shape != (ny,)) or (w.ndim == 2 and w.shape != (n, ny)):
-        raise ValueError(f"We: expected a scalar, ({ny},) or ({n}, {ny}), got shape {w.shape}")
-    check_finite("We", np.atleast_1d(w))
-    if np.any(w < 0):
-        raise ValueError("We: expected weights >= 0")
-    return np.broadcast_to(w, (n, ny)).astype(np.float64)
+    """A diagonal error weight (scalar, (ny,) or (n, ny)), checked by the core as every
+    learning law checks it, as an (n, ny) array."""
+    return _milc.weight_samples("We", as_float_array("We", We), n, ny)
 
 
 def _coefficients(name: str, c: Any) -> NDArray[np.float64]:

@@ -458,11 +458,10 @@ class RationalBasisILC:
             raise ValueError(f"tol: expected a value >= 0, got {tol!r}")
         self._tol = float(tol)
         w = (_weight("We", We), _weight("Wf", Wf), _weight("Wdf", Wdf))
-        _milc.BasisILC(J._op, *w, "freeze", 1e-8)  # the core checks the weights
-        full = (
-            _full_weight(w[0], J.n, J.ny),
-            _full_weight(w[1], J.n, J.nu),
-            _full_weight(w[2], J.n, J.nu),
+        full = (  # checked by the core, spelled out per sample
+            _milc.weight_samples("We", w[0], J.n, J.ny),
+            _milc.weight_samples("Wf", w[1], J.n, J.nu),
+            _milc.weight_samples("Wdf", w[2], J.n, J.nu),
         )
         self._J = J
         self._den = denominator
@@ -792,11 +791,6 @@ def _causal(inv: Sequence[_RowInverse]) -> bool:
 
 def _stable(alpha: NDArray[np.float64]) -> bool:
     return all(np.all(np.abs(_row_inverse(a).roots) < 1.0) for a in alpha)
-
-
-def _full_weight(w: NDArray[np.float64], n: int, c: int) -> NDArray[np.float64]:
-    """A diagonal weight the core accepted (scalar, (c,) or (n, c)) as an (n, c) array."""
-    return np.array(np.broadcast_to(w, (n, c)), dtype=np.float64)
 
 
 def _solve(

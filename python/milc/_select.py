@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from . import _milc
 from ._builder import BasisSpec
-from ._ilc import BasisILC
+from ._ilc import _check_J, _weight
 from ._operators import BlockToeplitz
 from ._theta import Theta
 from ._trials import TrialHistory
@@ -385,7 +385,10 @@ def select_basis(
     >>> np.round(sel.theta.values, 6)
     array([2. , 0.3])
     """
-    law = BasisILC(J, We, Wf)  # the law whose converged fit this is: checks J and the weights
+    J = _check_J(J)
+    # the weights of the law whose converged fit this is, checked by the core as it does
+    we = np.sqrt(_milc.weight_samples("We", _weight("We", We), J.n, J.ny))
+    wf_a = np.sqrt(_milc.weight_samples("Wf", _weight("Wf", Wf), J.n, J.nu))
     if not isinstance(candidates, BasisSpec):
         raise TypeError(f"candidates: expected a milc.BasisSpec, got {type(candidates).__name__}")
     if len(candidates.rows) != J.nu:
@@ -400,8 +403,6 @@ def select_basis(
             raise TypeError(f"{nm}: expected a float, got {type(v).__name__}")
         if not 0 <= v < 1:
             raise ValueError(f"{nm}: expected a value in [0, 1), got {v!r}")
-    we = np.sqrt(np.broadcast_to(law.We, (J.n, J.ny)))
-    wf_a = np.sqrt(np.broadcast_to(law.Wf, (J.n, J.nu)))
     wf = wf_a if np.any(wf_a > 0) else None
     tr = _Lifted("train", J, candidates, _trials("train", train), we, wf)
     va = _Lifted("validate", J, candidates, _trials("validate", validate), we, None)

@@ -528,7 +528,24 @@ impl PyNormOptimalIlc {
 }
 
 /// Register the classes of this file.
+/// `milc._milc.weight_samples(name, w, n, c)`: a weight as given (a scalar, `(c,)` or
+/// `(n, c)`), checked by the core as the learning laws check it, spelled out per sample as an
+/// `(n, c)` array (for laws written on top of the matrix-free operator).
+#[pyfunction]
+fn weight_samples<'py>(
+    py: Python<'py>,
+    name: &str,
+    w: PyReadonlyArrayDyn<'py, f64>,
+    n: Bound<'py, PyAny>,
+    c: Bound<'py, PyAny>,
+) -> Result<Bound<'py, PyArray2<f64>>> {
+    let (n, c) = (size_arg("n", &n, 1)?, size_arg("c", &c, 1)?);
+    let wt = weight(name, &w, c, n)?;
+    Ok(signal_array(py, wt.diagonal(c, n), n, c))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(weight_samples, m)?)?;
     m.add_class::<PyBasisIlc>()?;
     m.add_class::<PyBasisProblem>()?;
     m.add_class::<PyNormOptimalIlc>()?;
