@@ -28,6 +28,8 @@ use clarabel::solver::{
 use faer::linalg::solvers::Solve;
 use faer::Mat;
 
+use std::sync::Arc;
+
 use crate::error::{CoreError, Result};
 
 /// Per-channel limits on a feedforward of `nu` channels (`f64::INFINITY`: none).
@@ -105,15 +107,27 @@ struct Row {
     at: usize,
 }
 
-fn rows(psi: &[f64], k: usize, n: usize, limits: &Limits) -> Vec<Row> {
-    // psi is row-major (nu·n, k): row ch·n + t is f_ch(t)'s coefficients
-    let row = |r: usize| &psi[r * k..(r + 1) * k];
+/// Row `r` of Ψ (row-major (nu·n, k): row ch·n + t is f_ch(t)'s coefficients); `None` is the
+/// identity (norm-optimal ILC: the variables are f itself).
+fn psi_row(psi: Option<&[f64]>, r: usize, k: usize) -> Vec<f64> {
+    match psi {
+        Some(p) => p[r * k..(r + 1) * k].to_vec(),
+        None => {
+            let mut e = vec![0.0; k];
+            e[r] = 1.0;
+            e
+        }
+    }
+}
+
+fn rows(psi: Option<&[f64]>, k: usize, n: usize, limits: &Limits) -> Vec<Row> {
+    let row = |r: usize| psi_row(psi, r, k);
     let mut out = Vec::new();
     for c in 0..limits.nu() {
         if limits.amplitude[c].is_finite() {
             for t in 0..n {
                 out.push(Row {
-                    coef: row(c * n + t).to_vec(),
+                    coef: row(c * n + t),
                     bound: limits.amplitude[c],
                     kind: 0,
                     at: c * n + t,
@@ -124,7 +138,7 @@ fn rows(psi: &[f64], k: usize, n: usize, limits: &Limits) -> Vec<Row> {
             for t in 1..n {
                 let (a, b) = (row(c * n + t), row(c * n + t - 1));
                 out.push(Row {
-                    coef: a.iter().zip(b).map(|(x, y)| x - y).collect(),
+                    coef: a.iter().zip(&b).map(|(x, y)| x - y).collect(),
                     bound: limits.step[c],
                     kind: 1,
                     at: c * n + t,
@@ -141,23 +155,48 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 /// Minimise `½xᵀHx − (Hx*)ᵀx` subject to the limits on `f = Ψx`.
 ///
-/// `h` is H (k×k, symmetric; its lower triangle is read, column-major), `x_star` the
-/// unconstrained minimiser, `psi` the lifted map row-major (nu·n, k) (for Ψ = I pass the
-/// identity).
+/// `h` gives H (k×k, symmetric; its lower triangle is read, column-major), asked for only
+/// when a limit binds; `x_star` is the unconstrained minimiser, `psi` the lifted map
+/// row-major (nu·n, k), `None` for Ψ = I (k = nu·n).
 pub fn constrained_update(
-    h: &[f64],
+    h: impl FnOnce() -> Result<Arc<Vec<f64>>>,
     x_star: &[f64],
-    psi: &[f64],
+    psi: Option<&[f64]>,
     n: usize,
     limits: &Limits,
 ) -> Result<Constrained> {
     let k = x_star.len();
     let nu = limits.nu();
-    if h.len() != k * k || psi.len() != nu * n * k {
+    let psi_len = psi.map_or(k * k, <[f64]>::len);
+    if psi_len != nu * n * k || (psi.is_none() && k != nu * n) {
         return Err(CoreError::InvalidArgument(format!(
-            "constrained update: H has {} values for {k} variables and Ψ {} for {nu}·{n}×{k}",
-            h.len(),
-            psi.len()
+            "constrained update: Ψ has {psi_len} values for {nu}·{n}×{k}"
+        )));
+    }
+    let f_of = |x: &[f64]| -> Vec<f64> {
+        match psi {
+            Some(p) => (0..nu * n)
+                .map(|r| dot(&p[r * k..(r + 1) * k], x))
+                .collect(),
+            None => x.to_vec(),
+        }
+    };
+    let empty = |x: Vec<f64>, method, iterations, active| Constrained {
+        x,
+        amplitude_multipliers: vec![0.0; nu * n],
+        rate_multipliers: vec![0.0; nu * n],
+        active,
+        method,
+        iterations,
+    };
+    if limits.violation(&f_of(x_star), n) <= 0.0 {
+        return Ok(empty(x_star.to_vec(), "unconstrained", 0, 0));
+    }
+    let h = h()?;
+    if h.len() != k * k {
+        return Err(CoreError::InvalidArgument(format!(
+            "constrained update: H has {} values for {k} variables",
+            h.len()
         )));
     }
     // ½ε‖x − x*‖² with ε = 1e-12·max diag(H) pins the directions the cost does not see
@@ -172,22 +211,6 @@ pub fn constrained_update(
     let g: Vec<f64> = (0..k)
         .map(|i| (0..k).map(|j| hm[(i, j)] * x_star[j]).sum())
         .collect();
-    let f_of = |x: &[f64]| -> Vec<f64> {
-        (0..nu * n)
-            .map(|r| dot(&psi[r * k..(r + 1) * k], x))
-            .collect()
-    };
-    let empty = |x: Vec<f64>, method, iterations, active| Constrained {
-        x,
-        amplitude_multipliers: vec![0.0; nu * n],
-        rate_multipliers: vec![0.0; nu * n],
-        active,
-        method,
-        iterations,
-    };
-    if limits.violation(&f_of(x_star), n) <= 0.0 {
-        return Ok(empty(x_star.to_vec(), "unconstrained", 0, 0));
-    }
     let lim = rows(psi, k, n, limits);
     let m = lim.len();
     // Clarabel: min ½xᵀPx + qᵀx, A x + s = b, s >= 0 with A = [C; −C], b = [hi; −lo]
@@ -458,13 +481,13 @@ mod tests {
     fn box_qp_clips_a_diagonal_problem() {
         // H = I, x* = (2, 0.5), |x| <= 1: the answer is (1, 0.5), ν = (1, 0)
         let lim = Limits::new(2, vec![1.0, 1.0], vec![f64::INFINITY; 2]).unwrap();
-        let h = [1.0, 0.0, 0.0, 1.0];
-        let out = constrained_update(&h, &[2.0, 0.5], &[1.0, 0.0, 0.0, 1.0], 1, &lim).unwrap();
+        let h = Arc::new(vec![1.0, 0.0, 0.0, 1.0]);
+        let out = constrained_update(|| Ok(Arc::clone(&h)), &[2.0, 0.5], None, 1, &lim).unwrap();
         assert_eq!(out.method, "polished");
         assert!((out.x[0] - 1.0).abs() < 1e-14 && (out.x[1] - 0.5).abs() < 1e-14);
         assert!((out.amplitude_multipliers[0] - 1.0).abs() < 1e-10); // (1 + ε)(2 − 1)
         assert_eq!(out.active, 1);
-        let free = constrained_update(&h, &[0.3, -0.2], &[1.0, 0.0, 0.0, 1.0], 1, &lim).unwrap();
+        let free = constrained_update(|| Ok(Arc::clone(&h)), &[0.3, -0.2], None, 1, &lim).unwrap();
         assert_eq!((free.method, free.x), ("unconstrained", vec![0.3, -0.2]));
     }
 

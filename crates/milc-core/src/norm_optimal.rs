@@ -193,6 +193,8 @@ pub struct NormOptimalIlc {
     maxiter: usize,
     structure: OnceLock<Result<()>>,
     dense: OnceLock<Result<Arc<DenseFactor>>>,
+    /// K itself, kept once asked for by [`Self::dense_k_shared`].
+    k_shared: OnceLock<Result<Arc<Vec<f64>>>>,
     precond: OnceLock<Arc<CirculantPreconditioner>>,
     recycled: Mutex<Option<Arc<Deflation>>>,
 }
@@ -273,6 +275,7 @@ impl NormOptimalIlc {
             maxiter: maxiter.unwrap_or(DEFAULT_MAXITER),
             structure: OnceLock::new(),
             dense: OnceLock::new(),
+            k_shared: OnceLock::new(),
             precond: OnceLock::new(),
             recycled: Mutex::new(None),
         })
@@ -465,6 +468,14 @@ impl NormOptimalIlc {
             }
         }
         Ok(k)
+    }
+
+    /// [`Self::dense_k`], formed on first use and kept: the constrained update solves a QP
+    /// with this K at every trial that hits a limit.
+    pub fn dense_k_shared(&self) -> Result<Arc<Vec<f64>>> {
+        self.k_shared
+            .get_or_init(|| self.dense_k().map(Arc::new))
+            .clone()
     }
 
     fn dense_factor(&self) -> Result<Arc<DenseFactor>> {

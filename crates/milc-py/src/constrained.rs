@@ -3,6 +3,8 @@
 //! unconstrained update comes in (computed by the learner), the limits are per channel
 //! (`inf`: none); inputs are copied, then the GIL is released for the QP.
 
+use std::sync::Arc;
+
 use milc_core::constrained::{constrained_update, Constrained, Limits};
 use numpy::ndarray::Array2;
 use numpy::{
@@ -62,7 +64,8 @@ pub fn basis_update_limited<'py>(
     let x_star = theta_star.as_array().to_vec();
     let limits = Limits::new(nu, amplitude, rate)?;
     let a = inner.a(); // row-major = column-major (symmetric)
-    let out = py.detach(|| constrained_update(&a, &x_star, &psi, n, &limits))?;
+    let a = Arc::new(a);
+    let out = py.detach(|| constrained_update(|| Ok(a), &x_star, Some(&psi), n, &limits))?;
     let (am, rm) = multipliers(py, &out, n, nu);
     Ok((
         out.x.clone().into_pyarray(py),
@@ -88,14 +91,8 @@ pub fn norm_optimal_update_limited<'py>(
     let (n, nu) = (op.n(), op.nu());
     let x_star = lifted_signal("f", &f_star, n, nu)?;
     let limits = Limits::new(nu, amplitude, rate)?;
-    let len = n * nu;
     let out = py.detach(|| -> milc_core::Result<Constrained> {
-        let h = inner.dense_k()?;
-        let mut eye = vec![0.0; len * len];
-        for i in 0..len {
-            eye[i * len + i] = 1.0;
-        }
-        constrained_update(&h, &x_star, &eye, n, &limits)
+        constrained_update(|| inner.dense_k_shared(), &x_star, None, n, &limits)
     })?;
     // the multipliers of the cost with the given weights (K was computed with weights / ω)
     let omega = inner.weight_scale();
