@@ -55,8 +55,8 @@ class Basis:
 
     @classmethod
     def _from_lifted(cls, lifted: NDArray[np.float64], names: Sequence[str]) -> Basis:
-        """A basis from columns already in lifted order (nθ, nu, n), owned by the caller
-        and handed over (not copied)."""
+        """A basis from columns already in lifted order (nθ, nu, n); copied once, into
+        immutable memory, like any basis."""
         obj = cls.__new__(cls)
         obj._init(np.ascontiguousarray(lifted, dtype=np.float64), names)
         return obj
