@@ -18,9 +18,9 @@ use std::fmt;
 use std::sync::Arc;
 
 use num_complex::Complex64;
-use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+use realfft::{ComplexToReal, RealToComplex};
 
-use crate::fft::transform_len;
+use crate::fft::{real_plans, transform_len};
 use crate::toeplitz::BlockToeplitz;
 
 const RIDGE: f64 = 1e-10;
@@ -28,8 +28,7 @@ const RIDGE: f64 = 1e-10;
 /// Spectra (`m/2 + 1` bins) of every block `(i, j)` of `J` wrapped onto length `m`, row-major
 /// over `(i, j)`; `None` for a zero block. Lags are taken modulo `m`.
 pub fn block_spectra(j: &BlockToeplitz, m: usize) -> Vec<Option<Vec<Complex64>>> {
-    let mut planner = RealFftPlanner::<f64>::new();
-    let r2c = planner.plan_fft_forward(m);
+    let (r2c, _) = real_plans(m);
     let mut buf = vec![0.0; m];
     let mut scratch = r2c.make_scratch_vec();
     let mut out = Vec::with_capacity(j.ny() * j.nu());
@@ -53,17 +52,78 @@ pub fn block_spectra(j: &BlockToeplitz, m: usize) -> Vec<Option<Vec<Complex64>>>
     out
 }
 
-/// Inverse of a small Hermitian positive definite matrix (row-major), by Gauss–Jordan
-/// elimination with partial pivoting.
-fn invert(a: &mut [Complex64], k: usize) -> Vec<Complex64> {
+/// The symbol `M(ω_k) = H(ω_k)ᴴ We H(ω_k) + Wf + WΔf` (row-major `nu×nu`, into `mk`) at bin
+/// `k` of `spectra` ([`block_spectra`]), with the ridge that keeps it invertible; returns
+/// `‖H(ω_k)‖_F²`.
+pub(crate) fn symbol(
+    spectra: &[Option<Vec<Complex64>>],
+    k: usize,
+    we: &[f64],
+    wfdf: &[f64],
+    ny: usize,
+    nu: usize,
+    mk: &mut [Complex64],
+) -> f64 {
+    let gain2 = spectra
+        .iter()
+        .flatten()
+        .map(|h| h[k].norm_sqr())
+        .sum::<f64>();
+    mk.fill(Complex64::new(0.0, 0.0));
+    for i in 0..ny {
+        for a in 0..nu {
+            let Some(ha) = &spectra[i * nu + a] else {
+                continue;
+            };
+            let ha = ha[k].conj() * we[i];
+            for b in 0..nu {
+                if let Some(hb) = &spectra[i * nu + b] {
+                    mk[a * nu + b] += ha * hb[k];
+                }
+            }
+        }
+    }
+    let mut trace = 0.0;
+    for a in 0..nu {
+        mk[a * nu + a] += wfdf[a];
+        trace += mk[a * nu + a].re;
+    }
+    let ridge = if trace > 0.0 {
+        RIDGE * trace / nu as f64
+    } else {
+        1.0
+    };
+    for a in 0..nu {
+        mk[a * nu + a] += ridge;
+    }
+    gain2
+}
+
+/// Inverse of a small nonsingular matrix (row-major), by Gauss–Jordan elimination with
+/// partial pivoting.
+pub(crate) fn invert(a: &mut [Complex64], k: usize) -> Vec<Complex64> {
     let mut inv = vec![Complex64::new(0.0, 0.0); k * k];
+    invert_into(a, &mut inv, k);
+    inv
+}
+
+/// [`invert`] into `inv` (`a` is overwritten): the adjugate over the determinant for
+/// `k <= 3` (unless the determinant is zero or not finite), else Gauss–Jordan.
+pub(crate) fn invert_into(a: &mut [Complex64], inv: &mut [Complex64], k: usize) {
+    if k <= 3 && small_inverse(a, inv, k) {
+        return;
+    }
+    inv.fill(Complex64::new(0.0, 0.0));
     for i in 0..k {
         inv[i * k + i] = Complex64::new(1.0, 0.0);
     }
     for p in 0..k {
-        let piv_row = (p..k)
-            .max_by(|&x, &y| a[x * k + p].norm().total_cmp(&a[y * k + p].norm()))
-            .unwrap_or(p);
+        let mut piv_row = p;
+        for r in p + 1..k {
+            if a[r * k + p].norm_sqr() > a[piv_row * k + p].norm_sqr() {
+                piv_row = r;
+            }
+        }
         if piv_row != p {
             for c in 0..k {
                 a.swap(p * k + c, piv_row * k + c);
@@ -71,19 +131,20 @@ fn invert(a: &mut [Complex64], k: usize) -> Vec<Complex64> {
             }
         }
         let piv = a[p * k + p];
-        let piv = if piv.norm() == 0.0 {
+        let piv = if piv.norm_sqr() == 0.0 {
             Complex64::new(f64::MIN_POSITIVE, 0.0)
         } else {
             piv
         };
+        let rp = piv.inv();
         for c in 0..k {
-            a[p * k + c] /= piv;
-            inv[p * k + c] /= piv;
+            a[p * k + c] *= rp;
+            inv[p * k + c] *= rp;
         }
         for r in 0..k {
             if r != p {
                 let f = a[r * k + p];
-                if f.norm() != 0.0 {
+                if f.norm_sqr() != 0.0 {
                     for c in 0..k {
                         let (ap, ip) = (a[p * k + c], inv[p * k + c]);
                         a[r * k + c] -= f * ap;
@@ -93,7 +154,52 @@ fn invert(a: &mut [Complex64], k: usize) -> Vec<Complex64> {
             }
         }
     }
-    inv
+}
+
+/// `inv = a⁻¹` by the adjugate for `k <= 3`; false (nothing written) when `det a` is zero or
+/// not finite.
+fn small_inverse(a: &[Complex64], inv: &mut [Complex64], k: usize) -> bool {
+    let ok = |d: Complex64| d.norm_sqr() > 0.0 && d.re.is_finite() && d.im.is_finite();
+    match k {
+        1 => {
+            if !ok(a[0]) {
+                return false;
+            }
+            inv[0] = a[0].inv();
+        }
+        2 => {
+            let det = a[0] * a[3] - a[1] * a[2];
+            if !ok(det) {
+                return false;
+            }
+            let r = det.inv();
+            inv[0] = a[3] * r;
+            inv[1] = -a[1] * r;
+            inv[2] = -a[2] * r;
+            inv[3] = a[0] * r;
+        }
+        3 => {
+            let c00 = a[4] * a[8] - a[5] * a[7];
+            let c01 = a[5] * a[6] - a[3] * a[8];
+            let c02 = a[3] * a[7] - a[4] * a[6];
+            let det = a[0] * c00 + a[1] * c01 + a[2] * c02;
+            if !ok(det) {
+                return false;
+            }
+            let r = det.inv();
+            inv[0] = c00 * r;
+            inv[1] = (a[2] * a[7] - a[1] * a[8]) * r;
+            inv[2] = (a[1] * a[5] - a[2] * a[4]) * r;
+            inv[3] = c01 * r;
+            inv[4] = (a[0] * a[8] - a[2] * a[6]) * r;
+            inv[5] = (a[2] * a[3] - a[0] * a[5]) * r;
+            inv[6] = c02 * r;
+            inv[7] = (a[1] * a[6] - a[0] * a[7]) * r;
+            inv[8] = (a[0] * a[4] - a[1] * a[3]) * r;
+        }
+        _ => return false,
+    }
+    true
 }
 
 /// The circulant preconditioner `z ≈ (JᵀWeJ + Wf + WΔf)⁻¹ r` (see the module docs).
@@ -146,49 +252,16 @@ impl CirculantPreconditioner {
         let scale = 1.0 / m as f64;
         let mut gain2 = 0.0f64;
         for k in 0..nf {
-            gain2 = gain2.max(
-                spectra
-                    .iter()
-                    .flatten()
-                    .map(|h| h[k].norm_sqr())
-                    .sum::<f64>(),
-            );
-            mk.fill(Complex64::new(0.0, 0.0));
-            for i in 0..ny {
-                for a in 0..nu {
-                    let Some(ha) = &spectra[i * nu + a] else {
-                        continue;
-                    };
-                    let ha = ha[k].conj() * we[i];
-                    for b in 0..nu {
-                        if let Some(hb) = &spectra[i * nu + b] {
-                            mk[a * nu + b] += ha * hb[k];
-                        }
-                    }
-                }
-            }
-            let mut trace = 0.0;
-            for a in 0..nu {
-                mk[a * nu + a] += wfdf[a];
-                trace += mk[a * nu + a].re;
-            }
-            let ridge = if trace > 0.0 {
-                RIDGE * trace / nu as f64
-            } else {
-                1.0
-            };
-            for a in 0..nu {
-                mk[a * nu + a] += ridge;
-            }
+            gain2 = gain2.max(symbol(&spectra, k, we, wfdf, ny, nu, &mut mk));
             inv.extend(invert(&mut mk, nu).into_iter().map(|v| v * scale));
         }
-        let mut planner = RealFftPlanner::<f64>::new();
+        let (r2c, c2r) = real_plans(m);
         CirculantPreconditioner {
             n,
             nu,
             m,
-            r2c: planner.plan_fft_forward(m),
-            c2r: planner.plan_fft_inverse(m),
+            r2c,
+            c2r,
             inv,
             gain_bound: gain2.sqrt(),
         }

@@ -5,11 +5,26 @@ use std::fmt;
 use std::sync::Arc;
 
 use num_complex::Complex64;
-use realfft::{ComplexToReal, RealToComplex};
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 
 /// FFT length from which one product spreads its channel transforms over threads
 /// (below it, thread start-up costs more than it saves).
 pub const PARALLEL_MIN_FFT_LEN: usize = 1 << 16;
+
+/// The forward and inverse real FFT plans of length `len`, from one planner per process
+/// (plans, with their twiddle factors, are made once per length and shared).
+pub fn real_plans(len: usize) -> (Arc<dyn RealToComplex<f64>>, Arc<dyn ComplexToReal<f64>>) {
+    static PLANNER: std::sync::OnceLock<std::sync::Mutex<RealFftPlanner<f64>>> =
+        std::sync::OnceLock::new();
+    let planner = PLANNER.get_or_init(|| std::sync::Mutex::new(RealFftPlanner::new()));
+    match planner.lock() {
+        Ok(mut p) => (p.plan_fft_forward(len), p.plan_fft_inverse(len)),
+        Err(_) => {
+            let mut p = RealFftPlanner::new();
+            (p.plan_fft_forward(len), p.plan_fft_inverse(len))
+        }
+    }
+}
 
 /// Smallest `m >= p` with `m = 2^a·3^b·5^c·7^d`, `a >= 1` (even lengths suit real FFTs).
 pub fn fast_len(p: usize) -> usize {

@@ -26,13 +26,12 @@
 use std::sync::Arc;
 
 use num_complex::Complex64;
-use realfft::RealFftPlanner;
 
 use crate::budget;
 use crate::error::{check_finite, check_overflow, CoreError, Result};
 use crate::fft::{
-    transform_len, with_workspace, FftEngine, FFT_SAFE_MAX, FFT_SAFE_MIN, PARALLEL_MIN_FFT_LEN,
-    WORKSPACE,
+    real_plans, transform_len, with_workspace, FftEngine, FFT_SAFE_MAX, FFT_SAFE_MIN,
+    PARALLEL_MIN_FFT_LEN, WORKSPACE,
 };
 use crate::parallel::{available_threads, par_map, run_spread};
 
@@ -240,9 +239,7 @@ impl BlockToeplitz {
         budget::check_bytes("the operator J", fft_bytes(need), || detail(need))?;
         let p = transform_len(need);
         budget::check_bytes("the operator J", fft_bytes(p), || detail(p))?;
-        let mut planner = RealFftPlanner::<f64>::new();
-        let r2c = planner.plan_fft_forward(p);
-        let c2r = planner.plan_fft_inverse(p);
+        let (r2c, c2r) = real_plans(p);
         // Coefficients far from 1 (subnormal, or near overflow) are transformed divided by
         // their largest magnitude and the products multiplied back, so that neither the
         // spectra (h/p) nor the products underflow or overflow where the result does not.
