@@ -278,8 +278,11 @@ class NormOptimalILC:
     method : {"auto", "dense", "cg"}
         ``"dense"``: K formed from the matrix-free products and factored once by Cholesky
         (cached: every trial solves the same K), refined against the matrix-free residual.
-        ``"cg"``: conjugate gradients with the matrix-free J, preconditioned by the
-        circulant (per-frequency nu×nu) approximation ``HᴴWeH + Wf + WΔf``; the first solve's
+        ``"cg"``: conjugate gradients with the matrix-free J, preconditioned by
+        ``T(V)T(V)ᵀ`` with ``V = L⁻¹`` the causal minimum-phase spectral factor of
+        ``Φ = HᴴWeH + Wf + WΔf = LᴴL`` (Wilson's iteration; the circulant inverse of Φ where
+        that fails), so that machines whose modes ring longer than the trial converge in tens
+        of iterations, not one per plant state; the first solve's
         outlying Ritz vectors are recycled by every later one (deflation, see
         :attr:`SolveInfo.deflation`). On a breakdown (K singular to working precision),
         stagnation, ``maxiter``, or once it has cost about as much as a dense solve, CG falls

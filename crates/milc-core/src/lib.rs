@@ -16,7 +16,7 @@
 //! | [`fft`], [`parallel`] | transform lengths, cached spectra, workspaces; the worker pool |
 //! | [`weights`] | We, Wf, WΔf |
 //! | [`basis_ilc`], [`factor`], [`gram`] | basis-function ILC (II.13–II.14), the factorisation of A (V.1), its Gram products |
-//! | [`norm_optimal`], [`normal`], [`circulant`], [`recycle`] | standard norm-optimal ILC (II.6), its dense K from the Markov parameters, its preconditioner, the Krylov subspace recycled across trials |
+//! | [`norm_optimal`], [`normal`], [`spectral`], [`circulant`], [`recycle`] | standard norm-optimal ILC (II.6), its dense K from the Markov parameters, its spectral-factor preconditioner (and the circulant one it falls back to), the Krylov subspace recycled across trials |
 //! | [`constrained`] | norm-optimal and basis updates under amplitude and rate limits (a QP, Clarabel) |
 //! | [`terms`] | expressions over a reference's signals; bases evaluated from them |
 //! | [`rowfilter`] | the stable inverse of a rational basis' denominator, per input row |
@@ -38,6 +38,7 @@ pub mod normal;
 pub mod parallel;
 pub mod recycle;
 pub mod rowfilter;
+pub mod spectral;
 pub mod terms;
 pub mod toeplitz;
 pub mod weights;

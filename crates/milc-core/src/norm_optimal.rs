@@ -28,8 +28,10 @@
 //!   products (a per-sample `We`), factored by Cholesky on every core once per object
 //!   (cached: every trial solves the same `K`); solves are refined against the matrix-free
 //!   residual until it reaches `tol` or stops improving;
-//! * **cg**: preconditioned conjugate gradients with the matrix-free `J` and the circulant
-//!   preconditioner of [`crate::circulant::CirculantPreconditioner`] (cached). The first
+//! * **cg**: preconditioned conjugate gradients with the matrix-free `J` and the causal
+//!   spectral-factor preconditioner `P = T_N(V)T_N(V)ᵀ`, `V = L⁻¹`, `Φ = LᴴL` of
+//!   [`crate::spectral::FactorPreconditioner`] (cached; the circulant preconditioner of
+//!   [`crate::circulant::CirculantPreconditioner`] where the factorisation fails). The first
 //!   solve keeps its Lanczos vectors; the outlying eigenvectors of the preconditioned
 //!   operator found there are recycled by every later solve ([`crate::recycle`]). CG stops
 //!   when the true residual (computed afresh, never the recursive one) reaches `tol`, and
@@ -58,6 +60,7 @@ use crate::parallel::{
     PARALLEL_FACTOR_MIN,
 };
 use crate::recycle::{Deflation, LanczosStore, MAX_BYTES as RECYCLE_MAX_BYTES, MAX_VECTORS};
+use crate::spectral::{FactorPreconditioner, Preconditioner};
 use crate::toeplitz::BlockToeplitz;
 use crate::weights::{Weight, Weights};
 
@@ -201,7 +204,7 @@ pub struct NormOptimalIlc {
     dense: OnceLock<Result<Arc<DenseFactor>>>,
     /// K itself, kept once asked for by [`Self::dense_k_shared`].
     k_shared: OnceLock<Result<Arc<Vec<f64>>>>,
-    precond: OnceLock<Arc<CirculantPreconditioner>>,
+    precond: OnceLock<Arc<Preconditioner>>,
     recycled: Mutex<Option<Arc<Deflation>>>,
 }
 
@@ -641,26 +644,29 @@ impl NormOptimalIlc {
         ))
     }
 
-    fn preconditioner(&self) -> Arc<CirculantPreconditioner> {
+    fn preconditioner(&self) -> Arc<Preconditioner> {
         Arc::clone(self.precond.get_or_init(|| {
             let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
-            Arc::new(CirculantPreconditioner::new(
-                &self.j,
-                &self.we.channel_means(ny, n),
-                &self.wfdf.channel_means(nu, n),
-            ))
+            let we = self.we.channel_means(ny, n);
+            let wfdf = self.wfdf.channel_means(nu, n);
+            if let Ok(Some(p)) = FactorPreconditioner::new(&self.j, &we, &wfdf) {
+                return Arc::new(Preconditioner::Factor(p));
+            }
+            Arc::new(Preconditioner::Circulant(CirculantPreconditioner::new(
+                &self.j, &we, &wfdf,
+            )))
         }))
     }
 
     /// CG iterations that cost about as much as building and factoring the dense `K̂`, at
     /// least [`STAGNATION_MIN`] (small problems, where the dense solve is cheap in absolute
     /// terms, stay with the solver asked for while it converges).
-    fn dense_budget(&self, m: usize) -> usize {
+    fn dense_budget(&self, pc: &Preconditioner) -> usize {
         let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
         let len = (nu * n) as f64;
-        let mf = m as f64;
-        // one iteration: J and Jᵀ (nu + ny forward, ny + nu inverse transforms), P (nu + nu)
-        let transforms = (2 * (nu + ny) + 2 * nu) as f64;
+        let mf = pc.len() as f64;
+        // one iteration: J and Jᵀ (nu + ny forward, ny + nu inverse transforms), and P's
+        let transforms = (2 * (nu + ny) + pc.transforms_per_channel() * nu) as f64;
         let iter_flops = transforms * 2.5 * mf * mf.log2().max(1.0) + 8.0 * len;
         let build = match self.we {
             // the recursion: about 2·ny + 1 flops per entry of the lower triangle
@@ -694,12 +700,11 @@ impl NormOptimalIlc {
         let pc = self.preconditioner();
         let defl = self.recycled.lock().ok().and_then(|g| g.clone());
         let budget = if fits {
-            self.dense_budget(pc.len()).min(self.maxiter)
+            self.dense_budget(&pc).min(self.maxiter)
         } else {
             self.maxiter
         };
-        let run = self.pcg(b, &pc, defl.as_deref(), budget, fits);
-        let (x, its, res, stop, store) = run;
+        let (x, its, res, stop, store) = self.pcg(b, &pc, defl.as_deref(), budget, fits);
         if stop == Stop::Converged {
             if defl.is_none() {
                 self.recycle(store, its);
@@ -772,7 +777,7 @@ impl NormOptimalIlc {
     fn pcg(
         &self,
         b: &[f64],
-        pc: &CirculantPreconditioner,
+        pc: &Preconditioner,
         defl: Option<&Deflation>,
         budget: usize,
         may_fall_back: bool,
