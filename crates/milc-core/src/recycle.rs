@@ -24,7 +24,7 @@ pub const MAX_VECTORS: usize = 64;
 /// Memory for the Lanczos vectors kept by a first solve, and for `W` and `KW` together.
 pub const MAX_BYTES: usize = 128 << 20;
 /// Fewest kept Lanczos vectors worth a Rayleigh–Ritz step.
-pub const MIN_LANCZOS: usize = 20;
+pub const MIN_LANCZOS: usize = 8;
 /// Largest number of Lanczos vectors kept (bounds the `s×s` eigenproblem).
 pub const MAX_LANCZOS: usize = 400;
 /// A Ritz pair is kept when its residual estimate is below this fraction of its value.
