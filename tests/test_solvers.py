@@ -9,6 +9,7 @@ import queue
 import numpy as np
 import pytest
 import scipy.linalg
+import scipy.signal
 import scipy.sparse.linalg
 
 import dense as ref
@@ -187,9 +188,8 @@ def lightly_damped(n, rng, modes=4):
 
 
 def test_later_solves_recycle_the_first_krylov_space_and_stay_exact():
-    # n = 800 with Wf = 1e-4·σ̄²: CG needs ~130 iterations, a tenth of what the dense
-    # solve costs on two cores (at n = 400 the parallel dense factor is the cheaper solve,
-    # and CG hands over to it)
+    # n = 800 with Wf = 1e-4·σ̄²: CG needs ~30 iterations, far below what the dense solve
+    # costs on two cores
     rng = np.random.default_rng(7)
     n = 800
     J = milc.BlockToeplitz(lightly_damped(n, rng), n)
@@ -216,6 +216,86 @@ def test_later_solves_recycle_the_first_krylov_space_and_stay_exact():
         its.append(info.iterations)
     assert nilc.recycled_dim > 0
     assert max(its[1:]) < 0.6 * its[0], its
+
+
+def ringing_modes(n, rng, ny=3, nu=3, modes=10, fs=10_000.0):
+    """ny×nu blocks of `modes` modes with 0.5–2 % damping over 20 Hz–3 kHz (zero-order-hold
+    discretised), 10 % coupling and a 1e-6 noise floor: the slowest ring for ~1.6 s, far
+    longer than the trial."""
+    impulse = np.zeros(n)
+    impulse[0] = 1.0
+    m = np.zeros((ny, nu, n))
+    for i in range(ny):
+        for j in range(nu):
+            fn = np.exp(rng.uniform(np.log(20.0), np.log(3000.0), modes))
+            zeta = rng.uniform(0.005, 0.02, modes)
+            amp = rng.uniform(0.2, 1.0, modes)
+            if i != j:
+                amp *= 0.1 * rng.choice([-1.0, 1.0], modes)
+            for a, f, z in zip(amp, fn, zeta, strict=True):
+                w = 2 * np.pi * f
+                num, den, _ = scipy.signal.cont2discrete(([w * w], [1.0, 2 * z * w, w * w]), 1 / fs)
+                m[i, j] += a * scipy.signal.lfilter(np.ravel(num), np.ravel(den), impulse)
+    return m + 1e-6 * np.abs(m).max() * rng.standard_normal(m.shape)
+
+
+def test_modes_that_outlast_the_trial_need_tens_of_iterations_not_one_per_state():
+    # 3×3 blocks of ten modes: 180 states. A circulant preconditioner needs about one CG
+    # iteration per state (170–200 on this family); the causal spectral factor of
+    # HᴴWeH + Wf, whose Toeplitz inverse has no start effect, leaves the trial's end effects
+    # (35–110 over draws of this family at N = 1000; this draw needs ~85).
+    rng = np.random.default_rng(3)
+    n = 1000
+    J = milc.BlockToeplitz(ringing_modes(n, rng), n)
+    wf = 1e-6 * sigma_max(J) ** 2
+    Jd = J.to_dense()
+    K_factor = scipy.linalg.cho_factor(Jd.T @ Jd + wf * np.eye(3 * n))
+    nilc = milc.NormOptimalILC(J, 1.0, wf, 0.0, method="cg", tol=1e-11)
+    its = []
+    for _ in range(2):
+        f, e = 1e-3 * rng.standard_normal((n, 3)), 1e-6 * rng.standard_normal((n, 3))
+        got = nilc.update(f, e)
+        assert nilc.info.method == "cg" and nilc.info.converged, nilc.info
+        delta = scipy.linalg.cho_solve(K_factor, Jd.T @ ref.lift(e) - wf * ref.lift(f))
+        assert rel(ref.lift(got) - ref.lift(f), delta) <= 1e-8
+        its.append(nilc.info.iterations)
+    assert its[0] <= 120 and its[1] <= 35, its
+
+
+@pytest.mark.parametrize(
+    ("ny", "nu", "start"), [(2, 3, 0), (3, 2, -2), (4, 4, -1), (1, 5, 0), (3, 1, 0)]
+)
+@pytest.mark.parametrize("kind", ["scalar", "channel", "sample"])
+def test_cg_with_ringing_modes_matches_the_dense_reference_for_any_shape(ny, nu, start, kind):
+    # every block size (the closed-form inverses up to 3×3, elimination above), non-causal
+    # operators, and weights that vary over channels or samples (the preconditioner sees
+    # their channel means). An over-actuated plant (nu > ny) with a small Wf leaves K close
+    # to Wf alone on the inputs J barely sees, and CG there may stall: then the solve must
+    # say so and hand over to the dense factor, never return an unconverged answer
+    rng = np.random.default_rng(12 + ny * 7 + nu)
+    n = 300
+    m = ringing_modes(n, rng, ny, nu, modes=3)
+    if start:
+        m = np.concatenate([0.3 * rng.standard_normal((ny, nu, -start)), m[:, :, :start]], axis=2)
+    J = milc.BlockToeplitz(m, n, start=start)
+    s2 = sigma_max(J) ** 2
+    if kind == "scalar":
+        We, Wf = 1.0, 1e-5 * s2
+    elif kind == "channel":
+        We, Wf = rng.uniform(0.5, 2.0, ny), 1e-5 * s2 * rng.uniform(0.5, 2.0, nu)
+    else:
+        We = rng.uniform(0.5, 2.0, (n, ny))
+        Wf = 1e-5 * s2 * rng.uniform(0.5, 2.0, (n, nu))
+    nilc = milc.NormOptimalILC(J, We, Wf, 0.0, method="cg", tol=1e-12)
+    f, e = rng.standard_normal((n, nu)), rng.standard_normal((n, ny))
+    got = nilc.update(f, e)
+    info = nilc.info
+    assert info.converged, info
+    if ny >= nu:
+        assert info.method == "cg" and info.fallback is None, info
+    else:
+        assert info.method == "cg" or "cg stopped at relative residual" in info.fallback, info
+    assert rel(got, reference(J, We, Wf, 0.0, f, e)) <= 1e-9
 
 
 def test_solve_info_fields_pickle_and_repr():
