@@ -10,7 +10,9 @@ Two families beside the easy one of ``bench_learning.py`` (damped loops):
 
 Wf = 1e-6·σ̄(J)², We = 1, tol = 1e-10 (N = 2000) and 1e-8 (N = 10⁵). Every trial solves the
 same K with a new right-hand side: the first update of a fresh object (preconditioner, and
-the Krylov space it recycles, built there) and the mean of the next ones are timed apart.
+the Krylov space it recycles, built there; the process's first use of these sizes too), the
+first updates of further fresh objects in the now warm process (their median) and the mean
+of the later updates are timed apart.
 NumPy: ``np.linalg.solve`` with K = JᵀJ + Wf prebuilt (LU, both cores), and forming K.
 
     python benches/bench_hard.py             # N = 2000 both families, N = 10⁵ lightly damped
@@ -90,6 +92,14 @@ def small(family, n: int = 2000, tol: float = 1e-10) -> dict:
         outs.append(nilc.update(f, e))
         times.append(time.perf_counter() - t)
         infos.append(nilc.info)
+    # a new task in a running process: fresh learners on the same J (the preconditioner and
+    # the recycled space built again; FFT plans and memory already warm)
+    fresh = []
+    for f, e in problems[1:]:
+        learner = milc.NormOptimalILC(J, We=1.0, Wf=wf, method="cg", tol=tol)
+        t = time.perf_counter()
+        learner.update(f, e)
+        fresh.append(time.perf_counter() - t)
     Jd = dense_J(m, n)
     t_K, K = best(lambda: Jd.T @ Jd + wf * np.eye(3 * n), 1)
     errs = []
@@ -103,6 +113,7 @@ def small(family, n: int = 2000, tol: float = 1e-10) -> dict:
         t_first=times[0],
         t_later=float(np.mean(times[1:])),
         t_later_max=max(times[1:]),
+        t_fresh=float(np.median(fresh)),
         first=infos[0],
         later=infos[-1],
         t_solve=t_solve,
@@ -136,6 +147,10 @@ def show_small(name: str, r: dict) -> None:
         f"iterations, residual {a.residual:.1e}{', ' + a.fallback if a.fallback else ''})"
     )
     print(
+        f"milc fresh learner     : {r['t_fresh'] * 1e3:9.1f} ms median of {TRIALS - 1} "
+        "(first update of a new object in a warm process)"
+    )
+    print(
         f"milc later updates     : {r['t_later'] * 1e3:9.1f} ms mean, "
         f"{r['t_later_max'] * 1e3:.1f} ms max  ({b.method}, {b.iterations} iterations, "
         f"deflation {b.deflation}, residual {b.residual:.1e})"
@@ -144,7 +159,8 @@ def show_small(name: str, r: dict) -> None:
     print(f"NumPy forming K = JᵀJ + Wf    : {r['t_K'] * 1e3:9.1f} ms")
     print(
         f"speed-up vs the solve: {r['t_solve'] / r['t_later']:.0f}× per later trial, "
-        f"{r['t_solve'] / r['t_first']:.1f}× first; vs forming K + solve, first: "
+        f"{r['t_solve'] / r['t_first']:.1f}× first, {r['t_solve'] / r['t_fresh']:.1f}× fresh "
+        f"learner; vs forming K + solve, first: "
         f"{(r['t_solve'] + r['t_K']) / r['t_first']:.1f}×; f rel. error {r['err']:.1e}"
     )
 
