@@ -216,7 +216,7 @@ def main() -> None:
     print("\n## standard norm-optimal ILC (II.6), N = 2000, Wf = 1e-6·σ̄(J)²")
     print(f"σ̄(J) = {r['smax']:.4g}")
     print(
-        f"milc PCG (circulant), tol 1e-10            : {r['t_cg'] * 1e3:9.2f} ms "
+        f"milc PCG (spectral factor), tol 1e-10      : {r['t_cg'] * 1e3:9.2f} ms "
         f"({r['iterations']} iterations, residual {r['residual']:.1e})"
     )
     print(f"NumPy dense solve, K = JᵀJ + Wf prebuilt    : {r['t_solve'] * 1e3:9.2f} ms")
