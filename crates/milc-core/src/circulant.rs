@@ -15,12 +15,10 @@
 //! invertible when `Wf + WΔf = 0` and `H(ω_k)` is singular.
 
 use std::fmt;
-use std::sync::Arc;
 
 use num_complex::Complex64;
-use realfft::{ComplexToReal, RealToComplex};
 
-use crate::fft::{real_plans, transform_len};
+use crate::fft::{transform_len, RealPlans};
 use crate::toeplitz::BlockToeplitz;
 
 const RIDGE: f64 = 1e-10;
@@ -28,9 +26,9 @@ const RIDGE: f64 = 1e-10;
 /// Spectra (`m/2 + 1` bins) of every block `(i, j)` of `J` wrapped onto length `m`, row-major
 /// over `(i, j)`; `None` for a zero block. Lags are taken modulo `m`.
 pub fn block_spectra(j: &BlockToeplitz, m: usize) -> Vec<Option<Vec<Complex64>>> {
-    let (r2c, _) = real_plans(m);
+    let plans = RealPlans::new(m);
     let mut buf = vec![0.0; m];
-    let mut scratch = r2c.make_scratch_vec();
+    let mut scratch = plans.scratch();
     let mut out = Vec::with_capacity(j.ny() * j.nu());
     for i in 0..j.ny() {
         for c in 0..j.nu() {
@@ -43,9 +41,8 @@ pub fn block_spectra(j: &BlockToeplitz, m: usize) -> Vec<Option<Vec<Complex64>>>
                 let pos = (lo + idx as i64).rem_euclid(m as i64) as usize;
                 buf[pos] += h;
             }
-            let mut spec = r2c.make_output_vec();
-            r2c.process_with_scratch(&mut buf, &mut spec, &mut scratch)
-                .expect("buffer lengths come from the plan");
+            let mut spec = vec![Complex64::new(0.0, 0.0); plans.bins()];
+            plans.forward(&mut buf, &mut spec, &mut scratch);
             out.push(Some(spec));
         }
     }
@@ -99,16 +96,9 @@ pub(crate) fn symbol(
     gain2
 }
 
-/// Inverse of a small nonsingular matrix (row-major), by Gauss–Jordan elimination with
-/// partial pivoting.
-pub(crate) fn invert(a: &mut [Complex64], k: usize) -> Vec<Complex64> {
-    let mut inv = vec![Complex64::new(0.0, 0.0); k * k];
-    invert_into(a, &mut inv, k);
-    inv
-}
-
-/// [`invert`] into `inv` (`a` is overwritten): the adjugate over the determinant for
-/// `k <= 3` (unless the determinant is zero or not finite), else Gauss–Jordan.
+/// `inv = a⁻¹` for a small nonsingular row-major `k×k` matrix (`a` is overwritten): the
+/// adjugate over the determinant for `k <= 3` (unless the determinant is zero or not
+/// finite), else Gauss–Jordan elimination with partial pivoting.
 pub(crate) fn invert_into(a: &mut [Complex64], inv: &mut [Complex64], k: usize) {
     if k <= 3 && small_inverse(a, inv, k) {
         return;
@@ -207,9 +197,8 @@ fn small_inverse(a: &[Complex64], inv: &mut [Complex64], k: usize) -> bool {
 pub struct CirculantPreconditioner {
     n: usize,
     nu: usize,
-    m: usize,
-    r2c: Arc<dyn RealToComplex<f64>>,
-    c2r: Arc<dyn ComplexToReal<f64>>,
+    /// The circle's plans (length `m`).
+    plans: RealPlans,
     /// `M(ω_k)⁻¹ / m`, row-major `nu×nu` per bin.
     inv: Vec<Complex64>,
     /// `max_k ‖H(ω_k)‖_F`, an upper bound of `‖J‖₂`.
@@ -221,7 +210,7 @@ impl fmt::Debug for CirculantPreconditioner {
         f.debug_struct("CirculantPreconditioner")
             .field("n", &self.n)
             .field("nu", &self.nu)
-            .field("m", &self.m)
+            .field("m", &self.plans.len)
             .finish()
     }
 }
@@ -249,19 +238,18 @@ impl CirculantPreconditioner {
         let spectra = block_spectra(j, m);
         let mut inv = Vec::with_capacity(nf * nu * nu);
         let mut mk = vec![Complex64::new(0.0, 0.0); nu * nu];
+        let mut ik = mk.clone();
         let scale = 1.0 / m as f64;
         let mut gain2 = 0.0f64;
         for k in 0..nf {
             gain2 = gain2.max(symbol(&spectra, k, we, wfdf, ny, nu, &mut mk));
-            inv.extend(invert(&mut mk, nu).into_iter().map(|v| v * scale));
+            invert_into(&mut mk, &mut ik, nu);
+            inv.extend(ik.iter().map(|v| v * scale));
         }
-        let (r2c, c2r) = real_plans(m);
         CirculantPreconditioner {
             n,
             nu,
-            m,
-            r2c,
-            c2r,
+            plans: RealPlans::new(m),
             inv,
             gain_bound: gain2.sqrt(),
         }
@@ -275,7 +263,7 @@ impl CirculantPreconditioner {
 
     /// The circle length `m`.
     pub fn len(&self) -> usize {
-        self.m
+        self.plans.len
     }
 
     /// Always false.
@@ -285,34 +273,23 @@ impl CirculantPreconditioner {
 
     /// `z = P r` for lifted `r`, `z` of length `nu·n`.
     pub fn apply(&self, r: &[f64], z: &mut [f64]) {
-        let (n, nu, m) = (self.n, self.nu, self.m);
-        let nf = m / 2 + 1;
-        let mut buf = vec![0.0; m];
-        let mut sf = self.r2c.make_scratch_vec();
-        let mut si = self.c2r.make_scratch_vec();
-        let mut spec: Vec<Vec<Complex64>> = Vec::with_capacity(nu);
-        for c in 0..nu {
+        let (n, nu) = (self.n, self.nu);
+        let nf = self.plans.bins();
+        let mut buf = vec![0.0; self.plans.len];
+        let mut scratch = self.plans.scratch();
+        let mut spec = vec![Complex64::new(0.0, 0.0); nu * nf];
+        for (c, s) in spec.chunks_mut(nf).enumerate() {
             buf[..n].copy_from_slice(&r[c * n..(c + 1) * n]);
             buf[n..].fill(0.0);
-            let mut s = self.r2c.make_output_vec();
-            self.r2c
-                .process_with_scratch(&mut buf, &mut s, &mut sf)
-                .expect("buffer lengths come from the plan");
-            spec.push(s);
+            self.plans.forward(&mut buf, s, &mut scratch);
         }
         let mut out = vec![Complex64::new(0.0, 0.0); nf];
         for a in 0..nu {
-            for k in 0..nf {
+            for (k, o) in out.iter_mut().enumerate() {
                 let row = &self.inv[(k * nu + a) * nu..(k * nu + a + 1) * nu];
-                out[k] = row.iter().zip(&spec).map(|(w, s)| w * s[k]).sum();
+                *o = row.iter().zip(spec.chunks(nf)).map(|(w, s)| w * s[k]).sum();
             }
-            out[0].im = 0.0;
-            if m % 2 == 0 {
-                out[nf - 1].im = 0.0;
-            }
-            self.c2r
-                .process_with_scratch(&mut out, &mut buf, &mut si)
-                .expect("buffer lengths come from the plan");
+            self.plans.inverse(&mut out, &mut buf, &mut scratch);
             z[a * n..(a + 1) * n].copy_from_slice(&buf[..n]);
         }
     }

@@ -26,6 +26,59 @@ pub fn real_plans(len: usize) -> (Arc<dyn RealToComplex<f64>>, Arc<dyn ComplexTo
     }
 }
 
+/// The real FFT plans of one length, with the calls every preconditioner makes.
+#[derive(Clone)]
+pub(crate) struct RealPlans {
+    pub(crate) len: usize,
+    r2c: Arc<dyn RealToComplex<f64>>,
+    c2r: Arc<dyn ComplexToReal<f64>>,
+}
+
+impl RealPlans {
+    pub(crate) fn new(len: usize) -> Self {
+        let (r2c, c2r) = real_plans(len);
+        RealPlans { len, r2c, c2r }
+    }
+
+    /// Bins of a spectrum: `len/2 + 1`.
+    pub(crate) fn bins(&self) -> usize {
+        self.len / 2 + 1
+    }
+
+    /// One scratch buffer long enough for both directions.
+    pub(crate) fn scratch(&self) -> Vec<Complex64> {
+        let (f, i) = (self.r2c.get_scratch_len(), self.c2r.get_scratch_len());
+        vec![Complex64::new(0.0, 0.0); f.max(i)]
+    }
+
+    /// Forward transform of `x` (overwritten) into `out`.
+    pub(crate) fn forward(&self, x: &mut [f64], out: &mut [Complex64], scratch: &mut [Complex64]) {
+        let need = self.r2c.get_scratch_len();
+        self.r2c
+            .process_with_scratch(x, out, &mut scratch[..need])
+            .expect("buffer lengths come from the plan");
+    }
+
+    /// Unnormalised inverse of `spec` (overwritten) into `out`; the imaginary parts a real
+    /// sequence cannot have (at bin 0 and, for even lengths, the last) are dropped.
+    pub(crate) fn inverse(
+        &self,
+        spec: &mut [Complex64],
+        out: &mut [f64],
+        scratch: &mut [Complex64],
+    ) {
+        spec[0].im = 0.0;
+        if self.len % 2 == 0 {
+            let last = spec.len() - 1;
+            spec[last].im = 0.0;
+        }
+        let need = self.c2r.get_scratch_len();
+        self.c2r
+            .process_with_scratch(spec, out, &mut scratch[..need])
+            .expect("buffer lengths come from the plan");
+    }
+}
+
 /// Smallest `m >= p` with `m = 2^a·3^b·5^c·7^d`, `a >= 1` (even lengths suit real FFTs).
 pub fn fast_len(p: usize) -> usize {
     let p = p.max(2);

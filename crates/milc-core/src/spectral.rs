@@ -44,15 +44,13 @@
 //! Wilson iterations), about what the iterations it saves are worth on a first solve.
 
 use std::fmt;
-use std::sync::Arc;
 
 use num_complex::Complex64;
-use realfft::{ComplexToReal, RealToComplex};
 
 use crate::budget;
-use crate::circulant::{block_spectra, invert, invert_into, symbol, CirculantPreconditioner};
+use crate::circulant::{block_spectra, invert_into, symbol, CirculantPreconditioner};
 use crate::error::Result;
-use crate::fft::{real_plans, transform_len};
+use crate::fft::{transform_len, RealPlans};
 use crate::parallel::{available_threads, run_spread};
 use crate::toeplitz::BlockToeplitz;
 
@@ -64,32 +62,11 @@ pub const WILSON_MAX_ITERATIONS: usize = 12;
 
 const ZERO: Complex64 = Complex64::new(0.0, 0.0);
 
-/// `c = a·b` (or `aᴴ·b` with `ADJ`) for row-major `K×K` matrices.
+/// `c = a·b` (or `aᴴ·b` with `adj`) for row-major `k×k` matrices; inlined, so that the
+/// calls below with a constant `k` unroll.
 #[inline(always)]
-fn mul_fixed<const K: usize, const ADJ: bool>(
-    a: &[Complex64],
-    b: &[Complex64],
-    c: &mut [Complex64],
-) {
-    let (a, b, c) = (&a[..K * K], &b[..K * K], &mut c[..K * K]);
-    for r in 0..K {
-        for col in 0..K {
-            let mut acc = ZERO;
-            for q in 0..K {
-                let x = if ADJ {
-                    a[q * K + r].conj()
-                } else {
-                    a[r * K + q]
-                };
-                acc += x * b[q * K + col];
-            }
-            c[r * K + col] = acc;
-        }
-    }
-}
-
-/// `c = a·b` (or `aᴴ·b` with `adj`) for row-major `k×k` matrices.
-fn mul_any(a: &[Complex64], b: &[Complex64], c: &mut [Complex64], k: usize, adj: bool) {
+fn mul(a: &[Complex64], b: &[Complex64], c: &mut [Complex64], k: usize, adj: bool) {
+    let (a, b, c) = (&a[..k * k], &b[..k * k], &mut c[..k * k]);
     for r in 0..k {
         for col in 0..k {
             let mut acc = ZERO;
@@ -106,65 +83,14 @@ fn mul_any(a: &[Complex64], b: &[Complex64], c: &mut [Complex64], k: usize, adj:
     }
 }
 
-/// `c = a·b` for row-major `k×k` matrices.
-fn matmul(a: &[Complex64], b: &[Complex64], c: &mut [Complex64], k: usize) {
+/// `c = a·b` (or `aᴴ·b` with `adj`), with the block sizes of motion stages unrolled.
+fn matmul(a: &[Complex64], b: &[Complex64], c: &mut [Complex64], k: usize, adj: bool) {
     match k {
-        1 => mul_fixed::<1, false>(a, b, c),
-        2 => mul_fixed::<2, false>(a, b, c),
-        3 => mul_fixed::<3, false>(a, b, c),
-        4 => mul_fixed::<4, false>(a, b, c),
-        _ => mul_any(a, b, c, k, false),
-    }
-}
-
-/// `c = aᴴ·b` for row-major `k×k` matrices.
-fn matmul_h(a: &[Complex64], b: &[Complex64], c: &mut [Complex64], k: usize) {
-    match k {
-        1 => mul_fixed::<1, true>(a, b, c),
-        2 => mul_fixed::<2, true>(a, b, c),
-        3 => mul_fixed::<3, true>(a, b, c),
-        4 => mul_fixed::<4, true>(a, b, c),
-        _ => mul_any(a, b, c, k, true),
-    }
-}
-
-/// Planned real FFTs of one length.
-#[derive(Clone)]
-struct Plans {
-    len: usize,
-    r2c: Arc<dyn RealToComplex<f64>>,
-    c2r: Arc<dyn ComplexToReal<f64>>,
-}
-
-impl Plans {
-    fn new(len: usize) -> Self {
-        let (r2c, c2r) = real_plans(len);
-        Plans { len, r2c, c2r }
-    }
-
-    fn scratch(&self) -> Vec<Complex64> {
-        let (f, i) = (self.r2c.get_scratch_len(), self.c2r.get_scratch_len());
-        vec![ZERO; f.max(i)]
-    }
-
-    fn forward(&self, x: &mut [f64], out: &mut [Complex64], scratch: &mut [Complex64]) {
-        let need = self.r2c.get_scratch_len();
-        self.r2c
-            .process_with_scratch(x, out, &mut scratch[..need])
-            .expect("buffer lengths come from the plan");
-    }
-
-    /// Unnormalised inverse; the imaginary parts a real sequence cannot have are dropped.
-    fn inverse(&self, spec: &mut [Complex64], out: &mut [f64], scratch: &mut [Complex64]) {
-        spec[0].im = 0.0;
-        if self.len % 2 == 0 {
-            let last = spec.len() - 1;
-            spec[last].im = 0.0;
-        }
-        let need = self.c2r.get_scratch_len();
-        self.c2r
-            .process_with_scratch(spec, out, &mut scratch[..need])
-            .expect("buffer lengths come from the plan");
+        1 => mul(a, b, c, 1, adj),
+        2 => mul(a, b, c, 2, adj),
+        3 => mul(a, b, c, 3, adj),
+        4 => mul(a, b, c, 4, adj),
+        _ => mul(a, b, c, k, adj),
     }
 }
 
@@ -178,7 +104,7 @@ pub fn wilson_factor(phi: &[Complex64], nu: usize, mg: usize) -> Option<(Vec<Com
     let nf = mg / 2 + 1;
     let q = nu * nu;
     debug_assert_eq!(phi.len(), nf * q);
-    let plans = Plans::new(mg);
+    let plans = RealPlans::new(mg);
     let threads = if nf * q >= 4 * BINS_PER_TASK {
         available_threads()
     } else {
@@ -226,8 +152,8 @@ pub fn wilson_factor(phi: &[Complex64], nu: usize, mg: usize) -> Option<(Vec<Com
             for ((lk, gk), pk) in lc.chunks(q).zip(gc.chunks_mut(q)).zip(pc.chunks(q)) {
                 a.copy_from_slice(lk);
                 invert_into(&mut a, &mut xi, nu);
-                matmul(pk, &xi, &mut t, nu);
-                matmul_h(&xi, &t, gk, nu);
+                matmul(pk, &xi, &mut t, nu, false);
+                matmul(&xi, &t, gk, nu, true);
                 for d in 0..nu {
                     gk[d * nu + d] += 1.0;
                 }
@@ -258,7 +184,7 @@ pub fn wilson_factor(phi: &[Complex64], nu: usize, mg: usize) -> Option<(Vec<Com
                 for (e, v) in gk.iter_mut().enumerate() {
                     *v = gp_ref[e * nf + k];
                 }
-                matmul(&gk, lk, &mut t, nu);
+                matmul(&gk, lk, &mut t, nu, false);
                 for (old, new) in lk.iter_mut().zip(&t) {
                     step = step.max((new - *old).norm_sqr());
                     size = size.max(new.norm_sqr());
@@ -291,13 +217,10 @@ pub fn wilson_factor(phi: &[Complex64], nu: usize, mg: usize) -> Option<(Vec<Com
 pub struct FactorPreconditioner {
     n: usize,
     nu: usize,
-    p: usize,
-    r2c: Arc<dyn RealToComplex<f64>>,
-    c2r: Arc<dyn ComplexToReal<f64>>,
+    /// The product circle's plans.
+    plans: RealPlans,
     /// `V̂(ω_k) / p` on the product circle, entry-major: `v[(a·nu + b)·nf + k]`.
     v: Vec<Complex64>,
-    /// `V̂(ω_k)ᴴ / p`, the same layout.
-    vh: Vec<Complex64>,
     gain_bound: f64,
     iterations: usize,
 }
@@ -307,7 +230,7 @@ impl fmt::Debug for FactorPreconditioner {
         f.debug_struct("FactorPreconditioner")
             .field("n", &self.n)
             .field("nu", &self.nu)
-            .field("p", &self.p)
+            .field("p", &self.plans.len)
             .field("iterations", &self.iterations)
             .finish()
     }
@@ -363,14 +286,16 @@ impl FactorPreconditioner {
         };
         drop(phi);
         // V = L⁻¹ on the grid, its first lags, their spectra on the product circle
+        let mut lk = vec![ZERO; q];
         for k in 0..nfg {
-            let inv = invert(&mut l[k * q..(k + 1) * q], nu);
-            l[k * q..(k + 1) * q].copy_from_slice(&inv);
+            let vk = &mut l[k * q..(k + 1) * q];
+            lk.copy_from_slice(vk);
+            invert_into(&mut lk, vk, nu);
         }
         let lags = n.min(mg / 2);
         let p = transform_len(n + lags - 1);
-        let grid = Plans::new(mg);
-        let prod = Plans::new(p);
+        let grid = RealPlans::new(mg);
+        let prod = RealPlans::new(p);
         let (mut gs, mut ps) = (grid.scratch(), prod.scratch());
         let nf = p / 2 + 1;
         let (mut entry, mut seq) = (vec![ZERO; nfg], vec![0.0; mg]);
@@ -390,26 +315,14 @@ impl FactorPreconditioner {
             prod.forward(&mut buf, &mut out, &mut ps);
             v[e * nf..(e + 1) * nf].copy_from_slice(&out);
         }
-        let mut vh = vec![ZERO; nf * q];
-        for a in 0..nu {
-            for b in 0..nu {
-                let (dst, src) = (a * nu + b, b * nu + a);
-                for k in 0..nf {
-                    vh[dst * nf + k] = v[src * nf + k].conj();
-                }
-            }
-        }
         if v.iter().any(|c| !(c.re.is_finite() && c.im.is_finite())) {
             return Ok(None);
         }
         Ok(Some(FactorPreconditioner {
             n,
             nu,
-            p,
-            r2c: prod.r2c,
-            c2r: prod.c2r,
+            plans: prod,
             v,
-            vh,
             gain_bound: gain2.sqrt(),
             iterations,
         }))
@@ -422,7 +335,7 @@ impl FactorPreconditioner {
 
     /// The product circle's length.
     pub fn len(&self) -> usize {
-        self.p
+        self.plans.len
     }
 
     /// Always false.
@@ -437,44 +350,43 @@ impl FactorPreconditioner {
 
     /// `z = P r` for lifted `r`, `z` of length `nu·n`.
     pub fn apply(&self, r: &[f64], z: &mut [f64]) {
-        let (n, nu, p) = (self.n, self.nu, self.p);
-        let nf = p / 2 + 1;
-        let mut buf = vec![0.0; p];
-        let mut sf = self.r2c.make_scratch_vec();
-        let mut si = self.c2r.make_scratch_vec();
+        let (n, nu) = (self.n, self.nu);
+        let nf = self.plans.bins();
+        let mut buf = vec![0.0; self.plans.len];
+        let mut scratch = self.plans.scratch();
         let mut spec = vec![ZERO; nu * nf];
         let mut out = vec![ZERO; nf];
         let mut y = vec![0.0; nu * n];
-        // one pass: y = Eᵀ C(w) E x, channel by channel, for w = V̂ᴴ then V̂
-        let mut pass = |x: &[f64], y: &mut [f64], w: &[Complex64]| {
+        // one pass: y = Eᵀ C(W) E x channel by channel, W = V̂ᴴ (`adjoint`) or V̂
+        let mut pass = |x: &[f64], y: &mut [f64], adjoint: bool| {
             for c in 0..nu {
                 buf[..n].copy_from_slice(&x[c * n..(c + 1) * n]);
                 buf[n..].fill(0.0);
-                self.r2c
-                    .process_with_scratch(&mut buf, &mut spec[c * nf..(c + 1) * nf], &mut sf)
-                    .expect("buffer lengths come from the plan");
+                self.plans
+                    .forward(&mut buf, &mut spec[c * nf..(c + 1) * nf], &mut scratch);
             }
             for a in 0..nu {
                 out.fill(ZERO);
                 for b in 0..nu {
-                    let wab = &w[(a * nu + b) * nf..(a * nu + b + 1) * nf];
                     let sb = &spec[b * nf..(b + 1) * nf];
-                    for ((o, wk), sk) in out.iter_mut().zip(wab).zip(sb) {
-                        *o += wk * sk;
+                    let e = if adjoint { b * nu + a } else { a * nu + b };
+                    let w = &self.v[e * nf..(e + 1) * nf];
+                    if adjoint {
+                        for ((o, wk), sk) in out.iter_mut().zip(w).zip(sb) {
+                            *o += wk.conj() * sk;
+                        }
+                    } else {
+                        for ((o, wk), sk) in out.iter_mut().zip(w).zip(sb) {
+                            *o += wk * sk;
+                        }
                     }
                 }
-                out[0].im = 0.0;
-                if p % 2 == 0 {
-                    out[nf - 1].im = 0.0;
-                }
-                self.c2r
-                    .process_with_scratch(&mut out, &mut buf, &mut si)
-                    .expect("buffer lengths come from the plan");
+                self.plans.inverse(&mut out, &mut buf, &mut scratch);
                 y[a * n..(a + 1) * n].copy_from_slice(&buf[..n]);
             }
         };
-        pass(r, &mut y, &self.vh);
-        pass(&y, z, &self.v);
+        pass(r, &mut y, true);
+        pass(&y, z, false);
     }
 }
 
@@ -588,7 +500,13 @@ mod tests {
         let mut big = 0.0f64;
         let mut lhl = vec![ZERO; 4];
         for k in 0..nf {
-            matmul_h(&l[k * 4..(k + 1) * 4], &l[k * 4..(k + 1) * 4], &mut lhl, 2);
+            matmul(
+                &l[k * 4..(k + 1) * 4],
+                &l[k * 4..(k + 1) * 4],
+                &mut lhl,
+                2,
+                true,
+            );
             for e in 0..4 {
                 err = err.max((lhl[e] - phi[k * 4 + e]).norm());
                 big = big.max(phi[k * 4 + e].norm());
