@@ -8,6 +8,7 @@ learning laws are :class:`BasisILC` (II.7–II.14) and :class:`NormOptimalILC` (
 
 Submodules: :mod:`milc.reference` (setpoints), :mod:`milc.ident` (FRF identification),
 :mod:`milc.plants` (the plant protocol, a closed loop from one's own models),
+:mod:`milc.families` (generated stages with modes, notches, delays, friction, mixed units),
 :mod:`milc.wirebonder` (the virtual machine and the paper's bases), :mod:`milc.experiments`
 (the paper reproduced; imported on first use).
 """
@@ -17,7 +18,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from . import ident, io, plants, reference, wirebonder
+from . import families, ident, io, plants, reference, wirebonder
 from ._basis import Basis
 from ._builder import BasisBuilder, BasisSpec
 from ._campaign import Campaign, CampaignFileError, Decision, GuardError, Guards
@@ -91,6 +92,7 @@ __all__ = [
     "RobustConvergence",
     "robust_convergence",
     "experiments",
+    "families",
     "ident",
     "io",
     "lift",
