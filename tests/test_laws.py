@@ -22,17 +22,29 @@ def rng():
 # -- Filter, FilterILC ------------------------------------------------------------------------
 
 
-def test_zero_phase_lowpass_is_filtfilt_and_its_squared_magnitude():
+def forward_backward(b, a, x):
+    """The causal filter from rest, then the time-reversed one from rest (lifted TᵀT)."""
+    return sig.lfilter(b, a, sig.lfilter(b, a, x, axis=0)[::-1], axis=0)[::-1]
+
+
+def test_zero_phase_lowpass_is_forward_backward_from_rest_and_its_squared_magnitude():
     Q = milc.design_lowpass(80.0, FS, order=3)
     b, a = sig.butter(3, 80.0, fs=FS)
     x = rng().standard_normal((300, 2))
-    np.testing.assert_allclose(Q.apply(x), sig.filtfilt(b, a, x, axis=0), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(Q.apply(x), forward_backward(b, a, x), rtol=0, atol=1e-13)
+    # filtfilt in the trial's interior (its padding only changes the ends)
+    inner = slice(100, 200)
+    np.testing.assert_allclose(Q.apply(x)[inner], sig.filtfilt(b, a, x, axis=0)[inner], atol=1e-12)
     freqs = np.linspace(0, FS / 2, 50)
     _, h = sig.freqz(b, a, freqs, fs=FS)
     np.testing.assert_allclose(Q.frequency_response(freqs, FS)[0], np.abs(h) ** 2, atol=1e-14)
     assert abs(Q.frequency_response([80.0], FS)[0, 0] - 0.5) < 1e-12  # -6 dB at the cutoff
     causal = milc.design_lowpass(80.0, FS, order=3, zero_phase=False)
     np.testing.assert_allclose(causal.apply(x), sig.lfilter(b, a, x, axis=0), atol=1e-14)
+    # a high order at a low cutoff: second-order sections, where (b, a) would be unstable
+    Q8 = milc.design_lowpass(1.0, FS, order=8, zero_phase=False)
+    sos = sig.butter(8, 1.0, fs=FS, output="sos")
+    np.testing.assert_allclose(Q8.apply(x), sig.sosfilt(sos, x, axis=0), atol=1e-12)
 
 
 def test_filter_with_lead_is_the_truncated_noncausal_toeplitz():
@@ -63,7 +75,7 @@ def test_filter_ilc_update_matches_scipy_and_the_dense_formula():
     for ch, (kp, kd) in enumerate([(0.5, 1e-3), (0.8, 2e-3)]):
         # lead 1: e(t + 1), with e = 0 after the end
         le = sig.lfilter([kp + kd * FS, -kd * FS], [1.0], np.r_[e[:, ch], 0.0])[1:]
-        expect[:, ch] = sig.filtfilt(bq, aq, f[:, ch] + le)
+        expect[:, ch] = forward_backward(bq, aq, f[:, ch] + le)
     np.testing.assert_allclose(out, expect, atol=1e-13)
     # a MIMO BlockToeplitz L (nu = 2 outputs, ny = 3 inputs) and Q = I: f + L e, dense
     m = r.standard_normal((2, 3, 7))
@@ -82,8 +94,6 @@ def test_filter_ilc_bad_inputs():
         ilc.update(np.zeros((50, 1)), np.zeros((49, 1)))
     with pytest.raises(ValueError, match="^f"):
         ilc.update(np.full((50, 1), np.nan), np.zeros((50, 1)))
-    with pytest.raises(ValueError, match="^f: a zero-phase filter needs more than"):
-        ilc.update(np.zeros((5, 1)), np.zeros((5, 1)))
     with pytest.raises(TypeError, match="^Q"):
         milc.FilterILC("lowpass", 0.5)  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="^L"):

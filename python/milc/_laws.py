@@ -10,6 +10,7 @@ conditions, exactly like a :class:`milc.BlockToeplitz` with ``start < 0``.
 from __future__ import annotations
 
 import numbers
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -38,6 +39,10 @@ def _error_weight(We: Any, n: int, ny: int) -> NDArray[np.float64]:
     return _milc.weight_samples("We", as_float_array("We", We), n, ny)
 
 
+#: The largest lead a Filter accepts: the core's index range (lags and sample counts fit i64).
+_MAX_LEAD = 2**62
+
+
 def _coefficients(name: str, c: Any) -> NDArray[np.float64]:
     """Filter coefficients (k,) shared by every channel or (channels, k), read-only."""
     a = np.array(as_float_array(name, c), dtype=np.float64, ndmin=1, copy=True)
@@ -54,35 +59,86 @@ def _channels_of(a: NDArray[np.float64]) -> int | None:
     return None if a.ndim == 1 else int(a.shape[0])
 
 
+def _row(c: NDArray[np.float64], ch: int) -> NDArray[np.float64]:
+    return c if c.ndim == 1 else c[ch]
+
+
+def _check_section(name: str, b: NDArray[np.float64], a: NDArray[np.float64]) -> None:
+    """One cascade section b/a: matching rows, a realisable and stable denominator (poles
+    named)."""
+    cb, ca = _channels_of(b), _channels_of(a)
+    if cb is not None and ca is not None and cb != ca:
+        raise ValueError(f"{name}: expected {cb} rows of a to match b, got {ca}")
+    if np.any(a[..., 0] == 0):
+        raise ValueError(f"{name}: expected a[..., 0] != 0 (the filter must be realisable)")
+    for ch in range(1 if a.ndim == 1 else a.shape[0]):
+        p = np.roots(_row(a, ch))
+        out = p[np.abs(p) >= 1]
+        if out.size:
+            where = "" if a.ndim == 1 else f"row {ch}: "
+            shown = out.real if np.all(out.imag == 0) else out
+            poles = ", ".join(f"{z:.6g}" for z in shown)
+            raise ValueError(
+                f"{name}: {where}the filter is unstable: pole(s) {poles} on or outside the "
+                "unit circle (|p| >= 1); an ILC filter must be stable, |p| < 1"
+            )
+
+
+def _non_finite(what: str, out: NDArray[np.float64], cause: str) -> None:
+    """ValueError when the result ``out`` (n, c) of an update has an overflow, naming where it
+    is and its cause (never a non-finite result without an error)."""
+    bad = ~np.isfinite(out)
+    if np.any(bad):
+        t, c = (int(i[0]) for i in np.nonzero(bad))
+        raise ValueError(
+            f"{what} is not finite at channel {c}, sample {t} (value {out[t, c]}): {cause} "
+            "overflows the float range"
+        )
+
+
 class Filter:
-    """A discrete LTI filter ``b(z⁻¹)/a(z⁻¹)`` applied to each channel of a signal (n, c).
+    """A stable discrete LTI filter ``b(z⁻¹)/a(z⁻¹)`` applied to each channel of a signal
+    (n, c), over the trial with zero initial and final conditions (IV.1).
 
     Parameters
     ----------
     b, a : array (k,) or (channels, k)
         Numerator and denominator coefficients in powers of z⁻¹ (SciPy's ``lfilter``
         convention): one filter for every channel, or one row per channel. ``a[..., 0]``
-        must not be 0.
+        must not be 0 and every pole (root of a) must lie inside the unit circle.
     lead : int
         A lead of ``lead`` >= 0 samples: the filter is ``z^lead · b/a``, a non-causal filter
         (``y[t] = (b/a · x)[t + lead]`` with x = 0 after the trial's end, as in (IV.1)).
+        It must be shorter than the trial it is applied to.
     zero_phase : bool
-        Apply the filter forward and backward (:func:`scipy.signal.filtfilt`, its default
-        odd padding): zero phase, magnitude ``|b/a|²``. Needs more samples than the padding
-        (3·max(len(a), len(b))) and no lead.
+        Apply the filter forward over the trial, from rest (zero initial conditions), then
+        backward from the trial's end, again from rest (zero final conditions): zero phase,
+        magnitude ``|b/a|²``. No lead.
 
     Raises
     ------
     ValueError
-        Bad shapes, non-finite coefficients, ``a[..., 0] == 0``, a negative lead, or a lead
-        with ``zero_phase``.
+        Bad shapes, non-finite coefficients, ``a[..., 0] == 0``, a pole on or outside the
+        unit circle (named), a negative lead or one beyond 2**62, or a lead with
+        ``zero_phase``.
     TypeError
         Non-numeric coefficients or a non-integer lead.
 
     Notes
     -----
+    Over a trial of n samples the causal filter is T, the n×n lower-triangular Toeplitz
+    matrix of its impulse response, and ``‖T‖₂ <= max_ω |b/a(e^{jω})|`` (a finite section of
+    the convolution). The zero-phase filter is ``Q = TᵀT``: symmetric, positive
+    semidefinite, ``‖Q‖₂ = ‖T‖₂² <= max_ω |b/a|²``, so a filter with ``|b/a| <= 1`` never
+    amplifies a signal, however often it is applied. In the trial's interior Q is
+    :func:`scipy.signal.filtfilt`; near the ends it is not: filtfilt's odd padding and
+    steady-state initial conditions keep end values (and amplify: a lifted 2-norm of 1.43 for
+    a 60 Hz second-order low-pass at 1 kHz over 200 samples), this one lets them decay to
+    zero over the filter's settling time.
+
     The frequency response (:meth:`frequency_response`) is ``e^{jω·lead} b(e^{-jω})/a(e^{-jω})``
-    with ω = 2πf/fs, and ``|b(e^{-jω})/a(e^{-jω})|²`` (real, >= 0) for ``zero_phase``.
+    with ω = 2πf/fs, and ``|b(e^{-jω})/a(e^{-jω})|²`` (real, >= 0) for ``zero_phase``: that of
+    the trial's interior.
 
     Examples
     --------
@@ -92,33 +148,100 @@ class Filter:
     array([0.5, 1.5, 2.5, 1.5])
     """
 
-    __slots__ = ("_b", "_a", "_lead", "_zero_phase")
+    __slots__ = ("_sections", "_lead", "_zero_phase")
 
     def __init__(
         self, b: ArrayLike, a: ArrayLike = 1.0, *, lead: int = 0, zero_phase: bool = False
     ) -> None:
-        bb, aa = _coefficients("b", b), _coefficients("a", a)
-        cb, ca = _channels_of(bb), _channels_of(aa)
-        if cb is not None and ca is not None and cb != ca:
-            raise ValueError(f"a: expected {cb} rows to match b, got {ca}")
-        if np.any(aa[..., 0] == 0):
-            raise ValueError("a: expected a[..., 0] != 0 (the filter must be realisable)")
+        self._setup(((_coefficients("b", b), _coefficients("a", a)),), "a", lead, zero_phase)
+
+    @classmethod
+    def from_sos(cls, sos: ArrayLike, *, lead: int = 0, zero_phase: bool = False) -> Filter:
+        """A filter from second-order sections (SciPy's ``output="sos"``): the accurate form
+        of high orders and low cut-offs.
+
+        Parameters
+        ----------
+        sos : array (sections, 6) or (channels, sections, 6)
+            Rows ``[b0, b1, b2, a0, a1, a2]`` of a cascade, one cascade for every channel or
+            one per channel.
+        lead, zero_phase
+            As for :class:`Filter`.
+
+        Returns
+        -------
+        Filter
+
+        Raises
+        ------
+        ValueError, TypeError
+            As for :class:`Filter`; a wrong shape of ``sos``.
+
+        Examples
+        --------
+        >>> import scipy.signal as sig, milc
+        >>> F = milc.Filter.from_sos(sig.butter(8, 2.0, fs=1000.0, output="sos"))
+        >>> round(float(abs(F.frequency_response([0.0], 1000.0)[0, 0])), 12)
+        1.0
+        """
+        s = np.array(as_float_array("sos", sos), dtype=np.float64, ndmin=2)
+        if s.ndim not in (2, 3) or s.shape[-1] != 6 or s.shape[-2] == 0:
+            raise ValueError(
+                "sos: expected second-order sections of shape (sections, 6) or "
+                f"(channels, sections, 6), got shape {s.shape}"
+            )
+        check_finite("sos", s.reshape(-1))
+        sections = []
+        for k in range(s.shape[-2]):
+            sec = s[..., k, :]
+            sections.append((_coefficients("sos", sec[..., :3]), _coefficients("sos", sec[..., 3:])))
+        out = cls.__new__(cls)
+        out._setup(tuple(sections), "sos", lead, zero_phase)
+        return out
+
+    def _setup(
+        self,
+        sections: tuple[tuple[NDArray[np.float64], NDArray[np.float64]], ...],
+        name: str,
+        lead: Any,
+        zero_phase: Any,
+    ) -> None:
+        rows = {_channels_of(c) for sec in sections for c in sec} - {None}
+        if len(rows) > 1:
+            raise ValueError(f"{name}: expected one row count for every section, got {sorted(rows)}")
+        for b, a in sections:
+            _check_section(name, b, a)
         if not isinstance(zero_phase, bool):
             raise TypeError(f"zero_phase: expected a bool, got {type(zero_phase).__name__}")
-        ld = as_int("lead", lead, 0)
+        ld = as_int("lead", lead, 0, _MAX_LEAD)
         if ld and zero_phase:
             raise ValueError("lead: a zero-phase filter has no lead (expected lead = 0)")
-        self._b, self._a, self._lead, self._zero_phase = bb, aa, ld, zero_phase
+        self._sections, self._lead, self._zero_phase = sections, ld, zero_phase
+
+    def _polynomial(self, k: int) -> NDArray[np.float64]:
+        """The product over the cascade of coefficient ``k`` (0: b, 1: a), per row."""
+        rows = self.channels
+        out = []
+        for ch in range(rows or 1):
+            p = np.ones(1)
+            for sec in self._sections:
+                p = np.convolve(p, _row(sec[k], ch))
+            out.append(p)
+        if len(self._sections) == 1:
+            return self._sections[0][k]
+        res = np.stack(out) if rows is not None else out[0]
+        res.setflags(write=False)
+        return res
 
     @property
     def b(self) -> NDArray[np.float64]:
-        """Numerator coefficients, read-only."""
-        return self._b
+        """Numerator coefficients (the product over sections), read-only."""
+        return self._polynomial(0)
 
     @property
     def a(self) -> NDArray[np.float64]:
-        """Denominator coefficients, read-only."""
-        return self._a
+        """Denominator coefficients (the product over sections), read-only."""
+        return self._polynomial(1)
 
     @property
     def lead(self) -> int:
@@ -127,38 +250,68 @@ class Filter:
 
     @property
     def zero_phase(self) -> bool:
-        """Whether the filter runs forward and backward."""
+        """Whether the filter runs forward and backward (lifted ``TᵀT``)."""
         return self._zero_phase
 
     @property
     def channels(self) -> int | None:
         """The number of channels the coefficients are given for (None: any)."""
-        cb, ca = _channels_of(self._b), _channels_of(self._a)
-        return cb if cb is not None else ca
+        for sec in self._sections:
+            for c in sec:
+                if c.ndim == 2:
+                    return int(c.shape[0])
+        return None
 
-    def _row(self, c: NDArray[np.float64], ch: int) -> NDArray[np.float64]:
-        return c if c.ndim == 1 else c[ch]
-
-    def apply(self, x: ArrayLike, name: str = "x") -> NDArray[np.float64]:
-        """The filtered signal (n, c) of ``x`` (n, c); ``name`` names ``x`` in errors."""
+    def _causal(self, x: NDArray[np.float64], ch: int) -> NDArray[np.float64]:
+        """The causal cascade along axis 0, from rest, for channel ``ch``'s coefficients."""
         from scipy import signal
 
+        y = x
+        for b, a in self._sections:
+            y = signal.lfilter(_row(b, ch), _row(a, ch), y, axis=0)
+        return np.asarray(y, dtype=np.float64)
+
+    def apply(self, x: ArrayLike, name: str = "x") -> NDArray[np.float64]:
+        """The filtered signal (n, c) of ``x`` (n, c); ``name`` names ``x`` in errors.
+
+        Raises
+        ------
+        ValueError
+            A bad signal, a lead not shorter than the trial, or a result that overflows.
+        """
+        out = self._filter(x, name)
+        _non_finite(f"the filtered {name}", out, f"the filter's gain times |{name}|")
+        return out
+
+    def _filter(self, x: ArrayLike, name: str) -> NDArray[np.float64]:
+        """:meth:`apply` without the check of the result (overflow gives ±inf)."""
         c = self.channels
         xx = as_float_array(name, x)
         xx = as_signal(name, xx, None, c if c is not None else (xx.shape[1] if xx.ndim == 2 else 1))
         n, nc = xx.shape
-        out = np.empty((n, nc))
-        pad = 3 * max(self._b.shape[-1], self._a.shape[-1])
-        if self._zero_phase and n <= pad:
-            raise ValueError(f"{name}: a zero-phase filter needs more than {pad} samples, got {n}")
         ld = self._lead
-        for ch in range(nc):
-            b, a = self._row(self._b, ch), self._row(self._a, ch)
-            if self._zero_phase:
-                out[:, ch] = signal.filtfilt(b, a, xx[:, ch])
-            else:  # the lead: the input is zero after the trial's end (IV.1)
-                out[:, ch] = signal.lfilter(b, a, np.concatenate([xx[:, ch], np.zeros(ld)]))[ld:]
+        if ld >= n:
+            raise ValueError(
+                f"lead: expected a lead shorter than the trial ({n} samples of {name}), got {ld}"
+            )
+        out = np.empty((n, nc))
+        with np.errstate(over="ignore", invalid="ignore"):
+            cols = [slice(None)] if c is None else [slice(ch, ch + 1) for ch in range(nc)]
+            for k, cs in enumerate(cols):
+                if self._zero_phase:  # forward from rest, backward from rest: TᵀT
+                    y = self._causal(xx[:, cs], k)
+                    out[:, cs] = self._causal(y[::-1], k)[::-1]
+                else:  # the lead: the input is zero after the trial's end (IV.1)
+                    pad = np.concatenate([xx[:, cs], np.zeros((ld, xx[:, cs].shape[1]))])
+                    out[:, cs] = self._causal(pad, k)[ld:]
         return out
+
+    def _apply_transpose(self, x: NDArray[np.float64], name: str) -> NDArray[np.float64]:
+        """``Fᵀx`` of the lifted filter F: F itself when zero-phase (TᵀT is symmetric), else
+        the time-reversed filter (P F P = Fᵀ for a Toeplitz F, P the reversal)."""
+        if self._zero_phase:
+            return self._filter(x, name)
+        return self._filter(np.asarray(x)[::-1], name)[::-1]
 
     def frequency_response(self, freqs: ArrayLike, fs: float) -> NDArray[np.complex128]:
         """The response at ``freqs`` (Hz), shape (channels or 1, nf): see Notes."""
@@ -169,14 +322,17 @@ class Filter:
         rows = self.channels or 1
         out = np.empty((rows, fr.size), dtype=complex)
         for ch in range(rows):
-            _, h = signal.freqz(self._row(self._b, ch), self._row(self._a, ch), fr, fs=fs)
+            h = np.ones(fr.size, dtype=complex)
+            for b, a in self._sections:
+                h *= signal.freqz(_row(b, ch), _row(a, ch), fr, fs=fs)[1]
             h = np.abs(h) ** 2 if self._zero_phase else h
             out[ch] = h * np.exp(2j * np.pi * fr * self._lead / fs)
         return out
 
     def __repr__(self) -> str:
+        nb, na = self.b.shape[-1], self.a.shape[-1]
         return (
-            f"Filter(nb={self._b.shape[-1]}, na={self._a.shape[-1]}, lead={self._lead}, "
+            f"Filter(nb={nb}, na={na}, sections={len(self._sections)}, lead={self._lead}, "
             f"zero_phase={self._zero_phase}, channels={self.channels})"
         )
 
@@ -193,9 +349,38 @@ def _check_operator(name: str, op: Any) -> Operator:
 
 
 def _apply(op: Operator, x: NDArray[np.float64], name: str) -> NDArray[np.float64]:
+    """``op·x`` (unchecked: an overflow gives ±inf)."""
     if isinstance(op, BlockToeplitz):
         return op.apply(x)
-    return op.apply(x, name)
+    return op._filter(x, name)
+
+
+def _apply_transpose(op: Operator, x: NDArray[np.float64], name: str) -> NDArray[np.float64]:
+    """``opᵀ·x`` of the lifted operator."""
+    if isinstance(op, BlockToeplitz):
+        return op.apply_transpose(x)
+    return op._apply_transpose(x, name)
+
+
+def _norm2(
+    mv: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    rmv: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    rows: int,
+    cols: int,
+) -> float:
+    """σ̄ of the linear map ``mv`` (lifted, rows × cols; ``rmv`` its transpose): dense SVD of
+    the matrix built column by column for small maps, else ARPACK (matrix-free)."""
+    if min(rows, cols) <= 400:
+        if cols <= rows:
+            D = np.stack([mv(v) for v in np.eye(cols)], axis=1)
+        else:
+            D = np.stack([rmv(v) for v in np.eye(rows)], axis=0)
+        return float(np.linalg.norm(D, 2))
+    from scipy.sparse.linalg import LinearOperator, svds
+
+    op = LinearOperator((rows, cols), matvec=mv, rmatvec=rmv, dtype=np.float64)
+    s = svds(op, k=1, return_singular_vectors=False, v0=np.ones(min(rows, cols)), tol=1e-10)
+    return float(s[0])
 
 
 class FilterILC:
@@ -277,8 +462,114 @@ class FilterILC:
                 raise ValueError(f"f: expected {L.ny} channels to match L, got {nu}")
         else:
             ee = as_signal("e", ee, n, nu)
-        g = ff + _apply(L, ee, "e")
-        return g if self._Q is None else _apply(self._Q, g, "f")
+        with np.errstate(over="ignore", invalid="ignore"):
+            le = _apply(L, ee, "e")
+            _non_finite("L·e", le, "the learning filter L's gain times |e|")
+            g = ff + le
+            _non_finite("f + L·e", g, "the sum of f and L·e")
+            if self._Q is None:
+                return g
+            out = _apply(self._Q, g, "f")
+        _non_finite("Q(f + L·e)", out, "the robustness filter Q's gain times |f + L·e|")
+        return out
+
+    def _shapes(self, J0: BlockToeplitz) -> tuple[int, int, int]:
+        """(n, ny, nu) of the lifted law on the trial of J0, checked against Q and L."""
+        if not isinstance(J0, BlockToeplitz):
+            raise TypeError(f"J0: expected a milc.BlockToeplitz, got {type(J0).__name__}")
+        n, ny, nu = J0.n, J0.ny, J0.nu
+        L, Q = self._L, self._Q
+        if isinstance(L, BlockToeplitz):
+            if (L.ny, L.nu) != (nu, ny):
+                raise ValueError(
+                    f"J0: expected {L.nu} outputs and {L.ny} inputs to match L, got {ny} × {nu}"
+                )
+        elif ny != nu:
+            raise ValueError(f"J0: a per-channel L needs ny == nu, got {ny} × {nu}")
+        for nm, op in (("L", L), ("Q", Q)):
+            if isinstance(op, BlockToeplitz) and op.n != n:
+                raise ValueError(f"J0: expected n = {op.n} samples to match {nm}, got {n}")
+        if isinstance(Q, BlockToeplitz) and Q.nu != nu:
+            raise ValueError(f"J0: expected {Q.nu} inputs to match Q, got {nu}")
+        for nm, op in (("L", L), ("Q", Q)):
+            if isinstance(op, Filter) and op.channels not in (None, nu):
+                raise ValueError(f"J0: expected {op.channels} inputs to match {nm}, got {nu}")
+        return n, ny, nu
+
+    def _lifted_maps(
+        self, J0: BlockToeplitz | None, n: int, ny: int, nu: int
+    ) -> tuple[Callable[[Any], Any], Callable[[Any], Any]]:
+        """The lifted ``Q(I − L·J0)`` on channel-major vectors and its transpose; for J0 None,
+        ``Q·L`` (errors, ny channels, to inputs, nu)."""
+        Q, L = self._Q, self._L
+
+        def q(x: Any) -> Any:
+            return x if Q is None else _apply(Q, x, "f")
+
+        def qt(x: Any) -> Any:
+            return x if Q is None else _apply_transpose(Q, x, "f")
+
+        def sig(v: Any, c: int) -> Any:
+            return np.asarray(v, dtype=np.float64).reshape(c, n).T
+
+        if J0 is None:
+            return (
+                lambda v: q(_apply(L, sig(v, ny), "e")).T.reshape(-1),
+                lambda v: _apply_transpose(L, qt(sig(v, nu)), "e").T.reshape(-1),
+            )
+        J = J0
+
+        def mv(v: Any) -> Any:
+            d = sig(v, nu)
+            return q(d - _apply(L, J.apply(d), "e")).T.reshape(-1)
+
+        def rmv(v: Any) -> Any:
+            w = qt(sig(v, nu))
+            return (w - J.apply_transpose(_apply_transpose(L, w, "e"))).T.reshape(-1)
+
+        return mv, rmv
+
+    def lifted_norm(self, J0: BlockToeplitz) -> float:
+        """σ̄ of the lifted trial-to-trial map ``Q(I − L·J0)`` over the trial of J0.
+
+        With ``e_j = S r − J0 f_j`` the law is ``f_{j+1} − f∞ = Q(I − L·J0)(f_j − f∞)`` on the
+        lifted trial (Q, L and J0 as the finite-time operators that run, (IV.1)–(IV.2)):
+        below 1, f approaches its fixed point monotonically in the 2-norm, trial after trial,
+        however many trials (the finite-trial test of filter ILC, like (IV.9) for basis ILC).
+
+        Parameters
+        ----------
+        J0 : BlockToeplitz
+            The (true, or measured) process sensitivity, ny × nu over the trial of n samples.
+
+        Returns
+        -------
+        float
+            The largest singular value (dense for small trials, else ARPACK, matrix-free).
+
+        Raises
+        ------
+        TypeError
+            J0 of another type.
+        ValueError
+            Channel counts or trial lengths that do not match Q and L.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J0 = milc.BlockToeplitz(0.5 ** np.arange(1, 30), 200)
+        >>> ilc = milc.FilterILC(milc.design_lowpass(100.0, 1000.0), 0.5)
+        >>> bool(ilc.lifted_norm(J0) < 1)
+        True
+        """
+        n, ny, nu = self._shapes(J0)
+        mv, rmv = self._lifted_maps(J0, n, ny, nu)
+        return _norm2(mv, rmv, n * nu, n * nu)
+
+    def _gain_norm(self, n: int, ny: int, nu: int) -> float:
+        """σ̄ of the lifted ``Q·L`` (ny → nu) over n samples: the gain from a model error."""
+        mv, rmv = self._lifted_maps(None, n, ny, nu)
+        return _norm2(mv, rmv, n * nu, n * ny)
 
     def __repr__(self) -> str:
         return f"FilterILC(Q={self._Q!r}, L={self._L!r})"
@@ -323,8 +614,11 @@ def design_lowpass(cutoff: float, fs: float, order: int = 2, *, zero_phase: bool
     if not fc < fs / 2:
         raise ValueError(f"cutoff: expected a value below fs/2 = {fs / 2:g} Hz, got {fc:g}")
     od = as_int("order", order, 1, 8)
-    b, a = signal.butter(od, fc, fs=fs)
-    return Filter(b, a, zero_phase=zero_phase)
+    sos = signal.butter(od, fc, fs=fs, output="sos")
+    # |B| peaks at DC (Butterworth): scale it to 1 there, so that max |B| <= 1 to rounding
+    dc = np.prod(np.sum(sos[:, :3], axis=1) / np.sum(sos[:, 3:], axis=1))
+    sos[0, :3] /= dc
+    return Filter.from_sos(sos, zero_phase=zero_phase)
 
 
 def design_pd(kp: ArrayLike, kd: ArrayLike, fs: float, *, lead: int = 0) -> Filter:

@@ -12,24 +12,32 @@ from numpy.typing import NDArray
 from ._ilc import NormOptimalILC
 from ._laws import Filter, FilterILC
 from ._operators import BlockToeplitz
+from ._validate import as_positive_int
 
 __all__ = ["RobustConvergence", "robust_convergence"]
 
 
 @dataclass(frozen=True)
 class RobustConvergence:
-    """Per-line verdicts of :func:`robust_convergence`.
+    """Verdicts of :func:`robust_convergence`, per measured line and over the trial.
 
     ``freqs`` (nf,) Hz; ``nominal`` (nf,) σ̄(T(e^{jω})) with the measured Ĵ0; ``upper``
-    (nf,) its bound over the uncertainty band; ``verdict`` (nf,) ``"guaranteed"`` (upper <
-    1), ``"uncertain"`` (nominal < 1 <= upper) or ``"violated"`` (nominal >= 1). ``converges``
-    is True when every line is guaranteed.
+    (nf,) its bound over the uncertainty band. ``n`` is the trial length judged, ``lifted``
+    σ̄ of the lifted trial-to-trial map over those n samples with Ĵ0 (the law that runs) and
+    ``lifted_upper`` its bound over the band (both None for a law without a finite-trial
+    check). ``verdict`` (nf,): ``"guaranteed"`` (upper < 1 and, where checked,
+    lifted_upper < 1), ``"uncertain"`` (nominal < 1, not guaranteed) or ``"violated"``
+    (nominal >= 1). ``converges`` is True when every line is guaranteed: the law then does
+    not grow over any number of trials.
     """
 
     freqs: NDArray[np.float64]
     nominal: NDArray[np.float64]
     upper: NDArray[np.float64]
     verdict: NDArray[np.str_]
+    n: int | None = None
+    lifted: float | None = None
+    lifted_upper: float | None = None
 
     @property
     def max_nominal(self) -> float:
@@ -43,7 +51,7 @@ class RobustConvergence:
 
     @property
     def converges(self) -> bool:
-        """Monotonic convergence guaranteed on every measured line."""
+        """Monotonic convergence guaranteed on every measured line (and over the trial)."""
         return bool(np.all(self.verdict == "guaranteed"))
 
 
@@ -77,20 +85,84 @@ def _diag_weight(name: str, w: NDArray[np.float64], c: int) -> NDArray[np.float6
     return np.asarray(np.broadcast_to(w, (c,)), dtype=np.float64)
 
 
-def robust_convergence(frf: Any, learner: Any, *, k: float = 3.0) -> RobustConvergence:
-    """Monotonic convergence of a learning law on a measured FRF, line by line, with an
-    uncertainty band of ``k``·σ per FRF entry.
+def _checked_frf(frf: Any) -> tuple[Any, Any]:
+    """(H (nf, ny, nu), sigma (ny, nu, nf)) of a measured FRF: finite, σ >= 0."""
+    H = np.asarray(frf.H)
+    sigma = np.asarray(frf.sigma, dtype=np.float64)
+    for name, a in (("frf.H", H), ("frf.sigma", sigma)):
+        bad = ~np.isfinite(a)
+        if np.any(bad):
+            i, j, k = (int(v[0]) for v in np.nonzero(bad))
+            raise ValueError(
+                f"{name}: expected finite values, got {a[i, j, k]} at output {i}, input {j}, "
+                f"line {k} ({float(frf.freqs[k]):g} Hz)"
+            )
+    if sigma.shape != H.shape:
+        raise ValueError(f"frf.sigma: expected shape {H.shape} as H, got {sigma.shape}")
+    if np.any(sigma < 0):
+        i, j, k = (int(v[0]) for v in np.nonzero(sigma < 0))
+        raise ValueError(
+            f"frf.sigma: expected standard deviations >= 0, got {sigma[i, j, k]} at output "
+            f"{i}, input {j}, line {k} ({float(frf.freqs[k]):g} Hz)"
+        )
+    return np.moveaxis(H, 2, 0), sigma
+
+
+def _trial_model(frf: Any, H0: Any, n: int) -> BlockToeplitz:
+    """Ĵ0 over a trial of n samples from the FRF's lines H0 (nf, ny, nu): interpolated (real
+    and imaginary parts) onto a uniform grid of m >= 2n points (and at least the FRF's own
+    resolution), held below the first line, zero above the last (as :meth:`FRF.on_grid`), no
+    cutoff (the convergence test needs the whole band); its inverse FFT at the lags
+    −(n−1) … n−1 of the trial."""
+    fs, freqs = float(frf.fs), np.asarray(frf.freqs, dtype=np.float64)
+    m = 2 * max(n, int(np.ceil(fs / float(frf.df) / 2)))
+    grid = np.arange(m // 2 + 1) * fs / m
+    top = grid <= freqs[-1] * (1 + 1e-12)
+    Hg = np.zeros((grid.size,) + H0.shape[1:], dtype=complex)
+    for i, j in np.ndindex(*H0.shape[1:]):
+        h = H0[:, i, j]
+        Hg[top, i, j] = np.interp(grid[top], freqs, h.real) + 1j * np.interp(
+            grid[top], freqs, h.imag
+        )
+    Hg[0] = Hg[0].real
+    Hg[-1] = Hg[-1].real  # m is even: the last bin is fs/2
+    hh = np.fft.irfft(np.moveaxis(Hg, 0, 2), m, axis=2)
+    lags = np.arange(-(n - 1), n)
+    return BlockToeplitz(hh[:, :, lags % m], n, -(n - 1))
+
+
+def _trial_length(learner: FilterILC, frf: Any, n: Any) -> int:
+    """The trial length to judge: ``n``, else that of a BlockToeplitz Q or L, else the
+    FRF's window fs/df."""
+    if n is not None:
+        return as_positive_int("n", n)
+    for op in (learner.L, learner.Q):
+        if isinstance(op, BlockToeplitz):
+            return op.n
+    return int(round(float(frf.fs) / float(frf.df)))
+
+
+def robust_convergence(
+    frf: Any, learner: Any, *, k: float = 3.0, n: int | None = None
+) -> RobustConvergence:
+    """Monotonic convergence of a learning law on a measured FRF, line by line and over the
+    trial, with an uncertainty band of ``k``·σ per FRF entry.
 
     Parameters
     ----------
     frf : milc.ident.FRF
         The measured process sensitivity Ĵ0 (ny × nu) with σ per line.
     learner : FilterILC or NormOptimalILC
-        ``FilterILC(Q, L)``: ``T(ω) = Q(ω)(I − L(ω)Ĵ0(ω))``. ``NormOptimalILC``: its
-        frequency-domain equivalent (long trials, scalar or per-channel weights, the model Ĵ
-        of its J): ``M = ĴᴴWeĴ + Wf + WΔf``, ``T(ω) = M⁻¹(ĴᴴWeĴ + WΔf) − M⁻¹ĴᴴWe Ĵ0(ω)``.
+        ``FilterILC(Q, L)``: ``T(ω) = Q(ω)(I − L(ω)Ĵ0(ω))`` per line, and the lifted law
+        ``Q(I − L·Ĵ0)`` over the trial (:meth:`FilterILC.lifted_norm`). ``NormOptimalILC``:
+        its frequency-domain equivalent (long trials, scalar or per-channel weights, the
+        model Ĵ of its J): ``M = ĴᴴWeĴ + Wf + WΔf``, ``T(ω) = M⁻¹(ĴᴴWeĴ + WΔf) − M⁻¹ĴᴴWe
+        Ĵ0(ω)``.
     k : float
         Width of the band in standard deviations (default 3).
+    n : int, optional
+        The trial length (samples) the filter law runs on. Default: that of a
+        :class:`BlockToeplitz` Q or L, else the FRF's window fs/df. Pass the machine's.
 
     Returns
     -------
@@ -101,15 +173,23 @@ def robust_convergence(frf: Any, learner: Any, *, k: float = 3.0) -> RobustConve
     TypeError
         Another learner or FRF type.
     ValueError
-        Channel counts that do not match, per-sample weights (norm-optimal), ``k`` < 0.
+        Channel counts that do not match, per-sample weights (norm-optimal), ``k`` < 0, a
+        non-finite H or σ, or a negative σ in the FRF.
 
     Notes
     -----
-    ``T = T_nom − BΔ`` with ``B = QL`` (filter) or ``M⁻¹ĴᴴWe`` (norm-optimal) and
+    Per line, ``T = T_nom − BΔ`` with ``B = QL`` (filter) or ``M⁻¹ĴᴴWe`` (norm-optimal) and
     ``|Δ_ij| <= k σ_ij``, so ``σ̄(T) <= σ̄(T_nom) + σ̄(B)·k·||σ||_F`` (exact for SISO disks):
     the bound ``upper``. ``max_ω σ̄(T) < 1`` is the frequency-domain condition for monotonic
-    convergence in the ℓ2 norm of long trials (Bristow, Tharayil & Alleyne 2006; for the
-    finite-time lifted law, (IV.9) is the exact test).
+    convergence in the ℓ2 norm of long trials (Bristow, Tharayil & Alleyne 2006); it does
+    not cover a finite trial, where Q, L and J0 are truncated convolutions whose product is
+    not the convolution of the product (the ends of the trial, a lead learning from errors
+    beyond it). For filter ILC the verdict therefore also judges the lifted law that runs
+    over the n samples: Ĵ0 over the trial is the inverse FFT of the FRF's lines, ``lifted``
+    = σ̄(Q(I − L·Ĵ0)) and ``lifted_upper = lifted + σ̄(Q·L)·k·max_ω||σ||_F`` (a model error
+    Δ with σ̄(Δ(e^{jω})) <= k||σ(ω)||_F has a lifted norm no larger than its largest value
+    over ω). ``lifted_upper < 1``: f_j − f∞ shrinks every trial, so nothing grows however
+    many trials run. For norm-optimal ILC the verdict is the long-trial one.
 
     Examples
     --------
@@ -119,8 +199,9 @@ def robust_convergence(frf: Any, learner: Any, *, k: float = 3.0) -> RobustConve
     >>> H = (0.1 / (1 - 0.9 * np.exp(-2j * np.pi * f / 1000)))[None, None]
     >>> frf = FRF(f, H, np.ones(H.shape), 0.01 * np.abs(H), 1000.0, f[1] - f[0])
     >>> ilc = milc.FilterILC(milc.design_lowpass(100.0, 1000.0), milc.design_pd(0.5, 0.0, 1000.0))
-    >>> milc.robust_convergence(frf, ilc).converges
-    True
+    >>> rob = milc.robust_convergence(frf, ilc, n=200)
+    >>> rob.converges, rob.n, bool(rob.lifted < 1)
+    (True, 200, True)
     """
     from .ident import FRF
 
@@ -129,10 +210,11 @@ def robust_convergence(frf: Any, learner: Any, *, k: float = 3.0) -> RobustConve
     if isinstance(k, bool) or not isinstance(k, int | float) or not k >= 0:
         raise ValueError(f"k: expected a number >= 0, got {k!r}")
     freqs = np.asarray(frf.freqs, dtype=np.float64)
-    H0 = np.moveaxis(np.asarray(frf.H), 2, 0)  # (nf, ny, nu)
+    H0, sigma = _checked_frf(frf)  # (nf, ny, nu)
     ny, nu = H0.shape[1:]
-    band = float(k) * np.sqrt(np.sum(np.asarray(frf.sigma) ** 2, axis=(0, 1)))  # (nf,)
+    band = float(k) * np.sqrt(np.sum(sigma**2, axis=(0, 1)))  # (nf,)
     fs = float(frf.fs)
+    trial: tuple[int, float, float] | None = None
     if isinstance(learner, FilterILC):
         if ny != nu and not isinstance(learner.L, BlockToeplitz):
             raise ValueError(f"frf: a per-channel L needs ny == nu, got {ny} × {nu}")
@@ -146,6 +228,11 @@ def robust_convergence(frf: Any, learner: Any, *, k: float = 3.0) -> RobustConve
             )
         B = Q @ L
         T = Q - B @ H0
+        nn = _trial_length(learner, frf, n)
+        J0 = _trial_model(frf, H0, nn)
+        lifted = learner.lifted_norm(J0)
+        gain = learner._gain_norm(nn, ny, nu)
+        trial = (nn, lifted, lifted + gain * float(np.max(band)))
     elif isinstance(learner, NormOptimalILC):
         J = learner.J
         if (J.ny, J.nu) != (ny, nu):
@@ -167,5 +254,8 @@ def robust_convergence(frf: Any, learner: Any, *, k: float = 3.0) -> RobustConve
         )
     nominal = np.linalg.norm(T, ord=2, axis=(1, 2))
     upper = nominal + np.linalg.norm(B, ord=2, axis=(1, 2)) * band
-    verdict = np.where(upper < 1, "guaranteed", np.where(nominal < 1, "uncertain", "violated"))
-    return RobustConvergence(freqs, nominal, upper, verdict)
+    sure = upper < 1 if trial is None else (upper < 1) & (trial[2] < 1)
+    verdict = np.where(sure, "guaranteed", np.where(nominal < 1, "uncertain", "violated"))
+    if trial is None:
+        return RobustConvergence(freqs, nominal, upper, verdict)
+    return RobustConvergence(freqs, nominal, upper, verdict, *trial)
