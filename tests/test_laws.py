@@ -117,6 +117,46 @@ def test_filter_ilc_bad_inputs():
         per_channel.apply(np.zeros((10, 3)), "e")
 
 
+def test_unstable_filters_are_refused_with_their_poles():
+    with pytest.raises(ValueError, match=r"^a: the filter is unstable: pole\(s\) 1\.5 "):
+        milc.Filter([1.0], [1.0, -1.5])
+    with pytest.raises(ValueError, match=r"^a: the filter is unstable: pole\(s\) 10 "):
+        milc.Filter([1.0], [1.0, -10.0], zero_phase=True)
+    with pytest.raises(ValueError, match=r"^a: the filter is unstable: pole\(s\) 1 "):
+        milc.Filter([1.0], [1.0, -1.0])  # an accumulator: marginal, refused
+    with pytest.raises(ValueError, match=r"^a: row 1: the filter is unstable: pole\(s\) "):
+        milc.Filter([1.0], [[1.0, -0.5, 0.0], [1.0, 0.0, 1.21]])  # poles ±1.1j on the second row
+    with pytest.raises(ValueError, match=r"^sos: the filter is unstable: pole\(s\) 1\.2"):
+        milc.Filter.from_sos([[1.0, 0.0, 0.0, 1.0, -1.2, 0.0]])
+    assert milc.Filter([1.0], [1.0, -0.999]).a[1] == -0.999  # stable: kept as given
+
+
+def test_no_update_returns_a_non_finite_value():
+    f = np.zeros((20, 1))
+    e = np.full((20, 1), 1e300)
+    with pytest.raises(ValueError, match=r"^L·e is not finite at channel 0, sample 0 .*L's gain"):
+        milc.FilterILC(None, 1e10).update(f, e)
+    with pytest.raises(ValueError, match=r"^f \+ L·e is not finite"):
+        milc.FilterILC(None, 1.0).update(np.full((20, 1), 1e308), np.full((20, 1), 1e308))
+    big_q = milc.Filter([1e200])
+    with pytest.raises(ValueError, match=r"^Q\(f \+ L·e\) is not finite .*Q's gain"):
+        milc.FilterILC(big_q, 1.0).update(f, np.full((20, 1), 1e200))
+    with pytest.raises(ValueError, match=r"^the filtered x is not finite at channel 0, sample 3"):
+        milc.Filter([1e10]).apply(np.r_[0.0, 0.0, 0.0, 1e300][:, None])
+    J = milc.BlockToeplitz([0.0, 1.0, 0.5], 20)
+    with pytest.raises(ValueError, match=r"^β·Wu⁻¹JᵀWe e is not finite"):
+        milc.GradientILC(J, beta=1e300).update(f, np.full((20, 1), 1e300))
+
+
+def test_a_lead_is_bounded_by_the_trial():
+    with pytest.raises(ValueError, match=r"^lead: expected an integer in \[0, 4611686018427387904\]"):
+        milc.Filter([1.0], lead=2**70)
+    F = milc.Filter([1.0], lead=5)
+    with pytest.raises(ValueError, match=r"^lead: expected a lead shorter than the trial \(5 "):
+        F.apply(np.ones((5, 1)))
+    np.testing.assert_array_equal(F.apply(np.arange(6.0)[:, None]).ravel(), [5, 0, 0, 0, 0, 0])
+
+
 def test_design_inverse_inverts_lags_and_mimo_models():
     n = 64
     # a pure delay h(1) = 1: the inverse is the advance, lag -1
@@ -161,7 +201,7 @@ def test_gradient_ilc_is_the_dense_formula_and_monotonic():
     Jd = ref.toeplitz_dense(m, n)
     We = np.array([2.0, 0.5])
     W = ref.weight_matrix(We, n, 2)
-    ilc = milc.GradientILC(J, We=We)
+    ilc = milc.GradientILC(J, We=We, Wu=1.0)  # the unscaled law (per-channel: test_mixed_units)
     sigma = np.linalg.norm(np.sqrt(W) @ Jd, 2)
     assert abs(ilc.sigma_max - sigma) < 1e-10 * sigma
     assert abs(ilc.beta - 1 / sigma**2) < 1e-10 / sigma**2
@@ -181,7 +221,7 @@ def test_gradient_ilc_is_the_dense_formula_and_monotonic():
     assert milc.GradientILC(J, beta=0.1).beta == 0.1
     big = milc.BlockToeplitz(m, 300)
     s_big = np.linalg.norm(ref.toeplitz_dense(m, 300), 2)
-    assert abs(milc.GradientILC(big).sigma_max - s_big) < 1e-8 * s_big
+    assert abs(milc.GradientILC(big, We=1.0, Wu=1.0).sigma_max - s_big) < 1e-8 * s_big
 
 
 def test_gradient_ilc_bad_inputs():
@@ -196,6 +236,8 @@ def test_gradient_ilc_bad_inputs():
         milc.GradientILC(J, We=-1.0)
     with pytest.raises(TypeError, match="^J"):
         milc.GradientILC(np.eye(20))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^J: the model is zero"):
+        milc.GradientILC(milc.BlockToeplitz(np.zeros((2, 2, 3)), 20))
     ilc = milc.GradientILC(J)
     with pytest.raises(ValueError, match="^e"):
         ilc.update(np.zeros((20, 1)), np.zeros((21, 1)))

@@ -664,6 +664,74 @@ def design_pd(kp: ArrayLike, kd: ArrayLike, fs: float, *, lead: int = 0) -> Filt
     return Filter(b[0] if b.shape[0] == 1 else b, lead=lead)
 
 
+def _block_gains(J: BlockToeplitz) -> NDArray[np.float64]:
+    """J's per-channel gains ``g_ij = max_ω |Ĵ_ij(e^{jω})|`` (ny, nu), on an FFT grid of at
+    least 8 points per Markov parameter (1024 at least)."""
+    from scipy import fft
+
+    m = np.asarray(J.markov)
+    size = fft.next_fast_len(max(8 * m.shape[2], 1024), real=True)
+    return np.asarray(np.max(np.abs(np.fft.rfft(m, size, axis=2)), axis=2))
+
+
+def _balance(
+    g: NDArray[np.float64], dy: NDArray[np.float64] | None, du: NDArray[np.float64] | None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Output and input scalings (dy (ny,), du (nu,), positive) that equilibrate the gains g
+    (see :class:`GradientILC`): every row and column of ``dy_i·g_ij·du_j`` peaks at 1, each
+    free side then scaled to geometric mean 1. A side given (not None) is kept and the other
+    takes one exact step. Equivariant: gains in other units, ``D_y g D_u``, give ``dy/D_y``
+    and ``du/D_u`` up to a factor per side, so the scaled law is the same."""
+    ny, nu = g.shape
+    if dy is not None or du is not None:
+        y = np.ones(ny) if dy is None else np.asarray(dy, dtype=np.float64)
+        u = np.ones(nu) if du is None else np.asarray(du, dtype=np.float64)
+        if dy is None:
+            r = (g * u[None, :]).max(axis=1)
+            y = 1.0 / np.where(r > 0, r, 1.0)
+        if du is None:
+            c = (y[:, None] * g).max(axis=0)
+            u = 1.0 / np.where(c > 0, c, 1.0)
+        return (y / np.exp(np.mean(np.log(y))) if dy is None else y), (
+            u / np.exp(np.mean(np.log(u))) if du is None else u
+        )
+    # start: log y_i + log u_j ≈ −log g_ij in least squares over the non-zero blocks
+    i, j = np.nonzero(g > 0)
+    A = np.zeros((i.size, ny + nu))
+    A[np.arange(i.size), i] = 1.0
+    A[np.arange(i.size), ny + j] = 1.0
+    x = np.linalg.lstsq(A, -np.log(g[i, j]), rcond=None)[0]
+    y, u = np.exp(x[:ny]), np.exp(x[ny:])
+    for _ in range(500):  # Ruiz's iteration on the maxima
+        S = y[:, None] * g * u[None, :]
+        r, c = S.max(axis=1), S.max(axis=0)
+        lr, lc = np.log(r[r > 0]), np.log(c[c > 0])
+        if max(np.max(np.abs(lr)), np.max(np.abs(lc))) < 1e-3:
+            break
+        y = y / np.sqrt(np.where(r > 0, r, 1.0))
+        c = (y[:, None] * g * u[None, :]).max(axis=0)
+        u = u / np.sqrt(np.where(c > 0, c, 1.0))
+    return y / np.exp(np.mean(np.log(y))), u / np.exp(np.mean(np.log(u)))
+
+
+def _channel_weight(name: str, w: Any, c: int, *, positive: bool) -> NDArray[np.float64] | None:
+    """A per-channel weight (scalar or (c,)) as (c,), finite and >= 0 (> 0 if ``positive``);
+    None stays None (derive it)."""
+    if w is None:
+        return None
+    a = as_float_array(name, w)
+    if a.ndim > 1 or (a.ndim == 1 and a.shape != (c,)):
+        raise ValueError(f"{name}: expected a scalar or one value per channel ({c},), got {a.shape}")
+    a = np.array(np.broadcast_to(a, (c,)), dtype=np.float64)
+    check_finite(name, a)
+    bad = a <= 0 if positive else a < 0
+    if np.any(bad):
+        ch = int(np.argmax(bad))
+        rule = "> 0" if positive else ">= 0"
+        raise ValueError(f"{name}: expected weights {rule}, got {a[ch]} at channel {ch}")
+    return a
+
+
 def design_inverse(
     model: Any,
     *,
@@ -671,13 +739,17 @@ def design_inverse(
     gain: float = 1.0,
     n: int | None = None,
     f_max: float | None = None,
+    We: Any = None,
+    Wu: Any = None,
 ) -> BlockToeplitz:
     """A regularised, non-causal inverse of the model as a learning filter L (nu × ny).
 
-    Per frequency of a fine grid, ``L(e^{jω}) = gain·(ĴᴴĴ + α·s²·I)⁻¹Ĵᴴ`` with
-    ``s = max_ω σ̄(Ĵ(e^{jω}))``: the Tikhonov-regularised (MIMO) inverse, close to Ĵ⁻¹ where
-    σ(Ĵ) ≫ √α·s and rolled off where the model has no gain (the non-minimum-phase zeros and
-    high-frequency roll-off that make the exact inverse unbounded).
+    Per frequency of a fine grid, ``L(e^{jω}) = gain·(ĴᴴWeĴ + α·s²·Wu)⁻¹ĴᴴWe`` with
+    ``s = max_ω σ̄(We^½Ĵ(e^{jω})Wu^{-½})``: the Tikhonov-regularised (MIMO) inverse, close to
+    Ĵ⁻¹ where the channel-scaled σ(We^½ĴWu^{-½}) ≫ √α·s and rolled off where the model has no
+    gain (the non-minimum-phase zeros and high-frequency roll-off that make the exact inverse
+    unbounded). The weights make the regularisation per channel: by default each channel is
+    regularised relative to its own gain, so that mixed units (N and N·m, m and rad) all learn.
 
     Parameters
     ----------
@@ -692,6 +764,11 @@ def design_inverse(
         Trial length (required for an FRF; default the model's).
     f_max : float
         For an FRF: the cutoff of :meth:`BlockToeplitz.from_frf` (default fs/4).
+    We, Wu : float or (ny,), float or (nu,), optional
+        Output and input weights (>= 0 and > 0). Default: from J's per-channel gains, as
+        :class:`GradientILC` derives them (``We = d_y²``, ``Wu = d_u⁻²``, d_y and d_u the
+        equilibration of ``g_ij = max_ω |Ĵ_ij|``); 1 and 1 for SISO. A weight given is kept
+        and the other is derived for it.
 
     Returns
     -------
@@ -704,7 +781,8 @@ def design_inverse(
     TypeError
         A model of another type.
     ValueError
-        ``alpha`` <= 0, ``gain`` outside (0, 2), or an FRF without ``n``.
+        ``alpha`` <= 0, ``gain`` outside (0, 2), an FRF without ``n``, bad weights, or a
+        zero model.
 
     Examples
     --------
@@ -732,52 +810,80 @@ def design_inverse(
             f"model: expected a milc.BlockToeplitz or a milc.ident.FRF, got {type(model).__name__}"
         )
     nn = model.n if n is None else as_int("n", n, 1)
+    we = _channel_weight("We", We, model.ny, positive=False)
+    wu = _channel_weight("Wu", Wu, model.nu, positive=True)
+    g = _block_gains(model)
+    if not np.max(g) > 0:
+        raise ValueError("model: the model is zero, it has no inverse")
+    if we is None or wu is None:
+        dy, du = _balance(g, None if we is None else np.sqrt(we), None if wu is None else wu**-0.5)
+        we, wu = dy**2, du**-2.0
     m = np.asarray(model.markov)
     size = fft.next_fast_len(max(4 * nn, 4 * m.shape[2]), real=True)
     w = 2 * np.pi * np.fft.rfftfreq(size)
     H = np.fft.rfft(m, size, axis=2) * np.exp(-1j * w * model.start)  # (ny, nu, nf)
     Hf = np.moveaxis(H, 2, 0)  # (nf, ny, nu)
-    s = float(np.max(np.linalg.norm(Hf, ord=2, axis=(1, 2))))
+    Hs = np.sqrt(we)[None, :, None] * Hf / np.sqrt(wu)[None, None, :]
+    s = float(np.max(np.linalg.norm(Hs, ord=2, axis=(1, 2))))
     if not s > 0:
-        raise ValueError("model: the model is zero, it has no inverse")
+        raise ValueError("We: the weighted model We^½·J is zero, it has no inverse")
     Hh = np.conj(np.swapaxes(Hf, 1, 2))  # (nf, nu, ny)
-    K = Hh @ Hf + al * s**2 * np.eye(model.nu)
-    Lf = gn * np.linalg.solve(K, Hh)  # (nf, nu, ny)
+    K = Hh @ (we[None, :, None] * Hf) + al * s**2 * np.diag(wu)
+    Lf = gn * np.linalg.solve(K, Hh * we[None, None, :])  # (nf, nu, ny)
     h = np.fft.irfft(np.moveaxis(Lf, 0, 2), size, axis=2)  # lag k at index k mod size
     lags = np.arange(-(nn - 1), nn)
     return BlockToeplitz(h[:, :, lags % size], nn, -(nn - 1))
 
 
 class GradientILC:
-    """Gradient ILC: ``f_{j+1} = f_j + β·JᵀWe e_j``, steepest descent on ``||e_{j+1}||²_We``.
+    """Gradient ILC with per-channel scaling: ``f_{j+1} = f_j + β·Wu⁻¹JᵀWe e_j``, steepest
+    descent on ``||e_{j+1}||²_We`` in the metric ``||f||²_Wu``.
 
     Parameters
     ----------
     J : BlockToeplitz
         The model of the process sensitivity (IV.1–IV.2).
     beta : float or None
-        The step. None: ``β = 1/σ̄(We^½ J)²`` (σ̄ the largest singular value, computed
-        matrix-free by ARPACK, densely for small problems), for which the error contracts
-        monotonically when J0 = J.
-    We : float, (ny,) or (n, ny)
-        Diagonal error weight, >= 0, as in :class:`milc.NormOptimalILC`.
+        The step. None: ``β = 1/σ̄(We^½ J Wu^{-½})²`` (σ̄ the largest singular value,
+        computed matrix-free by ARPACK, densely for small problems), for which the error
+        contracts monotonically when J0 = J.
+    We : float, (ny,) or (n, ny), optional
+        Diagonal output (error) weight, >= 0, as in :class:`milc.NormOptimalILC`. Default:
+        derived from J (below).
+    Wu : float, (nu,) or (n, nu), optional
+        Diagonal input weight, > 0: the step on input channel i is divided by Wu_i. Default:
+        derived from J (below).
 
     Raises
     ------
     TypeError
         J of another type, a non-real β.
     ValueError
-        β <= 0, or weights of the wrong shape or sign.
+        β <= 0, weights of the wrong shape or sign, or a zero J.
 
     Notes
     -----
-    With J0 = J, ``We^½ e_{j+1} = (I − β We^½JJᵀWe^½) We^½ e_j``: each singular direction of
-    ``We^½J`` (singular value σ_i) is scaled by ``1 − βσ_i²``, so ``||e_{j+1}||_We <=
-    ||e_j||_We`` for every trial exactly when ``0 < β <= 2/σ̄²`` (monotonic convergence), and
-    ``β = 1/σ̄²`` makes every factor lie in [0, 1): no sign flips, the largest directions
-    learnt in one trial. Directions with small σ_i converge slowly: this is the law's price
-    for needing only products with Jᵀ (no solve) — and, without a model at all, Jᵀe can be
-    measured (:func:`model_free_gradient`).
+    **The scaling rule** (defaults). J's per-channel gains are ``g_ij = max_ω |Ĵ_ij(e^{jω})|``
+    (block i, j of J; on an FFT grid of at least 8 points per Markov parameter). Positive
+    ``d_y`` (ny,) and ``d_u`` (nu,) equilibrate them (Ruiz's iteration):
+    ``d_y,i ← d_y,i / √(max_j d_y,i g_ij d_u,j)`` and ``d_u,j ← d_u,j / √(max_i d_y,i g_ij
+    d_u,j)`` until every row and every column of ``d_y,i g_ij d_u,j`` peaks at 1 (within 1 %;
+    a zero row or column keeps 1), then each is scaled to geometric mean 1. ``We = d_y²`` and
+    ``Wu = d_u⁻²``: in the units ``We^½ e`` and ``Wu^½ f`` every channel's strongest path has
+    gain 1, so channels in N and N·m, m and rad learn at comparable rates. A weight given is
+    kept and only the other side is balanced (``d_u,j = 1/max_i √We_i g_ij`` for a given We,
+    with a per-sample We through its largest sample). SISO: We = Wu = 1, the unscaled law.
+
+    **Monotonic convergence.** With J0 = J and ``G = We^½ J (βWu⁻¹)^½``,
+    ``We^½ e_{j+1} = We^½ e_j − We^½ J βWu⁻¹ JᵀWe e_j = (I − GGᵀ) We^½ e_j``: a symmetric map
+    with eigenvalues ``1 − βσ_i²``, σ_i the singular values of ``We^½ J Wu^{-½}``. So
+    ``||e_{j+1}||_We <= ||e_j||_We`` for every trial exactly when ``0 < β <= 2/σ̄²``, for any
+    positive diagonal Wu (a per-channel step is a descent step: its inner product with the
+    gradient, ``β(JᵀWe e)ᵀWu⁻¹(JᵀWe e)``, is >= 0), and the default ``β = 1/σ̄²`` puts every
+    factor in [0, 1): no sign flips, the largest directions learnt in one trial. Directions
+    with small σ_i converge slowly: this is the law's price for needing only products with
+    Jᵀ (no solve) — and, without a model at all, Jᵀe can be measured
+    (:func:`model_free_gradient`).
 
     Examples
     --------
@@ -788,16 +894,42 @@ class GradientILC:
     1.0
     """
 
-    __slots__ = ("_J", "_w", "_beta", "_sigma")
+    __slots__ = ("_J", "_w", "_u", "_beta", "_sigma")
     is_basis_learner = False
 
-    def __init__(self, J: BlockToeplitz, beta: float | None = None, We: Any = 1.0) -> None:
+    def __init__(
+        self, J: BlockToeplitz, beta: float | None = None, We: Any = None, Wu: Any = None
+    ) -> None:
         if not isinstance(J, BlockToeplitz):
             raise TypeError(f"J: expected a milc.BlockToeplitz, got {type(J).__name__}")
+        w = None if We is None else _error_weight(We, J.n, J.ny)
+        u = None if Wu is None else _input_weight(Wu, J.n, J.nu)
+        g = _block_gains(J)
+        if not np.max(g) > 0:
+            raise ValueError(
+                "J: the model is zero (every block's response is 0): there is no gradient "
+                "to follow"
+            )
+        if w is None or u is None:
+            dy, du = _balance(
+                g,
+                None if w is None else np.sqrt(np.max(w, axis=0)),
+                None if u is None else np.max(u, axis=0) ** -0.5,
+            )
+            w = np.broadcast_to(dy**2, (J.n, J.ny)) if w is None else w
+            u = np.broadcast_to(du**-2.0, (J.n, J.nu)) if u is None else u
         self._J = J
-        self._w = _error_weight(We, J.n, J.ny)
+        self._w = np.array(w, dtype=np.float64)
+        self._u = np.array(u, dtype=np.float64)
+        self._w.setflags(write=False)
+        self._u.setflags(write=False)
         self._sigma: float | None = None
-        self._beta = self.sigma_max**-2 if beta is None else _positive("beta", beta)
+        if beta is None:
+            if not self.sigma_max > 0:
+                raise ValueError("We: the weighted model We^½·J is zero: there is no gradient")
+            self._beta = self.sigma_max**-2
+        else:
+            self._beta = _positive("beta", beta)
 
     @property
     def J(self) -> BlockToeplitz:
@@ -810,10 +942,20 @@ class GradientILC:
         return self._beta
 
     @property
+    def We(self) -> NDArray[np.float64]:
+        """The output weight per sample (n, ny), read-only (given or derived)."""
+        return self._w
+
+    @property
+    def Wu(self) -> NDArray[np.float64]:
+        """The input weight per sample (n, nu), read-only (given or derived)."""
+        return self._u
+
+    @property
     def sigma_max(self) -> float:
-        """σ̄(We^½ J), the largest singular value of the weighted model (computed once)."""
+        """σ̄(We^½ J Wu^{-½}), the largest singular value of the scaled model (computed once)."""
         if self._sigma is None:
-            self._sigma = _sigma_max(self._J, np.sqrt(self._w))
+            self._sigma = _sigma_max(self._J, np.sqrt(self._w), self._u**-0.5)
         return self._sigma
 
     def gradient(self, e: ArrayLike) -> NDArray[np.float64]:
@@ -822,34 +964,49 @@ class GradientILC:
         return self._J.apply_transpose(self._w * ee)
 
     def update(self, f: ArrayLike, e: ArrayLike) -> NDArray[np.float64]:
-        """f_{j+1} = f_j + β·JᵀWe e_j, (n, nu). Nothing changes on bad input."""
+        """f_{j+1} = f_j + β·Wu⁻¹JᵀWe e_j, (n, nu). Nothing changes on bad input."""
         ff = as_signal("f", as_float_array("f", f), self._J.n, self._J.nu)
-        return ff + self._beta * self.gradient(e)
+        with np.errstate(over="ignore", invalid="ignore"):
+            step = (self._beta / self._u) * self.gradient(e)
+            _non_finite("β·Wu⁻¹JᵀWe e", step, "the step β times the gradient")
+            out = ff + step
+        _non_finite("f + β·Wu⁻¹JᵀWe e", out, "the sum of f and the step")
+        return out
 
     def __repr__(self) -> str:
         return f"GradientILC(J={self._J!r}, beta={self._beta:.6g})"
 
 
-def _sigma_max(J: BlockToeplitz, sw: NDArray[np.float64]) -> float:
-    """σ̄(diag(sw)·J) with sw (n, ny): dense SVD for small problems, else ARPACK."""
+def _input_weight(Wu: Any, n: int, nu: int) -> NDArray[np.float64]:
+    """A diagonal input weight (scalar, (nu,) or (n, nu)) as (n, nu), every entry > 0 (the
+    step divides by it)."""
+    u = _milc.weight_samples("Wu", as_float_array("Wu", Wu), n, nu)
+    if np.any(u <= 0):
+        t, c = (int(i[0]) for i in np.nonzero(u <= 0))
+        raise ValueError(
+            f"Wu: expected weights > 0 (the step divides by them), got {u[t, c]} at channel "
+            f"{c}, sample {t}"
+        )
+    return u
+
+
+def _sigma_max(J: BlockToeplitz, sw: NDArray[np.float64], su: NDArray[np.float64]) -> float:
+    """σ̄(diag(sw)·J·diag(su)) with sw (n, ny), su (n, nu): dense for small problems, else
+    ARPACK."""
     n, ny, nu = J.n, J.ny, J.nu
     if n * max(ny, nu) <= 400:
-        D = J.to_dense() * sw.T.reshape(-1)[:, None]
+        D = J.to_dense() * sw.T.reshape(-1)[:, None] * su.T.reshape(-1)[None, :]
         return float(np.linalg.norm(D, 2))
-    from scipy.sparse.linalg import LinearOperator, svds
 
     def mv(v: NDArray[np.float64]) -> NDArray[np.float64]:
         u = np.asarray(v, dtype=np.float64).reshape(nu, n).T
-        return np.asarray((sw * J.apply(u)).T.reshape(-1))
+        return np.asarray((sw * J.apply(su * u)).T.reshape(-1))
 
     def rmv(v: NDArray[np.float64]) -> NDArray[np.float64]:
         e = np.asarray(v, dtype=np.float64).reshape(ny, n).T
-        return np.asarray(J.apply_transpose(sw * e).T.reshape(-1))
+        return np.asarray((su * J.apply_transpose(sw * e)).T.reshape(-1))
 
-    op = LinearOperator((n * ny, n * nu), matvec=mv, rmatvec=rmv, dtype=np.float64)
-    v0 = np.ones(min(op.shape))
-    s = svds(op, k=1, return_singular_vectors=False, v0=v0, tol=1e-8)
-    return float(s[0])
+    return _norm2(mv, rmv, n * ny, n * nu)
 
 
 def _experiments(pattern: NDArray[np.bool_]) -> list[list[tuple[int, int]]]:
