@@ -55,6 +55,13 @@ def _coefficients(name: str, c: Any) -> NDArray[np.float64]:
     return a
 
 
+def _readonly(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A read-only view (arrays restored by pickle are writeable again)."""
+    v = a.view()
+    v.setflags(write=False)
+    return v
+
+
 def _channels_of(a: NDArray[np.float64]) -> int | None:
     return None if a.ndim == 1 else int(a.shape[0])
 
@@ -220,6 +227,8 @@ class Filter:
 
     def _polynomial(self, k: int) -> NDArray[np.float64]:
         """The product over the cascade of coefficient ``k`` (0: b, 1: a), per row."""
+        if len(self._sections) == 1:
+            return _readonly(self._sections[0][k])
         rows = self.channels
         out = []
         for ch in range(rows or 1):
@@ -227,11 +236,7 @@ class Filter:
             for sec in self._sections:
                 p = np.convolve(p, _row(sec[k], ch))
             out.append(p)
-        if len(self._sections) == 1:
-            return self._sections[0][k]
-        res = np.stack(out) if rows is not None else out[0]
-        res.setflags(write=False)
-        return res
+        return _readonly(np.stack(out) if rows is not None else out[0])
 
     @property
     def b(self) -> NDArray[np.float64]:
@@ -402,15 +407,22 @@ class FilterILC:
     ------
     TypeError
         Q or L of another type.
+    ValueError
+        (update) bad signals, or an update that overflows (named: L·e, f + L·e or Q(…)).
 
     Notes
     -----
-    On a repeating task with the true J0, ``e_{j+1} = S r − J0 Q (f_j + L e_j)``; in the
-    frequency domain the iteration converges monotonically where
-    ``σ̄(Q(e^{jω})(I − L(e^{jω}) Ĵ0(e^{jω}))) < 1`` for every ω (a sufficient condition for
-    long trials, Bristow, Tharayil & Alleyne 2006): check it on a measured FRF with
-    :func:`milc.robust_convergence`. The converged error is not zero where Q < 1: Q trades
-    tracking above its cutoff for robustness.
+    On a repeating task with the true J0, ``f_{j+1} − f∞ = Q(I − L·J0)(f_j − f∞)`` over the
+    trial, with Q, L and J0 the finite-time operators that run (truncated convolutions with
+    zero initial and final conditions, (IV.1)). The law converges monotonically, trial after
+    trial however many, when the lifted map is a contraction: ``σ̄(Q(I − L·J0)) < 1``
+    (:meth:`lifted_norm`). In the frequency domain the condition is
+    ``σ̄(Q(e^{jω})(I − L(e^{jω}) Ĵ0(e^{jω}))) < 1`` for every ω (Bristow, Tharayil & Alleyne
+    2006): the long-trial equivalent, blind to the trial's ends (a lead learning from errors
+    beyond the trial, the last samples of f no error sees); :func:`milc.robust_convergence`
+    checks both on a measured FRF. A Q from :func:`design_lowpass` never amplifies
+    (``‖Q‖₂ <= 1`` over any trial), so ``σ̄(Q(I − L·J0)) <= σ̄(I − L·J0)``. The converged error
+    is not zero where Q < 1: Q trades tracking above its cutoff for robustness.
 
     Examples
     --------
@@ -576,7 +588,8 @@ class FilterILC:
 
 
 def design_lowpass(cutoff: float, fs: float, order: int = 2, *, zero_phase: bool = True) -> Filter:
-    """A Butterworth low-pass Q filter (:func:`scipy.signal.butter`).
+    """A Butterworth low-pass Q filter (:func:`scipy.signal.butter`, second-order sections)
+    that never amplifies over a trial.
 
     Parameters
     ----------
@@ -587,13 +600,19 @@ def design_lowpass(cutoff: float, fs: float, order: int = 2, *, zero_phase: bool
     order : int
         Butterworth order, 1..8.
     zero_phase : bool
-        Forward-backward (default): ``Q(e^{jω}) = |B(e^{jω})|² = 1/(1 + (ω/ω_c)^{2·order})``
-        in the analogue prototype's warped frequency, real and >= 0, −6 dB (1/2) at the cutoff,
-        falling twice as fast (in dB) as the one-way filter; otherwise the causal filter B.
+        Forward-backward from rest (default, see :class:`Filter`): ``Q(e^{jω}) = |B(e^{jω})|²
+        = 1/(1 + (ω/ω_c)^{2·order})`` in the analogue prototype's warped frequency, real and
+        >= 0, −6 dB (1/2) at the cutoff, falling twice as fast (in dB) as the one-way filter;
+        otherwise the causal filter B.
 
     Returns
     -------
     Filter
+        Second-order sections (accurate at every order and cutoff, where the polynomial form
+        of a high order at a low cutoff is unstable) with the DC gain set to 1, so
+        ``max_ω |B| = 1`` to rounding: over a trial of any length the lifted filter has
+        ``‖Q‖₂ <= 1`` (``TᵀT`` or T, T the causal filter's Toeplitz section), ``‖Q x‖ <= ‖x‖``
+        for every signal.
 
     Raises
     ------
@@ -921,8 +940,6 @@ class GradientILC:
         self._J = J
         self._w = np.array(w, dtype=np.float64)
         self._u = np.array(u, dtype=np.float64)
-        self._w.setflags(write=False)
-        self._u.setflags(write=False)
         self._sigma: float | None = None
         if beta is None:
             if not self.sigma_max > 0:
@@ -944,12 +961,12 @@ class GradientILC:
     @property
     def We(self) -> NDArray[np.float64]:
         """The output weight per sample (n, ny), read-only (given or derived)."""
-        return self._w
+        return _readonly(self._w)
 
     @property
     def Wu(self) -> NDArray[np.float64]:
         """The input weight per sample (n, nu), read-only (given or derived)."""
-        return self._u
+        return _readonly(self._u)
 
     @property
     def sigma_max(self) -> float:

@@ -145,18 +145,26 @@ def extra_e(ctx: Context) -> Result:
     w_ = {k: v[m - 1] for k, v in worst_of.items()}
     res.verdict(
         "the model-based laws that solve for the whole trial (norm-optimal, basis Ψ3) reach "
-        "below 5 % of the feedback-only error on the repeated task, while PD-type and "
-        "gradient ILC stay above 50 % within the same trials",
-        max(w_["norm-optimal"], w_["basis Ψ3"]) < 0.05 and min(w_["PD-type"], w_["gradient"]) > 0.5,
+        "below 5 % of the feedback-only error on the repeated task, while PD-type ILC stays "
+        "above 50 % within the same trials",
+        max(w_["norm-optimal"], w_["basis Ψ3"]) < 0.05 and w_["PD-type"] > 0.5,
         ", ".join(f"{k} {fmt(v)}" for k, v in w_.items()),
+    )
+    res.verdict(
+        "scaled per channel (N and N·m inputs, m outputs), gradient and inverse-model ILC "
+        "learn every axis: below 10 % of the feedback-only error on the repeated task",
+        max(w_["gradient"], w_["inverse model"]) < 0.1,
+        f"gradient {fmt(w_['gradient'])}, inverse model {fmt(w_['inverse model'])}",
     )
     res.notes.append(
         "PD-type: the P gain per axis is the fastest one for which |Q(1 − γ·e^{jω·lead}·Ĵ)| < 1 "
         "holds on every line up to fs/2 (the robust monotonic-convergence condition on the "
         "model); under the stage's PID feedback J0 ≈ 1/C has a phase near +90° at low "
         "frequencies, so only a tiny gain satisfies it and the law learns little. Gradient ILC: "
-        "one step β = 1/σ̄(We^½J)² is set by the most strongly weighted direction, so the others "
-        "converge at the rate σ_i²/σ̄². The inverse-model law is limited by Q (cutoff fs/20). "
+        "the step β·Wu⁻¹ with Wu derived from J's per-channel gains (the force and torque "
+        "inputs differ by decades), β = 1/σ̄(We^½JWu^{-½})²; directions with small σ_i still "
+        "converge at the rate σ_i²/σ̄². The inverse-model law (regularised per channel) is "
+        "limited by Q (cutoff fs/20). "
         "Constrained Ψ3: the force limit (85 % of the unconstrained Ψ3 peak per axis, a current "
         "limit through F = K·I) is imposed on the next trial's basis."
     )
