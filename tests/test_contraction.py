@@ -221,8 +221,12 @@ def test_robust_convergence_refuses_non_finite_frf_data():
     frf = guide_frf(J, J.n)
     ilc = laws(J)["guide PD"]
     bad = milc.ident.FRF(
-        frf.freqs, frf.H, frf.coherence, np.where(np.arange(frf.freqs.size) == 5, np.nan, frf.sigma),
-        frf.fs, frf.df,
+        frf.freqs,
+        frf.H,
+        frf.coherence,
+        np.where(np.arange(frf.freqs.size) == 5, np.nan, frf.sigma),
+        frf.fs,
+        frf.df,
     )
     with pytest.raises(ValueError, match=r"^frf\.sigma"):
         milc.robust_convergence(bad, ilc)

@@ -149,7 +149,9 @@ def test_no_update_returns_a_non_finite_value():
 
 
 def test_a_lead_is_bounded_by_the_trial():
-    with pytest.raises(ValueError, match=r"^lead: expected an integer in \[0, 4611686018427387904\]"):
+    with pytest.raises(
+        ValueError, match=r"^lead: expected an integer in \[0, 4611686018427387904\]"
+    ):
         milc.Filter([1.0], lead=2**70)
     F = milc.Filter([1.0], lead=5)
     with pytest.raises(ValueError, match=r"^lead: expected a lead shorter than the trial \(5 "):

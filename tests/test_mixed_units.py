@@ -55,12 +55,16 @@ def test_with_the_defaults_every_channel_learns(law):
     # unit-free: the same stage in mm, mm, mrad and kN, kN, kN·mm learns the same way
     Dy, Du = np.array([1e3, 1e3, 1e3]), np.array([1e-3, 1e-3, 1e-6])
     Jm = milc.BlockToeplitz(J.markov * Dy[:, None, None] / Du[None, :, None], n)
-    lm = milc.GradientILC(Jm) if law == "gradient" else milc.FilterILC(None, milc.design_inverse(Jm))
+    lm = (
+        milc.GradientILC(Jm) if law == "gradient" else milc.FilterILC(None, milc.design_inverse(Jm))
+    )
     fm, em = np.zeros((n, 3)), sr * Dy
     for _ in range(10):
         fm = lm.update(fm, em)
         em = sr * Dy - Jm.apply(fm)
-    np.testing.assert_allclose(np.linalg.norm(em, axis=0) / np.linalg.norm(sr * Dy, axis=0), ratio, rtol=1e-6)
+    np.testing.assert_allclose(
+        np.linalg.norm(em, axis=0) / np.linalg.norm(sr * Dy, axis=0), ratio, rtol=1e-6
+    )
 
 
 def test_the_scaling_rule_equilibrates_the_per_channel_gains():
@@ -121,7 +125,7 @@ def test_a_per_channel_step_keeps_monotonic_convergence():
             fj = ilc.update(fj, ej)
         assert all(np.diff(norms) <= 1e-12 * norms[0])
     # up to β = 2/σ̄² the factors stay in [−1, 1]: still no growth
-    wide = milc.GradientILC(J, beta=2 / cases[0].sigma_max**2)
+    wide = milc.GradientILC(J, beta=2 / cases[0].sigma_max ** 2)
     We = ref.weight_matrix(wide.We, n, 3)
     Wu = ref.weight_matrix(wide.Wu, n, 3)
     M = np.eye(3 * n) - np.sqrt(We) @ Jd @ (wide.beta * np.linalg.inv(Wu)) @ Jd.T @ np.sqrt(We)
@@ -154,7 +158,8 @@ def test_design_inverse_is_the_weighted_regularised_inverse_per_line():
         for k in (0, 3, 400, 1500, 2000):
             Hk = Hj[:, :, k]
             want = np.linalg.solve(
-                Hk.conj().T @ np.diag(we) @ Hk + 1e-3 * s**2 * np.diag(wu), Hk.conj().T @ np.diag(we)
+                Hk.conj().T @ np.diag(we) @ Hk + 1e-3 * s**2 * np.diag(wu),
+                Hk.conj().T @ np.diag(we),
             )
             np.testing.assert_allclose(h[:, :, k], want, atol=1e-6 * np.abs(want).max())
     with pytest.raises(ValueError, match="^Wu"):

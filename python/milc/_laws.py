@@ -57,7 +57,7 @@ def _coefficients(name: str, c: Any) -> NDArray[np.float64]:
 
 def _readonly(a: NDArray[np.float64]) -> NDArray[np.float64]:
     """A read-only view (arrays restored by pickle are writeable again)."""
-    v = a.view()
+    v: NDArray[np.float64] = a.view()
     v.setflags(write=False)
     return v
 
@@ -201,7 +201,9 @@ class Filter:
         sections = []
         for k in range(s.shape[-2]):
             sec = s[..., k, :]
-            sections.append((_coefficients("sos", sec[..., :3]), _coefficients("sos", sec[..., 3:])))
+            sections.append(
+                (_coefficients("sos", sec[..., :3]), _coefficients("sos", sec[..., 3:]))
+            )
         out = cls.__new__(cls)
         out._setup(tuple(sections), "sos", lead, zero_phase)
         return out
@@ -213,9 +215,11 @@ class Filter:
         lead: Any,
         zero_phase: Any,
     ) -> None:
-        rows = {_channels_of(c) for sec in sections for c in sec} - {None}
+        rows = {int(c.shape[0]) for sec in sections for c in sec if c.ndim == 2}
         if len(rows) > 1:
-            raise ValueError(f"{name}: expected one row count for every section, got {sorted(rows)}")
+            raise ValueError(
+                f"{name}: expected one row count for every section, got {sorted(rows)}"
+            )
         for b, a in sections:
             _check_section(name, b, a)
         if not isinstance(zero_phase, bool):
@@ -384,7 +388,7 @@ def _norm2(
     from scipy.sparse.linalg import LinearOperator, svds
 
     op = LinearOperator((rows, cols), matvec=mv, rmatvec=rmv, dtype=np.float64)
-    s = svds(op, k=1, return_singular_vectors=False, v0=np.ones(min(rows, cols)), tol=1e-10)
+    s = svds(op, k=1, return_singular_vectors=False, v0=np.ones(min(rows, cols)), tol=1e-8)
     return float(s[0])
 
 
@@ -740,7 +744,9 @@ def _channel_weight(name: str, w: Any, c: int, *, positive: bool) -> NDArray[np.
         return None
     a = as_float_array(name, w)
     if a.ndim > 1 or (a.ndim == 1 and a.shape != (c,)):
-        raise ValueError(f"{name}: expected a scalar or one value per channel ({c},), got {a.shape}")
+        raise ValueError(
+            f"{name}: expected a scalar or one value per channel ({c},), got {a.shape}"
+        )
     a = np.array(np.broadcast_to(a, (c,)), dtype=np.float64)
     check_finite(name, a)
     bad = a <= 0 if positive else a < 0
@@ -926,8 +932,7 @@ class GradientILC:
         g = _block_gains(J)
         if not np.max(g) > 0:
             raise ValueError(
-                "J: the model is zero (every block's response is 0): there is no gradient "
-                "to follow"
+                "J: the model is zero (every block's response is 0): there is no gradient to follow"
             )
         if w is None or u is None:
             dy, du = _balance(
