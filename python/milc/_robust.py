@@ -114,16 +114,15 @@ def _trial_model(frf: Any, H0: Any, n: int) -> BlockToeplitz:
     resolution), held below the first line, zero above the last (as :meth:`FRF.on_grid`), no
     cutoff (the convergence test needs the whole band); its inverse FFT at the lags
     −(n−1) … n−1 of the trial."""
+    from .ident._estimate import _interp
+
     fs, freqs = float(frf.fs), np.asarray(frf.freqs, dtype=np.float64)
     m = 2 * max(n, int(np.ceil(fs / float(frf.df) / 2)))
     grid = np.arange(m // 2 + 1) * fs / m
     top = grid <= freqs[-1] * (1 + 1e-12)
     Hg = np.zeros((grid.size,) + H0.shape[1:], dtype=complex)
     for i, j in np.ndindex(*H0.shape[1:]):
-        h = H0[:, i, j]
-        Hg[top, i, j] = np.interp(grid[top], freqs, h.real) + 1j * np.interp(
-            grid[top], freqs, h.imag
-        )
+        Hg[top, i, j] = _interp(grid[top], freqs, H0[:, i, j])
     Hg[0] = Hg[0].real
     Hg[-1] = Hg[-1].real  # m is even: the last bin is fs/2
     hh = np.fft.irfft(np.moveaxis(Hg, 0, 2), m, axis=2)
