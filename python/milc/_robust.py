@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from ._ilc import NormOptimalILC
 from ._laws import Filter, FilterILC
 from ._operators import BlockToeplitz
-from ._validate import as_positive_int
+from ._validate import as_positive_int, check_size
 
 __all__ = ["RobustConvergence", "robust_convergence"]
 
@@ -89,6 +89,10 @@ def _checked_frf(frf: Any) -> tuple[Any, Any]:
     """(H (nf, ny, nu), sigma (ny, nu, nf)) of a measured FRF: finite, σ >= 0."""
     H = np.asarray(frf.H)
     sigma = np.asarray(frf.sigma, dtype=np.float64)
+    if sigma.shape != H.shape or H.ndim != 3:
+        raise ValueError(
+            f"frf.sigma: expected shape {H.shape} as H (ny, nu, nf), got {sigma.shape}"
+        )
     for name, a in (("frf.H", H), ("frf.sigma", sigma)):
         bad = ~np.isfinite(a)
         if np.any(bad):
@@ -97,8 +101,6 @@ def _checked_frf(frf: Any) -> tuple[Any, Any]:
                 f"{name}: expected finite values, got {a[i, j, k]} at output {i}, input {j}, "
                 f"line {k} ({float(frf.freqs[k]):g} Hz)"
             )
-    if sigma.shape != H.shape:
-        raise ValueError(f"frf.sigma: expected shape {H.shape} as H, got {sigma.shape}")
     if np.any(sigma < 0):
         i, j, k = (int(v[0]) for v in np.nonzero(sigma < 0))
         raise ValueError(
@@ -118,6 +120,7 @@ def _trial_model(frf: Any, H0: Any, n: int) -> BlockToeplitz:
 
     fs, freqs = float(frf.fs), np.asarray(frf.freqs, dtype=np.float64)
     m = 2 * max(n, int(np.ceil(fs / float(frf.df) / 2)))
+    check_size("the FRF on the trial's grid", (m // 2 + 1,) + H0.shape[1:], 16)
     grid = np.arange(m // 2 + 1) * fs / m
     top = grid <= freqs[-1] * (1 + 1e-12)
     Hg = np.zeros((grid.size,) + H0.shape[1:], dtype=complex)
