@@ -94,7 +94,8 @@ def test_file_format_is_readable_without_milc(tmp_path):
     assert m["format"] == "milc-campaign" and m["schema"] == milc._campaign.SCHEMA
     assert m["names"] == ["mx", "kvx", "my"] and len(m["history"]) == 1
     assert theta.shape == (2, 3) and m["guards"]["growth"] == 2.0
-    assert set(m["checksums"]) == {"markov.npy", "theta.npy", "We.npy", "Wf.npy", "Wdf.npy"}
+    assert set(m["checksums"]) == {"markov.npy", "theta.npy", "We.npy", "Wf.npy", "Wdf.npy",
+                                   "previous_e.npy"}  # fmt: skip
 
 
 def test_create_refuses_to_overwrite_and_checks_arguments(tmp_path):
@@ -235,7 +236,7 @@ def test_rollback_restores(tmp_path):
     d = c.rollback(1)
     assert d.action == "restore" and np.array_equal(c.theta.values, thetas[1])
     assert np.array_equal(milc.Campaign.open(c.path).theta.values, thetas[1])
-    with pytest.raises(ValueError, match="k: expected a trial"):
+    with pytest.raises(ValueError, match="k: expected a decision"):
         c.rollback(9)
     with pytest.raises(TypeError):
         c.rollback("1")  # type: ignore[arg-type]
@@ -276,7 +277,7 @@ def test_a_failed_write_changes_nothing(tmp_path, monkeypatch):
     def full_disk(*a, **k):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(milc._campaign, "write_store", full_disk)
+    monkeypatch.setattr(milc._campaign._facade, "write_store", full_disk)
     with pytest.raises(OSError, match="No space"):
         c.learn(plant.error(r, c.feedforward(r)), r)
     assert c.history == () and c.path.read_bytes() == before
@@ -335,7 +336,7 @@ def test_schema_1_is_migrated(tmp_path):
     assert c1.theta == c.theta and c1.history[0].action == "learn"
     c1.learn(plant.error(r, c1.feedforward(r)), r)  # learns on and writes schema 2
     with zipfile.ZipFile(old) as z:
-        assert json.loads(z.read("manifest.json"))["schema"] == 2
+        assert json.loads(z.read("manifest.json"))["schema"] == milc._campaign.SCHEMA
     future = tmp_path / "future.milc"
     m, a = _store.read_store(c.path)
     m["schema"] = 99

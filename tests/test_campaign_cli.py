@@ -79,8 +79,9 @@ def test_cli_campaign_equals_the_in_memory_loop(files):
     res = runner.invoke(main, ["campaign", "status", str(state), "--plot", str(files / "s.png")])
     assert res.exit_code == 0 and "m1+m2+m3" in res.output and "learn" in res.output
     assert (files / "s.png").stat().st_size > 1000
-    res = runner.invoke(main, ["campaign", "rollback", str(state), "--to", "2"])
-    assert res.exit_code == 0 and "trial 2's θ restored" in res.output
+    res = runner.invoke(main, ["campaign", "rollback", str(state), "--to", "trial:2", "--out",
+                               str(files / "ff.csv")])  # fmt: skip
+    assert res.exit_code == 0 and "the θ machine trial 2 ran with restored" in res.output
     assert milc.Campaign.open(state).theta.values.tolist() == list(c.history[2].theta_before)
 
 

@@ -20,7 +20,14 @@ from typing import TYPE_CHECKING, Any
 from . import ident, io, plants, reference, wirebonder
 from ._basis import Basis
 from ._builder import BasisBuilder, BasisSpec
-from ._campaign import Campaign, CampaignFileError, Decision, GuardError, Guards
+from ._campaign import (
+    Campaign,
+    CampaignConfig,
+    CampaignFileError,
+    Decision,
+    GuardError,
+    Guards,
+)
 from ._constrained import ConstrainedBasisILC, ConstrainedInfo, ConstrainedNormOptimalILC, Limits
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._laws import (
@@ -53,6 +60,7 @@ __all__ = [
     "BasisSpec",
     "BlockToeplitz",
     "Campaign",
+    "CampaignConfig",
     "CampaignFileError",
     "Decision",
     "GuardError",

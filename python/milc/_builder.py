@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import _milc
 from ._basis import Basis
 from ._validate import as_names, as_real
-from .reference import Reference
+from .reference import ORDERS, Reference
 
 __all__ = ["BasisBuilder", "BasisSpec"]
 
@@ -159,6 +159,29 @@ class BasisSpec:
             list(signals.items()), list(self.constants),
         )  # fmt: skip
 
+    def check(self) -> None:
+        """Parse every term and check the names it uses, before any reference exists: the
+        constants, the definitions, and the derivatives (``pos_x`` … ``snap_x``) of the
+        :attr:`channels` — without channel names, of every channel the terms mention.
+
+        Raises
+        ------
+        ValueError
+            A term that does not parse or uses an unknown name or function (the core's
+            message, naming the term).
+        """
+        terms = [t for _, t in self.definitions] + [t for _, ts in self.columns for _, t in ts]
+        own = {k for k, _ in self.constants} | {k for k, _ in self.definitions}
+        channels = self.channels
+        if channels is None:
+            used = {nm for names in _milc.term_names(terms) for nm in names} - own
+            prefixes = tuple(f"{o}_" for o in ORDERS)
+            found = {nm.split("_", 1)[1] for nm in used if nm.startswith(prefixes)}
+            channels = tuple(sorted(found - {""}))
+        ones = np.ones((len(ORDERS), 1, len(channels)))
+        with np.errstate(all="ignore"):  # a value at the dummy sample may be inf: not checked
+            self._evaluate(ones, channels, {})
+
     def to_dict(self) -> dict[str, Any]:
         """Plain data (lists, dicts, strings, numbers) for JSON or TOML."""
         return {
@@ -172,15 +195,92 @@ class BasisSpec:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> BasisSpec:
-        """The spec :meth:`to_dict` wrote."""
+        """The spec of plain data: what :meth:`to_dict` writes, a basis TOML file, or a preset.
+
+        One schema, with shorthands for hand-written files:
+
+        - ``columns``: a list of ``{"name": ..., "terms": {row: term}}`` (θ order), or a table
+          ``{name: {row: term}}`` (in its order);
+        - ``rows``: the input rows (optional: by default the rows the columns use, in order of
+          appearance);
+        - ``definitions``: a list of ``{"name": ..., "term": ...}`` or a table ``{name: term}``;
+        - ``constants`` (``{name: value}``), ``shift`` (samples), ``channels`` (optional);
+        - or ``{"preset": name, "shift": ..., "params": ...}``: a registered preset (the wire
+          bonder's ``"psi1"`` … ``"psi_l"``, see :func:`milc.wirebonder.basis`).
+
+        Raises
+        ------
+        ValueError, TypeError
+            Unknown keys, a missing ``columns``, an unknown preset, a malformed entry (named).
+
+        Examples
+        --------
+        >>> import milc
+        >>> spec = milc.BasisSpec.from_dict({"columns": {"m": {"x": "acc_x"}, "c": {"x": "1"}}})
+        >>> spec.rows, spec.names, milc.BasisSpec.from_dict(spec.to_dict()) == spec
+        (('x',), ('m', 'c'), True)
+        """
+        if not isinstance(d, Mapping):
+            raise TypeError(f"basis: expected a mapping, got {type(d).__name__}")
+        if "preset" in d:
+            extra = sorted(set(d) - {"preset", "shift", "params"})
+            if extra:
+                raise ValueError(f"basis: unknown keys {extra} beside 'preset'")
+            name = d["preset"]
+            factory = _PRESETS.get(name) if isinstance(name, str) else None
+            if factory is None:
+                raise ValueError(
+                    f"preset: unknown basis {name!r}; expected one of {list(_PRESETS)}"
+                )
+            return factory(name, d.get("params"), d.get("shift", 0.0))
+        known = {"rows", "columns", "definitions", "constants", "shift", "channels"}
+        extra = sorted(set(d) - known)
+        if extra:
+            raise ValueError(f"basis: unknown keys {extra}; expected 'preset' or {sorted(known)}")
+        if "columns" not in d:
+            raise ValueError("basis: expected 'preset' or 'columns'")
+        cols = _entries("columns", d["columns"], "terms")
+        for name, terms in cols:
+            if not isinstance(terms, Mapping):
+                raise TypeError(f"column {name!r}: expected a table of row = term")
+        rows = d.get("rows")
+        if rows is None:
+            rows = list(dict.fromkeys(r for _, terms in cols for r in terms))
+        channels = d.get("channels")
         return cls(
-            rows=tuple(d["rows"]),
-            columns=tuple((c["name"], tuple(dict(c["terms"]).items())) for c in d["columns"]),
-            definitions=tuple((x["name"], x["term"]) for x in d.get("definitions", ())),
+            rows=as_names("rows", rows),
+            columns=tuple((name, tuple(dict(terms).items())) for name, terms in cols),
+            definitions=tuple(_entries("definitions", d.get("definitions", ()), "term")),
             constants=tuple(dict(d.get("constants", {})).items()),
             shift=d.get("shift", 0.0),
-            channels=None if d.get("channels") is None else tuple(d["channels"]),
+            channels=None if channels is None else channels,
         )
+
+
+#: Basis presets by name: factory(name, params, shift) → BasisSpec, registered by the
+#: packages that define them (:mod:`milc.wirebonder` registers the paper's).
+_PRESETS: dict[str, Callable[[str, Any, Any], BasisSpec]] = {}
+
+
+def register_presets(names: Sequence[str], factory: Callable[[str, Any, Any], BasisSpec]) -> None:
+    """Make the presets ``names`` readable by :meth:`BasisSpec.from_dict` (``{"preset": name}``)."""
+    for name in names:
+        _PRESETS[name] = factory
+
+
+def _entries(what: str, v: Any, value_key: str) -> list[tuple[str, Any]]:
+    """``(name, value)`` pairs from a table ``{name: value}`` or a list of
+    ``{"name": ..., value_key: ...}``."""
+    if isinstance(v, Mapping):
+        return [(str(k), x) for k, x in v.items()]
+    if isinstance(v, str) or not isinstance(v, Sequence):
+        raise TypeError(f"{what}: expected a table or a list of tables, got {type(v).__name__}")
+    out = []
+    for k, x in enumerate(v):
+        if not isinstance(x, Mapping) or set(x) != {"name", value_key}:
+            raise ValueError(f"{what}[{k}]: expected a table with keys 'name' and {value_key!r}")
+        out.append((str(x["name"]), x[value_key]))
+    return out
 
 
 class BasisBuilder:

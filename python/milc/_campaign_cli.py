@@ -1,4 +1,4 @@
-"""``milc campaign``: a learning campaign driven by files (init, learn, status, rollback).
+"""``milc campaign``: a learning campaign driven by files (init, learn, status, rollback, set).
 
 Exit codes: 0 done (``learn``: the next feedforward is written), 2 bad input (a file, a
 column, an option), 3 a guard refused (nothing written), 4 the campaign is busy (another
@@ -16,9 +16,14 @@ from typing import Any, NoReturn
 import click
 import numpy as np
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_BUSY", "EXIT_REFUSED", "campaign"]
+__all__ = ["CAUSAL_SHARE", "EXIT_BAD_INPUT", "EXIT_BUSY", "EXIT_REFUSED", "campaign", "read_model"]
 
 EXIT_BAD_INPUT, EXIT_REFUSED, EXIT_BUSY = 2, 3, 4
+
+#: A model file without ``start`` holds a causal response (``markov[..., 0]`` is lag 0): it
+#: is refused when less than this share of its energy lies in the first half of its lags —
+#: an acausal response saved without its start, whose lag 0 is elsewhere.
+CAUSAL_SHARE = 0.9
 
 
 def _fail(code: int, msg: str) -> NoReturn:
@@ -38,9 +43,17 @@ def _toml(path: str | None, what: str) -> dict[str, Any]:
 
 
 def read_model(path: str, n: int | None = None) -> tuple[Any, float, Any]:
-    """The model J and fs from an ``.npz`` of Markov parameters (``markov`` (ny, nu, L),
-    ``fs``, optional ``start`` and ``n``) or of an FRF (``freqs`` in Hz, complex ``H``
-    (ny, nu, F), ``fs``, ``n``, optional ``f_max``); the third item is the FRF or None."""
+    """The model J and fs from a model file; the third item is the FRF or None.
+
+    The file is an ``.npz`` of either Markov parameters — ``markov`` (ny, nu, L), the
+    impulse response of the process sensitivity J in output units per input unit
+    (``markov[i, j, k] = h_ij(start + k)``, IV.1–IV.2), ``fs`` (Hz), ``n`` (samples per
+    trial, or ``--n``) and ``start``, the lag of ``markov[..., 0]`` (0 for a causal
+    response, < 0 for an acausal one as :meth:`milc.BlockToeplitz.from_frf` gives; without it
+    the response must be causal: one whose energy is not concentrated in the first half of
+    its lags (:data:`CAUSAL_SHARE`) is refused) — or of an FRF: ``freqs`` (Hz), complex
+    ``H`` (ny, nu, F), ``fs``, ``n``, optional ``f_max``.
+    """
     from ._operators import BlockToeplitz
 
     p = Path(path)
@@ -59,7 +72,20 @@ def read_model(path: str, n: int | None = None) -> tuple[Any, float, Any]:
             raise ValueError(f"model {p}: give the trial length as 'n' in the file or --n")
         n = int(d["n"])
     if "markov" in d:
-        return BlockToeplitz(d["markov"], n, int(d.get("start", 0))), fs, None
+        markov = np.asarray(d["markov"])
+        if "start" not in d and markov.ndim in (1, 3) and markov.size:
+            energy = np.sum(np.abs(markov.reshape(-1, markov.shape[-1])) ** 2, axis=0)
+            total = float(np.sum(energy))
+            share = float(np.sum(energy[: (energy.size + 1) // 2])) / total if total else 1.0
+            if share < CAUSAL_SHARE:
+                raise ValueError(
+                    f"model {p}: no 'start' given, so markov[..., 0] is lag 0 of a causal "
+                    f"response, but only {share:.0%} of its energy lies in the first half of "
+                    f"its lags (peak at index {int(np.argmax(energy))}): an acausal response "
+                    "saved without its start? Save 'start', the lag of markov[..., 0] "
+                    "(BlockToeplitz.start; 0 for a causal response)"
+                )
+        return BlockToeplitz(markov, n, int(d.get("start", 0))), fs, None
     if "freqs" in d and "H" in d:
         f_max = float(d["f_max"]) if "f_max" in d else None
         J = BlockToeplitz.from_frf(d["freqs"], d["H"], n, fs, f_max)
@@ -68,11 +94,15 @@ def read_model(path: str, n: int | None = None) -> tuple[Any, float, Any]:
 
 
 def _guarded(fn: Callable[[], Any]) -> Any:
-    """Run ``fn``; bad input → exit 2, a busy campaign → exit 4."""
+    """Run ``fn``; a refused feedforward → exit 3, bad input → exit 2, busy → exit 4."""
+    from ._campaign import GuardError
+
     try:
         return fn()
     except TimeoutError as exc:
         _fail(EXIT_BUSY, str(exc))
+    except GuardError as exc:
+        _fail(EXIT_REFUSED, str(exc))
     except (ValueError, TypeError, KeyError, FileExistsError, OSError) as exc:
         _fail(EXIT_BAD_INPUT, str(exc))
 
@@ -91,7 +121,7 @@ def campaign() -> None:
     "--model",
     required=True,
     type=click.Path(dir_okay=False),
-    help="Markov parameters or an FRF (.npz: markov | freqs, H; fs; n).",
+    help="Markov parameters or an FRF (.npz: markov, start | freqs, H; fs; n).",
 )
 @click.option(
     "--basis",
@@ -104,33 +134,32 @@ def campaign() -> None:
     "--config",
     default=None,
     type=click.Path(dir_okay=False),
-    help="Learning TOML: We, Wf, Wdf, theta0, [guards], [units].",
+    help="Learning TOML: We, Wf, Wdf, theta0, unexcited, rtol, [guards], [units].",
 )
 @click.option("--n", "n", default=None, type=click.IntRange(1), help="Samples per trial.")
 @click.option("--force", is_flag=True, help="Replace an existing STATE.")
 def init(state: str, model: str, basis: str, config: str | None, n: int | None,
          force: bool) -> None:  # fmt: skip
-    """Create the campaign file STATE."""
-    from ._campaign import Campaign
+    """Create the campaign file STATE (every basis term is parsed here)."""
+    from ._campaign import Campaign, CampaignConfig
 
     basis_d = _toml(basis, "basis")
-    cfg = _toml(config, "config")
-    extra = sorted(set(cfg) - {"We", "Wf", "Wdf", "theta0", "guards", "units", "unexcited"})
-    if extra:
-        _fail(EXIT_BAD_INPUT, f"config {config}: unknown keys {extra}")
+    cfg_d = _toml(config, "config")
 
     def run() -> Any:
+        cfg = CampaignConfig.from_dict(cfg_d, f"config {config}")
         J, fs, frf = read_model(model, n)
-        return Campaign.create(
-            state, J, basis_d, fs=fs, We=cfg.get("We", 1.0), Wf=cfg.get("Wf", 0.0),
-            Wdf=cfg.get("Wdf", 0.0), guards=cfg.get("guards"), theta0=cfg.get("theta0"),
-            unexcited=cfg.get("unexcited", "freeze"), units=cfg.get("units"), frf=frf,
-            overwrite=force,
-        )  # fmt: skip
+        return Campaign.create(state, J, basis_d, fs=fs, frf=frf, overwrite=force, **cfg.kwargs())
 
     c = _guarded(run)
     click.echo(f"created {state}: basis {c.preset or 'custom'} ({len(c.names)} θ), "
                f"n = {c.n}, fs = {c.fs:g} Hz")  # fmt: skip
+
+
+def _reference(path: str, mapping: str | None, fs: float) -> Any:
+    from . import io as mio
+
+    return mio.read_trial(path, mapping, fs=fs, output=False).reference
 
 
 @campaign.command()
@@ -156,40 +185,42 @@ def init(state: str, model: str, basis: str, config: str | None, n: int | None,
     help="The next feedforward (.csv, .mat or .npz); written only if no guard refuses.",
 )
 @click.option(
+    "--number",
+    default=None,
+    type=click.IntRange(0),
+    help="The machine's number of this trial (default: the last one's + 1).",
+)
+@click.option(
     "--lock-timeout",
     default=30.0,
     show_default=True,
-    type=click.FloatRange(0),
+    type=float,
     help="Seconds to wait for another process's lock.",
 )
 def learn(state: str, trial_log: str, mapping: str | None, next_reference: str | None,
-          out: str, lock_timeout: float) -> None:  # fmt: skip
+          out: str, number: int | None, lock_timeout: float) -> None:  # fmt: skip
     """Learn from TRIAL_LOG and write the next feedforward to --out.
 
-    After a freeze the feedforward is the frozen θ's, after a rollback the best trial's; a
-    refused step writes nothing (exit 3): the machine keeps the feedforward it has.
+    The decision and the feedforward file commit together. After a freeze the feedforward
+    is the frozen θ's, after a rollback the best trial's; a refused trial writes nothing
+    (exit 3): the machine keeps the feedforward it has.
     """
-    from . import io
-    from ._campaign import Campaign, GuardError
+    from . import io as mio
+    from ._campaign import Campaign
+    from ._campaign._facade import check_out
 
     def run() -> Any:
         c = Campaign.open(state, lock_timeout=lock_timeout)
-        log = io.read_trial(trial_log, mapping, fs=c.fs)
+        check_out(out, [state, trial_log, next_reference])
+        log = mio.read_trial(trial_log, mapping, fs=c.fs)
         ref = log.reference
-        nxt = ref
-        if next_reference is not None:
-            nxt = io.read_trial(next_reference, mapping, fs=c.fs, output=False).reference
-        return c, c.learn(log, ref, next_reference=nxt), nxt
+        nxt = ref if next_reference is None else _reference(next_reference, mapping, c.fs)
+        return c.learn(log, ref, next_reference=nxt, out=out, number=number)
 
-    c, d, nxt = _guarded(run)
-    click.echo(f"trial {d.trial}: {d.action}: " + "; ".join(d.reasons))
+    d = _guarded(run)
+    click.echo(f"trial {d.trial} (decision {d.decision}): {d.action}: " + "; ".join(d.reasons))
     if d.refused:
         _fail(EXIT_REFUSED, "; ".join(d.reasons) + f" (nothing written to {out})")
-    try:
-        f = c.feedforward(nxt)
-    except GuardError as exc:
-        _fail(EXIT_REFUSED, f"{exc} (nothing written to {out})")
-    _guarded(lambda: io.write_feedforward(out, f, c.fs, c.spec.rows))
     click.echo(f"wrote {out}")
 
 
@@ -199,42 +230,35 @@ def learn(state: str, trial_log: str, mapping: str | None, next_reference: str |
     "--plot",
     default=None,
     type=click.Path(dir_okay=False),
-    help="Write a PNG of the max error per axis and trial.",
+    help="Write a PNG of the max error per axis and machine trial, decisions marked.",
 )
 def status(state: str, plot: str | None) -> None:
-    """Print the trials, decisions and θ of STATE."""
+    """Print the policy state, the decisions and θ of STATE."""
     from ._campaign import Campaign
 
     c = _guarded(lambda: Campaign.open(state))
     click.echo(c.summary())
     if plot is not None:
-        _guarded(lambda: _plot(c, plot))
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig = _guarded(lambda: c.plot(plot))
+        plt.close(fig)
         click.echo(f"wrote {plot}")
 
 
-def _plot(c: Any, path: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    h = [d for d in c.history if d.max_error]
-    if h:
-        k = [d.trial for d in h]
-        mx = np.array([d.max_error for d in h])
-        for ch in range(mx.shape[1]):
-            ax.semilogy(k, mx[:, ch], marker="o", label=f"axis {ch}")
-        for d in h:
-            if d.action != "learn":
-                ax.annotate(d.action, (d.trial, max(d.max_error)), fontsize=7, rotation=60)
-        ax.legend()
-    ax.set_xlabel("trial")
-    ax.set_ylabel("max |e|")
-    ax.set_title(str(c.path.name))
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+def _target(to: str) -> dict[str, Any]:
+    """``--to``: ``trial:K``, ``decision:K``, ``best`` or ``start`` → rollback's keywords."""
+    if to == "best":
+        return {}
+    if to == "start":
+        return {"k": -1}
+    kind, _, num = to.partition(":")
+    if kind in ("trial", "decision") and num.isdigit():
+        return {"trial" if kind == "trial" else "k": int(num)}
+    raise ValueError(f"--to: expected trial:K, decision:K, best or start, got {to!r}")
 
 
 @campaign.command()
@@ -242,13 +266,76 @@ def _plot(c: Any, path: str) -> None:
 @click.option(
     "--to",
     "to",
-    default=None,
-    type=click.IntRange(0),
-    help="Trial whose θ to restore (default: the best trial on the current task).",
+    default="best",
+    show_default=True,
+    help="Whose θ to restore: trial:K (the θ machine trial K ran with), decision:K, best "
+    "(the best trial's on the current task) or start (θ_0).",
 )
-def rollback(state: str, to: int | None) -> None:
-    """Restore an earlier θ of STATE."""
+@click.option(
+    "--out",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Write the restored θ's feedforward here: the machine must run it next.",
+)
+@click.option(
+    "--reference",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="The next trial's setpoint (a log with r columns; default: the one the last learn "
+    "wrote its feedforward for).",
+)
+@click.option("--mapping", default=None, type=click.Path(dir_okay=False),
+              help="Mapping TOML of the --reference log's columns.")  # fmt: skip
+def rollback(state: str, to: str, out: str, reference: str | None, mapping: str | None) -> None:
+    """Restore an earlier θ of STATE and write its feedforward to --out (committed together).
+
+    The restored θ is pinned: the next trial, run with it, becomes the best that growth is
+    measured against; frozen learning resumes; the step factor is kept (see ``set``).
+    """
     from ._campaign import Campaign
 
-    d = _guarded(lambda: Campaign.open(state).rollback(to))
-    click.echo(f"trial {d.trial}: {d.reasons[0]}")
+    def run() -> Any:
+        c = Campaign.open(state)
+        ref = None if reference is None else _reference(reference, mapping, c.fs)
+        return c.rollback(**_target(to), out=out, reference=ref)
+
+    d = _guarded(run)
+    click.echo(f"decision {d.decision}: {d.reasons[0]}")
+    click.echo(f"wrote {out}")
+
+
+@campaign.command(name="set")
+@click.argument("state", type=click.Path(dir_okay=False))
+@click.argument("settings", nargs=-1, required=True)
+def set_(state: str, settings: tuple[str, ...]) -> None:
+    """Change the step factor or guard settings of STATE: SETTINGS are KEY=VALUE in TOML
+    syntax, e.g. ``step=1``, ``growth=3``, ``amplitude=[60, 30, 1]``, ``model=false`` (a
+    guard off). Recorded as a decision."""
+    from ._campaign import Campaign
+
+    def run() -> Any:
+        kw = _settings(settings)
+        return Campaign.open(state).set(**kw)
+
+    d = _guarded(run)
+    click.echo(f"decision {d.decision}: {d.reasons[0]}")
+
+
+def _settings(items: tuple[str, ...]) -> dict[str, Any]:
+    """``KEY=VALUE`` items (TOML values; ``false`` switches a guard off) as keywords."""
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    out: dict[str, Any] = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        key = key.strip()
+        if not eq or not key.isidentifier():
+            raise ValueError(f"setting {item!r}: expected KEY=VALUE, e.g. step=1")
+        try:
+            v = tomllib.loads(f"v = {value.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            raise ValueError(f"setting {item!r}: {value!r} is not a TOML value") from None
+        out[key] = None if v is False else v
+    return out

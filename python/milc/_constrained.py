@@ -5,6 +5,7 @@ active-set iteration that makes its active set exact)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -90,6 +91,44 @@ class Limits:
         if self.error is None:
             return None
         return _per_channel("error", self.error, ny, "output")
+
+    def violation(self, f: ArrayLike, names: Sequence[str] | None = None) -> str | None:
+        """Why the feedforward ``f`` (n, nu) breaks these limits on f, or None when it meets
+        them all: the first non-finite sample, else the first sample beyond an amplitude limit,
+        else the first change beyond a rate limit (checked in the core), e.g. ``"amplitude: f
+        channel 1 (fy) exceeds 150 at sample 412 (peak 169.2)"``; ``names`` are the channels'.
+        Limits on the predicted error need a model and are not checked here.
+
+        Raises
+        ------
+        ValueError
+            ``f`` not 2-D, or limits of the wrong length or not > 0.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> milc.Limits(amplitude=1.0).violation(np.array([[0.5], [1.5]]), ["fx"])
+        'amplitude: f channel 0 (fx) exceeds 1 at sample 1 (peak 1.5)'
+        """
+        return _violation(self, f, names, {})
+
+
+def _violation(
+    limits: Limits, f: ArrayLike, names: Sequence[str] | None, labels: dict[str, str]
+) -> str | None:
+    """:meth:`Limits.violation`, the limits' names mapped by ``labels`` (the campaign calls
+    the rate limit ``slew``)."""
+    a = as_float_array("f", f)
+    if a.ndim != 2:
+        raise ValueError(f"f: expected shape (n, nu), got {a.shape}")
+    amp, step = limits.steps(a.shape[1])
+    fs = None if limits.fs is None else float(limits.fs)
+    found = _milc.limit_violation(np.ascontiguousarray(a), amp, step, fs,
+                                  None if names is None else [str(x) for x in names])  # fmt: skip
+    if found is None:
+        return None
+    kind, text = found
+    return f"{labels.get(kind, kind)}: {text}"
 
 
 @dataclass(frozen=True)

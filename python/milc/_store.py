@@ -16,6 +16,7 @@ import fcntl
 import hashlib
 import io
 import json
+import math
 import os
 import time
 import zipfile
@@ -26,7 +27,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["StoreError", "file_lock", "read_store", "write_atomic", "write_store"]
+__all__ = [
+    "MAX_BYTES",
+    "StoreError",
+    "commit_atomic",
+    "discard",
+    "file_lock",
+    "prepare_atomic",
+    "read_store",
+    "target",
+    "write_atomic",
+    "write_store",
+]
 
 MANIFEST = "manifest.json"
 
@@ -57,30 +69,73 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
-def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically: temporary file in the same folder, fsync,
-    ``os.replace``, fsync of the folder."""
-    p = Path(path)
-    folder = p.parent if str(p.parent) else Path(".")
-    tmp = folder / f".{p.name}.{os.getpid()}.{time.monotonic_ns()}.tmp"
+#: The largest store :func:`read_store` reads (bytes on disk, and unpacked): 1 GiB, far above
+#: any campaign (a 3×3 model of 6500 samples and 10 000 decisions is a few MB).
+MAX_BYTES = 1 << 30
+
+
+def target(path: str | os.PathLike[str]) -> Path:
+    """The file a write to ``path`` replaces: symbolic links resolved (the link stays and
+    its target is written), ValueError when that is not a regular file (a folder, a FIFO,
+    a device: a rename would replace it)."""
+    p = Path(os.path.realpath(path))
+    if p.exists() and not p.is_file():
+        raise ValueError(
+            f"{path}: not a regular file (a folder, FIFO or device); milc writes only regular files"
+        )
+    return p
+
+
+def prepare_atomic(path: str | os.PathLike[str], data: bytes) -> tuple[Path, Path]:
+    """The first half of :func:`write_atomic`: ``data`` in a flushed, fsynced temporary
+    file beside the file ``path`` resolves to; returns (temporary, target). Nothing visible
+    changes; every failure of a full disk or a read-only folder happens here."""
+    p = target(path)
+    if not p.parent.is_dir():
+        raise FileNotFoundError(f"{path}: the folder {p.parent} does not exist")
+    tmp = p.parent / f".{p.name}.{os.getpid()}.{time.monotonic_ns()}.tmp"
     try:
         with open(tmp, "wb") as fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    return tmp, p
+
+
+def commit_atomic(prepared: tuple[Path, Path]) -> None:
+    """The second half of :func:`write_atomic`: rename the temporary over the target and
+    fsync the folder."""
+    tmp, p = prepared
+    try:
         os.replace(tmp, p)
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
-    _fsync_dir(folder)
+    _fsync_dir(p.parent)
+
+
+def discard(prepared: tuple[Path, Path]) -> None:
+    """Remove a prepared temporary that will not be committed."""
+    with contextlib.suppress(OSError):
+        prepared[0].unlink()
+
+
+def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically: temporary file in the same folder, fsync,
+    ``os.replace``, fsync of the folder. A symbolic link is written through (its target is
+    replaced); a path that resolves to anything but a regular file is refused (ValueError)."""
+    commit_atomic(prepare_atomic(path, data))
 
 
 def remove_stale_temporaries(path: str | os.PathLike[str]) -> None:
     """Delete temporary files a killed writer of ``path`` left behind (call with the lock)."""
-    p = Path(path)
-    folder = p.parent if str(p.parent) else Path(".")
-    for tmp in folder.glob(f".{p.name}.*.tmp"):
+    p = Path(os.path.realpath(path))
+    for tmp in p.parent.glob(f".{p.name}.*.tmp"):
         with contextlib.suppress(OSError):
             tmp.unlink()
 
@@ -111,6 +166,11 @@ def read_store(
     verified; StoreError naming the file and what is wrong otherwise."""
     p = Path(path)
     try:
+        size = p.stat().st_size
+        if size > MAX_BYTES:
+            raise StoreError(
+                f"{p}: {size} bytes, larger than any milc file ({MAX_BYTES} bytes at most)"
+            )
         raw = p.read_bytes()
     except FileNotFoundError:
         raise StoreError(f"{p}: no such file") from None
@@ -119,6 +179,12 @@ def read_store(
     try:
         with zipfile.ZipFile(io.BytesIO(raw)) as z:
             names = set(z.namelist())
+            unpacked = sum(i.file_size for i in z.infolist())
+            if unpacked > MAX_BYTES:
+                raise StoreError(
+                    f"{p}: unpacks to {unpacked} bytes, more than any milc file holds "
+                    f"({MAX_BYTES} bytes at most)"
+                )
             if MANIFEST not in names:
                 raise StoreError(f"{p}: not a milc file (no {MANIFEST} inside)")
             body = json.loads(z.read(MANIFEST))
@@ -153,10 +219,13 @@ def file_lock(path: str | os.PathLike[str], timeout: float) -> Iterator[None]:
     The kernel releases the lock when the holder dies, so a killed process never leaves a
     campaign locked.
     """
-    lock = Path(f"{os.fspath(path)}.lock")
+    wait = float(timeout)
+    if not (math.isfinite(wait) and wait >= 0):
+        raise ValueError(f"lock_timeout: expected a finite number of seconds >= 0, got {timeout!r}")
+    lock = Path(f"{os.path.realpath(path)}.lock")
     fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
     try:
-        deadline = time.monotonic() + timeout
+        deadline = time.monotonic() + wait
         while True:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)

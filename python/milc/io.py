@@ -484,6 +484,20 @@ def write_feedforward(
     >>> milc.io.read_trial(path, {"axes": {"x": {"r": "fx", "e": "fy"}}, "time": "t"}).fs
     1000.0
     """
+    p = Path(path)
+    write_atomic(p, encode_feedforward(p, f, fs, names, format=format))
+    return p
+
+
+def encode_feedforward(
+    path: str | os.PathLike[str],
+    f: ArrayLike,
+    fs: float,
+    names: Any = None,
+    *,
+    format: str | None = None,  # noqa: A002
+) -> bytes:
+    """The bytes :func:`write_feedforward` writes to ``path`` (checked the same way)."""
     from ._validate import as_float_array, check_finite
 
     p = Path(path)
@@ -516,5 +530,4 @@ def write_feedforward(
 
         savemat(buf, {"fs": float(fs), "t": t, **{k: a[:, j] for j, k in enumerate(nm)}})
         data = buf.getvalue()
-    write_atomic(p, data)
-    return p
+    return data

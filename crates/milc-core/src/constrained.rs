@@ -42,7 +42,7 @@ use faer::{Mat, Side};
 use std::collections::HashSet;
 use std::sync::Arc;
 
-use crate::error::{CoreError, Result};
+use crate::error::{fmt_g, CoreError, Result};
 
 /// Steps of one primal-dual active-set run (each one KKT solve) before it gives up.
 const MAX_STEPS: usize = 100;
@@ -52,7 +52,7 @@ const ENTER_TOL: f64 = 1e-10;
 const LEAVE_TOL: f64 = 1e-10;
 
 /// `values`, one per channel (`count` of them), each > 0 or +∞, else an error naming `what`.
-fn per_channel(what: &str, values: &[f64], count: usize, of: &str) -> Result<()> {
+pub fn per_channel(what: &str, values: &[f64], count: usize, of: &str) -> Result<()> {
     if values.len() != count {
         return Err(CoreError::InvalidArgument(format!(
             "{what}: expected {count} limits (one per {of} channel), got {}",
@@ -92,6 +92,51 @@ impl Limits {
         self.amplitude.len()
     }
 
+    /// The first sample of a lifted f (nu·n) that breaks a limit, checked in the order: a
+    /// non-finite value, then the amplitude limits, then the rate limits; within each, the
+    /// earliest sample (the lowest channel at a tie). None when f meets every limit.
+    pub fn first_violation(&self, f: &[f64], n: usize) -> Option<Violation> {
+        let nu = self.nu();
+        let at = |c: usize, t: usize| f[c * n + t];
+        let first = |test: &dyn Fn(usize, usize) -> bool| {
+            (0..n).find_map(|t| (0..nu).find(|&c| test(c, t)).map(|c| (c, t)))
+        };
+        let peak = |g: &dyn Fn(usize) -> f64| (0..n).map(g).fold(0.0f64, f64::max);
+        if let Some((c, t)) = first(&|c, t| !at(c, t).is_finite()) {
+            let value = at(c, t);
+            return Some(Violation {
+                kind: LimitKind::NonFinite,
+                channel: c,
+                sample: t,
+                value,
+                limit: f64::INFINITY,
+                peak: value,
+            });
+        }
+        if let Some((c, t)) = first(&|c, t| at(c, t).abs() > self.amplitude[c]) {
+            return Some(Violation {
+                kind: LimitKind::Amplitude,
+                channel: c,
+                sample: t,
+                value: at(c, t),
+                limit: self.amplitude[c],
+                peak: peak(&|t| at(c, t).abs()),
+            });
+        }
+        let change = |c: usize, t: usize| if t == 0 { 0.0 } else { at(c, t) - at(c, t - 1) };
+        if let Some((c, t)) = first(&|c, t| change(c, t).abs() > self.step[c]) {
+            return Some(Violation {
+                kind: LimitKind::Rate,
+                channel: c,
+                sample: t,
+                value: change(c, t),
+                limit: self.step[c],
+                peak: peak(&|t| change(c, t).abs()),
+            });
+        }
+        None
+    }
+
     /// The worst violation `max(|f| − amplitude, |Δf| − step, 0)` of a lifted f (nu·n).
     pub fn violation(&self, f: &[f64], n: usize) -> f64 {
         let mut worst = 0.0f64;
@@ -105,6 +150,71 @@ impl Limits {
             }
         }
         worst
+    }
+}
+
+/// Which limit a [`Violation`] breaks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LimitKind {
+    /// A NaN or ±Inf value (no limit can hold).
+    NonFinite,
+    /// `|f_c(t)| > amplitude_c`.
+    Amplitude,
+    /// `|f_c(t) − f_c(t−1)| > step_c`.
+    Rate,
+}
+
+impl LimitKind {
+    /// `"finite"`, `"amplitude"`, `"rate"`: the name of the limit, as messages start.
+    pub fn name(self) -> &'static str {
+        match self {
+            LimitKind::NonFinite => "finite",
+            LimitKind::Amplitude => "amplitude",
+            LimitKind::Rate => "rate",
+        }
+    }
+}
+
+/// The first sample of a feedforward that breaks a [`Limits`]: which limit, where, the value
+/// there (f, or the change `f(t) − f(t−1)` into sample t), the limit, and the channel's peak
+/// of the same quantity.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Violation {
+    pub kind: LimitKind,
+    pub channel: usize,
+    pub sample: usize,
+    pub value: f64,
+    pub limit: f64,
+    pub peak: f64,
+}
+
+impl Violation {
+    /// The violation in words, without the limit's name: `"f channel 1 (fy) exceeds 150 at
+    /// sample 412 (peak 169.2)"`. `names` are the channels' (none: no name); with `fs` a rate
+    /// is written per second (`"/s"`), else per sample.
+    pub fn describe(&self, names: &[String], fs: Option<f64>) -> String {
+        let c = self.channel;
+        let who = match names.get(c) {
+            Some(name) => format!("f channel {c} ({name})"),
+            None => format!("f channel {c}"),
+        };
+        let t = self.sample;
+        match self.kind {
+            LimitKind::NonFinite => format!("{who}, sample {t} is {}", fmt_g(self.value, 6)),
+            LimitKind::Amplitude => format!(
+                "{who} exceeds {} at sample {t} (peak {})",
+                fmt_g(self.limit, 6),
+                fmt_g(self.peak, 4)
+            ),
+            LimitKind::Rate => {
+                let (scale, unit) = fs.map_or((1.0, " per sample"), |fs| (fs, "/s"));
+                format!(
+                    "{who} changes faster than {}{unit} into sample {t} (peak {}{unit})",
+                    fmt_g(self.limit * scale, 6),
+                    fmt_g(self.peak * scale, 4)
+                )
+            }
+        }
     }
 }
 
@@ -945,6 +1055,39 @@ mod tests {
             }
             assert!(r.abs() < 1e-9, "sample {t}: {r}");
         }
+    }
+
+    #[test]
+    fn first_violation_finds_the_earliest_sample_of_each_kind_in_order() {
+        let lim = Limits::new(2, vec![2.0, 1.0], vec![f64::INFINITY, 0.5]).unwrap();
+        let n = 4;
+        // channel 0: 0, 1, 2.5, 0; channel 1: 0, 0.2, 0.9, -0.8 (amplitude ok, steps 0.7, 1.7)
+        let f = [0.0, 1.0, 2.5, 0.0, 0.0, 0.2, 0.9, -0.8];
+        let v = lim.first_violation(&f, n).unwrap();
+        assert_eq!(
+            (v.kind, v.channel, v.sample, v.value, v.peak),
+            (LimitKind::Amplitude, 0, 2, 2.5, 2.5)
+        );
+        let names = ["fx".to_string(), "fy".to_string()];
+        assert_eq!(
+            v.describe(&names, None),
+            "f channel 0 (fx) exceeds 2 at sample 2 (peak 2.5)"
+        );
+        let f = [0.0, 1.0, 1.5, 0.0, 0.0, 0.2, 0.9, -0.8];
+        let v = lim.first_violation(&f, n).unwrap();
+        assert_eq!((v.kind, v.channel, v.sample), (LimitKind::Rate, 1, 2));
+        assert!((v.peak - 1.7).abs() < 1e-15);
+        assert_eq!(
+            v.describe(&names, Some(10.0)),
+            "f channel 1 (fy) changes faster than 5/s into sample 2 (peak 17/s)"
+        );
+        let f = [0.0, 1.0, 1.5, 0.0, 0.0, f64::NAN, 0.9, 9.0];
+        let v = lim.first_violation(&f, n).unwrap();
+        assert_eq!((v.kind, v.channel, v.sample), (LimitKind::NonFinite, 1, 1));
+        assert_eq!(v.describe(&[], None), "f channel 1, sample 1 is nan");
+        assert!(lim
+            .first_violation(&[0.0, 1.0, 1.5, 1.5, 0.0, 0.2, 0.6, 0.9], n)
+            .is_none());
     }
 
     #[test]

@@ -116,6 +116,40 @@ pub fn did_you_mean<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str
     }
 }
 
+/// `x` as C's `%.{sig}g` writes it (Python's `f"{x:.{sig}g}"`): `sig` significant digits,
+/// trailing zeros dropped, scientific notation (`1e-06`) for exponents below −4 or from `sig`
+/// on; `nan`, `inf`, `-inf` for the non-finite.
+pub fn fmt_g(x: f64, sig: usize) -> String {
+    if x.is_nan() {
+        return "nan".to_string();
+    }
+    if x.is_infinite() {
+        return if x > 0.0 { "inf" } else { "-inf" }.to_string();
+    }
+    let sig = sig.max(1);
+    if x == 0.0 {
+        return if x.is_sign_negative() { "-0" } else { "0" }.to_string();
+    }
+    // the exponent after rounding to `sig` digits (9.9999 rounds up to 1e+01)
+    let sci = format!("{x:.*e}", sig - 1);
+    let (mantissa, exp) = sci.split_once('e').expect("`{:e}` writes an exponent");
+    let exp: i32 = exp.parse().expect("an integer exponent");
+    let trim = |s: &str| -> String {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s.to_string()
+        }
+    };
+    if exp < -4 || exp >= sig as i32 {
+        let sign = if exp < 0 { '-' } else { '+' };
+        format!("{}e{sign}{:02}", trim(mantissa), exp.abs())
+    } else {
+        let decimals = (sig as i32 - 1 - exp).max(0) as usize;
+        trim(&format!("{x:.decimals$}"))
+    }
+}
+
 /// `1.5 GiB`-style size.
 pub fn human_bytes(bytes: u128) -> String {
     let units = ["bytes", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];
@@ -252,6 +286,28 @@ pub fn checked_len(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fmt_g_writes_as_python_does() {
+        let cases = [
+            (1e-6, 6, "1e-06"),
+            (1000.0, 6, "1000"),
+            (123.456, 4, "123.5"),
+            (0.0001234, 4, "0.0001234"),
+            (1.234e-5, 4, "1.234e-05"),
+            (9.99999, 3, "10"),
+            (99999.9, 3, "1e+05"),
+            (-2.5, 6, "-2.5"),
+            (1.69e2, 4, "169"),
+            (1e300, 4, "1e+300"),
+            (f64::NAN, 4, "nan"),
+            (f64::NEG_INFINITY, 4, "-inf"),
+            (0.0, 4, "0"),
+        ];
+        for (x, sig, want) in cases {
+            assert_eq!(fmt_g(x, sig), want, "{x} at {sig} digits");
+        }
+    }
 
     #[test]
     fn messages_name_argument_channel_sample() {

@@ -7,8 +7,10 @@
 
 use std::sync::Arc;
 
-use milc_core::constrained::{constrained_update, Constrained, ErrorLimits, Limits};
+use milc_core::constrained::{constrained_update, per_channel, Constrained, ErrorLimits, Limits};
+use milc_core::error::check_signal_shape;
 use numpy::ndarray::Array2;
+use numpy::ndarray::Ix2;
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn,
     PyUntypedArrayMethods,
@@ -156,8 +158,51 @@ pub fn norm_optimal_update_limited<'py>(
     Ok(answer(py, x, &out, n, nu))
 }
 
+/// `check_limits(what, values, of)`: each value > 0 or +∞ (the core's message naming `what`
+/// and the channel; `of` is "input" or "output").
+#[pyfunction]
+pub fn check_limits(what: &str, values: Vec<f64>, of: &str) -> Result<()> {
+    Ok(per_channel(what, &values, values.len(), of)?)
+}
+
+/// `limit_violation(f, amplitude, step, fs=None, names=None)`: the first sample of `f`
+/// (n, nu) that is not finite or breaks a limit (amplitude and largest change per sample,
+/// one per channel), as `(limit name, description)`; None when f meets every limit. Non-finite
+/// values are reported, not raised.
+#[pyfunction]
+#[pyo3(signature = (f, amplitude, step, fs=None, names=None))]
+pub fn limit_violation(
+    f: PyReadonlyArrayDyn<'_, f64>,
+    amplitude: Vec<f64>,
+    step: Vec<f64>,
+    fs: Option<f64>,
+    names: Option<Vec<String>>,
+) -> Result<Option<(&'static str, String)>> {
+    let nu = amplitude.len();
+    let view = f.as_array();
+    let n = view.shape().first().copied().unwrap_or(0);
+    check_signal_shape("f", view.shape(), n, nu)?;
+    let view = view
+        .into_dimensionality::<Ix2>()
+        .expect("the shape was checked");
+    let lifted: Vec<f64> = view
+        .columns()
+        .into_iter()
+        .flat_map(|c| c.to_vec())
+        .collect();
+    let limits = Limits::new(nu, amplitude, step)?;
+    Ok(limits.first_violation(&lifted, n).map(|v| {
+        (
+            v.kind.name(),
+            v.describe(names.as_deref().unwrap_or(&[]), fs),
+        )
+    }))
+}
+
 /// Register the functions of this file.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(check_limits, m)?)?;
+    m.add_function(wrap_pyfunction!(limit_violation, m)?)?;
     m.add_function(wrap_pyfunction!(basis_update_limited, m)?)?;
     m.add_function(wrap_pyfunction!(norm_optimal_update_limited, m)?)?;
     Ok(())

@@ -1,4 +1,4 @@
-//! `milc._milc.evaluate_basis`, `check_terms`, `evaluate_constant`, `check_columns`,
+//! `milc._milc.evaluate_basis`, `check_terms`, `term_names`, `evaluate_constant`, `check_columns`,
 //! `check_signal`: the term language of `milc-core` behind `milc.BasisBuilder`, `milc.Basis`
 //! and the argument checks of the Python package.
 
@@ -104,6 +104,15 @@ pub fn check_terms(terms: Vec<String>, names: Vec<String>) -> Result<Vec<Vec<Str
     Ok(out)
 }
 
+/// Parse `terms`; returns the names each uses (whether they exist is not checked).
+#[pyfunction]
+pub fn term_names(terms: Vec<String>) -> Result<Vec<Vec<String>>> {
+    Ok(parse_all(terms.iter().map(String::as_str))?
+        .iter()
+        .map(Term::names)
+        .collect())
+}
+
 /// The value of a constant expression over named `constants`.
 #[pyfunction]
 pub fn evaluate_constant(term: &str, constants: Vec<(String, f64)>) -> Result<f64> {
@@ -203,6 +212,7 @@ pub fn check_finite(
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(evaluate_basis, m)?)?;
     m.add_function(wrap_pyfunction!(check_terms, m)?)?;
+    m.add_function(wrap_pyfunction!(term_names, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_constant, m)?)?;
     m.add_function(wrap_pyfunction!(check_columns, m)?)?;
     m.add_function(wrap_pyfunction!(check_signal, m)?)?;

@@ -24,7 +24,7 @@ from typing import Any
 
 from .. import _milc
 from .._basis import Basis
-from .._builder import BasisBuilder, BasisSpec
+from .._builder import BasisBuilder, BasisSpec, register_presets
 from ..reference import Reference
 from ._params import AB383_LIKE
 
@@ -185,6 +185,9 @@ def basis_spec(name: str, params: Any = None, shift: float = 0.0) -> BasisSpec:
         shift=shift,
         channels=CHANNELS,
     )
+
+
+register_presets(BASIS_NAMES, basis_spec)  # BasisSpec.from_dict({"preset": "psi3", ...})
 
 
 def basis(name: str, reference: Reference, params: Any = None, shift: float = 0) -> Basis:
