@@ -2,8 +2,10 @@
 
 :func:`read_trial` reads a logged trial from CSV (a header row of column names), NumPy
 ``.npz``, MATLAB ``.mat`` v5 (SciPy) or v7.3 / HDF5 (``.mat``, ``.h5``, ``.hdf5``; needs
-the optional ``h5py``: ``pip install milc-ilc[hdf5]``). A :class:`Mapping` (usually a TOML
-file) says which column holds the setpoint r, the measured output y or the error e, and the
+the optional ``h5py``: ``pip install milc-ilc[hdf5]``), ASAM MDF4 (``.mf4``, ``.mdf``; needs
+``asammdf``: ``pip install milc-ilc[mdf]``) or NI TDMS (``.tdms``; needs ``npTDMS``: ``pip
+install milc-ilc[tdms]``). A :class:`Mapping` (usually a TOML file) says which column (MDF
+and TDMS: channel) holds the setpoint r, the measured output y or the error e, and the
 applied feedforward f of each axis, their units, and the sample rate.
 :func:`write_feedforward` writes a feedforward as CSV, ``.mat`` (v5) or ``.npz``, atomically.
 
@@ -58,7 +60,14 @@ UNITS: dict[str, float] = {
 }  # fmt: skip
 
 SIGNALS = ("r", "y", "e", "f")
-SUFFIXES = {".csv": "csv", ".npz": "npz", ".mat": "mat", ".h5": "hdf5", ".hdf5": "hdf5"}
+SUFFIXES = {".csv": "csv", ".npz": "npz", ".mat": "mat", ".h5": "hdf5", ".hdf5": "hdf5",
+            ".mf4": "mdf", ".mdf": "mdf", ".tdms": "tdms"}  # fmt: skip
+#: The optional libraries of some formats: kind → (module, package, milc-ilc extra).
+OPTIONAL = {"hdf5": ("h5py", "h5py", "hdf5"), "mdf": ("asammdf", "asammdf", "mdf"),
+            "tdms": ("nptdms", "npTDMS", "tdms")}  # fmt: skip
+#: How close a log's sample rate must be to the expected one (relative): a clock that drifts
+#: by less is the expected rate.
+RATE_RTOL = 1e-6
 
 
 class TrialLogError(ValueError):
@@ -189,7 +198,8 @@ def read_mapping(path: str | os.PathLike[str]) -> Mapping:
 class TrialLog:
     """A logged trial in SI units: ``r`` (n, c) setpoint, ``e`` (n, c) error ``r − y``,
     ``y`` and ``f`` (n, c) or None, ``fs`` in Hz, ``axes`` the channel names, ``source``
-    the file."""
+    the file, ``f_resolution`` the rounding of each f column in the log (absolute, SI units:
+    half a unit of the last digit written in a CSV, half a spacing of the stored float type)."""
 
     r: NDArray[np.float64]
     e: NDArray[np.float64]
@@ -198,6 +208,7 @@ class TrialLog:
     fs: float
     axes: tuple[str, ...]
     source: str
+    f_resolution: NDArray[np.float64] | None = None
 
     @property
     def n(self) -> int:
@@ -224,39 +235,18 @@ def _kind(p: Path, fmt: str | None) -> str:
     return k
 
 
-def _read_columns(p: Path, kind: str) -> dict[str, Any]:
-    """The file's columns (name → array), and ``fs`` when the file stores it."""
+Columns = dict[str, Any]
+
+
+def _read_columns(p: Path, kind: str) -> tuple[Columns, dict[str, list[str]]]:
+    """The file's columns (name → array), and ``fs`` when the file stores it; and the text
+    of each column of a text file."""
     try:
         if kind == "csv":
-            text = p.read_text(encoding="utf-8-sig")
-            rows = list(csv.reader(_io.StringIO(text)))
-            if not rows or not rows[0]:
-                raise TrialLogError(f"{p}: empty file (expected a header row of column names)")
-            header = [h.strip() for h in rows[0]]
-            if len(set(header)) != len(header):
-                raise TrialLogError(f"{p}: repeated column names in the header")
-            data = [r for r in rows[1:] if r]
-            cols: dict[str, Any] = {h: [] for h in header}
-            for i, row in enumerate(data):
-                if len(row) != len(header):
-                    raise TrialLogError(
-                        f"{p}: row {i + 2} has {len(row)} fields, the header {len(header)}"
-                    )
-                for h, v in zip(header, row, strict=True):
-                    cols[h].append(v)
-            out: dict[str, Any] = {}
-            for h, vals in cols.items():
-                try:
-                    out[h] = np.array([float(v) for v in vals], dtype=np.float64)
-                except ValueError:
-                    j = next(k for k, v in enumerate(vals) if not _is_float(v))
-                    raise TrialLogError(
-                        f"{p}: column {h!r}, sample {j}: {vals[j]!r} is not a number"
-                    ) from None
-            return out
+            return _read_csv(p)
         if kind == "npz":
             with np.load(_io.BytesIO(p.read_bytes()), allow_pickle=False) as z:
-                return {k: z[k] for k in z.files}
+                return {k: z[k] for k in z.files}, {}
         if kind == "mat":
             from scipy.io import loadmat
             from scipy.io.matlab import MatReadError
@@ -264,17 +254,122 @@ def _read_columns(p: Path, kind: str) -> dict[str, Any]:
             try:
                 d = loadmat(_io.BytesIO(p.read_bytes()), squeeze_me=True)
             except NotImplementedError:  # v7.3: HDF5 inside
-                return _read_hdf5(p)
+                return _read_hdf5(p), {}
             except MatReadError as exc:
                 raise TrialLogError(f"{p}: not a readable MATLAB file ({exc})") from None
-            return {k: v for k, v in d.items() if not k.startswith("__")}
-        return _read_hdf5(p)
+            return {k: v for k, v in d.items() if not k.startswith("__")}, {}
+        if kind == "mdf":
+            return _read_mdf(p), {}
+        if kind == "tdms":
+            return _read_tdms(p), {}
+        return _read_hdf5(p), {}
     except TrialLogError:
         raise
     except FileNotFoundError:
         raise TrialLogError(f"{p}: no such file") from None
     except Exception as exc:  # a damaged file: any decoder's failure
         raise TrialLogError(f"{p}: cannot read ({type(exc).__name__}: {exc})") from None
+
+
+def _read_csv(p: Path) -> tuple[Columns, dict[str, list[str]]]:
+    text = p.read_text(encoding="utf-8-sig")
+    rows = list(csv.reader(_io.StringIO(text)))
+    if not rows or not rows[0]:
+        raise TrialLogError(f"{p}: empty file (expected a header row of column names)")
+    header = [h.strip() for h in rows[0]]
+    if len(set(header)) != len(header):
+        raise TrialLogError(f"{p}: repeated column names in the header")
+    data = [r for r in rows[1:] if r]
+    cols: dict[str, list[str]] = {h: [] for h in header}
+    for i, row in enumerate(data):
+        if len(row) != len(header):
+            raise TrialLogError(f"{p}: row {i + 2} has {len(row)} fields, the header {len(header)}")
+        for h, v in zip(header, row, strict=True):
+            cols[h].append(v)
+    out: Columns = {}
+    for h, vals in cols.items():
+        try:
+            out[h] = np.array([float(v) for v in vals], dtype=np.float64)
+        except ValueError:
+            j = next(k for k, v in enumerate(vals) if not _is_float(v))
+            raise TrialLogError(
+                f"{p}: column {h!r}, sample {j}: {vals[j]!r} is not a number"
+            ) from None
+    return out, cols
+
+
+def _significant(v: str) -> int:
+    """The significant digits of a number written as text (``"0.00120"`` → 3)."""
+    m = v.strip().lower().partition("e")[0].lstrip("+-").replace(".", "")
+    return len(m.lstrip("0")) if m.isdigit() else 0
+
+
+def _optional(p: Path, kind: str) -> Any:
+    """The optional library a format needs, or TrialLogError naming the extra."""
+    import importlib
+
+    module, package, extra = OPTIONAL[kind]
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError:
+        raise TrialLogError(
+            f"{p}: {kind.upper()} files need {package}, which is not installed "
+            f"(pip install milc-ilc[{extra}])"
+        ) from None
+
+
+def _uniform_rate(t: NDArray[np.float64]) -> float | None:
+    """The sample rate of uniformly spaced times, else None."""
+    if t.size < 2:
+        return None
+    step = (t[-1] - t[0]) / (t.size - 1)
+    if not step > 0 or np.max(np.abs(np.diff(t) - step)) > RATE_RTOL * step + 4 * np.spacing(
+        np.max(np.abs(t))
+    ):
+        return None
+    return float(1.0 / step)
+
+
+def _read_mdf(p: Path) -> Columns:
+    """ASAM MDF: every channel by name (the first of repeated names), ``fs`` from the
+    sampling of the data group of the first channel when it is uniform."""
+    asammdf = _optional(p, "mdf")
+    out: Columns = {}
+    mdf = asammdf.MDF(str(p))
+    try:
+        for name, where in mdf.channels_db.items():
+            group, index = where[0]
+            sig = mdf.get(name, group=group, index=index)
+            out.setdefault(str(name), np.asarray(sig.samples))
+            if "fs" not in out:
+                rate = _uniform_rate(np.asarray(sig.timestamps, dtype=np.float64))
+                if rate is not None:
+                    out["fs"] = rate
+    finally:
+        mdf.close()
+    return out
+
+
+def _read_tdms(p: Path) -> Columns:
+    """NI TDMS: every channel as ``group/channel`` and, when the name is unique, as
+    ``channel``; ``fs`` from the first channel's ``wf_increment`` property."""
+    nptdms = _optional(p, "tdms")
+    out: Columns = {}
+    seen: dict[str, int] = {}
+    f = nptdms.TdmsFile.read(str(p))
+    for g in f.groups():
+        for c in g.channels():
+            data = np.asarray(c[:])
+            out[f"{g.name}/{c.name}"] = data
+            seen[c.name] = seen.get(c.name, 0) + 1
+            out.setdefault(c.name, data)
+            inc = c.properties.get("wf_increment")
+            if "fs" not in out and inc is not None and float(inc) > 0:
+                out["fs"] = 1.0 / float(inc)
+    for name, count in seen.items():
+        if count > 1:
+            del out[name]  # ambiguous: only group/channel names it
+    return out
 
 
 def _is_float(v: str) -> bool:
@@ -285,13 +380,8 @@ def _is_float(v: str) -> bool:
     return True
 
 
-def _read_hdf5(p: Path) -> dict[str, Any]:
-    try:
-        import h5py
-    except ModuleNotFoundError:
-        raise TrialLogError(
-            f"{p}: HDF5 / MATLAB v7.3 files need h5py (pip install milc-ilc[hdf5])"
-        ) from None
+def _read_hdf5(p: Path) -> Columns:
+    h5py = _optional(p, "hdf5")
     out: dict[str, Any] = {}
     with h5py.File(p, "r") as h:
         for k, v in h.items():
@@ -302,7 +392,11 @@ def _read_hdf5(p: Path) -> dict[str, Any]:
     return out
 
 
-def _column(p: Path, cols: dict[str, Any], name: str, n: int | None) -> NDArray[np.float64]:
+def _column(
+    p: Path, cols: Columns, name: str, n: int | None, scale: float = 1.0
+) -> NDArray[np.float64]:
+    """Column ``name`` in SI units (times ``scale``), checked: numbers, a vector of ``n``
+    samples, finite after the scaling."""
     if name not in cols:
         raise TrialLogError(f"{p}: column {name!r} is missing (columns: {sorted(cols)[:12]})")
     a = np.asarray(cols[name])
@@ -315,12 +409,35 @@ def _column(p: Path, cols: dict[str, Any], name: str, n: int | None) -> NDArray[
         raise TrialLogError(f"{p}: column {name!r}: expected a vector, got shape {a.shape}")
     if n is not None and a.shape[0] != n:
         raise TrialLogError(f"{p}: column {name!r} has {a.shape[0]} samples, expected {n}")
+    with np.errstate(over="ignore"):
+        a = a * scale if scale != 1.0 else a
+    _finite(p, name, a, "" if scale == 1.0 else f" after scaling by {scale:g} to SI units")
+    return a
+
+
+def _finite(p: Path, name: str, a: NDArray[np.float64], how: str = "") -> None:
     bad = np.flatnonzero(~np.isfinite(a))
     if bad.size:
         raise TrialLogError(
-            f"{p}: column {name!r}, sample {int(bad[0])}: {a[bad[0]]} is not finite"
+            f"{p}: column {name!r}, sample {int(bad[0])}: {a[bad[0]]} is not finite{how}"
         )
-    return a
+
+
+def _resolution(cols: Columns, text: dict[str, list[str]], name: str) -> float:
+    """An upper bound of the rounding of column ``name`` (file units): half a unit of the
+    last digit at its largest magnitude for text (the column's precision is the most
+    significant digits any of its values shows: writers drop trailing zeros), half the
+    spacing of the stored type at its largest magnitude for binary floats, ½ for integers."""
+    a = np.asarray(cols[name])
+    peak = float(np.max(np.abs(a))) if a.size else 0.0
+    if name in text:
+        digits = max((_significant(v) for v in text[name]), default=0)
+        if peak == 0 or digits == 0:
+            return 0.0
+        return 0.5 * 10.0 ** (math.floor(math.log10(peak)) - digits + 1)
+    if a.dtype.kind in "biu":
+        return 0.5
+    return float(np.spacing(a.dtype.type(peak))) / 2
 
 
 def read_trial(
@@ -337,13 +454,16 @@ def read_trial(
     ----------
     path : str or path
         A ``.csv`` (header row of names), ``.npz``, ``.mat`` (v5, or v7.3 with h5py),
-        ``.h5`` / ``.hdf5`` file of equally long columns.
+        ``.h5`` / ``.hdf5`` file of equally long columns, an ASAM MDF4 file (``.mf4``,
+        ``.mdf``; with asammdf) or an NI TDMS file (``.tdms``, channels as ``group/channel``
+        or a unique ``channel``; with npTDMS).
     mapping : Mapping, path of a TOML file, mapping of plain data, or None
         Which columns are r, y or e, and f per axis (see :mod:`milc.io`); None: the
         default names ``r_<axis>``, ``y_<axis>``, ``e_<axis>``, ``f_<axis>``, ``t``.
     fs : float, optional
-        The expected sample rate (e.g. the campaign's): a log whose rate differs is an error.
-    format : {"csv", "npz", "mat", "hdf5"}, optional
+        The expected sample rate (e.g. the campaign's): a log whose rate differs by more than
+        :data:`RATE_RTOL` (relative) is an error; one within it is taken at ``fs``.
+    format : {"csv", "npz", "mat", "hdf5", "mdf", "tdms"}, optional
         Overrides the file suffix.
     output : bool
         Require y or e per axis (default); False reads a setpoint alone (``e`` has no
@@ -372,7 +492,7 @@ def read_trial(
     """
     p = Path(path)
     kind = _kind(p, format)
-    cols = _read_columns(p, kind)
+    cols, text = _read_columns(p, kind)
     if isinstance(mapping, Mapping):
         m = mapping
     elif isinstance(mapping, AbcMapping):
@@ -393,16 +513,24 @@ def read_trial(
         step = float(np.median(dt))
         if not step > 0:
             raise TrialLogError(f"{p}: column {m.time!r}: times do not increase")
-        off = np.flatnonzero(np.abs(dt - step) > 1e-6 * step)
+        # what the log's rounding of the times allows, beside a clock's jitter
+        slack = (
+            RATE_RTOL * step
+            + 2 * _resolution(cols, text, m.time)
+            + 4 * np.spacing(float(np.max(np.abs(t))))
+        )
+        off = np.flatnonzero(np.abs(dt - step) > slack)
         if off.size:
+            k = int(off[0])
             raise TrialLogError(
-                f"{p}: column {m.time!r}, sample {int(off[0]) + 1}: not on a uniform grid "
-                f"(step {dt[off[0]]:g} s against {step:g} s)"
+                f"{p}: column {m.time!r}, sample {k + 1}: not on a uniform grid (step "
+                f"{dt[k]:.9g} s against {step:.9g} s, {abs(dt[k] / step - 1):.2g} relative)"
             )
-        from_t = 1.0 / step
-        if rate is not None and abs(from_t - rate) > 1e-6 * rate:
+        from_t = (n - 1) / float(t[-1] - t[0])  # the whole span: the log's rounding averages out
+        if rate is not None and abs(from_t - rate) > RATE_RTOL * rate:
             raise TrialLogError(
-                f"{p}: column {m.time!r} gives {from_t:g} Hz, the mapping says fs = {rate:g} Hz"
+                f"{p}: column {m.time!r} gives {from_t:.10g} Hz, the mapping says fs = "
+                f"{rate:.10g} Hz"
             )
         rate = rate if rate is not None else float(np.round(from_t, 6))
     if rate is None and "fs" in cols:
@@ -411,36 +539,46 @@ def read_trial(
             rate = float(v[0])
     if rate is None:
         raise TrialLogError(f"{p}: the sample rate is unknown (give fs or a time column)")
-    if fs is not None and abs(rate - fs) > 1e-9 * fs:
-        raise TrialLogError(f"{p}: sample rate {rate:g} Hz differs from the expected {fs:g} Hz")
+    if fs is not None:
+        if abs(rate - fs) > RATE_RTOL * fs:
+            raise TrialLogError(
+                f"{p}: sample rate {rate:.10g} Hz differs from the expected {fs:.10g} Hz (by "
+                f"{rate / fs - 1:.2g} relative, more than {RATE_RTOL:g})"
+            )
+        rate = float(fs)
     if output:
         for a in m.axes:
             if a.y is None and a.e is None:
                 raise TrialLogError(
                     f"{m.source}: axes.{a.name}: give the output column 'y' or the error 'e'"
                 )
-    r, e, y, f = [], [], [], []
+    r, e, y, f, f_res = [], [], [], [], []
     has_y = output and all(a.y is not None for a in m.axes)
     has_f = output and all(a.f is not None for a in m.axes)
     for a in m.axes:
         assert a.r is not None
-        ra = _column(p, cols, a.r, n) * a.scale
+        ra = _column(p, cols, a.r, n, a.scale)
         r.append(ra)
         if not output:  # a setpoint alone: the other columns need not be there
             continue
-        ya = None if a.y is None else _column(p, cols, a.y, n) * a.scale
+        ya = None if a.y is None else _column(p, cols, a.y, n, a.scale)
         if ya is not None:
             y.append(ya)
         if a.e is not None:
-            e.append(_column(p, cols, a.e, n) * a.scale)
+            e.append(_column(p, cols, a.e, n, a.scale))
         elif ya is not None:
-            e.append(ra - ya)
+            with np.errstate(over="ignore"):
+                ea = ra - ya
+            _finite(p, f"{a.r} − {a.y}", ea)
+            e.append(ea)
         if has_f and a.f is not None:
-            f.append(_column(p, cols, a.f, n) * a.f_scale)
+            f.append(_column(p, cols, a.f, n, a.f_scale))
+            f_res.append(_resolution(cols, text, a.f) * abs(a.f_scale))
     return TrialLog(
         r=np.stack(r, axis=1), e=np.stack(e, axis=1) if e else np.zeros((n, 0)),
         y=np.stack(y, axis=1) if has_y else None, f=np.stack(f, axis=1) if has_f else None,
         fs=float(rate), axes=tuple(a.name for a in m.axes), source=str(p),
+        f_resolution=np.array(f_res) if has_f else None,
     )  # fmt: skip
 
 
