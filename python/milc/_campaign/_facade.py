@@ -530,22 +530,22 @@ class Campaign:
         """
         e, ref = self._trial(trial, reference)
         nxt = ref if next_reference is None else next_reference
-        psi = self.basis(ref)
-        psi_next = self.basis(nxt) if nxt is not ref else psi
         f_applied = getattr(trial, "f", None)
         f_res = getattr(trial, "f_resolution", None)
         if number is not None:
             number = as_int("number", number, 0)
         if out is not None:
             check_out(out, [self._path, getattr(trial, "source", None)])
-        obs = Observation(
-            e=e, reference=ref, psi=psi, psi_next=psi_next,
-            f=None if f_applied is None else as_float_array("trial.f", f_applied),
-            f_resolution=None if f_res is None else np.asarray(f_res, dtype=np.float64),
-            trial=number, time=_now(),
-        )  # fmt: skip
         with file_lock(self._path, self._lock_timeout):
-            self._sync()
+            self._sync()  # the state, basis and model this decision uses: the file's now
+            e, _ = self._trial(trial, ref)
+            psi = self.basis(ref)
+            obs = Observation(
+                e=e, reference=ref, psi=psi, psi_next=self.basis(nxt) if nxt is not ref else psi,
+                f=None if f_applied is None else as_float_array("trial.f", f_applied),
+                f_resolution=None if f_res is None else np.asarray(f_res, dtype=np.float64),
+                trial=number, time=_now(),
+            )  # fmt: skip
             d, state = decide(self._s, obs, self.learner)
             if self._s.channels is None and ref.names:
                 state = replace(state, channels=tuple(ref.names))

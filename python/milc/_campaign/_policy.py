@@ -162,7 +162,6 @@ def decide(state: State, obs: Observation, learner: BasisILC) -> tuple[Decision,
             issued.f
             if issued is not None
             and issued.f.shape == obs.f.shape
-            and issued.task == task
             and state.history[issued.decision].theta_after == base["theta_before"]
             else obs.psi.feedforward(theta)
         )
