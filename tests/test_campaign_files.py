@@ -238,7 +238,8 @@ def test_mdf4_and_tdms_logs_read_as_the_csv_does(tmp_path):
     nptdms = pytest.importorskip("nptdms")
     cols = _columns()
     t = np.arange(N) / FS
-    np.savetxt(tmp_path / "t.csv", np.c_[t, *cols.values()], delimiter=",", comments="",
+    np.savetxt(tmp_path / "t.csv", np.column_stack([t, *cols.values()]), delimiter=",",
+               comments="",
                header="t," + ",".join(cols), fmt="%.17g")  # fmt: skip
     want = mio.read_trial(tmp_path / "t.csv")
     mdf = asammdf.MDF(version="4.10")

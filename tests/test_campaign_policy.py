@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_campaign import BASIS, FS, N, TRUE, Plant, _markov, _new, _ref
+from test_campaign import BASIS, FS, N, Plant, _markov, _new, _ref
 
 import milc
 
