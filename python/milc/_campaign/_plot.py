@@ -51,18 +51,25 @@ def status_figure(c: Campaign, path: str | os.PathLike[str] | None = None) -> An
                             sharex=True, squeeze=False, layout="constrained")  # fmt: skip
     trials = np.array([d.trial for d in measured], dtype=float)
     mx = np.array([d.max_error for d in measured]) if measured else np.zeros((0, len(names)))
-    # decisions between trials (restore, set) sit half-way to the next trial
-    between: list[tuple[float, str]] = []
+    # decisions between trials (restores, settings, a task change) sit between them, spread
+    # evenly when several fall into one gap
+    gaps: dict[float, list[str]] = {}
     last = -1.0
     task = None
     for d in c.history:
         if d.trial is not None:
             if task is not None and d.task and d.task != task:
-                between.append((d.trial - 0.5, "task"))
+                gaps.setdefault(last, []).append("task")
             task = d.task or task
             last = float(d.trial)
         elif d.action in _LINES:
-            between.append((last + 0.5, d.action))
+            gaps.setdefault(last, []).append(d.action)
+    between = []
+    for a, whats in gaps.items():
+        after = [d.trial for d in c.history if d.trial is not None and d.trial > a]
+        b = float(min(after)) if after else a + 1.0
+        between += [(a + (b - a) * (j + 1) / (len(whats) + 1), w) for j, w in enumerate(whats)]
+    unmeasured = [d for d in c.history if d.trial is not None and not d.max_error]
     used: set[str] = set()
     for ax, (unit, chans) in zip(axs[:, 0], groups.items(), strict=True):
         for k in chans:
@@ -75,6 +82,17 @@ def status_figure(c: Campaign, path: str | os.PathLike[str] | None = None) -> An
                 for k in chans:
                     ax.scatter(trials[pick], mx[pick, k], marker=marker, s=40, color=colour,
                                zorder=3)  # fmt: skip
+        if unmeasured:  # a trial refused before its error was measured: at the panel's top
+            used.add("refuse")
+            ax.scatter(
+                [d.trial for d in unmeasured],
+                [0.95] * len(unmeasured),
+                marker="x",
+                s=40,
+                color=_MARKS["refuse"][1],
+                transform=ax.get_xaxis_transform(),
+                zorder=3,
+            )
         for x, what in between:
             style, colour, _ = _LINES[what]
             used.add(what)
@@ -94,8 +112,8 @@ def status_figure(c: Campaign, path: str | os.PathLike[str] | None = None) -> An
     if handles:
         fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=7,
                    frameon=False)  # fmt: skip
-    step = c.step
-    fig.suptitle(f"{c.path.name}: {len(measured)} trials, {len(c.history)} decisions, step {step:g}"
+    count = sum(d.trial is not None for d in c.history)
+    fig.suptitle(f"{c.path.name}: {count} trials, {len(c.history)} decisions, step {c.step:g}"
                  + (", frozen" if c.frozen else ""), fontsize=9)  # fmt: skip
     if path is not None:
         fig.savefig(path, dpi=100)
