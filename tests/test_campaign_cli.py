@@ -174,3 +174,61 @@ def test_cli_init_from_an_frf_keeps_it(files):
     np.testing.assert_array_equal(c.model.markov, want.markov)
     assert c.model.start == want.start and c.frf is not None
     np.testing.assert_array_equal(c.frf[1], H)
+
+
+def test_cli_rollback_writes_the_feedforward_the_next_trial_runs(files):
+    runner = CliRunner()
+    (files / "learn.toml").write_text("[guards]\npredicted_growth = false\n")
+    state = _init(runner, files, "--config", str(files / "learn.toml"))
+    wb = W.WireBonder(fidelity="realistic")
+    r, out = _task(wb), files / "ff.csv"
+    f = np.zeros((N, 3))
+    for k in range(3):
+        _log(files / f"t{k}.csv", wb.run(r, f, trial=k))
+        res = runner.invoke(main, ["campaign", "learn", str(state), str(files / f"t{k}.csv"),
+                                   "--out", str(out)])  # fmt: skip
+        assert res.exit_code == 0, res.output
+        f = _ff(out)
+    res = runner.invoke(main, ["campaign", "rollback", str(state), "--to", "trial:1", "--out",
+                               str(out)])  # fmt: skip
+    assert res.exit_code == 0 and f"wrote {out}" in res.output, res.output
+    c = milc.Campaign.open(state)
+    np.testing.assert_array_equal(c.theta.values, c.history[1].theta_before)
+    f = _ff(out)
+    np.testing.assert_array_equal(f, c.feedforward(c.next_reference))
+    _log(files / "t3.csv", wb.run(r, f, trial=3))  # the machine runs the restored feedforward
+    res = runner.invoke(main, ["campaign", "learn", str(state), str(files / "t3.csv"), "--out",
+                               str(out)])  # fmt: skip
+    assert res.exit_code == 0 and "trial 3 (decision 4): learn" in res.output, res.output
+    res = runner.invoke(main, ["campaign", "rollback", str(state), "--to", "2", "--out", str(out)])
+    assert res.exit_code == 2 and "trial:K, decision:K, best or start" in res.output
+
+
+def test_cli_set_changes_the_step_and_guards_and_status_shows_them(files):
+    runner = CliRunner()
+    state = _init(runner, files)
+    res = runner.invoke(main, ["campaign", "set", str(state), "step=0.5", "growth=3",
+                               "amplitude=[60, 30, 1]", "model=false"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert "step 1 → 0.5, amplitude off → [60, 30, 1], growth 2 → 3, model 0.5 → off" in res.output
+    c = milc.Campaign.open(state)
+    assert c.step == 0.5 and c.guards.amplitude == (60.0, 30.0, 1.0) and c.guards.model is None
+    res = runner.invoke(main, ["campaign", "status", str(state)])
+    assert res.exit_code == 0 and res.output.splitlines()[1].startswith("step 0.5")
+    res = runner.invoke(main, ["campaign", "set", str(state), "step=2"])
+    assert res.exit_code == 2 and "step: expected a step factor in (0, 1]" in res.output
+    res = runner.invoke(main, ["campaign", "set", str(state), "growht=3"])
+    assert res.exit_code == 2 and "unknown settings ['growht']" in res.output
+
+
+def test_cli_config_sets_rtol_and_rejects_unknown_keys(files):
+    runner = CliRunner()
+    (files / "learn.toml").write_text("rtol = 1e-10\nunits = {x = 'm'}\n")
+    state = _init(runner, files, "--config", str(files / "learn.toml"))
+    assert _store.read_store(state)[0]["learner"]["rtol"] == 1e-10
+    assert milc.Campaign.open(state).units == {"x": "m"}
+    (files / "bad.toml").write_text("rtoll = 1e-10\n")
+    args = ["--model", str(files / "model.npz"), "--basis", str(files / "basis.toml")]
+    res = runner.invoke(main, ["campaign", "init", str(files / "b.milc"), *args, "--config",
+                               str(files / "bad.toml")])  # fmt: skip
+    assert res.exit_code == 2 and "unknown keys ['rtoll']" in res.output

@@ -441,13 +441,15 @@ class Campaign:
         out: str | os.PathLike[str] | None,
         reference: Reference | None,
         protect: Sequence[str | os.PathLike[str] | None] = (),
+        keep_reference: bool = False,
     ) -> State:
         """Save ``state`` (its last decision new); with ``out`` and a decision that is not a
         refusal, the feedforward ``Ψ(reference)θ`` is written to ``out`` and committed with
         it: the file is prepared first (a full disk or a read-only folder changes nothing),
         then the state is saved with the write pending, the file renamed into place, and the
         record completed. A process killed in between leaves a pending record that the next
-        :meth:`learn`, :meth:`rollback` or :meth:`set` completes."""
+        :meth:`learn`, :meth:`rollback` or :meth:`set` completes. The reference's samples are
+        kept as :attr:`next_reference` unless ``keep_reference`` (it is that one already)."""
         d = state.history[-1]
         if out is None or d.refused:
             self._save(state)
@@ -466,8 +468,8 @@ class Campaign:
             issued = Issued(f=f, decision=d.decision, task=task_digest(reference), out=str(path),
                             sha256=hashlib.sha256(data).hexdigest(), pending=True)  # fmt: skip
             history = (*state.history[:-1], replace(d, out=str(path)))
-            state = replace(state, history=history, issued=issued,
-                            next_pos=np.array(reference.pos, dtype=np.float64))  # fmt: skip
+            pos = state.next_pos if keep_reference else np.array(reference.pos, dtype=np.float64)
+            state = replace(state, history=history, issued=issued, next_pos=pos)
             self._save(state)
         except BaseException:
             discard(prepared)
@@ -638,7 +640,7 @@ class Campaign:
             if out is not None and ref is None:
                 raise ValueError("reference: required with out (no trial has given one yet)")
             d, state = restore(self._s, j, where, _now())
-            state = self._commit(state, out, ref)
+            state = self._commit(state, out, ref, keep_reference=reference is None)
         return state.history[-1]
 
     def set(self, *, step: float | None = None, **guards: Any) -> Decision:
