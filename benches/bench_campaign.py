@@ -4,7 +4,8 @@ Run: python benches/bench_campaign.py
 
 Ψ3 on the realistic virtual wire bonder at N = 3000: the in-memory ``BasisILC.update`` alone,
 ``Campaign.learn`` (reload check, guards, forecast, the file written atomically with fsync,
-under the lock), ``Campaign.open``, and ``milc campaign learn`` as a fresh process reading a CSV
+under the lock), the same with ``out=`` (the feedforward file committed with the decision:
+prepared, state saved pending, renamed, state saved), ``Campaign.open``, and ``milc campaign learn`` as a fresh process reading a CSV
 log and writing the CSV feedforward (interpreter start and imports included). Best of 5.
 """
 
@@ -33,7 +34,13 @@ def main() -> None:
                          wb.fs, initial=[0, 0, wb.equilibrium_z()])  # fmt: skip
     ref = R.Reference.from_samples(r.pos, wb.fs)
     J = wb.process_sensitivity(N).block_diagonal()
-    off = {"growth": None, "patience": None, "predicted_growth": None, "applied": None}
+    off = {
+        "growth": None,
+        "patience": None,
+        "predicted_growth": None,
+        "applied": None,
+        "model": None,
+    }
     work = Path(tempfile.mkdtemp())
     c = milc.Campaign.create(work / "s.milc", J, {"preset": "psi3", "shift": 1.2}, fs=wb.fs,
                              We=WE, Wf=WF, guards=off)  # fmt: skip
@@ -41,7 +48,13 @@ def main() -> None:
     psi = c.basis(ref)
     c.learner.update(np.zeros(psi.ntheta), trial.e, psi)  # JΨ cached, as in a campaign
     t_update = best_of(lambda: c.learner.update(np.zeros(psi.ntheta), trial.e, psi), 5)
-    t_learn = best_of(lambda: c.learn(trial.e, ref), 5)
+    rng = np.random.default_rng(0)
+
+    def fresh() -> np.ndarray:  # a new trial each time (a repeated log is refused)
+        return trial.e + 1e-12 * rng.standard_normal(trial.e.shape)
+
+    t_learn = best_of(lambda: c.learn(fresh(), ref), 5)
+    t_out = best_of(lambda: c.learn(fresh(), ref, out=work / "ff.csv"), 5)
     t_open = best_of(lambda: milc.Campaign.open(c.path), 5)
     np.savetxt(work / "t.csv", np.c_[trial.t, trial.r, trial.y], delimiter=",", comments="",
                header="t,r_x,r_y,r_z,y_x,y_y,y_z", fmt="%.17g")  # fmt: skip
@@ -53,6 +66,7 @@ def main() -> None:
     print(f"N = {N}, Ψ3 (12 θ), {trials} decisions in the file at the end ({size / 1e3:.0f} kB)")
     print(f"BasisILC.update (JΨ cached)        {t_update * 1e3:8.2f} ms")
     print(f"Campaign.learn (guards, fsync'd)   {t_learn * 1e3:8.2f} ms")
+    print(f"Campaign.learn, out= (committed)   {t_out * 1e3:8.2f} ms")
     print(f"Campaign.open                      {t_open * 1e3:8.2f} ms")
     print(f"milc campaign learn (new process)  {t_cli * 1e3:8.0f} ms")
 
