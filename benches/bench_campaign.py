@@ -5,8 +5,9 @@ Run: python benches/bench_campaign.py
 Ψ3 on the realistic virtual wire bonder at N = 3000: the in-memory ``BasisILC.update`` alone,
 ``Campaign.learn`` (reload check, guards, forecast, the file written atomically with fsync,
 under the lock), the same with ``out=`` (the feedforward file committed with the decision:
-prepared, state saved pending, renamed, state saved), ``Campaign.open``, and ``milc campaign learn`` as a fresh process reading a CSV
-log and writing the CSV feedforward (interpreter start and imports included). Best of 5.
+prepared, state saved pending, renamed, state saved), ``Campaign.open``, and ``milc campaign
+learn`` as a fresh process reading a CSV log and writing the CSV feedforward (interpreter
+start and imports included). Best of 5.
 """
 
 from __future__ import annotations
@@ -56,11 +57,18 @@ def main() -> None:
     t_learn = best_of(lambda: c.learn(fresh(), ref), 5)
     t_out = best_of(lambda: c.learn(fresh(), ref, out=work / "ff.csv"), 5)
     t_open = best_of(lambda: milc.Campaign.open(c.path), 5)
-    np.savetxt(work / "t.csv", np.c_[trial.t, trial.r, trial.y], delimiter=",", comments="",
-               header="t,r_x,r_y,r_z,y_x,y_y,y_z", fmt="%.17g")  # fmt: skip
-    cmd = [sys.executable, "-m", "milc.cli", "campaign", "learn", str(work / "s.milc"),
-           str(work / "t.csv"), "--out", str(work / "ff.csv")]  # fmt: skip
-    t_cli = best_of(lambda: subprocess.run(cmd, check=True, capture_output=True), 3)
+    logs = []
+    for k in range(4):  # distinct logs: one is learnt once
+        logs.append(work / f"t{k}.csv")
+        np.savetxt(logs[-1], np.c_[trial.t, trial.r, trial.r - fresh()], delimiter=",",
+                   comments="", header="t,r_x,r_y,r_z,y_x,y_y,y_z", fmt="%.17g")  # fmt: skip
+
+    def cli() -> None:
+        cmd = [sys.executable, "-m", "milc.cli", "campaign", "learn", str(work / "s.milc"),
+               str(logs.pop()), "--out", str(work / "ff.csv")]  # fmt: skip
+        subprocess.run(cmd, check=True, capture_output=True)
+
+    t_cli = best_of(cli, 3)
     size = os.path.getsize(c.path)
     trials = len(milc.Campaign.open(c.path).history)
     print(f"N = {N}, Ψ3 (12 θ), {trials} decisions in the file at the end ({size / 1e3:.0f} kB)")
