@@ -178,3 +178,39 @@ def test_the_applied_guard_compares_with_the_issued_feedforward_at_the_logs_prec
     stale = Log(plant.error(r, f), r8, f6 * (1 + 1e-4))  # a feedforward the campaign did not issue
     d = c.learn(stale, out=out)
     assert d.refused and d.reasons[0].startswith("applied: the trial's f channel 0 (x)")
+
+
+def test_a_planar_stage_campaign_rides_out_a_knock(tmp_path):
+    """The 3-axis planar stage (x, y in m, rz in rad; friction, a notched mode, a delay) with
+    its exact J0: learning, a 60 N knock on X (rollback, step halved), the step recovering,
+    the model guard never refusing; the feedforward files written beside the state."""
+    from milc import families
+
+    st = families.planar_stage(noise_std=(2e-8, 2e-8, 1e-7))
+    n = 1500
+    r, plant = st.reference(n), st.plant(seed=1)
+    terms = {"m": "acc_{}", "c": "vel_{}", "fc": "sign(vel_{})"}  # mass, viscous, Coulomb
+    rows = {"x": "fx", "y": "fy", "rz": "fz"}
+    basis = {"columns": {k + a: {rows[a]: t.format(a)} for a in st.names
+                         for k, t in terms.items()}}  # fmt: skip
+    units = dict(zip(st.names, st.output_units, strict=True))
+    e0 = plant.run(r, np.zeros((n, 3))).e
+    c = milc.Campaign.create(tmp_path / "stage.milc", st.process_sensitivity(n), basis,
+                             fs=st.fs, We=1 / np.max(np.abs(e0), axis=0) ** 2, Wf=1e-9,
+                             units=units, guards={"amplitude": [250.0, 100.0, 5.0]})  # fmt: skip
+    out = tmp_path / "stage.milc.ff.npz"  # beside the state, its name a prefix of this one's
+    f = np.zeros((n, 3))
+    for k in range(8):
+        knock = np.zeros((n, 3))
+        knock[300:350, 0] = 60.0 if k == 4 else 0.0
+        d = c.learn(Log(plant.run(r, f + knock).e, r, f), out=out)
+        assert not d.refused, d.reasons
+        with np.load(out) as z:
+            f = np.c_[z["fx"], z["fy"], z["fz"]]
+    actions = [d.action for d in c.history]
+    assert actions == ["learn"] * 4 + ["rollback"] + ["learn"] * 3
+    gains = [d.model_gain for d in c.history if d.model_gain is not None]
+    assert len(gains) >= 2 and all(abs(g - 1) < 0.1 for g in gains), gains
+    assert c.step == 1.0 and "step 0.5 → 1" in c.history[-1].reasons[0]
+    first, last = np.array(c.history[0].max_error), np.array(c.history[-1].max_error)
+    assert np.all(last < 0.05 * first), (first, last)

@@ -13,11 +13,13 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import glob
 import hashlib
 import io
 import json
 import math
 import os
+import re
 import time
 import zipfile
 from collections.abc import Iterator, Mapping
@@ -135,7 +137,10 @@ def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
 def remove_stale_temporaries(path: str | os.PathLike[str]) -> None:
     """Delete temporary files a killed writer of ``path`` left behind (call with the lock)."""
     p = Path(os.path.realpath(path))
-    for tmp in p.parent.glob(f".{p.name}.*.tmp"):
+    mine = re.compile(rf"\.{re.escape(p.name)}\.\d+\.\d+\.tmp")  # not another file's
+    for tmp in p.parent.glob(f".{glob.escape(p.name)}.*.tmp"):
+        if not mine.fullmatch(tmp.name):
+            continue
         with contextlib.suppress(OSError):
             tmp.unlink()
 
