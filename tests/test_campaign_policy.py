@@ -214,3 +214,15 @@ def test_a_planar_stage_campaign_rides_out_a_knock(tmp_path):
     assert c.step == 1.0 and "step 0.5 → 1" in c.history[-1].reasons[0]
     first, last = np.array(c.history[0].max_error), np.array(c.history[-1].max_error)
     assert np.all(last < 0.05 * first), (first, last)
+
+
+def test_the_campaign_does_not_import_the_wire_bonder():
+    from test_layout import _imports, _modules
+
+    mods = _modules()
+    ours = {k: p for k, p in mods.items() if k.startswith(("milc._campaign", "milc._campaign_cli"))}
+    assert "milc._campaign._policy" in ours
+    for name, path in ours.items():
+        assert not any(m.startswith("milc.wirebonder") for m in _imports(name, path, set(mods))), (
+            name
+        )

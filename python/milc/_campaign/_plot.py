@@ -4,12 +4,9 @@ panel per output unit, decisions marked."""
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from ._facade import Campaign
 
 __all__ = ["channel_unit", "status_figure"]
 
@@ -35,8 +32,8 @@ def channel_unit(units: dict[str, Any], name: str, kind: str) -> str:
     return next((str(units[k]) for k in keys if k in units), "")
 
 
-def status_figure(c: Campaign, path: str | os.PathLike[str] | None = None) -> Any:
-    """See :meth:`Campaign.plot`."""
+def status_figure(c: Any, path: str | os.PathLike[str] | None = None) -> Any:
+    """The figure of :meth:`milc.Campaign.plot` for the campaign ``c``."""
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
     from matplotlib.ticker import MaxNLocator, NullFormatter
