@@ -86,14 +86,20 @@ def setpoint(n: int, distance: Any, duration: Any, start: Any) -> Reference:
     return Reference.from_samples(pos, FS, names=["x", "y"])
 
 
-def basis_for(ref: Reference) -> milc.Basis:
+def basis_builder(ref: Reference) -> milc.BasisBuilder:
     """Physical columns: masses, friction, the resonance (snap: the load's compliance),
     Coulomb friction of Y, and the X → Y coupling; shifted by half a sample (ZOH)."""
     b = milc.BasisBuilder(ref, shift=0.5)  # rows x, y (the channels)
     b.add("m_x", x="acc_x").add("kv_x", x="vel_x").add("compliance_x", x="snap_x")
     b.add("m_y", y="acc_y").add("kv_y", y="vel_y").add("fc_y", y="sign(vel_y)")
     b.add("coupling", y="acc_x")
-    return b.build()
+    return b
+
+
+def basis_for(ref: Reference) -> milc.Basis:
+    """The basis on ``ref`` (``basis_builder(ref).spec()`` is its serialisable form, the one
+    ``milc.export`` turns into controller code)."""
+    return basis_builder(ref).build()
 
 
 def main(quick: bool = False, echo: Any = print) -> dict[str, Any]:

@@ -22,6 +22,7 @@ from ._basis import Basis
 from ._builder import BasisBuilder, BasisSpec
 from ._campaign import Campaign, CampaignFileError, Decision, GuardError, Guards
 from ._constrained import ConstrainedBasisILC, ConstrainedInfo, ConstrainedNormOptimalILC, Limits
+from ._export import export, spec_hash
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._laws import (
     Filter,
@@ -91,6 +92,7 @@ __all__ = [
     "RobustConvergence",
     "robust_convergence",
     "experiments",
+    "export",
     "ident",
     "io",
     "lift",
@@ -98,6 +100,7 @@ __all__ = [
     "plants",
     "reference",
     "run_trials",
+    "spec_hash",
     "sweep",
     "dask_worker_config",
     "unlift",

@@ -147,6 +147,13 @@ class BasisSpec:
     ) -> NDArray[np.float64]:
         """The columns in lifted order (nθ, nu, n) from the reference's derivatives (5, n, c)
         at the shifted times."""
+        return _milc.evaluate_basis(
+            derivs, list(channels), list(self.rows), list(self.definitions), self._per_row(),
+            list(signals.items()), list(self.constants),
+        )  # fmt: skip
+
+    def _per_row(self) -> list[tuple[str, list[str | None]]]:
+        """The columns as the core takes them: name and one term (or None) per row."""
         row_idx = {r: i for i, r in enumerate(self.rows)}
         cols = []
         for c, terms in self.columns:
@@ -154,10 +161,7 @@ class BasisSpec:
             for r, t in terms:
                 per_row[row_idx[r]] = t
             cols.append((c, per_row))
-        return _milc.evaluate_basis(
-            derivs, list(channels), list(self.rows), list(self.definitions), cols,
-            list(signals.items()), list(self.constants),
-        )  # fmt: skip
+        return cols
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (lists, dicts, strings, numbers) for JSON or TOML."""

@@ -376,3 +376,22 @@ def stable_inverse(
     anticausal: list[list[float]],
     shifts: list[int],
 ) -> _F: ...
+
+# generated real-time code of a basis spec and θ (milc.export)
+LANGS: list[str]
+
+def generate_code(
+    lang: str,
+    prefix: str,
+    rows: list[str],
+    channels: list[str],
+    definitions: list[tuple[str, str]],
+    columns: list[tuple[str, list[str | None]]],
+    constants: list[tuple[str, float]],
+    shift: float,
+    theta: list[float],
+    units: list[str],
+    spec_hash: str,
+    denominator: tuple[list[str], list[str], list[list[float]], list[list[list[float]]]]
+    | None = None,
+) -> list[tuple[str, str]]: ...

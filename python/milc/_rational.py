@@ -213,6 +213,27 @@ class Denominator:
         """The fixed terms: row → {order: coefficient} (a copy; empty if none)."""
         return {k: dict(v) for k, v in self._fixed.items()}
 
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data for JSON or TOML: ``rows``, ``fs``, ``columns`` and ``fixed``."""
+        return {"rows": list(self._rows), "fs": self._fs, "columns": self.columns,
+                "fixed": self.fixed}  # fmt: skip
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Denominator:
+        """The denominator :meth:`to_dict` wrote (``fixed`` optional); ValueError naming a
+        missing or unknown key."""
+        if not isinstance(d, Mapping):
+            raise TypeError(f"denominator: expected a mapping, got {type(d).__name__}")
+        keys = {"rows", "fs", "columns", "fixed"}
+        missing = sorted(keys - {"fixed"} - set(d))
+        extra = sorted(set(d) - keys)
+        if missing or extra:
+            raise ValueError(
+                f"denominator: expected the keys rows, fs, columns (and fixed); missing "
+                f"{missing}, unknown {extra}"
+            )
+        return cls(d["columns"], d["rows"], d["fs"], d.get("fixed") or None)
+
     def coefficients(self, theta_a: ArrayLike) -> NDArray[np.float64]:
         """α (nu, 2·LAG + 1): per row the coefficients of x[t + l], l = −LAG … LAG, of
         a(q) = 1 + Σ fixed + Σ_k θ_a,k ξ_k(q)."""

@@ -20,6 +20,7 @@
 //! | [`constrained`] | norm-optimal and basis updates under amplitude and rate limits (a QP, Clarabel) |
 //! | [`terms`] | expressions over a reference's signals; bases evaluated from them |
 //! | [`rowfilter`] | the stable inverse of a rational basis' denominator, per input row |
+//! | [`codegen`] | a basis spec and θ as real-time code (C99, `no_std` Rust) |
 //! | [`error`] | the error type and the checks whose messages every layer shares |
 //! | [`budget`] | the memory budget sizes are checked against before allocating |
 
@@ -28,6 +29,7 @@
 pub mod basis_ilc;
 pub mod budget;
 pub mod circulant;
+pub mod codegen;
 pub mod constrained;
 pub mod error;
 pub mod factor;

@@ -31,7 +31,7 @@ pub const FUNCTIONS: [&str; 7] = ["sign", "abs", "sin", "cos", "tanh", "exp", "s
 pub const ORDERS: [&str; 5] = ["pos", "vel", "acc", "jerk", "snap"];
 
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Op {
+pub(crate) enum Op {
     Add,
     Sub,
     Mul,
@@ -40,7 +40,7 @@ enum Op {
 }
 
 #[derive(Debug, Clone, PartialEq)]
-enum Node {
+pub(crate) enum Node {
     Num(f64),
     Var(String),
     Neg(Box<Node>),
@@ -315,6 +315,18 @@ fn sign(x: f64) -> f64 {
     }
 }
 
+/// The error of a power whose exponent is a signal (`text` the term).
+pub(crate) fn signal_exponent(text: &str) -> CoreError {
+    CoreError::InvalidArgument(format!(
+        "term {text:?}: an exponent must be a number or a constant, not a signal"
+    ))
+}
+
+/// `x^e` is `x.powi(k)` for an integral exponent `|e| <= 64`, else `x.powf(e)`.
+pub(crate) fn integer_exponent(e: f64) -> Option<i32> {
+    (e.fract() == 0.0 && e.abs() <= 64.0).then_some(e as i32)
+}
+
 impl Term {
     /// Parse `text`; the error says what was expected where.
     pub fn parse(text: &str) -> Result<Term> {
@@ -338,6 +350,19 @@ impl Term {
     /// The text the term was parsed from.
     pub fn text(&self) -> &str {
         &self.text
+    }
+
+    /// The parsed expression tree.
+    pub(crate) fn root(&self) -> &Node {
+        &self.root
+    }
+
+    /// The subexpression `node` of this term as a term of its own (errors name this term).
+    pub(crate) fn subterm(&self, node: &Node) -> Term {
+        Term {
+            text: self.text.clone(),
+            root: node.clone(),
+        }
     }
 
     /// The names the term refers to (distinct, in order of appearance).
@@ -392,17 +417,11 @@ impl Term {
                     Op::Div => map2(x, y, |p, q| p / q),
                     Op::Pow => {
                         let Val::S(e) = y else {
-                            return Err(CoreError::InvalidArgument(format!(
-                                "term {:?}: an exponent must be a number or a constant, not a \
-                                 signal",
-                                self.text
-                            )));
+                            return Err(signal_exponent(&self.text));
                         };
-                        if e.fract() == 0.0 && e.abs() <= 64.0 {
-                            let k = e as i32;
-                            map1(x, |v| v.powi(k))
-                        } else {
-                            map1(x, |v| v.powf(e))
+                        match integer_exponent(e) {
+                            Some(k) => map1(x, |v| v.powi(k)),
+                            None => map1(x, |v| v.powf(e)),
                         }
                     }
                 }

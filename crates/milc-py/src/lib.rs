@@ -24,6 +24,7 @@
 //! | `milc.ConvergenceAnalysis`, `milc.SolveInfo` | `milc_core::Analysis`, `milc_core::SolveInfo` |
 //! | `ValueError`, `MemoryError`, `milc.ExcitationError`, `milc.SimulationError` | `CoreError`, `PlantError` (see [`error`]) |
 
+mod codegen;
 mod constrained;
 mod convert;
 mod error;
@@ -57,5 +58,6 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     terms::register(m)?;
     constrained::register(m)?;
     rational::register(m)?;
+    codegen::register(m)?;
     Ok(())
 }

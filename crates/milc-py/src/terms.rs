@@ -12,10 +12,36 @@ use pyo3::prelude::*;
 use crate::convert::{check_ndim, contiguous};
 use crate::error::Result;
 
-type Column = (String, Vec<Option<String>>);
+pub type Column = (String, Vec<Option<String>>);
 
 fn parse_all<'a>(items: impl Iterator<Item = &'a str>) -> Result<Vec<Term>> {
     Ok(items.map(Term::parse).collect::<milc_core::Result<_>>()?)
+}
+
+/// A basis spec from its rows, definitions `(name, term)` and columns `(name, one term or
+/// None per row)`, every term parsed.
+pub fn parse_spec(
+    rows: Vec<String>,
+    definitions: &[(String, String)],
+    columns: &[Column],
+) -> Result<BasisSpec> {
+    Ok(BasisSpec {
+        rows,
+        definitions: definitions
+            .iter()
+            .map(|(k, t)| Ok((k.clone(), Term::parse(t)?)))
+            .collect::<milc_core::Result<_>>()?,
+        columns: columns
+            .iter()
+            .map(|(name, terms)| {
+                let parsed = terms
+                    .iter()
+                    .map(|t| t.as_deref().map(Term::parse).transpose())
+                    .collect::<milc_core::Result<_>>()?;
+                Ok((name.clone(), parsed))
+            })
+            .collect::<milc_core::Result<_>>()?,
+    })
 }
 
 /// Evaluate a basis spec on a reference: `derivs` (5, n, c) are the reference's derivatives
@@ -54,24 +80,8 @@ pub fn evaluate_basis<'py>(
         .into_iter()
         .map(|(k, v)| (k, v.as_array().to_vec()))
         .collect();
-    let spec = BasisSpec {
-        rows: rows.clone(),
-        definitions: definitions
-            .iter()
-            .map(|(k, t)| Ok((k.clone(), Term::parse(t)?)))
-            .collect::<milc_core::Result<_>>()?,
-        columns: columns
-            .iter()
-            .map(|(name, terms)| {
-                let parsed = terms
-                    .iter()
-                    .map(|t| t.as_deref().map(Term::parse).transpose())
-                    .collect::<milc_core::Result<_>>()?;
-                Ok((name.clone(), parsed))
-            })
-            .collect::<milc_core::Result<_>>()?,
-    };
-    let (k, nu) = (spec.columns.len(), rows.len());
+    let spec = parse_spec(rows, &definitions, &columns)?;
+    let (k, nu) = (spec.columns.len(), spec.rows.len());
     let out = py.detach(|| -> milc_core::Result<Vec<f64>> {
         let mut scope = Scope::from_derivatives(&d, n, &channels)?;
         for (name, v) in extra {
