@@ -46,3 +46,16 @@ def test_fleet_learns_from_the_nominal_theta():
     med = np.median(out["E"], axis=0)  # (trials, axes)
     assert out["E"].shape == (30, 3, 3) and not out["res"].failures
     assert np.all(med[1] < 0.5 * med[0])  # one learning trial helps every axis of the fleet
+
+
+def test_controller_runs_the_exported_c_like_milc_on_a_new_move():
+    import controller
+
+    out = controller.main(quick=True, echo=lambda *a: None)
+    if out["f_c"] is None:
+        import pytest
+
+        pytest.skip("no C compiler (cc) on this machine")
+    assert out["deviation"].max() < 1e-10  # its own generator at t + shift·Ts: milc's preview
+    e_fb, e_ff = out["errors"]
+    assert np.all(e_ff < e_fb / 20)  # the learnt θ carries to a move it was not trained on

@@ -509,3 +509,62 @@ def test_theta_file_round_trips_and_guards_its_spec(tmp_path):
         milc.Theta.from_json(path)
     with pytest.raises(ValueError, match=r"units: no parameter 'mass'"):
         th.to_json(path, spec, units={"mass": "kg"})
+
+
+def test_cli_export_from_a_basis_file_and_a_theta_file(tmp_path):
+    from click.testing import CliRunner
+
+    from milc.cli import main
+
+    (tmp_path / "basis.toml").write_text('preset = "psi3"\nshift = 0.75\n')
+    spec = W.basis_spec("psi3", shift=0.75)
+    theta = milc.Theta(np.arange(1.0, 13.0), spec.names)
+    theta.to_json(tmp_path / "theta.json", spec)
+    runner = CliRunner()
+    args = ["export", "--basis", str(tmp_path / "basis.toml"), "--out", str(tmp_path / "gen")]
+    res = runner.invoke(main, [*args, "--theta", str(tmp_path / "theta.json"), "--lang", "rust"])
+    assert res.exit_code == 0, res.output
+    rs = (tmp_path / "gen" / "milc.rs").read_text()
+    assert "THETA_DEFAULT: [f64; NTHETA] = [1.0, 2.0," in rs and milc.spec_hash(spec) in rs
+    res = runner.invoke(main, [*args, "--prefix", "zeros"])  # no θ file: zeros
+    assert res.exit_code == 0, res.output
+    assert "= {\n    0.0,\n    0.0," in (tmp_path / "gen" / "zeros.c").read_text()
+    # a θ file of another basis, a bad prefix: exit 2, nothing written
+    (tmp_path / "other.toml").write_text('preset = "psi3"\nshift = 0.5\n')
+    bad = ["export", "--basis", str(tmp_path / "other.toml"), "--out", str(tmp_path / "never")]
+    res = runner.invoke(main, [*bad, "--theta", str(tmp_path / "theta.json")])
+    assert res.exit_code == 2 and "written for the spec with hash" in res.output
+    res = runner.invoke(main, [*bad, "--prefix", "no-dash"])
+    assert res.exit_code == 2 and "prefix" in res.output
+    assert not (tmp_path / "never").exists()
+
+
+def test_cli_export_of_a_rational_basis_file(tmp_path):
+    from click.testing import CliRunner
+
+    from milc.cli import main
+
+    axis = milc.plants.two_mass_axis()
+    text = """rows = ["x"]
+channels = ["x"]
+shift = 0.5
+[columns]
+b1 = {x = "vel_x"}
+b2 = {x = "acc_x"}
+b3 = {x = "jerk_x"}
+b4 = {x = "snap_x"}
+[denominator]
+fs = 2000.0
+columns = {a1 = {x = "vel"}, a2 = {x = "acc"}}
+"""
+    (tmp_path / "basis.toml").write_text(text)
+    spec, den = milc._export.read_basis_file(tmp_path / "basis.toml")
+    assert den == axis.denominator() and spec.names == ("b1", "b2", "b3", "b4")
+    axis.rational_theta.to_json(tmp_path / "theta.json", spec, denominator=den)
+    args = ["--basis", str(tmp_path / "basis.toml"), "--theta", str(tmp_path / "theta.json")]
+    res = CliRunner().invoke(main, ["export", *args, "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert (
+        "int milc_reset(milc_state *state, const double *theta);"
+        in (tmp_path / "milc.h").read_text()
+    )

@@ -19,7 +19,7 @@ from ._rational import Denominator
 from ._store import write_atomic
 from ._theta import _units, align, check_spec_hash, read_theta_file
 
-__all__ = ["LANGS", "export", "spec_hash", "theta_names"]
+__all__ = ["LANGS", "export", "read_basis_file", "spec_hash", "theta_names"]
 
 #: The target languages of :func:`export`.
 LANGS: tuple[str, ...] = tuple(_milc.LANGS)
@@ -203,3 +203,21 @@ def export(
         write_atomic(folder / name, text.encode())
         written.append(folder / name)
     return written
+
+
+def read_basis_file(path: str | os.PathLike[str]) -> tuple[BasisSpec, Denominator | None]:
+    """The basis of a basis TOML file (the form ``milc campaign init --basis`` reads: a
+    preset, or rows, channels and columns) and, when it has a ``[denominator]`` table
+    (``fs``, ``columns``, optional ``fixed`` and ``rows``, default the basis' rows), the
+    denominator of a rational basis."""
+    from ._campaign import basis_spec_from
+    from .io import read_toml
+
+    d = read_toml(path, "basis")
+    den = d.pop("denominator", None)
+    spec, _ = basis_spec_from(d)
+    if den is None:
+        return spec, None
+    if not isinstance(den, Mapping):
+        raise ValueError(f"basis {path}: [denominator] must be a table")
+    return spec, Denominator.from_dict({"rows": list(spec.rows), **den})

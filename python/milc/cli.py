@@ -1,4 +1,4 @@
-"""The ``milc`` command: ``milc demo``, ``milc reproduce`` and ``milc campaign``."""
+"""The ``milc`` command: ``milc demo``, ``milc reproduce``, ``milc export``, ``milc campaign``."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ import time
 from pathlib import Path
 
 import click
+
+from ._export import LANGS
 
 __all__ = ["main"]
 
@@ -137,6 +139,56 @@ def reproduce(out: str, only: str | None, quick: bool, config: str | None, list_
     n_all = sum(len(r.verdicts) for r in results)
     click.echo(f"{n_ok} of {n_all} claims reproduced; report: {Path(out) / 'report.md'}")
     click.echo(f"elapsed: {time.perf_counter() - t0:.1f} s")
+
+
+@main.command("export")
+@click.option(
+    "--basis",
+    "basis",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help='Basis TOML: preset = "psi3" (and shift), or rows, channels and [columns]; a '
+    "[denominator] table (fs, columns, fixed) makes it rational.",
+)
+@click.option(
+    "--theta",
+    "theta",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="θ file (JSON: names, values, spec_hash; milc.Theta.to_json). Default: zeros.",
+)
+@click.option(
+    "--lang",
+    type=click.Choice(LANGS),
+    default="c",
+    show_default=True,
+    help="C99 (PREFIX.h, PREFIX.c) or a no_std Rust module (PREFIX.rs).",
+)
+@click.option(
+    "--out", required=True, type=click.Path(file_okay=False), help="Folder for the files."
+)
+@click.option(
+    "--prefix",
+    default="milc",
+    show_default=True,
+    help="Names the files, the C functions and macros, or the Rust module.",
+)
+def export_code(basis: str, theta: str | None, lang: str, out: str, prefix: str) -> None:
+    """Write the feedforward f = Ψ(r)θ as real-time code for a controller (exit 2: bad input,
+    nothing written)."""
+    from ._export import export, read_basis_file, theta_names
+
+    try:
+        spec, den = read_basis_file(basis)
+        th: object = theta
+        if theta is None:
+            th = dict.fromkeys(theta_names(spec, den), 0.0)
+        files = export(spec, th, lang, out, prefix, denominator=den)
+    except (ValueError, TypeError, KeyError, OSError) as exc:
+        click.echo(f"milc export: error: {exc}", err=True)
+        sys.exit(2)
+    for f in files:
+        click.echo(str(f))
 
 
 from ._campaign_cli import campaign  # noqa: E402  (milc campaign init|learn|status|rollback)
