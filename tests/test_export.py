@@ -83,6 +83,63 @@ def every_term_refs() -> list[R.Reference]:
     ]
 
 
+def random_term(rng: np.random.Generator, depth: int) -> str:
+    """A random expression of the term language; parentheses only sometimes, so precedence
+    and associativity are exercised (any string that parses is a valid case)."""
+    leaves = ["pos_a", "vel_a", "acc_b", "jerk_a", "snap_b", "ga", "k", "c0", "2.5", "0.5e-1"]
+    if depth == 0 or rng.random() < 0.25:
+        return str(rng.choice(leaves))
+
+    def sub() -> str:
+        t = random_term(rng, depth - 1)
+        return f"({t})" if rng.random() < 0.5 else t
+
+    kind = int(rng.integers(7))
+    if kind == 0:
+        return f"{sub()} {rng.choice(['+', '-', '*'])} {sub()}"
+    if kind == 1:
+        return f"{sub()}/(1 + abs({random_term(rng, depth - 1)}))"
+    if kind == 2:
+        return f"-{sub()}"
+    if kind == 3:
+        fn = rng.choice(["sin", "cos", "tanh", "abs", "sign"])
+        return f"{fn}({random_term(rng, depth - 1)})"
+    if kind == 4:
+        return f"sqrt(1 + ({random_term(rng, depth - 1)})^2) * exp(tanh({sub()}))"
+    if kind == 5:
+        return f"{sub()}{rng.choice(['^', '**'])}{rng.choice(['2', '3', '-1', '(k-0.5)'])}"
+    return f"abs({random_term(rng, depth - 1)})^{rng.choice(['0.5', '1.7', '(1/3)'])}"
+
+
+def random_spec(count: int = 30) -> milc.BasisSpec:
+    """``count`` random terms milc evaluates to finite values on the every-term references,
+    one column each on a random row."""
+    base = every_term_spec()
+    rng = np.random.default_rng(11)
+    refs = every_term_refs()
+    cols: list[tuple[str, tuple[tuple[str, str], ...]]] = []
+    while len(cols) < count:
+        term = random_term(rng, 4)
+        row = str(rng.choice(["u", "v"]))
+        one = milc.BasisSpec(rows=("u", "v"), columns=(("t", ((row, term),)),),
+                             definitions=base.definitions[:3], constants=base.constants,
+                             shift=base.shift, channels=base.channels)  # fmt: skip
+        try:
+            for ref in refs:
+                one.evaluate(ref)
+        except ValueError:  # not finite on these references (1/0, an overflow)
+            continue
+        cols.append((f"t{len(cols)}", ((row, term),)))
+    return milc.BasisSpec(
+        rows=("u", "v"),
+        columns=tuple(cols),
+        definitions=base.definitions,
+        constants=base.constants,
+        shift=base.shift,
+        channels=base.channels,
+    )
+
+
 def psi3_case() -> tuple[milc.BasisSpec, np.ndarray, list[R.Reference]]:
     wb = W.WireBonder(fidelity="realistic")
     spec = W.basis_spec("psi3", shift=0.5 + wb.delay)
@@ -158,6 +215,8 @@ def cases() -> dict[str, tuple]:
     rng = np.random.default_rng(4)
     out["every"] = (spec, None, rng.uniform(0.5, 2.0, spec.ntheta) * rng.choice([-1, 1],
                     spec.ntheta), every_term_refs())  # fmt: skip
+    spec = random_spec()
+    out["random"] = (spec, None, rng.uniform(-2.0, 2.0, spec.ntheta), every_term_refs())
     out.update(rational_cases())
     return out
 
@@ -334,7 +393,7 @@ def assert_matches(f, ref, scale):
 
 
 LANGS = ["c", "rust"]
-POLY = ["psi3", "gantry", "every"]
+POLY = ["psi3", "gantry", "every", "random"]
 
 
 @pytest.mark.parametrize("lang", LANGS)
