@@ -6,8 +6,6 @@ carry."""
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -17,9 +15,9 @@ from . import _milc
 from ._builder import BasisSpec
 from ._rational import Denominator
 from ._store import write_atomic
-from ._theta import _units, align, check_spec_hash, read_theta_file
+from ._theta import _units, align, basis_digest, basis_names, check_spec_hash, read_theta_file
 
-__all__ = ["LANGS", "export", "read_basis_file", "spec_hash", "theta_names"]
+__all__ = ["LANGS", "export", "read_basis_file", "spec_hash"]
 
 #: The target languages of :func:`export`.
 LANGS: tuple[str, ...] = tuple(_milc.LANGS)
@@ -77,18 +75,7 @@ def spec_hash(spec: BasisSpec, denominator: Denominator | None = None) -> str:
     >>> len(milc.spec_hash(spec)), milc.spec_hash(spec) == milc.spec_hash(spec)
     (16, True)
     """
-    spec, denominator = _check(spec, denominator)
-    body = {
-        "basis": spec.to_dict(),
-        "denominator": None if denominator is None else denominator.to_dict(),
-    }
-    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def theta_names(spec: BasisSpec, denominator: Denominator | None = None) -> tuple[str, ...]:
-    """θ's names: the basis columns, then the denominator's."""
-    return spec.names + (() if denominator is None else denominator.names)
+    return basis_digest(*_check(spec, denominator))
 
 
 def export(
@@ -173,12 +160,12 @@ def export(
             "names in order (r[c]): build the spec with BasisSpec(..., channels=(...)) or "
             "BasisBuilder, or give channels in the basis file"
         )
-    names = theta_names(spec, denominator)
+    names = basis_names(spec, denominator)
     file_units: dict[str, str] = {}
     if isinstance(theta, (str, os.PathLike)):
         path = theta
         theta, digest, file_units = read_theta_file(path)
-        check_spec_hash(path, digest, spec_hash(spec, denominator))
+        check_spec_hash(path, digest, basis_digest(spec, denominator))
     values, _ = align(theta, names, "theta")
     unit = {**file_units, **_units(units, names)}
     den = None
@@ -194,7 +181,7 @@ def export(
     files = _milc.generate_code(
         lang, prefix, list(spec.rows), list(spec.channels), list(spec.definitions),
         spec._per_row(), list(spec.constants), spec.shift, [float(v) for v in values],
-        [unit.get(k, "") for k in names], spec_hash(spec, denominator), den,
+        [unit.get(k, "") for k in names], basis_digest(spec, denominator), den,
     )  # fmt: skip
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)

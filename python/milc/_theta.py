@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections.abc import Iterator, Mapping, Sequence
@@ -105,7 +106,6 @@ class Theta:
         >>> milc.Theta.from_json(path, spec)
         Theta({'m': 2.5})
         """
-        from ._export import spec_hash
         from ._store import _canonical, _sha, write_atomic
 
         unit = _units(units, self._names)
@@ -113,7 +113,7 @@ class Theta:
             "format": THETA_FILE,
             "version": THETA_FILE_VERSION,
             "milc": _milc.__version__,
-            "spec_hash": None if spec is None else spec_hash(spec, denominator),
+            "spec_hash": None if spec is None else basis_digest(spec, denominator),
             "names": list(self._names),
             "values": [float(v) for v in self._values],
             "units": unit,
@@ -153,10 +153,8 @@ class Theta:
         theta, digest, _ = read_theta_file(path)
         if spec is None:
             return theta
-        from ._export import spec_hash, theta_names
-
-        check_spec_hash(path, digest, spec_hash(spec, denominator))
-        return theta.reordered(theta_names(spec, denominator), f"theta file {path}")
+        check_spec_hash(path, digest, basis_digest(spec, denominator))
+        return theta.reordered(basis_names(spec, denominator), f"theta file {path}")
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -289,6 +287,33 @@ def read_theta_file(path: str | os.PathLike[str]) -> tuple[Theta, str | None, di
     if not isinstance(units, dict):
         raise ValueError(f'theta file {p}: "units" must be an object name -> unit')
     return theta, digest, _units(units, theta.names)
+
+
+def _plain(what: str, obj: Any) -> dict[str, Any] | None:
+    """``obj.to_dict()`` of a basis spec or a denominator (None stays None)."""
+    if obj is None:
+        return None
+    to_dict = getattr(obj, "to_dict", None)
+    if not callable(to_dict) or not hasattr(obj, "names"):
+        kind = "BasisSpec" if what == "spec" else "Denominator"
+        raise TypeError(f"{what}: expected a milc.{kind}, got {type(obj).__name__}")
+    out: dict[str, Any] = to_dict()
+    return out
+
+
+def basis_digest(spec: Any, denominator: Any = None) -> str:
+    """The hash θ files and generated code carry (see :func:`milc.spec_hash`): 16 hex digits
+    of the SHA-256 of the canonical JSON of the spec's and the denominator's plain data."""
+    body = {"basis": _plain("spec", spec), "denominator": _plain("denominator", denominator)}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def basis_names(spec: Any, denominator: Any = None) -> tuple[str, ...]:
+    """θ's names on a basis: its columns, then a rational basis' denominator's."""
+    _plain("spec", spec)
+    _plain("denominator", denominator)
+    return tuple(spec.names) + (() if denominator is None else tuple(denominator.names))
 
 
 def check_spec_hash(path: Any, stored: str | None, want: str) -> None:

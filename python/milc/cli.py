@@ -176,13 +176,14 @@ def reproduce(out: str, only: str | None, quick: bool, config: str | None, list_
 def export_code(basis: str, theta: str | None, lang: str, out: str, prefix: str) -> None:
     """Write the feedforward f = Ψ(r)θ as real-time code for a controller (exit 2: bad input,
     nothing written)."""
-    from ._export import export, read_basis_file, theta_names
+    from ._export import export, read_basis_file
+    from ._theta import basis_names
 
     try:
         spec, den = read_basis_file(basis)
         th: object = theta
         if theta is None:
-            th = dict.fromkeys(theta_names(spec, den), 0.0)
+            th = dict.fromkeys(basis_names(spec, den), 0.0)
         files = export(spec, th, lang, out, prefix, denominator=den)
     except (ValueError, TypeError, KeyError, OSError) as exc:
         click.echo(f"milc export: error: {exc}", err=True)
