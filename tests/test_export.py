@@ -1,7 +1,7 @@
 """The generated real-time code (milc.export) compiled and run against milc's own evaluation:
-C99 with the system compiler, no_std Rust with rustc. Each language is compiled once for the
-module (every case in one harness); a case's θ is an input of the harness, so one build runs
-several θ.
+C99 with the system compiler, Rust with rustc (as a no_std library, and as modules of a std
+harness, both warning-free). Each language is built once for the module (every case in one
+harness); a case's θ is an input of the harness, so one build runs several θ.
 
 Agreement is per sample and row: |f_code − f_milc| <= 1e-12 · Σ_k |θ_k ψ_k(t)| (the size of
 the terms the sample sums; equal to |f| when they do not cancel); for a rational basis the
@@ -265,7 +265,7 @@ int main(int argc, char **argv)
 
 RUST_CASE = """
 fn run_{p}(buf: &[f64], n: usize) -> Vec<f64> {{
-    use exported::{p} as m;
+    use {p} as m;
     let theta: [f64; m::NTHETA] = buf[..m::NTHETA].try_into().unwrap();
     let mut out = vec![0.0; 1 + n * m::NU];
     {state}
@@ -319,7 +319,7 @@ def c_harness(names: dict[str, bool]) -> str:
 
 
 def rust_harness(names: dict[str, bool]) -> str:
-    src = ""
+    src = "".join(f"mod {p};\n" for p in names)
     for p, rational in names.items():
         state = ("let mut s = m::State::new();\n    out[0] = match m::reset(&mut s, &theta) {\n"
                  "        Ok(()) => 0.0,\n        Err(u) => (u + 1) as f64,\n    };"
@@ -358,9 +358,8 @@ def built(tmp_path_factory):
         lib = "#![no_std]\n" + "".join(f"pub mod {p};\n" for p in kinds)
         (d / "lib.rs").write_text(lib)
         run([RUSTC, *RUST_FLAGS, "--crate-type", "rlib", "--crate-name", "exported", "lib.rs"], d)
-        (d / "main.rs").write_text(rust_harness(kinds))
-        run([RUSTC, *RUST_FLAGS, "--extern", "exported=libexported.rlib", "-L", ".", "main.rs",
-             "-o", "harness"], d)  # fmt: skip
+        (d / "main.rs").write_text(rust_harness(kinds))  # the modules in a std binary
+        run([RUSTC, *RUST_FLAGS, "main.rs", "-o", "harness"], d)
         binaries["rust"] = d / "harness"
     return {"root": root, "cases": cs, "binaries": binaries}
 

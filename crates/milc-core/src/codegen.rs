@@ -22,7 +22,7 @@
 //! Every check runs before any text is produced: a spec the target cannot express is an error,
 //! and nothing is written.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::fmt::Write as _;
 
 use crate::error::{CoreError, Result};
@@ -360,15 +360,7 @@ fn program(e: &Export<'_>) -> Result<Program> {
             value: e.shift,
         });
     }
-    for (name, terms) in &spec.columns {
-        if terms.len() != nu {
-            return Err(CoreError::shape(
-                &format!("column {name:?}"),
-                format!("one term or none per row ({nu} rows)"),
-                format!("{} entries", terms.len()),
-            ));
-        }
-    }
+    spec.check_columns()?;
     let mut scope = Scope::from_derivatives(&[], 0, e.channels)?;
     let mut table = HashMap::new();
     for (c, ch) in e.channels.iter().enumerate() {
@@ -380,16 +372,7 @@ fn program(e: &Export<'_>) -> Result<Program> {
         scope.add_constant(name, *v)?;
         table.insert(name.clone(), Name::Scalar);
     }
-    let mut needed: HashSet<String> = spec
-        .columns
-        .iter()
-        .flat_map(|(_, terms)| terms.iter().flatten().flat_map(Term::names))
-        .collect();
-    for (name, term) in spec.definitions.iter().rev() {
-        if needed.contains(name) {
-            needed.extend(term.names());
-        }
-    }
+    let needed = spec.needed();
     let mut low = Lowering {
         names: table,
         scope,
@@ -1124,7 +1107,7 @@ int {p}_reset({p}_state *state, const double *theta)
             "//!
 //! `no_std`: only `core`, no allocation, no statics written; the math functions link
 //! against the C math library (libm).
-#![allow(clippy::all, non_snake_case, unused_parens)]
+#![allow(clippy::all, dead_code, non_snake_case, unused_parens)]
 
 /// Reference channels (`r[c]`).
 pub const NCH: usize = {};

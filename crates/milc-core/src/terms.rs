@@ -691,10 +691,9 @@ pub struct BasisSpec {
 }
 
 impl BasisSpec {
-    /// Evaluate the basis in `scope` (to which the definitions are added): the columns in
-    /// lifted order, row-major `(nθ, nu, n)` (column `k`, row `r` at `[(k·nu + r)·n ..]`).
-    pub fn evaluate(&self, scope: &mut Scope<'_>) -> Result<Vec<f64>> {
-        let (nu, n) = (self.rows.len(), scope.n);
+    /// Every column has one term or none per row.
+    pub(crate) fn check_columns(&self) -> Result<()> {
+        let nu = self.rows.len();
         for (k, (name, terms)) in self.columns.iter().enumerate() {
             if terms.len() != nu {
                 return Err(CoreError::shape(
@@ -704,7 +703,12 @@ impl BasisSpec {
                 ));
             }
         }
-        // only the definitions some column needs (directly or through another) are evaluated
+        Ok(())
+    }
+
+    /// The names the columns use, directly or through definitions: the definitions among
+    /// them are the ones to evaluate.
+    pub(crate) fn needed(&self) -> HashSet<String> {
         let mut needed: HashSet<String> = self
             .columns
             .iter()
@@ -715,6 +719,16 @@ impl BasisSpec {
                 needed.extend(term.names());
             }
         }
+        needed
+    }
+
+    /// Evaluate the basis in `scope` (to which the definitions are added): the columns in
+    /// lifted order, row-major `(nθ, nu, n)` (column `k`, row `r` at `[(k·nu + r)·n ..]`).
+    pub fn evaluate(&self, scope: &mut Scope<'_>) -> Result<Vec<f64>> {
+        let (nu, n) = (self.rows.len(), scope.n);
+        self.check_columns()?;
+        // only the definitions some column needs (directly or through another) are evaluated
+        let needed = self.needed();
         for (name, term) in &self.definitions {
             scope.check(term)?;
             if needed.contains(name) {
