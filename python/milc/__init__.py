@@ -30,6 +30,7 @@ from ._campaign import (
     Guards,
 )
 from ._constrained import ConstrainedBasisILC, ConstrainedInfo, ConstrainedNormOptimalILC, Limits
+from ._export import export, spec_hash
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._laws import (
     Filter,
@@ -101,6 +102,7 @@ __all__ = [
     "robust_convergence",
     "experiments",
     "families",
+    "export",
     "ident",
     "io",
     "lift",
@@ -108,6 +110,7 @@ __all__ = [
     "plants",
     "reference",
     "run_trials",
+    "spec_hash",
     "sweep",
     "dask_worker_config",
     "unlift",
