@@ -232,3 +232,55 @@ def test_cli_config_sets_rtol_and_rejects_unknown_keys(files):
     res = runner.invoke(main, ["campaign", "init", str(files / "b.milc"), *args, "--config",
                                str(files / "bad.toml")])  # fmt: skip
     assert res.exit_code == 2 and "unknown keys ['rtoll']" in res.output
+
+
+def _learn(runner, state, log, out):
+    return runner.invoke(main, ["campaign", "learn", str(state), str(log), "--out", str(out)])
+
+
+def test_theta_file_follows_every_accepted_decision_and_export_matches_it(files):
+    runner = CliRunner()
+    state = _init(runner, files, "--config", str(files / "learn.toml"))
+    c = milc.Campaign.open(state)
+    assert c.theta_path == files / "s.theta.json" and not c.theta_path.exists()
+    wb = W.WireBonder(fidelity="realistic")
+    r = _task(wb)
+    f = np.zeros((N, 3))
+    for k in range(2):
+        _log(files / f"trial{k}.csv", wb.run(r, f, trial=k))
+        assert _learn(runner, state, files / f"trial{k}.csv", files / "ff.csv").exit_code == 0
+        f = _ff(files / "ff.csv")
+        c = milc.Campaign.open(state)
+        got = milc.Theta.from_json(c.theta_path, c.spec)  # refused if the hash differs
+        np.testing.assert_array_equal(got.values, c.theta.values)
+        assert got.names == c.names
+    # a refused trial leaves the θ file as it was (the same log again is refused)
+    before = c.theta_path.read_bytes()
+    res = _learn(runner, state, files / "trial1.csv", files / "ff2.csv")
+    assert res.exit_code != 0 and c.theta_path.read_bytes() == before
+    # a rollback rewrites it with the restored θ
+    res = runner.invoke(main, ["campaign", "rollback", str(state), "--to", "start", "--out",
+                               str(files / "ff0.csv")])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    c = milc.Campaign.open(state)
+    assert np.all(milc.Theta.from_json(c.theta_path, c.spec).values == 0.0)
+    # export: the code's default θ and hash are the campaign's, with a θ file beside it
+    res = runner.invoke(main, ["campaign", "export", str(state), "--out", str(files / "ctl")])
+    assert res.exit_code == 0, res.output
+    h = (files / "ctl" / "milc.h").read_text()
+    th = milc.Theta.from_json(files / "ctl" / "milc.theta.json", c.spec)
+    assert f'"{milc.spec_hash(c.spec)}"' in h and th.names == c.names
+    res = runner.invoke(main, ["campaign", "export", str(files / "none.milc"), "--out",
+                               str(files / "ctl2")])  # fmt: skip
+    assert res.exit_code == 2 and not (files / "ctl2").exists()
+
+
+def test_a_theta_file_that_cannot_be_written_says_the_decision_stands(files):
+    runner = CliRunner()
+    state = _init(runner, files, "--config", str(files / "learn.toml"))
+    (files / "s.theta.json").mkdir()  # the θ file's place is taken by a folder
+    wb = W.WireBonder(fidelity="realistic")
+    _log(files / "trial0.csv", wb.run(_task(wb), np.zeros((N, 3)), trial=0))
+    res = _learn(runner, state, files / "trial0.csv", files / "ff.csv")
+    assert res.exit_code == 2 and "the decision is saved" in res.output
+    assert len(milc.Campaign.open(state).history) == 1 and (files / "ff.csv").exists()

@@ -16,6 +16,8 @@ from typing import Any, NoReturn
 import click
 import numpy as np
 
+from ._export import LANGS
+
 __all__ = ["CAUSAL_SHARE", "EXIT_BAD_INPUT", "EXIT_BUSY", "EXIT_REFUSED", "campaign", "read_model"]
 
 EXIT_BAD_INPUT, EXIT_REFUSED, EXIT_BUSY = 2, 3, 4
@@ -302,6 +304,39 @@ def rollback(state: str, to: str, out: str, reference: str | None, mapping: str 
     d = _guarded(run)
     click.echo(f"decision {d.decision}: {d.reasons[0]}")
     click.echo(f"wrote {out}")
+
+
+@campaign.command(name="export")
+@click.argument("state", type=click.Path(dir_okay=False))
+@click.option(
+    "--out", required=True, type=click.Path(file_okay=False), help="Folder for the files."
+)
+@click.option(
+    "--lang",
+    type=click.Choice(LANGS),
+    default="c",
+    show_default=True,
+    help="C99 (PREFIX.h, PREFIX.c) or a no_std Rust module (PREFIX.rs).",
+)
+@click.option(
+    "--prefix",
+    default="milc",
+    show_default=True,
+    help="Names the files, the C functions and macros, or the Rust module.",
+)
+def export_(state: str, out: str, lang: str, prefix: str) -> None:
+    """Write STATE's basis as real-time code (milc export) with its current θ as the
+    default, and the θ file PREFIX.theta.json beside it (the spec hash the code checks)."""
+    from ._campaign import Campaign
+    from ._export import export
+
+    def run() -> list[Any]:
+        c = Campaign.open(state)
+        files = export(c.spec, c.theta, lang, out, prefix)
+        return [*files, c.write_theta(Path(out) / f"{prefix}.theta.json")]
+
+    for f in _guarded(run):
+        click.echo(str(f))
 
 
 @campaign.command(name="set")

@@ -237,6 +237,38 @@ class Campaign:
         return self._path
 
     @property
+    def theta_path(self) -> Path:
+        """The θ file beside the campaign file (``machine.milc`` → ``machine.theta.json``):
+        the θ to apply, with the basis' :func:`milc.spec_hash`, rewritten after every decision
+        that changes it (an accepted trial, a rollback) for a controller that runs the code
+        :func:`milc.export` generated (:meth:`milc.Theta.to_json`)."""
+        return self._path.with_name(self._path.stem + ".theta.json")
+
+    def write_theta(self, path: str | os.PathLike[str] | None = None) -> Path:
+        """Write the current θ as a θ file (default :attr:`theta_path`, atomically) and
+        return its path.
+
+        Raises
+        ------
+        OSError
+            The file cannot be written.
+        """
+        p = self.theta_path if path is None else Path(path)
+        self.theta.to_json(p, self.spec)
+        return p
+
+    def _theta_after(self, state: State) -> None:
+        """Rewrite :attr:`theta_path` after ``state`` is saved (its θ is then the one to
+        apply); a failure says the decision stands and how to write the file again."""
+        try:
+            Theta(state.theta, state.spec.names).to_json(self.theta_path, state.spec)
+        except (OSError, ValueError) as exc:  # ValueError: the path is not a regular file
+            raise OSError(
+                f"the decision is saved, but the θ file {self.theta_path} was not written "
+                f"({exc}); `milc campaign export {self._path} --out DIR` writes θ again"
+            ) from exc
+
+    @property
     def names(self) -> tuple[str, ...]:
         """θ's names (the basis columns)."""
         return self._s.spec.names
@@ -449,10 +481,13 @@ class Campaign:
         then the state is saved with the write pending, the file renamed into place, and the
         record completed. A process killed in between leaves a pending record that the next
         :meth:`learn`, :meth:`rollback` or :meth:`set` completes. The reference's samples are
-        kept as :attr:`next_reference` unless ``keep_reference`` (it is that one already)."""
+        kept as :attr:`next_reference` unless ``keep_reference`` (it is that one already).
+        A decision that is not a refusal rewrites the θ file (:attr:`theta_path`) last."""
         d = state.history[-1]
         if out is None or d.refused:
             self._save(state)
+            if not d.refused:
+                self._theta_after(state)
             return state
         from ..io import encode_feedforward
 
@@ -477,6 +512,7 @@ class Campaign:
         commit_atomic(prepared)
         state = replace(state, issued=replace(issued, pending=False))
         self._save(state)
+        self._theta_after(state)
         return state
 
     # -- learning ------------------------------------------------------------------------
