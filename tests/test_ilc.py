@@ -98,7 +98,10 @@ def test_analysis_matches_reference(kind):
         assert an.spectral_radius == pytest.approx(max(abs(np.linalg.eigvals(T))), rel=1e-8)
         assert an.converges == (norm < 1)
         sv = np.linalg.svd(A, compute_uv=False)
-        assert rel(an.singular_values, sv) <= RTOL
+        d = 1 / np.sqrt(np.diag(A))  # the equilibrated A_s = D A D has a unit diagonal
+        sv_s = np.linalg.svd(d[:, None] * A * d, compute_uv=False)
+        assert rel(an.singular_values, sv_s) <= RTOL
+        assert an.scaled_cond == pytest.approx(sv_s[0] / sv_s[-1], rel=1e-8)
         assert an.cond == pytest.approx(sv[0] / sv[-1], rel=1e-8)
         assert an.positive_definite and an.rank == basis.ntheta and an.dependent == []
         e_true = ref.steady_state_error_true(true_d, Psi, Q, L, ref.lift(sr))

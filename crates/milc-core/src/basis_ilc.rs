@@ -12,14 +12,25 @@
 //! [`BasisIlc::prepare`]), everything after that is `nθ×nθ` work plus one pass over `e_j`.
 //! `L` is formed only on request ([`BasisProblem::gains`]). How `A` is factored, and when it
 //! counts as singular, is in [`crate::factor`]; the Gram products in [`crate::gram`].
+//!
+//! Equilibration: every column of Ψ is scaled by a power of two `2^-e_k` to a largest
+//! magnitude in `[0.5, 1)`, and the three weights by one common power of two, before `JΨ`
+//! and `A` are formed; the problem is solved in `φ = Sθ` (`S = diag(2^e_k)`) and θ scaled
+//! back. Powers of two are exact, so a column given in other units (scaled by any factor
+//! within float64) changes θ by exactly the inverse factor, to rounding, and nothing
+//! overflows on the way: the weights may lie anywhere in float64 and the columns' scales
+//! decades apart. A result that float64 cannot hold is an error naming its cause.
 
 use faer::linalg::matmul::matmul;
 use faer::linalg::solvers::Solve;
 use faer::{Accum, Mat, MatRef, Par};
 
-use crate::error::{check_finite, check_finite_vector, CoreError, Result};
+use crate::error::{check_finite, check_finite_vector, check_overflow, CoreError, Result};
 use crate::factor::{dependent_groups, Factor, Stack, SINGULAR_COND};
-use crate::gram::{nonzero_runs, weighted_dot, weighted_gram};
+use crate::gram::{
+    binary_exponent, ldexp, max_abs, nonzero_runs, pow2, weighted_dot, weighted_gram,
+    EXPONENT_BOUND,
+};
 use crate::parallel::threads_for_work;
 use crate::toeplitz::BlockToeplitz;
 use crate::weights::{Weight, Weights};
@@ -150,14 +161,47 @@ impl BasisIlc {
         }
         check_columns("psi", &psi, n, nu, &names)?;
         let (runs, _) = nonzero_runs(&psi, n);
+        // equilibrate the columns: ψ̃_k = 2^-e_k ψ_k with max|ψ̃_k| in [0.5, 1) (exact)
+        let exps: Vec<i32> = psi
+            .chunks_exact(cn)
+            .map(|c| binary_exponent(max_abs(c)))
+            .collect();
+        let mut psi = psi;
+        for (col, &e) in psi.chunks_exact_mut(cn).zip(&exps) {
+            if e != 0 {
+                let f = pow2(-e);
+                col.iter_mut().for_each(|v| *v *= f);
+            }
+        }
         // psi's length and finiteness are checked above
         let jpsi =
             self.j
                 .apply_columns_with_runs(&psi, ntheta, threads_for_work(ntheta * ny * n), &runs);
-        let wfdf = self.w.wf_plus_wdf(nu, n);
-        let g_e = weighted_gram(&jpsi, &jpsi, ny * n, n, &self.w.we, None);
+        check_overflow("J·Ψ (columns scaled to max 1)", &jpsi, n)?;
+        // and the weights, by one power of two: the largest of We·max|JΨ̃|² and Wf + WΔf
+        // (max|Ψ̃| < 1) near 1, so that A's entries are O(n) whatever the weights' scale
+        let we0 = self.w.we.max_value();
+        let wfdf0 = self.w.wf.max_value().max(self.w.wdf.max_value());
+        let jmax = max_abs(&jpsi);
+        let mut p = i32::MIN;
+        if we0 > 0.0 && jmax > 0.0 {
+            p = p.max(binary_exponent(we0) + 2 * binary_exponent(jmax));
+        }
+        if wfdf0 > 0.0 {
+            p = p.max(binary_exponent(wfdf0));
+        }
+        let p = if p == i32::MIN {
+            0
+        } else {
+            p.clamp(-EXPONENT_BOUND, EXPONENT_BOUND)
+        };
+        let inv = pow2(-p);
+        let we = self.w.we.scaled(inv);
+        let wdf = self.w.wdf.scaled(inv);
+        let wfdf = self.w.wf.scaled(inv).sum(&wdf, nu, n);
+        let g_e = weighted_gram(&jpsi, &jpsi, ny * n, n, &we, None);
         let g_f = weighted_gram(&psi, &psi, cn, n, &wfdf, Some(&runs));
-        let g_df = weighted_gram(&psi, &psi, cn, n, &self.w.wdf, Some(&runs));
+        let g_df = weighted_gram(&psi, &psi, cn, n, &wdf, Some(&runs));
         let a = Mat::from_fn(ntheta, ntheta, |i, j| {
             let (x, y) = (g_e[(i, j)] + g_f[(i, j)], g_e[(j, i)] + g_f[(j, i)]);
             0.5 * (x + y)
@@ -168,7 +212,7 @@ impl BasisIlc {
         let fac = Factor::new(
             &a,
             &Stack {
-                parts: [(&jpsi, ny * n, &self.w.we), (&psi, cn, &wfdf)],
+                parts: [(&jpsi, ny * n, &we), (&psi, cn, &wfdf)],
                 n,
             },
         );
@@ -180,12 +224,21 @@ impl BasisIlc {
             psi,
             runs,
             jpsi,
-            we: self.w.we.clone(),
+            we,
+            exps,
+            weight_exp: p,
             a,
             bq,
             fac,
         })
     }
+}
+
+/// `v·2^-q` with max|v·2^-q| in `[0.5, 1)`, and `q`.
+fn normalised(v: &[f64]) -> (Vec<f64>, i32) {
+    let q = binary_exponent(max_abs(v));
+    let f = pow2(-q);
+    (v.iter().map(|x| x * f).collect(), q)
 }
 
 /// Check that `ntheta` lifted basis columns (`nu` channels of `n` samples each, one after
@@ -216,8 +269,15 @@ pub struct BasisProblem {
     psi: Vec<f64>,
     /// Nonzero `(column, channel)` runs of `psi` (see [`nonzero_runs`]).
     runs: Vec<bool>,
+    /// `JΨ̃`: J times the equilibrated columns.
     jpsi: Vec<f64>,
+    /// `We·2^-weight_exp`.
     we: Weight,
+    /// Column exponents: `ψ̃_k = 2^-e_k ψ_k`, `θ_k = 2^-e_k φ_k`.
+    exps: Vec<i32>,
+    /// The weights' common exponent: every weight is divided by `2^weight_exp`.
+    weight_exp: i32,
+    /// `A` of the equilibrated problem, `2^-weight_exp S⁻¹ A S⁻¹`, and `Q`'s numerator likewise.
     a: Mat<f64>,
     bq: Mat<f64>,
     fac: Factor,
@@ -230,7 +290,7 @@ pub struct Analysis {
     /// (columns identically zero on the task, each alone, then nearly dependent groups); empty
     /// for [`Unexcited::Raise`]. The convergence figures then describe the excited rest.
     pub frozen: Vec<Vec<usize>>,
-    /// `Q − L·J0·Ψ`, row-major `nθ × nθ` (IV.6).
+    /// `Q − L·J0·Ψ`, row-major `nθ × nθ` (IV.6), in the units of θ.
     pub convergence_matrix: Vec<f64>,
     /// `σ̄(Q − L·J0·Ψ)` (IV.9) in the `A`-norm `‖θ‖²_A = θᵀAθ = ‖JΨθ‖²_We + ‖Ψθ‖²_(Wf+WΔf)`:
     /// the weighted size of the output and feedforward that θ produces. It does not depend on
@@ -243,11 +303,14 @@ pub struct Analysis {
     pub converges: bool,
     /// `A ≻ 0` (IV.11): the scaled condition number is below [`SINGULAR_COND`].
     pub positive_definite: bool,
-    /// Singular values of `A` (unscaled), descending (V.1).
+    /// Singular values of the equilibrated `A_s = D A D` (unit diagonal), descending (V.1):
+    /// they do not depend on the units of the columns or the scale of the weights.
     pub singular_values: Vec<f64>,
-    /// `σ_max(A)/σ_min(A)` (unscaled; infinite when `σ_min = 0`).
+    /// `σ_max(A)/σ_min(A)` of `A` in the units given (unscaled, the figure of the paper's
+    /// Table V.1); `+∞` when `A` is singular or the figure is beyond float64.
     pub cond: f64,
-    /// Condition number of the column-scaled `A_s`.
+    /// Condition number of the equilibrated `A_s` (`singular_values[0] / singular_values[-1]`):
+    /// invariant to the columns' units.
     pub scaled_cond: f64,
     /// Numerical rank of `A` (after column scaling).
     pub rank: usize,
@@ -282,13 +345,20 @@ impl BasisProblem {
     pub fn names(&self) -> &[String] {
         &self.names
     }
-    /// `A` (V.1), row-major.
-    pub fn a(&self) -> Vec<f64> {
+    /// `A` (V.1) of the equilibrated problem, row-major: `2^-p S⁻¹ A S⁻¹` with `S` the
+    /// [`column_exponents`](Self::column_exponents) and `p` the
+    /// [`weight_exponent`](Self::weight_exponent). Its entries are O(n) whatever the units.
+    pub fn equilibrated_a(&self) -> Vec<f64> {
         row_major(self.a.as_ref())
     }
-    /// `JΨ`, column after column (`nθ·ny·n` values).
-    pub fn jpsi(&self) -> &[f64] {
-        &self.jpsi
+    /// `e_k` of the column scaling `S = diag(2^e_k)`: the equilibrated variables are
+    /// `φ = Sθ`, the equilibrated columns `Ψ S⁻¹`.
+    pub fn column_exponents(&self) -> &[i32] {
+        &self.exps
+    }
+    /// `p`: every weight of the equilibrated problem is the given one times `2^-p`.
+    pub fn weight_exponent(&self) -> i32 {
+        self.weight_exp
     }
     /// `"cholesky"` or `"qr-svd"`.
     pub fn method(&self) -> &'static str {
@@ -356,8 +426,9 @@ impl BasisProblem {
         )
     }
 
-    /// `δθ = P r` with `P = D V_keep Λ_keep⁻¹ V_keepᵀ D`, the inverse of `A` on the excited
-    /// directions (zero on the frozen ones; exactly zero on the zero columns).
+    /// `δφ = P r` with `P = D V_keep Λ_keep⁻¹ V_keepᵀ D`, the inverse of the equilibrated
+    /// `A` on the excited directions (zero on the frozen ones; exactly zero on the zero
+    /// columns), in the equilibrated variables φ.
     fn restricted_step(&self, r: &[f64], fz: &Frozen) -> Vec<f64> {
         let (d, v, lam) = (&self.fac.d, &self.fac.v, &self.fac.lam);
         let k = self.ntheta();
@@ -391,17 +462,60 @@ impl BasisProblem {
         self.check_theta(theta)?;
         self.check_output("e", e)?;
         let k = self.ntheta();
-        let g = weighted_dot(&self.jpsi, e, self.n, &self.we);
-        // b − Aθ = (JΨ)ᵀWe e + (bq − A) θ
+        let phi = self.equilibrated_theta(theta)?;
+        // b − Aθ = (JΨ)ᵀWe e + (bq − A) θ, the two parts solved apart (e scaled to max 1)
+        let (eh, q) = normalised(e);
+        let g = weighted_dot(&self.jpsi, &eh, self.n, &self.we);
         let r: Vec<f64> = (0..k)
             .map(|i| {
-                g[i] + (0..k)
-                    .map(|l| (self.bq[(i, l)] - self.a[(i, l)]) * theta[l])
+                (0..k)
+                    .map(|l| (self.bq[(i, l)] - self.a[(i, l)]) * phi[l])
                     .sum::<f64>()
             })
             .collect();
-        let step = self.restricted_step(&r, &fz);
-        Ok(theta.iter().zip(&step).map(|(t, s)| t + s).collect())
+        let from_theta = self.restricted_step(&r, &fz);
+        let from_e = self.restricted_step(&g, &fz);
+        let next: Vec<f64> = (0..k)
+            .map(|i| phi[i] + from_theta[i] + ldexp(from_e[i], q))
+            .collect();
+        self.theta_of(next, e)
+    }
+
+    /// `φ = Sθ`, the equilibrated variables; an error when `Ψθ` overflows float64.
+    fn equilibrated_theta(&self, theta: &[f64]) -> Result<Vec<f64>> {
+        let phi: Vec<f64> = theta
+            .iter()
+            .zip(&self.exps)
+            .map(|(&t, &e)| ldexp(t, e))
+            .collect();
+        match phi.iter().position(|v| !v.is_finite()) {
+            None => Ok(phi),
+            Some(i) => Err(CoreError::InvalidArgument(format!(
+                "theta: θ[{i}] ({:?}) = {:e} times its column (max |ψ| near 2^{}) overflows \
+                 float64: the feedforward Ψθ cannot be represented",
+                self.names[i], theta[i], self.exps[i]
+            ))),
+        }
+    }
+
+    /// `θ = S⁻¹φ` of an update computed from `e`; an error naming the index when float64
+    /// cannot hold it.
+    fn theta_of(&self, phi: Vec<f64>, e: &[f64]) -> Result<Vec<f64>> {
+        let theta: Vec<f64> = phi
+            .iter()
+            .zip(&self.exps)
+            .map(|(&p, &x)| ldexp(p, -x))
+            .collect();
+        match theta.iter().position(|v| !v.is_finite()) {
+            None => Ok(theta),
+            Some(i) => Err(CoreError::InvalidArgument(format!(
+                "the updated θ[{i}] ({:?}) overflows float64: the error (max |e| = {:e}) asks \
+                 for a feedforward the weights and units cannot represent; check the units of \
+                 e and of that column",
+                self.names[i],
+                max_abs(e)
+            ))),
+        }
     }
 
     fn quoted(&self, idx: &[usize]) -> String {
@@ -489,13 +603,23 @@ impl BasisProblem {
         if self.fac.is_singular() {
             return Err(self.singular_error());
         }
-        let g = weighted_dot(&self.jpsi, e, self.n, &self.we);
+        let phi = self.equilibrated_theta(theta)?;
+        let (eh, q) = normalised(e);
+        let g = weighted_dot(&self.jpsi, &eh, self.n, &self.we);
         let k = self.ntheta();
-        let mut rhs = Mat::from_fn(k, 1, |i, _| {
-            g[i] + (0..k).map(|l| self.bq[(i, l)] * theta[l]).sum::<f64>()
+        // two right-hand sides: the error's part (e scaled to max 1) and θ's
+        let mut rhs = Mat::from_fn(k, 2, |i, c| {
+            if c == 0 {
+                g[i]
+            } else {
+                (0..k).map(|l| self.bq[(i, l)] * phi[l]).sum::<f64>()
+            }
         });
         self.fac.solve(rhs.as_mut());
-        Ok((0..k).map(|i| rhs[(i, 0)]).collect())
+        let next = (0..k)
+            .map(|i| rhs[(i, 1)] + ldexp(rhs[(i, 0)], q))
+            .collect();
+        self.theta_of(next, e)
     }
 
     fn inverse(&self) -> Mat<f64> {
@@ -504,7 +628,9 @@ impl BasisProblem {
         inv
     }
 
-    /// `(Q, L)` of (II.14): `Q` row-major `nθ×nθ`, `L` row-major `nθ × ny·n` (lifted order).
+    /// `(Q, L)` of (II.14): `Q` row-major `nθ×nθ`, `L` row-major `nθ × ny·n` (lifted order),
+    /// in the units of θ: `Q = S⁻¹Q̃S`, `L = S⁻¹L̃` from the equilibrated problem's `Q̃`, `L̃`
+    /// (an error when an entry overflows float64).
     pub fn gains(&self) -> Result<(Vec<f64>, Vec<f64>)> {
         if self.fac.is_singular() {
             return Err(self.singular_error());
@@ -535,9 +661,73 @@ impl BasisProblem {
         );
         let mut l = Vec::with_capacity(rows * k);
         for c in 0..k {
-            l.extend(lt.col(c).iter().copied());
+            let e = self.exps[c];
+            l.extend(lt.col(c).iter().map(|&v| ldexp(v, -e)));
         }
-        Ok((row_major(q.as_ref()), l))
+        let q = self.in_theta_units(q.as_ref());
+        let bad = q
+            .iter()
+            .position(|v| !v.is_finite())
+            .map(|p| ("Q", p / k, p % k));
+        let bad = bad.or_else(|| {
+            l.iter()
+                .position(|v| !v.is_finite())
+                .map(|p| ("L", p / rows, p % rows))
+        });
+        if let Some((what, i, j)) = bad {
+            return Err(self.units_overflow(what, i, j));
+        }
+        Ok((q, l))
+    }
+
+    /// `S⁻¹ M S` row-major: a map of the equilibrated variables φ as a map of θ.
+    fn in_theta_units(&self, m: MatRef<'_, f64>) -> Vec<f64> {
+        let k = self.ntheta();
+        let mut out = Vec::with_capacity(k * k);
+        for i in 0..k {
+            for j in 0..k {
+                out.push(ldexp(m[(i, j)], self.exps[j] - self.exps[i]));
+            }
+        }
+        out
+    }
+
+    /// The error for a matrix in θ's units that float64 cannot hold.
+    fn units_overflow(&self, what: &str, i: usize, j: usize) -> CoreError {
+        let col = if what == "L" {
+            format!("sample {j} of the lifted error")
+        } else {
+            format!("column {j} ({:?})", self.names[j])
+        };
+        CoreError::InvalidArgument(format!(
+            "{what}: entry ({i}, {j}) overflows float64 in the units of θ: column {i} ({:?}) \
+             and {col} differ in scale by more than float64 holds (2^{} apart); express the \
+             columns in units closer to each other",
+            self.names[i],
+            (self.exps[i] - if what == "L" { 0 } else { self.exps[j] }).abs()
+        ))
+    }
+
+    /// `σ_max(A)/σ_min(A)` of the unscaled `A = 2^p S Ã S` (the scale `2^p` cancels):
+    /// from the SVD of `S̄ Ã S̄`, `S̄ = S/max S` (exact); `+∞` when `A` is singular or its
+    /// condition number is beyond float64 (columns' scales more than about 1e150 apart).
+    fn unscaled_cond(&self) -> f64 {
+        let top = self.exps.iter().copied().max().unwrap_or(0);
+        let k = self.ntheta();
+        let m = Mat::from_fn(k, k, |i, j| {
+            ldexp(
+                ldexp(self.a[(i, j)], self.exps[i] - top),
+                self.exps[j] - top,
+            )
+        });
+        let sv = m.singular_values().unwrap_or_default();
+        let smax = sv.first().copied().unwrap_or(0.0);
+        let smin = sv.last().copied().unwrap_or(0.0);
+        if smin > 0.0 && (smax / smin).is_finite() {
+            smax / smin
+        } else {
+            f64::INFINITY
+        }
     }
 
     /// Convergence and excitation analysis (IV.6)–(IV.12), (V.1) against a true `J0`
@@ -577,6 +767,7 @@ impl BasisProblem {
                     threads_for_work(k * self.ny * self.n),
                     &self.runs,
                 );
+                check_overflow("true_J·Ψ (columns scaled to max 1)", &owned, self.n)?;
                 &owned
             }
             None => &self.jpsi,
@@ -584,6 +775,7 @@ impl BasisProblem {
         if let Some(sr) = sr {
             self.check_output("sr", sr)?;
         }
+        // everything below is in the equilibrated variables φ = Sθ (T_φ = S T S⁻¹)
         let c = weighted_gram(&self.jpsi, j0psi, self.ny * self.n, self.n, &self.we, None);
         // (IV.6): T = A⁻¹(bq − C0) = Q − L·J0·Ψ; with frozen directions the restricted law
         // θ_{j+1} = θ_j + P(b_j − Aθ_j) gives T = I + P(bq − C0 − A) (see `update_frozen`)
@@ -641,20 +833,17 @@ impl BasisProblem {
         } else {
             radius_of(&block)
         };
-        let singular_values = self.a.singular_values().unwrap_or_default();
-        let smax = singular_values.first().copied().unwrap_or(0.0);
-        let smin = singular_values.last().copied().unwrap_or(0.0);
-        let cond = if smin > 0.0 {
-            smax / smin
-        } else {
-            f64::INFINITY
-        };
+        // the equilibrated A_s = D A D (unit diagonal) has the eigenvalues of the factor
+        let singular_values: Vec<f64> = self.fac.lam.iter().rev().map(|&l| l.max(0.0)).collect();
+        let cond = self.unscaled_cond();
         let dependent =
             dependent_groups(self.fac.v.as_ref(), &self.fac.lam, self.fac.lmax() * rtol);
         let (mut e_inf, mut theta_inf) = (None, None);
         if let Some(sr) = sr {
-            let g = weighted_dot(&self.jpsi, sr, self.n, &self.we);
-            let th: Vec<f64> = if fz.is_empty() {
+            // linear in S·r: solved for S·r scaled to max 1, scaled back at the end
+            let (srh, q) = normalised(sr);
+            let g = weighted_dot(&self.jpsi, &srh, self.n, &self.we);
+            let ph: Vec<f64> = if fz.is_empty() {
                 let mut ls = Mat::from_fn(k, 1, |i, _| g[i]);
                 self.fac.solve(ls.as_mut());
                 let m = Mat::from_fn(k, k, |i, j| f64::from(u8::from(i == j)) - t[(i, j)]);
@@ -662,7 +851,7 @@ impl BasisProblem {
                 (0..k).map(|i| th[(i, 0)]).collect()
             } else {
                 // the frozen directions stay where θ0 = 0 put them; the excited ones solve
-                // (I − T11) z = Λ⁻¹ V_keepᵀ D g in the eigenbasis, θ∞ = D V_keep z
+                // (I − T11) z = Λ⁻¹ V_keepᵀ D g in the eigenbasis, φ∞ = D V_keep z
                 let nk = keep.len();
                 let h = Mat::from_fn(nk, 1, |a, _| {
                     let q = keep[a];
@@ -676,22 +865,29 @@ impl BasisProblem {
                 fz.zero.iter().for_each(|&i| th[i] = 0.0);
                 th
             };
-            if th.iter().all(|v| v.is_finite()) {
+            if ph.iter().all(|v| v.is_finite()) {
                 let rows = self.ny * self.n;
-                let mut e = sr.to_vec();
-                for (c, &tc) in th.iter().enumerate() {
+                let mut e = srh;
+                for (c, &tc) in ph.iter().enumerate() {
                     for (ev, jv) in e.iter_mut().zip(&j0psi[c * rows..(c + 1) * rows]) {
                         *ev -= jv * tc;
                     }
                 }
+                let e: Vec<f64> = e.into_iter().map(|x| ldexp(x, q)).collect();
+                let phi: Vec<f64> = ph.into_iter().map(|x| ldexp(x, q)).collect();
+                check_overflow("e_inf", &e, self.n)?;
+                theta_inf = Some(self.theta_of(phi, sr)?);
                 e_inf = Some(e);
-                theta_inf = Some(th);
             }
+        }
+        let convergence_matrix = self.in_theta_units(t.as_ref());
+        if let Some(p) = convergence_matrix.iter().position(|v| !v.is_finite()) {
+            return Err(self.units_overflow("convergence_matrix", p / k, p % k));
         }
         let frozen = fz.groups();
         Ok(Analysis {
             frozen,
-            convergence_matrix: row_major(t.as_ref()),
+            convergence_matrix,
             convergence_norm,
             spectral_radius,
             converges: convergence_norm < 1.0,
@@ -901,11 +1097,11 @@ mod tests {
         let theta = [0.5, -1.0, 2.0, 7.0];
         let next = p.update_frozen(&theta, &e, DEPENDENT_RTOL).unwrap();
         assert_eq!(next[3], 7.0);
-        // column 2 = 2·column 0: the scaled columns are equal, the task sees φ0 + φ2
-        // (φ = D⁻¹θ) and the near-null direction φ0 − φ2 = θ0/d0 − θ2/d2 is kept
-        let d0 = p.fac.d[0];
-        let d2 = p.fac.d[2];
-        let kept = |t: &[f64]| t[0] / d0 - t[2] / d2;
+        // column 2 = 2·column 0: the scaled columns are equal, the task sees u0 + u2
+        // (u = D⁻¹Sθ) and the near-null direction u0 − u2 is kept
+        let (d0, d2) = (p.fac.d[0], p.fac.d[2]);
+        let (e0, e2) = (p.exps[0], p.exps[2]);
+        let kept = |t: &[f64]| ldexp(t[0], e0) / d0 - ldexp(t[2], e2) / d2;
         assert!((kept(&next) - kept(&theta)).abs() < 1e-9 * kept(&theta).abs().max(1.0));
         assert!(matches!(
             p.update(&theta, &e),

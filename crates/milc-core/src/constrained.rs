@@ -42,7 +42,9 @@ use faer::{Mat, Side};
 use std::collections::HashSet;
 use std::sync::Arc;
 
+use crate::basis_ilc::BasisProblem;
 use crate::error::{CoreError, Result};
+use crate::gram::ldexp;
 
 /// Steps of one primal-dual active-set run (each one KKT solve) before it gives up.
 const MAX_STEPS: usize = 100;
@@ -440,6 +442,85 @@ pub fn constrained_update(
         })
         .collect();
     Ok(finish(x_ip, &cleaned, "interior-point", steps))
+}
+
+/// The constrained basis-ILC update of `problem`, solved in its equilibrated variables
+/// `φ = Sθ` (see [`crate::basis_ilc`]) so that columns in units decades apart, and weights
+/// anywhere in float64, give the answer of the unscaled problem scaled back exactly:
+/// `theta_star` the unconstrained update, `psi` the next basis row-major (nu·n, k), `error`
+/// the limits on the predicted error with their map in θ's units. The answer (θ and the
+/// multipliers) is in the units given; an error names what float64 cannot hold.
+pub fn basis_constrained_update(
+    problem: &BasisProblem,
+    theta_star: &[f64],
+    psi: &[f64],
+    limits: &Limits,
+    error: Option<&ErrorLimits>,
+) -> Result<Constrained> {
+    let (k, n) = (problem.ntheta(), problem.n());
+    let exps = problem.column_exponents();
+    if theta_star.len() != k {
+        return Err(CoreError::shape(
+            "theta",
+            format!("({k},)"),
+            format!("({},)", theta_star.len()),
+        ));
+    }
+    let per_column = |m: &[f64]| -> Vec<f64> {
+        m.chunks(k)
+            .flat_map(|row| row.iter().zip(exps).map(|(&v, &e)| ldexp(v, -e)))
+            .collect()
+    };
+    let psi_s = per_column(psi);
+    let error_s = error.map(|e| ErrorLimits {
+        coef: per_column(&e.coef),
+        centre: e.centre.clone(),
+        bound: e.bound.clone(),
+    });
+    let x_star: Vec<f64> = theta_star
+        .iter()
+        .zip(exps)
+        .map(|(&t, &e)| ldexp(t, e))
+        .collect();
+    if let Some(i) = x_star.iter().position(|v| !v.is_finite()) {
+        return Err(CoreError::InvalidArgument(format!(
+            "theta: θ[{i}] = {:e} times its column's scale overflows float64",
+            theta_star[i]
+        )));
+    }
+    let a = Arc::new(problem.equilibrated_a());
+    let mut out = constrained_update(|| Ok(a), &x_star, Some(&psi_s), n, limits, error_s.as_ref())?;
+    for (x, &e) in out.x.iter_mut().zip(exps) {
+        *x = ldexp(*x, -e);
+    }
+    let p = problem.weight_exponent();
+    for v in out
+        .amplitude_multipliers
+        .iter_mut()
+        .chain(out.rate_multipliers.iter_mut())
+        .chain(out.error_multipliers.iter_mut())
+    {
+        *v = ldexp(*v, p);
+    }
+    let bad = out.x.iter().position(|v| !v.is_finite());
+    if let Some(i) = bad {
+        return Err(CoreError::InvalidArgument(format!(
+            "the constrained θ[{i}] ({:?}) overflows float64 in the units given",
+            problem.names()[i]
+        )));
+    }
+    let nonfinite = |v: &[f64]| v.iter().any(|x| !x.is_finite());
+    if nonfinite(&out.amplitude_multipliers)
+        || nonfinite(&out.rate_multipliers)
+        || nonfinite(&out.error_multipliers)
+    {
+        return Err(CoreError::InvalidArgument(
+            "the constrained update's multipliers overflow float64 in the units of the \
+             weights given (the weights times the columns' scales): rescale the weights"
+                .into(),
+        ));
+    }
+    Ok(out)
 }
 
 /// The rows of `order`, in that order, that are linearly independent of those kept before

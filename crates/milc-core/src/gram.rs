@@ -165,6 +165,47 @@ pub fn weighted_dot(x: &[f64], v: &[f64], n: usize, w: &Weight) -> Vec<f64> {
     x.chunks(rows).map(|col| dot(col, &wv)).collect()
 }
 
+/// Largest magnitude of `v` (0 for an empty slice).
+pub fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |a, x| a.max(x.abs()))
+}
+
+/// Exponent bound of [`binary_exponent`]: `2^±EXPONENT_BOUND` is a normal float64, and so is
+/// its reciprocal.
+pub const EXPONENT_BOUND: i32 = 1000;
+
+/// The exponent `e` with `m / 2^e` in `[0.5, 1)` for a finite `m > 0` (C's `frexp`), clamped
+/// to `±EXPONENT_BOUND`; 0 for 0 or a non-finite `m`. Scaling by `2^-e` ([`pow2`]) is exact.
+pub fn binary_exponent(m: f64) -> i32 {
+    let m = m.abs();
+    if m == 0.0 || !m.is_finite() {
+        return 0;
+    }
+    let (m, shift) = if m < f64::MIN_POSITIVE {
+        (m * pow2(64), 64)
+    } else {
+        (m, 0)
+    };
+    let biased = ((m.to_bits() >> 52) & 0x7ff) as i32;
+    (biased - 1022 - shift).clamp(-EXPONENT_BOUND, EXPONENT_BOUND)
+}
+
+/// `2^e` exactly, for `|e| <= 1022`.
+pub fn pow2(e: i32) -> f64 {
+    debug_assert!(e.abs() <= 1022);
+    f64::from_bits(((e + 1023) as u64) << 52)
+}
+
+/// `x·2^e`, exact unless the result leaves float64's normal range (two steps where `2^e`
+/// alone is not a normal float64).
+pub fn ldexp(x: f64, e: i32) -> f64 {
+    if e.abs() <= 1000 {
+        x * pow2(e)
+    } else {
+        x * pow2(e / 2) * pow2(e - e / 2)
+    }
+}
+
 /// Euclidean norm of `v` without overflow or underflow: scaled by its largest magnitude.
 pub fn norm(v: &[f64]) -> f64 {
     let m = v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
@@ -187,5 +228,21 @@ mod tests {
         assert!((norm(&[3e200, 4e200]) - 5e200).abs() < 1e186);
         assert!((norm(&[3e-200, 4e-200]) - 5e-200).abs() < 1e-214);
         assert_eq!(norm(&[0.0, 0.0]), 0.0);
+    }
+
+    #[test]
+    fn binary_exponents_scale_exactly() {
+        for m in [1.0, 0.75, 3.0, 1e160, 1e-160, 5e-320, 1e300] {
+            let e = binary_exponent(m);
+            let r = m * pow2(-e);
+            assert!(
+                (0.5..1.0).contains(&r) || e.abs() == EXPONENT_BOUND,
+                "{m} {e} {r}"
+            );
+        }
+        assert_eq!(binary_exponent(0.0), 0);
+        assert_eq!(binary_exponent(f64::NAN), 0);
+        assert_eq!(pow2(-3), 0.125);
+        assert_eq!(max_abs(&[1.0, -4.0, 2.0]), 4.0);
     }
 }

@@ -53,7 +53,7 @@ use faer::{Mat, MatMut, MatRef, Par};
 
 use crate::circulant::CirculantPreconditioner;
 use crate::error::{check_finite, checked_len, human_bytes, CoreError, Result};
-use crate::gram::{dot, norm};
+use crate::gram::{dot, max_abs, norm};
 use crate::normal::toeplitz_normal;
 use crate::parallel::{
     available_threads, cholesky_in_place, par_map, run_spread, threads_for_work,
@@ -208,25 +208,6 @@ pub struct NormOptimalIlc {
     recycled: Mutex<Option<Arc<Deflation>>>,
 }
 
-fn weight_max(w: &Weight) -> f64 {
-    match w {
-        Weight::Scalar(v) => *v,
-        Weight::Channel(v) | Weight::Sample(v) => v.iter().fold(0.0, |a, b| a.max(*b)),
-    }
-}
-
-fn weight_scaled(w: &Weight, s: f64) -> Weight {
-    match w {
-        Weight::Scalar(v) => Weight::Scalar(v * s),
-        Weight::Channel(v) => Weight::Channel(v.iter().map(|x| x * s).collect()),
-        Weight::Sample(v) => Weight::Sample(v.iter().map(|x| x * s).collect()),
-    }
-}
-
-fn max_abs(v: &[f64]) -> f64 {
-    v.iter().fold(0.0f64, |a, x| a.max(x.abs()))
-}
-
 impl NormOptimalIlc {
     /// `We` on the `ny` outputs, `Wf`, `WΔf` on the `nu` inputs; `tol` is the relative
     /// residual the solve must reach; `maxiter` caps CG iterations (default
@@ -256,22 +237,18 @@ impl NormOptimalIlc {
             .flat_map(|i| (0..nu).map(move |c| (i, c)))
             .filter_map(|(i, c)| j.block(i, c).map(|(_, h)| max_abs(h)))
             .fold(0.0f64, f64::max);
-        let omega = (weight_max(&we) * hmax * hmax)
-            .max(weight_max(&wf))
-            .max(weight_max(&wdf));
+        let omega = (we.max_value() * hmax * hmax)
+            .max(wf.max_value())
+            .max(wdf.max_value());
         if !omega.is_finite() {
             return Err(CoreError::InvalidArgument(format!(
                 "We: the weights times max|h|² = {hmax:e}² overflow float64 (largest We {:e}); \
                  rescale the weights",
-                weight_max(&we)
+                we.max_value()
             )));
         }
         let inv = if omega > 0.0 { 1.0 / omega } else { 1.0 };
-        let (we, wf, wdf) = (
-            weight_scaled(&we, inv),
-            weight_scaled(&wf, inv),
-            weight_scaled(&wdf, inv),
-        );
+        let (we, wf, wdf) = (we.scaled(inv), wf.scaled(inv), wdf.scaled(inv));
         let wfdf = wf.sum(&wdf, nu, n);
         Ok(NormOptimalIlc {
             j,
@@ -800,7 +777,7 @@ impl NormOptimalIlc {
         let mut q = vec![0.0; len];
         let knorm = {
             let g = pc.gain_bound();
-            weight_max(&self.we) * g * g + weight_max(&self.wfdf)
+            self.we.max_value() * g * g + self.wfdf.max_value()
         };
         let tiny = len as f64 * f64::EPSILON * knorm;
         let target = self.tol;

@@ -172,6 +172,23 @@ impl Weight {
         }
     }
 
+    /// The largest value (0 for an all-zero weight).
+    pub fn max_value(&self) -> f64 {
+        match self {
+            Weight::Scalar(v) => *v,
+            Weight::Channel(v) | Weight::Sample(v) => v.iter().fold(0.0, |a, b| a.max(*b)),
+        }
+    }
+
+    /// `s·W`.
+    pub fn scaled(&self, s: f64) -> Weight {
+        match self {
+            Weight::Scalar(v) => Weight::Scalar(v * s),
+            Weight::Channel(v) => Weight::Channel(v.iter().map(|x| x * s).collect()),
+            Weight::Sample(v) => Weight::Sample(v.iter().map(|x| x * s).collect()),
+        }
+    }
+
     /// The full lifted diagonal (`c·n` values).
     pub fn diagonal(&self, c: usize, n: usize) -> Vec<f64> {
         (0..c * n).map(|q| self.at(q / n, q % n, n)).collect()

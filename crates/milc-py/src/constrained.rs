@@ -5,9 +5,9 @@
 //! to J·f_{j+1}, the centre e_j + J·f_j (n, ny) and one bound per output channel. Inputs are
 //! copied, then the GIL is released for the QP.
 
-use std::sync::Arc;
-
-use milc_core::constrained::{constrained_update, Constrained, ErrorLimits, Limits};
+use milc_core::constrained::{
+    basis_constrained_update, constrained_update, Constrained, ErrorLimits, Limits,
+};
 use numpy::ndarray::Array2;
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn,
@@ -103,10 +103,8 @@ pub fn basis_update_limited<'py>(
     let x_star = theta_star.as_array().to_vec();
     let limits = Limits::new(nu, amplitude, rate)?;
     let error = error_limits(error, n, k)?;
-    let a = inner.a(); // row-major = column-major (symmetric)
-    let a = Arc::new(a);
-    let out = py
-        .detach(|| constrained_update(|| Ok(a), &x_star, Some(&psi), n, &limits, error.as_ref()))?;
+    let out =
+        py.detach(|| basis_constrained_update(inner, &x_star, &psi, &limits, error.as_ref()))?;
     Ok(answer(py, out.x.clone().into_pyarray(py), &out, n, nu))
 }
 
