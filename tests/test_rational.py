@@ -91,6 +91,13 @@ def dense_update(J, Psi, orders, rows_of, theta, e, We, Wf, Wdf, method, iters):
     fj = Rm @ P @ theta[:nb]
     y = lift(e) + Jd @ fj
     cur = theta.copy()
+
+    def cost(th):
+        f = Rmat(th[nb:]) @ P @ th[:nb]
+        r = y - Jd @ f
+        return r @ (we * r) + f @ (wf * f) + (f - fj) @ (wdf * (f - fj))
+
+    iterates = [cur]
     for _ in range(iters):
         Rm = Rmat(cur[nb:])
         fp = Rm @ P @ cur[:nb]
@@ -102,7 +109,13 @@ def dense_update(J, Psi, orders, rows_of, theta, e, We, Wf, Wdf, method, iters):
         eps0 = y + Phi[:, nb:] @ cur[nb:]  # ε(θ) = y + R(A(θ_a) − A(θ_a⁽ⁱ⁾))y − RJΨθ_b
         rhs = Z.T @ (we * eps0) - F.T @ (wf * c) + F.T @ (wdf * (fj - c))
         cur = np.linalg.solve(M, rhs)
-    return cur
+        iterates.append(cur)
+    # the update returns the iterate of lowest cost (the inner iteration is no descent method)
+    costs = [cost(th) for th in iterates]
+    best = int(np.argmin(costs))
+    if costs[-1] <= costs[best] * (1 + 1e-9):
+        best = len(costs) - 1
+    return iterates[best], costs
 
 
 def smooth(rng, n, k):
@@ -147,8 +160,12 @@ def test_inner_iteration_matches_dense(method, nu):
     e += 1e-3 * rng.standard_normal(e.shape)
     got = learner.update(theta, e, basis)
     assert learner.report.reflected == 0 and learner.report.iterations == 3
-    want = dense_update(J, Psi, orders, rows_of, theta, e, We, Wf, Wdf, method, 3)
+    want, costs = dense_update(J, Psi, orders, rows_of, theta, e, We, Wf, Wdf, method, 3)
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(learner.report.costs, costs, rtol=1e-9)
+    assert learner.report.best == (
+        len(costs) - 1 if costs[-1] <= min(costs) * (1 + 1e-9) else int(np.argmin(costs))
+    )
 
 
 def test_feedforward_matches_dense_noncausal():
@@ -235,7 +252,7 @@ def test_sk_is_biased_iv_is_optimal():
     opt = (
         least_squares(
             lambda z: residual(z * scale),
-            fixed["sk"] / scale,
+            true / scale,
             xtol=1e-15,
             ftol=1e-15,
             gtol=1e-15,
@@ -243,7 +260,10 @@ def test_sk_is_biased_iv_is_optimal():
         ).x
         * scale
     )
-    np.testing.assert_allclose(fixed["iv"], opt, rtol=1e-5)
+    # θ[2] is weakly determined: the costs agree to rounding, θ along that direction less
+    cost = {k: float(np.sum(residual(v) ** 2)) for k, v in (*fixed.items(), ("opt", opt))}
+    assert cost["iv"] == pytest.approx(cost["opt"], rel=1e-10)
+    np.testing.assert_allclose(fixed["iv"], opt, rtol=1e-4)
     assert np.max(np.abs(gradient_cosines(fixed["iv"]))) < 1e-8
     assert np.max(np.abs(gradient_cosines(fixed["sk"]))) > 1e-3
     assert np.sum(residual(fixed["sk"]) ** 2) > np.sum(residual(fixed["iv"]) ** 2)
@@ -278,6 +298,28 @@ def test_unstable_denominator_noncausal_recovered():
     np.testing.assert_allclose(theta, true, rtol=1e-4)
     assert learner.report.reflected == 0
     assert any(abs(z) > 1 for z in learner.report.poles[0])
+
+
+def test_update_returns_the_iterate_of_lowest_cost():
+    """An inner iteration is not a descent method: on a noisy error the SK iterates' costs
+    rise after the first; the update returns the cheapest θ, not the last."""
+    rng = np.random.default_rng(0)
+    n = 400
+    r = R.point_to_point(0.01, 0.1, 0.05, n, FS)
+    basis = milc.BasisBuilder(r).add("b1", x="acc_x").add("b2", x="jerk_x").build()
+    den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=FS)
+    J = milc.BlockToeplitz(0.5 ** np.arange(1, 40), n)
+    true = np.array([2.0, 0.01, rng.uniform(-4e-3, 4e-3), rng.uniform(-2e-5, 2e-5)])
+    e = J.apply(milc.RationalBasisILC(J, den, unstable="noncausal").feedforward(true, basis))
+    e = e + rng.uniform(0, 0.3) * np.max(np.abs(e)) * rng.standard_normal(e.shape)
+    learner = milc.RationalBasisILC(J, den, We=1.0, Wf=1e-14, unstable="noncausal", method="sk")
+    theta = learner.update(np.zeros(4), e, basis)
+    costs = learner.report.costs
+    assert costs[-1] > 1.5 * min(costs)  # the iteration moved away from its best
+    f = learner.feedforward(theta, basis)
+    cost = float(np.sum((e - J.apply(f)) ** 2) + 1e-14 * np.sum(f**2))  # (II.4), f_j = 0
+    assert cost == pytest.approx(min(costs), rel=1e-9)
+    assert learner.report.best == int(np.argmin(costs))
 
 
 # -- analysis, report, protocol --------------------------------------------------------------

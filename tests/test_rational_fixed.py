@@ -66,8 +66,11 @@ def test_reflected_roots_keep_the_fixed_terms():
     assert np.all(np.abs(roots) < 1)
     assert all(abs(z) < 1 for z in learner.report.poles[0])
     assert learner.report.reflected > 0
-    # the roots mirrored at the circle with a2 held: the damping changes sign
-    np.testing.assert_allclose(theta[1], 3e-3, rtol=1e-3)
+    # the roots mirrored at the circle with a2 held: the damping changes sign (the first
+    # reflected iterate has the lowest cost of the three and is the one returned)
+    assert learner.report.best == 1
+    assert learner.report.costs[1] == min(learner.report.costs)
+    np.testing.assert_allclose(theta[1], 3e-3, rtol=2e-2)
 
 
 def test_fixed_bad_input():

@@ -108,9 +108,21 @@ class Basis:
         return align(theta, self._names, name)[0]
 
     def feedforward(self, theta: Any) -> NDArray[np.float64]:
-        """f = Ψθ, shape (n, nu) (II.9); θ as in :meth:`check_theta`."""
+        """f = Ψθ, shape (n, nu) (II.9); θ as in :meth:`check_theta`. ValueError when f
+        does not fit in float64 (naming the channel, sample and the largest term)."""
         th = self.check_theta(theta)
-        return np.asarray(self._columns @ th)
+        with np.errstate(over="ignore", invalid="ignore"):
+            f = np.asarray(self._columns @ th)
+        if not np.all(np.isfinite(f)):
+            t, ch = (int(i) for i in np.argwhere(~np.isfinite(f))[0])
+            with np.errstate(over="ignore"):
+                terms = np.abs(self._columns[t, ch] * th)
+            k = int(np.argmax(np.where(np.isfinite(terms), terms, np.inf)))
+            raise ValueError(
+                f"feedforward: Ψθ overflows float64 at channel {ch}, sample {t}: column "
+                f"{self._names[k]!r} ({self._columns[t, ch, k]:.3g}) times θ = {th[k]:.3g}"
+            )
+        return f
 
     def lifted(self) -> NDArray[np.float64]:
         """Ψ in lifted form (n·nu, nθ), channel-major: row ``ch*n + t`` (III.8). A copy."""

@@ -32,6 +32,9 @@ Method = Literal["sk", "iv"]
 Unstable = Literal["reflect", "noncausal"]
 METHODS = ("sk", "iv")
 UNSTABLE = ("reflect", "noncausal")
+# an update returns an earlier inner iterate than the last when its cost is lower by more
+# than this fraction (rounding of the cost)
+BEST_RTOL = 1e-9
 
 #: Central-difference stencils of the derivative filters ξ, coefficients of x[t + l] for the
 #: lags l = -2 … 2, before the factor fs^order.
@@ -359,6 +362,11 @@ class RationalReport:
         learnt feedforward filter.
     frozen : tuple of str
         θ names no inner iteration could move (their regressors vanish on this trial).
+    best : int
+        Index into ``costs`` of the θ returned: the iterate of lowest cost (0: θ_j itself,
+        when no inner iteration lowered the cost; an inner iteration is not a descent
+        method, so the last one is not always the best), the last one unless an earlier
+        cost is lower by more than 1e-9 relative.
     """
 
     method: str
@@ -371,6 +379,7 @@ class RationalReport:
     stabilised: tuple[str, ...]
     poles: tuple[tuple[complex, ...], ...]
     frozen: tuple[str, ...]
+    best: int = -1
 
 
 class RationalBasisILC:
@@ -643,17 +652,28 @@ class RationalBasisILC:
                 "unstable='reflect' the applied feedforward must come from a stable one"
             )
         We, Wf, Wdf = self._weights[1]
-        we_l = We.reshape(-1)
-        wf_l, wdf_l = Wf.reshape(-1), Wdf.reshape(-1)
-        wsum_l = wf_l + wdf_l
-        f_terms = bool(np.any(wsum_l))
         psi = np.asarray(basis.columns)
         fj = _apply_inverse(inv, psi @ th[:nb])
         y = e_arr + self._J.apply(fj)
         jpsi = self._jpsi(basis)
+        # equilibrated numerator (as in BasisILC, exact): column k of Ψ (and of JΨ) times
+        # 2^-x_k, max |Ψ_k| in [0.5, 1); θ_b is then 2^x_k θ_b,k; f, e, θ_a do not change
+        xb = _exponents(psi.reshape(-1, nb))
+        psi = np.ldexp(psi, -xb)
+        jpsi = np.ldexp(jpsi, -xb)
+        to_eq = np.concatenate([xb, np.zeros(na, dtype=xb.dtype)])
         dy = [self._den.derivative(k, y)[:, :, None] for k in range(na)]  # ξ_k y
         # what R filters every inner iteration, in one pass: [Ψ, JΨ, ξ_k y]
         stack = np.concatenate([psi, jpsi, *dy], axis=2)
+        # the weights by one power of two (the update does not depend on their common scale)
+        w_exp = _weight_exponent(
+            [float(np.max(We)), float(np.max(Wf + Wdf))],
+            [float(np.max(np.abs(stack[:, :, nb:]), initial=0.0)), 1.0],
+        )
+        we_l = np.ldexp(We.reshape(-1), -w_exp)
+        wf_l, wdf_l = np.ldexp(Wf.reshape(-1), -w_exp), np.ldexp(Wdf.reshape(-1), -w_exp)
+        wsum_l = wf_l + wdf_l
+        f_terms = bool(np.any(wsum_l))
         # J RΨ = R JΨ exactly when both are causal and R acts alike on every channel
         commutes = self._J.start >= 0 and self._J.nu == 1
         costs = [self._cost(e_arr, fj, fj)]
@@ -663,7 +683,8 @@ class RationalBasisILC:
         reflected = 0
         moved = np.zeros(nb + na, dtype=bool)
         converged = False
-        cur = th
+        cur = np.ldexp(th, to_eq)
+        iterates = [(cur, inv)]
         filt = _apply_inverse(inv, stack)
         for _ in range(self._inner):
             rpsi, rjpsi, rdy = filt[:, :, :nb], filt[:, :, nb : 2 * nb], filt[:, :, 2 * nb :]
@@ -719,9 +740,24 @@ class RationalBasisILC:
                 else (self._J.apply(f_new))
             )
             costs.append(self._cost(y - jf, f_new, fj))
+            iterates.append((cur, inv))
             if step <= self._tol:
                 converged = True
                 break
+        # the iterate of lowest cost (an inner iteration is not a descent method); the last
+        # one unless an earlier one is lower by more than rounding
+        best = int(np.argmin(costs))
+        if costs[-1] <= costs[best] * (1 + BEST_RTOL):
+            best = len(costs) - 1
+        cur, inv = iterates[best]
+        out = np.ldexp(cur, -to_eq)
+        if not np.all(np.isfinite(out)):
+            k = int(np.flatnonzero(~np.isfinite(out))[0])
+            raise ValueError(
+                f"the updated θ[{k}] ({names[k]!r}) overflows float64: the error (max |e| = "
+                f"{float(np.max(np.abs(e_arr))):.3g}) asks for a feedforward the units cannot "
+                "represent"
+            )
         self._report = RationalReport(
             method=self._method,
             iterations=len(steps),
@@ -733,8 +769,9 @@ class RationalBasisILC:
             stabilised=tuple(messages),
             poles=tuple(tuple(complex(z) for z in ri.roots) for ri in inv),
             frozen=tuple(nm for nm, m in zip(names, moved, strict=True) if not m),
+            best=best,
         )
-        return Theta(cur, names) if named else cur
+        return Theta(out, names) if named else out
 
     def _stabilise(
         self, new: NDArray[np.float64], prev: NDArray[np.float64], nb: int
@@ -839,6 +876,23 @@ def _rebuild(
     return RationalBasisILC(
         J, den, We, Wf, Wdf, method=method, inner_iterations=inner, tol=tol, unstable=unstable
     )
+
+
+def _exponents(columns: NDArray[np.float64]) -> NDArray[np.int64]:
+    """Per column of ``columns`` (rows, k) the exponent x of frexp: max |column| / 2^x in
+    [0.5, 1) (0 for a zero column), bounded like the core's."""
+    peak = np.max(np.abs(columns), axis=0, initial=0.0)
+    return np.clip(np.frexp(peak)[1], -1000, 1000).astype(np.int64)
+
+
+def _weight_exponent(weights: Sequence[float], gains: Sequence[float]) -> int:
+    """The exponent p of one power of two that brings the largest weight·gain² near 1."""
+    terms = [
+        int(np.frexp(w)[1]) + 2 * int(np.frexp(g)[1])
+        for w, g in zip(weights, gains, strict=True)
+        if w > 0 and g > 0
+    ]
+    return int(np.clip(max(terms, default=0), -1000, 1000))
 
 
 def _causal(inv: Sequence[_RowInverse]) -> bool:

@@ -708,23 +708,31 @@ impl BasisProblem {
         ))
     }
 
-    /// `σ_max(A)/σ_min(A)` of the unscaled `A = 2^p S Ã S` (the scale `2^p` cancels):
-    /// from the SVD of `S̄ Ã S̄`, `S̄ = S/max S` (exact); `+∞` when `A` is singular or its
-    /// condition number is beyond float64 (columns' scales more than about 1e150 apart).
+    /// `σ_max(A)/σ_min(A)` of the unscaled `A = 2^p S Ã S` (the scale `2^p` cancels), as
+    /// `‖A‖₂‖A⁻¹‖₂` with `A⁻¹ = 2^-p S⁻¹ Ã⁻¹ S⁻¹` from the factor: the largest singular
+    /// values of the two graded matrices (each scaled by a power of two to max 1) are
+    /// accurate where σ_min of `A` itself is not. `+∞` when `A` is singular or the figure is
+    /// beyond float64.
     fn unscaled_cond(&self) -> f64 {
-        let top = self.exps.iter().copied().max().unwrap_or(0);
+        if self.fac.is_singular() {
+            return f64::INFINITY;
+        }
         let k = self.ntheta();
-        let m = Mat::from_fn(k, k, |i, j| {
-            ldexp(
-                ldexp(self.a[(i, j)], self.exps[i] - top),
-                self.exps[j] - top,
-            )
-        });
-        let sv = m.singular_values().unwrap_or_default();
-        let smax = sv.first().copied().unwrap_or(0.0);
-        let smin = sv.last().copied().unwrap_or(0.0);
-        if smin > 0.0 && (smax / smin).is_finite() {
-            smax / smin
+        let top = self.exps.iter().copied().max().unwrap_or(0);
+        let bot = self.exps.iter().copied().min().unwrap_or(0);
+        let x = &self.exps;
+        let m = Mat::from_fn(k, k, |i, j| ldexp(self.a[(i, j)], x[i] + x[j] - 2 * top));
+        let inv = self.inverse();
+        let mi = Mat::from_fn(k, k, |i, j| ldexp(inv[(i, j)], 2 * bot - x[i] - x[j]));
+        let largest = |m: &Mat<f64>| {
+            m.singular_values()
+                .ok()
+                .and_then(|s| s.first().copied())
+                .unwrap_or(f64::NAN)
+        };
+        let c = ldexp(largest(&m) * largest(&mi), 2 * (top - bot));
+        if c.is_finite() {
+            c
         } else {
             f64::INFINITY
         }

@@ -196,14 +196,18 @@ pub fn pow2(e: i32) -> f64 {
     f64::from_bits(((e + 1023) as u64) << 52)
 }
 
-/// `x·2^e`, exact unless the result leaves float64's normal range (two steps where `2^e`
-/// alone is not a normal float64).
-pub fn ldexp(x: f64, e: i32) -> f64 {
-    if e.abs() <= 1000 {
-        x * pow2(e)
-    } else {
-        x * pow2(e / 2) * pow2(e - e / 2)
+/// `x·2^e`, exact unless the result leaves float64's normal range (in steps of at most
+/// `2^±EXPONENT_BOUND`, each a normal float64).
+pub fn ldexp(mut x: f64, mut e: i32) -> f64 {
+    while e > EXPONENT_BOUND {
+        x *= pow2(EXPONENT_BOUND);
+        e -= EXPONENT_BOUND;
     }
+    while e < -EXPONENT_BOUND {
+        x *= pow2(-EXPONENT_BOUND);
+        e += EXPONENT_BOUND;
+    }
+    x * pow2(e)
 }
 
 /// Euclidean norm of `v` without overflow or underflow: scaled by its largest magnitude.
@@ -243,6 +247,8 @@ mod tests {
         assert_eq!(binary_exponent(0.0), 0);
         assert_eq!(binary_exponent(f64::NAN), 0);
         assert_eq!(pow2(-3), 0.125);
+        assert_eq!(ldexp(1e-300, 1500), 1e-300 * pow2(1000) * pow2(500));
+        assert_eq!(ldexp(3.0, -2), 0.75);
         assert_eq!(max_abs(&[1.0, -4.0, 2.0]), 4.0);
     }
 }
