@@ -51,6 +51,18 @@ def _derivatives(reference: Any, shift: float) -> NDArray[np.float64]:
     return np.ascontiguousarray(ref.stacked())
 
 
+def _mapping(what: str, x: Any) -> Mapping[str, Any]:
+    if not isinstance(x, Mapping):
+        raise TypeError(f"{what}: expected a mapping (a TOML table), got {type(x).__name__}")
+    return x
+
+
+def _sequence(what: str, x: Any) -> Sequence[Any]:
+    if isinstance(x, (str, bytes, Mapping)) or not isinstance(x, Sequence):
+        raise TypeError(f"{what}: expected a list, got {type(x).__name__}")
+    return x
+
+
 @dataclass(frozen=True)
 class BasisSpec:
     """A basis described by terms: evaluated on any reference with :meth:`evaluate`.
@@ -109,6 +121,8 @@ class BasisSpec:
             "constants",
             tuple((str(k), as_real(f"constants[{k!r}]", v)) for k, v in self.constants),
         )
+        # the names of constants and definitions: usable, not built in, not twice
+        _milc.check_terms([], [k for k, _ in self.constants] + [k for k, _ in self.definitions])
         object.__setattr__(self, "shift", _shift(self.shift))
         if self.channels is not None:
             object.__setattr__(self, "channels", as_names("channels", self.channels))
@@ -172,14 +186,40 @@ class BasisSpec:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> BasisSpec:
-        """The spec :meth:`to_dict` wrote."""
+        """The spec :meth:`to_dict` wrote. A missing or misshapen field is an error naming
+        it (ValueError, or TypeError for a wrong kind)."""
+        fields = ("rows", "columns", "definitions", "constants", "shift", "channels")
+        _mapping("basis", d)
+        unknown = sorted(set(d) - set(fields))
+        if unknown:
+            raise ValueError(f"basis: unknown fields {unknown}; fields are {list(fields)}")
+        for key in ("rows", "columns"):
+            if key not in d:
+                raise ValueError(f"basis: missing field {key!r} (required: rows, columns)")
+        columns = []
+        for k, c in enumerate(_sequence("basis.columns", d["columns"])):
+            where = f"basis.columns[{k}]"
+            _mapping(where, c)
+            for key in ("name", "terms"):
+                if key not in c:
+                    raise ValueError(f"{where}: missing field {key!r} (fields: name, terms)")
+            columns.append((c["name"], tuple(_mapping(f"{where}.terms", c["terms"]).items())))
+        definitions = []
+        for k, x in enumerate(_sequence("basis.definitions", d.get("definitions", ()))):
+            where = f"basis.definitions[{k}]"
+            _mapping(where, x)
+            for key in ("name", "term"):
+                if key not in x:
+                    raise ValueError(f"{where}: missing field {key!r} (fields: name, term)")
+            definitions.append((x["name"], x["term"]))
+        channels = d.get("channels")
         return cls(
-            rows=tuple(d["rows"]),
-            columns=tuple((c["name"], tuple(dict(c["terms"]).items())) for c in d["columns"]),
-            definitions=tuple((x["name"], x["term"]) for x in d.get("definitions", ())),
-            constants=tuple(dict(d.get("constants", {})).items()),
+            rows=as_names("basis.rows", d["rows"]),
+            columns=tuple(columns),
+            definitions=tuple(definitions),
+            constants=tuple(_mapping("basis.constants", d.get("constants", {})).items()),
             shift=d.get("shift", 0.0),
-            channels=None if d.get("channels") is None else tuple(d["channels"]),
+            channels=None if channels is None else as_names("basis.channels", channels),
         )
 
 
@@ -249,6 +289,7 @@ class BasisBuilder:
         self._definitions = tuple((str(k), str(t)) for k, t in definitions)
         self._known = [f"{o}_{c}" for c in self._channels for o in _milc.ORDERS]
         self._known += list(self._signals) + list(self._constants)
+        _milc.check_terms([], self._known)  # usable names, none built in (pi), none twice
         for k, t in self._definitions:
             _milc.check_terms([t], self._known)
             self._known.append(k)

@@ -140,7 +140,7 @@ def candidate_library(
     return BasisSpec(
         rows=rw,
         columns=tuple((f"{r}:{t}", ((r, t),)) for r, t in terms),
-        constants=(("pi", math.pi),) if waves else (),
+        constants=(),  # pi is built in
         shift=shift,
         channels=ch,
     )

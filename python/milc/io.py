@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _milc
 from ._store import write_atomic
 from .reference import Reference
 
@@ -165,19 +166,58 @@ class Mapping:
 
 
 def read_toml(path: str | os.PathLike[str], what: str = "file") -> dict[str, Any]:
-    """A TOML file as plain data; TrialLogError naming ``what`` and the file otherwise."""
+    """A TOML file as plain data: the one TOML reader of milc (bases, configurations,
+    mappings). Files larger than ``milc._milc.MAX_TOML_BYTES`` are refused before they are
+    read, and nesting deeper than ``MAX_TOML_DEPTH`` tables and arrays after; TrialLogError
+    naming ``what`` and the file for these, a missing, unreadable or invalid file."""
     if sys.version_info >= (3, 11):
         import tomllib
     else:  # pragma: no cover
         import tomli as tomllib
     p = Path(path)
+    limit = int(_milc.MAX_TOML_BYTES)
     try:
-        d: dict[str, Any] = tomllib.loads(p.read_text(encoding="utf-8"))
+        with open(p, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size > limit:
+                raise TrialLogError(
+                    f"{what} {p}: {size} bytes, larger than the {limit} bytes a TOML file may have"
+                )
+            raw = fh.read(limit + 1)  # the file may have grown since
+        if len(raw) > limit:
+            raise TrialLogError(
+                f"{what} {p}: larger than the {limit} bytes a TOML file may have"
+            )
+        d: dict[str, Any] = tomllib.loads(raw.decode("utf-8"))
     except FileNotFoundError:
         raise TrialLogError(f"{what} {p}: no such file") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+    except IsADirectoryError:
+        raise TrialLogError(f"{what} {p}: a directory, not a TOML file") from None
+    except UnicodeDecodeError as exc:
+        raise TrialLogError(f"{what} {p}: not UTF-8 text (TOML files are UTF-8): {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
         raise TrialLogError(f"{what} {p}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise TrialLogError(_too_deep(what, p)) from None
+    except OSError as exc:
+        raise TrialLogError(f"{what} {p}: cannot read: {exc.strerror or exc}") from None
+    # the depth of the data, without recursion
+    depth_limit = int(_milc.MAX_TOML_DEPTH)
+    stack: list[tuple[Any, int]] = [(d, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > depth_limit:
+            raise TrialLogError(_too_deep(what, p))
+        children = node.values() if isinstance(node, dict) else node
+        stack.extend((c, depth + 1) for c in children if isinstance(c, (dict, list)))
     return d
+
+
+def _too_deep(what: str, p: Path) -> str:
+    return (
+        f"{what} {p}: tables and arrays nested deeper than the {int(_milc.MAX_TOML_DEPTH)} "
+        "levels a TOML file may have"
+    )
 
 
 def read_mapping(path: str | os.PathLike[str]) -> Mapping:

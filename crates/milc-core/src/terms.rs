@@ -11,6 +11,10 @@
 //! atom    := number | name | name '(' expr ')' | '(' expr ')'
 //! ```
 //!
+//! A term is at most [`MAX_TERM_CHARS`] characters long and nests at most [`MAX_TERM_DEPTH`]
+//! levels (parentheses, function calls, exponents); sums and products are flat chains, so
+//! neither parsing nor evaluation recurses deeper than that.
+//!
 //! Functions: `sign` (0 at 0), `abs`, `sin`, `cos`, `tanh`, `exp`, `sqrt`. Names are the
 //! signals and constants of a [`Scope`]: for a reference with channel names `x, y, …` the
 //! derivatives `pos_x, vel_x, acc_x, jerk_x, snap_x, …` (see [`Scope::from_derivatives`]),
@@ -27,6 +31,14 @@ use crate::error::{CoreError, Result};
 /// Functions a term may call.
 pub const FUNCTIONS: [&str; 7] = ["sign", "abs", "sin", "cos", "tanh", "exp", "sqrt"];
 
+/// Constants every scope knows; a signal, constant or definition may not take their names.
+pub const BUILTIN_CONSTANTS: [(&str, f64); 1] = [("pi", std::f64::consts::PI)];
+
+/// The longest term, in characters.
+pub const MAX_TERM_CHARS: usize = 10_000;
+/// The deepest nesting of a term: parentheses, function calls and exponents inside each other.
+pub const MAX_TERM_DEPTH: usize = 100;
+
 /// The derivative orders a reference provides, in order 0..4.
 pub const ORDERS: [&str; 5] = ["pos", "vel", "acc", "jerk", "snap"];
 
@@ -36,7 +48,6 @@ enum Op {
     Sub,
     Mul,
     Div,
-    Pow,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -44,7 +55,9 @@ enum Node {
     Num(f64),
     Var(String),
     Neg(Box<Node>),
-    Bin(Op, Box<Node>, Box<Node>),
+    /// `first op₁ x₁ op₂ x₂ …`, evaluated left to right (a flat sum or product).
+    Chain(Box<Node>, Vec<(Op, Node)>),
+    Pow(Box<Node>, Box<Node>),
     Call(usize, Box<Node>),
 }
 
@@ -68,6 +81,7 @@ struct Parser<'a> {
     text: &'a str,
     toks: Vec<(Tok, usize)>,
     at: usize,
+    depth: usize,
 }
 
 fn is_name_start(c: char) -> bool {
@@ -85,9 +99,20 @@ pub fn is_name(name: &str) -> bool {
     cs.next().is_some_and(is_name_start) && cs.all(is_name_char) && !FUNCTIONS.contains(&name)
 }
 
+/// A term quoted for a message: in full up to 80 characters, else its first 60 and its length.
+fn shown(text: &str) -> String {
+    let count = text.chars().count();
+    if count <= 80 {
+        format!("{text:?}")
+    } else {
+        let head: String = text.chars().take(60).collect();
+        format!("{head:?}… ({count} characters)")
+    }
+}
+
 fn tokenize(text: &str) -> Result<Vec<(Tok, usize)>> {
     let err = |pos: usize, msg: &str| {
-        CoreError::InvalidArgument(format!("term {text:?}: {msg} at position {pos}"))
+        CoreError::InvalidArgument(format!("term {}: {msg} at position {pos}", shown(text)))
     };
     let b: Vec<char> = text.chars().collect();
     let mut toks = Vec::new();
@@ -164,51 +189,71 @@ impl Parser<'_> {
         } else {
             format!("at position {pos}")
         };
-        CoreError::InvalidArgument(format!("term {:?}: {msg} {at}", self.text))
+        CoreError::InvalidArgument(format!("term {}: {msg} {at}", shown(self.text)))
+    }
+    /// One nesting level deeper (a parenthesis, call or exponent), bounded.
+    fn enter(&mut self) -> Result<()> {
+        self.depth += 1;
+        if self.depth > MAX_TERM_DEPTH {
+            return Err(self.fail(&format!(
+                "nested deeper than {MAX_TERM_DEPTH} levels (parentheses, calls, exponents)"
+            )));
+        }
+        Ok(())
+    }
+    fn chain(
+        &mut self,
+        item: fn(&mut Self) -> Result<Node>,
+        op: fn(&Tok) -> Option<Op>,
+    ) -> Result<Node> {
+        let first = item(self)?;
+        let mut rest = Vec::new();
+        while let Some(o) = op(self.peek()) {
+            self.next();
+            rest.push((o, item(self)?));
+        }
+        Ok(if rest.is_empty() {
+            first
+        } else {
+            Node::Chain(Box::new(first), rest)
+        })
     }
     fn expr(&mut self) -> Result<Node> {
-        let mut lhs = self.product()?;
-        loop {
-            let op = match self.peek() {
-                Tok::Sym('+') => Op::Add,
-                Tok::Sym('-') => Op::Sub,
-                _ => return Ok(lhs),
-            };
-            self.next();
-            lhs = Node::Bin(op, Box::new(lhs), Box::new(self.product()?));
-        }
+        self.chain(Self::product, |t| match t {
+            Tok::Sym('+') => Some(Op::Add),
+            Tok::Sym('-') => Some(Op::Sub),
+            _ => None,
+        })
     }
     fn product(&mut self) -> Result<Node> {
-        let mut lhs = self.unary()?;
-        loop {
-            let op = match self.peek() {
-                Tok::Sym('*') => Op::Mul,
-                Tok::Sym('/') => Op::Div,
-                _ => return Ok(lhs),
-            };
-            self.next();
-            lhs = Node::Bin(op, Box::new(lhs), Box::new(self.unary()?));
-        }
+        self.chain(Self::unary, |t| match t {
+            Tok::Sym('*') => Some(Op::Mul),
+            Tok::Sym('/') => Some(Op::Div),
+            _ => None,
+        })
     }
     fn unary(&mut self) -> Result<Node> {
-        match self.peek() {
-            Tok::Sym('-') => {
-                self.next();
-                Ok(Node::Neg(Box::new(self.unary()?)))
+        // signs in a row, counted (no recursion per sign)
+        let mut negate = false;
+        loop {
+            match self.peek() {
+                Tok::Sym('-') => negate = !negate,
+                Tok::Sym('+') => {}
+                _ => break,
             }
-            Tok::Sym('+') => {
-                self.next();
-                self.unary()
-            }
-            _ => self.power(),
+            self.next();
         }
+        let v = self.power()?;
+        Ok(if negate { Node::Neg(Box::new(v)) } else { v })
     }
     fn power(&mut self) -> Result<Node> {
         let base = self.atom()?;
         if matches!(self.peek(), Tok::Pow) {
             self.next();
+            self.enter()?;
             let exp = self.unary()?;
-            return Ok(Node::Bin(Op::Pow, Box::new(base), Box::new(exp)));
+            self.depth -= 1;
+            return Ok(Node::Pow(Box::new(base), Box::new(exp)));
         }
         Ok(base)
     }
@@ -223,33 +268,37 @@ impl Parser<'_> {
                 if matches!(self.peek(), Tok::Sym('(')) {
                     let Some(f) = FUNCTIONS.iter().position(|&g| g == name) else {
                         return Err(CoreError::InvalidArgument(format!(
-                            "term {:?}: unknown function {name:?}; functions are {FUNCTIONS:?}",
-                            self.text
+                            "term {}: unknown function {name:?}; functions are {FUNCTIONS:?}",
+                            shown(self.text)
                         )));
                     };
                     self.next();
+                    self.enter()?;
                     let arg = self.expr()?;
                     if !matches!(self.peek(), Tok::Sym(')')) {
                         return Err(self.fail("expected ')'"));
                     }
                     self.next();
+                    self.depth -= 1;
                     return Ok(Node::Call(f, Box::new(arg)));
                 }
                 if FUNCTIONS.contains(&name.as_str()) {
                     return Err(CoreError::InvalidArgument(format!(
-                        "term {:?}: {name:?} is a function: write {name}(…)",
-                        self.text
+                        "term {}: {name:?} is a function: write {name}(…)",
+                        shown(self.text)
                     )));
                 }
                 Ok(Node::Var(name))
             }
             Tok::Sym('(') => {
                 self.next();
+                self.enter()?;
                 let e = self.expr()?;
                 if !matches!(self.peek(), Tok::Sym(')')) {
                     return Err(self.fail("expected ')'"));
                 }
                 self.next();
+                self.depth -= 1;
                 Ok(e)
             }
             _ => Err(self.fail("expected a number, a name, a function call or '('")),
@@ -323,8 +372,21 @@ impl Term {
                 "term: empty; expected an expression such as \"acc_x\"".into(),
             ));
         }
+        let chars = text.chars().count();
+        if chars > MAX_TERM_CHARS {
+            return Err(CoreError::InvalidArgument(format!(
+                "term {}: longer than the {MAX_TERM_CHARS} characters a term may have; split it \
+                 into definitions",
+                shown(text)
+            )));
+        }
         let toks = tokenize(text)?;
-        let mut p = Parser { text, toks, at: 0 };
+        let mut p = Parser {
+            text,
+            toks,
+            at: 0,
+            depth: 0,
+        };
         let root = p.expr()?;
         if !matches!(p.peek(), Tok::End) {
             return Err(p.fail("expected an operator"));
@@ -351,9 +413,13 @@ impl Term {
                     }
                 }
                 Node::Neg(a) | Node::Call(_, a) => walk(a, out),
-                Node::Bin(_, a, b) => {
+                Node::Pow(a, b) => {
                     walk(a, out);
                     walk(b, out);
+                }
+                Node::Chain(a, rest) => {
+                    walk(a, out);
+                    rest.iter().for_each(|(_, b)| walk(b, out));
                 }
             }
         }
@@ -383,28 +449,32 @@ impl Term {
                     _ => map1(v, f64::sqrt),
                 }
             }
-            Node::Bin(op, a, b) => {
+            Node::Chain(a, rest) => {
+                let mut acc = self.eval(a, scope)?;
+                for (op, b) in rest {
+                    let y = self.eval(b, scope)?;
+                    acc = match op {
+                        Op::Add => map2(acc, y, |p, q| p + q),
+                        Op::Sub => map2(acc, y, |p, q| p - q),
+                        Op::Mul => map2(acc, y, |p, q| p * q),
+                        Op::Div => map2(acc, y, |p, q| p / q),
+                    };
+                }
+                acc
+            }
+            Node::Pow(a, b) => {
                 let (x, y) = (self.eval(a, scope)?, self.eval(b, scope)?);
-                match op {
-                    Op::Add => map2(x, y, |p, q| p + q),
-                    Op::Sub => map2(x, y, |p, q| p - q),
-                    Op::Mul => map2(x, y, |p, q| p * q),
-                    Op::Div => map2(x, y, |p, q| p / q),
-                    Op::Pow => {
-                        let Val::S(e) = y else {
-                            return Err(CoreError::InvalidArgument(format!(
-                                "term {:?}: an exponent must be a number or a constant, not a \
-                                 signal",
-                                self.text
-                            )));
-                        };
-                        if e.fract() == 0.0 && e.abs() <= 64.0 {
-                            let k = e as i32;
-                            map1(x, |v| v.powi(k))
-                        } else {
-                            map1(x, |v| v.powf(e))
-                        }
-                    }
+                let Val::S(e) = y else {
+                    return Err(CoreError::InvalidArgument(format!(
+                        "term {}: an exponent must be a number or a constant, not a signal",
+                        shown(&self.text)
+                    )));
+                };
+                if e.fract() == 0.0 && e.abs() <= 64.0 {
+                    let k = e as i32;
+                    map1(x, |v| v.powi(k))
+                } else {
+                    map1(x, |v| v.powf(e))
                 }
             }
         })
@@ -420,7 +490,7 @@ impl Term {
         };
         if let Some(t) = v.iter().position(|x| !x.is_finite()) {
             return Err(CoreError::NonFinite {
-                what: format!("term {:?}{what}", self.text),
+                what: format!("term {}{what}", shown(&self.text)),
                 at: format!("sample {t}"),
                 value: v[t],
             });
@@ -433,13 +503,13 @@ impl Term {
         match self.eval(&self.root, scope)? {
             Val::S(c) if c.is_finite() => Ok(c),
             Val::S(c) => Err(CoreError::NonFinite {
-                what: format!("term {:?}", self.text),
+                what: format!("term {}", shown(&self.text)),
                 at: "its value".into(),
                 value: c,
             }),
             Val::R(_) | Val::V(_) => Err(CoreError::InvalidArgument(format!(
-                "term {:?}: expected a constant expression, got one over signals",
-                self.text
+                "term {}: expected a constant expression, got one over signals",
+                shown(&self.text)
             ))),
         }
     }
@@ -475,13 +545,22 @@ pub struct Scope<'a> {
 }
 
 impl<'a> Scope<'a> {
-    /// An empty scope for signals of `n` samples.
+    /// A scope for signals of `n` samples that knows only the [`BUILTIN_CONSTANTS`].
     pub fn new(n: usize) -> Self {
+        let constants: Vec<(String, f64)> = BUILTIN_CONSTANTS
+            .iter()
+            .map(|&(k, v)| (k.to_string(), v))
+            .collect();
+        let index = constants
+            .iter()
+            .enumerate()
+            .map(|(i, (k, _))| (k.clone(), (false, i)))
+            .collect();
         Scope {
             n,
             signals: Vec::new(),
-            constants: Vec::new(),
-            index: HashMap::new(),
+            constants,
+            index,
         }
     }
 
@@ -540,6 +619,12 @@ impl<'a> Scope<'a> {
                     "{name:?} is not a usable name (letters, digits and '_', not starting with a \
                      digit, not one of {FUNCTIONS:?})"
                 ),
+            ));
+        }
+        if let Some((_, v)) = BUILTIN_CONSTANTS.iter().find(|(k, _)| *k == name) {
+            return Err(CoreError::invalid(
+                "signals",
+                format!("{name:?} is a built-in constant ({v}); choose another name"),
             ));
         }
         if self.index.contains_key(name) {
@@ -602,7 +687,7 @@ impl<'a> Scope<'a> {
         };
         if let Some(t) = v.iter().position(|x| !x.is_finite()) {
             return Err(CoreError::NonFinite {
-                what: format!("definition {name:?} = {:?}", term.text),
+                what: format!("definition {name:?} = {}", shown(&term.text)),
                 at: format!("sample {t}"),
                 value: v[t],
             });
@@ -642,7 +727,8 @@ impl<'a> Scope<'a> {
         let known = self.names();
         let hint = crate::error::did_you_mean(name, known.iter().copied());
         CoreError::InvalidArgument(format!(
-            "term {text:?}: unknown name {name:?}{hint}; names are {}",
+            "term {}: unknown name {name:?}{hint}; names are {}",
+            shown(text),
             known.join(", ")
         ))
     }
@@ -800,6 +886,42 @@ mod tests {
         assert!(e.contains("exponent"), "{e}");
         assert!(Term::parse("  ").is_err());
         assert!(Scope::new(2).add_signal("sign", vec![0.0; 2]).is_err());
+        let e = Scope::new(2)
+            .add_constant("pi", 3.0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("\"pi\" is a built-in constant"), "{e}");
+        assert_eq!(eval("2*pi"), vec![2.0 * std::f64::consts::PI; 4]);
+    }
+
+    #[test]
+    fn long_and_deep_terms_are_refused_or_flat() {
+        let deep = format!("{}1{}", "(".repeat(10_000), ")".repeat(10_000));
+        let e = Term::parse(&deep).unwrap_err().to_string();
+        assert!(
+            e.contains("(20001 characters): longer than the 10000"),
+            "{e}"
+        );
+        let deep = format!("{}1{}", "(".repeat(101), ")".repeat(101));
+        let e = Term::parse(&deep).unwrap_err().to_string();
+        assert!(e.contains("nested deeper than 100 levels"), "{e}");
+        let calls = format!("{}pos_x{}", "abs(".repeat(101), ")".repeat(101));
+        assert!(Term::parse(&calls).is_err());
+        let ok = format!("{}pos_x{}", "abs(".repeat(100), ")".repeat(100));
+        assert_eq!(eval(&ok), vec![0.0, 1.0, 2.0, 3.0]);
+        // flat chains and runs of signs are not nested: no recursion per term or sign
+        let sum = vec!["1"; 4_000].join("+");
+        assert_eq!(eval(&sum), vec![4000.0; 4]);
+        let prod = vec!["vel_x"; 1_500].join("*");
+        assert_eq!(eval(&prod), vec![1.0; 4]);
+        let signs = format!("{}pos_x", "-".repeat(9_001));
+        assert_eq!(eval(&signs), vec![0.0, -1.0, -2.0, -3.0]);
+        assert!(Term::parse(&"-".repeat(100_000)).is_err());
+        let pow = format!("pos_x{}", "^1".repeat(101));
+        assert!(Term::parse(&pow)
+            .unwrap_err()
+            .to_string()
+            .contains("nested deeper"));
     }
 
     #[test]

@@ -9,6 +9,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{invalid_param, PlantError, Result};
 
+/// The largest TOML file milc reads (parameters, bases, configurations, mappings): larger ones
+/// are refused before they are read.
+pub const MAX_TOML_BYTES: u64 = 4 * 1024 * 1024;
+/// The deepest nesting of tables and arrays a TOML file milc reads may have.
+pub const MAX_TOML_DEPTH: usize = 32;
+
 /// A parameter value of any kind, for setting parameters by name.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Value {
@@ -296,11 +302,31 @@ impl Params {
     /// These parameters with overrides read from the TOML file `path` (unknown names
     /// rejected, the result validated); errors name the file.
     pub fn override_toml_file(&self, path: &std::path::Path) -> Result<Self> {
+        use std::io::Read;
         let shown = path.display().to_string();
-        let text = std::fs::read(path).map_err(|e| PlantError::Toml {
+        let io = |e: std::io::Error| PlantError::Toml {
             file: shown.clone(),
             message: e.to_string(),
-        })?;
+        };
+        let file = std::fs::File::open(path).map_err(io)?;
+        let size = file.metadata().map_err(io)?.len();
+        let too_large = |size: u64| PlantError::Toml {
+            file: shown.clone(),
+            message: format!(
+                "{size} bytes, larger than the {MAX_TOML_BYTES} bytes a TOML file may have"
+            ),
+        };
+        if size > MAX_TOML_BYTES {
+            return Err(too_large(size));
+        }
+        // read at most one byte more than the limit (the file may grow after the check)
+        let mut text = Vec::new();
+        file.take(MAX_TOML_BYTES + 1)
+            .read_to_end(&mut text)
+            .map_err(io)?;
+        if text.len() as u64 > MAX_TOML_BYTES {
+            return Err(too_large(text.len() as u64));
+        }
         let text = String::from_utf8(text).map_err(|e| PlantError::Toml {
             file: shown.clone(),
             message: format!("not UTF-8 text: {e}"),
@@ -319,12 +345,18 @@ impl Params {
 
     /// These parameters with overrides read from TOML text (unknown names rejected).
     pub fn override_toml(&self, text: &str) -> Result<Self> {
-        let table: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| PlantError::Toml {
+        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            // the message and where, not the crate's excerpt of the line (which can be
+            // the whole file)
+            let at = e.span().map_or(String::new(), |s| {
+                let line = text[..s.start.min(text.len())].matches('\n').count() + 1;
+                format!(" at line {line}")
+            });
+            PlantError::Toml {
                 file: "<TOML text>".into(),
-                message: e.to_string(),
-            })?;
+                message: format!("{}{at}", e.message().trim_end()),
+            }
+        })?;
         let mut p = self.clone();
         for (k, v) in table {
             let v = match v {

@@ -349,5 +349,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("FIDELITIES", Fidelity::NAMES.to_vec())?;
     m.add("INPUTS", InputMode::NAMES.to_vec())?;
     m.add("COULOMB", Coulomb::NAMES.to_vec())?;
+    m.add("MAX_TOML_BYTES", milc_plant::params::MAX_TOML_BYTES)?;
+    m.add("MAX_TOML_DEPTH", milc_plant::params::MAX_TOML_DEPTH)?;
     Ok(())
 }

@@ -12,14 +12,8 @@ import copy
 import difflib
 import math
 import os
-import sys
 from collections.abc import Callable, Mapping
 from typing import Any
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 __all__ = ["DEFAULTS", "QUICK", "Config", "ConfigError", "load_config"]
 
@@ -327,17 +321,12 @@ def load_config(path: str | os.PathLike[str] | None = None, quick: bool = False)
     src = "<defaults>"
     if path is not None:
         src = os.fspath(path)
+        from ..io import TrialLogError, read_toml
+
         try:
-            with open(src, "rb") as fh:
-                over = tomllib.load(fh)
-        except FileNotFoundError:
-            raise ConfigError(f"{src}: no such file") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{src}: not valid TOML: {exc}") from None
-        except UnicodeDecodeError as exc:
-            raise ConfigError(f"{src}: not UTF-8 text (TOML files are UTF-8): {exc}") from None
-        except OSError as exc:
-            raise ConfigError(f"{src}: cannot read: {exc.strerror or exc}") from None
+            over = read_toml(src, "config")
+        except TrialLogError as exc:
+            raise ConfigError(str(exc)) from None
         _merge(data, over, src)
     _check(data, src)
     return Config(data, src, quick)
