@@ -17,6 +17,7 @@ from ._ilc import BasisILC, NormOptimalILC, Unexcited
 from ._operators import BlockToeplitz, lift, unlift
 from ._theta import Theta, align
 from ._validate import as_float_array
+from .reference import _positive
 
 __all__ = ["ConstrainedBasisILC", "ConstrainedInfo", "ConstrainedNormOptimalILC", "Limits"]
 
@@ -75,8 +76,8 @@ class Limits:
     def __post_init__(self) -> None:
         if self.rate is not None and self.fs is None:
             raise ValueError("fs: required with a rate limit (the rate is per second)")
-        if self.fs is not None and not float(self.fs) > 0:
-            raise ValueError(f"fs: expected a sample rate > 0, got {self.fs}")
+        if self.fs is not None:
+            _positive("fs", self.fs)
 
     def steps(self, nu: int) -> tuple[list[float], list[float]]:
         """(amplitude per channel, largest change per sample per channel); inf: none."""

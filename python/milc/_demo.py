@@ -18,6 +18,7 @@ import numpy as np
 
 from . import reference as R
 from ._ilc import BasisILC
+from ._validate import as_iterations
 from ._trials import TrialHistory, run_trials
 from .wirebonder import AB383_LIKE, WireBonder, basis
 
@@ -39,6 +40,7 @@ def _task(wb: WireBonder, scale: Any = (1.0, 1.0, 1.0)) -> R.Reference:
 def run_demo(out: str | Path = "milc-demo", seed: int = 0, trials: int = TRIALS,
              progress: bool = True, echo: Any = print) -> tuple[TrialHistory, Path]:  # fmt: skip
     """Run the demo, print its tables with ``echo`` and write the convergence figure."""
+    trials = as_iterations("trials", trials)
     t_start = time.perf_counter()
     p = AB383_LIKE
     wb = WireBonder(p, fidelity="realistic", seed=seed)

@@ -14,7 +14,7 @@ from . import _milc
 from ._basis import Basis
 from ._operators import BlockToeplitz
 from ._theta import Theta, align
-from ._validate import as_float_array, frozen
+from ._validate import as_float_array, as_iterations, frozen
 
 __all__ = ["BasisILC", "ConvergenceAnalysis", "NormOptimalILC", "SolveInfo"]
 
@@ -293,7 +293,8 @@ class NormOptimalILC:
     tol : float
         Relative residual the solve must reach (the true residual, computed afresh).
     maxiter : int or None
-        CG iteration cap (None: 5000).
+        CG iteration cap, at most 10 000 (milc's bound on every iteration count; None:
+        5000).
 
     Notes
     -----
@@ -338,6 +339,8 @@ class NormOptimalILC:
         w = (_weight("We", We), _weight("Wf", Wf), _weight("Wdf", Wdf))
         if isinstance(tol, bool) or not isinstance(tol, numbers.Real):
             raise TypeError(f"tol: expected a float, got {type(tol).__name__}")
+        if maxiter is not None:
+            maxiter = as_iterations("maxiter", maxiter)
         self._core = _milc.NormOptimalILC(J._op, *w, method, float(tol), maxiter)
         self._J = J
         self._weights = w

@@ -651,6 +651,13 @@ def model_free_gradient(
     return _transposed(plant, reference, ff, ee, w * ee, pat, amp)
 
 
+def _plant_error(plant: Any, reference: Any, f: NDArray[np.float64], ny: int) -> Any:
+    """The error of one probing trial, checked: finite, ny channels, one sample per sample of
+    ``f`` (a plant that returns NaN or the wrong channels is named, never averaged in)."""
+    e = as_float_array("plant.run(...).e", plant.run(reference, f).e)
+    return as_signal("plant.run(...).e", e, f.shape[0], ny)
+
+
 def _probe_setup(plant: Any, reference: Any, f: ArrayLike) -> tuple[int, int, int, Any]:
     """(ny, nu, n, f checked as (n, nu)) for experiments on ``plant`` along ``reference``."""
     from .reference import Reference
@@ -712,8 +719,7 @@ def _transposed(
         inject = f_ext.copy()
         for k, i in group:
             inject[1:, i] += scale[k] * rev[:, k]
-        trial = plant.run(ext, inject)
-        ep = np.asarray(trial.e, dtype=np.float64)
+        ep = _plant_error(plant, ext, inject, ny)
         for k, i in group:
             out[:, i] += ((e_ext[1:, k] - ep[1:, k]) / scale[k])[::-1]
     return out

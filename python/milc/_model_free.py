@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._laws import _error_weight, _extended, _pattern, _probe_setup, _transposed
-from ._validate import as_int
+from ._laws import _error_weight, _extended, _pattern, _plant_error, _probe_setup, _transposed
+from ._validate import as_iterations
 from .reference import _positive
 
 __all__ = ["model_free_step"]
@@ -47,8 +47,9 @@ def model_free_step(
     We : float, (ny,) or (n, ny)
         Diagonal error weight, as in :class:`milc.GradientILC`.
     iterations : int, optional
-        Power steps k (>= 1). Default: ``ceil(log2(√(n·nu)/1e-3))``, for which the chance
-        that s² < σ̄²/2 is about 1e-3 or less (see Notes).
+        Power steps k, 1 to 10 000 (milc's bound on every iteration count). Default:
+        ``ceil(log2(√(n·nu)/1e-3))``, for which the chance that s² < σ̄²/2 is about 1e-3 or
+        less (see Notes).
     safety : float
         ``β = safety/s²``, 0 < safety <= 1.
     pattern : bool array (ny, nu), optional
@@ -108,7 +109,7 @@ def model_free_step(
     k = (
         math.ceil(math.log2(math.sqrt(n * nu) / 1e-3))
         if iterations is None
-        else as_int("iterations", iterations, 1)
+        else as_iterations("iterations", iterations)
     )
     sf = _positive("safety", safety)
     if sf > 1.0:
@@ -118,7 +119,7 @@ def model_free_step(
     else:
         peak = float(np.max(np.abs(ff))) if ff.size else 0.0
         amp = peak if peak > 0 else 1.0
-    e0 = np.asarray(plant.run(reference, ff).e, dtype=np.float64)
+    e0 = _plant_error(plant, reference, ff, ny)
     # J0·v on the reference extended by one sample at rest, as the transposed experiments
     # do: v(0) then does not move the trial's initial state; [e(0), e] is the baseline
     ext = _extended(reference)
@@ -129,7 +130,7 @@ def model_free_step(
     for _ in range(k):
         c = amp / float(np.max(np.abs(v)))
         f_ext[1:] = ff + c * v
-        ev = np.asarray(plant.run(ext, f_ext).e, dtype=np.float64)[1:]
+        ev = _plant_error(plant, ext, f_ext, ny)[1:]
         y = (e0 - ev) / c  # J0 v
         z = _transposed(plant, reference, ff, e0, w * y, pat, amp)  # J0ᵀ We J0 v
         nz = float(np.linalg.norm(z))

@@ -23,7 +23,7 @@ from ._basis import Basis
 from ._ilc import BasisILC, ConvergenceAnalysis, _check_J, _weight
 from ._operators import BlockToeplitz
 from ._theta import Theta, align
-from ._validate import as_float_array, as_int, as_names
+from ._validate import as_float_array, as_iterations, as_names
 from .reference import _positive
 
 __all__ = ["Denominator", "RationalBasisILC", "RationalReport"]
@@ -518,7 +518,7 @@ class RationalBasisILC:
                 f"by row i's denominator), got ny = {J.ny}, nu = {J.nu}"
             )
         self._unstable = _choice("unstable", unstable, UNSTABLE)
-        self._inner = as_int("inner_iterations", inner_iterations, 1, 10_000)
+        self._inner = as_iterations("inner_iterations", inner_iterations)
         if isinstance(tol, bool) or not isinstance(tol, numbers.Real):
             raise TypeError(f"tol: expected a float, got {type(tol).__name__}")
         if not float(tol) >= 0:

@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._basis import Basis
 from ._theta import Theta, align
-from ._validate import as_float_array, as_int, as_signal
+from ._validate import as_float_array, as_int, as_iterations, as_signal
 
 __all__ = ["TrialHistory", "run_trials"]
 
@@ -146,7 +146,7 @@ def run_trials(
     if callable(references):
         if trials is None:
             raise ValueError("trials: required when references is a callable")
-        n_trials = as_int("trials", trials, 1)
+        n_trials = as_iterations("trials", trials)
         ref_at = references
     else:
         if not isinstance(references, Sequence):

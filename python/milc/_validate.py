@@ -18,6 +18,7 @@ from . import _milc
 __all__ = [
     "as_float_array",
     "as_int",
+    "as_iterations",
     "as_names",
     "as_positive_int",
     "as_real",
@@ -26,18 +27,26 @@ __all__ = [
     "check_finite",
     "check_size",
     "frozen",
+    "MAX_ITERATIONS",
 ]
+
+#: The most iterations (trials, power steps, inner iterations, solver iterations) any milc
+#: function runs on request: a count above it is an error, never a run that does not end.
+MAX_ITERATIONS = 10_000
 
 
 def as_float_array(name: str, x: Any) -> NDArray[np.float64]:
-    """Convert ``x`` to a float64 array; TypeError for complex or non-numeric input."""
+    """Convert ``x`` to a float64 array; TypeError for bool, complex or non-numeric input
+    (True is not 1.0)."""
     try:
         a = np.asarray(x)
     except Exception as exc:  # pragma: no cover - numpy's own conversion failure
         raise TypeError(f"{name}: expected a real array, got {type(x).__name__}") from exc
     if np.iscomplexobj(a):
         raise TypeError(f"{name}: expected a real array, got complex dtype {a.dtype}")
-    if a.dtype.kind not in "biuf":
+    if a.dtype.kind == "b":
+        raise TypeError(f"{name}: expected real numbers, got bool values {x!r}")
+    if a.dtype.kind not in "iuf":
         raise TypeError(f"{name}: expected a real numeric array, got dtype {a.dtype}")
     return np.asarray(a, dtype=np.float64)
 
@@ -74,6 +83,12 @@ def as_signal(name: str, x: Any, n: int | None, channels: int) -> NDArray[np.flo
 def as_int(name: str, x: Any, lo: int | None = None, hi: int | None = None) -> int:
     """An integer argument (bool rejected: TypeError), in ``[lo, hi]`` (ValueError)."""
     return int(_milc.check_int(name, x, lo, hi))
+
+
+def as_iterations(name: str, x: Any) -> int:
+    """An iteration count: an integer in ``[1, MAX_ITERATIONS]`` (TypeError for a bool or a
+    float, also one without a fraction; ValueError outside the range)."""
+    return as_int(name, x, 1, MAX_ITERATIONS)
 
 
 def as_positive_int(name: str, x: Any) -> int:
