@@ -42,6 +42,7 @@ def read_model(path: str, n: int | None = None) -> tuple[Any, float, Any]:
     ``fs``, optional ``start`` and ``n``) or of an FRF (``freqs`` in Hz, complex ``H``
     (ny, nu, F), ``fs``, ``n``, optional ``f_max``); the third item is the FRF or None."""
     from ._operators import BlockToeplitz
+    from ._validate import as_int
 
     p = Path(path)
     try:
@@ -57,9 +58,10 @@ def read_model(path: str, n: int | None = None) -> tuple[Any, float, Any]:
     if n is None:
         if "n" not in d:
             raise ValueError(f"model {p}: give the trial length as 'n' in the file or --n")
-        n = int(d["n"])
+        n = as_int(f"model {p}: n", d["n"][()], 1)
     if "markov" in d:
-        return BlockToeplitz(d["markov"], n, int(d.get("start", 0))), fs, None
+        start = as_int(f"model {p}: start", d["start"][()]) if "start" in d else 0
+        return BlockToeplitz(d["markov"], n, start), fs, None
     if "freqs" in d and "H" in d:
         f_max = float(d["f_max"]) if "f_max" in d else None
         J = BlockToeplitz.from_frf(d["freqs"], d["H"], n, fs, f_max)

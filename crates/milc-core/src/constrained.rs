@@ -361,6 +361,7 @@ pub fn constrained_update(
         .map(|i| (0..k).map(|j| hm[(i, j)] * x_star[j]).sum())
         .collect();
     let lim = rows(psi, k, n, limits, error);
+    check_resolvable(&lim, x_star, n)?;
     let m = lim.len();
     let ip = interior_point(&hm, &g, x_star, &lim, error.is_some())?;
     let iterations = ip.iterations;
@@ -442,6 +443,34 @@ pub fn constrained_update(
         })
         .collect();
     Ok(finish(x_ip, &cleaned, "interior-point", steps))
+}
+
+/// The smallest limit, relative to its row's size at the unconstrained update
+/// (`Σ|c_j x*_j| + |centre|`), that the QP resolves in float64; a smaller one is an error
+/// naming it (the QP's rows are scaled by their limits).
+pub const LIMIT_RTOL: f64 = 1e-100;
+
+fn check_resolvable(lim: &[Row], x_star: &[f64], n: usize) -> Result<()> {
+    for r in lim {
+        let size = r
+            .coef
+            .iter()
+            .zip(x_star)
+            .map(|(c, x)| (c * x).abs())
+            .sum::<f64>()
+            + r.centre.abs();
+        if r.bound < LIMIT_RTOL * size {
+            let what = ["amplitude", "rate", "error"][usize::from(r.kind.min(2))];
+            return Err(CoreError::InvalidArgument(format!(
+                "{what}: the limit {:e} at channel {} is below {LIMIT_RTOL:e} of the \
+                 unconstrained update there ({size:e}), more than float64 resolves: give the \
+                 limit in the units of the signal it bounds",
+                r.bound,
+                r.at / n.max(1)
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// The constrained basis-ILC update of `problem`, solved in its equilibrated variables
