@@ -37,9 +37,12 @@ POINT_AXIS = "point"
 _MAGIC = b"milc-sweep-checkpoint 1\n"
 #: Seconds between checkpoint writes while points complete (and always at the end).
 CHECKPOINT_INTERVAL = 2.0
-#: Times a local process pool that lost a worker is rebuilt before the points still pending
-#: are recorded as failures.
-POOL_RESTARTS = 2
+#: Times a local process pool that lost a worker is rebuilt with every pending point
+#: resubmitted; after that the points a break involved run one at a time, so that only a
+#: point that kills its worker by itself is recorded as failed.
+POOL_RESTARTS = 1
+#: The most local processes ``executor=`` may ask for.
+MAX_LOCAL_WORKERS = 1024
 
 
 @dataclass(frozen=True)
@@ -60,7 +63,8 @@ class SweepResult:
     sequence of points has the one axis ``"point"``), ``shape`` is the grid's shape,
     ``points`` the points in C order and ``outputs`` what ``fn`` returned for each (``None``
     where it failed). ``result[name]`` stacks one variable over the grid: an array of shape
-    ``shape + variable shape``, NaN where a point failed. ``failures`` lists the points that
+    ``shape + variable shape``, NaN where a point failed (None, in an object array, for a
+    variable that is not numeric). ``failures`` lists the points that
     raised; ``seed`` is the root entropy of the per-point seeds (pass it back to
     :func:`sweep` to repeat the sweep bit for bit).
     """
@@ -82,11 +86,32 @@ class SweepResult:
 
     @property
     def variables(self) -> tuple[str, ...]:
-        """Names of the variables ``fn`` returned (``("value",)`` for a non-mapping)."""
-        for out in self.outputs:
-            if out is not None:
-                return tuple(out) if isinstance(out, Mapping) else (VALUE,)
-        return ()
+        """Names of the variables ``fn`` returned (``("value",)`` for a non-mapping).
+
+        Every point that did not fail must return the same kind of output: all mappings
+        with the same keys, or all non-mappings; else ValueError naming two points that
+        differ."""
+        first: tuple[int, Any] | None = None
+        for k, out in enumerate(self.outputs):
+            if out is None:
+                continue
+            names = tuple(out) if isinstance(out, Mapping) else (VALUE,)
+            kind = isinstance(out, Mapping)
+            if first is None:
+                first = (k, (kind, names))
+                continue
+            j, (kind0, names0) = first
+            if (kind, set(names)) != (kind0, set(names0)):
+                said = [f"keys {sorted(v)}" if m else "a bare value"
+                        for m, v in ((kind0, names0), (kind, names))]  # fmt: skip
+                raise ValueError(
+                    f"outputs: point {self._index(j)} returned {said[0]}, point "
+                    f"{self._index(k)} {said[1]}: every point must return the same variables"
+                )
+        return () if first is None else first[1][1]
+
+    def _index(self, k: int) -> tuple[int, ...]:
+        return tuple(int(i) for i in np.unravel_index(k, self.shape))
 
     def __getitem__(self, name: str) -> NDArray[Any]:
         if name not in self.variables:
@@ -99,18 +124,26 @@ class SweepResult:
         for k, a in enumerate(arrays):
             if a is not None and a.shape != first.shape:
                 raise ValueError(
-                    f"{name!r}: point {np.unravel_index(k, self.shape)} has shape {a.shape}, "
+                    f"{name!r}: point {self._index(k)} has shape {a.shape}, "
                     f"other points {first.shape}: only equal shapes stack"
                 )
-        dtype = (
-            first.dtype
-            if all(a is not None for a in arrays)
-            else np.result_type(first.dtype, np.float64)
-        )
-        out = np.full((len(arrays), *first.shape), np.nan if dtype.kind in "fc" else 0, dtype)
+        complete = all(a is not None for a in arrays)
+        numeric = all(a is None or a.dtype.kind in "biufc" for a in arrays)
+        if not numeric:
+            # strings or objects: None where a point failed (never a made-up value)
+            dtype = np.result_type(*(a.dtype for a in arrays if a is not None)) if (
+                complete and len({a.dtype.kind for a in arrays if a is not None}) == 1
+            ) else np.dtype(object)
+            fill: Any = None
+        else:
+            dtype = np.result_type(*(a.dtype for a in arrays if a is not None))
+            if not complete:
+                dtype = np.result_type(dtype, np.float64)
+            fill = np.nan if dtype.kind in "fc" else 0
+        out = np.full((len(arrays), *first.shape), fill, dtype)
         for k, a in enumerate(arrays):
             if a is not None:
-                out[k] = a
+                out[k] = a if a.ndim else a[()]
         return out.reshape(self.shape + first.shape)
 
     def to_xarray(self) -> Any:
@@ -197,7 +230,7 @@ def resolve_executor(executor: Any) -> tuple[cf.Executor | None, bool]:
     if isinstance(executor, cf.Executor):
         return executor, False
     if isinstance(executor, (int, np.integer)) and not isinstance(executor, bool):
-        k = as_int("executor", executor, 1)
+        k = as_int("executor", executor, 1, MAX_LOCAL_WORKERS)
         return _local_pool(k), True
     raise TypeError(
         "executor: expected None, an int (local processes) or a "
@@ -221,6 +254,11 @@ class _Checkpoint:
         self.done: dict[int, tuple[bool, Any, str]] = {}
         self.entropy = entropy
         self._last = 0.0
+        if self.path.is_dir():
+            raise ValueError(
+                f"checkpoint: {self.path} is a directory; give a file in it, e.g. "
+                f"{self.path / 'sweep.ckpt'}"
+            )
         if self.path.exists():
             self._load()
 
@@ -357,8 +395,9 @@ def sweep(
         ``grid`` or ``executor`` of the wrong type, or ``fn`` not picklable for local
         processes.
     ValueError
-        An empty grid or axis, ``executor`` or ``chunksize`` < 1, or a ``checkpoint`` that
-        belongs to another sweep (other points or seed) or is corrupt.
+        An empty grid or axis, ``executor`` outside 1 to 1024 or ``chunksize`` < 1, or a
+        ``checkpoint`` that is a directory, belongs to another sweep (other points or seed)
+        or is corrupt.
 
     Notes
     -----
@@ -369,8 +408,10 @@ def sweep(
     ``chunksize``). A point whose
     ``fn`` raises is recorded in ``result.failures`` (index, point, error, traceback) and
     its outputs are NaN; the other points go on. Under Dask a task whose worker dies is
-    rerun on another worker; a local pool that loses a process is rebuilt (up to
-    :data:`POOL_RESTARTS` times) for the points still pending.
+    rerun on another worker; a local pool that loses a process is rebuilt for the points
+    still pending (:data:`POOL_RESTARTS` times), then runs the points a break involved one
+    at a time, so that a point that kills its worker is recorded as failed and the others
+    complete.
 
     Examples
     --------
@@ -463,14 +504,31 @@ def _run_parallel(
     pending = list(todo)
     restarts = 0
     while pending:
+        isolate = restarts > POOL_RESTARTS
         ex = pool[0]
         assert ex is not None
+        broken: list[int] = []
+        if isolate:
+            # one point at a time: a break names the point that caused it
+            for k in pending:
+                fut = ex.submit(_evaluate_chunk, fn, [points[k]], [seqs[k]])
+                try:
+                    outcome = fut.result()[0]
+                except cf.process.BrokenProcessPool:
+                    yield k, (False, "BrokenProcessPool: the worker process died running it", "")
+                    ex.shutdown(wait=True, cancel_futures=True)
+                    pool[0] = ex = resolve_executor(spec)[0]
+                    assert ex is not None
+                    continue
+                except Exception as exc:
+                    outcome = (False, f"{type(exc).__name__}: {exc}", traceback.format_exc())
+                yield k, outcome
+            return
         chunks = [pending[i : i + chunksize] for i in range(0, len(pending), chunksize)]
         futures = {
             ex.submit(_evaluate_chunk, fn, [points[k] for k in ks], [seqs[k] for k in ks]): ks
             for ks in chunks
         }
-        broken: list[int] = []
         for fut in cf.as_completed(futures):
             ks = futures[fut]
             try:
@@ -484,7 +542,7 @@ def _run_parallel(
             yield from zip(ks, outcomes, strict=True)
         pending = sorted(broken)
         if pending:
-            if not owned or restarts >= POOL_RESTARTS:
+            if not owned:
                 for k in pending:
                     yield k, (False, "BrokenProcessPool: a worker process died", "")
                 return
