@@ -121,8 +121,10 @@ class BasisSpec:
             "constants",
             tuple((str(k), as_real(f"constants[{k!r}]", v)) for k, v in self.constants),
         )
-        # the names of constants and definitions: usable, not built in, not twice
+        # the names of constants and definitions: usable, not built in, not twice; every
+        # term parses (its names are checked on a reference, by evaluate)
         _milc.check_terms([], [k for k, _ in self.constants] + [k for k, _ in self.definitions])
+        _milc.check_terms([t for _, t in self.definitions] + [t for _, ts in cols for _, t in ts])
         object.__setattr__(self, "shift", _shift(self.shift))
         if self.channels is not None:
             object.__setattr__(self, "channels", as_names("channels", self.channels))

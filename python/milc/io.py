@@ -28,6 +28,7 @@ import io as _io
 import math
 import numbers
 import os
+import re
 import sys
 from collections.abc import Mapping as AbcMapping
 from dataclasses import dataclass
@@ -286,13 +287,12 @@ def _read_columns(p: Path, kind: str) -> dict[str, Any]:
                     cols[h].append(v)
             out: dict[str, Any] = {}
             for h, vals in cols.items():
-                try:
-                    out[h] = np.array([float(v) for v in vals], dtype=np.float64)
-                except ValueError:
-                    j = next(k for k, v in enumerate(vals) if not _is_float(v))
+                bad = next((k for k, v in enumerate(vals) if not _is_float(v)), None)
+                if bad is not None:
                     raise TrialLogError(
-                        f"{p}: column {h!r}, sample {j}: {vals[j]!r} is not a number"
-                    ) from None
+                        f"{p}: column {h!r}, sample {bad}: {vals[bad]!r} is not a number"
+                    )
+                out[h] = np.array([float(v) for v in vals], dtype=np.float64)
             return out
         if kind == "npz":
             with np.load(_io.BytesIO(p.read_bytes()), allow_pickle=False) as z:
@@ -317,12 +317,15 @@ def _read_columns(p: Path, kind: str) -> dict[str, Any]:
         raise TrialLogError(f"{p}: cannot read ({type(exc).__name__}: {exc})") from None
 
 
+#: A number as a CSV field may write it: decimal, optional exponent, or inf / nan (which the
+#: finiteness check then names); not Python's extensions such as ``1_000``.
+_NUMBER = re.compile(
+    r"\s*[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|inf|infinity|nan)\s*", re.I
+)
+
+
 def _is_float(v: str) -> bool:
-    try:
-        float(v)
-    except ValueError:
-        return False
-    return True
+    return _NUMBER.fullmatch(v) is not None
 
 
 def _read_hdf5(p: Path) -> dict[str, Any]:
@@ -336,7 +339,12 @@ def _read_hdf5(p: Path) -> dict[str, Any]:
     with h5py.File(p, "r") as h:
         for k, v in h.items():
             if isinstance(v, h5py.Dataset):
-                out[k] = np.asarray(v[()])
+                a = np.asarray(v[()])
+                cls = v.attrs.get("MATLAB_class", b"")
+                if (cls.decode() if isinstance(cls, bytes) else str(cls)) == "char":
+                    # MATLAB v7.3 text: UTF-16 code units stored as uint16, not numbers
+                    a = np.asarray("".join(chr(int(c)) for c in a.reshape(-1, order="F")))
+                out[k] = a
         for k, v in h.attrs.items():
             out.setdefault(k, v)
     return out

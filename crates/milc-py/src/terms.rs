@@ -87,18 +87,21 @@ pub fn evaluate_basis<'py>(
         .into_pyarray(py))
 }
 
-/// Parse `terms` and check that every name they use is in `names`; returns the names each
-/// term uses.
+/// Parse `terms` and check that every name they use is in `names` (None: parse only, any
+/// name); returns the names each term uses.
 #[pyfunction]
-pub fn check_terms(terms: Vec<String>, names: Vec<String>) -> Result<Vec<Vec<String>>> {
+#[pyo3(signature = (terms, names=None))]
+pub fn check_terms(terms: Vec<String>, names: Option<Vec<String>>) -> Result<Vec<Vec<String>>> {
     let parsed = parse_all(terms.iter().map(String::as_str))?;
     let mut scope = Scope::new(0);
-    for nm in &names {
+    for nm in names.iter().flatten() {
         scope.add_constant(nm, 0.0)?;
     }
     let mut out = Vec::new();
     for t in &parsed {
-        scope.check(t)?;
+        if names.is_some() {
+            scope.check(t)?;
+        }
         out.push(t.names());
     }
     Ok(out)
