@@ -46,6 +46,13 @@ def dies_once(point, rng, marker):
     return machine(point, rng)
 
 
+def dies_always(point, rng):
+    """Kills its worker every time it meets x = 1, k = 2."""
+    if point == {"x": 1.0, "k": 2}:
+        os._exit(1)
+    return machine(point, rng)
+
+
 CALLS: list[object] = []
 
 
@@ -161,6 +168,42 @@ def test_local_pool_survives_a_dead_worker(serial, tmp_path, chunksize):
     res = milc.sweep(fn, GRID, executor=2, seed=7, progress=False, chunksize=chunksize)
     assert (tmp_path / "marker").exists()
     same(res, serial)
+
+
+def test_local_pool_fails_only_the_point_that_kills_its_worker(serial):
+    res = milc.sweep(dies_always, GRID, executor=2, seed=7, progress=False)
+    assert [f.point for f in res.failures] == [{"x": 1.0, "k": 2}]
+    assert res.failures[0].error.startswith("BrokenProcessPool")
+    ok = res.ok.reshape(-1)
+    assert ok.sum() == 5
+    np.testing.assert_array_equal(res["draw"][res.ok], serial["draw"][serial.ok & res.ok])
+
+
+def test_outputs_of_different_kinds_or_keys_are_named():
+    mixed = milc.sweep(lambda p, rng: {"a": 1.0} if p else 3.0, [0, 1], progress=False)
+    with pytest.raises(ValueError, match=r"point \(0,\) returned a bare value, point \(1,\)"):
+        mixed["a"]
+    keys = milc.sweep(lambda p, rng: {"a": 1.0} if p else {"b": 2.0}, [0, 1], progress=False)
+    with pytest.raises(ValueError, match=r"keys \['b'\], point \(1,\) keys \['a'\]"):
+        keys.variables
+
+
+def test_failed_points_of_text_outputs_are_none():
+    def label(p, rng):
+        if p == 1:
+            raise RuntimeError("no label")
+        return {"name": f"axis{p}", "n": p}
+
+    res = milc.sweep(label, [0, 1, 2], progress=False)
+    assert res["name"].tolist() == ["axis0", None, "axis2"]
+    np.testing.assert_array_equal(res["n"], [0.0, np.nan, 2.0])
+
+
+def test_bad_executor_and_checkpoint_are_named(tmp_path):
+    with pytest.raises(ValueError, match=r"executor: expected an integer in \[1, 1024\]"):
+        milc.sweep(machine, GRID, executor=2**70, progress=False)
+    with pytest.raises(ValueError, match="checkpoint: .* is a directory"):
+        milc.sweep(machine, GRID, checkpoint=tmp_path, progress=False)
 
 
 def test_checkpoint_resumes_and_retries_failures(serial, tmp_path):
