@@ -175,7 +175,9 @@ def test_every_iteration_count_is_bounded():
         milc.RationalBasisILC(J, den, inner_iterations=10**6)
     learner = milc.BasisILC(J)
     with pytest.raises(ValueError, match="trials"):
-        milc.run_trials(CountingPlant(30), learner, lambda r: None, lambda j: _probe(), trials=10**9)
+        milc.run_trials(
+            CountingPlant(30), learner, lambda r: None, lambda j: _probe(), trials=10**9
+        )
 
 
 def test_model_free_gradient_refuses_a_nan_or_misshapen_plant_error():

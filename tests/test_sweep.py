@@ -185,7 +185,7 @@ def test_outputs_of_different_kinds_or_keys_are_named():
         mixed["a"]
     keys = milc.sweep(lambda p, rng: {"a": 1.0} if p else {"b": 2.0}, [0, 1], progress=False)
     with pytest.raises(ValueError, match=r"keys \['b'\], point \(1,\) keys \['a'\]"):
-        keys.variables
+        _ = keys.variables
 
 
 def test_failed_points_of_text_outputs_are_none():

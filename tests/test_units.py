@@ -28,7 +28,7 @@ def problem(n=60):
     """A 2-output, 2-input J with coupling and a 4-column basis, well conditioned."""
     rng = np.random.default_rng(3)
     k = np.arange(12)
-    markov = 0.6 ** k * np.array([[1.0, 0.2], [0.3, 0.8]])[:, :, None]
+    markov = 0.6**k * np.array([[1.0, 0.2], [0.3, 0.8]])[:, :, None]
     J = milc.BlockToeplitz(markov, n, -2)
     t = np.linspace(0, 1, n)
     cols = np.stack(
@@ -132,7 +132,9 @@ def test_overflow_is_an_error_naming_the_cause():
     with pytest.raises(ValueError, match=r'θ\[1\] \("kv"\) overflows float64'):
         learner.update(np.zeros(4), 1e10 * e, scaled(basis, s))
     with pytest.raises(ValueError, match=r'theta: θ\[1\] \("kv"\).*overflows'):
-        milc.BasisILC(J).update(np.array([0, 1e300, 0, 0]), e, scaled(basis, np.array([1, 1e10, 1, 1])))
+        milc.BasisILC(J).update(
+            np.array([0, 1e300, 0, 0]), e, scaled(basis, np.array([1, 1e10, 1, 1]))
+        )
     with pytest.raises(ValueError, match=r"feedforward: Ψθ overflows float64 .* column 'kv'"):
         scaled(basis, np.array([1.0, 1e10, 1.0, 1.0])).feedforward([0, 1e300, 0, 0])
 

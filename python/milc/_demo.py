@@ -18,8 +18,8 @@ import numpy as np
 
 from . import reference as R
 from ._ilc import BasisILC
-from ._validate import as_iterations
 from ._trials import TrialHistory, run_trials
+from ._validate import as_iterations
 from .wirebonder import AB383_LIKE, WireBonder, basis
 
 __all__ = ["run_demo"]

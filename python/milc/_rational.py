@@ -882,7 +882,8 @@ def _exponents(columns: NDArray[np.float64]) -> NDArray[np.int64]:
     """Per column of ``columns`` (rows, k) the exponent x of frexp: max |column| / 2^x in
     [0.5, 1) (0 for a zero column), bounded like the core's."""
     peak = np.max(np.abs(columns), axis=0, initial=0.0)
-    return np.clip(np.frexp(peak)[1], -1000, 1000).astype(np.int64)
+    out: NDArray[np.int64] = np.clip(np.frexp(peak)[1], -1000, 1000).astype(np.int64)
+    return out
 
 
 def _weight_exponent(weights: Sequence[float], gains: Sequence[float]) -> int:

@@ -131,9 +131,11 @@ class SweepResult:
         numeric = all(a is None or a.dtype.kind in "biufc" for a in arrays)
         if not numeric:
             # strings or objects: None where a point failed (never a made-up value)
-            dtype = np.result_type(*(a.dtype for a in arrays if a is not None)) if (
-                complete and len({a.dtype.kind for a in arrays if a is not None}) == 1
-            ) else np.dtype(object)
+            dtype = (
+                np.result_type(*(a.dtype for a in arrays if a is not None))
+                if (complete and len({a.dtype.kind for a in arrays if a is not None}) == 1)
+                else np.dtype(object)
+            )
             fill: Any = None
         else:
             dtype = np.result_type(*(a.dtype for a in arrays if a is not None))

@@ -186,9 +186,7 @@ def read_toml(path: str | os.PathLike[str], what: str = "file") -> dict[str, Any
                 )
             raw = fh.read(limit + 1)  # the file may have grown since
         if len(raw) > limit:
-            raise TrialLogError(
-                f"{what} {p}: larger than the {limit} bytes a TOML file may have"
-            )
+            raise TrialLogError(f"{what} {p}: larger than the {limit} bytes a TOML file may have")
         d: dict[str, Any] = tomllib.loads(raw.decode("utf-8"))
     except FileNotFoundError:
         raise TrialLogError(f"{what} {p}: no such file") from None
