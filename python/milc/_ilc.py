@@ -80,7 +80,11 @@ class BasisILC:
     keep their values exactly. With every direction excited (V_keep = V) it is
     θ_j + A⁻¹(b_j − Aθ_j) = A⁻¹b_j, exactly (II.13)–(II.14).
 
-    Numerics: A's columns are scaled to unit diagonal, factored by Cholesky, and when the
+    Numerics: the columns of Ψ are first scaled by powers of two to a largest magnitude in
+    [0.5, 1) and the weights by one common power of two (exact: θ is then independent of the
+    columns' units and the weights' scale, and nothing overflows on the way; a θ, gain or
+    figure float64 cannot hold is a ValueError naming it). A's columns are then scaled to
+    unit diagonal, factored by Cholesky, and when the
     scaled condition number exceeds 1e8 the spectrum and solve come from a QR/SVD of the
     stacked whitened matrix ``[We^½ JΨ; (Wf + WΔf)^½ Ψ]`` instead. With ``"raise"`` a scaled
     condition number >= 1e14 is singular: :class:`milc.ExcitationError` names the columns and

@@ -228,7 +228,9 @@ impl PyBasisProblem {
 /// Attributes
 /// ----------
 /// convergence_matrix : (nθ, nθ)
-///     ``Q − L J0 Ψ`` (IV.6), the trial-to-trial map of θ for the true ``J0``, in raw units.
+///     ``Q − L J0 Ψ`` (IV.6), the trial-to-trial map of θ for the true ``J0``, in raw units
+///     (computed in the equilibrated variables and scaled back; ValueError when an entry
+///     does not fit float64).
 /// convergence_norm : float
 ///     ``σ̄(Q − L J0 Ψ)`` in the A-norm ``‖θ‖²_A = θᵀAθ = ‖JΨθ‖²_We + ‖Ψθ‖²_(Wf+WΔf)``
 ///     (the weighted size of what θ does); θ converges monotonically in that norm if < 1
@@ -241,11 +243,16 @@ impl PyBasisProblem {
 ///     ``A ≻ 0`` (IV.11) numerically: the column-scaled condition number of A is below
 ///     ``1e14``. With ``J0 = J`` this guarantees convergence.
 /// singular_values : (nθ,)
-///     Singular values of A = Ψᵀ(JᵀWeJ + Wf + WΔf)Ψ (V.1), descending, unscaled.
+///     Singular values of the equilibrated A_s = D A D (unit diagonal) of A =
+///     Ψᵀ(JᵀWeJ + Wf + WΔf)Ψ (V.1), descending: independent of the columns' units and the
+///     weights' scale.
 /// cond : float
-///     ``σ_max(A)/σ_min(A)`` (V.1), unscaled (as in the paper's Table V.1).
+///     ``σ_max(A)/σ_min(A)`` (V.1) of A in the units given (as in the paper's Table V.1),
+///     computed as ‖A‖‖A⁻¹‖ from the equilibrated factor; ``inf`` when A is singular or
+///     the figure is beyond float64.
 /// scaled_cond : float
-///     Condition number of A after scaling its columns to unit diagonal.
+///     Condition number of the equilibrated A_s (``singular_values[0] /
+///     singular_values[-1]``).
 /// rank : int
 ///     Numerical rank of A after column scaling (tolerance: scaled cond 1e14).
 /// dependent : list of lists of str
