@@ -51,6 +51,12 @@ def _derivatives(reference: Any, shift: float) -> NDArray[np.float64]:
     return np.ascontiguousarray(ref.stacked())
 
 
+def _mapping(what: str, x: Any) -> Mapping[str, Any]:
+    if not isinstance(x, Mapping):
+        raise TypeError(f"{what}: expected a mapping (a TOML table), got {type(x).__name__}")
+    return x
+
+
 @dataclass(frozen=True)
 class BasisSpec:
     """A basis described by terms: evaluated on any reference with :meth:`evaluate`.
@@ -109,6 +115,10 @@ class BasisSpec:
             "constants",
             tuple((str(k), as_real(f"constants[{k!r}]", v)) for k, v in self.constants),
         )
+        # the names of constants and definitions: usable, not built in, not twice; every
+        # term parses (its names are checked on a reference, by evaluate)
+        _milc.check_terms([], [k for k, _ in self.constants] + [k for k, _ in self.definitions])
+        _milc.check_terms([t for _, t in self.definitions] + [t for _, ts in cols for _, t in ts])
         object.__setattr__(self, "shift", _shift(self.shift))
         if self.channels is not None:
             object.__setattr__(self, "channels", as_names("channels", self.channels))
@@ -215,7 +225,8 @@ class BasisSpec:
         Raises
         ------
         ValueError, TypeError
-            Unknown keys, a missing ``columns``, an unknown preset, a malformed entry (named).
+            Unknown fields, a missing ``columns``, an unknown preset, a missing or misshapen
+            field (named by its place, e.g. ``basis.columns[0]``; TypeError for a wrong kind).
 
         Examples
         --------
@@ -224,12 +235,11 @@ class BasisSpec:
         >>> spec.rows, spec.names, milc.BasisSpec.from_dict(spec.to_dict()) == spec
         (('x',), ('m', 'c'), True)
         """
-        if not isinstance(d, Mapping):
-            raise TypeError(f"basis: expected a mapping, got {type(d).__name__}")
+        _mapping("basis", d)
         if "preset" in d:
             extra = sorted(set(d) - {"preset", "shift", "params"})
             if extra:
-                raise ValueError(f"basis: unknown keys {extra} beside 'preset'")
+                raise ValueError(f"basis: unknown fields {extra} beside 'preset'")
             name = d["preset"]
             factory = _PRESETS.get(name) if isinstance(name, str) else None
             if factory is None:
@@ -237,27 +247,28 @@ class BasisSpec:
                     f"preset: unknown basis {name!r}; expected one of {list(_PRESETS)}"
                 )
             return factory(name, d.get("params"), d.get("shift", 0.0))
-        known = {"rows", "columns", "definitions", "constants", "shift", "channels"}
-        extra = sorted(set(d) - known)
+        fields = ("rows", "columns", "definitions", "constants", "shift", "channels")
+        extra = sorted(set(d) - set(fields))
         if extra:
-            raise ValueError(f"basis: unknown keys {extra}; expected 'preset' or {sorted(known)}")
+            raise ValueError(
+                f"basis: unknown fields {extra}; fields are 'preset' or {list(fields)}"
+            )
         if "columns" not in d:
-            raise ValueError("basis: expected 'preset' or 'columns'")
-        cols = _entries("columns", d["columns"], "terms")
-        for name, terms in cols:
-            if not isinstance(terms, Mapping):
-                raise TypeError(f"column {name!r}: expected a table of row = term")
+            raise ValueError("basis: missing field 'columns' (or 'preset')")
+        cols = _entries("basis.columns", d["columns"], "terms")
+        for k, (_, terms) in enumerate(cols):
+            _mapping(f"basis.columns[{k}].terms", terms)
         rows = d.get("rows")
         if rows is None:
             rows = list(dict.fromkeys(r for _, terms in cols for r in terms))
         channels = d.get("channels")
         return cls(
-            rows=as_names("rows", rows),
+            rows=as_names("basis.rows", rows),
             columns=tuple((name, tuple(dict(terms).items())) for name, terms in cols),
-            definitions=tuple(_entries("definitions", d.get("definitions", ()), "term")),
-            constants=tuple(dict(d.get("constants", {})).items()),
+            definitions=tuple(_entries("basis.definitions", d.get("definitions", ()), "term")),
+            constants=tuple(_mapping("basis.constants", d.get("constants", {})).items()),
             shift=d.get("shift", 0.0),
-            channels=None if channels is None else channels,
+            channels=None if channels is None else as_names("basis.channels", channels),
         )
 
 
@@ -277,12 +288,20 @@ def _entries(what: str, v: Any, value_key: str) -> list[tuple[str, Any]]:
     ``{"name": ..., value_key: ...}``."""
     if isinstance(v, Mapping):
         return [(str(k), x) for k, x in v.items()]
-    if isinstance(v, str) or not isinstance(v, Sequence):
-        raise TypeError(f"{what}: expected a table or a list of tables, got {type(v).__name__}")
+    if isinstance(v, (str, bytes)) or not isinstance(v, Sequence):
+        raise TypeError(
+            f"{what}: expected a list (or a table of name = value), got {type(v).__name__}"
+        )
     out = []
     for k, x in enumerate(v):
-        if not isinstance(x, Mapping) or set(x) != {"name", value_key}:
-            raise ValueError(f"{what}[{k}]: expected a table with keys 'name' and {value_key!r}")
+        where = f"{what}[{k}]"
+        _mapping(where, x)
+        for key in ("name", value_key):
+            if key not in x:
+                raise ValueError(f"{where}: missing field {key!r} (fields: name, {value_key})")
+        extra = sorted(set(x) - {"name", value_key})
+        if extra:
+            raise ValueError(f"{where}: unknown fields {extra} (fields: name, {value_key})")
         out.append((str(x["name"]), x[value_key]))
     return out
 
@@ -353,6 +372,7 @@ class BasisBuilder:
         self._definitions = tuple((str(k), str(t)) for k, t in definitions)
         self._known = [f"{o}_{c}" for c in self._channels for o in _milc.ORDERS]
         self._known += list(self._signals) + list(self._constants)
+        _milc.check_terms([], self._known)  # usable names, none built in (pi), none twice
         for k, t in self._definitions:
             _milc.check_terms([t], self._known)
             self._known.append(k)

@@ -57,6 +57,7 @@ def read_model(path: str, n: int | None = None) -> tuple[Any, float, Any]:
     ``H`` (ny, nu, F), ``fs``, ``n``, optional ``f_max``.
     """
     from ._operators import BlockToeplitz
+    from ._validate import as_int
 
     p = Path(path)
     try:
@@ -72,7 +73,7 @@ def read_model(path: str, n: int | None = None) -> tuple[Any, float, Any]:
     if n is None:
         if "n" not in d:
             raise ValueError(f"model {p}: give the trial length as 'n' in the file or --n")
-        n = int(d["n"])
+        n = as_int(f"model {p}: n", d["n"][()], 1)
     if "markov" in d:
         markov = np.asarray(d["markov"])
         if "start" not in d and markov.ndim in (1, 3) and markov.size:
@@ -87,7 +88,8 @@ def read_model(path: str, n: int | None = None) -> tuple[Any, float, Any]:
                     "saved without its start? Save 'start', the lag of markov[..., 0] "
                     "(BlockToeplitz.start; 0 for a causal response)"
                 )
-        return BlockToeplitz(markov, n, int(d.get("start", 0))), fs, None
+        start = as_int(f"model {p}: start", d["start"][()]) if "start" in d else 0
+        return BlockToeplitz(markov, n, start), fs, None
     if "freqs" in d and "H" in d:
         f_max = float(d["f_max"]) if "f_max" in d else None
         J = BlockToeplitz.from_frf(d["freqs"], d["H"], n, fs, f_max)

@@ -14,7 +14,7 @@ from . import _milc
 from ._basis import Basis
 from ._operators import BlockToeplitz
 from ._theta import Theta, align
-from ._validate import as_float_array, frozen
+from ._validate import as_float_array, as_iterations, frozen
 
 __all__ = ["BasisILC", "ConvergenceAnalysis", "NormOptimalILC", "SolveInfo"]
 
@@ -80,7 +80,11 @@ class BasisILC:
     keep their values exactly. With every direction excited (V_keep = V) it is
     θ_j + A⁻¹(b_j − Aθ_j) = A⁻¹b_j, exactly (II.13)–(II.14).
 
-    Numerics: A's columns are scaled to unit diagonal, factored by Cholesky, and when the
+    Numerics: the columns of Ψ are first scaled by powers of two to a largest magnitude in
+    [0.5, 1) and the weights by one common power of two (exact: θ is then independent of the
+    columns' units and the weights' scale, and nothing overflows on the way; a θ, gain or
+    figure float64 cannot hold is a ValueError naming it). A's columns are then scaled to
+    unit diagonal, factored by Cholesky, and when the
     scaled condition number exceeds 1e8 the spectrum and solve come from a QR/SVD of the
     stacked whitened matrix ``[We^½ JΨ; (Wf + WΔf)^½ Ψ]`` instead. With ``"raise"`` a scaled
     condition number >= 1e14 is singular: :class:`milc.ExcitationError` names the columns and
@@ -293,7 +297,8 @@ class NormOptimalILC:
     tol : float
         Relative residual the solve must reach (the true residual, computed afresh).
     maxiter : int or None
-        CG iteration cap (None: 5000).
+        CG iteration cap, at most 10 000 (milc's bound on every iteration count; None:
+        5000).
 
     Notes
     -----
@@ -338,6 +343,8 @@ class NormOptimalILC:
         w = (_weight("We", We), _weight("Wf", Wf), _weight("Wdf", Wdf))
         if isinstance(tol, bool) or not isinstance(tol, numbers.Real):
             raise TypeError(f"tol: expected a float, got {type(tol).__name__}")
+        if maxiter is not None:
+            maxiter = as_iterations("maxiter", maxiter)
         self._core = _milc.NormOptimalILC(J._op, *w, method, float(tol), maxiter)
         self._J = J
         self._weights = w

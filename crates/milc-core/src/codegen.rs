@@ -152,7 +152,10 @@ impl Lowering<'_> {
             Node::Num(_) => true,
             Node::Var(name) => self.names.get(name) == Some(&Name::Scalar),
             Node::Neg(a) | Node::Call(_, a) => self.is_scalar(a),
-            Node::Bin(_, a, b) => self.is_scalar(a) && self.is_scalar(b),
+            Node::Chain(a, rest) => {
+                self.is_scalar(a) && rest.iter().all(|(_, b)| self.is_scalar(b))
+            }
+            Node::Pow(a, b) => self.is_scalar(a) && self.is_scalar(b),
         }
     }
 
@@ -170,7 +173,7 @@ impl Lowering<'_> {
             },
             Node::Neg(a) => Expr::Neg(Box::new(self.lower(term, a)?)),
             Node::Call(f, a) => Expr::Call(*f, Box::new(self.lower(term, a)?)),
-            Node::Bin(Op::Pow, a, b) => {
+            Node::Pow(a, b) => {
                 if !self.is_scalar(b) {
                     return Err(signal_exponent(term.text()));
                 }
@@ -181,11 +184,14 @@ impl Lowering<'_> {
                     None => Expr::Powf(base, e),
                 }
             }
-            Node::Bin(op, a, b) => Expr::Bin(
-                *op,
-                Box::new(self.lower(term, a)?),
-                Box::new(self.lower(term, b)?),
-            ),
+            // a flat sum or product, left to right as the evaluator computes it
+            Node::Chain(a, rest) => {
+                let mut acc = self.lower(term, a)?;
+                for (op, b) in rest {
+                    acc = Expr::Bin(*op, Box::new(acc), Box::new(self.lower(term, b)?));
+                }
+                acc
+            }
         })
     }
 }
@@ -555,7 +561,6 @@ impl Writer<'_> {
                     Op::Sub => "-",
                     Op::Mul => "*",
                     Op::Div => "/",
-                    Op::Pow => unreachable!("powers are Powi or Powf"),
                 };
                 wrap(format!(
                     "{} {sym} {}",

@@ -7,7 +7,9 @@
 
 use std::sync::Arc;
 
-use milc_core::constrained::{constrained_update, per_channel, Constrained, ErrorLimits, Limits};
+use milc_core::constrained::{
+    basis_constrained_update, constrained_update, per_channel, Constrained, ErrorLimits, Limits,
+};
 use milc_core::error::check_signal_shape;
 use numpy::ndarray::Array2;
 use numpy::ndarray::Ix2;
@@ -105,10 +107,8 @@ pub fn basis_update_limited<'py>(
     let x_star = theta_star.as_array().to_vec();
     let limits = Limits::new(nu, amplitude, rate)?;
     let error = error_limits(error, n, k)?;
-    let a = inner.a(); // row-major = column-major (symmetric)
-    let a = Arc::new(a);
-    let out = py
-        .detach(|| constrained_update(|| Ok(a), &x_star, Some(&psi), n, &limits, error.as_ref()))?;
+    let out =
+        py.detach(|| basis_constrained_update(inner, &x_star, &psi, &limits, error.as_ref()))?;
     Ok(answer(py, out.x.clone().into_pyarray(py), &out, n, nu))
 }
 
