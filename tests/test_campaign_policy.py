@@ -83,6 +83,7 @@ def test_the_step_recovers_after_good_trials_and_can_be_set(tmp_path):
 
 def test_machine_trials_are_numbered_apart_from_decisions(tmp_path):
     c, plant = _new(tmp_path)
+    plant.noise = 1e-6  # errors above rounding: the forecast guard judges a machine, not rounding
     r = _ref()
     c.learn(plant.error(r, c.feedforward(r)), r)  # trial 0
     c.learn(plant.error(r, c.feedforward(r)), r)  # trial 1

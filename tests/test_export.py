@@ -505,12 +505,14 @@ def test_bad_specs_are_errors_before_any_file_is_written(tmp_path):
                               **kw)  # fmt: skip
 
     out = tmp_path / "gen"
+    # terms that do not parse are refused by the spec itself, before export is reached
+    for term, want in [("sgn(vel_x)", 'unknown function "sgn"'), ("2*", "at the end")]:
+        with pytest.raises(ValueError, match=want):
+            spec("acc_x", definitions=(("d", term),))
     cases = [
-        (spec("sgn(vel_x)"), 'unknown function "sgn"'),
         (spec("acc_x*wind"), 'unknown name "wind"'),  # a named signal exists only in Python
         (spec("vel_x^pos_x"), "an exponent must be a number or a constant, not a signal"),
         (spec("acc_x*1e400"), "is not finite"),
-        (spec("acc_x", definitions=(("d", "2*"),)), "at the end"),
     ]
     for s, want in cases:
         for lang in LANGS:

@@ -5,8 +5,6 @@
 //! to J·f_{j+1}, the centre e_j + J·f_j (n, ny) and one bound per output channel. Inputs are
 //! copied, then the GIL is released for the QP.
 
-use std::sync::Arc;
-
 use milc_core::constrained::{
     basis_constrained_update, constrained_update, per_channel, Constrained, ErrorLimits, Limits,
 };
