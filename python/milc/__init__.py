@@ -30,6 +30,16 @@ from ._campaign import (
     Guards,
 )
 from ._constrained import ConstrainedBasisILC, ConstrainedInfo, ConstrainedNormOptimalILC, Limits
+from ._errors import (
+    ExcitationError,
+    ExcitationWarning,
+    InvalidArgumentError,
+    MemoryBudgetError,
+    MilcError,
+    NonFiniteError,
+    ShapeError,
+    SimulationError,
+)
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._laws import (
     Filter,
@@ -40,7 +50,7 @@ from ._laws import (
     design_pd,
     model_free_gradient,
 )
-from ._milc import ExcitationError, ExcitationWarning, SimulationError, __version__
+from ._milc import __version__
 from ._model_free import model_free_step
 from ._operators import BlockToeplitz, lift, markov_parameters, unlift
 from ._rational import Denominator, RationalBasisILC, RationalReport
@@ -70,6 +80,10 @@ __all__ = [
     "Denominator",
     "ExcitationError",
     "ExcitationWarning",
+    "InvalidArgumentError",
+    "MemoryBudgetError",
+    "MilcError",
+    "NonFiniteError",
     "NormOptimalILC",
     "Plant",
     "RationalBasisILC",
@@ -78,6 +92,7 @@ __all__ = [
     "SelectionStep",
     "candidate_library",
     "select_basis",
+    "ShapeError",
     "SimulationError",
     "SolveInfo",
     "SweepFailure",

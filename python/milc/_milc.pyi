@@ -6,6 +6,10 @@ from typing import Any, final
 import numpy as np
 from numpy.typing import NDArray
 
+from ._errors import ExcitationError as ExcitationError
+from ._errors import ExcitationWarning as ExcitationWarning
+from ._errors import SimulationError as SimulationError
+
 __version__: str
 METHODS: list[str]
 SOLVERS: list[str]
@@ -16,12 +20,6 @@ FUNCTIONS: list[str]
 ORDERS: list[str]
 
 _F = NDArray[np.float64]
-
-class ExcitationError(np.linalg.LinAlgError):
-    groups: list[list[str]] | list[list[int]] | tuple[()]
-
-class SimulationError(RuntimeError): ...
-class ExcitationWarning(UserWarning): ...
 
 UNEXCITED: list[str]
 

@@ -29,6 +29,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._errors import MilcError
+
 __all__ = [
     "MAX_BYTES",
     "StoreError",
@@ -45,7 +47,7 @@ __all__ = [
 MANIFEST = "manifest.json"
 
 
-class StoreError(ValueError):
+class StoreError(MilcError, ValueError):
     """A file that is not a readable, intact store (truncated, altered, foreign)."""
 
 

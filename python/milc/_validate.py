@@ -2,7 +2,9 @@
 
 Python converts types here (dtypes, integers, bools); shape and value checks of signals are
 the core's (``milc._milc.check_signal``), so their messages are written once, in Rust, in one
-order: argument, channel, sample.
+order: argument, channel, sample. Value errors are the classes of :mod:`milc._errors`
+(:class:`~milc.ShapeError`, :class:`~milc.NonFiniteError`, :class:`~milc.InvalidArgumentError`,
+all ``ValueError``), with ``.argument``, ``.channel`` and ``.sample`` set.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _milc
+from ._errors import InvalidArgumentError, NonFiniteError
 
 __all__ = [
     "as_float_array",
@@ -44,19 +47,19 @@ def as_float_array(name: str, x: Any) -> NDArray[np.float64]:
 
 def as_real(name: str, x: Any) -> float:
     """A finite real scalar: TypeError for complex or non-numeric input (never a silent cast
-    that drops an imaginary part), ValueError for NaN or ±Inf."""
+    that drops an imaginary part), :class:`~milc.NonFiniteError` for NaN or ±Inf."""
     a = as_float_array(name, x)
     if a.ndim != 0:
         raise TypeError(f"{name}: expected a real number, got an array of shape {a.shape}")
     v = float(a)
     if not np.isfinite(v):
-        raise ValueError(f"{name}: expected a finite number, got {v!r}")
+        raise NonFiniteError(f"{name}: expected a finite number, got {v!r}", argument=name, value=v)
     return v
 
 
 def check_finite(name: str, a: NDArray[np.float64]) -> None:
-    """Raise ValueError naming the first non-finite entry of ``a`` (the core's message; a
-    2-D array is a signal: channel and sample)."""
+    """Raise :class:`~milc.NonFiniteError` naming the first non-finite entry of ``a`` (the
+    core's message and fields; a 2-D array is a signal: channel and sample)."""
     a = np.asarray(a, dtype=np.float64)
     if a.ndim == 2:
         _milc.check_signal(name, a, None, a.shape[1])
@@ -65,14 +68,16 @@ def check_finite(name: str, a: NDArray[np.float64]) -> None:
 
 
 def as_signal(name: str, x: Any, n: int | None, channels: int) -> NDArray[np.float64]:
-    """A finite real signal of shape exactly (n, channels) (any n when ``n`` is None)."""
+    """A finite real signal of shape exactly (n, channels) (any n when ``n`` is None):
+    :class:`~milc.ShapeError` or :class:`~milc.NonFiniteError` (the core's) otherwise."""
     a = as_float_array(name, x)
     _milc.check_signal(name, a, n, channels)
     return a
 
 
 def as_int(name: str, x: Any, lo: int | None = None, hi: int | None = None) -> int:
-    """An integer argument (bool rejected: TypeError), in ``[lo, hi]`` (ValueError)."""
+    """An integer argument (bool rejected: TypeError), in ``[lo, hi]``
+    (:class:`~milc.InvalidArgumentError`, the core's)."""
     return int(_milc.check_int(name, x, lo, hi))
 
 
@@ -82,8 +87,9 @@ def as_positive_int(name: str, x: Any) -> int:
 
 
 def check_size(what: str, shape: Sequence[int], itemsize: int = 8) -> None:
-    """MemoryError stating the bytes when an array of ``shape`` would not fit in the core's
-    memory budget (the machine's physical memory), checked before allocating it."""
+    """:class:`~milc.MemoryBudgetError` (a ``MemoryError``) stating the bytes when an array of
+    ``shape`` would not fit in the core's memory budget (the machine's physical memory),
+    checked before allocating it."""
     _milc.check_size(what, [int(d) for d in shape], itemsize)
 
 
@@ -97,30 +103,33 @@ def frozen(a: Any) -> NDArray[Any]:
 
 def as_names(what: str, names: Any, count: int | None = None) -> tuple[str, ...]:
     """Distinct non-empty strings (``count`` of them when given), as a tuple: TypeError for a
-    single string or a non-string, ValueError for a wrong count or a repeated name."""
+    single string or a non-string, :class:`~milc.InvalidArgumentError` for a wrong count or a
+    repeated name."""
     if isinstance(names, str) or not isinstance(names, Sequence):
         raise TypeError(f"{what}: expected a sequence of names, got {names!r}")
     out = tuple(names)
     if count is not None and len(out) != count:
-        raise ValueError(f"{what}: expected {count} names, got {len(out)}")
+        raise InvalidArgumentError(f"{what}: expected {count} names, got {len(out)}", argument=what)
     if not out:
-        raise ValueError(f"{what}: expected at least one name")
+        raise InvalidArgumentError(f"{what}: expected at least one name", argument=what)
     for k, nm in enumerate(out):
         if not isinstance(nm, str) or not nm:
             raise TypeError(f"{what}[{k}]: expected a non-empty string, got {nm!r}")
     dup = sorted({nm for nm in out if out.count(nm) > 1})
     if dup:
-        raise ValueError(f"{what}: expected distinct names, repeated: {dup}")
+        raise InvalidArgumentError(
+            f"{what}: expected distinct names, repeated: {dup}", argument=what
+        )
     return out
 
 
 def as_seed(name: str, x: Any) -> int | None:
     """A seed for ``numpy.random.SeedSequence``: None, or an integer >= 0 of any size (bool
-    rejected: TypeError)."""
+    rejected: TypeError; :class:`~milc.InvalidArgumentError` for a negative one)."""
     if x is None:
         return None
     if isinstance(x, bool) or not isinstance(x, (int, np.integer)):
         raise TypeError(f"{name}: expected an integer >= 0 or None, got {type(x).__name__}")
     if x < 0:
-        raise ValueError(f"{name}: expected an integer >= 0, got {x}")
+        raise InvalidArgumentError(f"{name}: expected an integer >= 0, got {x}", argument=name)
     return int(x)

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._errors import MilcError
 from ._store import write_atomic
 from .reference import Reference
 
@@ -70,7 +71,7 @@ OPTIONAL = {"hdf5": ("h5py", "h5py", "hdf5"), "mdf": ("asammdf", "asammdf", "mdf
 RATE_RTOL = 1e-6
 
 
-class TrialLogError(ValueError):
+class TrialLogError(MilcError, ValueError):
     """A trial log or mapping that cannot be used (naming the file, column and sample)."""
 
 

@@ -45,10 +45,10 @@ impl Unexcited {
         match name {
             "freeze" => Ok(Unexcited::Freeze),
             "raise" => Ok(Unexcited::Raise),
-            other => Err(CoreError::InvalidArgument(format!(
-                "unexcited: expected one of {:?}, got {other:?}",
-                Unexcited::NAMES
-            ))),
+            other => Err(CoreError::invalid(
+                "unexcited",
+                format!("expected one of {:?}, got {other:?}", Unexcited::NAMES),
+            )),
         }
     }
 }
@@ -100,9 +100,10 @@ pub fn check_rtol(rtol: f64) -> Result<()> {
     if rtol.is_finite() && (0.0..1.0).contains(&rtol) {
         Ok(())
     } else {
-        Err(CoreError::InvalidArgument(format!(
-            "rtol: expected a finite value in [0, 1), got {rtol}"
-        )))
+        Err(CoreError::invalid(
+            "rtol",
+            format!("expected a finite value in [0, 1), got {rtol}"),
+        ))
     }
 }
 
@@ -196,10 +197,14 @@ pub fn check_columns(what: &str, psi: &[f64], n: usize, nu: usize, names: &[Stri
         None => Ok(()),
         Some(pos) => {
             let (k, r) = (pos / cn, pos % cn);
-            let name = names.get(k).map_or(String::new(), |s| format!(" ({s:?})"));
             Err(CoreError::NonFinite {
                 what: what.into(),
-                at: format!("column {k}{name}, channel {}, sample {}", r / n, r % n),
+                at: crate::error::At::Column {
+                    column: k,
+                    name: names.get(k).cloned(),
+                    channel: r / n,
+                    sample: r % n,
+                },
                 value: psi[pos],
             })
         }
@@ -944,7 +949,7 @@ mod tests {
         let err = p.update(&[0.0, 0.0], &e).unwrap_err();
         assert!(matches!(
             err,
-            CoreError::NonFinite { ref at, .. } if at == "channel 1, sample 5"
+            CoreError::NonFinite { ref at, .. } if at.to_string() == "channel 1, sample 5"
         ));
         let err = p.update(&[0.0, f64::INFINITY], &e).unwrap_err();
         assert!(err.to_string().contains("index 1 (\"c1\")"), "{err}");

@@ -62,9 +62,10 @@ pub fn check_bytes(what: &str, bytes: u128, detail: impl FnOnce() -> String) -> 
 /// Check that a count (samples, a length) can be indexed: below [`MAX_INDEX`].
 pub fn check_count(what: &str, count: u128) -> Result<usize> {
     if count >= MAX_INDEX || count > usize::MAX as u128 {
-        return Err(CoreError::InvalidArgument(format!(
-            "{what}: {count} is too large to index (the limit is 2**62)"
-        )));
+        return Err(CoreError::invalid(
+            what,
+            format!("{count} is too large to index (the limit is 2**62)"),
+        ));
     }
     Ok(count as usize)
 }

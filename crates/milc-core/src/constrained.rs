@@ -42,7 +42,7 @@ use faer::{Mat, Side};
 use std::collections::HashSet;
 use std::sync::Arc;
 
-use crate::error::{fmt_g, CoreError, Result};
+use crate::error::{fmt_g, At, CoreError, Result};
 
 /// Steps of one primal-dual active-set run (each one KKT solve) before it gives up.
 const MAX_STEPS: usize = 100;
@@ -54,19 +54,24 @@ const LEAVE_TOL: f64 = 1e-10;
 /// `values`, one per channel (`count` of them), each > 0 or +∞, else an error naming `what`.
 pub fn per_channel(what: &str, values: &[f64], count: usize, of: &str) -> Result<()> {
     if values.len() != count {
-        return Err(CoreError::InvalidArgument(format!(
-            "{what}: expected {count} limits (one per {of} channel), got {}",
-            values.len()
-        )));
+        return Err(CoreError::invalid(
+            what,
+            format!(
+                "expected {count} limits (one per {of} channel), got {}",
+                values.len()
+            ),
+        ));
     }
     if let Some((c, x)) = values
         .iter()
         .enumerate()
         .find(|(_, x)| x.is_nan() || **x <= 0.0)
     {
-        return Err(CoreError::InvalidArgument(format!(
-            "{what}: expected limits > 0 (or inf for none), got {x} at channel {c}"
-        )));
+        return Err(CoreError::invalid_at(
+            what,
+            format!("expected limits > 0 (or inf for none), got {x}"),
+            At::Channel(c),
+        ));
     }
     Ok(())
 }
@@ -241,16 +246,20 @@ impl ErrorLimits {
     ) -> Result<Self> {
         per_channel("error", &bound, ny, "output")?;
         if coef.len() != ny * n * k || centre.len() != ny * n {
-            return Err(CoreError::InvalidArgument(format!(
-                "error: expected a map of {ny}·{n}×{k} values and {ny}·{n} centres, got {} and {}",
-                coef.len(),
-                centre.len()
-            )));
+            return Err(CoreError::invalid(
+                "error",
+                format!(
+                    "expected a map of {ny}·{n}×{k} values and {ny}·{n} centres, got {} and {}",
+                    coef.len(),
+                    centre.len()
+                ),
+            ));
         }
         if let Some(i) = coef.iter().chain(&centre).position(|v| !v.is_finite()) {
-            return Err(CoreError::InvalidArgument(format!(
-                "error: the predicted error is not finite (value {i})"
-            )));
+            return Err(CoreError::invalid(
+                "error",
+                format!("the predicted error is not finite (value {i})"),
+            ));
         }
         Ok(ErrorLimits {
             coef,
@@ -404,17 +413,20 @@ pub fn constrained_update(
     let nu = limits.nu();
     let psi_len = psi.map_or(k * k, <[f64]>::len);
     if psi_len != nu * n * k || (psi.is_none() && k != nu * n) {
-        return Err(CoreError::InvalidArgument(format!(
+        return Err(CoreError::invalid_call(format!(
             "constrained update: Ψ has {psi_len} values for {nu}·{n}×{k}"
         )));
     }
     let ny = error.map_or(0, ErrorLimits::ny);
     if let Some(err) = error {
         if err.coef.len() != ny * n * k {
-            return Err(CoreError::InvalidArgument(format!(
-                "error: expected a map of {ny}·{n}×{k} values, got {}",
-                err.coef.len()
-            )));
+            return Err(CoreError::invalid(
+                "error",
+                format!(
+                    "expected a map of {ny}·{n}×{k} values, got {}",
+                    err.coef.len()
+                ),
+            ));
         }
     }
     let f_of = |x: &[f64]| -> Vec<f64> {
@@ -441,7 +453,7 @@ pub fn constrained_update(
     }
     let h = h()?;
     if h.len() != k * k {
-        return Err(CoreError::InvalidArgument(format!(
+        return Err(CoreError::invalid_call(format!(
             "constrained update: H has {} values for {k} variables",
             h.len()
         )));
@@ -663,9 +675,9 @@ fn interior_point(
         }
         let settings = settings
             .build()
-            .map_err(|e| CoreError::InvalidArgument(format!("constrained update: {e}")))?;
+            .map_err(|e| CoreError::invalid_call(format!("constrained update: {e}")))?;
         let mut run = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
-            .map_err(|e| CoreError::InvalidArgument(format!("constrained update: {e:?}")))?;
+            .map_err(|e| CoreError::invalid_call(format!("constrained update: {e:?}")))?;
         run.solve();
         iterations += run.solution.iterations;
         let solved = matches!(run.solution.status, SolverStatus::Solved);
@@ -682,10 +694,10 @@ fn interior_point(
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
         )
     {
-        return Err(CoreError::InvalidArgument(
-            "error: no feedforward within the amplitude and rate limits keeps the predicted \
-             error within its limits"
-                .to_string(),
+        return Err(CoreError::invalid(
+            "error",
+            "no feedforward within the amplitude and rate limits keeps the predicted error \
+             within its limits",
         ));
     }
     if !matches!(

@@ -1,12 +1,94 @@
 //! The one error type of `milc-core`, and the checks whose messages every layer shares.
 //!
 //! Every fallible function of the crate returns [`Result`]. Messages are written here, once,
-//! and name the culprit in one order: argument, then channel, then sample. The Python bridge
-//! maps [`CoreError::Shape`], [`CoreError::NonFinite`] and [`CoreError::InvalidArgument`] to
-//! `ValueError`, [`CoreError::TooLarge`] to `MemoryError` and [`CoreError::Singular`] to
-//! `milc.ExcitationError` (a `numpy.linalg.LinAlgError`).
+//! and name the culprit in one order: argument, then channel, then sample. The variants keep
+//! those parts as fields (the argument's name, an [`At`] for where in it), so the Python
+//! bridge hands them on as attributes: [`CoreError::Shape`] becomes `milc.ShapeError`,
+//! [`CoreError::NonFinite`] and [`CoreError::Overflow`] `milc.NonFiniteError`,
+//! [`CoreError::InvalidArgument`] `milc.InvalidArgumentError` (all `ValueError`s),
+//! [`CoreError::TooLarge`] `milc.MemoryBudgetError` (a `MemoryError`) and
+//! [`CoreError::Singular`] `milc.ExcitationError` (a `numpy.linalg.LinAlgError`).
+
+use std::fmt;
 
 use thiserror::Error;
+
+/// Where in an argument the offending value sits: the "at …" of a message.
+#[derive(Debug, Clone, PartialEq)]
+pub enum At {
+    /// A sample of one channel of a signal: `channel 1, sample 5`.
+    Signal { channel: usize, sample: usize },
+    /// The value of one channel: `channel 2`.
+    Channel(usize),
+    /// A sample of a one-channel signal: `sample 7`.
+    Sample(usize),
+    /// An entry of a vector, with its name where known: `index 3`, `index 3 ("c1")`.
+    Index { index: usize, name: Option<String> },
+    /// An entry of an n-dimensional array, as NumPy indexes it: `[0, 1, 2]`.
+    Element(Vec<usize>),
+    /// An entry of one row of coefficients: `row 0, index 1`.
+    Row { row: usize, index: usize },
+    /// A sample of one channel of a basis column: `column 3 ("acc_x"), channel 1, sample 5`.
+    Column {
+        column: usize,
+        name: Option<String>,
+        channel: usize,
+        sample: usize,
+    },
+    /// A scalar: `its value`.
+    Value,
+}
+
+impl At {
+    /// The channel, where the place is on a signal's (or a value's) channel.
+    pub fn channel(&self) -> Option<usize> {
+        match self {
+            At::Signal { channel, .. } | At::Column { channel, .. } | At::Channel(channel) => {
+                Some(*channel)
+            }
+            _ => None,
+        }
+    }
+
+    /// The sample (time index), where the place is on a signal.
+    pub fn sample(&self) -> Option<usize> {
+        match self {
+            At::Signal { sample, .. } | At::Column { sample, .. } | At::Sample(sample) => {
+                Some(*sample)
+            }
+            _ => None,
+        }
+    }
+}
+
+impl fmt::Display for At {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let named =
+            |name: &Option<String>| name.as_ref().map_or(String::new(), |s| format!(" ({s:?})"));
+        match self {
+            At::Signal { channel, sample } => write!(f, "channel {channel}, sample {sample}"),
+            At::Channel(channel) => write!(f, "channel {channel}"),
+            At::Sample(sample) => write!(f, "sample {sample}"),
+            At::Index { index, name } => write!(f, "index {index}{}", named(name)),
+            At::Element(index) => {
+                let parts: Vec<String> = index.iter().map(|k| k.to_string()).collect();
+                write!(f, "[{}]", parts.join(", "))
+            }
+            At::Row { row, index } => write!(f, "row {row}, index {index}"),
+            At::Column {
+                column,
+                name,
+                channel,
+                sample,
+            } => write!(
+                f,
+                "column {column}{}, channel {channel}, sample {sample}",
+                named(name)
+            ),
+            At::Value => write!(f, "its value"),
+        }
+    }
+}
 
 /// Errors raised by `milc-core`. Messages name the offending argument.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -14,6 +96,7 @@ pub enum CoreError {
     /// An array had the wrong shape.
     #[error("{what}: expected shape {expected}, got {got}{hint}")]
     Shape {
+        /// The argument.
         what: String,
         expected: String,
         got: String,
@@ -23,14 +106,28 @@ pub enum CoreError {
     /// An array contained NaN or ±Inf.
     #[error("{what} is not finite at {at} (value {value})")]
     NonFinite {
+        /// The argument.
         what: String,
-        /// Where: e.g. `channel 1, sample 5`, or `index 3`.
-        at: String,
+        at: At,
         value: f64,
     },
-    /// A scalar argument or option had an impossible value.
-    #[error("{0}")]
-    InvalidArgument(String),
+    /// A result computed from finite inputs is beyond `f64`.
+    #[error("{what} overflows float64 at {at} (value {value}): the inputs are too large")]
+    Overflow {
+        /// The result (`J·u`, say).
+        what: String,
+        at: At,
+        value: f64,
+    },
+    /// A scalar argument or option had an impossible value: `"{what}: {message}"`, then
+    /// `" at {at}"` where the place is known.
+    #[error("{}", invalid_message(what.as_deref(), message, at.as_ref()))]
+    InvalidArgument {
+        /// The argument, or `None` for a call whose arguments disagree with each other.
+        what: Option<String>,
+        message: String,
+        at: Option<At>,
+    },
     /// An allocation the arguments imply would not fit in memory (or in `usize`).
     #[error("{what}: needs {} of memory ({detail})", human_bytes(*bytes))]
     TooLarge {
@@ -46,6 +143,17 @@ pub enum CoreError {
         /// Groups of indices (e.g. basis columns) that are nearly linearly dependent.
         groups: Vec<Vec<usize>>,
     },
+}
+
+fn invalid_message(what: Option<&str>, message: &str, at: Option<&At>) -> String {
+    let mut s = match what {
+        Some(what) => format!("{what}: {message}"),
+        None => message.to_string(),
+    };
+    if let Some(at) = at {
+        s.push_str(&format!(" at {at}"));
+    }
+    s
 }
 
 /// `Result` alias of `milc-core`.
@@ -64,7 +172,50 @@ impl CoreError {
 
     /// An invalid argument: `"{what}: {message}"`.
     pub fn invalid(what: &str, message: impl std::fmt::Display) -> Self {
-        CoreError::InvalidArgument(format!("{what}: {message}"))
+        CoreError::InvalidArgument {
+            what: Some(what.to_string()),
+            message: message.to_string(),
+            at: None,
+        }
+    }
+
+    /// An invalid value of an argument at a known place: `"{what}: {message} at {at}"`.
+    pub fn invalid_at(what: &str, message: impl std::fmt::Display, at: At) -> Self {
+        CoreError::InvalidArgument {
+            what: Some(what.to_string()),
+            message: message.to_string(),
+            at: Some(at),
+        }
+    }
+
+    /// Arguments of one call that disagree with each other, no single one to blame.
+    pub fn invalid_call(message: impl std::fmt::Display) -> Self {
+        CoreError::InvalidArgument {
+            what: None,
+            message: message.to_string(),
+            at: None,
+        }
+    }
+
+    /// The argument (or result) the error names first, where there is one.
+    pub fn argument(&self) -> Option<&str> {
+        match self {
+            CoreError::Shape { what, .. }
+            | CoreError::NonFinite { what, .. }
+            | CoreError::Overflow { what, .. }
+            | CoreError::TooLarge { what, .. } => Some(what),
+            CoreError::InvalidArgument { what, .. } => what.as_deref(),
+            CoreError::Singular { .. } => None,
+        }
+    }
+
+    /// Where in the argument, when the error names a place.
+    pub fn at(&self) -> Option<&At> {
+        match self {
+            CoreError::NonFinite { at, .. } | CoreError::Overflow { at, .. } => Some(at),
+            CoreError::InvalidArgument { at, .. } => at.as_ref(),
+            _ => None,
+        }
     }
 }
 
@@ -82,7 +233,7 @@ pub fn integer_out_of_range(what: &str, got: &str, lo: i128, hi: i128) -> CoreEr
         (true, false) => format!("<= {}", bound(hi)),
         (false, false) => format!("in [{}, {}]", bound(lo), bound(hi)),
     };
-    CoreError::InvalidArgument(format!("{what}: expected an integer {range}, got {got}"))
+    CoreError::invalid(what, format!("expected an integer {range}, got {got}"))
 }
 
 /// Levenshtein distance between two names.
@@ -213,7 +364,7 @@ pub fn check_finite(what: &str, data: &[f64], n: usize) -> Result<()> {
             let (channel, sample) = pos.checked_div(n).map_or((0, pos), |c| (c, pos % n));
             Err(CoreError::NonFinite {
                 what: what.to_string(),
-                at: format!("channel {channel}, sample {sample}"),
+                at: At::Signal { channel, sample },
                 value: data[pos],
             })
         }
@@ -221,12 +372,10 @@ pub fn check_finite(what: &str, data: &[f64], n: usize) -> Result<()> {
 }
 
 /// Check that a result computed from finite inputs is finite: a value beyond `f64` is an
-/// [`CoreError::InvalidArgument`] saying the product overflows, naming channel and sample.
+/// [`CoreError::Overflow`], naming channel and sample.
 pub fn check_overflow(what: &str, data: &[f64], n: usize) -> Result<()> {
     check_finite(what, data, n).map_err(|e| match e {
-        CoreError::NonFinite { what, at, value } => CoreError::InvalidArgument(format!(
-            "{what} overflows float64 at {at} (value {value}): the inputs are too large"
-        )),
+        CoreError::NonFinite { what, at, value } => CoreError::Overflow { what, at, value },
         other => other,
     })
 }
@@ -238,7 +387,10 @@ pub fn check_finite_rows(what: &str, data: &[f64], c: usize) -> Result<()> {
         None => Ok(()),
         Some(pos) => Err(CoreError::NonFinite {
             what: what.to_string(),
-            at: format!("channel {}, sample {}", pos % c.max(1), pos / c.max(1)),
+            at: At::Signal {
+                channel: pos % c.max(1),
+                sample: pos / c.max(1),
+            },
             value: data[pos],
         }),
     }
@@ -250,9 +402,9 @@ pub fn check_finite_vector(what: &str, data: &[f64], names: Option<&[String]>) -
         None => Ok(()),
         Some(k) => Err(CoreError::NonFinite {
             what: what.to_string(),
-            at: match names.and_then(|nm| nm.get(k)) {
-                Some(name) => format!("index {k} ({name:?})"),
-                None => format!("index {k}"),
+            at: At::Index {
+                index: k,
+                name: names.and_then(|nm| nm.get(k)).cloned(),
             },
             value: data[k],
         }),
@@ -334,5 +486,111 @@ mod tests {
             "{e}"
         );
         assert_eq!(fmt_shape(&[]), "()");
+    }
+
+    #[test]
+    fn fields_keep_argument_channel_and_sample() {
+        let e = check_finite(
+            "e",
+            &[0.0; 7]
+                .iter()
+                .chain(&[f64::NAN])
+                .copied()
+                .collect::<Vec<_>>(),
+            3,
+        )
+        .unwrap_err();
+        assert_eq!(e.argument(), Some("e"));
+        assert_eq!(e.at().and_then(At::channel), Some(2));
+        assert_eq!(e.at().and_then(At::sample), Some(1));
+        let e = check_overflow("J·u", &[0.0, f64::INFINITY], 1).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "J·u overflows float64 at channel 1, sample 0 (value inf): the inputs are too large"
+        );
+        assert_eq!(e.argument(), Some("J·u"));
+        let e = check_finite_vector("theta", &[0.0, f64::NAN], Some(&["a".into(), "b".into()]))
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "theta is not finite at index 1 (\"b\") (value NaN)"
+        );
+        assert_eq!(e.at().and_then(At::channel), None);
+        let e = CoreError::invalid_at("We", "weights must be finite and >= 0", At::Channel(2));
+        assert_eq!(
+            e.to_string(),
+            "We: weights must be finite and >= 0 at channel 2"
+        );
+        assert_eq!(
+            (e.argument(), e.at().and_then(At::channel)),
+            (Some("We"), Some(2))
+        );
+        let e = CoreError::invalid_call("update: 3 values for 4");
+        assert_eq!(
+            (e.to_string().as_str(), e.argument()),
+            ("update: 3 values for 4", None)
+        );
+        let e = integer_out_of_range("n", "-1", 1, i128::MAX);
+        assert_eq!(e.to_string(), "n: expected an integer >= 1, got -1");
+        assert_eq!(e.argument(), Some("n"));
+        let singular = CoreError::Singular {
+            message: "singular".into(),
+            groups: vec![],
+        };
+        assert_eq!((singular.argument(), singular.at()), (None, None));
+    }
+
+    #[test]
+    fn places_read_as_before() {
+        let name = Some("acc_x".to_string());
+        let cases = [
+            (
+                At::Signal {
+                    channel: 1,
+                    sample: 5,
+                },
+                "channel 1, sample 5",
+                Some(1),
+                Some(5),
+            ),
+            (At::Channel(2), "channel 2", Some(2), None),
+            (At::Sample(7), "sample 7", None, Some(7)),
+            (
+                At::Index {
+                    index: 3,
+                    name: None,
+                },
+                "index 3",
+                None,
+                None,
+            ),
+            (
+                At::Index {
+                    index: 3,
+                    name: name.clone(),
+                },
+                "index 3 (\"acc_x\")",
+                None,
+                None,
+            ),
+            (At::Element(vec![0, 1, 2]), "[0, 1, 2]", None, None),
+            (At::Row { row: 0, index: 1 }, "row 0, index 1", None, None),
+            (
+                At::Column {
+                    column: 3,
+                    name,
+                    channel: 1,
+                    sample: 5,
+                },
+                "column 3 (\"acc_x\"), channel 1, sample 5",
+                Some(1),
+                Some(5),
+            ),
+            (At::Value, "its value", None, None),
+        ];
+        for (at, text, channel, sample) in cases {
+            assert_eq!(at.to_string(), text);
+            assert_eq!((at.channel(), at.sample()), (channel, sample), "{text}");
+        }
     }
 }

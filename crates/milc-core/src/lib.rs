@@ -44,7 +44,7 @@ pub mod toeplitz;
 pub mod weights;
 
 pub use basis_ilc::{Analysis, BasisIlc, BasisProblem, Frozen, Unexcited};
-pub use error::{CoreError, Result};
+pub use error::{At, CoreError, Result};
 pub use norm_optimal::{NormOptimalIlc, SolveInfo, Solver};
 pub use terms::{BasisSpec, Scope, Term};
 pub use toeplitz::{BlockToeplitz, Method};

@@ -103,10 +103,10 @@ impl Solver {
             "auto" => Ok(Solver::Auto),
             "dense" => Ok(Solver::Dense),
             "cg" => Ok(Solver::Cg),
-            other => Err(CoreError::InvalidArgument(format!(
-                "method: expected one of {:?}, got {other:?}",
-                Solver::NAMES
-            ))),
+            other => Err(CoreError::invalid(
+                "method",
+                format!("expected one of {:?}, got {other:?}", Solver::NAMES),
+            )),
         }
     }
 
@@ -242,13 +242,15 @@ impl NormOptimalIlc {
     ) -> Result<Self> {
         let Weights { we, wf, wdf } = Weights::new(&j, we, wf, wdf)?;
         if !(tol.is_finite() && tol > 0.0) {
-            return Err(CoreError::InvalidArgument(format!(
-                "tol: expected a finite value > 0, got {tol}"
-            )));
+            return Err(CoreError::invalid(
+                "tol",
+                format!("expected a finite value > 0, got {tol}"),
+            ));
         }
         if maxiter == Some(0) {
-            return Err(CoreError::InvalidArgument(
-                "maxiter: expected an integer >= 1, got 0".into(),
+            return Err(CoreError::invalid(
+                "maxiter",
+                "expected an integer >= 1, got 0",
             ));
         }
         let (nu, n) = (j.nu(), j.n());
@@ -260,11 +262,14 @@ impl NormOptimalIlc {
             .max(weight_max(&wf))
             .max(weight_max(&wdf));
         if !omega.is_finite() {
-            return Err(CoreError::InvalidArgument(format!(
-                "We: the weights times max|h|² = {hmax:e}² overflow float64 (largest We {:e}); \
-                 rescale the weights",
-                weight_max(&we)
-            )));
+            return Err(CoreError::invalid(
+                "We",
+                format!(
+                    "the weights times max|h|² = {hmax:e}² overflow float64 (largest We {:e}); \
+                     rescale the weights",
+                    weight_max(&we)
+                ),
+            ));
         }
         let inv = if omega > 0.0 { 1.0 / omega } else { 1.0 };
         let (we, wf, wdf) = (

@@ -8,7 +8,7 @@
 //! `(n, nu, k)` stack at once: the same recursions as `scipy.signal.lfilter([1/gain], causal,
 //! x)` and the time-reversed `lfilter([1], anticausal, ·)`, then the shift.
 
-use crate::error::{CoreError, Result};
+use crate::error::{At, CoreError, Result};
 
 /// The factored inverse of one row's denominator (see the module docs).
 #[derive(Clone, Debug, PartialEq)]
@@ -44,7 +44,7 @@ impl StableInverse {
             if let Some(i) = p.iter().position(|v| !v.is_finite()) {
                 return Err(CoreError::NonFinite {
                     what: what.to_string(),
-                    at: format!("row {row}, index {i}"),
+                    at: At::Row { row, index: i },
                     value: p[i],
                 });
             }

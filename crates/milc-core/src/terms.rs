@@ -87,7 +87,10 @@ pub fn is_name(name: &str) -> bool {
 
 fn tokenize(text: &str) -> Result<Vec<(Tok, usize)>> {
     let err = |pos: usize, msg: &str| {
-        CoreError::InvalidArgument(format!("term {text:?}: {msg} at position {pos}"))
+        CoreError::invalid(
+            &format!("term {text:?}"),
+            format!("{msg} at position {pos}"),
+        )
     };
     let b: Vec<char> = text.chars().collect();
     let mut toks = Vec::new();
@@ -164,7 +167,7 @@ impl Parser<'_> {
         } else {
             format!("at position {pos}")
         };
-        CoreError::InvalidArgument(format!("term {:?}: {msg} {at}", self.text))
+        CoreError::invalid(&format!("term {:?}", self.text), format!("{msg} {at}"))
     }
     fn expr(&mut self) -> Result<Node> {
         let mut lhs = self.product()?;
@@ -222,10 +225,10 @@ impl Parser<'_> {
                 self.next();
                 if matches!(self.peek(), Tok::Sym('(')) {
                     let Some(f) = FUNCTIONS.iter().position(|&g| g == name) else {
-                        return Err(CoreError::InvalidArgument(format!(
-                            "term {:?}: unknown function {name:?}; functions are {FUNCTIONS:?}",
-                            self.text
-                        )));
+                        return Err(CoreError::invalid(
+                            &format!("term {:?}", self.text),
+                            format!("unknown function {name:?}; functions are {FUNCTIONS:?}"),
+                        ));
                     };
                     self.next();
                     let arg = self.expr()?;
@@ -236,10 +239,10 @@ impl Parser<'_> {
                     return Ok(Node::Call(f, Box::new(arg)));
                 }
                 if FUNCTIONS.contains(&name.as_str()) {
-                    return Err(CoreError::InvalidArgument(format!(
-                        "term {:?}: {name:?} is a function: write {name}(…)",
-                        self.text
-                    )));
+                    return Err(CoreError::invalid(
+                        &format!("term {:?}", self.text),
+                        format!("{name:?} is a function: write {name}(…)"),
+                    ));
                 }
                 Ok(Node::Var(name))
             }
@@ -319,8 +322,9 @@ impl Term {
     /// Parse `text`; the error says what was expected where.
     pub fn parse(text: &str) -> Result<Term> {
         if text.trim().is_empty() {
-            return Err(CoreError::InvalidArgument(
-                "term: empty; expected an expression such as \"acc_x\"".into(),
+            return Err(CoreError::invalid(
+                "term",
+                "empty; expected an expression such as \"acc_x\"",
             ));
         }
         let toks = tokenize(text)?;
@@ -392,11 +396,10 @@ impl Term {
                     Op::Div => map2(x, y, |p, q| p / q),
                     Op::Pow => {
                         let Val::S(e) = y else {
-                            return Err(CoreError::InvalidArgument(format!(
-                                "term {:?}: an exponent must be a number or a constant, not a \
-                                 signal",
-                                self.text
-                            )));
+                            return Err(CoreError::invalid(
+                                &format!("term {:?}", self.text),
+                                "an exponent must be a number or a constant, not a signal",
+                            ));
                         };
                         if e.fract() == 0.0 && e.abs() <= 64.0 {
                             let k = e as i32;
@@ -421,7 +424,7 @@ impl Term {
         if let Some(t) = v.iter().position(|x| !x.is_finite()) {
             return Err(CoreError::NonFinite {
                 what: format!("term {:?}{what}", self.text),
-                at: format!("sample {t}"),
+                at: crate::error::At::Sample(t),
                 value: v[t],
             });
         }
@@ -434,13 +437,13 @@ impl Term {
             Val::S(c) if c.is_finite() => Ok(c),
             Val::S(c) => Err(CoreError::NonFinite {
                 what: format!("term {:?}", self.text),
-                at: "its value".into(),
+                at: crate::error::At::Value,
                 value: c,
             }),
-            Val::R(_) | Val::V(_) => Err(CoreError::InvalidArgument(format!(
-                "term {:?}: expected a constant expression, got one over signals",
-                self.text
-            ))),
+            Val::R(_) | Val::V(_) => Err(CoreError::invalid(
+                &format!("term {:?}", self.text),
+                "expected a constant expression, got one over signals",
+            )),
         }
     }
 }
@@ -569,7 +572,7 @@ impl<'a> Scope<'a> {
         if let Some(t) = values.iter().position(|v| !v.is_finite()) {
             return Err(CoreError::NonFinite {
                 what: format!("signal {name:?}"),
-                at: format!("sample {t}"),
+                at: crate::error::At::Sample(t),
                 value: values[t],
             });
         }
@@ -582,7 +585,7 @@ impl<'a> Scope<'a> {
         if !value.is_finite() {
             return Err(CoreError::NonFinite {
                 what: format!("constant {name:?}"),
-                at: "its value".into(),
+                at: crate::error::At::Value,
                 value,
             });
         }
@@ -603,7 +606,7 @@ impl<'a> Scope<'a> {
         if let Some(t) = v.iter().position(|x| !x.is_finite()) {
             return Err(CoreError::NonFinite {
                 what: format!("definition {name:?} = {:?}", term.text),
-                at: format!("sample {t}"),
+                at: crate::error::At::Sample(t),
                 value: v[t],
             });
         }
@@ -641,10 +644,13 @@ impl<'a> Scope<'a> {
     fn unknown(&self, text: &str, name: &str) -> CoreError {
         let known = self.names();
         let hint = crate::error::did_you_mean(name, known.iter().copied());
-        CoreError::InvalidArgument(format!(
-            "term {text:?}: unknown name {name:?}{hint}; names are {}",
-            known.join(", ")
-        ))
+        CoreError::invalid(
+            &format!("term {text:?}"),
+            format!(
+                "unknown name {name:?}{hint}; names are {}",
+                known.join(", ")
+            ),
+        )
     }
 
     /// Check that every name `term` uses is known here (without evaluating it).

@@ -28,7 +28,7 @@ use std::sync::Arc;
 use num_complex::Complex64;
 
 use crate::budget;
-use crate::error::{check_finite, check_overflow, CoreError, Result};
+use crate::error::{check_finite, check_overflow, At, CoreError, Result};
 use crate::fft::{
     real_plans, transform_len, with_workspace, FftEngine, FFT_SAFE_MAX, FFT_SAFE_MIN,
     PARALLEL_MIN_FFT_LEN, WORKSPACE,
@@ -56,10 +56,10 @@ impl Method {
             "auto" => Ok(Method::Auto),
             "fft" => Ok(Method::Fft),
             "direct" => Ok(Method::Direct),
-            other => Err(CoreError::InvalidArgument(format!(
-                "method: expected one of {:?}, got {other:?}",
-                Method::NAMES
-            ))),
+            other => Err(CoreError::invalid(
+                "method",
+                format!("expected one of {:?}, got {other:?}", Method::NAMES),
+            )),
         }
     }
 
@@ -147,19 +147,18 @@ impl BlockToeplitz {
             ));
         }
         if n == 0 {
-            return Err(CoreError::InvalidArgument(
-                "n: the trial length must be >= 1, got 0".into(),
+            return Err(CoreError::invalid(
+                "n",
+                "the trial length must be >= 1, got 0",
             ));
         }
         if let Some(pos) = markov.iter().position(|v| !v.is_finite()) {
             let (blk, k) = (pos / len, pos % len);
-            return Err(CoreError::InvalidArgument(format!(
-                "markov is not finite at [{}, {}, {}] (value {})",
-                blk / nu,
-                blk % nu,
-                k,
-                markov[pos]
-            )));
+            return Err(CoreError::NonFinite {
+                what: "markov".into(),
+                at: At::Element(vec![blk / nu, blk % nu, k]),
+                value: markov[pos],
+            });
         }
         let ni = budget::check_count("n", n as u128)? as i128;
         // the lifted input and output of a product must fit, whatever the engine
@@ -807,7 +806,10 @@ mod tests {
             err,
             CoreError::NonFinite {
                 what: "u".into(),
-                at: "channel 0, sample 2".into(),
+                at: At::Signal {
+                    channel: 0,
+                    sample: 2
+                },
                 value: f64::INFINITY
             }
         );

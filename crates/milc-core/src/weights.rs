@@ -5,7 +5,7 @@
 //! be finite and `>= 0`. [`Weights`] holds the three weights of one learning law, checked
 //! against the operator's channels.
 
-use crate::error::{fmt_shape, CoreError, Result};
+use crate::error::{fmt_shape, At, CoreError, Result};
 use crate::toeplitz::BlockToeplitz;
 
 /// A diagonal weight on a `c`-channel signal of `n` samples.
@@ -19,7 +19,7 @@ pub enum Weight {
     Sample(Vec<f64>),
 }
 
-fn check_values(name: &str, values: &[f64], at: impl Fn(usize) -> String) -> Result<()> {
+fn check_values(name: &str, values: &[f64], at: impl Fn(usize) -> Option<At>) -> Result<()> {
     match values.iter().position(|v| !v.is_finite() || *v < 0.0) {
         None => Ok(()),
         Some(pos) => {
@@ -29,10 +29,11 @@ fn check_values(name: &str, values: &[f64], at: impl Fn(usize) -> String) -> Res
             } else {
                 "not finite"
             };
-            Err(CoreError::InvalidArgument(format!(
-                "{name}: weights must be finite and >= 0, got {kind} value {v}{}",
-                at(pos)
-            )))
+            let message = format!("weights must be finite and >= 0, got {kind} value {v}");
+            Err(match at(pos) {
+                Some(at) => CoreError::invalid_at(name, message, at),
+                None => CoreError::invalid(name, message),
+            })
         }
     }
 }
@@ -58,16 +59,19 @@ impl Weight {
         }
         match shape {
             [] | [1] => {
-                check_values(name, values, |_| String::new())?;
+                check_values(name, values, |_| None)?;
                 Ok(Weight::Scalar(values[0]))
             }
             [k] if *k == c => {
-                check_values(name, values, |p| format!(" at channel {p}"))?;
+                check_values(name, values, |p| Some(At::Channel(p)))?;
                 Ok(Weight::Channel(values.to_vec()))
             }
             [t, k] if *t == n && *k == c => {
                 check_values(name, values, |p| {
-                    format!(" at channel {}, sample {}", p % c, p / c)
+                    Some(At::Signal {
+                        channel: p % c,
+                        sample: p / c,
+                    })
                 })?;
                 let mut lifted = vec![0.0; n * c];
                 for (p, &v) in values.iter().enumerate() {
@@ -75,11 +79,14 @@ impl Weight {
                 }
                 Ok(Weight::Sample(lifted))
             }
-            _ => Err(CoreError::InvalidArgument(format!(
-                "{name}: expected a scalar, shape ({c},) (per channel) or ({n}, {c}) (per \
-                 sample), got shape {}",
-                fmt_shape(shape)
-            ))),
+            _ => Err(CoreError::invalid(
+                name,
+                format!(
+                    "expected a scalar, shape ({c},) (per channel) or ({n}, {c}) (per sample), \
+                     got shape {}",
+                    fmt_shape(shape)
+                ),
+            )),
         }
     }
 
@@ -91,7 +98,10 @@ impl Weight {
             l if l == c => Weight::from_array(name, &values, &[c], c, n),
             l if l == c * n => {
                 check_values(name, &values, |p| {
-                    format!(" at channel {}, sample {}", p / n, p % n)
+                    Some(At::Signal {
+                        channel: p / n,
+                        sample: p % n,
+                    })
                 })?;
                 Ok(Weight::Sample(values))
             }

@@ -47,11 +47,14 @@ fn error_limits(rows: ErrorRows<'_>, n: usize, k: usize) -> Result<Option<ErrorL
     };
     let ny = bound.len();
     if p.shape() != [ny * n, k] {
-        return Err(Error::from(milc_core::CoreError::InvalidArgument(format!(
-            "error: expected a map of shape ({}, {k}), got {:?}",
-            ny * n,
-            p.shape()
-        ))));
+        return Err(Error::from(milc_core::CoreError::invalid(
+            "error",
+            format!(
+                "expected a map of shape ({}, {k}), got {:?}",
+                ny * n,
+                p.shape()
+            ),
+        )));
     }
     let centre = lifted_signal("e", &centre, n, ny)?;
     let p = p.as_array().iter().copied().collect::<Vec<f64>>();
@@ -95,11 +98,14 @@ pub fn basis_update_limited<'py>(
     let inner = &problem.inner;
     let (n, nu, k) = (inner.n(), inner.nu(), inner.ntheta());
     if psi.shape() != [nu * n, k] {
-        return Err(Error::from(milc_core::CoreError::InvalidArgument(format!(
-            "basis_next: expected a lifted basis of shape ({}, {k}), got {:?}",
-            nu * n,
-            psi.shape()
-        ))));
+        return Err(Error::from(milc_core::CoreError::invalid(
+            "basis_next",
+            format!(
+                "expected a lifted basis of shape ({}, {k}), got {:?}",
+                nu * n,
+                psi.shape()
+            ),
+        )));
     }
     let psi = psi.as_array().iter().copied().collect::<Vec<f64>>();
     let x_star = theta_star.as_array().to_vec();

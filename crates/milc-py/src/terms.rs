@@ -5,6 +5,7 @@
 use std::borrow::Cow;
 
 use milc_core::terms::{BasisSpec, Scope, Term};
+use milc_core::At;
 use numpy::ndarray::Array3;
 use numpy::{IntoPyArray, PyArray3, PyReadonlyArray1, PyReadonlyArray3, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
@@ -197,9 +198,13 @@ pub fn check_finite(
             }
             Err(milc_core::CoreError::NonFinite {
                 what: what.to_string(),
-                at: match idx.as_slice() {
-                    [k] => format!("index {k}"),
-                    many => format!("index {}", milc_core::error::fmt_shape(many)),
+                at: match idx.len() {
+                    0 => At::Value,
+                    1 => At::Index {
+                        index: idx[0],
+                        name: None,
+                    },
+                    _ => At::Element(idx),
                 },
                 value: data[pos],
             }

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from .. import _milc
 from .._constrained import Limits, _violation
+from .._errors import MilcError
 from .._validate import as_float_array
 
 __all__ = ["MODEL_GATE", "GuardError", "Guards", "applied_mismatch", "error_norm"]
@@ -24,7 +25,7 @@ __all__ = ["MODEL_GATE", "GuardError", "Guards", "applied_mismatch", "error_norm
 MODEL_GATE = 0.25
 
 
-class GuardError(ValueError):
+class GuardError(MilcError, ValueError):
     """A feedforward a guard refuses (non-finite, beyond an amplitude or slew limit)."""
 
 

@@ -16,6 +16,8 @@ import sys
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from .._errors import MilcError
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -24,7 +26,7 @@ else:  # pragma: no cover
 __all__ = ["DEFAULTS", "QUICK", "Config", "ConfigError", "load_config"]
 
 
-class ConfigError(ValueError):
+class ConfigError(MilcError, ValueError):
     """A bad configuration: the message names the file and the key."""
 
 

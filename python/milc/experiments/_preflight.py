@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from .. import reference as R
+from .._errors import MilcError
 from .._milc import SimulationError
 from ._common import Context
 from ._config import ConfigError
@@ -31,7 +32,7 @@ from ._config import ConfigError
 __all__ = ["RunError", "preflight", "staging"]
 
 
-class RunError(RuntimeError):
+class RunError(MilcError, RuntimeError):
     """An experiment failed mid-run: the message names the experiment and the cause."""
 
 

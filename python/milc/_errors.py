@@ -1,0 +1,211 @@
+"""The exceptions of milc: one hierarchy, defined here once.
+
+Every exception milc raises is a :class:`MilcError`, which carries the parts of the message
+as attributes: the argument, the channel, the sample (in the order messages name them).
+Each class also keeps the built-in base it had, so ``except ValueError``, ``except
+MemoryError``, ``except numpy.linalg.LinAlgError`` and ``except RuntimeError`` catch what they
+caught before. The compiled core raises these classes from its errors' fields (one mapping, in
+the bridge); the Python layer raises the same classes. Messages are the core's, unchanged.
+
+Instances pickle (process pools and Dask pass them between processes) with their attributes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = [
+    "ExcitationError",
+    "ExcitationWarning",
+    "InvalidArgumentError",
+    "MemoryBudgetError",
+    "MilcError",
+    "NonFiniteError",
+    "ShapeError",
+    "SimulationError",
+]
+
+
+class MilcError(Exception):
+    """Base of every exception milc raises.
+
+    Parameters
+    ----------
+    message : str
+        The message (``str(error)``).
+    argument : str, optional
+        The argument the message names first.
+    channel, sample : int, optional
+        Where in it, when the message names a place.
+
+    Attributes
+    ----------
+    argument : str or None
+        The argument, option or parameter to blame, as the message names it (``"e"``,
+        ``"theta"``, ``"We"``, ``'term "acc_x"'``, ``"J·u"`` for a product that overflows);
+        None where no single argument is to blame.
+    channel : int or None
+        The channel (axis 1 of a signal; the axis X, Y, Z = 0, 1, 2 of the wire bonder) the
+        message names, else None.
+    sample : int or None
+        The sample (axis 0 of a signal) the message names, else None.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import milc
+    >>> J = milc.BlockToeplitz(np.ones((1, 1, 3)), 8)
+    >>> u = np.zeros((8, 1))
+    >>> u[5, 0] = np.nan
+    >>> try:
+    ...     J.apply(u)
+    ... except milc.MilcError as exc:
+    ...     print(exc.argument, exc.channel, exc.sample)
+    u 0 5
+    """
+
+    argument: str | None
+    channel: int | None
+    sample: int | None
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        argument: str | None = None,
+        channel: int | None = None,
+        sample: int | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.argument = argument
+        self.channel = channel
+        self.sample = sample
+
+
+class ShapeError(MilcError, ValueError):
+    """An array of the wrong shape (a ``ValueError``); :attr:`argument` names it.
+
+    Raised for a signal that is not (N, c) with the expected N and c, a transposed or 1-D
+    signal (the message says so), a basis, weight or impulse response whose dimensions do not
+    fit the operator.
+    """
+
+
+class NonFiniteError(MilcError, ValueError):
+    """NaN or ±Inf (a ``ValueError``): in an argument, or in a result computed from finite
+    arguments that overflows float64.
+
+    :attr:`argument` names the array (or the product, e.g. ``"J·u"``), :attr:`channel` and
+    :attr:`sample` the first bad entry of a signal (``e is not finite at channel 2, sample 7``),
+    :attr:`value` the value found there.
+
+    Attributes
+    ----------
+    value : float or None
+        The non-finite value (``nan``, ``inf`` or ``-inf``).
+    """
+
+    value: float | None
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        argument: str | None = None,
+        channel: int | None = None,
+        sample: int | None = None,
+        value: float | None = None,
+    ) -> None:
+        super().__init__(message, argument=argument, channel=channel, sample=sample)
+        self.value = value
+
+
+class InvalidArgumentError(MilcError, ValueError):
+    """An argument or option with an impossible value (a ``ValueError``): an integer out of
+    range, an unknown option name, a negative weight, a term that does not parse, a
+    parameter out of its range. :attr:`argument` names it; :attr:`channel` and
+    :attr:`sample` say where when the value is one of many (``We: weights must be finite and
+    >= 0, got negative value -1 at channel 1, sample 4``)."""
+
+
+class MemoryBudgetError(MilcError, MemoryError):
+    """Arrays the arguments imply would not fit in the memory budget (a ``MemoryError``),
+    raised before anything is allocated; the message states the bytes.
+
+    Attributes
+    ----------
+    bytes : int or None
+        The bytes the allocation would need.
+    """
+
+    bytes: int | None
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        argument: str | None = None,
+        channel: int | None = None,
+        sample: int | None = None,
+        bytes: int | None = None,  # noqa: A002 - the attribute's name
+    ) -> None:
+        super().__init__(message, argument=argument, channel=channel, sample=sample)
+        self.bytes = bytes
+
+
+class ExcitationError(MilcError, np.linalg.LinAlgError):
+    """The learning problem is singular: the task does not excite every basis column.
+
+    Raised when A = Ψᵀ(JᵀWeJ + Wf + WΔf)Ψ (V.1) is (numerically) singular: a basis column that
+    is identically zero on the task, or nearly dependent columns (with Wf = 0), or when
+    JᵀWeJ + Wf + WΔf (II.6) is not positive definite. A ``numpy.linalg.LinAlgError`` (and so a
+    ``ValueError``).
+
+    Attributes
+    ----------
+    groups : list of list, or ()
+        The groups of columns concerned, by name where the names are known, else by index;
+        the message says which remedy applies to which group.
+    """
+
+    groups: Sequence[Sequence[str]] | Sequence[Sequence[int]]
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        argument: str | None = None,
+        channel: int | None = None,
+        sample: int | None = None,
+        groups: Sequence[Sequence[str]] | Sequence[Sequence[int]] = (),
+    ) -> None:
+        super().__init__(message, argument=argument, channel=channel, sample=sample)
+        self.groups = groups
+
+
+class SimulationError(MilcError, RuntimeError):
+    """A simulation cannot run or did not finish (a ``RuntimeError``): the closed loop is
+    unstable, or a trial diverged. :attr:`channel` is the axis (X, Y, Z = 0, 1, 2) the
+    message names and :attr:`sample` the sample a trial diverged at."""
+
+
+class ExcitationWarning(UserWarning):
+    """A basis ILC update keeps directions of θ the trial does not excite
+    (``unexcited="freeze"``): columns identically zero on the task, or combinations of nearly
+    dependent columns. The message names them and says which is which."""
+
+
+for _cls in (
+    MilcError,
+    ShapeError,
+    NonFiniteError,
+    InvalidArgumentError,
+    MemoryBudgetError,
+    ExcitationError,
+    SimulationError,
+    ExcitationWarning,
+):
+    _cls.__module__ = "milc"
+del _cls
