@@ -5,8 +5,11 @@ pickling (process pools and Dask pass exceptions between processes)."""
 from __future__ import annotations
 
 import concurrent.futures as cf
+import copyreg
+import io
 import multiprocessing as mp
 import pickle
+import types
 import warnings
 
 import numpy as np
@@ -244,6 +247,20 @@ def same(a: BaseException, b: BaseException) -> None:
 def test_exceptions_pickle_with_their_attributes():
     for exc in examples():
         same(pickle.loads(pickle.dumps(exc)), exc)
+
+
+def test_exceptions_pickle_as_dask_pickles_them():
+    # distributed installs tblib's reducer for every exception: it rebuilds an exception with
+    # a custom __init__ by ``cls.__new__(cls)`` and its __dict__
+    support = pytest.importorskip("tblib.pickling_support")
+    for exc in examples():
+        buf = io.BytesIO()
+        pickler = pickle.Pickler(buf)
+        pickler.dispatch_table = copyreg.dispatch_table.copy()
+        pickler.dispatch_table[type(exc)] = support.pickle_exception
+        pickler.dispatch_table[types.TracebackType] = support.pickle_traceback
+        pickler.dump(exc)
+        same(pickle.loads(buf.getvalue()), exc)
 
 
 def _fail(k: int) -> None:

@@ -1,6 +1,6 @@
 """The exceptions of milc: one hierarchy, defined here once.
 
-Every exception milc raises is a :class:`MilcError`, which carries the parts of the message
+Every exception class of milc is a :class:`MilcError`, which carries the parts of the message
 as attributes: the argument, the channel, the sample (in the order messages name them).
 Each class also keeps the built-in base it had, so ``except ValueError``, ``except
 MemoryError``, ``except numpy.linalg.LinAlgError`` and ``except RuntimeError`` catch what they
@@ -29,7 +29,7 @@ __all__ = [
 
 
 class MilcError(Exception):
-    """Base of every exception milc raises.
+    """Base of milc's exceptions (wrong types stay a plain ``TypeError``).
 
     Parameters
     ----------
@@ -130,7 +130,7 @@ class InvalidArgumentError(MilcError, ValueError):
     >= 0, got negative value -1 at channel 1, sample 4``)."""
 
 
-class MemoryBudgetError(MilcError, MemoryError):
+class MemoryBudgetError(MemoryError, MilcError):
     """Arrays the arguments imply would not fit in the memory budget (a ``MemoryError``),
     raised before anything is allocated; the message states the bytes.
 
@@ -151,7 +151,9 @@ class MemoryBudgetError(MilcError, MemoryError):
         sample: int | None = None,
         bytes: int | None = None,  # noqa: A002 - the attribute's name
     ) -> None:
-        super().__init__(message, argument=argument, channel=channel, sample=sample)
+        # MemoryError first among the bases: its __new__ (a free list) then is the class's, so
+        # ``cls.__new__(cls)`` works (tblib, which Dask uses, unpickles exceptions so)
+        MilcError.__init__(self, message, argument=argument, channel=channel, sample=sample)
         self.bytes = bytes
 
 
