@@ -211,3 +211,6 @@ for _cls in (
 ):
     _cls.__module__ = "milc"
 del _cls
+
+# doctest collects only classes whose __module__ is this module: name the examples here
+__test__ = {"MilcError": MilcError}

@@ -22,7 +22,7 @@
 //! | `int` sizes, seeds                           | `usize`/`u64`, range-checked (`ValueError`, never `OverflowError`) |
 //! | `milc.wirebonder.Params`                     | `milc_plant::Params` (generated from its table) |
 //! | `milc.ConvergenceAnalysis`, `milc.SolveInfo` | `milc_core::Analysis`, `milc_core::SolveInfo` |
-//! | `ValueError`, `MemoryError`, `milc.ExcitationError`, `milc.SimulationError` | `CoreError`, `PlantError` (see [`error`]) |
+//! | `milc.MilcError` and its subclasses (defined in `milc._errors`)       | `CoreError`, `PlantError` (see [`error`]) |
 
 mod constrained;
 mod convert;
