@@ -13,8 +13,12 @@ Instances pickle (process pools and Dask pass them between processes) with their
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
 
 __all__ = [
     "ExcitationError",
@@ -26,6 +30,14 @@ __all__ = [
     "ShapeError",
     "SimulationError",
 ]
+
+
+class _Fields(TypedDict, total=False):
+    """The attributes every :class:`MilcError` takes as keywords."""
+
+    argument: str | None
+    channel: int | None
+    sample: int | None
 
 
 class MilcError(Exception):
@@ -110,15 +122,9 @@ class NonFiniteError(MilcError, ValueError):
     value: float | None
 
     def __init__(
-        self,
-        message: str,
-        *,
-        argument: str | None = None,
-        channel: int | None = None,
-        sample: int | None = None,
-        value: float | None = None,
+        self, message: str, *, value: float | None = None, **fields: Unpack[_Fields]
     ) -> None:
-        super().__init__(message, argument=argument, channel=channel, sample=sample)
+        super().__init__(message, **fields)
         self.value = value
 
 
@@ -146,14 +152,12 @@ class MemoryBudgetError(MemoryError, MilcError):
         self,
         message: str,
         *,
-        argument: str | None = None,
-        channel: int | None = None,
-        sample: int | None = None,
         bytes: int | None = None,  # noqa: A002 - the attribute's name
+        **fields: Unpack[_Fields],
     ) -> None:
         # MemoryError first among the bases: its __new__ (a free list) then is the class's, so
         # ``cls.__new__(cls)`` works (tblib, which Dask uses, unpickles exceptions so)
-        MilcError.__init__(self, message, argument=argument, channel=channel, sample=sample)
+        MilcError.__init__(self, message, **fields)
         self.bytes = bytes
 
 
@@ -178,12 +182,10 @@ class ExcitationError(MilcError, np.linalg.LinAlgError):
         self,
         message: str,
         *,
-        argument: str | None = None,
-        channel: int | None = None,
-        sample: int | None = None,
         groups: Sequence[Sequence[str]] | Sequence[Sequence[int]] = (),
+        **fields: Unpack[_Fields],
     ) -> None:
-        super().__init__(message, argument=argument, channel=channel, sample=sample)
+        super().__init__(message, **fields)
         self.groups = groups
 
 
