@@ -56,10 +56,10 @@ impl Unexcited {
         match name {
             "freeze" => Ok(Unexcited::Freeze),
             "raise" => Ok(Unexcited::Raise),
-            other => Err(CoreError::InvalidArgument(format!(
-                "unexcited: expected one of {:?}, got {other:?}",
-                Unexcited::NAMES
-            ))),
+            other => Err(CoreError::invalid(
+                "unexcited",
+                format!("expected one of {:?}, got {other:?}", Unexcited::NAMES),
+            )),
         }
     }
 }
@@ -111,9 +111,10 @@ pub fn check_rtol(rtol: f64) -> Result<()> {
     if rtol.is_finite() && (0.0..1.0).contains(&rtol) {
         Ok(())
     } else {
-        Err(CoreError::InvalidArgument(format!(
-            "rtol: expected a finite value in [0, 1), got {rtol}"
-        )))
+        Err(CoreError::invalid(
+            "rtol",
+            format!("expected a finite value in [0, 1), got {rtol}"),
+        ))
     }
 }
 
@@ -249,10 +250,14 @@ pub fn check_columns(what: &str, psi: &[f64], n: usize, nu: usize, names: &[Stri
         None => Ok(()),
         Some(pos) => {
             let (k, r) = (pos / cn, pos % cn);
-            let name = names.get(k).map_or(String::new(), |s| format!(" ({s:?})"));
             Err(CoreError::NonFinite {
                 what: what.into(),
-                at: format!("column {k}{name}, channel {}, sample {}", r / n, r % n),
+                at: crate::error::At::Column {
+                    column: k,
+                    name: names.get(k).cloned(),
+                    channel: r / n,
+                    sample: r % n,
+                },
                 value: psi[pos],
             })
         }
@@ -490,7 +495,7 @@ impl BasisProblem {
             .collect();
         match phi.iter().position(|v| !v.is_finite()) {
             None => Ok(phi),
-            Some(i) => Err(CoreError::InvalidArgument(format!(
+            Some(i) => Err(CoreError::invalid_call(format!(
                 "theta: θ[{i}] ({:?}) = {:e} times its column (max |ψ| near 2^{}) overflows \
                  float64: the feedforward Ψθ cannot be represented",
                 self.names[i], theta[i], self.exps[i]
@@ -508,7 +513,7 @@ impl BasisProblem {
             .collect();
         match theta.iter().position(|v| !v.is_finite()) {
             None => Ok(theta),
-            Some(i) => Err(CoreError::InvalidArgument(format!(
+            Some(i) => Err(CoreError::invalid_call(format!(
                 "the updated θ[{i}] ({:?}) overflows float64: the error (max |e| = {:e}) asks \
                  for a feedforward the weights and units cannot represent; check the units of \
                  e and of that column",
@@ -699,7 +704,7 @@ impl BasisProblem {
         } else {
             format!("column {j} ({:?})", self.names[j])
         };
-        CoreError::InvalidArgument(format!(
+        CoreError::invalid_call(format!(
             "{what}: entry ({i}, {j}) overflows float64 in the units of θ: column {i} ({:?}) \
              and {col} differ in scale by more than float64 holds (2^{} apart); express the \
              columns in units closer to each other",
@@ -1148,7 +1153,7 @@ mod tests {
         let err = p.update(&[0.0, 0.0], &e).unwrap_err();
         assert!(matches!(
             err,
-            CoreError::NonFinite { ref at, .. } if at == "channel 1, sample 5"
+            CoreError::NonFinite { ref at, .. } if at.to_string() == "channel 1, sample 5"
         ));
         let err = p.update(&[0.0, f64::INFINITY], &e).unwrap_err();
         assert!(err.to_string().contains("index 1 (\"c1\")"), "{err}");

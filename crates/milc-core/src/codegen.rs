@@ -362,7 +362,7 @@ fn program(e: &Export<'_>) -> Result<Program> {
     if !e.shift.is_finite() {
         return Err(CoreError::NonFinite {
             what: "shift".into(),
-            at: "its value".into(),
+            at: crate::error::At::Value,
             value: e.shift,
         });
     }

@@ -43,7 +43,7 @@ use std::collections::HashSet;
 use std::sync::Arc;
 
 use crate::basis_ilc::BasisProblem;
-use crate::error::{fmt_g, CoreError, Result};
+use crate::error::{fmt_g, At, CoreError, Result};
 use crate::gram::ldexp;
 
 /// Steps of one primal-dual active-set run (each one KKT solve) before it gives up.
@@ -56,19 +56,24 @@ const LEAVE_TOL: f64 = 1e-10;
 /// `values`, one per channel (`count` of them), each > 0 or +∞, else an error naming `what`.
 pub fn per_channel(what: &str, values: &[f64], count: usize, of: &str) -> Result<()> {
     if values.len() != count {
-        return Err(CoreError::InvalidArgument(format!(
-            "{what}: expected {count} limits (one per {of} channel), got {}",
-            values.len()
-        )));
+        return Err(CoreError::invalid(
+            what,
+            format!(
+                "expected {count} limits (one per {of} channel), got {}",
+                values.len()
+            ),
+        ));
     }
     if let Some((c, x)) = values
         .iter()
         .enumerate()
         .find(|(_, x)| x.is_nan() || **x <= 0.0)
     {
-        return Err(CoreError::InvalidArgument(format!(
-            "{what}: expected limits > 0 (or inf for none), got {x} at channel {c}"
-        )));
+        return Err(CoreError::invalid_at(
+            what,
+            format!("expected limits > 0 (or inf for none), got {x}"),
+            At::Channel(c),
+        ));
     }
     Ok(())
 }
@@ -243,16 +248,20 @@ impl ErrorLimits {
     ) -> Result<Self> {
         per_channel("error", &bound, ny, "output")?;
         if coef.len() != ny * n * k || centre.len() != ny * n {
-            return Err(CoreError::InvalidArgument(format!(
-                "error: expected a map of {ny}·{n}×{k} values and {ny}·{n} centres, got {} and {}",
-                coef.len(),
-                centre.len()
-            )));
+            return Err(CoreError::invalid(
+                "error",
+                format!(
+                    "expected a map of {ny}·{n}×{k} values and {ny}·{n} centres, got {} and {}",
+                    coef.len(),
+                    centre.len()
+                ),
+            ));
         }
         if let Some(i) = coef.iter().chain(&centre).position(|v| !v.is_finite()) {
-            return Err(CoreError::InvalidArgument(format!(
-                "error: the predicted error is not finite (value {i})"
-            )));
+            return Err(CoreError::invalid(
+                "error",
+                format!("the predicted error is not finite (value {i})"),
+            ));
         }
         Ok(ErrorLimits {
             coef,
@@ -406,17 +415,20 @@ pub fn constrained_update(
     let nu = limits.nu();
     let psi_len = psi.map_or(k * k, <[f64]>::len);
     if psi_len != nu * n * k || (psi.is_none() && k != nu * n) {
-        return Err(CoreError::InvalidArgument(format!(
+        return Err(CoreError::invalid_call(format!(
             "constrained update: Ψ has {psi_len} values for {nu}·{n}×{k}"
         )));
     }
     let ny = error.map_or(0, ErrorLimits::ny);
     if let Some(err) = error {
         if err.coef.len() != ny * n * k {
-            return Err(CoreError::InvalidArgument(format!(
-                "error: expected a map of {ny}·{n}×{k} values, got {}",
-                err.coef.len()
-            )));
+            return Err(CoreError::invalid(
+                "error",
+                format!(
+                    "expected a map of {ny}·{n}×{k} values, got {}",
+                    err.coef.len()
+                ),
+            ));
         }
     }
     let f_of = |x: &[f64]| -> Vec<f64> {
@@ -443,7 +455,7 @@ pub fn constrained_update(
     }
     let h = h()?;
     if h.len() != k * k {
-        return Err(CoreError::InvalidArgument(format!(
+        return Err(CoreError::invalid_call(format!(
             "constrained update: H has {} values for {k} variables",
             h.len()
         )));
@@ -571,7 +583,7 @@ fn check_resolvable(lim: &[Row], x_star: &[f64], n: usize) -> Result<()> {
             + r.centre.abs();
         if r.bound < LIMIT_RTOL * size {
             let what = ["amplitude", "rate", "error"][usize::from(r.kind.min(2))];
-            return Err(CoreError::InvalidArgument(format!(
+            return Err(CoreError::invalid_call(format!(
                 "{what}: the limit {:e} at channel {} is below {LIMIT_RTOL:e} of the \
                  unconstrained update there ({size:e}), more than float64 resolves: give the \
                  limit in the units of the signal it bounds",
@@ -622,7 +634,7 @@ pub fn basis_constrained_update(
         .map(|(&t, &e)| ldexp(t, e))
         .collect();
     if let Some(i) = x_star.iter().position(|v| !v.is_finite()) {
-        return Err(CoreError::InvalidArgument(format!(
+        return Err(CoreError::invalid_call(format!(
             "theta: θ[{i}] = {:e} times its column's scale overflows float64",
             theta_star[i]
         )));
@@ -643,7 +655,7 @@ pub fn basis_constrained_update(
     }
     let bad = out.x.iter().position(|v| !v.is_finite());
     if let Some(i) = bad {
-        return Err(CoreError::InvalidArgument(format!(
+        return Err(CoreError::invalid_call(format!(
             "the constrained θ[{i}] ({:?}) overflows float64 in the units given",
             problem.names()[i]
         )));
@@ -653,10 +665,9 @@ pub fn basis_constrained_update(
         || nonfinite(&out.rate_multipliers)
         || nonfinite(&out.error_multipliers)
     {
-        return Err(CoreError::InvalidArgument(
+        return Err(CoreError::invalid_call(
             "the constrained update's multipliers overflow float64 in the units of the \
-             weights given (the weights times the columns' scales): rescale the weights"
-                .into(),
+             weights given (the weights times the columns' scales): rescale the weights",
         ));
     }
     Ok(out)
@@ -773,9 +784,9 @@ fn interior_point(
         }
         let settings = settings
             .build()
-            .map_err(|e| CoreError::InvalidArgument(format!("constrained update: {e}")))?;
+            .map_err(|e| CoreError::invalid_call(format!("constrained update: {e}")))?;
         let mut run = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
-            .map_err(|e| CoreError::InvalidArgument(format!("constrained update: {e:?}")))?;
+            .map_err(|e| CoreError::invalid_call(format!("constrained update: {e:?}")))?;
         run.solve();
         iterations += run.solution.iterations;
         let solved = matches!(run.solution.status, SolverStatus::Solved);
@@ -792,10 +803,10 @@ fn interior_point(
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
         )
     {
-        return Err(CoreError::InvalidArgument(
-            "error: no feedforward within the amplitude and rate limits keeps the predicted \
-             error within its limits"
-                .to_string(),
+        return Err(CoreError::invalid(
+            "error",
+            "no feedforward within the amplitude and rate limits keeps the predicted error \
+             within its limits",
         ));
     }
     if !matches!(

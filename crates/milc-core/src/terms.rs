@@ -112,7 +112,10 @@ fn shown(text: &str) -> String {
 
 fn tokenize(text: &str) -> Result<Vec<(Tok, usize)>> {
     let err = |pos: usize, msg: &str| {
-        CoreError::InvalidArgument(format!("term {}: {msg} at position {pos}", shown(text)))
+        CoreError::invalid(
+            &format!("term {}", shown(text)),
+            format!("{msg} at position {pos}"),
+        )
     };
     let b: Vec<char> = text.chars().collect();
     let mut toks = Vec::new();
@@ -189,7 +192,7 @@ impl Parser<'_> {
         } else {
             format!("at position {pos}")
         };
-        CoreError::InvalidArgument(format!("term {}: {msg} {at}", shown(self.text)))
+        CoreError::invalid(&format!("term {}", shown(self.text)), format!("{msg} {at}"))
     }
     /// One nesting level deeper (a parenthesis, call or exponent), bounded.
     fn enter(&mut self) -> Result<()> {
@@ -267,10 +270,10 @@ impl Parser<'_> {
                 self.next();
                 if matches!(self.peek(), Tok::Sym('(')) {
                     let Some(f) = FUNCTIONS.iter().position(|&g| g == name) else {
-                        return Err(CoreError::InvalidArgument(format!(
-                            "term {}: unknown function {name:?}; functions are {FUNCTIONS:?}",
-                            shown(self.text)
-                        )));
+                        return Err(CoreError::invalid(
+                            &format!("term {}", shown(self.text)),
+                            format!("unknown function {name:?}; functions are {FUNCTIONS:?}"),
+                        ));
                     };
                     self.next();
                     self.enter()?;
@@ -283,10 +286,10 @@ impl Parser<'_> {
                     return Ok(Node::Call(f, Box::new(arg)));
                 }
                 if FUNCTIONS.contains(&name.as_str()) {
-                    return Err(CoreError::InvalidArgument(format!(
-                        "term {}: {name:?} is a function: write {name}(…)",
-                        shown(self.text)
-                    )));
+                    return Err(CoreError::invalid(
+                        &format!("term {}", shown(self.text)),
+                        format!("{name:?} is a function: write {name}(…)"),
+                    ));
                 }
                 Ok(Node::Var(name))
             }
@@ -366,10 +369,10 @@ fn sign(x: f64) -> f64 {
 
 /// The error of a power whose exponent is a signal (`text` the term).
 pub(crate) fn signal_exponent(text: &str) -> CoreError {
-    CoreError::InvalidArgument(format!(
-        "term {}: an exponent must be a number or a constant, not a signal",
-        shown(text)
-    ))
+    CoreError::invalid(
+        &format!("term {}", shown(text)),
+        "an exponent must be a number or a constant, not a signal",
+    )
 }
 
 /// `x^e` is `x.powi(k)` for an integral exponent `|e| <= 64`, else `x.powf(e)`.
@@ -381,13 +384,14 @@ impl Term {
     /// Parse `text`; the error says what was expected where.
     pub fn parse(text: &str) -> Result<Term> {
         if text.trim().is_empty() {
-            return Err(CoreError::InvalidArgument(
-                "term: empty; expected an expression such as \"acc_x\"".into(),
+            return Err(CoreError::invalid(
+                "term",
+                "empty; expected an expression such as \"acc_x\"",
             ));
         }
         let chars = text.chars().count();
         if chars > MAX_TERM_CHARS {
-            return Err(CoreError::InvalidArgument(format!(
+            return Err(CoreError::invalid_call(format!(
                 "term {}: longer than the {MAX_TERM_CHARS} characters a term may have; split it \
                  into definitions",
                 shown(text)
@@ -512,7 +516,7 @@ impl Term {
         if let Some(t) = v.iter().position(|x| !x.is_finite()) {
             return Err(CoreError::NonFinite {
                 what: format!("term {}{what}", shown(&self.text)),
-                at: format!("sample {t}"),
+                at: crate::error::At::Sample(t),
                 value: v[t],
             });
         }
@@ -525,13 +529,13 @@ impl Term {
             Val::S(c) if c.is_finite() => Ok(c),
             Val::S(c) => Err(CoreError::NonFinite {
                 what: format!("term {}", shown(&self.text)),
-                at: "its value".into(),
+                at: crate::error::At::Value,
                 value: c,
             }),
-            Val::R(_) | Val::V(_) => Err(CoreError::InvalidArgument(format!(
-                "term {}: expected a constant expression, got one over signals",
-                shown(&self.text)
-            ))),
+            Val::R(_) | Val::V(_) => Err(CoreError::invalid(
+                &format!("term {}", shown(&self.text)),
+                "expected a constant expression, got one over signals",
+            )),
         }
     }
 }
@@ -675,7 +679,7 @@ impl<'a> Scope<'a> {
         if let Some(t) = values.iter().position(|v| !v.is_finite()) {
             return Err(CoreError::NonFinite {
                 what: format!("signal {name:?}"),
-                at: format!("sample {t}"),
+                at: crate::error::At::Sample(t),
                 value: values[t],
             });
         }
@@ -688,7 +692,7 @@ impl<'a> Scope<'a> {
         if !value.is_finite() {
             return Err(CoreError::NonFinite {
                 what: format!("constant {name:?}"),
-                at: "its value".into(),
+                at: crate::error::At::Value,
                 value,
             });
         }
@@ -709,7 +713,7 @@ impl<'a> Scope<'a> {
         if let Some(t) = v.iter().position(|x| !x.is_finite()) {
             return Err(CoreError::NonFinite {
                 what: format!("definition {name:?} = {}", shown(&term.text)),
-                at: format!("sample {t}"),
+                at: crate::error::At::Sample(t),
                 value: v[t],
             });
         }
@@ -747,11 +751,13 @@ impl<'a> Scope<'a> {
     fn unknown(&self, text: &str, name: &str) -> CoreError {
         let known = self.names();
         let hint = crate::error::did_you_mean(name, known.iter().copied());
-        CoreError::InvalidArgument(format!(
-            "term {}: unknown name {name:?}{hint}; names are {}",
-            shown(text),
-            known.join(", ")
-        ))
+        CoreError::invalid(
+            &format!("term {}", shown(text)),
+            format!(
+                "unknown name {name:?}{hint}; names are {}",
+                known.join(", ")
+            ),
+        )
     }
 
     /// Check that every name `term` uses is known here (without evaluating it).

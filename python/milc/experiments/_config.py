@@ -15,10 +15,11 @@ import os
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from .._errors import MilcError
 __all__ = ["DEFAULTS", "QUICK", "Config", "ConfigError", "load_config"]
 
 
-class ConfigError(ValueError):
+class ConfigError(MilcError, ValueError):
     """A bad configuration: the message names the file and the key."""
 
 
