@@ -1,25 +1,40 @@
-"""Closed-loop throughput of the virtual wire bonder: Rust core vs a per-sample NumPy/SciPy loop.
+"""Closed-loop throughput: the virtual wire bonder and milc.plants.ClosedLoop, Rust core vs
+per-sample NumPy loops.
 
-Both simulate the *same* realistic model (A.1 plus friction, stiffness polynomial, flexible
-modes with cross coupling, 0.7-sample input delay, force ripple, motor mismatch, encoder
-quantisation and noise) with fixed-step RK4, 2 substeps per sample, and the same discrete
-PID + lead + low-pass controllers. The NumPy loop is checked against the Rust result first
-(noise and quantisation off), then both are timed with every effect on, interleaved, best of
-N each. One core: the Rust simulation is single-threaded.
+The wire bonder: both simulate the *same* realistic model (A.1 plus friction, stiffness
+polynomial, flexible modes with cross coupling, 0.7-sample input delay, force ripple, motor
+mismatch, encoder quantisation and noise) with fixed-step RK4, 2 substeps per sample, and the
+same discrete PID + lead + low-pass controllers. The NumPy loop is checked against the Rust
+result first (noise and quantisation off), then both are timed with every effect on,
+interleaved, best of N each. One core: the Rust simulation is single-threaded.
 
-Run: python benches/bench_plant.py [--samples N] [--numpy-samples M]
+ClosedLoop (a discrete LTI plant and controller of one's own, optionally a Python force law):
+a member of milc.families and the gantry of examples/gantry.py, with and without their
+Coulomb friction force law, against the per-sample NumPy loop ClosedLoop.run was before its
+loop moved to the plant crate (checked against it first, then timed interleaved, best of N).
+
+Run: python benches/bench_plant.py [--samples N] [--numpy-samples M] [--loop-samples K]
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from scipy import signal
 
+from milc import families
+from milc._operators import state_space
+from milc.plants import ClosedLoop
+from milc.reference import Reference
 from milc.wirebonder import AB383_LIKE, Params, WireBonder
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+import gantry  # noqa: E402
 
 
 def septic(t, t0, dur, dist):
@@ -194,13 +209,149 @@ class NumpyWireBonder:
         return y_out
 
 
+class NumpyClosedLoop:
+    """The per-sample NumPy loop of ClosedLoop.run before it moved to the plant crate: the
+    closed loop in z = [x_G, x_C] with inputs r and f + w (w the force law's force)."""
+
+    def __init__(self, G, C, force=None, noise_std=0.0, seed=0):
+        Ag, Bg, Cg, _, dt = state_space(G, "G")
+        Ac, Bc, Cc, Dc, _ = state_space(C, "C")
+        ny, nu, nc = Cg.shape[0], Bg.shape[1], Ac.shape[0]
+        self.acl = np.block([[Ag - Bg @ Dc @ Cg, Bg @ Cc], [-Bc @ Cg, Ac]])
+        self.br = np.vstack([Bg @ Dc, Bc])
+        self.bf = np.vstack([Bg, np.zeros((nc, nu))])
+        self.cy = np.hstack([Cg, np.zeros((ny, nc))])
+        self.cu = np.hstack([-Dc @ Cg, Cc])
+        self.dc = Dc
+        self.ny, self.nu, self.dt = ny, nu, 1.0 / (1.0 / float(dt))
+        self.force = force
+        self.noise = np.broadcast_to(np.asarray(noise_std, dtype=np.float64), (ny,))
+        self.seed, self.next_trial = seed, 0
+
+    def run(self, reference, f=None):
+        r = np.asarray(reference.pos)
+        n = r.shape[0]
+        ff = np.zeros((n, self.nu)) if f is None else np.asarray(f, dtype=np.float64)
+        rng = np.random.default_rng([self.seed, self.next_trial])
+        self.next_trial += 1
+        noise = rng.standard_normal((n, self.ny)) * self.noise if np.any(self.noise) else None
+        force, dt, t0 = self.force, self.dt, float(reference.t0)
+        w = np.zeros(self.nu)
+        eye = np.eye(self.acl.shape[0])
+        z = np.linalg.solve(eye - self.acl, self.br @ r[0] + self.bf @ (ff[0] + w))
+        y_prev = self.cy @ z
+        if force is not None:
+            w = np.asarray(force(t0, y_prev, np.zeros(self.ny)), dtype=np.float64)
+            z = np.linalg.solve(eye - self.acl, self.br @ r[0] + self.bf @ (ff[0] + w))
+            y_prev = self.cy @ z
+        ny, acl, bf = self.ny, self.acl, self.bf
+        out = np.vstack([self.cy, self.cu])
+        drive = r @ self.br.T + ff @ bf.T
+        u_open = r @ self.dc.T + ff
+        ys, us = np.empty((n, ny)), np.empty((n, self.nu))
+        zero_v = np.zeros(ny)
+        for k in range(n):
+            yu = out @ z
+            y = yu[:ny] if noise is None else yu[:ny] + noise[k]
+            if force is not None:
+                v = (y - y_prev) / dt if k else zero_v
+                w = np.asarray(force(t0 + k * dt, y, v), dtype=np.float64)
+                z = acl @ z + drive[k] + bf @ w
+            else:
+                z = acl @ z + drive[k]
+            ys[k] = y
+            us[k] = yu[ny:] + u_open[k] + w
+            y_prev = y
+        return ys, us
+
+
+def closed_loop_cases():
+    """(name, states, ClosedLoop, its NumPy loop, a reference of n samples) per case."""
+    st = families.family(1, seed=0)[0]  # a 4-axis member with modes and notches
+    Gg, Cg = gantry.models()
+    cases = []
+    for force in (False, True):
+        law = "Coulomb force law" if force else "linear"
+        G, C = st.plant_model(), st.controller()
+        nz = G.A.shape[0] + C.A.shape[0]
+        cases.append(
+            (
+                f"families member 0 ({st.nu} axes, {nz} states), {law}",
+                ClosedLoop(G, C, force=st.friction if force else None, noise_std=1e-7),
+                NumpyClosedLoop(G, C, st.friction if force else None, 1e-7),
+                lambda n, st=st: st.reference(n),
+            )
+        )
+        Ag, Ac = state_space(Gg)[0], state_space(Cg)[0]
+        cases.append(
+            (
+                f"gantry (2 axes, {Ag.shape[0] + Ac.shape[0]} states), {law}",
+                gantry.gantry(friction=force),
+                NumpyClosedLoop(Gg, Cg, gantry.coulomb if force else None, [2e-8, 2e-8], 1),
+                lambda n: gantry.setpoint(n, [0.05, 0.03], [0.15, 0.12], [0.05, 0.08]),
+            )
+        )
+    return cases
+
+
+def tile(ref: Reference, n: int) -> Reference:
+    """``ref``'s positions repeated to ``n`` samples (a long run of the same moves)."""
+    reps = -(-n // ref.n)
+    pos = np.tile(ref.pos, (reps, 1))[:n]
+    return Reference.from_samples(pos, ref.fs)
+
+
+def bench_closed_loop(
+    samples: int, numpy_samples: int, repeat: int
+) -> list[tuple[str, float, float, float]]:
+    rows = []
+    for name, plant, ref_loop, make_ref in closed_loop_cases():
+        base = make_ref(2000)
+        # 1. the same loop: ClosedLoop against the NumPy loop (same noise stream)
+        y = plant.run(base).y
+        y_np, _ = ref_loop.run(base)
+        dev = np.abs(y - y_np).max() / np.abs(base.pos - base.pos[0]).max()
+        # 2. throughput, interleaved, best of `repeat`
+        force = "linear" not in name
+        n = samples // 10 if force else samples
+        r, rn = tile(base, n), tile(base, numpy_samples)
+        best, best_np = math.inf, math.inf
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            plant.run(r)
+            best = min(best, time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            ref_loop.run(rn)
+            best_np = min(best_np, time.perf_counter() - t0)
+        rows.append((name, n / best, numpy_samples / best_np, dev))
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1_000_000, help="samples for the Rust run")
     ap.add_argument("--numpy-samples", type=int, default=5_000, help="samples for NumPy")
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument(
+        "--loop-samples", type=int, default=200_000, help="samples for a linear ClosedLoop run"
+    )
+    ap.add_argument("--skip-wirebonder", action="store_true")
     args = ap.parse_args()
 
+    if not args.skip_wirebonder:
+        bench_wire_bonder(args)
+    print("milc.plants.ClosedLoop, one core (force-law runs: a tenth of --loop-samples)")
+    print(f"  {'case':58s} {'ClosedLoop':>12s} {'NumPy loop':>12s} {'ratio':>7s}  max|Δy|/stroke")
+    for name, rate, rate_np, dev in bench_closed_loop(
+        args.loop_samples, args.numpy_samples, args.repeat
+    ):
+        print(
+            f"  {name:58s} {rate / 1e3:9.1f} k/s {rate_np / 1e3:9.1f} k/s {rate / rate_np:6.1f}x"
+            f"  {dev:.1e}"
+        )
+
+
+def bench_wire_bonder(args: argparse.Namespace) -> None:
     p = AB383_LIKE  # realistic, every effect on, RK4 with p.substeps = 2 substeps
     assert p.substeps == 2
     wb = WireBonder(p, fidelity="realistic")

@@ -41,8 +41,8 @@ from milc.reference import Reference
 FS = 4000.0
 
 
-def gantry() -> ClosedLoop:
-    """The machine's model: G (Fx, Fy → x, y) and its feedback, discretised at FS."""
+def models() -> tuple[Any, Any]:
+    """The machine's model G (Fx, Fy → x, y) and its feedback C, discretised at FS."""
     m1, m2, k, c, kvx = 2.0, 3.0, 682_000.0, 36.0, 15.0
     my, kvy, cross = 4.0, 10.0, 0.05
     # states: motor x1, v1; load x2, v2; carriage y, vy
@@ -66,11 +66,19 @@ def gantry() -> ClosedLoop:
 
     Cx, Cy = pid_lead(m1 + m2, 25.0), pid_lead(my, 25.0)
     Cd = control.c2d(control.append(control.ss(Cx), control.ss(Cy)), 1 / FS, "tustin")
+    return G, Cd
 
-    def friction(t: float, y: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return np.array([0.0, -3.0 * np.tanh(v[1] / 1e-3)])
 
-    return ClosedLoop(G, Cd, force=friction, noise_std=[2e-8, 2e-8], seed=1)
+def coulomb(t: float, y: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Y's Coulomb friction (3 N, smoothed over 1 mm/s): the loop's force law."""
+    return np.array([0.0, -3.0 * np.tanh(v[1] / 1e-3)])
+
+
+def gantry(friction: bool = True) -> ClosedLoop:
+    """The machine under its feedback, with Y's Coulomb friction as a force law unless
+    ``friction`` is False, and 20 nm of encoder noise."""
+    G, C = models()
+    return ClosedLoop(G, C, force=coulomb if friction else None, noise_std=[2e-8, 2e-8], seed=1)
 
 
 def setpoint(n: int, distance: Any, duration: Any, start: Any) -> Reference:
