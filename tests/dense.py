@@ -136,3 +136,52 @@ def restricted_basis_update(J, Psi, We, Wf, Wdf, theta, e_lifted, rtol):
     step = P @ (b - A @ theta)
     step[~np.any(Psi != 0, axis=0)] = 0.0
     return theta + step
+
+
+# -- a discrete closed loop (II.1), sample by sample ------------------------------------------
+
+
+def closed_loop(G, C, r, f, ts, noise=None, force=None, t0=0.0):
+    """One trial of the loop of the plant G = (A_G, B_G, C_G) and the controller
+    C = (A_C, B_C, C_C, D_C), per sample k::
+
+        e_k = r_k − C_G x_G,k,   u_k = C_C x_C,k + D_C e_k + f_k + w_k
+        x_G,k+1 = A_G x_G,k + B_G u_k,   x_C,k+1 = A_C x_C,k + B_C e_k
+
+    measured y_k = C_G x_G,k + noise_k, w_k = force(t0 + k ts, y_k, (y_k − y_k−1)/ts) (0
+    velocity at k = 0); from the steady state at r_0, f_0 + w_0 (w_0 the force there at rest,
+    zero velocity). Returns (y, u)."""
+    Ag, Bg, Cg = (np.atleast_2d(np.asarray(m, dtype=float)) for m in G)
+    Ac, Bc, Cc, Dc = (np.atleast_2d(np.asarray(m, dtype=float)) for m in C)
+    ng, nc = Ag.shape[0], Ac.shape[0]
+    n, ny = r.shape
+    nu = Bg.shape[1]
+
+    def rest(u0):
+        # x_G = A_G x_G + B_G (C_C x_C + D_C (r_0 − C_G x_G) + u0)
+        # x_C = A_C x_C + B_C (r_0 − C_G x_G)
+        M = np.block(
+            [
+                [np.eye(ng) - Ag + Bg @ Dc @ Cg, -Bg @ Cc],
+                [Bc @ Cg, np.eye(nc) - Ac],
+            ]
+        )
+        x = np.linalg.solve(M, np.concatenate([Bg @ (Dc @ r[0] + u0), Bc @ r[0]]))
+        return x[:ng], x[ng:]
+
+    w = np.zeros(nu)
+    xg, xc = rest(f[0])
+    if force is not None:
+        w = np.asarray(force(t0, Cg @ xg, np.zeros(ny)), dtype=float)
+        xg, xc = rest(f[0] + w)
+    y = np.zeros((n, ny))
+    u = np.zeros((n, nu))
+    for k in range(n):
+        e = r[k] - Cg @ xg
+        y[k] = Cg @ xg + (0.0 if noise is None else noise[k])
+        if force is not None:
+            v = (y[k] - y[k - 1]) / ts if k else np.zeros(ny)
+            w = np.asarray(force(t0 + k * ts, y[k], v), dtype=float)
+        u[k] = Cc @ xc + Dc @ e + f[k] + w
+        xg, xc = Ag @ xg + Bg @ u[k], Ac @ xc + Bc @ e
+    return y, u

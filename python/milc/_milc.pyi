@@ -1,6 +1,7 @@
 # Hand-written stub of the compiled extension milc._milc (checked by mypy.stubtest; the
 # Params properties are checked against the plant's table by tests/test_wirebonder.py).
 from os import PathLike
+from collections.abc import Callable
 from typing import Any, final
 
 import numpy as np
@@ -367,6 +368,35 @@ class WireBonderCore:
     def simulate_open_loop(self, u: _F, x0: list[float]) -> _F: ...
     def process_sensitivity(self, n: int, position: list[float], coulomb: str) -> _F: ...
     def spectral_radius(self, position: list[float], coulomb: str) -> float: ...
+
+# a discrete LTI model as (A, B, C, D, dt) (milc._operators.state_space)
+_Model = tuple[_F, ...]
+
+@final
+class ClosedLoopCore:
+    def __new__(cls, g: _Model, c: _Model) -> ClosedLoopCore: ...
+    @property
+    def fs(self) -> float: ...
+    @property
+    def ny(self) -> int: ...
+    @property
+    def nu(self) -> int: ...
+    @property
+    def nx(self) -> int: ...
+    @property
+    def spectral_radius(self) -> float: ...
+    def process_sensitivity(self, n: int) -> _F: ...
+    def run(
+        self,
+        r: _F,
+        f: _F,
+        noise: _F | None,
+        t0: float,
+        force: Callable[[float, _F, _F], Any] | None = None,
+    ) -> tuple[_F, _F]: ...
+
+def closed_loop_radius(g: _Model, c: _Model) -> float: ...
+def ss_markov(a: _F, b: _F, c: _F, d: _F, n: int) -> _F: ...
 
 # the stable inverse of a rational basis' denominator, per input row (milc._rational)
 def stable_inverse(

@@ -275,38 +275,6 @@ class BlockToeplitz:
         )
 
 
-def _ss_markov(A: Any, B: Any, C: Any, D: Any, n: int) -> NDArray[np.float64]:
-    """h(0) = D, h(k) = C A^(k-1) B for k = 1..n-1, as (ny, nu, n).
-
-    Powers are advanced in blocks of m steps (A^m applied to m stacked terms at once), so the
-    Python loop runs about n/m + m times.
-    """
-    A = np.atleast_2d(np.asarray(A, dtype=float))
-    B = np.atleast_2d(np.asarray(B, dtype=float))
-    C = np.atleast_2d(np.asarray(C, dtype=float))
-    D = np.atleast_2d(np.asarray(D, dtype=float))
-    ny, nu = D.shape
-    check_size("markov", (2, n, ny, nu))
-    h = np.zeros((n, ny, nu))
-    h[0] = D
-    nx = A.shape[0]
-    if n > 1 and nx > 0:
-        m = max(1, min(n - 1, int(np.sqrt(n)) + 1))
-        P = np.empty((m, nx, nu))
-        P[0] = B
-        for r in range(1, m):
-            P[r] = A @ P[r - 1]
-        Am = np.linalg.matrix_power(A, m)
-        k = 1
-        while k < n:
-            take = min(m, n - k)
-            h[k : k + take] = np.einsum("ab,rbc->rac", C, P[:take])
-            k += take
-            if k < n:
-                P = np.einsum("ab,rbc->rac", Am, P)
-    return np.ascontiguousarray(np.transpose(h, (1, 2, 0)))
-
-
 def _tf_markov(num: Any, den: Any, n: int, where: str) -> NDArray[np.float64]:
     from scipy.signal import lfilter
 
@@ -402,7 +370,7 @@ def markov_parameters(sys: Any, n: int) -> NDArray[np.float64]:
                     h[i, j] = _tf_markov(num[i][j], den[i][j], n, f"output {i}, input {j}")
             return _finite_markov(h)
     A, B, C, D, _ = state_space(sys)
-    return _finite_markov(_ss_markov(A, B, C, D, n))
+    return _finite_markov(_milc.ss_markov(A, B, C, D, n))
 
 
 def _finite_markov(h: NDArray[np.float64]) -> NDArray[np.float64]:

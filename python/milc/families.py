@@ -53,7 +53,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._operators import BlockToeplitz
 from ._validate import as_float_array, as_int, as_positive_int, as_seed
-from .plants import ClosedLoop
+from .plants import ClosedLoop, _loop_radius
 from .reference import Reference, _finite, _positive, point_to_point
 
 __all__ = ["Axis", "Mode", "Stage", "draw", "family", "planar_stage"]
@@ -407,11 +407,7 @@ class Stage:
 
     def closed_loop_radius(self) -> float:
         """The spectral radius of the linear closed loop (< 1: stable)."""
-        G, C = self.plant_model(), self.controller()
-        Ag, Bg, Cg = G.A, G.B, G.C
-        Ac, Bc, Cc, Dc = C.A, C.B, C.C, C.D
-        acl = np.block([[Ag - Bg @ Dc @ Cg, Bg @ Cc], [-Bc @ Cg, Ac]])
-        return float(np.max(np.abs(np.linalg.eigvals(acl))))
+        return _loop_radius(self.plant_model(), self.controller())
 
     def reference(
         self, n: int, *, start: float = 0.1, duration: float = 0.5, scale: ArrayLike = 1.0

@@ -25,13 +25,13 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _milc
 from ._basis import Basis
 from ._builder import BasisBuilder
-from ._milc import SimulationError
-from ._operators import BlockToeplitz, _ss_markov, state_space
+from ._operators import BlockToeplitz, state_space
 from ._rational import Denominator
 from ._theta import Theta
-from ._validate import as_float_array, as_int, as_signal
+from ._validate import as_float_array, as_int
 from .reference import Reference, _finite, _positive
 
 __all__ = ["ClosedLoop", "Plant", "PlantTrial", "Trial", "TwoMassAxis", "two_mass_axis"]
@@ -100,19 +100,45 @@ class ClosedLoop:
     C : discrete LTI controller, ``ny`` errors → ``nu`` commands, same sample time.
     force : callable ``force(t, y, v) -> (nu,)``, optional
         A force added to the plant input at every sample (the loop's nonlinearity, e.g.
-        Coulomb friction ``-fc * np.tanh(v / v_c)`` on an axis); ``v`` are the outputs'
-        velocities by backward differences (0 at the first sample).
+        Coulomb friction ``-fc * np.tanh(v / v_c)`` on an axis); ``y`` are the measured
+        outputs, ``v`` their velocities by backward differences (0 at the first sample).
     noise_std : float or (ny,)
         Standard deviation of white measurement noise added to ``y`` (seeded).
     seed : int
         Seed of the noise; trial k of this object uses noise stream k.
 
+    Raises
+    ------
+    ValueError
+        G not strictly proper, C not from G's outputs to its inputs, different sample times,
+        an unstable loop (the message gives the spectral radius), a negative or non-finite
+        ``noise_std``.
+    TypeError
+        A model milc does not read, or a ``force`` that is not callable.
+
     Notes
     -----
-    Per sample k: ``y_k = C_G x_k + noise``, ``e_k = r_k − y_k``, ``u_k = C(e)_k + f_k +
-    force(t_k, y_k, v_k)``, then the states advance. A trial starts in the loop's steady
-    state at ``r(0)`` and ``f(0)``. :meth:`process_sensitivity` gives J0 = (I + GC)⁻¹G from
-    f to y of the linear loop (without the force law).
+    Per sample k, with x_G, x_C the plant's and the controller's states::
+
+        y_k = C_G x_G,k + n_k                     (measured, n_k the noise)
+        e_k = r_k − C_G x_G,k                     (the controller acts without the noise)
+        u_k = C_C x_C,k + D_C e_k + f_k + force(t_k, y_k, v_k)
+        x_G,k+1 = A_G x_G,k + B_G u_k,   x_C,k+1 = A_C x_C,k + B_C e_k
+
+    A trial starts in the loop's steady state at r(0) and f(0) (plus the force law's force
+    there). :meth:`process_sensitivity` gives J0 = (I + GC)⁻¹G from f to y of the linear loop
+    (without the force law) (II.1). The loop runs in the plant crate; a force law is called
+    back at every sample.
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.signal as sig
+    >>> from milc.plants import ClosedLoop
+    >>> from milc.reference import Reference
+    >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+    >>> trial = plant.run(Reference.constant([1.0], 5, plant.fs))
+    >>> np.round(trial.y[:, 0], 6)  # the steady state of r = 1: y = 2/3
+    array([0.666667, 0.666667, 0.666667, 0.666667, 0.666667])
     """
 
     def __init__(
@@ -124,41 +150,14 @@ class ClosedLoop:
         noise_std: ArrayLike = 0.0,
         seed: int = 0,
     ) -> None:
-        Ag, Bg, Cg, Dg, dt = state_space(G, "G")
-        Ac, Bc, Cc, Dc, dtc = state_space(C, "C")
-        ny, nu = int(Cg.shape[0]), int(Bg.shape[1])
-        if np.any(Dg != 0):
-            raise ValueError(
-                "G: expected a strictly proper plant (D = 0): an output that depends on the "
-                "input of the same sample makes an algebraic loop"
-            )
-        if Bc.shape[1] != ny or Cc.shape[0] != nu:
-            raise ValueError(
-                f"C: expected a controller from {ny} errors to {nu} commands (G has {nu} inputs, "
-                f"{ny} outputs), got {Bc.shape[1]} inputs and {Cc.shape[0]} outputs"
-            )
-        if abs(float(dt) - float(dtc)) > 1e-12 * abs(float(dt)):
-            raise ValueError(f"C: sample time {float(dtc)} differs from G's {float(dt)}")
+        self._models = (state_space(G, "G"), state_space(C, "C"))
+        self._core = _milc.ClosedLoopCore(*self._models)
         if force is not None and not callable(force):
             raise TypeError(
                 f"force: expected a callable force(t, y, v), got {type(force).__name__}"
             )
-        ng = Ag.shape[0]
-        # closed loop in z = [x_G, x_C], inputs r, f + w (w the force law's force)
-        self._acl = np.block([[Ag - Bg @ Dc @ Cg, Bg @ Cc], [-Bc @ Cg, Ac]])
-        self._br = np.vstack([Bg @ Dc, Bc])
-        self._bf = np.vstack([Bg, np.zeros((Ac.shape[0], nu))])
-        self._cy = np.hstack([Cg, np.zeros((ny, Ac.shape[0]))])
-        self._cu = np.hstack([-Dc @ Cg, Cc])  # u = cu z + Dc r + f + w
-        self._dc = Dc
-        radius = float(np.max(np.abs(np.linalg.eigvals(self._acl)))) if self._acl.size else 0.0
-        if not radius < 1.0:
-            raise ValueError(f"G, C: the closed loop is unstable (spectral radius {radius:.6g})")
-        self._ng = ng
-        self._ny: int = ny
-        self._nu: int = nu
-        self._fs = 1.0 / float(dt)
         self._force = force
+        ny = self._core.ny
         noise = np.broadcast_to(as_float_array("noise_std", noise_std), (ny,)).astype(np.float64)
         if not np.all(np.isfinite(noise)) or np.any(noise < 0):
             raise ValueError(f"noise_std: expected finite values >= 0, got {noise.tolist()}")
@@ -169,89 +168,70 @@ class ClosedLoop:
     @property
     def fs(self) -> float:
         """Sample rate in Hz (1/dt of the models)."""
-        return self._fs
+        return float(self._core.fs)
 
     @property
     def ny(self) -> int:
         """Number of outputs."""
-        return self._ny
+        return int(self._core.ny)
 
     @property
     def nu(self) -> int:
         """Number of inputs."""
-        return self._nu
+        return int(self._core.nu)
 
     def process_sensitivity(self, n: int) -> BlockToeplitz:
         """J0 = (I + GC)⁻¹G from the feedforward to the outputs (II.1), n samples, as a
         :class:`milc.BlockToeplitz` (the linear loop: the force law is not part of it)."""
-        markov = _ss_markov(self._acl, self._bf, self._cy, np.zeros((self._ny, self._nu)), n)
-        return BlockToeplitz(markov, n)
+        return BlockToeplitz(self._core.process_sensitivity(n), n)
 
     def run(self, reference: Reference, f: ArrayLike | None = None) -> Trial:
-        """One trial following ``reference`` with the feedforward ``f`` (n, nu) (default 0)."""
+        """One trial following ``reference`` with the feedforward ``f`` (n, nu) (default 0).
+
+        Raises
+        ------
+        TypeError
+            ``reference`` is not a :class:`milc.reference.Reference`.
+        ValueError
+            A reference of the wrong number of channels, ``f`` of the wrong shape or not
+            finite, a force law whose value is not ``nu`` finite numbers (the message gives
+            the time).
+        milc.SimulationError
+            The loop's signals left the floating-point range (the message names the sample).
+        """
         if not isinstance(reference, Reference):
             raise TypeError(
                 f"reference: expected a milc.reference.Reference, got {type(reference).__name__}"
                 " (Reference.from_samples makes one from sampled positions)"
             )
-        if reference.channels != self._ny:
-            raise ValueError(f"reference: expected {self._ny} channels, got {reference.channels}")
+        if reference.channels != self.ny:
+            raise ValueError(f"reference: expected {self.ny} channels, got {reference.channels}")
         r = np.asarray(reference.pos)
         n = r.shape[0]
-        ff = np.zeros((n, self._nu)) if f is None else as_signal("f", f, n, self._nu)
+        ff = np.zeros((n, self.nu)) if f is None else as_float_array("f", f)
         rng = np.random.default_rng([self._seed, self._next_trial])
-        self._next_trial += 1
-        noise = rng.standard_normal((n, self._ny)) * self._noise if np.any(self._noise) else None
-        force = self._force
-        dt = 1.0 / self._fs
-        # steady state at r(0), f(0): z = Acl z + Br r0 + Bf (f0 + w0)
-        w = np.zeros(self._nu)
-        eye = np.eye(self._acl.shape[0])
-        z = np.linalg.solve(eye - self._acl, self._br @ r[0] + self._bf @ (ff[0] + w))
-        y_prev = self._cy @ z
-        if force is not None:
-            w = self._force_at(0.0, y_prev, np.zeros(self._ny))
-            z = np.linalg.solve(eye - self._acl, self._br @ r[0] + self._bf @ (ff[0] + w))
-            y_prev = self._cy @ z
-        ny = self._ny
-        acl, bf = self._acl, self._bf
-        out = np.vstack([self._cy, self._cu])  # [y; u − Dc r − f − w] = out z
-        drive = r @ self._br.T + ff @ bf.T  # the inputs' part of the state update
-        u_open = r @ self._dc.T + ff  # the inputs' part of u
-        ys = np.empty((n, ny))
-        us = np.empty((n, self._nu))
-        t0 = float(reference.t0)
-        zero_v = np.zeros(ny)
-        with np.errstate(over="ignore", invalid="ignore"):
-            for k in range(n):
-                yu = out @ z
-                y = yu[:ny] if noise is None else yu[:ny] + noise[k]
-                if force is not None:
-                    v = (y - y_prev) / dt if k else zero_v
-                    w = np.asarray(force(t0 + k * dt, y, v), dtype=np.float64)
-                    z = acl @ z + drive[k] + bf @ w
-                else:
-                    z = acl @ z + drive[k]
-                ys[k] = y
-                us[k] = yu[ny:] + u_open[k] + w
-                y_prev = y
-        if not np.all(np.isfinite(us)):
-            k = int(np.argmax(~np.all(np.isfinite(us), axis=1)))
-            raise SimulationError(f"the closed loop diverged at sample {k}")
-        return Trial(y=ys, e=r - ys, u=us, f=np.array(ff), r=np.array(r))
+        noise = rng.standard_normal((n, self.ny)) * self._noise if np.any(self._noise) else None
+        y, u = self._core.run(r, ff, noise, float(reference.t0), self._force)
+        self._next_trial += 1  # a trial that raised did not use its noise stream
+        return Trial(y=y, e=r - y, u=u, f=np.array(ff), r=np.array(r))
 
-    def _force_at(self, t: float, y: NDArray[np.float64], v: NDArray[np.float64]) -> Any:
-        assert self._force is not None
-        w = np.asarray(self._force(t, y, v), dtype=np.float64)
-        if w.shape != (self._nu,) or not np.all(np.isfinite(w)):
-            raise ValueError(
-                f"force: expected {self._nu} finite values from force(t, y, v), got {w!r} at t = "
-                f"{t:g} s"
-            )
-        return w
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        del state["_core"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._core = _milc.ClosedLoopCore(*self._models)
 
     def __repr__(self) -> str:
-        return f"ClosedLoop(ny={self._ny}, nu={self._nu}, fs={self._fs:g})"
+        return f"ClosedLoop(ny={self.ny}, nu={self.nu}, fs={self.fs:g})"
+
+
+def _loop_radius(G: Any, C: Any) -> float:
+    """The spectral radius of the discrete loop of the plant G and the controller C (as for
+    :class:`ClosedLoop`), stable or not: < 1 means stable."""
+    return float(_milc.closed_loop_radius(state_space(G, "G"), state_space(C, "C")))
 
 
 # -- a collocated two-mass axis: a closed loop whose exact inverse is rational -------------

@@ -36,6 +36,13 @@ pub enum PlantError {
         sample: usize,
         message: String,
     },
+    /// A closed loop of one's own models ([`crate::lti::ClosedLoop`]) left the floating-point
+    /// range: `signal` names the first output or input that is not finite at `sample`.
+    #[error(
+        "the closed loop diverged at sample {sample}: {signal} is not finite (a too large \
+         feedforward, reference or force)"
+    )]
+    LoopDiverged { sample: usize, signal: String },
     /// A TOML parameter file (or text) could not be read.
     #[error("{file}: {message}")]
     Toml { file: String, message: String },

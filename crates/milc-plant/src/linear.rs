@@ -162,28 +162,7 @@ impl WireBonder {
     }
 
     fn spectral_radius_unchecked(&self, pos: &Vector3<f64>, coulomb: Coulomb) -> f64 {
-        let mut lin = self.linear_loop(pos, coulomb);
-        let a = lin.matrix();
-        let dim = a.nrows();
-        match nalgebra::linalg::Schur::try_new(a, 1e-14, 100_000) {
-            Some(schur) => schur
-                .complex_eigenvalues()
-                .iter()
-                .map(|z| z.norm())
-                .fold(0.0, f64::max),
-            None => {
-                // Power iteration as a fallback.
-                let mut v = DMatrix::<f64>::from_element(dim, 1, 1.0);
-                let a = lin.matrix();
-                let mut r = 0.0;
-                for _ in 0..2000 {
-                    let w = &a * &v;
-                    r = w.norm() / v.norm();
-                    v = w / r.max(1e-300);
-                }
-                r
-            }
-        }
+        crate::lti::spectral_radius(&self.linear_loop(pos, coulomb).matrix())
     }
 
     pub(crate) fn check_stable(&self, pos: &Vector3<f64>, coulomb: Coulomb) -> Result<()> {

@@ -222,20 +222,25 @@ fn round_fast(x: f64) -> f64 {
     }
 }
 
-fn check_signal(name: &str, x: &[f64], n: usize) -> Result<()> {
-    milc_core::error::check_signal_shape(name, &[x.len() / 3, 3], n, 3)?;
-    if x.len() % 3 != 0 {
+/// Check that a flat row-major signal holds `n` samples of `c` channels, all finite.
+pub(crate) fn check_rows(name: &str, x: &[f64], n: usize, c: usize) -> Result<()> {
+    milc_core::error::check_signal_shape(name, &[x.len() / c.max(1), c], n, c)?;
+    if x.len() != n * c {
         return Err(invalid_arg(
             name,
             format!(
-                "expected {} values (n = {n} samples × 3), got {}",
-                3 * n,
+                "expected {} values (n = {n} samples × {c}), got {}",
+                n * c,
                 x.len()
             ),
         ));
     }
-    milc_core::error::check_finite_rows(name, x, 3)?;
+    milc_core::error::check_finite_rows(name, x, c)?;
     Ok(())
+}
+
+fn check_signal(name: &str, x: &[f64], n: usize) -> Result<()> {
+    check_rows(name, x, n, 3)
 }
 
 impl WireBonder {

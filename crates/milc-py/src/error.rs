@@ -6,7 +6,7 @@
 //! | `CoreError::TooLarge` | `MemoryError` |
 //! | `CoreError::Singular` | `milc.ExcitationError` (a `numpy.linalg.LinAlgError`), `.groups` |
 //! | `PlantError::{InvalidParameter, InvalidArgument, Toml}` | `ValueError` |
-//! | `PlantError::{UnstableLoop, Diverged}` | `milc.SimulationError` (a `RuntimeError`) |
+//! | `PlantError::{UnstableLoop, Diverged, LoopDiverged}` | `milc.SimulationError` (a `RuntimeError`) |
 //!
 //! Messages are the crates' own (`Display`); nothing here rewords them. `.groups` of an
 //! `ExcitationError` holds the column names of each group when the caller knows them.
@@ -116,9 +116,11 @@ impl From<Error> for PyErr {
             }),
             Error::Core(e @ CoreError::TooLarge { .. }, _) => PyMemoryError::new_err(e.to_string()),
             Error::Core(e, _) => PyValueError::new_err(e.to_string()),
-            Error::Plant(e @ (PlantError::UnstableLoop { .. } | PlantError::Diverged { .. })) => {
-                SimulationError::new_err(e.to_string())
-            }
+            Error::Plant(
+                e @ (PlantError::UnstableLoop { .. }
+                | PlantError::Diverged { .. }
+                | PlantError::LoopDiverged { .. }),
+            ) => SimulationError::new_err(e.to_string()),
             Error::Plant(e) => PyValueError::new_err(e.to_string()),
             Error::Py(e) => e,
         }

@@ -9,7 +9,9 @@
 //! Every NumPy input is copied into an owned Rust buffer while the GIL is held (a borrowed
 //! array could be mutated by another Python thread), then heavy work runs inside
 //! `py.detach(..)` with the GIL released, so several Python threads can share one operator.
-//! Results are handed back to NumPy without a further copy (`into_pyarray`).
+//! Results are handed back to NumPy without a further copy (`into_pyarray`). The one
+//! exception: a closed-loop trial with a Python force law holds the GIL, since it calls back
+//! into Python at every sample.
 //!
 //! ## Type mapping
 //! | Python                                       | Rust                                      |
@@ -21,6 +23,8 @@
 //! | `str` option names                           | `Method`, `Solver`, `Fidelity`, `InputMode`, `Coulomb` (parsed by the crates) |
 //! | `int` sizes, seeds                           | `usize`/`u64`, range-checked (`ValueError`, never `OverflowError`) |
 //! | `milc.wirebonder.Params`                     | `milc_plant::Params` (generated from its table) |
+//! | `(A, B, C, D, dt)` of a discrete LTI model   | `milc_plant::StateSpace` (`nalgebra::DMatrix`) and its sample time |
+//! | a Python `force(t, y, v)` callable           | a closure called back with the GIL held (`milc_plant::ClosedLoop::run_with_force`) |
 //! | `milc.ConvergenceAnalysis`, `milc.SolveInfo` | `milc_core::Analysis`, `milc_core::SolveInfo` |
 //! | `ValueError`, `MemoryError`, `milc.ExcitationError`, `milc.SimulationError` | `CoreError`, `PlantError` (see [`error`]) |
 
@@ -29,6 +33,7 @@ mod convert;
 mod error;
 mod ilc;
 mod ints;
+mod lti;
 mod operator;
 mod plant;
 mod rational;
@@ -54,6 +59,7 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ints::check_size, m)?)?;
     ilc::register(m)?;
     plant::register(m)?;
+    lti::register(m)?;
     terms::register(m)?;
     constrained::register(m)?;
     rational::register(m)?;
