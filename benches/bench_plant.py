@@ -13,6 +13,9 @@ a member of milc.families and the gantry of examples/gantry.py, with and without
 Coulomb friction force law, against the per-sample NumPy loop ClosedLoop.run was before its
 loop moved to the plant crate (checked against it first, then timed interleaved, best of N).
 
+Markov parameters of a state-space model (milc.markov_parameters, the process sensitivity of
+ClosedLoop): the plant crate against NumPy's blocked powers (the former implementation).
+
 Run: python benches/bench_plant.py [--samples N] [--numpy-samples M] [--loop-samples K]
 """
 
@@ -27,6 +30,7 @@ from pathlib import Path
 import numpy as np
 from scipy import signal
 
+import milc
 from milc import families
 from milc._operators import state_space
 from milc.plants import ClosedLoop
@@ -327,6 +331,53 @@ def bench_closed_loop(
     return rows
 
 
+def numpy_markov(A, B, C, D, n):
+    """h(0) = D, h(k) = C A^(k-1) B: powers advanced in blocks of m ≈ √n steps (A^m applied
+    to m stacked terms at once), as milc computed it in NumPy before."""
+    ny, nu = D.shape
+    h = np.zeros((n, ny, nu))
+    h[0] = D
+    nx = A.shape[0]
+    m = max(1, min(n - 1, int(np.sqrt(n)) + 1))
+    P = np.empty((m, nx, nu))
+    P[0] = B
+    for r in range(1, m):
+        P[r] = A @ P[r - 1]
+    Am = np.linalg.matrix_power(A, m)
+    k = 1
+    while k < n:
+        take = min(m, n - k)
+        h[k : k + take] = np.einsum("ab,rbc->rac", C, P[:take])
+        k += take
+        if k < n:
+            P = np.einsum("ab,rbc->rac", Am, P)
+    return np.ascontiguousarray(np.transpose(h, (1, 2, 0)))
+
+
+def bench_markov(repeat: int) -> None:
+    print("Markov parameters of a random stable state-space model (dense A), best of", repeat)
+    rng = np.random.default_rng(0)
+    for nx, nu, n in [(40, 4, 6000), (100, 3, 5000)]:
+        A = rng.standard_normal((nx, nx))
+        A *= 0.95 / np.max(np.abs(np.linalg.eigvals(A)))
+        B, C = rng.standard_normal((nx, nu)), rng.standard_normal((nu, nx))
+        D = np.zeros((nu, nu))
+        sys_ = signal.StateSpace(A, B, C, D, dt=1e-3)
+        best, best_np = math.inf, math.inf
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            h = milc.markov_parameters(sys_, n)
+            best = min(best, time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            h_np = numpy_markov(A, B, C, D, n)
+            best_np = min(best_np, time.perf_counter() - t0)
+        dev = np.abs(h - h_np).max() / np.abs(h_np).max()
+        print(
+            f"  nx = {nx:3d}, {nu}×{nu}, n = {n}: milc {best * 1e3:7.1f} ms, NumPy "
+            f"{best_np * 1e3:7.1f} ms, ratio {best_np / best:4.1f}x (max|Δh|/max|h| {dev:.0e})"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1_000_000, help="samples for the Rust run")
@@ -349,6 +400,7 @@ def main() -> None:
             f"  {name:58s} {rate / 1e3:9.1f} k/s {rate_np / 1e3:9.1f} k/s {rate / rate_np:6.1f}x"
             f"  {dev:.1e}"
         )
+    bench_markov(args.repeat)
 
 
 def bench_wire_bonder(args: argparse.Namespace) -> None:
@@ -371,7 +423,8 @@ def bench_wire_bonder(args: argparse.Namespace) -> None:
     f = np.zeros_like(r)
     rn = reference(wb, args.numpy_samples)
     fn = np.zeros_like(rn)
-    best, best_np = math.inf, math.inf
+    rigid = WireBonder(p, fidelity="rigid")
+    best, best_np, best_rigid = math.inf, math.inf, math.inf
     for _ in range(args.repeat):
         t0 = time.perf_counter()
         wb.run(r, f)
@@ -379,6 +432,9 @@ def bench_wire_bonder(args: argparse.Namespace) -> None:
         t0 = time.perf_counter()
         ref.run(rn, fn)
         best_np = min(best_np, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        rigid.run(r, f)
+        best_rigid = min(best_rigid, time.perf_counter() - t0)
     rust = args.samples / best
     numpy_rate = args.numpy_samples / best_np
     print("closed-loop simulation, realistic fidelity, RK4 with 2 substeps, one core")
@@ -391,6 +447,7 @@ def bench_wire_bonder(args: argparse.Namespace) -> None:
         f"({args.numpy_samples} samples, best of {args.repeat})"
     )
     print(f"  ratio            {rust / numpy_rate:8.0f} x")
+    print(f"  milc, rigid      {args.samples / best_rigid / 1e6:8.3f} M samples/s")
 
 
 if __name__ == "__main__":

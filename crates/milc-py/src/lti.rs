@@ -147,8 +147,15 @@ impl PyClosedLoop {
                 core.run_with_force(&r, &f, noise.as_deref(), t0, |t, y, v| -> Result<_> {
                     let y = PyArray1::from_slice(py, y);
                     let v = PyArray1::from_slice(py, v);
-                    let w = asarray.call1((law.call1((t, y, v))?, "float64"))?;
-                    let w = w.cast_into::<PyArrayDyn<f64>>().map_err(PyErr::from)?;
+                    let w = law.call1((t, y, v))?;
+                    // a float64 array as it is; anything else through numpy.asarray
+                    let w = match w.cast_into::<PyArrayDyn<f64>>() {
+                        Ok(w) => w,
+                        Err(e) => asarray
+                            .call1((e.into_inner(), "float64"))?
+                            .cast_into::<PyArrayDyn<f64>>()
+                            .map_err(PyErr::from)?,
+                    };
                     let w = w.readonly();
                     let view = w.as_array();
                     let values = contiguous(&view);
