@@ -370,6 +370,7 @@ def markov_parameters(sys: Any, n: int) -> NDArray[np.float64]:
                     h[i, j] = _tf_markov(num[i][j], den[i][j], n, f"output {i}, input {j}")
             return _finite_markov(h)
     A, B, C, D, _ = state_space(sys)
+    check_size("markov", (2, *D.shape, n))  # the result and an operator's copy of it
     return _finite_markov(_milc.ss_markov(A, B, C, D, n))
 
 

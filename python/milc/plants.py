@@ -31,7 +31,7 @@ from ._builder import BasisBuilder
 from ._operators import BlockToeplitz, state_space
 from ._rational import Denominator
 from ._theta import Theta
-from ._validate import as_float_array, as_int
+from ._validate import as_float_array, as_int, as_positive_int, check_size
 from .reference import Reference, _finite, _positive
 
 __all__ = ["ClosedLoop", "Plant", "PlantTrial", "Trial", "TwoMassAxis", "two_mass_axis"]
@@ -183,6 +183,8 @@ class ClosedLoop:
     def process_sensitivity(self, n: int) -> BlockToeplitz:
         """J0 = (I + GC)⁻¹G from the feedforward to the outputs (II.1), n samples, as a
         :class:`milc.BlockToeplitz` (the linear loop: the force law is not part of it)."""
+        n = as_positive_int("n", n)
+        check_size("markov", (2, self.ny, self.nu, n))  # the parameters and the operator's copy
         return BlockToeplitz(self._core.process_sensitivity(n), n)
 
     def run(self, reference: Reference, f: ArrayLike | None = None) -> Trial:
