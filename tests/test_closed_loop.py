@@ -12,6 +12,8 @@ from pathlib import Path
 import control
 import numpy as np
 import pytest
+from test_plants import FS
+from test_plants import models as siso_models
 
 import milc
 from dense import closed_loop
@@ -22,15 +24,6 @@ from milc.reference import Reference
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
 import gantry  # noqa: E402
-
-FS = 1000.0
-
-
-def siso_models():
-    G = control.c2d(control.ss(control.tf([1.0], [2.0, 3.0, 0.0])), 1 / FS, "zoh")
-    s = control.tf("s")
-    Cc = 40.0 * (s / 5 + 1) / (s / 60 + 1) * (1 + 2 / s)
-    return G, control.c2d(control.ss(Cc), 1 / FS, "tustin")
 
 
 def reference_loop(g, c, force, ref, f, noise_std, seed):
