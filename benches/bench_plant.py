@@ -295,6 +295,19 @@ def closed_loop_cases():
                 lambda n: gantry.setpoint(n, [0.05, 0.03], [0.15, 0.12], [0.05, 0.08]),
             )
         )
+    zero = np.zeros(2)
+
+    def no_force(t, y, v):
+        return zero
+
+    cases.append(
+        (
+            "gantry, a force law returning zeros (the callback's cost)",
+            ClosedLoop(Gg, Cg, force=no_force, noise_std=[2e-8, 2e-8], seed=1),
+            NumpyClosedLoop(Gg, Cg, no_force, [2e-8, 2e-8], 1),
+            lambda n: gantry.setpoint(n, [0.05, 0.03], [0.15, 0.12], [0.05, 0.08]),
+        )
+    )
     return cases
 
 

@@ -1,7 +1,7 @@
 # Hand-written stub of the compiled extension milc._milc (checked by mypy.stubtest; the
 # Params properties are checked against the plant's table by tests/test_wirebonder.py).
-from os import PathLike
 from collections.abc import Callable
+from os import PathLike
 from typing import Any, final
 
 import numpy as np
