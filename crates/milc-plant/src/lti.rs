@@ -90,10 +90,6 @@ impl StateSpace {
     pub fn ny(&self) -> usize {
         self.c.nrows()
     }
-    /// The direct feedthrough D.
-    pub fn d(&self) -> &DMatrix<f64> {
-        &self.d
-    }
 
     /// Markov parameters h(0) = D, h(k) = C A^(k−1) B for k = 1..n−1: flat row-major
     /// (ny, nu, n), `h[(i*nu + j)*n + k]` the response of output i at sample k to a unit
@@ -311,8 +307,8 @@ pub struct ClosedLoop {
     radius: f64,
 }
 
-/// A force law: `force(t, ỹ, v)` returns the nu values added to the plant input at time t
-/// from the measured outputs ỹ and their velocities v.
+/// What a force law `force(t, ỹ, v)` returns: the nu values added to the plant input at time
+/// t from the measured outputs ỹ and their velocities v, or the law's own error.
 pub type ForceResult<E> = std::result::Result<Vec<f64>, E>;
 
 impl ClosedLoop {
