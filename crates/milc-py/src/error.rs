@@ -12,7 +12,7 @@
 //! | `CoreError::TooLarge` | `milc.MemoryBudgetError` (a `MemoryError`), `.bytes` |
 //! | `CoreError::Singular` | `milc.ExcitationError` (a `numpy.linalg.LinAlgError`), `.groups` |
 //! | `PlantError::{InvalidParameter, InvalidArgument, Toml}` | `milc.InvalidArgumentError` |
-//! | `PlantError::{UnstableLoop, Diverged}` | `milc.SimulationError` (a `RuntimeError`); `.channel` is the axis |
+//! | `PlantError::{UnstableLoop, Diverged, LoopDiverged}` | `milc.SimulationError` (a `RuntimeError`); `.channel` is the axis, `.sample` the sample |
 //!
 //! Messages are the crates' own (`Display`); nothing here rewords them. `.groups` of an
 //! `ExcitationError` holds the column names of each group when the caller knows them.
@@ -170,6 +170,13 @@ impl From<Error> for PyErr {
                         raise::<SimulationError>(message, Fields::axis(axis, Some(*sample)), |_| {
                             Ok(())
                         })
+                    }
+                    PlantError::LoopDiverged { sample, .. } => {
+                        let fields = Fields {
+                            sample: Some(*sample),
+                            ..Fields::default()
+                        };
+                        raise::<SimulationError>(message, fields, |_| Ok(()))
                     }
                     PlantError::InvalidParameter { name, .. }
                     | PlantError::InvalidArgument { name, .. } => {
