@@ -97,13 +97,7 @@ impl Frozen {
 /// Check a tolerance `rtol` of [`BasisProblem::frozen`] and [`BasisProblem::analyze`]: finite,
 /// in `[0, 1)`.
 pub fn check_rtol(rtol: f64) -> Result<()> {
-    if rtol.is_finite() && (0.0..1.0).contains(&rtol) {
-        Ok(())
-    } else {
-        Err(CoreError::InvalidArgument(format!(
-            "rtol: expected a finite value in [0, 1), got {rtol}"
-        )))
-    }
+    crate::error::check_fraction("rtol", rtol)
 }
 
 /// The learning law's data that do not depend on a basis: `J` and the weights.

@@ -169,6 +169,18 @@ pub fn check_signal_shape(what: &str, shape: &[usize], n: usize, c: usize) -> Re
     })
 }
 
+/// Check that a tolerance or fraction `v` is finite and in `[0, 1)`.
+pub fn check_fraction(what: &str, v: f64) -> Result<()> {
+    if v.is_finite() && (0.0..1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(CoreError::invalid(
+            what,
+            format!("expected a finite value in [0, 1), got {v}"),
+        ))
+    }
+}
+
 /// Check that a channel-major lifted signal (`channels` blocks of `n` samples) is finite.
 ///
 /// Returns [`CoreError::NonFinite`] naming the first bad channel and sample.

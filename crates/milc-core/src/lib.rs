@@ -20,6 +20,7 @@
 //! | [`constrained`] | norm-optimal and basis updates under amplitude and rate limits (a QP, Clarabel) |
 //! | [`terms`] | expressions over a reference's signals; bases evaluated from them |
 //! | [`rowfilter`] | the stable inverse of a rational basis' denominator, per input row |
+//! | [`select`] | basis selection from trial data: the forward–backward greedy path (II.13–II.14, V.1) |
 //! | [`error`] | the error type and the checks whose messages every layer shares |
 //! | [`budget`] | the memory budget sizes are checked against before allocating |
 
@@ -38,6 +39,7 @@ pub mod normal;
 pub mod parallel;
 pub mod recycle;
 pub mod rowfilter;
+pub mod select;
 pub mod spectral;
 pub mod terms;
 pub mod toeplitz;
