@@ -1,10 +1,12 @@
 """Automatic basis selection from trial data: a candidate library of builder terms and a
-group-sparse greedy selector on the lifted problem (II.8, II.13–II.14, V.1).
+group-sparse forward–backward greedy selector on the lifted problem (II.8, II.13–II.14, V.1).
 
 Each candidate is one column of Ψ, a *group* of terms on one or more rows that enter (and
 leave) the basis together. The selector fits the measured error of a few trials with the
 learnt feedforward, adds the candidate that most lowers the weighted residual (orthogonal
-matching pursuit on the whitened ``We^½ JΨ``), and judges every step on held-out setpoints.
+matching pursuit on the whitened ``We^½ JΨ``), removes the columns a later one has made
+redundant, and judges every state on held-out setpoints. The path runs in the core
+(``milc_core::select``); this module evaluates the candidates and names the result.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -24,7 +26,7 @@ from ._ilc import _check_J, _weight
 from ._operators import BlockToeplitz
 from ._theta import Theta
 from ._trials import TrialHistory
-from ._validate import as_int, as_names, as_real, as_signal
+from ._validate import as_float_array, as_int, as_names, as_real
 from .reference import Reference
 
 __all__ = ["Selection", "SelectionStep", "candidate_library", "select_basis"]
@@ -167,7 +169,7 @@ def _periodic_terms(channels: tuple[str, ...], periodic: Any) -> list[str]:
 
 @dataclass(frozen=True)
 class SelectionStep:
-    """One greedy step of :func:`select_basis`.
+    """One forward step of :func:`select_basis`, with the backward steps that followed it.
 
     Attributes
     ----------
@@ -177,18 +179,23 @@ class SelectionStep:
         Its terms (the group that entered the basis together).
     train_error : float
         Weighted residual ‖We^½(e₀ − JΨθ)‖ (with the Wf rows) of the fit on the training
-        trials after the step.
+        trials after the step (and its removals).
     validation_error : float
         Weighted error ‖We^½(e₀ − JΨθ)‖ predicted on the held-out trials with that θ.
     reduction : float
         How much this step lowered the validation error (negative: it raised it).
     cond : float
-        Condition number of the column-scaled A = Ψᵀ(JᵀWeJ + Wf)Ψ (V.1) of the basis so far.
+        Condition number of the column-scaled A = Ψᵀ(JᵀWeJ + Wf)Ψ (V.1) of the basis after
+        the step.
     dependent : tuple of str
         Candidates left out at this step because, on the training trials, they are (to
         ``rtol``) in the span of the columns already chosen.
     kept : bool
-        Whether the step is part of the selected basis.
+        Whether the step is on the path to the selected basis (the steps up to the state
+        selected; a column one of them added may have left again, see ``removed``).
+    removed : tuple of str
+        Columns removed after this step's addition, in order: each had become redundant (its
+        removal raises the training residual by less than half of what this step gained).
     """
 
     name: str
@@ -199,6 +206,7 @@ class SelectionStep:
     cond: float
     dependent: tuple[str, ...]
     kept: bool
+    removed: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -208,13 +216,13 @@ class Selection:
     Attributes
     ----------
     spec : BasisSpec
-        The selected basis, in the order chosen: evaluate it on any reference
+        The selected basis, in the order its columns entered: evaluate it on any reference
         (:meth:`BasisSpec.evaluate`) for :class:`BasisILC`, :func:`run_trials` or a campaign.
     theta : Theta
         Its parameters fitted on the training trials.
     steps : tuple of SelectionStep
-        Every step taken, the kept ones first; the last ones (``kept=False``) are those that
-        did not improve the validation error enough.
+        Every step taken, the kept ones first (they lead to the selected basis); the last ones
+        (``kept=False``) are those that did not improve the validation error enough.
     baseline : float
         Validation error of the feedforward-free trial (no basis).
     unexcited : tuple of str
@@ -237,20 +245,26 @@ class Selection:
 
     def table(self) -> str:
         """The steps as a text table: candidate, θ, validation error and its reduction,
-        cond(A), number of dependent candidates, kept or not."""
+        cond(A), number of dependent candidates, kept or not; a column that leaves is
+        listed below the step that removed it, with a ``−``."""
         th = dict(zip(self.theta.names, np.asarray(self.theta.values).tolist(), strict=True))
+        # θ beside the step whose addition is in the selected basis (a column that left and
+        # came back is listed twice)
+        last = {s.name: i for i, s in enumerate(self.steps) if s.kept}
         w = max([22, *(len(s.name) for s in self.steps)])
+        w = max([w, *(len(r) + 2 for s in self.steps for r in s.removed)])
         lines = [
             f"{'candidate':<{w}} {'theta':>11} {'validation':>11} {'reduction':>11} "
             f"{'cond(A)':>9} {'dep':>4}  kept",
             f"{'(none)':<{w}} {'':>11} {self.baseline:11.4g} {'':>11} {'':>9} {'':>4}",
         ]
-        for s in self.steps:
-            t = f"{th[s.name]:11.4g}" if s.name in th else f"{'':>11}"
+        for i, s in enumerate(self.steps):
+            t = f"{th[s.name]:11.4g}" if s.name in th and last[s.name] == i else f"{'':>11}"
             lines.append(
                 f"{s.name:<{w}} {t} {s.validation_error:11.4g} {s.reduction:11.4g} "
                 f"{s.cond:9.3g} {len(s.dependent):4d}  {'yes' if s.kept else 'no'}"
             )
+            lines += [f"{'− ' + r:<{w}}" for r in s.removed]
         return "\n".join(lines)
 
     def __repr__(self) -> str:
@@ -267,74 +281,37 @@ class Selection:
 
 
 def _trials(what: str, data: Any) -> list[tuple[Reference, Any, Any]]:
-    out = []
     if isinstance(data, TrialHistory):
-        out = [(data.references[j], data.f[j], data.e[j]) for j in range(data.trials)]
-    elif isinstance(data, (str, bytes)) or not isinstance(data, Sequence):
+        return [(data.references[j], data.f[j], data.e[j]) for j in range(data.trials)]
+    if isinstance(data, (str, bytes)) or not isinstance(data, Sequence):
         raise TypeError(
             f"{what}: expected a milc.TrialHistory or a sequence of (reference, f, e), "
             f"got {type(data).__name__}"
         )
-    else:
-        for j, t in enumerate(data):
-            if not isinstance(t, Sequence) or len(t) != 3:
-                raise TypeError(f"{what}[{j}]: expected a tuple (reference, f, e)")
-            out.append((t[0], t[1], t[2]))
-    if not out:
-        raise ValueError(f"{what}: expected at least one trial")
+    out = []
+    for j, t in enumerate(data):
+        if not isinstance(t, Sequence) or len(t) != 3:
+            raise TypeError(f"{what}[{j}]: expected a tuple (reference, f, e)")
+        out.append((t[0], t[1], t[2]))
     return out
 
 
-class _Lifted:
-    """The whitened stack ``[We^½ JΨ_k; Wf^½ Ψ_k]`` of every candidate k over a set of
-    trials (K, M), and the target ``[We^½ e₀; 0]`` (M,), with e₀ = e + J f the error the
-    model predicts without feedforward. nθ products with J per trial, no N×N matrix."""
-
-    def __init__(
-        self,
-        what: str,
-        J: BlockToeplitz,
-        cand: BasisSpec,
-        trials: list[tuple[Reference, Any, Any]],
-        we: NDArray[np.float64],
-        wf: NDArray[np.float64] | None,
-    ) -> None:
-        n, ny, nu = J.n, J.ny, J.nu
-        blocks: list[NDArray[np.float64]] = []
-        target: list[NDArray[np.float64]] = []
-        for j, (ref, f, e) in enumerate(trials):
-            if not isinstance(ref, Reference):
-                raise TypeError(
-                    f"{what}[{j}]: expected a milc.reference.Reference, got {type(ref).__name__}"
-                )
-            if ref.n != n:
-                raise ValueError(f"{what}[{j}]: reference has n = {ref.n}, J has n = {n}")
-            fj = as_signal(f"{what}[{j}].f", f, n, nu)
-            ej = as_signal(f"{what}[{j}].e", e, n, ny)
-            psi = cand.evaluate(ref)._lifted  # (K, nu, n)
-            jpsi = np.stack([J.apply(psi[k].T) for k in range(psi.shape[0])])  # (K, n, ny)
-            g = (jpsi * we).transpose(0, 2, 1).reshape(psi.shape[0], -1)
-            t = ((ej + J.apply(fj)) * we).T.reshape(-1)
-            if wf is not None:
-                g = np.concatenate([g, (psi * wf.T).reshape(psi.shape[0], -1)], axis=1)
-                t = np.concatenate([t, np.zeros(n * nu)])
-            blocks.append(g)
-            target.append(t)
-        self.G = np.concatenate(blocks, axis=1)
-        self.y = np.concatenate(target)
-
-
-def _fit(
-    Q: NDArray[np.float64], G: NDArray[np.float64], y: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], float]:
-    """θ of ``G.T θ ≈ y`` (least squares; G (s, M)) through the orthonormal basis Q (s, M)
-    of its rows, and cond of the column-scaled A = G Gᵀ (V.1): with G.T = Q.T C, C = Q Gᵀ
-    (s×s), θ solves C θ = Q y and cond(A_s) = (σ_max/σ_min)² of C scaled."""
-    C = Q @ G.T
-    scale = np.linalg.norm(C, axis=0)
-    th = np.linalg.lstsq(C / scale, Q @ y, rcond=None)[0] / scale
-    sv = np.linalg.svd(C / scale, compute_uv=False)
-    return np.asarray(th), math.inf if sv[-1] == 0 else float((sv[0] / sv[-1]) ** 2)
+def _evaluated(
+    what: str, J: BlockToeplitz, cand: BasisSpec, data: Any
+) -> list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]]:
+    """Per trial the candidates evaluated on its reference (lifted, (K, nu, n)), f and e as
+    float64 arrays (their shapes and values are checked by the core)."""
+    out = []
+    for j, (ref, f, e) in enumerate(_trials(what, data)):
+        if not isinstance(ref, Reference):
+            raise TypeError(
+                f"{what}[{j}]: expected a milc.reference.Reference, got {type(ref).__name__}"
+            )
+        if ref.n != J.n:
+            raise ValueError(f"{what}[{j}]: reference has n = {ref.n}, J has n = {J.n}")
+        psi = cand.evaluate(ref)._lifted
+        out.append((psi, as_float_array(f"{what}[{j}].f", f), as_float_array(f"{what}[{j}].e", e)))
+    return out
 
 
 def select_basis(
@@ -350,7 +327,8 @@ def select_basis(
     patience: int = 2,
     rtol: float = 1e-8,
 ) -> Selection:
-    """Choose a small basis from ``candidates`` by greedy group-sparse selection on trial data.
+    """Choose a small basis from ``candidates`` by forward–backward greedy group-sparse
+    selection on trial data.
 
     Parameters
     ----------
@@ -362,16 +340,17 @@ def select_basis(
     train, validate : TrialHistory or sequence of (reference, f, e)
         Measured trials: the reference, the feedforward f (n, nu) applied and the error e
         (n, ny) measured. ``train`` fits θ; ``validate`` should hold *other* setpoints: each
-        step is judged by the error it predicts there (extrapolation, not fit).
+        state is judged by the error it predicts there (extrapolation, not fit).
     We, Wf : float, (c,) or (n, c)
         The ILC weights of (II.4) on the error (c = ny) and the feedforward (c = nu), >= 0.
     max_terms : int, optional
         At most this many columns (default: all candidates).
     tol : float
-        A step counts as an improvement when it lowers the best validation error so far by
-        more than the fraction ``tol`` of it.
+        In [0, 1). A state counts as an improvement when it lowers the best validation error
+        so far by more than the fraction ``tol`` of it; a forward step is *weak* when it lowers
+        the training residual by less than that fraction.
     patience : int
-        Stop after this many steps in a row without an improvement.
+        The path ends at the ``patience``-th weak forward step in a row.
     rtol : float
         A candidate whose component orthogonal to the chosen columns has a relative norm
         below ``sqrt(rtol)`` is dependent (λ/λ_max < rtol of the scaled A, as in
@@ -380,8 +359,8 @@ def select_basis(
     Returns
     -------
     Selection
-        The selected :class:`BasisSpec` (the steps up to the last improvement), θ, and the
-        table of steps.
+        The selected :class:`BasisSpec` (the state of the last step that improved the
+        validation error), θ, and the table of steps.
 
     Raises
     ------
@@ -397,14 +376,25 @@ def select_basis(
     -----
     With e₀ = e + J f the error a trial would have without feedforward (the model's
     prediction, exact when J = J0), the fit of basis S is θ_S = argmin ‖We^½(e₀ − JΨ_Sθ)‖² +
-    ‖Wf^½Ψ_Sθ‖², the converged θ of the ILC with WΔf = 0 (II.13–II.14) on those trials. Step
-    s adds the candidate k that minimises the residual of θ_{S∪k}: with r the residual and
-    g̃_k the whitened column ``[We^½JΨ_k; Wf^½Ψ_k]`` orthogonalised against the chosen ones,
-    k = argmax (g̃_kᵀ r)² / ‖g̃_k‖² (orthogonal matching pursuit). JΨ_k costs one product
-    with J per candidate and trial. The selection ends after ``patience`` steps without an
-    improvement of the validation error, at ``max_terms``, when no independent candidate is
-    left, or when the training residual vanishes; the basis is the prefix up to the best
-    validation error.
+    ‖Wf^½Ψ_Sθ‖², the converged θ of the ILC with WΔf = 0 (II.13–II.14) on those trials, and
+    A_SS = Ψ_Sᵀ(JᵀWeJ + Wf)Ψ_S (V.1) its normal matrix. The path is the adaptive
+    forward–backward greedy algorithm (FoBa; T. Zhang, IEEE Trans. Inf. Theory 57(7), 2011):
+
+    - *forward*: add the candidate k that most lowers the training residual, by δ = (g̃_kᵀ r)²
+      / ‖g̃_k‖² with r the residual and g̃_k the whitened column ``[We^½JΨ_k; Wf^½Ψ_k]``
+      orthogonalised against the chosen ones (orthogonal matching pursuit);
+    - *backward*: then remove, one at a time, each column j whose removal raises the training
+      loss by less than δ/2 (Δ_j = θ_j² / (A_SS⁻¹)_jj): a column that entered early as a proxy
+      for terms that came later leaves once they are in.
+
+    The path ends at the ``patience``-th weak forward step in a row, at ``max_terms``, when
+    no independent candidate is left, when the training residual vanishes, or after 2K
+    forward steps (K candidates). The validation trials choose among its states: the basis
+    is the state of the last step that lowered the best validation error so far by more
+    than the fraction ``tol``. The validation error does not end the path: a term often
+    helps only once the terms it pairs with are in, and its first steps can raise it.
+    JΨ_k costs one product with J per candidate and trial; a step is O(K·M) (M stacked
+    rows) plus work in the size of the basis; no N×N matrix is formed.
 
     Examples
     --------
@@ -425,98 +415,58 @@ def select_basis(
     array([2. , 0.3])
     """
     J = _check_J(J)
-    # the weights of the law whose converged fit this is, checked by the core as it does
-    we = np.sqrt(_milc.weight_samples("We", _weight("We", We), J.n, J.ny))
-    wf_a = np.sqrt(_milc.weight_samples("Wf", _weight("Wf", Wf), J.n, J.nu))
     if not isinstance(candidates, BasisSpec):
         raise TypeError(f"candidates: expected a milc.BasisSpec, got {type(candidates).__name__}")
     if len(candidates.rows) != J.nu:
         raise ValueError(
             f"candidates: {len(candidates.rows)} rows {list(candidates.rows)}, J has nu = {J.nu}"
         )
-    K = candidates.ntheta
-    max_s = K if max_terms is None else as_int("max_terms", max_terms, 1)
-    patience = as_int("patience", patience, 1)
     for nm, v in (("tol", tol), ("rtol", rtol)):
         if isinstance(v, bool) or not isinstance(v, numbers.Real):
             raise TypeError(f"{nm}: expected a float, got {type(v).__name__}")
-        if not 0 <= v < 1:
-            raise ValueError(f"{nm}: expected a value in [0, 1), got {v!r}")
-    wf = wf_a if np.any(wf_a > 0) else None
-    tr = _Lifted("train", J, candidates, _trials("train", train), we, wf)
-    va = _Lifted("validate", J, candidates, _trials("validate", validate), we, None)
-
-    names = candidates.names
-    gnorm = np.linalg.norm(tr.G, axis=1)
-    unexcited = tuple(names[k] for k in range(K) if gnorm[k] == 0)
-    if len(unexcited) == K:
-        raise ValueError("candidates: none is excited by the training trials (all zero)")
-    baseline = float(np.linalg.norm(va.y))
-    R = tr.G.copy()  # candidates orthogonalised against the chosen columns
-    res = tr.y.copy()
-    chosen: list[int] = []
-    Q = np.zeros((0, tr.G.shape[1]))
-    eligible = gnorm > 0
-    steps: list[SelectionStep] = []
-    best, best_at, since = baseline, 0, 0
-    ynorm = float(np.linalg.norm(tr.y))
-    while len(chosen) < max_s:
-        rn = np.sqrt(np.einsum("km,km->k", R, R))
-        dep = eligible & (rn <= math.sqrt(rtol) * gnorm)
-        eligible &= ~dep
-        if not eligible.any() or float(np.linalg.norm(res)) <= 1e-10 * ynorm:
-            break
-        score = np.where(eligible, (R @ res) ** 2 / np.where(eligible, rn, 1.0) ** 2, -1.0)
-        k = int(np.argmax(score))
-        chosen.append(k)
-        eligible[k] = False
-        q = R[k] - Q.T @ (Q @ R[k])  # re-orthogonalised against the chosen ones
-        q /= np.linalg.norm(q)
-        R -= np.outer(R @ q, q)
-        res -= (q @ res) * q
-        Q = np.vstack([Q, q])
-        th, cond = _fit(Q, tr.G[chosen], tr.y)
-        ve = float(np.linalg.norm(va.y - va.G[chosen].T @ th))
-        prev = steps[-1].validation_error if steps else baseline
+    path = _milc.select_basis(
+        J._op,
+        _evaluated("train", J, candidates, train),
+        _evaluated("validate", J, candidates, validate),
+        _weight("We", We),
+        _weight("Wf", Wf),
+        max_terms,
+        float(tol),
+        patience,
+        float(rtol),
+    )
+    names, cols = candidates.names, candidates.columns
+    steps = []
+    prev = path.baseline
+    for i, k in enumerate(path.added):
+        ve = path.validation_error[i]
         steps.append(
             SelectionStep(
                 name=names[k],
-                terms=candidates.columns[k][1],
-                train_error=float(np.linalg.norm(tr.y - tr.G[chosen].T @ th)),
+                terms=cols[k][1],
+                train_error=path.train_error[i],
                 validation_error=ve,
                 reduction=prev - ve,
-                cond=cond,
-                dependent=tuple(names[i] for i in np.flatnonzero(dep)),
-                kept=False,
+                cond=path.cond[i],
+                dependent=tuple(names[d] for d in path.dependent[i]),
+                kept=i < path.best,
+                removed=tuple(names[d] for d in path.removed[i]),
             )
         )
-        if ve < (1.0 - tol) * best:
-            best, best_at, since = ve, len(chosen), 0
-        else:
-            since += 1
-            if since >= patience:
-                break
-    if best_at == 0:
-        raise ValueError(
-            "validate: no candidate lowers the validation error of the feedforward-free "
-            f"trials ({baseline:.4g}) by more than the fraction tol = {tol:g}"
-        )
-    kept_idx = chosen[:best_at]
-    theta = _fit(Q[:best_at], tr.G[kept_idx], tr.y)[0]
+        prev = ve
     spec = BasisSpec(
         rows=candidates.rows,
-        columns=tuple(candidates.columns[k] for k in kept_idx),
+        columns=tuple(cols[k] for k in path.selected),
         definitions=candidates.definitions,
         constants=candidates.constants,
         shift=candidates.shift,
         channels=candidates.channels,
     )
-    steps = [replace(s, kept=i < best_at) for i, s in enumerate(steps)]
     return Selection(
         spec=spec,
-        theta=Theta(theta, spec.names),
+        theta=Theta(path.theta, spec.names),
         steps=tuple(steps),
-        baseline=baseline,
-        unexcited=unexcited,
-        candidates=K,
+        baseline=path.baseline,
+        unexcited=tuple(names[k] for k in path.unexcited),
+        candidates=candidates.ntheta,
     )

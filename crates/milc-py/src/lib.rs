@@ -32,6 +32,7 @@ mod ints;
 mod operator;
 mod plant;
 mod rational;
+mod select;
 mod terms;
 
 use pyo3::prelude::*;
@@ -57,5 +58,6 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     terms::register(m)?;
     constrained::register(m)?;
     rational::register(m)?;
+    select::register(m)?;
     Ok(())
 }

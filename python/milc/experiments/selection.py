@@ -71,7 +71,7 @@ def extra_select(ctx: Context) -> Result:
     steps = list(sel.steps)
     ax1.semilogy(range(len(steps) + 1), [sel.baseline] + [s.validation_error for s in steps],
                  "o-", ms=3)  # fmt: skip
-    kept = len(sel.names)
+    kept = sum(s.kept for s in steps)  # the steps that lead to the selected basis
     ax1.axvline(kept + 0.5, color="k", lw=0.6, ls="--")
     ax1.set_xticks(range(len(steps) + 1), ["—"] + [s.name for s in steps], rotation=70,
                    fontsize=6)  # fmt: skip
@@ -87,17 +87,20 @@ def extra_select(ctx: Context) -> Result:
         res,
         fig,
         "fig_extra_select",
-        f"Left: the greedy steps of the selection ({sel.candidates} candidates, trials at "
+        f"Left: the forward steps of the selection ({sel.candidates} candidates, trials at "
         f"scales {list(TRAIN)}, held out {list(HELD_OUT)}), validation error after each; "
-        f"the first {kept} are kept (dashed). Right: normalised max error per trial with the "
+        f"the first {kept} lead to the selected basis (dashed). Right: normalised max error "
+        f"per trial with the "
         f"selected basis (solid) and Ψ3 (dotted); the setpoint changes from trial {m + 1} on.",
     )
     ctx.save_data(res, "extra_select", selected_max=Es, psi3_max=Ep,
                   validation=np.array([s.validation_error for s in steps]),
                   baseline=sel.baseline)  # fmt: skip
     th = dict(zip(sel.theta.names, np.asarray(sel.theta.values).tolist(), strict=True))
-    rows = [[s.name, fmt(th[s.name], 4), fmt(s.validation_error, 4), fmt(s.reduction, 3),
-             fmt(s.cond, 3), len(s.dependent)] for s in steps if s.kept]  # fmt: skip
+    entered = {s.name: s for s in steps if s.kept}  # the step that added each kept column
+    rows = [[nm, fmt(th[nm], 4), fmt(entered[nm].validation_error, 4),
+             fmt(entered[nm].reduction, 3), fmt(entered[nm].cond, 3),
+             len(entered[nm].dependent)] for nm in sel.names]  # fmt: skip
     res.tables.append(("Selected terms, in the order chosen",
                        md_table(["term", "θ", "validation error", "reduction", "cond(A)",
                                  "dependent skipped"], rows)))  # fmt: skip
@@ -133,8 +136,8 @@ def extra_select(ctx: Context) -> Result:
         "the selected basis converges within 2× of Ψ3's max error on every axis",
         bool(np.all(conv_s <= 2 * conv_p)),
         f"trial {m}: selected {um(conv_s)}, Ψ3 {um(conv_p)}",
-        "greedy selection adds one column at a time and stops when the held-out error stops "
-        "improving: a column that helps only together with another (here the pivot's viscous "
-        "friction and the low powers of pos_z) can stay out while a proxy of it is kept",
+        "greedy selection adds one column at a time: a column that helps only together with "
+        "another (here the pivot's viscous friction and the low powers of pos_z) can stay out "
+        "while a proxy of it is kept",
     )
     return res
