@@ -43,6 +43,7 @@ Examples
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -51,12 +52,24 @@ import scipy.linalg
 import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 
+from ._builder import BasisSpec
 from ._operators import BlockToeplitz
-from ._validate import as_float_array, as_int, as_positive_int, as_seed
+from ._select import candidate_library
+from ._theta import Theta
+from ._validate import as_float_array, as_int, as_positive_int, as_real, as_seed
 from .plants import ClosedLoop
 from .reference import Reference, _finite, _positive, point_to_point
 
-__all__ = ["Axis", "Mode", "Stage", "draw", "family", "planar_stage"]
+__all__ = [
+    "Axis",
+    "Mode",
+    "SelectionProblem",
+    "Stage",
+    "draw",
+    "family",
+    "planar_stage",
+    "selection_problem",
+]
 
 #: Inclusive ranges :func:`draw` samples from, one place for every generated member.
 RANGES: dict[str, tuple[float, float]] = {
@@ -639,3 +652,263 @@ def family(count: int, seed: int = 0, **kwargs: Any) -> list[Stage]:
     count = as_int("count", count, 0, 100_000)
     children = np.random.SeedSequence(as_int("seed", seed, 0)).spawn(count)
     return [draw(child, **kwargs) for child in children]
+
+
+# ---------------------------------------------------------------------------------------------
+# Basis-selection problems on a member
+
+#: Inclusive ranges :func:`selection_problem` samples from.
+SELECTION_RANGES: dict[str, tuple[float, float]] = {
+    "axes": (2, 3),  # axes of the stage
+    "terms": (3, 6),  # terms of the true feedforward
+    "candidates": (20, 60),  # candidates offered (at most the library's size)
+    "noise": (1e-4, 1e-2),  # relative measurement noise (log-uniform; zero with probability 1/4)
+    "contribution": (0.3, 1.0),  # |θ_k|·‖JΨ_k‖ of each true term, relative to the others
+    "distance": (0.3, 1.0),  # |move| as a fraction of the axis's stroke
+    "initial": (-0.5, 0.5),  # start position as a fraction of the stroke
+}
+#: A draw of true terms is redrawn unless their column-scaled Gram matrix on the training
+#: trials has a condition number at most this ...
+TRUTH_MAX_COND = 1e6
+#: ... and their weighted contributions c_k = We^½ J Ψ_k θ_k do not cancel: ‖Σ c_k‖² at least
+#: this fraction of Σ ‖c_k‖².
+TRUTH_MIN_COHERENCE = 0.5
+
+Trial3 = tuple[Reference, NDArray[np.float64], NDArray[np.float64]]
+
+
+@dataclass(frozen=True)
+class SelectionProblem:
+    """A basis-selection problem with a known answer (see :func:`selection_problem`).
+
+    Attributes
+    ----------
+    stage : Stage
+        The machine; J is its exact process sensitivity J0.
+    J : BlockToeplitz
+        J0 over the trial (IV.1–IV.2).
+    candidates : BasisSpec
+        The candidates offered (a subset of :func:`milc.candidate_library`, in its order),
+        holding every true term.
+    truth : Theta
+        The true feedforward f = Ψθ: its terms (names of ``candidates``) and θ.
+    train, validate : tuple of (reference, f, e)
+        Feedback-only trials (f = 0) with measurement noise: e = J0 f_true + noise.
+    test : tuple of (reference, f, e)
+        Held-out setpoints without noise: e = J0 f_true exactly.
+    We : ndarray (ny,)
+        Per-channel weights ``1/rms(e)²`` of the noise-free training errors.
+    noise : float
+        Relative noise: white, per channel ``noise·rms`` of that channel's noise-free error.
+    """
+
+    stage: Stage
+    J: BlockToeplitz
+    candidates: BasisSpec
+    truth: Theta
+    train: tuple[Trial3, ...]
+    validate: tuple[Trial3, ...]
+    test: tuple[Trial3, ...]
+    We: NDArray[np.float64]
+    noise: float
+
+    def _stack(
+        self, trials: tuple[Trial3, ...], names: tuple[str, ...]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Whitened ``[We^½ J Ψ_S]`` (rows, |S|) and ``We^½ (e + J f)`` over ``trials``."""
+        w = np.sqrt(self.We)
+        cols, target = [], []
+        for r, f, e in trials:
+            target.append(((e + self.J.apply(f)) * w).T.ravel())
+            if not names:
+                cols.append(np.zeros((e.size, 0)))
+                continue
+            psi = self.candidates.evaluate(r).select(list(names)).columns
+            jpsi = [self.J.apply(p) * w for p in psi.transpose(2, 0, 1)]
+            cols.append(np.stack([c.T.ravel() for c in jpsi], 1))
+        return np.concatenate(cols), np.concatenate(target)
+
+    def fit(self, names: Sequence[str]) -> Theta:
+        """θ of the named candidates fitted by weighted least squares on the training
+        trials: argmin ‖We^½(e + J f − JΨ_S θ)‖² (II.13–II.14 with Wf = 0)."""
+        names = tuple(names)
+        G, y = self._stack(self.train, names)
+        return Theta(np.linalg.lstsq(G, y, rcond=None)[0], names)
+
+    def oracle(self) -> Theta:
+        """The true terms fitted on the training trials (:meth:`fit`)."""
+        return self.fit(self.truth.names)
+
+    def held_out_error(self, theta: Theta | None) -> float:
+        """‖We^½(e − JΨθ)‖ over the held-out setpoints :attr:`test` (noise-free e), θ's
+        names among :attr:`candidates`; None for no feedforward."""
+        names = () if theta is None else theta.names
+        G, y = self._stack(self.test, names)
+        v = np.zeros(0) if theta is None else np.asarray(theta.values)
+        return float(np.linalg.norm(y - G @ v))
+
+
+def _problem_move(
+    rng: np.random.Generator, stage: Stage, n: int, lo: float, hi: float
+) -> Reference:
+    """A rest-to-rest move of every axis from a drawn start position, within the trial."""
+    stroke = np.array([ax.stroke for ax in stage.axes])
+    T = n / stage.fs
+    dist = rng.choice([-1.0, 1.0], stage.nu) * rng.uniform(lo, hi, stage.nu) * stroke
+    start = rng.uniform(0.05, 0.3, stage.nu) * T
+    dur = rng.uniform(0.25, 0.45, stage.nu) * T
+    x0 = rng.uniform(*SELECTION_RANGES["initial"], stage.nu) * stroke
+    return point_to_point(dist, dur, start, n, stage.fs, initial=x0, names=stage.names)
+
+
+def selection_problem(
+    seed: int,
+    *,
+    axes: int | None = None,
+    terms: int | None = None,
+    candidates: int | None = None,
+    noise: float | None = None,
+    realisation: int = 0,
+    n: int = 400,
+    trials: tuple[int, int, int] = (2, 1, 2),
+) -> SelectionProblem:
+    """A basis-selection problem with a known answer, drawn from :data:`SELECTION_RANGES`.
+
+    A member of the stage family (:func:`draw`) with ``axes`` axes; its feedforward is
+    ``terms`` terms of :func:`milc.candidate_library` of its axes (without ``snap``), and the
+    selector is offered ``candidates`` of the library's columns, the true ones among them.
+    Each true term's weighted contribution is drawn in :data:`SELECTION_RANGES`
+    ``["contribution"]`` relative to the others, with a random sign; a draw is redrawn until
+    the true columns are well conditioned on the training trials (:data:`TRUTH_MAX_COND`)
+    and their contributions do not cancel (:data:`TRUTH_MIN_COHERENCE`). The trials are
+    feedback-only moves of every axis from drawn start positions.
+
+    Parameters
+    ----------
+    seed : int
+        The problem's seed (the stage, the terms, the setpoints).
+    axes, terms, candidates : int, optional
+        Fixed instead of drawn (2–3 axes, 3–6 terms, 20–60 candidates; ``candidates`` is at
+        most the library's size, 38 for two axes).
+    noise : float, optional
+        Relative measurement noise in [0, 1) (drawn when None).
+    realisation : int
+        The noise realisation: the same ``seed`` with another ``realisation`` is the same
+        machine, terms and setpoints with independent noise.
+    n : int
+        Samples per trial (at the stage's 5 kHz).
+    trials : (int, int, int)
+        Numbers of training, validation and held-out test trials.
+
+    Returns
+    -------
+    SelectionProblem
+
+    Raises
+    ------
+    ValueError
+        A count or the noise out of range.
+
+    Examples
+    --------
+    >>> import milc
+    >>> from milc import families
+    >>> p = families.selection_problem(3, axes=2, terms=4, candidates=38, noise=1e-3)
+    >>> p.candidates.ntheta, len(p.truth.names), p.stage.names
+    (38, 4, ('x', 'y'))
+    >>> sel = milc.select_basis(p.J, p.candidates, p.train, p.validate, We=p.We)
+    >>> set(p.truth.names) <= set(sel.names)
+    True
+    >>> bool(p.held_out_error(sel.theta) < 2 * p.held_out_error(p.oracle()))
+    True
+    """
+    seed_i = as_int("seed", seed, 0)
+    rng = np.random.default_rng([seed_i, 0])
+
+    def pick(what: str, given: int | None, hi_cap: int | None = None) -> int:
+        lo, hi = (int(v) for v in SELECTION_RANGES[what])
+        if hi_cap is not None:
+            hi = min(hi, hi_cap)
+        return as_int(what, given, lo, hi) if given is not None else int(rng.integers(lo, hi + 1))
+
+    na = pick("axes", axes)
+    s = pick("terms", terms)
+    if noise is None:
+        lo, hi = SELECTION_RANGES["noise"]
+        nz = 0.0 if rng.random() < 0.25 else _log_uniform(rng, lo, hi)
+    else:
+        nz = as_real("noise", noise)
+        if not 0 <= nz < 1:
+            raise ValueError(f"noise: expected a value in [0, 1), got {nz!r}")
+    q = as_int("realisation", realisation, 0)
+    n = as_positive_int("n", n)
+    if (
+        not isinstance(trials, tuple)
+        or len(trials) != 3
+        or not all(isinstance(t, int) and not isinstance(t, bool) and t >= 1 for t in trials)
+    ):
+        raise ValueError(
+            f"trials: expected three counts >= 1 (train, validate, test), got {trials!r}"
+        )
+    stage = draw(np.random.SeedSequence([seed_i, 1]), axes=na)
+    J = stage.process_sensitivity(n)
+    lib = candidate_library(stage.names, snap=False)
+    k = pick("candidates", candidates, lib.ntheta)
+    if s > k:
+        raise ValueError(f"terms: expected at most candidates = {k}, got {s}")
+    refs = [_problem_move(rng, stage, n, *SELECTION_RANGES["distance"]) for _ in range(sum(trials))]
+    ntr = trials[0]
+    # every candidate's J Ψ_k on every trial (nθ products per trial)
+    jpsi = []
+    for r in refs:
+        psi = lib.evaluate(r).columns
+        jpsi.append(np.stack([J.apply(psi[:, :, c]) for c in range(lib.ntheta)]))  # (K, n, ny)
+    for _ in range(1000):
+        offered = np.sort(rng.choice(lib.ntheta, size=k, replace=False))
+        true = np.sort(rng.choice(offered, size=s, replace=False))
+        g = np.concatenate([j[true] for j in jpsi[:ntr]], axis=1).reshape(s, -1)
+        gn = np.linalg.norm(g, axis=1)
+        if np.any(gn == 0):
+            continue
+        size = rng.uniform(*SELECTION_RANGES["contribution"], s) * rng.choice([-1.0, 1.0], s)
+        theta = size / gn
+        e0 = [np.tensordot(theta, j[true], axes=1) for j in jpsi]  # (n, ny) per trial
+        rms = np.sqrt(np.mean(np.concatenate(e0[:ntr]) ** 2, axis=0))
+        if np.any(rms == 0):
+            continue
+        w = 1 / rms  # We^½
+        c = np.concatenate([j[true] * w * theta[:, None, None] for j in jpsi[:ntr]], 1)
+        c = c.reshape(s, -1)
+        cn = np.linalg.norm(c, axis=1, keepdims=True)
+        sv = np.linalg.svd(c / cn, compute_uv=False)
+        coherence = np.sum(c.sum(0) ** 2) / np.sum(c**2)
+        if sv[0] <= TRUTH_MAX_COND**0.5 * sv[-1] and coherence >= TRUTH_MIN_COHERENCE:
+            break
+    else:  # pragma: no cover - every member so far finds a draw within a few tries
+        raise ValueError(f"seed {seed_i}: no well-posed set of true terms found")
+    names = lib.names
+    sub = BasisSpec(
+        rows=lib.rows,
+        columns=tuple(lib.columns[i] for i in offered),
+        constants=lib.constants,
+        channels=lib.channels,
+    )
+    truth = Theta(theta, [names[i] for i in true])
+    nrng = np.random.default_rng([seed_i, 2, q])
+    zero = np.zeros((n, stage.nu))
+    measured = [
+        (r, zero, e + nz * rms * nrng.standard_normal(e.shape))
+        for r, e in zip(refs, e0, strict=True)
+    ]
+    nv = ntr + trials[1]
+    return SelectionProblem(
+        stage=stage,
+        J=J,
+        candidates=sub,
+        truth=truth,
+        train=tuple(measured[:ntr]),
+        validate=tuple(measured[ntr:nv]),
+        test=tuple((r, zero, e) for r, e in zip(refs[nv:], e0[nv:], strict=True)),
+        We=w**2,
+        noise=nz,
+    )
