@@ -136,3 +136,89 @@ def restricted_basis_update(J, Psi, We, Wf, Wdf, theta, e_lifted, rtol):
     step = P @ (b - A @ theta)
     step[~np.any(Psi != 0, axis=0)] = 0.0
     return theta + step
+
+
+# -- basis selection (II.13–II.14, V.1) ---------------------------------------------------------
+
+
+def selection_stack(Jd, psis, fs, es, We, Wf):
+    """The whitened least-squares problem of a selection over trials, dense: per trial the
+    rows ``[We^½ J Ψ; Wf^½ Ψ]`` and the target ``[We^½ (e + J f); 0]`` (II.13–II.14 with
+    WΔf = 0: its normal matrix is A of (V.1)). ``psis`` lifted (N·nu, K) per trial; the Wf
+    rows are left out when ``Wf`` is None."""
+    G, y = [], []
+    for psi, f, e in zip(psis, fs, es, strict=True):
+        we = np.sqrt(np.diag(weight_matrix(We, e.shape[0], e.shape[1])))
+        G.append(we[:, None] * (Jd @ psi))
+        y.append(we * (lift(e) + Jd @ lift(f)))
+    if Wf is not None:
+        for psi, f in zip(psis, fs, strict=True):
+            wf = np.sqrt(np.diag(weight_matrix(Wf, f.shape[0], f.shape[1])))
+            G.append(wf[:, None] * psi)
+            y.append(np.zeros(psi.shape[0]))
+    return np.vstack(G), np.concatenate(y)
+
+
+def forward_backward_path(G, y, Gv, yv, tol, patience, rtol, max_terms, nu=0.5):
+    """The forward–backward greedy path (Zhang 2011) by brute force: each forward step adds
+    the column whose least-squares fit of ``y`` leaves the least residual (columns with
+    ‖residual after projection‖ <= sqrt(rtol)·‖g_k‖ are dependent and skipped), unless it is
+    the ``patience``-th in a row that lowers the residual by less than the fraction ``tol``;
+    then, one at a time, a column (not the one just added) whose removal raises the squared
+    residual by less than ``nu`` times the step's gain leaves. Returns per step (added,
+    removed, training residual, validation residual of the training θ), and the index of
+    the state selected: the last that lowered the best validation residual by more than
+    ``tol``."""
+
+    def fit(S):
+        if not S:
+            return np.zeros(0), float(y @ y)
+        Q, Rf = np.linalg.qr(G[:, S])
+        qy = Q.T @ y
+        r = y - Q @ qy
+        return np.linalg.solve(Rf, qy), float(r @ r)
+
+    K = G.shape[1]
+    S: list[int] = []
+    steps = []
+    weak = 0
+    best, best_at = float(np.linalg.norm(yv)), 0
+    gn = np.linalg.norm(G, axis=0)
+    for _ in range(2 * K):
+        if len(S) >= max_terms:
+            break
+        _, loss = fit(S)
+        Q = np.linalg.qr(G[:, S])[0] if S else np.zeros((G.shape[0], 0))
+        cand = [
+            k
+            for k in range(K)
+            if k not in S
+            and gn[k] > 0
+            and np.linalg.norm(G[:, k] - Q @ (Q.T @ G[:, k])) > np.sqrt(rtol) * gn[k]
+        ]
+        if not cand or np.sqrt(loss) <= 1e-10 * np.linalg.norm(y):
+            break
+        losses = [fit(S + [k])[1] for k in cand]
+        k = cand[int(np.argmin(losses))]
+        delta = loss - min(losses)
+        if delta < (1 - (1 - tol) ** 2) * loss:
+            weak += 1
+            if weak >= patience:
+                break
+        else:
+            weak = 0
+        S.append(k)
+        removed = []
+        while len(S) > 1:
+            _, now = fit(S)
+            rise = [fit([c for c in S if c != j])[1] - now for j in S[:-1]]
+            i = int(np.argmin(rise))
+            if rise[i] >= nu * delta:
+                break
+            removed.append(S.pop(i))
+        th, loss = fit(S)
+        ve = float(np.linalg.norm(yv - Gv[:, S] @ th))
+        steps.append((k, removed, np.sqrt(loss), ve))
+        if ve < (1 - tol) * best:
+            best, best_at = ve, len(steps)
+    return steps, best_at

@@ -8,7 +8,9 @@ import dataclasses
 import numpy as np
 import pytest
 
+import dense
 import milc
+from milc import families
 from milc import reference as R
 
 N = 500
@@ -71,40 +73,37 @@ def test_recovers_a_sparse_feedforward_with_noise() -> None:
     )
 
 
-def _dense_greedy(
+def _dense_path(
     J: milc.BlockToeplitz,
     lib: milc.BasisSpec,
     train: list[tuple[R.Reference, np.ndarray, np.ndarray]],
-    we: np.ndarray,
-    wf: float,
-    steps: int,
-) -> tuple[list[str], list[float]]:
-    """The greedy step written from the equations with dense matrices: the candidate whose
-    addition gives the least residual of min ‖We^½(e₀ − JΨθ)‖² + Wf‖Ψθ‖² (e₀ = e + Jf)."""
+    validate: list[tuple[R.Reference, np.ndarray, np.ndarray]],
+    We: object,
+    Wf: object,
+    **settings: float,
+) -> tuple[list[tuple[int, list[int], float, float]], int]:
+    """The selection written from the equations with dense matrices (tests/dense.py)."""
     Jd = J.to_dense()
-    W = np.diag(np.sqrt(milc.lift(we)))
-    rows, ys = [], []
-    for r, f, e in train:
-        psi = lib.evaluate(r).lifted()
-        y = milc.lift(e) + Jd @ milc.lift(f)
-        rows.append(np.vstack([W @ Jd @ psi, np.sqrt(wf) * psi]))
-        ys.append(np.concatenate([W @ y, np.zeros(psi.shape[0])]))
-    G, y = np.vstack(rows), np.concatenate(ys)
-    chosen: list[int] = []
-    resid = []
-    for _ in range(steps):
-        best = None
-        for k in range(G.shape[1]):
-            if k in chosen:
-                continue
-            cols = G[:, chosen + [k]]
-            rk = np.linalg.norm(y - cols @ np.linalg.lstsq(cols, y, rcond=None)[0])
-            if best is None or rk < best[1]:
-                best = (k, rk)
-        assert best is not None
-        chosen.append(best[0])
-        resid.append(float(best[1]))
-    return [lib.names[k] for k in chosen], resid
+
+    def stack(trials, wf):
+        psis = [lib.evaluate(r).lifted() for r, _, _ in trials]
+        fs, es = [t[1] for t in trials], [t[2] for t in trials]
+        return dense.selection_stack(Jd, psis, fs, es, We, wf)
+
+    G, y = stack(train, Wf)
+    Gv, yv = stack(validate, None)
+    return dense.forward_backward_path(G, y, Gv, yv, **settings)
+
+
+def _check_path(sel: milc.Selection, lib: milc.BasisSpec, steps, best_at: int) -> None:
+    names = lib.names
+    assert [s.name for s in sel.steps] == [names[k] for k, *_ in steps]
+    assert [s.removed for s in sel.steps] == [tuple(names[i] for i in r) for _, r, *_ in steps]
+    np.testing.assert_allclose([s.train_error for s in sel.steps], [t for *_, t, _ in steps],
+                               rtol=1e-7)  # fmt: skip
+    np.testing.assert_allclose([s.validation_error for s in sel.steps], [v for *_, v in steps],
+                               rtol=1e-6)  # fmt: skip
+    assert [s.kept for s in sel.steps] == [i < best_at for i in range(len(steps))]
 
 
 def test_greedy_steps_match_a_dense_transcription() -> None:
@@ -115,23 +114,20 @@ def test_greedy_steps_match_a_dense_transcription() -> None:
     refs = [R.point_to_point(d, 0.004, 0.001, n, FS) for d in (0.01, -0.02, 0.015)]
     data = [(r, 0.1 * rng.standard_normal((n, 1)), rng.standard_normal((n, 1))) for r in refs]
     we = 0.5 + rng.random((n, 1))
-    sel = milc.select_basis(
-        J, lib, data[:2], data[2:], We=we, Wf=1e-3, tol=0.0, patience=99, max_terms=4
-    )
-    names, resid = _dense_greedy(J, lib, data[:2], we, 1e-3, len(sel.steps))
-    assert [s.name for s in sel.steps] == names
-    np.testing.assert_allclose([s.train_error for s in sel.steps], resid, rtol=1e-8)
+    settings = dict(tol=0.0, patience=99, max_terms=4)
+    sel = milc.select_basis(J, lib, data[:2], data[2:], We=we, Wf=1e-3, **settings)
+    steps, best_at = _dense_path(J, lib, data[:2], data[2:], we, 1e-3, rtol=1e-8, **settings)
+    _check_path(sel, lib, steps, best_at)
+    assert len(sel.steps) == 4
     # the validation error is that of the training fit on the held-out trial
     Jd = J.to_dense()
     r, f, e = data[2]
-    psi = lib.evaluate(r).select(names).lifted()
     v = np.sqrt(milc.lift(we)) * (milc.lift(e) + Jd @ milc.lift(f))
-    th = np.array([sel.theta.values[sel.names.index(k)] for k in sel.names])
-    kept = list(sel.names)
-    pv = np.sqrt(milc.lift(we))[:, None] * (Jd @ lib.evaluate(r).select(kept).lifted())
+    th = np.asarray(sel.theta.values)
+    pv = np.sqrt(milc.lift(we))[:, None] * (Jd @ lib.evaluate(r).select(list(sel.names)).lifted())
     np.testing.assert_allclose(np.linalg.norm(v - pv @ th), sel.validation_error, rtol=1e-8)
-    assert psi.shape == (n, len(names))
     # cond(A) of the column-scaled A = Ψᵀ(JᵀWeJ + Wf)Ψ of the first two columns
+    names = [s.name for s in sel.steps]
     G = np.vstack(
         [
             np.vstack(
@@ -147,6 +143,57 @@ def test_greedy_steps_match_a_dense_transcription() -> None:
     A = G.T @ G
     d = 1 / np.sqrt(np.diag(A))
     np.testing.assert_allclose(sel.steps[1].cond, np.linalg.cond(d[:, None] * A * d), rtol=1e-6)
+
+
+def test_removals_match_a_dense_transcription() -> None:
+    """A family member whose path removes proxies, with a per-sample We and a per-channel
+    Wf: every step, removal, training and validation error as the dense brute force."""
+    p = families.selection_problem(100, axes=2, terms=4, candidates=38, noise=1e-3, n=150)
+    rng = np.random.default_rng(2)
+    we = p.We * (0.5 + rng.random((p.J.n, p.J.ny)))
+    wf = np.array([1e-9, 3e-9])
+    sel = milc.select_basis(p.J, p.candidates, p.train, p.validate, We=we, Wf=wf)
+    steps, best_at = _dense_path(p.J, p.candidates, list(p.train), list(p.validate), we, wf,
+                                 tol=1e-2, patience=2, rtol=1e-8, max_terms=38)  # fmt: skip
+    assert any(s.removed for s in sel.steps)
+    _check_path(sel, p.candidates, steps, best_at)
+
+
+def test_an_early_proxy_leaves_when_later_columns_make_it_redundant() -> None:
+    """Two axes, 4 true terms of 38 candidates, 1e-3 relative noise: the second step takes
+    y:acc_y*pos_y, a proxy for terms that enter later; once they are in it is removed, and
+    the selection is the truth, its held-out error the oracle's. Kept (as a greedy prefix
+    keeps it), the proxy more than doubles the held-out error."""
+    p = families.selection_problem(100, axes=2, terms=4, candidates=38, noise=1e-3)
+    sel = milc.select_basis(p.J, p.candidates, p.train, p.validate, We=p.We)
+    proxy = "y:acc_y*pos_y"
+    assert proxy not in p.truth.names and sel.steps[1].name == proxy
+    assert any(proxy in s.removed for s in sel.steps if s.kept)
+    assert set(sel.names) == set(p.truth.names)
+    oracle = p.held_out_error(p.oracle())
+    assert p.held_out_error(sel.theta) < 1.05 * oracle
+    assert p.held_out_error(p.fit([*p.truth.names, proxy])) > 2 * oracle
+    assert f"− {proxy}" in sel.table()
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_on_the_family_every_true_term_few_spurious_near_the_oracle(seed: int) -> None:
+    """Over two noise realisations of a member of milc.families.selection_problem (2–3
+    axes, 3–6 true terms, 20–60 candidates, noise 0–1e-2): every true term kept, at most
+    two spurious, and the mean held-out error within 2× the oracle's (the true terms fitted
+    by weighted least squares on the same trials); noise-free, the truth to rounding."""
+    errs, oracle = [], []
+    for q in range(2):
+        p = families.selection_problem(seed, realisation=q, n=300)
+        sel = milc.select_basis(p.J, p.candidates, p.train, p.validate, We=p.We)
+        assert set(p.truth.names) <= set(sel.names)
+        assert len(set(sel.names) - set(p.truth.names)) <= 2
+        errs.append(p.held_out_error(sel.theta))
+        oracle.append(p.held_out_error(p.oracle()))
+    if p.noise == 0:
+        assert max(errs) <= 1e-9 * p.held_out_error(None)
+    else:
+        assert np.mean(errs) <= 2 * np.mean(oracle)
 
 
 def test_dependent_candidates_are_reported_and_skipped() -> None:
@@ -279,7 +326,7 @@ def test_bad_inputs() -> None:
         milc.select_basis(J, LIB, train, valid, max_terms=0)
     with pytest.raises(TypeError, match="patience"):
         milc.select_basis(J, LIB, train, valid, patience=True)
-    with pytest.raises(ValueError, match="tol: expected a value in"):
+    with pytest.raises(ValueError, match=r"tol: expected a finite value in \[0, 1\)"):
         milc.select_basis(J, LIB, train, valid, tol=2.0)
     with pytest.raises(ValueError, match="no candidate lowers the validation error"):
         milc.select_basis(J, LIB, train, [(r, f, np.zeros_like(e))])
