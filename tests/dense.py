@@ -162,13 +162,13 @@ def selection_stack(Jd, psis, fs, es, We, Wf):
 def forward_backward_path(G, y, Gv, yv, tol, patience, rtol, max_terms, nu=0.5):
     """The forward–backward greedy path (Zhang 2011) by brute force: each forward step adds
     the column whose least-squares fit of ``y`` leaves the least residual (columns with
-    ‖residual after projection‖ <= sqrt(rtol)·‖g_k‖ are dependent and skipped), unless it is
-    the ``patience``-th in a row that lowers the residual by less than the fraction ``tol``;
-    then, one at a time, a column (not the one just added) whose removal raises the squared
-    residual by less than ``nu`` times the step's gain leaves. Returns per step (added,
-    removed, training residual, validation residual of the training θ), and the index of
-    the state selected: the last that lowered the best validation residual by more than
-    ``tol``."""
+    ‖residual after projection‖ <= sqrt(rtol)·‖g_k‖ are dependent and skipped); then, one at
+    a time, a column (not the one just added) whose removal raises the squared residual by
+    less than ``nu`` times the step's gain leaves. A state S is scored by its validation
+    residual over (1 − tol)^|S|; the path ends after the ``patience``-th step in a row that
+    lowers neither the residual by more than the fraction ``tol`` nor the best score.
+    Returns per step (added, removed, training residual, validation residual of the training
+    θ), and the index of the state selected: the one of least score."""
 
     def fit(S):
         if not S:
@@ -181,7 +181,7 @@ def forward_backward_path(G, y, Gv, yv, tol, patience, rtol, max_terms, nu=0.5):
     K = G.shape[1]
     S: list[int] = []
     steps = []
-    weak = 0
+    stalls = 0
     best, best_at = float(np.linalg.norm(yv)), 0
     gn = np.linalg.norm(G, axis=0)
     for _ in range(2 * K):
@@ -201,12 +201,7 @@ def forward_backward_path(G, y, Gv, yv, tol, patience, rtol, max_terms, nu=0.5):
         losses = [fit(S + [k])[1] for k in cand]
         k = cand[int(np.argmin(losses))]
         delta = loss - min(losses)
-        if delta < (1 - (1 - tol) ** 2) * loss:
-            weak += 1
-            if weak >= patience:
-                break
-        else:
-            weak = 0
+        weak = delta < (1 - (1 - tol) ** 2) * loss
         S.append(k)
         removed = []
         while len(S) > 1:
@@ -219,6 +214,10 @@ def forward_backward_path(G, y, Gv, yv, tol, patience, rtol, max_terms, nu=0.5):
         th, loss = fit(S)
         ve = float(np.linalg.norm(yv - Gv[:, S] @ th))
         steps.append((k, removed, np.sqrt(loss), ve))
-        if ve < (1 - tol) * best:
-            best, best_at = ve, len(steps)
+        improved = ve / (1 - tol) ** len(S) < best
+        if improved:
+            best, best_at = ve / (1 - tol) ** len(S), len(steps)
+        stalls = stalls + 1 if weak and not improved else 0
+        if stalls >= patience:
+            break
     return steps, best_at

@@ -19,8 +19,8 @@ NOT_ON_OUR_PLANT = {
     ("v2", "Ψm keeps A well conditioned"),  # Ψm's columns are nearly dependent too
     ("d1_2", "the max errors stay small"),  # the error scales with the task's accelerations
     ("extra_c", "the redundant parameters cost"),
-    ("extra_select", "keeps every axis within 3×"),  # see the verdict's likely reason
-    ("extra_select", "within 1.5× of Ψ3's"),
+    ("extra_select", "within 1.5× of Ψ3's"),  # see the verdict's likely reason
+    ("extra_select", "converges within 2× of Ψ3's"),
     ("extra_zaxis", "only the X and Y"),  # the cogging depends on Z's position only
     ("extra_d_grid", "the max errors stay small"),  # as d1_2
     # --quick (N = 1000, 4 trials): 78 % on Z, whose converged error grows with the delay;

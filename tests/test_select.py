@@ -154,7 +154,7 @@ def test_removals_match_a_dense_transcription() -> None:
     wf = np.array([1e-9, 3e-9])
     sel = milc.select_basis(p.J, p.candidates, p.train, p.validate, We=we, Wf=wf)
     steps, best_at = _dense_path(p.J, p.candidates, list(p.train), list(p.validate), we, wf,
-                                 tol=1e-2, patience=2, rtol=1e-8, max_terms=38)  # fmt: skip
+                                 tol=1e-2, patience=3, rtol=1e-8, max_terms=38)  # fmt: skip
     assert any(s.removed for s in sel.steps)
     _check_path(sel, p.candidates, steps, best_at)
 

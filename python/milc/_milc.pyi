@@ -405,6 +405,7 @@ class SelectionPath:
 
 def select_basis(
     op: BlockToeplitz,
+    names: list[str],
     train: list[tuple[_F, _F, _F]],
     validate: list[tuple[_F, _F, _F]],
     we: _F,

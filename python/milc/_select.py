@@ -324,7 +324,7 @@ def select_basis(
     Wf: Any = 0.0,
     max_terms: int | None = None,
     tol: float = 1e-2,
-    patience: int = 2,
+    patience: int = 3,
     rtol: float = 1e-8,
 ) -> Selection:
     """Choose a small basis from ``candidates`` by forward–backward greedy group-sparse
@@ -346,11 +346,11 @@ def select_basis(
     max_terms : int, optional
         At most this many columns (default: all candidates).
     tol : float
-        In [0, 1). A state counts as an improvement when it lowers the best validation error
-        so far by more than the fraction ``tol`` of it; a forward step is *weak* when it lowers
-        the training residual by less than that fraction.
+        In [0, 1). Every column must lower the validation error by this fraction to pay for
+        itself (a state's validation error is divided by (1 − tol)^columns); a forward step
+        improves the fit when it lowers the training residual by more than this fraction.
     patience : int
-        The path ends at the ``patience``-th weak forward step in a row.
+        The path ends after this many forward steps in a row that improve neither.
     rtol : float
         A candidate whose component orthogonal to the chosen columns has a relative norm
         below ``sqrt(rtol)`` is dependent (λ/λ_max < rtol of the scaled A, as in
@@ -359,8 +359,8 @@ def select_basis(
     Returns
     -------
     Selection
-        The selected :class:`BasisSpec` (the state of the last step that improved the
-        validation error), θ, and the table of steps.
+        The selected :class:`BasisSpec` (the state of least penalised validation error), θ,
+        and the table of steps.
 
     Raises
     ------
@@ -387,14 +387,16 @@ def select_basis(
       loss by less than δ/2 (Δ_j = θ_j² / (A_SS⁻¹)_jj): a column that entered early as a proxy
       for terms that came later leaves once they are in.
 
-    The path ends at the ``patience``-th weak forward step in a row, at ``max_terms``, when
-    no independent candidate is left, when the training residual vanishes, or after 2K
-    forward steps (K candidates). The validation trials choose among its states: the basis
-    is the state of the last step that lowered the best validation error so far by more
-    than the fraction ``tol``. The validation error does not end the path: a term often
-    helps only once the terms it pairs with are in, and its first steps can raise it.
-    JΨ_k costs one product with J per candidate and trial; a step is O(K·M) (M stacked
-    rows) plus work in the size of the basis; no N×N matrix is formed.
+    The validation trials choose among the path's states: the basis is the state S of least
+    penalised validation error v_S / (1 − tol)^|S|, which must be below the error without
+    feedforward (each column pays for itself; small gains of several spurious columns do not
+    add up to a new best). The path ends after ``patience`` forward steps in a row that lower
+    neither the training residual by the fraction ``tol`` nor that least penalised error, at
+    ``max_terms``, when no independent candidate is left, when the training residual
+    vanishes, or after 2K forward steps (K candidates). A step that raises the validation
+    error does not end the path while it still fits: a term often helps only once the terms
+    it pairs with are in. JΨ_k costs one product with J per candidate and trial; a step is
+    O(K·M) (M stacked rows) plus work in the size of the basis; no N×N matrix is formed.
 
     Examples
     --------
@@ -426,6 +428,7 @@ def select_basis(
             raise TypeError(f"{nm}: expected a float, got {type(v).__name__}")
     path = _milc.select_basis(
         J._op,
+        list(candidates.names),
         _evaluated("train", J, candidates, train),
         _evaluated("validate", J, candidates, validate),
         _weight("We", We),

@@ -28,6 +28,10 @@ mode); :func:`draw` draws one member at random and :func:`family` several, each 
 seed (:meth:`numpy.random.SeedSequence.spawn`), so a test or a benchmark names its machines by
 seed.
 
+:func:`selection_problem` poses a basis-selection problem with a known answer on a member: a
+feedforward of a few terms of :func:`milc.candidate_library`, noisy feedback-only trials and
+noise-free held-out setpoints, for testing :func:`milc.select_basis` against the oracle.
+
 Examples
 --------
 >>> from milc import families
@@ -668,11 +672,8 @@ SELECTION_RANGES: dict[str, tuple[float, float]] = {
     "initial": (-0.5, 0.5),  # start position as a fraction of the stroke
 }
 #: A draw of true terms is redrawn unless their column-scaled Gram matrix on the training
-#: trials has a condition number at most this ...
+#: trials has a condition number at most this.
 TRUTH_MAX_COND = 1e6
-#: ... and their weighted contributions c_k = We^½ J Ψ_k θ_k do not cancel: ‖Σ c_k‖² at least
-#: this fraction of Σ ‖c_k‖².
-TRUTH_MIN_COHERENCE = 0.5
 
 Trial3 = tuple[Reference, NDArray[np.float64], NDArray[np.float64]]
 
@@ -779,9 +780,8 @@ def selection_problem(
     selector is offered ``candidates`` of the library's columns, the true ones among them.
     Each true term's weighted contribution is drawn in :data:`SELECTION_RANGES`
     ``["contribution"]`` relative to the others, with a random sign; a draw is redrawn until
-    the true columns are well conditioned on the training trials (:data:`TRUTH_MAX_COND`)
-    and their contributions do not cancel (:data:`TRUTH_MIN_COHERENCE`). The trials are
-    feedback-only moves of every axis from drawn start positions.
+    the true columns are well conditioned on the training trials (:data:`TRUTH_MAX_COND`).
+    The trials are feedback-only moves of every axis from drawn start positions.
 
     Parameters
     ----------
@@ -815,7 +815,7 @@ def selection_problem(
     >>> from milc import families
     >>> p = families.selection_problem(3, axes=2, terms=4, candidates=38, noise=1e-3)
     >>> p.candidates.ntheta, len(p.truth.names), p.stage.names
-    (38, 4, ('x', 'y'))
+    (38, 4, ('x', 'rz'))
     >>> sel = milc.select_basis(p.J, p.candidates, p.train, p.validate, We=p.We)
     >>> set(p.truth.names) <= set(sel.names)
     True
@@ -877,12 +877,9 @@ def selection_problem(
         if np.any(rms == 0):
             continue
         w = 1 / rms  # We^½
-        c = np.concatenate([j[true] * w * theta[:, None, None] for j in jpsi[:ntr]], 1)
-        c = c.reshape(s, -1)
-        cn = np.linalg.norm(c, axis=1, keepdims=True)
-        sv = np.linalg.svd(c / cn, compute_uv=False)
-        coherence = np.sum(c.sum(0) ** 2) / np.sum(c**2)
-        if sv[0] <= TRUTH_MAX_COND**0.5 * sv[-1] and coherence >= TRUTH_MIN_COHERENCE:
+        c = np.concatenate([j[true] * w for j in jpsi[:ntr]], 1).reshape(s, -1)
+        sv = np.linalg.svd(c / np.linalg.norm(c, axis=1, keepdims=True), compute_uv=False)
+        if sv[0] <= TRUTH_MAX_COND**0.5 * sv[-1]:
             break
     else:  # pragma: no cover - every member so far finds a draw within a few tries
         raise ValueError(f"seed {seed_i}: no well-posed set of true terms found")

@@ -17,17 +17,23 @@
 //! - **backward**: then remove, one at a time, every column whose removal raises the
 //!   training loss by less than [`BACKWARD_RATIO`]·δ (`Δ_j = θ_j² / (A_SS⁻¹)_jj`): a column a
 //!   later one has made redundant (a proxy) leaves;
-//! - **end**: after `patience` forward steps in a row that lower the training residual by
-//!   less than the fraction `tol`, at `max_terms` columns, when no independent candidate is
-//!   left, when the training residual vanishes, or after `2K` forward steps;
-//! - **choice**: every state is scored by the error its θ predicts on held-out trials; the
-//!   selection is the state of the last step that lowered the best validation error so far
-//!   by more than the fraction `tol`.
+//! - **choice**: every state `S` is scored by the error `v_S` its θ predicts on held-out
+//!   trials, penalised per column: `v_S / (1 − tol)^|S|`, so that each column must lower the
+//!   validation error by the fraction `tol` to pay for itself (small gains of several
+//!   spurious columns do not add up to a new best). The selection is the state of least
+//!   penalised validation error; it must be below the error without feedforward;
+//! - **end**: after `patience` forward steps in a row that lower neither the training
+//!   residual by the fraction `tol` nor the least penalised validation error (a step that
+//!   raises the validation error, as the first of a pair of terms that help together may,
+//!   does not end the path while it still fits), at `max_terms` columns, when no
+//!   independent candidate is left, when the training residual vanishes, or after `2K`
+//!   forward steps.
 
 use faer::Mat;
 
+use crate::basis_ilc::check_columns;
 use crate::budget::zeros;
-use crate::error::{check_finite, check_fraction, CoreError, Result};
+use crate::error::{check_finite, check_fraction, check_overflow, CoreError, Result};
 use crate::factor::{Factor, Stack};
 use crate::gram::{dot, nonzero_runs, norm};
 use crate::parallel::threads_for_work;
@@ -58,10 +64,10 @@ pub struct SelectionTrial {
 pub struct Settings {
     /// At most this many columns, >= 1.
     pub max_terms: usize,
-    /// Fraction in `[0, 1)`: what counts as an improvement of the validation error, and a
-    /// forward step that lowers the training residual by less is weak.
+    /// Fraction in `[0, 1)`: what each column must lower the validation error by, and what
+    /// counts as an improvement of the training residual by a forward step.
     pub tol: f64,
-    /// Weak forward steps in a row that end the path, >= 1.
+    /// Forward steps in a row that improve neither that end the path, >= 1.
     pub patience: usize,
     /// Dependence threshold in `[0, 1)`: `d_k <= rtol·a_kk`.
     pub rtol: f64,
@@ -169,8 +175,13 @@ fn lift(
     Ok(Lifted { g, y, m })
 }
 
-fn check_trials(what: &str, trials: &[SelectionTrial], k: usize, j: &BlockToeplitz) -> Result<()> {
-    let (ny, nu, n) = (j.ny(), j.nu(), j.n());
+fn check_trials(
+    what: &str,
+    trials: &[SelectionTrial],
+    names: &[String],
+    j: &BlockToeplitz,
+) -> Result<()> {
+    let (ny, nu, n, k) = (j.ny(), j.nu(), j.n(), names.len());
     if trials.is_empty() {
         return Err(CoreError::invalid(what, "expected at least one trial"));
     }
@@ -190,16 +201,43 @@ fn check_trials(what: &str, trials: &[SelectionTrial], k: usize, j: &BlockToepli
         }
         check_finite(&format!("{what}[{t}].f"), &tr.f, n)?;
         check_finite(&format!("{what}[{t}].e"), &tr.e, n)?;
-        if let Some(pos) = tr.psi.iter().position(|v| !v.is_finite()) {
-            let (c, r) = (pos / (nu * n), pos % (nu * n));
-            return Err(CoreError::NonFinite {
-                what: format!("{what}[{t}]: the candidates"),
-                at: format!("column {c}, channel {}, sample {}", r / n, r % n),
-                value: tr.psi[pos],
-            });
-        }
+        check_columns(
+            &format!("{what}[{t}]: the candidates"),
+            &tr.psi,
+            n,
+            nu,
+            names,
+        )?;
     }
     Ok(())
+}
+
+/// Check that the whitened stack is finite (large weights times large columns can overflow).
+fn check_lifted(what: &str, l: &Lifted, names: &[String]) -> Result<()> {
+    if let Some(pos) = l.g.iter().position(|v| !v.is_finite()) {
+        let c = pos / l.m;
+        return Err(CoreError::InvalidArgument(format!(
+            "{what}: We^½·J·Ψ or Wf^½·Ψ of column {c} ({:?}) overflows float64 (value {}): \
+             the weights or the candidates are too large",
+            names[c], l.g[pos]
+        )));
+    }
+    check_overflow(&format!("{what}: We^½·(e + J·f)"), &l.y, l.m)
+}
+
+/// Divide column `c` of both stacks by `scale[c]` (where it is > 0) and both targets by `sy`.
+fn normalise(tr: &mut Lifted, va: &mut Lifted, scale: &[f64], sy: f64) {
+    for (c, &sc) in scale.iter().enumerate() {
+        if sc > 0.0 {
+            for l in [&mut *tr, &mut *va] {
+                let m = l.m;
+                l.g[c * m..(c + 1) * m].iter_mut().for_each(|v| *v /= sc);
+            }
+        }
+    }
+    for l in [tr, va] {
+        l.y.iter_mut().for_each(|v| *v /= sy);
+    }
 }
 
 /// A number with about four significant digits (as Python's `:.4g`).
@@ -327,16 +365,21 @@ impl<'a> Path<'a> {
     }
 }
 
-/// Select a basis from `k` candidates on `train`, judged on `validate` (see the module
-/// documentation). `we` weighs the `ny` outputs, `wf` the `nu` inputs.
+/// Select a basis from the candidates `names` (their values in the trials' `psi`) on
+/// `train`, judged on `validate` (see the module documentation). `we` weighs the `ny`
+/// outputs, `wf` the `nu` inputs.
+///
+/// Every column of the whitened stack is scaled to unit norm and the target too (θ and the
+/// errors are scaled back), so the path does not depend on the units of the candidates or of
+/// the errors.
 ///
 /// # Errors
-/// Shapes that do not match `J` and `k`, non-finite data, settings out of range, no trial, no
-/// candidate excited by the training trials, or none that lowers the validation error by the
-/// fraction `tol`.
+/// Shapes that do not match `J` and the candidates, non-finite data or a stack that
+/// overflows, settings out of range, no trial, no candidate excited by the training trials,
+/// or none that lowers the validation error by the fraction `tol`.
 pub fn select(
     j: &BlockToeplitz,
-    k: usize,
+    names: &[String],
     train: &[SelectionTrial],
     validate: &[SelectionTrial],
     we: &Weight,
@@ -356,19 +399,21 @@ pub fn select(
             return Err(CoreError::invalid(what, "expected an integer >= 1, got 0"));
         }
     }
-    check_trials("train", train, k, j)?;
-    check_trials("validate", validate, k, j)?;
+    check_trials("train", train, names, j)?;
+    check_trials("validate", validate, names, j)?;
+    let k = names.len();
     if k == 0 {
         return Err(CoreError::invalid(
             "candidates",
             "expected at least one column",
         ));
     }
-    let tr = lift("train", j, k, train, we, (!wf.is_zero()).then_some(wf))?;
-    let va = lift("validate", j, k, validate, we, None)?;
-
-    let mut path = Path::new(&tr, k);
-    let unexcited: Vec<usize> = (0..k).filter(|&c| path.diag[c] == 0.0).collect();
+    let mut tr = lift("train", j, k, train, we, (!wf.is_zero()).then_some(wf))?;
+    let mut va = lift("validate", j, k, validate, we, None)?;
+    check_lifted("train", &tr, names)?;
+    check_lifted("validate", &va, names)?;
+    let scale: Vec<f64> = (0..k).map(|c| norm(tr.col(c))).collect();
+    let unexcited: Vec<usize> = (0..k).filter(|&c| scale[c] == 0.0).collect();
     if unexcited.len() == k {
         return Err(CoreError::invalid(
             "candidates",
@@ -376,17 +421,29 @@ pub fn select(
         ));
     }
     let baseline = norm(&va.y);
+    let sy = match norm(&tr.y) {
+        v if v > 0.0 => v,
+        _ => 1.0,
+    };
+    normalise(&mut tr, &mut va, &scale, sy);
+    let (tr, va) = (tr, va);
+
+    let mut path = Path::new(&tr, k);
     let ynorm = norm(&tr.y);
     let weak_ratio = 1.0 - (1.0 - settings.tol) * (1.0 - settings.tol);
     let max_steps = 2 * k;
 
     let mut steps: Vec<Step> = Vec::new();
     let mut was_dependent = vec![false; k];
-    let (mut best, mut best_at) = (baseline, 0usize);
+    // the penalised validation error of a state: ln ve − |S|·ln(1 − tol), so that every
+    // column must lower the validation error by the fraction tol to pay for itself
+    let penalty = -(1.0 - settings.tol).ln();
+    let score = |ve: f64, size: usize| ve.ln() + size as f64 * penalty;
+    let (mut best, mut best_at) = (score(baseline / sy, 0), 0usize);
     let (mut best_set, mut best_theta) = (Vec::new(), Vec::new());
     let mut fit: Option<Fit> = None;
     let mut r = tr.y.clone();
-    let mut weak = 0usize;
+    let mut stalls = 0usize;
     while path.active.len() < settings.max_terms && steps.len() < max_steps {
         let d = path.outside(fit.as_ref());
         let mut chosen = vec![false; k];
@@ -415,14 +472,7 @@ pub fn select(
                 (add, delta) = (c, score);
             }
         }
-        if delta < weak_ratio * rn * rn {
-            weak += 1;
-            if weak >= settings.patience {
-                break;
-            }
-        } else {
-            weak = 0;
-        }
+        let weak = delta < weak_ratio * rn * rn;
         path.add(add);
         let mut f = path.fit();
         let mut removed = Vec::new();
@@ -447,34 +497,45 @@ pub fn select(
             added: add,
             removed,
             dependent: newly,
-            train_error: norm(&r),
-            validation_error: ve,
+            train_error: sy * norm(&r),
+            validation_error: sy * ve,
             cond: f.fac.cond(),
         });
-        if ve < (1.0 - settings.tol) * best {
-            best = ve;
+        let here = score(ve, path.active.len());
+        let improved = here < best;
+        if improved {
+            best = here;
             best_at = steps.len();
             best_set = path.active.clone();
             best_theta = f.theta.clone();
         }
         fit = Some(f);
+        stalls = if weak && !improved { stalls + 1 } else { 0 };
+        if stalls >= settings.patience {
+            break;
+        }
     }
     if best_at == 0 {
         return Err(CoreError::invalid(
             "validate",
             format!(
                 "no candidate lowers the validation error of the feedforward-free trials ({}) \
-                 by more than the fraction tol = {}",
+                 by more than the fraction tol = {} per column",
                 g4(baseline),
                 settings.tol
             ),
         ));
     }
+    let theta = best_set
+        .iter()
+        .zip(&best_theta)
+        .map(|(&c, &t)| t * sy / scale[c])
+        .collect();
     Ok(Selection {
         steps,
         best: best_at,
         selected: best_set,
-        theta: best_theta,
+        theta,
         baseline,
         unexcited,
     })
@@ -528,7 +589,62 @@ mod tests {
         s: &Settings,
     ) -> Result<Selection> {
         let w = Weight::Scalar(1.0);
-        select(&identity(), 6, train, validate, &w, &Weight::Scalar(0.0), s)
+        let names: Vec<String> = (0..6).map(|c| format!("c{c}")).collect();
+        select(
+            &identity(),
+            &names,
+            train,
+            validate,
+            &w,
+            &Weight::Scalar(0.0),
+            s,
+        )
+    }
+
+    /// Column `c` of every trial times `by`, the errors times `ey`.
+    fn rescaled(trials: &[SelectionTrial], c: usize, by: f64, ey: f64) -> Vec<SelectionTrial> {
+        trials
+            .iter()
+            .map(|t| {
+                let mut t = t.clone();
+                t.psi[c * N..(c + 1) * N].iter_mut().for_each(|v| *v *= by);
+                t.e.iter_mut().for_each(|v| *v *= ey);
+                t
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_path_does_not_depend_on_units() {
+        let mut seed = 11;
+        let train = [trial(&mut seed), trial(&mut seed)];
+        let validate = [trial(&mut seed)];
+        let a = run(&train, &validate, &settings()).unwrap();
+        for (by, ey) in [(1e150, 1e-100), (1e-150, 1e120)] {
+            let b = run(
+                &rescaled(&train, 0, by, ey),
+                &rescaled(&validate, 0, by, ey),
+                &settings(),
+            )
+            .unwrap();
+            assert_eq!(a.selected, b.selected);
+            let added = |s: &Selection| s.steps.iter().map(|t| t.added).collect::<Vec<_>>();
+            assert_eq!(added(&a), added(&b));
+            for (i, (&c, (x, y))) in a
+                .selected
+                .iter()
+                .zip(a.theta.iter().zip(&b.theta))
+                .enumerate()
+            {
+                let want = if c == 0 { x * ey / by } else { x * ey };
+                assert!(
+                    (y - want).abs() <= 1e-9 * want.abs(),
+                    "θ[{i}]: {y} vs {want}"
+                );
+            }
+            let rel = b.steps[0].train_error / (ey * a.steps[0].train_error);
+            assert!((rel - 1.0).abs() < 1e-9, "{rel}");
+        }
     }
 
     #[test]
@@ -597,7 +713,8 @@ mod tests {
         nan.psi[N + 3] = f64::NAN;
         let e = run(&[nan], &validate, &settings()).unwrap_err();
         assert!(
-            e.to_string().contains("column 1, channel 0, sample 3"),
+            e.to_string()
+                .contains(r#"column 1 ("c1"), channel 0, sample 3"#),
             "{e}"
         );
         let short = SelectionTrial {
@@ -607,6 +724,29 @@ mod tests {
         let e = run(&train, &[short], &settings()).unwrap_err();
         assert!(
             e.to_string().starts_with("validate[0].f: expected shape"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn an_overflowing_stack_is_an_error_naming_the_column() {
+        let mut seed = 5;
+        let train = rescaled(&[trial(&mut seed)], 3, 1e200, 1.0);
+        let validate = [trial(&mut seed)];
+        let names: Vec<String> = (0..6).map(|c| format!("c{c}")).collect();
+        let w = Weight::Scalar(1e300);
+        let e = select(
+            &identity(),
+            &names,
+            &train,
+            &validate,
+            &w,
+            &Weight::Scalar(0.0),
+            &settings(),
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains(r#"column 3 ("c3") overflows"#),
             "{e}"
         );
     }

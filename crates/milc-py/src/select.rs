@@ -23,7 +23,7 @@ type PyTrial<'py> = (
 /// the selected state (after `best` steps), its columns and θ, the baseline and the
 /// unexcited candidates. Indices are candidate columns.
 #[pyclass(name = "SelectionPath", module = "milc._milc", frozen, get_all)]
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct PySelectionPath {
     added: Vec<usize>,
     removed: Vec<Vec<usize>>,
@@ -73,14 +73,16 @@ fn trials(
     Ok(out)
 }
 
-/// `select_basis(op, train, validate, we, wf, max_terms, tol, patience, rtol)`: trials as
-/// (candidates (K, nu, n), f (n, nu), e (n, ny)); `max_terms` None for K.
+/// `select_basis(op, names, train, validate, we, wf, max_terms, tol, patience, rtol)`: the
+/// candidates' names, trials as (candidates (K, nu, n), f (n, nu), e (n, ny)); `max_terms`
+/// None for K.
 #[pyfunction]
-#[pyo3(signature = (op, train, validate, we, wf, max_terms, tol, patience, rtol))]
+#[pyo3(signature = (op, names, train, validate, we, wf, max_terms, tol, patience, rtol))]
 #[allow(clippy::too_many_arguments)]
 pub fn select_basis(
     py: Python<'_>,
     op: PyRef<'_, PyBlockToeplitz>,
+    names: Vec<String>,
     train: Vec<PyTrial<'_>>,
     validate: Vec<PyTrial<'_>>,
     we: PyReadonlyArrayDyn<'_, f64>,
@@ -94,10 +96,10 @@ pub fn select_basis(
     let (ny, nu, n) = (j.ny(), j.nu(), j.n());
     let we = weight("We", &we, ny, n)?;
     let wf = weight("Wf", &wf, nu, n)?;
-    let mut k = None;
+    let mut k = Some(names.len());
     let train = trials("train", train, &mut k, nu, ny, n)?;
     let validate = trials("validate", validate, &mut k, nu, ny, n)?;
-    let k = k.unwrap_or(0);
+    let k = names.len();
     let settings = Settings {
         max_terms: match max_terms {
             Some(m) => size_arg("max_terms", m, 1)?,
@@ -107,7 +109,7 @@ pub fn select_basis(
         patience: size_arg("patience", patience, 1)?,
         rtol,
     };
-    let sel = py.detach(|| select(j, k, &train, &validate, &we, &wf, &settings))?;
+    let sel = py.detach(|| select(j, &names, &train, &validate, &we, &wf, &settings))?;
     let steps = &sel.steps;
     Ok(PySelectionPath {
         added: steps.iter().map(|s| s.added).collect(),

@@ -136,8 +136,9 @@ def extra_select(ctx: Context) -> Result:
         "the selected basis converges within 2× of Ψ3's max error on every axis",
         bool(np.all(conv_s <= 2 * conv_p)),
         f"trial {m}: selected {um(conv_s)}, Ψ3 {um(conv_p)}",
-        "greedy selection adds one column at a time: a column that helps only together with "
-        "another (here the pivot's viscous friction and the low powers of pos_z) can stay out "
-        "while a proxy of it is kept",
+        "over the two training strokes the pivot polynomial's powers are nearly collinear: "
+        "pos_z and pos_z^3 do not both stay (when the second enters, the first adds less "
+        "than half of what the second gained, and leaves), and the pivot's viscous friction "
+        "never enters; Z converges to what one power leaves of the pivot force",
     )
     return res
