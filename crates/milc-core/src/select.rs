@@ -426,7 +426,6 @@ pub fn select(
         _ => 1.0,
     };
     normalise(&mut tr, &mut va, &scale, sy);
-    let (tr, va) = (tr, va);
 
     let mut path = Path::new(&tr, k);
     let ynorm = norm(&tr.y);
@@ -467,9 +466,9 @@ pub fn select(
         let (mut add, mut delta) = (eligible[0], -1.0);
         for &c in &eligible {
             let v = dot(tr.col(c), &r);
-            let score = v * v / d[c];
-            if score > delta {
-                (add, delta) = (c, score);
+            let gain = v * v / d[c];
+            if gain > delta {
+                (add, delta) = (c, gain);
             }
         }
         let weak = delta < weak_ratio * rn * rn;
