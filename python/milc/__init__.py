@@ -30,7 +30,6 @@ from ._campaign import (
     Guards,
 )
 from ._constrained import ConstrainedBasisILC, ConstrainedInfo, ConstrainedNormOptimalILC, Limits
-from ._export import export, spec_hash
 from ._errors import (
     ExcitationError,
     ExcitationWarning,
@@ -41,6 +40,7 @@ from ._errors import (
     ShapeError,
     SimulationError,
 )
+from ._export import export, spec_hash
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._laws import (
     Filter,

@@ -567,9 +567,11 @@ def read_trial(
         off = np.flatnonzero(np.abs(dt - step) > slack)
         if off.size:
             k = int(off[0])
+            with np.errstate(over="ignore"):  # a step of 1e300 against one of 1e-10: inf
+                rel = abs(dt[k] / step - 1)
             raise TrialLogError(
                 f"{p}: column {m.time!r}, sample {k + 1}: not on a uniform grid (step "
-                f"{dt[k]:.9g} s against {step:.9g} s, {abs(dt[k] / step - 1):.2g} relative)"
+                f"{dt[k]:.9g} s against {step:.9g} s, {rel:.2g} relative)"
             )
         from_t = (n - 1) / float(t[-1] - t[0])  # the whole span: the log's rounding averages out
         if rate is not None and abs(from_t - rate) > RATE_RTOL * rate:

@@ -21,6 +21,7 @@
 //! | [`terms`] | expressions over a reference's signals; bases evaluated from them |
 //! | [`rowfilter`] | the stable inverse of a rational basis' denominator, per input row |
 //! | [`codegen`] | a basis spec and θ as real-time code (C99, `no_std` Rust) |
+//! | [`select`] | basis selection from trial data: the forward–backward greedy path (II.13–II.14, V.1) |
 //! | [`error`] | the error type and the checks whose messages every layer shares |
 //! | [`budget`] | the memory budget sizes are checked against before allocating |
 
@@ -40,6 +41,7 @@ pub mod normal;
 pub mod parallel;
 pub mod recycle;
 pub mod rowfilter;
+pub mod select;
 pub mod spectral;
 pub mod terms;
 pub mod toeplitz;

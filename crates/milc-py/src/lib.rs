@@ -38,6 +38,7 @@ mod lti;
 mod operator;
 mod plant;
 mod rational;
+mod select;
 mod terms;
 
 use pyo3::prelude::*;
@@ -65,5 +66,6 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     constrained::register(m)?;
     rational::register(m)?;
     codegen::register(m)?;
+    select::register(m)?;
     Ok(())
 }

@@ -16,6 +16,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from .._errors import MilcError
+
 __all__ = ["DEFAULTS", "QUICK", "Config", "ConfigError", "load_config"]
 
 
