@@ -18,7 +18,7 @@ from ._validate import as_float_array, frozen
 
 __all__ = ["BasisILC", "ConvergenceAnalysis", "NormOptimalILC", "SolveInfo"]
 
-Solver = Literal["auto", "dense", "cg"]
+Solver = Literal["auto", "dense", "cg", "riccati"]
 Unexcited = Literal["freeze", "raise"]
 
 ConvergenceAnalysis = _milc.ConvergenceAnalysis
@@ -275,7 +275,12 @@ class NormOptimalILC:
     J : BlockToeplitz
     We, Wf, Wdf : float, (c,) or (n, c)
         Diagonal weights, as in :class:`BasisILC`.
-    method : {"auto", "dense", "cg"}
+    method : {"auto", "dense", "cg", "riccati"}
+        ``"riccati"`` (J with a state-space realisation, :attr:`BlockToeplitz.realization`:
+        J from ``ClosedLoop.process_sensitivity`` or :meth:`BlockToeplitz.from_lti`): the
+        exact K⁻¹ of the realisation by one Riccati sweep over the trial (O(n·nx³) once,
+        O(n·nx²) a solve), as the preconditioner of CG on J's own K — one or two iterations
+        whatever the conditioning of K (delays, notches, integral action, Wf = 1e-8).
         ``"dense"``: K formed from the matrix-free products and factored once by Cholesky
         (cached: every trial solves the same K), refined against the matrix-free residual.
         ``"cg"``: conjugate gradients with the matrix-free J, preconditioned by
@@ -285,15 +290,19 @@ class NormOptimalILC:
         of iterations, not one per plant state; the first solve's
         outlying Ritz vectors are recycled by every later one (deflation, see
         :attr:`SolveInfo.deflation`). On a breakdown (K singular to working precision),
-        stagnation, ``maxiter``, or once it has cost about as much as a dense solve, CG falls
-        back to the dense solver where K fits the core's memory limit
-        (:attr:`SolveInfo.fallback` says why), else raises :class:`ExcitationError` stating
-        the residual reached.
-        ``"auto"``: dense while n·nu <= 768, CG otherwise.
+        stagnation, ``maxiter``, or once it has cost about as much as its fallback, CG falls
+        back to the Riccati solver where J has a realisation, else to the dense solver where
+        K fits ``max_dense_bytes`` (:attr:`SolveInfo.fallback` says why), else raises
+        :class:`ExcitationError` stating the residual reached and how to proceed.
+        ``"auto"``: Riccati where J has a realisation whose sweep costs at most about 500
+        CG iterations, else dense while n·nu <= 768, else CG.
     tol : float
         Relative residual the solve must reach (the true residual, computed afresh).
     maxiter : int or None
         CG iteration cap (None: 5000).
+    max_dense_bytes : int or None
+        Largest dense K, (n·nu)²·8 bytes, the dense solver may build (None: the memory
+        available when it is needed, ``MemAvailable``).
 
     Notes
     -----
@@ -302,7 +311,8 @@ class NormOptimalILC:
     that reaches no weighted output, where Wf + WΔf = 0) raises :class:`ExcitationError`
     naming the channel and sample, for every method. A dense answer that stops above ``tol``
     (K ill-conditioned near working precision) warns. After :meth:`update`, :attr:`info`
-    describes the solve.
+    describes the solve; :meth:`analyze` tells before the first trial whether (and how) the
+    updates will solve.
 
     Examples
     --------
@@ -315,12 +325,22 @@ class NormOptimalILC:
     ((200, 1), True)
     """
 
-    __slots__ = ("_J", "_weights", "_method", "_tol", "_maxiter", "_core", "_info")
+    __slots__ = (
+        "_J",
+        "_weights",
+        "_method",
+        "_tol",
+        "_maxiter",
+        "_max_dense_bytes",
+        "_core",
+        "_info",
+    )
     _J: BlockToeplitz
     _weights: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
     _method: str
     _tol: float
     _maxiter: int | None
+    _max_dense_bytes: int | None
     _core: _milc.NormOptimalILC
     _info: SolveInfo | None
 
@@ -333,17 +353,22 @@ class NormOptimalILC:
         method: Solver = "auto",
         tol: float = 1e-10,
         maxiter: int | None = None,
+        *,
+        max_dense_bytes: int | None = None,
     ) -> None:
         J = _check_J(J)
         w = (_weight("We", We), _weight("Wf", Wf), _weight("Wdf", Wdf))
         if isinstance(tol, bool) or not isinstance(tol, numbers.Real):
             raise TypeError(f"tol: expected a float, got {type(tol).__name__}")
-        self._core = _milc.NormOptimalILC(J._op, *w, method, float(tol), maxiter)
+        self._core = _milc.NormOptimalILC(
+            J._op, *w, method, float(tol), maxiter, J.realization, max_dense_bytes
+        )
         self._J = J
         self._weights = w
         self._method = method
         self._tol = float(tol)
         self._maxiter = maxiter
+        self._max_dense_bytes = max_dense_bytes
         self._info = None
 
     @property
@@ -358,8 +383,38 @@ class NormOptimalILC:
 
     @property
     def resolved_method(self) -> str:
-        """``"dense"`` or ``"cg"``: what ``method`` means for this problem size."""
+        """``"dense"``, ``"cg"`` or ``"riccati"``: what ``method`` means for this problem."""
         return str(self._core.resolved_method)
+
+    def analyze(self) -> SolveInfo:
+        """Whether, and how, the updates will solve, before the first trial.
+
+        One solve of ``K Δ = b`` for a fixed pseudo-random ``b`` (every direction of K
+        weighted alike) by the solver the updates use, fallbacks included. What it builds —
+        the Riccati sweep, the preconditioner and the Krylov space later solves recycle, or
+        the dense factor — is kept, so the first update costs what later ones do.
+
+        Returns
+        -------
+        SolveInfo
+            The probe solve's: the solver that answered, its iterations, residual and
+            fallback.
+
+        Raises
+        ------
+        ExcitationError
+            When no solver can: K singular, or CG cannot reach ``tol`` and the dense K does
+            not fit ``max_dense_bytes`` (the message says what was reached and how to
+            proceed: a realisation of J, a larger ``max_dense_bytes``, Wf or tol).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz(0.5 ** np.arange(1, 30), 2000)
+        >>> milc.NormOptimalILC(J, We=1.0, Wf=1e-6).analyze().converged
+        True
+        """
+        return self._core.probe()
 
     @property
     def recycled_dim(self) -> int:
@@ -389,15 +444,29 @@ class NormOptimalILC:
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (
-            NormOptimalILC,
+            _rebuild_norm_optimal,
             (
                 self._J,
                 *(np.array(w) for w in self._weights),
                 self._method,
                 self._tol,
                 self._maxiter,
+                self._max_dense_bytes,
             ),
         )
 
     def __repr__(self) -> str:
         return f"NormOptimalILC(J={self._J!r}, method={self._method!r}, tol={self._tol:g})"
+
+
+def _rebuild_norm_optimal(
+    J: BlockToeplitz,
+    We: Any,
+    Wf: Any,
+    Wdf: Any,
+    method: Solver,
+    tol: float,
+    maxiter: int | None,
+    max_dense_bytes: int | None = None,
+) -> NormOptimalILC:
+    return NormOptimalILC(J, We, Wf, Wdf, method, tol, maxiter, max_dense_bytes=max_dense_bytes)

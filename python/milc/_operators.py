@@ -13,6 +13,8 @@ from ._validate import as_float_array, as_positive_int, check_size, frozen
 __all__ = ["BlockToeplitz", "lift", "markov_parameters", "state_space", "unlift"]
 
 Method = Literal["auto", "fft", "direct"]
+#: A state-space realisation (A, B, C, D) of J: h(0) = D, h(k) = C A^(k−1) B.
+Realization = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
 
 
 def lift(x: ArrayLike) -> NDArray[np.float64]:
@@ -59,8 +61,34 @@ def _as_markov(markov: Any) -> NDArray[np.float64]:
     return np.ascontiguousarray(m)
 
 
-def _rebuild(markov: NDArray[np.float64], n: int, start: int, method: str) -> BlockToeplitz:
-    return BlockToeplitz(markov, n, start, method=method)  # type: ignore[arg-type]
+def _rebuild(
+    markov: NDArray[np.float64],
+    n: int,
+    start: int,
+    method: str,
+    realization: Realization | None = None,
+) -> BlockToeplitz:
+    return BlockToeplitz(markov, n, start, method=method, realization=realization)  # type: ignore[arg-type]
+
+
+def _as_realization(op: _milc.BlockToeplitz, realization: Any, check: bool) -> Realization:
+    """(A, B, C, D) as read-only 2-D float arrays; with ``check``, verified against ``op``'s
+    Markov parameters by the core."""
+    if not isinstance(realization, (tuple, list)) or len(realization) != 4:
+        raise TypeError(
+            "realization: expected a tuple (A, B, C, D) of 2-D arrays, got "
+            f"{type(realization).__name__}"
+        )
+    mats = []
+    for name, m in zip("ABCD", realization, strict=True):
+        a = as_float_array(f"realization {name}", m)
+        if a.ndim != 2:
+            raise ValueError(f"realization {name}: expected a 2-D array, got shape {a.shape}")
+        mats.append(frozen(np.array(a, dtype=np.float64, order="C")))
+    out: Realization = (mats[0], mats[1], mats[2], mats[3])
+    if check:
+        _milc.check_realization(op, out)
+    return out
 
 
 class BlockToeplitz:
@@ -83,6 +111,11 @@ class BlockToeplitz:
         Lag of ``markov[:, :, 0]``; ``start <= 0`` allows non-causal responses.
     method : {"auto", "fft", "direct"}
         Product engine.
+    realization : tuple (A, B, C, D), optional
+        A state-space realisation of J (``h(0) = D``, ``h(k) = C A^(k−1) B``, ``start = 0``),
+        checked against the Markov parameters. :class:`milc.NormOptimalILC` then solves
+        exactly with a Riccati sweep (``method="riccati"``). J from
+        :meth:`from_lti` and ``ClosedLoop.process_sensitivity`` carries one.
 
     Notes
     -----
@@ -113,20 +146,43 @@ class BlockToeplitz:
     True
     """
 
-    __slots__ = ("_op", "_markov", "_requested")
+    __slots__ = ("_op", "_markov", "_requested", "_realization")
 
-    def __init__(self, markov: ArrayLike, n: int, start: int = 0, *, method: Method = "auto"):
+    def __init__(
+        self,
+        markov: ArrayLike,
+        n: int,
+        start: int = 0,
+        *,
+        method: Method = "auto",
+        realization: Any = None,
+    ):
         self._op = _milc.BlockToeplitz(_as_markov(markov), n, start, method)
         self._markov = frozen(self._op.markov())
         self._requested: str = method
+        self._realization: Realization | None = (
+            None if realization is None else _as_realization(self._op, realization, True)
+        )
 
     @classmethod
-    def _wrap(cls, op: _milc.BlockToeplitz, requested: str) -> BlockToeplitz:
+    def _wrap(
+        cls, op: _milc.BlockToeplitz, requested: str, realization: Realization | None = None
+    ) -> BlockToeplitz:
         obj = cls.__new__(cls)
         obj._op = op
         obj._markov = frozen(op.markov())
         obj._requested = requested
+        obj._realization = realization
         return obj
+
+    @classmethod
+    def _from_state_space(
+        cls, A: Any, B: Any, C: Any, D: Any, n: int, method: Method = "auto"
+    ) -> BlockToeplitz:
+        """J of n samples from (A, B, C, D), carrying them as its realisation (consistent by
+        construction, so not checked again)."""
+        op = _milc.BlockToeplitz(_finite_markov(_ss_markov(A, B, C, D, n)), n, 0, method)
+        return cls._wrap(op, method, _as_realization(op, (A, B, C, D), False))
 
     # -- properties ----------------------------------------------------------------------
     @property
@@ -168,6 +224,11 @@ class BlockToeplitz:
     def nonzero_blocks(self) -> int:
         """Number of blocks that are not identically zero."""
         return int(self._op.nonzero_blocks)
+
+    @property
+    def realization(self) -> Realization | None:
+        """The state-space realisation (A, B, C, D) J carries (read-only arrays), or None."""
+        return self._realization
 
     # -- products ------------------------------------------------------------------------
     def apply(self, u: ArrayLike) -> NDArray[np.float64]:
@@ -228,7 +289,13 @@ class BlockToeplitz:
         models raise ValueError; discretise them first (e.g. ``control.c2d``).
         """
         n = as_positive_int("n", n)
-        return cls(markov_parameters(sys, n), n, 0, method=method)
+        if _is_control_tf(sys) and (sys.noutputs, sys.ninputs) != (1, 1):
+            # a MIMO transfer function: exact term by term, no realisation (that would need
+            # python-control's optional slycot)
+            return cls(markov_parameters(sys, n), n, 0, method=method)
+        _check_discrete(sys, "sys")
+        A, B, C, D, _ = state_space(sys)
+        return cls._from_state_space(A, B, C, D, n, method)
 
     @classmethod
     def from_frf(
@@ -266,7 +333,8 @@ class BlockToeplitz:
 
     # -- protocol ------------------------------------------------------------------------
     def __reduce__(self) -> tuple[Any, ...]:
-        return (_rebuild, (np.array(self._markov), self.n, self.start, self._requested))
+        real = None if self._realization is None else tuple(np.array(m) for m in self._realization)
+        return (_rebuild, (np.array(self._markov), self.n, self.start, self._requested, real))
 
     def __repr__(self) -> str:
         return (
@@ -325,6 +393,14 @@ def _tf_markov(num: Any, den: Any, n: int, where: str) -> NDArray[np.float64]:
     impulse = np.zeros(n)
     impulse[0] = 1.0
     return np.asarray(lfilter(b, a, impulse), dtype=np.float64)
+
+
+def _is_control_tf(sys: Any) -> bool:
+    if not type(sys).__module__.startswith("control"):
+        return False
+    import control
+
+    return isinstance(sys, control.TransferFunction)
 
 
 def _check_discrete(sys: Any, what: str) -> None:

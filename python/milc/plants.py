@@ -28,10 +28,10 @@ from numpy.typing import ArrayLike, NDArray
 from ._basis import Basis
 from ._builder import BasisBuilder
 from ._milc import SimulationError
-from ._operators import BlockToeplitz, _ss_markov, state_space
+from ._operators import BlockToeplitz, state_space
 from ._rational import Denominator
 from ._theta import Theta
-from ._validate import as_float_array, as_int, as_signal
+from ._validate import as_float_array, as_int, as_positive_int, as_signal
 from .reference import Reference, _finite, _positive
 
 __all__ = ["ClosedLoop", "Plant", "PlantTrial", "Trial", "TwoMassAxis", "two_mass_axis"]
@@ -183,9 +183,12 @@ class ClosedLoop:
 
     def process_sensitivity(self, n: int) -> BlockToeplitz:
         """J0 = (I + GC)⁻¹G from the feedforward to the outputs (II.1), n samples, as a
-        :class:`milc.BlockToeplitz` (the linear loop: the force law is not part of it)."""
-        markov = _ss_markov(self._acl, self._bf, self._cy, np.zeros((self._ny, self._nu)), n)
-        return BlockToeplitz(markov, n)
+        :class:`milc.BlockToeplitz` (the linear loop: the force law is not part of it)
+        carrying the loop's state space as its realisation, so that
+        :class:`milc.NormOptimalILC` solves exactly (``method="riccati"``)."""
+        n = as_positive_int("n", n)
+        d = np.zeros((self._ny, self._nu))
+        return BlockToeplitz._from_state_space(self._acl, self._bf, self._cy, d, n)
 
     def run(self, reference: Reference, f: ArrayLike | None = None) -> Trial:
         """One trial following ``reference`` with the feedforward ``f`` (n, nu) (default 0)."""

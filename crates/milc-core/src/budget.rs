@@ -10,7 +10,9 @@
 //! never an abort ([`zeros`] reserves fallibly).
 //!
 //! The budget is the machine's physical memory (`MemTotal` of `/proc/meminfo`), or
-//! [`DEFAULT_BUDGET_BYTES`] where that cannot be read.
+//! [`DEFAULT_BUDGET_BYTES`] where that cannot be read. Optional work that could be done
+//! another way (a dense fallback of an iterative solve) is held to [`available_memory`], the
+//! memory the system can give now without swapping.
 
 use std::sync::OnceLock;
 
@@ -26,12 +28,20 @@ pub const MAX_INDEX: u128 = 1 << 62;
 /// The memory budget in bytes (read once).
 pub fn memory_budget() -> u128 {
     static BUDGET: OnceLock<u128> = OnceLock::new();
-    *BUDGET.get_or_init(|| physical_memory().unwrap_or(DEFAULT_BUDGET_BYTES))
+    *BUDGET.get_or_init(|| meminfo("MemTotal:").unwrap_or(DEFAULT_BUDGET_BYTES))
 }
 
-fn physical_memory() -> Option<u128> {
+/// The memory the system can give now without swapping (`MemAvailable` of
+/// `/proc/meminfo`, read afresh at every call; at most [`memory_budget`]), or
+/// [`memory_budget`] where that cannot be read.
+pub fn available_memory() -> u128 {
+    meminfo("MemAvailable:").map_or(memory_budget(), |b| b.min(memory_budget()))
+}
+
+/// A field of `/proc/meminfo` in bytes.
+fn meminfo(field: &str) -> Option<u128> {
     let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let line = text.lines().find(|l| l.starts_with(field))?;
     let kib: u128 = line.split_whitespace().nth(1)?.parse().ok()?;
     (kib > 0).then_some(kib * 1024)
 }
@@ -106,5 +116,7 @@ mod tests {
         assert_eq!(zeros("x", &[3, 2]).unwrap(), vec![0.0; 6]);
         assert!(check_count("n", 1 << 62).is_err());
         assert_eq!(bytes_of(&[usize::MAX, 4], 8), (usize::MAX as u128) * 32);
+        let avail = available_memory();
+        assert!(avail > 0 && avail <= memory_budget(), "{avail}");
     }
 }

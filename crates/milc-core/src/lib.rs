@@ -37,6 +37,7 @@ pub mod norm_optimal;
 pub mod normal;
 pub mod parallel;
 pub mod recycle;
+pub mod riccati;
 pub mod rowfilter;
 pub mod spectral;
 pub mod terms;

@@ -20,9 +20,16 @@
 //! column, e.g. the last sample under a delay) where `Wf + WΔf = 0` makes `K` singular; this
 //! is found from the operator's structure before any solve and raised as
 //! [`CoreError::Singular`], naming the channel and sample. A numerically singular `K` is
-//! raised by the dense factorisation (a pivot below `len·ε` of the largest diagonal).
+//! raised by the dense factorisation (a pivot below `len·ε` of the largest diagonal) and by
+//! the Riccati sweep (a pivot below `nu·ε` of its sample's).
 //!
-//! Two solvers:
+//! Three solvers:
+//! * **riccati** (a `J` given with a state-space realisation, [`SolverOptions::realization`]):
+//!   the exact `K⁻¹` of the realisation by one Riccati sweep over the trial
+//!   ([`crate::riccati`]; `O(n·nx³)` once, `O(n·nx²)` a solve, cached), used as the
+//!   preconditioner of CG on the matrix-free `K`, so that the answer and its residual are
+//!   those of the `J` given; for an exact realisation one iteration reaches round-off,
+//!   whatever the conditioning of `K` (delays, notches, integral action, Wf = 1e-8);
 //! * **dense**: `K̂` formed from the Markov parameters by the displacement recursion of
 //!   [`crate::normal`] (a `We` constant in time) or column by column from the matrix-free
 //!   products (a per-sample `We`), factored by Cholesky on every core once per object
@@ -39,11 +46,20 @@
 //!   precision along `p`), on stagnation (the best residual has not halved for as many
 //!   iterations as it took to reach it, at least [`STAGNATION_MIN`]), at `maxiter`, when it
 //!   has spent the work of a dense solve, or early when its rate of convergence so far
-//!   predicts far more iterations than that budget. It then falls back to
-//!   the dense solver where `K` fits in [`DENSE_FALLBACK_MAX_BYTES`], else raises
-//!   [`CoreError::Singular`] stating the residual reached. [`SolveInfo`] says what ran.
+//!   predicts far more iterations than that budget. It then falls back to the Riccati
+//!   solver where `J` has a realisation, else to the dense solver where `K` fits the dense
+//!   limit, else raises [`CoreError::Singular`] stating the residual reached and how to
+//!   proceed. [`SolveInfo`] says what ran.
 //!
-//! [`Solver::Auto`] uses dense while `nu·n <= DENSE_AUTO_MAX`.
+//! **Memory.** The dense `K` (`(nu·n)²` values) is built only within the dense limit:
+//! [`SolverOptions::max_dense_bytes`] where given, else the memory available when it is
+//! needed ([`budget::available_memory`], read afresh). [`NormOptimalIlc::probe`] runs one
+//! solve on a fixed right-hand side, so that a problem no method can solve is reported
+//! before the first trial.
+//!
+//! [`Solver::Auto`] uses the Riccati solver where `J` has a realisation whose sweep costs at
+//! most [`RICCATI_AUTO_ITERATIONS`] CG iterations, else dense while `nu·n <=
+//! DENSE_AUTO_MAX`, else CG.
 
 use std::sync::{Arc, Mutex, OnceLock};
 
@@ -51,6 +67,7 @@ use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::solve as llt_solve;
 use faer::{Mat, MatMut, MatRef, Par};
 
+use crate::budget;
 use crate::circulant::CirculantPreconditioner;
 use crate::error::{check_finite, checked_len, human_bytes, CoreError, Result};
 use crate::gram::{dot, norm};
@@ -60,6 +77,7 @@ use crate::parallel::{
     PARALLEL_FACTOR_MIN,
 };
 use crate::recycle::{Deflation, LanczosStore, MAX_BYTES as RECYCLE_MAX_BYTES, MAX_VECTORS};
+use crate::riccati::{Realization, RiccatiSolver};
 use crate::spectral::{FactorPreconditioner, Preconditioner};
 use crate::toeplitz::BlockToeplitz;
 use crate::weights::{Weight, Weights};
@@ -68,8 +86,10 @@ use crate::weights::{Weight, Weights};
 pub const DENSE_AUTO_MAX: usize = 768;
 /// Default iteration cap of the CG solver.
 pub const DEFAULT_MAXITER: usize = 5000;
-/// Largest dense `K` (bytes) that CG falls back to, and that `method="dense"` builds.
-pub const DENSE_FALLBACK_MAX_BYTES: u128 = 1 << 30;
+/// [`Solver::Auto`] uses the Riccati solver where its sweep costs at most this many CG
+/// iterations (more states than that make CG, with the Riccati solver as its fallback, the
+/// cheaper first choice).
+pub const RICCATI_AUTO_ITERATIONS: f64 = 500.0;
 /// Fewest iterations of the stagnation window.
 pub const STAGNATION_MIN: usize = 100;
 /// CG gives up early when its rate of convergence predicts more than this many times its
@@ -85,24 +105,29 @@ const DENSE_FLOP_COST: f64 = 0.5;
 /// How the `nu·n` linear system is solved.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Solver {
-    /// Dense for `nu·n <= DENSE_AUTO_MAX`, CG otherwise.
+    /// Riccati where `J` has a cheap realisation, else dense for `nu·n <= DENSE_AUTO_MAX`,
+    /// else CG (module docs).
     Auto,
     /// Dense Cholesky of `K`.
     Dense,
-    /// Circulant-preconditioned conjugate gradients with recycling, dense fallback.
+    /// Spectral-factor-preconditioned conjugate gradients with recycling; Riccati or dense
+    /// fallback.
     Cg,
+    /// CG preconditioned by the exact Riccati solve of `J`'s state-space realisation.
+    Riccati,
 }
 
 impl Solver {
     /// The names [`Solver::parse`] accepts, in the order of the variants.
-    pub const NAMES: [&'static str; 3] = ["auto", "dense", "cg"];
+    pub const NAMES: [&'static str; 4] = ["auto", "dense", "cg", "riccati"];
 
-    /// Parse `"auto"`, `"dense"` or `"cg"`.
+    /// Parse `"auto"`, `"dense"`, `"cg"` or `"riccati"`.
     pub fn parse(name: &str) -> Result<Self> {
         match name {
             "auto" => Ok(Solver::Auto),
             "dense" => Ok(Solver::Dense),
             "cg" => Ok(Solver::Cg),
+            "riccati" => Ok(Solver::Riccati),
             other => Err(CoreError::InvalidArgument(format!(
                 "method: expected one of {:?}, got {other:?}",
                 Solver::NAMES
@@ -119,9 +144,11 @@ impl Solver {
 /// What the last solve did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SolveInfo {
-    /// [`Solver::Dense`] or [`Solver::Cg`]: the solver whose answer was returned.
+    /// [`Solver::Dense`], [`Solver::Cg`] or [`Solver::Riccati`]: the solver whose answer was
+    /// returned.
     pub method: Solver,
-    /// CG iterations run (also those of a CG attempt that fell back to dense; 0 for dense).
+    /// CG iterations run (those of the Riccati-preconditioned CG, plus those of a CG attempt
+    /// that fell back; 0 for dense without such an attempt).
     pub iterations: usize,
     /// True relative residual `‖b − KΔ‖/‖b‖` of the returned answer (0 when `b = 0`).
     pub residual: f64,
@@ -129,8 +156,36 @@ pub struct SolveInfo {
     pub converged: bool,
     /// Dimension of the recycled Krylov subspace the CG solve used (0: none).
     pub deflation: usize,
-    /// Why CG handed over to the dense solver, when it did.
+    /// Why CG handed over to another solver, when it did.
     pub fallback: Option<String>,
+}
+
+/// How a [`NormOptimalIlc`] solves, beyond its weights.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolverOptions {
+    /// Which solver.
+    pub solver: Solver,
+    /// The relative residual the solve must reach.
+    pub tol: f64,
+    /// CG iteration cap (default [`DEFAULT_MAXITER`]).
+    pub maxiter: Option<usize>,
+    /// A state-space realisation of `J` (checked against its Markov parameters).
+    pub realization: Option<Realization>,
+    /// The largest dense `K` (bytes) the dense solver builds (default: the memory available
+    /// when it is needed).
+    pub max_dense_bytes: Option<u128>,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        SolverOptions {
+            solver: Solver::Auto,
+            tol: 1e-10,
+            maxiter: None,
+            realization: None,
+            max_dense_bytes: None,
+        }
+    }
 }
 
 /// Why a CG run stopped short of `tol`.
@@ -200,7 +255,10 @@ pub struct NormOptimalIlc {
     solver: Solver,
     tol: f64,
     maxiter: usize,
+    realization: Option<Realization>,
+    max_dense_bytes: Option<u128>,
     structure: OnceLock<Result<()>>,
+    riccati: OnceLock<Result<Option<Arc<Preconditioner>>>>,
     dense: OnceLock<Result<Arc<DenseFactor>>>,
     /// K itself, kept once asked for by [`Self::dense_k_shared`].
     k_shared: OnceLock<Result<Arc<Vec<f64>>>>,
@@ -230,7 +288,7 @@ fn max_abs(v: &[f64]) -> f64 {
 impl NormOptimalIlc {
     /// `We` on the `ny` outputs, `Wf`, `WΔf` on the `nu` inputs; `tol` is the relative
     /// residual the solve must reach; `maxiter` caps CG iterations (default
-    /// [`DEFAULT_MAXITER`]).
+    /// [`DEFAULT_MAXITER`]). No realisation, the default dense limit.
     pub fn new(
         j: BlockToeplitz,
         we: Weight,
@@ -240,7 +298,44 @@ impl NormOptimalIlc {
         tol: f64,
         maxiter: Option<usize>,
     ) -> Result<Self> {
+        let options = SolverOptions {
+            solver,
+            tol,
+            maxiter,
+            ..SolverOptions::default()
+        };
+        Self::with_options(j, we, wf, wdf, options)
+    }
+
+    /// [`Self::new`] with every option: a realisation of `J` is checked against its Markov
+    /// parameters ([`Realization::check`]); [`Solver::Riccati`] without one is an error.
+    pub fn with_options(
+        j: BlockToeplitz,
+        we: Weight,
+        wf: Weight,
+        wdf: Weight,
+        options: SolverOptions,
+    ) -> Result<Self> {
+        let SolverOptions {
+            solver,
+            tol,
+            maxiter,
+            realization,
+            max_dense_bytes,
+        } = options;
         let Weights { we, wf, wdf } = Weights::new(&j, we, wf, wdf)?;
+        match &realization {
+            Some(r) => r.check(&j)?,
+            None if solver == Solver::Riccati => {
+                return Err(CoreError::InvalidArgument(
+                    "method=\"riccati\" needs J with a state-space realisation (J from \
+                     ClosedLoop.process_sensitivity or BlockToeplitz.from_lti, or \
+                     BlockToeplitz(..., realization=(A, B, C, D)))"
+                        .into(),
+                ))
+            }
+            None => {}
+        }
         if !(tol.is_finite() && tol > 0.0) {
             return Err(CoreError::InvalidArgument(format!(
                 "tol: expected a finite value > 0, got {tol}"
@@ -282,7 +377,10 @@ impl NormOptimalIlc {
             solver,
             tol,
             maxiter: maxiter.unwrap_or(DEFAULT_MAXITER),
+            realization,
+            max_dense_bytes,
             structure: OnceLock::new(),
+            riccati: OnceLock::new(),
             dense: OnceLock::new(),
             k_shared: OnceLock::new(),
             precond: OnceLock::new(),
@@ -300,12 +398,59 @@ impl NormOptimalIlc {
         &self.j
     }
 
-    /// The solver [`Solver::Auto`] resolves to for this problem size.
+    /// The solver [`Solver::Auto`] resolves to for this problem (module docs).
     pub fn resolved_solver(&self) -> Solver {
         match self.solver {
+            Solver::Auto if self.riccati_is_cheap() => Solver::Riccati,
             Solver::Auto if self.j.nu() * self.j.n() <= DENSE_AUTO_MAX => Solver::Dense,
             Solver::Auto => Solver::Cg,
             s => s,
+        }
+    }
+
+    /// Whether `J` has a realisation whose sweep costs at most [`RICCATI_AUTO_ITERATIONS`]
+    /// CG iterations.
+    fn riccati_is_cheap(&self) -> bool {
+        self.realization.as_ref().is_some_and(|r| {
+            RiccatiSolver::build_flops(r, self.j.n())
+                <= RICCATI_AUTO_ITERATIONS * self.cg_iteration_flops(None)
+        })
+    }
+
+    /// Floating-point operations of one CG iteration with the spectral preconditioner
+    /// (`pc`, or an estimate of it before it is built).
+    fn cg_iteration_flops(&self, pc: Option<&Preconditioner>) -> f64 {
+        let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
+        let (mf, per_channel) = match pc {
+            Some(p) => (p.len() as f64, p.transforms_per_channel()),
+            None => (CirculantPreconditioner::embedding_len(&self.j) as f64, 4),
+        };
+        // J and Jᵀ (nu + ny forward, ny + nu inverse transforms), and P's
+        let transforms = (2 * (nu + ny) + per_channel * nu) as f64;
+        transforms * 2.5 * mf * mf.log2().max(1.0) + 8.0 * (nu * n) as f64
+    }
+
+    /// The largest dense `K` the dense solver builds now: the option, else the memory
+    /// available; and a sentence saying which it is and how to raise it.
+    fn dense_limit(&self) -> (u128, String) {
+        match self.max_dense_bytes {
+            Some(b) => (
+                b,
+                format!(
+                    "max_dense_bytes = {}; pass a larger max_dense_bytes",
+                    human_bytes(b)
+                ),
+            ),
+            None => {
+                let b = budget::available_memory();
+                (
+                    b,
+                    format!(
+                        "the memory available now, {}; pass max_dense_bytes to allow more",
+                        human_bytes(b)
+                    ),
+                )
+            }
         }
     }
 
@@ -449,12 +594,17 @@ impl NormOptimalIlc {
     pub fn dense_k(&self) -> Result<Vec<f64>> {
         let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
         let len = nu * n;
-        checked_len(
-            "the dense K = JᵀWeJ + Wf + WΔf",
-            &[len, len],
-            8,
-            DENSE_FALLBACK_MAX_BYTES,
-        )?;
+        let (limit, how) = self.dense_limit();
+        checked_len("the dense K = JᵀWeJ + Wf + WΔf", &[len, len], 8, limit).map_err(|e| {
+            match e {
+                CoreError::TooLarge { what, bytes, detail } => CoreError::TooLarge {
+                    what,
+                    bytes,
+                    detail: format!("{detail}; over the dense limit, {how}"),
+                },
+                other => other,
+            }
+        })?;
         let we_channels = match &self.we {
             Weight::Scalar(w) => Some(vec![*w; ny]),
             Weight::Channel(w) => Some(w.clone()),
@@ -582,10 +732,7 @@ impl NormOptimalIlc {
             return Ok(zero(method));
         }
         b.iter_mut().for_each(|v| *v /= beta);
-        let (delta, info) = match method {
-            Solver::Dense => self.solve_dense(&b, 0, None)?,
-            _ => self.solve_cg(&b)?,
-        };
+        let (delta, info) = self.solve(&b, method)?;
         // Δ = s·β·Δ̂
         let out: Vec<f64> = f
             .iter()
@@ -664,10 +811,7 @@ impl NormOptimalIlc {
     fn dense_budget(&self, pc: &Preconditioner) -> usize {
         let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
         let len = (nu * n) as f64;
-        let mf = pc.len() as f64;
-        // one iteration: J and Jᵀ (nu + ny forward, ny + nu inverse transforms), and P's
-        let transforms = (2 * (nu + ny) + pc.transforms_per_channel() * nu) as f64;
-        let iter_flops = transforms * 2.5 * mf * mf.log2().max(1.0) + 8.0 * len;
+        let iter_flops = self.cg_iteration_flops(Some(pc));
         let build = match self.we {
             // the recursion: about 2·ny + 1 flops per entry of the lower triangle
             Weight::Scalar(_) | Weight::Channel(_) => {
@@ -687,8 +831,115 @@ impl NormOptimalIlc {
             .min(usize::MAX as f64 / 2.0) as usize
     }
 
+    /// `K̂ Δ̂ = b̂` (`‖b̂‖ = 1`) by `method` (resolved).
+    fn solve(&self, b: &[f64], method: Solver) -> Result<(Vec<f64>, SolveInfo)> {
+        match method {
+            Solver::Dense => self.solve_dense(b, 0, None),
+            Solver::Riccati => self.solve_riccati(b, 0, None),
+            _ => self.solve_cg(b),
+        }
+    }
+
+    /// One solve for a fixed right-hand side (a deterministic pseudo-random unit vector) by
+    /// the solver a trial's update uses: its [`SolveInfo`] (which solver answered, its
+    /// iterations and residual), or the error an update would raise. What it builds (the
+    /// preconditioner, a factor, the recycled Krylov space) is kept for the trials, so a
+    /// problem no method can solve is reported before the first trial at the cost of one.
+    pub fn probe(&self) -> Result<SolveInfo> {
+        self.check_structure()?;
+        let len = self.j.nu() * self.j.n();
+        // splitmix64
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut b: Vec<f64> = (0..len)
+            .map(|_| {
+                state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+                let mut z = state;
+                z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+                z ^= z >> 31;
+                (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            })
+            .collect();
+        let beta = norm(&b);
+        b.iter_mut().for_each(|v| *v /= beta);
+        self.solve(&b, self.resolved_solver()).map(|(_, info)| info)
+    }
+
+    /// The Riccati preconditioner of the realisation (built once; `None` without a
+    /// realisation or when the sweep overflows).
+    fn riccati_preconditioner(&self) -> Result<Option<Arc<Preconditioner>>> {
+        self.riccati
+            .get_or_init(|| {
+                let Some(r) = &self.realization else {
+                    return Ok(None);
+                };
+                Ok(RiccatiSolver::new(r, &self.we, &self.wfdf, self.j.n())?
+                    .map(|s| Arc::new(Preconditioner::Riccati(s))))
+            })
+            .clone()
+    }
+
+    /// CG preconditioned by the Riccati solve; `its` iterations already spent by a CG
+    /// attempt that handed over (`fallback` says why). Not converged: the dense solver where
+    /// `K` fits the dense limit, else the answer reached (`converged = false`).
+    fn solve_riccati(
+        &self,
+        b: &[f64],
+        its: usize,
+        fallback: Option<String>,
+    ) -> Result<(Vec<f64>, SolveInfo)> {
+        let Some(pc) = self.riccati_preconditioner()? else {
+            let why = "the Riccati sweep of the realisation overflows float64 (is A unstable?)";
+            return match fallback {
+                None => self.solve_cg(b),
+                Some(f) => self.last_resort(b, its, format!("{f}; {why}")),
+            };
+        };
+        let (x, more, res, stop, _) = self.pcg(b, &pc, None, self.maxiter, true);
+        let info = SolveInfo {
+            method: Solver::Riccati,
+            iterations: its + more,
+            residual: res,
+            converged: stop == Stop::Converged,
+            deflation: 0,
+            fallback,
+        };
+        if info.converged || self.dense_bytes() > self.dense_limit().0 {
+            return Ok((x, info));
+        }
+        let why = format!(
+            "the Riccati-preconditioned cg stopped at relative residual {res:.3e} > tol = \
+             {:.1e} after {more} iterations: {}",
+            self.tol,
+            stop.describe(self.maxiter, self.maxiter)
+        );
+        self.solve_dense(b, info.iterations, Some(why))
+    }
+
+    /// After CG gave up (`why`): the dense solver where `K` fits the dense limit, else an
+    /// error saying what was reached and how to proceed.
+    fn last_resort(&self, b: &[f64], its: usize, why: String) -> Result<(Vec<f64>, SolveInfo)> {
+        let (limit, how) = self.dense_limit();
+        if self.dense_bytes() <= limit {
+            return self.solve_dense(b, its, Some(why));
+        }
+        let realise = if self.realization.is_none() {
+            "give J a state-space realisation (J from ClosedLoop.process_sensitivity or \
+             BlockToeplitz.from_lti, or BlockToeplitz(..., realization=(A, B, C, D))), "
+        } else {
+            ""
+        };
+        Err(CoreError::Singular {
+            message: format!(
+                "NormOptimalILC: {why}; the dense fallback needs {}, over the dense limit \
+                 ({how}); {realise}or raise Wf, tol or maxiter",
+                human_bytes(self.dense_bytes()),
+            ),
+            groups: Vec::new(),
+        })
+    }
+
     fn solve_cg(&self, b: &[f64]) -> Result<(Vec<f64>, SolveInfo)> {
-        let fits = self.dense_bytes() <= DENSE_FALLBACK_MAX_BYTES;
         if let Some(Ok(_)) = self.dense.get() {
             // an earlier fallback left the factor: a dense solve is the cheapest
             return self.solve_dense(
@@ -697,14 +948,35 @@ impl NormOptimalIlc {
                 Some("the dense factor of an earlier fallback is cached".into()),
             );
         }
+        if let Some(Ok(Some(_))) = self.riccati.get() {
+            // an earlier fallback built the Riccati solver: the cheapest from now on
+            return self.solve_riccati(
+                b,
+                0,
+                Some("the Riccati solver of an earlier fallback is cached".into()),
+            );
+        }
+        let fits = self.dense_bytes() <= self.dense_limit().0;
         let pc = self.preconditioner();
         let defl = self.recycled.lock().ok().and_then(|g| g.clone());
-        let budget = if fits {
-            self.dense_budget(&pc).min(self.maxiter)
+        // give up once CG has cost about as much as the cheapest fallback
+        let iter_flops = self.cg_iteration_flops(Some(&pc));
+        let fallback_cost = [
+            fits.then(|| self.dense_budget(&pc) as f64),
+            self.realization
+                .as_ref()
+                .map(|r| RiccatiSolver::build_flops(r, self.j.n()) / iter_flops),
+        ]
+        .into_iter()
+        .flatten()
+        .fold(f64::INFINITY, f64::min);
+        let may_fall_back = fallback_cost.is_finite();
+        let budget = if may_fall_back {
+            (fallback_cost.max(STAGNATION_MIN as f64) as usize).min(self.maxiter)
         } else {
             self.maxiter
         };
-        let (x, its, res, stop, store) = self.pcg(b, &pc, defl.as_deref(), budget, fits);
+        let (x, its, res, stop, store) = self.pcg(b, &pc, defl.as_deref(), budget, may_fall_back);
         if stop == Stop::Converged {
             if defl.is_none() {
                 self.recycle(store, its);
@@ -726,18 +998,10 @@ impl NormOptimalIlc {
             self.tol,
             stop.describe(self.maxiter, budget)
         );
-        if fits {
-            return self.solve_dense(b, its, Some(why));
+        if self.realization.is_some() {
+            return self.solve_riccati(b, its, Some(why));
         }
-        Err(CoreError::Singular {
-            message: format!(
-                "NormOptimalILC: {why}; the dense fallback needs {} (limit {}); raise Wf, tol or \
-                 maxiter",
-                human_bytes(self.dense_bytes()),
-                human_bytes(DENSE_FALLBACK_MAX_BYTES)
-            ),
-            groups: Vec::new(),
-        })
+        self.last_resort(b, its, why)
     }
 
     /// Keep the outlying Ritz vectors of a first solve (once per object).
@@ -790,7 +1054,8 @@ impl NormOptimalIlc {
             Some(d) => d.apply(r, z, u, |a, o| pc.apply(a, o)),
             None => pc.apply(r, z),
         };
-        let mut store = defl.is_none().then(|| LanczosStore::new(len));
+        let recycling = defl.is_none() && !matches!(pc, Preconditioner::Riccati(_));
+        let mut store = recycling.then(|| LanczosStore::new(len));
         let mut x = vec![0.0; len];
         let mut r = b.to_vec();
         if let Some(d) = defl {

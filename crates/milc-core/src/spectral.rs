@@ -52,6 +52,7 @@ use crate::circulant::{block_spectra, invert_into, symbol, CirculantPrecondition
 use crate::error::Result;
 use crate::fft::{transform_len, RealPlans};
 use crate::parallel::{available_threads, run_spread};
+use crate::riccati::RiccatiSolver;
 use crate::toeplitz::BlockToeplitz;
 
 /// Wilson's iteration stops when one step changes `L` by less than this fraction of
@@ -397,6 +398,8 @@ pub enum Preconditioner {
     Circulant(CirculantPreconditioner),
     /// The causal spectral factor ([`FactorPreconditioner`]).
     Factor(FactorPreconditioner),
+    /// The exact inverse of a state-space realisation's `K` ([`RiccatiSolver`]).
+    Riccati(RiccatiSolver),
 }
 
 impl Preconditioner {
@@ -405,6 +408,7 @@ impl Preconditioner {
         match self {
             Preconditioner::Circulant(p) => p.apply(r, z),
             Preconditioner::Factor(p) => p.apply(r, z),
+            Preconditioner::Riccati(p) => p.apply(r, z),
         }
     }
 
@@ -413,22 +417,26 @@ impl Preconditioner {
         match self {
             Preconditioner::Circulant(p) => p.gain_bound(),
             Preconditioner::Factor(p) => p.gain_bound(),
+            Preconditioner::Riccati(p) => p.gain_bound(),
         }
     }
 
-    /// Real transforms of length [`Self::len`] one application takes, per input channel.
+    /// Real transforms of length [`Self::len`] one application takes, per input channel
+    /// (0: no transforms).
     pub fn transforms_per_channel(&self) -> usize {
         match self {
             Preconditioner::Circulant(_) => 2,
             Preconditioner::Factor(_) => 4,
+            Preconditioner::Riccati(_) => 0,
         }
     }
 
-    /// The transform length of one application.
+    /// The transform length of one application (1: no transforms).
     pub fn len(&self) -> usize {
         match self {
             Preconditioner::Circulant(p) => p.len(),
             Preconditioner::Factor(p) => p.len(),
+            Preconditioner::Riccati(_) => 1,
         }
     }
 

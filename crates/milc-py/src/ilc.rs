@@ -3,10 +3,13 @@
 //! `milc.NormOptimalILC`. Signals cross as (n, c) arrays, weights as given (a scalar, (c,) or
 //! (n, c)); inputs are copied, then the GIL is released for the work.
 
+use milc_core::norm_optimal::SolverOptions;
+use milc_core::riccati::Realization;
 use milc_core::{BasisIlc, BasisProblem, BlockToeplitz, NormOptimalIlc, Solver, Unexcited, Weight};
 use numpy::ndarray::Array2;
 use numpy::{
-    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray3, PyReadonlyArrayDyn,
+    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3,
+    PyReadonlyArrayDyn,
 };
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
@@ -28,6 +31,36 @@ fn weights(
         weight("Wf", &wf, nu, n)?,
         weight("Wdf", &wdf, nu, n)?,
     ))
+}
+
+/// `(A, B, C, D)` as 2-D arrays, copied.
+type PyRealization<'py> = (
+    PyReadonlyArray2<'py, f64>,
+    PyReadonlyArray2<'py, f64>,
+    PyReadonlyArray2<'py, f64>,
+    PyReadonlyArray2<'py, f64>,
+);
+
+fn to_realization(r: &PyRealization<'_>) -> Result<Realization> {
+    let m = |x: &PyReadonlyArray2<'_, f64>| {
+        let v = x.as_array();
+        let (rows, cols) = v.dim();
+        (v.iter().copied().collect::<Vec<f64>>(), [rows, cols])
+    };
+    Ok(Realization::new(m(&r.0), m(&r.1), m(&r.2), m(&r.3))?)
+}
+
+/// `milc._milc.check_realization(op, (A, B, C, D))`: ValueError unless `(A, B, C, D)` is a
+/// state-space realisation of `op` (its Markov parameters, within the core's tolerance).
+#[pyfunction]
+fn check_realization(
+    py: Python<'_>,
+    op: PyRef<'_, PyBlockToeplitz>,
+    realization: PyRealization<'_>,
+) -> Result<()> {
+    let r = to_realization(&realization)?;
+    let j = op.inner.clone();
+    Ok(py.detach(|| r.check(&j))?)
 }
 
 fn square(py: Python<'_>, v: Vec<f64>, k: usize) -> Bound<'_, PyArray2<f64>> {
@@ -479,8 +512,13 @@ pub struct PyNormOptimalIlc {
 #[pymethods]
 impl PyNormOptimalIlc {
     #[new]
-    #[pyo3(signature = (op, we, wf, wdf, method="auto", tol=1e-10, maxiter=None))]
+    #[pyo3(signature = (
+        op, we, wf, wdf, method="auto", tol=1e-10, maxiter=None, realization=None,
+        max_dense_bytes=None
+    ))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
+        py: Python<'_>,
         op: PyRef<'_, PyBlockToeplitz>,
         we: PyReadonlyArrayDyn<'_, f64>,
         wf: PyReadonlyArrayDyn<'_, f64>,
@@ -488,18 +526,39 @@ impl PyNormOptimalIlc {
         method: &str,
         tol: f64,
         maxiter: Option<&Bound<'_, PyAny>>,
+        realization: Option<PyRealization<'_>>,
+        max_dense_bytes: Option<&Bound<'_, PyAny>>,
     ) -> Result<Self> {
         let solver = Solver::parse(method)?;
         let maxiter = match maxiter {
             Some(m) => Some(size_arg("maxiter", m, 1)?),
             None => None,
         };
+        let max_dense_bytes = match max_dense_bytes {
+            Some(b) => Some(size_arg("max_dense_bytes", b, 0)? as u128),
+            None => None,
+        };
+        let realization = realization.as_ref().map(to_realization).transpose()?;
         let (we, wf, wdf) = weights(&op.inner, we, wf, wdf)?;
-        let inner = NormOptimalIlc::new(op.inner.clone(), we, wf, wdf, solver, tol, maxiter)?;
+        let options = SolverOptions {
+            solver,
+            tol,
+            maxiter,
+            realization,
+            max_dense_bytes,
+        };
+        let j = op.inner.clone();
+        let inner = py.detach(|| NormOptimalIlc::with_options(j, we, wf, wdf, options))?;
         Ok(PyNormOptimalIlc { inner })
     }
 
-    /// "dense" or "cg": what "auto" resolves to for this problem.
+    /// One solve for a fixed right-hand side by the solver updates use (its SolveInfo, or
+    /// the error an update would raise); what it builds is kept for the trials.
+    fn probe(&self, py: Python<'_>) -> Result<PySolveInfo> {
+        Ok(py.detach(|| self.inner.probe())?.into())
+    }
+
+    /// "dense", "cg" or "riccati": what "auto" resolves to for this problem.
     #[getter]
     fn resolved_method(&self) -> &'static str {
         self.inner.resolved_solver().name()
@@ -546,6 +605,7 @@ fn weight_samples<'py>(
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(weight_samples, m)?)?;
+    m.add_function(wrap_pyfunction!(check_realization, m)?)?;
     m.add_class::<PyBasisIlc>()?;
     m.add_class::<PyBasisProblem>()?;
     m.add_class::<PyNormOptimalIlc>()?;
