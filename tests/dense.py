@@ -95,6 +95,16 @@ def norm_optimal_update(J, We, Wf, Wdf, f_lifted, e_lifted) -> np.ndarray:
     return np.linalg.solve(K, (J.T @ We @ J + Wdf) @ f_lifted + J.T @ We @ e_lifted)
 
 
+def norm_optimal_cost(J, we, wf, wdf, f_prev, e_prev, f_next) -> float:
+    """cost(f_{j+1}) = ‖e_{j+1}‖²_We + ‖f_{j+1}‖²_Wf + ‖f_{j+1} − f_j‖²_WΔf (II.4) with
+    e_{j+1} = e_j − J(f_{j+1} − f_j); ``we``, ``wf``, ``wdf`` the lifted diagonals of the
+    weights. In extended precision (a small cost is the difference of large terms)."""
+    x = lambda a: np.asarray(a, dtype=np.longdouble)  # noqa: E731
+    df = x(f_next) - x(f_prev)
+    e = x(e_prev) - x(J) @ df
+    return float(np.sum(x(we) * e * e) + np.sum(x(wf) * x(f_next) ** 2) + np.sum(x(wdf) * df * df))
+
+
 def convergence_matrix(Q, L, J0, Psi) -> np.ndarray:
     """Q − L J0 Ψ (IV.6)."""
     return Q - L @ J0 @ Psi

@@ -160,19 +160,67 @@ def test_cg_on_a_structureless_operator_falls_back_to_dense_and_says_so():
 
 
 def test_cg_that_cannot_converge_and_cannot_fall_back_raises_with_the_residual():
-    # nu·n = 12 000: the dense K would need 1.07 GiB, over the fallback limit
+    # nu·n = 12 000: the dense K would need 1.07 GiB, over a 1 GiB limit; the probe of
+    # analyze() says so before any trial, the update the same
     rng = np.random.default_rng(6)
     n = 12_000
     h = rng.standard_normal(n) * (1 + np.arange(n) / 20.0) ** -0.5
     J = milc.BlockToeplitz(h[None, None, :], n)
-    nilc = milc.NormOptimalILC(J, 1.0, 1e-8, method="cg", tol=1e-12, maxiter=40)
-    with pytest.raises(
-        milc.ExcitationError,
-        match=r"cg stopped at relative residual \S+ > tol = 1\.0e-12 after 40 iterations: "
-        r"maxiter = 40 reached; the dense fallback needs 1\.1 GiB \(limit 1\.0 GiB\)",
-    ):
+    nilc = milc.NormOptimalILC(
+        J, 1.0, 1e-8, method="cg", tol=1e-12, maxiter=40, max_dense_bytes=2**30
+    )
+    want = (
+        r"cg stopped at relative residual \S+ > tol = 1\.0e-12 after 40 iterations: maxiter = "
+        r"40 reached; the dense fallback needs 1\.1 GiB, over the dense limit \(max_dense_bytes "
+        r"= 1\.0 GiB; pass a larger max_dense_bytes\); give J a state-space realisation \(J "
+        r"from ClosedLoop\.process_sensitivity or BlockToeplitz\.from_lti, or BlockToeplitz"
+        r"\(\.\.\., realization=\(A, B, C, D\)\)\), or raise Wf, tol or maxiter"
+    )
+    with pytest.raises(milc.ExcitationError, match=want):
+        nilc.analyze()
+    with pytest.raises(milc.ExcitationError, match=want):
         nilc.update(np.zeros((n, 1)), rng.standard_normal((n, 1)))
     assert nilc.info is None
+
+
+def _meminfo(field: str) -> int:
+    with open("/proc/meminfo") as fh:
+        line = next(ln for ln in fh if ln.startswith(field))
+    return int(line.split()[1]) * 1024
+
+
+@pytest.mark.skipif(not __import__("os").path.exists("/proc/meminfo"), reason="Linux only")
+def test_the_default_dense_limit_is_the_memory_available_and_says_how_to_raise_it():
+    # a K larger than the machine's memory: no fallback, and the message names the memory
+    # available (not a fixed 1 GiB) and the option that raises the limit
+    n = int(np.sqrt(2 * _meminfo("MemTotal:") / 8)) + 1
+    h = np.random.default_rng(13).standard_normal(200)
+    J = milc.BlockToeplitz(h[None, None, :], n)
+    nilc = milc.NormOptimalILC(J, 1.0, 1e-12, method="cg", tol=1e-14, maxiter=3)
+    with pytest.raises(
+        milc.ExcitationError,
+        match=r"the dense fallback needs \S+ GiB, over the dense limit \(the memory available "
+        r"now, \S+ [GMT]iB; pass max_dense_bytes to allow more\)",
+    ):
+        nilc.analyze()
+
+
+def test_method_dense_beyond_max_dense_bytes_is_a_memory_error_naming_the_option():
+    J = milc.BlockToeplitz(0.5 ** np.arange(1, 20), 300)
+    nilc = milc.NormOptimalILC(J, 1.0, 1e-6, method="dense", max_dense_bytes=10**5)
+    with pytest.raises(
+        MemoryError,
+        match=r"the dense K = JᵀWeJ \+ Wf \+ WΔf: needs 703\.1 KiB of memory \(.*; over the "
+        r"dense limit, max_dense_bytes = 97\.7 KiB; pass a larger max_dense_bytes\)",
+    ):
+        nilc.update(np.zeros((300, 1)), np.ones((300, 1)))
+    ok = milc.NormOptimalILC(J, 1.0, 1e-6, method="dense", max_dense_bytes=300 * 300 * 8)
+    ok.update(np.zeros((300, 1)), np.ones((300, 1)))
+    assert ok.info.method == "dense" and ok.info.converged
+    with pytest.raises(ValueError, match="max_dense_bytes"):
+        milc.NormOptimalILC(J, max_dense_bytes=-1)
+    with pytest.raises(TypeError, match="max_dense_bytes"):
+        milc.NormOptimalILC(J, max_dense_bytes=1.5)
 
 
 def lightly_damped(n, rng, modes=4):
@@ -381,3 +429,133 @@ def test_a_forked_child_factors_after_a_parallel_factor_in_the_parent():
     assert not hung and serial is not None, "the forked child hung in a dense factor"
     assert p.exitcode == 0
     assert rel(serial, parallel) <= 1e-12
+
+
+# -- stage loops (milc.families): notches at modes, delays, integral action, mixed units ---
+def stage_problem(stage, n):
+    """J0 (with its realisation), the feedback-only error e0 and We = 1/max|e0|² per axis."""
+    J = stage.process_sensitivity(n)
+    e0 = stage.plant(friction=False).run(stage.reference(n)).e
+    return J, e0, 1.0 / np.abs(e0).max(axis=0) ** 2
+
+
+def dense_solve_cost_and_gradient(J, We, Wf, e, f):
+    """From f_j = 0, e_j = e (WΔf = 0): the dense update f* (II.6, Cholesky of K), and for f
+    and f* the cost (II.4) and the gradient ‖JᵀWe(e − Jf) − Wf f‖ / ‖JᵀWe e‖."""
+    n = J.n
+    Jd = J.to_dense()
+    we, wf = (np.diag(ref.weight_matrix(w, n, c)) for w, c in ((We, J.ny), (Wf, J.nu)))
+    ev = ref.lift(e)
+    b = Jd.T @ (we * ev)
+    K = Jd.T @ (we[:, None] * Jd) + np.diag(wf)
+    f_star = ref.unlift(scipy.linalg.cho_solve(scipy.linalg.cho_factor(K), b), J.nu)
+
+    def judge(y):
+        x = ref.lift(y)
+        cost = ref.norm_optimal_cost(Jd, we, wf, 0 * wf, 0 * x, ev, x)
+        grad = Jd.T @ (we * (ev - Jd @ x)) - wf * x
+        return cost, float(np.linalg.norm(grad) / np.linalg.norm(b))
+
+    return judge(f), judge(f_star)
+
+
+STAGES = {
+    "planar": lambda: milc.families.planar_stage(),
+    "planar, delay 2": lambda: milc.families.planar_stage(delay=2),
+    "4 axes, delay 2, two modes": lambda: milc.families.draw(7, axes=4, modes=2, delay=2),
+    "3 axes, no delay": lambda: milc.families.draw(2, axes=3, delay=0),
+}
+
+
+@pytest.mark.parametrize("wf", [1e-4, 1e-8])
+@pytest.mark.parametrize("name", list(STAGES))
+def test_stage_loops_solve_exactly_without_the_dense_fallback(name, wf):
+    # the issue's problem at a test's size: K of a notched, delayed loop with integral
+    # action, We from the feedback-only error; the spectral-factor CG stagnates here (its
+    # symbol misses the delay's and the integral action's end effects) and only the dense
+    # fallback answered. With the loop's realisation the Riccati sweep solves in one or two
+    # iterations, the dense solve forbidden; the cost matches the dense reference's
+    stage = STAGES[name]()
+    n = 300
+    J, e0, we = stage_problem(stage, n)
+    nilc = milc.NormOptimalILC(J, we, wf, max_dense_bytes=0)
+    assert nilc.resolved_method == "riccati"
+    f = nilc.update(np.zeros((n, J.nu)), e0)
+    info = nilc.info
+    assert info.method == "riccati" and info.converged and info.iterations <= 2, info
+    (cost, grad), (cost_ref, _) = dense_solve_cost_and_gradient(J, we, wf, e0, f)
+    assert abs(cost - cost_ref) <= 1e-9 * cost_ref, (cost, cost_ref)
+    assert grad <= 1e-10, grad
+
+
+def test_markov_parameters_alone_stagnate_in_cg_and_say_so_before_the_first_trial():
+    # the same loop without its realisation and without room for the dense K: CG alone
+    # cannot reach tol, and analyze() says so (what was reached, how to proceed)
+    stage = milc.families.planar_stage(delay=2)
+    n = 1000
+    J, e0, we = stage_problem(stage, n)
+    bare = milc.BlockToeplitz(J.markov, n)
+    assert bare.realization is None
+    nilc = milc.NormOptimalILC(bare, we, 1e-8, maxiter=300, max_dense_bytes=0)
+    assert nilc.resolved_method == "cg"
+    with pytest.raises(milc.ExcitationError, match=r"cg stopped .* give J a state-space"):
+        nilc.analyze()
+    # with it, the CG of method="cg" hands over to the Riccati solver and says why
+    cg = milc.NormOptimalILC(J, we, 1e-8, method="cg", max_dense_bytes=0)
+    f = cg.update(np.zeros((n, 3)), e0)
+    assert cg.info.method == "riccati" and cg.info.converged, cg.info
+    assert cg.info.fallback.startswith("cg stopped at relative residual"), cg.info
+    assert cg.info.iterations > 100
+    # and every later trial goes to the Riccati solver directly
+    cg.update(f, e0)
+    assert cg.info.method == "riccati" and "cached" in cg.info.fallback, cg.info
+    assert cg.info.iterations <= 2
+
+
+def test_riccati_with_per_sample_weights_and_feedthrough_matches_the_dense_reference():
+    # a realisation with D ≠ 0 (h(0) ≠ 0), We, Wf, WΔf varying over the trial
+    rng = np.random.default_rng(14)
+    n = 150
+    sys = scipy.signal.dlti(
+        [[0.9, 0.2], [-0.3, 0.7]], [[1.0, 0.0], [0.5, 1.0]], [[1.0, 0.0], [0.3, 1.0]],
+        [[0.2, 0.0], [0.1, 0.4]], dt=1e-3,
+    )
+    J = milc.BlockToeplitz.from_lti(sys, n)
+    assert J.realization is not None
+    We = rng.uniform(0.5, 2.0, (n, 2))
+    Wf = 1e-6 * rng.uniform(0.5, 2.0, (n, 2))
+    Wdf = rng.uniform(0.0, 1e-3, (n, 2))
+    f, e = rng.standard_normal((n, 2)), rng.standard_normal((n, 2))
+    nilc = milc.NormOptimalILC(J, We, Wf, Wdf, method="riccati", tol=1e-12)
+    got = nilc.update(f, e)
+    assert nilc.info.method == "riccati" and nilc.info.iterations <= 2, nilc.info
+    assert rel(got, reference(J, We, Wf, Wdf, f, e)) <= RTOL
+
+
+def test_a_realisation_is_checked_carried_and_dropped_where_it_no_longer_holds():
+    rng = np.random.default_rng(15)
+    A = np.array([[0.8, 0.1], [0.0, 0.5]])
+    B, C, D = np.array([[1.0], [1.0]]), np.array([[1.0, -0.5]]), np.zeros((1, 1))
+    J = milc.BlockToeplitz.from_lti(scipy.signal.dlti(A, B, C, D, dt=1.0), 40)
+    real = J.realization
+    assert real is not None and real[0].shape == (2, 2) and not real[0].flags.writeable
+    # a realisation of another system is refused, naming the first lag that differs
+    bad = J.markov.copy()
+    bad[0, 0, 3] *= 1.01
+    with pytest.raises(ValueError, match=r"h_0,0\(3\) .* it is not a realisation of J"):
+        milc.BlockToeplitz(bad, 40, realization=real)
+    with pytest.raises(ValueError, match=r"realization B: expected shape \(nx, nu\) = \(2, 2\), got \(1, 2\)"):
+        milc.BlockToeplitz(J.markov, 40, realization=(A, B.T, C, D))
+    with pytest.raises(TypeError, match="realization: expected a tuple"):
+        milc.BlockToeplitz(J.markov, 40, realization=A)
+    # pickled with J and with a learner; dropped by block_diagonal (another operator)
+    back = pickle.loads(pickle.dumps(J))
+    assert all(np.array_equal(a, b) for a, b in zip(back.realization, real, strict=True))
+    nilc = pickle.loads(pickle.dumps(milc.NormOptimalILC(J, 1.0, 1e-6, max_dense_bytes=7)))
+    assert nilc.resolved_method == "riccati" and nilc.J.realization is not None
+    assert J.block_diagonal().realization is None
+    # method="riccati" needs one
+    with pytest.raises(ValueError, match=r"method=\"riccati\" needs J with a state-space"):
+        milc.NormOptimalILC(milc.BlockToeplitz(J.markov, 40), method="riccati")
+    f = milc.NormOptimalILC(J, 1.0, 1e-6).update(np.zeros((40, 1)), rng.standard_normal((40, 1)))
+    assert np.all(np.isfinite(f))

@@ -286,13 +286,18 @@ class BlockToeplitz:
 
         Accepts :class:`scipy.signal.dlti` (TransferFunction, StateSpace, ZerosPolesGain) and
         python-control ``TransferFunction``/``StateSpace``, SISO and MIMO. Continuous-time
-        models raise ValueError; discretise them first (e.g. ``control.c2d``).
+        models raise ValueError; discretise them first (e.g. ``control.c2d``). J carries the
+        model's state space as its :attr:`realization` (not for a python-control MIMO
+        transfer function, whose realisation needs its optional slycot).
         """
         n = as_positive_int("n", n)
-        if _is_control_tf(sys) and (sys.noutputs, sys.ninputs) != (1, 1):
-            # a MIMO transfer function: exact term by term, no realisation (that would need
+        if _is_control_tf(sys):
+            # exact term by term; a SISO one carries its realisation (a MIMO one would need
             # python-control's optional slycot)
-            return cls(markov_parameters(sys, n), n, 0, method=method)
+            markov = markov_parameters(sys, n)
+            siso = (sys.noutputs, sys.ninputs) == (1, 1)
+            real = state_space(sys)[:4] if siso else None
+            return cls(markov, n, 0, method=method, realization=real)
         _check_discrete(sys, "sys")
         A, B, C, D, _ = state_space(sys)
         return cls._from_state_space(A, B, C, D, n, method)

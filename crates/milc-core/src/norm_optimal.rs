@@ -201,19 +201,20 @@ enum Stop {
 }
 
 impl Stop {
-    fn describe(self, maxiter: usize, budget: usize) -> String {
+    /// Why, for a CG run with `maxiter`, `budget` iterations and the fallback that budget
+    /// was measured against (`"the dense solve"`, `"the Riccati sweep"`).
+    fn describe(self, maxiter: usize, budget: usize, fallback: &str) -> String {
         match self {
             Stop::Converged => "converged".into(),
             Stop::MaxIter => format!("maxiter = {maxiter} reached"),
             Stop::Budget => format!(
-                "slower than the dense solve: {budget} iterations cost about as much as \
-                 factoring K"
+                "slower than {fallback}: {budget} iterations cost at least as much as {fallback}"
             ),
             Stop::Stagnated => "stagnated: the residual stopped decreasing".into(),
             Stop::Predicted(p) => format!(
                 "its rate of convergence needs about {p} iterations, over {}",
                 if budget < maxiter {
-                    format!("the cost of the dense solve ({budget} iterations)")
+                    format!("the cost of {fallback} ({budget} iterations)")
                 } else {
                     format!("maxiter = {maxiter}")
                 }
@@ -911,7 +912,7 @@ impl NormOptimalIlc {
             "the Riccati-preconditioned cg stopped at relative residual {res:.3e} > tol = \
              {:.1e} after {more} iterations: {}",
             self.tol,
-            stop.describe(self.maxiter, self.maxiter)
+            stop.describe(self.maxiter, self.maxiter, "the dense solve")
         );
         self.solve_dense(b, info.iterations, Some(why))
     }
@@ -961,15 +962,16 @@ impl NormOptimalIlc {
         let defl = self.recycled.lock().ok().and_then(|g| g.clone());
         // give up once CG has cost about as much as the cheapest fallback
         let iter_flops = self.cg_iteration_flops(Some(&pc));
-        let fallback_cost = [
-            fits.then(|| self.dense_budget(&pc) as f64),
-            self.realization
-                .as_ref()
-                .map(|r| RiccatiSolver::build_flops(r, self.j.n()) / iter_flops),
+        let (fallback_cost, fallback) = [
+            fits.then(|| (self.dense_budget(&pc) as f64, "the dense solve")),
+            self.realization.as_ref().map(|r| {
+                let its = RiccatiSolver::build_flops(r, self.j.n()) / iter_flops;
+                (its, "the Riccati sweep")
+            }),
         ]
         .into_iter()
         .flatten()
-        .fold(f64::INFINITY, f64::min);
+        .fold((f64::INFINITY, "the dense solve"), |a, b| if b.0 < a.0 { b } else { a });
         let may_fall_back = fallback_cost.is_finite();
         let budget = if may_fall_back {
             (fallback_cost.max(STAGNATION_MIN as f64) as usize).min(self.maxiter)
@@ -996,7 +998,7 @@ impl NormOptimalIlc {
         let why = format!(
             "cg stopped at relative residual {res:.3e} > tol = {:.1e} after {its} iterations: {}",
             self.tol,
-            stop.describe(self.maxiter, budget)
+            stop.describe(self.maxiter, budget, fallback)
         );
         if self.realization.is_some() {
             return self.solve_riccati(b, its, Some(why));

@@ -415,12 +415,12 @@ impl PyConvergenceAnalysis {
 
 /// What the last `milc.NormOptimalILC.update` solve did.
 ///
-/// ``method`` is the solver whose answer was returned (``"dense"`` or ``"cg"``),
-/// ``iterations`` the CG iterations run (also those of a CG attempt that fell back to dense),
-/// ``residual`` the true relative residual ``‖b − KΔ‖/‖b‖`` of the increment system computed
-/// afresh, ``converged`` whether it reached ``tol``, ``deflation`` the dimension of the Krylov
+/// ``method`` is the solver whose answer was returned (``"dense"``, ``"cg"`` or
+/// ``"riccati"``), ``iterations`` the CG iterations run (also those of a CG attempt that fell
+/// back), ``residual`` the true relative residual ``‖b − KΔ‖/‖b‖`` of the increment system
+/// computed afresh, ``converged`` whether it reached ``tol``, ``deflation`` the dimension of the Krylov
 /// subspace recycled from the first CG solve (0: none), and ``fallback`` why CG handed over
-/// to the dense solver (None when it did not).
+/// to another solver (None when it did not).
 #[pyclass(
     name = "SolveInfo",
     module = "milc",
