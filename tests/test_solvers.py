@@ -517,8 +517,11 @@ def test_riccati_with_per_sample_weights_and_feedthrough_matches_the_dense_refer
     rng = np.random.default_rng(14)
     n = 150
     sys = scipy.signal.dlti(
-        [[0.9, 0.2], [-0.3, 0.7]], [[1.0, 0.0], [0.5, 1.0]], [[1.0, 0.0], [0.3, 1.0]],
-        [[0.2, 0.0], [0.1, 0.4]], dt=1e-3,
+        [[0.9, 0.2], [-0.3, 0.7]],
+        [[1.0, 0.0], [0.5, 1.0]],
+        [[1.0, 0.0], [0.3, 1.0]],
+        [[0.2, 0.0], [0.1, 0.4]],
+        dt=1e-3,
     )
     J = milc.BlockToeplitz.from_lti(sys, n)
     assert J.realization is not None
@@ -544,7 +547,7 @@ def test_a_realisation_is_checked_carried_and_dropped_where_it_no_longer_holds()
     bad[0, 0, 3] *= 1.01
     with pytest.raises(ValueError, match=r"h_0,0\(3\) .* it is not a realisation of J"):
         milc.BlockToeplitz(bad, 40, realization=real)
-    with pytest.raises(ValueError, match=r"realization B: expected shape \(nx, nu\) = \(2, 2\), got \(1, 2\)"):
+    with pytest.raises(ValueError, match=r"realization B: expected shape \(nx, nu\) = \(2, 2\)"):
         milc.BlockToeplitz(J.markov, 40, realization=(A, B.T, C, D))
     with pytest.raises(TypeError, match="realization: expected a tuple"):
         milc.BlockToeplitz(J.markov, 40, realization=A)

@@ -14,7 +14,8 @@ __all__ = ["BlockToeplitz", "lift", "markov_parameters", "state_space", "unlift"
 
 Method = Literal["auto", "fft", "direct"]
 #: A state-space realisation (A, B, C, D) of J: h(0) = D, h(k) = C A^(k−1) B.
-Realization = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+_Matrix = NDArray[np.float64]
+Realization = tuple[_Matrix, _Matrix, _Matrix, _Matrix]
 
 
 def lift(x: ArrayLike) -> NDArray[np.float64]:

@@ -596,16 +596,20 @@ impl NormOptimalIlc {
         let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
         let len = nu * n;
         let (limit, how) = self.dense_limit();
-        checked_len("the dense K = JᵀWeJ + Wf + WΔf", &[len, len], 8, limit).map_err(|e| {
-            match e {
-                CoreError::TooLarge { what, bytes, detail } => CoreError::TooLarge {
+        checked_len("the dense K = JᵀWeJ + Wf + WΔf", &[len, len], 8, limit).map_err(
+            |e| match e {
+                CoreError::TooLarge {
+                    what,
+                    bytes,
+                    detail,
+                } => CoreError::TooLarge {
                     what,
                     bytes,
                     detail: format!("{detail}; over the dense limit, {how}"),
                 },
                 other => other,
-            }
-        })?;
+            },
+        )?;
         let we_channels = match &self.we {
             Weight::Scalar(w) => Some(vec![*w; ny]),
             Weight::Channel(w) => Some(w.clone()),
@@ -882,7 +886,8 @@ impl NormOptimalIlc {
 
     /// CG preconditioned by the Riccati solve; `its` iterations already spent by a CG
     /// attempt that handed over (`fallback` says why). Not converged: the dense solver where
-    /// `K` fits the dense limit, else the answer reached (`converged = false`).
+    /// `K` fits the dense limit and CG stopped short of the round-off floor of the products,
+    /// else the answer reached (`converged = false`).
     fn solve_riccati(
         &self,
         b: &[f64],
@@ -905,7 +910,9 @@ impl NormOptimalIlc {
             deflation: 0,
             fallback,
         };
-        if info.converged || self.dense_bytes() > self.dense_limit().0 {
+        // at the round-off floor of the products the dense solve (refined against the same
+        // products) cannot do better
+        if info.converged || stop == Stop::RoundOff || self.dense_bytes() > self.dense_limit().0 {
             return Ok((x, info));
         }
         let why = format!(
@@ -971,7 +978,13 @@ impl NormOptimalIlc {
         ]
         .into_iter()
         .flatten()
-        .fold((f64::INFINITY, "the dense solve"), |a, b| if b.0 < a.0 { b } else { a });
+        .fold((f64::INFINITY, "the dense solve"), |a, b| {
+            if b.0 < a.0 {
+                b
+            } else {
+                a
+            }
+        });
         let may_fall_back = fallback_cost.is_finite();
         let budget = if may_fall_back {
             (fallback_cost.max(STAGNATION_MIN as f64) as usize).min(self.maxiter)

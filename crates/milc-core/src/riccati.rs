@@ -139,7 +139,11 @@ impl Realization {
         for i in 0..ny {
             for c in 0..nu {
                 if let Some((lo, h)) = j.block(i, c) {
-                    let neg = if lo < 0 { lo.unsigned_abs() as usize } else { 0 };
+                    let neg = if lo < 0 {
+                        lo.unsigned_abs() as usize
+                    } else {
+                        0
+                    };
                     if let Some(q) = h[..neg.min(h.len())].iter().position(|v| *v != 0.0) {
                         return Err(CoreError::InvalidArgument(format!(
                             "realization: J has a non-causal coefficient h_{i},{c}({}) = {:e}, \
@@ -166,7 +170,8 @@ impl Realization {
             if k + 1 < n {
                 for r in 0..nx {
                     for c in 0..nu {
-                        next[r * nu + c] = (0..nx).map(|s| self.a[r * nx + s] * m[s * nu + c]).sum();
+                        next[r * nu + c] =
+                            (0..nx).map(|s| self.a[r * nx + s] * m[s * nu + c]).sum();
                     }
                 }
                 std::mem::swap(&mut m, &mut next);
@@ -481,7 +486,10 @@ impl RiccatiSolver {
                 let si = s[i];
                 if si != 0.0 {
                     let row = &a[i * nx..(i + 1) * nx];
-                    s_next.iter_mut().zip(row).for_each(|(o, aij)| *o += aij * si);
+                    s_next
+                        .iter_mut()
+                        .zip(row)
+                        .for_each(|(o, aij)| *o += aij * si);
                 }
             }
             let lt = &self.gains[t * nu * nx..(t + 1) * nu * nx];
@@ -566,7 +574,11 @@ mod tests {
             }
             if k > 0 {
                 let next: Vec<f64> = (0..nx * nu)
-                    .map(|q| (0..nx).map(|s| r.a[(q / nu) * nx + s] * m[s * nu + q % nu]).sum())
+                    .map(|q| {
+                        (0..nx)
+                            .map(|s| r.a[(q / nu) * nx + s] * m[s * nu + q % nu])
+                            .sum()
+                    })
                     .collect();
                 m = next;
             }
@@ -585,14 +597,19 @@ mod tests {
             let len = 2 * n;
             for (we, wf) in [
                 (Weight::Scalar(1.0), Weight::Scalar(1e-3)),
-                (Weight::Channel(vec![2.0, 0.5]), Weight::Channel(vec![1e-2, 1e-4])),
+                (
+                    Weight::Channel(vec![2.0, 0.5]),
+                    Weight::Channel(vec![1e-2, 1e-4]),
+                ),
                 (
                     Weight::Sample((0..len).map(|q| 1.0 + (q % 7) as f64).collect()),
                     Weight::Sample((0..len).map(|q| 1e-3 * (1 + q % 3) as f64).collect()),
                 ),
             ] {
                 let sol = RiccatiSolver::new(&r, &we, &wf, n).unwrap().unwrap();
-                let b: Vec<f64> = (0..len).map(|q| ((q * 13 % 7) as f64 - 3.0) / 3.0).collect();
+                let b: Vec<f64> = (0..len)
+                    .map(|q| ((q * 13 % 7) as f64 - 3.0) / 3.0)
+                    .collect();
                 let mut x = vec![0.0; len];
                 sol.apply(&b, &mut x);
                 // K x by the dense J
@@ -602,7 +619,9 @@ mod tests {
                 let wjx: Vec<f64> = (0..len).map(|q| we.at(q / n, q % n, n) * jx[q]).collect();
                 let mut err = 0.0f64;
                 for col in 0..len {
-                    let kx: f64 = (0..len).map(|row| jd[row * len + col] * wjx[row]).sum::<f64>()
+                    let kx: f64 = (0..len)
+                        .map(|row| jd[row * len + col] * wjx[row])
+                        .sum::<f64>()
                         + wf.at(col / n, col % n, n) * x[col];
                     err = err.max((kx - b[col]).abs());
                 }
@@ -619,7 +638,10 @@ mod tests {
         markov[3 * n + 5] *= 1.01; // h_1,1(5)
         let j = BlockToeplitz::new(markov, 2, 2, n, n, 0, Method::Direct).unwrap();
         let err = r.check(&j).unwrap_err().to_string();
-        assert!(err.contains("h_1,1(5)") && err.contains("not a realisation of J"), "{err}");
+        assert!(
+            err.contains("h_1,1(5)") && err.contains("not a realisation of J"),
+            "{err}"
+        );
         let j = BlockToeplitz::new(vec![1.0; 4 * 3], 2, 2, 3, n, -1, Method::Direct).unwrap();
         let err = r.check(&j).unwrap_err().to_string();
         assert!(err.contains("non-causal coefficient h_0,0(-1)"), "{err}");
