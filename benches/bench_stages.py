@@ -29,6 +29,7 @@ Per row:
     python benches/bench_stages.py                        # N = 3000 and 6500
     python benches/bench_stages.py --n 3000 --cg --lsqr   # one length, with the others
     python benches/bench_stages.py --dense-max 0    # no dense references
+    python benches/bench_stages.py --n 6500 --ref-wf 1e-8  # one dense reference a member
 
 Dense references need 2·(nu·N)²·8 bytes at once (6 GB for 19 500 unknowns): by default
 they are formed up to 20 000 unknowns (the 3-axis members at N = 6500).
@@ -166,7 +167,7 @@ def dense_reference(J, e0, we, wfs, time_solve: bool) -> dict:
     K = np.empty_like(G)
     if time_solve:
         np.copyto(K, G)
-        K.flat[:: K.shape[0] + 1] += wfs[-1]
+        K.flat[:: K.shape[0] + 1] += WFS[-1]
         t = time.perf_counter()
         scipy.linalg.solve(K, b, overwrite_a=True, check_finite=False)
         out["t_solve"] = time.perf_counter() - t
@@ -188,9 +189,9 @@ def judge(J, ref: dict, wf: float, x: np.ndarray) -> tuple[float, float]:
     return cost, float(np.linalg.norm(g) / np.linalg.norm(b))
 
 
-def run(n: int, dense_max: int, with_cg: bool, with_lsqr: bool) -> None:
-    """Rows for trial length n; dense references for members of at most ``dense_max``
-    unknowns (the LU solve timed up to ``SOLVE_MAX``)."""
+def run(n: int, dense_max: int, ref_wfs: tuple[float, ...], with_cg: bool, with_lsqr: bool) -> None:
+    """Rows for trial length n; dense references (for the Wf in ``ref_wfs``) for members of
+    at most ``dense_max`` unknowns, the LU solve timed up to ``SOLVE_MAX``."""
     print(f"\n## N = {n}, load {os.getloadavg()[0]:.1f}")
     print(
         "| member | unknowns | states | Wf | milc first | later | it. | residual | "
@@ -201,7 +202,7 @@ def run(n: int, dense_max: int, with_cg: bool, with_lsqr: bool) -> None:
         J, e0, we = problem(st, n)
         runs = {wf: time_milc(J, e0, we, wf) for wf in WFS}
         dense = J.nu * n <= dense_max
-        ref = dense_reference(J, e0, we, WFS, J.nu * n <= SOLVE_MAX) if dense else None
+        ref = dense_reference(J, e0, we, ref_wfs, J.nu * n <= SOLVE_MAX) if dense else None
         for wf in WFS:
             r = runs[wf]
             cg = (
@@ -209,7 +210,7 @@ def run(n: int, dense_max: int, with_cg: bool, with_lsqr: bool) -> None:
                 if (c := with_cg and cg_markov_only(J, e0, we, wf))
                 else "–"
             )
-            if ref is not None:
+            if ref is not None and wf in ref["f"]:
                 cost, grad = judge(J, ref, wf, milc.lift(r["f"]))
                 cost_ref, _ = judge(J, ref, wf, ref["f"][wf])
                 acc = f"{abs(cost - cost_ref) / cost_ref:.1e} | {grad:.1e}"
@@ -238,13 +239,16 @@ def main() -> None:
         default=20_000,
         help="dense references up to this many unknowns (default 20 000: 3 axes at N = 6500)",
     )
+    ap.add_argument(
+        "--ref-wf", type=float, action="append", help="Wf with a dense reference (default all)"
+    )
     ap.add_argument("--cg", action="store_true")
     ap.add_argument("--lsqr", action="store_true")
     args = ap.parse_args()
     print(f"# milc {milc.__version__}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}")
     warnings.simplefilter("ignore", RuntimeWarning)
     for n in args.n or [3000, 6500]:
-        run(n, args.dense_max, args.cg, args.lsqr)
+        run(n, args.dense_max, tuple(args.ref_wf or WFS), args.cg, args.lsqr)
 
 
 if __name__ == "__main__":

@@ -480,6 +480,11 @@ def test_stage_loops_solve_exactly_without_the_dense_fallback(name, wf):
     J, e0, we = stage_problem(stage, n)
     nilc = milc.NormOptimalILC(J, we, wf, max_dense_bytes=0)
     assert nilc.resolved_method == "riccati"
+    # the probe's right-hand side weighs K's weak directions (Wf alone) as much as its strong
+    # ones: pᵀKp there is far below ε·‖K‖·‖p‖², and must not count as a breakdown; its answer
+    # is ‖b‖/Wf large, so a sweep leaves round-off that CG removes in a few iterations
+    probe = nilc.analyze()
+    assert probe.method == "riccati" and probe.converged and probe.iterations <= 5, probe
     f = nilc.update(np.zeros((n, J.nu)), e0)
     info = nilc.info
     assert info.method == "riccati" and info.converged and info.iterations <= 2, info

@@ -389,15 +389,15 @@ class NormOptimalILC:
     def analyze(self) -> SolveInfo:
         """Whether, and how, the updates will solve, before the first trial.
 
-        One solve of ``K Δ = b`` for a fixed pseudo-random ``b`` (every direction of K
-        weighted alike) by the solver the updates use, fallbacks included. What it builds —
-        the Riccati sweep, the preconditioner and the Krylov space later solves recycle, or
-        the dense factor — is kept, so the first update costs what later ones do.
+        One update from f = 0 for a fixed pseudo-random error e (white, on every output) by
+        the solver the updates use, fallbacks included. What it builds — the Riccati sweep,
+        the preconditioner and the Krylov space later solves recycle, or the dense factor —
+        is kept, so the first update costs what later ones do.
 
         Returns
         -------
         SolveInfo
-            The probe solve's: the solver that answered, its iterations, residual and
+            The probe update's: the solver that answered, its iterations, residual and
             fallback.
 
         Raises

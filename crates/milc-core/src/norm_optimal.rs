@@ -42,11 +42,12 @@
 //!   solve keeps its Lanczos vectors; the outlying eigenvectors of the preconditioned
 //!   operator found there are recycled by every later solve ([`crate::recycle`]). CG stops
 //!   when the true residual (computed afresh, never the recursive one) reaches `tol`, and
-//!   gives up on a breakdown (`pᵀKp` not safely positive: `K` is singular to working
-//!   precision along `p`), on stagnation (the best residual has not halved for as many
-//!   iterations as it took to reach it, at least [`STAGNATION_MIN`]), at `maxiter`, when it
-//!   has spent the work of a dense solve, or early when its rate of convergence so far
-//!   predicts far more iterations than that budget. It then falls back to the Riccati
+//!   gives up on a breakdown (`pᵀKp` not safely positive: below `len·ε·‖K‖·‖p‖²`, or below
+//!   half of `min(Wf + WΔf)·‖p‖²` where that is smaller, its exact lower bound: `K` is
+//!   singular to working precision along `p`), on stagnation (the best residual has not
+//!   halved for as many iterations as it took to reach it, at least [`STAGNATION_MIN`]), at
+//!   `maxiter`, when it has spent the work of its fallback, or early when its rate of
+//!   convergence so far predicts far more iterations than that budget. It then falls back to the Riccati
 //!   solver where `J` has a realisation, else to the dense solver where `K` fits the dense
 //!   limit, else raises [`CoreError::Singular`] stating the residual reached and how to
 //!   proceed. [`SolveInfo`] says what ran.
@@ -220,8 +221,8 @@ impl Stop {
                 }
             ),
             Stop::Breakdown => {
-                "K is singular to working precision along a search direction (pᵀKp <= \
-                 len·ε·‖K‖·‖p‖²)"
+                "K is singular to working precision along a search direction (pᵀKp at the \
+                 round-off level of the products)"
                     .into()
             }
             Stop::RoundOff => "the residual reached the round-off floor of the products".into(),
@@ -271,6 +272,13 @@ fn weight_max(w: &Weight) -> f64 {
     match w {
         Weight::Scalar(v) => *v,
         Weight::Channel(v) | Weight::Sample(v) => v.iter().fold(0.0, |a, b| a.max(*b)),
+    }
+}
+
+fn weight_min(w: &Weight) -> f64 {
+    match w {
+        Weight::Scalar(v) => *v,
+        Weight::Channel(v) | Weight::Sample(v) => v.iter().fold(f64::INFINITY, |a, b| a.min(*b)),
     }
 }
 
@@ -845,17 +853,17 @@ impl NormOptimalIlc {
         }
     }
 
-    /// One solve for a fixed right-hand side (a deterministic pseudo-random unit vector) by
-    /// the solver a trial's update uses: its [`SolveInfo`] (which solver answered, its
-    /// iterations and residual), or the error an update would raise. What it builds (the
-    /// preconditioner, a factor, the recycled Krylov space) is kept for the trials, so a
-    /// problem no method can solve is reported before the first trial at the cost of one.
+    /// One update from `f = 0` for a fixed error `e` (deterministic pseudo-random samples on
+    /// every output), by the solver a trial's update uses: its [`SolveInfo`] (which solver
+    /// answered, its iterations and residual), or the error an update would raise. What it
+    /// builds (the preconditioner, a factor, the recycled Krylov space) is kept for the
+    /// trials, so a problem no method can solve is reported before the first trial at the
+    /// cost of one update.
     pub fn probe(&self) -> Result<SolveInfo> {
-        self.check_structure()?;
-        let len = self.j.nu() * self.j.n();
+        let (ny, nu, n) = (self.j.ny(), self.j.nu(), self.j.n());
         // splitmix64
         let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut b: Vec<f64> = (0..len)
+        let e: Vec<f64> = (0..ny * n)
             .map(|_| {
                 state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
                 let mut z = state;
@@ -865,9 +873,7 @@ impl NormOptimalIlc {
                 (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5
             })
             .collect();
-        let beta = norm(&b);
-        b.iter_mut().for_each(|v| *v /= beta);
-        self.solve(&b, self.resolved_solver()).map(|(_, info)| info)
+        self.update(&vec![0.0; nu * n], &e).map(|(_, info)| info)
     }
 
     /// The Riccati preconditioner of the realisation (built once; `None` without a
@@ -1082,7 +1088,9 @@ impl NormOptimalIlc {
             let g = pc.gain_bound();
             weight_max(&self.we) * g * g + weight_max(&self.wfdf)
         };
-        let tiny = len as f64 * f64::EPSILON * knorm;
+        // pᵀKp ≥ min(Wf + WΔf)·‖p‖² exactly: below half of that (or at the round-off level of
+        // the products where that bound is 0) the computed curvature is round-off
+        let tiny = (len as f64 * f64::EPSILON * knorm).min(0.5 * weight_min(&self.wfdf));
         let target = self.tol;
         let mut it = 0;
         let mut res = norm(&r);

@@ -552,8 +552,8 @@ impl PyNormOptimalIlc {
         Ok(PyNormOptimalIlc { inner })
     }
 
-    /// One solve for a fixed right-hand side by the solver updates use (its SolveInfo, or
-    /// the error an update would raise); what it builds is kept for the trials.
+    /// One update from f = 0 for a fixed pseudo-random error by the solver updates use (its
+    /// SolveInfo, or the error an update would raise); what it builds is kept.
     fn probe(&self, py: Python<'_>) -> Result<PySolveInfo> {
         Ok(py.detach(|| self.inner.probe())?.into())
     }
