@@ -1090,7 +1090,14 @@ impl NormOptimalIlc {
         };
         // pᵀKp ≥ min(Wf + WΔf)·‖p‖² exactly: below half of that (or at the round-off level of
         // the products where that bound is 0) the computed curvature is round-off
-        let tiny = (len as f64 * f64::EPSILON * knorm).min(0.5 * weight_min(&self.wfdf));
+        let tiny = {
+            let (floor, bound) = (len as f64 * f64::EPSILON * knorm, weight_min(&self.wfdf));
+            if bound > 0.0 {
+                floor.min(0.5 * bound)
+            } else {
+                floor
+            }
+        };
         let target = self.tol;
         let mut it = 0;
         let mut res = norm(&r);

@@ -109,6 +109,36 @@ impl Realization {
         self.nx
     }
 
+    /// `visit(k, h(k))` for `k` in `0..n`, `h(k)` a row-major `ny × nu` block: `D`, then
+    /// `C A^{k−1} B`.
+    pub fn for_each_markov(&self, n: usize, mut visit: impl FnMut(usize, &[f64])) {
+        let (nx, nu, ny) = (self.nx, self.nu, self.ny);
+        if n == 0 {
+            return;
+        }
+        visit(0, &self.d);
+        let mut m = self.b.clone(); // A^{k−1} B
+        let mut next = vec![0.0; nx * nu];
+        let mut hk = vec![0.0; ny * nu];
+        for k in 1..n {
+            for i in 0..ny {
+                for c in 0..nu {
+                    hk[i * nu + c] = (0..nx).map(|s| self.c[i * nx + s] * m[s * nu + c]).sum();
+                }
+            }
+            visit(k, &hk);
+            if k + 1 < n {
+                for r in 0..nx {
+                    for c in 0..nu {
+                        next[r * nu + c] =
+                            (0..nx).map(|s| self.a[r * nx + s] * m[s * nu + c]).sum();
+                    }
+                }
+                std::mem::swap(&mut m, &mut next);
+            }
+        }
+    }
+
     /// Check that the realisation has `J`'s channels and reproduces its Markov parameters
     /// within [`REALIZATION_RTOL`] (a causal `J`: no coefficient at a negative lag), on the
     /// first lags [`CHECK_WORK`] allows (at most `n`; `O(nx²·nu)` work a lag). A guard against
@@ -157,26 +187,9 @@ impl Realization {
         }
         // the realisation's h(k) for k in [0, n), one (ny × nu) block per lag
         let mut ours = vec![0.0; n * ny * nu];
-        ours[..ny * nu].copy_from_slice(&self.d);
-        let mut m = self.b.clone(); // A^{k−1} B
-        let mut next = vec![0.0; nx * nu];
-        for k in 1..n {
-            let hk = &mut ours[k * ny * nu..(k + 1) * ny * nu];
-            for i in 0..ny {
-                for c in 0..nu {
-                    hk[i * nu + c] = (0..nx).map(|s| self.c[i * nx + s] * m[s * nu + c]).sum();
-                }
-            }
-            if k + 1 < n {
-                for r in 0..nx {
-                    for c in 0..nu {
-                        next[r * nu + c] =
-                            (0..nx).map(|s| self.a[r * nx + s] * m[s * nu + c]).sum();
-                    }
-                }
-                std::mem::swap(&mut m, &mut next);
-            }
-        }
+        self.for_each_markov(n, |k, hk| {
+            ours[k * ny * nu..(k + 1) * ny * nu].copy_from_slice(hk)
+        });
         if let Some(q) = ours.iter().position(|v| !v.is_finite()) {
             return Err(CoreError::InvalidArgument(format!(
                 "realization: C·A^(k−1)·B overflows float64 at k = {} (is A unstable?)",
@@ -424,30 +437,12 @@ impl RiccatiSolver {
         if !gains.iter().all(|v| v.is_finite()) {
             return Ok(None);
         }
-        let gain_bound = {
-            // ‖J‖₂ ≤ the Frobenius norm of the blocks' ℓ1 norms of h(0..n)
-            let mut m = real.b.clone();
-            let mut next = vec![0.0; nx * nu];
-            let mut l1 = real.d.iter().map(|v| v.abs()).collect::<Vec<f64>>();
-            for k in 1..n {
-                for i in 0..ny {
-                    for q in 0..nu {
-                        let v: f64 = (0..nx).map(|s| real.c[i * nx + s] * m[s * nu + q]).sum();
-                        l1[i * nu + q] += v.abs();
-                    }
-                }
-                if k + 1 < n {
-                    for row in 0..nx {
-                        for q in 0..nu {
-                            next[row * nu + q] =
-                                (0..nx).map(|s| real.a[row * nx + s] * m[s * nu + q]).sum();
-                        }
-                    }
-                    std::mem::swap(&mut m, &mut next);
-                }
-            }
-            l1.iter().map(|v| v * v).sum::<f64>().sqrt()
-        };
+        // ‖J‖₂ ≤ the Frobenius norm of the blocks' ℓ1 norms of h(0..n)
+        let mut l1 = vec![0.0; ny * nu];
+        real.for_each_markov(n, |_, hk| {
+            l1.iter_mut().zip(hk).for_each(|(a, h)| *a += h.abs())
+        });
+        let gain_bound = l1.iter().map(|v| v * v).sum::<f64>().sqrt();
         Ok(Some(RiccatiSolver {
             n,
             nx,
