@@ -142,7 +142,7 @@ def test_invalid_arguments_name_the_argument_and_where():
     J = operator(rng)
     exc = raised(milc.NormOptimalILC, J, method="lu")
     assert type(exc) is milc.InvalidArgumentError and exc.argument == "method"
-    assert str(exc) == 'method: expected one of ["auto", "dense", "cg"], got "lu"'
+    assert str(exc) == 'method: expected one of ["auto", "dense", "cg", "riccati"], got "lu"'
     w = np.ones((N, 3))
     w[4, 1] = -1.0
     exc = raised(milc.BasisILC, J, We=w)

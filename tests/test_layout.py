@@ -88,7 +88,9 @@ def test_typed_option_lists_are_the_cores():
 
     assert typing.get_args(Solver) == tuple(_milc.SOLVERS)
     assert typing.get_args(Method) == tuple(_milc.METHODS)
-    with pytest.raises(ValueError, match=r'method: expected one of \["auto", "dense", "cg"\]'):
+    with pytest.raises(
+        ValueError, match=r'method: expected one of \["auto", "dense", "cg", "riccati"\]'
+    ):
         milc.NormOptimalILC(milc.BlockToeplitz([1.0], 4), method="qr")  # type: ignore[arg-type]
 
 

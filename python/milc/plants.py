@@ -31,7 +31,7 @@ from ._builder import BasisBuilder
 from ._operators import BlockToeplitz, state_space
 from ._rational import Denominator
 from ._theta import Theta
-from ._validate import as_float_array, as_int, as_positive_int, check_size
+from ._validate import as_float_array, as_int, as_positive_int
 from .reference import Reference, _finite, _positive
 
 __all__ = ["ClosedLoop", "Plant", "PlantTrial", "Trial", "TwoMassAxis", "two_mass_axis"]
@@ -182,10 +182,12 @@ class ClosedLoop:
 
     def process_sensitivity(self, n: int) -> BlockToeplitz:
         """J0 = (I + GC)⁻¹G from the feedforward to the outputs (II.1), n samples, as a
-        :class:`milc.BlockToeplitz` (the linear loop: the force law is not part of it)."""
+        :class:`milc.BlockToeplitz` (the linear loop: the force law is not part of it)
+        carrying the loop's state space as its realisation, so that
+        :class:`milc.NormOptimalILC` solves exactly (``method="riccati"``)."""
         n = as_positive_int("n", n)
-        check_size("markov", (2, self.ny, self.nu, n))  # the parameters and the operator's copy
-        return BlockToeplitz(self._core.process_sensitivity(n), n)
+        A, B, C, D = self._core.sensitivity_state_space()
+        return BlockToeplitz._from_state_space(A, B, C, D, n)
 
     def run(self, reference: Reference, f: ArrayLike | None = None) -> Trial:
         """One trial following ``reference`` with the feedforward ``f`` (n, nu) (default 0).

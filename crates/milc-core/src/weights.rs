@@ -190,6 +190,16 @@ impl Weight {
         }
     }
 
+    /// The smallest value.
+    pub fn min_value(&self) -> f64 {
+        match self {
+            Weight::Scalar(v) => *v,
+            Weight::Channel(v) | Weight::Sample(v) => {
+                v.iter().fold(f64::INFINITY, |a, b| a.min(*b))
+            }
+        }
+    }
+
     /// `s·W`.
     pub fn scaled(&self, s: f64) -> Weight {
         match self {

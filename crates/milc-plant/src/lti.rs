@@ -90,6 +90,10 @@ impl StateSpace {
     pub fn ny(&self) -> usize {
         self.c.nrows()
     }
+    /// The matrices `(A, B, C, D)`.
+    pub fn matrices(&self) -> [&DMatrix<f64>; 4] {
+        [&self.a, &self.b, &self.c, &self.d]
+    }
 
     /// Markov parameters h(0) = D, h(k) = C A^(k−1) B for k = 1..n−1: flat row-major
     /// (ny, nu, n), `h[(i*nu + j)*n + k]` the response of output i at sample k to a unit
@@ -372,6 +376,11 @@ impl ClosedLoop {
     /// The spectral radius of A_cl (< 1).
     pub fn spectral_radius(&self) -> f64 {
         self.radius
+    }
+    /// The state space of J0 = (I + GC)⁻¹G from the feedforward to the outputs:
+    /// `(A_cl, B_f, C_y, 0)` in the states of the plant then the controller.
+    pub fn sensitivity(&self) -> &StateSpace {
+        &self.sensitivity
     }
 
     /// Markov parameters (ny, nu, n), flat row-major, of J0 = (I + GC)⁻¹G from the

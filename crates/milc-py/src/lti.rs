@@ -123,6 +123,13 @@ impl PyClosedLoop {
         Ok(markov_array(py, h, (self.inner.ny(), self.inner.nu(), n)))
     }
 
+    /// (A_cl, B_f, C_y, D) of J0 = (I + GC)⁻¹G: the realisation of `process_sensitivity`.
+    fn sensitivity_state_space<'py>(&self, py: Python<'py>) -> [Bound<'py, PyArray2<f64>>; 4] {
+        self.inner.sensitivity().matrices().map(|m| {
+            Array2::from_shape_fn((m.nrows(), m.ncols()), |(i, j)| m[(i, j)]).into_pyarray(py)
+        })
+    }
+
     /// One trial: returns (y, u), (n, ny) and (n, nu).
     #[pyo3(signature = (r, f, noise, t0, force=None))]
     fn run<'py>(
