@@ -10,6 +10,8 @@ import pytest
 
 from milc.experiments import EXPERIMENTS, ConfigError, load_config, reproduce, select
 
+pytestmark = pytest.mark.paper
+
 # Claims that do not reproduce on the virtual wire bonder (each verdict says why); every other
 # verdict must read "reproduced".
 NOT_ON_OUR_PLANT = {

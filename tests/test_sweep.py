@@ -17,6 +17,8 @@ import milc
 from milc import _sweep
 from milc import wirebonder as W
 
+pytestmark = pytest.mark.cluster
+
 GRID = {"x": [0.5, 1.0, 2.0], "k": [1, 2]}
 
 
