@@ -26,13 +26,12 @@ from milc import reference as R
 from milc import wirebonder as W
 
 N = 3000
-WE, WF = 1 / np.array([7e-5, 6e-5, 1e-4]) ** 2, 4e-4 / np.array([57.0, 27.0, 0.3]) ** 2
 
 
 def main() -> None:
     wb = W.WireBonder(fidelity="realistic")
-    r = R.point_to_point([3e-3, 4e-3, -2e-3], [0.03, 0.035, 0.012], [0.02, 0.03, 0.05], N,
-                         wb.fs, initial=[0, 0, wb.equilibrium_z()])  # fmt: skip
+    r = W.paper_task(wb, N)
+    WE, WF, _ = W.paper_weights(wb, r)
     ref = R.Reference.from_samples(r.pos, wb.fs)
     J = wb.process_sensitivity(N).block_diagonal()
     off = {

@@ -31,12 +31,9 @@ from milc import wirebonder as W
 
 def wire_bonder(n: int, fidelity: str, select: Callable[..., Any] = milc.select_basis) -> None:
     wb = W.WireBonder(fidelity=fidelity)
-    z0 = wb.equilibrium_z()
 
     def ref(dx: float, dy: float, dz: float) -> R.Reference:
-        return R.point_to_point(
-            [dx, dy, dz], [0.03, 0.035, 0.012], [0.02, 0.03, 0.05], n, wb.fs, initial=[0, 0, z0]
-        )
+        return W.paper_task(wb, n, distance=[dx, dy, dz])
 
     J = wb.process_sensitivity(n)
     lib = milc.candidate_library(["x", "y", "z"], snap=False, cross=False, acc_pos=False, shift=0.5)
@@ -45,8 +42,7 @@ def wire_bonder(n: int, fidelity: str, select: Callable[..., Any] = milc.select_
         (r, zero, wb.run(r, zero).e) for r in (ref(3e-3, 4e-3, -2e-3), ref(-2e-3, 5e-3, -1e-3))
     ]
     valid = [(r, zero, wb.run(r, zero).e) for r in (ref(4e-3, -3e-3, -1.5e-3),)]
-    We = 1 / np.array([7e-5, 6e-5, 1e-4]) ** 2
-    Wf = 4e-4 / np.array([57.0, 27.0, 0.3]) ** 2
+    We, Wf, _ = W.paper_weights(wb, W.paper_task(wb, n))
     print(f"N = {n}, {lib.ntheta} candidates, {len(train)} + {len(valid)} trials, J: {J!r}")
     psis = [lib.evaluate(r).columns for r, _, _ in train + valid]
     t_j = best(lambda: [J.apply(p[:, :, k]) for p in psis for k in range(lib.ntheta)], 3)

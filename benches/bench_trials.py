@@ -14,7 +14,6 @@ import time
 import numpy as np
 
 import milc
-from milc import reference as R
 from milc import wirebonder as W
 
 N, FS, TRIALS = 3000, 10_000.0, 12
@@ -25,14 +24,7 @@ def study() -> tuple[float, float, milc.TrialHistory, W.WireBonder]:
     wb = W.WireBonder(fidelity="realistic", seed=0)
     J = wb.process_sensitivity(N)
     t1 = time.perf_counter()
-    r = R.point_to_point(
-        [0.003, 0.004, -0.002],
-        [0.03, 0.035, 0.012],
-        [0.02, 0.03, 0.05],
-        N,
-        FS,
-        initial=[0.0, 0.0, wb.equilibrium_z()],
-    )
+    r = W.paper_task(wb, N)
     e_scale = np.array([7e-5, 6e-5, 1.1e-4])  # feedback-only max errors of this task, m
     learner = milc.BasisILC(J, We=1.0 / e_scale**2, Wf=1e-8)
     h = milc.run_trials(

@@ -25,16 +25,14 @@ from milc import wirebonder as W
 n = 3000
 wb = W.WireBonder(fidelity="rigid")
 z0 = wb.equilibrium_z()
-task = R.point_to_point([3e-3, 4e-3, -2e-3], [0.03, 0.035, 0.012], [0.02, 0.03, 0.05], n, wb.fs,
-                        initial=[0, 0, z0])  # fmt: skip
+task = W.paper_task(wb, n)
 rx = R.point_to_point(3e-3, 0.03, 0.02, n, wb.fs)
 ry = R.point_to_point(4e-3, 0.035, 0.03, n, wb.fs)
-proportional = R.proportional_yz(rx, ry, c=2.0, z_initial=z0)
+proportional = W.proportional_yz(rx, ry, c=2.0, z_initial=z0)
 
 J0 = wb.process_sensitivity(n)  # the true J0 (A.1 linearised)
 J = J0.block_diagonal()  # the learner's model: the couplings left out (IV.1)
-learner = milc.BasisILC(J, We=1 / np.array([7e-5, 6e-5, 1e-4]) ** 2,
-                        Wf=4e-4 / np.array([57.0, 27.0, 0.3]) ** 2)  # fmt: skip
+learner = milc.BasisILC(J, *W.paper_weights(wb, task))
 
 print(f"{'case':22s} {'σ̄(Q−LJ0Ψ)':>11s} {'cond(A)':>9s}  predicted max|e∞| (µm)  dependent")
 cases = {"Ψ1, task": ("psi1", task), "Ψ3, task": ("psi3", task),

@@ -44,11 +44,10 @@ EOF
 machine() {
     python - "$N" "$1" <<'EOF'
 import os, sys, numpy as np
-from milc import reference as R, wirebonder as W
+from milc import wirebonder as W
 n, k = int(sys.argv[1]), int(sys.argv[2])
 wb = W.WireBonder(fidelity="realistic")
-r = R.point_to_point([3e-3, 4e-3, -2e-3], [0.03, 0.035, 0.012], [0.02, 0.03, 0.05], n, wb.fs,
-                     initial=[0, 0, wb.equilibrium_z()])
+r = W.paper_task(wb, n)
 f = (np.loadtxt("ff.csv", delimiter=",", skiprows=1)[:, 1:] if os.path.exists("ff.csv")
      else np.zeros((n, 3)))
 knock = np.zeros((n, 3))

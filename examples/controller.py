@@ -121,11 +121,9 @@ def run(quick: bool, echo: Any, folder: Path) -> dict[str, Any]:
     wb = W.WireBonder(fidelity="realistic")
     n, trials = (2000, 4) if quick else (3000, 6)
     z0 = wb.equilibrium_z()
-    task = R.point_to_point([3e-3, 4e-3, -2e-3], [0.03, 0.035, 0.012], [0.02, 0.03, 0.05], n,
-                            wb.fs, initial=[0, 0, z0])  # fmt: skip
+    task = W.paper_task(wb, n)
     J = wb.process_sensitivity(n).block_diagonal()
-    learner = milc.BasisILC(J, We=1 / np.array([7e-5, 6e-5, 1e-4]) ** 2,
-                            Wf=4e-4 / np.array([57.0, 27.0, 0.3]) ** 2)  # fmt: skip
+    learner = milc.BasisILC(J, *W.paper_weights(wb, task))
     spec = W.basis_spec("psi3", shift=0.5 + wb.delay)  # Ψ3 (III.12), ZOH and delay compensated
     h = milc.run_trials(wb, learner, spec.evaluate, [task] * trials, progress=False)
     theta = h.named_theta()

@@ -21,18 +21,9 @@ from milc import wirebonder as W
 
 N, TRIALS = 1000, 3
 nominal = W.WireBonder(fidelity="realistic", seed=0)
-r = R.point_to_point(
-    [3e-3, 4e-3, -2e-3],
-    [0.03, 0.035, 0.012],
-    [0.02, 0.03, 0.05],
-    N,
-    nominal.fs,
-    initial=[0, 0, nominal.equilibrium_z()],
-)
+r = W.paper_task(nominal, N)
 J = nominal.process_sensitivity(N).block_diagonal()
-learner = milc.BasisILC(
-    J, We=1 / np.array([7e-5, 6e-5, 1e-4]) ** 2, Wf=4e-4 / np.array([57.0, 27.0, 0.3]) ** 2
-)
+learner = milc.BasisILC(J, *W.paper_weights(nominal, r))
 
 
 def psi(ref: R.Reference) -> milc.Basis:

@@ -20,7 +20,6 @@ import numpy as np
 
 import milc
 from milc import ident
-from milc import reference as R
 from milc import wirebonder as W
 
 p = argparse.ArgumentParser(description="FRF identification of the virtual wire bonder.")
@@ -50,10 +49,8 @@ print("median relative error of the diagonal:", [f"{np.median(d):.3%}" for d in 
 # J from the FRF (inverse FFT up to fs/4, the paper's half-Nyquist), then the convergence
 # check of Ψ3 basis ILC against the true J0 — before any trial is run.
 J = milc.BlockToeplitz.from_frf(frf.freqs_full, frf.on_grid(), n, wb.fs)
-r = R.point_to_point([3e-3, 4e-3, -2e-3], [0.03, 0.035, 0.012], [0.02, 0.03, 0.05], n, wb.fs,
-                     initial=[0, 0, wb.equilibrium_z()])  # fmt: skip
+r = W.paper_task(wb, n)
 psi = W.basis("psi3", r, shift=0.5 + wb.delay)
-learner = milc.BasisILC(J, We=1 / np.array([7e-5, 6e-5, 1e-4]) ** 2,
-                        Wf=4e-4 / np.array([57.0, 27.0, 0.3]) ** 2)  # fmt: skip
+learner = milc.BasisILC(J, *W.paper_weights(wb, r))
 a = learner.analyze(psi, true_J=J0)
 print(f"σ̄(Q − L J0 Ψ) = {a.convergence_norm:.3f}: converges monotonically: {a.converges}")

@@ -147,8 +147,7 @@ def psi3_case() -> tuple[milc.BasisSpec, np.ndarray, list[R.Reference]]:
     theta[theta == 0] = [3.0, 2.0, 1e-3, 0.02, 0.1, 0.3][: int(np.sum(theta == 0))]
     z0 = wb.equilibrium_z()
     refs = [
-        R.point_to_point([3e-3, 4e-3, -2e-3], [0.03, 0.035, 0.012], [0.02, 0.03, 0.05], 1500,
-                         wb.fs, initial=[0, 0, z0]),
+        W.paper_task(wb, 1500),
         R.point_to_point([-5e-3, 1e-3, 3e-3], [0.02, 0.04, 0.02], [0.01, 0.02, 0.03], 1500,
                          wb.fs, initial=[1e-3, -2e-3, z0], profile="snap"),
     ]  # fmt: skip

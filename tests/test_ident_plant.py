@@ -13,7 +13,6 @@ import pytest
 
 import milc
 from milc import ident
-from milc import reference as R
 from milc import wirebonder as W
 
 FS, N = 10_000.0, 3000
@@ -112,15 +111,7 @@ def study(scanned):
     wb, frf = scanned
     J_id = milc.BlockToeplitz.from_frf(frf.freqs_full, frf.on_grid(), N, FS)
     J0 = wb.process_sensitivity(N)
-    z0 = wb.equilibrium_z()
-    r = R.point_to_point(
-        [0.003, 0.004, -0.002],
-        [0.03, 0.035, 0.012],
-        [0.02, 0.03, 0.05],
-        N,
-        FS,
-        initial=[0.0, 0.0, z0],
-    )
+    r = W.paper_task(wb, N)
     return wb, J_id, J0, r
 
 

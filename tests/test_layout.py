@@ -6,7 +6,6 @@ from __future__ import annotations
 import ast
 import importlib
 import importlib.metadata
-import sys
 import typing
 from pathlib import Path
 
@@ -30,11 +29,29 @@ def _modules() -> dict[str, Path]:
     return {_module_name(p): p for p in ROOT.rglob("*.py")}
 
 
+def _runtime_nodes(tree: ast.AST) -> list[ast.AST]:
+    """Every node of ``tree`` except those under ``if TYPE_CHECKING:`` (never run)."""
+    out: list[ast.AST] = []
+    todo = [tree]
+    while todo:
+        node = todo.pop()
+        out.append(node)
+        if isinstance(node, ast.If) and ast.unparse(node.test) in (
+            "TYPE_CHECKING",
+            "typing.TYPE_CHECKING",
+        ):
+            todo.extend(node.orelse)
+            continue
+        todo.extend(ast.iter_child_nodes(node))
+    return out
+
+
 def _imports(name: str, path: Path, known: set[str]) -> set[str]:
-    """The milc modules ``name`` imports anywhere in its file (function bodies included)."""
+    """The milc modules ``name`` imports anywhere in its file (function bodies included) when
+    it runs."""
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     out: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+    for node in _runtime_nodes(ast.parse(path.read_text(encoding="utf-8"))):
         if isinstance(node, ast.Import):
             out |= {a.name for a in node.names if a.name.startswith("milc")}
         elif isinstance(node, ast.ImportFrom):
@@ -69,6 +86,81 @@ def test_no_module_imports_one_that_imports_it_back():
                     seen.add(nxt)
                     stack.append((nxt, path + [nxt]))
     assert not cycles, cycles[:3]
+
+
+def _private_imports(name: str, path: Path) -> list[tuple[str, int]]:
+    """The imports of ``name`` (a module below ``milc``) that name something private below
+    ``milc``: a module or an imported name starting with ``_``. The experiments' own private
+    modules (``milc.experiments._x``) are theirs to import."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    own = "milc.experiments."
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            targets = [f"{mod}.{a.name}" for a in node.names]
+        else:
+            continue
+        for t in targets:
+            if t != "milc" and not t.startswith("milc."):
+                continue
+            parts = t.split(".")
+            private = [i for i, p in enumerate(parts) if p.startswith("_") and p != "__future__"]
+            # milc.experiments._common and names from it are the experiments' own
+            if private and not (t.startswith(own) and private[0] == 2):
+                out.append((f"{path.name}: {t}", node.lineno))
+    return out
+
+
+#: Private names the experiments still borrow, until ``milc.Denominator`` applies its own
+#: filters (A⁻¹ and N of the rational basis) publicly. Each entry must still be in use.
+NOT_YET_PUBLIC = {
+    "rational_wb.py: milc._rational._apply_inverse",
+    "rational_wb.py: milc._rational._fir",
+    "rational_wb.py: milc._rational._row_inverse",
+}
+
+
+def test_the_experiments_use_only_the_public_api():
+    mods = {m: p for m, p in _modules().items() if m.startswith("milc.experiments")}
+    assert len(mods) > 5
+    found = [hit for m, p in sorted(mods.items()) for hit in _private_imports(m, p)]
+    unlisted = [f"{what} (line {line})" for what, line in found if what not in NOT_YET_PUBLIC]
+    assert not unlisted, unlisted
+    stale = NOT_YET_PUBLIC - {what for what, _ in found}
+    assert not stale, f"no longer imported, remove from NOT_YET_PUBLIC: {sorted(stale)}"
+
+
+def test_the_private_import_check_catches_every_form(tmp_path):
+    bad = tmp_path / "bad.py"
+    bad.write_text(
+        "from .._ilc import BasisILC\n"
+        "from .. import _milc\n"
+        "import milc._rational\n"
+        "from milc._robust import x\n"
+        "from .paper import _helper\n"
+        "from .._validate import as_real\n"
+        "def f():\n    from ..wirebonder._plant import WireBonder\n",
+        encoding="utf-8",
+    )
+    good = tmp_path / "good.py"
+    good.write_text(
+        "from __future__ import annotations\n"
+        "from .. import BasisILC, reference\n"
+        "from ._common import Context, _local\n"
+        "from ..wirebonder import paper_task\n"
+        "import milc.reference\nimport numpy._core\n",
+        encoding="utf-8",
+    )
+    assert len(_private_imports("milc.experiments.bad", bad)) == 7
+    assert _private_imports("milc.experiments.good", good) == []
 
 
 def test_every_public_name_is_exported_once_and_resolves():
@@ -116,11 +208,3 @@ def test_version_comes_from_cargo():
     assert milc.__version__ == version == importlib.metadata.version("milc-ilc")
     pyproject = (ROOT.parents[1] / "pyproject.toml").read_text(encoding="utf-8")
     assert 'dynamic = ["version"]' in pyproject and "\nversion =" not in pyproject
-
-
-def test_old_module_path_warns_and_points_to_the_new_one():
-    sys.modules.pop("milc._wb_basis", None)
-    old = importlib.import_module("milc._wb_basis")
-    with pytest.warns(DeprecationWarning, match="moved to milc.wirebonder.basis"):
-        f = old.basis
-    assert f is milc.wirebonder.basis

@@ -21,10 +21,7 @@ SHIFT = 0.5
 
 def task(wb: W.WireBonder, scale=(1.0, 1.0, 1.0)) -> R.Reference:
     """All three axes move, with different motion and start times (25, 25, 100 m/s² peaks)."""
-    d = np.array([0.003, 0.004, -0.002]) * np.asarray(scale)
-    return R.point_to_point(
-        d, [0.03, 0.035, 0.012], [0.02, 0.03, 0.05], N, FS, initial=[0.0, 0.0, wb.equilibrium_z()]
-    )
+    return W.paper_task(wb, N, distance=np.multiply(W.PAPER_DISTANCE, scale))
 
 
 def psi(name, params=None):
@@ -78,7 +75,7 @@ def test_persistence_of_excitation_lost_with_proportional_accelerations():
     z0 = wb.equilibrium_z()
     rx = R.point_to_point(0.003, 0.03, 0.02, N, FS)
     ry = R.point_to_point(0.004, 0.035, 0.03, N, FS)
-    prop = R.proportional_yz(rx, ry, c=0.5, l=wb.params.l, z_initial=z0)
+    prop = W.proportional_yz(rx, ry, c=0.5, l=wb.params.l, z_initial=z0)
     free = task(wb)
     ilc = milc.BasisILC(J, We=1e10, Wf=0.0)
 

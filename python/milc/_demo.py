@@ -16,25 +16,17 @@ from typing import Any
 
 import numpy as np
 
-from . import reference as R
 from ._ilc import BasisILC
 from ._trials import TrialHistory, run_trials
 from ._validate import as_iterations
-from .wirebonder import AB383_LIKE, WireBonder, basis
+from .wirebonder import AB383_LIKE, PAPER_SAMPLES, WireBonder, basis, paper_task, paper_weights
 
 __all__ = ["run_demo"]
 
-N = 3000
+N = PAPER_SAMPLES
 TRIALS = 8
 CHANGED = 2
 CHANGE = 0.05
-
-
-def _task(wb: WireBonder, scale: Any = (1.0, 1.0, 1.0)) -> R.Reference:
-    s = np.asarray(scale, dtype=float)
-    return R.point_to_point(np.array([0.003, 0.004, -0.002]) * s,
-                            np.array([0.03, 0.035, 0.012]) * np.sqrt(s), [0.02, 0.03, 0.05],
-                            N, wb.fs, initial=[0.0, 0.0, wb.equilibrium_z()])  # fmt: skip
 
 
 def run_demo(out: str | Path = "milc-demo", seed: int = 0, trials: int = TRIALS,
@@ -44,15 +36,15 @@ def run_demo(out: str | Path = "milc-demo", seed: int = 0, trials: int = TRIALS,
     t_start = time.perf_counter()
     p = AB383_LIKE
     wb = WireBonder(p, fidelity="realistic", seed=seed)
-    r = _task(wb)
+    r = paper_task(wb, N)
     up, dn = 1 + CHANGE, 1 - CHANGE
-    refs = [r] * trials + [_task(wb, (up, dn, up)), _task(wb, (dn, up, dn))][:CHANGED]
+    refs = [r] * trials + [paper_task(wb, N, (up, dn, up)), paper_task(wb, N, (dn, up, dn))][
+        :CHANGED
+    ]
     shift = 0.5 + wb.delay
     J = wb.process_sensitivity(N).block_diagonal()
-    e_scale = np.max(np.abs(WireBonder(p, "realistic", seed=seed).run(r, trial=0).e), axis=0)
-    f_scale = np.max(np.abs(basis("psi1", r, p).feedforward(
-        WireBonder(p, "rigid").true_theta("psi1"))), axis=0)  # fmt: skip
-    learner = BasisILC(J, We=1.0 / e_scale**2, Wf=4e-4 / f_scale**2)
+    We, Wf, _ = paper_weights(wb, r)
+    learner = BasisILC(J, We=We, Wf=Wf)
     h = run_trials(wb, learner, lambda ref: basis("psi3", ref, p, shift=shift), refs,
                    progress=progress)  # fmt: skip
     echo("milc demo: MIMO basis ILC (Ψ3, nθ = 12) on the realistic virtual wire bonder")

@@ -8,7 +8,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
-from ._validate import as_float_array, as_positive_int, check_size, frozen
+from ._validate import (
+    as_float_array,
+    as_positive,
+    as_positive_int,
+    check_finite,
+    check_size,
+    frozen,
+)
 
 __all__ = ["BlockToeplitz", "lift", "markov_parameters", "state_space", "unlift"]
 
@@ -273,6 +280,43 @@ class BlockToeplitz:
             return self.rmatvec(np.ravel(w))
 
         return LinearOperator(self.shape, matvec=matvec, rmatvec=rmatvec, dtype=np.float64)
+
+    def frequency_response(self, freqs: ArrayLike, fs: float) -> NDArray[np.complex128]:
+        """The DTFT of the Markov parameters, H(e^{jω}) = Σ_k h(start + k) e^{−jω(start + k)}
+        with ω = 2π·f/fs: the response of the infinite-time convolution behind J.
+
+        Parameters
+        ----------
+        freqs : array_like, shape (nf,)
+            Frequencies in Hz (finite).
+        fs : float
+            Sample rate in Hz (> 0).
+
+        Returns
+        -------
+        ndarray, complex, shape (nf, ny, nu)
+
+        Raises
+        ------
+        milc.NonFiniteError
+            A non-finite frequency or ``fs``.
+        milc.InvalidArgumentError
+            ``fs <= 0``.
+
+        Examples
+        --------
+        >>> import milc
+        >>> J = milc.BlockToeplitz([0.5, 0.5], 8)
+        >>> H = J.frequency_response([0.0, 250.0], 1000.0)
+        >>> H.shape, complex(H[0, 0, 0])
+        ((2, 1, 1), (1+0j))
+        """
+        f = as_float_array("freqs", freqs).reshape(-1)
+        check_finite("freqs", f)
+        rate = as_positive("fs", fs)
+        lags = self.start + np.arange(self._markov.shape[2])
+        phase = np.exp(-2j * np.pi * np.outer(f, lags) / rate)  # (nf, L)
+        return np.asarray(np.einsum("fk,ijk->fij", phase, self._markov), dtype=np.complex128)
 
     def to_dense(self) -> NDArray[np.float64]:
         """The dense lifted matrix (n·ny, n·nu) in the ordering of (IV.2). Small n only:

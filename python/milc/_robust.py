@@ -55,19 +55,10 @@ class RobustConvergence:
         return bool(np.all(self.verdict == "guaranteed"))
 
 
-def operator_response(op: BlockToeplitz, freqs: NDArray[np.float64], fs: float) -> Any:
-    """The DTFT Σ_k h(start + k) e^{−jω(start + k)} of an operator's Markov parameters,
-    (nf, ny, nu) at ``freqs`` Hz."""
-    m = np.asarray(op.markov)
-    lags = op.start + np.arange(m.shape[2])
-    phase = np.exp(-2j * np.pi * np.outer(freqs, lags) / fs)  # (nf, L)
-    return np.einsum("fk,ijk->fij", phase, m)
-
-
 def _filter_response(F: Filter | BlockToeplitz, freqs: Any, fs: float, c: int) -> Any:
     """(nf, c, c) diagonal for a Filter, the operator's DTFT for a BlockToeplitz."""
     if isinstance(F, BlockToeplitz):
-        return operator_response(F, freqs, fs)
+        return F.frequency_response(freqs, fs)
     h = F.frequency_response(freqs, fs)  # (rows, nf)
     h = np.broadcast_to(h, (c, freqs.size)) if h.shape[0] == 1 else h
     out = np.zeros((freqs.size, c, c), dtype=complex)
@@ -243,7 +234,7 @@ def robust_convergence(
             _diag_weight(nm, w, c)
             for nm, w, c in zip(("We", "Wf", "Wdf"), learner._weights, (ny, nu, nu), strict=True)
         )
-        Hm = operator_response(J, freqs, fs)
+        Hm = J.frequency_response(freqs, fs)
         Hh = np.conj(np.swapaxes(Hm, 1, 2))
         G = Hh @ (we[:, None] * Hm)
         M = G + np.diag(wf + wdf)

@@ -22,7 +22,10 @@ __all__ = [
     "as_float_array",
     "as_int",
     "as_iterations",
+    "as_choice",
     "as_names",
+    "as_nonnegative",
+    "as_positive",
     "as_positive_int",
     "as_real",
     "as_seed",
@@ -57,6 +60,8 @@ def as_float_array(name: str, x: Any) -> NDArray[np.float64]:
 def as_real(name: str, x: Any) -> float:
     """A finite real scalar: TypeError for complex or non-numeric input (never a silent cast
     that drops an imaginary part), :class:`~milc.NonFiniteError` for NaN or ±Inf."""
+    if isinstance(x, (bool, np.bool_)):
+        raise TypeError(f"{name}: expected a real number, got bool {x!r}")
     a = as_float_array(name, x)
     if a.ndim != 0:
         raise TypeError(f"{name}: expected a real number, got an array of shape {a.shape}")
@@ -64,6 +69,34 @@ def as_real(name: str, x: Any) -> float:
     if not np.isfinite(v):
         raise NonFiniteError(f"{name}: expected a finite number, got {v!r}", argument=name, value=v)
     return v
+
+
+def as_positive(name: str, x: Any) -> float:
+    """A finite real scalar > 0 (:func:`as_real`, then :class:`~milc.InvalidArgumentError`)."""
+    v = as_real(name, x)
+    if v <= 0:
+        raise InvalidArgumentError(f"{name}: expected a positive number, got {v!r}", argument=name)
+    return v
+
+
+def as_nonnegative(name: str, x: Any) -> float:
+    """A finite real scalar >= 0 (:func:`as_real`, then :class:`~milc.InvalidArgumentError`)."""
+    v = as_real(name, x)
+    if v < 0:
+        raise InvalidArgumentError(f"{name}: expected a number >= 0, got {v!r}", argument=name)
+    return v
+
+
+def as_choice(name: str, value: Any, options: Sequence[str]) -> str:
+    """One of ``options`` (a string): TypeError for a non-string,
+    :class:`~milc.InvalidArgumentError` for another string."""
+    if not isinstance(value, str):
+        raise TypeError(f"{name}: expected one of {list(options)}, got {type(value).__name__}")
+    if value not in options:
+        raise InvalidArgumentError(
+            f"{name}: expected one of {list(options)}, got {value!r}", argument=name
+        )
+    return value
 
 
 def check_finite(name: str, a: NDArray[np.float64]) -> None:

@@ -12,11 +12,18 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import BasisILC, BlockToeplitz, NormOptimalILC, TrialHistory, run_trials
 from .. import reference as R
-from .._ilc import BasisILC
-from .._operators import BlockToeplitz
-from .._trials import TrialHistory, run_trials
-from ..wirebonder import Params, WireBonder, basis
+from ..wirebonder import (
+    PaperScales,
+    PaperWeights,
+    Params,
+    WireBonder,
+    basis,
+    paper_scales,
+    paper_task,
+    paper_weights,
+)
 from ._config import Config
 
 AXES = ("x", "y", "z")
@@ -99,19 +106,12 @@ class Context:
                           seed=self.seed)  # fmt: skip
 
     def reference(self, wb: WireBonder, scale: Sequence[float] = (1.0, 1.0, 1.0)) -> R.Reference:
-        """The task of [reference]; ``scale`` changes each distance by that factor and its
-        duration by √factor, so the peak acceleration stays the same (Fig. III.7)."""
+        """The task of [reference] (:func:`milc.wirebonder.paper_task`); ``scale`` changes each
+        distance by that factor and its duration by √factor, so the peak acceleration stays
+        the same (Fig. III.7)."""
         rc = self.cfg["reference"]
-        s = np.asarray(scale, dtype=float)
-        return R.point_to_point(
-            np.asarray(rc["distance"]) * s,
-            np.asarray(rc["duration"]) * np.sqrt(s),
-            rc["start"],
-            self.n,
-            wb.fs,
-            initial=[0.0, 0.0, wb.equilibrium_z()],
-            profile=rc["profile"],
-        )
+        return paper_task(wb, self.n, scale, distance=rc["distance"], duration=rc["duration"],
+                          start=rc["start"], profile=rc["profile"])  # fmt: skip
 
     def changed_scales(self) -> list[tuple[float, float, float]]:
         """Setpoint scales of the trials after the change (III.7–III.8): all axes change,
@@ -143,35 +143,28 @@ class Context:
         return psi
 
     # -- normalisation ---------------------------------------------------------------
-    def scales(self, wb: WireBonder, ref: R.Reference) -> tuple[NDArray[np.float64],
-                                                                NDArray[np.float64]]:  # fmt: skip
-        """(e_scale, f_scale): the feedback-only max error per axis of this plant on ``ref``
-        and the peak of the nominal rigid-model feedforward per input (Ψ1 with the nominal
-        θ in force mode, Ψm in current mode) — the paper's normalisation."""
+    def scales(self, wb: WireBonder, ref: R.Reference) -> PaperScales:
+        """The paper's normalisation of this plant on ``ref`` (:func:`milc.wirebonder.paper_scales`:
+        the feedback-only max error per axis and the peak of the nominal rigid-model
+        feedforward per input), computed once per plant and task."""
         key = ("scales", wb.params, wb.fidelity, wb.input, ref.n, tuple(np.ravel(ref.pos[::97])))
-        if key not in self._cache:
-            fresh = WireBonder(wb.params, fidelity=wb.fidelity, input=wb.input, seed=self.seed)
-            e0 = np.max(np.abs(fresh.run(ref, None, trial=0).e), axis=0)
-            rigid = WireBonder(wb.params, fidelity="rigid", input=wb.input)
-            name = "psi_m" if wb.input == "current" else "psi1"
-            f0 = basis(name, ref, wb.params).feedforward(rigid.true_theta(name))
-            self._cache[key] = (e0, np.max(np.abs(f0), axis=0))
-        return cast(tuple[NDArray[np.float64], NDArray[np.float64]], self._cache[key])
+        return cast(PaperScales, self.cached(key, lambda: paper_scales(wb, ref)))
 
-    def weights(self, wb: WireBonder, ref: R.Reference, we: float, wf: float,
-                wdf: float = 0.0) -> tuple[Any, Any, Any]:  # fmt: skip
-        """SI weights equivalent to ``we``, ``wf``, ``wdf`` on normalised signals:
-        We = we/e_scale², Wf = wf/f_scale² per channel."""
-        e_s, f_s = self.scales(wb, ref)
-        return we / e_s**2, wf / f_s**2, wdf / f_s**2
+    def weights(self, wb: WireBonder, ref: R.Reference, we: Any, wf: Any,
+                wdf: Any = 0.0) -> PaperWeights:  # fmt: skip
+        """SI weights equivalent to ``we``, ``wf``, ``wdf`` on normalised signals
+        (:func:`milc.wirebonder.paper_weights`)."""
+        return paper_weights(wb, ref, we, wf, wdf, scales=self.scales(wb, ref))
 
     def J(self, wb: WireBonder, full: bool = False) -> BlockToeplitz:
         """The true J0 of ``wb`` (exact linearisation), full or block-diagonal."""
         key = ("J", wb.params, wb.fidelity, wb.input, self.n, full)
-        if key not in self._cache:
+
+        def build() -> BlockToeplitz:
             j0 = wb.process_sensitivity(self.n)
-            self._cache[key] = j0 if full else j0.block_diagonal()
-        return cast(BlockToeplitz, self._cache[key])
+            return j0 if full else j0.block_diagonal()
+
+        return cast(BlockToeplitz, self.cached(key, build))
 
     def model_J(self, wb: WireBonder, full: bool = False) -> BlockToeplitz:
         """The learning model J per ``run.model``: the true J0 (``"linearised"``) or J from
@@ -204,7 +197,34 @@ class Context:
                 )
         return cast(BlockToeplitz, self._cache[key])
 
+    def changing_references(self) -> list[R.Reference]:
+        """The trials of III.7–III.8: the task ``run.trials`` times, then the changed
+        setpoints of :meth:`changed_scales` (the same objects on every call, so runs on them
+        are cached)."""
+
+        def build() -> list[R.Reference]:
+            wb0 = self.plant()
+            r = self.reference(wb0)
+            return [r] * self.trials + [self.reference(wb0, s) for s in self.changed_scales()]
+
+        return cast(list[R.Reference], self.cached("iii7_refs", build))
+
+    def norm_optimal_study(self, refs: Sequence[R.Reference]) -> TrialHistory:
+        """Standard norm-optimal ILC (II.4–II.6) on a fresh plant over ``refs``, full model J,
+        the [weights] on normalised signals; cached by the references."""
+
+        def go() -> TrialHistory:
+            wb = self.plant()
+            w = self.cfg["weights"]
+            We, Wf, Wdf = self.weights(wb, refs[0], w["we"], w["wf"], w["wdf"])
+            learner = NormOptimalILC(self.model_J(wb, True), We, Wf, Wdf, tol=1e-8, maxiter=2000)
+            return run_trials(wb, learner, None, refs, progress=self.progress)
+
+        key = ("norm_optimal", tuple(id(r) for r in refs))
+        return cast(TrialHistory, self.cached(key, go))
+
     def cached(self, key: Any, fn: Callable[[], Any]) -> Any:
+        """``fn()``, computed once per ``key`` and shared between experiments."""
         if key not in self._cache:
             self._cache[key] = fn()
         return self._cache[key]

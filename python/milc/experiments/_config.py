@@ -15,7 +15,17 @@ import os
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from .._errors import MilcError
+from .. import MilcError
+from ..wirebonder import (
+    AB383_LIKE,
+    PAPER_DISTANCE,
+    PAPER_DURATION,
+    PAPER_SAMPLES,
+    PAPER_START,
+    PAPER_WDF,
+    PAPER_WE,
+    PAPER_WF,
+)
 
 __all__ = ["DEFAULTS", "QUICK", "Config", "ConfigError", "load_config"]
 
@@ -28,7 +38,7 @@ class ConfigError(MilcError, ValueError):
 DEFAULTS: dict[str, Any] = {
     "seed": 0,
     "run": {
-        "n": 3000,  # samples per trial (0.3 s at 10 kHz)
+        "n": PAPER_SAMPLES,  # samples per trial (0.3 s at 10 kHz)
         "trials": 8,  # trials with the repeated task (paper III.2-III.5: 8 before the change)
         "progress": True,  # tqdm bars on trials and sweeps
         # learning model J: "linearised" (the plant's exact J0) or "identified" (from an FRF
@@ -38,9 +48,9 @@ DEFAULTS: dict[str, Any] = {
     "reference": {
         # all axes move at once, with different motion and start times (Fig. III.1);
         # 7th-order profiles; z distance of the bond tip (γ = −z/l)
-        "distance": [0.003, 0.004, -0.002],
-        "duration": [0.03, 0.035, 0.012],
-        "start": [0.02, 0.03, 0.05],
+        "distance": list(PAPER_DISTANCE),
+        "duration": list(PAPER_DURATION),
+        "start": list(PAPER_START),
         "profile": "poly7",
         "change": 0.05,  # setpoint change of III.7 (±5 %), same peak acceleration
         "shift": "auto",  # basis time shift in samples: "auto" = 0.5 (ZOH) + plant input delay
@@ -48,9 +58,9 @@ DEFAULTS: dict[str, Any] = {
     "weights": {
         # the paper's weights act on normalised signals: errors divided by the feedback-only
         # max error per axis, feedforward by the rigid-model feedforward peak per axis
-        "we": 1.0,
-        "wf": 4e-4,
-        "wdf": 0.0,
+        "we": PAPER_WE,
+        "wf": PAPER_WF,
+        "wdf": PAPER_WDF,
     },
     "plant": {},  # overrides of milc.wirebonder.Params (AB383_LIKE), e.g. bw_z = 300.0
     "b1": {"we": 1e10, "wf": 1e-10, "trials": 6},
@@ -224,8 +234,6 @@ class Config(Mapping[str, Any]):
         return copy.deepcopy(self._d)
 
     def params(self) -> Any:
-        from ..wirebonder import AB383_LIKE
-
         return AB383_LIKE.replace(**self._d["plant"]) if self._d["plant"] else AB383_LIKE
 
     def to_toml(self) -> str:
@@ -299,8 +307,6 @@ def _check(data: dict[str, Any], src: str) -> None:
         msg = check(v) if check is not None else None
         if msg:
             raise ConfigError(f"{src}: {key}: {msg}, got {v!r}")
-    from ..wirebonder import AB383_LIKE
-
     try:
         AB383_LIKE.replace(**data["plant"])
     except (ValueError, TypeError) as exc:

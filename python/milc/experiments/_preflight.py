@@ -23,9 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import reference as R
-from .._errors import MilcError
-from .._milc import SimulationError
+from .. import MilcError, SimulationError
+from .. import wirebonder as W
 from ._common import Context
 from ._config import ConfigError
 
@@ -76,7 +75,7 @@ def preflight(ctx: Context, names: Sequence[str]) -> None:
         wb = ctx.plant(input="current")
         free = ctx.reference(wb)
         try:
-            R.proportional_yz(free.select(0), free.select(1), ctx.cfg["v2"]["c"],
+            W.proportional_yz(free.select(0), free.select(1), ctx.cfg["v2"]["c"],
                               l=wb.params.l, z_initial=wb.equilibrium_z()).stacked()  # fmt: skip
         except (ValueError, MemoryError) as exc:
             raise ConfigError(f"{src}: v2.c with {_REFERENCE_KEYS}: {exc}") from None

@@ -3,34 +3,19 @@
 
 from __future__ import annotations
 
-from typing import Any, cast
-
 import numpy as np
 from numpy.typing import NDArray
 
-from .._ilc import BasisILC
-from .._milc import SimulationError
-from .._trials import run_trials
+from .. import BasisILC, SimulationError, run_trials
 from ._common import Context, Result, fmt, md_table, plot_max_errors, pyplot, um
-from .paper import _no_ilc
-
-
-def _changing_refs(ctx: Context) -> list:  # type: ignore[type-arg]
-    if "iii7_refs" not in ctx._cache:
-        wb0 = ctx.plant()
-        r = ctx.reference(wb0)
-        ctx._cache["iii7_refs"] = [r] * ctx.trials + [
-            ctx.reference(wb0, s) for s in ctx.changed_scales()
-        ]
-    return cast(list[Any], ctx._cache["iii7_refs"])
 
 
 def extra_a(ctx: Context) -> Result:
     """(a) Standard norm-optimal ILC on the changing setpoints of III.7: no extrapolation."""
     res = Result("extra_a", "Extra (a): standard norm-optimal ILC on the changing setpoints")
-    refs = _changing_refs(ctx)
+    refs = ctx.changing_references()
     m = ctx.trials
-    hs = ctx.cached("no_ilc_change", lambda: _no_ilc(ctx, refs))
+    hs = ctx.norm_optimal_study(refs)
     hb = ctx.basis_study("psi3", refs)["history"]
     e0 = hb.max_abs_error[0]
     plt = pyplot()
@@ -169,7 +154,7 @@ def extra_b(ctx: Context) -> Result:
 def extra_c(ctx: Context) -> Result:
     """(c) SISO-structured Ψ vs MIMO Ψ1: redundant parameters and the setpoint change (III.A)."""
     res = Result("extra_c", "Extra (c): SISO-structured Ψ vs MIMO Ψ1 (III.A)")
-    refs = _changing_refs(ctx)
+    refs = ctx.changing_references()
     m = ctx.trials
     ss = ctx.basis_study("siso", refs)
     s1 = ctx.basis_study("psi1", refs)

@@ -20,9 +20,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from .._ilc import BasisILC
-from .._sweep import sweep
-from .._trials import run_trials
+from .. import BasisILC, run_trials, sweep
 from ..wirebonder import SPREAD, Params, WireBonder, population
 from ._common import AXES, Context, Result, fmt, md_table, pyplot, um
 from ._config import Config

@@ -7,20 +7,26 @@ from typing import Any
 
 import numpy as np
 
-from .._constrained import ConstrainedBasisILC, Limits
-from .._ilc import NormOptimalILC
-from .._laws import FilterILC, GradientILC, design_inverse, design_lowpass, design_pd
-from .._robust import operator_response
-from .._trials import TrialHistory, run_trials
+from .. import (
+    ConstrainedBasisILC,
+    FilterILC,
+    GradientILC,
+    Limits,
+    NormOptimalILC,
+    TrialHistory,
+    design_inverse,
+    design_lowpass,
+    design_pd,
+    run_trials,
+)
 from ._common import Context, Result, fmt, md_table, pyplot
-from .extras import _changing_refs
 
 
 def _pd_gains(J: Any, Q: Any, fs: float, lead: int) -> Any:
     """Per axis, the P gain (with the lead) that converges fastest below fs/20 on the model
     while max_ω |Q(1 − γ e^{jω·lead} Ĵ_cc)| < 1 holds on every line up to fs/2."""
     freqs = np.linspace(1.0, fs / 2, 800)
-    H = np.diagonal(operator_response(J, freqs, fs), axis1=1, axis2=2)  # (nf, nu)
+    H = np.diagonal(J.frequency_response(freqs, fs), axis1=1, axis2=2)  # (nf, nu)
     q = np.abs(Q.frequency_response(freqs, fs)[0])
     adv = np.exp(2j * np.pi * freqs * lead / fs)
     low = freqs <= fs / 20
@@ -45,7 +51,7 @@ def extra_e(ctx: Context) -> Result:
     """(e) PD-type, inverse-model filter ILC, gradient, norm-optimal, basis Ψ3 and constrained
     basis ILC on the same task, before and after the setpoint changes."""
     res = Result("extra_e", "Extra (e): filter, gradient, norm-optimal, basis and constrained ILC")
-    refs = _changing_refs(ctx)
+    refs = ctx.changing_references()
     m = ctx.trials
     wb0 = ctx.plant()
     fs = wb0.fs

@@ -7,14 +7,11 @@ error (trial 1, θ0 = 0), like the paper's figures; the SI values are in the cap
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import reference as R
-from .._ilc import NormOptimalILC
-from .._trials import TrialHistory, run_trials
+from .. import TrialHistory
+from .. import wirebonder as W
 from ._common import AXES, Context, Result, fmt, md_table, plot_max_errors, pyplot, theta_table, um
 from .fleet import d_figures, d_grid, d_verdicts
 
@@ -202,11 +199,7 @@ def iii6(ctx: Context) -> Result:
 def iii7_8(ctx: Context) -> Result:
     """III.7–III.8: ±5 % setpoint changes after the repeated trials, Ψ3."""
     res = Result("iii7_8", "III.7–III.8 (Figs. III.7–III.8): changing setpoints with Ψ3")
-    wb0 = ctx.plant()
-    r = ctx.reference(wb0)
-    changed = [ctx.reference(wb0, s) for s in ctx.changed_scales()]
-    refs = [r] * ctx.trials + changed
-    ctx._cache["iii7_refs"] = refs
+    refs = ctx.changing_references()
     st = ctx.basis_study("psi3", refs)
     h = st["history"]
     m = ctx.trials
@@ -215,9 +208,9 @@ def iii7_8(ctx: Context) -> Result:
     after = np.max(h.max_abs_error[m:], axis=0)
     plt = pyplot()
     fig, axs = plt.subplots(3, 1, figsize=(6, 5), sharex=True)
-    t = np.arange(ctx.n) / wb0.fs * 1e3
+    t = np.arange(ctx.n) / st["plant"].fs * 1e3
     for c in range(3):
-        base = r.pos[:, c] - r.pos[0, c]
+        base = refs[0].pos[:, c] - refs[0].pos[0, c]
         span = np.max(np.abs(base))
         for j, rr in enumerate(refs[m - 1 :]):
             axs[c].plot(t, (rr.pos[:, c] - rr.pos[0, c]) / span, lw=0.9,
@@ -298,7 +291,7 @@ def iii9(ctx: Context) -> Result:
     res = Result("iii9", "III.9 (Fig. III.9): standard norm-optimal ILC vs basis ILC, Y axis")
     st = ctx.basis_study("psi3")
     hb = st["history"]
-    hs = ctx.cached("no_ilc_repeat", lambda: _no_ilc(ctx, st["refs"]))
+    hs = ctx.norm_optimal_study(st["refs"])
     m = min(hb.trials, hs.trials)
     yb, ys = hb.max_abs_error[:m, 1], hs.max_abs_error[:m, 1]
     plt = pyplot()
@@ -326,14 +319,6 @@ def iii9(ctx: Context) -> Result:
                 ys[-1] < yb[-1], f"trial {m}: standard {um(ys[-1])} vs Ψ3 {um(yb[-1])} "
                 f"(×{ys[-1] / yb[-1]:.3g})")  # fmt: skip
     return res
-
-
-def _no_ilc(ctx: Context, refs: Sequence[R.Reference]) -> TrialHistory:
-    wb = ctx.plant()
-    w = ctx.cfg["weights"]
-    We, Wf, Wdf = ctx.weights(wb, refs[0], w["we"], w["wf"], w["wdf"])
-    learner = NormOptimalILC(ctx.model_J(wb, True), We, Wf, Wdf, tol=1e-8, maxiter=2000)
-    return run_trials(wb, learner, None, refs, progress=ctx.progress)
 
 
 def iv1(ctx: Context) -> Result:
@@ -372,9 +357,8 @@ def v2(ctx: Context) -> Result:
     wb = ctx.plant(input="current")
     free = ctx.reference(wb)
     rx, ry = free.select(0), free.select(1)
-    prop = R.proportional_yz(rx, ry, c["c"], l=wb.params.l, z_initial=wb.equilibrium_z())
+    prop = W.proportional_yz(rx, ry, c["c"], l=wb.params.l, z_initial=wb.equilibrium_z())
     refs = [prop] * c["trials"]
-    ctx._cache["v2_refs"] = refs
     sm = ctx.basis_study("psi_m", refs, input="current")
     sl = ctx.basis_study("psi_l", refs, input="current")
     s3 = ctx.basis_study("psi3")

@@ -10,10 +10,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import BasisILC, RationalBasisILC, run_trials
 from .. import reference as R
-from .._ilc import BasisILC
-from .._rational import RationalBasisILC
-from .._trials import run_trials
 from ..plants import TwoMassAxis, two_mass_axis
 from ._common import Context, Result, fmt, md_table, pyplot, theta_table
 

@@ -24,12 +24,17 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import (
+    Basis,
+    BasisILC,
+    Denominator,
+    ExcitationError,
+    RationalBasisILC,
+    TrialHistory,
+    run_trials,
+)
 from .. import reference as R
-from .._basis import Basis
-from .._ilc import BasisILC
-from .._milc import ExcitationError
-from .._rational import Denominator, RationalBasisILC, _apply_inverse, _fir, _row_inverse
-from .._trials import TrialHistory, run_trials
+from .._rational import _apply_inverse, _fir, _row_inverse
 from ..wirebonder import Params, basis_spec
 from ._common import AXES, Context, Result, fmt, md_table, pyplot
 

@@ -10,9 +10,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from .._ilc import BasisILC
-from .._select import candidate_library, select_basis
-from .._trials import run_trials
+from .. import BasisILC, candidate_library, run_trials, select_basis
 from ..reference import Reference
 from ..wirebonder import Params
 from ._common import AXES, Context, Result, fmt, md_table, plot_max_errors, pyplot, um

@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
+from .. import ExcitationWarning, SimulationError, TrialHistory
 from .. import reference as R
-from .._milc import ExcitationWarning, SimulationError
-from .._trials import TrialHistory
+from .. import wirebonder as W
 from ._common import Context, Result, fmt, md_table, plot_max_errors, pyplot, um
 from .paper import PRETTY
 
@@ -51,7 +51,7 @@ def extra_d(ctx: Context) -> Result:
     after = ctx.cfg["extra_d"]["trials_after"]
     wb = ctx.plant(input="current")
     free = ctx.reference(wb)
-    prop = R.proportional_yz(free.select(0), free.select(1), c["c"], l=wb.params.l,
+    prop = W.proportional_yz(free.select(0), free.select(1), c["c"], l=wb.params.l,
                              z_initial=wb.equilibrium_z())  # fmt: skip
     m = c["trials"]
     refs = [prop] * m + [free] * after

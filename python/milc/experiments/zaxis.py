@@ -10,11 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from .._basis import Basis
-from .._builder import BasisSpec
-from .._ilc import BasisILC
-from .._select import candidate_library, select_basis
-from .._trials import TrialHistory, run_trials
+from .. import Basis, BasisILC, BasisSpec, TrialHistory, candidate_library, run_trials, select_basis
 from ..reference import Reference
 from ._common import AXES, Context, Result, fmt, md_table, plot_max_errors, pyplot, um
 from .paper import change_verdicts

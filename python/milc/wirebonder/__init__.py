@@ -24,6 +24,9 @@ The bases (:func:`basis`, :data:`PRESETS`): ``siso``, ``psi1`` … ``psi4``, ``p
 ``psi_l``, each one table of columns (θ name, term per input row, physical parameter);
 :func:`basis_builder` composes custom ones with the wire bonder's rows and coupling terms.
 
+The paper's task and weights (:func:`paper_task`, :func:`paper_weights`, :func:`paper_scales`)
+are defined here once; the experiments, examples and benchmarks use them.
+
 Example::
 
     import numpy as np
@@ -46,6 +49,21 @@ from ._bases import (
     basis_spec,
     constants,
 )
+from ._paper import (
+    PAPER_DISTANCE,
+    PAPER_DURATION,
+    PAPER_SAMPLES,
+    PAPER_START,
+    PAPER_WDF,
+    PAPER_WE,
+    PAPER_WF,
+    PaperScales,
+    PaperWeights,
+    paper_scales,
+    paper_task,
+    paper_weights,
+    proportional_yz,
+)
 from ._params import AB383_LIKE, Params
 from ._plant import Trial, WireBonder
 from ._population import SPREAD, population
@@ -54,7 +72,16 @@ __all__ = [
     "AB383_LIKE",
     "BASIS_NAMES",
     "Column",
+    "PAPER_DISTANCE",
+    "PAPER_DURATION",
+    "PAPER_SAMPLES",
+    "PAPER_START",
+    "PAPER_WDF",
+    "PAPER_WE",
+    "PAPER_WF",
     "PRESETS",
+    "PaperScales",
+    "PaperWeights",
     "Params",
     "SPREAD",
     "Preset",
@@ -65,5 +92,9 @@ __all__ = [
     "basis_names",
     "basis_spec",
     "constants",
+    "paper_scales",
+    "paper_task",
+    "paper_weights",
     "population",
+    "proportional_yz",
 ]
