@@ -12,7 +12,6 @@ core (``milc._milc``), which also writes every error message.
 
 from __future__ import annotations
 
-import math
 import numbers
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -34,11 +33,7 @@ Term: TypeAlias = str | float | ArrayLike | Callable[[Reference], ArrayLike]
 
 
 def _shift(shift: Any) -> float:
-    if isinstance(shift, bool) or not isinstance(shift, numbers.Real):
-        raise TypeError(f"shift: expected a number of samples, got {type(shift).__name__}")
-    if not math.isfinite(shift):
-        raise ValueError(f"shift: expected a finite number of samples, got {shift!r}")
-    return float(shift)
+    return as_real("shift", shift)
 
 
 def _derivatives(reference: Any, shift: float) -> NDArray[np.float64]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numbers
 import warnings
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -16,7 +16,7 @@ from ._operators import BlockToeplitz
 from ._theta import Theta, align
 from ._validate import as_float_array, as_iterations, frozen
 
-__all__ = ["BasisILC", "ConvergenceAnalysis", "NormOptimalILC", "SolveInfo"]
+__all__ = ["BasisILC", "ConvergenceAnalysis", "Gains", "NormOptimalILC", "SolveInfo"]
 
 Solver = Literal["auto", "dense", "cg", "riccati"]
 Unexcited = Literal["freeze", "raise"]
@@ -35,6 +35,15 @@ def _check_J(J: Any) -> BlockToeplitz:
     if not isinstance(J, BlockToeplitz):
         raise TypeError(f"J: expected a milc.BlockToeplitz, got {type(J).__name__}")
     return J
+
+
+class Gains(NamedTuple):
+    """The learning matrices of a basis law, θ_{j+1} = Q θ_j + L e_j (II.14)."""
+
+    #: (nθ, nθ)
+    Q: NDArray[np.float64]
+    #: (nθ, n·ny), lifted (channel-major) error ordering
+    L: NDArray[np.float64]
 
 
 class BasisILC:
@@ -65,7 +74,8 @@ class BasisILC:
         is an :class:`milc.ExcitationError`.
     rtol : float
         The eigenvalue ratio λ/λ_max of the column-scaled A at or below which a direction is
-        not excited (default 1e-8, the tolerance of :attr:`ConvergenceAnalysis.dependent`).
+        not excited (default ``milc._milc.DEPENDENT_RTOL``, 1e-8, the tolerance of
+        :attr:`ConvergenceAnalysis.dependent`).
 
     Notes
     -----
@@ -108,6 +118,8 @@ class BasisILC:
     True
     """
 
+    is_basis_learner = True
+
     __slots__ = ("_J", "_weights", "_core", "_cache", "_unexcited", "_rtol", "_warned")
     _J: BlockToeplitz
     _weights: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
@@ -125,7 +137,7 @@ class BasisILC:
         Wdf: Any = 0.0,
         *,
         unexcited: Unexcited = "freeze",
-        rtol: float = 1e-8,
+        rtol: float = _milc.DEPENDENT_RTOL,
     ) -> None:
         J = _check_J(J)
         w = (_weight("We", We), _weight("Wf", Wf), _weight("Wdf", Wdf))
@@ -208,12 +220,12 @@ class BasisILC:
         out = prob.update(np.ascontiguousarray(th), as_float_array("e", e))
         return Theta(out, basis.names) if named else out
 
-    def gains(self, basis: Basis) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def gains(self, basis: Basis) -> Gains:
         """(Q, L) of (II.14): Q (nθ, nθ), L (nθ, n·ny) in lifted (channel-major) ordering.
 
         L is dense (nθ·n·ny values): use :meth:`update` for learning, this for inspection.
         """
-        return self._problem(basis).gains()
+        return Gains(*self._problem(basis).gains())
 
     def analyze(
         self,
@@ -303,8 +315,8 @@ class NormOptimalILC:
     tol : float
         Relative residual the solve must reach (the true residual, computed afresh).
     maxiter : int or None
-        CG iteration cap, at most 10 000 (milc's bound on every iteration count; None:
-        5000).
+        CG iteration cap, at most 10 000 (milc's bound on every iteration count; None: the
+        core's default, ``milc._milc.SOLVER_MAXITER``).
     max_dense_bytes : int or None
         Largest dense K, (n·nu)²·8 bytes, the dense solver may build (None: the memory
         available when it is needed, ``MemAvailable``).
@@ -329,6 +341,8 @@ class NormOptimalILC:
     >>> f.shape, ilc.info.converged
     ((200, 1), True)
     """
+
+    is_basis_learner = False
 
     __slots__ = (
         "_J",
@@ -356,7 +370,7 @@ class NormOptimalILC:
         Wf: Any = 0.0,
         Wdf: Any = 0.0,
         method: Solver = "auto",
-        tol: float = 1e-10,
+        tol: float = _milc.SOLVER_TOL,
         maxiter: int | None = None,
         *,
         max_dense_bytes: int | None = None,

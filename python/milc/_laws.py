@@ -18,9 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
 from ._operators import BlockToeplitz
-from ._validate import as_float_array, as_int, as_signal, check_finite
-from .reference import _finite as _real
-from .reference import _positive
+from ._validate import as_float_array, as_int, as_positive, as_real, as_signal, check_finite
 
 __all__ = [
     "Filter",
@@ -327,7 +325,7 @@ class Filter:
         from scipy import signal
 
         fr = as_float_array("freqs", freqs).reshape(-1)
-        fs = _positive("fs", fs)
+        fs = as_positive("fs", fs)
         rows = self.channels or 1
         out = np.empty((rows, fr.size), dtype=complex)
         for ch in range(rows):
@@ -444,7 +442,7 @@ class FilterILC:
     def __init__(self, Q: Filter | BlockToeplitz | None, L: Filter | BlockToeplitz | float) -> None:
         self._Q = None if Q is None else _check_operator("Q", Q)
         if isinstance(L, numbers.Real) and not isinstance(L, bool):
-            L = Filter([_real("L", L)])
+            L = Filter([as_real("L", L)])
         self._L = _check_operator("L", L)
         if isinstance(self._Q, BlockToeplitz) and self._Q.ny != self._Q.nu:
             raise ValueError(
@@ -632,8 +630,8 @@ def design_lowpass(cutoff: float, fs: float, order: int = 2, *, zero_phase: bool
     """
     from scipy import signal
 
-    fs = _positive("fs", fs)
-    fc = _positive("cutoff", cutoff)
+    fs = as_positive("fs", fs)
+    fc = as_positive("cutoff", cutoff)
     if not fc < fs / 2:
         raise ValueError(f"cutoff: expected a value below fs/2 = {fs / 2:g} Hz, got {fc:g}")
     od = as_int("order", order, 1, 8)
@@ -673,7 +671,7 @@ def design_pd(kp: ArrayLike, kd: ArrayLike, fs: float, *, lead: int = 0) -> Filt
     >>> milc.design_pd(0.5, 0.001, 1000.0, lead=1).b
     array([ 1.5, -1. ])
     """
-    fs = _positive("fs", fs)
+    fs = as_positive("fs", fs)
     p = np.array(as_float_array("kp", kp), dtype=np.float64, ndmin=1)
     d = np.array(as_float_array("kd", kd), dtype=np.float64, ndmin=1)
     if p.ndim != 1 or d.ndim != 1:
@@ -822,8 +820,8 @@ def design_inverse(
 
     from .ident import FRF
 
-    al = _positive("alpha", alpha)
-    gn = _positive("gain", gain)
+    al = as_positive("alpha", alpha)
+    gn = as_positive("gain", gain)
     if not gn < 2:
         raise ValueError(f"gain: expected a value in (0, 2), got {gn}")
     if isinstance(model, FRF):
@@ -951,7 +949,7 @@ class GradientILC:
                 raise ValueError("We: the weighted model We^½·J is zero: there is no gradient")
             self._beta = self.sigma_max**-2
         else:
-            self._beta = _positive("beta", beta)
+            self._beta = as_positive("beta", beta)
 
     @property
     def J(self) -> BlockToeplitz:
@@ -1120,7 +1118,7 @@ def model_free_gradient(
     ee = as_signal("e", as_float_array("e", e), n, ny)
     w = _error_weight(We, n, ny)
     pat = _pattern(pattern, ny, nu)
-    amp = None if amplitude is None else _positive("amplitude", amplitude)
+    amp = None if amplitude is None else as_positive("amplitude", amplitude)
     return _transposed(plant, reference, ff, ee, w * ee, pat, amp)
 
 

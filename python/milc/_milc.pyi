@@ -13,6 +13,11 @@ from ._errors import SimulationError as SimulationError
 
 __version__: str
 METHODS: list[str]
+DEPENDENT_RTOL: float
+SOLVER_TOL: float
+SOLVER_MAXITER: int
+SELECTION_TOL: float
+SELECTION_PATIENCE: int
 SOLVERS: list[str]
 FIDELITIES: list[str]
 INPUTS: list[str]

@@ -11,8 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._laws import _error_weight, _extended, _pattern, _plant_error, _probe_setup, _transposed
-from ._validate import as_iterations
-from .reference import _positive
+from ._validate import as_iterations, as_positive
 
 __all__ = ["model_free_step"]
 
@@ -111,11 +110,11 @@ def model_free_step(
         if iterations is None
         else as_iterations("iterations", iterations)
     )
-    sf = _positive("safety", safety)
+    sf = as_positive("safety", safety)
     if sf > 1.0:
         raise ValueError(f"safety: expected a value in (0, 1], got {safety}")
     if amplitude is not None:
-        amp = _positive("amplitude", amplitude)
+        amp = as_positive("amplitude", amplitude)
     else:
         peak = float(np.max(np.abs(ff))) if ff.size else 0.0
         amp = peak if peak > 0 else 1.0

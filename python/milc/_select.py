@@ -322,9 +322,9 @@ def select_basis(
     We: Any = 1.0,
     Wf: Any = 0.0,
     max_terms: int | None = None,
-    tol: float = 1e-2,
-    patience: int = 3,
-    rtol: float = 1e-8,
+    tol: float = _milc.SELECTION_TOL,
+    patience: int = _milc.SELECTION_PATIENCE,
+    rtol: float = _milc.DEPENDENT_RTOL,
 ) -> Selection:
     """Choose a small basis from ``candidates`` by forward–backward greedy group-sparse
     selection on trial data.

@@ -17,7 +17,6 @@ import glob
 import hashlib
 import io
 import json
-import math
 import os
 import re
 import time
@@ -30,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._errors import MilcError
+from ._validate import as_nonnegative
 
 __all__ = [
     "MAX_BYTES",
@@ -226,9 +226,7 @@ def file_lock(path: str | os.PathLike[str], timeout: float) -> Iterator[None]:
     The kernel releases the lock when the holder dies, so a killed process never leaves a
     campaign locked.
     """
-    wait = float(timeout)
-    if not (math.isfinite(wait) and wait >= 0):
-        raise ValueError(f"lock_timeout: expected a finite number of seconds >= 0, got {timeout!r}")
+    wait = as_nonnegative("lock_timeout", timeout)
     lock = Path(f"{os.path.realpath(path)}.lock")
     fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
     try:

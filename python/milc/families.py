@@ -60,9 +60,9 @@ from ._builder import BasisSpec
 from ._operators import BlockToeplitz
 from ._select import candidate_library
 from ._theta import Theta
-from ._validate import as_float_array, as_int, as_positive_int, as_real, as_seed
+from ._validate import as_float_array, as_int, as_positive, as_positive_int, as_real, as_seed
 from .plants import ClosedLoop, _loop_radius
-from .reference import Reference, _finite, _positive, point_to_point
+from .reference import Reference, point_to_point
 
 __all__ = [
     "Axis",
@@ -131,10 +131,10 @@ class Axis:
             raise TypeError(f"name: expected a non-empty str, got {self.name!r}")
         if not isinstance(self.rotary, bool):
             raise TypeError(f"rotary: expected a bool, got {type(self.rotary).__name__}")
-        _positive(f"axis {self.name!r}: mass", self.mass)
-        _positive(f"axis {self.name!r}: stroke", self.stroke)
+        as_positive(f"axis {self.name!r}: mass", self.mass)
+        as_positive(f"axis {self.name!r}: stroke", self.stroke)
         for what in ("viscous", "coulomb"):
-            if _finite(f"axis {self.name!r}: {what}", getattr(self, what)) < 0:
+            if as_real(f"axis {self.name!r}: {what}", getattr(self, what)) < 0:
                 raise ValueError(f"axis {self.name!r}: {what}: expected >= 0")
 
     @property
@@ -171,8 +171,8 @@ class Mode:
     participation: tuple[float, ...]
 
     def __post_init__(self) -> None:
-        _positive("mode: freq", self.freq)
-        z = _finite("mode: damping", self.damping)
+        as_positive("mode: freq", self.freq)
+        z = as_real("mode: damping", self.damping)
         if not 0 < z < 1:
             raise ValueError(f"mode: damping: expected a ratio in (0, 1), got {z}")
         p = as_float_array("mode: participation", self.participation)
@@ -246,7 +246,7 @@ class Stage:
         cpl = np.eye(nu) if self.coupling is None else as_float_array("coupling", self.coupling)
         if cpl.shape != (nu, nu) or not np.all(np.isfinite(cpl)):
             raise ValueError(f"coupling: expected a finite ({nu}, {nu}) matrix, got {cpl.shape}")
-        fs = _positive("fs", self.fs)
+        fs = as_positive("fs", self.fs)
         bw = np.broadcast_to(as_float_array("bandwidth", self.bandwidth), (nu,))
         if not np.all(np.isfinite(bw)) or np.any(bw <= 0) or np.any(bw >= fs / 4):
             raise ValueError(f"bandwidth: expected values in (0, fs/4), got {bw.tolist()}")
@@ -433,7 +433,7 @@ class Stage:
         ``scale·stroke`` from ``start·T`` for ``duration·T`` (T = n/fs, fractions of the
         trial), 7th-order profile (:func:`milc.reference.point_to_point`)."""
         n = as_positive_int("n", n)
-        a, d = _finite("start", start), _finite("duration", duration)
+        a, d = as_real("start", start), as_real("duration", duration)
         if not (0 <= a and 0 < d and a + d <= 1):
             raise ValueError(
                 f"start, duration: expected fractions of the trial with 0 <= start and "

@@ -31,8 +31,8 @@ from ._builder import BasisBuilder
 from ._operators import BlockToeplitz, state_space
 from ._rational import Denominator
 from ._theta import Theta
-from ._validate import as_float_array, as_int, as_positive_int
-from .reference import Reference, _finite, _positive
+from ._validate import as_float_array, as_int, as_positive, as_positive_int, as_real
+from .reference import Reference
 
 __all__ = ["ClosedLoop", "Plant", "PlantTrial", "Trial", "TwoMassAxis", "two_mass_axis"]
 
@@ -395,11 +395,11 @@ def two_mass_axis(
         ("f_antiresonance", f_antiresonance),
         ("bandwidth", bandwidth),
     ):
-        _positive(name, v)
-    if not 0 < _finite("damping", damping) < 1:
+        as_positive(name, v)
+    if not 0 < as_real("damping", damping) < 1:
         raise ValueError(f"damping: expected a value in (0, 1), got {damping!r}")
     for name, v in (("kv", kv), ("coulomb", coulomb)):
-        if _finite(name, v) < 0:
+        if as_real(name, v) < 0:
             raise ValueError(f"{name}: expected a number >= 0, got {v!r}")
     m1, m2 = float(m_motor), float(m_load)
     k = m2 * (2 * np.pi * f_antiresonance) ** 2

@@ -87,6 +87,8 @@ use crate::weights::{Weight, Weights};
 pub const DENSE_AUTO_MAX: usize = 768;
 /// Default iteration cap of the CG solver.
 pub const DEFAULT_MAXITER: usize = 5000;
+/// Default relative residual at which CG stops (‖r‖ ≤ tol·‖b‖).
+pub const DEFAULT_TOL: f64 = 1e-10;
 /// [`Solver::Auto`] uses the Riccati solver where its sweep costs at most this many CG
 /// iterations (more states than that make CG, with the Riccati solver as its fallback, the
 /// cheaper first choice).
@@ -181,7 +183,7 @@ impl Default for SolverOptions {
     fn default() -> Self {
         SolverOptions {
             solver: Solver::Auto,
-            tol: 1e-10,
+            tol: DEFAULT_TOL,
             maxiter: None,
             realization: None,
             max_dense_bytes: None,

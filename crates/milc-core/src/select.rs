@@ -59,6 +59,11 @@ pub struct SelectionTrial {
     pub e: Vec<f64>,
 }
 
+/// Default [`Settings::tol`]: each column must lower the validation error by 1 %.
+pub const DEFAULT_TOL: f64 = 1e-2;
+/// Default [`Settings::patience`].
+pub const DEFAULT_PATIENCE: usize = 3;
+
 /// The settings of [`select`] (see the module documentation).
 #[derive(Debug, Clone, Copy)]
 pub struct Settings {

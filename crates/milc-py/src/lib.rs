@@ -57,6 +57,12 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     error::register(m)?;
     m.add_class::<operator::PyBlockToeplitz>()?;
     m.add("METHODS", milc_core::Method::NAMES.to_vec())?;
+    // defaults the Python signatures read, so they are written once, here in the core
+    m.add("DEPENDENT_RTOL", milc_core::factor::DEPENDENT_RTOL)?;
+    m.add("SOLVER_TOL", milc_core::norm_optimal::DEFAULT_TOL)?;
+    m.add("SOLVER_MAXITER", milc_core::norm_optimal::DEFAULT_MAXITER)?;
+    m.add("SELECTION_TOL", milc_core::select::DEFAULT_TOL)?;
+    m.add("SELECTION_PATIENCE", milc_core::select::DEFAULT_PATIENCE)?;
     m.add_function(wrap_pyfunction!(ints::check_int, m)?)?;
     m.add_function(wrap_pyfunction!(ints::check_size, m)?)?;
     ilc::register(m)?;

@@ -9,7 +9,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array, as_int, as_positive_int, check_size, frozen
+from .._validate import as_float_array, as_int, as_positive, as_positive_int, check_size, frozen
 
 __all__ = ["Design", "Multisine", "multisine"]
 
@@ -300,10 +300,7 @@ def _patterns(
 
 
 def _sample_rate(fs: Any) -> float:
-    v = float(as_float_array("fs", fs))
-    if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"fs: expected a positive sample frequency, got {v}")
-    return v
+    return as_positive("fs", fs)
 
 
 def _design_shape(

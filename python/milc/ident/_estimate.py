@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array, as_int, check_finite
+from .._validate import as_float_array, as_int, as_positive, check_finite
 from ._experiment import ExperimentData
 
 __all__ = ["FRF", "estimate_frf", "frf_welch"]
@@ -171,9 +171,7 @@ def frf_welch(
         raise ValueError(f"nperseg: {nperseg} exceeds the record length {fa.shape[0]}")
     if noverlap is not None:
         noverlap = as_int("noverlap", noverlap, 0, nperseg - 1)
-    fs = float(as_float_array("fs", fs))
-    if not np.isfinite(fs) or fs <= 0:
-        raise ValueError(f"fs: expected a positive sample frequency, got {fs}")
+    fs = as_positive("fs", fs)
     nu, ny = fa.shape[1], ya.shape[1]
     kw = dict(fs=fs, window=window, nperseg=nperseg, noverlap=noverlap, detrend=False)
     freqs, _ = csd(fa[:, 0], fa[:, 0], **kw)

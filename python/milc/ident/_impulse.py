@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array, as_int, as_positive_int, check_size
+from .._validate import as_float_array, as_int, as_positive, as_positive_int, check_size
 
 __all__ = ["TimeLimitWarning", "impulse_response"]
 
@@ -70,9 +70,7 @@ def impulse_response(
     the middle eighth of the window (the response has not decayed: use a finer frequency
     grid); blocks with less than 1 % of the strongest block's energy are not checked.
     """
-    fs = float(fs)
-    if not np.isfinite(fs) or fs <= 0:
-        raise ValueError(f"fs: expected a positive sample frequency, got {fs}")
+    fs = as_positive("fs", fs)
     fr, h, m = _check_grid(freqs, H, fs)
     f_max = fs / 4 if f_max is None else float(f_max)
     if not 0 < f_max <= fs / 2:
