@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 import milc
 from milc import reference as R
+from milc import wirebonder as W
 
 FS = 10_000.0
 
@@ -162,7 +163,7 @@ def test_proportional_task_accelerations():
     arm, c = 0.1, 2.5
     rx = R.point_to_point(0.01, 0.01, 0.0, 300, FS)
     ry = R.point_to_point(0.004, 0.012, 0.003, 300, FS)
-    task = R.proportional_yz(rx, ry, c, l=arm, z_initial=-0.001)
+    task = W.proportional_yz(rx, ry, c, l=arm, z_initial=-0.001)
     assert task.channels == 3
     gamma_acc = -task.acc[:, 2] / arm
     np.testing.assert_allclose(
@@ -236,9 +237,9 @@ def test_other_bad_inputs():
     with pytest.raises(ValueError, match="distance"):
         R.snap_limited(1.0, 0.01, 1.0, 10.0, 100.0, 0.0, 300, FS)  # does not fit the trial
     with pytest.raises(ValueError, match="c"):
-        R.proportional_yz(r, r, 0.0)
+        W.proportional_yz(r, r, 0.0)
     with pytest.raises(ValueError, match="ry"):
-        R.proportional_yz(r, R.stack(r, r), 1.0)
+        W.proportional_yz(r, R.stack(r, r), 1.0)
     with pytest.raises(ValueError, match="t"):
         r.at([0.0, float("nan")])
 

@@ -41,7 +41,7 @@ from ._errors import (
     SimulationError,
 )
 from ._export import export, spec_hash
-from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
+from ._ilc import BasisILC, ConvergenceAnalysis, Gains, NormOptimalILC, SolveInfo
 from ._laws import (
     Filter,
     FilterILC,
@@ -59,7 +59,7 @@ from ._robust import RobustConvergence, robust_convergence
 from ._select import Selection, SelectionStep, candidate_library, select_basis
 from ._sweep import SweepFailure, SweepResult, dask_worker_config, sweep
 from ._theta import Theta
-from ._trials import TrialHistory, run_trials
+from ._trials import BasisLearner, SignalLearner, TrialHistory, run_trials
 from .plants import Plant
 
 if TYPE_CHECKING:
@@ -69,12 +69,14 @@ __all__ = [
     "Basis",
     "BasisBuilder",
     "BasisILC",
+    "BasisLearner",
     "BasisSpec",
     "BlockToeplitz",
     "Campaign",
     "CampaignConfig",
     "CampaignFileError",
     "Decision",
+    "Gains",
     "GuardError",
     "Guards",
     "ConvergenceAnalysis",
@@ -94,6 +96,7 @@ __all__ = [
     "candidate_library",
     "select_basis",
     "ShapeError",
+    "SignalLearner",
     "SimulationError",
     "SolveInfo",
     "SweepFailure",

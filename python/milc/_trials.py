@@ -6,7 +6,7 @@ import inspect
 import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -15,7 +15,7 @@ from ._basis import Basis
 from ._theta import Theta, align
 from ._validate import as_float_array, as_int, as_iterations, as_signal
 
-__all__ = ["TrialHistory", "run_trials"]
+__all__ = ["BasisLearner", "SignalLearner", "TrialHistory", "run_trials"]
 
 
 @dataclass(frozen=True)
@@ -55,8 +55,37 @@ class TrialHistory:
         return Theta(self.theta[as_int("j", j, -k, k - 1)], self.names)
 
 
+@runtime_checkable
+class BasisLearner(Protocol):
+    """A learning law on basis parameters (II.7–II.14): θ_{j+1} = ``update(θ_j, e_j, Ψ_j)``.
+
+    :class:`milc.BasisILC`, :class:`milc.ConstrainedBasisILC` and
+    :class:`milc.RationalBasisILC` are basis learners. A learner that also has
+    ``names(basis)`` and ``feedforward(theta, basis)`` parametrises f itself.
+    """
+
+    is_basis_learner: ClassVar[Literal[True]]
+
+    def update(self, theta: Any, e: Any, basis: Basis, /) -> Any: ...
+
+
+@runtime_checkable
+class SignalLearner(Protocol):
+    """A learning law on the lifted feedforward signal (II.4–II.6): f_{j+1} =
+    ``update(f_j, e_j)``, both (n, channels).
+
+    :class:`milc.NormOptimalILC`, :class:`milc.FilterILC`, :class:`milc.GradientILC` and
+    :class:`milc.ConstrainedNormOptimalILC` are signal learners.
+    """
+
+    is_basis_learner: ClassVar[Literal[False]]
+
+    def update(self, f: Any, e: Any, /) -> Any: ...
+
+
 def _is_basis_learner(learner: Any) -> bool:
-    """``update(theta, e, basis)`` → basis learner; ``update(f, e)`` → lifted (norm-optimal)."""
+    """Which protocol ``learner`` declares (``is_basis_learner``); for a learner that declares
+    neither, the number of required arguments of ``update``."""
     flag = getattr(learner, "is_basis_learner", None)
     if isinstance(flag, bool):
         return flag
@@ -71,13 +100,11 @@ def _is_basis_learner(learner: Any) -> bool:
         ) from exc
     kinds = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
     required = [p for p in sig.parameters.values() if p.kind in kinds and p.default is p.empty]
-    if len(required) == 3:
-        return True
-    if len(required) == 2:
-        return False
+    if len(required) in (2, 3):
+        return len(required) == 3
     raise TypeError(
-        "learner: update must take (theta, e, basis) (basis ILC) or (f, e) (norm-optimal ILC), "
-        f"got update{sig}"
+        "learner: update must take (theta, e, basis) (milc.BasisLearner) or (f, e) "
+        f"(milc.SignalLearner), got update{sig}"
     )
 
 
@@ -108,8 +135,9 @@ def run_trials(
     :class:`milc.RationalBasisILC`) parametrises f itself: θ has its names, f_j its
     ``feedforward(θ_j, Ψ_j)``. Norm-optimal learner (``learner.update(f, e)``, e.g.
     ``milc.NormOptimalILC``; ``basis_for`` unused): f_0 = 0, f_{j+1} = update(f_j, e_j)
-    (II.6). A learner may declare ``is_basis_learner = True/False``; otherwise the number of
-    required arguments of ``update`` decides.
+    (II.6). A learner says which it is by ``is_basis_learner = True`` (:class:`BasisLearner`)
+    or ``False`` (:class:`SignalLearner`); for one that does not, the number of required
+    arguments of ``update`` decides.
 
     ``references`` is a list (one per trial) or a callable ``trial -> reference`` (then
     ``trials`` is required). ``plant.run(reference, f)`` must return an object with ``.e``
@@ -127,11 +155,10 @@ def run_trials(
     Four trials of Ψ1 basis ILC on the rigid virtual wire bonder: trial 0 is feedback only.
 
     >>> import numpy as np, milc
-    >>> from milc import reference as R, wirebonder as W
+    >>> from milc import wirebonder as W
     >>> wb = W.WireBonder()
-    >>> r = R.point_to_point([3e-3, 4e-3, -2e-3], [0.03, 0.035, 0.012], [0.02, 0.03, 0.05],
-    ...                      1000, wb.fs, initial=[0, 0, wb.equilibrium_z()])
-    >>> We, Wf = 1 / np.array([7e-5, 6e-5, 1e-4]) ** 2, 4e-4 / np.array([57.0, 27.0, 0.3]) ** 2
+    >>> r = W.paper_task(wb, 1000)
+    >>> We, Wf, _ = W.paper_weights(wb, r)
     >>> learner = milc.BasisILC(wb.process_sensitivity(1000), We=We, Wf=Wf)
     >>> h = milc.run_trials(wb, learner, lambda ref: W.basis("psi1", ref, shift=0.5), [r] * 4,
     ...                     progress=False)
