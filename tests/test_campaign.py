@@ -419,7 +419,7 @@ def test_campaign_on_the_wire_bonder_equals_the_in_memory_loop(tmp_path):
     r = R.point_to_point([3e-3, 4e-3, -2e-3], [0.02, 0.025, 0.01], [0.01, 0.01, 0.02], n,
                          wb.fs, initial=[0, 0, wb.equilibrium_z()])  # fmt: skip
     J = wb.process_sensitivity(n).block_diagonal()
-    We, Wf = 1 / np.array([7e-5, 6e-5, 1e-4]) ** 2, 4e-4 / np.array([57.0, 27.0, 0.3]) ** 2
+    We, Wf, _ = milc.wirebonder.paper_weights(wb, r)
     off = {"growth": None, "patience": None, "predicted_growth": None}
     c = milc.Campaign.create(tmp_path / "wb.milc", J, {"preset": "psi3", "shift": 0.5 + wb.delay},
                              fs=wb.fs, We=We, Wf=Wf, guards=off)  # fmt: skip

@@ -395,3 +395,28 @@ def test_products_are_exact_for_coefficients_far_from_one(peak, method):
     ):
         assert np.all(np.isfinite(want)) and np.abs(want).max() > 0
         np.testing.assert_allclose(ref_lift(got), want, rtol=0, atol=1e-12 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("start", [0, -2])
+def test_frequency_response_is_each_blocks_dtft(start):
+    from scipy import signal
+
+    rng = np.random.default_rng(3)
+    markov = rng.standard_normal((2, 3, 7))
+    fs = 1000.0
+    freqs = np.array([0.0, 12.5, 250.0, 499.0])
+    H = milc.BlockToeplitz(markov, 32, start=start).frequency_response(freqs, fs)
+    assert H.shape == (4, 2, 3)
+    for i in range(2):
+        for j in range(3):
+            w, h = signal.freqz(markov[i, j], worN=freqs, fs=fs)
+            want = h * np.exp(-2j * np.pi * freqs * start / fs)
+            np.testing.assert_allclose(H[:, i, j], want, rtol=1e-12, atol=1e-12)
+
+
+def test_frequency_response_names_bad_arguments():
+    J = milc.BlockToeplitz([1.0, 0.5], 8)
+    with pytest.raises(milc.InvalidArgumentError, match="fs: expected a positive number"):
+        J.frequency_response([1.0], 0.0)
+    with pytest.raises(milc.NonFiniteError, match="freqs"):
+        J.frequency_response([1.0, np.nan], 100.0)

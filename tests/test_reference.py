@@ -318,7 +318,7 @@ def test_from_samples_accuracy_on_smooth_and_on_poly7_profiles():
         got = getattr(sine, name)[inner, 0]
         want = w**order * np.sin(w * t[inner] + order * np.pi / 2)
         assert np.max(np.abs(got - want)) / w**order <= bounds[order], name
-    moves = R.point_to_point([3e-3, 4e-3, -2e-3], [0.03, 0.035, 0.012], [0.02, 0.03, 0.05], n, fs)
+    moves = R.point_to_point(W.PAPER_DISTANCE, W.PAPER_DURATION, W.PAPER_START, n, fs)
     sampled = R.Reference.from_samples(moves.pos, fs)
     ends = np.array([[0.02, 0.05], [0.03, 0.065], [0.05, 0.062]])
     far = np.all(np.abs(t[:, None, None] - ends[None]) > 30 / fs, axis=2)  # (n, 3)

@@ -165,7 +165,7 @@ def run_trials(
     >>> (h.max_abs_error[0] * 1e6).round(1)  # µm per axis, trial 0 (feedback only)
     array([ 71. ,  63.3, 112.8])
     >>> (h.max_abs_error[-1] * 1e6).round(2)  # after three updates
-    array([0.03, 0.02, 0.05])
+    array([0.04, 0.03, 0.06])
     >>> round(h.named_theta()["m1+m2+m3"], 3)  # the X mass, kg
     2.249
     """

@@ -8,6 +8,8 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
 from .._builder import BasisSpec
+from .._milc import UNEXCITED
+from .._validate import as_choice
 from ._guards import Guards
 
 __all__ = ["CampaignConfig", "basis_spec_from"]
@@ -60,8 +62,7 @@ class CampaignConfig:
         elif not isinstance(g, Guards):
             g = Guards.from_dict(g)
         object.__setattr__(self, "guards", g)
-        if self.unexcited not in ("freeze", "raise"):
-            raise ValueError(f"unexcited: expected 'freeze' or 'raise', got {self.unexcited!r}")
+        as_choice("unexcited", self.unexcited, UNEXCITED)
         units = {} if self.units is None else self.units
         if not isinstance(units, Mapping) or not all(
             isinstance(k, str) and isinstance(v, str) for k, v in units.items()

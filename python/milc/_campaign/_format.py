@@ -12,8 +12,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._builder import BasisSpec
-from .._milc import __version__
+from .._milc import UNEXCITED, __version__
 from .._store import StoreError, read_store
+from .._validate import as_choice, as_positive
 from ._guards import Guards
 from ._state import Decision, Issued, Policy, State
 
@@ -177,9 +178,7 @@ def _state(m: dict[str, Any], arrays: dict[str, NDArray[Any]]) -> State:
     learner = _table(m["learner"], "learner")
     markov = np.asarray(_array(arrays, "markov", 3), dtype=np.float64)
     n = _int(mod["n"], "model.n", 1)
-    fs = _real(mod["fs"], "model.fs")
-    if fs <= 0:
-        raise ValueError(f"model.fs: expected a sample rate > 0, got {fs}")
+    fs = as_positive("model.fs", _real(mod["fs"], "model.fs"))
     kind = mod.get("kind")
     if kind not in ("markov", "frf"):
         raise ValueError(f"model.kind: expected 'markov' or 'frf', got {kind!r}")
@@ -191,8 +190,7 @@ def _state(m: dict[str, Any], arrays: dict[str, NDArray[Any]]) -> State:
     if m.get("names") != list(spec.names):
         raise ValueError(f"names {m.get('names')!r} differ from the basis' {list(spec.names)}")
     unexcited = learner["unexcited"]
-    if unexcited not in ("freeze", "raise"):
-        raise ValueError(f"learner.unexcited: expected 'freeze' or 'raise', got {unexcited!r}")
+    as_choice("learner.unexcited", unexcited, UNEXCITED)
     rtol = learner.get("rtol")
     history = tuple(Decision.from_dict(_table(h, "history entry")) for h in m["history"])
     count = len(history)

@@ -16,16 +16,8 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from .. import MilcError
-from ..wirebonder import (
-    AB383_LIKE,
-    PAPER_DISTANCE,
-    PAPER_DURATION,
-    PAPER_SAMPLES,
-    PAPER_START,
-    PAPER_WDF,
-    PAPER_WE,
-    PAPER_WF,
-)
+from .. import wirebonder as W
+from ..wirebonder import AB383_LIKE
 
 __all__ = ["DEFAULTS", "QUICK", "Config", "ConfigError", "load_config"]
 
@@ -38,7 +30,7 @@ class ConfigError(MilcError, ValueError):
 DEFAULTS: dict[str, Any] = {
     "seed": 0,
     "run": {
-        "n": PAPER_SAMPLES,  # samples per trial (0.3 s at 10 kHz)
+        "n": W.PAPER_SAMPLES,  # samples per trial (0.3 s at 10 kHz)
         "trials": 8,  # trials with the repeated task (paper III.2-III.5: 8 before the change)
         "progress": True,  # tqdm bars on trials and sweeps
         # learning model J: "linearised" (the plant's exact J0) or "identified" (from an FRF
@@ -48,9 +40,9 @@ DEFAULTS: dict[str, Any] = {
     "reference": {
         # all axes move at once, with different motion and start times (Fig. III.1);
         # 7th-order profiles; z distance of the bond tip (γ = −z/l)
-        "distance": list(PAPER_DISTANCE),
-        "duration": list(PAPER_DURATION),
-        "start": list(PAPER_START),
+        "distance": list(W.PAPER_DISTANCE),
+        "duration": list(W.PAPER_DURATION),
+        "start": list(W.PAPER_START),
         "profile": "poly7",
         "change": 0.05,  # setpoint change of III.7 (±5 %), same peak acceleration
         "shift": "auto",  # basis time shift in samples: "auto" = 0.5 (ZOH) + plant input delay
@@ -58,9 +50,9 @@ DEFAULTS: dict[str, Any] = {
     "weights": {
         # the paper's weights act on normalised signals: errors divided by the feedback-only
         # max error per axis, feedforward by the rigid-model feedforward peak per axis
-        "we": PAPER_WE,
-        "wf": PAPER_WF,
-        "wdf": PAPER_WDF,
+        "we": W.PAPER_WE,
+        "wf": W.PAPER_WF,
+        "wdf": W.PAPER_WDF,
     },
     "plant": {},  # overrides of milc.wirebonder.Params (AB383_LIKE), e.g. bw_z = 300.0
     "b1": {"we": 1e10, "wf": 1e-10, "trials": 6},

@@ -24,6 +24,7 @@ from .._validate import (
     frozen,
 )
 
+#: The derivatives a reference evaluates, in order.
 ORDERS = ("pos", "vel", "acc", "jerk", "snap")
 
 
