@@ -150,9 +150,7 @@ class Reference:
             raise ValueError("pieces: expected one list of moves per channel (>= 1 channel)")
         self._n = as_positive_int("n", n)
         self._fs = as_positive("fs", fs)
-        self._t0 = float(t0)
-        if not math.isfinite(self._t0):
-            raise ValueError(f"t0: expected a finite time, got {t0!r}")
+        self._t0 = as_real("t0", t0)
         if not math.isfinite(self._t0 + (self._n - 1) / self._fs):
             raise ValueError(
                 f"n, fs: the last sample time t0 + (n - 1)/fs is not finite "
