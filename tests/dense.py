@@ -89,6 +89,26 @@ def basis_update(J, Psi, We, Wf, Wdf, theta, e_lifted) -> np.ndarray:
     return Q @ theta + L @ e_lifted
 
 
+def prior_basis_update(J, Psi, We, Wf, Wdf, theta, e_lifted, mean, cov, w) -> np.ndarray:
+    """The minimiser of the basis cost (II.4) with f = Ψθ plus w·(θ − θ̄)ᵀΣ⁻¹(θ − θ̄): the
+    normal equations (A + wΣ⁻¹)θ = Ψᵀ(JᵀWeJ + WΔf)Ψθ_j + ΨᵀJᵀWe e_j + wΣ⁻¹θ̄, A of (V.1)."""
+    P = np.linalg.inv(cov)
+    A = excitation_matrix(J, Psi, We, Wf, Wdf) + w * P
+    b = Psi.T @ (J.T @ We @ J + Wdf) @ Psi @ theta + Psi.T @ J.T @ We @ e_lifted + w * P @ mean
+    return np.linalg.solve(A, b)
+
+
+def prior_steady_state(J0, J, Psi, We, Wf, Wdf, sr_lifted, mean, cov, w):
+    """(θ∞, e∞) of the prior-weighted law on a repeating task, e = S r − J0 Ψθ: the fixed
+    point of θ = M⁻¹[Ψᵀ(JᵀWeJ + WΔf)Ψθ + ΨᵀJᵀWe(S r − J0Ψθ) + wΣ⁻¹θ̄], M = A + wΣ⁻¹."""
+    P = np.linalg.inv(cov)
+    M = excitation_matrix(J, Psi, We, Wf, Wdf) + w * P
+    B = Psi.T @ (J.T @ We @ J + Wdf) @ Psi - Psi.T @ J.T @ We @ J0 @ Psi
+    c = Psi.T @ J.T @ We @ sr_lifted + w * P @ mean
+    theta = np.linalg.solve(M - B, c)
+    return theta, sr_lifted - J0 @ Psi @ theta
+
+
 def norm_optimal_update(J, We, Wf, Wdf, f_lifted, e_lifted) -> np.ndarray:
     """f_{j+1} = (JᵀWeJ + Wf + WΔf)⁻¹[(JᵀWeJ + WΔf) f_j + JᵀWe e_j] (II.5)–(II.6)."""
     K = J.T @ We @ J + Wf + Wdf

@@ -273,5 +273,5 @@ def test_the_manifest_records_machine_trials_and_the_issued_feedforward(campaign
     c.learn(plant.error(r, c.feedforward(r)), r, out=tmp_path / "ff.npz")
     with zipfile.ZipFile(c.path) as z:
         m = json.loads(z.read("manifest.json"))
-    assert m["schema"] == 3 and m["history"][0]["trial"] == 0
+    assert m["schema"] == milc._campaign.SCHEMA and m["history"][0]["trial"] == 0
     assert m["issued"]["out"] == str(tmp_path / "ff.npz") and not m["issued"]["pending"]

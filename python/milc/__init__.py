@@ -41,6 +41,7 @@ from ._errors import (
     SimulationError,
 )
 from ._export import export, spec_hash
+from ._fleet import FleetPrior, HealthCheck
 from ._ilc import BasisILC, ConvergenceAnalysis, NormOptimalILC, SolveInfo
 from ._laws import (
     Filter,
@@ -77,10 +78,12 @@ __all__ = [
     "Decision",
     "GuardError",
     "Guards",
+    "HealthCheck",
     "ConvergenceAnalysis",
     "Denominator",
     "ExcitationError",
     "ExcitationWarning",
+    "FleetPrior",
     "InvalidArgumentError",
     "MemoryBudgetError",
     "MilcError",

@@ -141,11 +141,27 @@ def campaign() -> None:
     help="Learning TOML: We, Wf, Wdf, theta0, unexcited, rtol, [guards], [units].",
 )
 @click.option("--n", "n", default=None, type=click.IntRange(1), help="Samples per trial.")
+@click.option(
+    "--prior",
+    "prior",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="A fleet prior (milc fleet summarize): learn with it, start from its mean.",
+)
+@click.option(
+    "--prior-weight",
+    "prior_weight",
+    default=1.0,
+    show_default=True,
+    type=float,
+    help="The weight of the prior's term in every update.",
+)
 @click.option("--force", is_flag=True, help="Replace an existing STATE.")
 def init(state: str, model: str, basis: str, config: str | None, n: int | None,
-         force: bool) -> None:  # fmt: skip
+         prior: str | None, prior_weight: float, force: bool) -> None:  # fmt: skip
     """Create the campaign file STATE (every basis term is parsed here)."""
     from ._campaign import Campaign, CampaignConfig
+    from ._fleet import FleetPrior
 
     basis_d = _toml(basis, "basis")
     cfg_d = _toml(config, "config")
@@ -153,7 +169,9 @@ def init(state: str, model: str, basis: str, config: str | None, n: int | None,
     def run() -> Any:
         cfg = CampaignConfig.from_dict(cfg_d, f"config {config}")
         J, fs, frf = read_model(model, n)
-        return Campaign.create(state, J, basis_d, fs=fs, frf=frf, overwrite=force, **cfg.kwargs())
+        p = None if prior is None else FleetPrior.load(prior)
+        return Campaign.create(state, J, basis_d, fs=fs, frf=frf, overwrite=force, prior=p,
+                               prior_weight=prior_weight, **cfg.kwargs())  # fmt: skip
 
     c = _guarded(run)
     click.echo(f"created {state}: basis {c.preset or 'custom'} ({len(c.names)} θ), "

@@ -12,6 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
 from ._basis import Basis
+from ._fleet import FleetPrior
 from ._operators import BlockToeplitz
 from ._theta import Theta, align
 from ._validate import as_float_array, as_iterations, frozen
@@ -66,6 +67,17 @@ class BasisILC:
     rtol : float
         The eigenvalue ratio λ/λ_max of the column-scaled A at or below which a direction is
         not excited (default 1e-8, the tolerance of :attr:`ConvergenceAnalysis.dependent`).
+    prior : FleetPrior, optional
+        A prior N(θ̄, Σ) of θ, e.g. what a fleet of sibling machines learnt
+        (:class:`milc.FleetPrior`): every update then minimises the cost (II.4) plus
+        ``prior_weight·(θ − θ̄)ᵀΣ⁻¹(θ − θ̄)`` — A gains ``prior_weight·Σ⁻¹`` and the right-hand
+        side ``prior_weight·Σ⁻¹θ̄``, solved in the core inside the same equilibrated system —
+        and :func:`milc.run_trials` starts from θ̄. Directions a task does not excite
+        (a zero column, nearly dependent columns) are held at the prior's conditional mean
+        given the excited ones; :meth:`analyze` accounts for the term (θ∞ is the fixed point
+        of the affine law). Its names must be the basis' columns (any order).
+    prior_weight : float
+        The weight of the prior's term (finite, >= 0; 0: start from θ̄, learn as without).
 
     Notes
     -----
@@ -108,7 +120,17 @@ class BasisILC:
     True
     """
 
-    __slots__ = ("_J", "_weights", "_core", "_cache", "_unexcited", "_rtol", "_warned")
+    __slots__ = (
+        "_J",
+        "_weights",
+        "_core",
+        "_cache",
+        "_unexcited",
+        "_rtol",
+        "_warned",
+        "_prior",
+        "_prior_weight",
+    )
     _J: BlockToeplitz
     _weights: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
     _core: _milc.BasisILC
@@ -116,6 +138,8 @@ class BasisILC:
     _unexcited: str
     _rtol: float
     _warned: set[tuple[tuple[str, ...], ...]]
+    _prior: FleetPrior | None
+    _prior_weight: float
 
     def __init__(
         self,
@@ -126,12 +150,23 @@ class BasisILC:
         *,
         unexcited: Unexcited = "freeze",
         rtol: float = 1e-8,
+        prior: FleetPrior | None = None,
+        prior_weight: float = 1.0,
     ) -> None:
         J = _check_J(J)
         w = (_weight("We", We), _weight("Wf", Wf), _weight("Wdf", Wdf))
         if isinstance(rtol, bool) or not isinstance(rtol, numbers.Real):
             raise TypeError(f"rtol: expected a float, got {type(rtol).__name__}")
-        self._core = _milc.BasisILC(J._op, *w, unexcited, float(rtol))
+        if prior is not None and not isinstance(prior, FleetPrior):
+            raise TypeError(f"prior: expected a milc.FleetPrior, got {type(prior).__name__}")
+        if isinstance(prior_weight, bool) or not isinstance(prior_weight, numbers.Real):
+            raise TypeError(f"prior_weight: expected a float, got {type(prior_weight).__name__}")
+        core_prior = None if prior is None else prior._core
+        self._core = _milc.BasisILC(
+            J._op, *w, unexcited, float(rtol), core_prior, float(prior_weight)
+        )
+        self._prior = prior
+        self._prior_weight = float(prior_weight)
         self._J = J
         self._weights = w
         self._unexcited = unexcited
@@ -158,6 +193,16 @@ class BasisILC:
     def Wdf(self) -> Any:
         """The feedforward-change weight WΔf as given."""
         return self._weights[2]
+
+    @property
+    def prior(self) -> FleetPrior | None:
+        """The prior of θ, if any (learning starts from its mean)."""
+        return self._prior
+
+    @property
+    def prior_weight(self) -> float:
+        """The weight of the prior's term."""
+        return self._prior_weight
 
     @property
     def unexcited(self) -> str:
@@ -235,7 +280,10 @@ class BasisILC:
         With ``unexcited="freeze"`` the analysis is of the restricted law: ``frozen`` names
         the directions an update keeps, the convergence figures are those of the excited
         directions (the frozen ones are invariant: T acts as the identity on them and they
-        do not feed the rest), and θ∞ keeps the frozen directions at 0 (θ0 = 0).
+        do not feed the rest), and θ∞ keeps the frozen directions at 0 (θ0 = 0; at θ̄ with
+        a prior, where learning starts). With a prior the law is affine, θ_{j+1} = Qθ_j +
+        L e_j + c, and θ∞ its fixed point; Q, L and the convergence figures are those of the
+        normal matrix with the prior's term.
 
         When e∞ holds: the forecast assumes the error is linear in f — e = S r − J0 f with
         the J0 given — so no stick-slip or other friction that changes with the feedforward,
@@ -254,7 +302,14 @@ class BasisILC:
     def __reduce__(self) -> tuple[Any, ...]:
         return (
             _rebuild_basis_ilc,
-            (self._J, *(np.array(w) for w in self._weights), self._unexcited, self._rtol),
+            (
+                self._J,
+                *(np.array(w) for w in self._weights),
+                self._unexcited,
+                self._rtol,
+                self._prior,
+                self._prior_weight,
+            ),
         )
 
     def __repr__(self) -> str:
@@ -262,9 +317,18 @@ class BasisILC:
 
 
 def _rebuild_basis_ilc(
-    J: BlockToeplitz, We: Any, Wf: Any, Wdf: Any, unexcited: Unexcited, rtol: float
+    J: BlockToeplitz,
+    We: Any,
+    Wf: Any,
+    Wdf: Any,
+    unexcited: Unexcited,
+    rtol: float,
+    prior: FleetPrior | None = None,
+    prior_weight: float = 1.0,
 ) -> BasisILC:
-    return BasisILC(J, We, Wf, Wdf, unexcited=unexcited, rtol=rtol)
+    return BasisILC(
+        J, We, Wf, Wdf, unexcited=unexcited, rtol=rtol, prior=prior, prior_weight=prior_weight
+    )
 
 
 class NormOptimalILC:

@@ -83,8 +83,27 @@ class BasisILC:
         wdf: _F,
         unexcited: str = "freeze",
         rtol: float = ...,
+        prior: FleetPrior | None = None,
+        prior_weight: float = 1.0,
     ) -> BasisILC: ...
     def prepare(self, lifted: _F, names: list[str]) -> BasisProblem: ...
+
+@final
+class FleetPrior:
+    def __new__(cls, names: list[str], mean: _F, cov: _F) -> FleetPrior: ...
+    @staticmethod
+    def from_samples(names: list[str], samples: _F, shrinkage: float) -> FleetPrior: ...
+    @property
+    def names(self) -> list[str]: ...
+    @property
+    def mean(self) -> _F: ...
+    @property
+    def cov(self) -> _F: ...
+    def check(self, theta: _F) -> tuple[_F, float]: ...
+
+HUBER_CLIP: float
+MAD_SCALE: float
+DEFAULT_SHRINKAGE: float
 
 @final
 class BasisProblem:

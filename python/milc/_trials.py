@@ -96,7 +96,8 @@ def run_trials(
     progress: bool = True,
     trials: int | None = None,
 ) -> TrialHistory:
-    """Run ILC trials: trial 0 with θ0 (default zeros: feedback only), then learn.
+    """Run ILC trials: trial 0 with θ0 (default: the mean of the learner's ``prior`` where it
+    has one, else zeros: feedback only), then learn.
 
     Basis learner (``learner.update(theta, e, basis)``, e.g. ``milc.BasisILC``), with
     Ψ_j = ``basis_for(r_j)``::
@@ -212,10 +213,13 @@ def run_trials(
                 psi_names = learner.names(psi) if own else psi.names
                 if theta is None:
                     names = psi_names
+                    # a learner with a prior starts from its mean
+                    prior = getattr(learner, "prior", None)
+                    start = theta0 if theta0 is not None or prior is None else prior.mean
                     theta = (
                         np.zeros(len(psi_names))
-                        if theta0 is None
-                        else np.array(align(theta0, psi_names, "theta0")[0], dtype=np.float64)
+                        if start is None
+                        else np.array(align(start, psi_names, "theta0")[0], dtype=np.float64)
                     )
                     thetas.append(theta)
                 elif psi_names != names:

@@ -1,4 +1,5 @@
-"""The ``milc`` command: ``milc demo``, ``milc reproduce``, ``milc export``, ``milc campaign``."""
+"""The ``milc`` command: ``milc demo``, ``milc reproduce``, ``milc export``, ``milc campaign``,
+``milc fleet``."""
 
 from __future__ import annotations
 
@@ -195,6 +196,10 @@ def export_code(basis: str, theta: str | None, lang: str, out: str, prefix: str)
 from ._campaign_cli import campaign  # noqa: E402  (milc campaign init|learn|status|rollback)
 
 main.add_command(campaign)
+
+from ._fleet_cli import fleet  # noqa: E402  (milc fleet summarize|check)
+
+main.add_command(fleet)
 
 
 if __name__ == "__main__":  # pragma: no cover

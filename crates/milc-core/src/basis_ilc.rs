@@ -32,6 +32,7 @@ use crate::gram::{
     EXPONENT_BOUND,
 };
 use crate::parallel::threads_for_work;
+use crate::prior::Prior;
 use crate::toeplitz::BlockToeplitz;
 use crate::weights::{Weight, Weights};
 
@@ -116,13 +117,42 @@ pub fn check_rtol(rtol: f64) -> Result<()> {
 pub struct BasisIlc {
     j: BlockToeplitz,
     w: Weights,
+    /// A prior `N(θ̄, Σ)` and its weight ([`BasisIlc::with_prior`]).
+    prior: Option<(Prior, f64)>,
 }
 
 impl BasisIlc {
     /// `We` acts on the `ny` outputs, `Wf` and `WΔf` on the `nu` inputs.
     pub fn new(j: BlockToeplitz, we: Weight, wf: Weight, wdf: Weight) -> Result<Self> {
         let w = Weights::new(&j, we, wf, wdf)?;
-        Ok(BasisIlc { j, w })
+        Ok(BasisIlc { j, w, prior: None })
+    }
+
+    /// Learn with a prior `N(θ̄, Σ)` weighted by `weight` (finite, `>= 0`): the cost of every
+    /// update gains `weight·(θ − θ̄)ᵀΣ⁻¹(θ − θ̄)`, so `A` (V.1) gains `weight·Σ⁻¹` and the
+    /// right-hand side `weight·Σ⁻¹θ̄`:
+    ///
+    /// ```text
+    /// θ_{j+1} = (A + wΣ⁻¹)⁻¹[(JΨ)ᵀWe(JΨθ_j + e_j) + ΨᵀWΔfΨθ_j + wΣ⁻¹θ̄]
+    /// ```
+    ///
+    /// Directions a task does not excite are then held at the prior (its conditional mean
+    /// given the excited ones), not left undetermined. The prior's names must be the basis'
+    /// column names (in any order), checked by [`prepare`](Self::prepare).
+    pub fn with_prior(mut self, prior: Prior, weight: f64) -> Result<Self> {
+        if !(weight.is_finite() && weight >= 0.0) {
+            return Err(CoreError::invalid(
+                "prior_weight",
+                format!("expected a finite value >= 0, got {weight}"),
+            ));
+        }
+        self.prior = Some((prior, weight));
+        Ok(self)
+    }
+
+    /// The prior and its weight, if any.
+    pub fn prior(&self) -> Option<(&Prior, f64)> {
+        self.prior.as_ref().map(|(p, w)| (p, *w))
     }
 
     /// The model `J`.
@@ -154,6 +184,10 @@ impl BasisIlc {
             ));
         }
         check_columns("psi", &psi, n, nu, &names)?;
+        let positions = match &self.prior {
+            Some((pr, _)) => Some(pr.positions(&names)?),
+            None => None,
+        };
         let (runs, _) = nonzero_runs(&psi, n);
         // equilibrate the columns: ψ̃_k = 2^-e_k ψ_k with max|ψ̃_k| in [0.5, 1) (exact)
         let exps: Vec<i32> = psi
@@ -196,20 +230,23 @@ impl BasisIlc {
         let g_e = weighted_gram(&jpsi, &jpsi, ny * n, n, &we, None);
         let g_f = weighted_gram(&psi, &psi, cn, n, &wfdf, Some(&runs));
         let g_df = weighted_gram(&psi, &psi, cn, n, &wdf, Some(&runs));
+        let prior = match (&self.prior, positions) {
+            (Some((pr, w)), Some(pos)) => Some(PriorTerm::new(pr, *w, &pos, &exps, p)?),
+            _ => None,
+        };
         let a = Mat::from_fn(ntheta, ntheta, |i, j| {
             let (x, y) = (g_e[(i, j)] + g_f[(i, j)], g_e[(j, i)] + g_f[(j, i)]);
-            0.5 * (x + y)
+            0.5 * (x + y) + prior.as_ref().map_or(0.0, |t| t.precision[(i, j)])
         });
         let bq = Mat::from_fn(ntheta, ntheta, |i, j| {
             0.5 * (g_e[(i, j)] + g_e[(j, i)] + g_df[(i, j)] + g_df[(j, i)])
         });
-        let fac = Factor::new(
-            &a,
-            &Stack {
-                parts: [(&jpsi, ny * n, &we), (&psi, cn, &wfdf)],
-                n,
-            },
-        );
+        let unit = Weight::Scalar(1.0);
+        let mut parts = vec![(&jpsi[..], ny * n, &we), (&psi[..], cn, &wfdf)];
+        if let Some(t) = &prior {
+            parts.push((&t.root[..], ntheta, &unit));
+        }
+        let fac = Factor::new(&a, &Stack { parts, n });
         Ok(BasisProblem {
             ny,
             nu,
@@ -224,6 +261,71 @@ impl BasisIlc {
             a,
             bq,
             fac,
+            prior,
+        })
+    }
+}
+
+/// The prior's term of one basis problem, in its equilibrated variables `φ = Sθ` and with
+/// the weights' common scale `2^-p` (so that it adds to the equilibrated `A` directly).
+#[derive(Debug)]
+struct PriorTerm {
+    /// `w·2^-p S⁻¹Σ⁻¹S⁻¹`, in the basis' column order.
+    precision: Mat<f64>,
+    /// Its root `√(w·2^-p)·L⁻¹S⁻¹` (column-major `nθ × nθ`, `Σ = LLᵀ`), for the stack of
+    /// the ill-conditioned fallback.
+    root: Vec<f64>,
+    /// `w·2^-p S⁻¹Σ⁻¹θ̄`: the prior's part of the right-hand side.
+    rhs: Vec<f64>,
+    /// `φ̄ = Sθ̄`.
+    mean: Vec<f64>,
+    /// `w > 0`.
+    active: bool,
+}
+
+impl PriorTerm {
+    /// `pos[i]`: the prior's index of basis column `i`; `exps` the column exponents and `p`
+    /// the weights' exponent of the problem.
+    fn new(pr: &Prior, w: f64, pos: &[usize], exps: &[i32], p: i32) -> Result<Self> {
+        let k = pos.len();
+        let prec = pr.precision();
+        let root = pr.inverse_root();
+        let mean = pr.mean();
+        let precision = Mat::from_fn(k, k, |i, j| {
+            ldexp(w * prec[(pos[i], pos[j])], -p - exps[i] - exps[j])
+        });
+        // √(w·2^-p) = √w·2^-(p/2) (exact halves; an odd p leaves a factor 2^∓½)
+        let half = match p % 2 {
+            1 => std::f64::consts::FRAC_1_SQRT_2,
+            -1 => std::f64::consts::SQRT_2,
+            _ => 1.0,
+        };
+        let c = ldexp(w.sqrt(), -(p / 2)) * half;
+        let mut rt = Vec::with_capacity(k * k);
+        for (i, &e) in exps.iter().enumerate() {
+            rt.extend((0..k).map(|r| c * ldexp(root[(r, pos[i])], -e)));
+        }
+        let rhs: Vec<f64> = (0..k)
+            .map(|i| {
+                let v: f64 = (0..k).map(|j| prec[(pos[i], pos[j])] * mean[pos[j]]).sum();
+                ldexp(w * v, -p - exps[i])
+            })
+            .collect();
+        let phi: Vec<f64> = (0..k).map(|i| ldexp(mean[pos[i]], exps[i])).collect();
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        let pm: Vec<f64> = (0..k * k).map(|q| precision[(q / k, q % k)]).collect();
+        if !(finite(&pm) && finite(&rt) && finite(&rhs) && finite(&phi)) {
+            return Err(CoreError::invalid(
+                "prior",
+                "its precision prior_weight·Σ⁻¹ (or its mean) is beyond float64 in the units                  of this basis' columns: check the units of the prior against the basis",
+            ));
+        }
+        Ok(PriorTerm {
+            precision,
+            root: rt,
+            rhs,
+            mean: phi,
+            active: w > 0.0,
         })
     }
 }
@@ -279,6 +381,8 @@ pub struct BasisProblem {
     a: Mat<f64>,
     bq: Mat<f64>,
     fac: Factor,
+    /// The prior's term ([`BasisIlc::with_prior`]), if any.
+    prior: Option<PriorTerm>,
 }
 
 /// The result of [`BasisProblem::analyze`] (IV.6)–(IV.12), (V.1).
@@ -380,7 +484,12 @@ impl BasisProblem {
 
     fn frozen_set(&self, rtol: f64) -> Frozen {
         let k = self.ntheta();
-        let zero = self.zero_columns();
+        // a prior of positive weight determines the θ of a zero column (its conditional mean)
+        let zero = if self.prior_active() {
+            Vec::new()
+        } else {
+            self.zero_columns()
+        };
         let cut = self.fac.lmax() * rtol;
         let lam = &self.fac.lam;
         let keep: Vec<usize> = (0..k).filter(|&q| lam[q] > cut && lam[q] > 0.0).collect();
@@ -397,6 +506,20 @@ impl BasisProblem {
             keep,
             ntheta: k,
         }
+    }
+
+    fn prior_active(&self) -> bool {
+        self.prior.as_ref().is_some_and(|t| t.active)
+    }
+
+    /// The prior's part of the right-hand side (equilibrated), zero without a prior.
+    fn prior_rhs(&self, i: usize) -> f64 {
+        self.prior.as_ref().map_or(0.0, |t| t.rhs[i])
+    }
+
+    /// True when the law learns with a prior ([`BasisIlc::with_prior`]).
+    pub fn has_prior(&self) -> bool {
+        self.prior.is_some()
     }
 
     /// The warning text for what `frozen` keeps (names, causes and what it means).
@@ -469,6 +592,7 @@ impl BasisProblem {
                 (0..k)
                     .map(|l| (self.bq[(i, l)] - self.a[(i, l)]) * phi[l])
                     .sum::<f64>()
+                    + self.prior_rhs(i)
             })
             .collect();
         let from_theta = self.restricted_step(&r, &fz);
@@ -610,7 +734,7 @@ impl BasisProblem {
             if c == 0 {
                 g[i]
             } else {
-                (0..k).map(|l| self.bq[(i, l)] * phi[l]).sum::<f64>()
+                (0..k).map(|l| self.bq[(i, l)] * phi[l]).sum::<f64>() + self.prior_rhs(i)
             }
         });
         self.fac.solve(rhs.as_mut());
@@ -848,7 +972,12 @@ impl BasisProblem {
         if let Some(sr) = sr {
             // linear in S·r: solved for S·r scaled to max 1, scaled back at the end
             let (srh, q) = normalised(sr);
-            let g = weighted_dot(&self.jpsi, &srh, self.n, &self.we);
+            // the prior's constant part, in the frame of S·r scaled by 2^-q
+            let g: Vec<f64> = weighted_dot(&self.jpsi, &srh, self.n, &self.we)
+                .into_iter()
+                .enumerate()
+                .map(|(i, v)| v + ldexp(self.prior_rhs(i), -q))
+                .collect();
             let ph: Vec<f64> = if fz.is_empty() {
                 let mut ls = Mat::from_fn(k, 1, |i, _| g[i]);
                 self.fac.solve(ls.as_mut());
@@ -856,19 +985,34 @@ impl BasisProblem {
                 let th = m.full_piv_lu().solve(ls.as_ref());
                 (0..k).map(|i| th[(i, 0)]).collect()
             } else {
-                // the frozen directions stay where θ0 = 0 put them; the excited ones solve
-                // (I − T11) z = Λ⁻¹ V_keepᵀ D g in the eigenbasis, φ∞ = D V_keep z
+                // the frozen directions stay where θ0 put them (θ0 = θ̄ with a prior, else 0);
+                // with φ = φ0 + D V_keep z the excited ones solve (I − T11) z =
+                // Λ⁻¹ V_keepᵀ D (g + (bq − C0 − A)φ0) in the eigenbasis
                 let nk = keep.len();
+                let phi0: Vec<f64> = match &self.prior {
+                    Some(t) => t.mean.iter().map(|&m| ldexp(m, -q)).collect(),
+                    None => vec![0.0; k],
+                };
+                let res: Vec<f64> = (0..k)
+                    .map(|i| {
+                        g[i] + (0..k)
+                            .map(|l| (self.bq[(i, l)] - c[(i, l)] - self.a[(i, l)]) * phi0[l])
+                            .sum::<f64>()
+                    })
+                    .collect();
                 let h = Mat::from_fn(nk, 1, |a, _| {
                     let q = keep[a];
-                    (0..k).map(|i| v[(i, q)] * d[i] * g[i]).sum::<f64>() / lam[q]
+                    (0..k).map(|i| v[(i, q)] * d[i] * res[i]).sum::<f64>() / lam[q]
                 });
                 let m = Mat::from_fn(nk, nk, |a, b| f64::from(u8::from(a == b)) - block[(a, b)]);
                 let z = m.full_piv_lu().solve(h.as_ref());
                 let mut th: Vec<f64> = (0..k)
-                    .map(|i| d[i] * (0..nk).map(|a| v[(i, keep[a])] * z[(a, 0)]).sum::<f64>())
+                    .map(|i| {
+                        phi0[i]
+                            + d[i] * (0..nk).map(|a| v[(i, keep[a])] * z[(a, 0)]).sum::<f64>()
+                    })
                     .collect();
-                fz.zero.iter().for_each(|&i| th[i] = 0.0);
+                fz.zero.iter().for_each(|&i| th[i] = phi0[i]);
                 th
             };
             if ph.iter().all(|v| v.is_finite()) {
@@ -957,7 +1101,9 @@ mod tests {
         (j, psi, e)
     }
 
-    /// Dense (II.14) with explicit matrices, solved by Gaussian elimination.
+    /// Dense (II.14) with explicit matrices, solved by Gaussian elimination; with a prior
+    /// `(precision row-major, mean, weight)` the normal equations gain `w·P` and `w·P·θ̄`.
+    #[allow(clippy::too_many_arguments)]
     fn dense_update(
         jd: &[f64],
         psi: &[f64],
@@ -968,6 +1114,7 @@ mod tests {
         wdf: f64,
         theta: &[f64],
         e: &[f64],
+        prior: Option<(&[f64], &[f64], f64)>,
     ) -> Vec<f64> {
         // JΨ (n3 × k)
         let jpsi: Vec<Vec<f64>> = (0..k)
@@ -988,6 +1135,12 @@ mod tests {
                 m[i][k] += (je + wdf * pp) * theta[l];
             }
             m[i][k] += we * dot(&jpsi[i], e);
+            if let Some((p, mean, w)) = prior {
+                for l in 0..k {
+                    m[i][l] += w * p[i * k + l];
+                    m[i][k] += w * p[i * k + l] * mean[l];
+                }
+            }
         }
         for p in 0..k {
             let piv = m[p][p];
@@ -1025,7 +1178,7 @@ mod tests {
             let p = ilc.prepare(psi.clone(), names(k)).unwrap();
             assert_eq!(p.method(), "cholesky");
             let got = p.update(&theta, &e).unwrap();
-            let want = dense_update(&jd, psi, 3 * n, k, we, wf, wdf, &theta, &e);
+            let want = dense_update(&jd, psi, 3 * n, k, we, wf, wdf, &theta, &e, None);
             for (a, b) in got.iter().zip(&want) {
                 assert!((a - b).abs() <= 1e-10 * b.abs().max(1.0), "{a} vs {b}");
             }
@@ -1150,5 +1303,202 @@ mod tests {
         ));
         let err = p.update(&[0.0, f64::INFINITY], &e).unwrap_err();
         assert!(err.to_string().contains("index 1 (\"c1\")"), "{err}");
+    }
+
+    /// An SPD covariance with correlations, row-major, from a seed.
+    fn covariance(k: usize, seed: u64) -> Vec<f64> {
+        let mut s = seed;
+        let b: Vec<f64> = (0..k * k).map(|_| lcg(&mut s)).collect();
+        (0..k * k)
+            .map(|q| {
+                let (i, j) = (q / k, q % k);
+                (0..k).map(|l| b[i * k + l] * b[j * k + l]).sum::<f64>()
+                    + if i == j { 0.5 } else { 0.0 }
+            })
+            .collect()
+    }
+
+    /// `Σ⁻¹` by Gaussian elimination (independent of the prior's Cholesky).
+    fn dense_inverse(c: &[f64], k: usize) -> Vec<f64> {
+        let mut m: Vec<Vec<f64>> = (0..k)
+            .map(|i| {
+                let mut r = c[i * k..(i + 1) * k].to_vec();
+                r.extend((0..k).map(|j| f64::from(u8::from(i == j))));
+                r
+            })
+            .collect();
+        for p in 0..k {
+            let piv = m[p][p];
+            for r in 0..k {
+                if r != p {
+                    let f = m[r][p] / piv;
+                    for q in 0..2 * k {
+                        m[r][q] -= f * m[p][q];
+                    }
+                }
+            }
+        }
+        (0..k * k).map(|q| m[q / k][k + q % k] / m[q / k][q / k]).collect()
+    }
+
+    #[test]
+    fn prior_update_matches_dense_normal_equations() {
+        let (n, k) = (20, 4);
+        let (j, mut psi, e) = problem(n, k, 21);
+        // column 2 in other units: the equilibration must carry the prior's term along
+        psi[2 * 3 * n..3 * 3 * n].iter_mut().for_each(|v| *v *= 1e5);
+        let jd = j.to_dense();
+        let cov = covariance(k, 4);
+        let mean = [0.5, -0.2, 3e-5, 1.0];
+        // the prior lists the parameters in another order
+        let order = [2usize, 0, 3, 1];
+        let pn: Vec<String> = order.iter().map(|&i| format!("c{i}")).collect();
+        let pm: Vec<f64> = order.iter().map(|&i| mean[i]).collect();
+        let pc: Vec<f64> = (0..k * k)
+            .map(|q| cov[order[q / k] * k + order[q % k]])
+            .collect();
+        let prior = Prior::new(pn, pm, pc).unwrap();
+        let theta = [0.3, -1.0, 2e-5, 0.5];
+        let prec = dense_inverse(&cov, k);
+        for (we, wf, wdf, w) in [(1.0, 0.0, 0.0, 1.0), (2.0, 0.1, 0.5, 30.0), (1e6, 0.0, 0.0, 1e-3)] {
+            let ilc = law(j.clone(), we, wf, wdf)
+                .with_prior(prior.clone(), w)
+                .unwrap();
+            let p = ilc.prepare(psi.clone(), names(k)).unwrap();
+            let got = p.update(&theta, &e).unwrap();
+            let want = dense_update(
+                &jd,
+                &psi,
+                3 * n,
+                k,
+                we,
+                wf,
+                wdf,
+                &theta,
+                &e,
+                Some((&prec, &mean, w)),
+            );
+            for (a, b) in got.iter().zip(&want) {
+                assert!((a - b).abs() <= 1e-9 * b.abs().max(1e-5), "{a} vs {b}");
+            }
+            assert_eq!(p.update_frozen(&theta, &e, DEPENDENT_RTOL).unwrap(), got);
+        }
+        // weight 0 is the plain law
+        let p0 = law(j.clone(), 2.0, 0.1, 0.5)
+            .with_prior(prior.clone(), 0.0)
+            .unwrap()
+            .prepare(psi.clone(), names(k))
+            .unwrap();
+        let plain = law(j, 2.0, 0.1, 0.5).prepare(psi, names(k)).unwrap();
+        assert_eq!(p0.update(&theta, &e).unwrap(), plain.update(&theta, &e).unwrap());
+    }
+
+    #[test]
+    fn prior_holds_an_unexcited_direction() {
+        let (n, k) = (16, 3);
+        let (j, mut psi, e) = problem(n, k, 17);
+        psi[2 * 3 * n..].fill(0.0); // column 2 does not move on this task
+        let jd = j.to_dense();
+        let cov = covariance(k, 8);
+        let mean = [1.0, 2.0, -4.0];
+        let prior = Prior::new(names(k), mean.to_vec(), cov.clone()).unwrap();
+        let ilc = law(j.clone(), 1.0, 0.0, 0.0).with_prior(prior, 1.0).unwrap();
+        let p = ilc.prepare(psi.clone(), names(k)).unwrap();
+        assert!(p.frozen(DEPENDENT_RTOL).unwrap().is_empty());
+        let theta = [0.0; 3];
+        let got = p.update(&theta, &e).unwrap();
+        let prec = dense_inverse(&cov, k);
+        let want = dense_update(
+            &jd,
+            &psi,
+            3 * n,
+            k,
+            1.0,
+            0.0,
+            0.0,
+            &theta,
+            &e,
+            Some((&prec, &mean, 1.0)),
+        );
+        for (a, b) in got.iter().zip(&want) {
+            assert!((a - b).abs() <= 1e-9 * b.abs().max(1.0), "{a} vs {b}");
+        }
+        // the unexcited θ_2 is the prior's conditional mean given the learnt θ_0, θ_1:
+        // θ̄_2 + Σ_2,01 Σ_01,01⁻¹ (θ_01 − θ̄_01)
+        let s = |i: usize, l: usize| cov[i * k + l];
+        let det = s(0, 0) * s(1, 1) - s(0, 1) * s(1, 0);
+        let (d0, d1) = (got[0] - mean[0], got[1] - mean[1]);
+        let w0 = (s(1, 1) * d0 - s(0, 1) * d1) / det;
+        let w1 = (-s(1, 0) * d0 + s(0, 0) * d1) / det;
+        let cond = mean[2] + s(2, 0) * w0 + s(2, 1) * w1;
+        assert!((got[2] - cond).abs() < 1e-9, "{} vs {cond}", got[2]);
+        // without the prior the task cannot determine θ_2
+        let plain = law(j, 1.0, 0.0, 0.0).prepare(psi, names(k)).unwrap();
+        assert!(matches!(plain.update(&theta, &e), Err(CoreError::Singular { .. })));
+    }
+
+    #[test]
+    fn prior_analysis_matches_iterated_updates() {
+        let (n, k) = (16, 3);
+        let (j, mut psi, sr) = problem(n, k, 23);
+        psi[2 * 3 * n..].fill(0.0);
+        let cov = covariance(k, 2);
+        let prior = Prior::new(names(k), vec![0.3, -0.7, 1.5], cov).unwrap();
+        for w in [1.0, 1e-12] {
+            let ilc = law(j.clone(), 1.0, 1e-3, 0.0)
+                .with_prior(prior.clone(), w)
+                .unwrap();
+            let p = ilc.prepare(psi.clone(), names(k)).unwrap();
+            let an = p
+                .analyze(None, Some(&sr), DEPENDENT_RTOL, Unexcited::Freeze)
+                .unwrap();
+            assert!(an.converges, "{}", an.convergence_norm);
+            // iterate the law on the repeating task from θ̄
+            let mut theta = prior.mean().to_vec();
+            let jd = j.to_dense();
+            for _ in 0..200 {
+                let f: Vec<f64> = (0..3 * n)
+                    .map(|r| (0..k).map(|c| psi[c * 3 * n + r] * theta[c]).sum())
+                    .collect();
+                let e: Vec<f64> = (0..3 * n)
+                    .map(|r| sr[r] - (0..3 * n).map(|s| jd[r * 3 * n + s] * f[s]).sum::<f64>())
+                    .collect();
+                theta = p.update_frozen(&theta, &e, DEPENDENT_RTOL).unwrap();
+            }
+            let ti = an.theta_inf.unwrap();
+            for (a, b) in ti.iter().zip(&theta) {
+                assert!((a - b).abs() <= 1e-8 * b.abs().max(1.0), "w {w}: {a} vs {b}");
+            }
+            // the unexcited θ_2 stays at the prior's mean with a negligible weight
+            if w < 1e-6 {
+                assert!((ti[2] - 1.5).abs() < 1e-9, "{}", ti[2]);
+            }
+        }
+    }
+
+    #[test]
+    fn prior_inputs_are_checked() {
+        let (n, k) = (8, 2);
+        let (j, psi, _) = problem(n, k, 9);
+        let prior = Prior::new(names(k), vec![0.0; 2], vec![1.0, 0.0, 0.0, 1.0]).unwrap();
+        for w in [-1.0, f64::NAN, f64::INFINITY] {
+            let err = law(j.clone(), 1.0, 0.0, 0.0)
+                .with_prior(prior.clone(), w)
+                .unwrap_err();
+            assert!(err.to_string().starts_with("prior_weight:"), "{err}");
+        }
+        let other = Prior::new(
+            vec!["c0".into(), "x".into()],
+            vec![0.0; 2],
+            vec![1.0, 0.0, 0.0, 1.0],
+        )
+        .unwrap();
+        let err = law(j, 1.0, 0.0, 0.0)
+            .with_prior(other, 1.0)
+            .unwrap()
+            .prepare(psi, names(k))
+            .unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("[\"x\"]") && msg.contains("[\"c1\"]"), "{msg}");
     }
 }

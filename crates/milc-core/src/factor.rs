@@ -234,10 +234,11 @@ impl Factor {
 }
 
 /// The whitened stack `[We^½ JΨ; (Wf + WΔf)^½ Ψ]` (its parts as column-major tall matrices
-/// of lifted rows and their weights), read only by the ill-conditioned fallback.
+/// of lifted rows and their weights; a prior adds the root of its scaled precision), read
+/// only by the ill-conditioned fallback.
 #[derive(Debug)]
 pub(crate) struct Stack<'a> {
-    pub(crate) parts: [(&'a [f64], usize, &'a Weight); 2],
+    pub(crate) parts: Vec<(&'a [f64], usize, &'a Weight)>,
     pub(crate) n: usize,
 }
 

@@ -320,7 +320,7 @@ impl<'a> Path<'a> {
         let fac = Factor::new(
             &a,
             &Stack {
-                parts: [(&self.cols, m, &unit), (&[], 0, &none)],
+                parts: vec![(&self.cols, m, &unit), (&[], 0, &none)],
                 n: m.max(1),
             },
         );

@@ -18,6 +18,7 @@ use crate::convert::{lifted_signal, signal_array, weight};
 use crate::error::{Error, Result};
 use crate::ints::size_arg;
 use crate::operator::PyBlockToeplitz;
+use crate::prior::PyFleetPrior;
 
 fn weights(
     op: &BlockToeplitz,
@@ -82,7 +83,8 @@ pub struct PyBasisIlc {
 #[pymethods]
 impl PyBasisIlc {
     #[new]
-    #[pyo3(signature = (op, we, wf, wdf, unexcited="freeze", rtol=milc_core::basis_ilc::DEPENDENT_RTOL))]
+    #[pyo3(signature = (op, we, wf, wdf, unexcited="freeze", rtol=milc_core::basis_ilc::DEPENDENT_RTOL, prior=None, prior_weight=1.0))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         op: PyRef<'_, PyBlockToeplitz>,
         we: PyReadonlyArrayDyn<'_, f64>,
@@ -90,12 +92,18 @@ impl PyBasisIlc {
         wdf: PyReadonlyArrayDyn<'_, f64>,
         unexcited: &str,
         rtol: f64,
+        prior: Option<PyRef<'_, PyFleetPrior>>,
+        prior_weight: f64,
     ) -> Result<Self> {
         let mode = Unexcited::parse(unexcited)?;
         milc_core::basis_ilc::check_rtol(rtol)?;
         let (we, wf, wdf) = weights(&op.inner, we, wf, wdf)?;
+        let mut inner = BasisIlc::new(op.inner.clone(), we, wf, wdf)?;
+        if let Some(p) = prior {
+            inner = inner.with_prior(p.inner.clone(), prior_weight)?;
+        }
         Ok(PyBasisIlc {
-            inner: BasisIlc::new(op.inner.clone(), we, wf, wdf)?,
+            inner,
             mode,
             rtol,
         })

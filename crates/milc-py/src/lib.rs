@@ -37,6 +37,7 @@ mod ints;
 mod lti;
 mod operator;
 mod plant;
+mod prior;
 mod rational;
 mod select;
 mod terms;
@@ -67,5 +68,6 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     rational::register(m)?;
     codegen::register(m)?;
     select::register(m)?;
+    prior::register(m)?;
     Ok(())
 }

@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._basis import Basis
 from .._builder import BasisSpec
+from .._fleet import FleetPrior
 from .._ilc import BasisILC
 from .._operators import BlockToeplitz
 from .._store import (
@@ -27,7 +28,7 @@ from .._store import (
     target,
     write_store,
 )
-from .._theta import Theta
+from .._theta import Theta, basis_digest
 from .._validate import as_float_array, as_int, as_real
 from ..reference import Reference
 from ._config import CampaignConfig, basis_spec_from
@@ -131,6 +132,8 @@ class Campaign:
         rtol: float | None = None,
         units: Mapping[str, Any] | None = None,
         frf: tuple[ArrayLike, ArrayLike] | None = None,
+        prior: FleetPrior | None = None,
+        prior_weight: float = 1.0,
         overwrite: bool = False,
     ) -> Campaign:
         """Start a campaign in the file ``path``.
@@ -152,6 +155,13 @@ class Campaign:
         frf : (freqs, H), optional
             The measured FRF the model came from (freqs in Hz, complex H (ny, nu, F)), kept
             in the file beside the Markov parameters.
+        prior : FleetPrior, optional
+            What sibling machines learnt (:class:`milc.FleetPrior`, of the same basis: its
+            spec hash is checked): every update is prior-weighted (see :class:`BasisILC`)
+            and the first trial runs the prior's mean unless ``theta0`` is given. Kept in
+            the file.
+        prior_weight : float
+            The weight of the prior's term (finite, >= 0).
         overwrite : bool
             Replace an existing file.
 
@@ -176,14 +186,20 @@ class Campaign:
         rate = as_real("fs", fs)
         if rate <= 0:
             raise ValueError(f"fs: expected a sample rate > 0 in Hz, got {fs!r}")
-        learner = _learner(model, cfg.We, cfg.Wf, cfg.Wdf, cfg.unexcited, cfg.rtol)
+        if prior is not None:
+            if not isinstance(prior, FleetPrior):
+                raise TypeError(f"prior: expected a milc.FleetPrior, got {type(prior).__name__}")
+            prior.check_spec_hash(basis_digest(spec))
+        learner = _learner(model, cfg.We, cfg.Wf, cfg.Wdf, cfg.unexcited, cfg.rtol,
+                           prior, prior_weight)  # fmt: skip
         if len(spec.rows) != model.nu:
             raise ValueError(
                 f"basis: {len(spec.rows)} rows {list(spec.rows)} for a model of {model.nu} inputs"
             )
         names = spec.names
-        th0 = (np.zeros(len(names)) if cfg.theta0 is None
-               else _align(cfg.theta0, names, "theta0"))  # fmt: skip
+        start = cfg.theta0 if cfg.theta0 is not None or prior is None else prior.mean
+        th0 = (np.zeros(len(names)) if start is None
+               else _align(start, names, "theta0"))  # fmt: skip
         g = cfg.guards
         for what, lim in (("amplitude", g.amplitude), ("slew", g.slew)):
             if lim is not None and len(lim) not in (1, model.nu):
@@ -198,7 +214,8 @@ class Campaign:
                      "Wdf": np.array(learner.Wdf)},
             unexcited=cfg.unexcited, rtol=cfg.rtol, spec=spec, preset=preset, guards=g,
             theta0=np.array(th0, dtype=np.float64), created=_now(), units=dict(cfg.units),
-            channels=spec.channels, frf=_frf(frf),
+            channels=spec.channels, frf=_frf(frf), prior=prior,
+            prior_weight=learner.prior_weight,
         )  # fmt: skip
         with file_lock(p, 10.0):
             if p.exists() and not overwrite:
@@ -314,6 +331,11 @@ class Campaign:
         return self._s.policy.step
 
     @property
+    def prior(self) -> FleetPrior | None:
+        """The fleet's prior the campaign learns with, if any."""
+        return self._s.prior
+
+    @property
     def frozen(self) -> bool:
         """True while learning is frozen (until a trial on a new task)."""
         return self._s.policy.frozen
@@ -358,7 +380,8 @@ class Campaign:
             s = self._s
             w = s.weights
             J = BlockToeplitz(s.markov, s.n, s.start)
-            self._learner = _learner(J, w["We"], w["Wf"], w["Wdf"], s.unexcited, s.rtol)
+            self._learner = _learner(J, w["We"], w["Wf"], w["Wdf"], s.unexcited, s.rtol,
+                                     s.prior, s.prior_weight)  # fmt: skip
         return self._learner
 
     @property
@@ -753,9 +776,11 @@ class Campaign:
 
 
 def _learner(J: BlockToeplitz, We: Any, Wf: Any, Wdf: Any, unexcited: Any,
-             rtol: float | None) -> BasisILC:  # fmt: skip
+             rtol: float | None, prior: FleetPrior | None = None,
+             prior_weight: float = 1.0) -> BasisILC:  # fmt: skip
     kw: dict[str, Any] = {} if rtol is None else {"rtol": rtol}
-    return BasisILC(J, We, Wf, Wdf, unexcited=unexcited, **kw)
+    return BasisILC(J, We, Wf, Wdf, unexcited=unexcited, prior=prior,
+                    prior_weight=prior_weight, **kw)  # fmt: skip
 
 
 def _frf(frf: Any) -> tuple[NDArray[np.float64], NDArray[np.complex128]] | None:

@@ -21,7 +21,7 @@ __all__ = ["FORMAT", "MIGRATIONS", "SCHEMA", "CampaignFileError", "dump", "load"
 
 #: The file format's name and current schema version.
 FORMAT = "milc-campaign"
-SCHEMA = 3
+SCHEMA = 4
 
 
 class CampaignFileError(StoreError):
@@ -71,8 +71,16 @@ def _migrate_2(m: dict[str, Any]) -> dict[str, Any]:
     return m
 
 
+def _migrate_3(m: dict[str, Any]) -> dict[str, Any]:
+    """Schema 3 had no prior: learning without one."""
+    m = dict(m)
+    m["prior"] = None
+    m["schema"] = 4
+    return m
+
+
 #: Reader migrations: schema k → k + 1, applied in turn up to :data:`SCHEMA`.
-MIGRATIONS = {1: _migrate_1, 2: _migrate_2}
+MIGRATIONS = {1: _migrate_1, 2: _migrate_2, 3: _migrate_3}
 
 
 def dump(s: State) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
@@ -94,6 +102,10 @@ def dump(s: State) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
         "policy": s.policy.to_dict(),
         "issued": None if s.issued is None else s.issued.meta(),
         "history": [d.to_dict() for d in s.history],
+        "prior": None if s.prior is None else {
+            "names": list(s.prior.names), "spec_hash": s.prior.spec_hash,
+            "machines": s.prior.machines, "shrinkage": s.prior.shrinkage,
+            "weight": s.prior_weight},
     }  # fmt: skip
     arrays: dict[str, NDArray[Any]] = {"markov": s.markov, "theta": thetas, **s.weights}
     if s.frf is not None:
@@ -104,6 +116,9 @@ def dump(s: State) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
         arrays["issued"] = s.issued.f
     if s.next_pos is not None:
         arrays["next_reference"] = s.next_pos
+    if s.prior is not None:
+        arrays["prior_mean"] = np.array(s.prior.mean.values)
+        arrays["prior_cov"] = np.array(s.prior.cov)
     return manifest, arrays
 
 
@@ -259,6 +274,7 @@ def _state(m: dict[str, Any], arrays: dict[str, NDArray[Any]]) -> State:
         next_pos = np.asarray(_array(arrays, "next_reference", 2), dtype=np.float64)
         if next_pos.shape[0] != n:
             raise ValueError(f"array next_reference: expected {n} samples")
+    prior, prior_weight = _prior(m.get("prior"), arrays, spec)
     return State(
         markov=markov, start=_int(mod["start"], "model.start"), n=n, fs=fs, weights=weights,
         unexcited=unexcited, rtol=None if rtol is None else _real(rtol, "learner.rtol"),
@@ -266,5 +282,26 @@ def _state(m: dict[str, Any], arrays: dict[str, NDArray[Any]]) -> State:
         theta0=np.array(thetas[0], dtype=np.float64), history=history, policy=policy,
         created=str(m.get("created", "")), units=dict(_table(units, "units")),
         channels=None if channels is None else tuple(channels), frf=frf,
-        previous_e=previous_e, issued=issued, next_pos=next_pos,
+        previous_e=previous_e, issued=issued, next_pos=next_pos, prior=prior,
+        prior_weight=prior_weight,
     )  # fmt: skip
+
+
+def _prior(meta: Any, arrays: dict[str, NDArray[Any]], spec: BasisSpec) -> tuple[Any, float]:
+    """The campaign's prior and its weight ((None, 1.0) without one)."""
+    from .._fleet import FleetPrior
+    from .._theta import Theta
+
+    if meta is None:
+        return None, 1.0
+    t = _table(meta, "prior")
+    names = t["names"]
+    if not isinstance(names, list) or sorted(names) != sorted(spec.names):
+        raise ValueError(f"prior.names {names!r} are not the basis' {list(spec.names)}")
+    mean = np.asarray(_array(arrays, "prior_mean", 1), dtype=np.float64)
+    cov = np.asarray(_array(arrays, "prior_cov", 2), dtype=np.float64)
+    weight = _real(t["weight"], "prior.weight")
+    machines = _int(t["machines"], "prior.machines", 0)
+    prior = FleetPrior(Theta(mean, names), cov, spec_hash=t["spec_hash"], machines=machines,
+                       shrinkage=t["shrinkage"])  # fmt: skip
+    return prior, weight

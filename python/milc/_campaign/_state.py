@@ -175,7 +175,7 @@ class Issued:
 
 @dataclass(frozen=True)
 class State:
-    """Everything a campaign file holds (schema 3)."""
+    """Everything a campaign file holds (schema 4)."""
 
     markov: NDArray[np.float64]
     start: int
@@ -197,6 +197,9 @@ class State:
     previous_e: NDArray[np.float64] | None = None
     issued: Issued | None = None
     next_pos: NDArray[np.float64] | None = None
+    #: A fleet's prior of θ (:class:`milc.FleetPrior`) and its weight, or None.
+    prior: Any = None
+    prior_weight: float = 1.0
 
     @property
     def theta(self) -> NDArray[np.float64]:

@@ -1,0 +1,465 @@
+"""A fleet's learnt θ as a prior for the next machine and a health check of each machine."""
+
+from __future__ import annotations
+
+import json
+import numbers
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import stats
+
+from . import _milc
+from ._theta import Theta, align
+from ._validate import as_float_array, frozen
+
+__all__ = ["FleetPrior", "HealthCheck"]
+
+#: The ``"format"`` of a fleet-prior file, and the newest version this milc writes and reads.
+PRIOR_FILE = "milc-fleet-prior"
+PRIOR_FILE_VERSION = 1
+#: The default false-alarm rate of :meth:`FleetPrior.check`.
+FALSE_ALARM = 0.01
+
+
+def _fraction(what: str, v: Any, lo_open: bool = True) -> float:
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        raise TypeError(f"{what}: expected a float, got {type(v).__name__}")
+    x = float(v)
+    if not (0 < x < 1 if lo_open else 0 <= x <= 1):
+        bound = "0 < value < 1" if lo_open else "0 <= value <= 1"
+        raise ValueError(f"{what}: expected {bound}, got {v!r}")
+    return x
+
+
+@dataclass(frozen=True)
+class HealthCheck:
+    """The result of :meth:`FleetPrior.check`: one machine's θ against its fleet.
+
+    Attributes
+    ----------
+    z : Theta
+        Per-parameter standard scores ``(θ_k − θ̄_k)/σ_k`` (σ_k = √Σ_kk).
+    distance2 : float
+        The squared Mahalanobis distance ``(θ − θ̄)ᵀΣ⁻¹(θ − θ̄)``.
+    threshold : float
+        The χ² quantile (nθ degrees of freedom) at ``1 − false_alarm``: a healthy machine of a
+        normal fleet exceeds it with probability ``false_alarm``.
+    false_alarm : float
+        The false-alarm rate chosen.
+    z_threshold : float
+        The per-parameter limit on ``|z|`` at the same rate, shared among the parameters
+        (Bonferroni: ``Φ⁻¹(1 − false_alarm/(2 nθ))``).
+    outliers : tuple of str
+        The parameters that make an outlier, largest ``|z|`` first: those beyond
+        ``z_threshold``, or the largest one when only the distance exceeds its threshold.
+        Empty for a healthy machine.
+    """
+
+    z: Theta
+    distance2: float
+    threshold: float
+    false_alarm: float
+    z_threshold: float
+    outliers: tuple[str, ...]
+
+    @property
+    def healthy(self) -> bool:
+        """``distance2 <= threshold`` and no ``|z|`` beyond ``z_threshold``."""
+        return not self.outliers
+
+    def summary(self) -> str:
+        """One line per parameter beyond the threshold, or ``healthy``."""
+        head = (
+            f"Mahalanobis d² = {self.distance2:.4g} (threshold {self.threshold:.4g} at a "
+            f"false-alarm rate of {self.false_alarm:g})"
+        )
+        if self.healthy:
+            return f"healthy: {head}"
+        lines = [f"outlier: {head}"]
+        lines += [f"  {n}: z = {self.z[n]:+.3g}" for n in self.outliers]
+        return "\n".join(lines)
+
+
+class FleetPrior:
+    """A Gaussian prior N(θ̄, Σ) on named basis parameters, estimated from many machines.
+
+    The learnt θ of a fleet of one machine type form a distribution: its centre and spread
+    are the prior of the next machine's learning (``milc.BasisILC(..., prior=prior)``) and
+    the yardstick of a machine's health (:meth:`check`).
+
+    Parameters
+    ----------
+    mean : Theta
+        The centre θ̄ with its names.
+    cov : (nθ, nθ) array
+        The covariance Σ in ``mean``'s order: symmetric positive definite.
+    spec_hash : str, optional
+        The :func:`milc.spec_hash` of the basis θ belongs to (None: unknown).
+    machines : int
+        How many machines the estimate is from (0: given, not estimated).
+    shrinkage : float or None
+        The shrinkage λ of the estimate (None: given, not estimated).
+
+    Raises
+    ------
+    ValueError
+        ``cov`` of the wrong shape, not finite, not symmetric or not positive definite (the
+        message names the parameter where it can).
+
+    Notes
+    -----
+    :meth:`from_thetas` estimates robustly, so that a few faulty machines do not move it: θ̄
+    is the per-parameter median, σ_k = 1.4826·MAD_k, and Σ = S((1 − λ)R + λI)S with S =
+    diag(σ) and R the correlation of the standard scores winsorised at ±2.5; the fixed
+    shrinkage λ (default 0.2) toward the diagonal keeps Σ well conditioned with few
+    machines. All of it is computed in the core.
+
+    Examples
+    --------
+    >>> import numpy as np, milc
+    >>> rng = np.random.default_rng(0)
+    >>> thetas = [milc.Theta([1.0, 0.1] + 0.01 * rng.standard_normal(2), ["m", "kv"])
+    ...           for _ in range(30)]
+    >>> prior = milc.FleetPrior.from_thetas(thetas)
+    >>> prior.check(milc.Theta([1.0, 0.1], ["m", "kv"])).healthy
+    True
+    >>> prior.check(milc.Theta([1.0, 0.3], ["m", "kv"])).outliers
+    ('kv',)
+    """
+
+    __slots__ = ("_core", "_spec_hash", "_machines", "_shrinkage")
+    _core: _milc.FleetPrior
+    _spec_hash: str | None
+    _machines: int
+    _shrinkage: float | None
+
+    def __init__(
+        self,
+        mean: Theta,
+        cov: ArrayLike,
+        *,
+        spec_hash: str | None = None,
+        machines: int = 0,
+        shrinkage: float | None = None,
+    ) -> None:
+        if not isinstance(mean, Theta):
+            raise TypeError(f"mean: expected a milc.Theta, got {type(mean).__name__}")
+        c = np.array(as_float_array("cov", cov), dtype=np.float64)
+        if c.ndim != 2:
+            raise ValueError(f"cov: expected shape ({len(mean)}, {len(mean)}), got {c.shape}")
+        core = _milc.FleetPrior(list(mean.names), np.array(mean.values), c)
+        self._init(core, spec_hash, machines, shrinkage)
+
+    def _init(
+        self, core: _milc.FleetPrior, spec_hash: Any, machines: Any, shrinkage: Any
+    ) -> None:
+        if spec_hash is not None and not isinstance(spec_hash, str):
+            raise TypeError(f"spec_hash: expected a str or None, got {type(spec_hash).__name__}")
+        if isinstance(machines, bool) or not isinstance(machines, numbers.Integral):
+            raise TypeError(f"machines: expected an int, got {type(machines).__name__}")
+        if machines < 0:
+            raise ValueError(f"machines: expected >= 0, got {machines}")
+        self._core = core
+        self._spec_hash = spec_hash
+        self._machines = int(machines)
+        self._shrinkage = None if shrinkage is None else _fraction("shrinkage", shrinkage, False)
+
+    @classmethod
+    def _of(cls, core: _milc.FleetPrior, spec_hash: Any, machines: int, shr: Any) -> FleetPrior:
+        out = cls.__new__(cls)
+        out._init(core, spec_hash, machines, shr)
+        return out
+
+    # -- estimation ----------------------------------------------------------------------
+    @classmethod
+    def from_thetas(
+        cls,
+        thetas: Sequence[Theta],
+        *,
+        shrinkage: float = _milc.DEFAULT_SHRINKAGE,
+        spec_hash: str | None = None,
+    ) -> FleetPrior:
+        """The robust estimate from the learnt θ of several machines.
+
+        Parameters
+        ----------
+        thetas : sequence of Theta
+            One per machine (at least 3), all with the same names (any order: matched to the
+            first's by name).
+        shrinkage : float
+            λ in [0, 1]: the correlation is shrunk toward the identity by this fraction.
+        spec_hash : str, optional
+            The basis' :func:`milc.spec_hash`, stored with the prior.
+
+        Returns
+        -------
+        FleetPrior
+
+        Raises
+        ------
+        TypeError
+            An element that is not a :class:`milc.Theta`.
+        ValueError
+            Fewer than 3 machines, names that differ between machines, a parameter with no
+            spread (more than half the machines share its value).
+        """
+        items = list(thetas)
+        for i, t in enumerate(items):
+            if not isinstance(t, Theta):
+                raise TypeError(f"thetas[{i}]: expected a milc.Theta, got {type(t).__name__}")
+        if not items:
+            raise ValueError("thetas: expected at least 3 machines, got 0")
+        names = items[0].names
+        rows = [align(t, names, f"thetas[{i}]")[0] for i, t in enumerate(items)]
+        lam = _fraction("shrinkage", shrinkage, False)
+        core = _milc.FleetPrior.from_samples(list(names), np.array(rows, dtype=np.float64), lam)
+        return cls._of(core, spec_hash, len(items), lam)
+
+    @classmethod
+    def from_campaigns(
+        cls,
+        paths: Sequence[str | os.PathLike[str]],
+        *,
+        shrinkage: float = _milc.DEFAULT_SHRINKAGE,
+    ) -> FleetPrior:
+        """The estimate from the current θ of several campaign files (one per machine).
+
+        Every campaign must learn the same basis: their :func:`milc.spec_hash` are compared,
+        and the prior carries it.
+
+        Raises
+        ------
+        ValueError
+            Campaigns of different bases (naming the first that differs), fewer than 3.
+        milc.CampaignFileError
+            A file that is not a readable campaign.
+        """
+        from ._campaign import Campaign
+        from ._export import spec_hash as digest_of
+
+        files = [Path(p) for p in paths]
+        thetas: list[Theta] = []
+        first: tuple[Path, str] | None = None
+        for p in files:
+            c = Campaign.open(p)
+            h = digest_of(c.spec)
+            if first is None:
+                first = (p, h)
+            elif h != first[1]:
+                raise ValueError(
+                    f"{p}: learns the basis with hash {h}, not that of {first[0]} ({first[1]}): "
+                    "a prior is of one basis"
+                )
+            thetas.append(c.theta)
+        return cls.from_thetas(
+            thetas, shrinkage=shrinkage, spec_hash=None if first is None else first[1]
+        )
+
+    # -- properties ----------------------------------------------------------------------
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The parameter names."""
+        return tuple(self._core.names)
+
+    @property
+    def mean(self) -> Theta:
+        """The centre θ̄ (robust: the per-parameter median, when estimated)."""
+        return Theta(self._core.mean, self.names)
+
+    @property
+    def cov(self) -> NDArray[np.float64]:
+        """The covariance Σ, (nθ, nθ) in :attr:`names` order (read-only)."""
+        return frozen(self._core.cov)
+
+    @property
+    def std(self) -> Theta:
+        """The per-parameter spread σ_k = √Σ_kk."""
+        return Theta(np.sqrt(np.diag(self._core.cov)), self.names)
+
+    @property
+    def spec_hash(self) -> str | None:
+        """The basis' :func:`milc.spec_hash` (None: unknown)."""
+        return self._spec_hash
+
+    @property
+    def machines(self) -> int:
+        """How many machines the estimate is from (0: given directly)."""
+        return self._machines
+
+    @property
+    def shrinkage(self) -> float | None:
+        """The shrinkage λ of the estimate (None: given directly)."""
+        return self._shrinkage
+
+    def check_spec_hash(self, digest: str, what: str = "prior") -> None:
+        """ValueError unless the prior's basis hash (if it has one) is ``digest``."""
+        if self._spec_hash is not None and self._spec_hash != digest:
+            raise ValueError(
+                f"{what}: a prior of the basis with hash {self._spec_hash}, not of this one "
+                f"({digest})"
+            )
+
+    # -- the health check ----------------------------------------------------------------
+    def check(self, theta: Any, *, false_alarm: float = FALSE_ALARM) -> HealthCheck:
+        """One machine's θ against the fleet: z-scores and the Mahalanobis distance.
+
+        Parameters
+        ----------
+        theta : Theta or mapping name → value
+            The machine's learnt θ (matched by name).
+        false_alarm : float
+            The rate at which a healthy machine of a normal fleet is flagged (0 < α < 1):
+            the distance's threshold is the χ² quantile with nθ degrees of freedom at 1 − α,
+            each |z|'s the normal quantile at 1 − α/(2 nθ).
+
+        Returns
+        -------
+        HealthCheck
+
+        Raises
+        ------
+        ValueError
+            Names that are not the prior's, a non-finite value, α outside (0, 1).
+        """
+        a = _fraction("false_alarm", false_alarm)
+        values, _ = align(theta, self.names)
+        z, d2 = self._core.check(np.ascontiguousarray(values, dtype=np.float64))
+        k = len(self.names)
+        thr = float(stats.chi2.ppf(1 - a, k))
+        zt = float(stats.norm.ppf(1 - a / (2 * k)))
+        order = np.argsort(-np.abs(z), kind="stable")
+        out = [self.names[i] for i in order if abs(z[i]) > zt]
+        if not out and d2 > thr:
+            out = [self.names[int(order[0])]]
+        return HealthCheck(Theta(z, self.names), float(d2), thr, a, zt, tuple(out))
+
+    # -- files ---------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the prior as a fleet-prior file (JSON, written atomically).
+
+        The file is one JSON object: ``"format": "milc-fleet-prior"``, ``"version": 1``,
+        ``"milc"`` (the writer's version), ``"spec_hash"`` (16 hex digits or null),
+        ``"names"``, ``"mean"`` (θ̄ in order), ``"cov"`` (Σ as a list of rows), ``"machines"``,
+        ``"estimator"`` (``{"centre": "median", "spread": "1.4826·MAD", "correlation":
+        "winsorised at ±2.5", "shrinkage": λ}``, or null for a prior given directly) and
+        ``"sha256"``, the SHA-256 of the object's canonical JSON (sorted keys, no spaces)
+        without that field. Numbers round-trip float64 exactly.
+
+        Raises
+        ------
+        OSError
+            The file cannot be written.
+        """
+        from ._store import _canonical, _sha, write_atomic
+
+        est = None
+        if self._shrinkage is not None:
+            est = {
+                "centre": "median",
+                "spread": "1.4826·MAD",
+                "correlation": f"winsorised at ±{_milc.HUBER_CLIP:g}",
+                "shrinkage": self._shrinkage,
+            }
+        body: dict[str, Any] = {
+            "format": PRIOR_FILE,
+            "version": PRIOR_FILE_VERSION,
+            "milc": _milc.__version__,
+            "spec_hash": self._spec_hash,
+            "names": list(self.names),
+            "mean": [float(v) for v in self._core.mean],
+            "cov": [[float(v) for v in row] for row in self._core.cov],
+            "machines": self._machines,
+            "estimator": est,
+        }
+        body["sha256"] = _sha(_canonical(body))
+        write_atomic(path, (json.dumps(body, indent=1, ensure_ascii=False) + "\n").encode())
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> FleetPrior:
+        """Read a fleet-prior file (:meth:`save`).
+
+        Raises
+        ------
+        ValueError
+            Not a fleet-prior file (naming what is wrong: not JSON, another format, a newer
+            version, a checksum mismatch, a malformed field, a covariance that is not
+            positive definite).
+        """
+        from ._store import _canonical, _sha
+
+        p = Path(path)
+        try:
+            body = json.loads(p.read_bytes())
+        except FileNotFoundError:
+            raise ValueError(f"prior file {p}: no such file") from None
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"prior file {p}: not JSON ({exc})") from None
+        if not isinstance(body, dict) or body.get("format") != PRIOR_FILE:
+            raise ValueError(
+                f'prior file {p}: not a fleet prior (expected "format": "{PRIOR_FILE}")'
+            )
+        version = body.get("version")
+        if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+            raise ValueError(f"prior file {p}: expected a version >= 1, got {version!r}")
+        if version > PRIOR_FILE_VERSION:
+            raise ValueError(
+                f"prior file {p}: version {version} is newer than this milc reads "
+                f"({PRIOR_FILE_VERSION}); upgrade milc"
+            )
+        stored = body.pop("sha256", None)
+        if stored is not None and stored != _sha(_canonical(body)):
+            raise ValueError(
+                f"prior file {p}: the SHA-256 does not match (altered or damaged file)"
+            )
+        try:
+            names = [str(n) for n in body["names"]]
+            mean = np.array(body["mean"], dtype=np.float64)
+            cov = np.array(body["cov"], dtype=np.float64)
+            machines = body.get("machines", 0)
+            est = body.get("estimator")
+            shr = None if est is None else est["shrinkage"]
+            digest = body.get("spec_hash")
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"prior file {p}: malformed ({exc!r})") from None
+        try:
+            return cls(
+                Theta(mean, names), cov, spec_hash=digest, machines=machines, shrinkage=shr
+            )
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"prior file {p}: {exc}") from None
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, FleetPrior):
+            return NotImplemented
+        return (
+            self.names == other.names
+            and np.array_equal(self._core.mean, other._core.mean)
+            and np.array_equal(self._core.cov, other._core.cov)
+            and (self._spec_hash, self._machines, self._shrinkage)
+            == (other._spec_hash, other._machines, other._shrinkage)
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (
+            _rebuild,
+            (self.mean, np.array(self._core.cov), self._spec_hash, self._machines, self._shrinkage),
+        )
+
+    def __repr__(self) -> str:
+        src = f"{self._machines} machines" if self._machines else "given"
+        return f"FleetPrior(ntheta={len(self.names)}, {src}, spec_hash={self._spec_hash!r})"
+
+
+def _rebuild(
+    mean: Theta, cov: NDArray[np.float64], digest: str | None, m: int, shr: float | None
+) -> FleetPrior:
+    return FleetPrior(mean, cov, spec_hash=digest, machines=m, shrinkage=shr)
+

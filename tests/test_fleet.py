@@ -1,0 +1,348 @@
+"""A fleet's θ as the prior and the health check of the next machine: the prior-weighted
+basis update against the dense normal equations (tests/dense.py), milc.FleetPrior's robust
+estimate against an independent NumPy one, its file, and ``milc fleet`` / ``campaign init
+--prior`` with their exit codes."""
+
+from __future__ import annotations
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from scipy import stats
+from test_campaign import BASIS, FS, N, _markov
+from test_ilc import WEIGHT_KINDS, random_problem, rel, weights
+
+import dense as ref
+import milc
+from milc.cli import main
+
+
+def spd(rng, k, scale=1.0):
+    b = rng.standard_normal((k, k))
+    return scale * (b @ b.T + 0.5 * np.eye(k))
+
+
+def prior_of(names, mean, cov, order=None):
+    """A FleetPrior listing the parameters in ``order`` (a permutation of range(k))."""
+    order = np.arange(len(names)) if order is None else np.asarray(order)
+    return milc.FleetPrior(
+        milc.Theta(np.asarray(mean)[order], [names[i] for i in order]), cov[np.ix_(order, order)]
+    )
+
+
+def lifted_psi(basis):
+    return basis._lifted.reshape(len(basis.names), -1).T
+
+
+# -- the prior-weighted update (core) ----------------------------------------------------
+
+
+@pytest.mark.parametrize("kind", WEIGHT_KINDS)
+@pytest.mark.parametrize("w", [1.0, 25.0, 1e-4])
+def test_prior_update_matches_the_dense_normal_equations(kind, w):
+    rng = np.random.default_rng(3)
+    n = 24
+    J, Jd, basis = random_problem(rng, n=n, ntheta=5)
+    We, Wf, Wdf = (weights(kind, rng, n, 3) for _ in range(3))
+    k = len(basis.names)
+    mean, cov = rng.standard_normal(k), spd(rng, k, 0.1)
+    prior = prior_of(basis.names, mean, cov, order=[3, 1, 4, 0, 2])
+    learner = milc.BasisILC(J, We, Wf, Wdf, unexcited="raise", prior=prior, prior_weight=w)
+    theta, e = rng.standard_normal(k), rng.standard_normal((n, 3))
+    got = learner.update(theta, e, basis)
+    Wm = [ref.weight_matrix(x, n, 3) for x in (We, Wf, Wdf)]
+    want = ref.prior_basis_update(
+        Jd, lifted_psi(basis), *Wm, theta, ref.lift(e), mean, cov, w
+    )
+    assert rel(got, want) < 1e-9
+    # the restricted law is the same update when everything is excited
+    free = milc.BasisILC(J, We, Wf, Wdf, prior=prior, prior_weight=w)
+    assert rel(free.update(theta, e, basis), want) < 1e-9
+
+
+def test_prior_holds_the_direction_a_task_does_not_excite():
+    rng = np.random.default_rng(5)
+    n = 24
+    J, Jd, basis = random_problem(rng, n=n, ntheta=4)
+    cols = np.array(basis.columns)
+    cols[:, :, 3] = 0.0  # column c3 does not move on this task
+    basis = milc.Basis(cols, basis.names)
+    mean, cov = np.array([1.0, -2.0, 0.5, 4.0]), spd(rng, 4, 0.05)
+    prior = prior_of(basis.names, mean, cov)
+    e = rng.standard_normal((n, 3))
+    with pytest.raises(milc.ExcitationError, match="c3"):
+        milc.BasisILC(J, 1.0, unexcited="raise").update(np.zeros(4), e, basis)
+    got = milc.BasisILC(J, 1.0, unexcited="raise", prior=prior).update(np.zeros(4), e, basis)
+    I = np.eye(3 * n)
+    want = ref.prior_basis_update(
+        Jd, lifted_psi(basis), I, 0 * I, 0 * I, np.zeros(4), ref.lift(e), mean, cov, 1.0
+    )
+    assert rel(got, want) < 1e-9
+    # held at the prior's conditional mean given the learnt c0..c2
+    S = cov
+    cond = mean[3] + S[3, :3] @ np.linalg.solve(S[:3, :3], got[:3] - mean[:3])
+    assert got[3] == pytest.approx(cond, rel=1e-9)
+    # and the freezing law has nothing to freeze: the prior determines c3
+    assert milc.BasisILC(J, 1.0, prior=prior).frozen(basis) == []
+
+
+@pytest.mark.parametrize("unexcited", ["raise", "freeze"])
+def test_prior_analysis_is_the_fixed_point_of_the_affine_law(unexcited):
+    rng = np.random.default_rng(11)
+    n = 24
+    J, Jd, basis = random_problem(rng, n=n, ntheta=4)
+    J0d = Jd * 1.1  # the true J0 differs from the model
+    J0 = milc.BlockToeplitz(np.array(J.markov) * 1.1, n, J.start)
+    mean, cov = rng.standard_normal(4), spd(rng, 4, 0.2)
+    prior = prior_of(basis.names, mean, cov, order=[2, 0, 3, 1])
+    Wf = 0.01
+    learner = milc.BasisILC(J, 1.0, Wf, unexcited=unexcited, prior=prior, prior_weight=3.0)
+    sr = rng.standard_normal((n, 3))
+    an = learner.analyze(basis, true_J=J0, sr=sr)
+    I = np.eye(3 * n)
+    th, einf = ref.prior_steady_state(
+        J0d, Jd, lifted_psi(basis), I, Wf * I, 0 * I, ref.lift(sr), mean, cov, 3.0
+    )
+    assert rel(an.theta_inf, th) < 1e-8
+    assert rel(ref.lift(an.e_inf), einf) < 1e-8
+    Psi = lifted_psi(basis)
+    M = ref.excitation_matrix(Jd, Psi, I, Wf * I, 0 * I) + 3.0 * np.linalg.inv(cov)
+    T = np.linalg.solve(M, Psi.T @ Jd.T @ Jd @ Psi - Psi.T @ Jd.T @ J0d @ Psi)
+    assert rel(an.convergence_matrix, T) < 1e-8
+    assert an.converges == (an.convergence_norm < 1)
+
+
+def test_learning_starts_from_the_prior_mean_and_pickles():
+    rng = np.random.default_rng(2)
+    J, _, basis = random_problem(rng, n=24, ntheta=3)
+    prior = prior_of(basis.names, [0.5, -1.0, 2.0], spd(rng, 3), order=[2, 1, 0])
+
+    class Zero:
+        fs, ny, nu = 1000.0, 3, 3
+
+        def run(self, r, f):
+            class T:
+                e = np.zeros((24, 3))
+                y = np.zeros((24, 3))
+
+            return T()
+
+    ref_ = milc.reference.point_to_point([0.01, 0.02, 0.0], 0.01, 0.01, 24, 1000.0)
+    learner = milc.BasisILC(J, 1.0, 1e-3, prior=prior, prior_weight=2.0)
+    h = milc.run_trials(Zero(), learner, lambda r: basis, [ref_] * 2, progress=False)
+    assert np.array_equal(h.theta[0], [0.5, -1.0, 2.0])
+    back = pickle.loads(pickle.dumps(learner))
+    assert back.prior == prior and back.prior_weight == 2.0
+    e = rng.standard_normal((24, 3))
+    assert np.array_equal(back.update(h.theta[0], e, basis), learner.update(h.theta[0], e, basis))
+
+
+def test_bad_priors_are_named_and_change_nothing():
+    rng = np.random.default_rng(4)
+    J, _, basis = random_problem(rng, n=24, ntheta=3)
+    names = basis.names
+    with pytest.raises(TypeError, match="prior: expected a milc.FleetPrior"):
+        milc.BasisILC(J, prior={"c0": 1.0})
+    good = prior_of(names, np.zeros(3), np.eye(3))
+    for w in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="prior_weight"):
+            milc.BasisILC(J, prior=good, prior_weight=w)
+    other = milc.FleetPrior(milc.Theta(np.zeros(3), ["c0", "c1", "x"]), np.eye(3))
+    learner = milc.BasisILC(J, prior=other)
+    with pytest.raises(ValueError, match=r'missing from the basis \["x"\].*not in the prior \["c2"\]'):
+        learner.update(np.zeros(3), np.zeros((24, 3)), basis)
+    th = milc.Theta(np.zeros(3), names)
+    with pytest.raises(ValueError, match="positive definite"):
+        milc.FleetPrior(th, np.diag([1.0, -1.0, 1.0]))
+    with pytest.raises(ValueError, match="positive definite.*no spread"):
+        milc.FleetPrior(th, np.ones((3, 3)))
+    with pytest.raises(ValueError, match="not symmetric"):
+        milc.FleetPrior(th, np.eye(3) + np.triu(np.ones((3, 3)), 1))
+    with pytest.raises(ValueError, match="cov"):
+        milc.FleetPrior(th, np.eye(2))
+    with pytest.raises(ValueError, match="cov"):
+        milc.FleetPrior(th, np.full((3, 3), np.nan))
+    with pytest.raises(ValueError, match="c1"):
+        good.check({"c0": 0.0, "c1": np.nan, "c2": 0.0})
+
+
+# -- FleetPrior: the robust estimate and the check ---------------------------------------
+
+
+def numpy_estimate(x, lam):
+    """The estimator of milc.FleetPrior.from_thetas, written independently with NumPy."""
+    med = np.median(x, axis=0)
+    s = stats.median_abs_deviation(x, axis=0, scale="normal")
+    u = np.clip((x - med) / s, -2.5, 2.5)
+    R = np.corrcoef(u, rowvar=False)
+    R = (1 - lam) * R + lam * np.eye(x.shape[1])
+    np.fill_diagonal(R, 1.0)
+    return med, R * np.outer(s, s)
+
+
+@pytest.mark.parametrize("lam", [0.0, 0.2, 1.0])
+def test_the_robust_estimate_is_median_mad_and_a_shrunk_winsorised_correlation(lam):
+    rng = np.random.default_rng(7)
+    cov = np.array([[1.0, 0.8, 0.0], [0.8, 1.0, -0.3], [0.0, -0.3, 2.0]])
+    x = rng.multivariate_normal([10.0, -3.0, 0.5], cov * 1e-2, size=41)
+    x[:3] *= 5.0  # three faulty machines
+    names = ["a", "b", "c"]
+    p = milc.FleetPrior.from_thetas([milc.Theta(v, names) for v in x], shrinkage=lam)
+    med, c = numpy_estimate(x, lam)
+    assert np.allclose(p.mean.values, med, rtol=1e-14)
+    assert np.allclose(p.cov, c, rtol=1e-12, atol=1e-15)
+    assert p.machines == 41 and p.shrinkage == lam
+    # the faulty machines barely move the centre (one spread is 0.1-0.14), unlike the mean's
+    assert np.all(np.abs(p.mean.values - [10.0, -3.0, 0.5]) < 0.08)
+    assert np.abs(x.mean(axis=0) - [10.0, -3.0, 0.5])[0] > 2.0
+    # a θ given in another order is matched by name
+    rev = [milc.Theta(x[0], names)] + [milc.Theta(v[::-1], names[::-1]) for v in x[1:]]
+    again = milc.FleetPrior.from_thetas(rev, shrinkage=lam)
+    assert again.names == p.names and np.allclose(again.cov, p.cov, rtol=1e-14)
+
+
+def test_check_z_scores_mahalanobis_and_its_false_alarm_rate():
+    rng = np.random.default_rng(1)
+    names = ["m", "kv", "k"]
+    cov = np.array([[1.0, 0.5, 0.0], [0.5, 2.0, 0.0], [0.0, 0.0, 0.5]])
+    prior = milc.FleetPrior(milc.Theta([1.0, 2.0, 3.0], names), cov)
+    th = milc.Theta([2.0, 2.0, 3.5], names)
+    res = prior.check(th, false_alarm=0.05)
+    d = np.array([1.0, 0.0, 0.5])
+    assert res.distance2 == pytest.approx(d @ np.linalg.solve(cov, d), rel=1e-13)
+    assert np.allclose(res.z.values, d / np.sqrt(np.diag(cov)))
+    assert res.threshold == pytest.approx(stats.chi2.ppf(0.95, 3))
+    # the rate of false alarms on draws of the prior itself is the one asked for
+    draws = rng.multivariate_normal([1.0, 2.0, 3.0], cov, size=4000)
+    flagged = np.mean([not prior.check(milc.Theta(v, names), false_alarm=0.05).healthy
+                       for v in draws])  # fmt: skip
+    assert 0.04 < flagged < 0.11  # χ² at 5 % plus the per-parameter test at 5 %/… jointly
+    bad = prior.check(milc.Theta([1.0, 2.0 + 8 * np.sqrt(2.0), 3.0], names))
+    assert not bad.healthy and bad.outliers == ("kv",) and "kv: z = +8" in bad.summary()
+    with pytest.raises(ValueError, match="false_alarm"):
+        prior.check(th, false_alarm=1.0)
+    with pytest.raises(ValueError, match="missing"):
+        prior.check(milc.Theta([1.0, 2.0], names[:2]))
+
+
+def test_too_few_machines_or_no_spread_are_refused():
+    names = ["a", "b"]
+    with pytest.raises(ValueError, match="at least 3 machines"):
+        milc.FleetPrior.from_thetas([milc.Theta([1.0, 2.0], names)] * 2)
+    same = [milc.Theta([1.0, float(i)], names) for i in range(5)]
+    with pytest.raises(ValueError, match='"a" has no spread'):
+        milc.FleetPrior.from_thetas(same)
+    with pytest.raises(ValueError, match="shrinkage"):
+        milc.FleetPrior.from_thetas(same, shrinkage=1.5)
+    with pytest.raises(ValueError, match="thetas\\[1\\]"):
+        milc.FleetPrior.from_thetas([same[0], milc.Theta([1.0], ["a"]), same[2]])
+
+
+def test_prior_file_round_trip_and_damage(tmp_path):
+    rng = np.random.default_rng(0)
+    names = ["m", "kv"]
+    p = milc.FleetPrior.from_thetas(
+        [milc.Theta(v, names) for v in rng.normal([1.0, 0.1], 0.01, (20, 2))],
+        spec_hash="0123456789abcdef",
+    )
+    f = tmp_path / "fleet.prior"
+    p.save(f)
+    body = json.loads(f.read_text())
+    assert body["format"] == "milc-fleet-prior" and body["version"] == 1
+    assert body["estimator"]["centre"] == "median" and body["machines"] == 20
+    assert milc.FleetPrior.load(f) == p
+    body["mean"][0] = 2.0
+    f.write_text(json.dumps(body))
+    with pytest.raises(ValueError, match="SHA-256"):
+        milc.FleetPrior.load(f)
+    body.pop("sha256")
+    body["version"] = 2
+    f.write_text(json.dumps(body))
+    with pytest.raises(ValueError, match="newer"):
+        milc.FleetPrior.load(f)
+    body["version"] = 1
+    body["cov"] = [[1.0, 2.0], [2.0, 1.0]]
+    f.write_text(json.dumps(body))
+    with pytest.raises(ValueError, match="positive definite"):
+        milc.FleetPrior.load(f)
+    f.write_text("{")
+    with pytest.raises(ValueError, match="not JSON"):
+        milc.FleetPrior.load(f)
+
+
+# -- campaigns and the CLI -----------------------------------------------------------------
+
+
+def _fleet_files(tmp_path, m=12, seed=0):
+    """``m`` campaigns whose θ scatter around [2, 0.3, 1.5] (no trial run yet: θ = θ0)."""
+    rng = np.random.default_rng(seed)
+    J = milc.BlockToeplitz(_markov(), N)
+    paths = []
+    for i, th in enumerate(rng.normal([2.0, 0.3, 1.5], [0.02, 0.01, 0.03], (m, 3))):
+        p = tmp_path / f"m{i}.milc"
+        milc.Campaign.create(p, J, BASIS, fs=FS, We=[1e6, 2e6], Wf=1e-9, theta0=th)
+        paths.append(p)
+    return J, paths
+
+
+def test_from_campaigns_checks_the_basis_and_campaigns_learn_with_a_prior(tmp_path):
+    J, paths = _fleet_files(tmp_path)
+    prior = milc.FleetPrior.from_campaigns(paths)
+    spec = milc.Campaign.open(paths[0]).spec
+    assert prior.spec_hash == milc.spec_hash(spec) and prior.machines == len(paths)
+    other = dict(BASIS, columns={**BASIS["columns"], "kvy": {"y": "vel_y"}})
+    odd = tmp_path / "odd.milc"
+    milc.Campaign.create(odd, J, other, fs=FS)
+    with pytest.raises(ValueError, match="odd.milc: learns the basis with hash"):
+        milc.FleetPrior.from_campaigns([*paths[:3], odd])
+    with pytest.raises(ValueError, match="a prior of the basis with hash"):
+        milc.Campaign.create(tmp_path / "x.milc", J, other, fs=FS, prior=prior)
+    c = milc.Campaign.create(tmp_path / "new.milc", J, BASIS, fs=FS, We=[1e6, 2e6], Wf=1e-9,
+                             prior=prior, prior_weight=0.5)  # fmt: skip
+    assert np.array_equal(c.theta.values, prior.mean.values)
+    back = milc.Campaign.open(c.path)
+    assert back.prior == prior and back.learner.prior_weight == 0.5
+
+
+def test_cli_fleet_summarize_check_and_campaign_init_with_a_prior(tmp_path):
+    J, paths = _fleet_files(tmp_path)
+    runner = CliRunner()
+    out = tmp_path / "fleet.prior"
+    res = runner.invoke(main, ["fleet", "summarize", *map(str, paths), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "from 12 machines" in res.output and out.exists()
+    prior = milc.FleetPrior.load(out)
+    res = runner.invoke(main, ["fleet", "check", str(paths[0]), "--prior", str(out)])
+    assert res.exit_code == 0 and "healthy" in res.output, res.output
+    worn = tmp_path / "worn.milc"
+    th = prior.mean.values * [1.0, 3.0, 1.0]  # kvx three times its siblings'
+    milc.Campaign.create(worn, J, BASIS, fs=FS, theta0=th)
+    res = runner.invoke(main, ["fleet", "check", str(worn), "--prior", str(out)])
+    assert res.exit_code == 3, res.output
+    assert "outlier" in res.output and "kvx: z = +" in res.output and "mx" not in res.output
+    # bad input: exit 2, naming the file
+    (tmp_path / "bad.prior").write_text("{}")
+    res = runner.invoke(main, ["fleet", "check", str(worn), "--prior", str(tmp_path / "bad.prior")])
+    assert res.exit_code == 2 and "bad.prior: not a fleet prior" in res.output
+    res = runner.invoke(main, ["fleet", "summarize", str(paths[0]), "--out", str(out)])
+    assert res.exit_code == 2 and "at least 3 machines" in res.output
+    # campaign init --prior
+    np.savez(tmp_path / "model.npz", markov=_markov(), fs=FS, n=N, start=0)
+    toml = "".join(
+        f'[columns.{c}]\n{ax} = "{term}"\n'
+        for c, row in BASIS["columns"].items()
+        for ax, term in row.items()
+    )
+    (tmp_path / "basis.toml").write_text(toml)
+    init = ["campaign", "init", str(tmp_path / "p.milc"), "--model", str(tmp_path / "model.npz"),
+            "--basis", str(tmp_path / "basis.toml"), "--prior", str(out)]  # fmt: skip
+    res = runner.invoke(main, [*init, "--prior-weight", "2"])
+    assert res.exit_code == 0, res.output
+    c = milc.Campaign.open(tmp_path / "p.milc")
+    assert c.prior == prior and c.learner.prior_weight == 2.0
+    assert np.array_equal(c.theta.values, prior.mean.values)
+    res = runner.invoke(main, [*init, "--force", "--prior-weight", "-1"])
+    assert res.exit_code == 2 and "prior_weight" in res.output
