@@ -173,30 +173,42 @@ def test_bad_priors_are_named_and_change_nothing():
 
 
 def numpy_estimate(x, lam):
-    """The estimator of milc.FleetPrior.from_thetas, written independently with NumPy."""
+    """The estimator of milc.FleetPrior.from_thetas, written independently with NumPy: median,
+    MAD and the shrunk winsorised correlation, then one reweighting step (the machines inside
+    the 97.5 % χ² ellipsoid; Wilson–Hilferty's quantile)."""
+    k = x.shape[1]
     med = np.median(x, axis=0)
     s = stats.median_abs_deviation(x, axis=0, scale="normal")
     u = np.clip((x - med) / s, -2.5, 2.5)
-    R = np.corrcoef(u, rowvar=False)
-    R = (1 - lam) * R + lam * np.eye(x.shape[1])
+    R = (1 - lam) * np.corrcoef(u, rowvar=False) + lam * np.eye(k)
     np.fill_diagonal(R, 1.0)
-    return med, R * np.outer(s, s)
+    S0 = R * np.outer(s, s)
+    d = x - med
+    d2 = np.einsum("ij,ij->i", d, np.linalg.solve(S0, d.T).T)
+    a = 2 / (9 * k)
+    inl = d2 <= k * (1 - a + stats.norm.ppf(0.975) * np.sqrt(a)) ** 3
+    C = np.cov(x[inl], rowvar=False)
+    sd = np.sqrt(np.diag(C))
+    R = (1 - lam) * C / np.outer(sd, sd) + lam * np.eye(k)
+    np.fill_diagonal(R, 1.0)
+    return x[inl].mean(axis=0), R * np.outer(sd, sd), inl
 
 
 @pytest.mark.parametrize("lam", [0.0, 0.2, 1.0])
-def test_the_robust_estimate_is_median_mad_and_a_shrunk_winsorised_correlation(lam):
+def test_the_robust_estimate_is_a_reweighted_median_mad_and_shrunk_correlation(lam):
     rng = np.random.default_rng(7)
     cov = np.array([[1.0, 0.8, 0.0], [0.8, 1.0, -0.3], [0.0, -0.3, 2.0]])
     x = rng.multivariate_normal([10.0, -3.0, 0.5], cov * 1e-2, size=41)
     x[:3] *= 5.0  # three faulty machines
     names = ["a", "b", "c"]
     p = milc.FleetPrior.from_thetas([milc.Theta(v, names) for v in x], shrinkage=lam)
-    med, c = numpy_estimate(x, lam)
-    assert np.allclose(p.mean.values, med, rtol=1e-14)
-    assert np.allclose(p.cov, c, rtol=1e-12, atol=1e-15)
+    centre, c, inl = numpy_estimate(x, lam)
+    assert not inl[:3].any() and inl[3:].sum() >= 35  # the faulty machines are dropped
+    assert np.allclose(p.mean.values, centre, rtol=1e-13)
+    assert np.allclose(p.cov, c, rtol=1e-11, atol=1e-15)
     assert p.machines == 41 and p.shrinkage == lam
-    # the faulty machines barely move the centre (one spread is 0.1-0.14), unlike the mean's
-    assert np.all(np.abs(p.mean.values - [10.0, -3.0, 0.5]) < 0.08)
+    # the faulty machines do not move the centre (one spread is 0.1-0.14), unlike the mean's
+    assert np.all(np.abs(p.mean.values - [10.0, -3.0, 0.5]) < 0.06)
     assert np.abs(x.mean(axis=0) - [10.0, -3.0, 0.5])[0] > 2.0
     # a θ given in another order is matched by name
     rev = [milc.Theta(x[0], names)] + [milc.Theta(v[::-1], names[::-1]) for v in x[1:]]
@@ -326,7 +338,7 @@ def test_cli_fleet_summarize_check_and_campaign_init_with_a_prior(tmp_path):
     # bad input: exit 2, naming the file
     (tmp_path / "bad.prior").write_text("{}")
     res = runner.invoke(main, ["fleet", "check", str(worn), "--prior", str(tmp_path / "bad.prior")])
-    assert res.exit_code == 2 and "bad.prior: not a fleet prior" in res.output
+    assert res.exit_code == 2 and "bad.prior: not a prior file" in res.output
     res = runner.invoke(main, ["fleet", "summarize", str(paths[0]), "--out", str(out)])
     assert res.exit_code == 2 and "at least 3 machines" in res.output
     # campaign init --prior

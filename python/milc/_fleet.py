@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import numbers
 import os
 from collections.abc import Sequence
@@ -356,7 +355,7 @@ class FleetPrior:
         OSError
             The file cannot be written.
         """
-        from ._store import _canonical, _sha, write_atomic
+        from ._store import write_json_file
 
         est = None
         if self._shrinkage is not None:
@@ -377,8 +376,7 @@ class FleetPrior:
             "machines": self._machines,
             "estimator": est,
         }
-        body["sha256"] = _sha(_canonical(body))
-        write_atomic(path, (json.dumps(body, indent=1, ensure_ascii=False) + "\n").encode())
+        write_json_file(path, body)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> FleetPrior:
@@ -391,32 +389,10 @@ class FleetPrior:
             version, a checksum mismatch, a malformed field, a covariance that is not
             positive definite).
         """
-        from ._store import _canonical, _sha
+        from ._store import read_json_file
 
         p = Path(path)
-        try:
-            body = json.loads(p.read_bytes())
-        except FileNotFoundError:
-            raise ValueError(f"prior file {p}: no such file") from None
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ValueError(f"prior file {p}: not JSON ({exc})") from None
-        if not isinstance(body, dict) or body.get("format") != PRIOR_FILE:
-            raise ValueError(
-                f'prior file {p}: not a fleet prior (expected "format": "{PRIOR_FILE}")'
-            )
-        version = body.get("version")
-        if not isinstance(version, int) or isinstance(version, bool) or version < 1:
-            raise ValueError(f"prior file {p}: expected a version >= 1, got {version!r}")
-        if version > PRIOR_FILE_VERSION:
-            raise ValueError(
-                f"prior file {p}: version {version} is newer than this milc reads "
-                f"({PRIOR_FILE_VERSION}); upgrade milc"
-            )
-        stored = body.pop("sha256", None)
-        if stored is not None and stored != _sha(_canonical(body)):
-            raise ValueError(
-                f"prior file {p}: the SHA-256 does not match (altered or damaged file)"
-            )
+        body = read_json_file(p, "prior file", PRIOR_FILE, PRIOR_FILE_VERSION)
         try:
             names = [str(n) for n in body["names"]]
             mean = np.array(body["mean"], dtype=np.float64)

@@ -59,6 +59,39 @@ def _sha(b: bytes) -> str:
     return hashlib.sha256(b).hexdigest()
 
 
+def write_json_file(path: str | os.PathLike[str], body: dict[str, Any]) -> None:
+    """Write ``body`` with its ``"sha256"`` (of the canonical JSON without it) atomically."""
+    body = dict(body)
+    body["sha256"] = _sha(_canonical(body))
+    write_atomic(path, (json.dumps(body, indent=1, ensure_ascii=False) + "\n").encode())
+
+
+def read_json_file(path: str | os.PathLike[str], what: str, fmt: str, newest: int) -> dict[str, Any]:
+    """The object of a versioned JSON file of ``"format"`` ``fmt`` (version 1 … ``newest``),
+    its ``"sha256"`` checked and removed; ValueError naming ``what`` and the file otherwise."""
+    p = Path(path)
+    try:
+        body = json.loads(p.read_bytes())
+    except FileNotFoundError:
+        raise ValueError(f"{what} {p}: no such file") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{what} {p}: not JSON ({exc})") from None
+    if not isinstance(body, dict) or body.get("format") != fmt:
+        raise ValueError(f'{what} {p}: not a {what} (expected "format": "{fmt}")')
+    version = body.get("version")
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        raise ValueError(f"{what} {p}: expected a version >= 1, got {version!r}")
+    if version > newest:
+        raise ValueError(
+            f"{what} {p}: version {version} is newer than this milc reads ({newest}); "
+            "upgrade milc"
+        )
+    stored = body.pop("sha256", None)
+    if stored is not None and stored != _sha(_canonical(body)):
+        raise ValueError(f"{what} {p}: the SHA-256 does not match (altered or damaged file)")
+    return body
+
+
 def _npy(a: NDArray[Any]) -> bytes:
     buf = io.BytesIO()
     np.save(buf, np.ascontiguousarray(a), allow_pickle=False)

@@ -106,7 +106,7 @@ class Theta:
         >>> milc.Theta.from_json(path, spec)
         Theta({'m': 2.5})
         """
-        from ._store import _canonical, _sha, write_atomic
+        from ._store import write_json_file
 
         unit = _units(units, self._names)
         body: dict[str, Any] = {
@@ -118,8 +118,7 @@ class Theta:
             "values": [float(v) for v in self._values],
             "units": unit,
         }
-        body["sha256"] = _sha(_canonical(body))
-        write_atomic(path, (json.dumps(body, indent=1, ensure_ascii=False) + "\n").encode())
+        write_json_file(path, body)
 
     @classmethod
     def from_json(
@@ -252,28 +251,10 @@ def _units(units: Mapping[str, str] | None, names: Sequence[str]) -> dict[str, s
 def read_theta_file(path: str | os.PathLike[str]) -> tuple[Theta, str | None, dict[str, str]]:
     """θ, the spec hash (None if the file has none) and the units of a θ file
     (:meth:`Theta.to_json`); ValueError naming the file and what is wrong."""
-    from ._store import _canonical, _sha
+    from ._store import read_json_file
 
     p = Path(path)
-    try:
-        body = json.loads(p.read_bytes())
-    except FileNotFoundError:
-        raise ValueError(f"theta file {p}: no such file") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"theta file {p}: not JSON ({exc})") from None
-    if not isinstance(body, dict) or body.get("format") != THETA_FILE:
-        raise ValueError(f'theta file {p}: not a θ file (expected "format": "{THETA_FILE}")')
-    version = body.get("version")
-    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
-        raise ValueError(f"theta file {p}: expected a version >= 1, got {version!r}")
-    if version > THETA_FILE_VERSION:
-        raise ValueError(
-            f"theta file {p}: version {version} is newer than this milc reads "
-            f"({THETA_FILE_VERSION}); upgrade milc"
-        )
-    stored = body.pop("sha256", None)
-    if stored is not None and stored != _sha(_canonical(body)):
-        raise ValueError(f"theta file {p}: the SHA-256 does not match (altered or damaged file)")
+    body = read_json_file(p, "theta file", THETA_FILE, THETA_FILE_VERSION)
     names, values = body.get("names"), body.get("values")
     if not isinstance(names, list) or not isinstance(values, list) or len(names) != len(values):
         raise ValueError(f'theta file {p}: expected lists "names" and "values" of one length')

@@ -1443,7 +1443,7 @@ mod tests {
         let (j, mut psi, sr) = problem(n, k, 23);
         psi[2 * 3 * n..].fill(0.0);
         let cov = covariance(k, 2);
-        let prior = Prior::new(names(k), vec![0.3, -0.7, 1.5], cov).unwrap();
+        let prior = Prior::new(names(k), vec![0.3, -0.7, 1.5], cov.clone()).unwrap();
         for w in [1.0, 1e-12] {
             let ilc = law(j.clone(), 1.0, 1e-3, 0.0)
                 .with_prior(prior.clone(), w)
@@ -1469,10 +1469,15 @@ mod tests {
             for (a, b) in ti.iter().zip(&theta) {
                 assert!((a - b).abs() <= 1e-8 * b.abs().max(1.0), "w {w}: {a} vs {b}");
             }
-            // the unexcited θ_2 stays at the prior's mean with a negligible weight
-            if w < 1e-6 {
-                assert!((ti[2] - 1.5).abs() < 1e-9, "{}", ti[2]);
-            }
+            // the unexcited θ_2 is the prior's conditional mean given θ_0, θ_1, whatever the
+            // weight: θ̄_2 + Σ_2,01 Σ_01,01⁻¹ (θ_01 − θ̄_01)
+            let s = |i: usize, l: usize| cov[i * k + l];
+            let det = s(0, 0) * s(1, 1) - s(0, 1) * s(1, 0);
+            let (d0, d1) = (ti[0] - 0.3, ti[1] + 0.7);
+            let w0 = (s(1, 1) * d0 - s(0, 1) * d1) / det;
+            let w1 = (-s(1, 0) * d0 + s(0, 0) * d1) / det;
+            let cond = 1.5 + s(2, 0) * w0 + s(2, 1) * w1;
+            assert!((ti[2] - cond).abs() < 1e-8, "w {w}: {} vs {cond}", ti[2]);
         }
     }
 

@@ -6,19 +6,26 @@
 //! `w·Σ⁻¹θ̄` (see [`crate::basis_ilc::BasisIlc::with_prior`]). Directions of θ a task does
 //! not excite are then held at the prior's conditional mean instead of left undetermined.
 //!
-//! The robust estimate from many machines ([`Prior::from_samples`]):
+//! The robust estimate from many machines ([`Prior::from_samples`]), in two steps:
 //!
 //! ```text
-//! θ̄_k = median_i θ_ik                                   (centre)
-//! s_k = 1.4826·median_i |θ_ik − θ̄_k|                     (MAD, consistent for a normal law)
-//! u_ik = clip((θ_ik − θ̄_k)/s_k, −c, c),  c = HUBER_CLIP  (winsorised standard scores)
-//! R = corr(u)                                            (Pearson correlation of u)
-//! Σ = S·((1 − λ)R + λI)·S,  S = diag(s)                  (shrunk toward the diagonal)
+//! 1. m_k = median_i θ_ik                                 (initial centre)
+//!    s_k = 1.4826·median_i |θ_ik − m_k|                  (MAD, consistent for a normal law)
+//!    u_ik = clip((θ_ik − m_k)/s_k, −c, c),  c = HUBER_CLIP  (winsorised standard scores)
+//!    Σ0 = S·((1 − λ)corr(u) + λI)·S,  S = diag(s)         (shrunk toward the diagonal)
+//! 2. inliers: the machines with (θ_i − m)ᵀΣ0⁻¹(θ_i − m) <= χ²_nθ(0.975)
+//!    θ̄ = mean of the inliers' θ,  C = their sample covariance
+//!    Σ = D·((1 − λ)R + λI)·D,  D = diag(√C_kk), R = D⁻¹CD⁻¹
 //! ```
 //!
 //! A few faulty machines move neither the median nor the MAD much, and their winsorised
-//! scores bound their pull on the correlation; the fixed shrinkage `λ` keeps `Σ` well
-//! conditioned with fewer machines than parameters' pairs.
+//! scores bound their pull on the first correlation; the reweighting step drops them and
+//! returns a centre that lies where the machines lie (the per-parameter median of strongly
+//! correlated parameters need not: it is not affine equivariant). The fixed shrinkage `λ`
+//! keeps `Σ` well conditioned with few machines. The χ² quantile is Wilson and Hilferty's
+//! approximation; the inliers' variances are not corrected for the truncation (a few per
+//! cent low). When fewer than `nθ + 2` machines are inliers, or their covariance is not
+//! positive definite, the first step's estimate is returned.
 //!
 //! The check ([`Prior::check`]): per-parameter `z_k = (θ_k − θ̄_k)/√Σ_kk` and the squared
 //! Mahalanobis distance `d² = (θ − θ̄)ᵀΣ⁻¹(θ − θ̄)`, χ²-distributed with `nθ` degrees of
@@ -36,6 +43,19 @@ pub const HUBER_CLIP: f64 = 2.5;
 pub const DEFAULT_SHRINKAGE: f64 = 0.2;
 /// Fewest machines a prior is estimated from.
 pub const MIN_SAMPLES: usize = 3;
+/// The probability of the χ² ellipsoid whose machines are the inliers of the reweighting.
+pub const INLIER_PROBABILITY: f64 = 0.975;
+/// `Φ⁻¹(INLIER_PROBABILITY)`.
+const INLIER_Z: f64 = 1.959_963_984_540_054;
+
+/// Wilson and Hilferty's χ² quantile with `dof` degrees of freedom at the standard normal
+/// quantile `z`: `dof·(1 − 2/(9 dof) + z·√(2/(9 dof)))³` (relative error below 1 % from 3
+/// degrees of freedom on, at z ≈ 2).
+pub fn chi2_quantile_wh(dof: usize, z: f64) -> f64 {
+    let d = dof as f64;
+    let a = 2.0 / (9.0 * d);
+    d * (1.0 - a + z * a.sqrt()).powi(3)
+}
 
 /// A Gaussian prior `N(θ̄, Σ)` on named basis parameters, `Σ` symmetric positive definite.
 #[derive(Debug, Clone)]
@@ -219,7 +239,44 @@ impl Prior {
                 cov[a * k + b] = r * spread[a] * spread[b];
             }
         }
-        Prior::new(names, centre, cov)
+        let first = Prior::new(names, centre, cov)?;
+        // 2. one reweighting step
+        let cut = chi2_quantile_wh(k, INLIER_Z);
+        let mut inl = Vec::new();
+        for i in 0..m {
+            let (_, d2) = first.check(&samples[i * k..(i + 1) * k])?;
+            if d2 <= cut {
+                inl.push(i);
+            }
+        }
+        let q = inl.len();
+        if q < k + 2 {
+            return Ok(first);
+        }
+        let mean: Vec<f64> = (0..k)
+            .map(|j| inl.iter().map(|&i| samples[i * k + j]).sum::<f64>() / q as f64)
+            .collect();
+        let c = |a: usize, b: usize| -> f64 {
+            inl.iter()
+                .map(|&i| (samples[i * k + a] - mean[a]) * (samples[i * k + b] - mean[b]))
+                .sum::<f64>()
+                / (q - 1) as f64
+        };
+        let var: Vec<f64> = (0..k).map(|j| c(j, j)).collect();
+        if var.iter().any(|&v| v <= 0.0 || !v.is_finite()) {
+            return Ok(first);
+        }
+        let mut cov = vec![0.0; k * k];
+        for a in 0..k {
+            for b in 0..k {
+                cov[a * k + b] = if a == b {
+                    var[a]
+                } else {
+                    (1.0 - shrinkage) * c(a, b)
+                };
+            }
+        }
+        Ok(Prior::new(first.names.clone(), mean, cov).unwrap_or(first))
     }
 
     /// The parameter names, in θ order.
@@ -357,7 +414,9 @@ mod tests {
         }
         s.extend([1000.0, -500.0]);
         let p = Prior::from_samples(names(2), &s, 0.0).unwrap();
-        assert!((p.mean()[0] - 10.5).abs() < 1e-12, "{:?}", p.mean());
+        // the reweighting drops the faulty machine: the centre is the others' mean
+        assert!((p.mean()[0] - 10.0).abs() < 1e-12, "{:?}", p.mean());
+        assert!((p.mean()[1] - 20.1).abs() < 1e-12, "{:?}", p.mean());
         let c = p.cov();
         let r = c[1] / (c[0] * c[3]).sqrt();
         assert!(r > 0.8, "correlation {r}");

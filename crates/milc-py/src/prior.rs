@@ -17,7 +17,7 @@ fn matrix(m: &PyReadonlyArray2<'_, f64>) -> (Vec<f64>, usize, usize) {
 
 /// A prior N(θ̄, Σ) on named basis parameters (Σ symmetric positive definite).
 #[pyclass(name = "FleetPrior", module = "milc._milc", frozen)]
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct PyFleetPrior {
     pub(crate) inner: Prior,
 }

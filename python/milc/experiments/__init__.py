@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from . import extras, fleet, laws, paper, unexcited
+from . import extras, fleet, fleet_prior, laws, paper, unexcited
 from . import rational as rational_extras
 from . import rational_wb as rational_wb_extras
 from . import selection as selection_extras
@@ -49,6 +49,7 @@ EXPERIMENTS: dict[str, Callable[[Context], Result]] = {
     "extra_zaxis": zaxis_extras.extra_zaxis,
     "extra_d_grid": fleet.extra_d_grid,
     "extra_fleet": fleet.extra_fleet,
+    "extra_fleet_prior": fleet_prior.extra_fleet_prior,
     "extra_e": laws.extra_e,
 }
 

@@ -66,6 +66,11 @@ DEFAULTS: dict[str, Any] = {
     # the fleet: machines drawn by milc.wirebonder.population, trials per policy, and the
     # tolerance as a multiple of the nominal machine's converged max error per axis
     "fleet": {"machines": 1000, "trials": 6, "tolerance": 2.0},
+    # a fleet's θ as the prior: machines that learn it, new machines that learn with it (and
+    # with one fault each), trials, tolerance (× the first fleet's median converged error),
+    # the check's false-alarm rate, the prior's weight and shrinkage
+    "fleet_prior": {"machines": 40, "new": 40, "trials": 6, "tolerance": 2.0,
+                    "false_alarm": 0.01, "prior_weight": 1.0, "shrinkage": 0.2},
     "extra_b": {
         # a strongly coupled stage: a light Y carriage under a heavy bond head whose centre of
         # mass sits far from the pivot (Y-γ inertial coupling near 1), strong modal
@@ -93,6 +98,7 @@ QUICK: dict[str, Any] = {
     "b1": {"trials": 4},
     "d_grid": {"points": 5},
     "fleet": {"machines": 50, "trials": 4},
+    "fleet_prior": {"machines": 16, "new": 10, "trials": 4},
 }
 
 
@@ -200,6 +206,13 @@ SCHEMA: dict[str, tuple[Any, Callable[[Any], str | None] | None]] = {
     "fleet.machines": (int, _pos_int),
     "fleet.trials": (int, lambda v: None if v >= 2 else "expected an integer >= 2"),
     "fleet.tolerance": (Num, _pos),
+    "fleet_prior.machines": (int, lambda v: None if v >= 3 else "expected an integer >= 3"),
+    "fleet_prior.new": (int, _pos_int),
+    "fleet_prior.trials": (int, lambda v: None if v >= 2 else "expected an integer >= 2"),
+    "fleet_prior.tolerance": (Num, _pos),
+    "fleet_prior.false_alarm": (Num, lambda v: None if 0 < v < 1 else "expected 0 < x < 1"),
+    "fleet_prior.prior_weight": (Num, _nonneg),
+    "fleet_prior.shrinkage": (Num, lambda v: None if 0 <= v <= 1 else "expected 0 <= x <= 1"),
 }
 
 
