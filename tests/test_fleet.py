@@ -54,9 +54,7 @@ def test_prior_update_matches_the_dense_normal_equations(kind, w):
     theta, e = rng.standard_normal(k), rng.standard_normal((n, 3))
     got = learner.update(theta, e, basis)
     Wm = [ref.weight_matrix(x, n, 3) for x in (We, Wf, Wdf)]
-    want = ref.prior_basis_update(
-        Jd, lifted_psi(basis), *Wm, theta, ref.lift(e), mean, cov, w
-    )
+    want = ref.prior_basis_update(Jd, lifted_psi(basis), *Wm, theta, ref.lift(e), mean, cov, w)
     assert rel(got, want) < 1e-9
     # the restricted law is the same update when everything is excited
     free = milc.BasisILC(J, We, Wf, Wdf, prior=prior, prior_weight=w)
@@ -76,9 +74,9 @@ def test_prior_holds_the_direction_a_task_does_not_excite():
     with pytest.raises(milc.ExcitationError, match="c3"):
         milc.BasisILC(J, 1.0, unexcited="raise").update(np.zeros(4), e, basis)
     got = milc.BasisILC(J, 1.0, unexcited="raise", prior=prior).update(np.zeros(4), e, basis)
-    I = np.eye(3 * n)
+    eye = np.eye(3 * n)
     want = ref.prior_basis_update(
-        Jd, lifted_psi(basis), I, 0 * I, 0 * I, np.zeros(4), ref.lift(e), mean, cov, 1.0
+        Jd, lifted_psi(basis), eye, 0 * eye, 0 * eye, np.zeros(4), ref.lift(e), mean, cov, 1.0
     )
     assert rel(got, want) < 1e-9
     # held at the prior's conditional mean given the learnt c0..c2
@@ -102,14 +100,14 @@ def test_prior_analysis_is_the_fixed_point_of_the_affine_law(unexcited):
     learner = milc.BasisILC(J, 1.0, Wf, unexcited=unexcited, prior=prior, prior_weight=3.0)
     sr = rng.standard_normal((n, 3))
     an = learner.analyze(basis, true_J=J0, sr=sr)
-    I = np.eye(3 * n)
+    eye = np.eye(3 * n)
     th, einf = ref.prior_steady_state(
-        J0d, Jd, lifted_psi(basis), I, Wf * I, 0 * I, ref.lift(sr), mean, cov, 3.0
+        J0d, Jd, lifted_psi(basis), eye, Wf * eye, 0 * eye, ref.lift(sr), mean, cov, 3.0
     )
     assert rel(an.theta_inf, th) < 1e-8
     assert rel(ref.lift(an.e_inf), einf) < 1e-8
     Psi = lifted_psi(basis)
-    M = ref.excitation_matrix(Jd, Psi, I, Wf * I, 0 * I) + 3.0 * np.linalg.inv(cov)
+    M = ref.excitation_matrix(Jd, Psi, eye, Wf * eye, 0 * eye) + 3.0 * np.linalg.inv(cov)
     T = np.linalg.solve(M, Psi.T @ Jd.T @ Jd @ Psi - Psi.T @ Jd.T @ J0d @ Psi)
     assert rel(an.convergence_matrix, T) < 1e-8
     assert an.converges == (an.convergence_norm < 1)
@@ -152,7 +150,9 @@ def test_bad_priors_are_named_and_change_nothing():
             milc.BasisILC(J, prior=good, prior_weight=w)
     other = milc.FleetPrior(milc.Theta(np.zeros(3), ["c0", "c1", "x"]), np.eye(3))
     learner = milc.BasisILC(J, prior=other)
-    with pytest.raises(ValueError, match=r'missing from the basis \["x"\].*not in the prior \["c2"\]'):
+    with pytest.raises(
+        ValueError, match=r'missing from the basis \["x"\].*not in the prior \["c2"\]'
+    ):
         learner.update(np.zeros(3), np.zeros((24, 3)), basis)
     th = milc.Theta(np.zeros(3), names)
     with pytest.raises(ValueError, match="positive definite"):

@@ -155,9 +155,7 @@ class FleetPrior:
         core = _milc.FleetPrior(list(mean.names), np.array(mean.values), c)
         self._init(core, spec_hash, machines, shrinkage)
 
-    def _init(
-        self, core: _milc.FleetPrior, spec_hash: Any, machines: Any, shrinkage: Any
-    ) -> None:
+    def _init(self, core: _milc.FleetPrior, spec_hash: Any, machines: Any, shrinkage: Any) -> None:
         if spec_hash is not None and not isinstance(spec_hash, str):
             raise TypeError(f"spec_hash: expected a str or None, got {type(spec_hash).__name__}")
         if isinstance(machines, bool) or not isinstance(machines, numbers.Integral):
@@ -404,9 +402,7 @@ class FleetPrior:
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"prior file {p}: malformed ({exc!r})") from None
         try:
-            return cls(
-                Theta(mean, names), cov, spec_hash=digest, machines=machines, shrinkage=shr
-            )
+            return cls(Theta(mean, names), cov, spec_hash=digest, machines=machines, shrinkage=shr)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"prior file {p}: {exc}") from None
 
@@ -438,4 +434,3 @@ def _rebuild(
     mean: Theta, cov: NDArray[np.float64], digest: str | None, m: int, shr: float | None
 ) -> FleetPrior:
     return FleetPrior(mean, cov, spec_hash=digest, machines=m, shrinkage=shr)
-

@@ -66,7 +66,9 @@ def write_json_file(path: str | os.PathLike[str], body: dict[str, Any]) -> None:
     write_atomic(path, (json.dumps(body, indent=1, ensure_ascii=False) + "\n").encode())
 
 
-def read_json_file(path: str | os.PathLike[str], what: str, fmt: str, newest: int) -> dict[str, Any]:
+def read_json_file(
+    path: str | os.PathLike[str], what: str, fmt: str, newest: int
+) -> dict[str, Any]:
     """The object of a versioned JSON file of ``"format"`` ``fmt`` (version 1 … ``newest``),
     its ``"sha256"`` checked and removed; ValueError naming ``what`` and the file otherwise."""
     p = Path(path)
@@ -83,8 +85,7 @@ def read_json_file(path: str | os.PathLike[str], what: str, fmt: str, newest: in
         raise ValueError(f"{what} {p}: expected a version >= 1, got {version!r}")
     if version > newest:
         raise ValueError(
-            f"{what} {p}: version {version} is newer than this milc reads ({newest}); "
-            "upgrade milc"
+            f"{what} {p}: version {version} is newer than this milc reads ({newest}); upgrade milc"
         )
     stored = body.pop("sha256", None)
     if stored is not None and stored != _sha(_canonical(body)):

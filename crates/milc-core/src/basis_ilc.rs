@@ -1008,8 +1008,7 @@ impl BasisProblem {
                 let z = m.full_piv_lu().solve(h.as_ref());
                 let mut th: Vec<f64> = (0..k)
                     .map(|i| {
-                        phi0[i]
-                            + d[i] * (0..nk).map(|a| v[(i, keep[a])] * z[(a, 0)]).sum::<f64>()
+                        phi0[i] + d[i] * (0..nk).map(|a| v[(i, keep[a])] * z[(a, 0)]).sum::<f64>()
                     })
                     .collect();
                 fz.zero.iter().for_each(|&i| th[i] = phi0[i]);
@@ -1338,7 +1337,9 @@ mod tests {
                 }
             }
         }
-        (0..k * k).map(|q| m[q / k][k + q % k] / m[q / k][q / k]).collect()
+        (0..k * k)
+            .map(|q| m[q / k][k + q % k] / m[q / k][q / k])
+            .collect()
     }
 
     #[test]
@@ -1360,7 +1361,11 @@ mod tests {
         let prior = Prior::new(pn, pm, pc).unwrap();
         let theta = [0.3, -1.0, 2e-5, 0.5];
         let prec = dense_inverse(&cov, k);
-        for (we, wf, wdf, w) in [(1.0, 0.0, 0.0, 1.0), (2.0, 0.1, 0.5, 30.0), (1e6, 0.0, 0.0, 1e-3)] {
+        for (we, wf, wdf, w) in [
+            (1.0, 0.0, 0.0, 1.0),
+            (2.0, 0.1, 0.5, 30.0),
+            (1e6, 0.0, 0.0, 1e-3),
+        ] {
             let ilc = law(j.clone(), we, wf, wdf)
                 .with_prior(prior.clone(), w)
                 .unwrap();
@@ -1390,7 +1395,10 @@ mod tests {
             .prepare(psi.clone(), names(k))
             .unwrap();
         let plain = law(j, 2.0, 0.1, 0.5).prepare(psi, names(k)).unwrap();
-        assert_eq!(p0.update(&theta, &e).unwrap(), plain.update(&theta, &e).unwrap());
+        assert_eq!(
+            p0.update(&theta, &e).unwrap(),
+            plain.update(&theta, &e).unwrap()
+        );
     }
 
     #[test]
@@ -1402,7 +1410,9 @@ mod tests {
         let cov = covariance(k, 8);
         let mean = [1.0, 2.0, -4.0];
         let prior = Prior::new(names(k), mean.to_vec(), cov.clone()).unwrap();
-        let ilc = law(j.clone(), 1.0, 0.0, 0.0).with_prior(prior, 1.0).unwrap();
+        let ilc = law(j.clone(), 1.0, 0.0, 0.0)
+            .with_prior(prior, 1.0)
+            .unwrap();
         let p = ilc.prepare(psi.clone(), names(k)).unwrap();
         assert!(p.frozen(DEPENDENT_RTOL).unwrap().is_empty());
         let theta = [0.0; 3];
@@ -1434,7 +1444,10 @@ mod tests {
         assert!((got[2] - cond).abs() < 1e-9, "{} vs {cond}", got[2]);
         // without the prior the task cannot determine θ_2
         let plain = law(j, 1.0, 0.0, 0.0).prepare(psi, names(k)).unwrap();
-        assert!(matches!(plain.update(&theta, &e), Err(CoreError::Singular { .. })));
+        assert!(matches!(
+            plain.update(&theta, &e),
+            Err(CoreError::Singular { .. })
+        ));
     }
 
     #[test]
@@ -1467,7 +1480,10 @@ mod tests {
             }
             let ti = an.theta_inf.unwrap();
             for (a, b) in ti.iter().zip(&theta) {
-                assert!((a - b).abs() <= 1e-8 * b.abs().max(1.0), "w {w}: {a} vs {b}");
+                assert!(
+                    (a - b).abs() <= 1e-8 * b.abs().max(1.0),
+                    "w {w}: {a} vs {b}"
+                );
             }
             // the unexcited θ_2 is the prior's conditional mean given θ_0, θ_1, whatever the
             // weight: θ̄_2 + Σ_2,01 Σ_01,01⁻¹ (θ_01 − θ̄_01)

@@ -83,7 +83,10 @@ impl Prior {
     pub fn new(names: Vec<String>, mean: Vec<f64>, cov: Vec<f64>) -> Result<Self> {
         let k = names.len();
         if k == 0 {
-            return Err(CoreError::invalid("names", "expected at least one parameter"));
+            return Err(CoreError::invalid(
+                "names",
+                "expected at least one parameter",
+            ));
         }
         if let Some(dup) = (0..k).find(|&i| names[..i].contains(&names[i])) {
             return Err(CoreError::invalid(

@@ -102,11 +102,7 @@ impl PyBasisIlc {
         if let Some(p) = prior {
             inner = inner.with_prior(p.inner.clone(), prior_weight)?;
         }
-        Ok(PyBasisIlc {
-            inner,
-            mode,
-            rtol,
-        })
+        Ok(PyBasisIlc { inner, mode, rtol })
     }
 
     /// JΨ, A and its factorisation for a basis given in lifted order (nθ, nu, n): column k,

@@ -5,13 +5,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any, Literal, get_args
+from typing import TYPE_CHECKING, Any, Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .._builder import BasisSpec
 from ._guards import Guards
+
+if TYPE_CHECKING:
+    from .._fleet import FleetPrior
 
 __all__ = ["ACTIONS", "Action", "Decision", "Issued", "Policy", "State"]
 
@@ -198,7 +201,7 @@ class State:
     issued: Issued | None = None
     next_pos: NDArray[np.float64] | None = None
     #: A fleet's prior of θ (:class:`milc.FleetPrior`) and its weight, or None.
-    prior: Any = None
+    prior: FleetPrior | None = None
     prior_weight: float = 1.0
 
     @property

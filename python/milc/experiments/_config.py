@@ -68,9 +68,18 @@ DEFAULTS: dict[str, Any] = {
     "fleet": {"machines": 1000, "trials": 6, "tolerance": 2.0},
     # a fleet's θ as the prior: machines that learn it, new machines that learn with it (and
     # with one fault each), trials, tolerance (× the first fleet's median converged error),
-    # the check's false-alarm rate, the prior's weight and shrinkage
-    "fleet_prior": {"machines": 40, "new": 40, "trials": 6, "tolerance": 2.0,
-                    "false_alarm": 0.01, "prior_weight": 1.0, "shrinkage": 0.2},
+    # the check's false-alarm rate, the prior's weight and shrinkage. The weights are
+    # normalised (errors by the feedback-only error), not noise variances: the prior's
+    # Bayesian weight is then about (converged error / feedback-only error)², (0.6/65)²
+    "fleet_prior": {
+        "machines": 40,
+        "new": 40,
+        "trials": 6,
+        "tolerance": 2.0,
+        "false_alarm": 0.01,
+        "prior_weight": 1e-4,
+        "shrinkage": 0.2,
+    },
     "extra_b": {
         # a strongly coupled stage: a light Y carriage under a heavy bond head whose centre of
         # mass sits far from the pivot (Y-γ inertial coupling near 1), strong modal

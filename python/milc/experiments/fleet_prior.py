@@ -31,6 +31,15 @@ from .fleet import _worker_context, trials_needed
 FAULTS = ("friction ×2", "mass +10 %", "pivot stiffness −30 %")
 
 
+def fault_site(fault: str, k: int) -> str:
+    """Where ``fault`` hits machine ``k``: the axis of the friction, the mass, or the pivot."""
+    if fault == FAULTS[0]:
+        return AXES[k % 3]
+    if fault == FAULTS[1]:
+        return f"m{k % 3 + 1}"
+    return "pivot"
+
+
 def with_fault(p: Params, fault: str, k: int) -> Params:
     """Machine ``p`` with ``fault``: friction (viscous and Coulomb) ×2 on axis ``k mod 3``,
     mass ``m1``/``m2``/``m3`` (``k mod 3``) +10 %, or the pivot stiffness polynomial −30 %."""
@@ -126,6 +135,7 @@ def extra_fleet_prior(ctx: Context) -> Result:
     fault_d2 = {f: d2(s["theta"]) for f, s in swf.items()}
     fault_flag = {f: flagged(s["theta"]) for f, s in swf.items()}
     fa = float(healthy_flag.mean())
+    thr = prior.check(prior.mean, false_alarm=alpha).threshold
     det = {f: float(v.mean()) for f, v in fault_flag.items()}
     # which parameters the check names for each fault (the most frequent first)
     named: dict[str, str] = {}
@@ -155,13 +165,21 @@ def extra_fleet_prior(ctx: Context) -> Result:
         md_table(["start", "median trials to tolerance", "mean", "median first within",
                   f"within in {k}", "median max |e| of trial 1", f"of trial {k}"], rows),
     ))  # fmt: skip
-    hrows = [["healthy (false alarm)", f"{100 * fa:.1f} %", f"{med(healthy_d2):.3g}", "–"]]
-    hrows += [[f, f"{100 * det[f]:.1f} %", f"{med(fault_d2[f]):.3g}", named[f]] for f in FAULTS]
+
+    def by_site(f: str) -> str:
+        sites = np.array([fault_site(f, i) for i in range(m_new)])
+        return ", ".join(f"{u} {100 * fault_flag[f][sites == u].mean():.0f} %"
+                         for u in dict.fromkeys(sites))  # fmt: skip
+
+    hrows = [["healthy (false alarm)", f"{100 * fa:.1f} %", "–", f"{med(healthy_d2):.3g}", "–"]]
+    hrows += [[f, f"{100 * det[f]:.1f} %", by_site(f), f"{med(fault_d2[f]):.3g}", named[f]]
+              for f in FAULTS]  # fmt: skip
     res.tables.append((
         f"The check of the θ each new machine learnt with the prior against the prior "
-        f"(false-alarm rate {alpha:g}: χ² threshold {prior.check(prior.mean, false_alarm=alpha).threshold:.3g} "
+        f"(false-alarm rate {alpha:g}: χ² threshold {thr:.3g} "
         f"on d², nθ = {len(names)}); one fault per machine, {m_new} machines each",
-        md_table(["machines", "flagged", "median d²", "parameter named first (count)"], hrows),
+        md_table(["machines", "flagged", "by site", "median d²", "parameter named first (count)"],
+                 hrows),  # fmt: skip
     ))  # fmt: skip
     # the operating curve: the rate a healthy machine exceeds a threshold vs the detection
     allf = np.concatenate([fault_d2[f] for f in FAULTS])
@@ -175,9 +193,8 @@ def extra_fleet_prior(ctx: Context) -> Result:
     fig, ax = plt.subplots(figsize=(5.5, 3.4))
     top = k
     bins = np.arange(-0.5, top + 1.5)
-    cap = lambda x: np.where(np.isfinite(x), x, top)  # noqa: E731
-    ax.hist([cap(need0), cap(needp)], bins=bins, label=["from θ = 0", "with the fleet's prior"],
-            color=["C2", "C1"])  # fmt: skip
+    ax.hist([np.minimum(need0, top), np.minimum(needp, top)], bins=bins,
+            label=["from θ = 0", "with the fleet's prior"], color=["C2", "C1"])  # fmt: skip
     ax.set_xlabel(f"trials before every axis is within tolerance ({top}: not within {k})")
     ax.set_ylabel("machines")
     ax.legend(fontsize=8)
@@ -190,7 +207,6 @@ def extra_fleet_prior(ctx: Context) -> Result:
     hb = np.geomspace(lo, max(healthy_d2.max(), allf.max()) * 1.2, 40)
     ax.hist([healthy_d2, *[fault_d2[f] for f in FAULTS]], bins=hb, histtype="step",
             label=["healthy", *FAULTS], color=["k", "C0", "C1", "C3"])  # fmt: skip
-    thr = prior.check(prior.mean, false_alarm=alpha).threshold
     ax.axvline(thr, color="k", ls="--", lw=0.8)
     ax.set_xscale("log")
     ax.set_xlabel("squared Mahalanobis distance d² to the fleet's prior")
@@ -226,10 +242,15 @@ def extra_fleet_prior(ctx: Context) -> Result:
     res.verdict(
         "the check detects ≥ 90 % of each injected fault at that rate",
         all(v >= 0.9 for v in det.values()),
-        ", ".join(f"{f}: {100 * v:.0f} %" for f, v in det.items())
+        ", ".join(f"{f}: {100 * v:.0f} % ({by_site(f)})" for f, v in det.items())
         + f"; at any threshold with ≤ 5 % false alarms on these machines at most "
         f"{100 * best5:.0f} % of all faults",
-        "a fault whose effect on θ is within the fleet's spread (or not in Ψ3's parameters)",
+        "a fault is found only where it moves θ by several times the fleet's spread of the "
+        "learnt θ: θ = m/K mixes a mass with its motor constant (3 % spread), so +10 % on a "
+        "mass that is a small part of its axis' moving mass stays within the spread; Z's "
+        "friction and the pivot polynomial are nearly dependent on this task's short stroke, "
+        "and their learnt values scatter along that direction (σ/|θ̄| near 100 %) by more "
+        "than the fault moves them",
     )
     res.verdict(
         "with the prior the converged error is no worse than from θ = 0 (median max error "
