@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import numbers
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
 
 from . import _milc
 from ._theta import Theta, align
@@ -24,6 +23,10 @@ PRIOR_FILE = "milc-fleet-prior"
 PRIOR_FILE_VERSION = 1
 #: The default false-alarm rate of :meth:`FleetPrior.check`.
 FALSE_ALARM = 0.01
+
+#: A campaign file's current θ and its basis' spec hash: set by :mod:`milc._campaign`, which
+#: builds on this module (so this module does not import it).
+_campaign_reader: Callable[[Path], tuple[Theta, str]] | None = None
 
 
 def _fraction(what: str, v: Any, lo_open: bool = True) -> float:
@@ -237,15 +240,13 @@ class FleetPrior:
         milc.CampaignFileError
             A file that is not a readable campaign.
         """
-        from ._campaign import Campaign
-        from ._export import spec_hash as digest_of
-
+        if _campaign_reader is None:  # pragma: no cover (milc imports milc._campaign)
+            raise RuntimeError("milc._campaign is not imported")
         files = [Path(p) for p in paths]
         thetas: list[Theta] = []
         first: tuple[Path, str] | None = None
         for p in files:
-            c = Campaign.open(p)
-            h = digest_of(c.spec)
+            theta, h = _campaign_reader(p)
             if first is None:
                 first = (p, h)
             elif h != first[1]:
@@ -253,7 +254,7 @@ class FleetPrior:
                     f"{p}: learns the basis with hash {h}, not that of {first[0]} ({first[1]}): "
                     "a prior is of one basis"
                 )
-            thetas.append(c.theta)
+            thetas.append(theta)
         return cls.from_thetas(
             thetas, shrinkage=shrinkage, spec_hash=None if first is None else first[1]
         )
@@ -324,6 +325,8 @@ class FleetPrior:
         ValueError
             Names that are not the prior's, a non-finite value, α outside (0, 1).
         """
+        from scipy import stats
+
         a = _fraction("false_alarm", false_alarm)
         values, _ = align(theta, self.names)
         z, d2 = self._core.check(np.ascontiguousarray(values, dtype=np.float64))

@@ -12,6 +12,8 @@ from typing import NoReturn
 import click
 
 from ._campaign_cli import EXIT_BAD_INPUT, EXIT_REFUSED
+from ._fleet import FALSE_ALARM
+from ._milc import DEFAULT_SHRINKAGE
 
 __all__ = ["EXIT_OUTLIER", "fleet"]
 
@@ -42,7 +44,7 @@ def fleet() -> None:
     "--shrinkage",
     default=None,
     type=click.FloatRange(0.0, 1.0),
-    help="Shrinkage λ of the correlation toward the identity (default 0.2).",
+    help=f"Shrinkage λ of the correlation toward the identity (default {DEFAULT_SHRINKAGE:g}).",
 )
 def summarize(states: tuple[str, ...], out: str, shrinkage: float | None) -> None:
     """The robust prior (median, MAD-scaled spread, shrunk correlation) of the θ the campaign
@@ -72,7 +74,7 @@ def summarize(states: tuple[str, ...], out: str, shrinkage: float | None) -> Non
 @click.option(
     "--false-alarm",
     "false_alarm",
-    default=0.01,
+    default=FALSE_ALARM,
     show_default=True,
     type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True),
     help="Rate at which a healthy machine is flagged.",

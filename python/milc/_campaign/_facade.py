@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._basis import Basis
 from .._builder import BasisSpec
+from .. import _fleet
 from .._fleet import FleetPrior
 from .._ilc import BasisILC
 from .._operators import BlockToeplitz
@@ -773,6 +774,15 @@ class Campaign:
     def __repr__(self) -> str:
         return (f"Campaign({str(self._path)!r}, decisions={len(self._s.history)}, "
                 f"ntheta={len(self.names)})")  # fmt: skip
+
+
+def _current_theta(path: Path) -> tuple[Theta, str]:
+    """A campaign file's current θ and its basis' spec hash (for FleetPrior.from_campaigns)."""
+    c = Campaign.open(path)
+    return c.theta, basis_digest(c.spec)
+
+
+_fleet._campaign_reader = _current_theta
 
 
 def _learner(J: BlockToeplitz, We: Any, Wf: Any, Wdf: Any, unexcited: Any,
