@@ -14,9 +14,9 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import _fleet
 from .._basis import Basis
 from .._builder import BasisSpec
-from .. import _fleet
 from .._fleet import FleetPrior
 from .._ilc import BasisILC
 from .._operators import BlockToeplitz
