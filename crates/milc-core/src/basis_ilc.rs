@@ -420,7 +420,7 @@ pub struct Analysis {
     pub dependent: Vec<Vec<usize>>,
     /// `e∞` (IV.12), lifted `ny·n`, when `S·r` was given and `I − Q + L·J0·Ψ` is invertible.
     pub e_inf: Option<Vec<f64>>,
-    /// `θ∞` for the same case.
+    /// `θ∞` for the same case (with a prior, the fixed point of the affine law).
     pub theta_inf: Option<Vec<f64>>,
     /// `"cholesky"` or `"qr-svd"`: how `A` was factored.
     pub method: &'static str,

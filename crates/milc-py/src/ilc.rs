@@ -299,7 +299,8 @@ impl PyBasisProblem {
 ///     Steady-state error (IV.12) for the given ``S r``; None without ``sr`` (or when
 ///     ``I − Q + L J0 Ψ`` is singular).
 /// theta_inf : (nθ,) or None
-///     The limit θ∞ = (I − Q + L J0 Ψ)⁻¹ L S r.
+///     The limit θ∞ = (I − Q + L J0 Ψ)⁻¹ L S r; with a prior, the fixed point of the affine
+///     law θ_{j+1} = Qθ_j + L e_j + c, c = (A + wΣ⁻¹)⁻¹wΣ⁻¹θ̄.
 /// method : str
 ///     How A was factored: ``"cholesky"`` or ``"qr-svd"`` (ill-conditioned fallback).
 /// frozen : list of lists of str
