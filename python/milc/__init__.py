@@ -41,6 +41,7 @@ from ._errors import (
     SimulationError,
 )
 from ._export import export, spec_hash
+from ._fleet import FleetPrior, HealthCheck
 from ._ilc import BasisILC, ConvergenceAnalysis, Gains, NormOptimalILC, SolveInfo
 from ._laws import (
     Filter,
@@ -79,10 +80,12 @@ __all__ = [
     "Gains",
     "GuardError",
     "Guards",
+    "HealthCheck",
     "ConvergenceAnalysis",
     "Denominator",
     "ExcitationError",
     "ExcitationWarning",
+    "FleetPrior",
     "InvalidArgumentError",
     "MemoryBudgetError",
     "MilcError",

@@ -5,13 +5,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any, Literal, get_args
+from typing import TYPE_CHECKING, Any, Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .._builder import BasisSpec
 from ._guards import Guards
+
+if TYPE_CHECKING:
+    from .._fleet import FleetPrior
 
 __all__ = ["ACTIONS", "Action", "Decision", "Issued", "Policy", "State"]
 
@@ -175,7 +178,7 @@ class Issued:
 
 @dataclass(frozen=True)
 class State:
-    """Everything a campaign file holds (schema 3)."""
+    """Everything a campaign file holds (schema 4)."""
 
     markov: NDArray[np.float64]
     start: int
@@ -197,6 +200,9 @@ class State:
     previous_e: NDArray[np.float64] | None = None
     issued: Issued | None = None
     next_pos: NDArray[np.float64] | None = None
+    #: A fleet's prior of θ (:class:`milc.FleetPrior`) and its weight, or None.
+    prior: FleetPrior | None = None
+    prior_weight: float = 1.0
 
     @property
     def theta(self) -> NDArray[np.float64]:

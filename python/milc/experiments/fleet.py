@@ -31,7 +31,7 @@ _CONTEXTS: dict[str, Context] = {}
 VALLEY = 1.05
 
 
-def _worker_context(cfg: Config) -> Context:
+def worker_context(cfg: Config) -> Context:
     """One :class:`Context` per configuration and process: its cache (J, weights, reference)
     is shared by all the points a worker runs."""
     key = f"{cfg.quick}\n{cfg.to_toml()}"
@@ -57,7 +57,7 @@ def d_point(
 ) -> dict[str, float]:
     """Max |e_y|, |e_z| after ``d1.trials`` trials of Ψm (currents) whose Ky, Kz are off by
     ``point["ky"]``, ``point["kz"]`` (relative), the rest as in App. D."""
-    ctx = _worker_context(cfg)
+    ctx = worker_context(cfg)
     wb = ctx.plant(fidelity, "current")
     r = ctx.cached(("d_ref", fidelity), lambda: ctx.reference(wb))
     we, wf = d_weights(ctx, fidelity)
@@ -263,7 +263,7 @@ def fleet_machine(
     """One machine of the fleet: max |e| per trial and axis (``fleet.trials``, 3) learning
     Ψ3 from the nominal θ (trial 1 applies it unchanged) and from θ = 0 (trial 1 is feedback
     only), with the nominal machine's J, weights, basis shift and task."""
-    ctx = _worker_context(cfg)
+    ctx = worker_context(cfg)
     nominal = ctx.plant()
     r = ctx.cached("fleet_ref", lambda: ctx.reference(nominal))
     w = cfg["weights"]
