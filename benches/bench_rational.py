@@ -1,12 +1,14 @@
 """Timing of one rational-basis update (RationalBasisILC.update) on the two-mass axis:
 N = 3000 samples, nθ = 8 (6 numerator columns, 2 denominator parameters), 5 inner
-iterations, SK and IV, against a plain BasisILC update on the same numerator.
+iterations, SK and IV, against a plain BasisILC update on the same numerator and against the
+NumPy inner iteration the core's replaced (``tests/rational_reference.py``), in the same run.
 
 Run: python benches/bench_rational.py [N]   (default N = 3000)
 """
 
 from __future__ import annotations
 
+import pathlib
 import sys
 import time
 
@@ -14,6 +16,9 @@ import numpy as np
 
 import milc
 from milc import reference as R
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
+import rational_reference as ref  # noqa: E402
 
 
 def best(f, k=15):
@@ -61,6 +66,11 @@ def main(n: int) -> None:
         ln.update(theta, e, basis)  # JΨ cached, as in a trial loop on one task
         t = best(lambda ln=ln: ln.update(theta, e, basis))
         print(f"  rational {method}, 5 inner iterations:  {t[0] * 1e3:8.3f}  {t[1] * 1e3:8.3f}")
+        t_np = best(lambda ln=ln: ref.update(ln, theta, e, basis))
+        print(
+            f"    NumPy reference iteration:           {t_np[0] * 1e3:8.3f}  {t_np[1] * 1e3:8.3f}"
+            f"   (core {t_np[0] / t[0]:.1f}x faster, wall)"
+        )
     lin = milc.BasisILC(J, We=1e6, Wf=1e-12)
     lin.update(theta[:6], e, basis)
     t = best(lambda: lin.update(theta[:6], e, basis))

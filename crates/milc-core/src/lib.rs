@@ -20,6 +20,7 @@
 //! | [`constrained`] | norm-optimal and basis updates under amplitude and rate limits (a QP, Clarabel) |
 //! | [`terms`] | expressions over a reference's signals; bases evaluated from them |
 //! | [`rowfilter`] | the stable inverse of a rational basis' denominator, per input row |
+//! | [`rational`] | rational basis functions A(θ_a)⁻¹Ψθ_b and their inner SK/IV update (II.4) |
 //! | [`codegen`] | a basis spec and θ as real-time code (C99, `no_std` Rust) |
 //! | [`select`] | basis selection from trial data: the forward–backward greedy path (II.13–II.14, V.1) |
 //! | [`error`] | the error type and the checks whose messages every layer shares |
@@ -39,6 +40,7 @@ pub mod gram;
 pub mod norm_optimal;
 pub mod normal;
 pub mod parallel;
+pub mod rational;
 pub mod recycle;
 pub mod riccati;
 pub mod rowfilter;

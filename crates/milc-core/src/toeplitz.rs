@@ -33,7 +33,7 @@ use crate::fft::{
     real_plans, transform_len, with_workspace, FftEngine, FFT_SAFE_MAX, FFT_SAFE_MIN,
     PARALLEL_MIN_FFT_LEN, WORKSPACE,
 };
-use crate::parallel::{available_threads, par_map, run_spread};
+use crate::parallel::{available_threads, par_map, run_spread, threads_for_work};
 
 /// How products with a [`BlockToeplitz`] are computed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -603,6 +603,37 @@ impl BlockToeplitz {
         check_finite("columns", cols, self.n)?;
         let out = self.apply_columns_unchecked(cols, m, threads);
         check_overflow("J·columns", &out, self.n)?;
+        Ok(out)
+    }
+
+    /// `J` on every column of an `(n, nu, m)` stack: an `(n, ny, m)` stack (row-major,
+    /// `x[(t·nu + r)·m + c]`, the layout of a basis' columns), through [`apply_columns`](Self::apply_columns).
+    pub fn apply_stack(&self, x: &[f64], m: usize) -> Result<Vec<f64>> {
+        let (n, nu, ny) = (self.n, self.nu, self.ny);
+        if x.len() != n * nu * m {
+            return Err(CoreError::shape(
+                "columns",
+                format!("({n}, {nu}, {m})"),
+                format!("{} values", x.len()),
+            ));
+        }
+        let mut lifted = vec![0.0; x.len()];
+        for t in 0..n {
+            for r in 0..nu {
+                for c in 0..m {
+                    lifted[(c * nu + r) * n + t] = x[(t * nu + r) * m + c];
+                }
+            }
+        }
+        let y = self.apply_columns(&lifted, m, threads_for_work(m * ny * n))?;
+        let mut out = vec![0.0; n * ny * m];
+        for c in 0..m {
+            for r in 0..ny {
+                for t in 0..n {
+                    out[(t * ny + r) * m + c] = y[(c * ny + r) * n + t];
+                }
+            }
+        }
         Ok(out)
     }
 

@@ -5,7 +5,7 @@ use numpy::ndarray::Array3;
 use numpy::{IntoPyArray, PyArray2, PyArray3, PyReadonlyArray3, PyReadonlyArrayDyn};
 use pyo3::prelude::*;
 
-use crate::convert::{lifted_signal, signal_array};
+use crate::convert::{contiguous, lifted_signal, signal_array};
 use crate::error::Result;
 use crate::ints::{int_arg, size_arg};
 
@@ -90,6 +90,30 @@ impl PyBlockToeplitz {
         let u = lifted_signal("u", &u, n, nu)?;
         let y = py.detach(|| self.inner.apply(&u))?;
         Ok(signal_array(py, y, n, ny))
+    }
+
+    /// J on every column of a stack x (n, nu, m) (a basis' columns); returns (n, ny, m).
+    fn apply_stack<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray3<'_, f64>,
+    ) -> Result<Bound<'py, PyArray3<f64>>> {
+        let (n, nu, ny) = (self.inner.n(), self.inner.nu(), self.inner.ny());
+        let view = x.as_array();
+        let (nx, nux, m) = view.dim();
+        if (nx, nux) != (n, nu) {
+            return Err(milc_core::CoreError::shape(
+                "x",
+                format!("(n, nu, m) = ({n}, {nu}, m)"),
+                format!("({nx}, {nux}, {m})"),
+            )
+            .into());
+        }
+        let data = contiguous(&view.into_dyn());
+        let y = py.detach(|| self.inner.apply_stack(&data, m))?;
+        Ok(Array3::from_shape_vec((n, ny, m), y)
+            .expect("n·ny·m values")
+            .into_pyarray(py))
     }
 
     /// x = Jᵀ·e for a signal e of shape (n, ny); returns x (n, nu).
