@@ -16,6 +16,7 @@ import numpy as np
 from _learning_common import FS, markov
 
 import milc
+from milc._constrained import _lifted_products
 
 
 def best(fn: Callable[[], Any], repeats: int = 5) -> float:
@@ -81,6 +82,21 @@ def main() -> None:
                  f"{info.active} active, {info.iterations} IPM iterations, "
                  f"{info.steps} active-set steps)",
                  best(lambda: cons.update(np.zeros(12), e, basis), 3)))  # fmt: skip
+    # limits on the predicted error need JΨ of the next trial's basis: every column in one
+    # call of the core, beside the per-column loop of products it replaced
+    psi = basis.lifted()
+    loop = best(lambda: np.column_stack(
+        [milc.lift(J.apply(milc.unlift(c, 3))) for c in psi.T]), 5)  # fmt: skip
+    core = best(lambda: _lifted_products(J, psi), 5)
+    rows.append(("JΨ for the error limits, N = 2000, nθ = 12: per-column loop", loop))
+    rows.append((f"JΨ for the error limits: one core call ({loop / core:.1f}x)", core))
+    bound = 0.5 * np.max(np.abs(e), axis=0)
+    cons_e = milc.ConstrainedBasisILC(J, Wf=1e-8, limits=milc.Limits(error=bound),
+                                      unexcited="raise")  # fmt: skip
+    cons_e.update(np.zeros(12), e, basis)
+    info = cons_e.info
+    label = f"ConstrainedBasisILC, N = 2000, nθ = 12, 6000 error limits ({info.method})"
+    rows.append((label, best(lambda: cons_e.update(np.zeros(12), e, basis), 3)))
     # constrained norm-optimal: N·nu = 600
     n = 200
     J = milc.BlockToeplitz(markov(n), n)

@@ -182,3 +182,16 @@ def test_constrained_basis_ilc_with_columns_many_decades_apart(spread):
     d = 1.0 / np.sqrt(np.diag(A))
     As = A * d[:, None] * d[None, :]
     check_kkt(As, theta / d, theta_star / d, Psi * d, ilc.info, amp, step, n, 2)
+
+
+def test_lifted_products_match_the_dense_operator():
+    """JΨ of a lifted basis in one call of the core (the predicted-error rows of the
+    constrained basis law) equals the dense lifted J times Ψ, MIMO and non-causal."""
+    from milc._constrained import _lifted_products
+
+    rng = np.random.default_rng(5)
+    n, k = 40, 3
+    J = milc.BlockToeplitz(rng.standard_normal((3, 2, 7)), n, start=-2)
+    psi = rng.standard_normal((2 * n, k))
+    np.testing.assert_allclose(_lifted_products(J, psi), J.to_dense() @ psi, rtol=1e-12,
+                               atol=1e-12)  # fmt: skip

@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import _milc
 from ._basis import Basis
 from ._ilc import BasisILC, NormOptimalILC, Unexcited
-from ._operators import BlockToeplitz, lift, unlift
+from ._operators import BlockToeplitz
 from ._theta import Theta, align
 from ._validate import as_float_array
 from .reference import _positive
@@ -274,7 +274,7 @@ class ConstrainedBasisILC(_Constrained):
         error = None
         if bounds is not None:
             J = self._ilc.J
-            jpsi = np.column_stack([lift(J.apply(unlift(c, basis.nu))) for c in psi.T])
+            jpsi = _lifted_products(J, psi)
             centre = np.asarray(e, dtype=np.float64) + J.apply(basis.feedforward(th))
             error = (np.ascontiguousarray(jpsi), centre, bounds)
         out = _milc.basis_update_limited(prob, star, psi, amp, step, error)
@@ -294,6 +294,14 @@ def _next_columns(basis: Basis, names: tuple[str, ...]) -> NDArray[np.float64]:
         raise ValueError(f"basis_next: expected the columns {list(names)}, got {list(basis.names)}")
     order = [list(basis.names).index(nm) for nm in names]
     return basis.lifted()[:, order]
+
+
+def _lifted_products(J: BlockToeplitz, psi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """JΨ (n·ny, nθ) of a lifted basis Ψ (n·nu, nθ): every column in one call of the core."""
+    k = psi.shape[1]
+    stack = psi.reshape(J.nu, J.n, k).transpose(1, 0, 2)  # (n, nu, nθ)
+    out = J._op.apply_stack(np.ascontiguousarray(stack))  # (n, ny, nθ)
+    return np.asarray(out.transpose(1, 0, 2).reshape(J.ny * J.n, k))
 
 
 def _info(out: tuple[Any, ...]) -> ConstrainedInfo:

@@ -721,8 +721,8 @@ class SelectionProblem:
                 cols.append(np.zeros((e.size, 0)))
                 continue
             psi = self.candidates.evaluate(r).select(list(names)).columns
-            jpsi = [self.J.apply(p) * w for p in psi.transpose(2, 0, 1)]
-            cols.append(np.stack([c.T.ravel() for c in jpsi], 1))
+            jpsi = self.J._op.apply_stack(np.ascontiguousarray(psi)) * np.asarray(w)[..., None]
+            cols.append(jpsi.transpose(1, 0, 2).reshape(-1, len(names)))
         return np.concatenate(cols), np.concatenate(target)
 
     def fit(self, names: Sequence[str]) -> Theta:
@@ -858,7 +858,7 @@ def selection_problem(
     jpsi = []
     for r in refs:
         psi = lib.evaluate(r).columns
-        jpsi.append(np.stack([J.apply(psi[:, :, c]) for c in range(lib.ntheta)]))  # (K, n, ny)
+        jpsi.append(J._op.apply_stack(np.ascontiguousarray(psi)).transpose(2, 0, 1))  # (K, n, ny)
     for _ in range(1000):
         offered = np.sort(rng.choice(lib.ntheta, size=k, replace=False))
         true = np.sort(rng.choice(offered, size=s, replace=False))

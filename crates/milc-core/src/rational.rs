@@ -887,3 +887,145 @@ impl RationalProblem<'_> {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::toeplitz::Method as Engine;
+
+    /// `(nu = 1)` stencil of the central differences `vel` and `acc` at `fs`.
+    fn vel_acc(fs: f64) -> Denominator {
+        let st = vec![
+            0.0,
+            -0.5 * fs,
+            0.0,
+            0.5 * fs,
+            0.0, // vel
+            0.0,
+            fs * fs,
+            -2.0 * fs * fs,
+            fs * fs,
+            0.0, // acc
+        ];
+        Denominator::new(1, 2, st, vec![0.0, 0.0, 1.0, 0.0, 0.0]).unwrap()
+    }
+
+    #[test]
+    fn row_inverse_splits_the_roots_at_the_unit_circle() {
+        // q²a(q) = 2 (q − 0.5)(q − 4): α of x[t + l] for l = −2 … 2 is [0, 4, −9, 2, 0]
+        let r = row_inverse(&[4.0, -9.0, 2.0, 0.0, 0.0]);
+        let mut mags: Vec<f64> = r.roots.iter().map(|z| z.norm()).collect();
+        mags.sort_by(f64::total_cmp);
+        assert_eq!(mags.len(), 2);
+        assert!((mags[0] - 0.5).abs() < 1e-12 && (mags[1] - 4.0).abs() < 1e-12);
+        assert_eq!(r.inverse.causal.len(), 2);
+        assert!((r.inverse.causal[1] + 0.5).abs() < 1e-12);
+        assert!((r.inverse.anticausal[1] + 0.25).abs() < 1e-12);
+        assert!((r.inverse.gain + 8.0).abs() < 1e-12); // 2·(−4)
+        assert_eq!(r.inverse.shift, 1);
+        assert!(!r.stable());
+        // a(q) = 1: q²·1 has a double root at 0, trailing zero coefficients
+        let z = row_inverse(&[0.0, 0.0, 1.0, 0.0, 0.0]);
+        assert_eq!(z.roots, vec![Complex64::new(0.0, 0.0); 2]);
+        assert!(z.stable() && z.causal() && z.inverse.shift == 0);
+    }
+
+    #[test]
+    fn reflection_moves_the_roots_inside_and_keeps_the_dc_gain() {
+        let alpha = [4.0, -9.0, 2.0, 0.0, 0.0];
+        let (out, moved) = reflected_alpha(&alpha);
+        assert_eq!(moved, 1);
+        assert!(row_inverse(&out).stable());
+        let sum = |a: &[f64]| a.iter().sum::<f64>();
+        assert!((sum(&out) - sum(&alpha)).abs() < 1e-12);
+        assert_eq!(reflected_alpha(&[0.0, 0.0, 1.0, 0.0, 0.0]).1, 0);
+    }
+
+    #[test]
+    fn fir_is_the_central_difference() {
+        let den = vel_acc(1.0);
+        let x: Vec<f64> = (0..6).map(|t| (t * t) as f64).collect();
+        let d = den.derivative(0, &x, 6, 1);
+        // (x[t+1] − x[t−1]) / 2 = 2t inside, zero-padded at the ends
+        assert_eq!(&d[1..5], &[2.0, 4.0, 6.0, 8.0]);
+        assert_eq!(d[0], 0.5);
+        assert_eq!(d[5], -8.0);
+    }
+
+    #[test]
+    fn update_recovers_a_rational_feedforward() {
+        let n = 400;
+        let fs = 1000.0;
+        let markov: Vec<f64> = (1..40).map(|k| 0.5f64.powi(k)).collect();
+        let j = BlockToeplitz::new(markov, 1, 1, 39, n, 0, Engine::Auto).unwrap();
+        let den = vel_acc(fs);
+        // two smooth columns at rest near both ends
+        let psi: Vec<f64> = (0..n)
+            .flat_map(|t| {
+                let s = (std::f64::consts::PI * t as f64 / n as f64).sin().powi(4);
+                let w = 2.0 * std::f64::consts::PI * t as f64 / n as f64;
+                [s * w.sin(), s * (3.0 * w).cos()]
+            })
+            .collect();
+        let jpsi = j.apply_stack(&psi, 2).unwrap();
+        let names: Vec<String> = ["b1", "b2", "a1", "a2"].map(String::from).to_vec();
+        let (we, wf) = (vec![1.0; n], vec![1e-14; n]);
+        let zero = vec![0.0; n];
+        let p = RationalProblem {
+            j: &j,
+            den: &den,
+            psi: &psi,
+            jpsi: &jpsi,
+            names: &names,
+            we: &we,
+            wf: &wf,
+            wdf: &zero,
+        };
+        let truth = [2.0, 0.5, 2e-3, 1e-5];
+        let e = j.apply_stack(&p.feedforward(&truth).unwrap(), 1).unwrap();
+        let settings = Settings {
+            method: Method::Iv,
+            inner: 8,
+            tol: 1e-12,
+            unstable: Unstable::Reflect,
+        };
+        let up = p.update(&[0.0; 4], &e, &settings).unwrap();
+        for (got, want) in up.theta.iter().zip(truth) {
+            assert!((got - want).abs() <= 1e-8 * want.abs(), "{got} vs {want}");
+        }
+        assert_eq!(up.steps_used[0], Method::Sk); // θ_b = 0: no instruments yet
+        assert!(up.converged && up.moved.iter().all(|&m| m));
+        // a θ_a with roots outside the unit circle is refused under Reflect
+        let err = p
+            .update(&[0.0, 0.0, -2e-3, 1e-5], &e, &settings)
+            .unwrap_err();
+        assert!(err
+            .to_string()
+            .starts_with("theta: the denominator has roots outside"));
+        // bad lengths name the argument
+        let err = p.update(&[0.0; 3], &e, &settings).unwrap_err();
+        assert_eq!(err.argument(), Some("theta"));
+    }
+
+    #[test]
+    fn singular_normal_equations_name_the_columns() {
+        let m = [1.0, 1.0, 1.0, 1.0];
+        let names: Vec<String> = ["p", "q"].map(String::from).to_vec();
+        let err = solve(&m, &[1.0, 1.0], &[0.0, 0.0], &names).unwrap_err();
+        assert!(matches!(err, CoreError::Singular { .. }));
+        assert!(err.to_string().contains("in the columns ['p', 'q']"));
+        // a zero diagonal keeps its value and is not moved
+        let m = [4.0, 0.0, 0.0, 0.0];
+        let (th, active, _) = solve(&m, &[8.0, 0.0], &[0.0, 7.0], &names).unwrap();
+        assert_eq!(th, vec![2.0, 7.0]);
+        assert_eq!(active, vec![true, false]);
+    }
+
+    #[test]
+    fn names_parse() {
+        assert_eq!(Method::parse("iv").unwrap().name(), "iv");
+        assert!(Method::parse("ls").is_err());
+        assert_eq!(Unstable::parse("noncausal").unwrap(), Unstable::Noncausal);
+        assert!(Unstable::parse("flip").is_err());
+    }
+}
