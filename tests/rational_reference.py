@@ -8,24 +8,14 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from milc import _milc
-from milc._rational import LAG
+from milc._rational import LAG, _apply_inverse, _RowInverse
 
 BEST_RTOL = 1e-9
-
-
-@dataclass(frozen=True)
-class _RowInverse:
-    causal: NDArray[np.float64]
-    anticausal: NDArray[np.float64]
-    gain: float
-    shift: int
-    roots: NDArray[np.complex128]
 
 
 def _row_inverse(alpha: NDArray[np.float64]) -> _RowInverse:
@@ -51,21 +41,6 @@ def _row_inverse_of(key: bytes) -> _RowInverse:
         shift=LAG - inside.size,
         roots=roots.astype(np.complex128),
     )
-
-
-def _apply_inverse(inv: Sequence[_RowInverse], x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """A(θ_a)⁻¹ x per row, x (n, nu, …): the stable inverse of each row's filter, all
-    columns in one pass of the core (``milc._milc.stable_inverse``)."""
-    n, nu = x.shape[:2]
-    x3 = np.ascontiguousarray(x, dtype=np.float64).reshape(n, nu, -1)
-    out = _milc.stable_inverse(
-        x3,
-        [ri.gain for ri in inv],
-        [ri.causal.tolist() for ri in inv],
-        [ri.anticausal.tolist() for ri in inv],
-        [ri.shift for ri in inv],
-    )
-    return out.reshape(x.shape)
 
 
 def _reflected_alpha(alpha: NDArray[np.float64]) -> tuple[NDArray[np.float64], int]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import rational_reference as ref
+from test_rational import smooth
 
 import milc
 from milc import _milc, families
@@ -38,16 +39,6 @@ def assert_same_update(learner, theta, e, basis, rtol=1e-9):
         np.testing.assert_allclose(np.sort_complex(np.array(row)), np.sort_complex(
             np.array(want_row)), rtol=1e-9, atol=1e-12)  # fmt: skip
     return got
-
-
-def smooth(rng, n, k):
-    t = np.linspace(0, 1, n)
-    win = np.sin(np.pi * t) ** 4
-    out = np.empty((n, k))
-    for j in range(k):
-        f = rng.uniform(1, 4, 3)
-        out[:, j] = win * sum(np.sin(2 * np.pi * fi * t + rng.uniform(0, 6)) for fi in f)
-    return out
 
 
 @pytest.mark.parametrize("method", ["sk", "iv"])

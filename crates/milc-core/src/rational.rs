@@ -106,9 +106,14 @@ pub struct RowInverse {
     pub roots: Vec<Complex64>,
 }
 
+/// Whether a root is inside the unit circle (false for NaN).
+fn inside(z: &Complex64) -> bool {
+    z.norm() < 1.0
+}
+
 impl RowInverse {
     fn stable(&self) -> bool {
-        self.roots.iter().all(|z| z.norm() < 1.0)
+        self.roots.iter().all(inside)
     }
     fn causal(&self) -> bool {
         self.inverse.anticausal.len() == 1 && self.inverse.shift <= 0
@@ -172,12 +177,7 @@ pub fn row_inverse(alpha: &[f64]) -> RowInverse {
     } else {
         Vec::new()
     };
-    let inside: Vec<Complex64> = roots.iter().copied().filter(|z| z.norm() < 1.0).collect();
-    let outside: Vec<Complex64> = roots
-        .iter()
-        .copied()
-        .filter(|z| !(z.norm() < 1.0))
-        .collect();
+    let (causal, outside): (Vec<Complex64>, Vec<Complex64>) = roots.iter().partition(|z| inside(z));
     let prod = outside
         .iter()
         .fold(Complex64::new(poly[0], 0.0), |a, &z| a * (-z));
@@ -185,9 +185,9 @@ pub fn row_inverse(alpha: &[f64]) -> RowInverse {
     RowInverse {
         inverse: StableInverse {
             gain: prod.re,
-            causal: poly_from_roots(&inside),
+            causal: poly_from_roots(&causal),
             anticausal: poly_from_roots(&recip),
-            shift: LAG as i64 - inside.len() as i64,
+            shift: LAG as i64 - causal.len() as i64,
         },
         roots,
     }
@@ -204,7 +204,7 @@ fn reflected_alpha(alpha: &[f64]) -> (Vec<f64>, usize) {
     let mut roots = row_inverse(alpha).roots;
     let mut moved = 0;
     for z in roots.iter_mut() {
-        if !(z.norm() < 1.0) {
+        if !inside(z) {
             *z = 1.0 / z.conj() * (1.0 - REFLECT_MARGIN);
             moved += 1;
         }
@@ -450,8 +450,8 @@ fn solve(
         (Some(&hi), Some(_)) if hi.is_finite() => f64::INFINITY,
         _ => f64::NAN,
     };
-    // not below (rather than above): a NaN condition number is singular too
-    if !(cond < SINGULAR_COND) {
+    // a NaN condition number is singular too
+    if cond.is_nan() || cond >= SINGULAR_COND {
         let cols: Vec<&str> = idx.iter().map(|&i| names[i].as_str()).collect();
         return Err(CoreError::Singular {
             message: format!(
@@ -490,7 +490,7 @@ fn lstsq(a: &[f64], rows: usize, k: usize, b: &[f64]) -> Vec<f64> {
     let (u, v) = (svd.U(), svd.V());
     let mut x = vec![0.0; k];
     for (q, &sq) in s.iter().enumerate() {
-        if !(sq > cut) {
+        if sq.is_nan() || sq <= cut {
             continue;
         }
         let c: f64 = (0..rows).map(|i| u[(i, q)] * b[i]).sum::<f64>() / sq;
