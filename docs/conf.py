@@ -2,19 +2,25 @@
 
 Build: ``python -m sphinx -W -b html docs docs/_build/html`` (warnings are errors in CI).
 The API reference is generated from the docstrings (numpydoc), the pages are Markdown
-(MyST), and the gallery runs ``examples/*.py`` at their small sizes.
+(MyST), the gallery runs ``examples/*.py`` at their small sizes, and ``milc demo`` runs when
+the build starts: its figure and output on the pages are the ones of this build. The CLI
+reference is generated from the click commands. Both are written to ``docs/_generated/``.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import sys
 from pathlib import Path
+from typing import Any
 
 import milc
 
 ROOT = Path(__file__).resolve().parents[1]
+GENERATED = ROOT / "docs" / "_generated"
 sys.path.insert(0, str(ROOT / "examples"))
+sys.path.insert(0, str(ROOT / "docs"))
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 project = "milc"
@@ -30,11 +36,15 @@ extensions = [
     "numpydoc",
     "myst_parser",
     "sphinx_gallery.gen_gallery",
+    "sphinx.ext.viewcode",
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
-exclude_patterns = ["_build", "report/**", "gallery/*.ipynb", "gallery/*.py", "**.codeobj.json"]
+exclude_patterns = ["_build", "_generated", "report/**", "gallery/*.ipynb", "gallery/*.py", "**.codeobj.json"]
 templates_path = ["_templates"]
+
+# Quotes and dashes as written: generated text (the report's verdicts) quotes code-like names.
+smartquotes = False
 
 # Markdown: $…$ and $$…$$ math (equations keep the paper's numbers through \tag), definition
 # lists, and heading anchors so that pages can link to each other's sections.
@@ -42,8 +52,9 @@ myst_enable_extensions = ["dollarmath", "amsmath", "deflist", "colon_fence"]
 myst_heading_anchors = 3
 myst_dmath_double_inline = True
 
-# The API reference: one page per public name, generated from its docstring. No intersphinx:
-# the build needs no network.
+# The API reference: one page per public name, generated from its docstring, with [source]
+# links to the Python code (viewcode). No intersphinx: the build needs no network and no
+# local inventory of NumPy, SciPy, python-control or Dask is at hand.
 autosummary_generate = True
 autosummary_imported_members = True
 autodoc_typehints = "none"
@@ -51,6 +62,15 @@ autodoc_member_order = "bysource"
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
+
+# numpydoc validates every docstring the reference shows (a warning, so an error under -W):
+# a docstring, its Parameters, no unknown parameter, Returns, Examples. The callables listed
+# in numpydoc_pending.txt still lack a section; tests/test_docs.py checks that each listed
+# one still does (a documented one leaves the list), and no new callable may join it.
+numpydoc_validation_checks = {"GL08", "PR01", "PR02", "RT01", "EX01"}
+PENDING = [ln.split()[0] for ln in (ROOT / "docs" / "numpydoc_pending.txt").read_text(
+    encoding="utf-8").splitlines() if ln.strip() and not ln.startswith("#")]  # fmt: skip
+numpydoc_validation_exclude = {rf"^{re.escape(name)}$" for name in PENDING}
 
 
 def _example_argv(gallery_conf: object, script_vars: dict[str, str]) -> list[str]:
@@ -85,3 +105,21 @@ html_theme_options = {
 }
 html_static_path: list[str] = []
 html_show_sourcelink = False
+
+
+def _generate(app: object) -> None:
+    """``milc demo`` (its figure and the printed tables the pages show) and the CLI reference
+    into ``docs/_generated/``."""
+    import cli_reference
+
+    from milc._demo import run_demo
+
+    lines: list[str] = []
+    run_demo(GENERATED, progress=False, echo=lines.append)
+    shown = [ln for ln in lines if not ln.startswith(("convergence figure:", "elapsed:"))]
+    (GENERATED / "demo_output.txt").write_text("\n".join(shown).rstrip() + "\n", encoding="utf-8")
+    (GENERATED / "cli.md").write_text(cli_reference.markdown(), encoding="utf-8")
+
+
+def setup(app: Any) -> None:
+    app.connect("builder-inited", _generate)

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import re
+import sys
 from pathlib import Path
 
 import pytest
@@ -16,10 +17,16 @@ def blocks(path: Path) -> list[str]:
 
 
 def test_readme_example_runs_and_learns(capsys):
+    from doc_numbers import check_readme_example, edited
+
     (code,) = blocks(ROOT / "README.md")
     exec(compile(code, "README.md", "exec"), {})
     out = capsys.readouterr().out
     assert out.splitlines()[0] == "True"
+    # the sentence under the example quotes its output; a figure edited by hand is caught
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert check_readme_example(readme, out) == []
+    assert len(check_readme_example(edited(readme, "falls from ", "falls from 1"), out)) == 1
 
 
 GUIDE = [
@@ -116,3 +123,45 @@ def test_docstrings_parse_as_numpydoc():
                 if not re.fullmatch(r"[\w*]+(\s*,\s*[\w*]+)*|", p.name.strip()):
                     bad.append((qual, f"{section}: {p.name[:60]!r}"))
     assert not bad, bad
+
+
+def test_readme_links_nothing_relative():
+    """The README is the package index's long description, where a relative link is dead."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    relative = [t for t in re.findall(r"\]\(([^)]+)\)", text) if "://" not in t]
+    relative += re.findall(r"""(?:src|href)=["'](?![a-z]+://)([^"']+)""", text)
+    assert not relative, relative
+
+
+def test_cli_reference_shows_every_command_and_option():
+    sys.path.insert(0, str(ROOT / "docs"))
+    import click
+    import cli_reference
+
+    text = cli_reference.markdown()
+    paths = [p for p, _ in cli_reference.commands()]
+    for want in ["milc demo", "milc reproduce", "milc export", "milc campaign learn"]:
+        assert want in paths
+    sections = dict(zip(paths, re.split(r"^#+ `milc[^`]*`$", text, flags=re.M)[1:], strict=True))
+    for path, ctx in cli_reference.commands():
+        for param in ctx.command.params:
+            names = param.opts if isinstance(param, click.Option) else [param.human_readable_name]
+            for name in names:
+                assert name in sections[path], (path, name)
+
+
+def test_numpydoc_pending_list_is_current():
+    """Each callable that docs/numpydoc_pending.txt exempts from the docs build's validation
+    still lacks a section it names (a documented one must leave the list)."""
+    from numpydoc.validate import validate
+
+    lines = (ROOT / "docs" / "numpydoc_pending.txt").read_text(encoding="utf-8").splitlines()
+    stale = []
+    for line in lines:
+        if not line.strip() or line.startswith("#"):
+            continue
+        name, *codes = line.split()
+        found = {code for code, _ in validate(name)["errors"]}
+        if not found & set(codes):
+            stale.append(name)
+    assert not stale, f"documented now, remove from docs/numpydoc_pending.txt: {stale}"

@@ -97,7 +97,7 @@ def demo(out: str, seed: int, trials: int, progress: bool) -> None:
 def reproduce(out: str, only: str | None, quick: bool, config: str | None, list_: bool,
               workers: int | None, executor: str | None) -> None:  # fmt: skip
     """Run the paper's experiments; write figures, data, verdicts and report.md to OUT."""
-    from .experiments import EXPERIMENTS, ConfigError, RunError, load_config, select
+    from .experiments import EXPERIMENTS, ConfigError, RunError, claims_summary, load_config, select
     from .experiments import reproduce as run
 
     if list_:
@@ -135,9 +135,8 @@ def reproduce(out: str, only: str | None, quick: bool, config: str | None, list_
     finally:
         if client is not None:
             client.close()
-    n_ok = sum(v.reproduced for r in results for v in r.verdicts)
-    n_all = sum(len(r.verdicts) for r in results)
-    click.echo(f"{n_ok} of {n_all} claims reproduced; report: {Path(out) / 'report.md'}")
+    summary = claims_summary(v for r in results for v in r.verdicts)
+    click.echo(f"{summary}; report: {Path(out) / 'report.md'}")
     click.echo(f"elapsed: {time.perf_counter() - t0:.1f} s")
 
 

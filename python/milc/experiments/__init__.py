@@ -13,7 +13,7 @@ import csv
 import html
 import re
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +27,7 @@ from ._config import Config, ConfigError, load_config
 from ._preflight import RunError, preflight, staging
 
 __all__ = ["EXPERIMENTS", "Config", "ConfigError", "Result", "RunError", "Verdict",
-           "load_config", "reproduce", "write_report"]  # fmt: skip
+           "claims_summary", "load_config", "reproduce", "write_report"]  # fmt: skip
 
 EXPERIMENTS: dict[str, Callable[[Context], Result]] = {
     "b1": paper.b1,
@@ -51,6 +51,22 @@ EXPERIMENTS: dict[str, Callable[[Context], Result]] = {
     "extra_fleet": fleet.extra_fleet,
     "extra_e": laws.extra_e,
 }
+
+
+def claims_summary(verdicts: Iterable[Verdict]) -> str:
+    """How many claims reproduced, in all and of the paper's own experiments (those whose
+    name does not start with ``extra_``), e.g. ``"54 of 68 claims reproduced (17 of the
+    paper's 23)"``."""
+    vs = list(verdicts)
+    paper = [v for v in vs if not v.experiment.startswith("extra_")]
+    return (f"{sum(v.reproduced for v in vs)} of {len(vs)} claims reproduced "
+            f"({sum(v.reproduced for v in paper)} of the paper's {len(paper)})")  # fmt: skip
+
+
+def _markdown_text(text: str) -> str:
+    """``text`` with every character that Markdown would read as markup backslash-escaped
+    (``m3*b32y`` stays ``m3*b32y``, not an emphasis), for the report's generated cells."""
+    return re.sub(r"([\\`*_\[\]<>|$~#])", r"\\\1", text)
 
 
 def select(only: str | Sequence[str] | None) -> list[str]:
@@ -115,8 +131,6 @@ def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
         for r in results:
             for v in r.verdicts:
                 w.writerow([v.experiment, v.claim, v.reproduced, v.measured])
-    n_ok = sum(v.reproduced for r in results for v in r.verdicts)
-    n_all = sum(len(r.verdicts) for r in results)
     lines = [
         "# milc reproduce: the paper's study on the virtual wire bonder",
         "",
@@ -149,7 +163,7 @@ def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
         "- references: 7th-order point-to-point moves, all axes at once with different motion "
         "and start times; setpoint changes scale each distance by 1 ± change and its duration "
         "by √(1 ± change), keeping the peak acceleration",
-        f"- **{n_ok} of {n_all} claims reproduced**",
+        f"- **{claims_summary(v for r in results for v in r.verdicts)}**",
         "",
         "## Verdicts",
         "",
@@ -159,13 +173,13 @@ def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
     for r in results:
         for v in r.verdicts:
             mark = "✅ reproduced" if v.reproduced else "❌ not reproduced"
-            cells = (c.replace("|", "\\|") for c in (v.claim, v.measured))
-            lines.append(f"| {r.name} | {next(cells)} | {mark} | {next(cells)} |")
+            claim, measured = _markdown_text(v.claim), _markdown_text(v.measured)
+            lines.append(f"| {_markdown_text(r.name)} | {claim} | {mark} | {measured} |")
     for r in results:
         lines += ["", f"## {r.title}", "", f"*`{r.name}`, {r.seconds:.1f} s*", ""]
         for v in r.verdicts:
             mark = "**reproduced**" if v.reproduced else "**not reproduced**"
-            lines.append(f"- {mark}: {v.claim} — {v.measured}")
+            lines.append(f"- {mark}: {_markdown_text(v.claim)} — {_markdown_text(v.measured)}")
         lines.append("")
         for note in r.notes:
             lines += [note, ""]
@@ -182,11 +196,14 @@ def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
 
 
 def _inline(text: str) -> str:
-    t = html.escape(text, quote=False).replace("\\|", "|")
+    # backslash escapes become placeholders first, so that no rule below reads them as markup
+    t = re.sub(r"\\([!-/:-@[-`{-~])", lambda m: f"\x00{ord(m.group(1))}\x00", text)
+    t = html.escape(t, quote=False)
     t = re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
     t = re.sub(r"\*\*([^*]+)\*\*", r"<b>\1</b>", t)
     t = re.sub(r"(?<![\w*])\*([^*]+)\*(?![\w*])", r"<i>\1</i>", t)
-    return re.sub(r"\[([^\]]+)\]\(([^)]+)\)", r'<a href="\2">\1</a>', t)
+    t = re.sub(r"\[([^\]]+)\]\(([^)]+)\)", r'<a href="\2">\1</a>', t)
+    return re.sub(r"\x00(\d+)\x00", lambda m: html.escape(chr(int(m.group(1))), quote=False), t)
 
 
 def _html(lines: Sequence[str]) -> str:

@@ -1,0 +1,167 @@
+"""Figures in the prose (README, docs/) against the runs they come from.
+
+Each ``check_*`` takes the texts and returns a list of disagreements (empty when the prose
+says what the run gave); the tests call them on the repository's files and on copies edited
+by hand, which must disagree. A figure agrees when the run's value, rounded to the decimals
+the prose shows, is the figure shown.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+from collections import Counter
+from collections.abc import Iterable
+
+from milc.experiments import Verdict, claims_summary
+
+NUMBER = r"(\d+(?:\.\d+)?)"
+
+
+def agrees(shown: str, value: float) -> bool:
+    """``shown`` (as printed in the prose) is ``value`` rounded to its decimals."""
+    decimals = len(shown.split(".")[1]) if "." in shown else 0
+    return abs(round(value, decimals) - float(shown)) < 0.5 * 10.0**-decimals * 1e-6
+
+
+def between(text: str, name: str) -> str:
+    """The part of ``text`` between ``<!-- name:start -->`` and ``<!-- name:end -->``."""
+    m = re.search(rf"<!-- {name}:start -->(.*?)<!-- {name}:end -->", text, re.S)
+    if m is None:
+        raise ValueError(f"no <!-- {name}:start --> … <!-- {name}:end --> block")
+    return m.group(1)
+
+
+def verdicts(csv_text: str) -> list[Verdict]:
+    """The verdicts of a run, from its ``verdicts.csv``."""
+    rows = csv.DictReader(io.StringIO(csv_text))
+    return [Verdict(r["experiment"], r["claim"], r["reproduced"] == "True", r["measured"])
+            for r in rows]  # fmt: skip
+
+
+def check_claim_counts(pages: dict[str, str], report_md: str, csv_text: str) -> list[str]:
+    """Claim counts on every page (``N of the paper's M claims``, ``K of L with the
+    experiments beyond it``) and the report's own summary against ``verdicts.csv``."""
+    vs = verdicts(csv_text)
+    paper = [v for v in vs if not v.experiment.startswith("extra_")]
+    want_paper = (sum(v.reproduced for v in paper), len(paper))
+    want_all = (sum(v.reproduced for v in vs), len(vs))
+    bad = []
+    summary = claims_summary(vs)
+    if f"**{summary}**" not in report_md:
+        bad.append(f"report.md: its summary is not {summary!r} (verdicts.csv)")
+    table = re.findall(r"^\| \S+ \| .* \| (✅|❌) [^|]+ \|", report_md, re.M)
+    if Counter(table) != Counter("✅" if v.reproduced else "❌" for v in vs):
+        bad.append("report.md: its verdict table is not the run of verdicts.csv")
+    for name, text in pages.items():
+        text = " ".join(text.split())
+        found_paper = re.findall(rf"{NUMBER} of the paper's {NUMBER} claims", text)
+        found_all = re.findall(rf"{NUMBER} of {NUMBER} with the experiments beyond", text)
+        if not found_paper or not found_all:
+            bad.append(f"{name}: no claim counts found")
+        for got in found_paper:
+            if tuple(map(int, got)) != want_paper:
+                bad.append(f"{name}: {got[0]} of the paper's {got[1]} claims, verdicts.csv "
+                           f"says {want_paper[0]} of {want_paper[1]}")  # fmt: skip
+        for got in found_all:
+            if tuple(map(int, got)) != want_all:
+                bad.append(f"{name}: {got[0]} of {got[1]} claims in all, verdicts.csv says "
+                           f"{want_all[0]} of {want_all[1]}")  # fmt: skip
+    return bad
+
+
+def check_not_reproduced(page: str, csv_text: str) -> list[str]:
+    """The page's list of claims not reproduced (one bullet per claim, starting with the
+    experiment's name) names each claim that ``verdicts.csv`` has not reproduced."""
+    listed = Counter(re.findall(r"^- `(\w+)`", between(page, "not-reproduced"), re.M))
+    want = Counter(v.experiment for v in verdicts(csv_text) if not v.reproduced)
+    bad = []
+    for exp in sorted(set(listed) | set(want)):
+        if listed[exp] != want[exp]:
+            bad.append(f"not reproduced in {exp}: the page lists {listed[exp]} claim(s), "
+                       f"verdicts.csv has {want[exp]}")  # fmt: skip
+    return bad
+
+
+UNITS = {"ms": 1e-3, "s": 1.0, "µs": 1e-6, "MB": 1e6, "GB": 1e9, "TB": 1e12, "M": 1e6, "k": 1e3,
+         "×": 1.0}  # fmt: skip
+FIGURE = re.compile(rf"{NUMBER} ?(ms|µs|s|MB|GB|TB|M|k|×)(?![\w\d])")
+
+
+def figures(text: str) -> list[tuple[str, str]]:
+    """(number as shown, unit) of each figure with a unit in ``text``."""
+    return FIGURE.findall(text)
+
+
+def check_headline(readme: str, benchmarks: str) -> list[str]:
+    """Every figure of the README's headline table is in a table of the benchmarks page
+    (the same value in the same unit family, to the digits the README shows)."""
+    rows = [ln for ln in between(readme, "headline").splitlines() if ln.startswith("| ")][1:]
+    values = [(float(v) * UNITS[u], u) for ln in benchmarks.splitlines() if ln.startswith("|")
+              for v, u in figures(ln)]  # fmt: skip
+    bad = []
+    for row in rows:
+        for shown, unit in figures(row):
+            scale = UNITS[unit]
+            family = {"×"} if unit == "×" else set(UNITS) - {"×"}
+            if not any(u in family and agrees(shown, v / scale) for v, u in values):
+                bad.append(f"README headline {shown} {unit} ({row.split('|')[1].strip()}): "
+                           "in no table of docs/benchmarks.md")  # fmt: skip
+    return bad
+
+
+def check_gantry(readme: str, output: str) -> list[str]:
+    """The README's gantry figures against the output of ``examples/gantry.py``."""
+    text = " ".join(between(readme, "gantry").split())
+    out = " ".join(output.split())
+    theta = {k: float(v) for k, v in re.findall(rf"(\w+) = (-?{NUMBER[1:-1]}(?:e[+-]?\d+)?)", out)}
+    fall = re.search(rf"errors fall {NUMBER}× \(x\) and {NUMBER}× \(y\)", out)
+    jump = re.search(rf"new setpoint {NUMBER}× / {NUMBER}×", out)
+    if fall is None or jump is None or not {"m_x", "m_y", "fc_y"} <= set(theta):
+        return ["the gantry's output has no summary line or no learnt θ"]
+    run = {
+        "fall": [float(fall[1]), float(fall[2])],
+        "masses": [theta["m_x"], theta["m_y"]],
+        "friction": [theta["fc_y"]],
+        "jump": [float(jump[1]), float(jump[2])],
+    }
+    patterns = {
+        "fall": rf"errors fall {NUMBER}× \(x[^)]*\) and {NUMBER}× \(y\)",
+        "masses": rf"masses {NUMBER} and {NUMBER} kg",
+        "friction": rf"friction {NUMBER} N",
+        "jump": rf"at {NUMBER}× \(x\) and {NUMBER}× \(y\) the converged error",
+    }
+    bad = []
+    for key, pat in patterns.items():
+        m = re.search(pat, text)
+        if m is None:
+            bad.append(f"README gantry: no {key} figure")
+            continue
+        for shown, value in zip(m.groups(), run[key], strict=True):
+            if not agrees(shown, value):
+                bad.append(f"README gantry {key}: {shown}, the run gives {value:g}")
+    return bad
+
+
+def check_readme_example(readme: str, output: str) -> list[str]:
+    """The sentence under the README's example (max errors of the first and the last trial,
+    x/y/z) against what the example printed (the max errors per trial, in µm)."""
+    text = " ".join(between(readme, "example").split())
+    m = re.search(rf"falls from {NUMBER}/{NUMBER}/{NUMBER} µm .*? to {NUMBER}/{NUMBER}/{NUMBER} µm", text)
+    if m is None:
+        return ["README example: no 'falls from … to …' sentence"]
+    table = re.search(r"\[\[(.*?)\]\]", output, re.S)
+    if table is None:
+        return ["the example printed no max errors"]
+    rows = [[float(v) for v in row.split()] for row in re.split(r"\]\s*\[", table.group(1))]
+    want = rows[0] + rows[-1]
+    return [f"README example: {shown} µm, the run gives {value:g}"
+            for shown, value in zip(m.groups(), want, strict=True) if not agrees(shown, value)]  # fmt: skip
+
+
+def edited(text: str, old: str, new: str) -> str:
+    """``text`` with its first ``old`` replaced by ``new`` (a figure edited by hand)."""
+    assert old in text, old
+    return text.replace(old, new, 1)
+
