@@ -40,7 +40,14 @@ extensions = [
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
-exclude_patterns = ["_build", "_generated", "report/**", "gallery/*.ipynb", "gallery/*.py", "**.codeobj.json"]
+exclude_patterns = [
+    "_build",
+    "_generated",
+    "report/**",
+    "gallery/*.ipynb",
+    "gallery/*.py",
+    "**.codeobj.json",
+]
 templates_path = ["_templates"]
 
 # Quotes and dashes as written: generated text (the report's verdicts) quotes code-like names.

@@ -12,7 +12,6 @@ import csv
 import io
 import re
 from collections import Counter
-from collections.abc import Iterable
 
 from milc.experiments import Verdict, claims_summary
 
@@ -144,11 +143,60 @@ def check_gantry(readme: str, output: str) -> list[str]:
     return bad
 
 
+def check_flexible(readme: str, csv_text: str) -> list[str]:
+    """The README's flexible-axis figures against the snapshot's ``extra_rational`` verdicts."""
+    text = " ".join(between(readme, "flexible").split())
+    run = " ".join(v.measured for v in verdicts(csv_text) if v.experiment == "extra_rational")
+    got = {
+        "deviation": re.search(rf"largest deviation {NUMBER} %", run),
+        "converged": re.search(rf"polynomial {NUMBER} µm, rational {NUMBER} µm", run),
+        "changed": re.search(
+            rf"polynomial (\S+)/{NUMBER} µm .*?rational {NUMBER}/{NUMBER} µm", run
+        ),
+    }
+    shown = {
+        "deviation": re.search(rf"exact inverse within {NUMBER} %", text),
+        "converged": re.search(
+            rf"converges to {NUMBER} µm where a polynomial basis stops at "
+            rf"{NUMBER} µm",
+            text,
+        ),  # fmt: skip
+        "changed": re.search(
+            rf"stay at {NUMBER} / {NUMBER} µm \(polynomial: {NUMBER} / "
+            rf"{NUMBER} µm\)",
+            text,
+        ),  # fmt: skip
+    }
+    if any(m is None for m in got.values()):
+        return ["verdicts.csv: no extra_rational figures"]
+    values = {
+        "deviation": [float(got["deviation"][1])],
+        "converged": [float(got["converged"][2]), float(got["converged"][1])],
+        "changed": [
+            float(got["changed"][3]),
+            float(got["changed"][4]),
+            float(got["changed"][1]),
+            float(got["changed"][2]),
+        ],  # fmt: skip
+    }
+    bad = []
+    for key, m in shown.items():
+        if m is None:
+            bad.append(f"README flexible axes: no {key} figures")
+            continue
+        for s, v in zip(m.groups(), values[key], strict=True):
+            if not agrees(s, v):
+                bad.append(f"README flexible axes {key}: {s}, verdicts.csv gives {v:g}")
+    return bad
+
+
 def check_readme_example(readme: str, output: str) -> list[str]:
     """The sentence under the README's example (max errors of the first and the last trial,
     x/y/z) against what the example printed (the max errors per trial, in µm)."""
     text = " ".join(between(readme, "example").split())
-    m = re.search(rf"falls from {NUMBER}/{NUMBER}/{NUMBER} µm .*? to {NUMBER}/{NUMBER}/{NUMBER} µm", text)
+    m = re.search(
+        rf"falls from {NUMBER}/{NUMBER}/{NUMBER} µm .*? to {NUMBER}/{NUMBER}/{NUMBER} µm", text
+    )
     if m is None:
         return ["README example: no 'falls from … to …' sentence"]
     table = re.search(r"\[\[(.*?)\]\]", output, re.S)
@@ -156,12 +204,12 @@ def check_readme_example(readme: str, output: str) -> list[str]:
         return ["the example printed no max errors"]
     rows = [[float(v) for v in row.split()] for row in re.split(r"\]\s*\[", table.group(1))]
     want = rows[0] + rows[-1]
-    return [f"README example: {shown} µm, the run gives {value:g}"
-            for shown, value in zip(m.groups(), want, strict=True) if not agrees(shown, value)]  # fmt: skip
+    pairs = zip(m.groups(), want, strict=True)
+    return [f"README example: {shown} µm, the run gives {value:g}" for shown, value in pairs
+            if not agrees(shown, value)]  # fmt: skip
 
 
 def edited(text: str, old: str, new: str) -> str:
     """``text`` with its first ``old`` replaced by ``new`` (a figure edited by hand)."""
     assert old in text, old
     return text.replace(old, new, 1)
-

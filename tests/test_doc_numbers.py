@@ -12,6 +12,7 @@ import pytest
 from doc_numbers import (
     agrees,
     check_claim_counts,
+    check_flexible,
     check_headline,
     check_not_reproduced,
     edited,
@@ -48,7 +49,9 @@ def test_claim_counts_edited_by_hand_are_caught(page):
     assert page in msg and str(ok + 1) in msg
     paper = [v for v in vs if not v.experiment.startswith("extra_")]
     shown = f"of the paper's {len(paper)} claims"
-    pages = dict(PAGES, **{page: edited(PAGES[page], shown, f"of the paper's {len(paper) + 7} claims")})
+    pages = dict(
+        PAGES, **{page: edited(PAGES[page], shown, f"of the paper's {len(paper) + 7} claims")}
+    )
     assert len(check_claim_counts(pages, REPORT, CSV)) == 1
 
 
@@ -73,7 +76,9 @@ def test_readme_headline_figures_are_the_benchmarks_pages():
         (msg,) = check_headline(edited(README, old, new), BENCHMARKS)
         assert new.strip("| ").split()[0].rstrip("×") in msg
     # … and a table of the page that falls behind the README is caught too
-    stale = edited(BENCHMARKS, "| 0.67 ms | J prebuilt: 26.3 ms | 39×", "| 0.63 ms | J prebuilt: 35.6 ms | 56×")
+    stale = edited(
+        BENCHMARKS, "| 0.67 ms | J prebuilt: 26.3 ms | 39×", "| 0.63 ms | J prebuilt: 35.6 ms | 56×"
+    )
     assert len(check_headline(README, stale)) == 3
 
 
@@ -84,7 +89,9 @@ def test_report_escapes_generated_text():
     md = _markdown_text(text)
     assert "m3\\*b32y" in md and "\\|" in md and "\\$x\\$" in md and "\\<i\\>" in md
     page = _html([f"- {md}"])
-    assert "<li>max deviation 0.09 % (m3*b32y), ['m3*b32z/Ky', 'I'] | a_b_c $x$ &lt;i&gt;</li>" in page
+    assert (
+        "<li>max deviation 0.09 % (m3*b32y), ['m3*b32z/Ky', 'I'] | a_b_c $x$ &lt;i&gt;</li>" in page
+    )
     assert "(m3\\*b32y)" in REPORT  # the snapshot was written so
     markdown_it = pytest.importorskip("markdown_it")  # the parser under the site's MyST
     rendered = markdown_it.MarkdownIt("commonmark").render(md)
@@ -95,3 +102,10 @@ def test_claims_summary_counts_the_papers_experiments_apart():
     vs = verdicts(CSV)
     r = Result("b1", "B.1", verdicts=vs[:2])
     assert claims_summary(r.verdicts) == "2 of 2 claims reproduced (2 of the paper's 2)"
+
+
+def test_readme_flexible_axis_figures_are_the_snapshots():
+    assert check_flexible(README, CSV) == []
+    for old, new in [("within 0.2 %", "within 0.1 %"), ("stops at 468", "stops at 486"),
+                     ("(polynomial: 1040", "(polynomial: 1400")]:  # fmt: skip
+        assert len(check_flexible(edited(README, old, new), CSV)) == 1

@@ -135,8 +135,8 @@ def test_readme_links_nothing_relative():
 
 def test_cli_reference_shows_every_command_and_option():
     sys.path.insert(0, str(ROOT / "docs"))
-    import click
     import cli_reference
+    import click
 
     text = cli_reference.markdown()
     paths = [p for p, _ in cli_reference.commands()]

@@ -23,6 +23,21 @@ def lift(x: ArrayLike) -> NDArray[np.float64]:
 
     ``lift(x)[ch*N + t] == x[t, ch]``, i.e. ``x.T.reshape(-1)``.
 
+    Parameters
+    ----------
+    x : array_like, shape (N, c)
+        A signal: N samples of c channels.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N·c,)
+        The lifted vector, channel after channel.
+
+    Raises
+    ------
+    ValueError
+        ``x`` not two-dimensional or not finite.
+
     Examples
     --------
     >>> import numpy as np, milc
@@ -41,7 +56,33 @@ def lift(x: ArrayLike) -> NDArray[np.float64]:
 
 
 def unlift(v: ArrayLike, c: int) -> NDArray[np.float64]:
-    """Inverse of :func:`lift`: a lifted vector of length N·c back to shape (N, c)."""
+    """Inverse of :func:`lift`: a lifted vector of length N·c back to shape (N, c).
+
+    Parameters
+    ----------
+    v : array_like, shape (N·c,)
+        A channel-major lifted vector.
+    c : int
+        The number of channels.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, c)
+        The signal, ``unlift(v, c)[t, ch] == v[ch*N + t]``.
+
+    Raises
+    ------
+    ValueError
+        ``v`` not one-dimensional, its length not a multiple of ``c``, or ``c`` < 1.
+
+    Examples
+    --------
+    >>> import numpy as np, milc
+    >>> milc.unlift(np.array([0.0, 2.0, 4.0, 1.0, 3.0, 5.0]), 2)
+    array([[0., 1.],
+           [2., 3.],
+           [4., 5.]])
+    """
     a = as_float_array("v", v)
     c = as_positive_int("c", c)
     if a.ndim != 1:
@@ -431,6 +472,23 @@ def markov_parameters(sys: Any, n: int) -> NDArray[np.float64]:
     """Markov parameters h(0..n-1) of a discrete-time LTI model, shape (ny, nu, n).
 
     These are the true coefficients (python-control's ``impulse_response(sys).outputs * dt``).
+
+    Parameters
+    ----------
+    sys : control.StateSpace, control.TransferFunction or scipy.signal.dlti
+        A discrete-time model with ny outputs and nu inputs.
+    n : int
+        The number of coefficients, h(0) … h(n − 1).
+
+    Returns
+    -------
+    numpy.ndarray, shape (ny, nu, n)
+        ``markov[i, j, k] = h_ij(k)``, the layout :class:`BlockToeplitz` takes.
+
+    Raises
+    ------
+    ValueError
+        A continuous-time model, ``n`` < 1, or coefficients that are not finite.
 
     Examples
     --------

@@ -111,16 +111,39 @@ def run_trials(
     (II.6). A learner may declare ``is_basis_learner = True/False``; otherwise the number of
     required arguments of ``update`` decides.
 
-    ``references`` is a list (one per trial) or a callable ``trial -> reference`` (then
-    ``trials`` is required). ``plant.run(reference, f)`` must return an object with ``.e``
-    (n, ny) and optionally ``.y``. The feedforward of a norm-optimal learner has
-    ``plant.nu`` channels if the plant says so, else as many as the reference has.
-    ``progress`` shows a tqdm bar with the max error per axis. θ is kept in the column order
-    of the first trial's basis and matched by name when a later basis orders its columns
-    differently (a basis with other names is an error).
+    θ is kept in the column order of the first trial's basis and matched by name when a later
+    basis orders its columns differently (a basis with other names is an error).
 
-    No work is lost: when a trial, the basis or the learner fails, the exception carries the
-    trials completed so far as ``exc.history`` (a :class:`TrialHistory`).
+    Parameters
+    ----------
+    plant : Plant
+        ``plant.run(reference, f)`` returns an object with ``.e`` (n, ny) and optionally
+        ``.y``; the feedforward of a norm-optimal learner has ``plant.nu`` channels if the
+        plant says so, else as many as the reference has.
+    learner : object
+        A basis learner (``update(theta, e, basis)``) or a norm-optimal one (``update(f, e)``).
+    basis_for : callable or None
+        ``reference -> Basis`` for a basis learner; unused (None) for a norm-optimal one.
+    references : sequence or callable
+        One reference per trial, or a callable ``trial -> reference`` (then ``trials`` is
+        required).
+    theta0 : array_like, optional
+        θ of trial 0 (default zeros: feedback only).
+    progress : bool, default True
+        Show a tqdm bar with the max error per axis.
+    trials : int, optional
+        The number of trials when ``references`` is a callable.
+
+    Returns
+    -------
+    TrialHistory
+        Errors, feedforwards, θ and their names, trial by trial.
+
+    Raises
+    ------
+    Exception
+        Whatever a trial, the basis or the learner raised; no work is lost: the exception
+        carries the trials completed so far as ``exc.history`` (a :class:`TrialHistory`).
 
     Examples
     --------

@@ -55,8 +55,25 @@ EXPERIMENTS: dict[str, Callable[[Context], Result]] = {
 
 def claims_summary(verdicts: Iterable[Verdict]) -> str:
     """How many claims reproduced, in all and of the paper's own experiments (those whose
-    name does not start with ``extra_``), e.g. ``"54 of 68 claims reproduced (17 of the
-    paper's 23)"``."""
+    name does not start with ``extra_``).
+
+    Parameters
+    ----------
+    verdicts : iterable of Verdict
+        The verdicts of a run (``Result.verdicts``, or read back from ``verdicts.csv``).
+
+    Returns
+    -------
+    str
+        The line ``milc reproduce`` prints and the report shows.
+
+    Examples
+    --------
+    >>> from milc.experiments import Verdict, claims_summary
+    >>> claims_summary([Verdict("b1", "θ within 1 %", True, "0.09 %"),
+    ...                 Verdict("extra_a", "standard ILC jumps", False, "×1.2")])
+    "1 of 2 claims reproduced (1 of the paper's 1)"
+    """
     vs = list(verdicts)
     paper = [v for v in vs if not v.experiment.startswith("extra_")]
     return (f"{sum(v.reproduced for v in vs)} of {len(vs)} claims reproduced "
