@@ -71,10 +71,11 @@ numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 
 # numpydoc validates every docstring the reference shows (a warning, so an error under -W):
-# a docstring, its Parameters, no unknown parameter, Returns, Examples. The callables listed
-# in numpydoc_pending.txt still lack a section; tests/test_docs.py checks that each listed
-# one still does (a documented one leaves the list), and no new callable may join it.
-numpydoc_validation_checks = {"GL08", "PR01", "PR02", "RT01", "EX01"}
+# a docstring, its Parameters, no unknown parameter, a Returns section. Examples are checked
+# by tests/test_docs.py for callables only (numpydoc asks them of data too). The callables
+# in numpydoc_pending.txt still lack a section: the tests check that each listed one still
+# does (a documented one leaves the list) and that no other callable lacks one.
+numpydoc_validation_checks = {"GL08", "PR01", "PR02", "RT01"}
 PENDING = [ln.split()[0] for ln in (ROOT / "docs" / "numpydoc_pending.txt").read_text(
     encoding="utf-8").splitlines() if ln.strip() and not ln.startswith("#")]  # fmt: skip
 numpydoc_validation_exclude = {rf"^{re.escape(name)}$" for name in PENDING}

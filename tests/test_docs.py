@@ -150,6 +150,33 @@ def test_cli_reference_shows_every_command_and_option():
                 assert name in sections[path], (path, name)
 
 
+def test_public_callables_have_numpydoc_sections():
+    """Every public function, class and method has the sections the docs build validates
+    (docstring, Parameters, Returns) and Examples, unless docs/numpydoc_pending.txt lists it."""
+    import inspect
+
+    from numpydoc.validate import validate
+
+    pending = {ln.split()[0] for ln in (ROOT / "docs" / "numpydoc_pending.txt").read_text(
+        encoding="utf-8").splitlines() if ln.strip() and not ln.startswith("#")}  # fmt: skip
+    names, seen = [], set()
+    for qual, obj in public_objects():
+        if id(obj) in seen or not (inspect.isclass(obj) or inspect.isfunction(obj)):
+            continue
+        seen.add(id(obj))
+        names.append(qual)
+        if inspect.isclass(obj):
+            names += [f"{qual}.{an}" for an, a in vars(obj).items()
+                      if not an.startswith("_") and (inspect.isfunction(a) or isinstance(
+                          a, (classmethod, staticmethod)))]  # fmt: skip
+    missing = []
+    for qual in names:
+        codes = {c for c, _ in validate(qual)["errors"]} & {"GL08", "PR01", "PR02", "RT01", "EX01"}
+        if codes and qual not in pending:
+            missing.append((qual, sorted(codes)))
+    assert not missing, f"document these (numpydoc sections): {missing}"
+
+
 def test_numpydoc_pending_list_is_current():
     """Each callable that docs/numpydoc_pending.txt exempts from the docs build's validation
     still lacks a section it names (a documented one must leave the list)."""

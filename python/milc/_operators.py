@@ -277,11 +277,57 @@ class BlockToeplitz:
 
     # -- products ------------------------------------------------------------------------
     def apply(self, u: ArrayLike) -> NDArray[np.float64]:
-        """``y = J u`` for a signal ``u`` of shape (n, nu); returns shape (n, ny)."""
+        """``y = J u`` for a signal ``u`` of shape (n, nu) (IV.1–IV.2, matrix-free).
+
+        Parameters
+        ----------
+        u : array_like, shape (n, nu)
+            An input signal over the trial, e.g. a feedforward f.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, ny)
+            The output ``J u``: the error change of a feedforward change is ``−J Δf``.
+
+        Raises
+        ------
+        ValueError
+            ``u`` of another shape, or not finite.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz(0.5 ** np.arange(1, 4), 4)  # h(0..2) = 0.5, 0.25, 0.125
+        >>> J.apply(np.array([[1.0], [0.0], [0.0], [0.0]])).ravel()
+        array([0.5  , 0.25 , 0.125, 0.   ])
+        """
         return self._op.apply(as_float_array("u", u))
 
     def apply_transpose(self, e: ArrayLike) -> NDArray[np.float64]:
-        """``x = Jᵀ e`` for a signal ``e`` of shape (n, ny); returns shape (n, nu)."""
+        """``x = Jᵀ e`` for a signal ``e`` of shape (n, ny) (the adjoint of :meth:`apply`).
+
+        Parameters
+        ----------
+        e : array_like, shape (n, ny)
+            An output signal over the trial, e.g. an error.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, nu)
+            ``Jᵀ e``, the gradient direction of ½‖e‖² with respect to f.
+
+        Raises
+        ------
+        ValueError
+            ``e`` of another shape, or not finite.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz(0.5 ** np.arange(1, 4), 4)
+        >>> J.apply_transpose(np.array([[0.0], [0.0], [0.0], [1.0]])).ravel()
+        array([0.   , 0.125, 0.25 , 0.5  ])
+        """
         return self._op.apply_transpose(as_float_array("e", e))
 
     def matvec(self, v: ArrayLike) -> NDArray[np.float64]:

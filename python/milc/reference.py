@@ -753,16 +753,41 @@ def point_to_point(
     Channel ``ch`` sits at ``initial[ch]`` until ``start[ch]`` (seconds), moves by
     ``distance[ch]`` in ``duration[ch]`` seconds and rests at ``initial + distance`` until the
     end of the trial of ``n`` samples at ``fs`` Hz. A move must end within the trial.
-    ``names`` are the channel names (default ``x, y, z``, see :attr:`Reference.names`).
 
-    ``profile``:
-      - ``"poly7"`` — r = r0 + D·s(τ/T), s(u) = 35u⁴ − 84u⁵ + 70u⁶ − 20u⁷: velocity,
+    Parameters
+    ----------
+    distance : float or array_like
+        The move of each channel (m, or the channel's unit).
+    duration : float or array_like
+        The time each move takes (s).
+    start : float or array_like
+        When each move starts (s from the trial's start).
+    n : int
+        Samples per trial.
+    fs : float
+        Sampling frequency (Hz).
+    initial : float or array_like, default 0.0
+        Each channel's position before its move.
+    profile : {"poly7", "snap"}, default "poly7"
+        ``"poly7"``: r = r0 + D·s(τ/T), s(u) = 35u⁴ − 84u⁵ + 70u⁶ − 20u⁷: velocity,
         acceleration and jerk vanish at both ends (continuous jerk; the paper's 7th-order
-        setpoints, Fig. III.1); snap jumps at the ends.
-      - ``"snap"`` — the symmetric 4th-order profile of :func:`snap_limited` with all 15
-        segments of equal length h = T/15 (piecewise-constant snap; continuous jerk):
-        ``|snap| = D/(64 h⁴)``, peak jerk D/(64 h³), acceleration D/(32 h²), velocity D/(8 h)
-        = 1.875 D/T (poly7: 2.1875 D/T).
+        setpoints, Fig. III.1); snap jumps at the ends. ``"snap"``: the symmetric 4th-order
+        profile of :func:`snap_limited` with all 15 segments of equal length h = T/15
+        (piecewise-constant snap; continuous jerk): ``|snap| = D/(64 h⁴)``, peak jerk
+        D/(64 h³), acceleration D/(32 h²), velocity D/(8 h) = 1.875 D/T (poly7: 2.1875 D/T).
+    names : sequence of str, optional
+        The channel names (default ``x, y, z``, see :attr:`Reference.names`).
+
+    Returns
+    -------
+    Reference
+        The setpoints: positions and their derivatives, channel by channel.
+
+    Raises
+    ------
+    ValueError
+        An unknown profile, a move that does not end within the trial, or values that are not
+        finite or of another number of channels.
 
     Examples
     --------
