@@ -12,6 +12,7 @@ import csv
 import io
 import re
 from collections import Counter
+from typing import Any
 
 from milc.experiments import Verdict, claims_summary
 
@@ -110,20 +111,15 @@ def check_headline(readme: str, benchmarks: str) -> list[str]:
     return bad
 
 
-def check_gantry(readme: str, output: str) -> list[str]:
-    """The README's gantry figures against the output of ``examples/gantry.py``."""
+def check_gantry(readme: str, result: dict[str, Any]) -> list[str]:
+    """The README's gantry figures against what ``examples/gantry.py``'s ``main`` returned."""
     text = " ".join(between(readme, "gantry").split())
-    out = " ".join(output.split())
-    theta = {k: float(v) for k, v in re.findall(rf"(\w+) = (-?{NUMBER[1:-1]}(?:e[+-]?\d+)?)", out)}
-    fall = re.search(rf"errors fall {NUMBER}× \(x\) and {NUMBER}× \(y\)", out)
-    jump = re.search(rf"new setpoint {NUMBER}× / {NUMBER}×", out)
-    if fall is None or jump is None or not {"m_x", "m_y", "fc_y"} <= set(theta):
-        return ["the gantry's output has no summary line or no learnt θ"]
+    theta = result["history"].named_theta().as_dict()
     run = {
-        "fall": [float(fall[1]), float(fall[2])],
+        "fall": list(result["first"] / result["converged"]),
         "masses": [theta["m_x"], theta["m_y"]],
         "friction": [theta["fc_y"]],
-        "jump": [float(jump[1]), float(jump[2])],
+        "jump": list(result["new"] / result["converged"]),
     }
     patterns = {
         "fall": rf"errors fall {NUMBER}× \(x[^)]*\) and {NUMBER}× \(y\)",

@@ -20,6 +20,7 @@ from doc_numbers import (
 )
 
 from milc.experiments import Result, _html, _markdown_text, claims_summary
+from milc.experiments._common import md_table
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
@@ -92,7 +93,12 @@ def test_report_escapes_generated_text():
     assert (
         "<li>max deviation 0.09 % (m3*b32y), ['m3*b32z/Ky', 'I'] | a_b_c $x$ &lt;i&gt;</li>" in page
     )
-    assert "(m3\\*b32y)" in REPORT  # the snapshot was written so
+    assert "(m3\\*b32y)" in REPORT  # the snapshot was written so: verdicts, notes, tables
+    assert "'m3\\*b32z/Ky'" in REPORT and "cos(2\\*pi\\*pos\\_z" in REPORT
+    assert md_table(["term"], [["`m3*b32y`"], ["2*pi"]]).splitlines()[2:] == [
+        "| `m3*b32y` |",
+        "| 2\\*pi |",
+    ]
     markdown_it = pytest.importorskip("markdown_it")  # the parser under the site's MyST
     rendered = markdown_it.MarkdownIt("commonmark").render(md)
     assert "<em>" not in rendered and "m3*b32y" in rendered and "a_b_c $x$ &lt;i&gt;" in rendered

@@ -15,14 +15,13 @@ def test_gantry_learns_on_a_machine_that_is_not_a_wire_bonder():
     import gantry
     from doc_numbers import check_gantry, edited
 
-    lines: list[str] = []
-    out = gantry.main(quick=True, echo=lambda *a: lines.append(" ".join(map(str, a))))
+    out = gantry.main(quick=True, echo=lambda *a: None)
     # the README quotes this run (the gallery's): its figures are the run's, and one edited
     # by hand is caught
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    assert check_gantry(readme, "\n".join(lines)) == []
-    for old, new in [("masses 5.0", "masses 5.1"), ("friction ", "friction 1")]:
-        assert len(check_gantry(edited(readme, old, new), "\n".join(lines))) == 1
+    assert check_gantry(readme, out) == []
+    for old, new in [("masses 5.01", "masses 5.11"), ("friction 2.97 N", "friction 2.87 N")]:
+        assert len(check_gantry(edited(readme, old, new), out)) == 1
     fall = out["first"] / out["converged"]
     assert np.all(fall >= 100), fall  # every moving axis
     assert out["idle_theta_kept"]  # the trial with Y idle left Y's parameters as they were

@@ -23,6 +23,7 @@ from . import rational_wb as rational_wb_extras
 from . import selection as selection_extras
 from . import zaxis as zaxis_extras
 from ._common import Context, Result, Verdict
+from ._common import markdown_text as _markdown_text
 from ._config import Config, ConfigError, load_config
 from ._preflight import RunError, preflight, staging
 
@@ -78,12 +79,6 @@ def claims_summary(verdicts: Iterable[Verdict]) -> str:
     paper = [v for v in vs if not v.experiment.startswith("extra_")]
     return (f"{sum(v.reproduced for v in vs)} of {len(vs)} claims reproduced "
             f"({sum(v.reproduced for v in paper)} of the paper's {len(paper)})")  # fmt: skip
-
-
-def _markdown_text(text: str) -> str:
-    """``text`` with every character that Markdown would read as markup backslash-escaped
-    (``m3*b32y`` stays ``m3*b32y``, not an emphasis), for the report's generated cells."""
-    return re.sub(r"([\\`*_\[\]<>|$~#])", r"\\\1", text)
 
 
 def select(only: str | Sequence[str] | None) -> list[str]:

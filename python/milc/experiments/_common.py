@@ -4,6 +4,7 @@ figures, data files and verdicts."""
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -63,11 +64,20 @@ def fmt(x: Any, p: int = 3) -> str:
     return "/".join(f"{v:.{p}g}" for v in a)
 
 
+def markdown_text(text: str) -> str:
+    """``text`` with every character that Markdown would read as markup backslash-escaped
+    (``m3*b32y`` stays ``m3*b32y``, not an emphasis), for the report's generated text."""
+    return re.sub(r"([\\`*_\[\]<>|$~#])", r"\\\1", text)
+
+
 def md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    """A Markdown table; cells are escaped unless a cell is one code span (`` `name` ``)."""
+
     def cell(v: Any) -> str:
         if isinstance(v, (float, np.floating)):
             return f"{v:.4g}"
-        return str(v)
+        t = str(v)
+        return t if len(t) > 1 and t[0] == t[-1] == "`" else markdown_text(t)
 
     out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     out += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]

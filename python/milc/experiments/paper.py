@@ -15,7 +15,18 @@ from numpy.typing import NDArray
 from .. import reference as R
 from .._ilc import NormOptimalILC
 from .._trials import TrialHistory, run_trials
-from ._common import AXES, Context, Result, fmt, md_table, plot_max_errors, pyplot, theta_table, um
+from ._common import (
+    AXES,
+    Context,
+    Result,
+    fmt,
+    markdown_text,
+    md_table,
+    plot_max_errors,
+    pyplot,
+    theta_table,
+    um,
+)
 from .fleet import d_figures, d_grid, d_verdicts
 
 PRETTY = {"siso": "Ψ_SISO", "psi1": "Ψ1", "psi2": "Ψ2", "psi3": "Ψ3", "psi4": "Ψ4",
@@ -414,8 +425,8 @@ def v2(ctx: Context) -> Result:
         "+ c·(I column), so Ψm loses excitation too — as the paper's own Table V.1 "
         "(Ψm's Y mass ×891) shows",
     )
-    res.notes.append(f"Nearly dependent columns of Ψl (analyze): {dep or 'none'}; of Ψm: "
-                     f"{sm['analysis'].dependent or 'none'}.")  # fmt: skip
+    groups = markdown_text(f"{dep or 'none'}; of Ψm: {sm['analysis'].dependent or 'none'}")
+    res.notes.append(f"Nearly dependent columns of Ψl (analyze): {groups}.")
     plt = pyplot()
     fig, axs = plt.subplots(3, 1, figsize=(6, 5), sharex=True)
     t = np.arange(ctx.n) / wb.fs * 1e3
