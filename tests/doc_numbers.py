@@ -111,6 +111,20 @@ def check_headline(readme: str, benchmarks: str) -> list[str]:
     return bad
 
 
+def compare(where: str, shown: dict[str, re.Match[str] | None],
+            run: dict[str, list[float]]) -> list[str]:  # fmt: skip
+    """Each figure the prose shows (the groups of ``shown[key]``) against ``run[key]``."""
+    bad = []
+    for key, m in shown.items():
+        if m is None:
+            bad.append(f"{where}: no {key} figures")
+            continue
+        for figure, value in zip(m.groups(), run[key], strict=True):
+            if not agrees(figure, value):
+                bad.append(f"{where} {key}: {figure}, the run gives {value:g}")
+    return bad
+
+
 def check_gantry(readme: str, result: dict[str, Any]) -> list[str]:
     """The README's gantry figures against what ``examples/gantry.py``'s ``main`` returned."""
     text = " ".join(between(readme, "gantry").split())
@@ -127,16 +141,7 @@ def check_gantry(readme: str, result: dict[str, Any]) -> list[str]:
         "friction": rf"friction {NUMBER} N",
         "jump": rf"at {NUMBER}× \(x\) and {NUMBER}× \(y\) the converged error",
     }
-    bad = []
-    for key, pat in patterns.items():
-        m = re.search(pat, text)
-        if m is None:
-            bad.append(f"README gantry: no {key} figure")
-            continue
-        for shown, value in zip(m.groups(), run[key], strict=True):
-            if not agrees(shown, value):
-                bad.append(f"README gantry {key}: {shown}, the run gives {value:g}")
-    return bad
+    return compare("README gantry", {k: re.search(p, text) for k, p in patterns.items()}, run)
 
 
 def check_flexible(readme: str, csv_text: str) -> list[str]:
@@ -175,15 +180,7 @@ def check_flexible(readme: str, csv_text: str) -> list[str]:
             float(got["changed"][2]),
         ],  # fmt: skip
     }
-    bad = []
-    for key, m in shown.items():
-        if m is None:
-            bad.append(f"README flexible axes: no {key} figures")
-            continue
-        for s, v in zip(m.groups(), values[key], strict=True):
-            if not agrees(s, v):
-                bad.append(f"README flexible axes {key}: {s}, verdicts.csv gives {v:g}")
-    return bad
+    return compare("README flexible axes", shown, values)
 
 
 def check_readme_example(readme: str, output: str) -> list[str]:
