@@ -13,7 +13,7 @@ import csv
 import html
 import re
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -23,11 +23,12 @@ from . import rational_wb as rational_wb_extras
 from . import selection as selection_extras
 from . import zaxis as zaxis_extras
 from ._common import Context, Result, Verdict
+from ._common import markdown_text as _markdown_text
 from ._config import Config, ConfigError, load_config
 from ._preflight import RunError, preflight, staging
 
 __all__ = ["EXPERIMENTS", "Config", "ConfigError", "Result", "RunError", "Verdict",
-           "load_config", "reproduce", "write_report"]  # fmt: skip
+           "claims_summary", "load_config", "reproduce", "write_report"]  # fmt: skip
 
 EXPERIMENTS: dict[str, Callable[[Context], Result]] = {
     "b1": paper.b1,
@@ -52,6 +53,33 @@ EXPERIMENTS: dict[str, Callable[[Context], Result]] = {
     "extra_fleet_prior": fleet_prior.extra_fleet_prior,
     "extra_e": laws.extra_e,
 }
+
+
+def claims_summary(verdicts: Iterable[Verdict]) -> str:
+    """How many claims reproduced, in all and of the paper's own experiments (those whose
+    name does not start with ``extra_``).
+
+    Parameters
+    ----------
+    verdicts : iterable of Verdict
+        The verdicts of a run (``Result.verdicts``, or read back from ``verdicts.csv``).
+
+    Returns
+    -------
+    str
+        The line ``milc reproduce`` prints and the report shows.
+
+    Examples
+    --------
+    >>> from milc.experiments import Verdict, claims_summary
+    >>> claims_summary([Verdict("b1", "θ within 1 %", True, "0.09 %"),
+    ...                 Verdict("extra_a", "standard ILC jumps", False, "×1.2")])
+    "1 of 2 claims reproduced (1 of the paper's 1)"
+    """
+    vs = list(verdicts)
+    paper = [v for v in vs if not v.experiment.startswith("extra_")]
+    return (f"{sum(v.reproduced for v in vs)} of {len(vs)} claims reproduced "
+            f"({sum(v.reproduced for v in paper)} of the paper's {len(paper)})")  # fmt: skip
 
 
 def select(only: str | Sequence[str] | None) -> list[str]:
@@ -116,8 +144,6 @@ def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
         for r in results:
             for v in r.verdicts:
                 w.writerow([v.experiment, v.claim, v.reproduced, v.measured])
-    n_ok = sum(v.reproduced for r in results for v in r.verdicts)
-    n_all = sum(len(r.verdicts) for r in results)
     lines = [
         "# milc reproduce: the paper's study on the virtual wire bonder",
         "",
@@ -150,7 +176,7 @@ def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
         "- references: 7th-order point-to-point moves, all axes at once with different motion "
         "and start times; setpoint changes scale each distance by 1 ± change and its duration "
         "by √(1 ± change), keeping the peak acceleration",
-        f"- **{n_ok} of {n_all} claims reproduced**",
+        f"- **{claims_summary(v for r in results for v in r.verdicts)}**",
         "",
         "## Verdicts",
         "",
@@ -160,13 +186,13 @@ def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
     for r in results:
         for v in r.verdicts:
             mark = "✅ reproduced" if v.reproduced else "❌ not reproduced"
-            cells = (c.replace("|", "\\|") for c in (v.claim, v.measured))
-            lines.append(f"| {r.name} | {next(cells)} | {mark} | {next(cells)} |")
+            claim, measured = _markdown_text(v.claim), _markdown_text(v.measured)
+            lines.append(f"| {_markdown_text(r.name)} | {claim} | {mark} | {measured} |")
     for r in results:
         lines += ["", f"## {r.title}", "", f"*`{r.name}`, {r.seconds:.1f} s*", ""]
         for v in r.verdicts:
             mark = "**reproduced**" if v.reproduced else "**not reproduced**"
-            lines.append(f"- {mark}: {v.claim} — {v.measured}")
+            lines.append(f"- {mark}: {_markdown_text(v.claim)} — {_markdown_text(v.measured)}")
         lines.append("")
         for note in r.notes:
             lines += [note, ""]
@@ -183,11 +209,14 @@ def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
 
 
 def _inline(text: str) -> str:
-    t = html.escape(text, quote=False).replace("\\|", "|")
+    # backslash escapes become placeholders first, so that no rule below reads them as markup
+    t = re.sub(r"\\([!-/:-@[-`{-~])", lambda m: f"\x00{ord(m.group(1))}\x00", text)
+    t = html.escape(t, quote=False)
     t = re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
     t = re.sub(r"\*\*([^*]+)\*\*", r"<b>\1</b>", t)
     t = re.sub(r"(?<![\w*])\*([^*]+)\*(?![\w*])", r"<i>\1</i>", t)
-    return re.sub(r"\[([^\]]+)\]\(([^)]+)\)", r'<a href="\2">\1</a>', t)
+    t = re.sub(r"\[([^\]]+)\]\(([^)]+)\)", r'<a href="\2">\1</a>', t)
+    return re.sub(r"\x00(\d+)\x00", lambda m: html.escape(chr(int(m.group(1))), quote=False), t)
 
 
 def _html(lines: Sequence[str]) -> str:
