@@ -314,7 +314,7 @@ class FleetPrior:
         false_alarm : float
             The rate at which a healthy machine of a normal fleet is flagged (0 < α < 1):
             the distance's threshold is the χ² quantile with nθ degrees of freedom at 1 − α,
-            each |z|'s the normal quantile at 1 − α/(2 nθ).
+            each ``|z|``'s the normal quantile at 1 − α/(2 nθ).
 
         Returns
         -------

@@ -91,7 +91,7 @@ def paper_task(
 class PaperScales(NamedTuple):
     """The paper's normalisation (:func:`paper_scales`)."""
 
-    #: the feedback-only max |e| per axis (m)
+    #: the feedback-only ``max |e|`` per axis (m)
     error: NDArray[np.float64]
     #: the peak of the nominal rigid-model feedforward per input
     feedforward: NDArray[np.float64]
@@ -108,7 +108,7 @@ class PaperWeights(NamedTuple):
 def paper_scales(plant: WireBonder, reference: R.Reference) -> PaperScales:
     """The paper's normalisation of ``plant`` on ``reference``: (e_scale, f_scale).
 
-    ``e_scale`` is the feedback-only max |e| per axis (trial 0 of a plant like ``plant``:
+    ``e_scale`` is the feedback-only ``max |e|`` per axis (trial 0 of a plant like ``plant``:
     same parameters, fidelity, input and seed), ``f_scale`` the peak per input of the nominal
     rigid-model feedforward (Ψ1 with the rigid plant's θ in force mode, Ψm in current mode).
 
