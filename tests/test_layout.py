@@ -118,23 +118,11 @@ def _private_imports(name: str, path: Path) -> list[tuple[str, int]]:
     return out
 
 
-#: Private names the experiments still borrow, until ``milc.Denominator`` applies its own
-#: filters (A⁻¹ and N of the rational basis) publicly. Each entry must still be in use.
-NOT_YET_PUBLIC = {
-    "rational_wb.py: milc._rational._apply_inverse",
-    "rational_wb.py: milc._rational._fir",
-    "rational_wb.py: milc._rational._row_inverse",
-}
-
-
 def test_the_experiments_use_only_the_public_api():
     mods = {m: p for m, p in _modules().items() if m.startswith("milc.experiments")}
     assert len(mods) > 5
     found = [hit for m, p in sorted(mods.items()) for hit in _private_imports(m, p)]
-    unlisted = [f"{what} (line {line})" for what, line in found if what not in NOT_YET_PUBLIC]
-    assert not unlisted, unlisted
-    stale = NOT_YET_PUBLIC - {what for what, _ in found}
-    assert not stale, f"no longer imported, remove from NOT_YET_PUBLIC: {sorted(stale)}"
+    assert not found, [f"{what} (line {line})" for what, line in found]
 
 
 def test_the_private_import_check_catches_every_form(tmp_path):

@@ -426,3 +426,28 @@ def test_unexcited_rows_keep_theta():
     e = J.apply(b.columns[:, :, 0] * 2.0)
     theta = ln.update(np.array([0.0, 7.0, 0.0, 0.0]), e, b)
     assert theta[1] == 7.0 and "zero" in ln.report.frozen
+
+
+def test_denominator_applies_its_filter_and_its_stable_inverse():
+    # A(θ_a) x against the dense central-difference filter; A⁻¹ undoes A away from the
+    # trial's edges (a root outside the unit circle: the inverse is anti-causal there)
+    den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"y": "acc"}}, ["x", "y"], 1000.0)
+    rng = np.random.default_rng(3)
+    x = rng.standard_normal((600, 2))
+    th = np.array([2e-3, 1e-7])
+    ax = den.apply(th, x)
+    fs = 1000.0
+    vel = np.zeros(600)
+    vel[1:-1] = (x[2:, 0] - x[:-2, 0]) * fs / 2
+    vel[0], vel[-1] = x[1, 0] * fs / 2, -x[-2, 0] * fs / 2
+    np.testing.assert_allclose(ax[:, 0], x[:, 0] + th[0] * vel, rtol=1e-12, atol=1e-12)
+    back = den.apply(th, den.apply_inverse(th, x))
+    np.testing.assert_allclose(back[100:500], x[100:500], atol=1e-9)
+    cols = rng.standard_normal((600, 2, 3))  # a stack of basis columns, filtered each
+    np.testing.assert_allclose(den.apply(th, cols)[:, :, 1], den.apply(th, cols[:, :, 1]))
+    with pytest.raises(ValueError, match="x"):
+        den.apply(th, x[:, :1])
+    bad = x.copy()
+    bad[7, 1] = np.nan
+    with pytest.raises(milc.NonFiniteError):
+        den.apply_inverse(th, bad)

@@ -22,7 +22,7 @@ from ._basis import Basis
 from ._ilc import BasisILC, ConvergenceAnalysis, _check_J, _weight
 from ._operators import BlockToeplitz
 from ._theta import Theta, align
-from ._validate import as_float_array, as_iterations, as_names
+from ._validate import as_float_array, as_iterations, as_names, as_signal
 from .reference import _positive
 
 __all__ = ["Denominator", "RationalBasisILC", "RationalReport"]
@@ -242,6 +242,72 @@ class Denominator:
         if th.shape != (len(self._columns),):
             raise ValueError(f"theta_a: expected shape ({len(self._columns)},), got {th.shape}")
         return np.asarray(np.einsum("k,krl->rl", th, self._stencil) + self._base)
+
+    def apply(self, theta_a: ArrayLike, x: ArrayLike) -> NDArray[np.float64]:
+        """A(θ_a) x: each row's filter a(q) of :meth:`coefficients` on the signal x (II.4's
+        denominator, central differences, zero outside the trial).
+
+        Parameters
+        ----------
+        theta_a : array_like
+            The denominator's parameters, one per column (θ order).
+        x : array_like
+            The signal, shape (n, nu): one column per input row (or a stack (n, nu, k),
+            e.g. basis columns, filtered each).
+
+        Returns
+        -------
+        numpy.ndarray
+            A(θ_a) x, the shape of x.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> den = milc.Denominator({"a_x": {"x": "acc"}}, ["x"], 1000.0)
+        >>> x = np.zeros((5, 1)); x[2] = 1.0
+        >>> den.apply([1e-6], x)[:, 0]  # 1 + 1e-6·d²/dt²: −2·1e-6·fs² at the pulse
+        array([ 0.,  1., -1.,  1.,  0.])
+        """
+        return _fir(self.coefficients(theta_a), self._signal(x))
+
+    def apply_inverse(self, theta_a: ArrayLike, x: ArrayLike) -> NDArray[np.float64]:
+        """A(θ_a)⁻¹ x: the stable inverse of each row's a(q) on the signal x, causal for the
+        roots inside the unit circle and anti-causal for those outside (the rational basis'
+        feedforward f = A(θ_a)⁻¹Ψθ_b, II.4, with ``unstable="noncausal"``).
+
+        Parameters
+        ----------
+        theta_a : array_like
+            The denominator's parameters, one per column (θ order).
+        x : array_like
+            The signal, shape (n, nu): one column per input row (or a stack (n, nu, k)).
+
+        Returns
+        -------
+        numpy.ndarray
+            A(θ_a)⁻¹ x, the shape of x; ``apply(theta_a, apply_inverse(theta_a, x))`` is x
+            up to the trial's edges.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> den = milc.Denominator({"a_x": {"x": "vel"}}, ["x"], 1000.0)
+        >>> x = np.zeros((400, 1)); x[200] = 1.0
+        >>> y = den.apply_inverse([1e-3], x)
+        >>> bool(np.allclose(den.apply([1e-3], y)[50:350], x[50:350]))
+        True
+        """
+        inv = [_row_inverse(a) for a in self.coefficients(theta_a)]
+        return _apply_inverse(inv, self._signal(x))
+
+    def _signal(self, x: ArrayLike) -> NDArray[np.float64]:
+        """x as a finite (n, nu) signal, or a stack (n, nu, k) of them (basis columns)."""
+        a = as_float_array("x", x)
+        if a.ndim == 3:
+            for k in range(a.shape[2]):
+                as_signal(f"x[:, :, {k}]", a[:, :, k], None, len(self._rows))
+            return a
+        return as_signal("x", a, None, len(self._rows))
 
     def derivative(self, k: int, f: NDArray[np.float64]) -> NDArray[np.float64]:
         """ξ_k f: column k's derivative filter on the feedforward f (n, nu) (zero outside the

@@ -34,7 +34,6 @@ from .. import (
     run_trials,
 )
 from .. import reference as R
-from .._rational import _apply_inverse, _fir, _row_inverse
 from ..wirebonder import Params, basis_spec
 from ._common import AXES, Context, Result, fmt, md_table, pyplot
 
@@ -98,9 +97,7 @@ def modal_filter(p: Params, fs: float) -> Callable[[NDArray[np.float64]], NDArra
     A⁻¹ causal: the model's anti-resonances are stable)."""
     den = mode_denominator(fs)
     th_n, th_a = modal_coefficients(p)
-    num = den.coefficients(th_n)
-    inv = [_row_inverse(a) for a in den.coefficients(th_a)]
-    return lambda x: _apply_inverse(inv, _fir(num, x))
+    return lambda x: den.apply_inverse(th_a, den.apply(th_n, x))
 
 
 def _band(ref: R.Reference, fs: float) -> NDArray[np.float64]:
