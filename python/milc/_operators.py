@@ -231,9 +231,7 @@ class BlockToeplitz:
         """J of n samples from (A, B, C, D), carrying them as its realisation (consistent by
         construction, so not checked again)."""
         A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C, D))
-        check_size("markov", (2, *D.shape, n))  # the parameters and the operator's copy
-        h = _finite_markov(_milc.ss_markov(A, B, C, D, n))
-        op = _milc.BlockToeplitz(h, n, 0, method)
+        op = _milc.BlockToeplitz(_ss_markov(A, B, C, D, n), n, 0, method)
         return cls._wrap(op, method, _as_realization(op, (A, B, C, D), False))
 
     # -- properties ----------------------------------------------------------------------
@@ -603,7 +601,13 @@ def markov_parameters(sys: Any, n: int) -> NDArray[np.float64]:
                     h[i, j] = _tf_markov(num[i][j], den[i][j], n, f"output {i}, input {j}")
             return _finite_markov(h)
     A, B, C, D, _ = state_space(sys)
-    check_size("markov", (2, *D.shape, n))  # the result and an operator's copy of it
+    return _ss_markov(A, B, C, D, n)
+
+
+def _ss_markov(A: Any, B: Any, C: Any, D: Any, n: int) -> NDArray[np.float64]:
+    """h(0) = D, h(k) = C A^(k−1) B (ny, nu, n), in the core, within the memory budget (the
+    parameters and an operator's copy of them)."""
+    check_size("markov", (2, *np.shape(D), n))
     return _finite_markov(_milc.ss_markov(A, B, C, D, n))
 
 

@@ -112,18 +112,7 @@ impl PyClosedLoop {
         self.inner.spectral_radius()
     }
 
-    /// Markov parameters (ny, nu, n) of J0 = (I + GC)⁻¹G.
-    fn process_sensitivity<'py>(
-        &self,
-        py: Python<'py>,
-        n: &Bound<'_, PyAny>,
-    ) -> Result<Bound<'py, PyArray3<f64>>> {
-        let n = crate::ints::size_arg("n", n, 1)?;
-        let h = py.detach(|| self.inner.process_sensitivity(n))?;
-        Ok(markov_array(py, h, (self.inner.ny(), self.inner.nu(), n)))
-    }
-
-    /// (A_cl, B_f, C_y, D) of J0 = (I + GC)⁻¹G: the realisation of `process_sensitivity`.
+    /// (A_cl, B_f, C_y, D) of J0 = (I + GC)⁻¹G: the realisation of `ClosedLoop.process_sensitivity`.
     fn sensitivity_state_space<'py>(&self, py: Python<'py>) -> [Bound<'py, PyArray2<f64>>; 4] {
         self.inner.sensitivity().matrices().map(|m| {
             Array2::from_shape_fn((m.nrows(), m.ncols()), |(i, j)| m[(i, j)]).into_pyarray(py)
