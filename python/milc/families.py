@@ -117,6 +117,20 @@ class Axis:
         ``v_c`` = 1 mm/s (1 mrad/s).
     stroke : float
         The distance (m or rad) of the axis's move in :meth:`Stage.reference`.
+
+    Raises
+    ------
+    TypeError
+        An empty or non-str name, a ``rotary`` that is not a bool.
+    ValueError
+        A mass or stroke that is not positive, a negative friction.
+
+    Examples
+    --------
+    >>> from milc.families import Axis
+    >>> rz = Axis("rz", rotary=True, mass=0.08, viscous=0.05)
+    >>> rz.input_unit, rz.output_unit
+    ('N·m', 'rad')
     """
 
     name: str
@@ -139,12 +153,26 @@ class Axis:
 
     @property
     def input_unit(self) -> str:
-        """``"N·m"`` for a rotary axis, ``"N"`` for a linear one."""
+        """``"N·m"`` for a rotary axis, ``"N"`` for a linear one.
+
+        Examples
+        --------
+        >>> from milc.families import Axis
+        >>> Axis("x", rotary=False, mass=25.0).input_unit
+        'N'
+        """
         return "N·m" if self.rotary else "N"
 
     @property
     def output_unit(self) -> str:
-        """``"rad"`` for a rotary axis, ``"m"`` for a linear one."""
+        """``"rad"`` for a rotary axis, ``"m"`` for a linear one.
+
+        Examples
+        --------
+        >>> from milc.families import Axis
+        >>> Axis("x", rotary=False, mass=25.0).output_unit
+        'm'
+        """
         return "rad" if self.rotary else "m"
 
 
@@ -164,6 +192,18 @@ class Mode:
         i, so ``|α_i|`` is the mode's share of axis i's high-frequency compliance (an
         anti-resonance below the resonance on each axis) and the signs of two axes' α give
         the sign of the coupling the mode adds between them.
+
+    Raises
+    ------
+    ValueError
+        A frequency that is not positive, a damping outside (0, 1), participations that are
+        not finite.
+
+    Examples
+    --------
+    >>> from milc.families import Mode
+    >>> Mode(180.0, 0.01, [0.3, -0.2])
+    Mode(freq=180.0, damping=0.01, participation=(0.3, -0.2))
     """
 
     freq: float
@@ -215,6 +255,18 @@ class Stage:
     axis: ``C_i(s) = m_i ω_c²/3 · (s/(ω_c/3) + 1)/(s/(3ω_c) + 1) · (1 + ω_c/(10 s)) /
     (s/(10 ω_c) + 1)`` times a notch ``(s² + 2·0.02·ω s + ω²)/(s² + 2·0.5·ω s + ω²)`` at each
     mode, ω_c = 2π·bandwidth.
+
+    Examples
+    --------
+    A two-axis gantry: a linear axis and a rotary one, one mode seen by both:
+
+    >>> from milc.families import Axis, Mode, Stage
+    >>> st = Stage((Axis("x", False, 20.0), Axis("rz", True, 0.05)),
+    ...            (Mode(150.0, 0.01, (0.3, 0.2)),), bandwidth=20.0)
+    >>> st
+    Stage(axes=['x', 'rz'], units=['m', 'rad'], modes=[150 Hz/1 %], delay=0, notch=True, fs=5000)
+    >>> st.closed_loop_radius() < 1
+    True
     """
 
     axes: tuple[Axis, ...]
@@ -267,43 +319,114 @@ class Stage:
     # -- what it is ----------------------------------------------------------------------
     @property
     def names(self) -> tuple[str, ...]:
-        """The axes' names: the channel names of inputs and outputs."""
+        """The axes' names: the channel names of inputs and outputs.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> st.names
+        ('x', 'y', 'rz')
+        """
         return tuple(a.name for a in self.axes)
 
     @property
     def coupling_matrix(self) -> NDArray[np.float64]:
-        """The input matrix as an (nu, nu) array."""
+        """The input matrix as an (nu, nu) array.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> st.coupling_matrix[1]  # 2 % racking from x onto y
+        array([0.02, 1.  , 0.  ])
+        """
         return np.array(self.coupling, dtype=np.float64)
 
     @property
     def crossover(self) -> tuple[float, ...]:
-        """Each axis's crossover frequency (Hz)."""
+        """Each axis's crossover frequency (Hz).
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> [float(f) for f in st.crossover]
+        [25.0, 25.0, 25.0]
+        """
         return tuple(np.broadcast_to(np.asarray(self.bandwidth, dtype=np.float64), (self.nu,)))
 
     @property
     def nu(self) -> int:
-        """Inputs (one per axis)."""
+        """Inputs (one per axis).
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> st.nu
+        3
+        """
         return len(self.axes)
 
     @property
     def ny(self) -> int:
-        """Outputs (one per axis)."""
+        """Outputs (one per axis).
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> st.ny
+        3
+        """
         return len(self.axes)
 
     @property
     def input_units(self) -> tuple[str, ...]:
-        """Each input's unit (``"N"`` or ``"N·m"``)."""
+        """Each input's unit (``"N"`` or ``"N·m"``).
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> st.input_units
+        ('N', 'N', 'N·m')
+        """
         return tuple(a.input_unit for a in self.axes)
 
     @property
     def output_units(self) -> tuple[str, ...]:
-        """Each output's unit (``"m"`` or ``"rad"``)."""
+        """Each output's unit (``"m"`` or ``"rad"``).
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> st.output_units
+        ('m', 'm', 'rad')
+        """
         return tuple(a.output_unit for a in self.axes)
 
     # -- models ----------------------------------------------------------------------------
     def continuous_model(self) -> tuple[NDArray[np.float64], ...]:
         """(A, B, C, D) of the continuous plant u → y without the delay (see Notes of
-        :class:`Stage`): states ``[p, ṗ]`` per axis, then ``[q, q̇]`` per mode."""
+        :class:`Stage`): states ``[p, ṗ]`` per axis, then ``[q, q̇]`` per mode.
+
+        Returns
+        -------
+        tuple of ndarray
+            ``(A, B, C, D)``: A (nx, nx), B (nx, nu), C (ny, nx), D (ny, nu) = 0, with
+            nx = 2·nu + 2·(number of modes); SI units of the axes.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> A, B, C, D = st.continuous_model()
+        >>> A.shape, B.shape, C.shape  # 3 axes and 1 mode: 8 states
+        ((8, 8), (8, 3), (3, 8))
+        """
         nu, nm = self.nu, len(self.modes)
         nx = 2 * nu + 2 * nm
         A = np.zeros((nx, nx))
@@ -329,7 +452,22 @@ class Stage:
 
     def plant_model(self) -> scipy.signal.StateSpace:
         """The discrete plant G (zero-order hold, then ``delay`` samples of measurement delay)
-        as a SciPy state-space model."""
+        as a SciPy state-space model.
+
+        Returns
+        -------
+        scipy.signal.StateSpace
+            Discrete, ``dt = 1/fs``, nu inputs (N or N·m) → ny outputs (m or rad), no
+            feedthrough.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> G = st.plant_model()
+        >>> G.A.shape, G.dt  # 8 states and 3 of the one-sample delay
+        ((11, 11), 0.0002)
+        """
         A, B, C, D = self.continuous_model()
         dt = 1.0 / self.fs
         Ad, Bd, Cd, _, _ = scipy.signal.cont2discrete((A, B, C, D), dt, method="zoh")
@@ -371,7 +509,31 @@ class Stage:
 
     def controller_tf(self, axis: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(num, den) of axis ``axis``'s continuous controller (PID + lead, notches
-        prewarped for the bilinear transform), polynomials in s."""
+        prewarped for the bilinear transform), polynomials in s.
+
+        Parameters
+        ----------
+        axis : int
+            The axis index in [0, nu).
+
+        Returns
+        -------
+        num, den : ndarray
+            Coefficients in s, highest power first.
+
+        Raises
+        ------
+        ValueError
+            An axis index out of range.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> num, den = st.controller_tf(0)
+        >>> len(num), len(den)  # lead, integrator, roll-off, one notch
+        (5, 6)
+        """
         num, den = np.array([1.0]), np.array([1.0])
         for b, a in self._sections(axis):
             num, den = np.polymul(num, b), np.polymul(den, a)
@@ -381,7 +543,22 @@ class Stage:
         """The discrete controller C (errors → commands, one loop per axis) as a SciPy
         state-space model: each section of degree <= 2 is discretised by the bilinear
         transform on its own and the sections are connected in series (well conditioned,
-        unlike a transform of the whole polynomial)."""
+        unlike a transform of the whole polynomial).
+
+        Returns
+        -------
+        scipy.signal.StateSpace
+            Discrete, ``dt = 1/fs``, ny errors (m or rad) → nu commands (N or N·m),
+            block-diagonal over the axes.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> C = st.controller()
+        >>> C.B.shape[1], C.C.shape[0]
+        (3, 3)
+        """
         T = 1.0 / self.fs
         blocks = []
         for i in range(self.nu):
@@ -399,14 +576,63 @@ class Stage:
 
     def friction(self, t: float, y: NDArray[np.float64], v: NDArray[np.float64]) -> Any:
         """The Coulomb friction force law ``−coulomb·tanh(v / v_c)`` per axis (a
-        :data:`milc.plants.ForceLaw`)."""
+        ``milc.plants.ForceLaw``).
+
+        Parameters
+        ----------
+        t : float
+            Time in s (unused: the law does not depend on it).
+        y : ndarray, shape (nu,)
+            The outputs (unused).
+        v : ndarray, shape (nu,)
+            The velocities in m/s or rad/s.
+
+        Returns
+        -------
+        ndarray, shape (nu,)
+            The friction force per axis in N or N·m.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> st.friction(0.0, np.zeros(3), np.array([1.0, -1.0, 0.0]))
+        array([-4. ,  2.5, -0. ])
+        """
         fc = np.array([a.coulomb for a in self.axes])
         return -fc * np.tanh(np.asarray(v) / 1e-3)
 
     def plant(self, *, friction: bool = True, seed: int = 0) -> ClosedLoop:
         """The stage under its feedback as a :class:`milc.plants.ClosedLoop` (a
         :class:`milc.Plant`): with the Coulomb friction force law unless ``friction`` is
-        False or no axis has Coulomb friction, measurement noise seeded by ``seed``."""
+        False or no axis has Coulomb friction, measurement noise seeded by ``seed``.
+
+        Parameters
+        ----------
+        friction : bool
+            Include the Coulomb friction force law.
+        seed : int
+            Seed of the measurement noise.
+
+        Returns
+        -------
+        milc.plants.ClosedLoop
+            The plant to run trials on.
+
+        Raises
+        ------
+        TypeError
+            ``friction`` that is not a bool.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> plant = st.plant()
+        >>> trial = plant.run(st.reference(100))
+        >>> trial.e.shape
+        (100, 3)
+        """
         if not isinstance(friction, bool):
             raise TypeError(f"friction: expected a bool, got {type(friction).__name__}")
         coulomb = friction and any(a.coulomb > 0 for a in self.axes)
@@ -419,11 +645,47 @@ class Stage:
         )
 
     def process_sensitivity(self, n: int) -> BlockToeplitz:
-        """J0 = (I + GC)⁻¹G of the linear loop over ``n`` samples (II.1, IV.1), exact."""
+        """J0 = (I + GC)⁻¹G of the linear loop over ``n`` samples (II.1, IV.1), exact.
+
+        Parameters
+        ----------
+        n : int
+            Trial length in samples.
+
+        Returns
+        -------
+        milc.BlockToeplitz
+            J0, (ny·n, nu·n) lifted, with the loop's state space as its realisation.
+
+        Raises
+        ------
+        ValueError
+            ``n`` not positive.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> st.process_sensitivity(40).shape
+        (120, 120)
+        """
         return self.plant(friction=False).process_sensitivity(as_positive_int("n", n))
 
     def closed_loop_radius(self) -> float:
-        """The spectral radius of the linear closed loop (< 1: stable)."""
+        """The spectral radius of the linear closed loop (< 1: stable).
+
+        Returns
+        -------
+        float
+            The largest magnitude of the closed loop's eigenvalues.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> st.closed_loop_radius() < 1
+        True
+        """
         return _loop_radius(self.plant_model(), self.controller())
 
     def reference(
@@ -431,7 +693,37 @@ class Stage:
     ) -> Reference:
         """A rest-to-rest move of every axis at once over ``n`` samples: each axis moves by
         ``scale·stroke`` from ``start·T`` for ``duration·T`` (T = n/fs, fractions of the
-        trial), 7th-order profile (:func:`milc.reference.point_to_point`)."""
+        trial), 7th-order profile (:func:`milc.reference.point_to_point`).
+
+        Parameters
+        ----------
+        n : int
+            Trial length in samples.
+        start : float
+            Start of the moves as a fraction of the trial, >= 0.
+        duration : float
+            Duration of the moves as a fraction of the trial, > 0, start + duration <= 1.
+        scale : float or array_like, shape (nu,)
+            Factor on each axis's stroke (sign: direction).
+
+        Returns
+        -------
+        milc.reference.Reference
+            nu channels named as the axes.
+
+        Raises
+        ------
+        ValueError
+            ``n`` not positive, or fractions outside the trial.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> st = families.planar_stage()
+        >>> r = st.reference(500, scale=[1.0, -1.0, 0.5])
+        >>> r.names, r.final
+        (('x', 'y', 'rz'), array([ 0.02 , -0.015,  0.005]))
+        """
         n = as_positive_int("n", n)
         a, d = as_real("start", start), as_real("duration", duration)
         if not (0 <= a and 0 < d and a + d <= 1):
@@ -496,8 +788,24 @@ def planar_stage(**overrides: Any) -> Stage:
     force applied 0.16 mm off the rotation axis (a torque on rz: 1 m/s² on x is 0.05 rad/s²
     on rz), 2 % racking from x onto y; one
     180 Hz mode at 1 % damping seen by all three axes, a notch at it in each loop; one sample
-    of measurement delay; 25 Hz crossovers; viscous and Coulomb friction. ``overrides`` replace
-    any field of :class:`Stage` (e.g. ``delay=2``).
+    of measurement delay; 25 Hz crossovers; viscous and Coulomb friction.
+
+    Parameters
+    ----------
+    **overrides
+        Fields of :class:`Stage` to replace (e.g. ``delay=2``).
+
+    Returns
+    -------
+    Stage
+        The stage (checked as any :class:`Stage`).
+
+    Raises
+    ------
+    TypeError
+        An override that is not a field of :class:`Stage`.
+    ValueError
+        An override out of its range (as for :class:`Stage`).
 
     Examples
     --------
@@ -639,8 +947,28 @@ def draw(
 
 def family(count: int, seed: int = 0, **kwargs: Any) -> list[Stage]:
     """``count`` members of the family, member k drawn from the k-th child of
-    ``SeedSequence(seed)`` (so member k is the same whatever ``count``); ``kwargs`` as for
-    :func:`draw`.
+    ``SeedSequence(seed)`` (so member k is the same whatever ``count``).
+
+    Parameters
+    ----------
+    count : int
+        Number of members, in [0, 100000].
+    seed : int
+        The family's seed, >= 0.
+    **kwargs
+        As for :func:`draw` (``axes``, ``modes``, ``delay``, ``rotary``, ``notch``,
+        ``friction``, ``fs``).
+
+    Returns
+    -------
+    list of Stage
+        The members, each a stable loop.
+
+    Raises
+    ------
+    ValueError
+        A count or seed out of range, or ``kwargs`` out of their ranges (as for
+        :func:`draw`).
 
     Examples
     --------
@@ -678,7 +1006,7 @@ Trial3 = tuple[Reference, NDArray[np.float64], NDArray[np.float64]]
 class SelectionProblem:
     """A basis-selection problem with a known answer (see :func:`selection_problem`).
 
-    Attributes
+    Parameters
     ----------
     stage : Stage
         The machine; J is its exact process sensitivity J0.
@@ -697,6 +1025,13 @@ class SelectionProblem:
         Per-channel weights ``1/rms(e)²`` of the noise-free training errors.
     noise : float
         Relative noise: white, per channel ``noise·rms`` of that channel's noise-free error.
+
+    Examples
+    --------
+    >>> from milc import families
+    >>> prob = families.selection_problem(3, axes=2, terms=3, candidates=20, n=200)
+    >>> len(prob.truth.names), prob.candidates.ntheta, len(prob.train)
+    (3, 20, 2)
     """
 
     stage: Stage
@@ -727,18 +1062,78 @@ class SelectionProblem:
 
     def fit(self, names: Sequence[str]) -> Theta:
         """θ of the named candidates fitted by weighted least squares on the training
-        trials: argmin ‖We^½(e + J f − JΨ_S θ)‖² (II.13–II.14 with Wf = 0)."""
+        trials: argmin ‖We^½(e + J f − JΨ_S θ)‖² (II.13–II.14 with Wf = 0).
+
+        Parameters
+        ----------
+        names : sequence of str
+            Names of columns of :attr:`candidates` (may be empty).
+
+        Returns
+        -------
+        milc.Theta
+            θ of those columns, named.
+
+        Raises
+        ------
+        ValueError
+            A name that is not a candidate.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> prob = families.selection_problem(3, axes=2, terms=3, candidates=20, n=200)
+        >>> th = prob.fit(prob.truth.names)
+        >>> th.names == prob.truth.names
+        True
+        """
         names = tuple(names)
         G, y = self._stack(self.train, names)
         return Theta(np.linalg.lstsq(G, y, rcond=None)[0], names)
 
     def oracle(self) -> Theta:
-        """The true terms fitted on the training trials (:meth:`fit`)."""
+        """The true terms fitted on the training trials (:meth:`fit`).
+
+        Returns
+        -------
+        milc.Theta
+            θ of the true terms, the best a selector that finds them can do.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> prob = families.selection_problem(3, axes=2, terms=3, candidates=20, n=200)
+        >>> prob.held_out_error(prob.oracle()) < prob.held_out_error(None)
+        True
+        """
         return self.fit(self.truth.names)
 
     def held_out_error(self, theta: Theta | None) -> float:
         """‖We^½(e − JΨθ)‖ over the held-out setpoints :attr:`test` (noise-free e), θ's
-        names among :attr:`candidates`; None for no feedforward."""
+        names among :attr:`candidates`; None for no feedforward.
+
+        Parameters
+        ----------
+        theta : milc.Theta or None
+            A feedforward's θ, named by columns of :attr:`candidates`.
+
+        Returns
+        -------
+        float
+            The weighted residual norm (dimensionless).
+
+        Raises
+        ------
+        ValueError
+            A name that is not a candidate.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> prob = families.selection_problem(3, axes=2, terms=3, candidates=20, n=200)
+        >>> prob.held_out_error(None) > 0
+        True
+        """
         names = () if theta is None else theta.names
         G, y = self._stack(self.test, names)
         v = np.zeros(0) if theta is None else np.asarray(theta.values)

@@ -74,7 +74,28 @@ RATE_RTOL = 1e-6
 
 
 class TrialLogError(MilcError, ValueError):
-    """A trial log or mapping that cannot be used (naming the file, column and sample)."""
+    """A trial log or mapping that cannot be used (naming the file, column and sample).
+
+    A :class:`ValueError` (and a :class:`milc.MilcError`).
+
+    Parameters
+    ----------
+    message : str
+        The message (``str(error)``).
+    argument : str, optional
+        The argument the message names first.
+    channel, sample : int, optional
+        Where in it, when the message names a place.
+
+    Examples
+    --------
+    >>> import milc
+    >>> try:
+    ...     milc.io.read_trial("no-such-log.csv")
+    ... except milc.io.TrialLogError as exc:
+    ...     print(exc)
+    no-such-log.csv: no such file
+    """
 
 
 def _unit(where: str, u: Any) -> float:
@@ -92,7 +113,26 @@ def _unit(where: str, u: Any) -> float:
 @dataclass(frozen=True)
 class Axis:
     """One axis of a :class:`Mapping`: column names of r, y, e, f (None: absent) and the
-    factors to SI units of r/y/e and of f."""
+    factors to SI units of r/y/e and of f.
+
+    Parameters
+    ----------
+    name : str
+        The axis (channel) name.
+    r, y, e, f : str or None
+        Column names of the setpoint, the measured output, the error and the feedforward.
+    scale : float
+        Factor from the log's unit of r, y, e to SI (e.g. 1e-6 for µm).
+    f_scale : float
+        Factor from the log's unit of f to SI.
+
+    Examples
+    --------
+    >>> import milc
+    >>> m = milc.io.Mapping.from_dict({"axes": {"x": {"r": "rx", "y": "x", "unit": "um"}}})
+    >>> m.axes[0]
+    Axis(name='x', r='rx', y='x', e=None, f=None, scale=1e-06, f_scale=1.0)
+    """
 
     name: str
     r: str | None = None
@@ -117,6 +157,13 @@ class Mapping:
         A column of sample times in s, uniformly spaced.
     source : str
         Where the mapping came from (for messages).
+
+    Examples
+    --------
+    >>> import milc
+    >>> m = milc.io.Mapping.from_dict({"fs": 1000.0, "axes": {"x": {"r": "rx", "e": "ex"}}})
+    >>> m.fs, [a.name for a in m.axes]
+    (1000.0, ['x'])
     """
 
     axes: tuple[Axis, ...]
@@ -126,7 +173,35 @@ class Mapping:
 
     @classmethod
     def from_dict(cls, d: AbcMapping[str, Any], source: str = "mapping") -> Mapping:
-        """A mapping from plain data (the parsed TOML)."""
+        """A mapping from plain data (the parsed TOML).
+
+        Parameters
+        ----------
+        d : mapping
+            ``fs`` or ``time``, and an ``axes`` table of one table per axis with ``r``,
+            ``y`` or ``e``, optionally ``f``, ``unit`` and ``f_unit`` (see :mod:`milc.io`).
+        source : str
+            Where the data came from (for messages).
+
+        Returns
+        -------
+        Mapping
+            The checked mapping.
+
+        Raises
+        ------
+        TrialLogError
+            Unknown keys, an axis without ``r``, a column name that is not a string, an
+            unknown unit, an ``fs`` that is not a positive number (the message names the
+            source and the key).
+
+        Examples
+        --------
+        >>> import milc
+        >>> d = {"time": "t", "axes": {"x": {"r": "rx", "y": "x", "f": "fx", "f_unit": "mN"}}}
+        >>> milc.io.Mapping.from_dict(d).axes[0].f_scale
+        0.001
+        """
         extra = sorted(set(d) - {"fs", "time", "axes"})
         if extra:
             raise TrialLogError(f"{source}: unknown keys {extra}; expected fs, time, axes")
@@ -162,7 +237,32 @@ class Mapping:
 
     @classmethod
     def default(cls, columns: list[str], source: str) -> Mapping:
-        """The mapping of columns ``r_<axis>``, ``y_<axis>``/``e_<axis>``, ``f_<axis>``, ``t``."""
+        """The mapping of columns ``r_<axis>``, ``y_<axis>``/``e_<axis>``, ``f_<axis>``, ``t``.
+
+        Parameters
+        ----------
+        columns : list of str
+            The log's column names.
+        source : str
+            The log (for messages).
+
+        Returns
+        -------
+        Mapping
+            One axis per ``r_<axis>`` column, SI units, time column ``t`` if present.
+
+        Raises
+        ------
+        TrialLogError
+            No column ``r_<axis>``.
+
+        Examples
+        --------
+        >>> import milc
+        >>> m = milc.io.Mapping.default(["t", "r_x", "y_x", "r_y", "e_y"], "log.csv")
+        >>> [(a.name, a.y, a.e) for a in m.axes], m.time
+        ([('x', 'y_x', None), ('y', None, 'e_y')], 't')
+        """
         names = [c[2:] for c in columns if c.startswith("r_") and len(c) > 2]
         # ``Mapping.default`` maps every r_<axis> column and the matching y_, e_, f_ ones
         if not names:
@@ -180,7 +280,35 @@ def read_toml(path: str | os.PathLike[str], what: str = "file") -> dict[str, Any
     """A TOML file as plain data: the one TOML reader of milc (bases, configurations,
     mappings). Files larger than ``milc._milc.MAX_TOML_BYTES`` are refused before they are
     read, and nesting deeper than ``MAX_TOML_DEPTH`` tables and arrays after; TrialLogError
-    naming ``what`` and the file for these, a missing, unreadable or invalid file."""
+    naming ``what`` and the file for these, a missing, unreadable or invalid file.
+
+    Parameters
+    ----------
+    path : str or path
+        The TOML file (UTF-8).
+    what : str
+        What the file is, for messages (e.g. ``"mapping"``).
+
+    Returns
+    -------
+    dict
+        The parsed tables.
+
+    Raises
+    ------
+    TrialLogError
+        A missing, unreadable, too large, too deeply nested, non-UTF-8 or invalid file.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import milc
+    >>> path = os.path.join(tempfile.mkdtemp(), "m.toml")
+    >>> with open(path, "w") as fh:
+    ...     _ = fh.write('fs = 1000.0\\n[axes.x]\\nr = "rx"\\n')
+    >>> milc.io.read_toml(path, "mapping")
+    {'fs': 1000.0, 'axes': {'x': {'r': 'rx'}}}
+    """
     if sys.version_info >= (3, 11):
         import tomllib
     else:  # pragma: no cover
@@ -230,7 +358,33 @@ def _too_deep(what: str, p: Path) -> str:
 
 
 def read_mapping(path: str | os.PathLike[str]) -> Mapping:
-    """A :class:`Mapping` from a TOML file."""
+    """A :class:`Mapping` from a TOML file.
+
+    Parameters
+    ----------
+    path : str or path
+        The mapping TOML (see :mod:`milc.io`).
+
+    Returns
+    -------
+    Mapping
+        The checked mapping, its source the path.
+
+    Raises
+    ------
+    TrialLogError
+        A file :func:`read_toml` refuses, or data :meth:`Mapping.from_dict` refuses.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import milc
+    >>> path = os.path.join(tempfile.mkdtemp(), "m.toml")
+    >>> with open(path, "w") as fh:
+    ...     _ = fh.write('fs = 1000.0\\n[axes.x]\\nr = "rx"\\ny = "x"\\nunit = "mm"\\n')
+    >>> milc.io.read_mapping(path).axes[0].scale
+    0.001
+    """
     return Mapping.from_dict(read_toml(path, "mapping"), str(path))
 
 
@@ -239,7 +393,35 @@ class TrialLog:
     """A logged trial in SI units: ``r`` (n, c) setpoint, ``e`` (n, c) error ``r − y``,
     ``y`` and ``f`` (n, c) or None, ``fs`` in Hz, ``axes`` the channel names, ``source``
     the file, ``f_resolution`` the rounding of each f column in the log (absolute, SI units:
-    half a unit of the last digit written in a CSV, half a spacing of the stored float type)."""
+    half a unit of the last digit written in a CSV, half a spacing of the stored float type).
+
+    Parameters
+    ----------
+    r : ndarray, shape (n, c)
+        The setpoint in m or rad.
+    e : ndarray, shape (n, c)
+        The error r − y (no channels when read with ``output=False``).
+    y, f : ndarray, shape (n, c), or None
+        Measured output and applied feedforward, when logged.
+    fs : float
+        Sample rate in Hz.
+    axes : tuple of str
+        The channel names.
+    source : str
+        The file.
+    f_resolution : ndarray, shape (c,), optional
+        The rounding of each f column (SI units).
+
+    Examples
+    --------
+    >>> import numpy as np, milc, tempfile, os
+    >>> path = os.path.join(tempfile.mkdtemp(), "trial.csv")
+    >>> t = np.arange(20) / 1000.0
+    >>> np.savetxt(path, np.c_[t, t, t - 1e-6], delimiter=",", header="t,r_x,y_x", comments="")
+    >>> log = milc.io.read_trial(path)
+    >>> log.r.shape, log.f is None, log.source == path
+    ((20, 1), True, True)
+    """
 
     r: NDArray[np.float64]
     e: NDArray[np.float64]
@@ -252,13 +434,31 @@ class TrialLog:
 
     @property
     def n(self) -> int:
-        """Samples."""
+        """Samples.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> z = np.zeros((3, 1))
+        >>> milc.io.TrialLog(z, z, None, None, 1000.0, ("x",), "log").n
+        3
+        """
         return int(self.r.shape[0])
 
     @property
     def reference(self) -> Reference:
         """The setpoint as a :class:`milc.reference.Reference` (spline through the samples,
-        :meth:`Reference.from_samples`)."""
+        :meth:`Reference.from_samples`).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> r = np.linspace(0.0, 1e-3, 12)[:, None]
+        >>> log = milc.io.TrialLog(r, 0 * r, None, None, 1000.0, ("x",), "log")
+        >>> ref = log.reference
+        >>> ref.names, bool(np.allclose(ref.pos, r, atol=1e-15))
+        (('x',), True)
+        """
         return Reference.from_samples(self.r, self.fs, names=list(self.axes))
 
 

@@ -40,13 +40,31 @@ __all__ = ["ClosedLoop", "Plant", "PlantTrial", "Trial", "TwoMassAxis", "two_mas
 @runtime_checkable
 class PlantTrial(Protocol):
     """What a plant's ``run`` returns: the measured outputs ``y`` and the error ``e = r − y``,
-    each (n, ny); plants that can also give the input ``u`` they applied."""
+    each (n, ny); plants that can also give the input ``u`` they applied.
+
+    Parameters
+    ----------
+    *args, **kwargs
+        A protocol is not instantiated: any object with ``y`` and ``e`` is a PlantTrial.
+
+    Examples
+    --------
+    >>> import types
+    >>> import numpy as np
+    >>> from milc.plants import PlantTrial
+    >>> isinstance(types.SimpleNamespace(y=np.zeros((3, 1)), e=np.zeros((3, 1))), PlantTrial)
+    True
+    """
 
     @property
-    def y(self) -> NDArray[np.float64]: ...
+    def y(self) -> NDArray[np.float64]:
+        """The measured outputs, (n, ny)."""
+        ...
 
     @property
-    def e(self) -> NDArray[np.float64]: ...
+    def e(self) -> NDArray[np.float64]:
+        """The error ``r − y``, (n, ny)."""
+        ...
 
 
 @runtime_checkable
@@ -56,25 +74,104 @@ class Plant(Protocol):
     ``fs`` the sample rate (Hz), ``ny`` outputs, ``nu`` inputs; ``run(reference, f)`` runs one
     trial following ``reference`` (a :class:`milc.reference.Reference` of ``ny`` channels) with
     the feedforward ``f`` (n, nu) added at the plant input, and returns a :class:`PlantTrial`.
+
+    Parameters
+    ----------
+    *args, **kwargs
+        A protocol is not instantiated: any object with these members is a Plant
+        (``isinstance`` checks that they are present).
+
+    Examples
+    --------
+    A plant of one's own, here a pure gain of 0.5 on the feedforward:
+
+    >>> import types
+    >>> import numpy as np
+    >>> import milc
+    >>> class Gain:
+    ...     fs, ny, nu = 1000.0, 1, 1
+    ...     def run(self, reference, f):
+    ...         y = 0.5 * np.asarray(f)
+    ...         return types.SimpleNamespace(y=y, e=reference.pos - y)
+    >>> isinstance(Gain(), milc.Plant)
+    True
+    >>> r = milc.reference.Reference.constant([1.0], 3, 1000.0)
+    >>> Gain().run(r, np.full((3, 1), 2.0)).e[:, 0]
+    array([0., 0., 0.])
     """
 
     @property
-    def fs(self) -> float: ...
+    def fs(self) -> float:
+        """The sample rate in Hz."""
+        ...
 
     @property
-    def ny(self) -> int: ...
+    def ny(self) -> int:
+        """The number of outputs."""
+        ...
 
     @property
-    def nu(self) -> int: ...
+    def nu(self) -> int:
+        """The number of inputs."""
+        ...
 
-    def run(self, reference: Reference, f: NDArray[np.float64]) -> PlantTrial: ...
+    def run(self, reference: Reference, f: NDArray[np.float64]) -> PlantTrial:
+        """Run one trial following ``reference`` with the feedforward ``f``.
+
+        Parameters
+        ----------
+        reference : milc.reference.Reference
+            The setpoint, ``ny`` channels.
+        f : ndarray, shape (n, nu)
+            The feedforward added at the plant input (input units).
+
+        Returns
+        -------
+        PlantTrial
+            ``y`` and ``e`` (n, ny).
+
+        Examples
+        --------
+        >>> import numpy as np, scipy.signal as sig
+        >>> from milc.plants import ClosedLoop
+        >>> from milc.reference import Reference
+        >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+        >>> trial = plant.run(Reference.constant([0.0], 3, plant.fs), np.zeros((3, 1)))
+        >>> trial.y.shape, trial.e.shape
+        ((3, 1), (3, 1))
+        """
+        ...
 
 
 @dataclass(frozen=True)
 class Trial:
     """One trial of a :class:`ClosedLoop`: outputs ``y`` (n, ny), error ``e = r − y``, the
     plant input ``u`` (n, nu) (controller + feedforward + the force law's force), the
-    feedforward ``f`` and the reference positions ``r``."""
+    feedforward ``f`` and the reference positions ``r``.
+
+    Parameters
+    ----------
+    y : ndarray, shape (n, ny)
+        Measured outputs (with the noise).
+    e : ndarray, shape (n, ny)
+        Error r − y.
+    u : ndarray, shape (n, nu)
+        Plant input.
+    f : ndarray, shape (n, nu)
+        The feedforward.
+    r : ndarray, shape (n, ny)
+        The reference positions.
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.signal as sig
+    >>> from milc.plants import ClosedLoop
+    >>> from milc.reference import Reference
+    >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+    >>> trial = plant.run(Reference.constant([1.0], 4, plant.fs), np.ones((4, 1)))
+    >>> trial.e[:, 0], trial.u[:, 0]  # this f holds y at r: u = C e + f = f
+    (array([0., 0., 0., 0.]), array([1., 1., 1., 1.]))
+    """
 
     y: NDArray[np.float64]
     e: NDArray[np.float64]
@@ -167,30 +264,94 @@ class ClosedLoop:
 
     @property
     def fs(self) -> float:
-        """Sample rate in Hz (1/dt of the models)."""
+        """Sample rate in Hz (1/dt of the models).
+
+        Examples
+        --------
+        >>> import scipy.signal as sig
+        >>> from milc.plants import ClosedLoop
+        >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+        >>> plant.fs
+        1000.0
+        """
         return float(self._core.fs)
 
     @property
     def ny(self) -> int:
-        """Number of outputs."""
+        """Number of outputs.
+
+        Examples
+        --------
+        >>> import scipy.signal as sig
+        >>> from milc.plants import ClosedLoop
+        >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+        >>> plant.ny
+        1
+        """
         return int(self._core.ny)
 
     @property
     def nu(self) -> int:
-        """Number of inputs."""
+        """Number of inputs.
+
+        Examples
+        --------
+        >>> import scipy.signal as sig
+        >>> from milc.plants import ClosedLoop
+        >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+        >>> plant.nu
+        1
+        """
         return int(self._core.nu)
 
     def process_sensitivity(self, n: int) -> BlockToeplitz:
         """J0 = (I + GC)⁻¹G from the feedforward to the outputs (II.1), n samples, as a
         :class:`milc.BlockToeplitz` (the linear loop: the force law is not part of it)
         carrying the loop's state space as its realisation, so that
-        :class:`milc.NormOptimalILC` solves exactly (``method="riccati"``)."""
+        :class:`milc.NormOptimalILC` solves exactly (``method="riccati"``).
+
+        Parameters
+        ----------
+        n : int
+            Trial length in samples.
+
+        Returns
+        -------
+        milc.BlockToeplitz
+            J0, (ny·n, nu·n) lifted, with a realisation.
+
+        Raises
+        ------
+        ValueError
+            ``n`` not positive.
+
+        Examples
+        --------
+        >>> import scipy.signal as sig
+        >>> from milc.plants import ClosedLoop
+        >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+        >>> J0 = plant.process_sensitivity(4)
+        >>> J0.markov[0, 0]  # 0.1 z⁻¹ / (1 − 0.7 z⁻¹)
+        array([0.   , 0.1  , 0.07 , 0.049])
+        """
         n = as_positive_int("n", n)
         A, B, C, D = self._core.sensitivity_state_space()
         return BlockToeplitz._from_state_space(A, B, C, D, n)
 
     def run(self, reference: Reference, f: ArrayLike | None = None) -> Trial:
         """One trial following ``reference`` with the feedforward ``f`` (n, nu) (default 0).
+
+        Parameters
+        ----------
+        reference : milc.reference.Reference
+            The setpoint, ``ny`` channels.
+        f : array_like, shape (n, nu), optional
+            The feedforward added at the plant input.
+
+        Returns
+        -------
+        Trial
+            The trial's signals.
 
         Raises
         ------
@@ -202,6 +363,18 @@ class ClosedLoop:
             the time).
         milc.SimulationError
             The loop's signals left the floating-point range (the message names the sample).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from milc.reference import Reference
+        >>> import scipy.signal as sig
+        >>> from milc.plants import ClosedLoop
+        >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+        >>> f = np.zeros((4, 1)); f[1:] = 1.0
+        >>> trial = plant.run(Reference.constant([0.0], 4, plant.fs), f)
+        >>> np.round(trial.y[:, 0], 4)  # J0 f: the step response, one sample late
+        array([0.  , 0.  , 0.1 , 0.17])
         """
         if not isinstance(reference, Reference):
             raise TypeError(
@@ -272,6 +445,22 @@ class TwoMassAxis(ClosedLoop):
         m1, m2, k, c, kv (SI) and the frequencies f_antiresonance, f_resonance (Hz).
     rational_theta : Theta
         The exact inverse's θ = [b1, b2, b3, b4, a1, a2].
+
+    Parameters
+    ----------
+    G, C : discrete LTI models
+        The plant and the controller (as for :class:`ClosedLoop`).
+    params : dict
+        m1, m2, k, c, kv (SI) and the frequencies f_antiresonance, f_resonance (Hz).
+    **kw
+        ``force``, ``noise_std``, ``seed`` of :class:`ClosedLoop`.
+
+    Examples
+    --------
+    >>> from milc.plants import two_mass_axis
+    >>> axis = two_mass_axis()
+    >>> round(axis.params["f_resonance"], 2)
+    51.96
     """
 
     params: dict[str, float]
@@ -293,7 +482,29 @@ class TwoMassAxis(ClosedLoop):
 
     def numerator_basis(self, reference: Reference, shift: float = 0.5) -> Basis:
         """B's columns b1 … b4 on ``reference`` (channel ``x``): velocity … snap, shifted by
-        ``shift`` samples (half a sample compensates the zero-order hold)."""
+        ``shift`` samples (half a sample compensates the zero-order hold).
+
+        Parameters
+        ----------
+        reference : milc.reference.Reference
+            The task, one channel (renamed ``x``).
+        shift : float
+            Time-delay compensation in samples.
+
+        Returns
+        -------
+        milc.Basis
+            Columns b1 … b4 on row ``x``.
+
+        Examples
+        --------
+        >>> from milc.plants import two_mass_axis
+        >>> from milc.reference import point_to_point
+        >>> axis = two_mass_axis()
+        >>> psi = axis.numerator_basis(point_to_point([0.01], 0.1, 0.02, 400, axis.fs))
+        >>> psi.names
+        ('b1', 'b2', 'b3', 'b4')
+        """
         b = BasisBuilder(reference.renamed(["x"]), shift=shift)
         for name, term in NUMERATOR:
             b.add(name, x=term)
@@ -302,11 +513,41 @@ class TwoMassAxis(ClosedLoop):
     polynomial_basis = numerator_basis
 
     def denominator(self) -> Denominator:
-        """A(θ_a) = 1 + a1·d/dt + a2·d²/dt² on the feedforward (row ``x``)."""
+        """A(θ_a) = 1 + a1·d/dt + a2·d²/dt² on the feedforward (row ``x``).
+
+        Returns
+        -------
+        milc.Denominator
+            The denominator of the exact inverse, parameters a1, a2.
+
+        Examples
+        --------
+        >>> from milc.plants import two_mass_axis
+        >>> two_mass_axis().denominator().names
+        ('a1', 'a2')
+        """
         return Denominator(DENOMINATOR, rows=["x"], fs=self.fs)
 
     def inverse_response(self, freqs: ArrayLike) -> NDArray[np.complex128]:
-        """G⁻¹(j2πf) = B/A at ``freqs`` (Hz): the exact inverse's frequency response."""
+        """G⁻¹(j2πf) = B/A at ``freqs`` (Hz): the exact inverse's frequency response.
+
+        Parameters
+        ----------
+        freqs : array_like of float
+            Frequencies in Hz.
+
+        Returns
+        -------
+        ndarray of complex
+            B/A at ``freqs`` (N/m), the shape of ``freqs``.
+
+        Examples
+        --------
+        >>> from milc.plants import two_mass_axis
+        >>> axis = two_mass_axis()
+        >>> bool(abs(axis.inverse_response(30.0)) > abs(axis.inverse_response(20.0)))
+        True
+        """
         s = 2j * np.pi * np.asarray(freqs, dtype=np.float64)
         th = self.rational_theta
         num = th["b1"] * s + th["b2"] * s**2 + th["b3"] * s**3 + th["b4"] * s**4

@@ -85,6 +85,26 @@ macro_rules! py_params {
         /// Change values with :meth:`replace` (unknown names are rejected), load them from
         /// TOML with :meth:`from_toml`; every range is checked on construction (``ValueError``
         /// naming the parameter). :meth:`fields` lists names, kinds, defaults and docs.
+        ///
+        /// Parameters
+        /// ----------
+        /// **kwargs : float, int or bool
+        ///     Parameters by name (see :meth:`fields`) that differ from the defaults.
+        ///
+        /// Raises
+        /// ------
+        /// ValueError
+        ///     An unknown name, a value of the wrong kind or outside its range (the message names
+        ///     the parameter).
+        ///
+        /// Examples
+        /// --------
+        /// >>> from milc.wirebonder import AB383_LIKE, Params
+        /// >>> p = Params(m1=2.0, flexible_on=False)
+        /// >>> p
+        /// Params(m1=2.0, flexible_on=False)
+        /// >>> p.m1, p.m2 == AB383_LIKE.m2
+        /// (2.0, True)
         #[pyclass(name = "Params", module = "milc.wirebonder", frozen, skip_from_py_object)]
         #[derive(Debug, Clone)]
         pub struct PyParams {
@@ -107,14 +127,46 @@ macro_rules! py_params {
                 Ok(PyParams { inner: apply_kwargs(Params::default(), kwargs)? })
             }
 
-            /// A copy with ``changes`` applied; unknown names and impossible values raise
-            /// ``ValueError``.
+            /// A copy with ``changes`` applied.
+            ///
+            /// Parameters
+            /// ----------
+            /// **changes : float, int or bool
+            ///     New values by parameter name.
+            ///
+            /// Returns
+            /// -------
+            /// Params
+            ///     The changed copy (this one is immutable).
+            ///
+            /// Raises
+            /// ------
+            /// ValueError
+            ///     An unknown name or an impossible value (the message names the parameter).
+            ///
+            /// Examples
+            /// --------
+            /// >>> from milc.wirebonder import AB383_LIKE
+            /// >>> AB383_LIKE.replace(m3=0.3).m3
+            /// 0.3
             #[pyo3(signature = (**changes))]
             fn replace(&self, changes: Option<&Bound<'_, PyDict>>) -> Result<Self> {
                 Ok(PyParams { inner: apply_kwargs(self.inner.clone(), changes)? })
             }
 
             /// All parameters as a plain dict, in declaration order.
+            ///
+            /// Returns
+            /// -------
+            /// dict of str to float, int or bool
+            ///     Every parameter by name.
+            ///
+            /// Examples
+            /// --------
+            /// >>> from milc.wirebonder import AB383_LIKE, Params
+            /// >>> d = AB383_LIKE.as_dict()
+            /// >>> d["l"], Params(**d) == AB383_LIKE
+            /// (0.1, True)
             fn as_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
                 let d = PyDict::new(py);
                 for &(name, _, _) in Params::FIELDS {
@@ -125,9 +177,36 @@ macro_rules! py_params {
                 Ok(d)
             }
 
-            /// Parameters from a TOML file of ``name = value`` lines on top of ``base``
-            /// (default :data:`milc.wirebonder.AB383_LIKE`); errors name the file and the
-            /// parameter.
+            /// Parameters from a TOML file of ``name = value`` lines on top of ``base``.
+            ///
+            /// Parameters
+            /// ----------
+            /// path : str or path
+            ///     The TOML file.
+            /// base : Params, optional
+            ///     The values of the parameters the file does not set (default
+            ///     :data:`milc.wirebonder.AB383_LIKE`).
+            ///
+            /// Returns
+            /// -------
+            /// Params
+            ///     ``base`` with the file's values.
+            ///
+            /// Raises
+            /// ------
+            /// ValueError
+            ///     A missing or invalid file, an unknown parameter or an impossible value (the message
+            ///     names the file and the parameter).
+            ///
+            /// Examples
+            /// --------
+            /// >>> import os, tempfile
+            /// >>> from milc.wirebonder import Params
+            /// >>> path = os.path.join(tempfile.mkdtemp(), "bonder.toml")
+            /// >>> with open(path, "w") as fh:
+            /// ...     _ = fh.write("m1 = 1.5\n")
+            /// >>> Params.from_toml(path)
+            /// Params(m1=1.5)
             #[staticmethod]
             #[pyo3(signature = (path, base=None))]
             fn from_toml(path: PathBuf, base: Option<PyRef<'_, Self>>) -> Result<Self> {
@@ -136,12 +215,36 @@ macro_rules! py_params {
             }
 
             /// The parameters as TOML text (read back by :meth:`from_toml`).
+            ///
+            /// Returns
+            /// -------
+            /// str
+            ///     One ``name = value`` line per parameter.
+            ///
+            /// Examples
+            /// --------
+            /// >>> from milc.wirebonder import Params
+            /// >>> text = Params(m1=1.5).to_toml()
+            /// >>> "m1 = 1.5" in text.splitlines()
+            /// True
             fn to_toml(&self) -> String {
                 self.inner.to_toml_string()
             }
 
-            /// ``(name, kind, default, doc)`` of every parameter; kind is ``"float"``,
-            /// ``"int"`` or ``"bool"``.
+            /// ``(name, kind, default, doc)`` of every parameter.
+            ///
+            /// Returns
+            /// -------
+            /// list of tuple
+            ///     ``(name, kind, default, doc)`` in declaration order; kind is ``"float"``, ``"int"``
+            ///     or ``"bool"``.
+            ///
+            /// Examples
+            /// --------
+            /// >>> from milc.wirebonder import Params
+            /// >>> name, kind, default, doc = Params.fields()[0]
+            /// >>> name, kind, default
+            /// ('fs', 'float', 10000.0)
             #[classmethod]
             fn fields<'py>(cls: &Bound<'py, PyType>) -> PyResult<Vec<Bound<'py, PyTuple>>> {
                 let py = cls.py();

@@ -111,7 +111,46 @@ def reproduce(cfg: Config, out: str | Path, only: str | Sequence[str] | None = N
     ``out`` that replaces ``out`` only when every experiment has finished, so a failure
     (:class:`RunError`, naming the experiment) leaves nothing half-written. ``executor`` is
     where the sweeps run (see :func:`milc.sweep`: None, an int, an executor); it changes no
-    number of the report."""
+    number of the report.
+
+    Parameters
+    ----------
+    cfg : Config
+        The configuration (:func:`load_config`).
+    out : str or path
+        The output directory (replaced when the run has finished).
+    only : str or sequence of str, optional
+        Names of :data:`EXPERIMENTS` to run (comma-separated in a string; default all).
+    echo : callable, optional
+        Called with a line per verdict and per finished experiment.
+    executor : None, int or executor
+        Where the sweeps run.
+
+    Returns
+    -------
+    list of Result
+        One per experiment run, in the order of :data:`EXPERIMENTS`.
+
+    Raises
+    ------
+    ValueError
+        An unknown experiment name.
+    ConfigError
+        A configuration that does not construct (naming key and file).
+    RunError
+        An experiment failed (naming it); ``out`` is left as it was.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from milc.experiments import load_config, reproduce
+    >>> out = os.path.join(tempfile.mkdtemp(), "report")
+    >>> (res,) = reproduce(load_config(quick=True), out, only="iv1")
+    >>> res.name, all(v.reproduced for v in res.verdicts)
+    ('iv1', True)
+    >>> sorted(p for p in os.listdir(out) if not os.path.isdir(os.path.join(out, p)))
+    ['config.toml', 'report.html', 'report.md', 'verdicts.csv']
+    """
     names = select(only)
     results = []
     with staging(out) as outp:
@@ -137,7 +176,33 @@ def reproduce(cfg: Config, out: str | Path, only: str | Sequence[str] | None = N
 
 
 def write_report(results: Sequence[Result], out: Path, cfg: Config) -> Path:
-    """``verdicts.csv``, ``report.md`` and ``report.html`` (figures, tables, verdicts)."""
+    """``verdicts.csv``, ``report.md`` and ``report.html`` (figures, tables, verdicts).
+
+    Parameters
+    ----------
+    results : sequence of Result
+        The experiments' results (:func:`reproduce`).
+    out : path
+        The directory to write into (existing; figure paths are relative to it).
+    cfg : Config
+        The configuration the results were computed with (summarised in the report).
+
+    Returns
+    -------
+    path
+        The path of ``report.md``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from milc.experiments import Result, load_config, write_report
+    >>> res = Result("b1", "B.1: the rigid wire bonder")
+    >>> res.verdict("θ within 1 %", True, "0.09 %")
+    >>> md = write_report([res], Path(tempfile.mkdtemp()), load_config())
+    >>> md.name, "1 of 1 claims reproduced" in md.read_text(encoding="utf-8")
+    ('report.md', True)
+    """
     with open(out / "verdicts.csv", "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(["experiment", "claim", "reproduced", "measured"])

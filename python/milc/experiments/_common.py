@@ -32,7 +32,26 @@ AXES = ("x", "y", "z")
 
 @dataclass(frozen=True)
 class Verdict:
-    """One claim of the paper, checked on our data: ``reproduced`` and the measured numbers."""
+    """One claim of the paper, checked on our data: ``reproduced`` and the measured numbers.
+
+    Parameters
+    ----------
+    experiment : str
+        The experiment's name (a key of :data:`EXPERIMENTS`).
+    claim : str
+        The paper's claim, in words.
+    reproduced : bool
+        Whether this run's data bear the claim out.
+    measured : str
+        The figures measured (and, when not reproduced, the likely reason).
+
+    Examples
+    --------
+    >>> from milc.experiments import Verdict
+    >>> v = Verdict("b1", "θ within 1 %", True, "0.09 %")
+    >>> v.reproduced, v.measured
+    (True, '0.09 %')
+    """
 
     experiment: str
     claim: str
@@ -42,7 +61,35 @@ class Verdict:
 
 @dataclass
 class Result:
-    """What one experiment produced (paths relative to the output directory)."""
+    """What one experiment produced (paths relative to the output directory).
+
+    Parameters
+    ----------
+    name : str
+        The experiment's name.
+    title : str
+        Its heading in the report.
+    figures : list of (str, str)
+        ``(path, caption)`` of each PNG figure.
+    tables : list of (str, str)
+        ``(title, Markdown table)``.
+    verdicts : list of Verdict
+        The claims checked (:meth:`verdict` adds one).
+    data : list of str
+        Paths of the ``.npz`` data written.
+    notes : list of str
+        Paragraphs of Markdown shown under the verdicts.
+    seconds : float
+        Run time in s (set by :func:`reproduce`).
+
+    Examples
+    --------
+    >>> from milc.experiments import Result
+    >>> res = Result("b1", "B.1: the rigid wire bonder")
+    >>> res.verdict("θ within 1 %", True, "0.09 %")
+    >>> res.verdicts[0].experiment
+    'b1'
+    """
 
     name: str
     title: str
@@ -54,7 +101,27 @@ class Result:
     seconds: float = 0.0
 
     def verdict(self, claim: str, ok: Any, measured: str, why: str = "") -> None:
-        """Record a verdict; ``why`` (the likely reason) is appended when not reproduced."""
+        """Record a verdict; ``why`` (the likely reason) is appended when not reproduced.
+
+        Parameters
+        ----------
+        claim : str
+            The paper's claim, in words.
+        ok : object
+            Whether it is reproduced (its truth value).
+        measured : str
+            The figures measured.
+        why : str
+            The likely reason, shown only when not reproduced.
+
+        Examples
+        --------
+        >>> from milc.experiments import Result
+        >>> res = Result("extra_a", "A: standard ILC")
+        >>> res.verdict("the error jumps", False, "×1.2", why="a small change")
+        >>> res.verdicts[0].measured
+        '×1.2. Likely reason: a small change'
+        """
         if not ok and why:
             measured = f"{measured}. Likely reason: {why}"
         self.verdicts.append(Verdict(self.name, claim, bool(ok), measured))

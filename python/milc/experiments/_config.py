@@ -23,7 +23,28 @@ __all__ = ["DEFAULTS", "QUICK", "Config", "ConfigError", "load_config"]
 
 
 class ConfigError(MilcError, ValueError):
-    """A bad configuration: the message names the file and the key."""
+    """A bad configuration: the message names the file and the key.
+
+    A :class:`ValueError` (and a :class:`milc.MilcError`).
+
+    Parameters
+    ----------
+    message : str
+        The message (``str(error)``).
+    argument : str, optional
+        The argument the message names first.
+    channel, sample : int, optional
+        Where in it, when the message names a place.
+
+    Examples
+    --------
+    >>> from milc.experiments import ConfigError, load_config
+    >>> try:
+    ...     load_config("no-such-config.toml")
+    ... except ConfigError as exc:
+    ...     print(exc)
+    config no-such-config.toml: no such file
+    """
 
 
 # Defaults. Lengths in m, times in s, weights on normalised signals (see [weights]).
@@ -228,7 +249,27 @@ SCHEMA: dict[str, tuple[Any, Callable[[Any], str | None] | None]] = {
 
 
 class Config(Mapping[str, Any]):
-    """A validated configuration (nested dicts), read-only by convention."""
+    """A validated configuration (nested dicts), read-only by convention.
+
+    Made by :func:`load_config`; a read-only mapping of the sections (``run``, ``plant``,
+    ``reference``, ``weights``, …) and top-level values.
+
+    Parameters
+    ----------
+    data : dict
+        The validated values.
+    source : str
+        The file it came from (``"<defaults>"`` for none).
+    quick : bool
+        Whether the ``--quick`` sizes apply.
+
+    Examples
+    --------
+    >>> from milc.experiments import load_config
+    >>> cfg = load_config()
+    >>> cfg.source, cfg["run"]["n"], cfg["run"]["model"]
+    ('<defaults>', 3000, 'linearised')
+    """
 
     def __init__(self, data: dict[str, Any], source: str, quick: bool):
         self._d = data
@@ -245,13 +286,59 @@ class Config(Mapping[str, Any]):
         return len(self._d)
 
     def as_dict(self) -> dict[str, Any]:
+        """A deep copy of the values as plain nested dicts.
+
+        Returns
+        -------
+        dict
+            The sections and values.
+
+        Examples
+        --------
+        >>> from milc.experiments import load_config
+        >>> d = load_config(quick=True).as_dict()
+        >>> d["run"]["n"] < load_config()["run"]["n"]
+        True
+        """
         return copy.deepcopy(self._d)
 
     def params(self) -> Any:
+        """The wire bonder's parameters: :data:`milc.wirebonder.AB383_LIKE` with the
+        ``[plant]`` overrides.
+
+        Returns
+        -------
+        milc.wirebonder.Params
+            The parameters of the experiments' plants.
+
+        Examples
+        --------
+        >>> from milc.experiments import load_config
+        >>> from milc.wirebonder import AB383_LIKE
+        >>> load_config().params() == AB383_LIKE  # no overrides
+        True
+        """
         return AB383_LIKE.replace(**self._d["plant"]) if self._d["plant"] else AB383_LIKE
 
     def to_toml(self) -> str:
-        """The effective configuration as TOML text (written beside the report)."""
+        """The effective configuration as TOML text (written beside the report).
+
+        Returns
+        -------
+        str
+            TOML that :func:`load_config` reads back to the same values.
+
+        Examples
+        --------
+        >>> import os, tempfile
+        >>> from milc.experiments import load_config
+        >>> cfg = load_config(quick=True)
+        >>> path = os.path.join(tempfile.mkdtemp(), "config.toml")
+        >>> with open(path, "w") as fh:
+        ...     _ = fh.write(cfg.to_toml())
+        >>> load_config(path).as_dict() == cfg.as_dict()
+        True
+        """
         val = toml_value
 
         lines = [f"# effective configuration (quick = {str(self.quick).lower()})"]
@@ -336,7 +423,37 @@ def _check(data: dict[str, Any], src: str) -> None:
 
 
 def load_config(path: str | os.PathLike[str] | None = None, quick: bool = False) -> Config:
-    """The defaults, then ``--quick`` changes, then the file ``path`` (if any), validated."""
+    """The defaults, then ``--quick`` changes, then the file ``path`` (if any), validated.
+
+    Parameters
+    ----------
+    path : str or path, optional
+        A TOML file of values that override the defaults (see ``milc reproduce --help``).
+    quick : bool
+        Apply the ``--quick`` sizes (short trials, few repetitions) before the file.
+
+    Returns
+    -------
+    Config
+        The effective configuration.
+
+    Raises
+    ------
+    ConfigError
+        A missing or invalid file, an unknown key, a value of the wrong type or out of range,
+        moves that end after the trial (the message names the file and the key).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from milc.experiments import load_config
+    >>> path = os.path.join(tempfile.mkdtemp(), "cfg.toml")
+    >>> with open(path, "w") as fh:
+    ...     _ = fh.write("seed = 3\\n")
+    >>> cfg = load_config(path)
+    >>> cfg["seed"], cfg.source == path
+    (3, True)
+    """
     data = copy.deepcopy(DEFAULTS)
     if quick:
         _merge(data, copy.deepcopy(QUICK), "<--quick>")

@@ -32,7 +32,26 @@ __all__ = ["RunError", "preflight", "staging"]
 
 
 class RunError(MilcError, RuntimeError):
-    """An experiment failed mid-run: the message names the experiment and the cause."""
+    """An experiment failed mid-run: the message names the experiment and the cause.
+
+    A :class:`RuntimeError` (and a :class:`milc.MilcError`); :func:`reproduce` raises it,
+    chained to the experiment's own exception, and leaves the output directory as it was.
+
+    Parameters
+    ----------
+    message : str
+        The message (``str(error)``).
+    argument : str, optional
+        The argument the message names first.
+    channel, sample : int, optional
+        Where in it, when the message names a place.
+
+    Examples
+    --------
+    >>> from milc.experiments import RunError
+    >>> isinstance(RunError("[b1] failed: ValueError: …"), RuntimeError)
+    True
+    """
 
 
 #: Which plants (fidelity, input, extra parameters key) each experiment builds.

@@ -25,7 +25,40 @@ class Multisine:
     in each of R random-phase realisations; ``mix`` (nmix, nu) multiplies input j in pattern e
     (orthogonal designs use a DFT matrix; one-at-a-time an identity). Experiment ``e`` is
     realisation ``e // nmix`` with pattern ``e % nmix``. ``periods`` steady-state periods follow
-    ``transient_periods`` that are discarded by the estimator.
+    ``transient_periods`` that are discarded by the estimator. Made by :func:`multisine` (or
+    :meth:`describe` for the record of logged experiments).
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate in Hz.
+    n_period : int
+        Samples per period.
+    lines : ndarray of int, shape (nl,)
+        Excited DFT lines of a period.
+    amplitude : ndarray, shape (nu, nl)
+        Amplitude of each input's sine per line (input units).
+    phase : ndarray, shape (R, nu, nl)
+        Phases in rad per realisation.
+    mix : ndarray of complex, shape (nmix, nu)
+        Input patterns of the experiments of a realisation.
+    periods : int
+        Steady-state periods per experiment.
+    transient_periods : int
+        Leading periods the estimator discards.
+    design : {"orthogonal", "one_at_a_time", "zippered"}
+        How the inputs are separated (see :func:`multisine`).
+    seed : int
+        Seed the phases were drawn from.
+    excited : ndarray of bool, shape (nu, nl)
+        Which lines each input excites.
+
+    Examples
+    --------
+    >>> from milc import ident
+    >>> ms = ident.multisine(1000.0, 200, 10.0, 200.0, nu=2, periods=3)
+    >>> ms.lines[:3], ms.freqs[:3]
+    (array([2, 3, 4]), array([10., 15., 20.]))
     """
 
     fs: float
@@ -48,27 +81,67 @@ class Multisine:
 
     @property
     def nu(self) -> int:
-        """Number of inputs."""
+        """Number of inputs.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 200, 10.0, 200.0, nu=2, periods=3)
+        >>> ms.nu
+        2
+        """
         return int(self.amplitude.shape[0])
 
     @property
     def realisations(self) -> int:
-        """Number of independent random-phase realisations."""
+        """Number of independent random-phase realisations.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 200, 10.0, 200.0, nu=2, periods=3)
+        >>> ms.realisations
+        1
+        """
         return int(self.phase.shape[0])
 
     @property
     def n_experiments(self) -> int:
-        """Number of experiments the design needs (realisations × patterns)."""
+        """Number of experiments the design needs (realisations × patterns).
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 200, 10.0, 200.0, nu=2, periods=3)
+        >>> ms.n_experiments  # orthogonal: one per input
+        2
+        """
         return int(self.mix.shape[0] * self.phase.shape[0])
 
     @property
     def freqs(self) -> NDArray[np.float64]:
-        """Excited frequencies in Hz."""
+        """Excited frequencies in Hz.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 200, 10.0, 200.0, nu=2, periods=3)
+        >>> ms.freqs[[0, -1]]
+        array([ 10., 200.])
+        """
         return self.lines * self.fs / self.n_period
 
     @property
     def n(self) -> int:
-        """Samples per experiment, transients included."""
+        """Samples per experiment, transients included.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 200, 10.0, 200.0, nu=2, periods=3)
+        >>> ms.n  # 200 samples × (3 periods + 1 transient)
+        800
+        """
         return self.n_period * (self.periods + self.transient_periods)
 
     @classmethod
@@ -89,7 +162,45 @@ class Multisine:
         of a period, the number of inputs, of periods (and transient periods), of phase
         realisations, and the design; experiments in the order of :meth:`signal` (realisation
         by realisation, each with its input patterns). The estimator takes the excitation
-        itself from the logged ``f``, so amplitudes and phases are not needed (here 1 and 0)."""
+        itself from the logged ``f``, so amplitudes and phases are not needed (here 1 and 0).
+
+        Parameters
+        ----------
+        fs : float
+            Sample rate in Hz.
+        n_period : int
+            Samples per period.
+        lines : array_like of int
+            The excited DFT lines of a period, in (0, n_period/2).
+        nu : int
+            Number of inputs.
+        periods : int
+            Steady-state periods per experiment.
+        transient_periods : int
+            Leading periods per experiment the estimator discards.
+        realisations : int
+            Number of phase realisations.
+        design : {"orthogonal", "one_at_a_time", "zippered"}
+            How the inputs were separated.
+
+        Returns
+        -------
+        Multisine
+            The design, amplitudes 1 and phases 0.
+
+        Raises
+        ------
+        ValueError
+            Lines that are not integers in (0, n_period/2), non-positive counts, an unknown
+            design, a design too large for memory.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.Multisine.describe(1000.0, 200, [2, 3, 4], nu=2, periods=3)
+        >>> ms.n_experiments, ms.n
+        (2, 800)
+        """
         ln = np.asarray(lines)
         if ln.ndim != 1 or ln.size == 0 or ln.dtype.kind not in "iu":
             raise ValueError(f"lines: expected a non-empty vector of integer DFT lines, got {ln!r}")
@@ -112,7 +223,21 @@ class Multisine:
 
     def to_dict(self) -> dict[str, Any]:
         """The design as plain data (lists and numbers) for JSON or TOML; :meth:`from_dict`
-        reads it back."""
+        reads it back.
+
+        Returns
+        -------
+        dict
+            Every field; complex ``mix`` as ``mix_re`` and ``mix_im``.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 200, 10.0, 200.0, nu=2, periods=3)
+        >>> d = ms.to_dict()
+        >>> d["fs"], d["lines"][:2], d["design"]
+        (1000.0, [2, 3], 'orthogonal')
+        """
         return {
             "fs": self.fs, "n_period": self.n_period, "lines": self.lines.tolist(),
             "amplitude": self.amplitude.tolist(), "phase": self.phase.tolist(),
@@ -123,7 +248,32 @@ class Multisine:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Multisine:
-        """The design :meth:`to_dict` wrote."""
+        """The design :meth:`to_dict` wrote.
+
+        Parameters
+        ----------
+        d : mapping
+            The plain data of :meth:`to_dict`.
+
+        Returns
+        -------
+        Multisine
+            The same design.
+
+        Raises
+        ------
+        KeyError
+            A field missing from ``d``.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 200, 10.0, 200.0, nu=2, periods=3)
+        >>> back = ident.Multisine.from_dict(ms.to_dict())
+        >>> bool(np.array_equal(back.signal(1), ms.signal(1)))
+        True
+        """
         return cls(
             fs=float(d["fs"]), n_period=int(d["n_period"]),
             lines=np.asarray(d["lines"], dtype=np.int64),
@@ -136,7 +286,30 @@ class Multisine:
         )  # fmt: skip
 
     def period(self, experiment: int = 0) -> NDArray[np.float64]:
-        """One period of experiment ``experiment``, shape (n_period, nu)."""
+        """One period of an experiment's excitation.
+
+        Parameters
+        ----------
+        experiment : int
+            The experiment's index in [0, :attr:`n_experiments`).
+
+        Returns
+        -------
+        ndarray, shape (n_period, nu)
+            The excitation over one period (input units).
+
+        Raises
+        ------
+        ValueError
+            An index out of range.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 200, 10.0, 200.0, nu=2, periods=3)
+        >>> ms.period(1).shape
+        (200, 2)
+        """
         experiment = as_int("experiment", experiment, 0, self.n_experiments - 1)
         nf = self.n_period // 2 + 1
         out = np.empty((self.n_period, self.nu))
@@ -154,7 +327,32 @@ class Multisine:
         return out
 
     def signal(self, experiment: int = 0) -> NDArray[np.float64]:
-        """The whole excitation of one experiment, shape (n, nu): transients + periods."""
+        """The whole excitation of one experiment: transient periods, then periods.
+
+        Parameters
+        ----------
+        experiment : int
+            The experiment's index in [0, :attr:`n_experiments`).
+
+        Returns
+        -------
+        ndarray, shape (n, nu)
+            The excitation to add at the feedforward input (input units).
+
+        Raises
+        ------
+        ValueError
+            An index out of range.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 200, 10.0, 200.0, nu=2, periods=3)
+        >>> f = ms.signal(0)
+        >>> f.shape, bool(np.allclose(f[:200], f[200:400]))  # periodic
+        ((800, 2), True)
+        """
         return np.tile(self.period(experiment), (self.periods + self.transient_periods, 1))
 
 
@@ -177,23 +375,45 @@ def multisine(
 
     Parameters
     ----------
-    fs, n_period : sample frequency (Hz) and samples per period; the grid is fs / n_period.
-    f_min, f_max : band of excited lines (Hz), 0 < f_min <= f_max < fs/2.
-    nu : number of inputs.
-    amplitude : the amplitude of each sine (per input channel a scalar, or a function of the
-        frequency in Hz returning amplitudes, e.g. to shape the spectrum).
-    periods : steady-state periods to record (>= 2 for a noise estimate).
-    transient_periods : leading periods discarded by the estimator (>= 0).
-    design : how the inputs are separated: ``"orthogonal"`` (nu experiments, all inputs
-        excited with a DFT-matrix sign pattern: best SNR), ``"one_at_a_time"`` (nu experiments,
-        one input each), ``"zippered"`` (one experiment, input j on every nu-th line; the FRF
-        is interpolated between each input's lines).
-    step : excite every ``step``-th line of the band.
-    realisations : independent random-phase realisations R. With R >= 2 the estimator takes
-        the scatter of H between realisations as its noise: it then includes the nonlinear
-        distortions (which are coherent from period to period but not between phase
-        realisations), the robust method of Pintelon & Schoukens.
-    seed : random phases are drawn from ``numpy.random.default_rng(seed)``.
+    fs, n_period : float, int
+        Sample frequency (Hz) and samples per period; the grid is fs / n_period.
+    f_min, f_max : float
+        Band of excited lines (Hz), 0 < f_min <= f_max < fs/2.
+    nu : int
+        Number of inputs.
+    amplitude : float, array_like (nu,) or callable
+        The amplitude of each sine (input units): a scalar, one per input channel, or a
+        function of the frequency in Hz returning amplitudes, e.g. to shape the spectrum.
+    periods : int
+        Steady-state periods to record (>= 2 for a noise estimate).
+    transient_periods : int
+        Leading periods discarded by the estimator (>= 0).
+    design : {"orthogonal", "one_at_a_time", "zippered"}
+        How the inputs are separated: ``"orthogonal"`` (nu experiments, all inputs excited
+        with a DFT-matrix sign pattern: best SNR), ``"one_at_a_time"`` (nu experiments, one
+        input each), ``"zippered"`` (one experiment, input j on every nu-th line; the FRF is
+        interpolated between each input's lines).
+    step : int
+        Excite every ``step``-th line of the band.
+    realisations : int
+        Independent random-phase realisations R. With R >= 2 the estimator takes the scatter
+        of H between realisations as its noise: it then includes the nonlinear distortions
+        (which are coherent from period to period but not between phase realisations), the
+        robust method of Pintelon & Schoukens.
+    seed : int
+        Random phases are drawn from ``numpy.random.default_rng(seed)``.
+
+    Returns
+    -------
+    Multisine
+        The design: :meth:`Multisine.signal` gives each experiment's excitation.
+
+    Raises
+    ------
+    ValueError
+        A band outside (0, fs/2) or without a line of the grid, non-positive counts, bad
+        amplitudes (negative, not finite, zero on a line an input must excite, the wrong
+        shape), an unknown design, a zippered design with fewer lines than inputs.
 
     Examples
     --------

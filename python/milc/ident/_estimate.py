@@ -29,6 +29,32 @@ class FRF:
     ``freqs`` (nf,) in Hz; ``H`` (ny, nu, nf) complex; ``coherence`` (ny, nu, nf) in [0, 1];
     ``sigma`` (ny, nu, nf) the standard deviation of the estimate of H (noise); ``fs``;
     ``df`` the spacing of the uniform grid the lines live on (``freqs = k * df``).
+
+    Parameters
+    ----------
+    freqs : ndarray, shape (nf,)
+        Frequencies in Hz.
+    H : ndarray of complex, shape (ny, nu, nf)
+        The response (output units per input unit).
+    coherence : ndarray, shape (ny, nu, nf)
+        Coherence in [0, 1].
+    sigma : ndarray, shape (ny, nu, nf)
+        Standard deviation of the estimate of H.
+    fs : float
+        Sample rate in Hz.
+    df : float
+        Spacing of the uniform grid of the lines in Hz.
+
+    Examples
+    --------
+    >>> import scipy.signal as sig
+    >>> from milc import ident
+    >>> from milc.plants import ClosedLoop
+    >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+    >>> ms = ident.multisine(1000.0, 100, 10.0, 200.0, periods=3)
+    >>> frf = ident.estimate_frf(ident.run_experiment(plant, ms))
+    >>> frf.H.shape, float(frf.freqs[0]), frf.df
+    ((1, 1, 20), 10.0, 10.0)
     """
 
     freqs: NDArray[np.float64]
@@ -40,14 +66,39 @@ class FRF:
 
     @property
     def freqs_full(self) -> NDArray[np.float64]:
-        """The uniform grid 0, df, …, fs/2 on which :meth:`on_grid` gives H."""
+        """The uniform grid 0, df, …, fs/2 on which :meth:`on_grid` gives H.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from milc import ident
+        >>> one = np.ones((1, 1, 2))
+        >>> frf = ident.FRF(np.array([10.0, 20.0]), one + 0j, one, 0 * one, 100.0, 10.0)
+        >>> frf.freqs_full
+        array([ 0., 10., 20., 30., 40., 50.])
+        """
         m = int(round(self.fs / self.df))
         return np.arange(m // 2 + 1, dtype=np.float64) * self.df
 
     def on_grid(self) -> NDArray[np.complex128]:
         """H on :attr:`freqs_full`: lines between measured ones are interpolated (real and
         imaginary parts), below the first line H is held at the first line's value, above the
-        last it is zero (an impulse response then needs a cutoff below the last line)."""
+        last it is zero (an impulse response then needs a cutoff below the last line).
+
+        Returns
+        -------
+        ndarray of complex, shape (ny, nu, len(freqs_full))
+            H on the uniform grid (real at 0 Hz).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from milc import ident
+        >>> one = np.ones((1, 1, 2))
+        >>> frf = ident.FRF(np.array([10.0, 20.0]), one + 0j, one, 0 * one, 100.0, 10.0)
+        >>> frf.on_grid()[0, 0].real
+        array([1., 1., 1., 0., 0., 0.])
+        """
         grid = self.freqs_full
         ny, nu, _ = self.H.shape
         out = np.zeros((ny, nu, grid.size), dtype=complex)
@@ -72,6 +123,36 @@ def estimate_frf(data: ExperimentData) -> FRF:
     each element is the signal-to-noise ratio of one of the M averaged estimates (M = P
     periods, or R realisations), ``γ²_ij = |H_ij|² / (|H_ij|² + M σ²_ij)``: 1 for noise-free
     linear data, → 0 for an element buried in noise or distortion.
+
+    Parameters
+    ----------
+    data : ExperimentData
+        Experiments of a :class:`Multisine` design (:func:`run_experiment`).
+
+    Returns
+    -------
+    FRF
+        H, coherence and σ at the excited lines.
+
+    Raises
+    ------
+    ValueError
+        Data without a design, of shapes that do not match it, not finite, fewer than 2
+        steady-state periods, or an excitation that is zero or dependent at a line.
+
+    Examples
+    --------
+    The FRF of the loop's process sensitivity at 10 Hz against its exact value:
+
+    >>> import scipy.signal as sig
+    >>> from milc import ident
+    >>> from milc.plants import ClosedLoop
+    >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+    >>> ms = ident.multisine(1000.0, 100, 10.0, 200.0, periods=3)
+    >>> frf = ident.estimate_frf(ident.run_experiment(plant, ms))
+    >>> J0 = np.fft.rfft(plant.process_sensitivity(100).markov[0, 0])[1]
+    >>> bool(abs(frf.H[0, 0, 0] - J0) < 1e-9), float(frf.coherence[0, 0, 0])
+    (True, 1.0)
     """
     ms = data.design
     if ms is None:
@@ -153,7 +234,47 @@ def frf_welch(
     Cross spectra with :func:`scipy.signal.csd`: H(f) = S_yf(f) S_ff(f)⁻¹ (H1). The coherence
     is the multiple coherence of each output (repeated over inputs); the noise is the random
     error of H1, ``σ ≈ |H| √((1 − γ²) / (2 γ² n_avg))`` (Bendat & Piersol).
-    ``f`` (n, nu) excitation, ``y`` (n, ny) response.
+
+    Parameters
+    ----------
+    f : array_like, shape (n, nu)
+        The excitation (input units).
+    y : array_like, shape (n, ny)
+        The response (output units).
+    fs : float
+        Sample rate in Hz.
+    nperseg : int
+        Samples per Welch segment (>= 2, at most n); the grid is fs / nperseg.
+    window : str
+        The window of :func:`scipy.signal.get_window`.
+    noverlap : int, optional
+        Overlap of the segments in samples (default nperseg // 2).
+
+    Returns
+    -------
+    FRF
+        H on the grid 0, fs/nperseg, …, fs/2; σ is infinite where the excitation leaves H
+        undetermined.
+
+    Raises
+    ------
+    ValueError
+        Shapes that differ, values that are not finite, a segment longer than the record,
+        an overlap out of range, an excitation without power or with dependent inputs
+        everywhere.
+
+    Examples
+    --------
+    White noise through a one-sample delay with gain 2:
+
+    >>> import numpy as np
+    >>> from milc import ident
+    >>> f = np.random.default_rng(0).standard_normal((4096, 1))
+    >>> y = 2 * np.roll(f, 1, axis=0)
+    >>> frf = ident.frf_welch(f, y, 1000.0, nperseg=256)
+    >>> k = 8  # 31.25 Hz
+    >>> bool(abs(frf.H[0, 0, k] - 2 * np.exp(-2j * np.pi * frf.freqs[k] / 1000.0)) < 0.05)
+    True
     """
     from scipy.signal import csd
 

@@ -23,6 +23,30 @@ class ExperimentData:
 
     ``y`` is the measured output, less the output of a baseline run without excitation
     when ``baseline`` (nexp, n, ny) holds those runs (see :func:`run_experiment`).
+
+    Parameters
+    ----------
+    f : ndarray, shape (nexp, n, nu)
+        The excitation of each experiment (input units).
+    y : ndarray, shape (nexp, n, ny)
+        The response of each experiment (output units).
+    fs : float
+        Sample rate in Hz.
+    design : Multisine, optional
+        The design the experiments ran (:func:`estimate_frf` needs it).
+    baseline : ndarray, shape (nexp, n, ny), optional
+        The runs without excitation subtracted from ``y``.
+
+    Examples
+    --------
+    Logged experiments (here zeros) with the design they ran:
+
+    >>> import numpy as np
+    >>> from milc import ident
+    >>> ms = ident.Multisine.describe(1000.0, 100, [2, 3, 4], nu=1, periods=3)
+    >>> data = ident.ExperimentData(np.zeros((1, ms.n, 1)), np.zeros((1, ms.n, 1)), 1000.0, ms)
+    >>> data.f.shape
+    (1, 400, 1)
     """
 
     f: NDArray[np.float64]
@@ -40,6 +64,34 @@ def scan(n: int, fs: float, velocity: ArrayLike, center: ArrayLike) -> Reference
     Scanning faster than the excitation's own velocity keeps every sample sliding, so
     Coulomb friction is a constant force and the FRF is that of
     ``WireBonder.process_sensitivity(coulomb="sliding")``; give 0 for an axis that holds.
+
+    Parameters
+    ----------
+    n : int
+        Samples.
+    fs : float
+        Sample rate in Hz.
+    velocity : float or array_like, shape (c,)
+        Velocity of each channel (m/s or rad/s).
+    center : float or array_like, shape (c,)
+        Position of each channel halfway through the record.
+
+    Returns
+    -------
+    milc.reference.Reference
+        c channels of constant velocity.
+
+    Raises
+    ------
+    ValueError
+        ``velocity`` and ``center`` of different lengths or not finite, ``n`` not positive.
+
+    Examples
+    --------
+    >>> from milc import ident
+    >>> r = ident.scan(5, 1000.0, [0.01, 0.0], [0.0, 0.002])
+    >>> r.pos[:, 0]
+    array([-2.e-05, -1.e-05,  0.e+00,  1.e-05,  2.e-05])
     """
     n = as_positive_int("n", n)
     v = np.atleast_1d(as_float_array("velocity", velocity))
@@ -79,6 +131,40 @@ def run_experiment(
     the plant: a ``WireBonder`` advances its trial counter, hence its noise stream, twice
     per experiment). ``baseline=None`` (default) does this exactly when the reference is not
     constant in time.
+
+    Parameters
+    ----------
+    plant : milc.Plant
+        The plant to run, at the excitation's sample rate.
+    excitation : Multisine
+        The design; each of its experiments is one run.
+    reference : milc.reference.Reference or array_like (n, ny), optional
+        The setpoint followed meanwhile, ``excitation.n`` samples.
+    baseline : bool, optional
+        Subtract a run without excitation (see above).
+    progress : bool
+        Show a progress bar (tqdm).
+
+    Returns
+    -------
+    ExperimentData
+        The excitation and response of every experiment, with the design.
+
+    Raises
+    ------
+    ValueError
+        A plant at another sample rate, a reference of the wrong length or not finite.
+
+    Examples
+    --------
+    >>> import scipy.signal as sig
+    >>> from milc import ident
+    >>> from milc.plants import ClosedLoop
+    >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+    >>> ms = ident.multisine(1000.0, 100, 10.0, 200.0, periods=3)
+    >>> data = ident.run_experiment(plant, ms)
+    >>> data.f.shape, data.y.shape, data.baseline is None
+    ((1, 400, 1), (1, 400, 1), True)
     """
     n = excitation.n
     fs_plant = getattr(plant, "fs", excitation.fs)

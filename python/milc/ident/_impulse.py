@@ -13,7 +13,23 @@ __all__ = ["TimeLimitWarning", "impulse_response"]
 
 
 class TimeLimitWarning(UserWarning):
-    """The impulse response has not decayed within the window: J will be truncated."""
+    """The impulse response has not decayed within the window: J will be truncated.
+
+    Examples
+    --------
+    A delay of half the window (fs/df = 32 samples) has not decayed within it:
+
+    >>> import warnings
+    >>> import numpy as np
+    >>> from milc import ident
+    >>> freqs = np.arange(17) * 1000.0 / 32
+    >>> H = np.exp(-2j * np.pi * freqs * 16 / 1000.0)
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     _ = ident.impulse_response(freqs, H, 1000.0, f_max=500.0, taper=0.0)
+    >>> caught[0].category.__name__
+    'TimeLimitWarning'
+    """
 
 
 def _check_grid(
@@ -69,6 +85,56 @@ def impulse_response(
     Emits :class:`TimeLimitWarning` when more than 1e-3 of a block's response energy lies in
     the middle eighth of the window (the response has not decayed: use a finer frequency
     grid); blocks with less than 1 % of the strongest block's energy are not checked.
+
+    Parameters
+    ----------
+    freqs : array_like, shape (nf,)
+        The uniform grid 0, df, … in Hz (at most fs/2), e.g. :attr:`FRF.freqs_full`.
+    H : array_like of complex, shape (ny, nu, nf) or (nf,)
+        The FRF on ``freqs`` (e.g. :meth:`FRF.on_grid`).
+    fs : float
+        Sample rate in Hz; fs/df must be an integer M.
+    f_max : float, optional
+        Data used up to here, in (0, fs/2] Hz (default fs/4).
+    taper : float
+        Width of the raised-cosine taper as a fraction of ``f_max``, in [0, 1).
+    n_noncausal : int, optional
+        Non-causal lags returned (default M/8).
+    length : int, optional
+        Lags returned (default M), at most M.
+    warn : bool
+        Emit :class:`TimeLimitWarning` for a response that has not decayed.
+
+    Returns
+    -------
+    markov : ndarray, shape (ny, nu, length)
+        ``markov[..., k] = h(start + k)`` (output units per input unit).
+    start : int
+        The lag of ``markov[..., 0]`` (``-n_noncausal``).
+
+    Raises
+    ------
+    ValueError
+        ``H`` of the wrong shape or not finite, a grid that is not uniform from 0 Hz, ends
+        above fs/2 or does not divide fs, ``f_max``, ``taper``, ``n_noncausal`` or
+        ``length`` out of range.
+
+    Warns
+    -----
+    TimeLimitWarning
+        The response has not decayed within the window.
+
+    Examples
+    --------
+    The FRF of a two-sample delay gives back the delay:
+
+    >>> import numpy as np
+    >>> from milc import ident
+    >>> freqs = np.arange(65) * 1000.0 / 128
+    >>> H = np.exp(-2j * np.pi * freqs * 2 / 1000.0)
+    >>> h, start = ident.impulse_response(freqs, H, 1000.0, f_max=500.0, taper=0.0)
+    >>> start, int(np.argmax(h[0, 0])) + start
+    (-16, 2)
     """
     fs = as_positive("fs", fs)
     fr, h, m = _check_grid(freqs, H, fs)

@@ -69,6 +69,18 @@ def plot_frf(
     Notes
     -----
     A block that is exactly zero (no coupling) is not drawn: its panel says so.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import matplotlib.pyplot as plt
+    >>> from milc import ident
+    >>> one = np.ones((1, 1, 3))
+    >>> frf = ident.FRF(np.array([10.0, 20.0, 30.0]), one + 0j, one, 0 * one, 100.0, 10.0)
+    >>> fig = ident.plot_frf(frf, labels=["x"])
+    >>> len(fig.axes)  # magnitude and coherence
+    2
+    >>> plt.close(fig)
     """
     import matplotlib.pyplot as plt
 
@@ -144,7 +156,40 @@ def plot_impulse(
     labels: Sequence[str] = _AXES,
     path: str | None = None,
 ) -> Any:
-    """The ny×nu impulse responses, normalised, time in ms (Fig. C.3 style)."""
+    """The ny×nu impulse responses, normalised, time in ms (Fig. C.3 style).
+
+    Parameters
+    ----------
+    markov : array_like, shape (ny, nu, L)
+        The impulse responses (e.g. of :func:`impulse_response`).
+    start : int
+        The lag of ``markov[..., 0]`` in samples.
+    fs : float
+        Sample rate in Hz.
+    true : array_like, shape (ny, nu, L'), optional
+        A reference drawn dashed.
+    true_start : int
+        The lag of ``true[..., 0]``.
+    labels : sequence of str
+        Channel names (default x, y, z).
+    path : str, optional
+        Save the figure as PNG.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One panel per block, normalised by the largest magnitude of ``markov``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import matplotlib.pyplot as plt
+    >>> from milc import ident
+    >>> fig = ident.plot_impulse(np.eye(8)[None, None, 2], 0, 1000.0, labels=["x"])
+    >>> len(fig.axes)
+    1
+    >>> plt.close(fig)
+    """
     import matplotlib.pyplot as plt
 
     m = np.asarray(markov)

@@ -110,7 +110,22 @@ class _Piece:
 
 @dataclass(frozen=True)
 class Evaluation:
-    """Reference derivatives at times ``t``: each of ``pos`` … ``snap`` has shape (len(t), c)."""
+    """Reference derivatives at times ``t``, as returned by :meth:`Reference.at`.
+
+    Parameters
+    ----------
+    t : ndarray, shape (m,)
+        The times in seconds.
+    pos, vel, acc, jerk, snap : ndarray, shape (m, c)
+        Position r and its derivatives of order 1 … 4 at ``t`` (units of r per s^k).
+
+    Examples
+    --------
+    >>> from milc.reference import Reference
+    >>> ev = Reference.ramp([0.0], [2.0], 10, 1000.0).at([0.001, 0.002])
+    >>> ev.pos[:, 0], ev.vel[:, 0]
+    (array([0.002, 0.004]), array([2., 2.]))
+    """
 
     t: NDArray[np.float64]
     pos: NDArray[np.float64]
@@ -120,7 +135,19 @@ class Evaluation:
     snap: NDArray[np.float64]
 
     def stacked(self) -> NDArray[np.float64]:
-        """All five as one array (5, len(t), c), derivative order first."""
+        """All five as one array, derivative order first.
+
+        Returns
+        -------
+        ndarray, shape (5, m, c)
+            ``pos``, ``vel``, ``acc``, ``jerk``, ``snap`` stacked.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> Reference.ramp([0.0], [2.0], 10, 1000.0).at([0.0, 0.001]).stacked().shape
+        (5, 2, 1)
+        """
         return np.stack([self.pos, self.vel, self.acc, self.jerk, self.snap])
 
 
@@ -129,8 +156,38 @@ class Reference:
 
     Attributes ``pos``, ``vel``, ``acc``, ``jerk``, ``snap`` are read-only arrays (n, c) on the
     sampling grid (computed once, then cached); :meth:`at` evaluates at arbitrary times.
-    Build it with :func:`point_to_point`, :func:`snap_limited`, :func:`stack`, ``+``.
-    References are immutable and pickle.
+    Build it with :func:`point_to_point`, :func:`snap_limited`, :func:`stack`, ``+``,
+    :meth:`constant`, :meth:`ramp` or :meth:`from_samples` rather than calling the
+    constructor. References are immutable and pickle.
+
+    Parameters
+    ----------
+    initial : sequence of float, length c
+        Position of each channel before its first move.
+    pieces : sequence of sequences of moves, length c
+        The rest-to-rest moves of each channel (piecewise polynomials of the private engine;
+        the constructors above make them).
+    n : int
+        Number of samples (>= 1).
+    fs : float
+        Sampling frequency in Hz (> 0).
+    t0 : float
+        Time of sample 0 in seconds.
+    names : sequence of str, optional
+        Channel names (default ``x, y, z`` up to three channels, else ``c0, c1, …``).
+
+    Raises
+    ------
+    ValueError
+        Not one list of moves per channel, ``n`` or ``fs`` not positive, a last sample time
+        that is not finite, names that are not distinct identifiers.
+
+    Examples
+    --------
+    >>> from milc.reference import point_to_point
+    >>> r = point_to_point([1e-3, 0.0], 0.01, 0.0, 20, 1000.0)
+    >>> r.pos.shape, r.names, float(r.final[0])
+    ((20, 2), ('x', 'y'), 0.001)
     """
 
     __slots__ = ("_initial", "_pieces", "_n", "_fs", "_t0", "_names", "_cache")
@@ -174,48 +231,135 @@ class Reference:
     # -- grid ------------------------------------------------------------------------------
     @property
     def n(self) -> int:
-        """Number of samples."""
+        """Number of samples.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.n
+        4
+        """
         return self._n
 
     @property
     def fs(self) -> float:
-        """Sampling frequency in Hz."""
+        """Sampling frequency in Hz.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.fs
+        1000.0
+        """
         return self._fs
 
     @property
     def channels(self) -> int:
-        """Number of channels c."""
+        """Number of channels c.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.channels
+        2
+        """
         return len(self._initial)
 
     @property
     def names(self) -> tuple[str, ...]:
         """Channel names (default ``x, y, z`` for up to three channels, else ``c0, c1, …``);
-        basis terms refer to them, e.g. ``acc_x``."""
+        basis terms refer to them, e.g. ``acc_x``.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.names
+        ('x', 'y')
+        """
         return self._names
 
     def renamed(self, names: Sequence[str]) -> Reference:
-        """The same reference with other channel names."""
+        """The same reference with other channel names.
+
+        Parameters
+        ----------
+        names : sequence of str
+            One distinct name per channel (letters, digits and ``_``).
+
+        Returns
+        -------
+        Reference
+            The same trajectory and grid, renamed.
+
+        Raises
+        ------
+        ValueError
+            Not one name per channel, repeated names, or a name with other characters.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.renamed(["a", "b"]).names
+        ('a', 'b')
+        """
         return Reference(self._initial, self._pieces, self._n, self._fs, self._t0, names)
 
     @property
     def t0(self) -> float:
-        """Time of sample 0 in seconds (non-zero after :meth:`shifted`)."""
+        """Time of sample 0 in seconds (non-zero after :meth:`shifted`).
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.t0, r.shifted(0.5).t0
+        (0.0, 0.0005)
+        """
         return self._t0
 
     @property
     def t(self) -> NDArray[np.float64]:
-        """Sample times ``t0 + k/fs`` (n,)."""
+        """Sample times ``t0 + k/fs`` (n,).
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.t
+        array([0.   , 0.001, 0.002, 0.003])
+        """
         check_size("reference grid", (2, self._n))
         return self._t0 + np.arange(self._n) / self._fs
 
     @property
     def initial(self) -> NDArray[np.float64]:
-        """Position of each channel before its first move (c,)."""
+        """Position of each channel before its first move (c,).
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.initial
+        array([0., 1.])
+        """
         return np.array(self._initial)
 
     @property
     def final(self) -> NDArray[np.float64]:
-        """Position of each channel after its last move (c,)."""
+        """Position of each channel after its last move (c,).
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.final
+        array([0.006, 1.   ])
+        """
         return np.array(
             [
                 x0 + sum(p.final for p in ps)
@@ -225,7 +369,31 @@ class Reference:
 
     # -- evaluation ------------------------------------------------------------------------
     def derivatives(self, t: ArrayLike) -> NDArray[np.float64]:
-        """Derivatives of order 0..4 at times ``t`` (seconds): array (5, len(t), c)."""
+        """Derivatives of order 0 … 4 (position … snap) at arbitrary times.
+
+        Parameters
+        ----------
+        t : array_like of float
+            Times in seconds (flattened), finite.
+
+        Returns
+        -------
+        ndarray, shape (5, len(t), c)
+            Position, velocity, acceleration, jerk and snap, derivative order first.
+
+        Raises
+        ------
+        ValueError
+            A time that is not finite, or a derivative that overflows float64 (the message
+            names the order, the channel and the time).
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.derivatives([0.0005])[:2, 0, 0].tolist()  # position and velocity of x
+        [0.001, 2.0]
+        """
         tt = as_float_array("t", t)
         if tt.ndim != 1:
             tt = tt.reshape(-1)
@@ -251,7 +419,30 @@ class Reference:
         return out
 
     def at(self, t: ArrayLike) -> Evaluation:
-        """Analytic evaluation at arbitrary times ``t`` in seconds (fractional samples welcome)."""
+        """Analytic evaluation at arbitrary times (fractional samples welcome).
+
+        Parameters
+        ----------
+        t : float or array_like of float
+            Times in seconds, finite.
+
+        Returns
+        -------
+        Evaluation
+            ``pos`` … ``snap`` at ``t``, each (len(t), c).
+
+        Raises
+        ------
+        ValueError
+            As :meth:`derivatives`.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.at(0.0015).pos
+        array([[0.003, 1.   ]])
+        """
         tt = np.atleast_1d(as_float_array("t", t)).reshape(-1)
         d = self.derivatives(tt)
         return Evaluation(tt, d[0], d[1], d[2], d[3], d[4])
@@ -263,38 +454,121 @@ class Reference:
 
     @property
     def pos(self) -> NDArray[np.float64]:
-        """Position r (n, c)."""
+        """Position r (n, c).
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.pos[:, 0]
+        array([0.   , 0.002, 0.004, 0.006])
+        """
         return np.asarray(self._grid()[0])
 
     @property
     def vel(self) -> NDArray[np.float64]:
-        """Velocity ṙ (n, c)."""
+        """Velocity ṙ (n, c).
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.vel[:, 0]  # the ramp ends at the last sample
+        array([2., 2., 2., 0.])
+        """
         return np.asarray(self._grid()[1])
 
     @property
     def acc(self) -> NDArray[np.float64]:
-        """Acceleration r̈ (n, c)."""
+        """Acceleration r̈ (n, c).
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.acc[:, 0]
+        array([0., 0., 0., 0.])
+        """
         return np.asarray(self._grid()[2])
 
     @property
     def jerk(self) -> NDArray[np.float64]:
-        """Jerk d³r/dt³ (n, c)."""
+        """Jerk d³r/dt³ (n, c).
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.jerk.shape
+        (4, 2)
+        """
         return np.asarray(self._grid()[3])
 
     @property
     def snap(self) -> NDArray[np.float64]:
-        """Snap d⁴r/dt⁴ (n, c)."""
+        """Snap d⁴r/dt⁴ (n, c).
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.snap.shape
+        (4, 2)
+        """
         return np.asarray(self._grid()[4])
 
     def stacked(self) -> NDArray[np.float64]:
-        """Derivatives 0..4 on the grid, one array (5, n, c) (read-only)."""
+        """Derivatives 0 … 4 on the sampling grid as one array.
+
+        Returns
+        -------
+        ndarray, shape (5, n, c)
+            ``pos``, ``vel``, ``acc``, ``jerk``, ``snap`` (read-only, cached).
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.stacked().shape
+        (5, 4, 2)
+        """
         return self._grid()
 
     @classmethod
     def constant(
         cls, values: ArrayLike, n: int, fs: float, *, names: Sequence[str] | None = None
     ) -> Reference:
-        """A reference that stays at ``values`` (one per channel) for ``n`` samples."""
+        """A reference that stays at ``values`` for ``n`` samples.
+
+        Parameters
+        ----------
+        values : float or array_like, shape (c,)
+            The constant position of each channel.
+        n : int
+            Number of samples.
+        fs : float
+            Sampling frequency in Hz.
+        names : sequence of str, optional
+            Channel names.
+
+        Returns
+        -------
+        Reference
+            c channels without moves.
+
+        Raises
+        ------
+        ValueError
+            Non-finite values, ``n`` or ``fs`` not positive, bad names.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> Reference.constant([1.0, 2.0], 3, 100.0).pos
+        array([[1., 2.],
+               [1., 2.],
+               [1., 2.]])
+        """
         v = _per_channel("values", values)
         return cls(v, [[] for _ in v], n, fs, names=names)
 
@@ -308,8 +582,38 @@ class Reference:
         *,
         names: Sequence[str] | None = None,
     ) -> Reference:
-        """Constant velocity over the trial: ``start + velocity·t`` for t = 0 … (n − 1)/fs
-        (one value per channel, or scalars), held after the last sample."""
+        """Constant velocity over the trial: ``start + velocity·t`` for t = 0 … (n − 1)/fs,
+        held after the last sample.
+
+        Parameters
+        ----------
+        start : float or array_like, shape (c,)
+            Position at t = 0 of each channel (or one for all).
+        velocity : float or array_like, shape (c,)
+            Velocity of each channel (units of r per s).
+        n : int
+            Number of samples.
+        fs : float
+            Sampling frequency in Hz.
+        names : sequence of str, optional
+            Channel names.
+
+        Returns
+        -------
+        Reference
+            One move per channel with a non-zero velocity.
+
+        Raises
+        ------
+        ValueError
+            Non-finite values, lengths that do not broadcast, ``n`` or ``fs`` not positive.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> Reference.ramp(1.0, 10.0, 3, 100.0).pos[:, 0]
+        array([1. , 1.1, 1.2])
+        """
         n = as_positive_int("n", n)
         fs = as_positive("fs", fs)
         c, a = _broadcast(start=start, velocity=velocity)
@@ -361,6 +665,34 @@ class Reference:
         piece is extrapolated for one sample period (a look-ahead of up to one sample), then
         the reference holds there.
 
+        Parameters
+        ----------
+        pos : array_like, shape (n, c) or (n,)
+            Sampled positions, n >= 2, finite.
+        fs : float
+            Sampling frequency in Hz.
+        derivatives : mapping of str to array_like, optional
+            Sampled ``"vel"``, ``"acc"``, ``"jerk"``, ``"snap"`` (each (n, c)) that the
+            reference matches at every sample (Hermite interpolation).
+        names : sequence of str, optional
+            Channel names.
+        t0 : float
+            Time of sample 0 in seconds.
+        degree : int
+            Odd degree in [3, 15] of the interpolating spline (without ``derivatives``).
+
+        Returns
+        -------
+        Reference
+            One piece per channel through the samples.
+
+        Raises
+        ------
+        ValueError
+            ``pos`` of the wrong shape or not finite, too few samples for the spline, an
+            even or out-of-range ``degree``, derivatives of the wrong shape or with a lower
+            order missing.
+
         Examples
         --------
         A setpoint logged by one's own trajectory generator, at rest before and after the move:
@@ -410,12 +742,57 @@ class Reference:
 
         ``samples`` may be fractional; a positive shift looks ahead (time-delay compensation,
         half a sample compensates a zero-order hold).
+
+        Parameters
+        ----------
+        samples : float
+            The shift in samples (fractional allowed).
+
+        Returns
+        -------
+        Reference
+            The same moves with ``t0`` increased by ``samples/fs``.
+
+        Raises
+        ------
+        ValueError
+            A shift that is not a finite number.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.shifted(0.5).pos[:2, 0]
+        array([0.001, 0.003])
         """
         s = as_real("samples", samples)
         return self._like(t0=self._t0 + s / self._fs)
 
     def delayed(self, seconds: ArrayLike) -> Reference:
-        """Every move of each channel starts ``seconds`` later (scalar or one per channel)."""
+        """Every move of each channel starts ``seconds`` later.
+
+        Parameters
+        ----------
+        seconds : float or array_like, shape (c,)
+            The delay in seconds, one for all channels or one per channel.
+
+        Returns
+        -------
+        Reference
+            The delayed moves on the same grid.
+
+        Raises
+        ------
+        ValueError
+            Not one value or one per channel, or a value that is not finite.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.delayed(0.001).pos[:, 0]
+        array([0.   , 0.   , 0.002, 0.004])
+        """
         d = _per_channel("seconds", seconds, self.channels)
         pieces = [[p.delayed(dc) for p in ps] for ps, dc in zip(self._pieces, d, strict=True)]
         return self._like(pieces=pieces)
@@ -425,13 +802,60 @@ class Reference:
 
         ``r.scaled([1.05, 0.95, 1.0])`` is the paper's ±5 % setpoint change (III.7): the
         displacements and all derivatives scale, the initial positions and timing stay.
+
+        Parameters
+        ----------
+        factor : float or array_like, shape (c,)
+            The scale, one for all channels or one per channel.
+
+        Returns
+        -------
+        Reference
+            The scaled moves on the same grid.
+
+        Raises
+        ------
+        ValueError
+            Not one value or one per channel, or a value that is not finite.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.scaled(1.05).final
+        array([0.0063, 1.    ])
         """
         f = _per_channel("factor", factor, self.channels)
         pieces = [[p.scaled(fc) for p in ps] for ps, fc in zip(self._pieces, f, strict=True)]
         return self._like(pieces=pieces)
 
     def select(self, channels: int | Sequence[int]) -> Reference:
-        """The sub-reference of the given channel index or indices."""
+        """The sub-reference of the given channel index or indices.
+
+        Parameters
+        ----------
+        channels : int or sequence of int
+            Channel indices in [0, c), in the order wanted.
+
+        Returns
+        -------
+        Reference
+            Those channels, with their names.
+
+        Raises
+        ------
+        TypeError
+            An index that is not an integer.
+        ValueError
+            An index out of range.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.select([1]).names, r.select(1).pos[:, 0]
+        (('y',), array([1., 1., 1., 1.]))
+        """
         many = isinstance(channels, (Sequence, np.ndarray))
         raw: list[Any] = list(channels) if many else [channels]  # type: ignore[arg-type]
         idx: list[int] = []
@@ -451,7 +875,32 @@ class Reference:
         )
 
     def with_grid(self, n: int | None = None, fs: float | None = None) -> Reference:
-        """The same trajectory on another sampling grid (trial length ``n``, rate ``fs``)."""
+        """The same trajectory on another sampling grid.
+
+        Parameters
+        ----------
+        n : int, optional
+            Trial length in samples (default: this one's).
+        fs : float, optional
+            Sampling frequency in Hz (default: this one's).
+
+        Returns
+        -------
+        Reference
+            The same moves sampled on ``t0 + k/fs``, k = 0 … n − 1.
+
+        Raises
+        ------
+        ValueError
+            ``n`` or ``fs`` not positive.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
+        >>> r.with_grid(n=2, fs=500.0).pos[:, 0]
+        array([0.   , 0.004])
+        """
         return self._like(n=n, fs=fs)
 
     def _check_compatible(self, other: Reference, what: str) -> None:
@@ -639,8 +1088,34 @@ def _build(
 def stack(*references: Reference, names: Sequence[str] | None = None) -> Reference:
     """Channels of several references on the same grid, side by side (e.g. [rx, ry, rz]).
 
-    ``names`` default: the channels' own names when they are distinct, else the defaults
-    (``x, y, z`` for three channels)."""
+    Parameters
+    ----------
+    *references : Reference
+        References on the same grid (n, fs, t0).
+    names : sequence of str, optional
+        Names of the stacked channels; default the channels' own names when they are
+        distinct, else the defaults (``x, y, z`` for three channels).
+
+    Returns
+    -------
+    Reference
+        All channels, in the order given.
+
+    Raises
+    ------
+    ValueError
+        No reference, or grids that differ.
+    TypeError
+        An argument that is not a Reference.
+
+    Examples
+    --------
+    >>> from milc.reference import Reference, stack
+    >>> rx = Reference.constant([1.0], 3, 100.0, names=["x"])
+    >>> rz = Reference.constant([2.0], 3, 100.0, names=["z"])
+    >>> stack(rx, rz).names
+    ('x', 'z')
+    """
     if not references:
         raise ValueError("references: expected at least one Reference")
     first = references[0]

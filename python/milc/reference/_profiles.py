@@ -173,8 +173,26 @@ def point_to_point(
 
 
 class SnapDurations(NamedTuple):
-    """Segment durations (s) of the symmetric 4th-order profile: snap (t1), constant jerk
-    (t2), constant acceleration (t3), constant velocity (t4)."""
+    """Segment durations of the symmetric 4th-order profile (:func:`snap_limited_durations`).
+
+    Parameters
+    ----------
+    t1 : float
+        Duration of each constant-snap segment in s.
+    t2 : float
+        Duration of each constant-jerk segment in s.
+    t3 : float
+        Duration of each constant-acceleration segment in s.
+    t4 : float
+        Duration of the constant-velocity segment in s.
+
+    Examples
+    --------
+    >>> from milc.reference import SnapDurations
+    >>> d = SnapDurations(0.001, 0.0, 0.002, 0.0)
+    >>> 8 * d.t1 + 4 * d.t2 + 2 * d.t3 + d.t4  # the move's duration in s
+    0.012
+    """
 
     t1: float
     t2: float
@@ -199,7 +217,34 @@ def snap_limited_durations(
         t3 = min(v̂/a − Tj, root of D(t4 = 0) = D),  Tj = 2 t1 + t2
         t4 = D/v − (2 Tj + t3)
 
-    ``distance`` may be negative (the profile is mirrored); the bounds must be > 0.
+    Parameters
+    ----------
+    distance : float
+        The move's distance (m or rad); may be negative (the profile is mirrored).
+    vmax, amax, jmax, smax : float
+        Bounds (> 0) on the magnitude of velocity, acceleration, jerk and snap (units of
+        ``distance`` per s, s², s³, s⁴).
+
+    Returns
+    -------
+    SnapDurations
+        t1, t2, t3, t4 in seconds (all 0 for a zero distance).
+
+    Raises
+    ------
+    ValueError
+        A bound that is not a positive number, or a distance that is not finite.
+
+    Examples
+    --------
+    A short move limited by jerk and snap (no constant-velocity segment):
+
+    >>> from milc.reference import snap_limited_durations
+    >>> d = snap_limited_durations(1e-3, vmax=0.5, amax=20.0, jmax=1e4, smax=1e7)
+    >>> d.t4
+    0.0
+    >>> round(8 * d.t1 + 4 * d.t2 + 2 * d.t3 + d.t4, 6)  # duration in s
+    0.017457
     """
     D = abs(as_real("distance", distance))
     v, a, j, s = (as_positive(k, x) for k, x in (("vmax", vmax), ("amax", amax),
@@ -269,6 +314,46 @@ def snap_limited(
     a sample (if ``start`` does) and the bounds still hold, because the peak snap, jerk,
     acceleration and velocity, D/(t1(t1+t2)(Tj+t3)(Ta+t4)), D/((t1+t2)(Tj+t3)(Ta+t4)),
     D/((Tj+t3)(Ta+t4)) and D/(Ta+t4), all decrease when any duration grows.
+
+    Parameters
+    ----------
+    distance : float or array_like, shape (c,)
+        Distance of each channel's move (m or rad; 0: no move).
+    vmax, amax, jmax, smax : float or array_like, shape (c,)
+        Bounds (> 0) on velocity, acceleration, jerk and snap.
+    start : float or array_like, shape (c,)
+        Start time of each move in s (>= 0).
+    n : int
+        Number of samples of the trial.
+    fs : float
+        Sampling frequency in Hz.
+    initial : float or array_like, shape (c,)
+        Position of each channel before its move.
+    discrete : bool
+        Round the segment durations up to whole samples (see above).
+    names : sequence of str, optional
+        Channel names.
+
+    Returns
+    -------
+    Reference
+        One move per channel with a non-zero distance.
+
+    Raises
+    ------
+    ValueError
+        A bound that is not positive, a negative start, lengths that do not broadcast, a
+        move that does not end within the trial (the message names the channel).
+    TypeError
+        ``discrete`` that is not a bool.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from milc.reference import snap_limited
+    >>> r = snap_limited(1e-3, 0.5, 20.0, 1e4, 1e7, start=0.0, n=50, fs=2000.0)
+    >>> float(r.final[0]), round(float(np.abs(r.acc).max()), 9)  # at the acceleration bound
+    (0.001, 20.0)
     """
     if not isinstance(discrete, bool):
         raise TypeError(f"discrete: expected a bool, got {type(discrete).__name__}")

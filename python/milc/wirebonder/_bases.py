@@ -52,7 +52,24 @@ class Column:
     """One basis column: θ name, term per row, and the physical parameter it estimates (an
     expression over the plant's physical parameters, see
     :meth:`~milc.wirebonder.WireBonder.physical_parameters`; None: no physical counterpart
-    in a model with flexible modes, 0 in the rigid-body model)."""
+    in a model with flexible modes, 0 in the rigid-body model).
+
+    Parameters
+    ----------
+    name : str
+        The θ name of the column.
+    terms : tuple of (str, str)
+        ``(row, term)`` pairs: the term (an expression over the reference's derivatives and
+        the derived signals) the column puts on each input row it acts on.
+    parameter : str or None
+        The physical parameter the column estimates.
+
+    Examples
+    --------
+    >>> from milc.wirebonder import PRESETS
+    >>> PRESETS["psi1"].columns[0]
+    Column(name='m1+m2+m3', terms=(('fx', 'acc_x'),), parameter='mx')
+    """
 
     name: str
     terms: tuple[tuple[str, str], ...]
@@ -63,7 +80,28 @@ class Column:
 class Preset:
     """A named basis set of the paper: its columns, the equations it implements, and how θ
     relates to a column's physical parameter on a row (``theta``, a template in ``{param}``
-    and the row's axis ``{ax}``)."""
+    and the row's axis ``{ax}``).
+
+    Parameters
+    ----------
+    name : str
+        The preset's name (a key of :data:`PRESETS`).
+    equations : str
+        The paper's equations it implements, e.g. ``"III.12"``.
+    input : {"force", "current"}
+        What its rows are: forces (A.1) or motor currents (V.2).
+    columns : tuple of Column
+        The columns in θ order.
+    theta : str
+        θ of a column from its physical parameter ``{param}`` on a row of axis ``{ax}``.
+
+    Examples
+    --------
+    >>> from milc.wirebonder import PRESETS
+    >>> p = PRESETS["psi2"]
+    >>> p.equations, p.input, len(p.columns)
+    ('III.10–III.11', 'force', 9)
+    """
 
     name: str
     equations: str
@@ -73,6 +111,14 @@ class Preset:
 
     @property
     def names(self) -> tuple[str, ...]:
+        """The column names in θ order.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import PRESETS
+        >>> PRESETS["psi1"].names
+        ('m1+m2+m3', 'm2+m3', 'm3*b32y', 'm3*b32z', 'I', 'kgamma')
+        """
         return tuple(c.name for c in self.columns)
 
 
@@ -143,7 +189,29 @@ def preset(name: Any) -> Preset:
 
 
 def basis_names(name: str) -> tuple[str, ...]:
-    """Column names of basis ``name`` in θ order (without evaluating anything)."""
+    """Column names of basis ``name`` in θ order (without evaluating anything).
+
+    Parameters
+    ----------
+    name : str
+        A preset of :data:`BASIS_NAMES`.
+
+    Returns
+    -------
+    tuple of str
+        The θ names, as :attr:`milc.Basis.names` of :func:`basis` would give.
+
+    Raises
+    ------
+    ValueError
+        An unknown preset (the message lists the names).
+
+    Examples
+    --------
+    >>> from milc.wirebonder import basis_names
+    >>> basis_names("psi2")
+    ('m1+m2+m3', 'kvx', 'm2+m3', 'kvy', 'm3*b32y', 'm3*b32z', 'I', 'kvz', 'kgamma')
+    """
     return preset(name).names
 
 
@@ -151,7 +219,34 @@ def constants(params: Any = None) -> tuple[tuple[str, float], ...]:
     """The geometry the bases use, ``(l, a, Kx, Ky, Kz, g)`` as named constants, read from
     ``params``: a :class:`milc.wirebonder.Params` (default :data:`AB383_LIKE`), or any
     object or mapping with ``l``, ``a``, ``kx|Kx``, ``ky|Ky``, ``kz|Kz`` and optionally ``g``
-    (else 9.80665)."""
+    (else 9.80665).
+
+    Parameters
+    ----------
+    params : Params, mapping or object, optional
+        Where to read the lever ``a`` and tip distance ``l`` (m), the motor constants
+        (N/A, N·m/A for Z) and gravity ``g`` (m/s²).
+
+    Returns
+    -------
+    tuple of (str, float)
+        ``(("l", l), ("a", a), ("Kx", Kx), ("Ky", Ky), ("Kz", Kz), ("g", g))``.
+
+    Raises
+    ------
+    TypeError
+        A constant that ``params`` lacks.
+    ValueError
+        A constant that is not a finite real number, or zero (except ``g``).
+
+    Examples
+    --------
+    >>> from milc.wirebonder import constants
+    >>> dict(constants())["l"]  # the tip distance of AB383_LIKE in m
+    0.1
+    >>> constants({"l": 0.1, "a": 0.08, "Kx": 1, "Ky": 1, "Kz": 1})[-1]
+    ('g', 9.80665)
+    """
     if params is None:
         params = AB383_LIKE
 
@@ -175,7 +270,35 @@ def constants(params: Any = None) -> tuple[tuple[str, float], ...]:
 
 def basis_spec(name: str, params: Any = None, shift: float = 0.0) -> BasisSpec:
     """The :class:`milc.BasisSpec` of preset ``name`` with the geometry of ``params`` (see
-    :func:`constants`) and a time shift in samples."""
+    :func:`constants`) and a time shift in samples.
+
+    Parameters
+    ----------
+    name : str
+        A preset of :data:`BASIS_NAMES`.
+    params : Params, mapping or object, optional
+        The geometry (see :func:`constants`; default :data:`AB383_LIKE`).
+    shift : float
+        Time-delay compensation in samples (fractional allowed).
+
+    Returns
+    -------
+    BasisSpec
+        The preset's rows, columns, derived signals (III.5) and constants, as data (it
+        serialises with :meth:`milc.BasisSpec.to_dict`).
+
+    Raises
+    ------
+    ValueError
+        An unknown preset, or a constant that is not usable (see :func:`constants`).
+
+    Examples
+    --------
+    >>> from milc.wirebonder import basis_spec
+    >>> spec = basis_spec("psi1")
+    >>> spec.ntheta, spec.names[:2]
+    (6, ('m1+m2+m3', 'm2+m3'))
+    """
     p = preset(name)
     return BasisSpec(
         rows=ROWS,
@@ -217,6 +340,35 @@ def basis(name: str, reference: Reference, params: Any = None, shift: float = 0)
     l, a, Kx, Ky, Kz, g (see :func:`constants`; only l, g and, for psi_m, a, Kx, Ky, Kz are
     used). ``shift`` is the time-delay compensation in samples (fractional allowed): the
     basis is evaluated analytically at t + shift/fs (half a sample compensates a ZOH).
+
+    Parameters
+    ----------
+    name : str
+        A preset of :data:`BASIS_NAMES`.
+    reference : milc.reference.Reference
+        The task, three channels [rx, ry, rz] in m (renamed x, y, z).
+    params : Params, mapping or object, optional
+        The geometry (see :func:`constants`; default :data:`AB383_LIKE`).
+    shift : float
+        Time-delay compensation in samples.
+
+    Returns
+    -------
+    milc.Basis
+        Ψ(r), (3n, nθ) lifted, with the column names above.
+
+    Raises
+    ------
+    ValueError
+        An unknown preset, a reference without three channels, or unusable constants.
+
+    Examples
+    --------
+    >>> from milc.wirebonder import WireBonder, basis, paper_task
+    >>> r = paper_task(WireBonder())
+    >>> psi = basis("psi1", r)
+    >>> psi.n == r.n, psi.ntheta, psi.names[-1]
+    (True, 6, 'kgamma')
     """
     return basis_spec(name, params, shift).evaluate(reference)
 
@@ -225,7 +377,35 @@ def basis_builder(reference: Reference, params: Any = None, shift: float = 0.0) 
     """A :class:`milc.BasisBuilder` for the wire bonder: rows ``fx, fy, fz``, the constants
     of ``params`` (see :func:`constants`) and the derived signals ``pos_gamma`` …
     ``snap_gamma`` (γ = −z/l) and ``p, q, v, w`` (III.5), e.g.
-    ``basis_builder(r, shift=0.5).add("m3*b32y", fy="p", fz="v")``."""
+    ``basis_builder(r, shift=0.5).add("m3*b32y", fy="p", fz="v")``.
+
+    Parameters
+    ----------
+    reference : milc.reference.Reference
+        The task, three channels [rx, ry, rz] in m.
+    params : Params, mapping or object, optional
+        The geometry (see :func:`constants`; default :data:`AB383_LIKE`).
+    shift : float
+        Time-delay compensation in samples.
+
+    Returns
+    -------
+    milc.BasisBuilder
+        An empty builder; add columns, then :meth:`~milc.BasisBuilder.build`.
+
+    Raises
+    ------
+    ValueError
+        Unusable constants (see :func:`constants`).
+
+    Examples
+    --------
+    >>> from milc.wirebonder import WireBonder, basis_builder, paper_task
+    >>> b = basis_builder(paper_task(WireBonder()), shift=0.5)
+    >>> psi = b.add("m3*b32y", fy="p", fz="v").add("kvx", fx="vel_x").build()
+    >>> psi.names
+    ('m3*b32y', 'kvx')
+    """
     return BasisBuilder(
         reference.renamed(CHANNELS) if reference.names != CHANNELS else reference,
         rows=ROWS,

@@ -89,7 +89,24 @@ def paper_task(
 
 
 class PaperScales(NamedTuple):
-    """The paper's normalisation (:func:`paper_scales`)."""
+    """The paper's normalisation (:func:`paper_scales`).
+
+    Parameters
+    ----------
+    error : ndarray, shape (3,)
+        The feedback-only ``max |e|`` per axis in m.
+    feedforward : ndarray, shape (3,)
+        The peak of the nominal rigid-model feedforward per input (input units).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from milc.wirebonder import PaperScales
+    >>> s = PaperScales(np.array([1e-5, 1e-5, 2e-5]), np.array([4.0, 3.0, 0.1]))
+    >>> e_scale, f_scale = s  # a named tuple
+    >>> float(e_scale[2])
+    2e-05
+    """
 
     #: the feedback-only ``max |e|`` per axis (m)
     error: NDArray[np.float64]
@@ -98,7 +115,25 @@ class PaperScales(NamedTuple):
 
 
 class PaperWeights(NamedTuple):
-    """SI weights of the learning laws (:func:`paper_weights`), one value per channel."""
+    """SI weights of the learning laws (:func:`paper_weights`), one value per channel.
+
+    Parameters
+    ----------
+    We : ndarray, shape (3,)
+        Weight of the error per output (1/m²).
+    Wf : ndarray, shape (3,)
+        Weight of the feedforward per input (1/input unit²).
+    Wdf : ndarray, shape (3,)
+        Weight of the change of feedforward per input (1/input unit²).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from milc.wirebonder import PaperWeights
+    >>> w = PaperWeights(np.ones(3), np.zeros(3), np.full(3, 1e-3))
+    >>> sorted(w._asdict())
+    ['Wdf', 'We', 'Wf']
+    """
 
     We: NDArray[np.float64]
     Wf: NDArray[np.float64]

@@ -25,6 +25,33 @@ class Trial:
     ``e = r − y`` the tracking error, ``u = sat(C·e + f)`` the plant input commanded at each
     sample (before delay, ripple and motor-constant mismatch), ``f`` the feedforward,
     ``r`` the reference; ``trial`` the noise-stream index, ``fs`` the sample rate.
+
+    Parameters
+    ----------
+    y : ndarray, shape (n, 3)
+        Measured outputs [x, y, z] in m.
+    e : ndarray, shape (n, 3)
+        Tracking error r − y in m.
+    u : ndarray, shape (n, 3)
+        Plant input commanded at each sample (input units).
+    f : ndarray, shape (n, 3)
+        The feedforward (input units).
+    r : ndarray, shape (n, 3)
+        The reference positions in m.
+    trial : int
+        The noise-stream index.
+    fs : float
+        Sample rate in Hz.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from milc.wirebonder import WireBonder
+    >>> wb = WireBonder()
+    >>> r = np.zeros((5, 3)); r[:, 2] = wb.equilibrium_z()
+    >>> trial = wb.run(r)
+    >>> trial.y.shape, trial.trial, bool(np.allclose(trial.e, 0, atol=1e-12))
+    ((5, 3), 0, True)
     """
 
     y: NDArray[np.float64]
@@ -37,7 +64,16 @@ class Trial:
 
     @property
     def t(self) -> NDArray[np.float64]:
-        """Sample times k/fs in s."""
+        """Sample times k/fs in s.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from milc.wirebonder import Trial
+        >>> z = np.zeros((3, 3))
+        >>> Trial(y=z, e=z, u=z, f=z, r=z, trial=0, fs=10000.0).t
+        array([0.    , 0.0001, 0.0002])
+        """
         return np.arange(self.y.shape[0]) / self.fs
 
 
@@ -69,6 +105,17 @@ class WireBonder:
     ``bw_x, bw_y, bw_z`` on the nominal rigid axis (the Z gain is negative as z = −l·γ),
     discretised by Tustin. :class:`milc.SimulationError` is raised if the linearised loop is
     unstable (at rest or sliding). Objects pickle; the trial counter travels with them.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from milc.wirebonder import WireBonder
+    >>> wb = WireBonder(fidelity="realistic", seed=1)
+    >>> wb
+    WireBonder(fidelity='realistic', input='force', seed=1, fs=10000, params=AB383_LIKE)
+    >>> r = np.zeros((20, 3)); r[:, 2] = wb.equilibrium_z()
+    >>> wb.run(r).e.shape  # trial 0, feedback only
+    (20, 3)
     """
 
     #: Number of outputs and inputs (the plant protocol's ``ny``, ``nu``).
@@ -94,43 +141,113 @@ class WireBonder:
     # -- properties --------------------------------------------------------------------
     @property
     def fs(self) -> float:
-        """Sample rate in Hz."""
+        """Sample rate in Hz.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> wb.fs
+        10000.0
+        """
         return self._core.fs
 
     @property
     def params(self) -> Params:
-        """The parameters."""
+        """The parameters.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> wb.params.l  # the tip distance in m
+        0.1
+        """
         return self._params
 
     @property
     def fidelity(self) -> str:
-        """``"rigid"`` or ``"realistic"``."""
+        """``"rigid"`` or ``"realistic"``.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> wb.fidelity
+        'rigid'
+        """
         return self._fidelity
 
     @property
     def input(self) -> str:
-        """``"force"`` or ``"current"``."""
+        """``"force"`` or ``"current"``.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> wb.input, WireBonder(input="current").input
+        ('force', 'current')
+        """
         return self._input
 
     @property
     def seed(self) -> int:
-        """Seed of the measurement noise."""
+        """Seed of the measurement noise.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> wb.seed, WireBonder(seed=7).seed
+        (0, 7)
+        """
         return self._seed
 
     @property
     def delay(self) -> float:
-        """Input delay in samples actually simulated (0 in the rigid fidelity)."""
+        """Input delay in samples actually simulated (0 in the rigid fidelity).
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> wb.delay
+        0.0
+        """
         return self._core.delay
 
     @property
     def saturation(self) -> NDArray[np.float64]:
-        """Saturation limits of ``u`` per axis, in input units."""
+        """Saturation limits of ``u`` per axis, in input units.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> wb.saturation.shape
+        (3,)
+        """
         return np.array(self._core.saturation)
 
     def equilibrium_z(self) -> float:
         """Z of the bond tip at rest (m), where pivot spring and gravity balance in (A.1).
 
-        References should start (and end) here for the Z axis to be at rest."""
+        References should start (and end) here for the Z axis to be at rest.
+
+        Returns
+        -------
+        float
+            The rest position of z in m.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> z0 = wb.equilibrium_z()
+        >>> wb.spectral_radius([0.0, 0.0, z0]) < 1  # a stable loop there
+        True
+        """
         return self._core.equilibrium_z()
 
     def physical_parameters(self) -> dict[str, float]:
@@ -139,7 +256,21 @@ class WireBonder:
         ``m3``, ``b32y``, ``b32z``, ``inertia = I3xx + m3(b32y² + b32z²)``, ``k_gamma0`` …
         ``k_gamma3``, ``kvx, kvy, kvz``, ``fcx, fcy, fcz``, ``g``, ``l``, the input gains
         ``gain_x, gain_y, gain_z`` (plant motor constants) and ``nominal_x, …`` (nominal
-        ones; 1 in force mode), ``flexible`` (1 when the flexible modes are on)."""
+        ones; 1 in force mode), ``flexible`` (1 when the flexible modes are on).
+
+        Returns
+        -------
+        dict of str to float
+            The parameters by name, SI units.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> p = wb.physical_parameters()
+        >>> p["mx"] == wb.params.m1 + wb.params.m2 + wb.params.m3, p["flexible"]
+        (True, 0.0)
+        """
         return dict(self._core.physical_parameters())
 
     # -- simulation --------------------------------------------------------------------
@@ -156,12 +287,33 @@ class WireBonder:
         trial : int, optional
             Noise-stream index; default: the next one of this object (0, 1, 2, …).
 
+        Returns
+        -------
+        Trial
+            The trial's signals.
+
+        Raises
+        ------
+        ValueError
+            Bad shapes or non-finite values.
+        milc.SimulationError
+            The simulation diverges (the message names the axis and the sample).
+
         Notes
         -----
         The trial starts at rest at ``r(0)`` with the loop in steady state given ``f(0)``
-        (the integrators hold the input that keeps the stage there). Raises ``ValueError``
-        for bad shapes or non-finite values and :class:`milc.SimulationError` if the
-        simulation diverges (naming the axis and the sample).
+        (the integrators hold the input that keeps the stage there).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> r = np.zeros((10, 3)); r[:, 2] = wb.equilibrium_z()
+        >>> f = np.zeros((10, 3)); f[2:, 0] = 1.0  # a 1 N step on X
+        >>> trial = wb.run(r, f)
+        >>> bool(trial.y[-1, 0] > 0), trial.trial
+        (True, 0)
         """
         r = _positions(reference)
         ff = np.zeros((r.shape[0] if r.ndim else 0, 3)) if f is None else as_float_array("f", f)
@@ -180,6 +332,33 @@ class WireBonder:
         ``x0 = [x, y, γ, ẋ, ẏ, γ̇]`` (default: at rest at x = y = 0, z = equilibrium). Returns
         the noise-free outputs ``[x, y, z]`` at t = k/fs for k = 0..n, shape (n + 1, 3).
         In the rigid fidelity this integrates (A.1) with fixed-step RK4.
+
+        Parameters
+        ----------
+        u : array_like, shape (n, 3)
+            Plant input per sample (input units), zero-order hold.
+        x0 : array_like, shape (6,), optional
+            Initial state ``[x, y, γ, ẋ, ẏ, γ̇]`` (m, rad, m/s, rad/s).
+
+        Returns
+        -------
+        ndarray, shape (n + 1, 3)
+            The noise-free outputs [x, y, z] in m at t = k/fs, k = 0 … n.
+
+        Raises
+        ------
+        ValueError
+            ``u`` or ``x0`` of the wrong shape or not finite.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> u = np.zeros((4, 3)); u[:, 0] = 1.0  # 1 N on X, open loop
+        >>> y = wb.simulate_open_loop(u)
+        >>> y.shape, bool(np.all(np.diff(y[:, 0]) > 0))
+        ((5, 3), True)
         """
         a = as_float_array("u", u)
         if x0 is None:
@@ -217,6 +396,35 @@ class WireBonder:
           X with the defaults, against kvx = 8).
 
         Without Coulomb friction (rigid fidelity, or switched off) both are the same.
+
+        Parameters
+        ----------
+        n : int
+            Trial length in samples.
+        position : array_like, shape (3,), optional
+            The operating point [x, y, z] in m.
+        coulomb : {"sliding", "rest"}
+            How Coulomb friction enters (see above).
+
+        Returns
+        -------
+        milc.BlockToeplitz
+            J0, (3n, 3n) lifted, lower block-triangular.
+
+        Raises
+        ------
+        ValueError
+            ``n`` not positive, a bad position or ``coulomb``.
+        milc.SimulationError
+            The linearised loop is unstable at ``position``.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> J0 = wb.process_sensitivity(50)
+        >>> J0.shape, float(J0.markov[0, 0, 0])  # no feedthrough
+        ((150, 150), 0.0)
         """
         markov = self._core.process_sensitivity(n, self._position(position), coulomb)
         return BlockToeplitz(markov, markov.shape[2])
@@ -238,6 +446,29 @@ class WireBonder:
         counterpart: snap terms (III.13) of a realistic plant with flexible modes, a current
         basis on a force-mode plant (or vice versa), or a "psi_m" column shared between rows
         whose motor constants are mismatched differently.
+
+        Parameters
+        ----------
+        name : str
+            A preset of :data:`milc.wirebonder.BASIS_NAMES`.
+
+        Returns
+        -------
+        ndarray, shape (nθ,)
+            θ in the order of :func:`milc.wirebonder.basis_names`.
+
+        Raises
+        ------
+        ValueError
+            An unknown preset, or a column without a physical counterpart (see above).
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> theta = wb.true_theta("psi1")
+        >>> bool(theta[0] == wb.params.m1 + wb.params.m2 + wb.params.m3)  # m1+m2+m3 in kg
+        True
         """
         return np.asarray(
             _bases.true_theta(name, self.physical_parameters(), self._input), dtype=float
@@ -245,7 +476,32 @@ class WireBonder:
 
     def spectral_radius(self, position: ArrayLike | None = None, coulomb: str = "sliding") -> float:
         """Spectral radius of the linearised sampled closed loop at ``position`` (< 1: stable),
-        Coulomb friction as in :meth:`process_sensitivity`."""
+        Coulomb friction as in :meth:`process_sensitivity`.
+
+        Parameters
+        ----------
+        position : array_like, shape (3,), optional
+            The operating point [x, y, z] in m (default: x = y = 0, z at equilibrium).
+        coulomb : {"sliding", "rest"}
+            How Coulomb friction enters.
+
+        Returns
+        -------
+        float
+            The spectral radius of the loop's state-transition matrix.
+
+        Raises
+        ------
+        ValueError
+            A bad position or ``coulomb``.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> 0 < wb.spectral_radius() < 1
+        True
+        """
         return self._core.spectral_radius(self._position(position), coulomb)
 
     # -- pickling, repr ----------------------------------------------------------------
