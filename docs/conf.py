@@ -37,6 +37,7 @@ extensions = [
     "myst_parser",
     "sphinx_gallery.gen_gallery",
     "sphinx.ext.viewcode",
+    "sphinx.ext.intersphinx",
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
@@ -60,15 +61,47 @@ myst_heading_anchors = 3
 myst_dmath_double_inline = True
 
 # The API reference: one page per public name, generated from its docstring, with [source]
-# links to the Python code (viewcode). No intersphinx: the build needs no network and no
-# local inventory of NumPy, SciPy, python-control or Dask is at hand.
+# links to the Python code (viewcode).
 autosummary_generate = True
 autosummary_imported_members = True
 autodoc_typehints = "none"
 autodoc_member_order = "bysource"
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
-numpydoc_xref_param_type = False
+numpydoc_xref_param_type = True
+
+# Links into other projects' documentation. The build stays offline: each inventory is a
+# committed file (docs/_inventories/), taken from the objects.inv of a Debian documentation
+# package (bookworm) of the version the link points at:
+#   python-3.11.inv      python3.11-doc 3.11.2-6+deb12u9   (Python 3.11)
+#   scipy-1.10.1.inv     python-scipy-doc 1.10.1-2          (SciPy 1.10.1)
+#   dask-2022.12.1.inv   python-dask-doc 2022.12.1+dfsg-2  (Dask 2022.12.1; its inventory
+#                        names no version, the stable site's API pages keep these names)
+# NumPy and python-control have no Debian documentation package and ship no inventory in
+# their wheels: their names stay unlinked (text in the reference) rather than linked through
+# an inventory made up by hand.
+INVENTORIES = ROOT / "docs" / "_inventories"
+intersphinx_mapping = {
+    "python": ("https://docs.python.org/3.11/", str(INVENTORIES / "python-3.11.inv")),
+    "scipy": ("https://docs.scipy.org/doc/scipy-1.10.1/", str(INVENTORIES / "scipy-1.10.1.inv")),
+    "dask": ("https://docs.dask.org/en/stable/", str(INVENTORIES / "dask-2022.12.1.inv")),
+}
+
+# A reference to a milc name that does not resolve is a warning (an error under -W): the
+# guide's links into the API cannot break silently. Other projects' names (NumPy's, the
+# types numpydoc links) may stay unresolved.
+nitpicky = True
+nitpick_ignore_regex = [
+    (r"py:.*", r"(?!milc\.).*"),
+    # private modules and bases (``Bases:`` of a class, a module a docstring names) have no
+    # page of their own
+    (r"py:.*", r"milc\.(\w+\.)*_\w*(\..*)?"),
+    # named by Campaign's docstring, no public name (yet)
+    (r"py:(func|class)", r"milc\.campaign_decide"),
+]
+# numpydoc links "array_like" to NumPy's glossary, which has no inventory here: to NumPy's
+# name for it instead, left unresolved as the other NumPy names are.
+numpydoc_xref_aliases = {"array_like": "numpy.typing.ArrayLike"}
 
 # numpydoc validates every docstring the reference shows (a warning, so an error under -W):
 # a docstring, its Parameters, no unknown parameter, a Returns section. Examples are checked
@@ -79,6 +112,9 @@ numpydoc_validation_checks = {"GL08", "PR01", "PR02", "RT01"}
 PENDING = [ln.split()[0] for ln in (ROOT / "docs" / "numpydoc_pending.txt").read_text(
     encoding="utf-8").splitlines() if ln.strip() and not ln.startswith("#")]  # fmt: skip
 numpydoc_validation_exclude = {rf"^{re.escape(name)}$" for name in PENDING}
+# an instance's docstring is its class's: AB383_LIKE would be checked as the constructor of
+# Params (its **kwargs an unknown parameter of data)
+numpydoc_validation_exclude.add(r"^milc\.wirebonder\.AB383_LIKE$")
 
 
 def _example_argv(gallery_conf: object, script_vars: dict[str, str]) -> list[str]:

@@ -192,3 +192,85 @@ def test_numpydoc_pending_list_is_current():
         if not found & set(codes):
             stale.append(name)
     assert not stale, f"documented now, remove from docs/numpydoc_pending.txt: {stale}"
+
+
+# ---- the guide's names link into the API --------------------------------------------------
+FENCE = re.compile(r"^(`{3,}|~{3,}).*?^\1[ \t]*$", re.S | re.M)
+ROLE = re.compile(r"\{py:\w+\}`([^`]+)`")
+ANCHOR = re.compile(r"\]\(#(milc[\w.]*)\)")
+SPAN = re.compile(r"(?<![`}\\])`([^`\n]+)`(?!`)")
+PATH = re.compile(r"[A-Za-z_][\w.]*")
+
+
+def guide_names() -> dict[str, int]:
+    """What a guide page may write for a public milc class or function, mapped to the
+    object's id: its qualified name (``milc.wirebonder.WireBonder``), that without ``milc.``
+    (``wirebonder.WireBonder``), and the bare name of a name of milc itself (``BasisILC``,
+    ``lift``) or of a class only one submodule has (``WireBonder``, not ``Trial``)."""
+    import inspect
+
+    import milc
+
+    names: dict[str, set[int]] = {}
+    for qual, obj in public_objects():
+        if not (inspect.isclass(obj) or inspect.isfunction(obj)):
+            continue
+        parts = qual.split(".")
+        spellings = [qual, ".".join(parts[1:])]
+        if len(parts) == 2 or inspect.isclass(obj):
+            spellings.append(parts[-1])
+        for s in spellings:
+            names.setdefault(s, set()).add(id(obj))
+    out = {n: next(iter(ids)) for n, ids in names.items() if len(ids) == 1}
+    return out | {n: id(getattr(milc, n)) for n in milc.__all__ if n in names}
+
+
+def named(text: str, names: dict[str, int]) -> int | None:
+    """The public callable a code span or a link target starts with (the longest dotted
+    prefix that is one: ``Reference.from_samples(pos, fs)`` names ``Reference``), or None."""
+    m = PATH.match(text.strip().lstrip("~!."))
+    if not m:
+        return None
+    parts = m.group(0).rstrip(".").split(".")
+    for k in range(len(parts), 0, -1):
+        if ".".join(parts[:k]) in names:
+            return names[".".join(parts[:k])]
+    return None
+
+
+def unlinked_names(text: str, names: dict[str, int]) -> list[str]:
+    """The code spans of a page (outside fenced blocks and roles) that name a public milc
+    callable which no role or ``(#milc.…)`` link on the page points at: the first of each."""
+    prose = FENCE.sub("", text)
+    linked = {named(t.rsplit("<", 1)[-1].rstrip(">"), names) for t in ROLE.findall(prose)}
+    linked |= {named(t, names) for t in ANCHOR.findall(prose)}
+    out, seen = [], set()
+    for span in SPAN.findall(prose):
+        obj = named(span, names)
+        if obj is not None and obj not in linked and obj not in seen:
+            seen.add(obj)
+            out.append(span)
+    return out
+
+
+GUIDE_PAGES = sorted((ROOT / "docs" / "guide").glob("*.md"))
+
+
+@pytest.mark.parametrize("page", GUIDE_PAGES, ids=[p.name for p in GUIDE_PAGES])
+def test_guide_links_the_names_it_mentions(page):
+    """A guide page that names a public milc class or function in backticks links it to its
+    API page somewhere on the page ({py:class}/{py:func} roles or ``(#milc.X)`` links, which
+    the docs build resolves: a broken one fails it under -W)."""
+    missing = unlinked_names(page.read_text(encoding="utf-8"), guide_names())
+    assert not missing, f"{page.name}: link these to the API (the first mention): {missing}"
+
+
+def test_guide_link_check_can_fail():
+    names = guide_names()
+    text = "Use `BasisILC(J, We=1.0)` and `milc.wirebonder.WireBonder`; `wb.run(r)`, `Trial`."
+    assert unlinked_names(text, names) == ["BasisILC(J, We=1.0)", "milc.wirebonder.WireBonder"]
+    linked = (
+        "{py:class}`BasisILC <milc.BasisILC>`, then `BasisILC.update`; [x](#milc.Theta) `Theta`"
+    )
+    assert unlinked_names(linked, names) == []
+    assert unlinked_names("```python\nmilc.lift(x)\n```\n`lift`", names) == ["lift"]
