@@ -152,8 +152,8 @@ html_show_sourcelink = False
 
 
 def _generate(app: object) -> None:
-    """``milc demo`` (its figure and the printed tables the pages show) and the CLI reference
-    into ``docs/_generated/``."""
+    """``milc demo`` (its figure and the printed tables the pages show), the CLI reference and
+    the run of ``examples/campaign_cli.sh`` into ``docs/_generated/``."""
     import cli_reference
 
     from milc._demo import run_demo
@@ -163,6 +163,30 @@ def _generate(app: object) -> None:
     shown = [ln for ln in lines if not ln.startswith(("convergence figure:", "elapsed:"))]
     (GENERATED / "demo_output.txt").write_text("\n".join(shown).rstrip() + "\n", encoding="utf-8")
     (GENERATED / "cli.md").write_text(cli_reference.markdown(), encoding="utf-8")
+    _run_campaign_cli()
+
+
+def _run_campaign_cli() -> None:
+    """Run ``examples/campaign_cli.sh`` (the only run of it in CI) with this Python and its
+    ``milc`` command first on the PATH; its output (stdout and stderr, in order, the working
+    directory written as ``WORKDIR``) and its status figure go to ``docs/_generated/``."""
+    import shutil
+    import subprocess
+
+    work = GENERATED / "campaign_cli"
+    shutil.rmtree(work, ignore_errors=True)
+    work.mkdir(parents=True)
+    env = dict(os.environ, PATH=os.pathsep.join([str(Path(sys.executable).parent),
+                                                 os.environ.get("PATH", "")]))  # fmt: skip
+    run = subprocess.run(
+        ["bash", str(ROOT / "examples" / "campaign_cli.sh"), str(work)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, check=False,
+    )  # fmt: skip
+    if run.returncode != 0:
+        raise RuntimeError(f"examples/campaign_cli.sh failed ({run.returncode}):\n{run.stdout}")
+    out = run.stdout.replace(str(work), "WORKDIR")
+    (GENERATED / "campaign_cli_output.txt").write_text(out, encoding="utf-8")
+    shutil.copy(work / "campaign.png", GENERATED / "campaign_cli.png")
 
 
 def setup(app: Any) -> None:
