@@ -274,3 +274,14 @@ def test_guide_link_check_can_fail():
     )
     assert unlinked_names(linked, names) == []
     assert unlinked_names("```python\nmilc.lift(x)\n```\n`lift`", names) == ["lift"]
+
+
+def test_campaign_cli_page_shows_the_run_not_a_copy():
+    """The gallery's page of ``examples/campaign_cli.sh`` includes the output the docs build
+    wrote (docs/conf.py runs the script), not text pasted into the page."""
+    page = (ROOT / "docs" / "campaign-cli-example.md").read_text(encoding="utf-8")
+    assert "```{literalinclude} _generated/campaign_cli_output.txt" in page
+    assert "```{literalinclude} ../examples/campaign_cli.sh" in page
+    assert not re.search(r"^(trial \d+|wrote |created |decision \d+)", page, re.M)
+    conf = (ROOT / "docs" / "conf.py").read_text(encoding="utf-8")
+    assert '"examples" / "campaign_cli.sh"' in conf and "campaign_cli_output.txt" in conf
