@@ -198,7 +198,7 @@ def test_numpydoc_pending_list_is_current():
 FENCE = re.compile(r"^(`{3,}|~{3,}).*?^\1[ \t]*$", re.S | re.M)
 ROLE = re.compile(r"\{py:\w+\}`([^`]+)`")
 ANCHOR = re.compile(r"\]\(#(milc[\w.]*)\)")
-SPAN = re.compile(r"(?<![`}\\])`([^`\n]+)`(?!`)")
+SPAN = re.compile(r"(?<![`}\\])`((?:[^`\n]|\n(?![ \t]*\n))+)`(?!`)")  # not across a blank line
 PATH = re.compile(r"[A-Za-z_][\w.]*")
 
 
@@ -274,6 +274,7 @@ def test_guide_link_check_can_fail():
     )
     assert unlinked_names(linked, names) == []
     assert unlinked_names("```python\nmilc.lift(x)\n```\n`lift`", names) == ["lift"]
+    assert unlinked_names("a span `milc.Theta(values,\n  names)` wrapped", names) != []
 
 
 def test_campaign_cli_page_shows_the_run_not_a_copy():
