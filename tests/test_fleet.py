@@ -226,12 +226,16 @@ def test_check_z_scores_mahalanobis_and_its_false_alarm_rate():
     d = np.array([1.0, 0.0, 0.5])
     assert res.distance2 == pytest.approx(d @ np.linalg.solve(cov, d), rel=1e-13)
     assert np.allclose(res.z.values, d / np.sqrt(np.diag(cov)))
-    assert res.threshold == pytest.approx(stats.chi2.ppf(0.95, 3))
-    # the rate of false alarms on draws of the prior itself is the one asked for
+    # the two tests share α (Šidák): each at 1 − √(1 − α), |z| at 1 − (1 − a)^(1/3) each
+    a = 1 - np.sqrt(0.95)
+    assert res.threshold == pytest.approx(stats.chi2.ppf(1 - a, 3), rel=1e-12)
+    assert res.z_threshold == pytest.approx(stats.norm.ppf(1 - (1 - (1 - a) ** (1 / 3)) / 2))
+    assert res.law == "chi2" and prior.calibration is None
+    # the rate of false alarms on draws of the prior itself is at most the one asked for
     draws = rng.multivariate_normal([1.0, 2.0, 3.0], cov, size=4000)
     flagged = np.mean([not prior.check(milc.Theta(v, names), false_alarm=0.05).healthy
                        for v in draws])  # fmt: skip
-    assert 0.04 < flagged < 0.11  # χ² at 5 % plus the per-parameter test at 5 %/… jointly
+    assert 0.035 < flagged < 0.058
     bad = prior.check(milc.Theta([1.0, 2.0 + 8 * np.sqrt(2.0), 3.0], names))
     assert not bad.healthy and bad.outliers == ("kv",) and "kv: z = +8" in bad.summary()
     with pytest.raises(ValueError, match="false_alarm"):
@@ -263,15 +267,25 @@ def test_prior_file_round_trip_and_damage(tmp_path):
     f = tmp_path / "fleet.prior"
     p.save(f)
     body = json.loads(f.read_text())
-    assert body["format"] == "milc-fleet-prior" and body["version"] == 1
+    assert body["format"] == "milc-fleet-prior" and body["version"] == 2
     assert body["estimator"]["centre"] == "median" and body["machines"] == 20
+    assert body["calibration"]["leave_one_out_median_d2"] == p.calibration
     assert milc.FleetPrior.load(f) == p
+    # a version 1 file (no calibration) is read as a prior without one: the χ² law
+    v1 = {k: v for k, v in body.items() if k not in ("sha256", "calibration")}
+    f.write_text(json.dumps(dict(v1, version=1)))
+    old = milc.FleetPrior.load(f)
+    assert old.calibration is None and np.array_equal(old.cov, p.cov)
+    assert old.check(p.mean).law == "chi2" and p.check(p.mean).law == "F (leave-one-out)"
+    f.write_text(json.dumps(dict(v1, version=2, calibration={"leave_one_out_median_d2": -1.0})))
+    with pytest.raises(ValueError, match="calibration"):
+        milc.FleetPrior.load(f)
     body["mean"][0] = 2.0
     f.write_text(json.dumps(body))
     with pytest.raises(ValueError, match="SHA-256"):
         milc.FleetPrior.load(f)
     body.pop("sha256")
-    body["version"] = 2
+    body["version"] = 3
     f.write_text(json.dumps(body))
     with pytest.raises(ValueError, match="newer"):
         milc.FleetPrior.load(f)

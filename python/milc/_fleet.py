@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 import os
 from collections.abc import Callable, Sequence
@@ -20,7 +21,7 @@ __all__ = ["FleetPrior", "HealthCheck"]
 
 #: The ``"format"`` of a fleet-prior file, and the newest version this milc writes and reads.
 PRIOR_FILE = "milc-fleet-prior"
-PRIOR_FILE_VERSION = 1
+PRIOR_FILE_VERSION = 2
 #: The default false-alarm rate of :meth:`FleetPrior.check`.
 FALSE_ALARM = 0.01
 
@@ -50,17 +51,28 @@ class HealthCheck:
     distance2 : float
         The squared Mahalanobis distance ``(θ − θ̄)ᵀΣ⁻¹(θ − θ̄)``.
     threshold : float
-        The χ² quantile (nθ degrees of freedom) at ``1 − false_alarm``: a healthy machine of a
-        normal fleet exceeds it with probability ``false_alarm``.
+        The limit on ``distance2`` at the rate ``1 − √(1 − false_alarm)`` (see ``law``).
     false_alarm : float
-        The false-alarm rate chosen.
+        The false-alarm rate chosen: the distance test and the ``|z|`` test share it (Šidák),
+        so a healthy machine fails either with probability at most ``false_alarm``.
     z_threshold : float
-        The per-parameter limit on ``|z|`` at the same rate, shared among the parameters
-        (Bonferroni: ``Φ⁻¹(1 − false_alarm/(2 nθ))``).
+        The limit on every ``|z|`` at the rate ``1 − √(1 − false_alarm)`` shared among the nθ
+        parameters (Šidák).
     outliers : tuple of str
         The parameters that make an outlier, largest ``|z|`` first: those beyond
         ``z_threshold``, or the largest one when only the distance exceeds its threshold.
         Empty for a healthy machine.
+    law : str
+        The law ``threshold`` is a quantile of: ``"chi2"`` (Σ taken as known) or
+        ``"F (leave-one-out)"`` (calibrated on the fleet, :attr:`FleetPrior.calibration`).
+
+    Examples
+    --------
+    >>> import milc
+    >>> prior = milc.FleetPrior(milc.Theta([1.0, 0.1], ["m", "kv"]), [[1e-4, 0], [0, 1e-4]])
+    >>> res = prior.check(milc.Theta([1.0, 0.2], ["m", "kv"]))
+    >>> res.healthy, res.outliers, res.law
+    (False, ('kv',), 'chi2')
     """
 
     z: Theta
@@ -69,6 +81,7 @@ class HealthCheck:
     false_alarm: float
     z_threshold: float
     outliers: tuple[str, ...]
+    law: str = "chi2"
 
     @property
     def healthy(self) -> bool:
@@ -76,7 +89,22 @@ class HealthCheck:
         return not self.outliers
 
     def summary(self) -> str:
-        """One line per parameter beyond the threshold, or ``healthy``."""
+        """One line per parameter beyond the threshold, or ``healthy``.
+
+        Returns
+        -------
+        str
+            ``healthy: …`` or ``outlier: …`` with the distance, its threshold and the rate,
+            then one line ``name: z = …`` per parameter named.
+
+        Examples
+        --------
+        >>> import milc
+        >>> prior = milc.FleetPrior(milc.Theta([0.0], ["kv"]), [[1.0]])
+        >>> print(prior.check(milc.Theta([9.0], ["kv"])).summary())  # doctest: +ELLIPSIS
+        outlier: Mahalanobis d² = 81 (threshold ... at a false-alarm rate of 0.01)
+          kv: z = +9
+        """
         head = (
             f"Mahalanobis d² = {self.distance2:.4g} (threshold {self.threshold:.4g} at a "
             f"false-alarm rate of {self.false_alarm:g})"
@@ -107,6 +135,9 @@ class FleetPrior:
         How many machines the estimate is from (0: given, not estimated).
     shrinkage : float or None
         The shrinkage λ of the estimate (None: given, not estimated).
+    calibration : float or None
+        The median of the fleet's leave-one-out d² (:meth:`from_thetas`), which calibrates
+        the check's threshold (None: the χ² law, Σ taken as known).
 
     Raises
     ------
@@ -120,7 +151,9 @@ class FleetPrior:
     is the per-parameter median, σ_k = 1.4826·MAD_k, and Σ = S((1 − λ)R + λI)S with S =
     diag(σ) and R the correlation of the standard scores winsorised at ±2.5; the fixed
     shrinkage λ (default 0.2) toward the diagonal keeps Σ well conditioned with few
-    machines. All of it is computed in the core.
+    machines; one reweighting step then takes the mean and covariance of the machines
+    inside the 97.5 % ellipsoid. All of it is computed in the core, as is the calibration
+    (the d² of each machine against the estimate from the others).
 
     Examples
     --------
@@ -135,11 +168,12 @@ class FleetPrior:
     ('kv',)
     """
 
-    __slots__ = ("_core", "_spec_hash", "_machines", "_shrinkage")
+    __slots__ = ("_core", "_spec_hash", "_machines", "_shrinkage", "_calibration")
     _core: _milc.FleetPrior
     _spec_hash: str | None
     _machines: int
     _shrinkage: float | None
+    _calibration: float | None
 
     def __init__(
         self,
@@ -149,6 +183,7 @@ class FleetPrior:
         spec_hash: str | None = None,
         machines: int = 0,
         shrinkage: float | None = None,
+        calibration: float | None = None,
     ) -> None:
         if not isinstance(mean, Theta):
             raise TypeError(f"mean: expected a milc.Theta, got {type(mean).__name__}")
@@ -156,9 +191,11 @@ class FleetPrior:
         if c.ndim != 2:
             raise ValueError(f"cov: expected shape ({len(mean)}, {len(mean)}), got {c.shape}")
         core = _milc.FleetPrior(list(mean.names), np.array(mean.values), c)
-        self._init(core, spec_hash, machines, shrinkage)
+        self._init(core, spec_hash, machines, shrinkage, calibration)
 
-    def _init(self, core: _milc.FleetPrior, spec_hash: Any, machines: Any, shrinkage: Any) -> None:
+    def _init(
+        self, core: _milc.FleetPrior, spec_hash: Any, machines: Any, shrinkage: Any, cal: Any
+    ) -> None:
         if spec_hash is not None and not isinstance(spec_hash, str):
             raise TypeError(f"spec_hash: expected a str or None, got {type(spec_hash).__name__}")
         if isinstance(machines, bool) or not isinstance(machines, numbers.Integral):
@@ -169,11 +206,24 @@ class FleetPrior:
         self._spec_hash = spec_hash
         self._machines = int(machines)
         self._shrinkage = None if shrinkage is None else _fraction("shrinkage", shrinkage, False)
+        if cal is not None:
+            if isinstance(cal, bool) or not isinstance(cal, numbers.Real):
+                raise TypeError(f"calibration: expected a float or None, got {type(cal).__name__}")
+            if not (math.isfinite(cal) and cal > 0):
+                raise ValueError(f"calibration: expected a finite value > 0, got {cal!r}")
+            if self._machines <= len(core.names):
+                raise ValueError(
+                    f"calibration: needs more machines than parameters ({len(core.names)}), "
+                    f"got machines={self._machines}"
+                )
+        self._calibration = None if cal is None else float(cal)
 
     @classmethod
-    def _of(cls, core: _milc.FleetPrior, spec_hash: Any, machines: int, shr: Any) -> FleetPrior:
+    def _of(
+        cls, core: _milc.FleetPrior, spec_hash: Any, machines: int, shr: Any, cal: Any
+    ) -> FleetPrior:
         out = cls.__new__(cls)
-        out._init(core, spec_hash, machines, shr)
+        out._init(core, spec_hash, machines, shr, cal)
         return out
 
     # -- estimation ----------------------------------------------------------------------
@@ -200,6 +250,8 @@ class FleetPrior:
         Returns
         -------
         FleetPrior
+            With :attr:`calibration` when there are more machines than parameters: the
+            median d² of each machine against the estimate from the others.
 
         Raises
         ------
@@ -208,6 +260,15 @@ class FleetPrior:
         ValueError
             Fewer than 3 machines, names that differ between machines, a parameter with no
             spread (more than half the machines share its value).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> rng = np.random.default_rng(0)
+        >>> fleet = [milc.Theta(rng.normal([1.0, 0.1], 0.01), ["m", "kv"]) for _ in range(20)]
+        >>> prior = milc.FleetPrior.from_thetas(fleet)
+        >>> prior.machines, prior.calibration is not None
+        (20, True)
         """
         items = list(thetas)
         for i, t in enumerate(items):
@@ -218,8 +279,12 @@ class FleetPrior:
         names = items[0].names
         rows = [align(t, names, f"thetas[{i}]")[0] for i, t in enumerate(items)]
         lam = _fraction("shrinkage", shrinkage, False)
-        core = _milc.FleetPrior.from_samples(list(names), np.array(rows, dtype=np.float64), lam)
-        return cls._of(core, spec_hash, len(items), lam)
+        x = np.array(rows, dtype=np.float64)
+        core = _milc.FleetPrior.from_samples(list(names), x, lam)
+        cal = None
+        if len(items) > len(names) and len(items) > _milc.MIN_SAMPLES:
+            cal = float(np.median(_milc.FleetPrior.leave_one_out(list(names), x, lam)))
+        return cls._of(core, spec_hash, len(items), lam, cal)
 
     @classmethod
     def from_campaigns(
@@ -233,12 +298,29 @@ class FleetPrior:
         Every campaign must learn the same basis: their :func:`milc.spec_hash` are compared,
         and the prior carries it.
 
+        Parameters
+        ----------
+        paths : sequence of path
+            Campaign files, one per machine (:class:`milc.Campaign`).
+        shrinkage : float
+            As in :meth:`from_thetas`.
+
+        Returns
+        -------
+        FleetPrior
+            :meth:`from_thetas` of their current θ, with their basis' hash.
+
         Raises
         ------
         ValueError
             Campaigns of different bases (naming the first that differs), fewer than 3.
         milc.CampaignFileError
             A file that is not a readable campaign.
+
+        Examples
+        --------
+        >>> import milc
+        >>> # milc.FleetPrior.from_campaigns(["m01.milc", "m02.milc", "m03.milc"])
         """
         if _campaign_reader is None:  # pragma: no cover (milc imports milc._campaign)
             raise RuntimeError("milc._campaign is not imported")
@@ -295,8 +377,32 @@ class FleetPrior:
         """The shrinkage λ of the estimate (None: given directly)."""
         return self._shrinkage
 
+    @property
+    def calibration(self) -> float | None:
+        """The median leave-one-out d² of the fleet (None: the check uses the χ² law)."""
+        return self._calibration
+
     def check_spec_hash(self, digest: str, what: str = "prior") -> None:
-        """ValueError unless the prior's basis hash (if it has one) is ``digest``."""
+        """Refuse a basis other than the prior's.
+
+        Parameters
+        ----------
+        digest : str
+            The :func:`milc.spec_hash` of the basis to learn or check.
+        what : str
+            How the error message names the prior.
+
+        Raises
+        ------
+        ValueError
+            The prior has a basis hash and it is not ``digest``.
+
+        Examples
+        --------
+        >>> import milc
+        >>> prior = milc.FleetPrior(milc.Theta([1.0], ["m"]), [[1.0]], spec_hash="0" * 16)
+        >>> prior.check_spec_hash("0" * 16)
+        """
         if self._spec_hash is not None and self._spec_hash != digest:
             raise ValueError(
                 f"{what}: a prior of the basis with hash {self._spec_hash}, not of this one "
@@ -304,6 +410,62 @@ class FleetPrior:
             )
 
     # -- the health check ----------------------------------------------------------------
+    def thresholds(self, false_alarm: float = FALSE_ALARM) -> tuple[float, float, str]:
+        """The check's limits on d² and on each ``|z|`` at a false-alarm rate.
+
+        The two tests share the rate (Šidák): each is at ``a = 1 − √(1 − α)``, the ``|z|``
+        test at ``1 − (1 − a)^(1/nθ)`` per parameter, so that a healthy machine fails either
+        with probability at most α. The limit on d² is, with a :attr:`calibration` from m
+        machines, ``c·nθ·F⁻¹(1 − a; nθ, ν)``, ν = m − nθ, the law of Hotelling's T² for a
+        new machine with Σ estimated, its scale ``c`` set so that its median is the fleet's
+        median leave-one-out d² (which accounts for the shrinkage and the reweighting);
+        without one, the χ² quantile with nθ degrees of freedom (Σ known). The ``|z|``
+        limit is Student's t with m − 1 degrees of freedom times √(1 + 1/m) from m > 1
+        machines, the normal quantile for a prior given directly.
+
+        Parameters
+        ----------
+        false_alarm : float
+            α, 0 < α < 1.
+
+        Returns
+        -------
+        (float, float, str)
+            The limit on d², the limit on ``|z|`` and the law of the first (see
+            :attr:`HealthCheck.law`).
+
+        Raises
+        ------
+        ValueError
+            α outside (0, 1).
+
+        Examples
+        --------
+        >>> import milc
+        >>> prior = milc.FleetPrior(milc.Theta([1.0, 2.0], ["m", "kv"]), [[1.0, 0], [0, 1.0]])
+        >>> d2, z, law = prior.thresholds(0.05)
+        >>> round(d2, 2), round(z, 2), law
+        (7.35, 2.49, 'chi2')
+        """
+        from scipy import stats
+
+        alpha = _fraction("false_alarm", false_alarm)
+        a = -math.expm1(0.5 * math.log1p(-alpha))  # 1 − √(1 − α), accurate for small α
+        k, m = len(self.names), self._machines
+        per = -math.expm1(math.log1p(-a) / k)  # 1 − (1 − a)^(1/k)
+        if self._calibration is not None:
+            nu = m - k
+            scale = self._calibration / (k * float(stats.f.median(k, nu)))
+            d2 = scale * k * float(stats.f.isf(a, k, nu))
+            law = "F (leave-one-out)"
+        else:
+            d2, law = float(stats.chi2.isf(a, k)), "chi2"
+        if m > 1:
+            zt = math.sqrt(1 + 1 / m) * float(stats.t.isf(per / 2, m - 1))
+        else:
+            zt = float(stats.norm.isf(per / 2))
+        return d2, zt, law
+
     def check(self, theta: Any, *, false_alarm: float = FALSE_ALARM) -> HealthCheck:
         """One machine's θ against the fleet: z-scores and the Mahalanobis distance.
 
@@ -312,9 +474,8 @@ class FleetPrior:
         theta : Theta or mapping name → value
             The machine's learnt θ (matched by name).
         false_alarm : float
-            The rate at which a healthy machine of a normal fleet is flagged (0 < α < 1):
-            the distance's threshold is the χ² quantile with nθ degrees of freedom at 1 − α,
-            each ``|z|``'s the normal quantile at 1 − α/(2 nθ).
+            The rate at which a healthy machine is flagged (0 < α < 1), shared by the
+            distance and the ``|z|`` tests (:meth:`thresholds`).
 
         Returns
         -------
@@ -324,37 +485,56 @@ class FleetPrior:
         ------
         ValueError
             Names that are not the prior's, a non-finite value, α outside (0, 1).
-        """
-        from scipy import stats
 
-        a = _fraction("false_alarm", false_alarm)
+        Examples
+        --------
+        >>> import milc
+        >>> prior = milc.FleetPrior(milc.Theta([1.0, 0.1], ["m", "kv"]), [[1e-4, 0], [0, 1e-4]])
+        >>> prior.check({"m": 1.005, "kv": 0.1}).healthy
+        True
+        """
+        thr, zt, law = self.thresholds(false_alarm)
         values, _ = align(theta, self.names)
         z, d2 = self._core.check(np.ascontiguousarray(values, dtype=np.float64))
-        k = len(self.names)
-        thr = float(stats.chi2.ppf(1 - a, k))
-        zt = float(stats.norm.ppf(1 - a / (2 * k)))
         order = np.argsort(-np.abs(z), kind="stable")
         out = [self.names[i] for i in order if abs(z[i]) > zt]
         if not out and d2 > thr:
             out = [self.names[int(order[0])]]
-        return HealthCheck(Theta(z, self.names), float(d2), thr, a, zt, tuple(out))
+        a = float(false_alarm)
+        return HealthCheck(Theta(z, self.names), float(d2), thr, a, zt, tuple(out), law)
 
     # -- files ---------------------------------------------------------------------------
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the prior as a fleet-prior file (JSON, written atomically).
 
-        The file is one JSON object: ``"format": "milc-fleet-prior"``, ``"version": 1``,
+        The file is one JSON object: ``"format": "milc-fleet-prior"``, ``"version": 2``,
         ``"milc"`` (the writer's version), ``"spec_hash"`` (16 hex digits or null),
         ``"names"``, ``"mean"`` (θ̄ in order), ``"cov"`` (Σ as a list of rows), ``"machines"``,
         ``"estimator"`` (``{"centre": "median", "spread": "1.4826·MAD", "correlation":
-        "winsorised at ±2.5", "shrinkage": λ}``, or null for a prior given directly) and
+        "winsorised at ±2.5", "shrinkage": λ}``, or null for a prior given directly),
+        ``"calibration"`` (``{"leave_one_out_median_d2": c}`` or null; version 2) and
         ``"sha256"``, the SHA-256 of the object's canonical JSON (sorted keys, no spaces)
-        without that field. Numbers round-trip float64 exactly.
+        without that field. Numbers round-trip float64 exactly. Version 1 files (no
+        ``"calibration"``) are read as priors without one.
+
+        Parameters
+        ----------
+        path : path
+            The file to write (replaced atomically).
 
         Raises
         ------
         OSError
             The file cannot be written.
+
+        Examples
+        --------
+        >>> import milc, tempfile, pathlib
+        >>> prior = milc.FleetPrior(milc.Theta([1.0], ["m"]), [[0.01]])
+        >>> path = pathlib.Path(tempfile.mkdtemp()) / "fleet.prior"
+        >>> prior.save(path)
+        >>> milc.FleetPrior.load(path) == prior
+        True
         """
         from ._store import write_json_file
 
@@ -376,12 +556,24 @@ class FleetPrior:
             "cov": [[float(v) for v in row] for row in self._core.cov],
             "machines": self._machines,
             "estimator": est,
+            "calibration": None
+            if self._calibration is None
+            else {"leave_one_out_median_d2": self._calibration},
         }
         write_json_file(path, body)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> FleetPrior:
-        """Read a fleet-prior file (:meth:`save`).
+        """Read a fleet-prior file (:meth:`save`; versions 1 and 2).
+
+        Parameters
+        ----------
+        path : path
+            The file.
+
+        Returns
+        -------
+        FleetPrior
 
         Raises
         ------
@@ -389,6 +581,11 @@ class FleetPrior:
             Not a fleet-prior file (naming what is wrong: not JSON, another format, a newer
             version, a checksum mismatch, a malformed field, a covariance that is not
             positive definite).
+
+        Examples
+        --------
+        >>> import milc
+        >>> # prior = milc.FleetPrior.load("fleet.prior")
         """
         from ._store import read_json_file
 
@@ -401,11 +598,20 @@ class FleetPrior:
             machines = body.get("machines", 0)
             est = body.get("estimator")
             shr = None if est is None else est["shrinkage"]
+            cal = body.get("calibration")
+            cal = None if cal is None else cal["leave_one_out_median_d2"]
             digest = body.get("spec_hash")
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"prior file {p}: malformed ({exc!r})") from None
         try:
-            return cls(Theta(mean, names), cov, spec_hash=digest, machines=machines, shrinkage=shr)
+            return cls(
+                Theta(mean, names),
+                cov,
+                spec_hash=digest,
+                machines=machines,
+                shrinkage=shr,
+                calibration=cal,
+            )
         except (TypeError, ValueError) as exc:
             raise ValueError(f"prior file {p}: {exc}") from None
 
@@ -416,8 +622,8 @@ class FleetPrior:
             self.names == other.names
             and np.array_equal(self._core.mean, other._core.mean)
             and np.array_equal(self._core.cov, other._core.cov)
-            and (self._spec_hash, self._machines, self._shrinkage)
-            == (other._spec_hash, other._machines, other._shrinkage)
+            and (self._spec_hash, self._machines, self._shrinkage, self._calibration)
+            == (other._spec_hash, other._machines, other._shrinkage, other._calibration)
         )
 
     __hash__ = None  # type: ignore[assignment]
@@ -425,7 +631,14 @@ class FleetPrior:
     def __reduce__(self) -> tuple[Any, ...]:
         return (
             _rebuild,
-            (self.mean, np.array(self._core.cov), self._spec_hash, self._machines, self._shrinkage),
+            (
+                self.mean,
+                np.array(self._core.cov),
+                self._spec_hash,
+                self._machines,
+                self._shrinkage,
+                self._calibration,
+            ),
         )
 
     def __repr__(self) -> str:
@@ -434,6 +647,11 @@ class FleetPrior:
 
 
 def _rebuild(
-    mean: Theta, cov: NDArray[np.float64], digest: str | None, m: int, shr: float | None
+    mean: Theta,
+    cov: NDArray[np.float64],
+    digest: str | None,
+    m: int,
+    shr: float | None,
+    cal: float | None = None,
 ) -> FleetPrior:
-    return FleetPrior(mean, cov, spec_hash=digest, machines=m, shrinkage=shr)
+    return FleetPrior(mean, cov, spec_hash=digest, machines=m, shrinkage=shr, calibration=cal)

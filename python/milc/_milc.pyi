@@ -99,6 +99,8 @@ class FleetPrior:
     def __new__(cls, names: list[str], mean: _F, cov: _F) -> FleetPrior: ...
     @staticmethod
     def from_samples(names: list[str], samples: _F, shrinkage: float) -> FleetPrior: ...
+    @staticmethod
+    def leave_one_out(names: list[str], samples: _F, shrinkage: float) -> _F: ...
     @property
     def names(self) -> list[str]: ...
     @property
@@ -110,6 +112,7 @@ class FleetPrior:
 HUBER_CLIP: float
 MAD_SCALE: float
 DEFAULT_SHRINKAGE: float
+MIN_SAMPLES: int
 
 @final
 class BasisProblem:

@@ -29,7 +29,11 @@
 //!
 //! The check ([`Prior::check`]): per-parameter `z_k = (θ_k − θ̄_k)/√Σ_kk` and the squared
 //! Mahalanobis distance `d² = (θ − θ̄)ᵀΣ⁻¹(θ − θ̄)`, χ²-distributed with `nθ` degrees of
-//! freedom for a healthy machine of a normal fleet.
+//! freedom for a healthy machine of a normal fleet whose `Σ` is known.
+//!
+//! With `Σ` estimated from `m` machines (robustly, shrunk) a new machine's `d²` is not χ²:
+//! [`leave_one_out_distances`] gives the law's calibration, the `d²` of each machine against
+//! the estimate from the `m − 1` others — a healthy machine the prior was not built from.
 
 use faer::{Mat, Side};
 
@@ -374,6 +378,41 @@ impl Prior {
     }
 }
 
+/// The squared Mahalanobis distance of each of `m` machines (`samples` row-major `m × nθ`)
+/// to the estimate ([`Prior::from_samples`], shrinkage `λ`) from the other `m − 1`: `m`
+/// distances of healthy machines not used to build their prior, the calibration of the
+/// health check's threshold. Needs `m − 1 >= MIN_SAMPLES`.
+pub fn leave_one_out_distances(
+    names: Vec<String>,
+    samples: &[f64],
+    shrinkage: f64,
+) -> Result<Vec<f64>> {
+    let k = names.len();
+    // validates names, shape, finiteness, shrinkage and the spread of the whole fleet
+    Prior::from_samples(names.clone(), samples, shrinkage)?;
+    let m = samples.len() / k;
+    if m <= MIN_SAMPLES {
+        return Err(CoreError::invalid(
+            "samples",
+            format!(
+                "expected at least {} machines to calibrate the check by leaving one out, got {m}",
+                MIN_SAMPLES + 1
+            ),
+        ));
+    }
+    (0..m)
+        .map(|i| {
+            let rest: Vec<f64> = samples[..i * k]
+                .iter()
+                .chain(&samples[(i + 1) * k..])
+                .copied()
+                .collect();
+            let p = Prior::from_samples(names.clone(), &rest, shrinkage)?;
+            Ok(p.check(&samples[i * k..(i + 1) * k])?.1)
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -427,5 +466,22 @@ mod tests {
         assert!(d2 > 1e3);
         let e = Prior::from_samples(names(2), &[1.0, 2.0, 1.0, 3.0, 1.0, 4.0], 0.2).unwrap_err();
         assert!(e.to_string().contains("\"p0\" has no spread"), "{e}");
+    }
+
+    #[test]
+    fn leave_one_out_is_each_machine_against_the_others() {
+        let s: Vec<f64> = (0..12)
+            .flat_map(|i| {
+                let x = i as f64;
+                [1.0 + 0.1 * (x * 1.3).sin(), 2.0 + 0.2 * (x * 0.7).cos()]
+            })
+            .collect();
+        let d = leave_one_out_distances(names(2), &s, 0.2).unwrap();
+        assert_eq!(d.len(), 12);
+        let rest: Vec<f64> = s[2..].to_vec();
+        let p = Prior::from_samples(names(2), &rest, 0.2).unwrap();
+        assert_eq!(d[0], p.check(&s[..2]).unwrap().1);
+        let e = leave_one_out_distances(names(2), &s[..6], 0.2).unwrap_err();
+        assert!(e.to_string().contains("at least 4 machines"), "{e}");
     }
 }

@@ -15,6 +15,18 @@ fn matrix(m: &PyReadonlyArray2<'_, f64>) -> (Vec<f64>, usize, usize) {
     (v.iter().copied().collect(), r, c)
 }
 
+fn check_columns(names: &[String], k: usize) -> Result<()> {
+    if k != names.len() {
+        return Err(milc_core::CoreError::shape(
+            "samples",
+            format!("(machines, {})", names.len()),
+            format!("(machines, {k})"),
+        )
+        .into());
+    }
+    Ok(())
+}
+
 /// A prior N(θ̄, Σ) on named basis parameters (Σ symmetric positive definite).
 #[pyclass(name = "FleetPrior", module = "milc._milc", frozen)]
 #[derive(Debug)]
@@ -52,17 +64,24 @@ impl PyFleetPrior {
         shrinkage: f64,
     ) -> Result<Self> {
         let (s, _, k) = matrix(&samples);
-        if k != names.len() {
-            return Err(milc_core::CoreError::shape(
-                "samples",
-                format!("(machines, {})", names.len()),
-                format!("(machines, {k})"),
-            )
-            .into());
-        }
+        check_columns(&names, k)?;
         Ok(PyFleetPrior {
             inner: Prior::from_samples(names, &s, shrinkage)?,
         })
+    }
+
+    /// d² of each machine of samples (machines, nθ) against the estimate from the others.
+    #[staticmethod]
+    fn leave_one_out<'py>(
+        py: Python<'py>,
+        names: Vec<String>,
+        samples: PyReadonlyArray2<'_, f64>,
+        shrinkage: f64,
+    ) -> Result<Bound<'py, PyArray1<f64>>> {
+        let (s, _, k) = matrix(&samples);
+        check_columns(&names, k)?;
+        let d = milc_core::prior::leave_one_out_distances(names, &s, shrinkage)?;
+        Ok(d.into_pyarray(py))
     }
 
     #[getter]
@@ -99,5 +118,6 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("HUBER_CLIP", milc_core::prior::HUBER_CLIP)?;
     m.add("MAD_SCALE", milc_core::prior::MAD_SCALE)?;
     m.add("DEFAULT_SHRINKAGE", milc_core::prior::DEFAULT_SHRINKAGE)?;
+    m.add("MIN_SAMPLES", milc_core::prior::MIN_SAMPLES)?;
     Ok(())
 }

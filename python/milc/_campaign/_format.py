@@ -106,7 +106,7 @@ def dump(s: State) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
         "prior": None if s.prior is None else {
             "names": list(s.prior.names), "spec_hash": s.prior.spec_hash,
             "machines": s.prior.machines, "shrinkage": s.prior.shrinkage,
-            "weight": s.prior_weight},
+            "calibration": s.prior.calibration, "weight": s.prior_weight},
     }  # fmt: skip
     arrays: dict[str, NDArray[Any]] = {"markov": s.markov, "theta": thetas, **s.weights}
     if s.frf is not None:
@@ -301,5 +301,5 @@ def _prior(meta: Any, arrays: dict[str, NDArray[Any]], spec: BasisSpec) -> tuple
     weight = _real(t["weight"], "prior.weight")
     machines = _int(t["machines"], "prior.machines", 0)
     prior = FleetPrior(Theta(mean, names), cov, spec_hash=t["spec_hash"], machines=machines,
-                       shrinkage=t["shrinkage"])  # fmt: skip
+                       shrinkage=t["shrinkage"], calibration=t.get("calibration"))  # fmt: skip
     return prior, weight

@@ -78,9 +78,14 @@ DEFAULTS: dict[str, Any] = {
         "new": 40,
         "trials": 6,
         "tolerance": 2.0,
-        "false_alarm": 0.01,
+        "false_alarm": 0.05,
         "prior_weight": 1e-4,
         "shrinkage": 0.2,
+        # the health check's identification move: the task with Z's stroke this many times
+        # longer, over this duration (s), so that Z's friction and the pivot's stiffness
+        # polynomial shape the force the move needs
+        "check_z_stroke": 4.0,
+        "check_z_duration": 0.06,
     },
     "extra_b": {
         # a strongly coupled stage: a light Y carriage under a heavy bond head whose centre of
@@ -224,6 +229,8 @@ SCHEMA: dict[str, tuple[Any, Callable[[Any], str | None] | None]] = {
     "fleet_prior.false_alarm": (Num, lambda v: None if 0 < v < 1 else "expected 0 < x < 1"),
     "fleet_prior.prior_weight": (Num, _nonneg),
     "fleet_prior.shrinkage": (Num, lambda v: None if 0 <= v <= 1 else "expected 0 <= x <= 1"),
+    "fleet_prior.check_z_stroke": (Num, _pos),
+    "fleet_prior.check_z_duration": (Num, _pos),
 }
 
 
@@ -332,6 +339,12 @@ def _check(data: dict[str, Any], src: str) -> None:
         raise ConfigError(
             f"{src}: reference.start + reference.duration: the moves end at {end:g} s, after the "
             f"trial of run.n = {data['run']['n']} samples ({data['run']['n'] / fs:g} s)"
+        )
+    end_z = r["start"][2] + data["fleet_prior"]["check_z_duration"]
+    if end_z * fs >= data["run"]["n"]:
+        raise ConfigError(
+            f"{src}: fleet_prior.check_z_duration: the identification move ends at {end_z:g} s, "
+            f"after the trial of run.n = {data['run']['n']} samples"
         )
 
 

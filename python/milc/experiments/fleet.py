@@ -293,7 +293,9 @@ def _rank_correlation(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray
 
 
 def trials_needed(within: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """First trial (1-based) within the tolerance per machine, ``inf`` if none."""
+    """Trials to tolerance per machine: the trials it runs until and including its first
+    within the tolerance (``within``: machines × trials), trial 1 the first; ``inf`` if none
+    is."""
     first: NDArray[np.float64] = np.argmax(within, axis=1).astype(float) + 1
     first[~within.any(axis=1)] = np.inf
     return first
