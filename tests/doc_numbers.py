@@ -206,3 +206,38 @@ def edited(text: str, old: str, new: str) -> str:
     """``text`` with its first ``old`` replaced by ``new`` (a figure edited by hand)."""
     assert old in text, old
     return text.replace(old, new, 1)
+
+
+def check_fleet_prior(guide: str, data: dict[str, Any]) -> list[str]:
+    """The fleet guide's study figures against the ``extra_fleet_prior`` run's data (its
+    ``.npz``): trials to tolerance, false alarms and detections."""
+    import numpy as np
+
+    text = " ".join(between(guide, "fleet-prior").split())
+    k = data["first_error"].shape[1]
+    zero, prior = data["trials_zero"], data["trials_prior"]
+
+    def pct(key: str) -> float:
+        return 100 * float(np.mean(data[key]))
+
+    run = {
+        "trials": [float(np.median(zero)), float(np.median(prior)),
+                   float(np.mean(np.minimum(zero, k))), float(np.mean(np.minimum(prior, k)))],
+        "first": [100 * float(np.mean(prior == 1))],
+        "alarms": [pct("move_healthy_flagged"), float(len(data["move_healthy_flagged"])),
+                   pct("move_loo_flagged")],
+        "move": [pct(f"move_fault{j}_flagged") for j in range(3)],
+        "task": [pct(f"task_fault{j}_flagged") for j in range(3)],
+    }  # fmt: skip
+    faults = rf"friction ×2 {NUMBER} %, mass \+10 % {NUMBER} %, pivot stiffness −30 % {NUMBER} %"
+    found = list(re.finditer(faults, text))
+    shown = {
+        "trials": re.search(rf"median {NUMBER} from θ = 0 and {NUMBER} with the prior "
+                            rf"\(mean {NUMBER} and {NUMBER}\)", text),
+        "first": re.search(rf"within at trial 1: {NUMBER} %", text),
+        "alarms": re.search(rf"false alarms {NUMBER} % of the {NUMBER} new healthy machines "
+                            rf"and {NUMBER} % of the fleet's own", text),
+        "move": found[0] if found else None,
+        "task": found[1] if len(found) > 1 else None,
+    }  # fmt: skip
+    return compare("docs/guide/fleet.md", shown, run)

@@ -115,3 +115,33 @@ def test_readme_flexible_axis_figures_are_the_snapshots():
     for old, new in [("within 0.2 %", "within 0.1 %"), ("stops at 468", "stops at 486"),
                      ("(polynomial: 1040", "(polynomial: 1400")]:  # fmt: skip
         assert len(check_flexible(edited(README, old, new), CSV)) == 1
+
+
+FLEET = (ROOT / "docs" / "guide" / "fleet.md").read_text(encoding="utf-8")
+
+
+def _fleet_data():
+    import numpy as np
+
+    path = ROOT / "docs" / "report" / "extra_fleet_prior" / "extra_fleet_prior.npz"
+    with np.load(path) as d:
+        return {k: d[k] for k in d.files}
+
+
+def test_fleet_guide_figures_are_the_studys():
+    from doc_numbers import check_fleet_prior
+
+    assert check_fleet_prior(FLEET, _fleet_data()) == []
+
+
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        ("median 3 from θ = 0", "median 1 from θ = 0"),
+        ("pivot stiffness −30 % 100 %", "pivot stiffness −30 % 90 %"),
+    ],
+)
+def test_fleet_guide_figures_edited_by_hand_are_caught(old, new):
+    from doc_numbers import check_fleet_prior
+
+    assert len(check_fleet_prior(edited(FLEET, old, new), _fleet_data())) == 1

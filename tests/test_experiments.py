@@ -28,11 +28,9 @@ NOT_ON_OUR_PLANT = {
     # --quick (N = 1000, 4 trials): 78 % on Z, whose converged error grows with the delay;
     # the full run (6 trials) reaches 97 %
     ("extra_fleet", "≥ 95 % of the fleet"),
-    # --quick: a prior of 16 machines for 12 parameters, whose χ² threshold assumes Σ known
-    # (the full run, 40 machines: 0 % false alarms)
-    ("extra_fleet_prior", "flags at most 5 %"),
-    # θ = m/K hides +10 % on a small mass in the motor constants' spread, and Z's friction and
-    # pivot polynomial scatter along a near-null direction of this task (see the verdict)
+    # the first trial runs the fleet's θ̄, off by the machine's own build: 2 trials at best
+    ("extra_fleet_prior", "halves the median"),
+    # θ = m/K hides +10 % on a mass in the motor constants' spread (see the verdict)
     ("extra_fleet_prior", "detects ≥ 90 %"),
     # the bonder's modes are a negligible share of Ψ3's residual (friction, ripple dominate),
     # on the quiet plant mostly cross-axis; a free denominator is not identified below them

@@ -244,6 +244,86 @@ def test_check_z_scores_mahalanobis_and_its_false_alarm_rate():
         prior.check(milc.Theta([1.0, 2.0], names[:2]))
 
 
+def test_the_calibration_is_the_median_leave_one_out_distance_and_sets_the_threshold():
+    rng = np.random.default_rng(4)
+    names = ["a", "b", "c"]
+    cov = np.array([[1.0, 0.6, 0.0], [0.6, 1.0, 0.2], [0.0, 0.2, 0.5]])
+    x = rng.multivariate_normal([1.0, -2.0, 0.5], cov, size=15)
+    p = milc.FleetPrior.from_thetas([milc.Theta(v, names) for v in x])
+    loo = []
+    for i in range(len(x)):
+        c, s, _ = numpy_estimate(np.delete(x, i, axis=0), 0.2)
+        d = x[i] - c
+        loo.append(d @ np.linalg.solve(s, d))
+    assert p.calibration == pytest.approx(np.median(loo), rel=1e-10)
+    # Hotelling's law for a new machine (F with ν = m − nθ), scaled to the median; Šidák
+    k, m, alpha = 3, 15, 0.01
+    a = 1 - np.sqrt(1 - alpha)
+    scale = np.median(loo) / (k * stats.f.median(k, m - k))
+    want = scale * k * stats.f.ppf(1 - a, k, m - k)
+    zt = np.sqrt(1 + 1 / m) * stats.t.ppf(1 - (1 - (1 - a) ** (1 / k)) / 2, m - 1)
+    res = p.check(milc.Theta(x[0], names), false_alarm=alpha)
+    assert res.threshold == pytest.approx(want, rel=1e-10)
+    assert res.z_threshold == pytest.approx(zt, rel=1e-10)
+    assert res.law == "F (leave-one-out)" and p.thresholds(alpha) == (
+        res.threshold, res.z_threshold, res.law)  # fmt: skip
+    # too few machines for the F law (m <= nθ) or to leave one out: the χ² law
+    few = milc.FleetPrior.from_thetas([milc.Theta(v, names) for v in x[:3]])
+    assert few.calibration is None and few.check(milc.Theta(x[0], names)).law == "chi2"
+    with pytest.raises(ValueError, match="calibration: expected a finite value > 0"):
+        milc.FleetPrior(p.mean, p.cov, machines=15, calibration=-1.0)
+    with pytest.raises(ValueError, match="more machines than parameters"):
+        milc.FleetPrior(p.mean, p.cov, machines=3, calibration=2.0)
+    with pytest.raises(TypeError, match="calibration"):
+        milc.FleetPrior(p.mean, p.cov, machines=15, calibration="2")
+    with pytest.raises(ValueError, match="false_alarm"):
+        p.thresholds(0.0)
+    again = pickle.loads(pickle.dumps(p))
+    assert again == p and again.calibration == p.calibration
+
+
+def test_false_alarms_of_healthy_machines_not_in_the_prior_are_the_rate_asked_for():
+    # many fleets of 20 machines of one normal law; healthy new machines drawn from it
+    rng = np.random.default_rng(3)
+    names = ["a", "b", "c", "d"]
+    cov = np.array([[1, 0.8, 0, 0], [0.8, 1, 0.3, 0], [0, 0.3, 1, -0.5], [0, 0, -0.5, 1.0]])
+    calibrated, known = [], []
+    for _ in range(20):
+        x = rng.multivariate_normal(np.zeros(4), cov, size=20)
+        p = milc.FleetPrior.from_thetas([milc.Theta(v, names) for v in x])
+        chi2 = milc.FleetPrior(p.mean, p.cov, machines=20)  # the χ² law: Σ taken as known
+        for v in rng.multivariate_normal(np.zeros(4), cov, size=60):
+            calibrated.append(not p.check(milc.Theta(v, names), false_alarm=0.05).healthy)
+            known.append(not chi2.check(milc.Theta(v, names), false_alarm=0.05).healthy)
+    assert 0.025 < np.mean(calibrated) < 0.07
+    assert np.mean(known) > np.mean(calibrated) + 0.02  # χ² is too tight for 20 machines
+
+
+def test_each_fault_kind_is_detected_on_the_identification_move():
+    from milc.experiments import fleet_prior as fp
+    from milc.experiments import load_config
+    from milc.wirebonder import basis_names, population
+
+    cfg = load_config(None)
+    rng = np.random.default_rng(0)
+    machines = population(46, seed=1)
+    names = list(basis_names("psi3"))
+
+    def learnt(prior, params):
+        return milc.Theta(fp.prior_machine(cfg, prior, "move", params, rng)["theta"], names)
+
+    prior = milc.FleetPrior.from_thetas([learnt(None, p) for p in machines[:40]])
+    new = machines[40:]
+    for p in new[:3]:
+        assert prior.check(learnt(prior, p), false_alarm=0.05).healthy
+    for i, axis in enumerate("xyz"):
+        res = prior.check(learnt(prior, fp.with_fault(new[i], fp.FAULTS[0], i)), false_alarm=0.05)
+        assert res.outliers[0] == f"kv{axis}", res.summary()
+    for i in (3, 4):
+        res = prior.check(learnt(prior, fp.with_fault(new[i], fp.FAULTS[2], i)), false_alarm=0.05)
+        assert not res.healthy and res.outliers[0].startswith("kgamma"), res.summary()
+
+
 def test_too_few_machines_or_no_spread_are_refused():
     names = ["a", "b"]
     with pytest.raises(ValueError, match="at least 3 machines"):

@@ -44,7 +44,7 @@ def _fraction(what: str, v: Any, lo_open: bool = True) -> float:
 class HealthCheck:
     """The result of :meth:`FleetPrior.check`: one machine's θ against its fleet.
 
-    Attributes
+    Parameters
     ----------
     z : Theta
         Per-parameter standard scores ``(θ_k − θ̄_k)/σ_k`` (σ_k = √Σ_kk).
@@ -209,6 +209,7 @@ class FleetPrior:
         if cal is not None:
             if isinstance(cal, bool) or not isinstance(cal, numbers.Real):
                 raise TypeError(f"calibration: expected a float or None, got {type(cal).__name__}")
+            cal = float(cal)
             if not (math.isfinite(cal) and cal > 0):
                 raise ValueError(f"calibration: expected a finite value > 0, got {cal!r}")
             if self._machines <= len(core.names):

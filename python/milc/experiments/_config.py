@@ -114,7 +114,7 @@ QUICK: dict[str, Any] = {
     "b1": {"trials": 4},
     "d_grid": {"points": 5},
     "fleet": {"machines": 50, "trials": 4},
-    "fleet_prior": {"machines": 16, "new": 10, "trials": 4},
+    "fleet_prior": {"machines": 16, "new": 10, "trials": 4, "check_z_duration": 0.04},
 }
 
 

@@ -305,6 +305,11 @@ def extra_fleet_prior(ctx: Context) -> Result:
         **{f"move_fault{j}_theta": swf["move"][f]["theta"] for j, f in enumerate(FAULTS)},
         **{f"move_fault{j}_error": swf["move"][f]["error"] for j, f in enumerate(FAULTS)},
         **{f"fault{j}_error": swf["task"][f]["error"] for j, f in enumerate(FAULTS)},
+        **{f"{t}_healthy_flagged": [not r.healthy for r in hc[t]] for t in TASKS},
+        **{f"{t}_loo_flagged": [not r.healthy for r in lc[t]] for t in TASKS},
+        **{f"{t}_fault{j}_flagged": [not r.healthy for r in fc[t][f]]
+           for t in TASKS for j, f in enumerate(FAULTS)},
+        fault_sites=sites, false_alarm=alpha,
     )  # fmt: skip
     res.verdict(
         "the fleet's prior halves the median trials to tolerance (vs θ = 0)",
