@@ -147,9 +147,9 @@ class FleetPrior:
 
     Notes
     -----
-    :meth:`from_thetas` estimates robustly, so that a few faulty machines do not move it: θ̄
-    is the per-parameter median, σ_k = 1.4826·MAD_k, and Σ = S((1 − λ)R + λI)S with S =
-    diag(σ) and R the correlation of the standard scores winsorised at ±2.5; the fixed
+    :meth:`from_thetas` estimates robustly, so that a few faulty machines do not move it: a
+    first centre is the per-parameter median, σ_k = 1.4826·MAD_k, and Σ = S((1 − λ)R + λI)S
+    with S = diag(σ) and R the correlation of the standard scores winsorised at ±2.5; the fixed
     shrinkage λ (default 0.2) toward the diagonal keeps Σ well conditioned with few
     machines; one reweighting step then takes the mean and covariance of the machines
     inside the 97.5 % ellipsoid. All of it is computed in the core, as is the calibration
@@ -350,7 +350,7 @@ class FleetPrior:
 
     @property
     def mean(self) -> Theta:
-        """The centre θ̄ (robust: the per-parameter median, when estimated)."""
+        """The centre θ̄ (robust: the mean of the inliers, when estimated)."""
         return Theta(self._core.mean, self.names)
 
     @property
