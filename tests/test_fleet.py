@@ -226,18 +226,102 @@ def test_check_z_scores_mahalanobis_and_its_false_alarm_rate():
     d = np.array([1.0, 0.0, 0.5])
     assert res.distance2 == pytest.approx(d @ np.linalg.solve(cov, d), rel=1e-13)
     assert np.allclose(res.z.values, d / np.sqrt(np.diag(cov)))
-    assert res.threshold == pytest.approx(stats.chi2.ppf(0.95, 3))
-    # the rate of false alarms on draws of the prior itself is the one asked for
+    # the two tests share α (Šidák): each at 1 − √(1 − α), |z| at 1 − (1 − a)^(1/3) each
+    a = 1 - np.sqrt(0.95)
+    assert res.threshold == pytest.approx(stats.chi2.ppf(1 - a, 3), rel=1e-12)
+    assert res.z_threshold == pytest.approx(stats.norm.ppf(1 - (1 - (1 - a) ** (1 / 3)) / 2))
+    assert res.law == "chi2" and prior.calibration is None
+    # the rate of false alarms on draws of the prior itself is at most the one asked for
     draws = rng.multivariate_normal([1.0, 2.0, 3.0], cov, size=4000)
     flagged = np.mean([not prior.check(milc.Theta(v, names), false_alarm=0.05).healthy
                        for v in draws])  # fmt: skip
-    assert 0.04 < flagged < 0.11  # χ² at 5 % plus the per-parameter test at 5 %/… jointly
+    assert 0.035 < flagged < 0.058
     bad = prior.check(milc.Theta([1.0, 2.0 + 8 * np.sqrt(2.0), 3.0], names))
     assert not bad.healthy and bad.outliers == ("kv",) and "kv: z = +8" in bad.summary()
     with pytest.raises(ValueError, match="false_alarm"):
         prior.check(th, false_alarm=1.0)
     with pytest.raises(ValueError, match="missing"):
         prior.check(milc.Theta([1.0, 2.0], names[:2]))
+
+
+def test_the_calibration_is_the_median_leave_one_out_distance_and_sets_the_threshold():
+    rng = np.random.default_rng(4)
+    names = ["a", "b", "c"]
+    cov = np.array([[1.0, 0.6, 0.0], [0.6, 1.0, 0.2], [0.0, 0.2, 0.5]])
+    x = rng.multivariate_normal([1.0, -2.0, 0.5], cov, size=15)
+    p = milc.FleetPrior.from_thetas([milc.Theta(v, names) for v in x])
+    loo = []
+    for i in range(len(x)):
+        c, s, _ = numpy_estimate(np.delete(x, i, axis=0), 0.2)
+        d = x[i] - c
+        loo.append(d @ np.linalg.solve(s, d))
+    assert p.calibration == pytest.approx(np.median(loo), rel=1e-10)
+    # Hotelling's law for a new machine (F with ν = m − nθ), scaled to the median; Šidák
+    k, m, alpha = 3, 15, 0.01
+    a = 1 - np.sqrt(1 - alpha)
+    scale = np.median(loo) / (k * stats.f.median(k, m - k))
+    want = scale * k * stats.f.ppf(1 - a, k, m - k)
+    zt = np.sqrt(1 + 1 / m) * stats.t.ppf(1 - (1 - (1 - a) ** (1 / k)) / 2, m - 1)
+    res = p.check(milc.Theta(x[0], names), false_alarm=alpha)
+    assert res.threshold == pytest.approx(want, rel=1e-10)
+    assert res.z_threshold == pytest.approx(zt, rel=1e-10)
+    assert res.law == "F (leave-one-out)" and p.thresholds(alpha) == (
+        res.threshold, res.z_threshold, res.law)  # fmt: skip
+    # too few machines for the F law (m <= nθ) or to leave one out: the χ² law
+    few = milc.FleetPrior.from_thetas([milc.Theta(v, names) for v in x[:3]])
+    assert few.calibration is None and few.check(milc.Theta(x[0], names)).law == "chi2"
+    with pytest.raises(ValueError, match="calibration: expected a finite value > 0"):
+        milc.FleetPrior(p.mean, p.cov, machines=15, calibration=-1.0)
+    with pytest.raises(ValueError, match="more machines than parameters"):
+        milc.FleetPrior(p.mean, p.cov, machines=3, calibration=2.0)
+    with pytest.raises(TypeError, match="calibration"):
+        milc.FleetPrior(p.mean, p.cov, machines=15, calibration="2")
+    with pytest.raises(ValueError, match="false_alarm"):
+        p.thresholds(0.0)
+    again = pickle.loads(pickle.dumps(p))
+    assert again == p and again.calibration == p.calibration
+
+
+def test_false_alarms_of_healthy_machines_not_in_the_prior_are_the_rate_asked_for():
+    # many fleets of 20 machines of one normal law; healthy new machines drawn from it
+    rng = np.random.default_rng(3)
+    names = ["a", "b", "c", "d"]
+    cov = np.array([[1, 0.8, 0, 0], [0.8, 1, 0.3, 0], [0, 0.3, 1, -0.5], [0, 0, -0.5, 1.0]])
+    calibrated, known = [], []
+    for _ in range(20):
+        x = rng.multivariate_normal(np.zeros(4), cov, size=20)
+        p = milc.FleetPrior.from_thetas([milc.Theta(v, names) for v in x])
+        chi2 = milc.FleetPrior(p.mean, p.cov, machines=20)  # the χ² law: Σ taken as known
+        for v in rng.multivariate_normal(np.zeros(4), cov, size=60):
+            calibrated.append(not p.check(milc.Theta(v, names), false_alarm=0.05).healthy)
+            known.append(not chi2.check(milc.Theta(v, names), false_alarm=0.05).healthy)
+    assert 0.025 < np.mean(calibrated) < 0.07
+    assert np.mean(known) > np.mean(calibrated) + 0.02  # χ² is too tight for 20 machines
+
+
+def test_each_fault_kind_is_detected_on_the_identification_move():
+    from milc.experiments import fleet_prior as fp
+    from milc.experiments import load_config
+    from milc.wirebonder import basis_names, population
+
+    cfg = load_config(None)
+    rng = np.random.default_rng(0)
+    machines = population(46, seed=1)
+    names = list(basis_names("psi3"))
+
+    def learnt(prior, params):
+        return milc.Theta(fp.prior_machine(cfg, prior, "move", params, rng)["theta"], names)
+
+    prior = milc.FleetPrior.from_thetas([learnt(None, p) for p in machines[:40]])
+    new = machines[40:]
+    for p in new[:3]:
+        assert prior.check(learnt(prior, p), false_alarm=0.05).healthy
+    for i, axis in enumerate("xyz"):
+        res = prior.check(learnt(prior, fp.with_fault(new[i], fp.FAULTS[0], i)), false_alarm=0.05)
+        assert res.outliers[0] == f"kv{axis}", res.summary()
+    for i in (3, 4):
+        res = prior.check(learnt(prior, fp.with_fault(new[i], fp.FAULTS[2], i)), false_alarm=0.05)
+        assert not res.healthy and res.outliers[0].startswith("kgamma"), res.summary()
 
 
 def test_too_few_machines_or_no_spread_are_refused():
@@ -263,15 +347,25 @@ def test_prior_file_round_trip_and_damage(tmp_path):
     f = tmp_path / "fleet.prior"
     p.save(f)
     body = json.loads(f.read_text())
-    assert body["format"] == "milc-fleet-prior" and body["version"] == 1
+    assert body["format"] == "milc-fleet-prior" and body["version"] == 2
     assert body["estimator"]["centre"] == "median" and body["machines"] == 20
+    assert body["calibration"]["leave_one_out_median_d2"] == p.calibration
     assert milc.FleetPrior.load(f) == p
+    # a version 1 file (no calibration) is read as a prior without one: the χ² law
+    v1 = {k: v for k, v in body.items() if k not in ("sha256", "calibration")}
+    f.write_text(json.dumps(dict(v1, version=1)))
+    old = milc.FleetPrior.load(f)
+    assert old.calibration is None and np.array_equal(old.cov, p.cov)
+    assert old.check(p.mean).law == "chi2" and p.check(p.mean).law == "F (leave-one-out)"
+    f.write_text(json.dumps(dict(v1, version=2, calibration={"leave_one_out_median_d2": -1.0})))
+    with pytest.raises(ValueError, match="calibration"):
+        milc.FleetPrior.load(f)
     body["mean"][0] = 2.0
     f.write_text(json.dumps(body))
     with pytest.raises(ValueError, match="SHA-256"):
         milc.FleetPrior.load(f)
     body.pop("sha256")
-    body["version"] = 2
+    body["version"] = 3
     f.write_text(json.dumps(body))
     with pytest.raises(ValueError, match="newer"):
         milc.FleetPrior.load(f)
