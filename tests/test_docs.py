@@ -192,3 +192,40 @@ def test_numpydoc_pending_list_is_current():
         if not found & set(codes):
             stale.append(name)
     assert not stale, f"documented now, remove from docs/numpydoc_pending.txt: {stale}"
+
+
+def test_every_docstring_example_runs_under_doctest():
+    """pytest's ``--doctest-modules`` collects a docstring only from the module that defines
+    its object (by ``__module__``): the examples of a public callable whose docstring lives
+    elsewhere — a compiled class of ``milc._milc``, a class renamed into ``milc`` — would
+    never run. Each public docstring with an example must be one doctest finds in a module
+    file of python/milc."""
+    import doctest
+    import importlib
+    import inspect
+    import pkgutil
+
+    import milc
+
+    found = set()
+    finder = doctest.DocTestFinder(exclude_empty=True)
+    for info in pkgutil.walk_packages(milc.__path__, "milc."):
+        if info.name == "milc._milc":  # compiled: pytest collects no doctest from it
+            continue
+        found |= {t.docstring for t in finder.find(importlib.import_module(info.name))}
+    found |= {t.docstring for t in finder.find(milc)}
+    missing, seen = [], set()
+    for qual, obj in public_objects():
+        if id(obj) in seen or not inspect.isclass(obj) and not inspect.isfunction(obj):
+            continue
+        seen.add(id(obj))
+        members = [(qual, obj)]
+        if inspect.isclass(obj):
+            members += [(f"{qual}.{n}", a) for n, a in vars(obj).items() if not n.startswith("_")
+                        and (callable(a) or isinstance(a, (property, classmethod, staticmethod))
+                             or inspect.isgetsetdescriptor(a))]  # fmt: skip
+        for name, member in members:
+            doc = getattr(member, "__doc__", None)
+            if isinstance(doc, str) and ">>>" in doc and doc not in found:
+                missing.append(name)
+    assert not missing, f"examples no doctest runs: {missing}"

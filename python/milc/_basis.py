@@ -77,39 +77,124 @@ class Basis:
 
     @property
     def n(self) -> int:
-        """Number of samples."""
+        """Number of samples.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> milc.Basis(np.ones((4, 2, 3)), ["a", "b", "c"]).n
+        4
+        """
         return int(self._columns.shape[0])
 
     @property
     def nu(self) -> int:
-        """Number of input channels."""
+        """Number of input channels.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> milc.Basis(np.ones((4, 2, 3)), ["a", "b", "c"]).nu
+        2
+        """
         return int(self._columns.shape[1])
 
     @property
     def ntheta(self) -> int:
-        """Number of parameters θ."""
+        """Number of parameters θ.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> milc.Basis(np.ones((4, 2, 3)), ["a", "b", "c"]).ntheta
+        3
+        """
         return int(self._columns.shape[2])
 
     @property
     def names(self) -> tuple[str, ...]:
-        """Column names, in θ order."""
+        """Column names, in θ order.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> milc.Basis(np.ones((4, 1, 2)), ["m", "b"]).names
+        ('m', 'b')
+        """
         return self._names
 
     @property
     def columns(self) -> NDArray[np.float64]:
         """The columns (n, nu, nθ), read-only (a view of the lifted-order storage, not
-        C-contiguous)."""
+        C-contiguous).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> psi = milc.Basis(np.arange(4.0).reshape(2, 1, 2), ["a", "b"])
+        >>> psi.columns[:, 0, :]
+        array([[0., 1.],
+               [2., 3.]])
+        """
         return np.asarray(self._columns)
 
     def check_theta(self, theta: Any, name: str = "theta") -> NDArray[np.float64]:
-        """θ as float64 values in this basis' column order: a bare array (nθ,) is taken in
-        that order, a :class:`milc.Theta` or a mapping name → value is matched by name
-        (reordered; different names are an error naming them). Finite values only."""
+        """θ as float64 values in this basis' column order.
+
+        Parameters
+        ----------
+        theta : array_like (nθ,), milc.Theta or mapping of str to float
+            A bare array is taken in column order; a :class:`milc.Theta` or a mapping
+            name → value is matched by name (reordered).
+        name : str
+            The argument's name in error messages.
+
+        Returns
+        -------
+        numpy.ndarray, shape (nθ,)
+            The values in the order of :attr:`names`.
+
+        Raises
+        ------
+        ValueError
+            A wrong length, names that differ from the columns' (naming them), or values
+            that are not finite.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> psi = milc.Basis(np.ones((3, 1, 2)), ["a", "b"])
+        >>> psi.check_theta({"b": 2.0, "a": 1.0})
+        array([1., 2.])
+        """
         return align(theta, self._names, name)[0]
 
     def feedforward(self, theta: Any) -> NDArray[np.float64]:
-        """f = Ψθ, shape (n, nu) (II.9); θ as in :meth:`check_theta`. ValueError when f
-        does not fit in float64 (naming the channel, sample and the largest term)."""
+        """The feedforward f = Ψθ (II.9).
+
+        Parameters
+        ----------
+        theta : array_like (nθ,), milc.Theta or mapping of str to float
+            The parameters, as in :meth:`check_theta`.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, nu)
+            f in the input units of the columns.
+
+        Raises
+        ------
+        ValueError
+            θ as :meth:`check_theta` rejects it, or an f that does not fit in float64
+            (naming the channel, the sample and the largest term).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> psi = milc.Basis(np.arange(6.0).reshape(3, 1, 2), ["a", "b"])
+        >>> psi.feedforward([1.0, 10.0]).ravel()
+        array([10., 32., 54.])
+        """
         th = self.check_theta(theta)
         with np.errstate(over="ignore", invalid="ignore"):
             f = np.asarray(self._columns @ th)
@@ -125,11 +210,48 @@ class Basis:
         return f
 
     def lifted(self) -> NDArray[np.float64]:
-        """Ψ in lifted form (n·nu, nθ), channel-major: row ``ch*n + t`` (III.8). A copy."""
+        """Ψ in lifted form, channel-major (III.8).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n·nu, nθ)
+            Row ``ch*n + t`` holds sample t of channel ch of every column; a copy.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> milc.Basis(np.arange(4.0).reshape(2, 2, 1), ["a"]).lifted()
+        array([[0.],
+               [2.],
+               [1.],
+               [3.]])
+        """
         return np.array(self._lifted.reshape(self.ntheta, -1).T, order="C")
 
     def select(self, names: Sequence[str]) -> Basis:
-        """The sub-basis of the named columns, in the given order."""
+        """The sub-basis of the named columns, in the given order.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Column names of this basis.
+
+        Returns
+        -------
+        Basis
+            The named columns only, in the order of ``names``.
+
+        Raises
+        ------
+        KeyError
+            A name that is not a column (the message lists the columns).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> milc.Basis(np.ones((3, 1, 3)), ["a", "b", "c"]).select(["c", "a"]).names
+        ('c', 'a')
+        """
         idx = []
         for nm in names:
             if nm not in self._names:
@@ -139,7 +261,31 @@ class Basis:
 
     @staticmethod
     def concat(*bases: Basis) -> Basis:
-        """Stack the columns of several bases on the same (n, nu) grid."""
+        """Stack the columns of several bases on the same (n, nu) grid.
+
+        Parameters
+        ----------
+        *bases : Basis
+            One or more bases of equal n and nu, with distinct column names.
+
+        Returns
+        -------
+        Basis
+            The columns of all, in the given order.
+
+        Raises
+        ------
+        ValueError
+            No basis, bases of different (n, nu) (naming the first), or a repeated name.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> a = milc.Basis(np.ones((3, 1, 1)), ["a"])
+        >>> b = milc.Basis(np.zeros((3, 1, 2)), ["b", "c"])
+        >>> milc.Basis.concat(a, b)
+        Basis(n=3, nu=1, ntheta=3, names=['a', 'b', 'c'])
+        """
         if not bases:
             raise ValueError("bases: expected at least one Basis")
         n, nu = bases[0].n, bases[0].nu

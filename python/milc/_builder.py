@@ -54,9 +54,11 @@ def _mapping(what: str, x: Any) -> Mapping[str, Any]:
 
 @dataclass(frozen=True)
 class BasisSpec:
-    """A basis described by terms: evaluated on any reference with :meth:`evaluate`.
+    """A basis described by terms (II.8): evaluated on any reference with :meth:`evaluate`.
 
-    Attributes
+    The parameters are also the attributes, normalised (tuples, floats).
+
+    Parameters
     ----------
     rows : tuple of str
         The input channels Ψ's rows drive (``nu`` of them).
@@ -73,10 +75,27 @@ class BasisSpec:
         Names the terms use for the reference's channels, in order (None: the reference's
         own :attr:`~milc.reference.Reference.names`).
 
+    Raises
+    ------
+    ValueError
+        No column, a column without a term, a term on an unknown row, repeated names, or a
+        term that does not parse (the core's message, naming the term).
+
     Notes
     -----
     A spec holds only strings and numbers: :meth:`to_dict` and :meth:`from_dict` round-trip
     it through JSON or TOML.
+
+    Examples
+    --------
+    A mass and a viscous-friction column on one row ``x``, evaluated on a short move:
+
+    >>> import milc
+    >>> spec = milc.BasisSpec(rows=("x",), columns=(("m", (("x", "acc_x"),)),
+    ...                                              ("b", (("x", "vel_x"),))))
+    >>> r = milc.reference.point_to_point(0.01, 0.02, 0.0, 40, 1000.0, names=["x"])
+    >>> spec.evaluate(r)
+    Basis(n=40, nu=1, ntheta=2, names=['m', 'b'])
     """
 
     rows: tuple[str, ...]
@@ -120,20 +139,60 @@ class BasisSpec:
 
     @property
     def names(self) -> tuple[str, ...]:
-        """Column names, in θ order."""
+        """Column names, in θ order.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.BasisSpec.from_dict({"columns": {"m": {"x": "acc_x"}, "c": {"x": "1"}}}).names
+        ('m', 'c')
+        """
         return tuple(c for c, _ in self.columns)
 
     @property
     def ntheta(self) -> int:
-        """Number of columns."""
+        """Number of columns.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.BasisSpec.from_dict({"columns": {"m": {"x": "acc_x"}, "c": {"x": "1"}}}).ntheta
+        2
+        """
         return len(self.columns)
 
     def evaluate(
         self, reference: Reference, signals: Mapping[str, ArrayLike] | None = None
     ) -> Basis:
-        """Ψ on ``reference`` (shifted by :attr:`shift`) → :class:`milc.Basis` (n, nu, nθ).
+        """Ψ(r) on ``reference``, shifted by :attr:`shift` (II.8).
 
-        ``signals`` adds named arrays of n samples the terms may use.
+        Parameters
+        ----------
+        reference : milc.reference.Reference
+            The setpoint; its channels are named by :attr:`channels` (or its own names).
+        signals : mapping of str to array_like (n,), optional
+            Extra named signals the terms may use.
+
+        Returns
+        -------
+        milc.Basis
+            Of shape (n, nu, nθ), columns named :attr:`names`.
+
+        Raises
+        ------
+        TypeError
+            ``reference`` is not a :class:`milc.reference.Reference`.
+        ValueError
+            A channel count other than :attr:`channels`', or a term that uses an unknown name
+            (the core's message, naming the term).
+
+        Examples
+        --------
+        >>> import milc
+        >>> spec = milc.BasisSpec.from_dict({"columns": {"m": {"x": "acc_x"}, "k": {"x": "g"}}})
+        >>> r = milc.reference.point_to_point(0.01, 0.02, 0.0, 40, 1000.0, names=["x"])
+        >>> spec.evaluate(r, signals={"g": r.pos[:, 0]}).columns[-1, 0]  # at rest at 1 cm
+        array([0.  , 0.01])
         """
         d = _derivatives(reference, self.shift)
         channels = reference.names if self.channels is None else self.channels
@@ -178,6 +237,16 @@ class BasisSpec:
         ValueError
             A term that does not parse or uses an unknown name or function (the core's
             message, naming the term).
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.BasisSpec.from_dict({"columns": {"m": {"x": "acc_x"}}}).check()  # fine
+        >>> spec = milc.BasisSpec.from_dict({"columns": {"m": {"x": "acc_y"}},
+        ...                                  "channels": ["x"]})
+        >>> spec.check()
+        Traceback (most recent call last):
+        milc.InvalidArgumentError: term "acc_y": unknown name "acc_y" (did you mean acc_x?); ...
         """
         terms = [t for _, t in self.definitions] + [t for _, ts in self.columns for _, t in ts]
         own = {k for k, _ in self.constants} | {k for k, _ in self.definitions}
@@ -192,7 +261,22 @@ class BasisSpec:
             self._evaluate(ones, channels, {})
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain data (lists, dicts, strings, numbers) for JSON or TOML."""
+        """Plain data for JSON or TOML, read back by :meth:`from_dict`.
+
+        Returns
+        -------
+        dict
+            Keys ``rows``, ``columns`` (a list of ``{"name", "terms"}``), ``definitions``,
+            ``constants``, ``shift`` and ``channels``; values are lists, dicts, strings and
+            numbers (``channels`` may be None).
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.BasisSpec.from_dict({"columns": {"m": {"x": "acc_x"}}}).to_dict()
+        {'rows': ['x'], 'columns': [{'name': 'm', 'terms': {'x': 'acc_x'}}], 'definitions': [],
+         'constants': {}, 'shift': 0.0, 'channels': None}
+        """
         return {
             "rows": list(self.rows),
             "columns": [{"name": c, "terms": dict(terms)} for c, terms in self.columns],
@@ -216,6 +300,16 @@ class BasisSpec:
         - ``constants`` (``{name: value}``), ``shift`` (samples), ``channels`` (optional);
         - or ``{"preset": name, "shift": ..., "params": ...}``: a registered preset (the wire
           bonder's ``"psi1"`` … ``"psi_l"``, see :func:`milc.wirebonder.basis`).
+
+        Parameters
+        ----------
+        d : mapping
+            The plain data, e.g. a parsed TOML table.
+
+        Returns
+        -------
+        BasisSpec
+            The validated spec.
 
         Raises
         ------
@@ -376,17 +470,41 @@ class BasisBuilder:
 
     @property
     def n(self) -> int:
-        """Number of samples."""
+        """Number of samples.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point(0.01, 0.02, 0.0, 40, 1000.0, names=["x"])
+        >>> milc.BasisBuilder(r).n
+        40
+        """
         return self._n
 
     @property
     def rows(self) -> tuple[str, ...]:
-        """Row (input channel) names."""
+        """Row (input channel) names.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point(0.01, 0.02, 0.0, 40, 1000.0, names=["x"])
+        >>> milc.BasisBuilder(r).rows, milc.BasisBuilder(r, rows=["fx"]).rows
+        (('x',), ('fx',))
+        """
         return tuple(self._rows)
 
     @property
     def names(self) -> tuple[str, ...]:
-        """Column names added so far, in θ order."""
+        """Column names added so far, in θ order.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point(0.01, 0.02, 0.0, 40, 1000.0, names=["x"])
+        >>> milc.BasisBuilder(r).add("m", x="acc_x").add("c", x=1.0).names
+        ('m', 'c')
+        """
         return tuple(c for c, _ in self._columns)
 
     def _array(self, what: str, a: Any) -> NDArray[np.float64]:
@@ -419,9 +537,39 @@ class BasisBuilder:
         return name
 
     def add(self, name: str, terms: Mapping[str, Term] | None = None, **rows: Term) -> BasisBuilder:
-        """Append column ``name`` with a term on each named row (others zero); returns the
-        builder, so calls chain: ``b.add("m3*b32y", fy="p", fz="v")`` or
-        ``b.add("k", {"fz": "pos_gamma"})``."""
+        """Append column ``name`` with a term on each named row (others zero).
+
+        Parameters
+        ----------
+        name : str
+            The column's name (θ's), new and non-empty.
+        terms : mapping of row name to term, optional
+            Terms by row, for row names that are not Python identifiers.
+        **rows : term
+            Terms by row: an expression string, a number, an array of n samples or a callable
+            of the shifted reference.
+
+        Returns
+        -------
+        BasisBuilder
+            This builder, so calls chain: ``b.add("m3*b32y", fy="p", fz="v")`` or
+            ``b.add("k", {"fz": "pos_gamma"})``.
+
+        Raises
+        ------
+        TypeError
+            An empty or non-string name, or an array term that is not real.
+        ValueError
+            A repeated name, no term, an unknown row, an array of another length, or a term
+            that does not parse or uses an unknown name (the core's message).
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.0], 0.02, 0.0, 40, 1000.0, names=["x", "y"])
+        >>> milc.BasisBuilder(r).add("m", x="acc_x", y="acc_y").add("fc", {"y": "sign(vel_y)"})
+        BasisBuilder(n=40, rows=['x', 'y'], shift=0, columns=['m', 'fc'])
+        """
         if not isinstance(name, str) or not name:
             raise TypeError(f"name: expected a non-empty string, got {name!r}")
         if name in self.names:
@@ -453,8 +601,26 @@ class BasisBuilder:
         )
 
     def spec(self) -> BasisSpec:
-        """The serialisable :class:`BasisSpec` of the columns added so far (every term must be
-        a string or a number)."""
+        """The serialisable :class:`BasisSpec` of the columns added so far.
+
+        Returns
+        -------
+        BasisSpec
+            Rows, columns, definitions, constants, shift and the reference's channel names.
+
+        Raises
+        ------
+        ValueError
+            A term given as an array or a callable (a spec holds strings and numbers only), or
+            no column yet.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point(0.01, 0.02, 0.0, 40, 1000.0, names=["x"])
+        >>> milc.BasisBuilder(r, shift=0.5).add("m", x="acc_x").spec().shift
+        0.5
+        """
         if self._opaque:
             raise ValueError(
                 f"spec: {self._opaque[0]} is an array or a callable, which a spec cannot hold; "
@@ -465,7 +631,30 @@ class BasisBuilder:
         return self._spec()
 
     def signal(self, term: Term) -> NDArray[np.float64]:
-        """A term evaluated on the (shifted) sample times: array (n,)."""
+        """A term evaluated on the (shifted) sample times, e.g. to plot or check it.
+
+        Parameters
+        ----------
+        term : str, float, array_like (n,) or callable
+            A term as :meth:`add` takes it.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n,)
+            The term's values.
+
+        Raises
+        ------
+        ValueError
+            A term that does not parse or uses an unknown name.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point(0.01, 0.02, 0.0, 40, 1000.0, names=["x"])
+        >>> milc.BasisBuilder(r).signal("1000*pos_x")[[0, -1]]
+        array([ 0., 10.])
+        """
         text = self._term("term", term)
         spec = BasisSpec(
             rows=(self._rows[0],), columns=(("term", ((self._rows[0], text),)),),
@@ -478,7 +667,25 @@ class BasisBuilder:
                 f"columns={list(self.names)})")  # fmt: skip
 
     def build(self) -> Basis:
-        """The :class:`milc.Basis` (n, nu, nθ) of the columns added so far."""
+        """The basis Ψ(r) of the columns added so far (II.8).
+
+        Returns
+        -------
+        milc.Basis
+            Of shape (n, nu, nθ), columns in the order added.
+
+        Raises
+        ------
+        ValueError
+            No column yet, or a column the core rejects (not finite, naming it).
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point(0.01, 0.02, 0.0, 40, 1000.0, names=["x"])
+        >>> milc.BasisBuilder(r).add("m", x="acc_x").add("c", x=1.0).build()
+        Basis(n=40, nu=1, ntheta=2, names=['m', 'c'])
+        """
         if not self._columns:
             raise ValueError("no columns added: call add(...) first")
         spec = self._spec()

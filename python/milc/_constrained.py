@@ -81,14 +81,59 @@ class Limits:
             _positive("fs", self.fs)
 
     def steps(self, nu: int) -> tuple[list[float], list[float]]:
-        """(amplitude per channel, largest change per sample per channel); inf: none."""
+        """The limits on f per input channel, as the update's QP takes them.
+
+        Parameters
+        ----------
+        nu : int
+            The number of input channels.
+
+        Returns
+        -------
+        tuple of (list of float, list of float)
+            The amplitude limit per channel and the largest change per sample per channel
+            (``rate/fs``); ``inf`` where there is none.
+
+        Raises
+        ------
+        ValueError
+            Limits of another length than 1 or ``nu``, or not numbers.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.Limits(rate=100.0, fs=1e3).steps(2)
+        ([inf, inf], [0.1, 0.1])
+        """
         amp = _per_channel("amplitude", self.amplitude, nu)
         rate = _per_channel("rate", self.rate, nu)
         fs = 1.0 if self.fs is None else float(self.fs)
         return amp, [r / fs for r in rate]
 
     def error_bounds(self, ny: int) -> list[float] | None:
-        """The limit per output channel on the predicted error; None: no such limit."""
+        """The limit per output channel on the predicted error of the next trial.
+
+        Parameters
+        ----------
+        ny : int
+            The number of output channels.
+
+        Returns
+        -------
+        list of float or None
+            One bound per output channel (``inf``: none); None without an ``error`` limit.
+
+        Raises
+        ------
+        ValueError
+            Limits of another length than 1 or ``ny``, or not numbers.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.Limits(error=[1e-6, 2e-6]).error_bounds(2), milc.Limits().error_bounds(2)
+        ([1e-06, 2e-06], None)
+        """
         if self.error is None:
             return None
         return _per_channel("error", self.error, ny, "output")
@@ -96,9 +141,21 @@ class Limits:
     def violation(self, f: ArrayLike, names: Sequence[str] | None = None) -> str | None:
         """Why the feedforward ``f`` (n, nu) breaks these limits on f, or None when it meets
         them all: the first non-finite sample, else the first sample beyond an amplitude limit,
-        else the first change beyond a rate limit (checked in the core), e.g. ``"amplitude: f
-        channel 1 (fy) exceeds 150 at sample 412 (peak 169.2)"``; ``names`` are the channels'.
-        Limits on the predicted error need a model and are not checked here.
+        else the first change beyond a rate limit (checked in the core). Limits on the
+        predicted error need a model and are not checked here.
+
+        Parameters
+        ----------
+        f : array_like, shape (n, nu)
+            A feedforward.
+        names : sequence of str, optional
+            The input channels' names, for the message.
+
+        Returns
+        -------
+        str or None
+            E.g. ``"amplitude: f channel 1 (fy) exceeds 150 at sample 412 (peak 169.2)"``;
+            None when f meets every limit on f.
 
         Raises
         ------
@@ -149,6 +206,30 @@ class ConstrainedInfo:
     multiplier at sample t belongs to ``f(t) − f(t−1)`` (t = 0: 0), the error multiplier to
     the row ``J·f_{j+1} − (e_j + J·f_j) = −e_{j+1}`` (> 0 where the predicted error is at
     ``−error``), so that ``H x − g + Ψᵀ(ν_amp + Dᵀν_rate + Jᵀν_err) = 0``.
+
+    Parameters
+    ----------
+    method : str
+        ``"unconstrained"``, ``"polished"`` or ``"interior-point"`` (above).
+    active : int
+        The number of active limits.
+    iterations : int
+        Clarabel's iterations (0 when no limit binds).
+    amplitude_multipliers, rate_multipliers : numpy.ndarray, shape (n, nu)
+        Multipliers of the limits on f.
+    error_multipliers : numpy.ndarray, shape (n, ny)
+        Multipliers of the limits on the predicted error.
+    steps : int
+        KKT solves of the active-set iteration.
+
+    Examples
+    --------
+    >>> import numpy as np, milc
+    >>> J = milc.BlockToeplitz([1.0], 10)
+    >>> ilc = milc.ConstrainedNormOptimalILC(J, Wf=1e-6, limits=milc.Limits(amplitude=0.5))
+    >>> _ = ilc.update(np.zeros((10, 1)), np.ones((10, 1)))
+    >>> ilc.info.method, ilc.info.active, bool(np.all(ilc.info.amplitude_multipliers > 0))
+    ('polished', 10, True)
     """
 
     method: str
@@ -254,14 +335,58 @@ class ConstrainedBasisILC(_Constrained):
 
     @property
     def unconstrained(self) -> BasisILC:
-        """The unconstrained learner (θ*)."""
+        """The unconstrained learner (θ*).
+
+        Examples
+        --------
+        >>> import milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 10)
+        >>> ilc = milc.ConstrainedBasisILC(J, limits=milc.Limits(amplitude=1.0))
+        >>> ilc.unconstrained.J is J, ilc.unconstrained.unexcited
+        (True, 'freeze')
+        """
         return self._ilc  # type: ignore[no-any-return]
 
     def update(
         self, theta: Any, e: ArrayLike, basis: Basis, basis_next: Basis | None = None
     ) -> Any:
-        """θ_{j+1} under the limits on ``basis_next``·θ_{j+1} (arguments as
-        :meth:`milc.BasisILC.update`). Nothing changes on bad input."""
+        """θ_{j+1} under the limits on ``basis_next``·θ_{j+1}. Nothing changes on bad input.
+
+        Sets :attr:`info`.
+
+        Parameters
+        ----------
+        theta : array_like (nθ,), milc.Theta or mapping of str to float
+            θ_j, as in :meth:`milc.BasisILC.update`.
+        e : array_like, shape (n, ny)
+            The trial's error e_j (output units).
+        basis : milc.Basis
+            Ψ on the trial's reference.
+        basis_next : milc.Basis, optional
+            Ψ on the next trial's reference, on which the limits hold (default: ``basis``).
+
+        Returns
+        -------
+        numpy.ndarray (nθ,) or milc.Theta
+            θ_{j+1}, in the form ``theta`` came in.
+
+        Raises
+        ------
+        TypeError
+            ``basis`` or ``basis_next`` is not a :class:`milc.Basis`.
+        ValueError
+            Shapes or names that do not match, values that are not finite, or a limit on
+            the predicted error that cannot be met (naming ``error``).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0], 10)
+        >>> basis = milc.Basis(np.ones((10, 1, 1)), ["c"])
+        >>> ilc = milc.ConstrainedBasisILC(J, Wf=1e-12, limits=milc.Limits(amplitude=0.5))
+        >>> ilc.update([0.0], np.ones((10, 1)), basis).round(12)  # θ* = 1, clipped to 0.5
+        array([0.5])
+        """
         nxt = basis if basis_next is None else basis_next
         if not isinstance(nxt, Basis):
             raise TypeError(f"basis_next: expected a milc.Basis, got {type(nxt).__name__}")
@@ -356,11 +481,50 @@ class ConstrainedNormOptimalILC(_Constrained):
 
     @property
     def unconstrained(self) -> NormOptimalILC:
-        """The unconstrained learner (f*)."""
+        """The unconstrained learner (f*), a dense :class:`milc.NormOptimalILC`.
+
+        Examples
+        --------
+        >>> import milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 10)
+        >>> ilc = milc.ConstrainedNormOptimalILC(J, limits=milc.Limits(amplitude=1.0))
+        >>> ilc.unconstrained.method
+        'dense'
+        """
         return self._ilc  # type: ignore[no-any-return]
 
     def update(self, f: ArrayLike, e: ArrayLike) -> NDArray[np.float64]:
-        """f_{j+1} (n, nu) under the limits. Nothing changes on bad input."""
+        """f_{j+1} under the limits. Nothing changes on bad input.
+
+        Sets :attr:`info`.
+
+        Parameters
+        ----------
+        f : array_like, shape (n, nu)
+            The feedforward f_j of the trial (input units).
+        e : array_like, shape (n, ny)
+            The trial's error e_j (output units).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, nu)
+            f_{j+1}, within the limits.
+
+        Raises
+        ------
+        ValueError
+            Signals of other shapes or not finite, or a limit on the predicted error that
+            cannot be met (naming ``error``).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0], 10)
+        >>> ilc = milc.ConstrainedNormOptimalILC(J, Wf=1e-6, limits=milc.Limits(rate=100.0, fs=1e3))
+        >>> f = ilc.update(np.zeros((10, 1)), np.ones((10, 1)))
+        >>> bool(np.max(np.abs(np.diff(f[:, 0]))) <= 0.1 + 1e-12)
+        True
+        """
         star = self._ilc.update(f, e)
         J = self._ilc.J
         amp, step = self._limits.steps(J.nu)

@@ -102,6 +102,24 @@ class ShapeError(MilcError, ValueError):
     Raised for a signal that is not (N, c) with the expected N and c, a transposed or 1-D
     signal (the message says so), a basis, weight or impulse response whose dimensions do not
     fit the operator.
+
+    Parameters
+    ----------
+    message : str
+        The message (``str(error)``).
+    argument : str, optional
+        The argument the message names first.
+    channel, sample : int, optional
+        Where in it, when the message names a place.
+
+    Examples
+    --------
+    >>> import numpy as np, milc
+    >>> try:
+    ...     milc.BlockToeplitz([1.0], 4).apply(np.ones((5, 1)))
+    ... except milc.ShapeError as exc:
+    ...     print(exc.argument, isinstance(exc, ValueError))
+    u True
     """
 
 
@@ -113,10 +131,28 @@ class NonFiniteError(MilcError, ValueError):
     :attr:`sample` the first bad entry of a signal (``e is not finite at channel 2, sample 7``),
     :attr:`value` the value found there.
 
+    Parameters
+    ----------
+    message : str
+        The message (``str(error)``).
+    value : float, optional
+        The non-finite value found.
+    **fields
+        ``argument``, ``channel``, ``sample``, as :class:`MilcError` takes them.
+
     Attributes
     ----------
     value : float or None
         The non-finite value (``nan``, ``inf`` or ``-inf``).
+
+    Examples
+    --------
+    >>> import numpy as np, milc
+    >>> try:
+    ...     milc.BlockToeplitz([1.0], 3).apply([[0.0], [np.inf], [0.0]])
+    ... except milc.NonFiniteError as exc:
+    ...     print(exc.argument, exc.sample, exc.value)
+    u 1 inf
     """
 
     value: float | None
@@ -133,17 +169,54 @@ class InvalidArgumentError(MilcError, ValueError):
     range, an unknown option name, a negative weight, a term that does not parse, a
     parameter out of its range. :attr:`argument` names it; :attr:`channel` and
     :attr:`sample` say where when the value is one of many (``We: weights must be finite and
-    >= 0, got negative value -1 at channel 1, sample 4``)."""
+    >= 0, got negative value -1 at channel 1, sample 4``).
+
+    Parameters
+    ----------
+    message : str
+        The message (``str(error)``).
+    argument : str, optional
+        The argument the message names first.
+    channel, sample : int, optional
+        Where in it, when the message names a place.
+
+    Examples
+    --------
+    >>> import milc
+    >>> try:
+    ...     milc.BasisILC(milc.BlockToeplitz([1.0], 4), We=-1.0)
+    ... except milc.InvalidArgumentError as exc:
+    ...     print(exc.argument)
+    We
+    """
 
 
 class MemoryBudgetError(MemoryError, MilcError):
     """Arrays the arguments imply would not fit in the memory budget (a ``MemoryError``),
     raised before anything is allocated; the message states the bytes.
 
+    Parameters
+    ----------
+    message : str
+        The message (``str(error)``).
+    bytes : int, optional
+        The bytes the allocation would need.
+    **fields
+        ``argument``, ``channel``, ``sample``, as :class:`MilcError` takes them.
+
     Attributes
     ----------
     bytes : int or None
         The bytes the allocation would need.
+
+    Examples
+    --------
+    >>> import milc
+    >>> try:
+    ...     milc.BlockToeplitz([1.0], 2**20).to_dense()  # 2**40 entries
+    ... except MemoryError as exc:
+    ...     print(type(exc).__name__, exc.bytes == 8 * 2**40)
+    MemoryBudgetError True
     """
 
     bytes: int | None
@@ -169,11 +242,33 @@ class ExcitationError(MilcError, np.linalg.LinAlgError):
     JᵀWeJ + Wf + WΔf (II.6) is not positive definite. A ``numpy.linalg.LinAlgError`` (and so a
     ``ValueError``).
 
+    Parameters
+    ----------
+    message : str
+        The message (``str(error)``).
+    groups : sequence of sequences of str or int
+        The groups of columns concerned.
+    **fields
+        ``argument``, ``channel``, ``sample``, as :class:`MilcError` takes them.
+
     Attributes
     ----------
     groups : list of list, or ()
         The groups of columns concerned, by name where the names are known, else by index;
         the message says which remedy applies to which group.
+
+    Examples
+    --------
+    A column that is zero on the task, with the paper's law (``unexcited="raise"``):
+
+    >>> import numpy as np, milc
+    >>> J = milc.BlockToeplitz([1.0], 4)
+    >>> basis = milc.Basis(np.stack([np.ones(4), np.zeros(4)], axis=1)[:, None, :], ["a", "b"])
+    >>> try:
+    ...     milc.BasisILC(J, unexcited="raise").update([0.0, 0.0], np.ones((4, 1)), basis)
+    ... except milc.ExcitationError as exc:
+    ...     print(exc.groups)
+    [['b']]
     """
 
     groups: Sequence[Sequence[str]] | Sequence[Sequence[int]]
@@ -192,13 +287,42 @@ class ExcitationError(MilcError, np.linalg.LinAlgError):
 class SimulationError(MilcError, RuntimeError):
     """A simulation cannot run or did not finish (a ``RuntimeError``): the closed loop is
     unstable, or a trial diverged. :attr:`channel` is the axis (X, Y, Z = 0, 1, 2) the
-    message names and :attr:`sample` the sample a trial diverged at."""
+    message names and :attr:`sample` the sample a trial diverged at.
+
+    Parameters
+    ----------
+    message : str
+        The message (``str(error)``).
+    argument : str, optional
+        The argument the message names first.
+    channel, sample : int, optional
+        Where in it, when the message names a place.
+
+    Examples
+    --------
+    >>> import milc
+    >>> err = milc.SimulationError("trial diverged", channel=2, sample=41)
+    >>> isinstance(err, RuntimeError), err.channel, err.sample
+    (True, 2, 41)
+    """
 
 
 class ExcitationWarning(UserWarning):
     """A basis ILC update keeps directions of θ the trial does not excite
     (``unexcited="freeze"``): columns identically zero on the task, or combinations of nearly
-    dependent columns. The message names them and says which is which."""
+    dependent columns. The message names them and says which is which.
+
+    Examples
+    --------
+    >>> import warnings, numpy as np, milc
+    >>> J = milc.BlockToeplitz([1.0], 4)
+    >>> basis = milc.Basis(np.stack([np.ones(4), np.zeros(4)], axis=1)[:, None, :], ["a", "b"])
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     theta = milc.BasisILC(J).update([0.0, 0.0], np.ones((4, 1)), basis)
+    >>> caught[0].category.__name__, theta
+    ('ExcitationWarning', array([1., 0.]))
+    """
 
 
 for _cls in (

@@ -39,7 +39,24 @@ def _check_J(J: Any) -> BlockToeplitz:
 
 
 class Gains(NamedTuple):
-    """The learning matrices of a basis law, θ_{j+1} = Q θ_j + L e_j (II.14)."""
+    """The learning matrices of a basis law, θ_{j+1} = Q θ_j + L e_j (II.14).
+
+    Parameters
+    ----------
+    Q : numpy.ndarray, shape (nθ, nθ)
+        The gain on θ_j.
+    L : numpy.ndarray, shape (nθ, n·ny)
+        The gain on the lifted (channel-major) error e_j.
+
+    Examples
+    --------
+    >>> import numpy as np, milc
+    >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+    >>> basis = milc.Basis(np.ones((20, 1, 1)), ["c"])
+    >>> g = milc.BasisILC(J).gains(basis)
+    >>> g.Q.shape, g.L.shape
+    ((1, 1), (1, 20))
+    """
 
     #: (nθ, nθ)
     Q: NDArray[np.float64]
@@ -188,22 +205,54 @@ class BasisILC:
 
     @property
     def J(self) -> BlockToeplitz:
-        """The model J."""
+        """The model J.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+        >>> milc.BasisILC(J).J is J
+        True
+        """
         return self._J
 
     @property
     def We(self) -> Any:
-        """The error weight as given."""
+        """The error weight We, as a read-only float64 array of the shape given.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+        >>> milc.BasisILC(J, We=[2.0]).We
+        array([2.])
+        """
         return self._weights[0]
 
     @property
     def Wf(self) -> Any:
-        """The feedforward weight as given."""
+        """The feedforward weight Wf, as a read-only float64 array of the shape given.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+        >>> milc.BasisILC(J, Wf=1e-6).Wf
+        array([1.e-06])
+        """
         return self._weights[1]
 
     @property
     def Wdf(self) -> Any:
-        """The feedforward-change weight WΔf as given."""
+        """The feedforward-change weight WΔf, as a read-only float64 array of the shape given.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+        >>> milc.BasisILC(J, Wdf=0.5).Wdf
+        array([0.5])
+        """
         return self._weights[2]
 
     @property
@@ -218,7 +267,15 @@ class BasisILC:
 
     @property
     def unexcited(self) -> str:
-        """``"freeze"`` or ``"raise"``: what updates do with unexcited directions."""
+        """``"freeze"`` or ``"raise"``: what updates do with unexcited directions.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+        >>> milc.BasisILC(J).unexcited
+        'freeze'
+        """
         return self._unexcited
 
     def _problem(self, basis: Basis) -> _milc.BasisProblem:
@@ -238,19 +295,81 @@ class BasisILC:
 
     def frozen(self, basis: Basis) -> list[list[str]]:
         """The groups of columns whose directions an update on ``basis`` keeps with
-        ``unexcited="freeze"`` (zero columns alone, then nearly dependent groups); empty when
-        the task excites every direction."""
+        ``unexcited="freeze"``.
+
+        Parameters
+        ----------
+        basis : milc.Basis
+            Ψ on the trial's reference, of J's (n, nu).
+
+        Returns
+        -------
+        list of list of str
+            Zero columns alone, then groups of nearly dependent columns (eigenvalue ratio of
+            the scaled A at most ``rtol``, V.1); empty when the task excites every direction.
+
+        Raises
+        ------
+        TypeError
+            ``basis`` is not a :class:`milc.Basis`.
+        ValueError
+            A basis of another (n, nu) than J's.
+
+        Examples
+        --------
+        A column that is zero on this task (an axis that does not move):
+
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+        >>> cols = np.stack([np.linspace(0.0, 1.0, 20), np.zeros(20)], axis=1)[:, None, :]
+        >>> milc.BasisILC(J).frozen(milc.Basis(cols, ["k", "idle"]))
+        [['idle']]
+        """
         found = self._problem(basis).frozen()
         return [] if found is None else found[0]
 
     def update(self, theta: Any, e: ArrayLike, basis: Basis) -> Any:
         """θ_{j+1} from θ_j (II.13–II.14, or the restricted law of ``unexcited="freeze"``).
 
-        ``theta`` produced the trial's feedforward: an array (nθ,) in the basis' column
-        order, or a :class:`milc.Theta` (or mapping name → value) matched to the basis by
-        name; the result has the same form. ``e`` (n, ny) is the trial's error and ``basis``
-        is Ψ evaluated on that trial's reference. Computed as
-        ``A⁻¹[(JΨ)ᵀWe(JΨθ_j + e_j) + ΨᵀWΔfΨθ_j]``. Nothing changes on bad input.
+        Computed as ``A⁻¹[(JΨ)ᵀWe(JΨθ_j + e_j) + ΨᵀWΔfΨθ_j]``. Nothing changes on bad input.
+
+        Parameters
+        ----------
+        theta : array_like (nθ,), milc.Theta or mapping of str to float
+            θ_j, which produced the trial's feedforward: an array in the basis' column
+            order, or named values matched to the basis by name.
+        e : array_like, shape (n, ny)
+            The trial's error e_j (output units).
+        basis : milc.Basis
+            Ψ evaluated on that trial's reference, of J's (n, nu).
+
+        Returns
+        -------
+        numpy.ndarray (nθ,) or milc.Theta
+            θ_{j+1}, in the form ``theta`` came in (a Theta for named input).
+
+        Raises
+        ------
+        TypeError
+            ``basis`` is not a :class:`milc.Basis`.
+        ValueError
+            θ or ``e`` of another shape or names, or values that are not finite.
+        milc.ExcitationError
+            With ``unexcited="raise"``: A is singular (the message names the columns).
+
+        Warns
+        -----
+        milc.ExcitationWarning
+            With ``unexcited="freeze"``: directions are kept (once per set of directions).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+        >>> basis = milc.Basis(np.linspace(0.0, 1.0, 20).reshape(20, 1, 1), ["k"])
+        >>> e = J.apply(basis.feedforward([3.0]))  # the error a θ of 3 cancels
+        >>> milc.BasisILC(J, Wf=1e-12).update({"k": 0.0}, e, basis)
+        Theta({'k': 3})
         """
         if not isinstance(basis, Basis):
             raise TypeError(f"basis: expected a milc.Basis, got {type(basis).__name__}")
@@ -266,9 +385,34 @@ class BasisILC:
         return Theta(out, basis.names) if named else out
 
     def gains(self, basis: Basis) -> Gains:
-        """(Q, L) of (II.14): Q (nθ, nθ), L (nθ, n·ny) in lifted (channel-major) ordering.
+        """(Q, L) of (II.14), for inspection: use :meth:`update` for learning.
 
-        L is dense (nθ·n·ny values): use :meth:`update` for learning, this for inspection.
+        Parameters
+        ----------
+        basis : milc.Basis
+            Ψ on the trial's reference, of J's (n, nu).
+
+        Returns
+        -------
+        Gains
+            ``Q`` (nθ, nθ) and ``L`` (nθ, n·ny) in lifted (channel-major) ordering; L is
+            dense (nθ·n·ny values).
+
+        Raises
+        ------
+        TypeError
+            ``basis`` is not a :class:`milc.Basis`.
+        ValueError
+            A basis of another (n, nu) than J's.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+        >>> basis = milc.Basis(np.linspace(0.0, 1.0, 20).reshape(20, 1, 1), ["k"])
+        >>> Q, L = milc.BasisILC(J, Wdf=1.0).gains(basis)
+        >>> Q.shape, L.shape, bool(0.0 < Q[0, 0] < 1.0)
+        ((1, 1), (1, 20), True)
         """
         return Gains(*self._problem(basis).gains())
 
@@ -303,6 +447,40 @@ class BasisILC:
         moving axis the measured converged error can be far below or above it. ``sr`` from
         measurements: the error of a trial with f = 0 (feedback only), averaged over a few
         trials to lower the noise; it must be the same task (reference) as the forecast's.
+
+        Parameters
+        ----------
+        basis : milc.Basis
+            Ψ on the task's reference, of J's (n, nu).
+        true_J : BlockToeplitz, optional
+            The true J0 the learner runs on (default: the model J).
+        sr : array_like, shape (n, ny), optional
+            ``S r``, the error of a trial without feedforward, for e∞ (IV.12).
+        rtol : float, optional
+            Eigenvalue ratio for ``dependent`` (default: the learner's).
+
+        Returns
+        -------
+        ConvergenceAnalysis
+            Spectral radius and norm of T = Q − L J0 Ψ (IV.6–IV.9), conditioning and
+            dependent columns of A (V.1), θ∞ and, with ``sr``, e∞ (IV.10–IV.12).
+
+        Raises
+        ------
+        TypeError
+            ``basis`` not a :class:`milc.Basis`, ``true_J`` not a :class:`BlockToeplitz`, or
+            ``rtol`` not a float.
+        ValueError
+            Shapes that differ from J's, or values that are not finite.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+        >>> basis = milc.Basis(np.linspace(0.0, 1.0, 20).reshape(20, 1, 1), ["k"])
+        >>> a = milc.BasisILC(J, Wf=1e-12).analyze(basis, milc.BlockToeplitz([1.2, 0.5], 20))
+        >>> a.converges, a.spectral_radius < 0.3  # a 20 % gain error
+        (True, True)
         """
         prob = self._problem(basis)
         j0 = None if true_J is None else _check_J(true_J)._op
@@ -458,17 +636,41 @@ class NormOptimalILC:
 
     @property
     def J(self) -> BlockToeplitz:
-        """The model J."""
+        """The model J.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+        >>> milc.NormOptimalILC(J).J is J
+        True
+        """
         return self._J
 
     @property
     def method(self) -> str:
-        """The requested solver."""
+        """The requested solver: ``"auto"``, ``"dense"``, ``"cg"`` or ``"riccati"``.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+        >>> milc.NormOptimalILC(J).method
+        'auto'
+        """
         return self._method
 
     @property
     def resolved_method(self) -> str:
-        """``"dense"``, ``"cg"`` or ``"riccati"``: what ``method`` means for this problem."""
+        """``"dense"``, ``"cg"`` or ``"riccati"``: what ``method`` means for this problem.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+        >>> milc.NormOptimalILC(J, Wf=1e-6).resolved_method  # small, no realisation
+        'dense'
+        """
         return str(self._core.resolved_method)
 
     def analyze(self) -> SolveInfo:
@@ -503,18 +705,76 @@ class NormOptimalILC:
 
     @property
     def recycled_dim(self) -> int:
-        """Dimension of the Krylov subspace recycled from the first CG solve (0: none yet)."""
+        """Dimension of the Krylov subspace recycled from the first CG solve (0: none yet).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+        >>> milc.NormOptimalILC(J, Wf=1e-6, method="dense").recycled_dim
+        0
+        """
         return int(self._core.recycled_dim)
 
     @property
     def info(self) -> SolveInfo | None:
-        """The last solve's :class:`SolveInfo` (None before the first update)."""
+        """The last solve's :class:`SolveInfo` (None before the first update).
+
+        ``last_info`` is the same property.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+        >>> ilc = milc.NormOptimalILC(J, Wf=1e-6)
+        >>> ilc.info is None
+        True
+        >>> _ = ilc.update(np.zeros((20, 1)), np.ones((20, 1)))
+        >>> ilc.info.method, ilc.info.converged
+        ('dense', True)
+        """
         return self._info
 
     last_info = info
 
     def update(self, f: ArrayLike, e: ArrayLike) -> NDArray[np.float64]:
-        """f_{j+1} (n, nu) from f_j (n, nu) and e_j (n, ny) (II.6). Sets :attr:`info`."""
+        """f_{j+1} from f_j and e_j (II.6); sets :attr:`info`.
+
+        Parameters
+        ----------
+        f : array_like, shape (n, nu)
+            The feedforward f_j of the trial (input units).
+        e : array_like, shape (n, ny)
+            The trial's error e_j (output units).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, nu)
+            f_{j+1}.
+
+        Raises
+        ------
+        ValueError
+            Shapes other than J's, or values that are not finite.
+        milc.ExcitationError
+            K singular, or no solver reaches ``tol`` (see :meth:`analyze`).
+
+        Warns
+        -----
+        RuntimeWarning
+            A solve that stopped above ``tol``.
+
+        Examples
+        --------
+        With Wf = WΔf = 0 and an invertible J the update cancels the error at once:
+
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+        >>> e = J.apply(np.ones((20, 1)))
+        >>> f = milc.NormOptimalILC(J).update(np.zeros((20, 1)), e)
+        >>> bool(np.allclose(f, 1.0))
+        True
+        """
         out, info = self._core.update(as_float_array("f", f), as_float_array("e", e))
         self._info = info
         if not info.converged:

@@ -242,27 +242,62 @@ class Filter:
 
     @property
     def b(self) -> NDArray[np.float64]:
-        """Numerator coefficients (the product over sections), read-only."""
+        """Numerator coefficients (the product over sections), read-only.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.Filter([1.0, 1.0], [2.0]).b
+        array([1., 1.])
+        """
         return self._polynomial(0)
 
     @property
     def a(self) -> NDArray[np.float64]:
-        """Denominator coefficients (the product over sections), read-only."""
+        """Denominator coefficients (the product over sections), read-only.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.Filter([0.5], [1.0, -0.5]).a
+        array([ 1. , -0.5])
+        """
         return self._polynomial(1)
 
     @property
     def lead(self) -> int:
-        """The lead in samples (>= 0)."""
+        """The lead in samples (>= 0).
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.Filter([1.0], lead=2).lead
+        2
+        """
         return self._lead
 
     @property
     def zero_phase(self) -> bool:
-        """Whether the filter runs forward and backward (lifted ``TᵀT``)."""
+        """Whether the filter runs forward and backward (lifted ``TᵀT``).
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.Filter([0.5], [1.0, -0.5], zero_phase=True).zero_phase
+        True
+        """
         return self._zero_phase
 
     @property
     def channels(self) -> int | None:
-        """The number of channels the coefficients are given for (None: any)."""
+        """The number of channels the coefficients are given for (None: any).
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.Filter([1.0]).channels, milc.Filter([[1.0], [2.0]]).channels
+        (None, 2)
+        """
         for sec in self._sections:
             for c in sec:
                 if c.ndim == 2:
@@ -279,12 +314,30 @@ class Filter:
         return np.asarray(y, dtype=np.float64)
 
     def apply(self, x: ArrayLike, name: str = "x") -> NDArray[np.float64]:
-        """The filtered signal (n, c) of ``x`` (n, c); ``name`` names ``x`` in errors.
+        """The filtered signal over the trial, from rest (IV.1).
+
+        Parameters
+        ----------
+        x : array_like, shape (n, c)
+            The signal; c must match :attr:`channels` when the coefficients are per channel.
+        name : str
+            Names ``x`` in error messages.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, c)
+            The filtered signal.
 
         Raises
         ------
         ValueError
             A bad signal, a lead not shorter than the trial, or a result that overflows.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> milc.Filter([0.5], [1.0, -0.5]).apply(np.array([[1.0], [0.0], [0.0]])).ravel()
+        array([0.5  , 0.25 , 0.125])
         """
         out = self._filter(x, name)
         _non_finite(f"the filtered {name}", out, f"the filter's gain times |{name}|")
@@ -321,7 +374,32 @@ class Filter:
         return self._filter(np.asarray(x)[::-1], name)[::-1]
 
     def frequency_response(self, freqs: ArrayLike, fs: float) -> NDArray[np.complex128]:
-        """The response at ``freqs`` (Hz), shape (channels or 1, nf): see Notes."""
+        """The frequency response at ``freqs``: see Notes of :class:`Filter`.
+
+        Parameters
+        ----------
+        freqs : array_like, shape (nf,)
+            Frequencies in Hz.
+        fs : float
+            Sample rate in Hz (> 0).
+
+        Returns
+        -------
+        numpy.ndarray, complex, shape (channels or 1, nf)
+            ``e^{jω·lead} b/a`` per channel row, ω = 2πf/fs; ``|b/a|²`` for ``zero_phase``.
+
+        Raises
+        ------
+        ValueError
+            ``fs <= 0`` or frequencies that are not numbers.
+
+        Examples
+        --------
+        >>> import milc
+        >>> F = milc.Filter([0.5, 0.5])  # a two-tap average: 1 at DC, 0 at Nyquist
+        >>> abs(F.frequency_response([0.0, 500.0], 1000.0)).round(12)
+        array([[1., 0.]])
+        """
         from scipy import signal
 
         fr = as_float_array("freqs", freqs).reshape(-1)
@@ -455,16 +533,55 @@ class FilterILC:
 
     @property
     def Q(self) -> Filter | BlockToeplitz | None:
-        """The robustness filter (None: identity)."""
+        """The robustness filter (None: identity).
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.FilterILC(None, 0.5).Q is None
+        True
+        """
         return self._Q
 
     @property
     def L(self) -> Filter | BlockToeplitz:
-        """The learning filter."""
+        """The learning filter (a static gain is a one-tap :class:`Filter`).
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.FilterILC(None, 0.5).L.b
+        array([0.5])
+        """
         return self._L
 
     def update(self, f: ArrayLike, e: ArrayLike) -> NDArray[np.float64]:
-        """f_{j+1} (n, nu) from f_j (n, nu) and e_j (n, ny). Nothing changes on bad input."""
+        """f_{j+1} = Q(f_j + L e_j). Nothing changes on bad input.
+
+        Parameters
+        ----------
+        f : array_like, shape (n, nu)
+            The feedforward f_j of the trial (input units).
+        e : array_like, shape (n, ny)
+            The trial's error e_j (output units).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, nu)
+            f_{j+1}.
+
+        Raises
+        ------
+        ValueError
+            Signals of other shapes or not finite, channels that do not match L, or an
+            update that overflows (named: L·e, f + L·e or Q(…)).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> milc.FilterILC(None, 0.5).update(np.ones((3, 1)), np.full((3, 1), 2.0)).ravel()
+        array([2., 2., 2.])
+        """
         ff = as_float_array("f", f)
         ee = as_float_array("e", e)
         ff = as_signal("f", ff, None, ff.shape[1] if ff.ndim == 2 else 1)
@@ -953,38 +1070,128 @@ class GradientILC:
 
     @property
     def J(self) -> BlockToeplitz:
-        """The model J."""
+        """The model J.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([2.0], 10)  # a pure gain of 2
+        >>> milc.GradientILC(J).J is J
+        True
+        """
         return self._J
 
     @property
     def beta(self) -> float:
-        """The step β."""
+        """The step β (given, or 1/σ̄² by default).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([2.0], 10)  # a pure gain of 2
+        >>> milc.GradientILC(J).beta, milc.GradientILC(J, beta=0.1).beta
+        (0.25, 0.1)
+        """
         return self._beta
 
     @property
     def We(self) -> NDArray[np.float64]:
-        """The output weight per sample (n, ny), read-only (given or derived)."""
+        """The output weight per sample (n, ny), read-only (given or derived).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([2.0], 10)  # a pure gain of 2
+        >>> milc.GradientILC(J, We=3.0).We.shape
+        (10, 1)
+        """
         return _readonly(self._w)
 
     @property
     def Wu(self) -> NDArray[np.float64]:
-        """The input weight per sample (n, nu), read-only (given or derived)."""
+        """The input weight per sample (n, nu), read-only (given or derived).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([2.0], 10)  # a pure gain of 2
+        >>> float(milc.GradientILC(J).Wu[0, 0])  # SISO: the unscaled law
+        1.0
+        """
         return _readonly(self._u)
 
     @property
     def sigma_max(self) -> float:
-        """σ̄(We^½ J Wu^{-½}), the largest singular value of the scaled model (computed once)."""
+        """σ̄(We^½ J Wu^{-½}), the largest singular value of the scaled model (computed once).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([2.0], 10)  # a pure gain of 2
+        >>> round(milc.GradientILC(J).sigma_max, 12)
+        2.0
+        """
         if self._sigma is None:
             self._sigma = _sigma_max(self._J, np.sqrt(self._w), self._u**-0.5)
         return self._sigma
 
     def gradient(self, e: ArrayLike) -> NDArray[np.float64]:
-        """``JᵀWe e`` (n, nu) for an error e (n, ny)."""
+        """The gradient ``JᵀWe e`` of ½‖e‖²_We with respect to f, up to sign.
+
+        Parameters
+        ----------
+        e : array_like, shape (n, ny)
+            An error over the trial.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, nu)
+            ``JᵀWe e``.
+
+        Raises
+        ------
+        ValueError
+            ``e`` of another shape, or not finite.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([2.0], 10)  # a pure gain of 2
+        >>> milc.GradientILC(J).gradient(np.ones((10, 1)))[:2].ravel()
+        array([2., 2.])
+        """
         ee = as_signal("e", as_float_array("e", e), self._J.n, self._J.ny)
         return self._J.apply_transpose(self._w * ee)
 
     def update(self, f: ArrayLike, e: ArrayLike) -> NDArray[np.float64]:
-        """f_{j+1} = f_j + β·Wu⁻¹JᵀWe e_j, (n, nu). Nothing changes on bad input."""
+        """f_{j+1} = f_j + β·Wu⁻¹JᵀWe e_j. Nothing changes on bad input.
+
+        Parameters
+        ----------
+        f : array_like, shape (n, nu)
+            The feedforward f_j of the trial (input units).
+        e : array_like, shape (n, ny)
+            The trial's error e_j (output units).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, nu)
+            f_{j+1}.
+
+        Raises
+        ------
+        ValueError
+            Signals of other shapes or not finite, or a step that overflows (named).
+
+        Examples
+        --------
+        With the default β = 1/σ̄² a pure gain is learnt in one trial:
+
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([2.0], 10)  # a pure gain of 2
+        >>> milc.GradientILC(J).update(np.zeros((10, 1)), np.full((10, 1), 4.0))[:2].ravel()
+        array([2., 2.])
+        """
         ff = as_signal("f", as_float_array("f", f), self._J.n, self._J.nu)
         with np.errstate(over="ignore", invalid="ignore"):
             step = (self._beta / self._u) * self.gradient(e)

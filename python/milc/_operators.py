@@ -237,47 +237,113 @@ class BlockToeplitz:
     # -- properties ----------------------------------------------------------------------
     @property
     def ny(self) -> int:
-        """Number of output channels."""
+        """Number of output channels.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> milc.BlockToeplitz(np.ones((2, 3, 1)), 4).ny
+        2
+        """
         return int(self._op.ny)
 
     @property
     def nu(self) -> int:
-        """Number of input channels."""
+        """Number of input channels.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> milc.BlockToeplitz(np.ones((2, 3, 1)), 4).nu
+        3
+        """
         return int(self._op.nu)
 
     @property
     def n(self) -> int:
-        """Trial length in samples."""
+        """Trial length in samples.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.BlockToeplitz([1.0, 0.5], 4).n
+        4
+        """
         return int(self._op.n)
 
     @property
     def start(self) -> int:
-        """Lag of the first Markov parameter (<= 0 for non-causal responses)."""
+        """Lag of the first Markov parameter (<= 0 for non-causal responses).
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.BlockToeplitz([0.5, 1.0, 0.5], 4, start=-1).start
+        -1
+        """
         return int(self._op.start)
 
     @property
     def markov(self) -> NDArray[np.float64]:
-        """The Markov parameters (ny, nu, L), read-only."""
+        """The Markov parameters (ny, nu, L), read-only.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.BlockToeplitz([1.0, 0.5], 4).markov
+        array([[[1. , 0.5]]])
+        """
         return np.asarray(self._markov.view())
 
     @property
     def method(self) -> str:
-        """The product engine in use: ``"fft"`` or ``"direct"``."""
+        """The product engine in use: ``"fft"`` or ``"direct"``.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.BlockToeplitz([1.0, 0.5], 4, method="fft").method
+        'fft'
+        """
         return str(self._op.method)
 
     @property
     def shape(self) -> tuple[int, int]:
-        """Shape of the lifted matrix, (n·ny, n·nu)."""
+        """Shape of the lifted matrix, (n·ny, n·nu).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> milc.BlockToeplitz(np.ones((2, 3, 1)), 4).shape
+        (8, 12)
+        """
         return (self.n * self.ny, self.n * self.nu)
 
     @property
     def nonzero_blocks(self) -> int:
-        """Number of blocks that are not identically zero."""
+        """Number of blocks that are not identically zero.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> milc.BlockToeplitz(np.eye(2).reshape(2, 2, 1), 4).nonzero_blocks
+        2
+        """
         return int(self._op.nonzero_blocks)
 
     @property
     def realization(self) -> Realization | None:
-        """The state-space realisation (A, B, C, D) J carries (read-only arrays), or None."""
+        """The state-space realisation (A, B, C, D) J carries (read-only arrays), or None.
+
+        Examples
+        --------
+        >>> import scipy.signal, milc
+        >>> J = milc.BlockToeplitz.from_lti(scipy.signal.dlti([1.0], [1.0, -0.5], dt=1e-3), 4)
+        >>> [m.shape for m in J.realization]
+        [(1, 1), (1, 1), (1, 1), (1, 1)]
+        >>> milc.BlockToeplitz([1.0], 4).realization is None
+        True
+        """
         return self._realization
 
     # -- products ------------------------------------------------------------------------
@@ -336,14 +402,61 @@ class BlockToeplitz:
         return self._op.apply_transpose(as_float_array("e", e))
 
     def matvec(self, v: ArrayLike) -> NDArray[np.float64]:
-        """``J v`` on a lifted vector of length n·nu (channel-major); returns length n·ny."""
+        """``J v`` on a lifted vector (channel-major, II.2): :meth:`apply` on ``unlift(v)``.
+
+        Parameters
+        ----------
+        v : array_like, shape (n·nu,)
+            A lifted input, ``[u_0(0..n-1), u_1(0..n-1), …]``.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n·ny,)
+            The lifted output ``J v``.
+
+        Raises
+        ------
+        ValueError
+            ``v`` of another shape, or not finite.
+
+        Examples
+        --------
+        >>> import milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 3)
+        >>> J.matvec([1.0, 0.0, 0.0])
+        array([1. , 0.5, 0. ])
+        >>> J @ [1.0, 0.0, 0.0]  # the same product
+        array([1. , 0.5, 0. ])
+        """
         a = as_float_array("v", v)
         if a.shape != (self.n * self.nu,):
             raise ValueError(f"v: expected shape ({self.n * self.nu},), got {a.shape}")
         return np.asarray(self.apply(a.reshape(self.nu, self.n).T).T.reshape(-1))
 
     def rmatvec(self, w: ArrayLike) -> NDArray[np.float64]:
-        """``Jᵀ w`` on a lifted vector of length n·ny; returns length n·nu."""
+        """``Jᵀ w`` on a lifted vector (channel-major): :meth:`apply_transpose` lifted.
+
+        Parameters
+        ----------
+        w : array_like, shape (n·ny,)
+            A lifted output, e.g. a lifted error.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n·nu,)
+            The lifted ``Jᵀ w``.
+
+        Raises
+        ------
+        ValueError
+            ``w`` of another shape, or not finite.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.BlockToeplitz([1.0, 0.5], 3).rmatvec([0.0, 0.0, 1.0])
+        array([0. , 0.5, 1. ])
+        """
         a = as_float_array("w", w)
         if a.shape != (self.n * self.ny,):
             raise ValueError(f"w: expected shape ({self.n * self.ny},), got {a.shape}")
@@ -354,8 +467,24 @@ class BlockToeplitz:
 
     def aslinearoperator(self) -> Any:
         """A :class:`scipy.sparse.linalg.LinearOperator` on lifted vectors: SciPy's solvers
-        (``svds``, ``lsqr``, ``gmres``, …) work on J matrix-free. It takes vectors of shape
-        (n·nu,) or (n·nu, 1), as SciPy passes both."""
+        (``svds``, ``lsqr``, ``gmres``, …) work on J matrix-free.
+
+        Returns
+        -------
+        scipy.sparse.linalg.LinearOperator
+            Of shape (n·ny, n·nu), float64; its ``matvec``/``rmatvec`` are :meth:`matvec` and
+            :meth:`rmatvec`, taking vectors of shape (n·nu,) or (n·nu, 1), as SciPy passes both.
+
+        Examples
+        --------
+        >>> import numpy as np, scipy.sparse.linalg, milc
+        >>> A = milc.BlockToeplitz([1.0, 0.5], 3).aslinearoperator()
+        >>> A.shape
+        (3, 3)
+        >>> x = scipy.sparse.linalg.lsqr(A, np.array([1.0, 0.5, 0.0]), atol=1e-12, btol=1e-12)[0]
+        >>> np.round(x, 6) + 0.0
+        array([1., 0., 0.])
+        """
         from scipy.sparse.linalg import LinearOperator
 
         def matvec(v: ArrayLike) -> NDArray[np.float64]:
@@ -404,12 +533,44 @@ class BlockToeplitz:
         return np.asarray(np.einsum("fk,ijk->fij", phase, self._markov), dtype=np.complex128)
 
     def to_dense(self) -> NDArray[np.float64]:
-        """The dense lifted matrix (n·ny, n·nu) in the ordering of (IV.2). Small n only:
-        ``MemoryError`` (stating the bytes) beyond 16 GiB."""
+        """The dense lifted matrix in the ordering of (IV.2), for small n.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n·ny, n·nu)
+            ``J[i*n + t, j*n + s] = h_ij(t - s)``.
+
+        Raises
+        ------
+        milc.MemoryBudgetError
+            The matrix would not fit the memory budget (the message states the bytes); a
+            ``MemoryError``.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.BlockToeplitz([1.0, 0.5], 3).to_dense()
+        array([[1. , 0. , 0. ],
+               [0.5, 1. , 0. ],
+               [0. , 0.5, 1. ]])
+        """
         return self._op.to_dense()
 
     def block_diagonal(self) -> BlockToeplitz:
-        """J with the coupling blocks (i != j) set to zero (paper IV-A)."""
+        """J with the coupling blocks (i != j) set to zero (paper IV-A).
+
+        Returns
+        -------
+        BlockToeplitz
+            The decoupled operator, of the same shape and method.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz(np.ones((2, 2, 1)), 3)
+        >>> J.nonzero_blocks, J.block_diagonal().nonzero_blocks
+        (4, 2)
+        """
         return BlockToeplitz._wrap(self._op.block_diagonal(), self._requested)
 
     # -- construction from models ---------------------------------------------------------
@@ -418,10 +579,38 @@ class BlockToeplitz:
         """J from a discrete-time LTI model, with L = n Markov parameters h(0..n-1).
 
         Accepts :class:`scipy.signal.dlti` (TransferFunction, StateSpace, ZerosPolesGain) and
-        python-control ``TransferFunction``/``StateSpace``, SISO and MIMO. Continuous-time
-        models raise ValueError; discretise them first (e.g. ``control.c2d``). J carries the
+        python-control ``TransferFunction``/``StateSpace``, SISO and MIMO. J carries the
         model's state space as its :attr:`realization` (not for a python-control MIMO
         transfer function, whose realisation needs its optional slycot).
+
+        Parameters
+        ----------
+        sys : scipy.signal.dlti, control.TransferFunction or control.StateSpace
+            A discrete-time model with ny outputs and nu inputs.
+        n : int
+            Trial length in samples, >= 1.
+        method : {"auto", "fft", "direct"}
+            Product engine.
+
+        Returns
+        -------
+        BlockToeplitz
+            J of shape (n·ny, n·nu) with ``start = 0``.
+
+        Raises
+        ------
+        ValueError
+            A continuous-time model (discretise it first, e.g. ``control.c2d``), ``n`` < 1, or
+            an impulse response that is not finite.
+        TypeError
+            A model of another kind.
+
+        Examples
+        --------
+        >>> import scipy.signal, milc
+        >>> J = milc.BlockToeplitz.from_lti(scipy.signal.dlti([1.0], [1.0, -0.5], dt=1e-3), 4)
+        >>> J.markov
+        array([[[0.  , 1.  , 0.5 , 0.25]]])
         """
         n = as_positive_int("n", n)
         if _is_control_tf(sys):
@@ -451,11 +640,51 @@ class BlockToeplitz:
     ) -> BlockToeplitz:
         """J from a measured FRF by inverse FFT with a tapered cutoff (paper App. C).
 
-        ``freqs`` in Hz, a uniform grid from 0 up to at most fs/2; ``H`` complex (ny, nu,
-        len(freqs)) as python-control's frequency responses (e.g. ``FRF.on_grid()`` of
-        :mod:`milc.ident`); ``f_max=None`` uses the paper's fs/4. Non-causal coefficients
-        land at negative lags. See :func:`milc.ident.impulse_response` for the details and
-        the time-limitedness warning. ``block_diagonal=True`` drops the coupling blocks.
+        Non-causal coefficients land at negative lags; lags beyond the trial are dropped. See
+        :func:`milc.ident.impulse_response` for the details and the time-limitedness warning.
+
+        Parameters
+        ----------
+        freqs : array_like, shape (nf,)
+            Frequencies in Hz, a uniform grid from 0 up to at most fs/2.
+        H : array_like, complex, shape (ny, nu, nf)
+            The FRF in python-control's layout (e.g. ``FRF.on_grid()`` of :mod:`milc.ident`).
+        n : int
+            Trial length in samples, >= 1.
+        fs : float
+            Sample rate in Hz.
+        f_max : float, optional
+            Cutoff in Hz of the taper; None uses the paper's fs/4.
+        taper : float
+            Width of the cosine taper as a fraction of ``f_max``.
+        n_noncausal : int, optional
+            Number of non-causal lags estimated; None uses M/8 with M = fs/df the window
+            length (df the grid spacing).
+        block_diagonal : bool
+            Drop the coupling blocks (i != j), as :meth:`block_diagonal`.
+        method : {"auto", "fft", "direct"}
+            Product engine.
+
+        Returns
+        -------
+        BlockToeplitz
+            J of shape (n·ny, n·nu), ``start <= 0``.
+
+        Raises
+        ------
+        ValueError
+            A grid that is not uniform from 0, ``H`` of another shape, or values that are not
+            finite (see :func:`milc.ident.impulse_response`).
+
+        Examples
+        --------
+        A pure gain of 2 measured on 0..500 Hz at 1 kHz:
+
+        >>> import numpy as np, milc
+        >>> freqs = np.linspace(0.0, 500.0, 65)
+        >>> J = milc.BlockToeplitz.from_frf(freqs, np.full((1, 1, 65), 2.0 + 0j), 16, 1000.0)
+        >>> J.shape, bool(abs(J.frequency_response([0.0], 1000.0)[0, 0, 0] - 2.0) < 0.1)
+        ((16, 16), True)
         """
         from .ident import impulse_response
 

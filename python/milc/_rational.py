@@ -191,38 +191,115 @@ class Denominator:
 
     @property
     def names(self) -> tuple[str, ...]:
-        """The θ_a names, in order."""
+        """The θ_a names, in order.
+
+        Examples
+        --------
+        >>> import milc
+        >>> den = milc.Denominator({"a1": {"x": "vel"}}, rows=["x"], fs=1e3)
+        >>> den.names
+        ('a1',)
+        """
         return tuple(self._columns)
 
     @property
     def rows(self) -> tuple[str, ...]:
-        """The input rows."""
+        """The input rows.
+
+        Examples
+        --------
+        >>> import milc
+        >>> den = milc.Denominator({"a1": {"x": "vel"}}, rows=["x"], fs=1e3)
+        >>> den.rows
+        ('x',)
+        """
         return self._rows
 
     @property
     def fs(self) -> float:
-        """Sample rate in Hz."""
+        """Sample rate in Hz.
+
+        Examples
+        --------
+        >>> import milc
+        >>> den = milc.Denominator({"a1": {"x": "vel"}}, rows=["x"], fs=1e3)
+        >>> den.fs
+        1000.0
+        """
         return self._fs
 
     @property
     def columns(self) -> dict[str, dict[str, str]]:
-        """The columns as given: name → {row: order} (a copy)."""
+        """The columns as given: name → {row: order} (a copy).
+
+        Examples
+        --------
+        >>> import milc
+        >>> den = milc.Denominator({"a1": {"x": "vel"}}, rows=["x"], fs=1e3)
+        >>> den.columns
+        {'a1': {'x': 'vel'}}
+        """
         return {k: dict(v) for k, v in self._columns.items()}
 
     @property
     def fixed(self) -> dict[str, dict[str, float]]:
-        """The fixed terms: row → {order: coefficient} (a copy; empty if none)."""
+        """The fixed terms: row → {order: coefficient} (a copy; empty if none).
+
+        Examples
+        --------
+        >>> import milc
+        >>> den = milc.Denominator({"a1": {"x": "vel"}}, ["x"], 1e3, fixed={"x": {"acc": 1e-4}})
+        >>> den.fixed
+        {'x': {'acc': 0.0001}}
+        """
         return {k: dict(v) for k, v in self._fixed.items()}
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain data for JSON or TOML: ``rows``, ``fs``, ``columns`` and ``fixed``."""
+        """Plain data for JSON or TOML, read back by :meth:`from_dict`.
+
+        Returns
+        -------
+        dict
+            ``rows`` (list of str), ``fs`` (Hz), ``columns`` (name → {row: order}) and
+            ``fixed`` (row → {order: coefficient}).
+
+        Examples
+        --------
+        >>> import milc
+        >>> den = milc.Denominator({"a1": {"x": "vel"}}, rows=["x"], fs=1e3)
+        >>> den.to_dict()
+        {'rows': ['x'], 'fs': 1000.0, 'columns': {'a1': {'x': 'vel'}}, 'fixed': {}}
+        """
         return {"rows": list(self._rows), "fs": self._fs, "columns": self.columns,
                 "fixed": self.fixed}  # fmt: skip
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Denominator:
-        """The denominator :meth:`to_dict` wrote (``fixed`` optional); ValueError naming a
-        missing or unknown key."""
+        """The denominator :meth:`to_dict` wrote.
+
+        Parameters
+        ----------
+        d : mapping
+            Keys ``rows``, ``fs``, ``columns`` and, optionally, ``fixed``.
+
+        Returns
+        -------
+        Denominator
+
+        Raises
+        ------
+        TypeError
+            ``d`` is not a mapping.
+        ValueError
+            A missing or unknown key (named), or values the constructor rejects.
+
+        Examples
+        --------
+        >>> import milc
+        >>> den = milc.Denominator({"a1": {"x": "vel"}}, rows=["x"], fs=1e3)
+        >>> milc.Denominator.from_dict(den.to_dict()) == den
+        True
+        """
         if not isinstance(d, Mapping):
             raise TypeError(f"denominator: expected a mapping, got {type(d).__name__}")
         keys = {"rows", "fs", "columns", "fixed"}
@@ -236,8 +313,30 @@ class Denominator:
         return cls(d["columns"], d["rows"], d["fs"], d.get("fixed") or None)
 
     def coefficients(self, theta_a: ArrayLike) -> NDArray[np.float64]:
-        """α (nu, 2·LAG + 1): per row the coefficients of x[t + l], l = −LAG … LAG, of
-        a(q) = 1 + Σ fixed + Σ_k θ_a,k ξ_k(q)."""
+        """The coefficients α of each row's Laurent polynomial a(q) = 1 + Σ fixed + Σ θ_a,k ξ_k(q).
+
+        Parameters
+        ----------
+        theta_a : array_like, shape (nθ_a,)
+            The denominator's parameters, in :attr:`names` order.
+
+        Returns
+        -------
+        numpy.ndarray, shape (nu, 5)
+            Per row the coefficients of x[t + l], l = −2 … 2.
+
+        Raises
+        ------
+        ValueError
+            ``theta_a`` of another length.
+
+        Examples
+        --------
+        >>> import milc
+        >>> den = milc.Denominator({"a1": {"x": "vel"}}, rows=["x"], fs=1e3)
+        >>> den.coefficients([1e-3])  # 1 + 1e-3·d/dt by central differences
+        array([[ 0. , -0.5,  1. ,  0.5,  0. ]])
+        """
         th = as_float_array("theta_a", theta_a)
         if th.shape != (len(self._columns),):
             raise ValueError(f"theta_a: expected shape ({len(self._columns)},), got {th.shape}")
@@ -310,8 +409,27 @@ class Denominator:
         return as_signal("x", a, None, len(self._rows))
 
     def derivative(self, k: int, f: NDArray[np.float64]) -> NDArray[np.float64]:
-        """ξ_k f: column k's derivative filter on the feedforward f (n, nu) (zero outside the
-        trial)."""
+        """ξ_k f: column k's derivative filter on the feedforward f (zero outside the trial).
+
+        Parameters
+        ----------
+        k : int
+            The column's index, in :attr:`names` order.
+        f : numpy.ndarray, shape (n, nu)
+            The feedforward.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, nu)
+            ξ_k f, in the units of f per second to the derivative's order.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> den = milc.Denominator({"a1": {"x": "vel"}}, rows=["x"], fs=1e3)
+        >>> den.derivative(0, np.arange(4.0)[:, None]).ravel()  # 1 per sample at 1 kHz
+        array([ 500., 1000., 1000., -1000.])
+        """
         return _fir(self._stencil[k], f)
 
     def __eq__(self, other: object) -> bool:
@@ -387,7 +505,9 @@ def _apply_inverse(inv: Sequence[_RowInverse], x: NDArray[np.float64]) -> NDArra
 class RationalReport:
     """What the inner iteration of one :meth:`RationalBasisILC.update` did.
 
-    Attributes
+    The parameters are also the attributes; :attr:`RationalBasisILC.report` holds the last.
+
+    Parameters
     ----------
     method : str
         ``"sk"`` or ``"iv"``; ``steps_used`` names the method of each inner iteration (an
@@ -418,6 +538,19 @@ class RationalReport:
         when no inner iteration lowered the cost; an inner iteration is not a descent
         method, so the last one is not always the best), the last one unless an earlier
         cost is lower by more than 1e-9 relative.
+
+    Examples
+    --------
+    >>> import numpy as np, milc
+    >>> J = milc.BlockToeplitz([1.0, 0.5], 60)
+    >>> den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=1e3)
+    >>> basis = milc.Basis((np.sin(np.linspace(0.0, np.pi, 60)) ** 4).reshape(60, 1, 1), ["b"])
+    >>> learner = milc.RationalBasisILC(J, den, Wf=1e-14)
+    >>> e = J.apply(learner.feedforward([1.0, 2e-3, 1e-5], basis))
+    >>> _ = learner.update([0.0, 0.0, 0.0], e, basis)
+    >>> report = learner.report
+    >>> report.method, report.iterations <= 5, report.costs[report.best] < report.costs[0]
+    ('iv', True, True)
     """
 
     method: str
@@ -590,42 +723,133 @@ class RationalBasisILC:
     # -- properties ----------------------------------------------------------------------
     @property
     def J(self) -> BlockToeplitz:
-        """The model J."""
+        """The model J.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 60)
+        >>> den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=1e3)
+        >>> milc.RationalBasisILC(J, den).J is J
+        True
+        """
         return self._J
 
     @property
     def denominator(self) -> Denominator:
-        """The denominator A(θ_a)."""
+        """The denominator A(θ_a).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 60)
+        >>> den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=1e3)
+        >>> milc.RationalBasisILC(J, den).denominator.names
+        ('a1', 'a2')
+        """
         return self._den
 
     @property
     def method(self) -> str:
-        """``"iv"`` or ``"sk"``."""
+        """``"iv"`` or ``"sk"``: the inner iteration.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 60)
+        >>> den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=1e3)
+        >>> milc.RationalBasisILC(J, den, method="sk").method
+        'sk'
+        """
         return self._method
 
     @property
     def inner_iterations(self) -> int:
-        """Maximum inner iterations per update."""
+        """Maximum inner iterations per update.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 60)
+        >>> den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=1e3)
+        >>> milc.RationalBasisILC(J, den).inner_iterations
+        5
+        """
         return self._inner
 
     @property
     def tol(self) -> float:
-        """Step tolerance of the inner iteration."""
+        """Step tolerance of the inner iteration.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 60)
+        >>> den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=1e3)
+        >>> milc.RationalBasisILC(J, den).tol
+        1e-10
+        """
         return self._tol
 
     @property
     def unstable(self) -> str:
-        """``"reflect"`` or ``"noncausal"``."""
+        """``"reflect"`` or ``"noncausal"``: how a denominator root outside the unit circle is
+        handled.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 60)
+        >>> den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=1e3)
+        >>> milc.RationalBasisILC(J, den).unstable
+        'reflect'
+        """
         return self._unstable
 
     @property
     def report(self) -> RationalReport | None:
-        """The last update's :class:`RationalReport` (None before the first update)."""
+        """The last update's :class:`RationalReport` (None before the first update).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 60)
+        >>> den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=1e3)
+        >>> milc.RationalBasisILC(J, den).report is None
+        True
+        """
         return self._report
 
     # -- the rational feedforward -------------------------------------------------------
     def names(self, basis: Basis) -> tuple[str, ...]:
-        """θ's names on ``basis``: the numerator's, then the denominator's."""
+        """θ's names on ``basis``: the numerator's, then the denominator's.
+
+        Parameters
+        ----------
+        basis : milc.Basis
+            The numerator Ψ, of J's (n, nu).
+
+        Returns
+        -------
+        tuple of str
+            ``basis.names + denominator.names``.
+
+        Raises
+        ------
+        TypeError
+            ``basis`` is not a :class:`milc.Basis`.
+        ValueError
+            A basis of another (n, nu), or column names that are also the denominator's.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 60)
+        >>> den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=1e3)
+        >>> basis = milc.Basis((np.sin(np.linspace(0.0, np.pi, 60)) ** 4).reshape(60, 1, 1), ["b"])
+        >>> milc.RationalBasisILC(J, den).names(basis)
+        ('b', 'a1', 'a2')
+        """
         self._check_basis(basis)
         return basis.names + self._den.names
 
@@ -651,9 +875,43 @@ class RationalBasisILC:
         return [_row_inverse(a) for a in alpha]
 
     def feedforward(self, theta: Any, basis: Basis) -> NDArray[np.float64]:
-        """f = A(θ_a)⁻¹ Ψ θ_b, shape (n, nu); θ an array in :meth:`names` order or a
-        :class:`milc.Theta` / mapping matched by name. A denominator with roots outside the
-        unit circle is applied as the stable non-causal inverse."""
+        """The rational feedforward f = A(θ_a)⁻¹ Ψ θ_b.
+
+        A denominator with roots outside the unit circle is applied as the stable non-causal
+        inverse.
+
+        Parameters
+        ----------
+        theta : array_like (nθ,), milc.Theta or mapping of str to float
+            θ = [θ_b, θ_a]: an array in :meth:`names` order, or named values matched by name.
+        basis : milc.Basis
+            The numerator Ψ on the trial's reference, of J's (n, nu).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, nu)
+            f, in the input units.
+
+        Raises
+        ------
+        TypeError
+            ``basis`` is not a :class:`milc.Basis`.
+        ValueError
+            θ of another length or names, values that are not finite, or a basis of another
+            (n, nu).
+
+        Examples
+        --------
+        With θ_a = 0 the denominator is 1 and f = Ψθ_b:
+
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 60)
+        >>> den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=1e3)
+        >>> basis = milc.Basis((np.sin(np.linspace(0.0, np.pi, 60)) ** 4).reshape(60, 1, 1), ["b"])
+        >>> f = milc.RationalBasisILC(J, den).feedforward({"b": 2.0, "a1": 0.0, "a2": 0.0}, basis)
+        >>> bool(np.allclose(f, basis.feedforward([2.0])))
+        True
+        """
         self._check_basis(basis)
         th, _ = self._theta(theta, basis)
         nb = basis.ntheta
@@ -668,10 +926,42 @@ class RationalBasisILC:
         return jpsi
 
     def update(self, theta: Any, e: ArrayLike, basis: Basis) -> Any:
-        """θ_{j+1} from θ_j and the trial's error e_j (n, ny) on ``basis`` (Ψ on the trial's
-        reference): the inner iteration's result, in the core (``milc_core::rational``).
-        ``theta`` as in :meth:`feedforward`; the result has the same form. Sets
-        :attr:`report`. Nothing changes on bad input."""
+        """θ_{j+1} from θ_j and the trial's error: the inner iteration's result (see the class).
+
+        Sets :attr:`report`. Nothing changes on bad input.
+
+        Parameters
+        ----------
+        theta : array_like (nθ,), milc.Theta or mapping of str to float
+            θ_j = [θ_b, θ_a], as in :meth:`feedforward`.
+        e : array_like, shape (n, ny)
+            The trial's error e_j (output units).
+        basis : milc.Basis
+            The numerator Ψ on the trial's reference.
+
+        Returns
+        -------
+        numpy.ndarray (nθ,) or milc.Theta
+            θ_{j+1}, in the form ``theta`` came in.
+
+        Raises
+        ------
+        TypeError
+            ``basis`` is not a :class:`milc.Basis`.
+        ValueError
+            θ, ``e`` or the basis of other shapes or names, or values that are not finite.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 60)
+        >>> den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=1e3)
+        >>> basis = milc.Basis((np.sin(np.linspace(0.0, np.pi, 60)) ** 4).reshape(60, 1, 1), ["b"])
+        >>> learner = milc.RationalBasisILC(J, den, Wf=1e-14)
+        >>> e = J.apply(learner.feedforward([1.0, 2e-3, 1e-5], basis))  # a known rational f
+        >>> learner.update([0.0, 0.0, 0.0], e, basis)
+        array([1.e+00, 2.e-03, 1.e-05])
+        """
         self._check_basis(basis)
         th, named = self._theta(theta, basis)
         e_arr = as_float_array("e", e)
@@ -701,8 +991,36 @@ class RationalBasisILC:
 
     # -- analysis ------------------------------------------------------------------------
     def jacobian(self, theta: Any, basis: Basis) -> Basis:
-        """The rational feedforward's tangent basis at θ: columns ∂f/∂θ = [A⁻¹Ψ,
-        −A⁻¹ξ_k f] (n, nu, nθ), named as θ."""
+        """The rational feedforward's tangent basis at θ: columns ∂f/∂θ = [A⁻¹Ψ, −A⁻¹ξ_k f].
+
+        Parameters
+        ----------
+        theta : array_like (nθ,), milc.Theta or mapping of str to float
+            The point of linearisation, as in :meth:`feedforward`.
+        basis : milc.Basis
+            The numerator Ψ on the trial's reference.
+
+        Returns
+        -------
+        milc.Basis
+            Of shape (n, nu, nθ), named as θ (:meth:`names`).
+
+        Raises
+        ------
+        TypeError
+            ``basis`` is not a :class:`milc.Basis`.
+        ValueError
+            θ or the basis of other shapes or names, or values that are not finite.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 60)
+        >>> den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=1e3)
+        >>> basis = milc.Basis((np.sin(np.linspace(0.0, np.pi, 60)) ** 4).reshape(60, 1, 1), ["b"])
+        >>> milc.RationalBasisILC(J, den).jacobian([1.0, 2e-3, 1e-5], basis)
+        Basis(n=60, nu=1, ntheta=3, names=['b', 'a1', 'a2'])
+        """
         self._check_basis(basis)
         th, _ = self._theta(theta, basis)
         names = self.names(basis)
@@ -726,6 +1044,38 @@ class RationalBasisILC:
         with the tangent basis :meth:`jacobian`; this is :meth:`milc.BasisILC.analyze` of it
         (``true_J``: J0, default J; ``sr`` = S r for e∞ of that linearised law). Zero
         tangent columns (θ_b = 0 makes the denominator's vanish) are reported frozen.
+
+        Parameters
+        ----------
+        theta : array_like (nθ,), milc.Theta or mapping of str to float
+            The point of linearisation, as in :meth:`feedforward`.
+        basis : milc.Basis
+            The numerator Ψ on the task's reference.
+        true_J : BlockToeplitz, optional
+            The true J0 (default: the model J).
+        sr : array_like, shape (n, ny), optional
+            ``S r``, the error without feedforward, for e∞ (IV.12).
+
+        Returns
+        -------
+        ConvergenceAnalysis
+            As :meth:`milc.BasisILC.analyze` returns it, for the tangent basis.
+
+        Raises
+        ------
+        TypeError
+            ``basis`` or ``true_J`` of another type.
+        ValueError
+            Shapes or names that do not match, or values that are not finite.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> J = milc.BlockToeplitz([1.0, 0.5], 60)
+        >>> den = milc.Denominator({"a1": {"x": "vel"}, "a2": {"x": "acc"}}, rows=["x"], fs=1e3)
+        >>> basis = milc.Basis((np.sin(np.linspace(0.0, np.pi, 60)) ** 4).reshape(60, 1, 1), ["b"])
+        >>> milc.RationalBasisILC(J, den, Wf=1e-14).analyze([1.0, 2e-3, 1e-5], basis).converges
+        True
         """
         (w, _) = self._weights
         lin = BasisILC(self._J, *w, unexcited="freeze")

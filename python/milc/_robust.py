@@ -21,14 +21,38 @@ __all__ = ["RobustConvergence", "robust_convergence"]
 class RobustConvergence:
     """Verdicts of :func:`robust_convergence`, per measured line and over the trial.
 
-    ``freqs`` (nf,) Hz; ``nominal`` (nf,) σ̄(T(e^{jω})) with the measured Ĵ0; ``upper``
-    (nf,) its bound over the uncertainty band. ``n`` is the trial length judged, ``lifted``
-    σ̄ of the lifted trial-to-trial map over those n samples with Ĵ0 (the law that runs) and
-    ``lifted_upper`` its bound over the band (both None for a law without a finite-trial
-    check). ``verdict`` (nf,): ``"guaranteed"`` (upper < 1 and, where checked,
-    lifted_upper < 1), ``"uncertain"`` (nominal < 1, not guaranteed) or ``"violated"``
-    (nominal >= 1). ``converges`` is True when every line is guaranteed: the law then does
-    not grow over any number of trials.
+    ``converges`` is True when every line is guaranteed: the law then does not grow over any
+    number of trials. The parameters are also the attributes.
+
+    Parameters
+    ----------
+    freqs : numpy.ndarray, shape (nf,)
+        The measured lines, Hz.
+    nominal : numpy.ndarray, shape (nf,)
+        σ̄(T(e^{jω})) of the trial-to-trial map with the measured Ĵ0.
+    upper : numpy.ndarray, shape (nf,)
+        Its bound over the FRF's uncertainty band.
+    verdict : numpy.ndarray of str, shape (nf,)
+        ``"guaranteed"`` (upper < 1 and, where checked, lifted_upper < 1), ``"uncertain"``
+        (nominal < 1, not guaranteed) or ``"violated"`` (nominal >= 1).
+    n : int or None
+        The trial length judged.
+    lifted : float or None
+        σ̄ of the lifted trial-to-trial map over those n samples with Ĵ0 (the law that runs;
+        None for a law without a finite-trial check).
+    lifted_upper : float or None
+        Its bound over the band.
+
+    Examples
+    --------
+    Usually returned by :func:`robust_convergence`; built by hand here:
+
+    >>> import numpy as np, milc
+    >>> verdict = np.array(["guaranteed", "uncertain"])
+    >>> rob = milc.RobustConvergence(np.array([10.0, 20.0]), np.array([0.5, 0.9]),
+    ...                              np.array([0.7, 1.2]), verdict)
+    >>> rob.converges, rob.max_upper
+    (False, 1.2)
     """
 
     freqs: NDArray[np.float64]
@@ -41,17 +65,47 @@ class RobustConvergence:
 
     @property
     def max_nominal(self) -> float:
-        """max over ω of the nominal σ̄(T)."""
+        """max over ω of the nominal σ̄(T).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> verdict = np.array(["guaranteed", "uncertain"])
+        >>> rob = milc.RobustConvergence(np.array([10.0, 20.0]), np.array([0.5, 0.9]),
+        ...                              np.array([0.7, 1.2]), verdict)
+        >>> rob.max_nominal
+        0.9
+        """
         return float(np.max(self.nominal))
 
     @property
     def max_upper(self) -> float:
-        """max over ω of the bound."""
+        """max over ω of the bound.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> verdict = np.array(["guaranteed", "uncertain"])
+        >>> rob = milc.RobustConvergence(np.array([10.0, 20.0]), np.array([0.5, 0.9]),
+        ...                              np.array([0.7, 1.2]), verdict)
+        >>> rob.max_upper
+        1.2
+        """
         return float(np.max(self.upper))
 
     @property
     def converges(self) -> bool:
-        """Monotonic convergence guaranteed on every measured line (and over the trial)."""
+        """Monotonic convergence guaranteed on every measured line (and over the trial).
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> verdict = np.array(["guaranteed", "uncertain"])
+        >>> rob = milc.RobustConvergence(np.array([10.0, 20.0]), np.array([0.5, 0.9]),
+        ...                              np.array([0.7, 1.2]), verdict)
+        >>> rob.converges
+        False
+        """
         return bool(np.all(self.verdict == "guaranteed"))
 
 

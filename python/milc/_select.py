@@ -170,7 +170,9 @@ def _periodic_terms(channels: tuple[str, ...], periodic: Any) -> list[str]:
 class SelectionStep:
     """One forward step of :func:`select_basis`, with the backward steps that followed it.
 
-    Attributes
+    The parameters are also the attributes.
+
+    Parameters
     ----------
     name : str
         The candidate added.
@@ -195,6 +197,15 @@ class SelectionStep:
     removed : tuple of str
         Columns removed after this step's addition, in order: each had become redundant (its
         removal raises the training residual by less than half of what this step gained).
+
+    Examples
+    --------
+    Usually found in :attr:`Selection.steps`; built by hand here:
+
+    >>> import milc
+    >>> step = milc.SelectionStep("m", (("x", "acc_x"),), 0.1, 0.12, 0.88, 1.0, (), True)
+    >>> step.name, step.kept, step.removed
+    ('m', True, ())
     """
 
     name: str
@@ -212,7 +223,9 @@ class SelectionStep:
 class Selection:
     """The result of :func:`select_basis` (immutable).
 
-    Attributes
+    The parameters are also the attributes.
+
+    Parameters
     ----------
     spec : BasisSpec
         The selected basis, in the order its columns entered: evaluate it on any reference
@@ -228,6 +241,18 @@ class Selection:
         Candidates identically zero on the training trials (never eligible).
     candidates : int
         Number of candidates offered.
+
+    Examples
+    --------
+    Usually returned by :func:`select_basis`; built by hand here:
+
+    >>> import milc
+    >>> spec = milc.BasisSpec.from_dict({"columns": {"m": {"x": "acc_x"}}})
+    >>> steps = (milc.SelectionStep("m", (("x", "acc_x"),), 0.1, 0.12, 0.88, 1.0, (), True),
+    ...          milc.SelectionStep("b", (("x", "vel_x"),), 0.09, 0.13, -0.01, 3.0, (), False))
+    >>> sel = milc.Selection(spec, milc.Theta([2.0], ["m"]), steps, 1.0, (), 2)
+    >>> sel
+    Selection(names=['m'], validation=0.12, baseline=1, candidates=2)
     """
 
     spec: BasisSpec
@@ -239,13 +264,44 @@ class Selection:
 
     @property
     def names(self) -> tuple[str, ...]:
-        """The selected columns, in the order chosen."""
+        """The selected columns, in the order chosen.
+
+        Examples
+        --------
+        >>> import milc
+        >>> spec = milc.BasisSpec.from_dict({"columns": {"m": {"x": "acc_x"}}})
+        >>> steps = (milc.SelectionStep("m", (("x", "acc_x"),), 0.1, 0.12, 0.88, 1.0, (), True),
+        ...          milc.SelectionStep("b", (("x", "vel_x"),), 0.09, 0.13, -0.01, 3.0, (), False))
+        >>> sel = milc.Selection(spec, milc.Theta([2.0], ["m"]), steps, 1.0, (), 2)
+        >>> sel.names
+        ('m',)
+        """
         return self.spec.names
 
     def table(self) -> str:
-        """The steps as a text table: candidate, θ, validation error and its reduction,
-        cond(A), number of dependent candidates, kept or not; a column that leaves is
-        listed below the step that removed it, with a ``−``."""
+        """The steps as a text table.
+
+        Returns
+        -------
+        str
+            One line per step: candidate, θ, validation error and its reduction, cond(A),
+            number of dependent candidates, kept or not; a column that leaves is listed
+            below the step that removed it, with a ``−``. The first line under the header
+            is the baseline (no basis).
+
+        Examples
+        --------
+        >>> import milc
+        >>> spec = milc.BasisSpec.from_dict({"columns": {"m": {"x": "acc_x"}}})
+        >>> steps = (milc.SelectionStep("m", (("x", "acc_x"),), 0.1, 0.12, 0.88, 1.0, (), True),
+        ...          milc.SelectionStep("b", (("x", "vel_x"),), 0.09, 0.13, -0.01, 3.0, (), False))
+        >>> sel = milc.Selection(spec, milc.Theta([2.0], ["m"]), steps, 1.0, (), 2)
+        >>> print(sel.table())
+        candidate                    theta  validation   reduction   cond(A)  dep  kept
+        (none)                                       1
+        m                                2        0.12        0.88         1    0  yes
+        b                                         0.13       -0.01         3    0  no
+        """
         th = dict(zip(self.theta.names, np.asarray(self.theta.values).tolist(), strict=True))
         # θ beside the step whose addition is in the selected basis (a column that left and
         # came back is listed twice)
@@ -274,7 +330,18 @@ class Selection:
 
     @property
     def validation_error(self) -> float:
-        """Validation error of the selected basis (the baseline when nothing was kept)."""
+        """Validation error of the selected basis (the baseline when nothing was kept).
+
+        Examples
+        --------
+        >>> import milc
+        >>> spec = milc.BasisSpec.from_dict({"columns": {"m": {"x": "acc_x"}}})
+        >>> steps = (milc.SelectionStep("m", (("x", "acc_x"),), 0.1, 0.12, 0.88, 1.0, (), True),
+        ...          milc.SelectionStep("b", (("x", "vel_x"),), 0.09, 0.13, -0.01, 3.0, (), False))
+        >>> sel = milc.Selection(spec, milc.Theta([2.0], ["m"]), steps, 1.0, (), 2)
+        >>> sel.validation_error
+        0.12
+        """
         kept = [s for s in self.steps if s.kept]
         return kept[-1].validation_error if kept else self.baseline
 

@@ -47,7 +47,28 @@ MAX_LOCAL_WORKERS = 1024
 
 @dataclass(frozen=True)
 class SweepFailure:
-    """A point whose evaluation raised: its grid index, the point, the error and traceback."""
+    """A point whose evaluation raised, as :attr:`SweepResult.failures` lists it.
+
+    Parameters
+    ----------
+    index : tuple of int
+        The point's index in the grid.
+    point : object
+        The point (a mapping axis → value, or the element of a sequence grid).
+    error : str
+        The exception, as ``"TypeName: message"``.
+    traceback : str
+        The formatted traceback ("" when none was recorded).
+
+    Examples
+    --------
+    >>> import milc
+    >>> def fn(p, rng):
+    ...     return 1.0 / p["x"]
+    >>> res = milc.sweep(fn, {"x": [1.0, 0.0]}, progress=False)
+    >>> res.failures[0].index, res.failures[0].error
+    ((1,), 'ZeroDivisionError: float division by zero')
+    """
 
     index: tuple[int, ...]
     point: Any
@@ -67,6 +88,28 @@ class SweepResult:
     variable that is not numeric). ``failures`` lists the points that
     raised; ``seed`` is the root entropy of the per-point seeds (pass it back to
     :func:`sweep` to repeat the sweep bit for bit).
+
+    Parameters
+    ----------
+    axes : dict of str to numpy.ndarray
+        The coordinates of each axis.
+    shape : tuple of int
+        The grid's shape.
+    points : list
+        The points, in C order.
+    outputs : list
+        What ``fn`` returned for each point (None where it failed).
+    failures : list of SweepFailure
+        The points that raised.
+    seed : int
+        The root entropy of the per-point seeds.
+
+    Examples
+    --------
+    >>> import milc
+    >>> res = milc.sweep(lambda p, rng: {"sq": p["x"] ** 2}, {"x": [1.0, 2.0, 3.0]}, progress=False)
+    >>> res["sq"], res.shape
+    (array([1., 4., 9.]), (3,))
     """
 
     axes: dict[str, NDArray[Any]]
@@ -78,7 +121,14 @@ class SweepResult:
 
     @property
     def ok(self) -> NDArray[np.bool_]:
-        """Boolean array of the grid's shape: True where the point was evaluated."""
+        """Boolean array of the grid's shape: True where the point was evaluated.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.sweep(lambda p, rng: 1.0 / p["x"], {"x": [1.0, 0.0]}, progress=False).ok
+        array([ True, False])
+        """
         mask = np.ones(len(self.points), dtype=bool)
         for f in self.failures:
             mask[int(np.ravel_multi_index(f.index, self.shape))] = False
@@ -90,7 +140,18 @@ class SweepResult:
 
         Every point that did not fail must return the same kind of output: all mappings
         with the same keys, or all non-mappings; else ValueError naming two points that
-        differ."""
+        differ.
+
+        Examples
+        --------
+        >>> import milc
+        >>> grid = {"x": [1, 2]}
+        >>> res = milc.sweep(lambda p, rng: {"a": p["x"], "b": 2 * p["x"]}, grid, progress=False)
+        >>> res.variables
+        ('a', 'b')
+        >>> milc.sweep(lambda p, rng: p["x"], grid, progress=False).variables
+        ('value',)
+        """
         first: tuple[int, Any] | None = None
         for k, out in enumerate(self.outputs):
             if out is None:
@@ -149,9 +210,28 @@ class SweepResult:
         return out.reshape(self.shape + first.shape)
 
     def to_xarray(self) -> Any:
-        """The stacked variables as an ``xarray.Dataset`` (needs xarray), with the grid's
-        axes as coordinates, the extra dimensions of a variable named ``{name}_dim{k}``, and
-        the boolean variable ``ok``."""
+        """The stacked variables as an ``xarray.Dataset`` (needs xarray).
+
+        Returns
+        -------
+        xarray.Dataset
+            The grid's axes as coordinates, one data variable per :attr:`variables` (extra
+            dimensions named ``{name}_dim{k}``), the boolean variable ``ok``, and the
+            attributes ``seed`` and ``failures``.
+
+        Raises
+        ------
+        ImportError
+            xarray is not installed.
+
+        Examples
+        --------
+        >>> import milc
+        >>> res = milc.sweep(lambda p, rng: {"sq": p["x"] ** 2}, {"x": [1.0, 2.0]}, progress=False)
+        >>> ds = res.to_xarray()
+        >>> ds["sq"].values, list(ds.coords)
+        (array([1., 4.]), ['x'])
+        """
         try:
             import xarray as xr
         except ImportError as exc:  # pragma: no cover - depends on the environment

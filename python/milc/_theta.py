@@ -30,6 +30,19 @@ class Theta:
     mapping name → value) and match it to the basis by name: a different order is reordered, a
     different set of names is an error naming what is missing and what is unexpected.
 
+    Parameters
+    ----------
+    values : array_like, shape (nθ,)
+        The parameters, finite, in the units of the columns they weight.
+    names : sequence of nθ distinct non-empty str
+        The column names, in the order of ``values``.
+
+    Raises
+    ------
+    ValueError
+        Names that are empty or repeated, values of another length, or values that are not
+        finite (naming the parameter).
+
     Examples
     --------
     >>> import milc
@@ -53,7 +66,28 @@ class Theta:
 
     @classmethod
     def from_mapping(cls, m: Mapping[str, float]) -> Theta:
-        """A ``Theta`` from a mapping name → value (in the mapping's order)."""
+        """A ``Theta`` from a mapping name → value (in the mapping's order).
+
+        Parameters
+        ----------
+        m : mapping of str to float
+            The parameters by name.
+
+        Returns
+        -------
+        Theta
+
+        Raises
+        ------
+        ValueError
+            A value that is not finite, or an empty name.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.Theta.from_mapping({"m": 2.0, "kv": 0.1}).names
+        ('m', 'kv')
+        """
         return cls([m[k] for k in m], list(m))
 
     def to_json(
@@ -148,6 +182,14 @@ class Theta:
             the spec's, or names that are not the spec's.
         OSError
             The file cannot be read.
+
+        Examples
+        --------
+        >>> import milc, tempfile, pathlib
+        >>> path = pathlib.Path(tempfile.mkdtemp()) / "theta.json"
+        >>> milc.Theta([2.5, 0.1], ["m", "kv"]).to_json(path)
+        >>> milc.Theta.from_json(path)
+        Theta({'m': 2.5, 'kv': 0.1})
         """
         theta, digest, _ = read_theta_file(path)
         if spec is None:
@@ -157,21 +199,70 @@ class Theta:
 
     @property
     def names(self) -> tuple[str, ...]:
-        """The column names, in order."""
+        """The column names, in order.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.Theta([2.0, 0.1], ["m", "kv"]).names
+        ('m', 'kv')
+        """
         return self._names
 
     @property
     def values(self) -> NDArray[np.float64]:
-        """The values, read-only."""
+        """The values, read-only.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.Theta([2.0, 0.1], ["m", "kv"]).values
+        array([2. , 0.1])
+        """
         return np.asarray(self._values.view())
 
     def as_dict(self) -> dict[str, float]:
-        """``{name: value}`` in order."""
+        """θ as a plain dict.
+
+        Returns
+        -------
+        dict of str to float
+            ``{name: value}`` in θ order.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.Theta([2.0, 0.1], ["m", "kv"]).as_dict()
+        {'m': 2.0, 'kv': 0.1}
+        """
         return {k: float(v) for k, v in zip(self._names, self._values, strict=True)}
 
     def reordered(self, names: Sequence[str], what: str = "theta") -> Theta:
-        """The same parameters in the order of ``names``; ValueError naming the missing and
-        the unexpected names when the sets differ."""
+        """The same parameters in the order of ``names``.
+
+        Parameters
+        ----------
+        names : sequence of str
+            The same names, in the order wanted (e.g. a basis' columns).
+        what : str
+            What θ is, for the error message.
+
+        Returns
+        -------
+        Theta
+            This one when the order is already ``names``, else a reordered copy.
+
+        Raises
+        ------
+        ValueError
+            The sets of names differ (naming the missing and the unexpected ones).
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.Theta([2.0, 0.1], ["m", "kv"]).reordered(["kv", "m"])
+        Theta({'kv': 0.1, 'm': 2})
+        """
         want = tuple(names)
         if want == self._names:
             return self

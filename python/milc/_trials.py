@@ -30,6 +30,41 @@ class TrialHistory:
     (norm-optimal learners only, else ``None``). A history attached to an exception
     (``exc.history``) holds the trials completed before it; there ``theta`` has one row per
     trial when the failing step was the update after the last one.
+
+    Parameters
+    ----------
+    theta : numpy.ndarray (trials+1, nθ) or None
+        θ_0 … θ_trials (basis learners only).
+    names : tuple of str or None
+        The θ names (basis learners only).
+    f : numpy.ndarray, shape (trials, n, nu)
+        The feedforward applied in each trial.
+    e : numpy.ndarray, shape (trials, n, ny)
+        The errors.
+    y : numpy.ndarray (trials, n, ny) or None
+        The outputs.
+    max_abs_error, rms_error : numpy.ndarray, shape (trials, ny)
+        Per trial and axis.
+    references : tuple of milc.reference.Reference
+        The trial references.
+    f_next : numpy.ndarray (n, nu) or None
+        The feedforward proposed for the next trial (signal learners only).
+
+    Examples
+    --------
+    >>> import types, numpy as np, milc
+    >>> r = milc.reference.point_to_point(0.01, 0.05, 0.01, 100, 1000.0)
+    >>> basis = milc.BasisBuilder(r).add("m", x="acc_x").build()
+    >>> J = milc.BlockToeplitz(0.5 ** np.arange(1, 40), 100)
+    >>> class Lag:  # a linear plant whose error is J(Ψ·2 − f)
+    ...     fs, ny, nu = 1000.0, 1, 1
+    ...     def run(self, reference, f):
+    ...         e = J.apply(basis.feedforward([2.0]) - f)
+    ...         return types.SimpleNamespace(y=reference.pos - e, e=e)
+    >>> hist = milc.run_trials(Lag(), milc.BasisILC(J, Wf=1e-12), lambda ref: basis, [r] * 2,
+    ...                        progress=False)
+    >>> hist.trials, hist.named_theta()
+    (2, Theta({'m': 2}))
     """
 
     theta: NDArray[np.float64] | None
@@ -44,11 +79,48 @@ class TrialHistory:
 
     @property
     def trials(self) -> int:
-        """Number of trials run."""
+        """Number of trials run.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> r = milc.reference.point_to_point(0.01, 0.01, 0.002, 20, 1000.0)
+        >>> z = np.zeros((3, 20, 1))
+        >>> hist = milc.TrialHistory(np.array([[0.0], [1.5], [2.0]]), ("m",), z[:2], z[:2], None,
+        ...                          np.zeros((2, 1)), np.zeros((2, 1)), (r, r))
+        >>> hist.trials
+        2
+        """
         return int(self.e.shape[0])
 
     def named_theta(self, j: int = -1) -> Theta:
-        """θ_j with its names (default: the last one)."""
+        """θ_j with its names.
+
+        Parameters
+        ----------
+        j : int
+            The index into :attr:`theta`, 0 … trials (negative from the end; default: the
+            last, learnt from the last trial).
+
+        Returns
+        -------
+        milc.Theta
+
+        Raises
+        ------
+        ValueError
+            A history of a signal learner (no θ), or ``j`` out of range.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> r = milc.reference.point_to_point(0.01, 0.01, 0.002, 20, 1000.0)
+        >>> z = np.zeros((3, 20, 1))
+        >>> hist = milc.TrialHistory(np.array([[0.0], [1.5], [2.0]]), ("m",), z[:2], z[:2], None,
+        ...                          np.zeros((2, 1)), np.zeros((2, 1)), (r, r))
+        >>> hist.named_theta(), hist.named_theta(1)
+        (Theta({'m': 2}), Theta({'m': 1.5}))
+        """
         if self.theta is None or self.names is None:
             raise ValueError("named_theta: only for basis learners")
         k = len(self.theta)
@@ -62,11 +134,46 @@ class BasisLearner(Protocol):
     :class:`milc.BasisILC`, :class:`milc.ConstrainedBasisILC` and
     :class:`milc.RationalBasisILC` are basis learners. A learner that also has
     ``names(basis)`` and ``feedforward(theta, basis)`` parametrises f itself.
+
+    Parameters
+    ----------
+    *args, **kwargs
+        Not used: a protocol is not instantiated.
+
+    Examples
+    --------
+    >>> import milc
+    >>> isinstance(milc.BasisILC(milc.BlockToeplitz([1.0], 4)), milc.BasisLearner)
+    True
     """
 
     is_basis_learner: ClassVar[Literal[True]]
 
-    def update(self, theta: Any, e: Any, basis: Basis, /) -> Any: ...
+    def update(self, theta: Any, e: Any, basis: Basis, /) -> Any:
+        """θ_{j+1} from θ_j, the trial's error e_j and Ψ on the trial's reference.
+
+        Parameters
+        ----------
+        theta : array_like (nθ,), milc.Theta or mapping of str to float
+            θ_j, which produced the trial's feedforward.
+        e : array_like, shape (n, ny)
+            The trial's error.
+        basis : milc.Basis
+            Ψ on the trial's reference.
+
+        Returns
+        -------
+        numpy.ndarray (nθ,) or milc.Theta
+            θ_{j+1}, in the form ``theta`` came in.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> learner: milc.BasisLearner = milc.BasisILC(milc.BlockToeplitz([1.0], 4))
+        >>> learner.update([0.0], np.ones((4, 1)), milc.Basis(np.ones((4, 1, 1)), ["c"]))
+        array([1.])
+        """
+        ...
 
 
 @runtime_checkable
@@ -76,11 +183,44 @@ class SignalLearner(Protocol):
 
     :class:`milc.NormOptimalILC`, :class:`milc.FilterILC`, :class:`milc.GradientILC` and
     :class:`milc.ConstrainedNormOptimalILC` are signal learners.
+
+    Parameters
+    ----------
+    *args, **kwargs
+        Not used: a protocol is not instantiated.
+
+    Examples
+    --------
+    >>> import milc
+    >>> isinstance(milc.FilterILC(None, 0.5), milc.SignalLearner)
+    True
     """
 
     is_basis_learner: ClassVar[Literal[False]]
 
-    def update(self, f: Any, e: Any, /) -> Any: ...
+    def update(self, f: Any, e: Any, /) -> Any:
+        """f_{j+1} from the trial's feedforward f_j and error e_j.
+
+        Parameters
+        ----------
+        f : array_like, shape (n, nu)
+            The feedforward f_j applied.
+        e : array_like, shape (n, ny)
+            The trial's error.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, nu)
+            f_{j+1}.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> learner: milc.SignalLearner = milc.FilterILC(None, 0.5)
+        >>> learner.update(np.zeros((3, 1)), np.ones((3, 1))).ravel()
+        array([0.5, 0.5, 0.5])
+        """
+        ...
 
 
 def _is_basis_learner(learner: Any) -> bool:

@@ -40,13 +40,47 @@ __all__ = ["ClosedLoop", "Plant", "PlantTrial", "Trial", "TwoMassAxis", "two_mas
 @runtime_checkable
 class PlantTrial(Protocol):
     """What a plant's ``run`` returns: the measured outputs ``y`` and the error ``e = r − y``,
-    each (n, ny); plants that can also give the input ``u`` they applied."""
+    each (n, ny); plants that can also give the input ``u`` they applied.
+
+    A protocol: any object with these attributes is one (:class:`Trial`, a
+    ``types.SimpleNamespace``, a :class:`milc.io.TrialLog`).
+
+    Parameters
+    ----------
+    *args, **kwargs
+        Not used: a protocol is not instantiated.
+
+    Examples
+    --------
+    >>> import types, numpy as np, milc
+    >>> trial = types.SimpleNamespace(y=np.zeros((4, 1)), e=np.ones((4, 1)))
+    >>> isinstance(trial, milc.plants.PlantTrial)
+    True
+    """
 
     @property
-    def y(self) -> NDArray[np.float64]: ...
+    def y(self) -> NDArray[np.float64]:
+        """The measured outputs (n, ny), output units.
+
+        Examples
+        --------
+        >>> import types, numpy as np
+        >>> types.SimpleNamespace(y=np.zeros((4, 1)), e=np.ones((4, 1))).y.shape
+        (4, 1)
+        """
+        ...
 
     @property
-    def e(self) -> NDArray[np.float64]: ...
+    def e(self) -> NDArray[np.float64]:
+        """The error ``e = r − y`` (n, ny), output units.
+
+        Examples
+        --------
+        >>> import types, numpy as np
+        >>> types.SimpleNamespace(y=np.zeros((4, 1)), e=np.ones((4, 1))).e.shape
+        (4, 1)
+        """
+        ...
 
 
 @runtime_checkable
@@ -56,18 +90,101 @@ class Plant(Protocol):
     ``fs`` the sample rate (Hz), ``ny`` outputs, ``nu`` inputs; ``run(reference, f)`` runs one
     trial following ``reference`` (a :class:`milc.reference.Reference` of ``ny`` channels) with
     the feedforward ``f`` (n, nu) added at the plant input, and returns a :class:`PlantTrial`.
+
+    A protocol: any object with these members is a plant (:class:`ClosedLoop`,
+    :class:`milc.wirebonder.WireBonder`, a class of one's own).
+
+    Parameters
+    ----------
+    *args, **kwargs
+        Not used: a protocol is not instantiated.
+
+    Examples
+    --------
+    >>> import types, milc
+    >>> class Gain:  # y = 2 f: a plant of one channel
+    ...     fs, ny, nu = 1000.0, 1, 1
+    ...     def run(self, reference, f):
+    ...         return types.SimpleNamespace(y=2 * f, e=reference.pos - 2 * f)
+    >>> isinstance(Gain(), milc.Plant)
+    True
     """
 
     @property
-    def fs(self) -> float: ...
+    def fs(self) -> float:
+        """The sample rate in Hz.
+
+        Examples
+        --------
+        >>> import types, milc
+        >>> class Gain:  # y = 2 f: a plant of one channel
+        ...     fs, ny, nu = 1000.0, 1, 1
+        ...     def run(self, reference, f):
+        ...         return types.SimpleNamespace(y=2 * f, e=reference.pos - 2 * f)
+        >>> Gain().fs
+        1000.0
+        """
+        ...
 
     @property
-    def ny(self) -> int: ...
+    def ny(self) -> int:
+        """The number of outputs (the reference's channels).
+
+        Examples
+        --------
+        >>> import types, milc
+        >>> class Gain:  # y = 2 f: a plant of one channel
+        ...     fs, ny, nu = 1000.0, 1, 1
+        ...     def run(self, reference, f):
+        ...         return types.SimpleNamespace(y=2 * f, e=reference.pos - 2 * f)
+        >>> Gain().ny
+        1
+        """
+        ...
 
     @property
-    def nu(self) -> int: ...
+    def nu(self) -> int:
+        """The number of inputs (the feedforward's channels).
 
-    def run(self, reference: Reference, f: NDArray[np.float64]) -> PlantTrial: ...
+        Examples
+        --------
+        >>> import types, milc
+        >>> class Gain:  # y = 2 f: a plant of one channel
+        ...     fs, ny, nu = 1000.0, 1, 1
+        ...     def run(self, reference, f):
+        ...         return types.SimpleNamespace(y=2 * f, e=reference.pos - 2 * f)
+        >>> Gain().nu
+        1
+        """
+        ...
+
+    def run(self, reference: Reference, f: NDArray[np.float64]) -> PlantTrial:
+        """Run one trial.
+
+        Parameters
+        ----------
+        reference : milc.reference.Reference
+            The setpoint, ``ny`` channels of n samples at :attr:`fs`.
+        f : numpy.ndarray, shape (n, nu)
+            The feedforward added at the plant input (input units).
+
+        Returns
+        -------
+        PlantTrial
+            ``.y`` and ``.e`` (n, ny).
+
+        Examples
+        --------
+        >>> import types, milc
+        >>> class Gain:  # y = 2 f: a plant of one channel
+        ...     fs, ny, nu = 1000.0, 1, 1
+        ...     def run(self, reference, f):
+        ...         return types.SimpleNamespace(y=2 * f, e=reference.pos - 2 * f)
+        >>> r = milc.reference.point_to_point(0.01, 0.01, 0.0, 20, 1000.0)
+        >>> float(abs(Gain().run(r, r.pos / 2).e).max())
+        0.0
+        """
+        ...
 
 
 @dataclass(frozen=True)

@@ -262,7 +262,9 @@ impl PyBasisProblem {
 
 /// Result of `milc.BasisILC.analyze` (IV.6–IV.12, V.1).
 ///
-/// Attributes
+/// Each parameter is also a read-only attribute of the same name.
+///
+/// Parameters
 /// ----------
 /// convergence_matrix : (nθ, nθ)
 ///     ``Q − L J0 Ψ`` (IV.6), the trial-to-trial map of θ for the true ``J0``, in raw units
@@ -308,6 +310,15 @@ impl PyBasisProblem {
 ///     (columns identically zero on the task, each alone, then nearly dependent groups); the
 ///     convergence figures above then describe the excited rest, on which the frozen
 ///     directions do not act. Empty with ``"raise"``.
+///
+/// Examples
+/// --------
+/// >>> import numpy as np, milc
+/// >>> J = milc.BlockToeplitz([1.0, 0.5], 20)
+/// >>> basis = milc.Basis(np.linspace(0.0, 1.0, 20).reshape(20, 1, 1), ["k"])
+/// >>> a = milc.BasisILC(J, Wf=1e-12).analyze(basis, sr=J.apply(basis.feedforward([3.0])))
+/// >>> a.converges, a.rank, a.method, np.round(a.theta_inf, 6)
+/// (True, 1, 'cholesky', array([3.]))
 #[pyclass(name = "ConvergenceAnalysis", module = "milc", frozen, get_all)]
 #[derive(Debug)]
 pub struct PyConvergenceAnalysis {
@@ -427,12 +438,32 @@ impl PyConvergenceAnalysis {
 
 /// What the last `milc.NormOptimalILC.update` solve did.
 ///
-/// ``method`` is the solver whose answer was returned (``"dense"``, ``"cg"`` or
-/// ``"riccati"``), ``iterations`` the CG iterations run (also those of a CG attempt that fell
-/// back), ``residual`` the true relative residual ``‖b − KΔ‖/‖b‖`` of the increment system
-/// computed afresh, ``converged`` whether it reached ``tol``, ``deflation`` the dimension of the Krylov
-/// subspace recycled from the first CG solve (0: none), and ``fallback`` why CG handed over
-/// to another solver (None when it did not).
+/// Each parameter is also a read-only attribute of the same name.
+///
+/// Parameters
+/// ----------
+/// method : str
+///     The solver whose answer was returned: ``"dense"``, ``"cg"`` or ``"riccati"``.
+/// iterations : int
+///     The CG iterations run (also those of a CG attempt that fell back).
+/// residual : float
+///     The true relative residual ``‖b − KΔ‖/‖b‖`` of the increment system of (II.6),
+///     computed afresh.
+/// converged : bool
+///     Whether it reached ``tol``.
+/// deflation : int
+///     The dimension of the Krylov subspace recycled from the first CG solve (0: none).
+/// fallback : str or None
+///     Why CG handed over to another solver (None when it did not).
+///
+/// Examples
+/// --------
+/// >>> import numpy as np, milc
+/// >>> ilc = milc.NormOptimalILC(milc.BlockToeplitz([1.0, 0.5], 20), Wf=1e-6, method="cg")
+/// >>> _ = ilc.update(np.zeros((20, 1)), np.ones((20, 1)))
+/// >>> info = ilc.info
+/// >>> info.method, info.converged, info.fallback, info.residual < 1e-10
+/// ('cg', True, None, True)
 #[pyclass(
     name = "SolveInfo",
     module = "milc",

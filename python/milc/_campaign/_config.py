@@ -72,7 +72,32 @@ class CampaignConfig:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], source: str = "config") -> CampaignConfig:
-        """The settings of a learning TOML file (unknown keys are an error naming them)."""
+        """The settings of a learning TOML file.
+
+        Parameters
+        ----------
+        d : mapping
+            Keys of the parameters (e.g. a parsed ``learn.toml``).
+        source : str
+            What ``d`` came from, for the error message.
+
+        Returns
+        -------
+        CampaignConfig
+
+        Raises
+        ------
+        ValueError
+            Unknown keys (named, with the known ones), or a bad value.
+        TypeError
+            A value of the wrong kind.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.CampaignConfig.from_dict({"Wf": 1e-9, "units": {"x": "m"}}).units
+        {'x': 'm'}
+        """
         known = [f.name for f in fields(cls)]
         extra = sorted(set(d) - set(known))
         if extra:
@@ -80,7 +105,21 @@ class CampaignConfig:
         return cls(**dict(d))
 
     def kwargs(self) -> dict[str, Any]:
-        """The settings as the keyword arguments of :meth:`Campaign.create`."""
+        """The settings as the keyword arguments of :meth:`Campaign.create`.
+
+        Returns
+        -------
+        dict
+            ``We``, ``Wf``, ``Wdf``, ``guards``, ``theta0``, ``unexcited``, ``rtol`` and
+            ``units``.
+
+        Examples
+        --------
+        >>> import milc
+        >>> kw = milc.CampaignConfig(Wf=1e-9).kwargs()
+        >>> sorted(kw), kw["Wf"]
+        (['Wdf', 'We', 'Wf', 'guards', 'rtol', 'theta0', 'unexcited', 'units'], 1e-09)
+        """
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 

@@ -71,7 +71,19 @@ class Campaign:
     freeze, roll back or refuse, see :class:`Guards` and :func:`milc.campaign_decide`),
     records the decision and its reasons, and saves the file atomically under an exclusive
     lock; with ``out`` it also writes the next trial's feedforward, committed together with
-    the decision. :meth:`feedforward` gives the guarded ``f = Ψ(r)θ`` (II.9).
+    the decision. :meth:`feedforward` gives the guarded ``f = Ψ(r)θ`` (II.9). The
+    constructor is internal: :meth:`create` and :meth:`open` give campaigns.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The campaign file.
+    state : State
+        The campaign's state as read or created.
+    digest : str
+        The SHA-256 of the file the state came from.
+    lock_timeout : float
+        Seconds to wait for another process's lock.
 
     Notes
     -----
@@ -176,6 +188,14 @@ class Campaign:
             ``path`` exists and ``overwrite`` is False.
         ValueError, TypeError
             Bad arguments (named).
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c
+        Campaign('...a.milc', decisions=0, ntheta=1)
         """
         p = Path(path)
         if not isinstance(model, BlockToeplitz):
@@ -230,8 +250,17 @@ class Campaign:
     def open(cls, path: str | os.PathLike[str], *, lock_timeout: float = 30.0) -> Campaign:
         """Open the campaign in ``path`` (any schema this version reads).
 
-        ``lock_timeout`` (s, finite, >= 0) is how long :meth:`learn`, :meth:`rollback` and
-        :meth:`set` wait for another process's lock before raising ``TimeoutError``.
+        Parameters
+        ----------
+        path : str or path
+            The campaign file.
+        lock_timeout : float
+            How long (s, finite, >= 0) :meth:`learn`, :meth:`rollback` and :meth:`set` wait
+            for another process's lock before raising ``TimeoutError``.
+
+        Returns
+        -------
+        Campaign
 
         Raises
         ------
@@ -240,6 +269,14 @@ class Campaign:
             campaign.
         ValueError
             ``lock_timeout`` not a finite number >= 0.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> milc.Campaign.open(c.path).names
+        ('m',)
         """
         wait = as_real("lock_timeout", lock_timeout)
         if wait < 0:
@@ -251,7 +288,16 @@ class Campaign:
     # -- properties ----------------------------------------------------------------------
     @property
     def path(self) -> Path:
-        """The campaign file."""
+        """The campaign file.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.path.name
+        'a.milc'
+        """
         return self._path
 
     @property
@@ -259,17 +305,43 @@ class Campaign:
         """The θ file beside the campaign file (``machine.milc`` → ``machine.theta.json``):
         the θ to apply, with the basis' :func:`milc.spec_hash`, rewritten after every decision
         that changes it (an accepted trial, a rollback) for a controller that runs the code
-        :func:`milc.export` generated (:meth:`milc.Theta.to_json`)."""
+        :func:`milc.export` generated (:meth:`milc.Theta.to_json`).
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.theta_path.name
+        'a.theta.json'
+        """
         return self._path.with_name(self._path.stem + ".theta.json")
 
     def write_theta(self, path: str | os.PathLike[str] | None = None) -> Path:
-        """Write the current θ as a θ file (default :attr:`theta_path`, atomically) and
-        return its path.
+        """Write the current θ as a θ file (:meth:`milc.Theta.to_json`, atomically).
+
+        Parameters
+        ----------
+        path : str or path, optional
+            The file (default :attr:`theta_path`).
+
+        Returns
+        -------
+        pathlib.Path
+            The file written.
 
         Raises
         ------
         OSError
             The file cannot be written.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> milc.Theta.from_json(c.write_theta(), c.spec)
+        Theta({'m': 0})
         """
         p = self.theta_path if path is None else Path(path)
         self.theta.to_json(p, self.spec)
@@ -288,47 +360,132 @@ class Campaign:
 
     @property
     def names(self) -> tuple[str, ...]:
-        """θ's names (the basis columns)."""
+        """θ's names (the basis columns).
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.names
+        ('m',)
+        """
         return self._s.spec.names
 
     @property
     def theta(self) -> Theta:
-        """θ for the next trial."""
+        """θ for the next trial.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> r = milc.reference.point_to_point(0.01, 0.01, 0.002, 20, 1e3, names=["x"])
+        >>> d = c.learn(J.apply(c.basis(r).feedforward([2.0])), reference=r)
+        >>> c.theta.names, round(c.theta["m"], 6)
+        (('m',), 2.0)
+        """
         return Theta(self._s.theta, self.names)
 
     @property
     def history(self) -> tuple[Decision, ...]:
-        """Every decision, in order."""
+        """Every decision, in order.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> r = milc.reference.point_to_point(0.01, 0.01, 0.002, 20, 1e3, names=["x"])
+        >>> d = c.learn(J.apply(c.basis(r).feedforward([2.0])), reference=r)
+        >>> [d.action for d in c.history]
+        ['learn']
+        """
         return self._s.history
 
     @property
     def guards(self) -> Guards:
-        """The guard settings."""
+        """The guard settings.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.guards.growth
+        2.0
+        """
         return self._s.guards
 
     @property
     def spec(self) -> BasisSpec:
-        """The basis definition."""
+        """The basis definition.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.spec.names, c.spec.rows
+        (('m',), ('x',))
+        """
         return self._s.spec
 
     @property
     def preset(self) -> str | None:
-        """The basis preset's name, when the basis is one."""
+        """The basis preset's name, when the basis is one (None for a custom basis).
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.preset is None
+        True
+        """
         return self._s.preset
 
     @property
     def fs(self) -> float:
-        """The sample rate of every trial (Hz)."""
+        """The sample rate of every trial (Hz).
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.fs
+        1000.0
+        """
         return self._s.fs
 
     @property
     def n(self) -> int:
-        """Samples per trial."""
+        """Samples per trial.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.n
+        20
+        """
         return self._s.n
 
     @property
     def step(self) -> float:
-        """The current step factor."""
+        """The current step factor, in (0, 1] (:class:`Guards`' ``shrink`` lowers it).
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.step
+        1.0
+        """
         return self._s.policy.step
 
     @property
@@ -338,45 +495,117 @@ class Campaign:
 
     @property
     def frozen(self) -> bool:
-        """True while learning is frozen (until a trial on a new task)."""
+        """True while learning is frozen (until a trial on a new task).
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.frozen
+        False
+        """
         return self._s.policy.frozen
 
     @property
     def best(self) -> int | None:
         """The decision (index in :attr:`history`) of the best trial on the current task
-        (None: none yet, or none since θ was restored)."""
+        (None: none yet, or none since θ was restored).
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.best is None
+        True
+        """
         return self._s.policy.best
 
     @property
     def units(self) -> dict[str, Any]:
-        """The unit of each channel by name (see :class:`CampaignConfig`)."""
+        """The unit of each channel by name (see :class:`CampaignConfig`).
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> path = os.path.join(tempfile.mkdtemp(), "a.milc")
+        >>> milc.Campaign.create(path, J, basis, fs=1e3, units={"x": "m", "f": "N"}).units
+        {'x': 'm', 'f': 'N'}
+        """
         return dict(self._s.units)
 
     @property
     def channels(self) -> tuple[str, ...]:
         """The output channels' names (the basis', else the first trial's reference's; else
-        ``y0, y1, …``)."""
+        ``y0, y1, …``).
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.channels
+        ('y0',)
+        """
         ny = self._s.markov.shape[0]
         return self._s.channels or tuple(f"y{k}" for k in range(ny))
 
     @property
     def issued(self) -> Issued | None:
-        """The feedforward last written with a decision (None: none since θ last changed)."""
+        """The feedforward last written with a decision (None: none since θ last changed).
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.issued is None
+        True
+        """
         return self._s.issued
 
     @property
     def model(self) -> BlockToeplitz:
-        """The model J."""
+        """The model J.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.model.markov
+        array([[[1. , 0.5]]])
+        """
         return self.learner.J
 
     @property
     def frf(self) -> tuple[NDArray[np.float64], NDArray[np.complex128]] | None:
-        """The measured FRF ``(freqs, H)`` the model came from, when the campaign keeps one."""
+        """The measured FRF ``(freqs, H)`` the model came from, when the campaign keeps one.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.frf is None
+        True
+        """
         return self._s.frf
 
     @property
     def learner(self) -> BasisILC:
-        """The :class:`BasisILC` of the campaign's model and weights."""
+        """The :class:`BasisILC` of the campaign's model and weights.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.learner.unexcited
+        'freeze'
+        """
         if self._learner is None:
             s = self._s
             w = s.weights
@@ -387,7 +616,18 @@ class Campaign:
 
     @property
     def next_reference(self) -> Reference | None:
-        """The setpoint of the next trial as the last :meth:`learn` was told (None before)."""
+        """The setpoint of the next trial as the last :meth:`learn` was told (None before).
+
+        It is kept when :meth:`learn` writes a feedforward (``out``).
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.next_reference is None
+        True
+        """
         pos = self._s.next_pos
         if pos is None:
             return None
@@ -395,7 +635,34 @@ class Campaign:
 
     # -- bases and feedforward -----------------------------------------------------------
     def basis(self, reference: Reference) -> Basis:
-        """Ψ evaluated on ``reference`` (checked against the campaign's n and fs)."""
+        """Ψ evaluated on ``reference`` (II.8), checked against the campaign's n and fs.
+
+        Parameters
+        ----------
+        reference : milc.reference.Reference
+            A setpoint of :attr:`n` samples at :attr:`fs`.
+
+        Returns
+        -------
+        milc.Basis
+            Of shape (n, nu, nθ) (cached per task).
+
+        Raises
+        ------
+        TypeError
+            ``reference`` is not a :class:`milc.reference.Reference`.
+        ValueError
+            Another number of samples or sample rate.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> r = milc.reference.point_to_point(0.01, 0.01, 0.002, 20, 1e3, names=["x"])
+        >>> c.basis(r)
+        Basis(n=20, nu=1, ntheta=1, names=['m'])
+        """
         if not isinstance(reference, Reference):
             raise TypeError(
                 f"reference: expected a milc.reference.Reference, got {type(reference).__name__}"
@@ -439,6 +706,15 @@ class Campaign:
         After a refused decision θ is unchanged, so this is the feedforward of the previous
         trial: the machine may keep running it (the refused step's feedforward never
         exists).
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> r = milc.reference.point_to_point(0.01, 0.01, 0.002, 20, 1e3, names=["x"])
+        >>> c.feedforward(r, {"m": 2.0}).shape
+        (20, 1)
         """
         psi = self.basis(reference)
         th = self.theta if theta is None else theta
@@ -589,6 +865,16 @@ class Campaign:
         Notes
         -----
         The policy is :func:`milc.campaign_decide`'s.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> r = milc.reference.point_to_point(0.01, 0.01, 0.002, 20, 1e3, names=["x"])
+        >>> d = c.learn(J.apply(c.basis(r).feedforward([2.0])), reference=r)
+        >>> d.action, round(c.theta["m"], 6)
+        ('learn', 2.0)
         """
         e, ref = self._trial(trial, reference)
         nxt = ref if next_reference is None else next_reference
@@ -692,6 +978,16 @@ class Campaign:
             ``k`` or ``trial`` out of range, both given, no reference for ``out``.
         GuardError
             The restored θ's feedforward breaks a limit (nothing recorded or written).
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> r = milc.reference.point_to_point(0.01, 0.01, 0.002, 20, 1e3, names=["x"])
+        >>> d = c.learn(J.apply(c.basis(r).feedforward([2.0])), reference=r)
+        >>> c.rollback(-1).action, c.theta["m"]  # back to θ_0
+        ('restore', 0.0)
         """
         with file_lock(self._path, self._lock_timeout):
             self._sync()
@@ -704,14 +1000,34 @@ class Campaign:
         return state.history[-1]
 
     def set(self, *, step: float | None = None, **guards: Any) -> Decision:
-        """Change the step factor or guard settings (the keywords of :class:`Guards`;
-        ``None`` switches a guard off), recorded as a ``"set"`` decision and saved under the
-        lock. ``step`` in (0, 1] (e.g. back to 1 after rollbacks caused by disturbances).
+        """Change the step factor or guard settings, recorded as a ``"set"`` decision and
+        saved under the lock.
+
+        Parameters
+        ----------
+        step : float, optional
+            The new step factor in (0, 1] (e.g. back to 1 after rollbacks caused by
+            disturbances); None keeps it.
+        **guards
+            Keywords of :class:`Guards`; ``None`` switches a guard off.
+
+        Returns
+        -------
+        Decision
+            The ``"set"`` decision, also appended to :attr:`history`.
 
         Raises
         ------
         ValueError, TypeError
             An unknown setting or a bad value (nothing recorded).
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.set(step=0.5, growth=None).action, c.step, c.guards.growth
+        ('set', 0.5, None)
         """
         with file_lock(self._path, self._lock_timeout):
             self._sync()
@@ -723,16 +1039,50 @@ class Campaign:
         return state.history[-1]
 
     def with_guards(self, guards: Guards) -> None:
-        """Change the guard settings (recorded as a ``"set"`` decision, saved under the lock)."""
+        """Change the guard settings (recorded as a ``"set"`` decision, saved under the lock).
+
+        Parameters
+        ----------
+        guards : Guards
+            The new settings, all of them.
+
+        Raises
+        ------
+        TypeError
+            ``guards`` is not a :class:`Guards`.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> c.with_guards(milc.Guards(amplitude=5.0))
+        >>> c.guards.amplitude, c.history[-1].action
+        ((5.0,), 'set')
+        """
         if not isinstance(guards, Guards):
             raise TypeError(f"guards: expected a milc.Guards, got {type(guards).__name__}")
         self.set(**guards.to_dict())
 
     # -- reports -------------------------------------------------------------------------
     def summary(self) -> str:
-        """A text table of the decisions — decision, machine trial, action, max ``|e|`` per
-        axis, ‖e‖_We, reasons — under a line with the policy state (step factor, frozen, best
-        trial, the issued feedforward)."""
+        """A text table of the decisions.
+
+        Returns
+        -------
+        str
+            A header with the policy state (step factor, frozen, best trial, the issued
+            feedforward), then one line per decision — decision, machine trial, action, max
+            ``|e|`` per axis, ‖e‖_We, reasons — and θ.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> print(c.summary().splitlines()[-1])
+        theta: m=0
+        """
         s = self._s
         pol = s.policy
         best = "-" if pol.best is None else str(s.history[pol.best].trial)
@@ -763,9 +1113,25 @@ class Campaign:
         panel per output unit, with refusals, rollbacks, restores, settings and task changes
         marked (:mod:`matplotlib`); saved as PNG to ``path`` when given.
 
+        Parameters
+        ----------
+        path : str or path, optional
+            Save the figure there as PNG.
+
         Returns
         -------
         matplotlib.figure.Figure
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> c = milc.Campaign.create(os.path.join(tempfile.mkdtemp(), "a.milc"), J, basis, fs=1e3)
+        >>> import matplotlib.pyplot as plt
+        >>> fig = c.plot()
+        >>> len(fig.axes)
+        1
+        >>> plt.close(fig)
         """
         from ._plot import status_figure
 

@@ -27,7 +27,27 @@ SCHEMA = 4
 
 class CampaignFileError(StoreError):
     """A campaign file that cannot be read: missing, truncated, altered, inconsistent, or of
-    an unknown format or schema (a ``ValueError``)."""
+    an unknown format or schema (a ``ValueError``).
+
+    Parameters
+    ----------
+    message : str
+        The message, naming the file and what is wrong.
+    argument : str, optional
+        The argument the message names first.
+    channel, sample : int, optional
+        Where in it, when the message names a place.
+
+    Examples
+    --------
+    >>> import os, tempfile, milc
+    >>> path = os.path.join(tempfile.mkdtemp(), "none.milc")
+    >>> try:
+    ...     milc.Campaign.open(path)
+    ... except milc.CampaignFileError as exc:
+    ...     print(isinstance(exc, ValueError))
+    True
+    """
 
 
 def _migrate_1(m: dict[str, Any]) -> dict[str, Any]:

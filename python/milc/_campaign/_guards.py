@@ -26,7 +26,32 @@ MODEL_GATE = 0.25
 
 
 class GuardError(MilcError, ValueError):
-    """A feedforward a guard refuses (non-finite, beyond an amplitude or slew limit)."""
+    """A feedforward a guard refuses (non-finite, beyond an amplitude or slew limit).
+
+    A ``ValueError``; the message names the guard, the channel and the first sample.
+
+    Parameters
+    ----------
+    message : str
+        The message.
+    argument : str, optional
+        The argument the message names first.
+    channel, sample : int, optional
+        Where in it, when the message names a place.
+
+    Examples
+    --------
+    >>> import os, tempfile, milc
+    >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+    >>> path = os.path.join(tempfile.mkdtemp(), "a.milc")
+    >>> c = milc.Campaign.create(path, J, basis, fs=1e3, guards={"amplitude": 1.0})
+    >>> r = milc.reference.point_to_point(0.01, 0.01, 0.002, 20, 1e3, names=["x"])
+    >>> try:
+    ...     c.feedforward(r, {"m": 100.0})
+    ... except milc.GuardError as exc:
+    ...     print(str(exc).split(":")[:2])
+    ['feedforward refused', ' amplitude']
+    """
 
 
 def _opt_positive(name: str, v: Any) -> float | None:
@@ -174,14 +199,48 @@ class Guards:
         object.__setattr__(self, "model", _opt_positive("model", self.model))
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain data for JSON (None for a guard that is off)."""
+        """Plain data for JSON, read back by :meth:`from_dict`.
+
+        Returns
+        -------
+        dict
+            One key per parameter; tuples as lists, None for a guard that is off.
+
+        Examples
+        --------
+        >>> import milc
+        >>> g = milc.Guards(amplitude=[60.0, 30.0], model=None).to_dict()
+        >>> g["amplitude"], g["model"], g["growth"]
+        ([60.0, 30.0], None, 2.0)
+        """
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Guards:
-        """The guards :meth:`to_dict` wrote, or a ``[guards]`` TOML table, where ``false``
-        switches an optional guard off (TOML has no None). Unknown keys are an error naming
-        them."""
+        """The guards :meth:`to_dict` wrote, or a ``[guards]`` TOML table.
+
+        Parameters
+        ----------
+        d : mapping
+            Settings by name; ``false`` switches an optional guard off (TOML has no None).
+
+        Returns
+        -------
+        Guards
+
+        Raises
+        ------
+        TypeError
+            ``d`` not a mapping, or a value of the wrong kind.
+        ValueError
+            Unknown keys (named, with the known ones), or a value out of range.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.Guards.from_dict({"growth": False, "tolerance": 1e-6}).growth is None
+        True
+        """
         if not isinstance(d, Mapping):
             raise TypeError(f"guards: expected a table, got {type(d).__name__}")
         known = {f.name for f in fields(cls)}
@@ -193,11 +252,49 @@ class Guards:
         return cls(**kw)
 
     def limits(self, fs: float) -> Limits:
-        """The amplitude and slew limits as a :class:`milc.Limits` at sample rate ``fs``."""
+        """The amplitude and slew limits as a :class:`milc.Limits`.
+
+        Parameters
+        ----------
+        fs : float
+            The sample rate in Hz (the slew limit is per second).
+
+        Returns
+        -------
+        milc.Limits
+            ``amplitude`` and ``rate`` (the slew), no limit on the error.
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.Guards(amplitude=2.0, slew=100.0).limits(1e3).steps(1)
+        ([2.0], [0.1])
+        """
         return Limits(amplitude=self.amplitude, rate=self.slew, fs=fs)
 
     def check(self, f: NDArray[np.float64], fs: float, rows: Sequence[str]) -> str | None:
-        """The first reason ``f`` (n, nu) may not leave milc, or None when it may."""
+        """The first reason a feedforward may not leave milc.
+
+        Parameters
+        ----------
+        f : numpy.ndarray, shape (n, nu)
+            The feedforward.
+        fs : float
+            The sample rate in Hz.
+        rows : sequence of str
+            The input channels' names, for the message.
+
+        Returns
+        -------
+        str or None
+            Why not (naming the guard, the channel and the first sample), or None when it may.
+
+        Examples
+        --------
+        >>> import numpy as np, milc
+        >>> milc.Guards(amplitude=1.0).check(np.array([[0.5], [1.5]]), 1e3, ["fx"])
+        'amplitude: f channel 0 (fx) exceeds 1 at sample 1 (peak 1.5)'
+        """
         for what, lim in (("amplitude", self.amplitude), ("slew", self.slew)):
             if lim is not None and len(lim) not in (1, f.shape[1]):
                 return f"{what}: {len(lim)} limits given for {f.shape[1]} input channels"

@@ -42,6 +42,40 @@ class Decision:
     model predicted, relative to it (1: as predicted; None where not judged); ``step`` the
     step factor after the decision; ``task`` the reference's digest; ``data`` the digest of
     the trial's data; ``out`` the feedforward file written with the decision ("" when none).
+
+    Parameters
+    ----------
+    decision : int
+        Index in :attr:`Campaign.history`.
+    trial : int or None
+        The machine trial judged.
+    action : {"learn", "freeze", "rollback", "refuse", "restore", "set"}
+        What was decided (above).
+    reasons : tuple of str
+        Why, in words.
+    theta_before, theta_after : tuple of float
+        θ the trial ran with, θ for the next one.
+    max_error, rms_error : tuple of float
+        Per output axis (output units).
+    error_norm, predicted_norm : float or None
+        ``‖e‖_We`` measured, and forecast for the next trial.
+    model_gain : float or None
+        The model guard's figure.
+    step : float
+        The step factor after the decision.
+    task, data : str
+        Digests of the reference and of the trial's data.
+    out : str
+        The feedforward file written ("" when none).
+    time : str
+        When, ISO 8601 in UTC.
+
+    Examples
+    --------
+    >>> import milc
+    >>> d = milc.Decision(0, 0, "learn", ("the error fell",), (0.0,), (2.0,))
+    >>> d.action, d.theta_after, d.refused
+    ('learn', (2.0,), False)
     """
 
     decision: int
@@ -63,17 +97,59 @@ class Decision:
 
     @property
     def refused(self) -> bool:
-        """True when no feedforward may leave milc after this decision."""
+        """True when no feedforward may leave milc after this decision (a ``"refuse"``).
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.Decision(0, 0, "refuse", ("guard",), (0.0,), (0.0,)).refused
+        True
+        """
         return self.action == "refuse"
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain data for JSON."""
+        """Plain data for JSON, read back by :meth:`from_dict`.
+
+        Returns
+        -------
+        dict
+            One key per field; tuples as lists.
+
+        Examples
+        --------
+        >>> import milc
+        >>> d = milc.Decision(0, 0, "learn", ("the error fell",), (0.0,), (2.0,))
+        >>> d.to_dict()["theta_after"]
+        [2.0]
+        """
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Decision:
-        """The decision :meth:`to_dict` wrote (every field checked: ValueError or TypeError
-        naming the first that is wrong)."""
+        """The decision :meth:`to_dict` wrote, every field checked.
+
+        Parameters
+        ----------
+        d : mapping
+            The fields; ``decision``, ``action``, ``reasons``, ``theta_before`` and
+            ``theta_after`` are required.
+
+        Returns
+        -------
+        Decision
+
+        Raises
+        ------
+        ValueError, TypeError
+            Naming the first field that is unknown, missing or wrong.
+
+        Examples
+        --------
+        >>> import milc
+        >>> d = milc.Decision(0, 0, "learn", ("the error fell",), (0.0,), (2.0,))
+        >>> milc.Decision.from_dict(d.to_dict()) == d
+        True
+        """
         known = {f.name: f for f in fields(cls)}
         extra = sorted(set(d) - set(known))
         if extra:
