@@ -191,7 +191,33 @@ class Plant(Protocol):
 class Trial:
     """One trial of a :class:`ClosedLoop`: outputs ``y`` (n, ny), error ``e = r − y``, the
     plant input ``u`` (n, nu) (controller + feedforward + the force law's force), the
-    feedforward ``f`` and the reference positions ``r``."""
+    feedforward ``f`` and the reference positions ``r``.
+
+    The parameters are also the attributes.
+
+    Parameters
+    ----------
+    y : numpy.ndarray, shape (n, ny)
+        The measured outputs (with the noise).
+    e : numpy.ndarray, shape (n, ny)
+        The error ``r − y``.
+    u : numpy.ndarray, shape (n, nu)
+        The plant input.
+    f : numpy.ndarray, shape (n, nu)
+        The feedforward applied.
+    r : numpy.ndarray, shape (n, ny)
+        The reference positions.
+
+    Examples
+    --------
+    >>> import scipy.signal as sig
+    >>> from milc.plants import ClosedLoop
+    >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+    >>> from milc.reference import Reference
+    >>> trial = plant.run(Reference.constant([1.0], 5, plant.fs))
+    >>> trial.u[0], trial.e[0]  # the controller's 2·e holds y = 2/3
+    (array([0.66666667]), array([0.33333333]))
+    """
 
     y: NDArray[np.float64]
     e: NDArray[np.float64]
@@ -284,30 +310,94 @@ class ClosedLoop:
 
     @property
     def fs(self) -> float:
-        """Sample rate in Hz (1/dt of the models)."""
+        """Sample rate in Hz (1/dt of the models).
+
+        Examples
+        --------
+        >>> import scipy.signal as sig
+        >>> from milc.plants import ClosedLoop
+        >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+        >>> plant.fs
+        1000.0
+        """
         return float(self._core.fs)
 
     @property
     def ny(self) -> int:
-        """Number of outputs."""
+        """Number of outputs.
+
+        Examples
+        --------
+        >>> import scipy.signal as sig
+        >>> from milc.plants import ClosedLoop
+        >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+        >>> plant.ny
+        1
+        """
         return int(self._core.ny)
 
     @property
     def nu(self) -> int:
-        """Number of inputs."""
+        """Number of inputs.
+
+        Examples
+        --------
+        >>> import scipy.signal as sig
+        >>> from milc.plants import ClosedLoop
+        >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+        >>> plant.nu
+        1
+        """
         return int(self._core.nu)
 
     def process_sensitivity(self, n: int) -> BlockToeplitz:
-        """J0 = (I + GC)⁻¹G from the feedforward to the outputs (II.1), n samples, as a
-        :class:`milc.BlockToeplitz` (the linear loop: the force law is not part of it)
-        carrying the loop's state space as its realisation, so that
-        :class:`milc.NormOptimalILC` solves exactly (``method="riccati"``)."""
+        """J0 = (I + GC)⁻¹G from the feedforward to the outputs (II.1) over a trial.
+
+        The linear loop: the force law is not part of it.
+
+        Parameters
+        ----------
+        n : int
+            Trial length in samples.
+
+        Returns
+        -------
+        milc.BlockToeplitz
+            J0 of shape (n·ny, n·nu), carrying the loop's state space as its realisation, so
+            that :class:`milc.NormOptimalILC` solves exactly (``method="riccati"``).
+
+        Raises
+        ------
+        ValueError
+            ``n`` < 1.
+
+        Examples
+        --------
+        >>> import scipy.signal as sig
+        >>> from milc.plants import ClosedLoop
+        >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+        >>> J0 = plant.process_sensitivity(4)
+        >>> J0.markov.round(6)  # 0.1 z⁻¹ / (1 − 0.7 z⁻¹)
+        array([[[0.   , 0.1  , 0.07 , 0.049]]])
+        """
         n = as_positive_int("n", n)
         A, B, C, D = self._core.sensitivity_state_space()
         return BlockToeplitz._from_state_space(A, B, C, D, n)
 
     def run(self, reference: Reference, f: ArrayLike | None = None) -> Trial:
-        """One trial following ``reference`` with the feedforward ``f`` (n, nu) (default 0).
+        """One trial following ``reference`` with the feedforward ``f``.
+
+        Parameters
+        ----------
+        reference : milc.reference.Reference
+            The setpoint, :attr:`ny` channels.
+        f : array_like, shape (n, nu), optional
+            The feedforward added at the plant input (default 0).
+
+        Returns
+        -------
+        Trial
+            ``y``, ``e``, ``u``, ``f`` and ``r`` of the trial.
 
         Raises
         ------
@@ -319,6 +409,19 @@ class ClosedLoop:
             the time).
         milc.SimulationError
             The loop's signals left the floating-point range (the message names the sample).
+
+        Examples
+        --------
+        >>> import scipy.signal as sig
+        >>> from milc.plants import ClosedLoop
+        >>> plant = ClosedLoop(sig.dlti([0.1], [1, -0.9], dt=1e-3), sig.dlti([2.0], [1], dt=1e-3))
+        >>> import numpy as np
+        >>> from milc.reference import Reference
+        >>> r = Reference.constant([1.0], 5, plant.fs)
+        >>> e0 = plant.run(r).e
+        >>> e1 = plant.run(r, f=np.ones((5, 1))).e  # the f that holds y = 1
+        >>> round(float(abs(e0).max()), 6), float(abs(e1).max()) < 1e-12
+        (0.333333, True)
         """
         if not isinstance(reference, Reference):
             raise TypeError(
@@ -389,6 +492,24 @@ class TwoMassAxis(ClosedLoop):
         m1, m2, k, c, kv (SI) and the frequencies f_antiresonance, f_resonance (Hz).
     rational_theta : Theta
         The exact inverse's θ = [b1, b2, b3, b4, a1, a2].
+
+    Parameters
+    ----------
+    G, C : discrete LTI models
+        The plant and the controller, as :class:`ClosedLoop` takes them.
+    params : dict
+        The attribute :attr:`params`.
+    **kw
+        ``force``, ``noise_std`` and ``seed`` of :class:`ClosedLoop`.
+
+    Examples
+    --------
+    >>> from milc.plants import two_mass_axis
+    >>> axis = two_mass_axis()
+    >>> axis
+    TwoMassAxis(fs=2000, anti-resonance 30 Hz, resonance 51.96 Hz)
+    >>> axis.rational_theta.names
+    ('b1', 'b2', 'b3', 'b4', 'a1', 'a2')
     """
 
     params: dict[str, float]
@@ -409,8 +530,36 @@ class TwoMassAxis(ClosedLoop):
         self.rational_theta = Theta(theta, [n for n, _ in NUMERATOR] + list(DENOMINATOR))
 
     def numerator_basis(self, reference: Reference, shift: float = 0.5) -> Basis:
-        """B's columns b1 … b4 on ``reference`` (channel ``x``): velocity … snap, shifted by
-        ``shift`` samples (half a sample compensates the zero-order hold)."""
+        """B's columns b1 … b4 on ``reference``: velocity … snap of its one channel.
+
+        ``polynomial_basis`` is the same method: the numerator used without a denominator.
+
+        Parameters
+        ----------
+        reference : milc.reference.Reference
+            A one-channel setpoint (renamed ``x``).
+        shift : float
+            Samples the basis is shifted by (half a sample compensates the zero-order hold).
+
+        Returns
+        -------
+        milc.Basis
+            Of shape (n, 1, 4), columns ``b1`` … ``b4``.
+
+        Raises
+        ------
+        ValueError
+            A reference of more than one channel.
+
+        Examples
+        --------
+        >>> import milc
+        >>> from milc.plants import two_mass_axis
+        >>> axis = two_mass_axis()
+        >>> r = milc.reference.point_to_point(0.01, 0.05, 0.0, 200, axis.fs)
+        >>> axis.numerator_basis(r)
+        Basis(n=200, nu=1, ntheta=4, names=['b1', 'b2', 'b3', 'b4'])
+        """
         b = BasisBuilder(reference.renamed(["x"]), shift=shift)
         for name, term in NUMERATOR:
             b.add(name, x=term)
@@ -419,11 +568,43 @@ class TwoMassAxis(ClosedLoop):
     polynomial_basis = numerator_basis
 
     def denominator(self) -> Denominator:
-        """A(θ_a) = 1 + a1·d/dt + a2·d²/dt² on the feedforward (row ``x``)."""
+        """A(θ_a) = 1 + a1·d/dt + a2·d²/dt² on the feedforward (row ``x``).
+
+        Returns
+        -------
+        milc.Denominator
+            Columns ``a1`` (``vel``) and ``a2`` (``acc``) at the loop's sample rate.
+
+        Examples
+        --------
+        >>> from milc.plants import two_mass_axis
+        >>> axis = two_mass_axis()
+        >>> axis.denominator()
+        Denominator(rows=['x'], columns={'a1': {'x': 'vel'}, 'a2': {'x': 'acc'}}, fs=2000)
+        """
         return Denominator(DENOMINATOR, rows=["x"], fs=self.fs)
 
     def inverse_response(self, freqs: ArrayLike) -> NDArray[np.complex128]:
-        """G⁻¹(j2πf) = B/A at ``freqs`` (Hz): the exact inverse's frequency response."""
+        """G⁻¹(j2πf) = B/A: the exact inverse's frequency response.
+
+        Parameters
+        ----------
+        freqs : array_like
+            Frequencies in Hz.
+
+        Returns
+        -------
+        numpy.ndarray, complex, shape of ``freqs``
+            N per m of motor position.
+
+        Examples
+        --------
+        >>> from milc.plants import two_mass_axis
+        >>> axis = two_mass_axis()
+        >>> h = abs(axis.inverse_response([20.0, 30.0, 40.0]))
+        >>> int(h.argmax())  # the anti-resonance, a zero of G: a peak of its inverse
+        1
+        """
         s = 2j * np.pi * np.asarray(freqs, dtype=np.float64)
         th = self.rational_theta
         num = th["b1"] * s + th["b2"] * s**2 + th["b3"] * s**3 + th["b4"] * s**4

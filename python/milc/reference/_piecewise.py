@@ -110,7 +110,25 @@ class _Piece:
 
 @dataclass(frozen=True)
 class Evaluation:
-    """Reference derivatives at times ``t``: each of ``pos`` … ``snap`` has shape (len(t), c)."""
+    """Reference derivatives at times ``t``: each of ``pos`` … ``snap`` has shape (len(t), c).
+
+    Returned by :meth:`Reference.at`; the parameters are also the attributes.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (m,)
+        The times, seconds.
+    pos, vel, acc, jerk, snap : numpy.ndarray, shape (m, c)
+        Position and its derivatives 1 … 4 (units, units/s … units/s⁴).
+
+    Examples
+    --------
+    >>> import milc
+    >>> r = milc.reference.point_to_point(0.01, 0.02, 0.0, 40, 1000.0)
+    >>> ev = r.at([0.0, 0.01, 0.03])
+    >>> ev.pos[:, 0]  # at rest, half-way, arrived
+    array([0.   , 0.005, 0.01 ])
+    """
 
     t: NDArray[np.float64]
     pos: NDArray[np.float64]
@@ -120,7 +138,20 @@ class Evaluation:
     snap: NDArray[np.float64]
 
     def stacked(self) -> NDArray[np.float64]:
-        """All five as one array (5, len(t), c), derivative order first."""
+        """All five as one array, derivative order first.
+
+        Returns
+        -------
+        numpy.ndarray, shape (5, m, c)
+            ``[pos, vel, acc, jerk, snap]``.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point(0.01, 0.02, 0.0, 40, 1000.0)
+        >>> r.at([0.0, 0.01]).stacked().shape
+        (5, 2, 1)
+        """
         return np.stack([self.pos, self.vel, self.acc, self.jerk, self.snap])
 
 
@@ -129,8 +160,39 @@ class Reference:
 
     Attributes ``pos``, ``vel``, ``acc``, ``jerk``, ``snap`` are read-only arrays (n, c) on the
     sampling grid (computed once, then cached); :meth:`at` evaluates at arbitrary times.
-    Build it with :func:`point_to_point`, :func:`snap_limited`, :func:`stack`, ``+``.
-    References are immutable and pickle.
+    Build it with :func:`point_to_point`, :func:`snap_limited`, :func:`stack`, ``+``,
+    :meth:`constant`, :meth:`ramp` or :meth:`from_samples` (the constructor takes the
+    piecewise-polynomial moves those build). References are immutable and pickle.
+
+    Parameters
+    ----------
+    initial : sequence of float
+        The position of each channel before its first move (c >= 1 values).
+    pieces : sequence of sequences of moves
+        Per channel, its moves (the private piecewise polynomials of the constructors).
+    n : int
+        Number of samples, >= 1.
+    fs : float
+        Sampling frequency in Hz, > 0.
+    t0 : float
+        Time of sample 0, seconds.
+    names : sequence of str, optional
+        Channel names (default ``x, y, z`` for up to three channels, else ``c0, c1, …``).
+
+    Raises
+    ------
+    ValueError
+        No channel, moves for another number of channels, ``n`` < 1, ``fs`` <= 0, a last
+        sample time that is not finite, or bad names.
+
+    Examples
+    --------
+    >>> import milc
+    >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+    >>> r
+    Reference(channels=2, names=['x', 'y'], n=40, fs=1000, t0=0, moves=[1, 1])
+    >>> r.pos[-1], r.names
+    (array([0.01, 0.02]), ('x', 'y'))
     """
 
     __slots__ = ("_initial", "_pieces", "_n", "_fs", "_t0", "_names", "_cache")
@@ -174,48 +236,133 @@ class Reference:
     # -- grid ------------------------------------------------------------------------------
     @property
     def n(self) -> int:
-        """Number of samples."""
+        """Number of samples.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.n
+        40
+        """
         return self._n
 
     @property
     def fs(self) -> float:
-        """Sampling frequency in Hz."""
+        """Sampling frequency in Hz.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.fs
+        1000.0
+        """
         return self._fs
 
     @property
     def channels(self) -> int:
-        """Number of channels c."""
+        """Number of channels c.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.channels
+        2
+        """
         return len(self._initial)
 
     @property
     def names(self) -> tuple[str, ...]:
         """Channel names (default ``x, y, z`` for up to three channels, else ``c0, c1, …``);
-        basis terms refer to them, e.g. ``acc_x``."""
+        basis terms refer to them, e.g. ``acc_x``.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.names
+        ('x', 'y')
+        """
         return self._names
 
     def renamed(self, names: Sequence[str]) -> Reference:
-        """The same reference with other channel names."""
+        """The same reference with other channel names.
+
+        Parameters
+        ----------
+        names : sequence of str
+            One distinct non-empty name per channel.
+
+        Returns
+        -------
+        Reference
+
+        Raises
+        ------
+        ValueError
+            Another number of names, or names that are empty or repeated.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.renamed(["fx", "fy"]).names
+        ('fx', 'fy')
+        """
         return Reference(self._initial, self._pieces, self._n, self._fs, self._t0, names)
 
     @property
     def t0(self) -> float:
-        """Time of sample 0 in seconds (non-zero after :meth:`shifted`)."""
+        """Time of sample 0 in seconds (non-zero after :meth:`shifted`).
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.t0, r.shifted(0.5).t0
+        (0.0, 0.0005)
+        """
         return self._t0
 
     @property
     def t(self) -> NDArray[np.float64]:
-        """Sample times ``t0 + k/fs`` (n,)."""
+        """Sample times ``t0 + k/fs`` (n,).
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.t[:3]
+        array([0.   , 0.001, 0.002])
+        """
         check_size("reference grid", (2, self._n))
         return self._t0 + np.arange(self._n) / self._fs
 
     @property
     def initial(self) -> NDArray[np.float64]:
-        """Position of each channel before its first move (c,)."""
+        """Position of each channel before its first move (c,).
+
+        Examples
+        --------
+        >>> import milc
+        >>> milc.reference.point_to_point(0.01, 0.02, 0.0, 40, 1000.0, initial=0.5).initial
+        array([0.5])
+        """
         return np.array(self._initial)
 
     @property
     def final(self) -> NDArray[np.float64]:
-        """Position of each channel after its last move (c,)."""
+        """Position of each channel after its last move (c,).
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.final
+        array([0.01, 0.02])
+        """
         return np.array(
             [
                 x0 + sum(p.final for p in ps)
@@ -225,7 +372,31 @@ class Reference:
 
     # -- evaluation ------------------------------------------------------------------------
     def derivatives(self, t: ArrayLike) -> NDArray[np.float64]:
-        """Derivatives of order 0..4 at times ``t`` (seconds): array (5, len(t), c)."""
+        """Derivatives of order 0 … 4 at arbitrary times, analytic.
+
+        Parameters
+        ----------
+        t : array_like, shape (m,)
+            Times in seconds, finite (fractional samples welcome).
+
+        Returns
+        -------
+        numpy.ndarray, shape (5, m, c)
+            Position, velocity, acceleration, jerk and snap.
+
+        Raises
+        ------
+        ValueError
+            Times that are not finite, or derivatives beyond float64 (naming the channel).
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.derivatives([0.01])[:2, 0]  # half-way: position, and the peak velocity 35/16·D/T
+        array([[0.005  , 0.01   ],
+               [1.09375, 2.1875 ]])
+        """
         tt = as_float_array("t", t)
         if tt.ndim != 1:
             tt = tt.reshape(-1)
@@ -251,7 +422,30 @@ class Reference:
         return out
 
     def at(self, t: ArrayLike) -> Evaluation:
-        """Analytic evaluation at arbitrary times ``t`` in seconds (fractional samples welcome)."""
+        """Analytic evaluation at arbitrary times (fractional samples welcome).
+
+        Parameters
+        ----------
+        t : float or array_like
+            Times in seconds.
+
+        Returns
+        -------
+        Evaluation
+            ``pos`` … ``snap`` of shape (len(t), c).
+
+        Raises
+        ------
+        ValueError
+            Times that are not finite.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.at(0.0105).pos.shape
+        (1, 2)
+        """
         tt = np.atleast_1d(as_float_array("t", t)).reshape(-1)
         d = self.derivatives(tt)
         return Evaluation(tt, d[0], d[1], d[2], d[3], d[4])
@@ -263,38 +457,120 @@ class Reference:
 
     @property
     def pos(self) -> NDArray[np.float64]:
-        """Position r (n, c)."""
+        """Position r (n, c).
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.pos.shape, r.pos[-1]
+        ((40, 2), array([0.01, 0.02]))
+        """
         return np.asarray(self._grid()[0])
 
     @property
     def vel(self) -> NDArray[np.float64]:
-        """Velocity ṙ (n, c)."""
+        """Velocity ṙ (n, c).
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.vel[0], r.vel.max(axis=0)  # at rest, then 35/16 of the mean velocity
+        (array([0., 0.]), array([1.09375, 2.1875 ]))
+        """
         return np.asarray(self._grid()[1])
 
     @property
     def acc(self) -> NDArray[np.float64]:
-        """Acceleration r̈ (n, c)."""
+        """Acceleration r̈ (n, c).
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.acc.shape
+        (40, 2)
+        """
         return np.asarray(self._grid()[2])
 
     @property
     def jerk(self) -> NDArray[np.float64]:
-        """Jerk d³r/dt³ (n, c)."""
+        """Jerk d³r/dt³ (n, c).
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.jerk.shape
+        (40, 2)
+        """
         return np.asarray(self._grid()[3])
 
     @property
     def snap(self) -> NDArray[np.float64]:
-        """Snap d⁴r/dt⁴ (n, c)."""
+        """Snap d⁴r/dt⁴ (n, c).
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.snap.shape
+        (40, 2)
+        """
         return np.asarray(self._grid()[4])
 
     def stacked(self) -> NDArray[np.float64]:
-        """Derivatives 0..4 on the grid, one array (5, n, c) (read-only)."""
+        """Derivatives 0 … 4 on the sampling grid, in one array.
+
+        Returns
+        -------
+        numpy.ndarray, shape (5, n, c)
+            ``[pos, vel, acc, jerk, snap]``, read-only (cached).
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.stacked().shape
+        (5, 40, 2)
+        """
         return self._grid()
 
     @classmethod
     def constant(
         cls, values: ArrayLike, n: int, fs: float, *, names: Sequence[str] | None = None
     ) -> Reference:
-        """A reference that stays at ``values`` (one per channel) for ``n`` samples."""
+        """A reference that stays at ``values`` for ``n`` samples.
+
+        Parameters
+        ----------
+        values : float or array_like (c,)
+            The position of each channel.
+        n : int
+            Number of samples.
+        fs : float
+            Sampling frequency in Hz.
+        names : sequence of str, optional
+            Channel names.
+
+        Returns
+        -------
+        Reference
+            Without moves: velocity … snap are zero.
+
+        Raises
+        ------
+        ValueError
+            Values that are not finite, ``n`` < 1 or ``fs`` <= 0.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.constant([0.1, 0.2], 10, 1000.0)
+        >>> r.pos[-1], float(abs(r.vel).max())
+        (array([0.1, 0.2]), 0.0)
+        """
         v = _per_channel("values", values)
         return cls(v, [[] for _ in v], n, fs, names=names)
 
@@ -308,8 +584,38 @@ class Reference:
         *,
         names: Sequence[str] | None = None,
     ) -> Reference:
-        """Constant velocity over the trial: ``start + velocity·t`` for t = 0 … (n − 1)/fs
-        (one value per channel, or scalars), held after the last sample."""
+        """Constant velocity over the trial: ``start + velocity·t`` for t = 0 … (n − 1)/fs,
+        held after the last sample.
+
+        Parameters
+        ----------
+        start : float or array_like (c,)
+            The position at t = 0 of each channel.
+        velocity : float or array_like (c,)
+            The velocity of each channel (units/s).
+        n : int
+            Number of samples.
+        fs : float
+            Sampling frequency in Hz.
+        names : sequence of str, optional
+            Channel names.
+
+        Returns
+        -------
+        Reference
+
+        Raises
+        ------
+        ValueError
+            Values that are not finite, lengths that differ, ``n`` < 1 or ``fs`` <= 0.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> r = Reference.ramp(0.0, 2.0, 5, 1000.0)
+        >>> r.pos[:, 0], float(r.vel[1, 0])
+        (array([0.   , 0.002, 0.004, 0.006, 0.008]), 2.0)
+        """
         n = as_positive_int("n", n)
         fs = as_positive("fs", fs)
         c, a = _broadcast(start=start, velocity=velocity)
@@ -361,6 +667,31 @@ class Reference:
         piece is extrapolated for one sample period (a look-ahead of up to one sample), then
         the reference holds there.
 
+        Parameters
+        ----------
+        pos : array_like, shape (n, c) or (n,)
+            Sampled positions, n >= 2, finite.
+        fs : float
+            Sampling frequency in Hz.
+        derivatives : mapping of str to array_like (n, c), optional
+            Sampled ``"vel"``, ``"acc"``, ``"jerk"``, ``"snap"`` to match (above).
+        names : sequence of str, optional
+            Channel names.
+        t0 : float
+            Time of sample 0, seconds.
+        degree : int
+            The spline's odd degree, 3 … 15.
+
+        Returns
+        -------
+        Reference
+
+        Raises
+        ------
+        ValueError
+            Samples of a bad shape or not finite, too few samples for the degree, an even or
+            out-of-range degree, or derivatives of another shape or with a gap in the orders.
+
         Examples
         --------
         A setpoint logged by one's own trajectory generator, at rest before and after the move:
@@ -408,14 +739,56 @@ class Reference:
     def shifted(self, samples: float) -> Reference:
         """The same trajectory sampled at ``t_k + samples/fs``: r_shifted[k] = r(t_k + s/fs).
 
-        ``samples`` may be fractional; a positive shift looks ahead (time-delay compensation,
-        half a sample compensates a zero-order hold).
+        Parameters
+        ----------
+        samples : float
+            The shift in samples, fractional allowed; a positive shift looks ahead (time-delay
+            compensation, half a sample compensates a zero-order hold).
+
+        Returns
+        -------
+        Reference
+            The same moves, with ``t0`` advanced by ``samples/fs``.
+
+        Raises
+        ------
+        ValueError
+            A shift that is not a finite number.
+
+        Examples
+        --------
+        >>> from milc.reference import Reference
+        >>> Reference.ramp(0.0, 2.0, 5, 1000.0).shifted(0.5).pos[:2, 0]
+        array([0.001, 0.003])
         """
         s = as_real("samples", samples)
         return self._like(t0=self._t0 + s / self._fs)
 
     def delayed(self, seconds: ArrayLike) -> Reference:
-        """Every move of each channel starts ``seconds`` later (scalar or one per channel)."""
+        """Every move of each channel starts later.
+
+        Parameters
+        ----------
+        seconds : float or array_like (c,)
+            The delay of each channel, seconds.
+
+        Returns
+        -------
+        Reference
+            Same grid; the moves must still end within the trial to be complete.
+
+        Raises
+        ------
+        ValueError
+            Delays that are not finite or of another length.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.delayed(0.01).pos[10], r.pos[10]
+        (array([0., 0.]), array([0.005, 0.01 ]))
+        """
         d = _per_channel("seconds", seconds, self.channels)
         pieces = [[p.delayed(dc) for p in ps] for ps, dc in zip(self._pieces, d, strict=True)]
         return self._like(pieces=pieces)
@@ -425,13 +798,59 @@ class Reference:
 
         ``r.scaled([1.05, 0.95, 1.0])`` is the paper's ±5 % setpoint change (III.7): the
         displacements and all derivatives scale, the initial positions and timing stay.
+
+        Parameters
+        ----------
+        factor : float or array_like (c,)
+            The scale of each channel's moves.
+
+        Returns
+        -------
+        Reference
+
+        Raises
+        ------
+        ValueError
+            Factors that are not finite or of another length.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.scaled([1.05, 0.95]).final
+        array([0.0105, 0.019 ])
         """
         f = _per_channel("factor", factor, self.channels)
         pieces = [[p.scaled(fc) for p in ps] for ps, fc in zip(self._pieces, f, strict=True)]
         return self._like(pieces=pieces)
 
     def select(self, channels: int | Sequence[int]) -> Reference:
-        """The sub-reference of the given channel index or indices."""
+        """The sub-reference of the given channel index or indices.
+
+        Parameters
+        ----------
+        channels : int or sequence of int
+            Channel indices, in the order wanted.
+
+        Returns
+        -------
+        Reference
+            The channels selected, with their names.
+
+        Raises
+        ------
+        TypeError
+            An index that is not an integer.
+        ValueError
+            An index out of range.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r.select([1]).names, r.select(0).final
+        (('y',), array([0.01]))
+        """
         many = isinstance(channels, (Sequence, np.ndarray))
         raw: list[Any] = list(channels) if many else [channels]  # type: ignore[arg-type]
         idx: list[int] = []
@@ -451,7 +870,32 @@ class Reference:
         )
 
     def with_grid(self, n: int | None = None, fs: float | None = None) -> Reference:
-        """The same trajectory on another sampling grid (trial length ``n``, rate ``fs``)."""
+        """The same trajectory on another sampling grid.
+
+        Parameters
+        ----------
+        n : int, optional
+            Trial length in samples (default: this one's).
+        fs : float, optional
+            Sampling frequency in Hz (default: this one's).
+
+        Returns
+        -------
+        Reference
+
+        Raises
+        ------
+        ValueError
+            ``n`` < 1 or ``fs`` <= 0.
+
+        Examples
+        --------
+        >>> import milc
+        >>> r = milc.reference.point_to_point([0.01, 0.02], 0.02, 0.0, 40, 1000.0)
+        >>> r2 = r.with_grid(n=80, fs=2000.0)
+        >>> r2.n, bool(abs(r2.at(0.01).pos - r.at(0.01).pos).max() == 0.0)
+        (80, True)
+        """
         return self._like(n=n, fs=fs)
 
     def _check_compatible(self, other: Reference, what: str) -> None:

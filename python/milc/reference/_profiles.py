@@ -173,8 +173,27 @@ def point_to_point(
 
 
 class SnapDurations(NamedTuple):
-    """Segment durations (s) of the symmetric 4th-order profile: snap (t1), constant jerk
-    (t2), constant acceleration (t3), constant velocity (t4)."""
+    """Segment durations (s) of the symmetric 4th-order profile, as
+    :func:`snap_limited_durations` returns them; the move lasts 8 t1 + 4 t2 + 2 t3 + t4.
+
+    Parameters
+    ----------
+    t1 : float
+        Snap segment.
+    t2 : float
+        Constant-jerk segment.
+    t3 : float
+        Constant-acceleration segment.
+    t4 : float
+        Constant-velocity segment.
+
+    Examples
+    --------
+    >>> from milc.reference import SnapDurations
+    >>> d = SnapDurations(1e-3, 2e-3, 0.0, 5e-3)
+    >>> round(8 * d.t1 + 4 * d.t2 + 2 * d.t3 + d.t4, 12)  # the move's duration, s
+    0.021
+    """
 
     t1: float
     t2: float
