@@ -225,6 +225,8 @@ def test_every_docstring_example_runs_under_doctest():
                         and (callable(a) or isinstance(a, (property, classmethod, staticmethod))
                              or inspect.isgetsetdescriptor(a))]  # fmt: skip
         for name, member in members:
+            if isinstance(member, (staticmethod, classmethod)):
+                member = member.__func__
             doc = getattr(member, "__doc__", None)
             if isinstance(doc, str) and ">>>" in doc and doc not in found:
                 missing.append(name)

@@ -85,6 +85,24 @@ macro_rules! py_params {
         /// Change values with :meth:`replace` (unknown names are rejected), load them from
         /// TOML with :meth:`from_toml`; every range is checked on construction (``ValueError``
         /// naming the parameter). :meth:`fields` lists names, kinds, defaults and docs.
+        ///
+        /// Parameters
+        /// ----------
+        /// **kwargs
+        ///     Values by parameter name (the attributes; :meth:`fields` lists them), the
+        ///     others the defaults.
+        ///
+        /// Raises
+        /// ------
+        /// ValueError
+        ///     An unknown name or an impossible value (naming the parameter).
+        ///
+        /// Examples
+        /// --------
+        /// >>> from milc.wirebonder import Params
+        /// >>> p = Params(m1=2.0, flexible_on=False)
+        /// >>> p.m1, p.flexible_on, p == Params()
+        /// (2.0, False, False)
         #[pyclass(name = "Params", module = "milc.wirebonder", frozen, skip_from_py_object)]
         #[derive(Debug, Clone)]
         pub struct PyParams {
@@ -107,14 +125,45 @@ macro_rules! py_params {
                 Ok(PyParams { inner: apply_kwargs(Params::default(), kwargs)? })
             }
 
-            /// A copy with ``changes`` applied; unknown names and impossible values raise
-            /// ``ValueError``.
+            /// A copy with ``changes`` applied.
+            ///
+            /// Parameters
+            /// ----------
+            /// **changes
+            ///     New values by parameter name.
+            ///
+            /// Returns
+            /// -------
+            /// Params
+            ///
+            /// Raises
+            /// ------
+            /// ValueError
+            ///     An unknown name or an impossible value (naming the parameter).
+            ///
+            /// Examples
+            /// --------
+            /// >>> from milc.wirebonder import Params
+            /// >>> Params().replace(m1=2.0).m1
+            /// 2.0
             #[pyo3(signature = (**changes))]
             fn replace(&self, changes: Option<&Bound<'_, PyDict>>) -> Result<Self> {
                 Ok(PyParams { inner: apply_kwargs(self.inner.clone(), changes)? })
             }
 
             /// All parameters as a plain dict, in declaration order.
+            ///
+            /// Returns
+            /// -------
+            /// dict
+            ///     Name → value (float, int or bool), SI units.
+            ///
+            /// Examples
+            /// --------
+            /// >>> from milc.wirebonder import Params
+            /// >>> d = Params().as_dict()
+            /// >>> list(d)[:4], d["m1"]
+            /// (['fs', 'm1', 'm2', 'm3'], 1.2)
             fn as_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
                 let d = PyDict::new(py);
                 for &(name, _, _) in Params::FIELDS {
@@ -125,9 +174,36 @@ macro_rules! py_params {
                 Ok(d)
             }
 
-            /// Parameters from a TOML file of ``name = value`` lines on top of ``base``
-            /// (default :data:`milc.wirebonder.AB383_LIKE`); errors name the file and the
-            /// parameter.
+            /// Parameters from a TOML file of ``name = value`` lines on top of ``base``.
+            ///
+            /// Parameters
+            /// ----------
+            /// path : str or path
+            ///     The TOML file.
+            /// base : Params, optional
+            ///     The values of the names the file does not set (default
+            ///     :data:`milc.wirebonder.AB383_LIKE`).
+            ///
+            /// Returns
+            /// -------
+            /// Params
+            ///
+            /// Raises
+            /// ------
+            /// ValueError
+            ///     A file that does not parse, an unknown name or an impossible value (the
+            ///     message names the file and the parameter).
+            /// OSError
+            ///     The file cannot be read.
+            ///
+            /// Examples
+            /// --------
+            /// >>> import pathlib, tempfile
+            /// >>> from milc.wirebonder import Params
+            /// >>> path = pathlib.Path(tempfile.mkdtemp()) / "bonder.toml"
+            /// >>> _ = path.write_text("m1 = 2.0\n")
+            /// >>> Params.from_toml(path).m1
+            /// 2.0
             #[staticmethod]
             #[pyo3(signature = (path, base=None))]
             fn from_toml(path: PathBuf, base: Option<PyRef<'_, Self>>) -> Result<Self> {
@@ -136,12 +212,34 @@ macro_rules! py_params {
             }
 
             /// The parameters as TOML text (read back by :meth:`from_toml`).
+            ///
+            /// Returns
+            /// -------
+            /// str
+            ///     One ``name = value`` line per parameter.
+            ///
+            /// Examples
+            /// --------
+            /// >>> from milc.wirebonder import Params
+            /// >>> Params().to_toml().splitlines()[:2]
+            /// ['fs = 10000.0', 'm1 = 1.2']
             fn to_toml(&self) -> String {
                 self.inner.to_toml_string()
             }
 
             /// ``(name, kind, default, doc)`` of every parameter; kind is ``"float"``,
             /// ``"int"`` or ``"bool"``.
+            ///
+            /// Returns
+            /// -------
+            /// list of tuple
+            ///     In declaration order.
+            ///
+            /// Examples
+            /// --------
+            /// >>> from milc.wirebonder import Params
+            /// >>> Params.fields()[0]
+            /// ('fs', 'float', 10000.0, 'Sample rate of the feedback loop in Hz.')
             #[classmethod]
             fn fields<'py>(cls: &Bound<'py, PyType>) -> PyResult<Vec<Bound<'py, PyTuple>>> {
                 let py = cls.py();

@@ -52,7 +52,26 @@ class Column:
     """One basis column: θ name, term per row, and the physical parameter it estimates (an
     expression over the plant's physical parameters, see
     :meth:`~milc.wirebonder.WireBonder.physical_parameters`; None: no physical counterpart
-    in a model with flexible modes, 0 in the rigid-body model)."""
+    in a model with flexible modes, 0 in the rigid-body model).
+
+    The parameters are also the attributes.
+
+    Parameters
+    ----------
+    name : str
+        The θ name.
+    terms : tuple of (row, term)
+        The term on each row it drives (``fx``, ``fy``, ``fz``).
+    parameter : str or None
+        The physical parameter it estimates.
+
+    Examples
+    --------
+    >>> from milc.wirebonder import PRESETS
+    >>> col = PRESETS["psi1"].columns[0]
+    >>> col.name, col.terms, col.parameter
+    ('m1+m2+m3', (('fx', 'acc_x'),), 'mx')
+    """
 
     name: str
     terms: tuple[tuple[str, str], ...]
@@ -63,7 +82,29 @@ class Column:
 class Preset:
     """A named basis set of the paper: its columns, the equations it implements, and how θ
     relates to a column's physical parameter on a row (``theta``, a template in ``{param}``
-    and the row's axis ``{ax}``)."""
+    and the row's axis ``{ax}``).
+
+    The parameters are also the attributes; :data:`milc.wirebonder.PRESETS` holds them.
+
+    Parameters
+    ----------
+    name : str
+        The preset's name (``"psi1"`` …).
+    equations : str
+        The paper's equations it implements.
+    input : {"force", "current"}
+        The plant input the rows drive.
+    columns : tuple of Column
+        The columns, in θ order.
+    theta : str
+        The template of θ from a column's physical parameter.
+
+    Examples
+    --------
+    >>> from milc.wirebonder import PRESETS
+    >>> PRESETS["psi1"].equations, PRESETS["psi1"].input
+    ('III.6–III.9', 'force')
+    """
 
     name: str
     equations: str
@@ -73,6 +114,14 @@ class Preset:
 
     @property
     def names(self) -> tuple[str, ...]:
+        """The column names, in θ order.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import PRESETS
+        >>> PRESETS["psi1"].names
+        ('m1+m2+m3', 'm2+m3', 'm3*b32y', 'm3*b32z', 'I', 'kgamma')
+        """
         return tuple(c.name for c in self.columns)
 
 

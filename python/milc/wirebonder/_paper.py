@@ -89,7 +89,23 @@ def paper_task(
 
 
 class PaperScales(NamedTuple):
-    """The paper's normalisation (:func:`paper_scales`)."""
+    """The paper's normalisation (:func:`paper_scales`).
+
+    Parameters
+    ----------
+    error : numpy.ndarray, shape (3,)
+        The feedback-only ``max |e|`` per axis (m).
+    feedforward : numpy.ndarray, shape (3,)
+        The peak of the nominal rigid-model feedforward per input (input units).
+
+    Examples
+    --------
+    >>> from milc import wirebonder as W
+    >>> wb = W.WireBonder()
+    >>> scales = W.paper_scales(wb, W.paper_task(wb, 1000))
+    >>> scales.error.shape, scales.feedforward.shape
+    ((3,), (3,))
+    """
 
     #: the feedback-only ``max |e|`` per axis (m)
     error: NDArray[np.float64]
@@ -98,7 +114,23 @@ class PaperScales(NamedTuple):
 
 
 class PaperWeights(NamedTuple):
-    """SI weights of the learning laws (:func:`paper_weights`), one value per channel."""
+    """SI weights of the learning laws (:func:`paper_weights`), one value per channel.
+
+    Parameters
+    ----------
+    We : numpy.ndarray, shape (3,)
+        Error weight (1/m²).
+    Wf, Wdf : numpy.ndarray, shape (3,)
+        Feedforward and feedforward-change weights (1/input unit²).
+
+    Examples
+    --------
+    >>> from milc import wirebonder as W
+    >>> wb = W.WireBonder()
+    >>> w = W.paper_weights(wb, W.paper_task(wb, 1000))
+    >>> w.We.shape, bool((w.We > 0).all())
+    ((3,), True)
+    """
 
     We: NDArray[np.float64]
     Wf: NDArray[np.float64]

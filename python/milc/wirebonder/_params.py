@@ -12,3 +12,6 @@ AB383_LIKE = Params()
 values): m1 1.2 kg, m2 0.8 kg, m3 0.25 kg, b32y 15 mm, b32z 8 mm, I3xx 2e-4 kg·m², kγ
 1.5 N·m/rad, a 80 mm, l 100 mm, fs 10 kHz, bandwidths 150/150/250 Hz (see
 :meth:`Params.fields`)."""
+
+# doctest collects a compiled class's methods, but not its static ones: name that one here
+__test__ = {"Params.from_toml": Params.from_toml}

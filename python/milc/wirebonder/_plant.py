@@ -24,7 +24,26 @@ class Trial:
     ``y`` measured outputs [x, y, z] (quantised and noisy in the realistic fidelity),
     ``e = r − y`` the tracking error, ``u = sat(C·e + f)`` the plant input commanded at each
     sample (before delay, ripple and motor-constant mismatch), ``f`` the feedforward,
-    ``r`` the reference; ``trial`` the noise-stream index, ``fs`` the sample rate.
+    ``r`` the reference; ``trial`` the noise-stream index, ``fs`` the sample rate. The
+    parameters are also the attributes.
+
+    Parameters
+    ----------
+    y, e, u, f, r : numpy.ndarray, shape (n, 3)
+        Outputs (m), error (m), plant input and feedforward (input units), reference (m).
+    trial : int
+        The noise-stream index.
+    fs : float
+        Sample rate in Hz.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from milc.wirebonder import WireBonder
+    >>> wb = WireBonder()
+    >>> trial = wb.run(np.tile([0.0, 0.0, wb.equilibrium_z()], (10, 1)))  # at rest
+    >>> trial.trial, trial.y.shape, float(abs(trial.e).max())
+    (0, (10, 3), 0.0)
     """
 
     y: NDArray[np.float64]
@@ -37,7 +56,16 @@ class Trial:
 
     @property
     def t(self) -> NDArray[np.float64]:
-        """Sample times k/fs in s."""
+        """Sample times k/fs in s.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> wb.run(np.tile([0.0, 0.0, wb.equilibrium_z()], (10, 1))).t[:3]
+        array([0.    , 0.0001, 0.0002])
+        """
         return np.arange(self.y.shape[0]) / self.fs
 
 
@@ -69,6 +97,17 @@ class WireBonder:
     ``bw_x, bw_y, bw_z`` on the nominal rigid axis (the Z gain is negative as z = −l·γ),
     discretised by Tustin. :class:`milc.SimulationError` is raised if the linearised loop is
     unstable (at rest or sliding). Objects pickle; the trial counter travels with them.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from milc.wirebonder import WireBonder
+    >>> wb = WireBonder()
+    >>> wb
+    WireBonder(fidelity='rigid', input='force', seed=0, fs=10000, params=AB383_LIKE)
+    >>> r = np.tile([0.0, 0.0, wb.equilibrium_z()], (10, 1))  # at rest: no error
+    >>> float(abs(wb.run(r).e).max())
+    0.0
     """
 
     #: Number of outputs and inputs (the plant protocol's ``ny``, ``nu``).
@@ -94,43 +133,109 @@ class WireBonder:
     # -- properties --------------------------------------------------------------------
     @property
     def fs(self) -> float:
-        """Sample rate in Hz."""
+        """Sample rate in Hz.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> wb.fs
+        10000.0
+        """
         return self._core.fs
 
     @property
     def params(self) -> Params:
-        """The parameters."""
+        """The parameters.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> wb.params.m1 > 0
+        True
+        """
         return self._params
 
     @property
     def fidelity(self) -> str:
-        """``"rigid"`` or ``"realistic"``."""
+        """``"rigid"`` or ``"realistic"``.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> wb.fidelity
+        'rigid'
+        """
         return self._fidelity
 
     @property
     def input(self) -> str:
-        """``"force"`` or ``"current"``."""
+        """``"force"`` or ``"current"``.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> WireBonder(input="current").input
+        'current'
+        """
         return self._input
 
     @property
     def seed(self) -> int:
-        """Seed of the measurement noise."""
+        """Seed of the measurement noise.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> WireBonder(seed=7).seed
+        7
+        """
         return self._seed
 
     @property
     def delay(self) -> float:
-        """Input delay in samples actually simulated (0 in the rigid fidelity)."""
+        """Input delay in samples actually simulated (0 in the rigid fidelity).
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> WireBonder().delay, WireBonder(fidelity="realistic").delay
+        (0.0, 0.7)
+        """
         return self._core.delay
 
     @property
     def saturation(self) -> NDArray[np.float64]:
-        """Saturation limits of ``u`` per axis, in input units."""
+        """Saturation limits of ``u`` per axis, in input units.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> wb.saturation  # N, N, N·m
+        array([300. , 300. ,   4.8])
+        """
         return np.array(self._core.saturation)
 
     def equilibrium_z(self) -> float:
         """Z of the bond tip at rest (m), where pivot spring and gravity balance in (A.1).
 
-        References should start (and end) here for the Z axis to be at rest."""
+        References should start (and end) here for the Z axis to be at rest.
+
+        Returns
+        -------
+        float
+            z in m (negative: the tip sags).
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> round(wb.equilibrium_z() * 1e3, 4)  # mm
+        -2.4193
+        """
         return self._core.equilibrium_z()
 
     def physical_parameters(self) -> dict[str, float]:
@@ -139,7 +244,21 @@ class WireBonder:
         ``m3``, ``b32y``, ``b32z``, ``inertia = I3xx + m3(b32y² + b32z²)``, ``k_gamma0`` …
         ``k_gamma3``, ``kvx, kvy, kvz``, ``fcx, fcy, fcz``, ``g``, ``l``, the input gains
         ``gain_x, gain_y, gain_z`` (plant motor constants) and ``nominal_x, …`` (nominal
-        ones; 1 in force mode), ``flexible`` (1 when the flexible modes are on)."""
+        ones; 1 in force mode), ``flexible`` (1 when the flexible modes are on).
+
+        Returns
+        -------
+        dict of str to float
+            SI units.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> p = wb.physical_parameters()
+        >>> p["mx"], p["my"], p["fcx"]  # kg, kg, N (no friction in the rigid fidelity)
+        (2.25, 1.05, 0.0)
+        """
         return dict(self._core.physical_parameters())
 
     # -- simulation --------------------------------------------------------------------
@@ -162,6 +281,28 @@ class WireBonder:
         (the integrators hold the input that keeps the stage there). Raises ``ValueError``
         for bad shapes or non-finite values and :class:`milc.SimulationError` if the
         simulation diverges (naming the axis and the sample).
+
+        Returns
+        -------
+        Trial
+            The trial's signals.
+
+        Raises
+        ------
+        ValueError
+            Bad shapes or values that are not finite.
+        milc.SimulationError
+            The simulation diverged.
+
+        Examples
+        --------
+        >>> import milc
+        >>> from milc import wirebonder as W
+        >>> wb = W.WireBonder()
+        >>> r = W.paper_task(wb, 1000)
+        >>> trial = wb.run(r)
+        >>> trial.trial, wb.run(r).trial, trial.e.shape  # the noise stream advances
+        (0, 1, (1000, 3))
         """
         r = _positions(reference)
         ff = np.zeros((r.shape[0] if r.ndim else 0, 3)) if f is None else as_float_array("f", f)
@@ -178,8 +319,33 @@ class WireBonder:
         """Open-loop plant response to the input ``u`` (n, 3) held over each sample.
 
         ``x0 = [x, y, γ, ẋ, ẏ, γ̇]`` (default: at rest at x = y = 0, z = equilibrium). Returns
-        the noise-free outputs ``[x, y, z]`` at t = k/fs for k = 0..n, shape (n + 1, 3).
         In the rigid fidelity this integrates (A.1) with fixed-step RK4.
+
+        Parameters
+        ----------
+        u : array_like, shape (n, 3)
+            The plant input (input units), held over each sample.
+        x0 : array_like, shape (6,), optional
+            The initial state ``[x, y, γ, ẋ, ẏ, γ̇]`` (m, m, rad, m/s, m/s, rad/s).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n + 1, 3)
+            The noise-free outputs ``[x, y, z]`` (m) at t = k/fs for k = 0 … n.
+
+        Raises
+        ------
+        ValueError
+            Bad shapes or values that are not finite.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> y = wb.simulate_open_loop(np.zeros((5, 3)))  # at rest at the equilibrium
+        >>> y.shape, bool(np.allclose(y[-1], [0.0, 0.0, wb.equilibrium_z()]))
+        ((6, 3), True)
         """
         a = as_float_array("u", u)
         if x0 is None:
@@ -217,6 +383,33 @@ class WireBonder:
           X with the defaults, against kvx = 8).
 
         Without Coulomb friction (rigid fidelity, or switched off) both are the same.
+
+        Parameters
+        ----------
+        n : int
+            Trial length in samples.
+        position : array_like, shape (3,), optional
+            The operating point ``[x, y, z]`` in m.
+        coulomb : {"sliding", "rest"}
+            How Coulomb friction enters (above).
+
+        Returns
+        -------
+        milc.BlockToeplitz
+            J0 of shape (3n, 3n), n Markov parameters.
+
+        Raises
+        ------
+        ValueError
+            ``n`` < 1, a bad position or an unknown ``coulomb``.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> J0 = wb.process_sensitivity(20)
+        >>> J0.shape, float(abs(J0.markov[:, :, 0]).max())  # no feedthrough
+        ((60, 60), 0.0)
         """
         markov = self._core.process_sensitivity(n, self._position(position), coulomb)
         return BlockToeplitz(markov, markov.shape[2])
@@ -234,18 +427,61 @@ class WireBonder:
         (V.2)–(V.8): "psi_l" is parameter / K_plant; "psi_m" (rows already divided by the
         nominal K) is parameter · K_nominal / K_plant.
 
-        Raises ValueError naming what the model lacks where a column has no physical
-        counterpart: snap terms (III.13) of a realistic plant with flexible modes, a current
-        basis on a force-mode plant (or vice versa), or a "psi_m" column shared between rows
-        whose motor constants are mismatched differently.
+        Parameters
+        ----------
+        name : str
+            A basis preset (:data:`milc.wirebonder.PRESETS`).
+
+        Returns
+        -------
+        numpy.ndarray, shape (nθ,)
+            θ in the basis' column order (:func:`milc.wirebonder.basis_names`), SI units.
+
+        Raises
+        ------
+        ValueError
+            Naming what the model lacks where a column has no physical counterpart: snap
+            terms (III.13) of a realistic plant with flexible modes, a current basis on a
+            force-mode plant (or vice versa), or a "psi_m" column shared between rows whose
+            motor constants are mismatched differently.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> wb.true_theta("psi1")  # m1+m2+m3, m2+m3, m3·b32y, m3·b32z, I, kγ
+        array([2.2500e+00, 1.0500e+00, 3.7500e-03, 2.0000e-03, 2.7225e-04, 1.5000e+00])
         """
         return np.asarray(
             _bases.true_theta(name, self.physical_parameters(), self._input), dtype=float
         )
 
     def spectral_radius(self, position: ArrayLike | None = None, coulomb: str = "sliding") -> float:
-        """Spectral radius of the linearised sampled closed loop at ``position`` (< 1: stable),
-        Coulomb friction as in :meth:`process_sensitivity`."""
+        """Spectral radius of the linearised sampled closed loop (< 1: stable).
+
+        Parameters
+        ----------
+        position : array_like, shape (3,), optional
+            The operating point ``[x, y, z]`` in m (default: x = y = 0, z at equilibrium).
+        coulomb : {"sliding", "rest"}
+            Coulomb friction as in :meth:`process_sensitivity`.
+
+        Returns
+        -------
+        float
+
+        Raises
+        ------
+        ValueError
+            A bad position or an unknown ``coulomb``.
+
+        Examples
+        --------
+        >>> from milc.wirebonder import WireBonder
+        >>> wb = WireBonder()
+        >>> round(wb.spectral_radius(), 4)
+        0.9871
+        """
         return self._core.spectral_radius(self._position(position), coulomb)
 
     # -- pickling, repr ----------------------------------------------------------------
