@@ -25,7 +25,38 @@ class Multisine:
     in each of R random-phase realisations; ``mix`` (nmix, nu) multiplies input j in pattern e
     (orthogonal designs use a DFT matrix; one-at-a-time an identity). Experiment ``e`` is
     realisation ``e // nmix`` with pattern ``e % nmix``. ``periods`` steady-state periods follow
-    ``transient_periods`` that are discarded by the estimator.
+    ``transient_periods`` that are discarded by the estimator. Made by :func:`multisine`
+    (or :meth:`describe`); the parameters are also the attributes.
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate in Hz.
+    n_period : int
+        Samples per period.
+    lines : numpy.ndarray of int, shape (nl,)
+        The excited DFT bins of a period.
+    amplitude : numpy.ndarray, shape (nu, nl)
+        Each input's amplitude per line (input units).
+    phase : numpy.ndarray, shape (R, nu, nl)
+        Phases in rad, per realisation.
+    mix : numpy.ndarray, complex, shape (nmix, nu)
+        The input patterns.
+    periods, transient_periods : int
+        Steady-state periods, and periods discarded before them.
+    design : str
+        ``"orthogonal"``, ``"one_at_a_time"`` or ``"zippered"``.
+    seed : int
+        Seed of the phases.
+    excited : numpy.ndarray of bool, shape (nu, nl)
+        Which lines each input excites.
+
+    Examples
+    --------
+    >>> from milc import ident
+    >>> ms = ident.multisine(1000.0, 100, 10.0, 100.0, nu=2, periods=2)
+    >>> ms.n, ms.n_experiments, ms.signal(0).shape
+    (300, 2, (300, 2))
     """
 
     fs: float
@@ -48,27 +79,67 @@ class Multisine:
 
     @property
     def nu(self) -> int:
-        """Number of inputs."""
+        """Number of inputs.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 100, 10.0, 100.0, nu=2, periods=2)
+        >>> ms.nu
+        2
+        """
         return int(self.amplitude.shape[0])
 
     @property
     def realisations(self) -> int:
-        """Number of independent random-phase realisations."""
+        """Number of independent random-phase realisations.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 100, 10.0, 100.0, nu=2, periods=2)
+        >>> ms.realisations
+        1
+        """
         return int(self.phase.shape[0])
 
     @property
     def n_experiments(self) -> int:
-        """Number of experiments the design needs (realisations × patterns)."""
+        """Number of experiments the design needs (realisations × patterns).
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 100, 10.0, 100.0, nu=2, periods=2)
+        >>> ms.n_experiments  # one realisation, two orthogonal patterns
+        2
+        """
         return int(self.mix.shape[0] * self.phase.shape[0])
 
     @property
     def freqs(self) -> NDArray[np.float64]:
-        """Excited frequencies in Hz."""
+        """Excited frequencies in Hz.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 100, 10.0, 100.0, nu=2, periods=2)
+        >>> ms.freqs[:3]
+        array([10., 20., 30.])
+        """
         return self.lines * self.fs / self.n_period
 
     @property
     def n(self) -> int:
-        """Samples per experiment, transients included."""
+        """Samples per experiment, transients included.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 100, 10.0, 100.0, nu=2, periods=2)
+        >>> ms.n  # (2 periods + 1 transient) × 100 samples
+        300
+        """
         return self.n_period * (self.periods + self.transient_periods)
 
     @classmethod
@@ -89,7 +160,44 @@ class Multisine:
         of a period, the number of inputs, of periods (and transient periods), of phase
         realisations, and the design; experiments in the order of :meth:`signal` (realisation
         by realisation, each with its input patterns). The estimator takes the excitation
-        itself from the logged ``f``, so amplitudes and phases are not needed (here 1 and 0)."""
+        itself from the logged ``f``, so amplitudes and phases are not needed (here 1 and 0).
+
+        Parameters
+        ----------
+        fs : float
+            Sample rate in Hz.
+        n_period : int
+            Samples per period.
+        lines : array_like of int
+            The excited DFT lines of a period, in (0, n_period/2).
+        nu : int
+            Number of inputs.
+        periods : int
+            Steady-state periods per experiment.
+        transient_periods : int
+            Periods before them, discarded.
+        realisations : int
+            Phase realisations.
+        design : {"orthogonal", "one_at_a_time", "zippered"}
+            The input patterns.
+
+        Returns
+        -------
+        Multisine
+
+        Raises
+        ------
+        ValueError
+            Lines that are not integers in (0, n_period/2), counts < 1, or a design beyond the
+            memory budget.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.Multisine.describe(1000.0, 100, [1, 2, 3], nu=1, periods=2)
+        >>> ms.n, ms.freqs
+        (300, array([10., 20., 30.]))
+        """
         ln = np.asarray(lines)
         if ln.ndim != 1 or ln.size == 0 or ln.dtype.kind not in "iu":
             raise ValueError(f"lines: expected a non-empty vector of integer DFT lines, got {ln!r}")
@@ -111,8 +219,20 @@ class Multisine:
         )  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
-        """The design as plain data (lists and numbers) for JSON or TOML; :meth:`from_dict`
-        reads it back."""
+        """The design as plain data for JSON or TOML; :meth:`from_dict` reads it back.
+
+        Returns
+        -------
+        dict
+            One key per parameter (``mix`` as ``mix_re`` and ``mix_im``), lists and numbers.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 100, 10.0, 100.0, nu=2, periods=2)
+        >>> sorted(ms.to_dict())[:4]
+        ['amplitude', 'design', 'excited', 'fs']
+        """
         return {
             "fs": self.fs, "n_period": self.n_period, "lines": self.lines.tolist(),
             "amplitude": self.amplitude.tolist(), "phase": self.phase.tolist(),
@@ -123,7 +243,31 @@ class Multisine:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Multisine:
-        """The design :meth:`to_dict` wrote."""
+        """The design :meth:`to_dict` wrote.
+
+        Parameters
+        ----------
+        d : mapping
+            The plain data.
+
+        Returns
+        -------
+        Multisine
+
+        Raises
+        ------
+        KeyError
+            A missing key.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 100, 10.0, 100.0, nu=2, periods=2)
+        >>> import numpy as np
+        >>> back = ident.Multisine.from_dict(ms.to_dict())
+        >>> bool(np.array_equal(back.signal(1), ms.signal(1)))
+        True
+        """
         return cls(
             fs=float(d["fs"]), n_period=int(d["n_period"]),
             lines=np.asarray(d["lines"], dtype=np.int64),
@@ -136,7 +280,30 @@ class Multisine:
         )  # fmt: skip
 
     def period(self, experiment: int = 0) -> NDArray[np.float64]:
-        """One period of experiment ``experiment``, shape (n_period, nu)."""
+        """One period of an experiment.
+
+        Parameters
+        ----------
+        experiment : int
+            The experiment, 0 … n_experiments − 1.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_period, nu)
+            The excitation (input units).
+
+        Raises
+        ------
+        ValueError
+            ``experiment`` out of range.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 100, 10.0, 100.0, nu=2, periods=2)
+        >>> ms.period(1).shape
+        (100, 2)
+        """
         experiment = as_int("experiment", experiment, 0, self.n_experiments - 1)
         nf = self.n_period // 2 + 1
         out = np.empty((self.n_period, self.nu))
@@ -154,7 +321,31 @@ class Multisine:
         return out
 
     def signal(self, experiment: int = 0) -> NDArray[np.float64]:
-        """The whole excitation of one experiment, shape (n, nu): transients + periods."""
+        """The whole excitation of one experiment: transients, then periods.
+
+        Parameters
+        ----------
+        experiment : int
+            The experiment, 0 … n_experiments − 1.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, nu)
+            :meth:`period` repeated ``transient_periods + periods`` times.
+
+        Raises
+        ------
+        ValueError
+            ``experiment`` out of range.
+
+        Examples
+        --------
+        >>> from milc import ident
+        >>> ms = ident.multisine(1000.0, 100, 10.0, 100.0, nu=2, periods=2)
+        >>> import numpy as np
+        >>> bool(np.array_equal(ms.signal(0)[100:200], ms.period(0)))
+        True
+        """
         return np.tile(self.period(experiment), (self.periods + self.transient_periods, 1))
 
 

@@ -28,7 +28,33 @@ class FRF:
 
     ``freqs`` (nf,) in Hz; ``H`` (ny, nu, nf) complex; ``coherence`` (ny, nu, nf) in [0, 1];
     ``sigma`` (ny, nu, nf) the standard deviation of the estimate of H (noise); ``fs``;
-    ``df`` the spacing of the uniform grid the lines live on (``freqs = k * df``).
+    ``df`` the spacing of the uniform grid the lines live on (``freqs = k * df``). Made by
+    :func:`estimate_frf` and :func:`frf_welch`; the parameters are also the attributes.
+
+    Parameters
+    ----------
+    freqs : numpy.ndarray, shape (nf,)
+        The measured lines, Hz.
+    H : numpy.ndarray, complex, shape (ny, nu, nf)
+        The estimate (output units per input unit).
+    coherence : numpy.ndarray, shape (ny, nu, nf)
+        In [0, 1].
+    sigma : numpy.ndarray, shape (ny, nu, nf)
+        The standard deviation of the estimate of H.
+    fs : float
+        Sample rate in Hz.
+    df : float
+        Spacing of the grid, Hz.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from milc.ident import FRF
+    >>> f = np.array([100.0, 200.0, 300.0])  # lines of a 100 Hz grid at 1 kHz
+    >>> frf = FRF(f, np.full((1, 1, 3), 2.0 + 0j), np.ones((1, 1, 3)), np.zeros((1, 1, 3)),
+    ...           1000.0, 100.0)
+    >>> frf.H.shape
+    (1, 1, 3)
     """
 
     freqs: NDArray[np.float64]
@@ -40,14 +66,41 @@ class FRF:
 
     @property
     def freqs_full(self) -> NDArray[np.float64]:
-        """The uniform grid 0, df, …, fs/2 on which :meth:`on_grid` gives H."""
+        """The uniform grid 0, df, …, fs/2 on which :meth:`on_grid` gives H.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from milc.ident import FRF
+        >>> f = np.array([100.0, 200.0, 300.0])  # lines of a 100 Hz grid at 1 kHz
+        >>> frf = FRF(f, np.full((1, 1, 3), 2.0 + 0j), np.ones((1, 1, 3)), np.zeros((1, 1, 3)),
+        ...           1000.0, 100.0)
+        >>> frf.freqs_full
+        array([  0., 100., 200., 300., 400., 500.])
+        """
         m = int(round(self.fs / self.df))
         return np.arange(m // 2 + 1, dtype=np.float64) * self.df
 
     def on_grid(self) -> NDArray[np.complex128]:
         """H on :attr:`freqs_full`: lines between measured ones are interpolated (real and
         imaginary parts), below the first line H is held at the first line's value, above the
-        last it is zero (an impulse response then needs a cutoff below the last line)."""
+        last it is zero (an impulse response then needs a cutoff below the last line).
+
+        Returns
+        -------
+        numpy.ndarray, complex, shape (ny, nu, len(freqs_full))
+            H on the grid, as :meth:`milc.BlockToeplitz.from_frf` takes it.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from milc.ident import FRF
+        >>> f = np.array([100.0, 200.0, 300.0])  # lines of a 100 Hz grid at 1 kHz
+        >>> frf = FRF(f, np.full((1, 1, 3), 2.0 + 0j), np.ones((1, 1, 3)), np.zeros((1, 1, 3)),
+        ...           1000.0, 100.0)
+        >>> frf.on_grid()[0, 0].real
+        array([2., 2., 2., 2., 0., 0.])
+        """
         grid = self.freqs_full
         ny, nu, _ = self.H.shape
         out = np.zeros((ny, nu, grid.size), dtype=complex)

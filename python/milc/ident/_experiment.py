@@ -22,7 +22,32 @@ class ExperimentData:
     (nexp, n, ny) the outputs' response to it, with the design that produced them (or None).
 
     ``y`` is the measured output, less the output of a baseline run without excitation
-    when ``baseline`` (nexp, n, ny) holds those runs (see :func:`run_experiment`).
+    when ``baseline`` (nexp, n, ny) holds those runs (see :func:`run_experiment`). The
+    parameters are also the attributes.
+
+    Parameters
+    ----------
+    f : numpy.ndarray, shape (nexp, n, nu)
+        The excitation of each experiment (input units).
+    y : numpy.ndarray, shape (nexp, n, ny)
+        The outputs' response to it (output units).
+    fs : float
+        Sample rate in Hz.
+    design : Multisine or None
+        The design the experiments ran.
+    baseline : numpy.ndarray (nexp, n, ny) or None
+        The outputs of runs without excitation, subtracted from ``y``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from milc import ident
+    >>> ms = ident.multisine(1000.0, 100, 10.0, 100.0, periods=2)
+    >>> f = ms.signal(0)[None]  # one experiment on a pure gain of 2
+    >>> data = ident.ExperimentData(f=f, y=2 * f, fs=1000.0, design=ms)
+    >>> frf = ident.estimate_frf(data)
+    >>> bool(np.allclose(frf.H, 2.0))
+    True
     """
 
     f: NDArray[np.float64]

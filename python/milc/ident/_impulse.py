@@ -13,7 +13,27 @@ __all__ = ["TimeLimitWarning", "impulse_response"]
 
 
 class TimeLimitWarning(UserWarning):
-    """The impulse response has not decayed within the window: J will be truncated."""
+    """The impulse response has not decayed within the window: J will be truncated.
+
+    :func:`impulse_response` (and so :meth:`milc.BlockToeplitz.from_frf`) warns when more
+    than 1e-3 of a block's response energy lies in the middle eighth of the window; a finer
+    frequency grid helps.
+
+    Examples
+    --------
+    A pole at 0.999 rings for thousands of samples, longer than the 128-sample window of a
+    7.8125 Hz grid at 1 kHz:
+
+    >>> import warnings, numpy as np
+    >>> from milc.ident import TimeLimitWarning, impulse_response
+    >>> f = np.linspace(0.0, 500.0, 65)
+    >>> H = (1 / (1 - 0.999 * np.exp(-2j * np.pi * f / 1000.0)))[None, None]
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     _ = impulse_response(f, H, 1000.0)
+    >>> caught[0].category is TimeLimitWarning
+    True
+    """
 
 
 def _check_grid(
