@@ -74,7 +74,28 @@ RATE_RTOL = 1e-6
 
 
 class TrialLogError(MilcError, ValueError):
-    """A trial log or mapping that cannot be used (naming the file, column and sample)."""
+    """A trial log or mapping that cannot be used (naming the file, column and sample).
+
+    A ``ValueError``.
+
+    Parameters
+    ----------
+    message : str
+        The message.
+    argument : str, optional
+        The argument the message names first.
+    channel, sample : int, optional
+        Where in it, when the message names a place.
+
+    Examples
+    --------
+    >>> from milc import io
+    >>> try:
+    ...     io.Mapping.from_dict({"axes": {}})
+    ... except io.TrialLogError as exc:
+    ...     print(exc)
+    mapping: expected an [axes.<name>] table per axis
+    """
 
 
 def _unit(where: str, u: Any) -> float:
@@ -92,7 +113,26 @@ def _unit(where: str, u: Any) -> float:
 @dataclass(frozen=True)
 class Axis:
     """One axis of a :class:`Mapping`: column names of r, y, e, f (None: absent) and the
-    factors to SI units of r/y/e and of f."""
+    factors to SI units of r/y/e and of f.
+
+    Parameters
+    ----------
+    name : str
+        The axis' (channel's) name.
+    r, y, e, f : str or None
+        The columns of the setpoint, the output, the error and the feedforward.
+    scale : float
+        The factor to SI units of r, y and e (e.g. 1e-3 for mm).
+    f_scale : float
+        The factor to SI units of f.
+
+    Examples
+    --------
+    >>> from milc import io
+    >>> m = io.Mapping.from_dict({"axes": {"x": {"r": "ref", "y": "pos", "unit": "mm"}}})
+    >>> m.axes[0]
+    Axis(name='x', r='ref', y='pos', e=None, f=None, scale=0.001, f_scale=1.0)
+    """
 
     name: str
     r: str | None = None
@@ -117,6 +157,13 @@ class Mapping:
         A column of sample times in s, uniformly spaced.
     source : str
         Where the mapping came from (for messages).
+
+    Examples
+    --------
+    >>> from milc import io
+    >>> m = io.Mapping.from_dict({"fs": 1000.0, "axes": {"x": {"r": "ref", "e": "err"}}})
+    >>> m.fs, [a.name for a in m.axes]
+    (1000.0, ['x'])
     """
 
     axes: tuple[Axis, ...]
@@ -126,7 +173,32 @@ class Mapping:
 
     @classmethod
     def from_dict(cls, d: AbcMapping[str, Any], source: str = "mapping") -> Mapping:
-        """A mapping from plain data (the parsed TOML)."""
+        """A mapping from plain data (the parsed TOML).
+
+        Parameters
+        ----------
+        d : mapping
+            Keys ``fs`` (Hz), ``time`` (a column) and ``axes``: a table per axis of ``r``,
+            ``y``, ``e``, ``f`` (columns; ``r`` required), ``unit`` and ``f_unit`` (a unit
+            name or a factor to SI).
+        source : str
+            Where ``d`` came from, for messages.
+
+        Returns
+        -------
+        Mapping
+
+        Raises
+        ------
+        TrialLogError
+            Unknown keys, no axis, an axis without ``r``, a bad column name, unit or ``fs``.
+
+        Examples
+        --------
+        >>> from milc import io
+        >>> io.Mapping.from_dict({"axes": {"x": {"r": "ref", "y": "pos"}}}).axes[0].y
+        'pos'
+        """
         extra = sorted(set(d) - {"fs", "time", "axes"})
         if extra:
             raise TrialLogError(f"{source}: unknown keys {extra}; expected fs, time, axes")
@@ -162,7 +234,33 @@ class Mapping:
 
     @classmethod
     def default(cls, columns: list[str], source: str) -> Mapping:
-        """The mapping of columns ``r_<axis>``, ``y_<axis>``/``e_<axis>``, ``f_<axis>``, ``t``."""
+        """The mapping of columns ``r_<axis>``, ``y_<axis>``/``e_<axis>``, ``f_<axis>``, ``t``.
+
+        Parameters
+        ----------
+        columns : list of str
+            The log's column names.
+        source : str
+            The log, for messages.
+
+        Returns
+        -------
+        Mapping
+            One axis per ``r_<axis>`` column, with the matching ``y_``, ``e_``, ``f_`` ones
+            and ``t`` as the time column when present.
+
+        Raises
+        ------
+        TrialLogError
+            No column ``r_<axis>``.
+
+        Examples
+        --------
+        >>> from milc import io
+        >>> m = io.Mapping.default(["t", "r_x", "y_x", "f_x"], "log.csv")
+        >>> m.time, m.axes[0].f
+        ('t', 'f_x')
+        """
         names = [c[2:] for c in columns if c.startswith("r_") and len(c) > 2]
         # ``Mapping.default`` maps every r_<axis> column and the matching y_, e_, f_ ones
         if not names:
@@ -239,7 +337,37 @@ class TrialLog:
     """A logged trial in SI units: ``r`` (n, c) setpoint, ``e`` (n, c) error ``r − y``,
     ``y`` and ``f`` (n, c) or None, ``fs`` in Hz, ``axes`` the channel names, ``source``
     the file, ``f_resolution`` the rounding of each f column in the log (absolute, SI units:
-    half a unit of the last digit written in a CSV, half a spacing of the stored float type)."""
+    half a unit of the last digit written in a CSV, half a spacing of the stored float type).
+
+    Made by :func:`read_trial`; the parameters are also the attributes.
+
+    Parameters
+    ----------
+    r, e : numpy.ndarray, shape (n, c)
+        Setpoint and error (SI units).
+    y, f : numpy.ndarray (n, c) or None
+        Output and feedforward, when logged.
+    fs : float
+        Sample rate in Hz.
+    axes : tuple of str
+        The channel names.
+    source : str
+        The file.
+    f_resolution : numpy.ndarray (c,) or None
+        The rounding of each f column.
+
+    Examples
+    --------
+    >>> import os, tempfile, numpy as np
+    >>> from milc import io
+    >>> path = os.path.join(tempfile.mkdtemp(), "trial.csv")
+    >>> t = np.arange(20) / 1000.0
+    >>> np.savetxt(path, np.c_[t, 1e-3 * t, 0.9e-3 * t], delimiter=",", header="t,r_x,y_x",
+    ...            comments="")
+    >>> log = io.read_trial(path)
+    >>> log.axes, log.fs, log.e.shape
+    (('x',), 1000.0, (20, 1))
+    """
 
     r: NDArray[np.float64]
     e: NDArray[np.float64]
@@ -252,13 +380,39 @@ class TrialLog:
 
     @property
     def n(self) -> int:
-        """Samples."""
+        """Samples.
+
+        Examples
+        --------
+        >>> import os, tempfile, numpy as np
+        >>> from milc import io
+        >>> path = os.path.join(tempfile.mkdtemp(), "trial.csv")
+        >>> t = np.arange(20) / 1000.0
+        >>> np.savetxt(path, np.c_[t, 1e-3 * t, 0.9e-3 * t], delimiter=",", header="t,r_x,y_x",
+        ...            comments="")
+        >>> log = io.read_trial(path)
+        >>> log.n
+        20
+        """
         return int(self.r.shape[0])
 
     @property
     def reference(self) -> Reference:
         """The setpoint as a :class:`milc.reference.Reference` (spline through the samples,
-        :meth:`Reference.from_samples`)."""
+        :meth:`Reference.from_samples`).
+
+        Examples
+        --------
+        >>> import os, tempfile, numpy as np
+        >>> from milc import io
+        >>> path = os.path.join(tempfile.mkdtemp(), "trial.csv")
+        >>> t = np.arange(20) / 1000.0
+        >>> np.savetxt(path, np.c_[t, 1e-3 * t, 0.9e-3 * t], delimiter=",", header="t,r_x,y_x",
+        ...            comments="")
+        >>> log = io.read_trial(path)
+        >>> log.reference
+        Reference(channels=1, names=['x'], n=20, fs=1000, t0=0, moves=[1])
+        """
         return Reference.from_samples(self.r, self.fs, names=list(self.axes))
 
 
