@@ -117,6 +117,19 @@ class Axis:
         ``v_c`` = 1 mm/s (1 mrad/s).
     stroke : float
         The distance (m or rad) of the axis's move in :meth:`Stage.reference`.
+
+    Raises
+    ------
+    TypeError
+        A name that is not a non-empty string, or ``rotary`` not a bool.
+    ValueError
+        A mass or stroke <= 0, or negative friction.
+
+    Examples
+    --------
+    >>> from milc.families import Axis
+    >>> Axis("rz", rotary=True, mass=0.01).output_unit
+    'rad'
     """
 
     name: str
@@ -139,12 +152,26 @@ class Axis:
 
     @property
     def input_unit(self) -> str:
-        """``"N·m"`` for a rotary axis, ``"N"`` for a linear one."""
+        """``"N·m"`` for a rotary axis, ``"N"`` for a linear one.
+
+        Examples
+        --------
+        >>> from milc.families import Axis
+        >>> Axis("x", False, 2.0).input_unit, Axis("rz", True, 0.01).input_unit
+        ('N', 'N·m')
+        """
         return "N·m" if self.rotary else "N"
 
     @property
     def output_unit(self) -> str:
-        """``"rad"`` for a rotary axis, ``"m"`` for a linear one."""
+        """``"rad"`` for a rotary axis, ``"m"`` for a linear one.
+
+        Examples
+        --------
+        >>> from milc.families import Axis
+        >>> Axis("x", False, 2.0).output_unit, Axis("rz", True, 0.01).output_unit
+        ('m', 'rad')
+        """
         return "rad" if self.rotary else "m"
 
 
@@ -164,6 +191,18 @@ class Mode:
         i, so ``|α_i|`` is the mode's share of axis i's high-frequency compliance (an
         anti-resonance below the resonance on each axis) and the signs of two axes' α give
         the sign of the coupling the mode adds between them.
+
+    Raises
+    ------
+    ValueError
+        A frequency <= 0, a damping ratio outside (0, 1), or participations that are not
+        finite.
+
+    Examples
+    --------
+    >>> from milc.families import Mode
+    >>> Mode(200.0, 0.02, [0.3, -0.2]).participation
+    (0.3, -0.2)
     """
 
     freq: float
@@ -215,6 +254,16 @@ class Stage:
     axis: ``C_i(s) = m_i ω_c²/3 · (s/(ω_c/3) + 1)/(s/(3ω_c) + 1) · (1 + ω_c/(10 s)) /
     (s/(10 ω_c) + 1)`` times a notch ``(s² + 2·0.02·ω s + ω²)/(s² + 2·0.5·ω s + ω²)`` at each
     mode, ω_c = 2π·bandwidth.
+
+    Examples
+    --------
+    >>> from milc.families import Axis, Mode, Stage
+    >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+    ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+    >>> st
+    Stage(axes=['x', 'rz'], units=['m', 'rad'], modes=[200 Hz/2 %], delay=0, notch=True, fs=2000)
+    >>> st.closed_loop_radius() < 1
+    True
     """
 
     axes: tuple[Axis, ...]
@@ -267,43 +316,121 @@ class Stage:
     # -- what it is ----------------------------------------------------------------------
     @property
     def names(self) -> tuple[str, ...]:
-        """The axes' names: the channel names of inputs and outputs."""
+        """The axes' names: the channel names of inputs and outputs.
+
+        Examples
+        --------
+        >>> from milc.families import Axis, Mode, Stage
+        >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+        ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+        >>> st.names
+        ('x', 'rz')
+        """
         return tuple(a.name for a in self.axes)
 
     @property
     def coupling_matrix(self) -> NDArray[np.float64]:
-        """The input matrix as an (nu, nu) array."""
+        """The input matrix as an (nu, nu) array.
+
+        Examples
+        --------
+        >>> from milc.families import Axis, Mode, Stage
+        >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+        ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+        >>> st.coupling_matrix
+        array([[1., 0.],
+               [0., 1.]])
+        """
         return np.array(self.coupling, dtype=np.float64)
 
     @property
     def crossover(self) -> tuple[float, ...]:
-        """Each axis's crossover frequency (Hz)."""
+        """Each axis's crossover frequency (Hz).
+
+        Examples
+        --------
+        >>> from milc.families import Axis, Mode, Stage
+        >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+        ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+        >>> [float(f) for f in st.crossover]
+        [20.0, 20.0]
+        """
         return tuple(np.broadcast_to(np.asarray(self.bandwidth, dtype=np.float64), (self.nu,)))
 
     @property
     def nu(self) -> int:
-        """Inputs (one per axis)."""
+        """Inputs (one per axis).
+
+        Examples
+        --------
+        >>> from milc.families import Axis, Mode, Stage
+        >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+        ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+        >>> st.nu
+        2
+        """
         return len(self.axes)
 
     @property
     def ny(self) -> int:
-        """Outputs (one per axis)."""
+        """Outputs (one per axis).
+
+        Examples
+        --------
+        >>> from milc.families import Axis, Mode, Stage
+        >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+        ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+        >>> st.ny
+        2
+        """
         return len(self.axes)
 
     @property
     def input_units(self) -> tuple[str, ...]:
-        """Each input's unit (``"N"`` or ``"N·m"``)."""
+        """Each input's unit (``"N"`` or ``"N·m"``).
+
+        Examples
+        --------
+        >>> from milc.families import Axis, Mode, Stage
+        >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+        ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+        >>> st.input_units
+        ('N', 'N·m')
+        """
         return tuple(a.input_unit for a in self.axes)
 
     @property
     def output_units(self) -> tuple[str, ...]:
-        """Each output's unit (``"m"`` or ``"rad"``)."""
+        """Each output's unit (``"m"`` or ``"rad"``).
+
+        Examples
+        --------
+        >>> from milc.families import Axis, Mode, Stage
+        >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+        ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+        >>> st.output_units
+        ('m', 'rad')
+        """
         return tuple(a.output_unit for a in self.axes)
 
     # -- models ----------------------------------------------------------------------------
     def continuous_model(self) -> tuple[NDArray[np.float64], ...]:
         """(A, B, C, D) of the continuous plant u → y without the delay (see Notes of
-        :class:`Stage`): states ``[p, ṗ]`` per axis, then ``[q, q̇]`` per mode."""
+        :class:`Stage`): states ``[p, ṗ]`` per axis, then ``[q, q̇]`` per mode.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            A (nx, nx), B (nx, nu), C (ny, nx), D (ny, nu) zero; nx = 2·nu + 2·modes.
+
+        Examples
+        --------
+        >>> from milc.families import Axis, Mode, Stage
+        >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+        ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+        >>> [m.shape for m in st.continuous_model()]
+        [(6, 6), (6, 2), (2, 6), (2, 2)]
+        """
         nu, nm = self.nu, len(self.modes)
         nx = 2 * nu + 2 * nm
         A = np.zeros((nx, nx))
@@ -328,8 +455,22 @@ class Stage:
         return A, B, C, np.zeros((nu, nu))
 
     def plant_model(self) -> scipy.signal.StateSpace:
-        """The discrete plant G (zero-order hold, then ``delay`` samples of measurement delay)
-        as a SciPy state-space model."""
+        """The discrete plant G (zero-order hold, then ``delay`` samples of measurement delay).
+
+        Returns
+        -------
+        scipy.signal.StateSpace
+            Discrete, dt = 1/fs; ``delay·ny`` more states than :meth:`continuous_model`.
+
+        Examples
+        --------
+        >>> from milc.families import Axis, Mode, Stage
+        >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+        ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+        >>> G = st.plant_model()
+        >>> G.A.shape, G.dt
+        ((6, 6), 0.0005)
+        """
         A, B, C, D = self.continuous_model()
         dt = 1.0 / self.fs
         Ad, Bd, Cd, _, _ = scipy.signal.cont2discrete((A, B, C, D), dt, method="zoh")
@@ -370,8 +511,33 @@ class Stage:
         return out
 
     def controller_tf(self, axis: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(num, den) of axis ``axis``'s continuous controller (PID + lead, notches
-        prewarped for the bilinear transform), polynomials in s."""
+        """(num, den) of an axis' continuous controller (PID + lead, notches prewarped for the
+        bilinear transform), polynomials in s.
+
+        Parameters
+        ----------
+        axis : int
+            The axis, 0 … nu − 1.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            Numerator and denominator coefficients, highest power first.
+
+        Raises
+        ------
+        ValueError
+            ``axis`` out of range.
+
+        Examples
+        --------
+        >>> from milc.families import Axis, Mode, Stage
+        >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+        ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+        >>> num, den = st.controller_tf(0)  # lead, integral, roll-off, one notch
+        >>> len(num) - 1, len(den) - 1
+        (4, 5)
+        """
         num, den = np.array([1.0]), np.array([1.0])
         for b, a in self._sections(axis):
             num, den = np.polymul(num, b), np.polymul(den, a)
@@ -381,7 +547,21 @@ class Stage:
         """The discrete controller C (errors → commands, one loop per axis) as a SciPy
         state-space model: each section of degree <= 2 is discretised by the bilinear
         transform on its own and the sections are connected in series (well conditioned,
-        unlike a transform of the whole polynomial)."""
+        unlike a transform of the whole polynomial).
+
+        Returns
+        -------
+        scipy.signal.StateSpace
+            Discrete, ny errors → nu commands, dt = 1/fs.
+
+        Examples
+        --------
+        >>> from milc.families import Axis, Mode, Stage
+        >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+        ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+        >>> st.controller().A.shape  # five states per axis
+        (10, 10)
+        """
         T = 1.0 / self.fs
         blocks = []
         for i in range(self.nu):
@@ -399,14 +579,62 @@ class Stage:
 
     def friction(self, t: float, y: NDArray[np.float64], v: NDArray[np.float64]) -> Any:
         """The Coulomb friction force law ``−coulomb·tanh(v / v_c)`` per axis (a
-        :data:`milc.plants.ForceLaw`)."""
+        :data:`milc.plants.ForceLaw`).
+
+        Parameters
+        ----------
+        t : float
+            Time in s (unused).
+        y : numpy.ndarray, shape (ny,)
+            The outputs (unused).
+        v : numpy.ndarray, shape (ny,)
+            The outputs' velocities.
+
+        Returns
+        -------
+        numpy.ndarray, shape (nu,)
+            The force per axis (N or N·m).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from milc.families import Axis, Stage
+        >>> st = Stage((Axis("x", False, 2.0, coulomb=1.5),))
+        >>> st.friction(0.0, np.zeros(1), np.array([0.5]))  # sliding at 0.5 m/s
+        array([-1.5])
+        """
         fc = np.array([a.coulomb for a in self.axes])
         return -fc * np.tanh(np.asarray(v) / 1e-3)
 
     def plant(self, *, friction: bool = True, seed: int = 0) -> ClosedLoop:
         """The stage under its feedback as a :class:`milc.plants.ClosedLoop` (a
         :class:`milc.Plant`): with the Coulomb friction force law unless ``friction`` is
-        False or no axis has Coulomb friction, measurement noise seeded by ``seed``."""
+        False or no axis has Coulomb friction, measurement noise seeded by ``seed``.
+
+        Parameters
+        ----------
+        friction : bool
+            Include the Coulomb friction force law.
+        seed : int
+            Seed of the measurement noise.
+
+        Returns
+        -------
+        milc.plants.ClosedLoop
+
+        Raises
+        ------
+        TypeError
+            ``friction`` not a bool.
+
+        Examples
+        --------
+        >>> from milc.families import Axis, Mode, Stage
+        >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+        ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+        >>> st.plant()
+        ClosedLoop(ny=2, nu=2, fs=2000)
+        """
         if not isinstance(friction, bool):
             raise TypeError(f"friction: expected a bool, got {type(friction).__name__}")
         coulomb = friction and any(a.coulomb > 0 for a in self.axes)
@@ -419,11 +647,48 @@ class Stage:
         )
 
     def process_sensitivity(self, n: int) -> BlockToeplitz:
-        """J0 = (I + GC)⁻¹G of the linear loop over ``n`` samples (II.1, IV.1), exact."""
+        """J0 = (I + GC)⁻¹G of the linear loop over a trial (II.1, IV.1), exact.
+
+        Parameters
+        ----------
+        n : int
+            Trial length in samples.
+
+        Returns
+        -------
+        milc.BlockToeplitz
+            J0 of shape (n·ny, n·nu), carrying the loop's realisation.
+
+        Raises
+        ------
+        ValueError
+            ``n`` < 1.
+
+        Examples
+        --------
+        >>> from milc.families import Axis, Mode, Stage
+        >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+        ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+        >>> st.process_sensitivity(10).shape
+        (20, 20)
+        """
         return self.plant(friction=False).process_sensitivity(as_positive_int("n", n))
 
     def closed_loop_radius(self) -> float:
-        """The spectral radius of the linear closed loop (< 1: stable)."""
+        """The spectral radius of the linear closed loop (< 1: stable).
+
+        Returns
+        -------
+        float
+
+        Examples
+        --------
+        >>> from milc.families import Axis, Mode, Stage
+        >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+        ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+        >>> round(st.closed_loop_radius(), 4)
+        0.994
+        """
         return _loop_radius(self.plant_model(), self.controller())
 
     def reference(
@@ -431,7 +696,35 @@ class Stage:
     ) -> Reference:
         """A rest-to-rest move of every axis at once over ``n`` samples: each axis moves by
         ``scale·stroke`` from ``start·T`` for ``duration·T`` (T = n/fs, fractions of the
-        trial), 7th-order profile (:func:`milc.reference.point_to_point`)."""
+        trial), 7th-order profile (:func:`milc.reference.point_to_point`).
+
+        Parameters
+        ----------
+        n : int
+            Samples per trial.
+        start, duration : float
+            Fractions of the trial: when the moves start and how long they take.
+        scale : float or array_like (nu,)
+            Each axis' move as a multiple of its ``stroke``.
+
+        Returns
+        -------
+        milc.reference.Reference
+            Channels named as the axes.
+
+        Raises
+        ------
+        ValueError
+            A move that does not fit the trial, or ``n`` < 1.
+
+        Examples
+        --------
+        >>> from milc.families import Axis, Mode, Stage
+        >>> st = Stage((Axis("x", False, 2.0, viscous=5.0), Axis("rz", True, 0.01)),
+        ...            modes=(Mode(200.0, 0.02, (0.3, -0.2)),), fs=2000.0)
+        >>> st.reference(400, scale=[1.0, -2.0]).final  # strokes of 1 cm and 10 mrad
+        array([ 0.01, -0.02])
+        """
         n = as_positive_int("n", n)
         a, d = as_real("start", start), as_real("duration", duration)
         if not (0 <= a and 0 < d and a + d <= 1):
@@ -678,7 +971,9 @@ Trial3 = tuple[Reference, NDArray[np.float64], NDArray[np.float64]]
 class SelectionProblem:
     """A basis-selection problem with a known answer (see :func:`selection_problem`).
 
-    Attributes
+    The parameters are also the attributes.
+
+    Parameters
     ----------
     stage : Stage
         The machine; J is its exact process sensitivity J0.
@@ -697,6 +992,13 @@ class SelectionProblem:
         Per-channel weights ``1/rms(e)²`` of the noise-free training errors.
     noise : float
         Relative noise: white, per channel ``noise·rms`` of that channel's noise-free error.
+
+    Examples
+    --------
+    >>> from milc import families
+    >>> prob = families.selection_problem(0, axes=2, terms=3, candidates=20)
+    >>> len(prob.truth), prob.candidates.ntheta, len(prob.train)
+    (3, 20, 2)
     """
 
     stage: Stage
@@ -727,18 +1029,77 @@ class SelectionProblem:
 
     def fit(self, names: Sequence[str]) -> Theta:
         """θ of the named candidates fitted by weighted least squares on the training
-        trials: argmin ‖We^½(e + J f − JΨ_S θ)‖² (II.13–II.14 with Wf = 0)."""
+        trials: argmin ‖We^½(e + J f − JΨ_S θ)‖² (II.13–II.14 with Wf = 0).
+
+        Parameters
+        ----------
+        names : sequence of str
+            Names of :attr:`candidates`.
+
+        Returns
+        -------
+        milc.Theta
+            The fitted θ, in the order of ``names``.
+
+        Raises
+        ------
+        KeyError
+            A name that is not a candidate.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> prob = families.selection_problem(0, axes=2, terms=3, candidates=20)
+        >>> prob.fit(prob.truth.names[:1]).names == prob.truth.names[:1]
+        True
+        """
         names = tuple(names)
         G, y = self._stack(self.train, names)
         return Theta(np.linalg.lstsq(G, y, rcond=None)[0], names)
 
     def oracle(self) -> Theta:
-        """The true terms fitted on the training trials (:meth:`fit`)."""
+        """The true terms fitted on the training trials (:meth:`fit`).
+
+        Returns
+        -------
+        milc.Theta
+            Named as :attr:`truth`; near it, up to the noise.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> prob = families.selection_problem(0, axes=2, terms=3, candidates=20)
+        >>> prob.oracle().names == prob.truth.names
+        True
+        """
         return self.fit(self.truth.names)
 
     def held_out_error(self, theta: Theta | None) -> float:
         """‖We^½(e − JΨθ)‖ over the held-out setpoints :attr:`test` (noise-free e), θ's
-        names among :attr:`candidates`; None for no feedforward."""
+        names among :attr:`candidates`; None for no feedforward.
+
+        Parameters
+        ----------
+        theta : milc.Theta or None
+            A feedforward's θ, or None for none.
+
+        Returns
+        -------
+        float
+            The weighted error norm over :attr:`test`.
+
+        Raises
+        ------
+        KeyError
+            A name that is not a candidate.
+
+        Examples
+        --------
+        >>> from milc import families
+        >>> prob = families.selection_problem(0, axes=2, terms=3, candidates=20)
+        >>> prob.held_out_error(prob.oracle()) < 1e-2 * prob.held_out_error(None)
+        True
+        """
         names = () if theta is None else theta.names
         G, y = self._stack(self.test, names)
         v = np.zeros(0) if theta is None else np.asarray(theta.values)
