@@ -32,7 +32,26 @@ AXES = ("x", "y", "z")
 
 @dataclass(frozen=True)
 class Verdict:
-    """One claim of the paper, checked on our data: ``reproduced`` and the measured numbers."""
+    """One claim of the paper, checked on our data: ``reproduced`` and the measured numbers.
+
+    Parameters
+    ----------
+    experiment : str
+        The experiment's name.
+    claim : str
+        The paper's claim, in words.
+    reproduced : bool
+        Whether our data show it.
+    measured : str
+        The measured numbers (and, when not reproduced, the likely reason).
+
+    Examples
+    --------
+    >>> from milc.experiments import Verdict
+    >>> v = Verdict("b1", "the error falls below 1 µm", True, "0.04 µm")
+    >>> v.reproduced, v.measured
+    (True, '0.04 µm')
+    """
 
     experiment: str
     claim: str
@@ -42,7 +61,31 @@ class Verdict:
 
 @dataclass
 class Result:
-    """What one experiment produced (paths relative to the output directory)."""
+    """What one experiment produced (paths relative to the output directory).
+
+    Parameters
+    ----------
+    name, title : str
+        The experiment's name and title.
+    figures, tables : list of (str, str)
+        (path, caption) of each figure and table.
+    verdicts : list of Verdict
+        The claims checked.
+    data : list of str
+        Paths of the data files written.
+    notes : list of str
+        Remarks for the report.
+    seconds : float
+        The experiment's run time.
+
+    Examples
+    --------
+    >>> from milc.experiments import Result
+    >>> res = Result("b1", "Basis ILC on the rigid machine")
+    >>> res.verdict("the error falls below 1 µm", True, "0.04 µm")
+    >>> [v.reproduced for v in res.verdicts]
+    [True]
+    """
 
     name: str
     title: str
@@ -54,7 +97,27 @@ class Result:
     seconds: float = 0.0
 
     def verdict(self, claim: str, ok: Any, measured: str, why: str = "") -> None:
-        """Record a verdict; ``why`` (the likely reason) is appended when not reproduced."""
+        """Record a verdict; ``why`` (the likely reason) is appended when not reproduced.
+
+        Parameters
+        ----------
+        claim : str
+            The paper's claim.
+        ok : object
+            Whether it is reproduced (its truth value).
+        measured : str
+            The measured numbers.
+        why : str
+            The likely reason, when it is not.
+
+        Examples
+        --------
+        >>> from milc.experiments import Result
+        >>> res = Result("b1", "Basis ILC")
+        >>> res.verdict("converges", False, "ρ = 1.2", why="the model is too coarse")
+        >>> res.verdicts[0].measured
+        'ρ = 1.2. Likely reason: the model is too coarse'
+        """
         if not ok and why:
             measured = f"{measured}. Likely reason: {why}"
         self.verdicts.append(Verdict(self.name, claim, bool(ok), measured))

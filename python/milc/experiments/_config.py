@@ -23,7 +23,29 @@ __all__ = ["DEFAULTS", "QUICK", "Config", "ConfigError", "load_config"]
 
 
 class ConfigError(MilcError, ValueError):
-    """A bad configuration: the message names the file and the key."""
+    """A bad configuration: the message names the file and the key (a ``ValueError``).
+
+    Parameters
+    ----------
+    message : str
+        The message.
+    argument : str, optional
+        The argument the message names first.
+    channel, sample : int, optional
+        Where in it, when the message names a place.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from milc.experiments import ConfigError, load_config
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "config.toml"
+    >>> _ = path.write_text("sed = 1\\n")
+    >>> try:
+    ...     load_config(path)
+    ... except ConfigError as exc:
+    ...     print(str(exc).split(": ", 1)[1])
+    unknown key 'sed' in the top level (did you mean seed?)
+    """
 
 
 # Defaults. Lengths in m, times in s, weights on normalised signals (see [weights]).
@@ -228,7 +250,27 @@ SCHEMA: dict[str, tuple[Any, Callable[[Any], str | None] | None]] = {
 
 
 class Config(Mapping[str, Any]):
-    """A validated configuration (nested dicts), read-only by convention."""
+    """A validated configuration (nested dicts), read-only by convention.
+
+    Made by :func:`load_config`: a mapping of the top-level keys (``seed``, ``run``, …) to
+    values and tables.
+
+    Parameters
+    ----------
+    data : dict
+        The validated configuration.
+    source : str
+        Where it came from (a file, or ``"<defaults>"``).
+    quick : bool
+        Whether the ``--quick`` sizes apply.
+
+    Examples
+    --------
+    >>> from milc.experiments import load_config
+    >>> cfg = load_config(quick=True)
+    >>> cfg.source, cfg.quick, cfg["seed"], "run" in cfg
+    ('<defaults>', True, 0, True)
+    """
 
     def __init__(self, data: dict[str, Any], source: str, quick: bool):
         self._d = data
@@ -245,13 +287,54 @@ class Config(Mapping[str, Any]):
         return len(self._d)
 
     def as_dict(self) -> dict[str, Any]:
+        """The configuration as plain nested dicts (a deep copy).
+
+        Returns
+        -------
+        dict
+
+        Examples
+        --------
+        >>> from milc.experiments import load_config
+        >>> cfg = load_config(quick=True)
+        >>> cfg.as_dict()["run"]["n"]
+        1000
+        """
         return copy.deepcopy(self._d)
 
     def params(self) -> Any:
+        """The wire bonder's parameters: :data:`milc.wirebonder.AB383_LIKE` with the
+        ``[plant]`` table's changes.
+
+        Returns
+        -------
+        milc.wirebonder.Params
+
+        Examples
+        --------
+        >>> from milc.experiments import load_config
+        >>> cfg = load_config(quick=True)
+        >>> from milc.wirebonder import AB383_LIKE
+        >>> cfg.params() == AB383_LIKE  # no [plant] changes
+        True
+        """
         return AB383_LIKE.replace(**self._d["plant"]) if self._d["plant"] else AB383_LIKE
 
     def to_toml(self) -> str:
-        """The effective configuration as TOML text (written beside the report)."""
+        """The effective configuration as TOML text (written beside the report).
+
+        Returns
+        -------
+        str
+            Top-level keys, then one ``[table]`` per table.
+
+        Examples
+        --------
+        >>> from milc.experiments import load_config
+        >>> cfg = load_config(quick=True)
+        >>> cfg.to_toml().splitlines()[:2]
+        ['# effective configuration (quick = true)', 'seed = 0']
+        """
         val = toml_value
 
         lines = [f"# effective configuration (quick = {str(self.quick).lower()})"]

@@ -32,7 +32,25 @@ __all__ = ["RunError", "preflight", "staging"]
 
 
 class RunError(MilcError, RuntimeError):
-    """An experiment failed mid-run: the message names the experiment and the cause."""
+    """An experiment failed mid-run: the message names the experiment and the cause (a
+    ``RuntimeError``).
+
+    Parameters
+    ----------
+    message : str
+        The message.
+    argument : str, optional
+        The argument the message names first.
+    channel, sample : int, optional
+        Where in it, when the message names a place.
+
+    Examples
+    --------
+    >>> from milc.experiments import RunError
+    >>> err = RunError("b1: the simulation diverged")
+    >>> isinstance(err, RuntimeError), str(err)
+    (True, 'b1: the simulation diverged')
+    """
 
 
 #: Which plants (fidelity, input, extra parameters key) each experiment builds.
