@@ -79,6 +79,9 @@ numpydoc_validation_checks = {"GL08", "PR01", "PR02", "RT01"}
 PENDING = [ln.split()[0] for ln in (ROOT / "docs" / "numpydoc_pending.txt").read_text(
     encoding="utf-8").splitlines() if ln.strip() and not ln.startswith("#")]  # fmt: skip
 numpydoc_validation_exclude = {rf"^{re.escape(name)}$" for name in PENDING}
+# an instance (the default Params) is validated against its class's docstring, whose
+# Parameters (the constructor's **kwargs) an instance has no signature for
+numpydoc_validation_exclude.add(r"^milc\.wirebonder\.AB383_LIKE$")
 
 
 def _example_argv(gallery_conf: object, script_vars: dict[str, str]) -> list[str]:
