@@ -618,7 +618,8 @@ class Campaign:
     def next_reference(self) -> Reference | None:
         """The setpoint of the next trial as the last :meth:`learn` was told (None before).
 
-        It is kept when :meth:`learn` writes a feedforward (``out``).
+        It is recorded when :meth:`learn` writes a feedforward (``out``), for
+        :meth:`rollback`'s ``out``.
 
         Examples
         --------

@@ -775,7 +775,7 @@ class Reference:
         Returns
         -------
         Reference
-            Same grid; the moves must still end within the trial to be complete.
+            The same grid and names.
 
         Raises
         ------
