@@ -87,5 +87,5 @@ def test_fixed_bad_input():
         milc.Denominator(cols, rows=["x"], fs=FS, fixed={"x": {"vel": 1.0}})
     with pytest.raises(ValueError, match="order 'acc': expected a finite number"):
         milc.Denominator(cols, rows=["x"], fs=FS, fixed={"x": {"acc": float("nan")}})
-    with pytest.raises(ValueError, match="order 'acc': expected a finite number"):
+    with pytest.raises(TypeError, match="order 'acc': expected a real number, got bool"):
         milc.Denominator(cols, rows=["x"], fs=FS, fixed={"x": {"acc": True}})  # type: ignore[dict-item]

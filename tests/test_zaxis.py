@@ -90,7 +90,7 @@ def test_library_offers_the_sine_and_cosine_of_each_pitch_on_every_row() -> None
     [
         ([("x", 1e-3)], TypeError, "periodic: expected a mapping"),
         ({"q": 1e-3}, ValueError, r"periodic: unknown channel 'q'"),
-        ({"x": 0.0}, ValueError, r"periodic\['x'\]: expected a pitch > 0"),
+        ({"x": 0.0}, ValueError, r"periodic\['x'\]: expected a positive number"),
         ({"x": math.inf}, ValueError, r"periodic\['x'\]: expected a finite number"),
         ({"x": "1e-3"}, TypeError, r"periodic\['x'\]"),
     ],

@@ -17,8 +17,7 @@ from ._basis import Basis
 from ._ilc import BasisILC, NormOptimalILC, Unexcited
 from ._operators import BlockToeplitz
 from ._theta import Theta, align
-from ._validate import as_float_array
-from .reference import _positive
+from ._validate import as_float_array, as_positive
 
 __all__ = ["ConstrainedBasisILC", "ConstrainedInfo", "ConstrainedNormOptimalILC", "Limits"]
 
@@ -78,7 +77,7 @@ class Limits:
         if self.rate is not None and self.fs is None:
             raise ValueError("fs: required with a rate limit (the rate is per second)")
         if self.fs is not None:
-            _positive("fs", self.fs)
+            as_positive("fs", self.fs)
 
     def steps(self, nu: int) -> tuple[list[float], list[float]]:
         """(amplitude per channel, largest change per sample per channel); inf: none."""

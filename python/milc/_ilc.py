@@ -3,7 +3,6 @@ and the convergence/excitation analysis (IV.3–IV.12, V.1)."""
 
 from __future__ import annotations
 
-import numbers
 import warnings
 from typing import Any, Literal, NamedTuple
 
@@ -15,7 +14,7 @@ from ._basis import Basis
 from ._fleet import FleetPrior
 from ._operators import BlockToeplitz
 from ._theta import Theta, align
-from ._validate import as_float_array, as_iterations, frozen
+from ._validate import as_float, as_float_array, as_iterations, frozen
 
 __all__ = ["BasisILC", "ConvergenceAnalysis", "Gains", "NormOptimalILC", "SolveInfo"]
 
@@ -167,16 +166,12 @@ class BasisILC:
     ) -> None:
         J = _check_J(J)
         w = (_weight("We", We), _weight("Wf", Wf), _weight("Wdf", Wdf))
-        if isinstance(rtol, bool) or not isinstance(rtol, numbers.Real):
-            raise TypeError(f"rtol: expected a float, got {type(rtol).__name__}")
+        rt = as_float("rtol", rtol)
         if prior is not None and not isinstance(prior, FleetPrior):
             raise TypeError(f"prior: expected a milc.FleetPrior, got {type(prior).__name__}")
-        if isinstance(prior_weight, bool) or not isinstance(prior_weight, numbers.Real):
-            raise TypeError(f"prior_weight: expected a float, got {type(prior_weight).__name__}")
+        pw = as_float("prior_weight", prior_weight)
         core_prior = None if prior is None else prior._core
-        self._core = _milc.BasisILC(
-            J._op, *w, unexcited, float(rtol), core_prior, float(prior_weight)
-        )
+        self._core = _milc.BasisILC(J._op, *w, unexcited, rt, core_prior, pw)
         self._prior = prior
         self._prior_weight = float(prior_weight)
         self._J = J
@@ -307,9 +302,7 @@ class BasisILC:
         prob = self._problem(basis)
         j0 = None if true_J is None else _check_J(true_J)._op
         sr_a = None if sr is None else as_float_array("sr", sr)
-        if rtol is not None and (isinstance(rtol, bool) or not isinstance(rtol, numbers.Real)):
-            raise TypeError(f"rtol: expected a float, got {type(rtol).__name__}")
-        return prob.analyze(j0, sr_a, None if rtol is None else float(rtol))
+        return prob.analyze(j0, sr_a, None if rtol is None else as_float("rtol", rtol))
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (
@@ -441,8 +434,7 @@ class NormOptimalILC:
     ) -> None:
         J = _check_J(J)
         w = (_weight("We", We), _weight("Wf", Wf), _weight("Wdf", Wdf))
-        if isinstance(tol, bool) or not isinstance(tol, numbers.Real):
-            raise TypeError(f"tol: expected a float, got {type(tol).__name__}")
+        tol = as_float("tol", tol)
         if maxiter is not None:
             maxiter = as_iterations("maxiter", maxiter)
         self._core = _milc.NormOptimalILC(

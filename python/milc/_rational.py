@@ -9,7 +9,6 @@ itself, ξ_k a derivative filter (central differences) of one or more input rows
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -22,8 +21,16 @@ from ._basis import Basis
 from ._ilc import BasisILC, ConvergenceAnalysis, _check_J, _weight
 from ._operators import BlockToeplitz
 from ._theta import Theta, align
-from ._validate import as_float_array, as_iterations, as_names, as_signal
-from .reference import _positive
+from ._validate import (
+    as_choice,
+    as_float_array,
+    as_iterations,
+    as_names,
+    as_nonnegative,
+    as_positive,
+    as_real,
+    as_signal,
+)
 
 __all__ = ["Denominator", "RationalBasisILC", "RationalReport"]
 
@@ -43,14 +50,6 @@ STENCILS: dict[str, tuple[int, tuple[float, ...]]] = {
     "snap": (4, (1.0, -4.0, 6.0, -4.0, 1.0)),
 }
 LAG: int = _milc.DENOMINATOR_LAG  # the stencils span the lags -LAG … LAG
-
-
-def _choice(name: str, value: Any, options: Sequence[str]) -> str:
-    if not isinstance(value, str):
-        raise TypeError(f"{name}: expected one of {list(options)}, got {type(value).__name__}")
-    if value not in options:
-        raise ValueError(f"{name}: expected one of {list(options)}, got {value!r}")
-    return value
 
 
 class Denominator:
@@ -116,7 +115,7 @@ class Denominator:
         fixed: Mapping[str, Mapping[str, float]] | None = None,
     ) -> None:
         self._rows = as_names("rows", rows)
-        self._fs = _positive("fs", fs)
+        self._fs = as_positive("fs", fs)
         if not isinstance(columns, Mapping):
             raise TypeError(
                 f"columns: expected a mapping name -> {{row: order}}, got {type(columns).__name__}"
@@ -180,13 +179,10 @@ class Denominator:
                     raise ValueError(
                         f"fixed, row {row!r}, order {order!r}: the term is also learnt (a column)"
                     )
-                if isinstance(c, bool) or not isinstance(c, numbers.Real) or not np.isfinite(c):
-                    raise ValueError(
-                        f"fixed, row {row!r}, order {order!r}: expected a finite number, got {c!r}"
-                    )
+                v = as_real(f"fixed, row {row!r}, order {order!r}", c)
                 power, coef = STENCILS[order]
-                base[self._rows.index(row)] += float(c) * np.asarray(coef) * self._fs**power
-                out[str(row)][order] = float(c)
+                base[self._rows.index(row)] += v * np.asarray(coef) * self._fs**power
+                out[str(row)][order] = v
         return out, base
 
     @property
@@ -562,19 +558,15 @@ class RationalBasisILC:
                 f"denominator: expected {J.nu} rows to match J's inputs, got "
                 f"{len(denominator.rows)} ({list(denominator.rows)})"
             )
-        self._method = _choice("method", method, METHODS)
+        self._method = as_choice("method", method, METHODS)
         if J.ny != J.nu:
             raise ValueError(
                 f"J: expected as many outputs as inputs (the inner iteration filters output i "
                 f"by row i's denominator), got ny = {J.ny}, nu = {J.nu}"
             )
-        self._unstable = _choice("unstable", unstable, UNSTABLE)
+        self._unstable = as_choice("unstable", unstable, UNSTABLE)
         self._inner = as_iterations("inner_iterations", inner_iterations)
-        if isinstance(tol, bool) or not isinstance(tol, numbers.Real):
-            raise TypeError(f"tol: expected a float, got {type(tol).__name__}")
-        if not float(tol) >= 0:
-            raise ValueError(f"tol: expected a value >= 0, got {tol!r}")
-        self._tol = float(tol)
+        self._tol = as_nonnegative("tol", tol)
         w = (_weight("We", We), _weight("Wf", Wf), _weight("Wdf", Wdf))
         full = (  # checked by the core, spelled out per sample
             _milc.weight_samples("We", w[0], J.n, J.ny),

@@ -11,7 +11,6 @@ redundant, and judges every state on held-out setpoints. The path runs in the co
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -25,7 +24,7 @@ from ._ilc import _check_J, _weight
 from ._operators import BlockToeplitz
 from ._theta import Theta
 from ._trials import TrialHistory
-from ._validate import as_float_array, as_int, as_names, as_real
+from ._validate import as_float, as_float_array, as_int, as_names, as_positive
 from .reference import Reference
 
 __all__ = ["Selection", "SelectionStep", "candidate_library", "select_basis"]
@@ -159,9 +158,7 @@ def _periodic_terms(channels: tuple[str, ...], periodic: Any) -> list[str]:
     for c, p in periodic.items():
         if c not in channels:
             raise ValueError(f"periodic: unknown channel {c!r}; channels are {list(channels)}")
-        pitch = as_real(f"periodic[{c!r}]", p)
-        if pitch <= 0:
-            raise ValueError(f"periodic[{c!r}]: expected a pitch > 0, got {pitch!r}")
+        pitch = as_positive(f"periodic[{c!r}]", p)
         out += [f"{fn}(2*pi*pos_{c}/{pitch!r})" for fn in ("sin", "cos")]
     return out
 
@@ -422,9 +419,7 @@ def select_basis(
         raise ValueError(
             f"candidates: {len(candidates.rows)} rows {list(candidates.rows)}, J has nu = {J.nu}"
         )
-    for nm, v in (("tol", tol), ("rtol", rtol)):
-        if isinstance(v, bool) or not isinstance(v, numbers.Real):
-            raise TypeError(f"{nm}: expected a float, got {type(v).__name__}")
+    tol, rtol = as_float("tol", tol), as_float("rtol", rtol)
     path = _milc.select_basis(
         J._op,
         list(candidates.names),

@@ -9,6 +9,7 @@ all ``ValueError``), with ``.argument``, ``.channel`` and ``.sample`` set.
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Sequence
 from typing import Any
 
@@ -19,6 +20,7 @@ from . import _milc
 from ._errors import InvalidArgumentError, NonFiniteError
 
 __all__ = [
+    "as_float",
     "as_float_array",
     "as_int",
     "as_iterations",
@@ -31,6 +33,7 @@ __all__ = [
     "as_seed",
     "as_signal",
     "check_finite",
+    "check_nonnegative",
     "check_size",
     "frozen",
     "MAX_ITERATIONS",
@@ -71,6 +74,14 @@ def as_real(name: str, x: Any) -> float:
     return v
 
 
+def as_float(name: str, x: Any) -> float:
+    """A real scalar as a float (TypeError for a bool or a non-real); its value is checked
+    where it is used (the core's range checks, with their messages)."""
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, numbers.Real):
+        raise TypeError(f"{name}: expected a float, got {type(x).__name__}")
+    return float(x)
+
+
 def as_positive(name: str, x: Any) -> float:
     """A finite real scalar > 0 (:func:`as_real`, then :class:`~milc.InvalidArgumentError`)."""
     v = as_real(name, x)
@@ -107,6 +118,20 @@ def check_finite(name: str, a: NDArray[np.float64]) -> None:
         _milc.check_signal(name, a, None, a.shape[1])
     else:
         _milc.check_finite(name, a)
+
+
+def check_nonnegative(name: str, a: NDArray[np.float64]) -> None:
+    """Raise :class:`~milc.NonFiniteError` (:func:`check_finite`) or
+    :class:`~milc.InvalidArgumentError` naming the first entry of ``a`` that is not a finite
+    number >= 0 (standard deviations, amplitudes)."""
+    check_finite(name, a)
+    bad = np.argwhere(np.asarray(a) < 0)
+    if bad.size:
+        at = tuple(int(i) for i in bad[0])
+        v = float(np.asarray(a)[at])
+        raise InvalidArgumentError(
+            f"{name}: expected values >= 0, got {v!r} at index {list(at)}", argument=name
+        )
 
 
 def as_signal(name: str, x: Any, n: int | None, channels: int) -> NDArray[np.float64]:

@@ -60,7 +60,16 @@ from ._builder import BasisSpec
 from ._operators import BlockToeplitz
 from ._select import candidate_library
 from ._theta import Theta
-from ._validate import as_float_array, as_int, as_positive, as_positive_int, as_real, as_seed
+from ._validate import (
+    as_float_array,
+    as_int,
+    as_positive,
+    as_positive_int,
+    as_real,
+    as_seed,
+    check_finite,
+    check_nonnegative,
+)
 from .plants import ClosedLoop, _loop_radius
 from .reference import Reference, point_to_point
 
@@ -176,8 +185,9 @@ class Mode:
         if not 0 < z < 1:
             raise ValueError(f"mode: damping: expected a ratio in (0, 1), got {z}")
         p = as_float_array("mode: participation", self.participation)
-        if p.ndim != 1 or not np.all(np.isfinite(p)):
+        if p.ndim != 1:
             raise ValueError("mode: participation: expected one finite value per axis")
+        check_finite("mode: participation", p)
         object.__setattr__(self, "participation", tuple(float(v) for v in p))
 
 
@@ -244,15 +254,15 @@ class Stage:
                     f"{len(m.participation)}"
                 )
         cpl = np.eye(nu) if self.coupling is None else as_float_array("coupling", self.coupling)
-        if cpl.shape != (nu, nu) or not np.all(np.isfinite(cpl)):
+        if cpl.shape != (nu, nu):
             raise ValueError(f"coupling: expected a finite ({nu}, {nu}) matrix, got {cpl.shape}")
+        check_finite("coupling", cpl)
         fs = as_positive("fs", self.fs)
         bw = np.broadcast_to(as_float_array("bandwidth", self.bandwidth), (nu,))
         if not np.all(np.isfinite(bw)) or np.any(bw <= 0) or np.any(bw >= fs / 4):
             raise ValueError(f"bandwidth: expected values in (0, fs/4), got {bw.tolist()}")
         noise = np.broadcast_to(as_float_array("noise_std", self.noise_std), (nu,))
-        if not np.all(np.isfinite(noise)) or np.any(noise < 0):
-            raise ValueError(f"noise_std: expected finite values >= 0, got {noise.tolist()}")
+        check_nonnegative("noise_std", noise)
         if not isinstance(self.notch, bool):
             raise TypeError(f"notch: expected a bool, got {type(self.notch).__name__}")
         set_ = object.__setattr__

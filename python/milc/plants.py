@@ -31,7 +31,14 @@ from ._builder import BasisBuilder
 from ._operators import BlockToeplitz, state_space
 from ._rational import Denominator
 from ._theta import Theta
-from ._validate import as_float_array, as_int, as_positive, as_positive_int, as_real
+from ._validate import (
+    as_float_array,
+    as_int,
+    as_positive,
+    as_positive_int,
+    as_real,
+    check_nonnegative,
+)
 from .reference import Reference
 
 __all__ = ["ClosedLoop", "Plant", "PlantTrial", "Trial", "TwoMassAxis", "two_mass_axis"]
@@ -159,8 +166,7 @@ class ClosedLoop:
         self._force = force
         ny = self._core.ny
         noise = np.broadcast_to(as_float_array("noise_std", noise_std), (ny,)).astype(np.float64)
-        if not np.all(np.isfinite(noise)) or np.any(noise < 0):
-            raise ValueError(f"noise_std: expected finite values >= 0, got {noise.tolist()}")
+        check_nonnegative("noise_std", noise)
         self._noise = noise
         self._seed = as_int("seed", seed, 0, 2**63 - 1)
         self._next_trial = 0

@@ -30,7 +30,7 @@ from .._store import (
     write_store,
 )
 from .._theta import Theta, basis_digest
-from .._validate import as_float_array, as_int, as_real
+from .._validate import as_float_array, as_int, as_positive, as_real
 from ..reference import Reference
 from ._config import CampaignConfig, basis_spec_from
 from ._format import dump, load
@@ -184,9 +184,7 @@ class Campaign:
                              unexcited=unexcited, rtol=rtol, units=units or {})  # fmt: skip
         spec, preset = basis_spec_from(basis)
         spec.check()
-        rate = as_real("fs", fs)
-        if rate <= 0:
-            raise ValueError(f"fs: expected a sample rate > 0 in Hz, got {fs!r}")
+        rate = as_positive("fs", fs)
         if prior is not None:
             if not isinstance(prior, FleetPrior):
                 raise TypeError(f"prior: expected a milc.FleetPrior, got {type(prior).__name__}")

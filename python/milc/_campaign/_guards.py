@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from .. import _milc
 from .._constrained import Limits, _violation
 from .._errors import MilcError
-from .._validate import as_float_array
+from .._validate import as_float_array, as_positive, as_positive_int
 
 __all__ = ["MODEL_GATE", "GuardError", "Guards", "applied_mismatch", "error_norm"]
 
@@ -30,24 +30,11 @@ class GuardError(MilcError, ValueError):
 
 
 def _opt_positive(name: str, v: Any) -> float | None:
-    if v is None:
-        return None
-    if isinstance(v, bool) or not isinstance(v, numbers.Real):
-        raise TypeError(f"{name}: expected a number or None, got {type(v).__name__}")
-    x = float(v)
-    if not (math.isfinite(x) and x > 0):
-        raise ValueError(f"{name}: expected a finite number > 0, got {v!r}")
-    return x
+    return None if v is None else as_positive(name, v)
 
 
 def _opt_count(name: str, v: Any) -> int | None:
-    if v is None:
-        return None
-    if isinstance(v, bool) or not isinstance(v, numbers.Integral):
-        raise TypeError(f"{name}: expected an integer or None, got {v!r}")
-    if v < 1:
-        raise ValueError(f"{name}: expected an integer >= 1, got {v}")
-    return int(v)
+    return None if v is None else as_positive_int(name, v)
 
 
 def _limits(name: str, v: Any, of: str) -> tuple[float, ...] | None:

@@ -9,7 +9,15 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import as_float_array, as_int, as_positive, as_positive_int, check_size, frozen
+from .._validate import (
+    as_float_array,
+    as_int,
+    as_positive,
+    as_positive_int,
+    check_nonnegative,
+    check_size,
+    frozen,
+)
 
 __all__ = ["Design", "Multisine", "multisine"]
 
@@ -245,8 +253,7 @@ def multisine(
                 f"amplitude: expected a scalar, one value per input ({nu},) or a function, "
                 f"got shape {a.shape}"
             )
-    if not np.all(np.isfinite(amp)) or np.any(amp < 0):
-        raise ValueError("amplitude: expected finite, non-negative amplitudes")
+    check_nonnegative("amplitude", amp)
     rng = np.random.default_rng(seed)
     phase = rng.uniform(0.0, 2 * np.pi, size=(realisations, nu, lines.size))
     mix, excited = _patterns(design, nu, lines.size)

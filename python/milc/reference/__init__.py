@@ -25,12 +25,8 @@ public import path.
 
 from __future__ import annotations
 
-from .._validate import as_positive
 from ._piecewise import ORDERS, Evaluation, Reference, stack
 from ._profiles import PROFILES, SnapDurations, point_to_point, snap_limited, snap_limited_durations
-
-#: The positive-number check, read from here by the rational and constrained laws.
-_positive = as_positive
 
 __all__ = [
     "ORDERS",

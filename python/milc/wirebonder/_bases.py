@@ -16,8 +16,6 @@ pivot angle is γ = −z/l and the coupling terms are (III.5)::
 
 from __future__ import annotations
 
-import math
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -25,6 +23,8 @@ from typing import Any
 from .. import _milc
 from .._basis import Basis
 from .._builder import BasisBuilder, BasisSpec, register_presets
+from .._errors import InvalidArgumentError
+from .._validate import as_real
 from ..reference import Reference
 from ._params import AB383_LIKE
 
@@ -165,11 +165,12 @@ def constants(params: Any = None) -> tuple[tuple[str, float], ...]:
         v = get(k, get(k.lower(), 9.80665 if k == "g" else None))
         if v is None:
             raise TypeError(f"params: {type(params).__name__} has no attribute {k!r}")
-        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
-            raise ValueError(f"params.{k}: expected a finite real number, got {v!r}")
-        if k != "g" and v == 0:
-            raise ValueError(f"params.{k}: expected a non-zero value")
-        out.append((k, float(v)))
+        x = as_real(f"params.{k}", v)
+        if k != "g" and x == 0:
+            raise InvalidArgumentError(
+                f"params.{k}: expected a non-zero value", argument=f"params.{k}"
+            )
+        out.append((k, x))
     return tuple(out)
 
 
