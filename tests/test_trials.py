@@ -40,6 +40,8 @@ class LiftedPlant:
 class DenseBasisILC:
     """θ_{j+1} = θ_j + (JΨ)⁺ e_j (We = I, Wf = WΔf = 0): one-step convergence."""
 
+    is_basis_learner = True
+
     def __init__(self, J):
         self.J = J
         self.seen = []
@@ -52,6 +54,8 @@ class DenseBasisILC:
 
 class DenseNormOptimal:
     """f_{j+1} = f_j + J⁺ e_j (standard ILC with We = I, Wf = WΔf = 0)."""
+
+    is_basis_learner = False
 
     def __init__(self, J):
         self.J = J
@@ -130,7 +134,7 @@ def test_progress_bar_runs(capsys):
     assert "ILC trials" in capsys.readouterr().err
 
 
-def test_learner_flag_overrides_signature():
+def test_learner_flag_decides_the_protocol():
     J = make_J()
 
     class Flagged:
@@ -141,6 +145,47 @@ def test_learner_flag_overrides_signature():
 
     h = milc.run_trials(LiftedPlant(J, THETA, basis_for), Flagged(), None, refs(2), progress=False)
     assert h.theta is None
+
+
+def test_learner_without_a_protocol_is_a_type_error():
+    J = make_J()
+    plant = LiftedPlant(J, THETA, basis_for)
+
+    class Undeclared:  # update(theta, e, basis) alone no longer decides
+        def update(self, theta, e, basis):
+            return theta
+
+    class NotABool(Undeclared):
+        is_basis_learner = 1
+
+    for learner in (Undeclared(), NotABool()):
+        with pytest.raises(TypeError, match="declares no protocol: set the class attribute "
+                           "is_basis_learner = True"):  # fmt: skip
+            milc.run_trials(plant, learner, basis_for, refs(1), progress=False)
+    assert plant.calls == 0  # refused before the first trial
+
+
+def test_library_learners_declare_their_protocol():
+    jb = milc.BlockToeplitz(np.ones((3, 3, 2)), N)
+    den = milc.Denominator({"a1": {"x": "vel"}}, rows=["x", "y", "z"], fs=1e3)
+    lim = milc.Limits(amplitude=1.0)
+    basis_laws = [
+        milc.BasisILC(jb),
+        milc.RationalBasisILC(jb, den),
+        milc.ConstrainedBasisILC(jb, limits=lim),
+    ]
+    signal_laws = [
+        milc.NormOptimalILC(jb),
+        milc.GradientILC(jb),
+        milc.FilterILC(None, 0.5),
+        milc.ConstrainedNormOptimalILC(jb, limits=lim),
+    ]
+    for law in basis_laws:
+        assert isinstance(law, milc.BasisLearner), type(law).__name__
+        assert type(law).is_basis_learner is True
+    for law in signal_laws:
+        assert isinstance(law, milc.SignalLearner), type(law).__name__
+        assert type(law).is_basis_learner is False
 
 
 def test_bad_inputs():
@@ -158,8 +203,10 @@ def test_bad_inputs():
         milc.run_trials(plant, DenseBasisILC(J), basis_for, [], progress=False)
 
     class Odd:
-        def update(self, a):
-            return a
+        is_basis_learner = True
+
+        def __init__(self):
+            self.update = None
 
     with pytest.raises(TypeError, match="update"):
         milc.run_trials(plant, Odd(), basis_for, refs(1), progress=False)

@@ -534,6 +534,7 @@ class RationalBasisILC:
     _unstable: str
     _cache: tuple[Basis, NDArray[np.float64]] | None
     _report: RationalReport | None
+    is_basis_learner = True
 
     def __init__(
         self,

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import inspect
 import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -84,28 +83,19 @@ class SignalLearner(Protocol):
 
 
 def _is_basis_learner(learner: Any) -> bool:
-    """Which protocol ``learner`` declares (``is_basis_learner``); for a learner that declares
-    neither, the number of required arguments of ``update``."""
+    """Which protocol ``learner`` declares: its ``is_basis_learner`` (True:
+    :class:`BasisLearner`, False: :class:`SignalLearner`); TypeError naming what to declare
+    for a learner that declares neither or has no ``update``."""
     flag = getattr(learner, "is_basis_learner", None)
-    if isinstance(flag, bool):
-        return flag
-    update = getattr(learner, "update", None)
-    if not callable(update):
-        raise TypeError(f"learner: {type(learner).__name__} has no update method")
-    try:
-        sig = inspect.signature(update)
-    except (TypeError, ValueError) as exc:  # pragma: no cover - builtins without signature
+    if not isinstance(flag, bool):
         raise TypeError(
-            "learner: cannot inspect update(); set learner.is_basis_learner = True/False"
-        ) from exc
-    kinds = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
-    required = [p for p in sig.parameters.values() if p.kind in kinds and p.default is p.empty]
-    if len(required) in (2, 3):
-        return len(required) == 3
-    raise TypeError(
-        "learner: update must take (theta, e, basis) (milc.BasisLearner) or (f, e) "
-        f"(milc.SignalLearner), got update{sig}"
-    )
+            f"learner: {type(learner).__name__} declares no protocol: set the class attribute "
+            "is_basis_learner = True (milc.BasisLearner, update(theta, e, basis)) or False "
+            f"(milc.SignalLearner, update(f, e)), got is_basis_learner = {flag!r}"
+        )
+    if not callable(getattr(learner, "update", None)):
+        raise TypeError(f"learner: {type(learner).__name__} has no update method")
+    return flag
 
 
 def _signal(name: str, x: Any, n: int) -> NDArray[np.float64]:
@@ -137,8 +127,7 @@ def run_trials(
     ``feedforward(θ_j, Ψ_j)``. Norm-optimal learner (``learner.update(f, e)``, e.g.
     ``milc.NormOptimalILC``; ``basis_for`` unused): f_0 = 0, f_{j+1} = update(f_j, e_j)
     (II.6). A learner says which it is by ``is_basis_learner = True`` (:class:`BasisLearner`)
-    or ``False`` (:class:`SignalLearner`); for one that does not, the number of required
-    arguments of ``update`` decides.
+    or ``False`` (:class:`SignalLearner`); one that declares neither is a TypeError.
 
     θ is kept in the column order of the first trial's basis and matched by name when a later
     basis orders its columns differently (a basis with other names is an error).
@@ -170,6 +159,9 @@ def run_trials(
 
     Raises
     ------
+    TypeError
+        If ``learner`` declares neither protocol (no boolean ``is_basis_learner``) or has no
+        ``update``.
     Exception
         Whatever a trial, the basis or the learner raised; no work is lost: the exception
         carries the trials completed so far as ``exc.history`` (a :class:`TrialHistory`).
