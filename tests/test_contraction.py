@@ -239,3 +239,65 @@ def test_robust_convergence_refuses_non_finite_frf_data():
     neg = milc.ident.FRF(frf.freqs, frf.H, frf.coherence, -frf.sigma, frf.fs, frf.df)
     with pytest.raises(ValueError, match=r"^frf\.sigma"):
         milc.robust_convergence(neg, ilc)
+
+
+# -- the lifted norm is the core's, matrix-free, and equals the dense construction -------------
+
+
+def dense_map(apply, n, c_in):
+    """The dense lifted matrix of a linear map of signals (n, c_in), one unit vector at a
+    time (the construction the core's matrix-free norm replaces)."""
+    cols = []
+    for k in range(n * c_in):
+        v = np.zeros(n * c_in)
+        v[k] = 1.0
+        cols.append(ref.lift(apply(ref.unlift(v, c_in))))
+    return np.stack(cols, axis=1)
+
+
+def mimo_laws(n):
+    """Filter ILC laws on a 2×2 loop: per-channel and shared filters, leads, zero-phase and
+    causal Q, a non-causal MIMO L."""
+    rng = np.random.default_rng(3)
+    b, a = sig.butter(2, [40.0, 90.0], btype="bandpass", fs=FS)
+    per_channel = milc.Filter(np.stack([b, 0.5 * b]), np.stack([a, a]))
+    markov = 0.2 * rng.standard_normal((2, 2, 6))
+    l_mimo = milc.BlockToeplitz(markov, n, -2)
+    q_sos = milc.Filter.from_sos(sig.butter(4, 60.0, fs=FS, output="sos"), zero_phase=True)
+    return {
+        "zero-phase Q, PD L with lead": milc.FilterILC(
+            milc.design_lowpass(80.0, FS), milc.design_pd(0.6, 1e-4, FS, lead=1)
+        ),
+        "per-channel causal Q, gain L": milc.FilterILC(per_channel, 0.4),
+        "sos Q, MIMO non-causal L": milc.FilterILC(q_sos, l_mimo),
+        "no Q, lead filter L": milc.FilterILC(None, milc.Filter([0.3, 0.2], lead=2)),
+    }
+
+
+@pytest.mark.parametrize("n", [7, 90])
+def test_lifted_norm_matches_the_dense_construction(n):
+    rng = np.random.default_rng(n)
+    J0 = milc.BlockToeplitz(0.3 * rng.standard_normal((2, 2, 9)), n)
+    for name, ilc in mimo_laws(n).items():
+        Q, L = ilc.Q, ilc.L
+
+        def q(x, Q=Q):
+            return x if Q is None else Q.apply(x)
+
+        D = dense_map(lambda d, L=L, q=q: q(d - L.apply(J0.apply(d))), n, 2)
+        want = np.linalg.norm(D, 2)
+        assert abs(ilc.lifted_norm(J0) - want) <= 1e-9 * want, (name, n)
+        G = dense_map(lambda e, L=L, q=q: q(L.apply(e)), n, 2)
+        gain = np.linalg.norm(G, 2)
+        assert abs(ilc._gain_norm(n, 2, 2) - gain) <= 1e-9 * gain, (name, n)
+
+
+def test_gradient_step_bound_matches_the_dense_svd():
+    rng = np.random.default_rng(1)
+    n = 150  # n·nu = 450: beyond the former dense path
+    J = milc.BlockToeplitz(0.5 ** np.arange(12)[None, None, :] * rng.standard_normal((3, 3, 1)), n)
+    We, Wu = np.array([1.0, 4.0, 0.25]), np.array([2.0, 1.0, 0.5])
+    g = milc.GradientILC(J, We=We, Wu=Wu)
+    D = np.sqrt(np.repeat(We, n))[:, None] * J.to_dense() / np.sqrt(np.repeat(Wu, n))[None, :]
+    want = np.linalg.norm(D, 2)
+    assert abs(g.sigma_max - want) <= 1e-9 * want

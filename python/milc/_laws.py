@@ -10,7 +10,6 @@ conditions, exactly like a :class:`milc.BlockToeplitz` with ``start < 0``.
 from __future__ import annotations
 
 import numbers
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -296,11 +295,7 @@ class Filter:
         xx = as_float_array(name, x)
         xx = as_signal(name, xx, None, c if c is not None else (xx.shape[1] if xx.ndim == 2 else 1))
         n, nc = xx.shape
-        ld = self._lead
-        if ld >= n:
-            raise ValueError(
-                f"lead: expected a lead shorter than the trial ({n} samples of {name}), got {ld}"
-            )
+        ld = self._check_lead(n, name)
         out = np.empty((n, nc))
         with np.errstate(over="ignore", invalid="ignore"):
             cols = [slice(None)] if c is None else [slice(ch, ch + 1) for ch in range(nc)]
@@ -313,12 +308,28 @@ class Filter:
                     out[:, cs] = self._causal(pad, k)[ld:]
         return out
 
-    def _apply_transpose(self, x: NDArray[np.float64], name: str) -> NDArray[np.float64]:
-        """``Fᵀx`` of the lifted filter F: F itself when zero-phase (TᵀT is symmetric), else
-        the time-reversed filter (P F P = Fᵀ for a Toeplitz F, P the reversal)."""
-        if self._zero_phase:
-            return self._filter(x, name)
-        return self._filter(np.asarray(x)[::-1], name)[::-1]
+    def _check_lead(self, n: int, name: str) -> int:
+        """The lead, checked shorter than a trial of ``n`` samples of ``name``."""
+        if self._lead >= n:
+            raise ValueError(
+                f"lead: expected a lead shorter than the trial ({n} samples of {name}), "
+                f"got {self._lead}"
+            )
+        return self._lead
+
+    def _lifted(self, n: int, channels: int, name: str) -> tuple[_milc.BlockToeplitz, bool]:
+        """The filter over a trial of ``n`` samples on ``channels`` channels as the core's
+        stage: T, the finite-time convolution of its impulse response at the lags
+        −lead … n−1 (per channel, so block-diagonal), and whether it runs zero-phase (the
+        lifted filter is then TᵀT: forward from rest, backward from rest)."""
+        ld = self._check_lead(n, name)
+        impulse = np.zeros((n + ld, 1))
+        impulse[0] = 1.0
+        rows = self.channels
+        markov = np.zeros((channels, channels, n + ld))
+        for ch in range(channels):
+            markov[ch, ch] = self._causal(impulse, 0 if rows is None else ch)[:, 0]
+        return _milc.BlockToeplitz(markov, n, -ld), self._zero_phase
 
     def frequency_response(self, freqs: ArrayLike, fs: float) -> NDArray[np.complex128]:
         """The response at ``freqs`` (Hz), shape (channels or 1, nf): see Notes."""
@@ -362,32 +373,11 @@ def _apply(op: Operator, x: NDArray[np.float64], name: str) -> NDArray[np.float6
     return op._filter(x, name)
 
 
-def _apply_transpose(op: Operator, x: NDArray[np.float64], name: str) -> NDArray[np.float64]:
-    """``opᵀ·x`` of the lifted operator."""
+def _stage(op: Operator, n: int, channels: int, name: str) -> tuple[_milc.BlockToeplitz, bool]:
+    """``op`` over a trial of ``n`` samples as a stage of the core's lifted map."""
     if isinstance(op, BlockToeplitz):
-        return op.apply_transpose(x)
-    return op._apply_transpose(x, name)
-
-
-def _norm2(
-    mv: Callable[[NDArray[np.float64]], NDArray[np.float64]],
-    rmv: Callable[[NDArray[np.float64]], NDArray[np.float64]],
-    rows: int,
-    cols: int,
-) -> float:
-    """σ̄ of the linear map ``mv`` (lifted, rows × cols; ``rmv`` its transpose): dense SVD of
-    the matrix built column by column for small maps, else ARPACK (matrix-free)."""
-    if min(rows, cols) <= 400:
-        if cols <= rows:
-            D = np.stack([mv(v) for v in np.eye(cols)], axis=1)
-        else:
-            D = np.stack([rmv(v) for v in np.eye(rows)], axis=0)
-        return float(np.linalg.norm(D, 2))
-    from scipy.sparse.linalg import LinearOperator, svds
-
-    op = LinearOperator((rows, cols), matvec=mv, rmatvec=rmv, dtype=np.float64)
-    s = svds(op, k=1, return_singular_vectors=False, v0=np.ones(min(rows, cols)), tol=1e-8)
-    return float(s[0])
+        return op._op, False
+    return op._lifted(n, channels, name)
 
 
 class FilterILC:
@@ -510,38 +500,13 @@ class FilterILC:
                 raise ValueError(f"J0: expected {op.channels} inputs to match {nm}, got {nu}")
         return n, ny, nu
 
-    def _lifted_maps(
-        self, J0: BlockToeplitz | None, n: int, ny: int, nu: int
-    ) -> tuple[Callable[[Any], Any], Callable[[Any], Any]]:
-        """The lifted ``Q(I − L·J0)`` on channel-major vectors and its transpose; for J0 None,
-        ``Q·L`` (errors, ny channels, to inputs, nu)."""
-        Q, L = self._Q, self._L
-
-        def q(x: Any) -> Any:
-            return x if Q is None else _apply(Q, x, "f")
-
-        def qt(x: Any) -> Any:
-            return x if Q is None else _apply_transpose(Q, x, "f")
-
-        def sig(v: Any, c: int) -> Any:
-            return np.asarray(v, dtype=np.float64).reshape(c, n).T
-
-        if J0 is None:
-            return (
-                lambda v: q(_apply(L, sig(v, ny), "e")).T.reshape(-1),
-                lambda v: _apply_transpose(L, qt(sig(v, nu)), "e").T.reshape(-1),
-            )
-        J = J0
-
-        def mv(v: Any) -> Any:
-            d = sig(v, nu)
-            return q(d - _apply(L, J.apply(d), "e")).T.reshape(-1)
-
-        def rmv(v: Any) -> Any:
-            w = qt(sig(v, nu))
-            return (w - J.apply_transpose(_apply_transpose(L, w, "e"))).T.reshape(-1)
-
-        return mv, rmv
+    def _stages(
+        self, n: int, nu: int
+    ) -> tuple[tuple[_milc.BlockToeplitz, bool] | None, tuple[_milc.BlockToeplitz, bool]]:
+        """Q and L over a trial of ``n`` samples as the core's stages (a per-channel filter on
+        the nu channels)."""
+        Q = None if self._Q is None else _stage(self._Q, n, nu, "f")
+        return Q, _stage(self._L, n, nu, "e")
 
     def lifted_norm(self, J0: BlockToeplitz) -> float:
         """σ̄ of the lifted trial-to-trial map ``Q(I − L·J0)`` over the trial of J0.
@@ -559,7 +524,8 @@ class FilterILC:
         Returns
         -------
         float
-            The largest singular value (dense for small trials, else ARPACK, matrix-free).
+            The largest singular value, found by the core without forming the matrix
+            (Lanczos bidiagonalisation on the products of Q, L and J0).
 
         Raises
         ------
@@ -576,14 +542,12 @@ class FilterILC:
         >>> bool(ilc.lifted_norm(J0) < 1)
         True
         """
-        n, ny, nu = self._shapes(J0)
-        mv, rmv = self._lifted_maps(J0, n, ny, nu)
-        return _norm2(mv, rmv, n * nu, n * nu)
+        n, _, nu = self._shapes(J0)
+        return _milc.filter_ilc_norm(*self._stages(n, nu), J0._op)
 
     def _gain_norm(self, n: int, ny: int, nu: int) -> float:
         """σ̄ of the lifted ``Q·L`` (ny → nu) over n samples: the gain from a model error."""
-        mv, rmv = self._lifted_maps(None, n, ny, nu)
-        return _norm2(mv, rmv, n * nu, n * ny)
+        return _milc.filter_ilc_norm(*self._stages(n, nu))
 
     def __repr__(self) -> str:
         return f"FilterILC(Q={self._Q!r}, L={self._L!r})"
@@ -868,7 +832,7 @@ class GradientILC:
         The model of the process sensitivity (IV.1–IV.2).
     beta : float or None
         The step. None: ``β = 1/σ̄(We^½ J Wu^{-½})²`` (σ̄ the largest singular value,
-        computed matrix-free by ARPACK, densely for small problems), for which the error
+        computed matrix-free by the core, Lanczos bidiagonalisation), for which the error
         contracts monotonically when J0 = J.
     We : float, (ny,) or (n, ny), optional
         Diagonal output (error) weight, >= 0, as in :class:`milc.NormOptimalILC`. Default:
@@ -1011,22 +975,8 @@ def _input_weight(Wu: Any, n: int, nu: int) -> NDArray[np.float64]:
 
 
 def _sigma_max(J: BlockToeplitz, sw: NDArray[np.float64], su: NDArray[np.float64]) -> float:
-    """σ̄(diag(sw)·J·diag(su)) with sw (n, ny), su (n, nu): dense for small problems, else
-    ARPACK."""
-    n, ny, nu = J.n, J.ny, J.nu
-    if n * max(ny, nu) <= 400:
-        D = J.to_dense() * sw.T.reshape(-1)[:, None] * su.T.reshape(-1)[None, :]
-        return float(np.linalg.norm(D, 2))
-
-    def mv(v: NDArray[np.float64]) -> NDArray[np.float64]:
-        u = np.asarray(v, dtype=np.float64).reshape(nu, n).T
-        return np.asarray((sw * J.apply(su * u)).T.reshape(-1))
-
-    def rmv(v: NDArray[np.float64]) -> NDArray[np.float64]:
-        e = np.asarray(v, dtype=np.float64).reshape(ny, n).T
-        return np.asarray((su * J.apply_transpose(sw * e)).T.reshape(-1))
-
-    return _norm2(mv, rmv, n * ny, n * nu)
+    """σ̄(diag(sw)·J·diag(su)) with sw (n, ny), su (n, nu), by the core (matrix-free)."""
+    return _milc.weighted_norm(J._op, sw.T.reshape(-1), su.T.reshape(-1))
 
 
 def _experiments(pattern: NDArray[np.bool_]) -> list[list[tuple[int, int]]]:

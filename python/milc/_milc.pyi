@@ -79,6 +79,13 @@ class BlockToeplitz:
     def to_dense(self) -> _F: ...
     def block_diagonal(self) -> BlockToeplitz: ...
 
+def filter_ilc_norm(
+    q: tuple[BlockToeplitz, bool] | None,
+    l: tuple[BlockToeplitz, bool],
+    j0: BlockToeplitz | None = None,
+) -> float: ...
+def weighted_norm(j: BlockToeplitz, sw: _F, su: _F) -> float: ...
+
 @final
 class BasisILC:
     def __new__(

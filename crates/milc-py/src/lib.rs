@@ -57,6 +57,8 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     milc_core::parallel::faer_sequential_by_default();
     error::register(m)?;
     m.add_class::<operator::PyBlockToeplitz>()?;
+    m.add_function(wrap_pyfunction!(operator::filter_ilc_norm, m)?)?;
+    m.add_function(wrap_pyfunction!(operator::weighted_norm, m)?)?;
     m.add("METHODS", milc_core::Method::NAMES.to_vec())?;
     // defaults the Python signatures read, so they are written once, here in the core
     m.add("DEPENDENT_RTOL", milc_core::factor::DEPENDENT_RTOL)?;

@@ -1,8 +1,11 @@
 //! `milc._milc.BlockToeplitz`: the core operator behind `milc.BlockToeplitz`.
 
+use milc_core::lifted::{self, FilterIlcMap, Stage};
 use milc_core::{BlockToeplitz, Method};
 use numpy::ndarray::Array3;
-use numpy::{IntoPyArray, PyArray2, PyArray3, PyReadonlyArray3, PyReadonlyArrayDyn};
+use numpy::{
+    IntoPyArray, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray3, PyReadonlyArrayDyn,
+};
 use pyo3::prelude::*;
 
 use crate::convert::{contiguous, lifted_signal, signal_array};
@@ -146,4 +149,45 @@ impl PyBlockToeplitz {
             inner: self.inner.block_diagonal(),
         }
     }
+}
+
+/// A filter stage: the operator and whether it runs zero-phase (`TᵀT`).
+fn stage<'a>(op: &'a (PyRef<'_, PyBlockToeplitz>, bool)) -> Stage<'a> {
+    if op.1 {
+        Stage::ZeroPhase(&op.0.inner)
+    } else {
+        Stage::Convolution(&op.0.inner)
+    }
+}
+
+/// σ̄ of the lifted map of filter ILC, `Q(I − L·J0)`, or `Q·L` without J0
+/// (`milc_core::lifted::FilterIlcMap`); Q and L as `(operator, zero_phase)`. GIL released.
+#[pyfunction]
+#[pyo3(signature = (q, l, j0=None))]
+pub fn filter_ilc_norm(
+    py: Python<'_>,
+    q: Option<(PyRef<'_, PyBlockToeplitz>, bool)>,
+    l: (PyRef<'_, PyBlockToeplitz>, bool),
+    j0: Option<PyRef<'_, PyBlockToeplitz>>,
+) -> Result<f64> {
+    let map = FilterIlcMap::new(
+        q.as_ref().map(stage),
+        stage(&l),
+        j0.as_ref().map(|j| &j.inner),
+    )?;
+    Ok(py.detach(|| map.norm())?)
+}
+
+/// σ̄(diag(sw)·J·diag(su)) for lifted weights (`milc_core::lifted::weighted_norm`). GIL
+/// released.
+#[pyfunction]
+pub fn weighted_norm(
+    py: Python<'_>,
+    j: PyRef<'_, PyBlockToeplitz>,
+    sw: PyReadonlyArray1<'_, f64>,
+    su: PyReadonlyArray1<'_, f64>,
+) -> Result<f64> {
+    let (sw, su) = (sw.as_array().to_vec(), su.as_array().to_vec());
+    let op = &j.inner;
+    Ok(py.detach(|| lifted::weighted_norm(op, &sw, &su))?)
 }
