@@ -14,6 +14,7 @@ import warnings
 
 import numpy as np
 import pytest
+import scipy.signal
 
 import milc
 import milc._validate as V
@@ -273,3 +274,41 @@ def test_exceptions_cross_a_process_pool():
         with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("fork")) as pool:
             for k, exc in enumerate(examples()):
                 same(pool.submit(_fail, k).exception(timeout=60), exc)
+
+
+def test_core_errors_name_the_argument_they_are_about():
+    """A sample of the core's invalid-argument errors, one or more per core module: each
+    carries ``.argument`` (the bridge maps the core's field)."""
+    rng = np.random.default_rng(5)
+    # riccati: a realisation of another system
+    J = milc.BlockToeplitz.from_lti(
+        scipy.signal.dlti([[0.5]], [[1.0]], [[1.0]], [[0.0]], dt=1.0), N
+    )
+    bad = J.markov.copy()
+    bad[0, 0, 2] *= 1.01
+    exc = raised(milc.BlockToeplitz, bad, N, realization=J.realization)
+    assert type(exc) is milc.InvalidArgumentError and exc.argument == "realization", exc
+    # norm_optimal: the Riccati solver without a realisation
+    exc = raised(milc.NormOptimalILC, milc.BlockToeplitz(J.markov, N), method="riccati")
+    assert type(exc) is milc.InvalidArgumentError and exc.argument == "J", exc
+    # terms: a term beyond the length limit
+    ref = milc.reference.Reference.constant([0.0], N, 1000.0, names=["x"])
+    exc = raised(milc.BasisBuilder(ref).add, "c", x="+".join(["acc_x"] * 2000))
+    assert type(exc) is milc.InvalidArgumentError and exc.argument.startswith("term "), exc
+    # basis_ilc: θ whose feedforward overflows, and an update θ cannot hold
+    Jb = operator(rng)
+    cols = rng.standard_normal((N, 3, 3))
+    cols[:, :, 1] *= 1e10
+    big = milc.Basis(cols, ["a", "b", "c"])
+    e = rng.standard_normal((N, 3))
+    exc = raised(milc.BasisILC(Jb).update, np.array([0.0, 1e300, 0.0]), e, big)
+    assert type(exc) is milc.InvalidArgumentError and exc.argument == "theta", exc
+    cols[:, :, 1] *= 1e-310 / 1e10
+    tiny = milc.Basis(cols, ["a", "b", "c"])
+    exc = raised(milc.BasisILC(Jb).update, np.zeros(3), 1e300 * e, tiny)
+    assert type(exc) is milc.InvalidArgumentError and exc.argument == "e", exc
+    # constrained: a limit below what float64 resolves against the update it bounds
+    b = basis(rng)
+    law = milc.ConstrainedBasisILC(Jb, Wf=1e-6, limits=milc.Limits(amplitude=1e-200))
+    exc = raised(law.update, np.zeros(3), Jb.apply(b.feedforward([1.0, 2.0, 3.0])), b)
+    assert type(exc) is milc.InvalidArgumentError and exc.argument == "amplitude", exc

@@ -612,11 +612,14 @@ impl BasisProblem {
             .collect();
         match phi.iter().position(|v| !v.is_finite()) {
             None => Ok(phi),
-            Some(i) => Err(CoreError::invalid_call(format!(
-                "theta: θ[{i}] ({:?}) = {:e} times its column (max |ψ| near 2^{}) overflows \
+            Some(i) => Err(CoreError::invalid(
+                "theta",
+                format!(
+                    "θ[{i}] ({:?}) = {:e} times its column (max |ψ| near 2^{}) overflows \
                  float64: the feedforward Ψθ cannot be represented",
-                self.names[i], theta[i], self.exps[i]
-            ))),
+                    self.names[i], theta[i], self.exps[i]
+                ),
+            )),
         }
     }
 
@@ -630,13 +633,16 @@ impl BasisProblem {
             .collect();
         match theta.iter().position(|v| !v.is_finite()) {
             None => Ok(theta),
-            Some(i) => Err(CoreError::invalid_call(format!(
-                "the updated θ[{i}] ({:?}) overflows float64: the error (max |e| = {:e}) asks \
+            Some(i) => Err(CoreError::invalid(
+                "e",
+                format!(
+                    "the updated θ[{i}] ({:?}) overflows float64: the error (max |e| = {:e}) asks \
                  for a feedforward the weights and units cannot represent; check the units of \
                  e and of that column",
-                self.names[i],
-                max_abs(e)
-            ))),
+                    self.names[i],
+                    max_abs(e)
+                ),
+            )),
         }
     }
 
@@ -821,13 +827,16 @@ impl BasisProblem {
         } else {
             format!("column {j} ({:?})", self.names[j])
         };
-        CoreError::invalid_call(format!(
-            "{what}: entry ({i}, {j}) overflows float64 in the units of θ: column {i} ({:?}) \
+        CoreError::invalid(
+            what,
+            format!(
+                "entry ({i}, {j}) overflows float64 in the units of θ: column {i} ({:?}) \
              and {col} differ in scale by more than float64 holds (2^{} apart); express the \
              columns in units closer to each other",
-            self.names[i],
-            (self.exps[i] - if what == "L" { 0 } else { self.exps[j] }).abs()
-        ))
+                self.names[i],
+                (self.exps[i] - if what == "L" { 0 } else { self.exps[j] }).abs()
+            ),
+        )
     }
 
     /// `σ_max(A)/σ_min(A)` of the unscaled `A = 2^p S Ã S` (the scale `2^p` cancels), as

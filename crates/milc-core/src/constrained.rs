@@ -415,9 +415,10 @@ pub fn constrained_update(
     let nu = limits.nu();
     let psi_len = psi.map_or(k * k, <[f64]>::len);
     if psi_len != nu * n * k || (psi.is_none() && k != nu * n) {
-        return Err(CoreError::invalid_call(format!(
-            "constrained update: Ψ has {psi_len} values for {nu}·{n}×{k}"
-        )));
+        return Err(CoreError::invalid(
+            "psi",
+            format!("the constrained update's Ψ has {psi_len} values for {nu}·{n}×{k}"),
+        ));
     }
     let ny = error.map_or(0, ErrorLimits::ny);
     if let Some(err) = error {
@@ -455,10 +456,13 @@ pub fn constrained_update(
     }
     let h = h()?;
     if h.len() != k * k {
-        return Err(CoreError::invalid_call(format!(
-            "constrained update: H has {} values for {k} variables",
-            h.len()
-        )));
+        return Err(CoreError::invalid(
+            "H",
+            format!(
+                "the constrained update's H has {} values for {k} variables",
+                h.len()
+            ),
+        ));
     }
     // ½Σ ε_j (x_j − x*_j)² with ε_j = 1e-12·H_jj (1e-12·max diag(H) where H_jj = 0) pins
     // the directions the cost does not see (basis columns that are zero on the task) at x*,
@@ -583,13 +587,16 @@ fn check_resolvable(lim: &[Row], x_star: &[f64], n: usize) -> Result<()> {
             + r.centre.abs();
         if r.bound < LIMIT_RTOL * size {
             let what = ["amplitude", "rate", "error"][usize::from(r.kind.min(2))];
-            return Err(CoreError::invalid_call(format!(
-                "{what}: the limit {:e} at channel {} is below {LIMIT_RTOL:e} of the \
+            return Err(CoreError::invalid(
+                what,
+                format!(
+                    "the limit {:e} at channel {} is below {LIMIT_RTOL:e} of the \
                  unconstrained update there ({size:e}), more than float64 resolves: give the \
                  limit in the units of the signal it bounds",
-                r.bound,
-                r.at / n.max(1)
-            )));
+                    r.bound,
+                    r.at / n.max(1)
+                ),
+            ));
         }
     }
     Ok(())
@@ -634,10 +641,13 @@ pub fn basis_constrained_update(
         .map(|(&t, &e)| ldexp(t, e))
         .collect();
     if let Some(i) = x_star.iter().position(|v| !v.is_finite()) {
-        return Err(CoreError::invalid_call(format!(
-            "theta: θ[{i}] = {:e} times its column's scale overflows float64",
-            theta_star[i]
-        )));
+        return Err(CoreError::invalid(
+            "theta",
+            format!(
+                "θ[{i}] = {:e} times its column's scale overflows float64",
+                theta_star[i]
+            ),
+        ));
     }
     let a = Arc::new(problem.equilibrated_a());
     let mut out = constrained_update(|| Ok(a), &x_star, Some(&psi_s), n, limits, error_s.as_ref())?;
@@ -655,17 +665,21 @@ pub fn basis_constrained_update(
     }
     let bad = out.x.iter().position(|v| !v.is_finite());
     if let Some(i) = bad {
-        return Err(CoreError::invalid_call(format!(
-            "the constrained θ[{i}] ({:?}) overflows float64 in the units given",
-            problem.names()[i]
-        )));
+        return Err(CoreError::invalid(
+            "theta",
+            format!(
+                "the constrained θ[{i}] ({:?}) overflows float64 in the units given",
+                problem.names()[i]
+            ),
+        ));
     }
     let nonfinite = |v: &[f64]| v.iter().any(|x| !x.is_finite());
     if nonfinite(&out.amplitude_multipliers)
         || nonfinite(&out.rate_multipliers)
         || nonfinite(&out.error_multipliers)
     {
-        return Err(CoreError::invalid_call(
+        return Err(CoreError::invalid(
+            "weights",
             "the constrained update's multipliers overflow float64 in the units of the \
              weights given (the weights times the columns' scales): rescale the weights",
         ));
@@ -782,11 +796,12 @@ fn interior_point(
                 .tol_feas(1e-11)
                 .tol_ktratio(1e-9);
         }
-        let settings = settings
-            .build()
-            .map_err(|e| CoreError::invalid_call(format!("constrained update: {e}")))?;
-        let mut run = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
-            .map_err(|e| CoreError::invalid_call(format!("constrained update: {e:?}")))?;
+        let settings = settings.build().map_err(|e| {
+            CoreError::invalid("limits", format!("the constrained update's QP: {e}"))
+        })?;
+        let mut run = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|e| {
+            CoreError::invalid("limits", format!("the constrained update's QP: {e:?}"))
+        })?;
         run.solve();
         iterations += run.solution.iterations;
         let solved = matches!(run.solution.status, SolverStatus::Solved);

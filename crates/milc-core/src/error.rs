@@ -188,15 +188,6 @@ impl CoreError {
         }
     }
 
-    /// Arguments of one call that disagree with each other, no single one to blame.
-    pub fn invalid_call(message: impl std::fmt::Display) -> Self {
-        CoreError::InvalidArgument {
-            what: None,
-            message: message.to_string(),
-            at: None,
-        }
-    }
-
     /// The argument (or result) the error names first, where there is one.
     pub fn argument(&self) -> Option<&str> {
         match self {
@@ -536,11 +527,6 @@ mod tests {
         assert_eq!(
             (e.argument(), e.at().and_then(At::channel)),
             (Some("We"), Some(2))
-        );
-        let e = CoreError::invalid_call("update: 3 values for 4");
-        assert_eq!(
-            (e.to_string().as_str(), e.argument()),
-            ("update: 3 values for 4", None)
         );
         let e = integer_out_of_range("n", "-1", 1, i128::MAX);
         assert_eq!(e.to_string(), "n: expected an integer >= 1, got -1");

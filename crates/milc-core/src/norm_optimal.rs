@@ -312,7 +312,8 @@ impl NormOptimalIlc {
         match &realization {
             Some(r) => r.check(&j)?,
             None if solver == Solver::Riccati => {
-                return Err(CoreError::invalid_call(
+                return Err(CoreError::invalid(
+                    "J",
                     "method=\"riccati\" needs J with a state-space realisation (J from \
                      ClosedLoop.process_sensitivity or BlockToeplitz.from_lti, or \
                      BlockToeplitz(..., realization=(A, B, C, D)))",

@@ -517,11 +517,14 @@ impl RationalProblem<'_> {
     fn check(&self, theta: &[f64], e: &[f64]) -> Result<usize> {
         let (n, nu, ny) = (self.j.n(), self.j.nu(), self.j.ny());
         if ny != nu || self.den.nu() != nu {
-            return Err(CoreError::invalid_call(format!(
+            return Err(CoreError::invalid(
+                "J",
+                format!(
                 "a rational update needs a square J (ny = nu) and a denominator on its nu rows: \
                  ny = {ny}, nu = {nu}, denominator rows = {}",
                 self.den.nu()
-            )));
+            ),
+            ));
         }
         let nb = self.numerator_columns()?;
         let k = self.names.len();
@@ -866,12 +869,15 @@ impl RationalProblem<'_> {
             .map(|(&v, &s)| ldexp(v, -s))
             .collect();
         if let Some(k) = out.iter().position(|v| !v.is_finite()) {
-            return Err(CoreError::invalid_call(format!(
-                "the updated θ[{k}] ('{}') overflows float64: the error (max |e| = {}) asks \
+            return Err(CoreError::invalid(
+                "e",
+                format!(
+                    "the updated θ[{k}] ('{}') overflows float64: the error (max |e| = {}) asks \
                  for a feedforward the units cannot represent",
-                self.names[k],
-                fmt_g(max_abs(e), 3)
-            )));
+                    self.names[k],
+                    fmt_g(max_abs(e), 3)
+                ),
+            ));
         }
         Ok(RationalUpdate {
             theta: out,
@@ -1005,6 +1011,11 @@ mod tests {
         // bad lengths name the argument
         let err = p.update(&[0.0; 3], &e, &settings).unwrap_err();
         assert_eq!(err.argument(), Some("theta"));
+        // a J that is not square is refused, naming J
+        let j2 = BlockToeplitz::new(vec![1.0, 0.5], 2, 1, 1, n, 0, Engine::Auto).unwrap();
+        let p2 = RationalProblem { j: &j2, ..p };
+        let err = p2.update(&[0.0; 4], &e, &settings).unwrap_err();
+        assert_eq!(err.argument(), Some("J"));
     }
 
     #[test]

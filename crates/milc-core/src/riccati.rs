@@ -150,11 +150,14 @@ impl Realization {
         let per_lag = (nx * nx * nu).max(1);
         let n = j.n().min((2 * nx + 64).max(CHECK_WORK / per_lag));
         if (self.ny, self.nu) != (ny, nu) {
-            return Err(CoreError::invalid_call(format!(
-                "realization: expected {ny} outputs and {nu} inputs (J's), got C with {} rows \
+            return Err(CoreError::invalid(
+                "realization",
+                format!(
+                    "expected {ny} outputs and {nu} inputs (J's), got C with {} rows \
                  and B with {} columns",
-                self.ny, self.nu
-            )));
+                    self.ny, self.nu
+                ),
+            ));
         }
         let stored = |i: usize, c: usize, k: i64| -> f64 {
             j.block(i, c).map_or(0.0, |(lo, h)| {
@@ -175,12 +178,15 @@ impl Realization {
                         0
                     };
                     if let Some(q) = h[..neg.min(h.len())].iter().position(|v| *v != 0.0) {
-                        return Err(CoreError::invalid_call(format!(
-                            "realization: J has a non-causal coefficient h_{i},{c}({}) = {:e}, \
+                        return Err(CoreError::invalid(
+                            "realization",
+                            format!(
+                                "J has a non-causal coefficient h_{i},{c}({}) = {:e}, \
                              which no state-space realisation has",
-                            lo + q as i64,
-                            h[q]
-                        )));
+                                lo + q as i64,
+                                h[q]
+                            ),
+                        ));
                     }
                 }
             }
@@ -191,10 +197,13 @@ impl Realization {
             ours[k * ny * nu..(k + 1) * ny * nu].copy_from_slice(hk)
         });
         if let Some(q) = ours.iter().position(|v| !v.is_finite()) {
-            return Err(CoreError::invalid_call(format!(
-                "realization: C·A^(k−1)·B overflows float64 at k = {} (is A unstable?)",
-                q / (ny * nu)
-            )));
+            return Err(CoreError::invalid(
+                "realization",
+                format!(
+                    "C·A^(k−1)·B overflows float64 at k = {} (is A unstable?)",
+                    q / (ny * nu)
+                ),
+            ));
         }
         let mut scale = vec![0.0f64; ny * nu];
         for k in 0..n {
@@ -221,12 +230,15 @@ impl Realization {
                     let (want, got) = (stored(i, c, k as i64), ours[k * ny * nu + i * nu + c]);
                     if (want - got).abs() > tol {
                         let formula = if k == 0 { "D" } else { "C·A^(k−1)·B" };
-                        return Err(CoreError::invalid_call(format!(
-                            "realization: {formula} = {got:e} differs from J's Markov \
+                        return Err(CoreError::invalid(
+                            "realization",
+                            format!(
+                                "{formula} = {got:e} differs from J's Markov \
                              parameter h_{i},{c}({k}) = {want:e} (by {:.1e} of the block's \
                              largest coefficient {s:e}): it is not a realisation of J",
-                            (want - got).abs() / s
-                        )));
+                                (want - got).abs() / s
+                            ),
+                        ));
                     }
                 }
             }

@@ -221,11 +221,14 @@ fn check_trials(
 fn check_lifted(what: &str, l: &Lifted, names: &[String]) -> Result<()> {
     if let Some(pos) = l.g.iter().position(|v| !v.is_finite()) {
         let c = pos / l.m;
-        return Err(CoreError::invalid_call(format!(
-            "{what}: We^½·J·Ψ or Wf^½·Ψ of column {c} ({:?}) overflows float64 (value {}): \
+        return Err(CoreError::invalid(
+            what,
+            format!(
+                "We^½·J·Ψ or Wf^½·Ψ of column {c} ({:?}) overflows float64 (value {}): \
              the weights or the candidates are too large",
-            names[c], l.g[pos]
-        )));
+                names[c], l.g[pos]
+            ),
+        ));
     }
     check_overflow(&format!("{what}: We^½·(e + J·f)"), &l.y, l.m)
 }

@@ -391,11 +391,13 @@ impl Term {
         }
         let chars = text.chars().count();
         if chars > MAX_TERM_CHARS {
-            return Err(CoreError::invalid_call(format!(
-                "term {}: longer than the {MAX_TERM_CHARS} characters a term may have; split it \
-                 into definitions",
-                shown(text)
-            )));
+            return Err(CoreError::invalid(
+                &format!("term {}", shown(text)),
+                format!(
+                    "longer than the {MAX_TERM_CHARS} characters a term may have; split it \
+                     into definitions"
+                ),
+            ));
         }
         let toks = tokenize(text)?;
         let mut p = Parser {
