@@ -118,6 +118,15 @@ def dense_update(J, Psi, orders, rows_of, theta, e, We, Wf, Wdf, method, iters):
     return iterates[best], costs
 
 
+def coupled_lags(rng, nu, n):
+    """A nu×nu J of first-order lags, diagonal 0.4 and coupling 0.05, random poles."""
+    markov = np.zeros((nu, nu, 30))
+    for i in range(nu):
+        for j in range(nu):
+            markov[i, j] = (0.4 if i == j else 0.05) * rng.uniform(0.5, 0.9) ** np.arange(30)
+    return milc.BlockToeplitz(markov, n)
+
+
 def smooth(rng, n, k):
     """k smooth random signals of n samples at rest near both ends."""
     t = np.linspace(0, 1, n)
@@ -134,11 +143,7 @@ def smooth(rng, n, k):
 def test_inner_iteration_matches_dense(method, nu):
     rng = np.random.default_rng(7 + nu)
     n, nb = 80, 3
-    markov = np.zeros((nu, nu, 30))
-    for i in range(nu):
-        for j in range(nu):
-            markov[i, j] = (0.4 if i == j else 0.05) * rng.uniform(0.5, 0.9) ** np.arange(30)
-    J = milc.BlockToeplitz(markov, n)
+    J = coupled_lags(rng, nu, n)
     Psi = smooth(rng, n, nu * nb).reshape(n, nu, nb)
     names = [f"b{k}" for k in range(nb)]
     basis = milc.Basis(Psi, names)

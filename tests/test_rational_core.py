@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import rational_reference as ref
-from test_rational import smooth
+from test_rational import coupled_lags, smooth
 
 import milc
 from milc import _milc, families
@@ -46,11 +46,7 @@ def assert_same_update(learner, theta, e, basis, rtol=1e-9):
 def test_matches_reference_weighted_mimo(method, nu):
     rng = np.random.default_rng(17 + nu)
     n, nb = 80, 3
-    markov = np.zeros((nu, nu, 30))
-    for i in range(nu):
-        for j in range(nu):
-            markov[i, j] = (0.4 if i == j else 0.05) * rng.uniform(0.5, 0.9) ** np.arange(30)
-    J = milc.BlockToeplitz(markov, n)
+    J = coupled_lags(rng, nu, n)
     basis = milc.Basis(smooth(rng, n, nu * nb).reshape(n, nu, nb), [f"b{k}" for k in range(nb)])
     cols = {"a1": {"x": "vel"}, "a2": {"x": "acc"}}
     if nu == 2:

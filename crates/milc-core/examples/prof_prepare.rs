@@ -1,31 +1,17 @@
 //! Times JΨ and the basis-ILC preparation at N = 2000 (page faults, FFTs, Gram).
 //! Run: `cargo run --release -p milc-core --example prof_prepare`
-use milc_core::{BasisIlc, BlockToeplitz, Method, Weight};
+use milc_core::{BasisIlc, Weight};
 use std::time::Instant;
+
+#[path = "../benches/common/mod.rs"]
+mod common;
+
 fn main() {
     let n: usize = std::env::var("N")
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(2000);
-    let ts = 1e-4;
-    let mut m = vec![0.0; 9 * n];
-    for i in 0..3 {
-        for j in 0..3 {
-            let (fnat, zeta, gain) = if i == j {
-                (40.0 + 15.0 * i as f64, 0.3, 1.0)
-            } else {
-                (60.0, 0.3, 0.05)
-            };
-            let w = 2.0 * std::f64::consts::PI * fnat;
-            let wd = w * (1.0f64 - zeta * zeta).sqrt();
-            for k in 0..n {
-                let t = k as f64 * ts;
-                m[(i * 3 + j) * n + k] =
-                    gain * ts * w * w / wd * (-zeta * w * t).exp() * (wd * t).sin();
-            }
-        }
-    }
-    let op = BlockToeplitz::new(m, 3, 3, n, n, 0, Method::Auto).unwrap();
+    let op = common::operator(n);
     let mut psi = vec![0.0; 12 * 3 * n];
     for c in 0..12 {
         let ch = c / 4;

@@ -127,3 +127,71 @@ proptest! {
         }
     }
 }
+
+/// `D·x` (or `Dᵀ·x`) of a dense row-major `rows × cols` matrix.
+fn dense_mul(d: &[f64], rows: usize, cols: usize, x: &[f64], transpose: bool) -> Vec<f64> {
+    if transpose {
+        let mut y = vec![0.0; cols];
+        for r in 0..rows {
+            for c in 0..cols {
+                y[c] += d[r * cols + c] * x[r];
+            }
+        }
+        y
+    } else {
+        (0..rows)
+            .map(|r| (0..cols).map(|c| d[r * cols + c] * x[c]).sum())
+            .collect()
+    }
+}
+
+#[test]
+fn engines_match_reference_including_out_of_range_lags() {
+    let (ny, nu, len, n) = (2, 3, 11, 7);
+    for start in [-12i64, -5, 0, 3, 9] {
+        let markov: Vec<f64> = (0..ny * nu * len)
+            .map(|q| ((q * 37 % 17) as f64 - 8.0) / 3.0)
+            .collect();
+        let reference = dense_definition(&markov, ny, nu, len, n, start);
+        for method in [Method::Fft, Method::Direct, Method::Auto] {
+            let op = BlockToeplitz::new(markov.clone(), ny, nu, len, n, start, method).unwrap();
+            assert_eq!(op.to_dense(), reference, "start {start}");
+            let u: Vec<f64> = (0..nu * n).map(|q| (q as f64 * 0.7).sin()).collect();
+            let e: Vec<f64> = (0..ny * n).map(|q| (q as f64 * 1.3).cos()).collect();
+            let y = op.apply(&u).unwrap();
+            let x = op.apply_transpose(&e).unwrap();
+            let yr = dense_mul(&reference, ny * n, nu * n, &u, false);
+            let xr = dense_mul(&reference, ny * n, nu * n, &e, true);
+            for (a, b) in y.iter().zip(&yr).chain(x.iter().zip(&xr)) {
+                assert!(
+                    (a - b).abs() < 1e-12,
+                    "{method:?} start {start}: {a} vs {b}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn all_zero_input_channels_are_skipped_correctly() {
+    let (ny, nu, len, n) = (3, 3, 9, 12);
+    let markov: Vec<f64> = (0..ny * nu * len)
+        .map(|q| ((q * 13 % 11) as f64) - 5.0)
+        .collect();
+    let reference = dense_definition(&markov, ny, nu, len, n, -4);
+    let op = BlockToeplitz::new(markov, ny, nu, len, n, -4, Method::Fft).unwrap();
+    for zero in 0..nu {
+        let mut u: Vec<f64> = (0..nu * n).map(|q| (q as f64 * 0.3).cos()).collect();
+        u[zero * n..(zero + 1) * n].fill(0.0);
+        let y = op.apply(&u).unwrap();
+        let yr = dense_mul(&reference, ny * n, nu * n, &u, false);
+        for (a, b) in y.iter().zip(&yr) {
+            assert!((a - b).abs() < 1e-12);
+        }
+    }
+    assert!(op
+        .apply(&vec![0.0; nu * n])
+        .unwrap()
+        .iter()
+        .all(|&v| v == 0.0));
+}
