@@ -2,9 +2,9 @@
 
 Checks that ``milc`` imports from the environment's site-packages (not a checkout), that the
 extension is the limited-API (abi3) build, that a small basis ILC update runs and agrees with
-its normal equations, that the ``milc`` command answers ``milc demo --help``, and that every
-example of ``examples/`` runs (at its CI size where it has ``--quick``) with nothing but the
-wheel and its ``control`` extra installed.
+its normal equations, and that the ``milc`` command answers ``milc demo --help``. CI then runs
+``tests/test_examples.py`` in the same environment: every example of ``examples/`` with nothing
+but the wheel and its ``control`` extra installed.
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ from __future__ import annotations
 import importlib.metadata
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -45,13 +44,4 @@ assert "demo" in out.lower(), out
 script = Path(sys.executable).with_name("milc")
 subprocess.run([str(script), "demo", "--help"], capture_output=True, check=True)
 
-examples = sorted((Path(__file__).resolve().parents[1] / "examples").glob("*.py"))
-assert examples, "no examples found"
-for path in examples:
-    quick = ["--quick"] if '"--quick"' in path.read_text(encoding="utf-8") else []
-    t0 = time.perf_counter()
-    run = subprocess.run([sys.executable, str(path), *quick], capture_output=True, text=True,
-                         timeout=300)  # fmt: skip
-    assert run.returncode == 0, f"{path.name} failed:\n{run.stdout[-2000:]}\n{run.stderr[-4000:]}"
-    print(f"example {path.name} {' '.join(quick)}: ran in {time.perf_counter() - t0:.1f} s")
 print(f"wheel smoke test passed: milc {milc.__version__} from {here.parent} ({ext})")

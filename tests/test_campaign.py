@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -354,6 +355,14 @@ def test_sigkill_during_learn_leaves_a_campaign_that_opens(tmp_path):
     kills, seen = 25, set()
     rng = np.random.default_rng(2)
     before = 0
+    # the kills are spread over a few open + learn cycles as long as they take on this machine
+    # now (under load they take longer: fixed delays would all land before the first write)
+    probe = tmp_path / "probe" / c.path.name
+    probe.parent.mkdir()
+    shutil.copy(c.path, probe)
+    t0 = time.perf_counter()
+    milc.Campaign.open(probe).learn(e, r)
+    cycle = time.perf_counter() - t0
     for _ in range(kills):
         with warnings.catch_warnings():  # Python >= 3.12 warns on fork with threads alive:
             warnings.simplefilter("ignore", DeprecationWarning)  # the child only learns, then
@@ -365,7 +374,7 @@ def test_sigkill_during_learn_leaves_a_campaign_that_opens(tmp_path):
                     cc.learn(e, r)
             finally:
                 os._exit(1)
-        time.sleep(float(rng.uniform(0.0, 0.08)))
+        time.sleep(float(rng.uniform(0.0, 4 * cycle)))
         os.kill(pid, signal.SIGKILL)
         os.waitpid(pid, 0)
         now = milc.Campaign.open(c.path)  # old or new state, never broken

@@ -1,14 +1,38 @@
-"""The examples run, and do what they say."""
+"""The examples run, and do what they say.
+
+CI runs this file in the release wheel's fresh environment (the wheel and its ``control``
+extra): every example of ``examples/`` runs there, at its CI size where it has ``--quick``.
+"""
 
 from __future__ import annotations
 
+import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "examples"))
+# the examples a test below runs and checks; every other one runs as a script
+CHECKED = {"gantry.py", "two_mass_rational.py", "fleet.py", "controller.py"}
+SCRIPTS = sorted(p.name for p in (ROOT / "examples").glob("*.py") if p.name not in CHECKED)
+
+
+def test_every_example_is_run_here():
+    assert CHECKED <= {p.name for p in (ROOT / "examples").glob("*.py")}
+    assert SCRIPTS, "no example left to run as a script"
+
+
+@pytest.mark.parametrize("name", SCRIPTS)
+def test_example_runs_as_a_script(name, tmp_path):
+    path = ROOT / "examples" / name
+    quick = ["--quick"] if '"--quick"' in path.read_text(encoding="utf-8") else []
+    run = subprocess.run([sys.executable, str(path), *quick], capture_output=True, text=True,
+                         timeout=300, cwd=tmp_path)  # fmt: skip
+    assert run.returncode == 0, f"{name} failed:\n{run.stdout[-2000:]}\n{run.stderr[-4000:]}"
+    assert run.stdout.strip(), f"{name} printed nothing"
 
 
 def test_gantry_learns_on_a_machine_that_is_not_a_wire_bonder():

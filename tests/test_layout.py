@@ -195,3 +195,47 @@ def test_version_comes_from_cargo():
     assert milc.__version__ == version == importlib.metadata.version("milc-ilc")
     pyproject = (ROOT.parents[1] / "pyproject.toml").read_text(encoding="utf-8")
     assert 'dynamic = ["version"]' in pyproject and "\nversion =" not in pyproject
+
+
+def rust_doctests(text: str) -> list[int]:
+    """Lines of ``text`` (Rust source) where a doc comment opens a code block that rustdoc
+    would compile as a doctest (any fence but ```text)."""
+    found = []
+    for no, line in enumerate(text.splitlines(), 1):
+        s = line.strip()
+        for doc in ("///", "//!"):
+            if s.startswith(doc):
+                fence = s[len(doc) :].strip()
+                if fence.startswith("```") and fence.strip("`").strip() not in ("text", ""):
+                    found.append(no)
+                elif fence == "```" and not _in_block(text, no):
+                    found.append(no)
+    return found
+
+
+def _in_block(text: str, no: int) -> bool:
+    """Whether line ``no`` closes a fenced block opened above it in the same comment."""
+    fences = [i for i, ln in enumerate(text.splitlines()[: no - 1], 1)
+              if ln.strip().lstrip("/!").strip().startswith("```")]  # fmt: skip
+    return len(fences) % 2 == 1
+
+
+def test_rust_docs_have_no_doctests():
+    """The crates set ``doctest = false`` (CI builds no doctest binaries): a code block in a
+    doc comment must be ```text, or it would silently go untested."""
+    crates = Path(__file__).resolve().parents[1] / "crates"
+    for manifest in ["milc-core", "milc-plant", "milc-py"]:
+        assert "doctest = false" in (crates / manifest / "Cargo.toml").read_text(encoding="utf-8")
+    bad = {
+        str(p.relative_to(crates)): lines
+        for p in crates.rglob("*.rs")
+        if (lines := rust_doctests(p.read_text(encoding="utf-8")))
+    }
+    assert not bad, f"doc comments with a doctest (make them ```text or unit tests): {bad}"
+
+
+def test_the_doctest_check_catches_a_rust_block():
+    code = "//! ```text\n//! y = J u\n//! ```\n/// ```\n/// let x = 1;\n/// ```\nfn f() {}\n"
+    assert rust_doctests(code) == [4]
+    assert rust_doctests(code.replace("/// ```\n/// let", "/// ```rust\n/// let")) == [4]
+    assert rust_doctests(code.split("/// ```\n")[0]) == []
