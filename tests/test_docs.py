@@ -286,6 +286,8 @@ def test_campaign_cli_page_shows_the_run_not_a_copy():
     assert not re.search(r"^(trial \d+|wrote |created |decision \d+)", page, re.M)
     conf = (ROOT / "docs" / "conf.py").read_text(encoding="utf-8")
     assert '"examples" / "campaign_cli.sh"' in conf and "campaign_cli_output.txt" in conf
+
+
 def test_every_docstring_example_runs_under_doctest():
     """pytest's ``--doctest-modules`` collects a docstring only from the module that defines
     its object (by ``__module__``): the examples of a public callable whose docstring lives
