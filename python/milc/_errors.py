@@ -12,8 +12,9 @@ Instances pickle (process pools and Dask pass them between processes) with their
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, TypedDict
+from typing import TYPE_CHECKING, TypedDict, TypeVar
 
 import numpy as np
 
@@ -40,9 +41,9 @@ class _Fields(TypedDict, total=False):
     sample: int | None
 
 
-class MilcError(Exception):
-    """Base of milc's exceptions (wrong types stay a plain ``TypeError``).
-
+# The constructor's Parameters, the same for every milc error: each class' docstring gets them
+# from here (with_error_parameters), before its first section.
+ERROR_PARAMETERS = """
     Parameters
     ----------
     message : str
@@ -51,6 +52,24 @@ class MilcError(Exception):
         The argument the message names first.
     channel, sample : int, optional
         Where in it, when the message names a place.
+"""
+_SECTION = re.compile(r"\n    (Attributes|Examples|Notes|See Also)\n    -+\n")
+_E = TypeVar("_E", bound=type)
+
+
+def with_error_parameters(cls: _E) -> _E:
+    """Class decorator: ``cls``'s docstring gains :data:`ERROR_PARAMETERS` before its first
+    section (Attributes, Examples, …), or at its end."""
+    doc = cls.__doc__ or ""
+    m = _SECTION.search(doc)
+    at = m.start() if m else len(doc)
+    cls.__doc__ = doc[:at].rstrip() + "\n" + ERROR_PARAMETERS + doc[at:]
+    return cls
+
+
+@with_error_parameters
+class MilcError(Exception):
+    """Base of milc's exceptions (wrong types stay a plain ``TypeError``).
 
     Attributes
     ----------
@@ -96,21 +115,13 @@ class MilcError(Exception):
         self.sample = sample
 
 
+@with_error_parameters
 class ShapeError(MilcError, ValueError):
     """An array of the wrong shape (a ``ValueError``); :attr:`argument` names it.
 
     Raised for a signal that is not (N, c) with the expected N and c, a transposed or 1-D
     signal (the message says so), a basis, weight or impulse response whose dimensions do not
     fit the operator.
-
-    Parameters
-    ----------
-    message : str
-        The message (``str(error)``).
-    argument : str, optional
-        The argument the message names first.
-    channel, sample : int, optional
-        Where in it, when the message names a place.
 
     Examples
     --------
@@ -164,21 +175,13 @@ class NonFiniteError(MilcError, ValueError):
         self.value = value
 
 
+@with_error_parameters
 class InvalidArgumentError(MilcError, ValueError):
     """An argument or option with an impossible value (a ``ValueError``): an integer out of
     range, an unknown option name, a negative weight, a term that does not parse, a
     parameter out of its range. :attr:`argument` names it; :attr:`channel` and
     :attr:`sample` say where when the value is one of many (``We: weights must be finite and
     >= 0, got negative value -1 at channel 1, sample 4``).
-
-    Parameters
-    ----------
-    message : str
-        The message (``str(error)``).
-    argument : str, optional
-        The argument the message names first.
-    channel, sample : int, optional
-        Where in it, when the message names a place.
 
     Examples
     --------
@@ -284,19 +287,11 @@ class ExcitationError(MilcError, np.linalg.LinAlgError):
         self.groups = groups
 
 
+@with_error_parameters
 class SimulationError(MilcError, RuntimeError):
     """A simulation cannot run or did not finish (a ``RuntimeError``): the closed loop is
     unstable, or a trial diverged. :attr:`channel` is the axis (X, Y, Z = 0, 1, 2) the
     message names and :attr:`sample` the sample a trial diverged at.
-
-    Parameters
-    ----------
-    message : str
-        The message (``str(error)``).
-    argument : str, optional
-        The argument the message names first.
-    channel, sample : int, optional
-        Where in it, when the message names a place.
 
     Examples
     --------

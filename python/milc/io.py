@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
-from ._errors import MilcError
+from ._errors import MilcError, with_error_parameters
 from ._store import write_atomic
 from .reference import Reference
 
@@ -73,19 +73,11 @@ OPTIONAL = {"hdf5": ("h5py", "h5py", "hdf5"), "mdf": ("asammdf", "asammdf", "mdf
 RATE_RTOL = 1e-6
 
 
+@with_error_parameters
 class TrialLogError(MilcError, ValueError):
     """A trial log or mapping that cannot be used (naming the file, column and sample).
 
     A :class:`ValueError` (and a :class:`milc.MilcError`).
-
-    Parameters
-    ----------
-    message : str
-        The message (``str(error)``).
-    argument : str, optional
-        The argument the message names first.
-    channel, sample : int, optional
-        Where in it, when the message names a place.
 
     Examples
     --------

@@ -23,28 +23,21 @@ from typing import Any
 
 import numpy as np
 
-from .. import MilcError, SimulationError
+from .. import SimulationError
 from .. import wirebonder as W
+from .._errors import MilcError, with_error_parameters
 from ._common import Context
 from ._config import ConfigError
 
 __all__ = ["RunError", "preflight", "staging"]
 
 
+@with_error_parameters
 class RunError(MilcError, RuntimeError):
     """An experiment failed mid-run: the message names the experiment and the cause.
 
     A :class:`RuntimeError` (and a :class:`milc.MilcError`); :func:`reproduce` raises it,
     chained to the experiment's own exception, and leaves the output directory as it was.
-
-    Parameters
-    ----------
-    message : str
-        The message (``str(error)``).
-    argument : str, optional
-        The argument the message names first.
-    channel, sample : int, optional
-        Where in it, when the message names a place.
 
     Examples
     --------
