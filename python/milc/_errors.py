@@ -41,8 +41,8 @@ class _Fields(TypedDict, total=False):
     sample: int | None
 
 
-# The constructor's Parameters, the same for every milc error: each class' docstring gets them
-# from here (with_error_parameters), before its first section.
+# The constructor's Parameters, the same for every milc error: MilcError's docstring and each
+# subclass' that has no Parameters of its own get them from here, before their first section.
 ERROR_PARAMETERS = """
     Parameters
     ----------
@@ -57,9 +57,9 @@ _SECTION = re.compile(r"\n    (Attributes|Examples|Notes|See Also)\n    -+\n")
 _E = TypeVar("_E", bound=type)
 
 
-def with_error_parameters(cls: _E) -> _E:
-    """Class decorator: ``cls``'s docstring gains :data:`ERROR_PARAMETERS` before its first
-    section (Attributes, Examples, …), or at its end."""
+def _with_error_parameters(cls: _E) -> _E:
+    """``cls``'s docstring gains :data:`ERROR_PARAMETERS` before its first section
+    (Attributes, Examples, …), or at its end."""
     doc = cls.__doc__ or ""
     m = _SECTION.search(doc)
     at = m.start() if m else len(doc)
@@ -67,7 +67,7 @@ def with_error_parameters(cls: _E) -> _E:
     return cls
 
 
-@with_error_parameters
+@_with_error_parameters
 class MilcError(Exception):
     """Base of milc's exceptions (wrong types stay a plain ``TypeError``).
 
@@ -101,6 +101,12 @@ class MilcError(Exception):
     channel: int | None
     sample: int | None
 
+    def __init_subclass__(cls, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        doc = cls.__dict__.get("__doc__")
+        if doc and "\n    Parameters\n" not in doc:
+            _with_error_parameters(cls)
+
     def __init__(
         self,
         message: str,
@@ -115,7 +121,6 @@ class MilcError(Exception):
         self.sample = sample
 
 
-@with_error_parameters
 class ShapeError(MilcError, ValueError):
     """An array of the wrong shape (a ``ValueError``); :attr:`argument` names it.
 
@@ -175,7 +180,6 @@ class NonFiniteError(MilcError, ValueError):
         self.value = value
 
 
-@with_error_parameters
 class InvalidArgumentError(MilcError, ValueError):
     """An argument or option with an impossible value (a ``ValueError``): an integer out of
     range, an unknown option name, a negative weight, a term that does not parse, a
@@ -287,7 +291,6 @@ class ExcitationError(MilcError, np.linalg.LinAlgError):
         self.groups = groups
 
 
-@with_error_parameters
 class SimulationError(MilcError, RuntimeError):
     """A simulation cannot run or did not finish (a ``RuntimeError``): the closed loop is
     unstable, or a trial diverged. :attr:`channel` is the axis (X, Y, Z = 0, 1, 2) the

@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
-from ._errors import MilcError, with_error_parameters
+from ._errors import MilcError
 from ._store import write_atomic
 from .reference import Reference
 
@@ -73,7 +73,6 @@ OPTIONAL = {"hdf5": ("h5py", "h5py", "hdf5"), "mdf": ("asammdf", "asammdf", "mdf
 RATE_RTOL = 1e-6
 
 
-@with_error_parameters
 class TrialLogError(MilcError, ValueError):
     """A trial log or mapping that cannot be used (naming the file, column and sample).
 

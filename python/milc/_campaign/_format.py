@@ -12,7 +12,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._builder import BasisSpec
-from .._errors import with_error_parameters
 from .._milc import UNEXCITED, __version__
 from .._store import StoreError, read_store
 from .._validate import as_choice, as_positive
@@ -26,7 +25,6 @@ FORMAT = "milc-campaign"
 SCHEMA = 4
 
 
-@with_error_parameters
 class CampaignFileError(StoreError):
     """A campaign file that cannot be read: missing, truncated, altered, inconsistent, or of
     an unknown format or schema (a ``ValueError``).

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from .. import _milc
 from .._constrained import Limits, _violation
-from .._errors import MilcError, with_error_parameters
+from .._errors import MilcError
 from .._validate import as_float_array, as_positive, as_positive_int
 
 __all__ = ["MODEL_GATE", "GuardError", "Guards", "applied_mismatch", "error_norm"]
@@ -25,7 +25,6 @@ __all__ = ["MODEL_GATE", "GuardError", "Guards", "applied_mismatch", "error_norm
 MODEL_GATE = 0.25
 
 
-@with_error_parameters
 class GuardError(MilcError, ValueError):
     """A feedforward a guard refuses (non-finite, beyond an amplitude or slew limit).
 

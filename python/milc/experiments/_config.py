@@ -15,14 +15,13 @@ import os
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from .. import MilcError
 from .. import wirebonder as W
-from .._errors import MilcError, with_error_parameters
 from ..wirebonder import AB383_LIKE
 
 __all__ = ["DEFAULTS", "QUICK", "Config", "ConfigError", "load_config"]
 
 
-@with_error_parameters
 class ConfigError(MilcError, ValueError):
     """A bad configuration: the message names the file and the key.
 

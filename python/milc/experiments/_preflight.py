@@ -23,16 +23,14 @@ from typing import Any
 
 import numpy as np
 
-from .. import SimulationError
+from .. import MilcError, SimulationError
 from .. import wirebonder as W
-from .._errors import MilcError, with_error_parameters
 from ._common import Context
 from ._config import ConfigError
 
 __all__ = ["RunError", "preflight", "staging"]
 
 
-@with_error_parameters
 class RunError(MilcError, RuntimeError):
     """An experiment failed mid-run: the message names the experiment and the cause.
 
