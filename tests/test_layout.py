@@ -200,24 +200,17 @@ def test_version_comes_from_cargo():
 def rust_doctests(text: str) -> list[int]:
     """Lines of ``text`` (Rust source) where a doc comment opens a code block that rustdoc
     would compile as a doctest (any fence but ```text)."""
-    found = []
+    found, inside = [], False
     for no, line in enumerate(text.splitlines(), 1):
         s = line.strip()
-        for doc in ("///", "//!"):
-            if s.startswith(doc):
-                fence = s[len(doc) :].strip()
-                if fence.startswith("```") and fence.strip("`").strip() not in ("text", ""):
-                    found.append(no)
-                elif fence == "```" and not _in_block(text, no):
-                    found.append(no)
+        if not s.startswith(("///", "//!")):
+            continue
+        fence = s[3:].strip()
+        if fence.startswith("```"):
+            if not inside and fence[3:].strip() != "text":
+                found.append(no)
+            inside = not inside
     return found
-
-
-def _in_block(text: str, no: int) -> bool:
-    """Whether line ``no`` closes a fenced block opened above it in the same comment."""
-    fences = [i for i, ln in enumerate(text.splitlines()[: no - 1], 1)
-              if ln.strip().lstrip("/!").strip().startswith("```")]  # fmt: skip
-    return len(fences) % 2 == 1
 
 
 def test_rust_docs_have_no_doctests():
