@@ -4,6 +4,8 @@ CI compiles the Rust dependencies once: `pip install` (maturin, the extension `m
 `cargo test --workspace` must resolve every shared dependency with the same features, or cargo
 compiles it (and everything above it) a second time. This compares `cargo tree`'s resolved
 features of both builds and names each dependency whose features differ. Exits 1 if any does.
+With ``--features`` it prints the cargo features the extension is built with (pyproject.toml's
+``[tool.maturin] features``, which `.ci/run` passes to the test build) and exits.
 """
 
 from __future__ import annotations
@@ -11,8 +13,17 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
+from pathlib import Path
 
-FEATURES = ["--features", "pyo3/abi3-py310"]  # what pyproject.toml's [tool.maturin] asks
+try:
+    import tomllib
+except ImportError:  # Python 3.10 (mypy installs tomli there)
+    import tomli as tomllib
+
+PYPROJECT = Path(__file__).resolve().parents[1] / "pyproject.toml"
+MATURIN = ",".join(tomllib.loads(PYPROJECT.read_text(encoding="utf-8"))["tool"]["maturin"]
+                   .get("features", []))  # fmt: skip
+FEATURES = ["--features", MATURIN] if MATURIN else []
 
 
 def resolved(args: list[str]) -> dict[tuple[str, str], set[str]]:
@@ -29,6 +40,9 @@ def resolved(args: list[str]) -> dict[tuple[str, str], set[str]]:
     return found
 
 
+if sys.argv[1:] == ["--features"]:
+    print(MATURIN)
+    sys.exit(0)
 extension = resolved(["-p", "milc-py", *FEATURES, "-e", "normal,build"])
 tests = resolved(["--workspace", *FEATURES, "-e", "normal,build,dev"])
 differ = [
