@@ -53,7 +53,10 @@ def main() -> None:
         t = time.perf_counter()
         grad = milc.GradientILC(J)
         rows.append(
-            (f"GradientILC: β from σ̄(We^½JWu^-½) (Lanczos in the core), N = {n}", time.perf_counter() - t)
+            (
+                f"GradientILC: β from σ̄(We^½JWu^-½) (Lanczos in the core), N = {n}",
+                time.perf_counter() - t,
+            )
         )
         rows.append(
             (f"GradientILC update, N = {n}", best(lambda grad=grad, f=f, e=e: grad.update(f, e)))
