@@ -289,7 +289,8 @@ def test_lifted_norm_matches_the_dense_construction(n):
         assert abs(ilc.lifted_norm(J0) - want) <= 1e-9 * want, (name, n)
         G = dense_map(lambda e, L=L, q=q: q(L.apply(e)), n, 2)
         gain = np.linalg.norm(G, 2)
-        assert abs(ilc._gain_norm(n, 2, 2) - gain) <= 1e-9 * gain, (name, n)
+        lifted, g = ilc._norms(J0)
+        assert abs(lifted - want) <= 1e-9 * want and abs(g - gain) <= 1e-9 * gain, (name, n)
 
 
 def test_gradient_step_bound_matches_the_dense_svd():
@@ -301,3 +302,19 @@ def test_gradient_step_bound_matches_the_dense_svd():
     D = np.sqrt(np.repeat(We, n))[:, None] * J.to_dense() / np.sqrt(np.repeat(Wu, n))[None, :]
     want = np.linalg.norm(D, 2)
     assert abs(g.sigma_max - want) <= 1e-9 * want
+
+
+@pytest.mark.parametrize("scale", [1e100, 1e200, 1e-170])
+def test_gradient_step_bound_of_huge_and_tiny_models(scale):
+    """σ̄ is measured at any scale (not taken for zero when its square leaves the float range);
+    a step 1/σ̄² that is not a float is an error naming J, not a silent zero or infinity."""
+    J = milc.BlockToeplitz(np.array([scale, scale]), 20)
+    unit = milc.GradientILC(milc.BlockToeplitz(np.array([1.0, 1.0]), 20)).sigma_max
+    if scale == 1e100:
+        ilc = milc.GradientILC(J)
+        assert abs(ilc.sigma_max / (unit * scale) - 1) < 1e-12
+        return
+    with pytest.raises(milc.InvalidArgumentError, match="leaves the float range") as exc:
+        milc.GradientILC(J)
+    assert exc.value.argument == "J"
+    assert abs(milc.GradientILC(J, beta=1.0).sigma_max / (unit * scale) - 1) < 1e-12

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _milc
+from ._errors import InvalidArgumentError
 from ._operators import BlockToeplitz
 from ._validate import as_float_array, as_int, as_positive, as_real, as_signal, check_finite
 
@@ -378,10 +379,12 @@ class Filter:
         ld = self._check_lead(n, name)
         impulse = np.zeros((n + ld, 1))
         impulse[0] = 1.0
-        rows = self.channels
         markov = np.zeros((channels, channels, n + ld))
-        for ch in range(channels):
-            markov[ch, ch] = self._causal(impulse, 0 if rows is None else ch)[:, 0]
+        if self.channels is None:  # one filter for every channel: one impulse response
+            markov[range(channels), range(channels)] = self._causal(impulse, 0)[:, 0]
+        else:
+            for ch in range(channels):
+                markov[ch, ch] = self._causal(impulse, ch)[:, 0]
         return _milc.BlockToeplitz(markov, n, -ld), self._zero_phase
 
     def frequency_response(self, freqs: ArrayLike, fs: float) -> NDArray[np.complex128]:
@@ -662,9 +665,12 @@ class FilterILC:
         n, _, nu = self._shapes(J0)
         return _milc.filter_ilc_norm(*self._stages(n, nu), J0._op)
 
-    def _gain_norm(self, n: int, ny: int, nu: int) -> float:
-        """σ̄ of the lifted ``Q·L`` (ny → nu) over n samples: the gain from a model error."""
-        return _milc.filter_ilc_norm(*self._stages(n, nu))
+    def _norms(self, J0: BlockToeplitz) -> tuple[float, float]:
+        """:meth:`lifted_norm` and σ̄ of the lifted ``Q·L`` (the gain from a model error) over
+        J0's trial, Q and L built once for both."""
+        n, _, nu = self._shapes(J0)
+        q, lf = self._stages(n, nu)
+        return _milc.filter_ilc_norm(q, lf, J0._op), _milc.filter_ilc_norm(q, lf)
 
     def __repr__(self) -> str:
         return f"FilterILC(Q={self._Q!r}, L={self._L!r})"
@@ -1028,7 +1034,14 @@ class GradientILC:
         if beta is None:
             if not self.sigma_max > 0:
                 raise ValueError("We: the weighted model We^½·J is zero: there is no gradient")
-            self._beta = self.sigma_max**-2
+            sigma = self.sigma_max
+            self._beta = 1.0 / sigma / sigma
+            if not 0.0 < self._beta < np.inf:
+                raise InvalidArgumentError(
+                    f"J: the step 1/σ̄² (σ̄ = {sigma:.3g} of We^½·J·Wu^-½) leaves the float "
+                    "range: give beta, or J, We and Wu in other units",
+                    argument="J",
+                )
         else:
             self._beta = as_positive("beta", beta)
 

@@ -277,8 +277,7 @@ def robust_convergence(
         T = Q - B @ H0
         nn = _trial_length(learner, frf, n)
         J0 = _trial_model(frf, H0, nn)
-        lifted = learner.lifted_norm(J0)
-        gain = learner._gain_norm(nn, ny, nu)
+        lifted, gain = learner._norms(J0)
         trial = (nn, lifted, lifted + gain * float(np.max(band)))
     elif isinstance(learner, NormOptimalILC):
         J = learner.J

@@ -11,7 +11,7 @@
 use faer::Mat;
 
 use crate::error::{CoreError, Result};
-use crate::gram::dot;
+use crate::gram::{binary_exponent, dot, ldexp, max_abs, norm};
 use crate::toeplitz::BlockToeplitz;
 
 /// One filter of a lifted composition.
@@ -226,24 +226,28 @@ fn start_vector(len: usize) -> Vec<f64> {
 /// Stewart criterion: "twice is enough").
 fn orthogonalise(x: &mut [f64], basis: &[Vec<f64>]) {
     for _ in 0..2 {
-        let before = dot(x, x);
+        let before = norm(x);
         let c: Vec<f64> = basis.iter().map(|b| dot(b, x)).collect();
         for (b, c) in basis.iter().zip(c) {
             x.iter_mut().zip(b).for_each(|(v, w)| *v -= c * w);
         }
-        if dot(x, x) > 0.5 * before {
+        if norm(x) > std::f64::consts::FRAC_1_SQRT_2 * before {
             return;
         }
     }
 }
 
-/// `x / ‖x‖` and `‖x‖`, or None for a zero (or non-finite) vector.
+/// `x / ‖x‖` and `‖x‖` (scaled: no overflow or underflow of the squares, so a map of norm
+/// 1e200 or 1e-170 is measured, not taken for zero), or None for a zero vector. A non-finite
+/// `‖x‖` is returned as it is, for the caller's overflow check.
 fn normalise(mut x: Vec<f64>) -> Option<(Vec<f64>, f64)> {
-    let nrm = dot(&x, &x).sqrt();
-    if !(nrm.is_finite() && nrm > 0.0) {
+    let nrm = norm(&x);
+    if nrm == 0.0 {
         return None;
     }
-    x.iter_mut().for_each(|v| *v /= nrm);
+    if nrm.is_finite() {
+        x.iter_mut().for_each(|v| *v /= nrm);
+    }
     Some((x, nrm))
 }
 
@@ -354,11 +358,14 @@ fn check_value(what: &str, v: f64) -> Result<()> {
 /// the last component of its left singular vector and its right singular vector.
 fn top_triplet(alpha: &[f64], beta: &[f64]) -> Result<(f64, f64, Vec<f64>)> {
     let k = alpha.len();
+    // scaled by a power of two (exact) so that the SVD works near 1 whatever the map's norm
+    let e = binary_exponent(max_abs(alpha).max(max_abs(beta)));
+    let to_unit = ldexp(1.0, -e);
     let b = Mat::<f64>::from_fn(k, k, |i, j| {
         if i == j {
-            alpha[i]
+            alpha[i] * to_unit
         } else if j == i + 1 {
-            beta[i]
+            beta[i] * to_unit
         } else {
             0.0
         }
@@ -366,15 +373,11 @@ fn top_triplet(alpha: &[f64], beta: &[f64]) -> Result<(f64, f64, Vec<f64>)> {
     let svd = b
         .svd()
         .map_err(|_| CoreError::invalid("B_k", "the bidiagonal SVD did not converge"))?;
-    // singular values descending: the first triplet is the top one
-    let sigma = svd
-        .S()
-        .column_vector()
-        .iter()
-        .copied()
-        .fold(0.0f64, f64::max);
-    let y = (0..k).map(|i| svd.V()[(i, 0)]).collect();
-    Ok((sigma, svd.U()[(k - 1, 0)], y))
+    // the top triplet: the largest singular value and its vectors' column
+    let s = svd.S().column_vector();
+    let top = (0..k).fold(0, |best, i| if s[i] > s[best] { i } else { best });
+    let y = (0..k).map(|i| svd.V()[(i, top)]).collect();
+    Ok((ldexp(s[top], e), svd.U()[(k - 1, top)], y))
 }
 
 #[cfg(test)]
@@ -486,6 +489,18 @@ mod tests {
             (restarted - want).abs() <= 1e-9 * want,
             "{restarted} vs {want}"
         );
+    }
+
+    #[test]
+    fn huge_and_tiny_maps_are_measured_not_taken_for_zero() {
+        let n = 20;
+        for scale in [1e200, 1e-170] {
+            let j = BlockToeplitz::new(vec![scale, scale], 1, 1, 2, n, 0, Method::Auto).unwrap();
+            let got = weighted_norm(&j, &[1.0; 20], &[1.0; 20]).unwrap();
+            let unit = BlockToeplitz::new(vec![1.0, 1.0], 1, 1, 2, n, 0, Method::Auto).unwrap();
+            let want = weighted_norm(&unit, &[1.0; 20], &[1.0; 20]).unwrap() * scale;
+            assert!((got / want - 1.0).abs() < 1e-12, "{scale}: {got} vs {want}");
+        }
     }
 
     #[test]
