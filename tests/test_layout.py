@@ -232,3 +232,27 @@ def test_the_doctest_check_catches_a_rust_block():
     assert rust_doctests(code) == [4]
     assert rust_doctests(code.replace("/// ```\n/// let", "/// ```rust\n/// let")) == [4]
     assert rust_doctests(code.split("/// ```\n")[0]) == []
+
+
+#: Imported by ``import milc`` only when a function that needs them runs: each costs from a
+#: tenth of a second (tqdm) to a second (scipy.signal) at every start of the CLI and of every
+#: worker process.
+LAZY = ("scipy", "matplotlib", "control", "dask", "distributed", "xarray", "tqdm", "h5py")
+
+
+def _imported_by(statement: str) -> list[str]:
+    import subprocess
+    import sys
+
+    code = f"import sys; {statement}; print(' '.join(sorted(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return [m for m in out.stdout.split() if m.split(".")[0] in LAZY]
+
+
+@pytest.mark.parametrize("statement", ["import milc", "import milc.cli"])
+def test_import_milc_leaves_the_heavy_dependencies_unloaded(statement):
+    assert _imported_by(statement) == []
+
+
+def test_the_lazy_import_check_sees_an_eager_import():
+    assert "scipy.signal" in _imported_by("import milc; import scipy.signal")

@@ -49,17 +49,19 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.linalg
-import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 
 from ._builder import BasisSpec
 from ._operators import BlockToeplitz
 from ._select import candidate_library
 from ._theta import Theta
+
+if TYPE_CHECKING:  # SciPy's signal module costs a second to import: loaded when used
+    import scipy.signal
+
 from ._validate import (
     as_float_array,
     as_int,
@@ -478,6 +480,8 @@ class Stage:
         >>> G.A.shape, G.dt  # 8 states and 3 of the one-sample delay
         ((11, 11), 0.0002)
         """
+        import scipy.signal
+
         A, B, C, D = self.continuous_model()
         dt = 1.0 / self.fs
         Ad, Bd, Cd, _, _ = scipy.signal.cont2discrete((A, B, C, D), dt, method="zoh")
@@ -569,6 +573,9 @@ class Stage:
         >>> C.B.shape[1], C.C.shape[0]
         (3, 3)
         """
+        import scipy.linalg
+        import scipy.signal
+
         T = 1.0 / self.fs
         blocks = []
         for i in range(self.nu):
