@@ -410,6 +410,58 @@ class FleetPrior:
                 f"({digest})"
             )
 
+    def scaled(self, factor: Any) -> FleetPrior:
+        """The prior of the parameters scaled one by one: of ``factor ⊙ θ``.
+
+        The centre becomes ``factor_k·θ̄_k`` and the covariance ``factor_k·factor_l·Σ_kl``;
+        the z-scores and the d² of ``factor ⊙ θ`` against the result are those of ``θ``
+        against this prior, so its calibration, machines, shrinkage and basis hash carry
+        over. This is how a prior in units common to the fleet (e.g. per newton: each
+        machine's θ times the motor-constant factor measured at commissioning of the axis
+        whose force the column feeds) becomes the prior of one machine in its own units:
+        ``prior.scaled(1 / s)`` with that machine's factors ``s``, to learn with
+        (``milc.BasisILC(..., prior=...)``) and to check its θ against.
+
+        Parameters
+        ----------
+        factor : Theta, mapping name → value, or (nθ,) array
+            One factor per parameter, finite and > 0 (an array in :attr:`names` order; a
+            ``Theta`` or a mapping naming every parameter).
+
+        Returns
+        -------
+        FleetPrior
+            The prior of ``factor ⊙ θ``.
+
+        Raises
+        ------
+        ValueError
+            A factor of the wrong shape, names that are not the prior's, a factor that is
+            not finite or not > 0 (naming the parameter).
+        TypeError
+            A factor that is not real numbers.
+
+        Examples
+        --------
+        >>> import milc
+        >>> prior = milc.FleetPrior(milc.Theta([2.0, 0.1], ["m", "kv"]), [[1e-2, 0], [0, 1e-4]])
+        >>> half = prior.scaled({"m": 0.5, "kv": 0.5})
+        >>> half.mean
+        Theta({'m': 1, 'kv': 0.05})
+        >>> bool(half.check({"m": 1.0, "kv": 0.06}).distance2
+        ...      == prior.check({"m": 2.0, "kv": 0.12}).distance2)
+        True
+        """
+        s, _ = align(factor, self.names, "factor")
+        for name, v in zip(self.names, s, strict=True):
+            if not v > 0:
+                raise ValueError(f"factor: expected values > 0, got {float(v)!r} for {name!r}")
+        mean = s * self._core.mean
+        cov = self._core.cov * np.outer(s, s)  # symmetric: s_k·s_l = s_l·s_k exactly
+        core = _milc.FleetPrior(list(self.names), mean, cov)
+        return FleetPrior._of(core, self._spec_hash, self._machines, self._shrinkage,
+                              self._calibration)  # fmt: skip
+
     # -- the health check ----------------------------------------------------------------
     def thresholds(self, false_alarm: float = FALSE_ALARM) -> tuple[float, float, str]:
         """The check's limits on d² and on each ``|z|`` at a false-alarm rate.

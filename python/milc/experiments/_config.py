@@ -98,6 +98,13 @@ DEFAULTS: dict[str, Any] = {
         # polynomial shape the force the move needs
         "check_z_stroke": 4.0,
         "check_z_duration": 0.06,
+        # the relative error (σ) of each axis' motor constant as measured at commissioning
+        # (a known-force test at end of line): θ per unit of force is θ times these factors
+        "commissioning_error": 0.003,
+        # a cautious weighting of the same law: a WΔf (normalised, as weights.wdf) that slows
+        # learning, and the trials it runs
+        "cautious_wdf": 0.05,
+        "cautious_trials": 12,
     },
     "extra_b": {
         # a strongly coupled stage: a light Y carriage under a heavy bond head whose centre of
@@ -126,7 +133,13 @@ QUICK: dict[str, Any] = {
     "b1": {"trials": 4},
     "d_grid": {"points": 5},
     "fleet": {"machines": 50, "trials": 4},
-    "fleet_prior": {"machines": 16, "new": 10, "trials": 4, "check_z_duration": 0.04},
+    "fleet_prior": {
+        "machines": 16,
+        "new": 10,
+        "trials": 4,
+        "check_z_duration": 0.04,
+        "cautious_trials": 8,
+    },
 }
 
 
@@ -243,6 +256,12 @@ SCHEMA: dict[str, tuple[Any, Callable[[Any], str | None] | None]] = {
     "fleet_prior.shrinkage": (Num, lambda v: None if 0 <= v <= 1 else "expected 0 <= x <= 1"),
     "fleet_prior.check_z_stroke": (Num, _pos),
     "fleet_prior.check_z_duration": (Num, _pos),
+    "fleet_prior.commissioning_error": (
+        Num,
+        lambda v: None if 0 <= v < 0.1 else "expected 0 <= x < 0.1",
+    ),
+    "fleet_prior.cautious_wdf": (Num, _nonneg),
+    "fleet_prior.cautious_trials": (int, lambda v: None if v >= 2 else "expected an integer >= 2"),
 }
 
 

@@ -66,40 +66,59 @@ def check_move(ctx: Context, wb: WireBonder) -> R.Reference:
 
 #: The two tasks a machine learns: the production task and the check's identification move.
 TASKS = ("task", "move")
+#: The two weightings of the same law (Ψ3, the paper's We and Wf): the paper's WΔf, with
+#: which the law converges in about one update, and ``fleet_prior.cautious_wdf``, a WΔf that
+#: slows learning (as the paper's robust weightings do).
+LAWS = ("paper", "cautious")
+#: The units of the θ a prior is built from and a machine is checked in: as learnt (θ = m/K,
+#: the plant's motor constants in it), or per unit of force (θ times the motor-constant
+#: factors measured at commissioning).
+UNITS = ("learnt", "commissioned")
 
 
 def prior_machine(
-    cfg: Any, prior: FleetPrior | None, task: str, params: Params, rng: np.random.Generator
+    cfg: Any,
+    prior: FleetPrior | None,
+    task: str,
+    point: Params | tuple[Params, NDArray[np.float64]],
+    rng: np.random.Generator,
+    law: str = LAWS[0],
 ) -> dict[str, NDArray[np.float64]]:
-    """One machine learning Ψ3 for ``fleet_prior.trials`` trials of ``task`` (one of
-    :data:`TASKS`), from θ = 0 (``prior`` None) or with the prior (starting from its mean),
-    with the nominal machine's J, weights, basis shift: max |e| per trial and axis, and the
-    θ learnt."""
+    """One machine learning Ψ3 on ``task`` (one of :data:`TASKS`) with the weighting ``law``
+    (one of :data:`LAWS`; ``fleet_prior.trials`` or ``fleet_prior.cautious_trials`` trials),
+    from θ = 0 (``prior`` None) or with the prior (starting from its mean), with the nominal
+    machine's J, weights, basis shift: max |e| per trial and axis, and the θ learnt.
+
+    ``point`` is the machine's parameters, or them and the factors ``s`` per θ component
+    that turn its θ into the prior's units: it then learns with ``prior.scaled(1 / s)``."""
+    params, factor = point if isinstance(point, tuple) else (point, None)
+    if prior is not None and factor is not None:
+        prior = prior.scaled(1 / factor)
     ctx = worker_context(cfg)
     nominal = ctx.plant()
     if task == TASKS[0]:
         r = ctx.cached("fleet_ref", lambda: ctx.reference(nominal))
     else:
         r = ctx.cached("fleet_check_move", lambda: check_move(ctx, nominal))
-    w = cfg["weights"]
-    We, Wf, Wdf = ctx.weights(nominal, r, w["we"], w["wf"], w["wdf"])
-    c = cfg["fleet_prior"]
+    w, c = cfg["weights"], cfg["fleet_prior"]
+    wdf, trials = (w["wdf"], c["trials"]) if law == LAWS[0] else (c["cautious_wdf"],
+                                                                  c["cautious_trials"])  # fmt: skip
+    We, Wf, Wdf = ctx.weights(nominal, r, w["we"], w["wf"], wdf)
     learner = BasisILC(
         ctx.model_J(nominal, False), We, Wf, Wdf, unexcited="raise", prior=prior,
         prior_weight=c["prior_weight"],
     )  # fmt: skip
     wb = WireBonder(params, fidelity="realistic", seed=int(rng.integers(2**31)))
-    h = run_trials(wb, learner, ctx.basis_for("psi3", nominal), [r] * c["trials"],
-                   progress=False)  # fmt: skip
+    h = run_trials(wb, learner, ctx.basis_for("psi3", nominal), [r] * trials, progress=False)
     assert h.theta is not None
     return {"error": h.max_abs_error, "theta": h.theta[-1]}
 
 
-def _run(ctx: Context, prior: FleetPrior | None, task: str, machines: list[Params],
-         seed: int) -> Any:  # fmt: skip
+def _run(ctx: Context, prior: FleetPrior | None, task: str, points: list[Any], seed: int,
+         law: str = LAWS[0]) -> Any:  # fmt: skip
     sw = sweep(
-        functools.partial(prior_machine, ctx.cfg, prior, task),
-        machines,
+        functools.partial(prior_machine, ctx.cfg, prior, task, law=law),
+        points,
         executor=ctx.executor,
         seed=seed,
         progress=ctx.progress,
@@ -108,6 +127,36 @@ def _run(ctx: Context, prior: FleetPrior | None, task: str, machines: list[Param
         f = sw.failures[0]
         raise RuntimeError(f"fleet prior: {len(sw.failures)} machines failed, first: {f.error}")
     return sw
+
+
+def motor_factors(machines: list[Params], error: float, rng: np.random.Generator
+                  ) -> NDArray[np.float64]:  # fmt: skip
+    """The motor-constant factors K/K_nominal of each machine's X, Y, Z axes as measured at
+    commissioning (a known-force test at end of line): the plant's ``1 + k*_mismatch`` times
+    ``1 + error·z``, z standard normal, one per machine and axis."""
+    true = np.array([[1 + p.kx_mismatch, 1 + p.ky_mismatch, 1 + p.kz_mismatch]
+                     if p.motor_mismatch_on else [1.0, 1.0, 1.0] for p in machines])  # fmt: skip
+    out: NDArray[np.float64] = true * (1 + error * rng.standard_normal(true.shape))
+    return out
+
+
+def force_axes(ctx: Context, wb: WireBonder, r: R.Reference) -> NDArray[np.intp]:
+    """Per Ψ3 column, the axis whose force it feeds: the input row through which the
+    column's force reaches the weighted error most, ``argmax_r ‖We^½·J·(Ψ_k on row r)‖``
+    on ``wb`` (a column on one row: that row; the coupling terms m3·b32y, m3·b32z feed both
+    Y and Z)."""
+    w = ctx.cfg["weights"]
+    We = np.asarray(ctx.weights(wb, r, w["we"], w["wf"], w["wdf"]).We)
+    J = ctx.model_J(wb, False)
+    cols = np.asarray(ctx.basis_for("psi3", wb)(r).columns)  # (N, nu, nθ)
+    energy = np.zeros((cols.shape[2], cols.shape[1]))
+    for k in range(cols.shape[2]):
+        for row in range(cols.shape[1]):
+            u = np.zeros(cols.shape[:2])
+            u[:, row] = cols[:, row, k]
+            energy[k, row] = float(np.sum(We * J.apply(u) ** 2))
+    axes: NDArray[np.intp] = np.argmax(energy, axis=1)
+    return axes
 
 
 def best_detection(ncp: float, alpha: float) -> float:
@@ -120,241 +169,352 @@ def best_detection(ncp: float, alpha: float) -> float:
 
 
 def extra_fleet_prior(ctx: Context) -> Result:
-    """The fleet's θ as the prior of the next machine (trials to tolerance) and its health
-    check (false alarms on healthy machines, detection of injected faults)."""
+    """The fleet's θ as the prior of the next machine (trials to tolerance, under the paper's
+    weighting and a cautious one) and its health check (false alarms on healthy machines,
+    detection of injected faults), with θ as learnt and per unit of force (the motor
+    constants measured at commissioning)."""
     res = Result(
         "extra_fleet_prior",
         "Extra: a fleet's θ as the prior and the health check of the next machine",
     )
     c = ctx.cfg["fleet_prior"]
-    m, m_new, k = c["machines"], c["new"], c["trials"]
+    m, m_new = c["machines"], c["new"]
     alpha = c["false_alarm"]
+    kmax = {LAWS[0]: c["trials"], LAWS[1]: c["cautious_trials"]}
     everyone = population(m + m_new, seed=ctx.seed, base=ctx.base_params)
     first, new = everyone[:m], everyone[m:]
     names = ctx.basis_study("psi3")["history"].names
     faulty = {f: [with_fault(p, f, i) for i, p in enumerate(new)] for f in FAULTS}
-    # 1. the first fleet learns from θ = 0, the task and the move; their robust estimates
-    #    are the priors (of learning the task, of the check on the move)
+    # the motor constants measured at commissioning (their own seed: the end-of-line test's
+    # errors), and per task the axis whose force each θ component feeds
+    gain = motor_factors(everyone, c["commissioning_error"], np.random.default_rng(ctx.seed + 100))
+    nominal = ctx.plant()
+    refs = {"task": ctx.reference(nominal), "move": check_move(ctx, nominal)}
+    axis = {t: force_axes(ctx, nominal, refs[t]) for t in TASKS}
+    # per task and units, the factors that turn each machine's θ into the prior's units
+    scale = {(t, u): np.ones((m + m_new, len(names))) if u == UNITS[0] else gain[:, axis[t]]
+             for t in TASKS for u in UNITS}  # fmt: skip
+    # 1. the first fleet learns from θ = 0, the task and the move; the robust estimates of
+    #    their θ, as learnt and per unit of force, are the priors
     sw1 = {t: _run(ctx, None, t, first, ctx.seed) for t in TASKS}
-    priors = {t: FleetPrior.from_thetas([Theta(v, names) for v in sw1[t]["theta"]],
-                                        shrinkage=c["shrinkage"]) for t in TASKS}  # fmt: skip
-    prior = priors["task"]
+
+    def fleet_thetas(t: str, u: str) -> list[Theta]:
+        return [Theta(v, names) for v in np.asarray(sw1[t]["theta"]) * scale[t, u][:m]]
+
+    priors = {(t, u): FleetPrior.from_thetas(fleet_thetas(t, u), shrinkage=c["shrinkage"])
+              for t in TASKS for u in UNITS}  # fmt: skip
     E1 = sw1["task"]["error"]  # (machines, trials, 3)
     converged = np.median(np.min(E1, axis=1), axis=0)
     tol = c["tolerance"] * converged
-    # 2. the new fleet learns the task from θ = 0 and with the prior (same noise seeds);
-    #    healthy and faulty copies learn each task with its prior
-    sw0 = _run(ctx, None, "task", new, ctx.seed + 1)
-    healthy = {t: _run(ctx, priors[t], t, new, ctx.seed + 1) for t in TASKS}
-    swp = healthy["task"]
-    swf = {t: {f: _run(ctx, priors[t], t, ms, ctx.seed + 2 + j)
-               for j, (f, ms) in enumerate(faulty.items())} for t in TASKS}  # fmt: skip
+
+    # 2. the new fleet learns the task from θ = 0 and with each prior (rescaled to the
+    #    machine), under both weightings (same noise seeds); healthy and faulty copies learn
+    #    each task with its priors under the paper's
+    def points(t: str, u: str, ms: list[Params]) -> list[Any]:
+        return list(zip(ms, scale[t, u][m:], strict=True))
+
+    zero = {law: _run(ctx, None, "task", new, ctx.seed + 1, law) for law in LAWS}
+    healthy = {(t, u): _run(ctx, priors[t, u], t, points(t, u, new), ctx.seed + 1)
+               for t in TASKS for u in UNITS}  # fmt: skip
+    cautious = {u: _run(ctx, priors["task", u], "task", points("task", u, new), ctx.seed + 1,
+                        LAWS[1]) for u in UNITS}  # fmt: skip
+    swf = {(t, u): {f: _run(ctx, priors[t, u], t, points(t, u, ms), ctx.seed + 2 + j)
+                    for j, (f, ms) in enumerate(faulty.items())}
+           for t in TASKS for u in UNITS}  # fmt: skip
     # trials to tolerance: trial 1 the first, until and including the first within the
-    # tolerance on every axis (∞: none of the k is)
-    need0 = trials_needed(np.all(sw0["error"] <= tol, axis=2))
-    needp = trials_needed(np.all(swp["error"] <= tol, axis=2))
+    # tolerance on every axis (∞: none of the k is); per weighting, from θ = 0 and with each
+    # prior
+    STARTS = ("zero", *UNITS)
+    runs = {(LAWS[0], "zero"): zero[LAWS[0]], (LAWS[1], "zero"): zero[LAWS[1]],
+            **{(LAWS[0], u): healthy["task", u] for u in UNITS},
+            **{(LAWS[1], u): cautious[u] for u in UNITS}}  # fmt: skip
+    need = {key: trials_needed(np.all(s["error"] <= tol, axis=2)) for key, s in runs.items()}
 
-    def checks(t: str, thetas: NDArray[np.float64]) -> list[Any]:
-        return [priors[t].check(Theta(v, names), false_alarm=alpha) for v in thetas]
+    def checks(t: str, u: str, thetas: Any) -> list[Any]:
+        x = np.asarray(thetas) * scale[t, u][m:]
+        return [priors[t, u].check(Theta(v, names), false_alarm=alpha) for v in x]
 
-    hc = {t: checks(t, healthy[t]["theta"]) for t in TASKS}
-    fc = {t: {f: checks(t, s["theta"]) for f, s in swf[t].items()} for t in TASKS}
-    fa = {t: float(np.mean([not r.healthy for r in hc[t]])) for t in TASKS}
-    det = {t: {f: float(np.mean([not r.healthy for r in v])) for f, v in fc[t].items()}
-           for t in TASKS}  # fmt: skip
-    thr = {t: priors[t].thresholds(alpha) for t in TASKS}
+    KEYS = [(t, u) for t in TASKS for u in UNITS]
+    hc = {key: checks(*key, healthy[key]["theta"]) for key in KEYS}
+    fc = {key: {f: checks(*key, s["theta"]) for f, s in swf[key].items()} for key in KEYS}
+    fa = {key: float(np.mean([not r.healthy for r in hc[key]])) for key in KEYS}
+    det = {key: {f: float(np.mean([not r.healthy for r in v])) for f, v in fc[key].items()}
+           for key in KEYS}  # fmt: skip
+    thr = {key: priors[key].thresholds(alpha) for key in KEYS}
 
     # the fleet's own machines, each checked against the prior of the others: a second
     # false-alarm estimate on machines its prior was not built from
-    def left_out(t: str) -> list[Any]:
-        x = [Theta(v, names) for v in sw1[t]["theta"]]
+    def left_out(t: str, u: str) -> list[Any]:
+        x = fleet_thetas(t, u)
         return [FleetPrior.from_thetas(x[:i] + x[i + 1:], shrinkage=c["shrinkage"])
                 .check(x[i], false_alarm=alpha) for i in range(m)]  # fmt: skip
 
-    lc = {t: left_out(t) for t in TASKS}
-    loo = {t: np.array([r.distance2 for r in lc[t]]) for t in TASKS}
-    loo_fa = {t: float(np.mean([not r.healthy for r in lc[t]])) for t in TASKS}
+    lc = {key: left_out(*key) for key in KEYS}
+    loo = {key: np.array([r.distance2 for r in lc[key]]) for key in KEYS}
+    loo_fa = {key: float(np.mean([not r.healthy for r in lc[key]])) for key in KEYS}
     sites = np.array([[fault_site(f, i) for i in range(m_new)] for f in FAULTS])
 
-    def by_site(t: str, j: int) -> str:
-        f = FAULTS[j]
-        flags = np.array([not r.healthy for r in fc[t][f]])
-        return ", ".join(f"{u} {100 * flags[sites[j] == u].mean():.0f} %"
-                         for u in dict.fromkeys(sites[j]))  # fmt: skip
+    def by_site(key: tuple[str, str], j: int) -> str:
+        flags = np.array([not r.healthy for r in fc[key][FAULTS[j]]])
+        return ", ".join(f"{s} {100 * flags[sites[j] == s].mean():.0f} %"
+                         for s in dict.fromkeys(sites[j]))  # fmt: skip
 
-    def ceiling(t: str, j: int) -> str:
-        """Per site: the fault's mean shift of θ as a squared Mahalanobis length, and the
-        best detection any test on θ could reach at α."""
-        f = FAULTS[j]
-        shift = np.asarray(swf[t][f]["theta"]) - np.asarray(healthy[t]["theta"])
-        out = []
-        for u in dict.fromkeys(sites[j]):
-            dm = shift[sites[j] == u].mean(axis=0)
-            ncp = float(dm @ np.linalg.solve(priors[t].cov, dm))
-            out.append(f"{u} {ncp:.3g} ({100 * best_detection(ncp, alpha):.0f} %)")
-        return ", ".join(out)
+    def ceilings(key: tuple[str, str], j: int) -> dict[str, tuple[float, float, float]]:
+        """Per site: the fault's mean shift of θ (in the prior's units) as a squared
+        Mahalanobis length, the best detection any test on θ could reach at α, and the
+        check's detection."""
+        shift = (np.asarray(swf[key][FAULTS[j]]["theta"])
+                 - np.asarray(healthy[key]["theta"])) * scale[key][m:]  # fmt: skip
+        flags = np.array([not r.healthy for r in fc[key][FAULTS[j]]])
+        out = {}
+        for s in dict.fromkeys(sites[j]):
+            dm = shift[sites[j] == s].mean(axis=0)
+            ncp = float(dm @ np.linalg.solve(priors[key].cov, dm))
+            out[s] = (ncp, best_detection(ncp, alpha), float(flags[sites[j] == s].mean()))
+        return out
+
+    def ceiling(key: tuple[str, str], j: int) -> str:
+        return ", ".join(f"{s} {ncp:.3g} ({100 * best:.0f} %)"
+                         for s, (ncp, best, _) in ceilings(key, j).items())  # fmt: skip
 
     def med(x: Any) -> float:
         return float(np.median(x))
 
+    def mean_k(key: tuple[str, str]) -> float:
+        return float(np.mean(np.minimum(need[key], kmax[key[0]])))
+
+    def within1(key: tuple[str, str]) -> float:
+        return 100 * float(np.mean(need[key] == 1))
+
     def d2s(rs: list[Any]) -> NDArray[np.float64]:
         return np.array([r.distance2 for r in rs])
 
+    law_label = {LAWS[0]: f"the paper's (WΔf = {ctx.cfg['weights']['wdf']:g})",
+                 LAWS[1]: f"cautious (WΔf = {c['cautious_wdf']:g})"}  # fmt: skip
+    start_label = {"zero": "from θ = 0", UNITS[0]: "with the prior of θ as learnt",
+                   UNITS[1]: "with the prior per unit of force (commissioned)"}  # fmt: skip
     rows = [
-        [label, f"{med(n):.3g}", f"{np.mean(np.minimum(n, k)):.3g}",
-         f"{100 * np.mean(n == 1):.0f} %", f"{100 * np.mean(np.isfinite(n)):.0f} %",
-         um(np.median(s["error"][:, 0], axis=0)), um(np.median(s["error"][:, -1], axis=0))]
-        for label, n, s in (("from θ = 0", need0, sw0), ("with the prior", needp, swp))
+        [law_label[law], start_label[s], f"{med(need[law, s]):.3g}", f"{mean_k((law, s)):.3g}",
+         f"{within1((law, s)):.0f} %", f"{100 * np.mean(np.isfinite(need[law, s])):.0f} %",
+         um(np.median(runs[law, s]["error"][:, 0], axis=0)),
+         um(np.median(runs[law, s]["error"][:, -1], axis=0))]
+        for law in LAWS for s in STARTS
     ]  # fmt: skip
     res.tables.append((
         f"{m_new} new machines, tolerance {c['tolerance']:g} × the first fleet's median "
         f"converged max error = {um(tol)} (x/y/z). Trials to tolerance: the trials a machine "
         f"runs until and including its first within the tolerance on every axis, trial 1 the "
-        f"first (∞: none of {k}; the mean counts ∞ as {k})",
-        md_table(["start", "median trials to tolerance", "mean", "within at trial 1",
-                  f"within in {k}", "median max |e| of trial 1", f"of trial {k}"], rows),
+        f"first (∞: none of the k trials, {kmax[LAWS[0]]} with the paper's weighting and "
+        f"{kmax[LAWS[1]]} with the cautious one; the mean counts ∞ as k)",
+        md_table(["weighting", "start", "median trials to tolerance", "mean",
+                  "within at trial 1", "within in k", "median max |e| of trial 1",
+                  "of trial k"], rows),
     ))  # fmt: skip
     label = {"task": "the task", "move": "the identification move"}
+    unit_label = {UNITS[0]: "as learnt (m/K)", UNITS[1]: "per unit of force"}
     hrows = []
-    for t in TASKS:
-        hrows.append([label[t], "healthy (false alarm)", f"{100 * fa[t]:.1f} %", "–",
-                      f"{med(d2s(hc[t])):.3g}", "–"])  # fmt: skip
-        hrows += [[label[t], f, f"{100 * det[t][f]:.1f} %", by_site(t, j),
-                   f"{med(d2s(fc[t][f])):.3g}", ceiling(t, j)]
+    for key in KEYS:
+        t, u = key
+        hrows.append([label[t], unit_label[u], "healthy (false alarm)", f"{100 * fa[key]:.1f} %",
+                      "–", f"{med(d2s(hc[key])):.3g}", "–"])  # fmt: skip
+        hrows += [[label[t], unit_label[u], f, f"{100 * det[key][f]:.1f} %", by_site(key, j),
+                   f"{med(d2s(fc[key][f])):.3g}", ceiling(key, j)]
                   for j, f in enumerate(FAULTS)]  # fmt: skip
     res.tables.append((
         f"The check at a false-alarm rate of {alpha:g} of the θ each new machine learnt with "
-        f"the prior of its task (nθ = {len(names)}; the limit on d²: "
-        + ", ".join(f"{label[t]} {thr[t][0]:.3g}" for t in TASKS)
-        + f", law {thr['move'][2]}; on each |z|: {thr['move'][1]:.3g}); one fault per machine, "
-        f"{m_new} machines each. Ceiling: per site, the fault's mean shift of θ as a squared "
-        f"Mahalanobis length δᵀΣ⁻¹δ, and (in brackets) the detection the best test of that "
-        f"known shift reaches at {alpha:g}",
-        md_table(["θ learnt on", "machines", "flagged", "by site", "median d²",
+        f"the prior of its task, in that prior's units (nθ = {len(names)}; the limit on d²: "
+        + ", ".join(f"{label[t]} {unit_label[u]} {thr[t, u][0]:.3g}" for t, u in KEYS)
+        + f", law {thr['move', UNITS[1]][2]}; on each |z|: {thr['move', UNITS[1]][1]:.3g}); "
+        f"one fault per machine, {m_new} machines each. Ceiling: per site, the fault's mean "
+        f"shift of θ as a squared Mahalanobis length δᵀΣ⁻¹δ, and (in brackets) the detection "
+        f"the best test of that known shift reaches at {alpha:g}",
+        md_table(["θ learnt on", "units", "machines", "flagged", "by site", "median d²",
                   "ceiling: δᵀΣ⁻¹δ (best detection)"], hrows),
     ))  # fmt: skip
     res.notes.append(
         "False alarms on the first fleet's own machines, each against the prior of the "
-        f"others (leave-one-out): {label['task']} {100 * loo_fa['task']:.1f} %, "
-        f"{label['move']} {100 * loo_fa['move']:.1f} % of {m}."
+        "others (leave-one-out): "
+        + ", ".join(f"{label[t]} {unit_label[u]} {100 * loo_fa[t, u]:.1f} %" for t, u in KEYS)
+        + f" of {m}."
     )
 
     # the operating curve: the rate at which healthy machines exceed a limit on d² against
-    # the detection of each fault, for the move's θ (solid) and the task's (dashed)
-    def roc(t: str, f: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        h, x = d2s(hc[t]), d2s(fc[t][f])
+    # the detection of each fault, for the move's θ per unit of force (solid) and as learnt
+    # (dashed)
+    def roc(key: tuple[str, str], f: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        h, x = d2s(hc[key]), d2s(fc[key][f])
         grid = np.concatenate([[0.0], np.sort(np.concatenate([h, x])), [np.inf]])
         return (np.array([np.mean(h > g) for g in grid]),
                 np.array([np.mean(x > g) for g in grid]))  # fmt: skip
 
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(5.5, 3.4))
-    bins = np.arange(0.5, k + 2.5)
-    ax.hist([np.minimum(need0, k + 1), np.minimum(needp, k + 1)], bins=bins,
-            label=["from θ = 0", "with the fleet's prior"], color=["C2", "C1"])  # fmt: skip
-    ax.set_xlabel(f"trials to tolerance, every axis ({k + 1}: not within in {k})")
-    ax.set_ylabel("machines")
-    ax.legend(fontsize=8)
+    fig, axes = plt.subplots(1, 2, figsize=(8.0, 3.4))
+    for ax, law in zip(axes, LAWS, strict=True):
+        k = kmax[law]
+        ax.hist([np.minimum(need[law, s], k + 1) for s in STARTS], bins=np.arange(0.5, k + 2.5),
+                label=["from θ = 0", "prior, θ as learnt", "prior per unit of force"],
+                color=["C2", "C1", "C0"])  # fmt: skip
+        ax.set_title(f"weighting: {law_label[law]}", fontsize=9)
+        ax.set_xlabel(f"trials to tolerance, every axis ({k + 1}: not within in {k})")
+        ax.set_ylabel("machines")
+        ax.legend(fontsize=7)
     fig.tight_layout()
     ctx.save_fig(res, fig, "fig_fleet_prior_trials",
                  f"Trials to tolerance ({um(tol)}) of {m_new} new machines, from θ = 0 and "
-                 f"with the prior of {m} machines (Ψ3, realistic plants).")  # fmt: skip
+                 f"with the prior of {m} machines (θ as learnt; per unit of force, the motor "
+                 f"constants measured at commissioning), under the paper's weighting and a "
+                 f"cautious one (Ψ3, realistic plants).")  # fmt: skip
     fig, ax = plt.subplots(figsize=(6.0, 3.6))
-    hm = d2s(hc["move"])
-    allf = [d2s(fc["move"][f]) for f in FAULTS]
+    mc = ("move", UNITS[1])
+    hm = d2s(hc[mc])
+    allf = [d2s(fc[mc][f]) for f in FAULTS]
     lo = max(min(hm.min(), *(v.min() for v in allf)) * 0.8, 1e-2)
     hb = np.geomspace(lo, max(hm.max(), *(v.max() for v in allf)) * 1.2, 40)
     ax.hist([hm, *allf], bins=hb, histtype="step", label=["healthy", *FAULTS],
             color=["k", "C0", "C1", "C3"])  # fmt: skip
-    ax.axvline(thr["move"][0], color="k", ls="--", lw=0.8)
+    ax.axvline(thr[mc][0], color="k", ls="--", lw=0.8)
     ax.set_xscale("log")
     ax.set_xlabel("squared Mahalanobis distance d² to the fleet's prior")
     ax.set_ylabel("machines")
     ax.legend(fontsize=7)
     fig.tight_layout()
     ctx.save_fig(res, fig, "fig_fleet_prior_check",
-                 f"d² of the θ {m_new} healthy new machines learnt on the identification move, "
-                 f"and of the same machines with one fault each; dashed: the limit at a "
-                 f"false-alarm rate of {alpha:g}.")  # fmt: skip
+                 f"d² of the θ per unit of force {m_new} healthy new machines learnt on the "
+                 f"identification move, and of the same machines with one fault each; dashed: "
+                 f"the limit at a false-alarm rate of {alpha:g}.")  # fmt: skip
     fig, ax = plt.subplots(figsize=(5.0, 3.6))
     for j, f in enumerate(FAULTS):
-        for t, ls in (("move", "-"), ("task", "--")):
-            x, y = roc(t, f)
+        for u, ls in ((UNITS[1], "-"), (UNITS[0], "--")):
+            x, y = roc(("move", u), f)
             ax.step(x, y, where="post", ls=ls, color=f"C{(0, 1, 3)[j]}",
-                    label=f"{f} ({label[t]})")  # fmt: skip
+                    label=f"{f} ({unit_label[u]})")  # fmt: skip
     ax.axvline(0.05, color="k", lw=0.6, ls=":")
     ax.axhline(0.9, color="k", lw=0.6, ls=":")
     ax.set_xlabel("false alarms (healthy new machines above the limit)")
     ax.set_ylabel("detection")
     ax.legend(fontsize=6)
     fig.tight_layout()
-    ctx.save_fig(res, fig, "fig_fleet_prior_roc",
-                 "Detection against false alarms as the limit on d² moves: θ learnt on the "
-                 "identification move (solid) and on the task (dashed).")  # fmt: skip
+    ctx.save_fig(
+        res,
+        fig,
+        "fig_fleet_prior_roc",
+        "Detection against false alarms as the limit on d² moves, θ learnt on the "
+        "identification move: per unit of force (solid) and as learnt (dashed).",
+    )
     ctx.save_data(
         res, "extra_fleet_prior", first_error=E1, first_theta=sw1["task"]["theta"],
-        first_move_theta=sw1["move"]["theta"], zero_error=sw0["error"], prior_error=swp["error"],
-        prior_theta=swp["theta"], move_theta=healthy["move"]["theta"], tolerance=tol,
-        names=np.array(names), prior_mean=prior.mean.values, prior_cov=prior.cov,
-        move_mean=priors["move"].mean.values, move_cov=priors["move"].cov,
-        trials_zero=need0, trials_prior=needp, healthy_d2=d2s(hc["task"]),
-        move_healthy_d2=hm, loo_d2=loo["task"], move_loo_d2=loo["move"],
-        **{f"fault{j}_d2": d2s(fc["task"][f]) for j, f in enumerate(FAULTS)},
-        **{f"fault{j}_theta": swf["task"][f]["theta"] for j, f in enumerate(FAULTS)},
-        **{f"move_fault{j}_d2": d2s(fc["move"][f]) for j, f in enumerate(FAULTS)},
-        **{f"move_fault{j}_theta": swf["move"][f]["theta"] for j, f in enumerate(FAULTS)},
-        **{f"move_fault{j}_error": swf["move"][f]["error"] for j, f in enumerate(FAULTS)},
-        **{f"fault{j}_error": swf["task"][f]["error"] for j, f in enumerate(FAULTS)},
-        **{f"{t}_healthy_flagged": [not r.healthy for r in hc[t]] for t in TASKS},
-        **{f"{t}_loo_flagged": [not r.healthy for r in lc[t]] for t in TASKS},
-        **{f"{t}_fault{j}_flagged": [not r.healthy for r in fc[t][f]]
-           for t in TASKS for j, f in enumerate(FAULTS)},
+        first_move_theta=sw1["move"]["theta"], tolerance=tol, names=np.array(names),
+        motor_factors=gain, trials_k=np.array([kmax[law] for law in LAWS]),
+        **{f"{t}_axis": axis[t] for t in TASKS},
+        **{f"trials_{law}_{s}": need[law, s] for law in LAWS for s in STARTS},
+        **{f"error_{law}_{s}": runs[law, s]["error"] for law in LAWS for s in STARTS},
+        **{f"{t}_{u}_mean": priors[t, u].mean.values for t, u in KEYS},
+        **{f"{t}_{u}_cov": priors[t, u].cov for t, u in KEYS},
+        **{f"{t}_{u}_theta": healthy[t, u]["theta"] for t, u in KEYS},
+        **{f"{t}_{u}_healthy_d2": d2s(hc[t, u]) for t, u in KEYS},
+        **{f"{t}_{u}_loo_d2": loo[t, u] for t, u in KEYS},
+        **{f"{t}_{u}_healthy_flagged": [not r.healthy for r in hc[t, u]] for t, u in KEYS},
+        **{f"{t}_{u}_loo_flagged": [not r.healthy for r in lc[t, u]] for t, u in KEYS},
+        **{f"{t}_{u}_fault{j}_{what}": v for t, u in KEYS for j, f in enumerate(FAULTS)
+           for what, v in (("theta", swf[t, u][f]["theta"]), ("error", swf[t, u][f]["error"]),
+                           ("d2", d2s(fc[t, u][f])),
+                           ("flagged", [not r.healthy for r in fc[t, u][f]]))},
         fault_sites=sites, false_alarm=alpha,
     )  # fmt: skip
-    res.verdict(
-        "the fleet's prior halves the median trials to tolerance (vs θ = 0)",
-        med(needp) <= 0.5 * med(need0),
-        f"median {med(needp):.3g} trials with the prior vs {med(need0):.3g} from θ = 0 "
-        f"(mean {np.mean(np.minimum(needp, k)):.3g} vs {np.mean(np.minimum(need0, k)):.3g}, "
-        f"a machine never within counted as {k}); within at trial 1: "
-        f"{100 * np.mean(needp == 1):.0f} % with the prior",
-        "the first trial runs the fleet's θ̄, and a new machine differs from it by its own "
-        "build (m/K 3 %, friction 15 %): its trial-1 error is above the tolerance on most "
-        "machines, so the first trial within is the second at best",
-    )  # fmt: skip
+    for law in LAWS:
+        z, pl, pc = need[law, "zero"], need[law, UNITS[0]], need[law, UNITS[1]]
+        trial1 = np.median(runs[law, UNITS[1]]["error"][:, 0], axis=0)
+        res.verdict(
+            f"the fleet's prior halves the median trials to tolerance (vs θ = 0), weighting "
+            f"{law_label[law]}",
+            med(pc) <= 0.5 * med(z),
+            f"median {med(pc):.3g} trials with the prior per unit of force, {med(pl):.3g} with "
+            f"the prior of θ as learnt, vs {med(z):.3g} from θ = 0 (mean "
+            f"{mean_k((law, UNITS[1])):.3g}, {mean_k((law, UNITS[0])):.3g} vs "
+            f"{mean_k((law, 'zero')):.3g}, a machine never within counted as {kmax[law]}); "
+            f"within at trial 1: {within1((law, UNITS[1])):.0f} % per unit of force, "
+            f"{within1((law, UNITS[0])):.0f} % as learnt",
+            f"from θ = 0 this weighting needs {med(z):.3g} trials; with the prior the first "
+            f"trial within is the second at best unless trial 1 (the prior's θ̄ rescaled to "
+            f"the machine) is within the tolerance: its median max error is {um(trial1)} "
+            f"against {um(tol)}, within on {within1((law, UNITS[1])):.0f} % of the machines",
+        )  # fmt: skip
+    mc, ml = ("move", UNITS[1]), ("move", UNITS[0])
+    # the healthy machines flagged, each on its largest |z|: how far its build (the plant's
+    # own θ) lies from the first fleet's builds on that parameter, in their spread
+    built = np.array([WireBonder(p, fidelity="realistic").true_theta("psi3") for p in everyone])
+    spread_built = (built[:m] - built[:m].mean(axis=0)) / built[:m].std(axis=0, ddof=1)
+    z_built = (built[m:] - built[:m].mean(axis=0)) / built[:m].std(axis=0, ddof=1)
+    flagged = [(i, r.outliers[0]) for i, r in enumerate(hc[mc]) if not r.healthy]
     res.verdict(
         f"the check flags at most 5 % of healthy new machines (false-alarm rate {alpha:g})",
-        fa["move"] <= 0.05,
-        f"{100 * fa['move']:.1f} % of {m_new} new machines flagged (the fleet's own, "
-        f"leave-one-out: {100 * loo_fa['move']:.1f} % of {m})",
-    )
+        fa[mc] <= 0.05,
+        f"{100 * fa[mc]:.1f} % of {m_new} new machines flagged per unit of force, "
+        f"{100 * fa[ml]:.1f} % as learnt (the fleet's own, leave-one-out: "
+        f"{100 * loo_fa[mc]:.1f} % and {100 * loo_fa[ml]:.1f} % of {m})",
+        "the healthy machines flagged, on their largest |z|, and where their build lies on "
+        "that parameter in standard deviations of the first fleet's builds (whose extremes "
+        f"reach ±{np.abs(spread_built).max():.2g}; the |z| limit {thr[mc][1]:.3g}): "
+        + ", ".join(f"{n} {z_built[i, names.index(n)]:+.2g}" for i, n in flagged),
+    )  # fmt: skip
+
+    def detections(key: tuple[str, str]) -> str:
+        return ", ".join(f"{f}: {100 * det[key][f]:.0f} % ({by_site(key, j)})"
+                         for j, f in enumerate(FAULTS))  # fmt: skip
+
+    missed = [(f, s, v) for j, f in enumerate(FAULTS)
+              for s, v in ceilings(mc, j).items() if v[2] < 0.9]  # fmt: skip
+    capped = [f"{f} at {s} ({100 * best:.0f} %)" for f, s, (_, best, _) in missed if best < 0.9]
+    below = [f"{f} at {s} ({100 * d:.0f} % of {100 * best:.0f} %)"
+             for f, s, (_, best, d) in missed if best >= 0.9]  # fmt: skip
+    why = []
+    if capped:
+        why.append("a fault that moves θ per unit of force by too little against the fleet's "
+                   "spread for any test on θ to find 90 % (the best test of the known shift "
+                   "in brackets): " + ", ".join(capped))  # fmt: skip
+    if below:
+        why.append("the check tests every direction at once (d² and each |z|), so it finds "
+                   "fewer than the best test of a known shift (detection of that best): "
+                   + ", ".join(below))  # fmt: skip
     res.verdict(
         "the check detects ≥ 90 % of each injected fault at that rate",
-        all(v >= 0.9 for v in det["move"].values()),
-        ", ".join(f"{f}: {100 * det['move'][f]:.0f} % ({by_site('move', j)})"
-                  for j, f in enumerate(FAULTS))
-        + "; on the task's θ: " + ", ".join(f"{f} {100 * det['task'][f]:.0f} %" for f in FAULTS),
-        "θ = m/K: a mass is learnt with its motor constant, which scatters 3 % between "
-        "machines, so +10 % on a mass that is a part of its axis' moving mass moves θ by "
-        "about its spread; no test on θ reaches 90 % there (the ceiling column)",
+        all(v >= 0.9 for v in det[mc].values()),
+        f"per unit of force: {detections(mc)}; as learnt (θ = m/K): "
+        + ", ".join(f"{f} {100 * det[ml][f]:.0f} %" for f in FAULTS)
+        + "; on the task's θ per unit of force: "
+        + ", ".join(f"{f} {100 * det['task', UNITS[1]][f]:.0f} %" for f in FAULTS),
+        "; ".join(why),
     )  # fmt: skip
+    last = {s: np.median(runs[LAWS[0], s]["error"][:, -1], axis=0) for s in STARTS}
     res.verdict(
         "with the prior the converged error is no worse than from θ = 0 (median max error "
-        f"of trial {k} within 10 %)",
-        np.all(np.median(swp["error"][:, -1], axis=0)
-               <= 1.1 * np.median(sw0["error"][:, -1], axis=0)),
-        f"trial {k}: {um(np.median(swp['error'][:, -1], axis=0))} with the prior vs "
-        f"{um(np.median(sw0['error'][:, -1], axis=0))} from θ = 0",
+        f"of trial {kmax[LAWS[0]]} within 10 %)",
+        bool(np.all(last[UNITS[1]] <= 1.1 * last["zero"])),
+        f"trial {kmax[LAWS[0]]}: {um(last[UNITS[1]])} with the prior per unit of force, "
+        f"{um(last[UNITS[0]])} as learnt, vs {um(last['zero'])} from θ = 0",
     )  # fmt: skip
+
+    def rel_spread(u: str) -> str:
+        p = priors["task", u]
+        return fmt(100 * p.std.values / np.abs(p.mean.values), 2)
+
     where = "serially" if ctx.executor is None else f"on {ctx.executor}"
+    fed = "; ".join(f"{label[t]}: " + ", ".join(f"{n} {AXES[a]}" for n, a in
+                                                zip(names, axis[t], strict=True))
+                    for t in TASKS)  # fmt: skip
     res.notes.append(
         f"{m} + {m_new} machines drawn by `milc.wirebonder.population` (seed {ctx.seed}); "
         f"the priors: median, 1.4826·MAD, correlation of the scores winsorised at ±2.5 shrunk "
         f"by λ = {c['shrinkage']:g} toward the identity, reweighted; prior_weight = "
         f"{c['prior_weight']:g}; every machine learns with the nominal machine's J, weights "
         f"and basis shift. The identification move: Z's stroke × {c['check_z_stroke']:g} over "
-        f"{1e3 * c['check_z_duration']:g} ms. Sweeps through `milc.sweep` ({where}). Median "
-        f"converged max error of the first fleet {um(converged)}; spread of the task's prior "
-        f"(σ/|θ̄|) {fmt(100 * prior.std.values / np.abs(prior.mean.values), 2)} %."
-    )
+        f"{1e3 * c['check_z_duration']:g} ms. Commissioning measures each axis' motor "
+        f"constant with a relative error of σ = {c['commissioning_error']:g}; θ per unit of "
+        f"force is each θ times the measured factor K̂/K_nominal of the axis whose force it "
+        f"feeds (most, through the nominal machine's J: {fed}); a new machine learns with "
+        f"the prior rescaled to it (`FleetPrior.scaled(1 / s)`). Sweeps through `milc.sweep` "
+        f"({where}). Median converged max error of the first fleet {um(converged)}; spread "
+        f"of the task's prior (σ/|θ̄|) as learnt {rel_spread(UNITS[0])} %, per unit of force "
+        f"{rel_spread(UNITS[1])} %."
+    )  # fmt: skip
     return res
