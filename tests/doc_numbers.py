@@ -210,34 +210,46 @@ def edited(text: str, old: str, new: str) -> str:
 
 def check_fleet_prior(guide: str, data: dict[str, Any]) -> list[str]:
     """The fleet guide's study figures against the ``extra_fleet_prior`` run's data (its
-    ``.npz``): trials to tolerance, false alarms and detections."""
+    ``.npz``): trials to tolerance under both weightings, false alarms and detections."""
     import numpy as np
 
     text = " ".join(between(guide, "fleet-prior").split())
-    k = data["first_error"].shape[1]
-    zero, prior = data["trials_zero"], data["trials_prior"]
+    starts = ("zero", "learnt", "commissioned")
+
+    def trials(law: str, k: int) -> list[float]:
+        n = [data[f"trials_{law}_{s}"] for s in starts]
+        return [float(np.median(x)) for x in n] + [float(np.mean(np.minimum(x, k))) for x in n]
 
     def pct(key: str) -> float:
         return 100 * float(np.mean(data[key]))
 
+    k_paper, k_cautious = (int(k) for k in data["trials_k"])
     run = {
-        "trials": [float(np.median(zero)), float(np.median(prior)),
-                   float(np.mean(np.minimum(zero, k))), float(np.mean(np.minimum(prior, k)))],
-        "first": [100 * float(np.mean(prior == 1))],
-        "alarms": [pct("move_healthy_flagged"), float(len(data["move_healthy_flagged"])),
-                   pct("move_loo_flagged")],
-        "move": [pct(f"move_fault{j}_flagged") for j in range(3)],
-        "task": [pct(f"task_fault{j}_flagged") for j in range(3)],
+        "paper": trials("paper", k_paper),
+        "cautious": trials("cautious", k_cautious),
+        "first": [100 * float(np.mean(data["trials_paper_commissioned"] == 1))],
+        "alarms": [pct("move_commissioned_healthy_flagged"),
+                   float(len(data["move_commissioned_healthy_flagged"])),
+                   pct("move_commissioned_loo_flagged")],
+        **{key: [pct(f"{t}_{u}_fault{j}_flagged") for j in range(3)]
+           for key, t, u in (("move", "move", "commissioned"), ("learnt", "move", "learnt"),
+                             ("task", "task", "commissioned"))},
     }  # fmt: skip
     faults = rf"friction ×2 {NUMBER} %, mass \+10 % {NUMBER} %, pivot stiffness −30 % {NUMBER} %"
     found = list(re.finditer(faults, text))
+    med = (
+        rf"median {NUMBER} from θ = 0, {NUMBER} with the prior of θ as learnt and {NUMBER} "
+        rf"with the prior per unit of force \(mean {NUMBER}, {NUMBER} and {NUMBER}\)"
+    )
+    meds = list(re.finditer(med, text))
     shown = {
-        "trials": re.search(rf"median {NUMBER} from θ = 0 and {NUMBER} with the prior "
-                            rf"\(mean {NUMBER} and {NUMBER}\)", text),
+        "paper": meds[0] if meds else None,
+        "cautious": meds[1] if len(meds) > 1 else None,
         "first": re.search(rf"within at trial 1: {NUMBER} %", text),
         "alarms": re.search(rf"false alarms {NUMBER} % of the {NUMBER} new healthy machines "
                             rf"and {NUMBER} % of the fleet's own", text),
         "move": found[0] if found else None,
-        "task": found[1] if len(found) > 1 else None,
+        "learnt": found[1] if len(found) > 1 else None,
+        "task": found[2] if len(found) > 2 else None,
     }  # fmt: skip
     return compare("docs/guide/fleet.md", shown, run)

@@ -137,7 +137,11 @@ def test_fleet_guide_figures_are_the_studys():
 @pytest.mark.parametrize(
     ("old", "new"),
     [
-        ("median 3 from θ = 0", "median 1 from θ = 0"),
+        ("weighting: median 3 from", "weighting: median 1 from"),
+        ("weighting: median 7 from", "weighting: median 6 from"),
+        ("(mean 7, 2.3 and", "(mean 7, 2.4 and"),
+        ("mass +10 % 67.5 %", "mass +10 % 90 %"),
+        ("mass +10 % 12.5 %", "mass +10 % 15 %"),
         ("pivot stiffness −30 % 100 %", "pivot stiffness −30 % 90 %"),
     ],
 )

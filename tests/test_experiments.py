@@ -28,9 +28,11 @@ NOT_ON_OUR_PLANT = {
     # --quick (N = 1000, 4 trials): 78 % on Z, whose converged error grows with the delay;
     # the full run (6 trials) reaches 97 %
     ("extra_fleet", "≥ 95 % of the fleet"),
-    # the first trial runs the fleet's θ̄, off by the machine's own build: 2 trials at best
-    ("extra_fleet_prior", "halves the median"),
-    # θ = m/K hides +10 % on a mass in the motor constants' spread (see the verdict)
+    # with the paper's weighting the law converges in about one update and the first trial
+    # runs the fleet's θ̄, off by the machine's own build: 2 trials at best (the cautious
+    # weighting's verdict reproduces)
+    ("extra_fleet_prior", "weighting the paper's"),
+    # +10 % on the bond head's mass moves θ by less than the fleet's spread (see the verdict)
     ("extra_fleet_prior", "detects ≥ 90 %"),
     # the bonder's modes are a negligible share of Ψ3's residual (friction, ripple dominate),
     # on the quiet plant mostly cross-axis; a free denominator is not identified below them
@@ -135,6 +137,12 @@ def test_select_and_config_errors(tmp_path):
     with pytest.raises(
         ConfigError, match=r"bad\.toml: \[plant\]: parameter mass: unknown parameter"
     ):
+        load_config(bad)
+    bad.write_text("[fleet_prior]\ncommissioning_error = 0.5\n")
+    with pytest.raises(ConfigError, match=r"fleet_prior\.commissioning_error: expected 0 <= x"):
+        load_config(bad)
+    bad.write_text("[fleet_prior]\ncautious_trials = 1\n")
+    with pytest.raises(ConfigError, match=r"fleet_prior\.cautious_trials: expected an integer"):
         load_config(bad)
     bad.write_text("[reference]\nstart = [0.0, 0.0, 0.5]\n")
     with pytest.raises(ConfigError, match=r"bad\.toml: reference\.start"):

@@ -244,6 +244,51 @@ def test_check_z_scores_mahalanobis_and_its_false_alarm_rate():
         prior.check(milc.Theta([1.0, 2.0], names[:2]))
 
 
+def test_scaled_prior_is_the_prior_of_the_scaled_parameters():
+    """prior.scaled(s) against NumPy: the centre s⊙θ̄ and covariance diag(s)·Σ·diag(s), with
+    the same z and d² for s⊙θ as the prior gives θ, and the fleet's estimate carried over."""
+    rng = np.random.default_rng(11)
+    names = ["m", "kv", "k", "c"]
+    x = rng.multivariate_normal([2.0, 0.3, 50.0, -1.0], spd(rng, 4, 0.01), size=30)
+    p = milc.FleetPrior.from_thetas([milc.Theta(v, names) for v in x], spec_hash="0" * 16)
+    s = np.array([1.03, 0.5, 2.0, 0.97])
+    q = p.scaled(s)
+    assert q.names == p.names
+    assert np.allclose(q.mean.values, s * p.mean.values, rtol=1e-15, atol=0)
+    assert np.allclose(q.cov, p.cov * s[:, None] * s[None, :], rtol=1e-15, atol=0)
+    assert (q.machines, q.shrinkage, q.calibration, q.spec_hash) == (
+        p.machines, p.shrinkage, p.calibration, p.spec_hash)  # fmt: skip
+    assert q.thresholds(0.05) == p.thresholds(0.05)
+    th = milc.Theta(x[3] * [1.0, 1.4, 0.9, 1.1], names)
+    a, b = p.check(th), q.check(milc.Theta(s * th.values, names))
+    assert b.distance2 == pytest.approx(a.distance2, rel=1e-10)
+    assert np.allclose(b.z.values, a.z.values, rtol=1e-10) and b.outliers == a.outliers
+    # a Theta or a mapping is matched by name; the reciprocal undoes it
+    assert p.scaled(milc.Theta(s[::-1], names[::-1])) == q
+    assert p.scaled(dict(zip(names, s, strict=True))) == q
+    back = q.scaled(1 / s)
+    assert np.allclose(back.mean.values, p.mean.values, rtol=1e-14)
+    assert np.allclose(back.cov, p.cov, rtol=1e-14)
+
+
+@pytest.mark.parametrize(
+    ("factor", "error", "match"),
+    [
+        ([1.0, 2.0], ValueError, r"factor: expected shape \(3,\)"),
+        ([1.0, 0.0, 1.0], ValueError, "factor: expected values > 0, got 0.0 for 'kv'"),
+        ([1.0, 1.0, -2.0], ValueError, "got -2.0 for 'k'"),
+        ([1.0, np.nan, 1.0], ValueError, "factor .*kv"),
+        ([1.0, np.inf, 1.0], ValueError, "factor .*kv"),
+        ({"m": 1.0, "kv": 1.0}, ValueError, r"missing \['k'\]"),
+        (["a", "b", "c"], TypeError, "factor"),
+    ],
+)
+def test_scaled_prior_refuses_bad_factors(factor, error, match):
+    prior = milc.FleetPrior(milc.Theta([1.0, 2.0, 3.0], ["m", "kv", "k"]), np.eye(3))
+    with pytest.raises(error, match=match):
+        prior.scaled(factor)
+
+
 def test_the_calibration_is_the_median_leave_one_out_distance_and_sets_the_threshold():
     rng = np.random.default_rng(4)
     names = ["a", "b", "c"]
@@ -322,6 +367,45 @@ def test_each_fault_kind_is_detected_on_the_identification_move():
     for i in (3, 4):
         res = prior.check(learnt(prior, fp.with_fault(new[i], fp.FAULTS[2], i)), false_alarm=0.05)
         assert not res.healthy and res.outliers[0].startswith("kgamma"), res.summary()
+
+
+def test_commissioning_factors_put_theta_per_unit_of_force():
+    """The study's θ per unit of force: two machines that differ only in their motor
+    constants (±3 %) learn masses m/K 6 % apart, and the same masses once each θ is
+    multiplied by its measured factors on the axis its force feeds (Z for the coupling
+    terms); a machine learning with the prior rescaled by its own factors starts nearer its
+    θ than with the prior unscaled, and that nearer than with the factors inverted."""
+    from milc.experiments import fleet_prior as fp
+    from milc.experiments import load_config
+    from milc.experiments.fleet import worker_context
+    from milc.wirebonder import PRESETS, population
+
+    cfg = load_config(None, quick=True)
+    ctx = worker_context(cfg)
+    nominal = ctx.plant()
+    axis = fp.force_axes(ctx, nominal, ctx.reference(nominal))
+    rows = {"fx": 0, "fy": 1, "fz": 2}
+    for k, col in enumerate(PRESETS["psi3"].columns):
+        on = {rows[r] for r, _ in col.terms}
+        assert axis[k] == (on.pop() if len(on) == 1 else 2), col.name
+    base = population(1, seed=3)[0]
+    a = base.replace(kx_mismatch=0.03, ky_mismatch=-0.03, kz_mismatch=0.03)
+    b = base.replace(kx_mismatch=-0.03, ky_mismatch=0.03, kz_mismatch=-0.03)
+    g = fp.motor_factors([a, b], 0.0, np.random.default_rng(0))
+    assert np.array_equal(g, [[1.03, 0.97, 1.03], [0.97, 1.03, 0.97]])
+    noisy = fp.motor_factors([a] * 2000, 0.003, np.random.default_rng(0))
+    assert np.allclose(np.std(noisy / g[0], axis=0), 0.003, rtol=0.1)
+    rng = np.random.default_rng(0)
+    th = [fp.prior_machine(cfg, None, "task", p, rng)["theta"] for p in (a, b)]
+    force = [t * gi[axis] for t, gi in zip(th, g, strict=True)]
+    names = list(PRESETS["psi3"].names)
+    masses = [names.index(n) for n in ("m1+m2+m3", "m2+m3", "I")]
+    assert np.all(np.abs(th[0][masses] / th[1][masses] - 1) > 0.05)
+    assert np.all(np.abs(force[0][masses] / force[1][masses] - 1) < 0.01)
+    prior = milc.FleetPrior(milc.Theta(force[1], names), np.diag((0.02 * force[1]) ** 2))
+    first = [fp.prior_machine(cfg, prior, "task", (a, s), np.random.default_rng(1))["error"][0]
+             for s in (g[0][axis], np.ones(len(names)), 1 / g[0][axis])]  # fmt: skip
+    assert np.all(first[0] < first[1]) and np.all(first[1] < first[2]), first
 
 
 def test_too_few_machines_or_no_spread_are_refused():

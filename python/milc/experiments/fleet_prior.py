@@ -3,11 +3,14 @@
 
 A first fleet of machines (:func:`milc.wirebonder.population`) learns Ψ3 from θ = 0, on the
 task and on the health check's identification move (the task with a long Z stroke); the
-robust :class:`milc.FleetPrior` of what they learnt on each is the prior of a second fleet.
-It learns the task once from θ = 0 and once with the prior (trials to tolerance), and the
-move with the move's prior, as built and with one injected fault each (viscous and Coulomb
-friction ×2 on one axis, one mass +10 %, the pivot stiffness −30 %): the check's false
-alarms and detections, on the move's θ and, for comparison, on the task's.
+robust :class:`milc.FleetPrior` of what they learnt on each, as learnt (θ = m/K) and per unit
+of force (each θ times the motor-constant factor of its axis measured at commissioning), is
+the prior of a second fleet, rescaled to each machine (:meth:`milc.FleetPrior.scaled`). It
+learns the task from θ = 0 and with each prior, under the paper's weighting and a cautious
+one (trials to tolerance), and the move with the move's priors, as built and with one
+injected fault each (viscous and Coulomb friction ×2 on one axis, one mass +10 %, the pivot
+stiffness −30 %): the check's false alarms and detections, on the move's θ and, for
+comparison, on the task's.
 """
 
 from __future__ import annotations
@@ -354,6 +357,7 @@ def extra_fleet_prior(ctx: Context) -> Result:
         ax.hist([np.minimum(need[law, s], k + 1) for s in STARTS], bins=np.arange(0.5, k + 2.5),
                 label=["from θ = 0", "prior, θ as learnt", "prior per unit of force"],
                 color=["C2", "C1", "C0"])  # fmt: skip
+        ax.set_xticks(range(1, k + 2))
         ax.set_title(f"weighting: {law_label[law]}", fontsize=9)
         ax.set_xlabel(f"trials to tolerance, every axis ({k + 1}: not within in {k})")
         ax.set_ylabel("machines")
@@ -441,21 +445,22 @@ def extra_fleet_prior(ctx: Context) -> Result:
         )  # fmt: skip
     mc, ml = ("move", UNITS[1]), ("move", UNITS[0])
     # the healthy machines flagged, each on its largest |z|: how far its build (the plant's
-    # own θ) lies from the first fleet's builds on that parameter, in their spread
+    # own θ, true_theta) lies from the first fleet's builds on that parameter, in their
+    # standard deviations, against the largest the first fleet's own builds reach
     built = np.array([WireBonder(p, fidelity="realistic").true_theta("psi3") for p in everyone])
-    spread_built = (built[:m] - built[:m].mean(axis=0)) / built[:m].std(axis=0, ddof=1)
-    z_built = (built[m:] - built[:m].mean(axis=0)) / built[:m].std(axis=0, ddof=1)
-    flagged = [(i, r.outliers[0]) for i, r in enumerate(hc[mc]) if not r.healthy]
+    z_built = (built - built[:m].mean(axis=0)) / built[:m].std(axis=0, ddof=1)
+    flagged = [(i, names.index(r.outliers[0])) for i, r in enumerate(hc[mc]) if not r.healthy]
     res.verdict(
         f"the check flags at most 5 % of healthy new machines (false-alarm rate {alpha:g})",
         fa[mc] <= 0.05,
         f"{100 * fa[mc]:.1f} % of {m_new} new machines flagged per unit of force, "
         f"{100 * fa[ml]:.1f} % as learnt (the fleet's own, leave-one-out: "
         f"{100 * loo_fa[mc]:.1f} % and {100 * loo_fa[ml]:.1f} % of {m})",
-        "the healthy machines flagged, on their largest |z|, and where their build lies on "
-        "that parameter in standard deviations of the first fleet's builds (whose extremes "
-        f"reach ±{np.abs(spread_built).max():.2g}; the |z| limit {thr[mc][1]:.3g}): "
-        + ", ".join(f"{n} {z_built[i, names.index(n)]:+.2g}" for i, n in flagged),
+        "each healthy machine flagged, on its largest |z|, and where its build lies on that "
+        "parameter in standard deviations of the first fleet's builds (the farthest of "
+        f"those builds in brackets; the |z| limit {thr[mc][1]:.3g}): "
+        + ", ".join(f"{names[k]} {z_built[m + i, k]:+.2g} (±{np.abs(z_built[:m, k]).max():.2g})"
+                    for i, k in flagged),
     )  # fmt: skip
 
     def detections(key: tuple[str, str]) -> str:
