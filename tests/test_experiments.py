@@ -138,12 +138,14 @@ def test_select_and_config_errors(tmp_path):
         ConfigError, match=r"bad\.toml: \[plant\]: parameter mass: unknown parameter"
     ):
         load_config(bad)
-    bad.write_text("[fleet_prior]\ncommissioning_error = 0.5\n")
-    with pytest.raises(ConfigError, match=r"fleet_prior\.commissioning_error: expected 0 <= x"):
-        load_config(bad)
-    bad.write_text("[fleet_prior]\ncautious_trials = 1\n")
-    with pytest.raises(ConfigError, match=r"fleet_prior\.cautious_trials: expected an integer"):
-        load_config(bad)
+    for key, match in [
+        ("commissioning_error = 0.5", "commissioning_error: expected 0 <= x"),
+        ("cautious_trials = 1", "cautious_trials: expected an integer >= 2"),
+        ("cautious_wdf = -1.0", "cautious_wdf: expected a finite number >= 0"),
+    ]:
+        bad.write_text(f"[fleet_prior]\n{key}\n")
+        with pytest.raises(ConfigError, match=rf"bad\.toml: fleet_prior\.{match}"):
+            load_config(bad)
     bad.write_text("[reference]\nstart = [0.0, 0.0, 0.5]\n")
     with pytest.raises(ConfigError, match=r"bad\.toml: reference\.start"):
         load_config(bad)

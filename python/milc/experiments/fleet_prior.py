@@ -448,7 +448,8 @@ def extra_fleet_prior(ctx: Context) -> Result:
     # own θ, true_theta) lies from the first fleet's builds on that parameter, in their
     # standard deviations, against the largest the first fleet's own builds reach
     built = np.array([WireBonder(p, fidelity="realistic").true_theta("psi3") for p in everyone])
-    z_built = (built - built[:m].mean(axis=0)) / built[:m].std(axis=0, ddof=1)
+    sd = built[:m].std(axis=0, ddof=1)  # 0 for a parameter the population does not spread
+    z_built = (built - built[:m].mean(axis=0)) / np.where(sd > 0, sd, np.nan)
     flagged = [(i, names.index(r.outliers[0])) for i, r in enumerate(hc[mc]) if not r.healthy]
     res.verdict(
         f"the check flags at most 5 % of healthy new machines (false-alarm rate {alpha:g})",
