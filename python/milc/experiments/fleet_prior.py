@@ -505,9 +505,13 @@ def extra_fleet_prior(ctx: Context) -> Result:
         return fmt(100 * p.std.values / np.abs(p.mean.values), 2)
 
     where = "serially" if ctx.executor is None else f"on {ctx.executor}"
-    fed = "; ".join(f"{label[t]}: " + ", ".join(f"{n} {AXES[a]}" for n, a in
-                                                zip(names, axis[t], strict=True))
-                    for t in TASKS)  # fmt: skip
+
+    def feeds(t: str) -> str:
+        return ", ".join(f"{n} {AXES[a]}" for n, a in zip(names, axis[t], strict=True))
+
+    same = np.array_equal(axis["task"], axis["move"])
+    fed = (f"on both tasks: {feeds('task')}" if same
+           else "; ".join(f"{label[t]}: {feeds(t)}" for t in TASKS))  # fmt: skip
     res.notes.append(
         f"{m} + {m_new} machines drawn by `milc.wirebonder.population` (seed {ctx.seed}); "
         f"the priors: median, 1.4826·MAD, correlation of the scores winsorised at ±2.5 shrunk "
@@ -517,7 +521,7 @@ def extra_fleet_prior(ctx: Context) -> Result:
         f"{1e3 * c['check_z_duration']:g} ms. Commissioning measures each axis' motor "
         f"constant with a relative error of σ = {c['commissioning_error']:g}; θ per unit of "
         f"force is each θ times the measured factor K̂/K_nominal of the axis whose force it "
-        f"feeds (most, through the nominal machine's J: {fed}); a new machine learns with "
+        f"feeds (most, through the nominal machine's J, {fed}); a new machine learns with "
         f"the prior rescaled to it (`FleetPrior.scaled(1 / s)`). Sweeps through `milc.sweep` "
         f"({where}). Median converged max error of the first fleet {um(converged)}; spread "
         f"of the task's prior (σ/|θ̄|) as learnt {rel_spread(UNITS[0])} %, per unit of force "
