@@ -75,6 +75,34 @@ def test_every_experiment_runs_and_writes_figures_and_data(quick_run):
                 assert len(d.files) > 0
 
 
+def test_fleet_prior_per_unit_of_force_in_quick_mode(quick_run):
+    """The study's commissioning: the measured motor-constant factors are the plants' own to
+    within the measurement's error, the priors of θ per unit of force scatter less on the
+    mass columns than those of θ as learnt (m/K), and trial 1 with the prior rescaled to each
+    machine is nearer than with the prior as learnt."""
+    from milc.wirebonder import population
+
+    out, _ = quick_run
+    cfg = load_config(None, quick=True)
+    c = cfg["fleet_prior"]
+    machines = population(c["machines"] + c["new"], seed=cfg["seed"])
+    true = np.array([[1 + p.kx_mismatch, 1 + p.ky_mismatch, 1 + p.kz_mismatch] for p in machines])
+    with np.load(out / "extra_fleet_prior" / "extra_fleet_prior.npz") as d:
+        err = d["motor_factors"] / true - 1
+        assert 0.6 * c["commissioning_error"] < np.std(err) < 1.4 * c["commissioning_error"]
+        names = list(d["names"])
+        cols = [names.index(n) for n in ("m1+m2+m3", "I")]
+        for t in ("task", "move"):
+            spread = {u: np.sqrt(np.diag(d[f"{t}_{u}_cov"]))[cols]
+                         / np.abs(d[f"{t}_{u}_mean"][cols])
+                      for u in ("learnt", "commissioned")}  # fmt: skip
+            assert np.all(spread["commissioned"] < 0.8 * spread["learnt"]), (t, spread)
+        first = {
+            u: np.median(d[f"error_paper_{u}"][:, 0], axis=0) for u in ("learnt", "commissioned")
+        }
+        assert np.all(first["commissioned"] < first["learnt"]), first
+
+
 @pytest.mark.parametrize("name", list(EXPERIMENTS))
 def test_verdicts_in_quick_mode(quick_run, name):
     _, results = quick_run
