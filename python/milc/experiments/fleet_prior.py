@@ -195,8 +195,9 @@ def extra_fleet_prior(ctx: Context) -> Result:
     refs = {"task": ctx.reference(nominal), "move": check_move(ctx, nominal)}
     axis = {t: force_axes(ctx, nominal, refs[t]) for t in TASKS}
     # per task and units, the factors that turn each machine's θ into the prior's units
+    keys = [(t, u) for t in TASKS for u in UNITS]
     scale = {(t, u): np.ones((m + m_new, len(names))) if u == UNITS[0] else gain[:, axis[t]]
-             for t in TASKS for u in UNITS}  # fmt: skip
+             for t, u in keys}  # fmt: skip
     # 1. the first fleet learns from θ = 0, the task and the move; the robust estimates of
     #    their θ, as learnt and per unit of force, are the priors
     sw1 = {t: _run(ctx, None, t, first, ctx.seed) for t in TASKS}
@@ -205,7 +206,7 @@ def extra_fleet_prior(ctx: Context) -> Result:
         return [Theta(v, names) for v in np.asarray(sw1[t]["theta"]) * scale[t, u][:m]]
 
     priors = {(t, u): FleetPrior.from_thetas(fleet_thetas(t, u), shrinkage=c["shrinkage"])
-              for t in TASKS for u in UNITS}  # fmt: skip
+              for t, u in keys}  # fmt: skip
     E1 = sw1["task"]["error"]  # (machines, trials, 3)
     converged = np.median(np.min(E1, axis=1), axis=0)
     tol = c["tolerance"] * converged
@@ -218,16 +219,16 @@ def extra_fleet_prior(ctx: Context) -> Result:
 
     zero = {law: _run(ctx, None, "task", new, ctx.seed + 1, law) for law in LAWS}
     healthy = {(t, u): _run(ctx, priors[t, u], t, points(t, u, new), ctx.seed + 1)
-               for t in TASKS for u in UNITS}  # fmt: skip
+               for t, u in keys}  # fmt: skip
     cautious = {u: _run(ctx, priors["task", u], "task", points("task", u, new), ctx.seed + 1,
                         LAWS[1]) for u in UNITS}  # fmt: skip
     swf = {(t, u): {f: _run(ctx, priors[t, u], t, points(t, u, ms), ctx.seed + 2 + j)
                     for j, (f, ms) in enumerate(faulty.items())}
-           for t in TASKS for u in UNITS}  # fmt: skip
+           for t, u in keys}  # fmt: skip
     # trials to tolerance: trial 1 the first, until and including the first within the
     # tolerance on every axis (∞: none of the k is); per weighting, from θ = 0 and with each
     # prior
-    STARTS = ("zero", *UNITS)
+    starts = ("zero", *UNITS)
     runs = {(LAWS[0], "zero"): zero[LAWS[0]], (LAWS[1], "zero"): zero[LAWS[1]],
             **{(LAWS[0], u): healthy["task", u] for u in UNITS},
             **{(LAWS[1], u): cautious[u] for u in UNITS}}  # fmt: skip
@@ -237,13 +238,12 @@ def extra_fleet_prior(ctx: Context) -> Result:
         x = np.asarray(thetas) * scale[t, u][m:]
         return [priors[t, u].check(Theta(v, names), false_alarm=alpha) for v in x]
 
-    KEYS = [(t, u) for t in TASKS for u in UNITS]
-    hc = {key: checks(*key, healthy[key]["theta"]) for key in KEYS}
-    fc = {key: {f: checks(*key, s["theta"]) for f, s in swf[key].items()} for key in KEYS}
-    fa = {key: float(np.mean([not r.healthy for r in hc[key]])) for key in KEYS}
+    hc = {key: checks(*key, healthy[key]["theta"]) for key in keys}
+    fc = {key: {f: checks(*key, s["theta"]) for f, s in swf[key].items()} for key in keys}
+    fa = {key: float(np.mean([not r.healthy for r in hc[key]])) for key in keys}
     det = {key: {f: float(np.mean([not r.healthy for r in v])) for f, v in fc[key].items()}
-           for key in KEYS}  # fmt: skip
-    thr = {key: priors[key].thresholds(alpha) for key in KEYS}
+           for key in keys}  # fmt: skip
+    thr = {key: priors[key].thresholds(alpha) for key in keys}
 
     # the fleet's own machines, each checked against the prior of the others: a second
     # false-alarm estimate on machines its prior was not built from
@@ -252,15 +252,10 @@ def extra_fleet_prior(ctx: Context) -> Result:
         return [FleetPrior.from_thetas(x[:i] + x[i + 1:], shrinkage=c["shrinkage"])
                 .check(x[i], false_alarm=alpha) for i in range(m)]  # fmt: skip
 
-    lc = {key: left_out(*key) for key in KEYS}
-    loo = {key: np.array([r.distance2 for r in lc[key]]) for key in KEYS}
-    loo_fa = {key: float(np.mean([not r.healthy for r in lc[key]])) for key in KEYS}
+    lc = {key: left_out(*key) for key in keys}
+    loo = {key: np.array([r.distance2 for r in lc[key]]) for key in keys}
+    loo_fa = {key: float(np.mean([not r.healthy for r in lc[key]])) for key in keys}
     sites = np.array([[fault_site(f, i) for i in range(m_new)] for f in FAULTS])
-
-    def by_site(key: tuple[str, str], j: int) -> str:
-        flags = np.array([not r.healthy for r in fc[key][FAULTS[j]]])
-        return ", ".join(f"{s} {100 * flags[sites[j] == s].mean():.0f} %"
-                         for s in dict.fromkeys(sites[j]))  # fmt: skip
 
     def ceilings(key: tuple[str, str], j: int) -> dict[str, tuple[float, float, float]]:
         """Per site: the fault's mean shift of θ (in the prior's units) as a squared
@@ -275,6 +270,9 @@ def extra_fleet_prior(ctx: Context) -> Result:
             ncp = float(dm @ np.linalg.solve(priors[key].cov, dm))
             out[s] = (ncp, best_detection(ncp, alpha), float(flags[sites[j] == s].mean()))
         return out
+
+    def by_site(key: tuple[str, str], j: int) -> str:
+        return ", ".join(f"{s} {100 * d:.0f} %" for s, (_, _, d) in ceilings(key, j).items())
 
     def ceiling(key: tuple[str, str], j: int) -> str:
         return ", ".join(f"{s} {ncp:.3g} ({100 * best:.0f} %)"
@@ -301,7 +299,7 @@ def extra_fleet_prior(ctx: Context) -> Result:
          f"{within1((law, s)):.0f} %", f"{100 * np.mean(np.isfinite(need[law, s])):.0f} %",
          um(np.median(runs[law, s]["error"][:, 0], axis=0)),
          um(np.median(runs[law, s]["error"][:, -1], axis=0))]
-        for law in LAWS for s in STARTS
+        for law in LAWS for s in starts
     ]  # fmt: skip
     res.tables.append((
         f"{m_new} new machines, tolerance {c['tolerance']:g} × the first fleet's median "
@@ -316,7 +314,7 @@ def extra_fleet_prior(ctx: Context) -> Result:
     label = {"task": "the task", "move": "the identification move"}
     unit_label = {UNITS[0]: "as learnt (m/K)", UNITS[1]: "per unit of force"}
     hrows = []
-    for key in KEYS:
+    for key in keys:
         t, u = key
         hrows.append([label[t], unit_label[u], "healthy (false alarm)", f"{100 * fa[key]:.1f} %",
                       "–", f"{med(d2s(hc[key])):.3g}", "–"])  # fmt: skip
@@ -326,7 +324,7 @@ def extra_fleet_prior(ctx: Context) -> Result:
     res.tables.append((
         f"The check at a false-alarm rate of {alpha:g} of the θ each new machine learnt with "
         f"the prior of its task, in that prior's units (nθ = {len(names)}; the limit on d²: "
-        + ", ".join(f"{label[t]} {unit_label[u]} {thr[t, u][0]:.3g}" for t, u in KEYS)
+        + ", ".join(f"{label[t]} {unit_label[u]} {thr[t, u][0]:.3g}" for t, u in keys)
         + f", law {thr['move', UNITS[1]][2]}; on each |z|: {thr['move', UNITS[1]][1]:.3g}); "
         f"one fault per machine, {m_new} machines each. Ceiling: per site, the fault's mean "
         f"shift of θ as a squared Mahalanobis length δᵀΣ⁻¹δ, and (in brackets) the detection "
@@ -337,7 +335,7 @@ def extra_fleet_prior(ctx: Context) -> Result:
     res.notes.append(
         "False alarms on the first fleet's own machines, each against the prior of the "
         "others (leave-one-out): "
-        + ", ".join(f"{label[t]} {unit_label[u]} {100 * loo_fa[t, u]:.1f} %" for t, u in KEYS)
+        + ", ".join(f"{label[t]} {unit_label[u]} {100 * loo_fa[t, u]:.1f} %" for t, u in keys)
         + f" of {m}."
     )
 
@@ -354,7 +352,7 @@ def extra_fleet_prior(ctx: Context) -> Result:
     fig, axes = plt.subplots(1, 2, figsize=(8.0, 3.4))
     for ax, law in zip(axes, LAWS, strict=True):
         k = kmax[law]
-        ax.hist([np.minimum(need[law, s], k + 1) for s in STARTS], bins=np.arange(0.5, k + 2.5),
+        ax.hist([np.minimum(need[law, s], k + 1) for s in starts], bins=np.arange(0.5, k + 2.5),
                 label=["from θ = 0", "prior, θ as learnt", "prior per unit of force"],
                 color=["C2", "C1", "C0"])  # fmt: skip
         ax.set_xticks(range(1, k + 2))
@@ -410,16 +408,16 @@ def extra_fleet_prior(ctx: Context) -> Result:
         first_move_theta=sw1["move"]["theta"], tolerance=tol, names=np.array(names),
         motor_factors=gain, trials_k=np.array([kmax[law] for law in LAWS]),
         **{f"{t}_axis": axis[t] for t in TASKS},
-        **{f"trials_{law}_{s}": need[law, s] for law in LAWS for s in STARTS},
-        **{f"error_{law}_{s}": runs[law, s]["error"] for law in LAWS for s in STARTS},
-        **{f"{t}_{u}_mean": priors[t, u].mean.values for t, u in KEYS},
-        **{f"{t}_{u}_cov": priors[t, u].cov for t, u in KEYS},
-        **{f"{t}_{u}_theta": healthy[t, u]["theta"] for t, u in KEYS},
-        **{f"{t}_{u}_healthy_d2": d2s(hc[t, u]) for t, u in KEYS},
-        **{f"{t}_{u}_loo_d2": loo[t, u] for t, u in KEYS},
-        **{f"{t}_{u}_healthy_flagged": [not r.healthy for r in hc[t, u]] for t, u in KEYS},
-        **{f"{t}_{u}_loo_flagged": [not r.healthy for r in lc[t, u]] for t, u in KEYS},
-        **{f"{t}_{u}_fault{j}_{what}": v for t, u in KEYS for j, f in enumerate(FAULTS)
+        **{f"trials_{law}_{s}": need[law, s] for law in LAWS for s in starts},
+        **{f"error_{law}_{s}": runs[law, s]["error"] for law in LAWS for s in starts},
+        **{f"{t}_{u}_mean": priors[t, u].mean.values for t, u in keys},
+        **{f"{t}_{u}_cov": priors[t, u].cov for t, u in keys},
+        **{f"{t}_{u}_theta": healthy[t, u]["theta"] for t, u in keys},
+        **{f"{t}_{u}_healthy_d2": d2s(hc[t, u]) for t, u in keys},
+        **{f"{t}_{u}_loo_d2": loo[t, u] for t, u in keys},
+        **{f"{t}_{u}_healthy_flagged": [not r.healthy for r in hc[t, u]] for t, u in keys},
+        **{f"{t}_{u}_loo_flagged": [not r.healthy for r in lc[t, u]] for t, u in keys},
+        **{f"{t}_{u}_fault{j}_{what}": v for t, u in keys for j, f in enumerate(FAULTS)
            for what, v in (("theta", swf[t, u][f]["theta"]), ("error", swf[t, u][f]["error"]),
                            ("d2", d2s(fc[t, u][f])),
                            ("flagged", [not r.healthy for r in fc[t, u][f]]))},
@@ -491,7 +489,7 @@ def extra_fleet_prior(ctx: Context) -> Result:
         + ", ".join(f"{f} {100 * det['task', UNITS[1]][f]:.0f} %" for f in FAULTS),
         "; ".join(why),
     )  # fmt: skip
-    last = {s: np.median(runs[LAWS[0], s]["error"][:, -1], axis=0) for s in STARTS}
+    last = {s: np.median(runs[LAWS[0], s]["error"][:, -1], axis=0) for s in starts}
     res.verdict(
         "with the prior the converged error is no worse than from θ = 0 (median max error "
         f"of trial {kmax[LAWS[0]]} within 10 %)",
