@@ -28,9 +28,11 @@ NOT_ON_OUR_PLANT = {
     # --quick (N = 1000, 4 trials): 78 % on Z, whose converged error grows with the delay;
     # the full run (6 trials) reaches 97 %
     ("extra_fleet", "≥ 95 % of the fleet"),
-    # the first trial runs the fleet's θ̄, off by the machine's own build: 2 trials at best
-    ("extra_fleet_prior", "halves the median"),
-    # θ = m/K hides +10 % on a mass in the motor constants' spread (see the verdict)
+    # with the paper's weighting the law converges in about one update and the first trial
+    # runs the fleet's θ̄, off by the machine's own build: 2 trials at best (the cautious
+    # weighting's verdict reproduces)
+    ("extra_fleet_prior", "weighting the paper's"),
+    # +10 % on the bond head's mass moves θ by less than the fleet's spread (see the verdict)
     ("extra_fleet_prior", "detects ≥ 90 %"),
     # the bonder's modes are a negligible share of Ψ3's residual (friction, ripple dominate),
     # on the quiet plant mostly cross-axis; a free denominator is not identified below them
@@ -71,6 +73,34 @@ def test_every_experiment_runs_and_writes_figures_and_data(quick_run):
         for path in r.data:
             with np.load(out / path) as d:
                 assert len(d.files) > 0
+
+
+def test_fleet_prior_per_unit_of_force_in_quick_mode(quick_run):
+    """The study's commissioning: the measured motor-constant factors are the plants' own to
+    within the measurement's error, the priors of θ per unit of force scatter less on the
+    mass columns than those of θ as learnt (m/K), and trial 1 with the prior rescaled to each
+    machine is nearer than with the prior as learnt."""
+    from milc.wirebonder import population
+
+    out, _ = quick_run
+    cfg = load_config(None, quick=True)
+    c = cfg["fleet_prior"]
+    machines = population(c["machines"] + c["new"], seed=cfg["seed"])
+    true = np.array([[1 + p.kx_mismatch, 1 + p.ky_mismatch, 1 + p.kz_mismatch] for p in machines])
+    with np.load(out / "extra_fleet_prior" / "extra_fleet_prior.npz") as d:
+        err = d["motor_factors"] / true - 1
+        assert 0.6 * c["commissioning_error"] < np.std(err) < 1.4 * c["commissioning_error"]
+        names = list(d["names"])
+        cols = [names.index(n) for n in ("m1+m2+m3", "I")]
+        for t in ("task", "move"):
+            spread = {u: np.sqrt(np.diag(d[f"{t}_{u}_cov"]))[cols]
+                         / np.abs(d[f"{t}_{u}_mean"][cols])
+                      for u in ("learnt", "commissioned")}  # fmt: skip
+            assert np.all(spread["commissioned"] < 0.8 * spread["learnt"]), (t, spread)
+        first = {
+            u: np.median(d[f"error_paper_{u}"][:, 0], axis=0) for u in ("learnt", "commissioned")
+        }
+        assert np.all(first["commissioned"] < first["learnt"]), first
 
 
 @pytest.mark.parametrize("name", list(EXPERIMENTS))
@@ -136,6 +166,14 @@ def test_select_and_config_errors(tmp_path):
         ConfigError, match=r"bad\.toml: \[plant\]: parameter mass: unknown parameter"
     ):
         load_config(bad)
+    for key, match in [
+        ("commissioning_error = 0.5", "commissioning_error: expected 0 <= x"),
+        ("cautious_trials = 1", "cautious_trials: expected an integer >= 2"),
+        ("cautious_wdf = -1.0", "cautious_wdf: expected a finite number >= 0"),
+    ]:
+        bad.write_text(f"[fleet_prior]\n{key}\n")
+        with pytest.raises(ConfigError, match=rf"bad\.toml: fleet_prior\.{match}"):
+            load_config(bad)
     bad.write_text("[reference]\nstart = [0.0, 0.0, 0.5]\n")
     with pytest.raises(ConfigError, match=r"bad\.toml: reference\.start"):
         load_config(bad)
