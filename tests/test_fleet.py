@@ -536,3 +536,13 @@ def test_cli_fleet_summarize_check_and_campaign_init_with_a_prior(tmp_path):
     assert np.array_equal(c.theta.values, prior.mean.values)
     res = runner.invoke(main, [*init, "--force", "--prior-weight", "-1"])
     assert res.exit_code == 2 and "prior_weight" in res.output
+
+
+def test_the_studys_binomial_tail_is_the_sum_of_the_terms():
+    from math import comb
+
+    from milc.experiments.fleet_prior import at_least
+
+    for k, n, p in ((0, 40, 0.05), (3, 40, 0.05), (40, 40, 0.05), (7, 20, 0.3)):
+        ref = sum(comb(n, j) * p**j * (1 - p) ** (n - j) for j in range(k, n + 1))
+        assert at_least(k, n, p) == pytest.approx(ref, rel=1e-12, abs=1e-300)

@@ -171,6 +171,14 @@ def best_detection(ncp: float, alpha: float) -> float:
     return float(stats.norm.cdf(np.sqrt(ncp) - stats.norm.isf(alpha)))
 
 
+def at_least(k: int, n: int, p: float) -> float:
+    """P(X ≥ k) for X binomial(n, p): how likely a check whose false-alarm rate is p flags
+    k or more of n healthy machines."""
+    from scipy import stats
+
+    return float(stats.binom.sf(k - 1, n, p))
+
+
 def extra_fleet_prior(ctx: Context) -> Result:
     """The fleet's θ as the prior of the next machine (trials to tolerance, under the paper's
     weighting and a cautious one) and its health check (false alarms on healthy machines,
@@ -455,9 +463,12 @@ def extra_fleet_prior(ctx: Context) -> Result:
         f"{100 * fa[mc]:.1f} % of {m_new} new machines flagged per unit of force, "
         f"{100 * fa[ml]:.1f} % as learnt (the fleet's own, leave-one-out: "
         f"{100 * loo_fa[mc]:.1f} % and {100 * loo_fa[ml]:.1f} % of {m})",
-        "each healthy machine flagged, on its largest |z|, and where its build lies on that "
-        "parameter in standard deviations of the first fleet's builds (the farthest of "
-        f"those builds in brackets; the |z| limit {thr[mc][1]:.3g}): "
+        f"{len(flagged)} of {m_new} is a sample: a check flagging exactly {alpha:g} of healthy "
+        f"machines flags {len(flagged)} or more of {m_new} with probability "
+        f"{at_least(len(flagged), m_new, alpha):.2g} (binomial). Each healthy machine flagged, "
+        "on its largest |z|, and where its build lies on that parameter in standard "
+        "deviations of the first fleet's builds (the farthest of those builds in brackets; "
+        f"the |z| limit {thr[mc][1]:.3g}): "
         + ", ".join(f"{names[k]} {z_built[m + i, k]:+.2g} (±{np.abs(z_built[:m, k]).max():.2g})"
                     for i, k in flagged),
     )  # fmt: skip
