@@ -64,14 +64,16 @@ def test_products_match_reference_3x3_noncausal(n):
     J = milc.BlockToeplitz(m, n, start)
     u = rng.standard_normal((n, 3))
     e = rng.standard_normal((n, 3))
-    if n <= 1000:
+    if n <= 257:
         D = toeplitz_dense(m, n, start)
         y_ref = (D @ ref_lift(u)).reshape(3, n).T
         x_ref = (D.T @ ref_lift(e)).reshape(3, n).T
     else:
+        # by convolution sums: Jᵀ is block-Toeplitz too, its block at lag l is h(−l)ᵀ (markov
+        # reversed in time, blocks transposed, lags from −(start + L − 1))
         y_ref = toeplitz_apply(m, n, start, u)
-        D = J.to_dense()  # checked against the reference above at smaller n
-        x_ref = (D.T @ ref_lift(e)).reshape(3, n).T
+        mt = m.transpose(1, 0, 2)[:, :, ::-1]
+        x_ref = toeplitz_apply(mt, n, -(start + L - 1), e)
     assert rel_err(J.apply(u), y_ref) <= RTOL
     assert rel_err(J.apply_transpose(e), x_ref) <= RTOL
     # adjoint identity <J u, e> = <u, Jᵀ e>
