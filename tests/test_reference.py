@@ -378,3 +378,12 @@ def test_from_samples_rejects_what_it_cannot_use():
         R.Reference.from_samples(good, -1.0)
     with pytest.raises(ValueError, match="names"):
         R.Reference.from_samples(good, fs, names=["x", "x"])
+
+
+@pytest.mark.parametrize("n", [1, 2, 50])
+def test_a_ramp_moves_at_its_velocity_on_every_sample(n):
+    r = R.Reference.ramp([1.0, -2.0], [10.0, 0.0], n, 100.0)
+    t = np.arange(n) / 100.0
+    np.testing.assert_allclose(r.pos, np.c_[1.0 + 10.0 * t, np.full(n, -2.0)], rtol=1e-14)
+    np.testing.assert_array_equal(r.vel, np.c_[np.full(n, 10.0), np.zeros(n)])
+    np.testing.assert_array_equal(r.acc, np.zeros((n, 2)))

@@ -87,13 +87,14 @@ class Campaign:
 
     Notes
     -----
-    File format (schema 3): a zip archive holding ``manifest.json`` and ``.npy`` arrays
+    File format: a zip archive holding ``manifest.json`` and ``.npy`` arrays
     (``markov``: the Markov parameters (ny, nu, L) of J, IV.1–IV.2; ``We``, ``Wf``,
     ``Wdf``: the weights of II.4; ``theta``: θ_0 then the θ after each decision, one row
     each; ``frf_freqs``, ``frf_H``: the FRF the model came from, when given;
     ``previous_e``: the last trial's error, for the model guard; ``issued``: the feedforward
     last written; ``next_reference``: the setpoint samples it is for). The manifest holds
-    ``format`` (``"milc-campaign"``), ``schema``, the model's ``n``, ``start``, ``fs``, the
+    ``format`` (``"milc-campaign"``), ``schema`` (the format's version: a file of an earlier
+    one is migrated when opened), the model's ``n``, ``start``, ``fs``, the
     basis (its :class:`BasisSpec` as plain data and the preset's name), θ's names, the
     units, the guards, the policy state (:class:`milc.campaign_decide`), the issued
     feedforward's record, every decision (:class:`Decision`) and the SHA-256 of each array

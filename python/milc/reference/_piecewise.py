@@ -357,8 +357,8 @@ class Reference:
         --------
         >>> from milc.reference import Reference
         >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
-        >>> r.final
-        array([0.006, 1.   ])
+        >>> r.final  # a ramp ends one sample period after its last sample
+        array([0.008, 1.   ])
         """
         return np.array(
             [
@@ -473,8 +473,8 @@ class Reference:
         --------
         >>> from milc.reference import Reference
         >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
-        >>> r.vel[:, 0]  # the ramp ends at the last sample
-        array([2., 2., 2., 0.])
+        >>> r.vel[:, 0]  # the ramp's velocity, at every sample
+        array([2., 2., 2., 2.])
         """
         return np.asarray(self._grid()[1])
 
@@ -583,7 +583,8 @@ class Reference:
         names: Sequence[str] | None = None,
     ) -> Reference:
         """Constant velocity over the trial: ``start + velocity·t`` for t = 0 … (n − 1)/fs,
-        held after the last sample.
+        the velocity ``velocity`` at every sample, the last included (the move ends one
+        sample period after it, at t = n/fs, and is held from there).
 
         Parameters
         ----------
@@ -617,11 +618,11 @@ class Reference:
         n = as_positive_int("n", n)
         fs = as_positive("fs", fs)
         c, a = _broadcast(start=start, velocity=velocity)
-        T = (n - 1) / fs
+        T = n / fs  # beyond the last sample, so that every sample lies on the ramp
         pieces: list[_Piece | None] = []
         for ch in range(c):
             v = float(a["velocity"][ch])
-            if v == 0.0 or T == 0.0:
+            if v == 0.0:
                 pieces.append(None)
             else:
                 pieces.append(_Piece(np.array([0.0, T]), np.array([[0.0, v * T]]), v * T))
@@ -823,7 +824,7 @@ class Reference:
         >>> from milc.reference import Reference
         >>> r = Reference.ramp([0.0, 1.0], [2.0, 0.0], 4, 1000.0)
         >>> r.scaled(1.05).final
-        array([0.0063, 1.    ])
+        array([0.0084, 1.    ])
         """
         f = _per_channel("factor", factor, self.channels)
         pieces = [[p.scaled(fc) for p in ps] for ps, fc in zip(self._pieces, f, strict=True)]
