@@ -328,7 +328,7 @@ class ConstrainedBasisILC(_Constrained):
         *,
         limits: Limits,
         unexcited: Unexcited = "freeze",
-        rtol: float = 1e-8,
+        rtol: float = _milc.DEPENDENT_RTOL,
     ) -> None:
         self._setup(limits, BasisILC(J, We, Wf, Wdf, unexcited=unexcited, rtol=rtol), J.nu, J.ny)
 

@@ -18,6 +18,8 @@ SOLVER_TOL: float
 SOLVER_MAXITER: int
 SELECTION_TOL: float
 SELECTION_PATIENCE: int
+RATIONAL_INNER: int
+RATIONAL_TOL: float
 SOLVERS: list[str]
 FIDELITIES: list[str]
 INPUTS: list[str]

@@ -603,9 +603,11 @@ class RationalBasisILC:
     method : {"iv", "sk"}
         The inner iteration (above).
     inner_iterations : int
-        Maximum inner iterations per update, >= 1 (default 5).
+        Maximum inner iterations per update, >= 1 (default ``milc._milc.RATIONAL_INNER``,
+        the core's).
     tol : float
-        Stop when the scaled step ‖D⁻¹Δθ‖/‖D⁻¹θ‖ <= tol (default 1e-10).
+        Stop when the scaled step ‖D⁻¹Δθ‖/‖D⁻¹θ‖ <= tol (default
+        ``milc._milc.RATIONAL_TOL``, the core's).
     unstable : {"reflect", "noncausal"}
         A denominator with roots outside the unit circle: ``"reflect"`` (default) moves them
         to 1/z̄ (same magnitude response up to a gain, the filter stays causal) and refits
@@ -678,8 +680,8 @@ class RationalBasisILC:
         Wdf: Any = 0.0,
         *,
         method: Method = "iv",
-        inner_iterations: int = 5,
-        tol: float = 1e-10,
+        inner_iterations: int = _milc.RATIONAL_INNER,
+        tol: float = _milc.RATIONAL_TOL,
         unstable: Unstable = "reflect",
     ) -> None:
         J = _check_J(J)

@@ -368,6 +368,11 @@ pub struct RationalProblem<'a> {
     pub wdf: &'a [f64],
 }
 
+/// The default of [`Settings::inner`]: inner iterations per update.
+pub const DEFAULT_INNER: usize = 5;
+/// The default of [`Settings::tol`]: the scaled step at which the inner iteration stops.
+pub const DEFAULT_TOL: f64 = 1e-10;
+
 /// The inner iteration's settings.
 #[derive(Clone, Copy, Debug)]
 pub struct Settings {

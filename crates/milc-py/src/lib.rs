@@ -66,6 +66,8 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SOLVER_MAXITER", milc_core::norm_optimal::DEFAULT_MAXITER)?;
     m.add("SELECTION_TOL", milc_core::select::DEFAULT_TOL)?;
     m.add("SELECTION_PATIENCE", milc_core::select::DEFAULT_PATIENCE)?;
+    m.add("RATIONAL_INNER", milc_core::rational::DEFAULT_INNER)?;
+    m.add("RATIONAL_TOL", milc_core::rational::DEFAULT_TOL)?;
     m.add_function(wrap_pyfunction!(ints::check_int, m)?)?;
     m.add_function(wrap_pyfunction!(ints::check_size, m)?)?;
     ilc::register(m)?;
