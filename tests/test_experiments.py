@@ -85,7 +85,7 @@ def test_fleet_prior_per_unit_of_force_in_quick_mode(quick_run):
     out, _ = quick_run
     cfg = load_config(None, quick=True)
     c = cfg["fleet_prior"]
-    machines = population(c["machines"] + c["new"], seed=cfg["seed"])
+    machines = population(c["machines"] + c["new"] + c["false_alarm_machines"], seed=cfg["seed"])
     true = np.array([[1 + p.kx_mismatch, 1 + p.ky_mismatch, 1 + p.kz_mismatch] for p in machines])
     with np.load(out / "extra_fleet_prior" / "extra_fleet_prior.npz") as d:
         err = d["motor_factors"] / true - 1
@@ -170,6 +170,7 @@ def test_select_and_config_errors(tmp_path):
         ("commissioning_error = 0.5", "commissioning_error: expected 0 <= x"),
         ("cautious_trials = 1", "cautious_trials: expected an integer >= 2"),
         ("cautious_wdf = -1.0", "cautious_wdf: expected a finite number >= 0"),
+        ("false_alarm_machines = -1", "false_alarm_machines: expected an integer >= 0"),
     ]:
         bad.write_text(f"[fleet_prior]\n{key}\n")
         with pytest.raises(ConfigError, match=rf"bad\.toml: fleet_prior\.{match}"):

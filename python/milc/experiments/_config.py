@@ -105,6 +105,9 @@ DEFAULTS: dict[str, Any] = {
         # learning, and the trials it runs
         "cautious_wdf": 0.05,
         "cautious_trials": 12,
+        # more healthy new machines, beyond `new`, on which the check's false-alarm rate is
+        # estimated (40 cannot tell a rate of 5 % from one of 7.5 %)
+        "false_alarm_machines": 200,
     },
     "extra_b": {
         # a strongly coupled stage: a light Y carriage under a heavy bond head whose centre of
@@ -139,6 +142,7 @@ QUICK: dict[str, Any] = {
         "trials": 4,
         "check_z_duration": 0.04,
         "cautious_trials": 8,
+        "false_alarm_machines": 6,
     },
 }
 
@@ -261,6 +265,10 @@ SCHEMA: dict[str, tuple[Any, Callable[[Any], str | None] | None]] = {
         lambda v: None if 0 <= v < 0.1 else "expected 0 <= x < 0.1",
     ),
     "fleet_prior.cautious_wdf": (Num, _nonneg),
+    "fleet_prior.false_alarm_machines": (
+        int,
+        lambda v: None if v >= 0 else "expected an integer >= 0",
+    ),
     "fleet_prior.cautious_trials": (int, lambda v: None if v >= 2 else "expected an integer >= 2"),
 }
 

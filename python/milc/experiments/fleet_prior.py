@@ -189,11 +189,14 @@ def extra_fleet_prior(ctx: Context) -> Result:
         "Extra: a fleet's θ as the prior and the health check of the next machine",
     )
     c = ctx.cfg["fleet_prior"]
-    m, m_new = c["machines"], c["new"]
+    m, m_new, m_fa = c["machines"], c["new"], c["false_alarm_machines"]
     alpha = c["false_alarm"]
     kmax = {LAWS[0]: c["trials"], LAWS[1]: c["cautious_trials"]}
-    everyone = population(m + m_new, seed=ctx.seed, base=ctx.base_params)
-    first, new = everyone[:m], everyone[m:]
+    # the first fleet, the new machines, and more healthy new machines that only estimate the
+    # check's false-alarm rate (on 40 alone a rate of 5 % and one of 7.5 % look alike)
+    everyone = population(m + m_new + m_fa, seed=ctx.seed, base=ctx.base_params)
+    first, new, more = everyone[:m], everyone[m : m + m_new], everyone[m + m_new :]
+    n_healthy = m_new + m_fa
     names = ctx.basis_study("psi3")["history"].names
     faulty = {f: [with_fault(p, f, i) for i, p in enumerate(new)] for f in FAULTS}
     # the motor constants measured at commissioning (their own seed: the end-of-line test's
@@ -204,8 +207,8 @@ def extra_fleet_prior(ctx: Context) -> Result:
     axis = {t: force_axes(ctx, nominal, refs[t]) for t in TASKS}
     # per task and units, the factors that turn each machine's θ into the prior's units
     keys = [(t, u) for t in TASKS for u in UNITS]
-    scale = {(t, u): np.ones((m + m_new, len(names))) if u == UNITS[0] else gain[:, axis[t]]
-             for t, u in keys}  # fmt: skip
+    scale = {(t, u): np.ones((len(everyone), len(names))) if u == UNITS[0]
+             else gain[:, axis[t]] for t, u in keys}  # fmt: skip
     # 1. the first fleet learns from θ = 0, the task and the move; the robust estimates of
     #    their θ, as learnt and per unit of force, are the priors
     sw1 = {t: _run(ctx, None, t, first, ctx.seed) for t in TASKS}
@@ -222,14 +225,16 @@ def extra_fleet_prior(ctx: Context) -> Result:
     # 2. the new fleet learns the task from θ = 0 and with each prior (rescaled to the
     #    machine), under both weightings (same noise seeds); healthy and faulty copies learn
     #    each task with its priors under the paper's
-    def points(t: str, u: str, ms: list[Params]) -> list[Any]:
-        return list(zip(ms, scale[t, u][m:], strict=True))
+    def points(t: str, u: str, ms: list[Params], start: int = m) -> list[Any]:
+        return list(zip(ms, scale[t, u][start : start + len(ms)], strict=True))
 
     zero = {law: _run(ctx, None, "task", new, ctx.seed + 1, law) for law in LAWS}
     healthy = {(t, u): _run(ctx, priors[t, u], t, points(t, u, new), ctx.seed + 1)
                for t, u in keys}  # fmt: skip
     cautious = {u: _run(ctx, priors["task", u], "task", points("task", u, new), ctx.seed + 1,
                         LAWS[1]) for u in UNITS}  # fmt: skip
+    extra = {(t, u): _run(ctx, priors[t, u], t, points(t, u, more, m + m_new), ctx.seed + 9)
+             for t, u in keys if more}  # fmt: skip
     swf = {(t, u): {f: _run(ctx, priors[t, u], t, points(t, u, ms), ctx.seed + 2 + j)
                     for j, (f, ms) in enumerate(faulty.items())}
            for t, u in keys}  # fmt: skip
@@ -243,10 +248,18 @@ def extra_fleet_prior(ctx: Context) -> Result:
     need = {key: trials_needed(np.all(s["error"] <= tol, axis=2)) for key, s in runs.items()}
 
     def checks(t: str, u: str, thetas: Any) -> list[Any]:
-        x = np.asarray(thetas) * scale[t, u][m:]
+        """The checks of machines m, m + 1, … (the new ones, then the more)."""
+        x = np.asarray(thetas)
+        x = x * scale[t, u][m : m + len(x)]
         return [priors[t, u].check(Theta(v, names), false_alarm=alpha) for v in x]
 
-    hc = {key: checks(*key, healthy[key]["theta"]) for key in keys}
+    def healthy_thetas(key: tuple[str, str]) -> Any:
+        rows = [np.asarray(healthy[key]["theta"])]
+        if key in extra:
+            rows.append(np.asarray(extra[key]["theta"]))
+        return np.concatenate(rows)
+
+    hc = {key: checks(*key, healthy_thetas(key)) for key in keys}
     fc = {key: {f: checks(*key, s["theta"]) for f, s in swf[key].items()} for key in keys}
     fa = {key: float(np.mean([not r.healthy for r in hc[key]])) for key in keys}
     det = {key: {f: float(np.mean([not r.healthy for r in v])) for f, v in fc[key].items()}
@@ -270,7 +283,7 @@ def extra_fleet_prior(ctx: Context) -> Result:
         Mahalanobis length, the best detection any test on θ could reach at α, and the
         check's detection."""
         shift = (np.asarray(swf[key][FAULTS[j]]["theta"])
-                 - np.asarray(healthy[key]["theta"])) * scale[key][m:]  # fmt: skip
+                 - np.asarray(healthy[key]["theta"])) * scale[key][m : m + m_new]  # fmt: skip
         flags = np.array([not r.healthy for r in fc[key][FAULTS[j]]])
         out = {}
         for s in dict.fromkeys(sites[j]):
@@ -389,7 +402,7 @@ def extra_fleet_prior(ctx: Context) -> Result:
     ax.legend(fontsize=7)
     fig.tight_layout()
     ctx.save_fig(res, fig, "fig_fleet_prior_check",
-                 f"d² of the θ per unit of force {m_new} healthy new machines learnt on the "
+                 f"d² of the θ per unit of force {n_healthy} healthy new machines learnt on the "
                  f"identification move, and of the same machines with one fault each; dashed: "
                  f"the limit at a false-alarm rate of {alpha:g}.")  # fmt: skip
     fig, ax = plt.subplots(figsize=(5.0, 3.6))
@@ -460,12 +473,12 @@ def extra_fleet_prior(ctx: Context) -> Result:
     res.verdict(
         f"the check flags at most 5 % of healthy new machines (false-alarm rate {alpha:g})",
         fa[mc] <= 0.05,
-        f"{100 * fa[mc]:.1f} % of {m_new} new machines flagged per unit of force, "
+        f"{100 * fa[mc]:.1f} % of {n_healthy} healthy new machines flagged per unit of force, "
         f"{100 * fa[ml]:.1f} % as learnt (the fleet's own, leave-one-out: "
         f"{100 * loo_fa[mc]:.1f} % and {100 * loo_fa[ml]:.1f} % of {m})",
-        f"{len(flagged)} of {m_new} is a sample: a check flagging exactly {alpha:g} of healthy "
-        f"machines flags {len(flagged)} or more of {m_new} with probability "
-        f"{at_least(len(flagged), m_new, alpha):.2g} (binomial). Each healthy machine flagged, "
+        f"{len(flagged)} of {n_healthy} is a sample: a check flagging exactly {alpha:g} of healthy "
+        f"machines flags {len(flagged)} or more of {n_healthy} with probability "
+        f"{at_least(len(flagged), n_healthy, alpha):.2g} (binomial). Each healthy machine flagged, "
         "on its largest |z|, and where its build lies on that parameter in standard "
         "deviations of the first fleet's builds (the farthest of those builds in brackets; "
         f"the |z| limit {thr[mc][1]:.3g}): "
@@ -522,7 +535,9 @@ def extra_fleet_prior(ctx: Context) -> Result:
     fed = (f"on both tasks: {feeds('task')}" if same
            else "; ".join(f"{label[t]}: {feeds(t)}" for t in TASKS))  # fmt: skip
     res.notes.append(
-        f"{m} + {m_new} machines drawn by `milc.wirebonder.population` (seed {ctx.seed}); "
+        f"{m} + {m_new} machines drawn by `milc.wirebonder.population` (seed {ctx.seed}), "
+        f"and {m_fa} more healthy new machines that learn with the priors only to estimate "
+        f"the false-alarm rate (on {n_healthy} healthy new machines); "
         f"the priors: median, 1.4826·MAD, correlation of the scores winsorised at ±2.5 shrunk "
         f"by λ = {c['shrinkage']:g} toward the identity, reweighted; prior_weight = "
         f"{c['prior_weight']:g}; every machine learns with the nominal machine's J, weights "
