@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
 import os
@@ -114,6 +115,28 @@ class HealthCheck:
         lines = [f"outlier: {head}"]
         lines += [f"  {n}: z = {self.z[n]:+.3g}" for n in self.outliers]
         return "\n".join(lines)
+
+
+@functools.lru_cache(maxsize=64)
+def _limits(alpha: float, k: int, m: int, calibration: float | None) -> tuple[float, float, str]:
+    """:meth:`FleetPrior.thresholds` for α, nθ = k, m machines and a calibration (a prior's
+    limits depend on nothing else: every check of one prior shares them)."""
+    from scipy import stats
+
+    a = -math.expm1(0.5 * math.log1p(-alpha))  # 1 − √(1 − α), accurate for small α
+    per = -math.expm1(math.log1p(-a) / k)  # 1 − (1 − a)^(1/k)
+    if calibration is not None:
+        # c·k·F⁻¹(1 − a) with c·k·median(F) = the calibration: the k cancels
+        nu = m - k
+        d2 = calibration * float(stats.f.isf(a, k, nu)) / float(stats.f.median(k, nu))
+        law = "F (leave-one-out)"
+    else:
+        d2, law = float(stats.chi2.isf(a, k)), "chi2"
+    if m > 1:
+        zt = math.sqrt(1 + 1 / m) * float(stats.t.isf(per / 2, m - 1))
+    else:
+        zt = float(stats.norm.isf(per / 2))
+    return d2, zt, law
 
 
 class FleetPrior:
@@ -500,24 +523,8 @@ class FleetPrior:
         >>> round(d2, 2), round(z, 2), law
         (7.35, 2.49, 'chi2')
         """
-        from scipy import stats
-
         alpha = _fraction("false_alarm", false_alarm)
-        a = -math.expm1(0.5 * math.log1p(-alpha))  # 1 − √(1 − α), accurate for small α
-        k, m = len(self.names), self._machines
-        per = -math.expm1(math.log1p(-a) / k)  # 1 − (1 − a)^(1/k)
-        if self._calibration is not None:
-            nu = m - k
-            scale = self._calibration / (k * float(stats.f.median(k, nu)))
-            d2 = scale * k * float(stats.f.isf(a, k, nu))
-            law = "F (leave-one-out)"
-        else:
-            d2, law = float(stats.chi2.isf(a, k)), "chi2"
-        if m > 1:
-            zt = math.sqrt(1 + 1 / m) * float(stats.t.isf(per / 2, m - 1))
-        else:
-            zt = float(stats.norm.isf(per / 2))
-        return d2, zt, law
+        return _limits(alpha, len(self.names), self._machines, self._calibration)
 
     def check(self, theta: Any, *, false_alarm: float = FALSE_ALARM) -> HealthCheck:
         """One machine's θ against the fleet: z-scores and the Mahalanobis distance.

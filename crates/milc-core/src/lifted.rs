@@ -312,7 +312,7 @@ fn bidiagonal_norm(
                 None => (vec![0.0; cols], 0.0),
             };
             check_value(what, b)?;
-            let scale = alpha.iter().fold(0.0f64, |m, x| m.max(*x));
+            let scale = max_abs(&alpha);
             let exhausted = k == dim || b <= f64::EPSILON * scale;
             if k >= next_check || exhausted || k == keep {
                 let (sigma, x_last, y) = top_triplet(&alpha, &beta)?;

@@ -350,10 +350,14 @@ impl Prior {
         let z = (0..k)
             .map(|i| dev[i] / self.cov[i * k + i].sqrt())
             .collect();
-        let r = self.inverse_root();
-        let d2 = (0..k)
-            .map(|i| (0..=i).map(|j| r[(i, j)] * dev[j]).sum::<f64>().powi(2))
-            .sum();
+        // d² = ‖L⁻¹(θ − θ̄)‖²: one forward substitution L y = θ − θ̄ (no inverse formed)
+        let l = &self.chol;
+        let mut y = vec![0.0; k];
+        for i in 0..k {
+            let s: f64 = (0..i).map(|j| l[(i, j)] * y[j]).sum();
+            y[i] = (dev[i] - s) / l[(i, i)];
+        }
+        let d2 = y.iter().map(|v| v * v).sum();
         Ok((z, d2))
     }
 

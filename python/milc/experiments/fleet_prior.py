@@ -278,6 +278,7 @@ def extra_fleet_prior(ctx: Context) -> Result:
     loo_fa = {key: float(np.mean([not r.healthy for r in lc[key]])) for key in keys}
     sites = np.array([[fault_site(f, i) for i in range(m_new)] for f in FAULTS])
 
+    @functools.cache  # the table, the verdicts and their reasons ask for the same ones
     def ceilings(key: tuple[str, str], j: int) -> dict[str, tuple[float, float, float]]:
         """Per site: the fault's mean shift of θ (in the prior's units) as a squared
         Mahalanobis length, the best detection any test on θ could reach at α, and the
