@@ -210,7 +210,8 @@ def edited(text: str, old: str, new: str) -> str:
 
 def check_fleet_prior(guide: str, data: dict[str, Any]) -> list[str]:
     """The fleet guide's study figures against the ``extra_fleet_prior`` run's data (its
-    ``.npz``): trials to tolerance under both weightings, false alarms and detections."""
+    ``.npz``): trials to tolerance under both weightings, false alarms and detections, and
+    the bound the builds' exact θ put on detecting +10 % on m3."""
     import numpy as np
 
     text = " ".join(between(guide, "fleet-prior").split())
@@ -234,6 +235,8 @@ def check_fleet_prior(guide: str, data: dict[str, Any]) -> list[str]:
         **{key: [pct(f"{t}_{u}_fault{j}_flagged") for j in range(3)]
            for key, t, u in (("move", "move", "commissioned"), ("learnt", "move", "learnt"),
                              ("task", "task", "commissioned"))},
+        "exact": list(data["exact_ceiling"][list(data["exact_ceiling_sites"]).index("1:m3")]
+                      * [1.0, 100.0]),
     }  # fmt: skip
     faults = rf"friction ×2 {NUMBER} %, mass \+10 % {NUMBER} %, pivot stiffness −30 % {NUMBER} %"
     found = list(re.finditer(faults, text))
@@ -251,5 +254,7 @@ def check_fleet_prior(guide: str, data: dict[str, Any]) -> list[str]:
         "move": found[0] if found else None,
         "learnt": found[1] if len(found) > 1 else None,
         "task": found[2] if len(found) > 2 else None,
+        "exact": re.search(rf"δᵀΣ⁻¹δ = {NUMBER} against the spread of \d+ builds, which the "
+                           rf"best test finds at {NUMBER} %", text),
     }  # fmt: skip
     return compare("docs/guide/fleet.md", shown, run)

@@ -143,6 +143,8 @@ def test_fleet_guide_figures_are_the_studys():
         ("mass +10 % 67.5 %", "mass +10 % 90 %"),
         ("mass +10 % 12.5 %", "mass +10 % 15 %"),
         ("pivot stiffness −30 % 100 %", "pivot stiffness −30 % 90 %"),
+        ("δᵀΣ⁻¹δ = 5.6 against", "δᵀΣ⁻¹δ = 6.6 against"),
+        ("best test finds at 76 %", "best test finds at 86 %"),
     ],
 )
 def test_fleet_guide_figures_edited_by_hand_are_caught(old, new):

@@ -171,6 +171,7 @@ def test_select_and_config_errors(tmp_path):
         ("cautious_trials = 1", "cautious_trials: expected an integer >= 2"),
         ("cautious_wdf = -1.0", "cautious_wdf: expected a finite number >= 0"),
         ("false_alarm_machines = -1", "false_alarm_machines: expected an integer >= 0"),
+        ("ceiling_builds = 10", "ceiling_builds: expected an integer >= 50"),
     ]:
         bad.write_text(f"[fleet_prior]\n{key}\n")
         with pytest.raises(ConfigError, match=rf"bad\.toml: fleet_prior\.{match}"):

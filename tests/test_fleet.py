@@ -319,6 +319,11 @@ def test_the_calibration_is_the_median_leave_one_out_distance_and_sets_the_thres
         milc.FleetPrior(p.mean, p.cov, machines=15, calibration=-1.0)
     with pytest.raises(ValueError, match="more machines than parameters"):
         milc.FleetPrior(p.mean, p.cov, machines=3, calibration=2.0)
+    # one parameter: more machines than it, yet too few to leave one out
+    one = milc.Theta([1.0], ["m"])
+    with pytest.raises(ValueError, match="and than 3, got machines=3"):
+        milc.FleetPrior(one, [[1.0]], machines=3, calibration=2.0)
+    assert milc.FleetPrior(one, [[1.0]], machines=4, calibration=2.0).calibration == 2.0
     with pytest.raises(TypeError, match="calibration"):
         milc.FleetPrior(p.mean, p.cov, machines=15, calibration="2")
     with pytest.raises(ValueError, match="false_alarm"):
@@ -546,3 +551,46 @@ def test_the_studys_binomial_tail_is_the_sum_of_the_terms():
     for k, n, p in ((0, 40, 0.05), (3, 40, 0.05), (40, 40, 0.05), (7, 20, 0.3)):
         ref = sum(comb(n, j) * p**j * (1 - p) ** (n - j) for j in range(k, n + 1))
         assert at_least(k, n, p) == pytest.approx(ref, rel=1e-12, abs=1e-300)
+
+
+def test_shift_length_is_the_mahalanobis_length_against_the_builds():
+    """δᵀΣ⁻¹δ on the sample covariance where it is regular; an exact duplicate column keeps
+    it finite for a shift that moves both copies alike and ∞ for one that splits them; a
+    column without spread makes any shift on it ∞ and none on it harmless."""
+    from milc.experiments.fleet_prior import shift_length
+
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((500, 3)) @ np.array([[1.0, 0.5, 0], [0, 2.0, 0.3], [0, 0, 0.1]])
+    d = np.array([0.3, -1.0, 0.05])
+    ref = d @ np.linalg.solve(np.cov(x, rowvar=False), d)
+    assert shift_length(x, d) == pytest.approx(ref, rel=1e-9)
+    dup = np.column_stack([x, x[:, 0]])
+    assert shift_length(dup, np.append(d, d[0])) == pytest.approx(ref, rel=1e-9)
+    assert shift_length(dup, np.append(d, d[0] + 0.1)) == np.inf
+    fixed = np.column_stack([x, np.full(500, 7.0)])
+    assert shift_length(fixed, np.append(d, 0.0)) == pytest.approx(ref, rel=1e-9)
+    assert shift_length(fixed, np.append(d, 0.01)) == np.inf
+
+
+def test_the_bond_head_mass_moves_theta_as_a_build_does():
+    """In (A.1) m3 enters Ψ3's θ only through m2 + m3, m3·b32y, m3·b32z and I: +10 % on m3
+    gives exactly the θ of a healthy build with m2 + 0.1·m3, b32 × 1.1 and I3xx − 0.11·m3·b²,
+    so the builds' own θ bound its detection below the carriages' masses'."""
+    from milc.experiments import fleet_prior as fp
+    from milc.wirebonder import AB383_LIKE, WireBonder, population
+
+    p = population(1, seed=3)[0]
+    b2 = p.b32y**2 + p.b32z**2
+    same = p.replace(m2=p.m2 + 0.1 * p.m3, b32y=1.1 * p.b32y, b32z=1.1 * p.b32z,
+                     i3xx=p.i3xx - 0.11 * p.m3 * b2)  # fmt: skip
+    faulty = fp.with_fault(p, fp.FAULTS[1], 2)
+    a, b = (WireBonder(q, fidelity="realistic").true_theta("psi3") for q in (faulty, same))
+    assert np.allclose(a, b, rtol=1e-12, atol=0)
+    assert not np.allclose(a, WireBonder(p, fidelity="realistic").true_theta("psi3"))
+    ceil = fp.build_ceilings(AB383_LIKE, 300, 0, 0.05)
+    mass = ceil[fp.FAULTS[1]]
+    assert set(mass) == {"m1", "m2", "m3"}
+    assert mass["m3"][0] < 0.5 * min(mass["m1"][0], mass["m2"][0])
+    assert mass["m3"][1] < 0.9 < min(mass["m1"][1], mass["m2"][1])
+    assert mass["m3"][1] == pytest.approx(fp.best_detection(mass["m3"][0], 0.05))
+    assert all(best > 0.99 for f in (fp.FAULTS[0], fp.FAULTS[2]) for _, best in ceil[f].values())

@@ -117,6 +117,13 @@ class HealthCheck:
         return "\n".join(lines)
 
 
+def _calibrates(machines: int, k: int) -> bool:
+    """Whether a fleet of ``machines`` estimating nθ = ``k`` parameters can calibrate the
+    check: Hotelling's law needs m − nθ > 0 degrees of freedom, leaving one out needs more
+    than the core's ``MIN_SAMPLES`` machines."""
+    return machines > k and machines > _milc.MIN_SAMPLES
+
+
 @functools.lru_cache(maxsize=64)
 def _limits(alpha: float, k: int, m: int, calibration: float | None) -> tuple[float, float, str]:
     """:meth:`FleetPrior.thresholds` for α, nθ = k, m machines and a calibration (a prior's
@@ -235,10 +242,10 @@ class FleetPrior:
             cal = float(cal)
             if not (math.isfinite(cal) and cal > 0):
                 raise ValueError(f"calibration: expected a finite value > 0, got {cal!r}")
-            if self._machines <= len(core.names):
+            if not _calibrates(self._machines, len(core.names)):
                 raise ValueError(
-                    f"calibration: needs more machines than parameters ({len(core.names)}), "
-                    f"got machines={self._machines}"
+                    f"calibration: needs more machines than parameters ({len(core.names)}) "
+                    f"and than {_milc.MIN_SAMPLES}, got machines={self._machines}"
                 )
         self._calibration = None if cal is None else float(cal)
 
@@ -299,14 +306,14 @@ class FleetPrior:
             if not isinstance(t, Theta):
                 raise TypeError(f"thetas[{i}]: expected a milc.Theta, got {type(t).__name__}")
         if not items:
-            raise ValueError("thetas: expected at least 3 machines, got 0")
+            raise ValueError(f"thetas: expected at least {_milc.MIN_SAMPLES} machines, got 0")
         names = items[0].names
         rows = [align(t, names, f"thetas[{i}]")[0] for i, t in enumerate(items)]
         lam = _fraction("shrinkage", shrinkage, False)
         x = np.array(rows, dtype=np.float64)
         core = _milc.FleetPrior.from_samples(list(names), x, lam)
         cal = None
-        if len(items) > len(names) and len(items) > _milc.MIN_SAMPLES:
+        if _calibrates(len(items), len(names)):
             cal = float(np.median(_milc.FleetPrior.leave_one_out(list(names), x, lam)))
         return cls._of(core, spec_hash, len(items), lam, cal)
 

@@ -108,6 +108,9 @@ DEFAULTS: dict[str, Any] = {
         # more healthy new machines, beyond `new`, on which the check's false-alarm rate is
         # estimated (40 cannot tell a rate of 5 % from one of 7.5 %)
         "false_alarm_machines": 200,
+        # the builds whose own θ (no learning) bound what any check on θ can find: each
+        # fault's shift against their spread
+        "ceiling_builds": 2000,
     },
     "extra_b": {
         # a strongly coupled stage: a light Y carriage under a heavy bond head whose centre of
@@ -143,6 +146,7 @@ QUICK: dict[str, Any] = {
         "check_z_duration": 0.04,
         "cautious_trials": 8,
         "false_alarm_machines": 6,
+        "ceiling_builds": 300,
     },
 }
 
@@ -270,6 +274,7 @@ SCHEMA: dict[str, tuple[Any, Callable[[Any], str | None] | None]] = {
         lambda v: None if v >= 0 else "expected an integer >= 0",
     ),
     "fleet_prior.cautious_trials": (int, lambda v: None if v >= 2 else "expected an integer >= 2"),
+    "fleet_prior.ceiling_builds": (int, lambda v: None if v >= 50 else "expected an integer >= 50"),
 }
 
 

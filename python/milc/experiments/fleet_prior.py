@@ -10,7 +10,9 @@ learns the task from θ = 0 and with each prior, under the paper's weighting and
 one (trials to tolerance), and the move with the move's priors, as built and with one
 injected fault each (viscous and Coulomb friction ×2 on one axis, one mass +10 %, the pivot
 stiffness −30 %): the check's false alarms and detections, on the move's θ and, for
-comparison, on the task's.
+comparison, on the task's. What any check on θ could find at best bounds each detection
+twice: on the learnt θ against the fleet's prior, and on the builds' exact θ (what a perfect
+identification would learn, on any move) against the spread of many builds.
 """
 
 from __future__ import annotations
@@ -171,6 +173,51 @@ def best_detection(ncp: float, alpha: float) -> float:
     return float(stats.norm.cdf(np.sqrt(ncp) - stats.norm.isf(alpha)))
 
 
+def shift_length(builds: NDArray[np.float64], shift: NDArray[np.float64]) -> float:
+    """The squared Mahalanobis length δᵀΣ⁺δ of a shift ``shift`` (nθ,) of θ against the
+    spread Σ of ``builds`` (machines, nθ): on the standardised parameters, through the
+    pseudo-inverse of their correlation (exactly dependent parameters, e.g. one physical
+    quantity in two columns, leave it singular). ∞ where the shift moves a parameter the
+    builds do not spread, or leaves the directions they spread in."""
+    x = np.asarray(builds, dtype=float)
+    d = np.asarray(shift, dtype=float)
+    sd = x.std(axis=0, ddof=1)
+    fixed = sd <= 1e-12 * np.abs(x).max(axis=0)
+    if np.any(np.abs(d[fixed]) > 1e-12 * np.abs(x[:, fixed]).max(axis=0, initial=0.0)):
+        return float("inf")
+    u = d[~fixed] / sd[~fixed]
+    corr = np.atleast_2d(np.corrcoef(x[:, ~fixed], rowvar=False))
+    w, v = np.linalg.eigh(corr)
+    keep = w > 1e-10 * w.max()
+    c = v[:, keep].T @ u
+    if np.linalg.norm(v[:, ~keep].T @ u) > 1e-6 * np.linalg.norm(u):
+        return float("inf")
+    return float(np.sum(c**2 / w[keep]))
+
+
+def build_ceilings(base: Params, n: int, seed: int, alpha: float, basis: str = "psi3"
+                   ) -> dict[str, dict[str, tuple[float, float]]]:  # fmt: skip
+    """Per fault of :data:`FAULTS` and site: the fault's mean shift of the builds' own θ
+    (the plant's parameters in ``basis``, :meth:`WireBonder.true_theta`: what a perfect
+    identification would learn) as a squared Mahalanobis length against the spread of ``n``
+    builds of the population (:func:`shift_length`), and the best detection of that known
+    shift at ``alpha`` (:func:`best_detection`): the most any check on θ could reach,
+    whatever move θ is learnt on."""
+    builds = population(n, seed=seed, base=base)
+    exact = np.array([WireBonder(p, fidelity="realistic").true_theta(basis) for p in builds])
+    out: dict[str, dict[str, tuple[float, float]]] = {}
+    for f in FAULTS:
+        shifts: dict[str, list[NDArray[np.float64]]] = {}
+        for k, p in enumerate(builds):
+            moved = WireBonder(with_fault(p, f, k), fidelity="realistic").true_theta(basis)
+            shifts.setdefault(fault_site(f, k), []).append(moved - exact[k])
+        out[f] = {}
+        for s, v in shifts.items():
+            ncp = shift_length(exact, np.mean(v, axis=0))
+            out[f][s] = (ncp, best_detection(ncp, alpha))
+    return out
+
+
 def at_least(k: int, n: int, p: float) -> float:
     """P(X ≥ k) for X binomial(n, p): how likely a check whose false-alarm rate is p flags
     k or more of n healthy machines."""
@@ -278,6 +325,10 @@ def extra_fleet_prior(ctx: Context) -> Result:
     loo_fa = {key: float(np.mean([not r.healthy for r in lc[key]])) for key in keys}
     sites = np.array([[fault_site(f, i) for i in range(m_new)] for f in FAULTS])
 
+    # what a perfect identification would show: each fault's shift of the builds' own θ
+    # against the spread of many builds (the population's, per unit of force)
+    exact = build_ceilings(ctx.base_params, c["ceiling_builds"], ctx.seed + 300, alpha)
+
     @functools.cache  # the table, the verdicts and their reasons ask for the same ones
     def ceilings(key: tuple[str, str], j: int) -> dict[str, tuple[float, float, float]]:
         """Per site: the fault's mean shift of θ (in the prior's units) as a squared
@@ -299,6 +350,12 @@ def extra_fleet_prior(ctx: Context) -> Result:
     def ceiling(key: tuple[str, str], j: int) -> str:
         return ", ".join(f"{s} {ncp:.3g} ({100 * best:.0f} %)"
                          for s, (ncp, best, _) in ceilings(key, j).items())  # fmt: skip
+
+    def exact_ceiling(key: tuple[str, str], j: int) -> str:
+        if key[1] != UNITS[1]:
+            return "–"
+        return ", ".join(f"{s} {ncp:.3g} ({100 * best:.0f} %)"
+                         for s, (ncp, best) in exact[FAULTS[j]].items())  # fmt: skip
 
     def med(x: Any) -> float:
         return float(np.median(x))
@@ -339,9 +396,9 @@ def extra_fleet_prior(ctx: Context) -> Result:
     for key in keys:
         t, u = key
         hrows.append([label[t], unit_label[u], "healthy (false alarm)", f"{100 * fa[key]:.1f} %",
-                      "–", f"{med(d2s(hc[key])):.3g}", "–"])  # fmt: skip
+                      "–", f"{med(d2s(hc[key])):.3g}", "–", "–"])  # fmt: skip
         hrows += [[label[t], unit_label[u], f, f"{100 * det[key][f]:.1f} %", by_site(key, j),
-                   f"{med(d2s(fc[key][f])):.3g}", ceiling(key, j)]
+                   f"{med(d2s(fc[key][f])):.3g}", ceiling(key, j), exact_ceiling(key, j)]
                   for j, f in enumerate(FAULTS)]  # fmt: skip
     res.tables.append((
         f"The check at a false-alarm rate of {alpha:g} of the θ each new machine learnt with "
@@ -350,9 +407,11 @@ def extra_fleet_prior(ctx: Context) -> Result:
         + f", law {thr['move', UNITS[1]][2]}; on each |z|: {thr['move', UNITS[1]][1]:.3g}); "
         f"one fault per machine, {m_new} machines each. Ceiling: per site, the fault's mean "
         f"shift of θ as a squared Mahalanobis length δᵀΣ⁻¹δ, and (in brackets) the detection "
-        f"the best test of that known shift reaches at {alpha:g}",
+        f"the best test of that known shift reaches at {alpha:g}; on the builds' exact θ: "
+        f"the same for the fault's shift of each build's own θ (what a perfect identification "
+        f"learns, on any move) against the spread of {c['ceiling_builds']} builds",
         md_table(["θ learnt on", "units", "machines", "flagged", "by site", "median d²",
-                  "ceiling: δᵀΣ⁻¹δ (best detection)"], hrows),
+                  "ceiling: δᵀΣ⁻¹δ (best detection)", "on the builds' exact θ"], hrows),
     ))  # fmt: skip
     res.notes.append(
         "False alarms on the first fleet's own machines, each against the prior of the "
@@ -444,6 +503,8 @@ def extra_fleet_prior(ctx: Context) -> Result:
                            ("d2", d2s(fc[t, u][f])),
                            ("flagged", [not r.healthy for r in fc[t, u][f]]))},
         fault_sites=sites, false_alarm=alpha,
+        exact_ceiling_sites=np.array([f"{j}:{s}" for j, f in enumerate(FAULTS) for s in exact[f]]),
+        exact_ceiling=np.array([exact[f][s] for f in FAULTS for s in exact[f]]),
     )  # fmt: skip
     for law in LAWS:
         z, pl, pc = need[law, "zero"], need[law, UNITS[0]], need[law, UNITS[1]]
@@ -493,14 +554,24 @@ def extra_fleet_prior(ctx: Context) -> Result:
 
     missed = [(f, s, v) for j, f in enumerate(FAULTS)
               for s, v in ceilings(mc, j).items() if v[2] < 0.9]  # fmt: skip
-    capped = [f"{f} at {s} ({100 * best:.0f} %)" for f, s, (_, best, _) in missed if best < 0.9]
+    built_cap = [f"{f} at {s} (δᵀΣ⁻¹δ {exact[f][s][0]:.3g}, {100 * exact[f][s][1]:.0f} %)"
+                 for f, s, _ in missed if exact[f][s][1] < 0.9]  # fmt: skip
+    capped = [f"{f} at {s} ({100 * best:.0f} %)" for f, s, (_, best, _) in missed
+              if best < 0.9 and exact[f][s][1] >= 0.9]  # fmt: skip
     below = [f"{f} at {s} ({100 * d:.0f} % of {100 * best:.0f} %)"
              for f, s, (_, best, d) in missed if best >= 0.9]  # fmt: skip
     why = []
+    if built_cap:
+        why.append(
+            "a fault that moves even the builds' exact θ per unit of force (what a "
+            "perfect identification learns, on any move) by too little against the "
+            "builds' spread for any test on θ to find 90 %: " + ", ".join(built_cap)
+        )
     if capped:
-        why.append("a fault that moves θ per unit of force by too little against the fleet's "
-                   "spread for any test on θ to find 90 % (the best test of the known shift "
-                   "in brackets): " + ", ".join(capped))  # fmt: skip
+        why.append("a fault that moves the learnt θ per unit of force by too little against "
+                   "the fleet's spread for any test on θ to find 90 % (the best test of the "
+                   "known shift in brackets; on the builds' exact θ it could: a move that "
+                   "identifies θ better would help): " + ", ".join(capped))  # fmt: skip
     if below:
         why.append("the check tests every direction at once (d² and each |z|), so it finds "
                    "fewer than the best test of a known shift (detection of that best): "
