@@ -444,3 +444,20 @@ def test_campaign_on_the_wire_bonder_equals_the_in_memory_loop(tmp_path):
         trial = plant_b.run(r, c.feedforward(ref))
         assert c.learn(trial).action == "learn"
     np.testing.assert_allclose(milc.Campaign.open(c.path).theta.values, theta, rtol=0, atol=1e-12)
+
+
+def test_the_guides_name_the_current_schema():
+    """The campaign guide's and the fleet guide's schema number is the one milc writes, and
+    every older schema has its migration."""
+    import re
+    from pathlib import Path
+
+    docs = Path(__file__).resolve().parents[1] / "docs" / "guide"
+    text = " ".join((docs / "campaigns.md").read_text(encoding="utf-8").split())
+    shown = re.findall(r"the schema version \((\d+)\)", text)
+    assert shown == [str(milc._campaign.SCHEMA)], shown
+    fleet = " ".join((docs / "fleet.md").read_text(encoding="utf-8").split())
+    assert re.findall(r"campaign file, schema (\d+)", fleet) == [str(milc._campaign.SCHEMA)]
+    assert sorted(milc._campaign.MIGRATIONS) == list(range(1, milc._campaign.SCHEMA))
+    for k in range(1, milc._campaign.SCHEMA):
+        assert f"schema {k} " in text, k

@@ -594,3 +594,130 @@ def test_the_bond_head_mass_moves_theta_as_a_build_does():
     assert mass["m3"][1] < 0.9 < min(mass["m1"][1], mass["m2"][1])
     assert mass["m3"][1] == pytest.approx(fp.best_detection(mass["m3"][0], 0.05))
     assert all(best > 0.99 for f in (fp.FAULTS[0], fp.FAULTS[2]) for _, best in ceil[f].values())
+
+
+def _commissioned_files(tmp_path, m=12, seed=1):
+    """``m`` campaigns whose θ in common units scatter around [2, 0.3, 1.5], each learnt in
+    its own units (θ / its factors on rows x and y) and keeping its factors."""
+    rng = np.random.default_rng(seed)
+    J = milc.BlockToeplitz(_markov(), N)
+    common = rng.normal([2.0, 0.3, 1.5], [0.02, 0.01, 0.03], (m, 3))
+    gains = rng.normal(1.0, 0.03, (m, 2))
+    paths = []
+    for i, (th, (gx, gy)) in enumerate(zip(common, gains, strict=True)):
+        p = tmp_path / f"c{i}.milc"
+        milc.Campaign.create(p, J, BASIS, fs=FS, We=[1e6, 2e6], Wf=1e-9,
+                             theta0=th / [gx, gx, gy], factors={"x": gx, "y": gy})  # fmt: skip
+        paths.append(p)
+    return J, paths, common
+
+
+def test_campaigns_with_commissioning_factors_learn_and_are_checked_in_the_fleets_units(
+    tmp_path,
+):
+    """A fleet's campaigns that keep their commissioning factors give the prior of θ ⊙ s;
+    a new machine with factors learns with that prior rescaled to it (from θ̄ / s), keeps
+    the factors across open, and is checked in the fleet's units (healthy), where its θ as
+    learnt, 1.5× off on x, is an outlier; campaigns with and without factors do not mix."""
+    J, paths, common = _commissioned_files(tmp_path)
+    prior = milc.FleetPrior.from_campaigns(paths)
+    want = milc.FleetPrior.from_thetas([milc.Theta(v, ["mx", "kvx", "my"]) for v in common])
+    assert np.allclose(prior.mean.values, want.mean.values, rtol=1e-12)
+    assert np.allclose(prior.cov, want.cov, rtol=1e-9)
+    s = {"x": 1.5, "y": 0.9}
+    per_theta = np.array([1.5, 1.5, 0.9])
+    new = tmp_path / "new.milc"
+    c = milc.Campaign.create(new, J, BASIS, fs=FS, We=[1e6, 2e6], Wf=1e-9, prior=prior,
+                             factors=s)  # fmt: skip
+    assert np.allclose(c.theta.values, prior.mean.values / per_theta, rtol=1e-14)
+    back = milc.Campaign.open(new)
+    assert back.prior == prior and back.factors.as_dict() == {"mx": 1.5, "kvx": 1.5, "my": 0.9}
+    mine = back.learner.prior
+    assert np.allclose(mine.mean.values, prior.mean.values / per_theta, rtol=1e-14)
+    assert np.allclose(mine.cov, prior.cov / np.outer(per_theta, per_theta), rtol=1e-12)
+    assert np.allclose(back.fleet_theta.values, prior.mean.values, rtol=1e-14)
+    assert prior.check(back.fleet_theta).healthy and not prior.check(back.theta).healthy
+    runner = CliRunner()
+    out = tmp_path / "fleet.prior"
+    prior.save(out)
+    res = runner.invoke(main, ["fleet", "check", str(new), "--prior", str(out)])
+    assert res.exit_code == 0 and "healthy" in res.output, res.output
+    (tmp_path / "plain").mkdir()
+    _, plain = _fleet_files(tmp_path / "plain")
+    with pytest.raises(ValueError, match=r"m0\.milc: has none, .*c0\.milc has commissioning"):
+        milc.FleetPrior.from_campaigns([*paths[:3], plain[0]])
+
+
+@pytest.mark.parametrize(
+    ("factors", "error", "match"),
+    [
+        ({"x": 1.0}, ValueError, r"none for column 'my' \(it drives row 'y'; name it\)"),
+        ({"x": 1.0, "y": 1.0, "z": 1.0}, ValueError, "'z' is neither a θ name"),
+        ({"x": -1.0, "y": 1.0}, ValueError, r"factors\['x'\]: expected a positive number"),
+        ({"x": float("nan"), "y": 1.0}, ValueError, r"factors\['x'\]"),
+        ({"x": "1", "y": 1.0}, TypeError, r"factors\['x'\]"),
+        ([1.0, 1.0, 1.0], TypeError, "factors: expected a milc.Theta or a mapping"),
+    ],
+)
+def test_bad_commissioning_factors_are_named_and_write_nothing(tmp_path, factors, error, match):
+    J = milc.BlockToeplitz(_markov(), N)
+    with pytest.raises(error, match=match):
+        milc.Campaign.create(tmp_path / "a.milc", J, BASIS, fs=FS, factors=factors)
+    assert not (tmp_path / "a.milc").exists()
+
+
+def test_a_column_on_several_rows_takes_the_factor_named_for_it(tmp_path):
+    J = milc.BlockToeplitz(_markov(), N)
+    both = {"columns": {"mx": {"x": "acc_x"}, "c": {"x": "acc_y", "y": "acc_x"}}}
+    with pytest.raises(ValueError, match=r"none for column 'c' \(it drives rows \['x', 'y'\]"):
+        milc.Campaign.create(tmp_path / "a.milc", J, both, fs=FS, factors={"x": 1.1, "y": 1.2})
+    c = milc.Campaign.create(tmp_path / "a.milc", J, both, fs=FS, theta0=[1.0, 2.0],
+                             factors={"x": 1.1, "y": 1.2, "c": 1.2, "mx": 1.3})  # fmt: skip
+    assert c.factors.as_dict() == {"mx": 1.3, "c": 1.2}
+    assert c.fleet_theta.as_dict() == pytest.approx({"mx": 1.3, "c": 2.4})
+
+
+def test_a_schema_4_campaign_reads_without_factors_and_hand_edited_factors_are_checked(tmp_path):
+    from milc import _store
+
+    J = milc.BlockToeplitz(_markov(), N)
+    p = tmp_path / "a.milc"
+    milc.Campaign.create(p, J, BASIS, fs=FS, theta0=[2.0, 0.3, 1.5], factors={"x": 2, "y": 3})
+    m, arrays = _store.read_store(p)
+    assert m["factors"] == [2.0, 2.0, 3.0]
+    old = {k: v for k, v in m.items() if k not in ("factors", "sha256")}
+    _store.write_store(p, dict(old, schema=4), arrays)
+    c = milc.Campaign.open(p)
+    assert c.factors is None and c.fleet_theta == c.theta
+    for bad, match in (([2.0, 2.0], "factors: expected 3 numbers"),
+                       ([2.0, 0.0, 3.0], r"factors\[1\]: expected a positive"),
+                       ([2.0, "x", 3.0], r"factors\[1\]: expected a finite number")):  # fmt: skip
+        _store.write_store(p, dict(old, factors=bad), arrays)
+        with pytest.raises(milc.CampaignFileError, match=match):
+            milc.Campaign.open(p)
+
+
+def test_cli_campaign_init_keeps_the_factors_file(tmp_path):
+    _, paths, _ = _commissioned_files(tmp_path, m=6)
+    runner = CliRunner()
+    out = tmp_path / "fleet.prior"
+    res = runner.invoke(main, ["fleet", "summarize", *map(str, paths), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    np.savez(tmp_path / "model.npz", markov=_markov(), fs=FS, n=N, start=0)
+    toml = "".join(f'[columns.{c}]\n{ax} = "{term}"\n'
+                   for c, row in BASIS["columns"].items() for ax, term in row.items())  # fmt: skip
+    (tmp_path / "basis.toml").write_text(toml)
+    (tmp_path / "k.toml").write_text("x = 1.25\ny = 0.8\n")
+    init = ["campaign", "init", str(tmp_path / "p.milc"), "--model", str(tmp_path / "model.npz"),
+            "--basis", str(tmp_path / "basis.toml"), "--prior", str(out)]  # fmt: skip
+    res = runner.invoke(main, [*init, "--factors", str(tmp_path / "k.toml")])
+    assert res.exit_code == 0, res.output
+    c = milc.Campaign.open(tmp_path / "p.milc")
+    prior = milc.FleetPrior.load(out)
+    assert c.factors.as_dict() == {"mx": 1.25, "kvx": 1.25, "my": 0.8}
+    assert np.allclose(c.theta.values, prior.mean.values / [1.25, 1.25, 0.8], rtol=1e-14)
+    (tmp_path / "k.toml").write_text("x = 1.25\n")
+    res = runner.invoke(main, [*init, "--force", "--factors", str(tmp_path / "k.toml")])
+    assert res.exit_code == 2 and "none for column 'my'" in res.output, res.output
+    res = runner.invoke(main, [*init, "--force", "--factors", str(tmp_path / "none.toml")])
+    assert res.exit_code == 2 and "none.toml" in res.output, res.output

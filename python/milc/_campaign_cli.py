@@ -156,22 +156,33 @@ def campaign() -> None:
     type=float,
     help="The weight of the prior's term in every update.",
 )
+@click.option(
+    "--factors",
+    "factors",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="Commissioning factors TOML (input row or θ name = factor, e.g. x = 1.012): θ times "
+    "them is in the fleet's units; learn with the prior rescaled to the machine.",
+)
 @click.option("--force", is_flag=True, help="Replace an existing STATE.")
 def init(state: str, model: str, basis: str, config: str | None, n: int | None,
-         prior: str | None, prior_weight: float, force: bool) -> None:  # fmt: skip
+         prior: str | None, prior_weight: float, factors: str | None,
+         force: bool) -> None:  # fmt: skip
     """Create the campaign file STATE (every basis term is parsed here)."""
     from ._campaign import Campaign, CampaignConfig
     from ._fleet import FleetPrior
 
     basis_d = _toml(basis, "basis")
     cfg_d = _toml(config, "config")
+    factors_d = None if factors is None else _toml(factors, "factors")
 
     def run() -> Any:
         cfg = CampaignConfig.from_dict(cfg_d, f"config {config}")
         J, fs, frf = read_model(model, n)
         p = None if prior is None else FleetPrior.load(prior)
         return Campaign.create(state, J, basis_d, fs=fs, frf=frf, overwrite=force, prior=p,
-                               prior_weight=prior_weight, **cfg.kwargs())  # fmt: skip
+                               prior_weight=prior_weight, factors=factors_d,
+                               **cfg.kwargs())  # fmt: skip
 
     c = _guarded(run)
     click.echo(f"created {state}: basis {c.preset or 'custom'} ({len(c.names)} θ), "

@@ -28,7 +28,7 @@ FALSE_ALARM = 0.01
 
 #: A campaign file's current θ and its basis' spec hash: set by :mod:`milc._campaign`, which
 #: builds on this module (so this module does not import it).
-_campaign_reader: Callable[[Path], tuple[Theta, str]] | None = None
+_campaign_reader: Callable[[Path], tuple[Theta, str, bool]] | None = None
 
 
 def _fraction(what: str, v: Any, lo_open: bool = True) -> float:
@@ -327,7 +327,9 @@ class FleetPrior:
         """The estimate from the current θ of several campaign files (one per machine).
 
         Every campaign must learn the same basis: their :func:`milc.spec_hash` are compared,
-        and the prior carries it.
+        and the prior carries it. Each θ is read in the fleet's units
+        (:attr:`milc.Campaign.fleet_theta`: times the machine's commissioning factors where
+        it has them); every campaign must have factors, or none.
 
         Parameters
         ----------
@@ -339,12 +341,14 @@ class FleetPrior:
         Returns
         -------
         FleetPrior
-            :meth:`from_thetas` of their current θ, with their basis' hash.
+            :meth:`from_thetas` of their current θ in the fleet's units, with their basis'
+            hash.
 
         Raises
         ------
         ValueError
-            Campaigns of different bases (naming the first that differs), fewer than 3.
+            Campaigns of different bases, or some with commissioning factors and some
+            without (naming the first that differs), fewer than 3.
         milc.CampaignFileError
             A file that is not a readable campaign.
 
@@ -357,15 +361,21 @@ class FleetPrior:
             raise RuntimeError("milc._campaign is not imported")
         files = [Path(p) for p in paths]
         thetas: list[Theta] = []
-        first: tuple[Path, str] | None = None
+        first: tuple[Path, str, bool] | None = None
         for p in files:
-            theta, h = _campaign_reader(p)
+            theta, h, scaled = _campaign_reader(p)
             if first is None:
-                first = (p, h)
+                first = (p, h, scaled)
             elif h != first[1]:
                 raise ValueError(
                     f"{p}: learns the basis with hash {h}, not that of {first[0]} ({first[1]}): "
                     "a prior is of one basis"
+                )
+            elif scaled != first[2]:
+                has = {True: "has commissioning factors", False: "has none"}
+                raise ValueError(
+                    f"{p}: {has[scaled]}, {first[0]} {has[first[2]]}: a prior's θ are in one "
+                    "kind of units"
                 )
             thetas.append(theta)
         return cls.from_thetas(

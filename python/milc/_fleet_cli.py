@@ -48,7 +48,8 @@ def fleet() -> None:
 )
 def summarize(states: tuple[str, ...], out: str, shrinkage: float | None) -> None:
     """The robust prior (median, MAD-scaled spread, shrunk correlation) of the θ the campaign
-    files STATES learnt, all of one basis, written to OUT."""
+    files STATES learnt, all of one basis, written to OUT; in the fleet's units (θ times each
+    machine's commissioning factors) when every campaign has them."""
     from ._fleet import FleetPrior
 
     kw = {} if shrinkage is None else {"shrinkage": shrinkage}
@@ -81,7 +82,8 @@ def summarize(states: tuple[str, ...], out: str, shrinkage: float | None) -> Non
 )
 def check(state: str, prior: str, false_alarm: float) -> None:
     """Compare the θ the campaign STATE learnt with its fleet's prior: exit 0 healthy,
-    3 an outlier (naming the parameters)."""
+    3 an outlier (naming the parameters). θ is compared in the fleet's units: times the
+    machine's commissioning factors where the campaign has them (campaign init --factors)."""
     from ._campaign import Campaign
     from ._fleet import FleetPrior
     from ._theta import basis_digest
@@ -90,7 +92,7 @@ def check(state: str, prior: str, false_alarm: float) -> None:
         p = FleetPrior.load(prior)
         c = Campaign.open(state)
         p.check_spec_hash(basis_digest(c.spec), f"prior {prior}")
-        res = p.check(c.theta, false_alarm=false_alarm)
+        res = p.check(c.fleet_theta, false_alarm=false_alarm)
     except (ValueError, TypeError, OSError) as exc:
         _fail(str(exc))
     click.echo(f"{state}: {res.summary()}")

@@ -148,6 +148,7 @@ class Campaign:
         frf: tuple[ArrayLike, ArrayLike] | None = None,
         prior: FleetPrior | None = None,
         prior_weight: float = 1.0,
+        factors: Theta | Mapping[str, float] | None = None,
         overwrite: bool = False,
     ) -> Campaign:
         """Start a campaign in the file ``path``.
@@ -176,6 +177,14 @@ class Campaign:
             the file.
         prior_weight : float
             The weight of the prior's term (finite, >= 0).
+        factors : Theta or mapping, optional
+            The machine's commissioning factors (e.g. each axis' motor constant measured at
+            end of line, K̂/K_nominal), when the fleet's θ are in common units: ``factors ⊙
+            θ`` is this machine's θ in the fleet's units (:attr:`fleet_theta`), and it
+            learns with ``prior.scaled(1 / factors)`` (:meth:`FleetPrior.scaled`), from
+            that prior's mean. Keys are θ names or the basis' input rows: a column whose
+            terms all drive one row takes that row's factor unless named itself; a column
+            on several rows must be named. Every factor finite and > 0. Kept in the file.
         overwrite : bool
             Replace an existing file.
 
@@ -210,14 +219,16 @@ class Campaign:
             if not isinstance(prior, FleetPrior):
                 raise TypeError(f"prior: expected a milc.FleetPrior, got {type(prior).__name__}")
             prior.check_spec_hash(basis_digest(spec))
+        scale = _factors(factors, spec)
+        mine = prior if prior is None or scale is None else prior.scaled(1.0 / scale)
         learner = _learner(model, cfg.We, cfg.Wf, cfg.Wdf, cfg.unexcited, cfg.rtol,
-                           prior, prior_weight)  # fmt: skip
+                           mine, prior_weight)  # fmt: skip
         if len(spec.rows) != model.nu:
             raise ValueError(
                 f"basis: {len(spec.rows)} rows {list(spec.rows)} for a model of {model.nu} inputs"
             )
         names = spec.names
-        start = cfg.theta0 if cfg.theta0 is not None or prior is None else prior.mean
+        start = cfg.theta0 if cfg.theta0 is not None or mine is None else mine.mean
         th0 = (np.zeros(len(names)) if start is None
                else _align(start, names, "theta0"))  # fmt: skip
         g = cfg.guards
@@ -235,7 +246,7 @@ class Campaign:
             unexcited=cfg.unexcited, rtol=cfg.rtol, spec=spec, preset=preset, guards=g,
             theta0=np.array(th0, dtype=np.float64), created=_now(), units=dict(cfg.units),
             channels=spec.channels, frf=_frf(frf), prior=prior,
-            prior_weight=learner.prior_weight,
+            prior_weight=learner.prior_weight, factors=scale,
         )  # fmt: skip
         with file_lock(p, 10.0):
             if p.exists() and not overwrite:
@@ -489,8 +500,44 @@ class Campaign:
 
     @property
     def prior(self) -> FleetPrior | None:
-        """The fleet's prior the campaign learns with, if any."""
+        """The fleet's prior, if any, in the fleet's units: with :attr:`factors` the
+        campaign learns with ``prior.scaled(1 / factors)``, without with the prior itself."""
         return self._s.prior
+
+    @property
+    def factors(self) -> Theta | None:
+        """The machine's commissioning factors (:meth:`create`), or None.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> path = os.path.join(tempfile.mkdtemp(), "a.milc")
+        >>> c = milc.Campaign.create(path, J, basis, fs=1e3, factors={"x": 1.02})
+        >>> c.factors.as_dict()
+        {'m': 1.02}
+        """
+        f = self._s.factors
+        return None if f is None else Theta(f, self.names)
+
+    @property
+    def fleet_theta(self) -> Theta:
+        """θ for the next trial in the fleet's units: ``factors ⊙ θ`` (:attr:`theta`
+        without factors); what :meth:`FleetPrior.from_campaigns` and ``milc fleet check``
+        read.
+
+        Examples
+        --------
+        >>> import os, tempfile, milc
+        >>> J, basis = milc.BlockToeplitz([1.0, 0.5], 20), {"columns": {"m": {"x": "acc_x"}}}
+        >>> path = os.path.join(tempfile.mkdtemp(), "a.milc")
+        >>> c = milc.Campaign.create(path, J, basis, fs=1e3, theta0=[2.0], factors={"m": 1.5})
+        >>> c.fleet_theta.as_dict()
+        {'m': 3.0}
+        """
+        f = self._s.factors
+        th = self._s.theta
+        return Theta(th if f is None else th * f, self.names)
 
     @property
     def frozen(self) -> bool:
@@ -610,7 +657,7 @@ class Campaign:
             w = s.weights
             J = BlockToeplitz(s.markov, s.n, s.start)
             self._learner = _learner(J, w["We"], w["Wf"], w["Wdf"], s.unexcited, s.rtol,
-                                     s.prior, s.prior_weight)  # fmt: skip
+                                     s.machine_prior, s.prior_weight)  # fmt: skip
         return self._learner
 
     @property
@@ -1142,10 +1189,40 @@ class Campaign:
                 f"ntheta={len(self.names)})")  # fmt: skip
 
 
-def _current_theta(path: Path) -> tuple[Theta, str]:
-    """A campaign file's current θ and its basis' spec hash (for FleetPrior.from_campaigns)."""
+def _current_theta(path: Path) -> tuple[Theta, str, bool]:
+    """A campaign file's current θ in the fleet's units, its basis' spec hash and whether
+    it has commissioning factors (for FleetPrior.from_campaigns)."""
     c = Campaign.open(path)
-    return c.theta, basis_digest(c.spec)
+    return c.fleet_theta, basis_digest(c.spec), c._s.factors is not None
+
+
+def _factors(factors: Any, spec: BasisSpec) -> NDArray[np.float64] | None:
+    """The commissioning factors per θ of ``spec`` from a Theta or a mapping keyed by θ
+    names or input rows (see :meth:`Campaign.create`); None for None."""
+    if factors is None:
+        return None
+    if isinstance(factors, Theta):
+        factors = factors.as_dict()
+    if not isinstance(factors, Mapping):
+        raise TypeError(
+            f"factors: expected a milc.Theta or a mapping of names to numbers, got "
+            f"{type(factors).__name__}"
+        )
+    names, rows = spec.names, spec.rows
+    for key in factors:
+        if key not in names and key not in rows:
+            raise ValueError(
+                f"factors: {key!r} is neither a θ name {list(names)} nor an input row {list(rows)}"
+            )
+    out = np.empty(len(names))
+    for k, (name, terms) in enumerate(spec.columns):
+        on = {r for r, _ in terms}
+        key = name if name in factors else (on.pop() if len(on) == 1 else None)
+        if key is None or key not in factors:
+            drives = f"row {key!r}" if key is not None else f"rows {sorted(on)}"
+            raise ValueError(f"factors: none for column {name!r} (it drives {drives}; name it)")
+        out[k] = as_positive(f"factors[{key!r}]", factors[key])
+    return out
 
 
 _fleet._campaign_reader = _current_theta

@@ -22,7 +22,7 @@ __all__ = ["FORMAT", "MIGRATIONS", "SCHEMA", "CampaignFileError", "dump", "load"
 
 #: The file format's name and current schema version.
 FORMAT = "milc-campaign"
-SCHEMA = 4
+SCHEMA = 5
 
 
 class CampaignFileError(StoreError):
@@ -91,8 +91,16 @@ def _migrate_3(m: dict[str, Any]) -> dict[str, Any]:
     return m
 
 
+def _migrate_4(m: dict[str, Any]) -> dict[str, Any]:
+    """Schema 4 had no commissioning factors: θ is in the fleet's units as learnt."""
+    m = dict(m)
+    m["factors"] = None
+    m["schema"] = 5
+    return m
+
+
 #: Reader migrations: schema k → k + 1, applied in turn up to :data:`SCHEMA`.
-MIGRATIONS = {1: _migrate_1, 2: _migrate_2, 3: _migrate_3}
+MIGRATIONS = {1: _migrate_1, 2: _migrate_2, 3: _migrate_3, 4: _migrate_4}
 
 
 def dump(s: State) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
@@ -118,6 +126,7 @@ def dump(s: State) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
             "names": list(s.prior.names), "spec_hash": s.prior.spec_hash,
             "machines": s.prior.machines, "shrinkage": s.prior.shrinkage,
             "calibration": s.prior.calibration, "weight": s.prior_weight},
+        "factors": None if s.factors is None else [float(v) for v in s.factors],
     }  # fmt: skip
     arrays: dict[str, NDArray[Any]] = {"markov": s.markov, "theta": thetas, **s.weights}
     if s.frf is not None:
@@ -284,6 +293,12 @@ def _state(m: dict[str, Any], arrays: dict[str, NDArray[Any]]) -> State:
         if next_pos.shape[0] != n:
             raise ValueError(f"array next_reference: expected {n} samples")
     prior, prior_weight = _prior(m.get("prior"), arrays, spec)
+    factors = m.get("factors")
+    if factors is not None:
+        if not isinstance(factors, list) or len(factors) != spec.ntheta:
+            raise ValueError(f"factors: expected {spec.ntheta} numbers, got {factors!r}")
+        factors = np.array([as_positive(f"factors[{k}]", _real(v, f"factors[{k}]"))
+                            for k, v in enumerate(factors)])  # fmt: skip
     return State(
         markov=markov, start=_int(mod["start"], "model.start"), n=n, fs=fs, weights=weights,
         unexcited=unexcited, rtol=None if rtol is None else _real(rtol, "learner.rtol"),
@@ -292,7 +307,7 @@ def _state(m: dict[str, Any], arrays: dict[str, NDArray[Any]]) -> State:
         created=str(m.get("created", "")), units=dict(_table(units, "units")),
         channels=None if channels is None else tuple(channels), frf=frf,
         previous_e=previous_e, issued=issued, next_pos=next_pos, prior=prior,
-        prior_weight=prior_weight,
+        prior_weight=prior_weight, factors=factors,
     )  # fmt: skip
 
 

@@ -254,7 +254,7 @@ class Issued:
 
 @dataclass(frozen=True)
 class State:
-    """Everything a campaign file holds (schema 4)."""
+    """Everything a campaign file holds (schema 5)."""
 
     markov: NDArray[np.float64]
     start: int
@@ -279,6 +279,17 @@ class State:
     #: A fleet's prior of θ (:class:`milc.FleetPrior`) and its weight, or None.
     prior: FleetPrior | None = None
     prior_weight: float = 1.0
+    #: The machine's commissioning factors, one per θ (> 0), or None: ``factors ⊙ θ`` is θ
+    #: in the fleet's units (e.g. per unit of force, the motor constants measured).
+    factors: NDArray[np.float64] | None = None
+
+    @property
+    def machine_prior(self) -> FleetPrior | None:
+        """The prior in this machine's units, which it learns with: the fleet's prior
+        rescaled by ``1 / factors`` (the fleet's prior itself without factors)."""
+        if self.prior is None or self.factors is None:
+            return self.prior
+        return self.prior.scaled(1.0 / self.factors)
 
     @property
     def theta(self) -> NDArray[np.float64]:
