@@ -392,7 +392,15 @@ def test_dask_survives_a_killed_worker(serial, dask_client, tmp_path, chunksize)
     same(res, serial)
 
 
-def test_reproduce_same_numbers_serial_local_and_dask(dask_client, tmp_path):
+@pytest.mark.parametrize(
+    ("study", "keys"),
+    [
+        ("extra_fleet", ("from_nominal", "from_zero", "params")),
+        ("extra_fleet_prior", ("first_theta", "trials_paper_commissioned",
+                               "move_commissioned_healthy_d2", "move_commissioned_fault1_d2")),
+    ],
+)  # fmt: skip
+def test_reproduce_same_numbers_serial_local_and_dask(dask_client, tmp_path, study, keys):
     from click.testing import CliRunner
 
     from milc.cli import main
@@ -402,11 +410,11 @@ def test_reproduce_same_numbers_serial_local_and_dask(dask_client, tmp_path):
     data = {}
     for name, extra in runs.items():
         out = tmp_path / name
-        args = ["reproduce", "--quick", "--only", "extra_fleet", "--out", str(out), *extra]
+        args = ["reproduce", "--quick", "--only", study, "--out", str(out), *extra]
         res = _with_timeout(lambda a=args: CliRunner().invoke(main, a))
         assert res.exit_code == 0, res.output
-        with np.load(out / "extra_fleet" / "extra_fleet.npz") as d:
-            data[name] = {k: d[k] for k in ("from_nominal", "from_zero", "params")}
+        with np.load(out / study / f"{study}.npz") as d:
+            data[name] = {k: d[k] for k in keys}
     for name in ("local", "dask"):
         for k, v in data["serial"].items():
             np.testing.assert_array_equal(data[name][k], v)
