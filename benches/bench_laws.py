@@ -28,6 +28,19 @@ def best(fn: Callable[[], Any], repeats: int = 5) -> float:
     return min(out)
 
 
+def _lfilter_tt(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """TᵀT of the cascade ``sos`` by SciPy: each section forward from rest, then backward."""
+    from scipy import signal
+
+    y = x
+    for s in sos:
+        y = signal.lfilter(s[:3], s[3:], y, axis=0)
+    y = y[::-1]
+    for s in sos:
+        y = signal.lfilter(s[:3], s[3:], y, axis=0)
+    return np.asarray(y[::-1])
+
+
 def main() -> None:
     rng = np.random.default_rng(0)
     rows = []
@@ -43,6 +56,13 @@ def main() -> None:
                 best(lambda fil=fil, f=f, e=e: fil.update(f, e)),
             )
         )
+        # the zero-phase Q alone: the core's cascade beside SciPy's lfilter over the same
+        # sections (forward from rest, then backward from rest)
+        sos = np.array([[*b, *a] for b, a in Q._sections])
+        rows.append((f"Filter.apply (zero-phase Q, core), N = {n}",
+                     best(lambda Q=Q, f=f: Q.apply(f))))  # fmt: skip
+        rows.append((f"the same by scipy.signal.lfilter per section, N = {n}",
+                     best(lambda sos=sos, f=f: _lfilter_tt(sos, f))))  # fmt: skip
         inv = milc.FilterILC(Q, milc.design_inverse(J))
         rows.append(
             (

@@ -356,14 +356,19 @@ def test_sigkill_during_learn_leaves_a_campaign_that_opens(tmp_path):
     rng = np.random.default_rng(2)
     before = 0
     # the kills are spread over a few open + learn cycles as long as they take on this machine
-    # now (under load they take longer: fixed delays would all land before the first write)
+    # now (under load they take longer: fixed delays would all land before the first write);
+    # while kills find no new decision the spread doubles, to 64 cycles (a forked child under
+    # load is slower than the probe), and the kills go on until they landed at three points or 80
     probe = tmp_path / "probe" / c.path.name
     probe.parent.mkdir()
     shutil.copy(c.path, probe)
     t0 = time.perf_counter()
     milc.Campaign.open(probe).learn(e, r)
     cycle = time.perf_counter() - t0
-    for _ in range(kills):
+    spread, stalled = 4 * cycle, 0
+    for k in range(80):
+        if k >= kills and len(seen) >= 3:
+            break
         with warnings.catch_warnings():  # Python >= 3.12 warns on fork with threads alive:
             warnings.simplefilter("ignore", DeprecationWarning)  # the child only learns, then
             pid = os.fork()  # is killed; a deadlock there would end the same way
@@ -374,11 +379,14 @@ def test_sigkill_during_learn_leaves_a_campaign_that_opens(tmp_path):
                     cc.learn(e, r)
             finally:
                 os._exit(1)
-        time.sleep(float(rng.uniform(0.0, 4 * cycle)))
+        time.sleep(float(rng.uniform(0.0, spread)))
         os.kill(pid, signal.SIGKILL)
         os.waitpid(pid, 0)
         now = milc.Campaign.open(c.path)  # old or new state, never broken
         assert len(now.history) >= before
+        stalled = stalled + 1 if len(now.history) == before else 0
+        if stalled >= 3:
+            spread, stalled = min(2 * spread, 64 * cycle), 0
         before = len(now.history)
         seen.add(before)
     assert len(seen) >= 3  # the kills landed at different points of the campaign

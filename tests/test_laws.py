@@ -47,6 +47,32 @@ def test_zero_phase_lowpass_is_forward_backward_from_rest_and_its_squared_magnit
     np.testing.assert_allclose(Q8.apply(x), sig.sosfilt(sos, x, axis=0), atol=1e-12)
 
 
+def test_per_channel_cascades_are_scipys_lfilter_and_freqz_per_row():
+    """One cascade per channel, denominators not monic (a₀ ≠ 1): each channel is SciPy's
+    lfilter of its own rows in turn, and its frequency response freqz's product."""
+    g = rng()
+    poles = g.uniform(-0.9, 0.9, (3, 2, 2))  # channel, section, pole
+    a = [[(2.0 + ch) * np.poly(poles[ch, s]) for ch in range(3)] for s in range(2)]
+    b = [[g.standard_normal(3 - s) for ch in range(3)] for s in range(2)]
+    sos = np.zeros((3, 2, 6))
+    for ch in range(3):
+        for s in range(2):
+            sos[ch, s, : len(b[s][ch])], sos[ch, s, 3:] = b[s][ch], a[s][ch]
+    F = milc.Filter.from_sos(sos)
+    x = g.standard_normal((120, 3))
+    freqs = np.linspace(0.0, FS / 2, 17)
+    H = F.frequency_response(freqs, FS)
+    for ch in range(3):
+        want = sig.lfilter(b[1][ch], a[1][ch], sig.lfilter(b[0][ch], a[0][ch], x[:, ch]))
+        np.testing.assert_allclose(F.apply(x)[:, ch], want, rtol=1e-12, atol=1e-13)
+        h = np.prod([sig.freqz(b[s][ch], a[s][ch], freqs, fs=FS)[1] for s in range(2)], axis=0)
+        np.testing.assert_allclose(H[ch], h, rtol=1e-12, atol=1e-14)
+    # a per-channel (b, a) pair: the same per row
+    G = milc.Filter([[1.0, 0.5], [0.2, 0.0]], [[2.0, -0.5], [1.0, 0.3]])
+    want = sig.lfilter([0.2, 0.0], [1.0, 0.3], x[:, 1])
+    np.testing.assert_allclose(G.apply(x[:, :2])[:, 1], want, atol=1e-14)
+
+
 def test_filter_with_lead_is_the_truncated_noncausal_toeplitz():
     b, a = [0.3, 0.2, -0.1], [1.0, -0.5]
     F = milc.Filter(b, a, lead=2)

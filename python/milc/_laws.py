@@ -74,19 +74,10 @@ def _check_section(name: str, b: NDArray[np.float64], a: NDArray[np.float64]) ->
     cb, ca = _channels_of(b), _channels_of(a)
     if cb is not None and ca is not None and cb != ca:
         raise ValueError(f"{name}: expected {cb} rows of a to match b, got {ca}")
-    if np.any(a[..., 0] == 0):
-        raise ValueError(f"{name}: expected a[..., 0] != 0 (the filter must be realisable)")
-    for ch in range(1 if a.ndim == 1 else a.shape[0]):
-        p = np.roots(_row(a, ch))
-        out = p[np.abs(p) >= 1]
-        if out.size:
-            where = "" if a.ndim == 1 else f"row {ch}: "
-            shown = out.real if np.all(out.imag == 0) else out
-            poles = ", ".join(f"{z:.6g}" for z in shown)
-            raise ValueError(
-                f"{name}: {where}the filter is unstable: pole(s) {poles} on or outside the "
-                "unit circle (|p| >= 1); an ILC filter must be stable, |p| < 1"
-            )
+    rows = 1 if b.ndim == 1 and a.ndim == 1 else (cb or ca)
+    for ch in range(rows or 1):
+        _milc.filter_check(name, None if a.ndim == 1 else ch, _row(b, ch).tolist(),
+                           _row(a, ch).tolist())  # fmt: skip
 
 
 def _non_finite(what: str, out: NDArray[np.float64], cause: str) -> None:
@@ -304,14 +295,14 @@ class Filter:
                     return int(c.shape[0])
         return None
 
-    def _causal(self, x: NDArray[np.float64], ch: int) -> NDArray[np.float64]:
-        """The causal cascade along axis 0, from rest, for channel ``ch``'s coefficients."""
-        from scipy import signal
+    def _cascade(self, ch: int) -> list[tuple[list[float], list[float]]]:
+        """Channel ``ch``'s sections as the core takes them."""
+        return [(_row(b, ch).tolist(), _row(a, ch).tolist()) for b, a in self._sections]
 
-        y = x
-        for b, a in self._sections:
-            y = signal.lfilter(_row(b, ch), _row(a, ch), y, axis=0)
-        return np.asarray(y, dtype=np.float64)
+    def _causal(self, x: NDArray[np.float64], ch: int) -> NDArray[np.float64]:
+        """The causal cascade along axis 0, from rest, for channel ``ch``'s coefficients
+        (``milc_core::filter::cascade``)."""
+        return _milc.filter_cascade(self._cascade(ch), np.ascontiguousarray(x, dtype=np.float64))
 
     def apply(self, x: ArrayLike, name: str = "x") -> NDArray[np.float64]:
         """The filtered signal over the trial, from rest (IV.1).
@@ -414,16 +405,13 @@ class Filter:
         >>> abs(F.frequency_response([0.0, 500.0], 1000.0)).round(12)
         array([[1., 0.]])
         """
-        from scipy import signal
-
         fr = as_float_array("freqs", freqs).reshape(-1)
         fs = as_positive("fs", fs)
         rows = self.channels or 1
         out = np.empty((rows, fr.size), dtype=complex)
+        w = (2 * np.pi * fr / fs).tolist()
         for ch in range(rows):
-            h = np.ones(fr.size, dtype=complex)
-            for b, a in self._sections:
-                h *= signal.freqz(_row(b, ch), _row(a, ch), fr, fs=fs)[1]
+            h = _milc.filter_response(self._cascade(ch), w)
             h = np.abs(h) ** 2 if self._zero_phase else h
             out[ch] = h * np.exp(2j * np.pi * fr * self._lead / fs)
         return out

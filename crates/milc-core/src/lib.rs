@@ -17,6 +17,7 @@
 //! | [`weights`] | We, Wf, WΔf |
 //! | [`basis_ilc`], [`factor`], [`gram`] | basis-function ILC (II.13–II.14), the factorisation of A (V.1), its Gram products |
 //! | [`norm_optimal`], [`normal`], [`spectral`], [`circulant`], [`recycle`] | standard norm-optimal ILC (II.6), its dense K from the Markov parameters, its spectral-factor preconditioner (and the circulant one it falls back to), the Krylov subspace recycled across trials |
+//! | [`filter`] | the signal laws' LTI filters b/a: cascades from rest, stability, frequency response |
 //! | [`lifted`] | the lifted map of filter ILC, Q(I − L·J0), and the 2-norm of a matrix-free map |
 //! | [`constrained`] | norm-optimal and basis updates under amplitude and rate limits (a QP, Clarabel) |
 //! | [`terms`] | expressions over a reference's signals; bases evaluated from them |
@@ -37,6 +38,7 @@ pub mod constrained;
 pub mod error;
 pub mod factor;
 pub mod fft;
+pub mod filter;
 pub mod gram;
 pub mod lifted;
 pub mod norm_optimal;

@@ -136,7 +136,7 @@ fn poly_from_roots(roots: &[Complex64]) -> Vec<f64> {
 
 /// The roots of the polynomial `poly` (highest power first, `poly[0] != 0`): the eigenvalues
 /// of its companion matrix (NumPy's `roots`), trailing zero coefficients as roots at 0.
-fn roots(poly: &[f64]) -> Vec<Complex64> {
+pub(crate) fn roots(poly: &[f64]) -> Vec<Complex64> {
     let zeros = poly.iter().rev().take_while(|&&v| v == 0.0).count();
     let p = &poly[..poly.len() - zeros];
     let m = p.len().saturating_sub(1);

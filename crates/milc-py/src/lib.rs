@@ -32,6 +32,7 @@ mod codegen;
 mod constrained;
 mod convert;
 mod error;
+mod filter;
 mod ilc;
 mod ints;
 mod lti;
@@ -76,6 +77,7 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     terms::register(m)?;
     constrained::register(m)?;
     rational::register(m)?;
+    filter::register(m)?;
     codegen::register(m)?;
     select::register(m)?;
     prior::register(m)?;
