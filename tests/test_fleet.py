@@ -636,6 +636,9 @@ def test_campaigns_with_commissioning_factors_learn_and_are_checked_in_the_fleet
     assert np.allclose(mine.mean.values, prior.mean.values / per_theta, rtol=1e-14)
     assert np.allclose(mine.cov, prior.cov / np.outer(per_theta, per_theta), rtol=1e-12)
     assert np.allclose(back.fleet_theta.values, prior.mean.values, rtol=1e-14)
+    head = back.summary().splitlines()
+    assert "prior of 12 machines, weight 1" in head
+    assert "commissioning factors: mx=1.5, kvx=1.5, my=0.9" in head
     assert prior.check(back.fleet_theta).healthy and not prior.check(back.theta).healthy
     runner = CliRunner()
     out = tmp_path / "fleet.prior"

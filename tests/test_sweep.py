@@ -393,20 +393,24 @@ def test_dask_survives_a_killed_worker(serial, dask_client, tmp_path, chunksize)
 
 
 @pytest.mark.parametrize(
-    ("study", "keys"),
+    ("study", "keys", "local"),
     [
-        ("extra_fleet", ("from_nominal", "from_zero", "params")),
+        ("extra_fleet", ("from_nominal", "from_zero", "params"), True),
+        # the local pool is checked on the fleet study, the prior study on the cluster
         ("extra_fleet_prior", ("first_theta", "trials_paper_commissioned",
-                               "move_commissioned_healthy_d2", "move_commissioned_fault1_d2")),
+                               "move_commissioned_healthy_d2", "move_commissioned_fault1_d2"),
+         False),
     ],
 )  # fmt: skip
-def test_reproduce_same_numbers_serial_local_and_dask(dask_client, tmp_path, study, keys):
+def test_reproduce_same_numbers_serial_local_and_dask(dask_client, tmp_path, study, keys, local):
     from click.testing import CliRunner
 
     from milc.cli import main
 
     addr = dask_client.scheduler.address.replace("tcp://", "dask://")
     runs = {"serial": [], "local": ["--workers", "2"], "dask": ["--executor", addr]}
+    if not local:
+        del runs["local"]
     data = {}
     for name, extra in runs.items():
         out = tmp_path / name
@@ -415,7 +419,7 @@ def test_reproduce_same_numbers_serial_local_and_dask(dask_client, tmp_path, stu
         assert res.exit_code == 0, res.output
         with np.load(out / study / f"{study}.npz") as d:
             data[name] = {k: d[k] for k in keys}
-    for name in ("local", "dask"):
+    for name in sorted(set(runs) - {"serial"}):
         for k, v in data["serial"].items():
             np.testing.assert_array_equal(data[name][k], v)
 

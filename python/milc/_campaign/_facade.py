@@ -1119,7 +1119,8 @@ class Campaign:
         -------
         str
             A header with the policy state (step factor, frozen, best trial, the issued
-            feedforward), then one line per decision — decision, machine trial, action, max
+            feedforward) and, where the campaign has them, its prior and commissioning
+            factors, then one line per decision — decision, machine trial, action, max
             ``|e|`` per axis, ‖e‖_We, reasons — and θ.
 
         Examples
@@ -1143,6 +1144,12 @@ class Campaign:
             f"step {pol.step:g}" + (", frozen" if pol.frozen else "") + f", best trial {best}, "
             f"last feedforward {issued}",
         ]
+        if s.prior is not None:
+            src = f"of {s.prior.machines} machines" if s.prior.machines else "given directly"
+            lines.append(f"prior {src}, weight {s.prior_weight:g}")
+        if s.factors is not None:
+            lines.append("commissioning factors: " + ", ".join(
+                f"{k}={v:.6g}" for k, v in zip(self.names, s.factors, strict=True)))  # fmt: skip
         names = " ".join(self.channels)
         lines.append(f"{'dec':>4} {'trial':>5} {'action':8} {'max |e| ' + names:>30} "
                      f"{'‖e‖_We':>10}  why")  # fmt: skip
