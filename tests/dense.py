@@ -300,3 +300,29 @@ def forward_backward_path(G, y, Gv, yv, tol, patience, rtol, max_terms, nu=0.5):
         if stalls >= patience:
             break
     return steps, best_at
+
+
+def welch_h1(f, y, fs, nperseg, window, noverlap):
+    """H1 by SciPy's csd per pair of channels, written from its definition: H = S_yf·S_ff⁻ᵀ
+    where cond(S_ff) < 1e12, the multiple coherence per output, σ of Bendat & Piersol."""
+    from scipy.signal import csd
+
+    nu, ny = f.shape[1], y.shape[1]
+    kw = dict(fs=fs, window=window, nperseg=nperseg, noverlap=noverlap, detrend=False)
+    freqs = csd(f[:, 0], f[:, 0], **kw)[0]
+    Sff = np.array([[csd(f[:, a], f[:, b], **kw)[1] for b in range(nu)] for a in range(nu)])
+    Syf = np.array([[csd(f[:, b], y[:, i], **kw)[1] for b in range(nu)] for i in range(ny)])
+    Syy = np.array([csd(y[:, i], y[:, i], **kw)[1].real for i in range(ny)])
+    H = np.zeros((ny, nu, freqs.size), complex)
+    coh = np.zeros((ny, nu, freqs.size))
+    ok = np.linalg.cond(np.moveaxis(Sff, 2, 0)) < 1e12
+    for k in np.flatnonzero(ok):
+        Hk = np.linalg.solve(Sff[:, :, k], Syf[:, :, k].T).T
+        H[:, :, k] = Hk
+        g = np.einsum("ib,ab,ia->i", Hk, Sff[:, :, k], Hk.conj()).real / Syy[:, k]
+        coh[:, :, k] = np.clip(g, 0, 1)[:, None]
+    step = nperseg - (nperseg // 2 if noverlap is None else noverlap)
+    avg = 1 + (f.shape[0] - nperseg) // step
+    sig = np.abs(H) * np.sqrt((1 - coh) / np.maximum(2 * coh * avg, 1e-300))
+    sig[:, :, ~ok] = np.inf
+    return freqs, H, coh, sig

@@ -6,6 +6,7 @@ import control
 import numpy as np
 import pytest
 
+import dense as ref
 import milc
 from milc import ident
 
@@ -108,6 +109,35 @@ def test_welch_h1_matches_python_control_for_random_excitation():
     assert np.mean(err <= bound) > 0.99
     low = (frf.freqs > 1) & (frf.freqs < 40)  # where the response is well above the noise
     assert frf.coherence[:, :, low].min() > 0.95
+
+
+@pytest.mark.parametrize(
+    ("nperseg", "window", "noverlap"),
+    [(256, "hann", None), (200, ("tukey", 0.25), 150), (64, "boxcar", 0), (129, "hamming", 7)],
+)
+def test_welch_h1_is_the_cross_spectra_of_scipys_csd(nperseg, window, noverlap):
+    """The core's Welch H1 against SciPy's csd per pair (2 inputs, 3 outputs), on the same
+    grid to 1e-10: H, coherence and σ; a line where one input carries no power is
+    undetermined in both."""
+    rng = np.random.default_rng(5)
+    n = 3000
+    f = rng.standard_normal((n, 2))
+    y = np.column_stack([np.convolve(f[:, 0], [0.5, 0.3], "full")[:n] - f[:, 1],
+                         0.2 * f[:, 1], rng.standard_normal(n) + f[:, 0]])  # fmt: skip
+    frf = ident.frf_welch(f, y, FS, nperseg=nperseg, window=window, noverlap=noverlap)
+    freqs, H, coh, sig = ref.welch_h1(f, y, FS, nperseg, window, noverlap)
+    np.testing.assert_allclose(frf.freqs, freqs, rtol=1e-14)
+    np.testing.assert_allclose(frf.H, H, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(frf.coherence, coh, rtol=1e-10, atol=1e-12)
+    # σ ∝ √(1 − γ²): where an output is H times the input exactly (γ² = 1 to rounding) it is
+    # rounding's square root in both
+    np.testing.assert_allclose(frf.sigma, sig, rtol=1e-8, atol=1e-6 * np.abs(H).max())
+    # one input a pure tone on a line: the other lines' S_ff is singular
+    tone = np.column_stack([f[:, 0], np.cos(2 * np.pi * 8 * np.arange(n) / 64)])
+    frf = ident.frf_welch(tone, y, FS, nperseg=64, window="boxcar", noverlap=0)
+    _, H, _, sig = ref.welch_h1(tone, y, FS, 64, "boxcar", 0)
+    assert np.array_equal(np.isinf(frf.sigma), np.isinf(sig)) and np.isinf(sig).any()
+    np.testing.assert_allclose(frf.H, H, rtol=1e-9, atol=1e-12)
 
 
 def test_impulse_response_of_exact_frf_and_from_frf_operator():

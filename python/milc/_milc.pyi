@@ -458,6 +458,13 @@ def filter_response(
     sections: list[tuple[list[float], list[float]]], w: list[float]
 ) -> NDArray[np.complex128]: ...
 
+# the H1 estimate of a MIMO FRF by Welch's averaging (milc.ident.frf_welch)
+WELCH_COND_LIMIT: float
+
+def frf_welch(
+    f: _F, y: _F, window: list[float], noverlap: int
+) -> tuple[NDArray[np.complex128], _F, _F, NDArray[np.bool_], int]: ...
+
 # the stable inverse of a rational basis' denominator, per input row (milc._rational)
 def stable_inverse(
     x: _F,

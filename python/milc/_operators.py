@@ -711,8 +711,8 @@ class BlockToeplitz:
 
 
 def _tf_markov(num: Any, den: Any, n: int, where: str) -> NDArray[np.float64]:
-    from scipy.signal import lfilter
-
+    """The first ``n`` samples of the impulse response of ``num/den`` (powers of z, highest
+    first), through the core's filter cascade (``milc_core::filter``; stable or not)."""
     b = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=float)), "f")
     a = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=float)), "f")
     if a.size == 0:
@@ -725,9 +725,9 @@ def _tf_markov(num: Any, den: Any, n: int, where: str) -> NDArray[np.float64]:
             f"{a.size - 1}); a non-causal model needs explicit markov with start < 0"
         )
     b = np.concatenate([np.zeros(a.size - b.size), b])
-    impulse = np.zeros(n)
+    impulse = np.zeros((n, 1))
     impulse[0] = 1.0
-    return np.asarray(lfilter(b, a, impulse), dtype=np.float64)
+    return _milc.filter_cascade([(b.tolist(), a.tolist())], impulse)[:, 0]
 
 
 def _is_control_tf(sys: Any) -> bool:

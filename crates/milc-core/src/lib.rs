@@ -25,6 +25,7 @@
 //! | [`rational`] | rational basis functions A(θ_a)⁻¹Ψθ_b and their inner SK/IV update (II.4) |
 //! | [`codegen`] | a basis spec and θ as real-time code (C99, `no_std` Rust) |
 //! | [`select`] | basis selection from trial data: the forward–backward greedy path (II.13–II.14, V.1) |
+//! | [`welch`] | the H1 estimate of a MIMO frequency response from one record (Welch) |
 //! | [`error`] | the error type and the checks whose messages every layer shares |
 //! | [`budget`] | the memory budget sizes are checked against before allocating |
 
@@ -54,6 +55,7 @@ pub mod spectral;
 pub mod terms;
 pub mod toeplitz;
 pub mod weights;
+pub mod welch;
 
 pub use basis_ilc::{Analysis, BasisIlc, BasisProblem, Frozen, Unexcited};
 pub use error::{At, CoreError, Result};

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import _milc
 from .._validate import as_float_array, as_int, as_positive, check_finite
 from ._experiment import ExperimentData
 
@@ -231,9 +232,12 @@ def frf_welch(
 ) -> FRF:
     """H1 estimate of a MIMO FRF from arbitrary excitation with Welch averaging.
 
-    Cross spectra with :func:`scipy.signal.csd`: H(f) = S_yf(f) S_ff(f)⁻¹ (H1). The coherence
-    is the multiple coherence of each output (repeated over inputs); the noise is the random
-    error of H1, ``σ ≈ |H| √((1 − γ²) / (2 γ² n_avg))`` (Bendat & Piersol).
+    Cross spectra as :func:`scipy.signal.csd` forms them (``E[conj(X)·Y]``, segments from
+    :func:`scipy.signal.get_window`, no detrending): H(f) = S_yf(f) S_ff(f)⁻¹ (H1), where
+    S_ff is well conditioned (``milc_core::welch::COND_LIMIT``). The coherence is the
+    multiple coherence of each output (repeated over inputs); the noise is the random error
+    of H1,
+    ``σ ≈ |H| √((1 − γ²) / (2 γ² n_avg))`` (Bendat & Piersol).
 
     Parameters
     ----------
@@ -276,7 +280,7 @@ def frf_welch(
     >>> bool(abs(frf.H[0, 0, k] - 2 * np.exp(-2j * np.pi * frf.freqs[k] / 1000.0)) < 0.05)
     True
     """
-    from scipy.signal import csd
+    from scipy.signal import get_window
 
     fa = as_float_array("f", f)
     ya = as_float_array("y", y)
@@ -293,40 +297,13 @@ def frf_welch(
     if noverlap is not None:
         noverlap = as_int("noverlap", noverlap, 0, nperseg - 1)
     fs = as_positive("fs", fs)
-    nu, ny = fa.shape[1], ya.shape[1]
-    kw = dict(fs=fs, window=window, nperseg=nperseg, noverlap=noverlap, detrend=False)
-    freqs, _ = csd(fa[:, 0], fa[:, 0], **kw)
-    Sff = np.zeros((freqs.size, nu, nu), dtype=complex)
-    Syf = np.zeros((freqs.size, ny, nu), dtype=complex)
-    Syy = np.zeros((freqs.size, ny))
-    for a in range(nu):
-        for b in range(nu):
-            Sff[:, a, b] = csd(fa[:, a], fa[:, b], **kw)[1]
-    for i in range(ny):
-        Syy[:, i] = csd(ya[:, i], ya[:, i], **kw)[1].real
-        for b in range(nu):
-            # csd(x, y) = E[conj(X) Y]: S_{f_b, y_i}; H1 uses S_yf with the same convention
-            Syf[:, i, b] = csd(fa[:, b], ya[:, i], **kw)[1]
-    H = np.zeros((ny, nu, freqs.size), dtype=complex)
-    coh = np.zeros((ny, nu, freqs.size))
-    ok = np.linalg.cond(Sff) < 1e12
-    if not np.any(ok):
-        raise ValueError(
-            "f: the excitation's cross spectrum is singular at every frequency (an input is "
-            "zero, or inputs are dependent): the FRF is undetermined"
-        )
-    for k in np.flatnonzero(ok):
-        # S_fy = E[conj(F) Y] (nu × ny) = S_ff H^T with S_ff[a, b] = E[conj(F_a) F_b]
-        Hk = np.linalg.solve(Sff[k], Syf[k].T).T
-        H[:, :, k] = Hk
-        coh_out = np.einsum("ib,ba,ia->i", Hk, Sff[k].T, Hk.conj()).real / np.maximum(
-            Syy[k], 1e-300
-        )
-        coh[:, :, k] = np.clip(coh_out, 0, 1)[:, None]
-    nstep = nperseg - (nperseg // 2 if noverlap is None else noverlap)
-    n_avg = max(1, 1 + (fa.shape[0] - nperseg) // nstep)
-    sig = np.abs(H) * np.sqrt((1 - coh) / np.maximum(2 * coh * n_avg, 1e-300))
-    sig[:, :, ~ok] = np.inf
+    # the window as scipy.signal.csd takes it (periodic); the estimate is the core's
+    w = np.asarray(get_window(window, nperseg), dtype=np.float64)
+    H, coh, sig, _, _ = _milc.frf_welch(
+        np.ascontiguousarray(fa, dtype=np.float64), np.ascontiguousarray(ya, dtype=np.float64),
+        w.tolist(), nperseg // 2 if noverlap is None else noverlap,
+    )  # fmt: skip
+    freqs = np.arange(H.shape[2]) * fs / nperseg
     return FRF(freqs, H, coh, sig, float(fs), float(freqs[1] - freqs[0]))
 
 
