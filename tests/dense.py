@@ -326,3 +326,39 @@ def welch_h1(f, y, fs, nperseg, window, noverlap):
     sig = np.abs(H) * np.sqrt((1 - coh) / np.maximum(2 * coh * avg, 1e-300))
     sig[:, :, ~ok] = np.inf
     return freqs, H, coh, sig
+
+
+def multisine_frf(f, y, ms):
+    """The FRF of multisine experiments f (nexp, n, nu), y (nexp, n, ny) of the design ``ms``
+    at its lines, written from its definition: per line and realisation H_r = Ȳ·Ū⁺ over the
+    excited inputs (NumPy's pinv), σ² = Σ_e var(Ȳ_e)·|(Ū⁺)_e|², or the realisations'
+    scatter when R >= 2; the coherence |H|²/(|H|² + M·σ²) — before any interpolation."""
+    nexp, n, nu = f.shape
+    ny = y.shape[2]
+    P, T, N = ms.periods, ms.transient_periods, ms.n_period
+    lines = ms.lines
+
+    def spectra(x):
+        per = x[:, T * N :, :].reshape(nexp, P, N, x.shape[2])
+        return np.transpose(np.fft.rfft(per, axis=2)[:, :, lines, :], (1, 3, 0, 2))
+
+    U, Y = spectra(f), spectra(y)
+    Um, Ym = U.mean(axis=0), Y.mean(axis=0)
+    varY = Y.var(axis=0, ddof=1).real / P
+    R, nmix, nl = ms.realisations, ms.mix.shape[0], lines.size
+    Hr = np.zeros((R, ny, nu, nl), dtype=complex)
+    var = np.zeros((ny, nu, nl))
+    for r in range(R):
+        ex = slice(r * nmix, (r + 1) * nmix)
+        for k in range(nl):
+            on = ms.excited[:, k]
+            pinv = np.linalg.pinv(Um[on, ex, k])
+            Hr[r][:, on, k] = Ym[:, ex, k] @ pinv
+            var[:, on, k] += varY[:, ex, k] @ (np.abs(pinv) ** 2)
+    H = Hr.mean(axis=0)
+    if R >= 2:
+        sig, m = np.sqrt(np.sum(np.abs(Hr - H) ** 2, axis=0) / (R - 1) / R), R
+    else:
+        sig, m = np.sqrt(var), P
+    h2 = np.abs(H) ** 2
+    return H, sig, np.clip(h2 / np.maximum(h2 + m * sig**2, 1e-300), 0, 1)

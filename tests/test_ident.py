@@ -79,6 +79,37 @@ def test_noise_free_multisine_recovers_the_frf(design):
         assert np.all(frf.coherence > 1 - 1e-9)
 
 
+@pytest.mark.parametrize(
+    ("design", "realisations"), [("orthogonal", 1), ("one_at_a_time", 3), ("orthogonal", 2)]
+)
+def test_multisine_estimate_is_its_definition(design, realisations):
+    """The core's period and realisation averages against NumPy's rfft, var and pinv per
+    line (tests/dense.py), on noisy data: H, σ and the coherence to 1e-10."""
+    sys = system_2x2()
+    ms = ident.multisine(FS, 200, 5.0, 400.0, nu=2, periods=4, transient_periods=1,
+                         design=design, realisations=realisations, seed=2)  # fmt: skip
+    data = ident.run_experiment(LinearPlant(sys, noise=1e-2, seed=3), ms)
+    frf = ident.estimate_frf(data)
+    H, sig, coh = ref.multisine_frf(data.f, data.y, ms)
+    np.testing.assert_allclose(frf.H, H, rtol=1e-10, atol=1e-13 * np.abs(H).max())
+    np.testing.assert_allclose(frf.sigma, sig, rtol=1e-9, atol=1e-13 * np.abs(H).max())
+    np.testing.assert_allclose(frf.coherence, coh, rtol=1e-9, atol=1e-12)
+
+
+def test_an_excitation_that_leaves_an_input_unexcited_is_named_at_its_line():
+    import dataclasses
+
+    sys = system_2x2()
+    ms = ident.multisine(FS, 200, 5.0, 400.0, nu=2, periods=3, design="orthogonal", seed=2)
+    data = ident.run_experiment(LinearPlant(sys), ms)
+    f = data.f.copy()
+    f[:, :, 1] = f[:, :, 0]  # both inputs driven alike: dependent at every line
+    bad = dataclasses.replace(data, f=f)
+    with pytest.raises(ValueError, match=r"^data\.f: the excitation of inputs \[0, 1\] is zero "
+                       r"or dependent at 5 Hz \(realisation 0\)"):  # fmt: skip
+        ident.estimate_frf(bad)
+
+
 def test_noisy_frf_matches_python_control_within_the_noise_bound():
     sys = system_2x2()
     ms = ident.multisine(FS, 1000, 1.0, 450.0, nu=2, periods=8, design="orthogonal", seed=3)

@@ -458,12 +458,25 @@ def filter_response(
     sections: list[tuple[list[float], list[float]]], w: list[float]
 ) -> NDArray[np.complex128]: ...
 
-# the H1 estimate of a MIMO FRF by Welch's averaging (milc.ident.frf_welch)
+# the FRF estimates of milc.ident: the H1 estimate by Welch's averaging (frf_welch)
 WELCH_COND_LIMIT: float
 
 def frf_welch(
     f: _F, y: _F, window: list[float], noverlap: int
 ) -> tuple[NDArray[np.complex128], _F, _F, NDArray[np.bool_], int]: ...
+
+# the FRF of periodic multisine experiments (milc.ident.estimate_frf)
+def frf_multisine(
+    f: _F,
+    y: _F,
+    period: int,
+    periods: int,
+    transient: int,
+    lines: list[int],
+    excited: NDArray[np.bool_],
+    patterns: int,
+    fs: float,
+) -> tuple[NDArray[np.complex128], _F, _F]: ...
 
 # the stable inverse of a rational basis' denominator, per input row (milc._rational)
 def stable_inverse(

@@ -25,6 +25,7 @@
 //! | [`rational`] | rational basis functions A(θ_a)⁻¹Ψθ_b and their inner SK/IV update (II.4) |
 //! | [`codegen`] | a basis spec and θ as real-time code (C99, `no_std` Rust) |
 //! | [`select`] | basis selection from trial data: the forward–backward greedy path (II.13–II.14, V.1) |
+//! | [`multisine`] | the FRF of periodic multisine experiments, averaged over periods and realisations |
 //! | [`welch`] | the H1 estimate of a MIMO frequency response from one record (Welch) |
 //! | [`error`] | the error type and the checks whose messages every layer shares |
 //! | [`budget`] | the memory budget sizes are checked against before allocating |
@@ -42,6 +43,7 @@ pub mod fft;
 pub mod filter;
 pub mod gram;
 pub mod lifted;
+pub mod multisine;
 pub mod norm_optimal;
 pub mod normal;
 pub mod parallel;

@@ -1,14 +1,12 @@
 //! `milc._milc.filter_check`, `filter_cascade` and `filter_response`: the discrete LTI
-//! filters of `milc_core::filter` behind `milc.Filter`; `frf_welch`: the H1 estimate of
-//! `milc_core::welch` behind `milc.ident.frf_welch`. Sections arrive as `(b, a)` lists of
+//! filters of `milc_core::filter` behind `milc.Filter`. Sections arrive as `(b, a)` lists of
 //! one channel's coefficients; signals as `(n, k)` float64 arrays (copied, then the GIL is
 //! released for the work).
 
 use milc_core::filter::{self, Section};
-use milc_core::welch;
 use num_complex::Complex64;
-use numpy::ndarray::{Array2, Array3};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2};
 use pyo3::prelude::*;
 
 use crate::error::Result;
@@ -58,43 +56,5 @@ fn filter_response<'py>(
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(filter_check, m)?)?;
     m.add_function(wrap_pyfunction!(filter_cascade, m)?)?;
-    m.add_function(wrap_pyfunction!(filter_response, m)?)?;
-    m.add_function(wrap_pyfunction!(frf_welch, m)?)?;
-    m.add("WELCH_COND_LIMIT", welch::COND_LIMIT)
-}
-
-/// `frf_welch(f, y, window, noverlap)`: the H1 estimate of `milc_core::welch` from f (n, nu)
-/// and y (n, ny): (H, coherence, sigma) each (ny, nu, lines), the determined lines and the
-/// number of segments averaged. GIL released.
-#[pyfunction]
-#[allow(clippy::type_complexity)]
-fn frf_welch<'py>(
-    py: Python<'py>,
-    f: PyReadonlyArray2<'_, f64>,
-    y: PyReadonlyArray2<'_, f64>,
-    window: Vec<f64>,
-    noverlap: usize,
-) -> Result<(
-    Bound<'py, PyArray3<Complex64>>,
-    Bound<'py, PyArray3<f64>>,
-    Bound<'py, PyArray3<f64>>,
-    Bound<'py, PyArray1<bool>>,
-    usize,
-)> {
-    let (fv, yv) = (f.as_array(), y.as_array());
-    let (nu, ny) = (fv.dim().1, yv.dim().1);
-    let fd: Vec<f64> = fv.iter().copied().collect();
-    let yd: Vec<f64> = yv.iter().copied().collect();
-    let est = py.detach(|| welch::frf_welch(&fd, nu, &yd, ny, &window, noverlap))?;
-    let dim = (ny, nu, est.lines);
-    let h = Array3::from_shape_vec(dim, est.h).expect("ny·nu·lines values");
-    let c = Array3::from_shape_vec(dim, est.coherence).expect("ny·nu·lines values");
-    let s = Array3::from_shape_vec(dim, est.sigma).expect("ny·nu·lines values");
-    Ok((
-        h.into_pyarray(py),
-        c.into_pyarray(py),
-        s.into_pyarray(py),
-        est.determined.into_pyarray(py),
-        est.averages,
-    ))
+    m.add_function(wrap_pyfunction!(filter_response, m)?)
 }

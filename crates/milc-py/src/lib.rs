@@ -33,6 +33,7 @@ mod constrained;
 mod convert;
 mod error;
 mod filter;
+mod ident;
 mod ilc;
 mod ints;
 mod lti;
@@ -78,6 +79,7 @@ fn _milc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     constrained::register(m)?;
     rational::register(m)?;
     filter::register(m)?;
+    ident::register(m)?;
     codegen::register(m)?;
     select::register(m)?;
     prior::register(m)?;

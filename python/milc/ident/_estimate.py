@@ -173,43 +173,15 @@ def estimate_frf(data: ExperimentData) -> FRF:
         )
     if P < 2:
         raise ValueError(f"periods: at least 2 steady-state periods are needed, got {P}")
-    ny = data.y.shape[2]
-    lines = ms.lines
-
-    def spectra(x: NDArray[np.float64]) -> NDArray[np.complex128]:
-        # (nexp, P, N, ch) -> (P, ch, nexp, lines)
-        per = x[:, T * N :, :].reshape(nexp, P, N, x.shape[2])
-        X = np.fft.rfft(per, axis=2)[:, :, lines, :]
-        return np.transpose(X, (1, 3, 0, 2))
-
-    U = spectra(data.f)
-    Y = spectra(data.y)
-    Um, Ym = U.mean(axis=0), Y.mean(axis=0)  # (ch, nexp, nl)
-    varY = Y.var(axis=0, ddof=1).real / P  # variance of the period average
-    nl = lines.size
-    R = ms.realisations
-    nmix = ms.mix.shape[0]
-    Hr = np.zeros((R, ny, nu, nl), dtype=complex)
-    sig = np.zeros((ny, nu, nl))
+    ny, lines = data.y.shape[2], ms.lines
+    # the period averages, their scatter and Ȳ·Ū⁺ per line and realisation: the core's
+    H, sig, coh = _milc.frf_multisine(
+        np.ascontiguousarray(data.f, dtype=np.float64),
+        np.ascontiguousarray(data.y, dtype=np.float64),
+        N, P, T, [int(k) for k in lines], np.ascontiguousarray(ms.excited, dtype=bool),
+        ms.mix.shape[0], float(ms.fs),
+    )  # fmt: skip
     excited = ms.excited
-    _check_excited(Um, excited, nmix, lines * ms.fs / N)
-    for r in range(R):
-        ex = slice(r * nmix, (r + 1) * nmix)
-        for k in range(nl):
-            on = excited[:, k]
-            pinv = np.linalg.pinv(Um[on, ex, k])  # (nmix, nu_on)
-            Hr[r][:, on, k] = Ym[:, ex, k] @ pinv
-            sig[:, on, k] += varY[:, ex, k] @ (np.abs(pinv) ** 2)
-    H = Hr.mean(axis=0)
-    if R >= 2:
-        # scatter between phase realisations: noise and nonlinear distortion
-        sig = np.sqrt(np.sum(np.abs(Hr - H) ** 2, axis=0) / (R - 1) / R)
-        m_avg = R
-    else:
-        sig = np.sqrt(sig)
-        m_avg = P
-    h2 = np.abs(H) ** 2
-    coh = h2 / np.maximum(h2 + m_avg * sig**2, 1e-300)
     freqs = lines * ms.fs / N
     if ms.design == "zippered":
         # each input is known on its own lines only: interpolate across the others
@@ -218,7 +190,7 @@ def estimate_frf(data: ExperimentData) -> FRF:
             for i in range(ny):
                 for arr in (H, sig, coh):
                     arr[i, j] = _interp(freqs, freqs[on], arr[i, j, on])
-    return FRF(freqs, H, np.clip(coh, 0.0, 1.0), sig, ms.fs, ms.fs / N)
+    return FRF(freqs, H, coh, sig, ms.fs, ms.fs / N)
 
 
 def frf_welch(
@@ -305,22 +277,3 @@ def frf_welch(
     )  # fmt: skip
     freqs = np.arange(H.shape[2]) * fs / nperseg
     return FRF(freqs, H, coh, sig, float(fs), float(freqs[1] - freqs[0]))
-
-
-def _check_excited(
-    Um: NDArray[np.complex128], excited: NDArray[np.bool_], nmix: int, freqs: NDArray[Any]
-) -> None:
-    """ValueError when the measured excitation Ū (nu, nexp, lines) leaves an input unexcited
-    at a line it should excite (zero, or dependent across the experiments of a realisation)."""
-    scale = float(np.max(np.abs(Um), initial=0.0))
-    for r in range(Um.shape[1] // nmix):
-        ex = slice(r * nmix, (r + 1) * nmix)
-        for k in range(Um.shape[2]):
-            on = excited[:, k]
-            sv = np.linalg.svd(Um[on, ex, k], compute_uv=False)
-            if scale == 0.0 or sv.size == 0 or sv[-1] <= 1e-12 * scale:
-                inputs = np.flatnonzero(on).tolist()
-                raise ValueError(
-                    f"data.f: the excitation of inputs {inputs} is zero or dependent at "
-                    f"{freqs[k]:g} Hz (realisation {r}): the FRF is undetermined there"
-                )
