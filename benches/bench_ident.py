@@ -14,11 +14,9 @@ from __future__ import annotations
 
 import pathlib
 import sys
-import time
-from collections.abc import Callable
-from typing import Any
 
 import numpy as np
+from bench_laws import best
 
 from milc import ident
 
@@ -26,15 +24,6 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
 import dense as ref  # noqa: E402
 
 FS = 10_000.0
-
-
-def best(fn: Callable[[], Any], repeats: int = 3) -> float:
-    out = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t)
-    return min(out)
 
 
 def main() -> None:

@@ -10,6 +10,7 @@ use numpy::ndarray::Array3;
 use numpy::{IntoPyArray, PyArray1, PyArray3, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::prelude::*;
 
+use crate::convert::contiguous as values;
 use crate::error::Result;
 
 type Estimate<'py> = (
@@ -49,10 +50,11 @@ fn frf_welch<'py>(
     Bound<'py, PyArray1<bool>>,
     usize,
 )> {
-    let (fv, yv) = (f.as_array(), y.as_array());
-    let (nu, ny) = (fv.dim().1, yv.dim().1);
-    let fd: Vec<f64> = fv.iter().copied().collect();
-    let yd: Vec<f64> = yv.iter().copied().collect();
+    let (nu, ny) = (f.as_array().dim().1, y.as_array().dim().1);
+    let (fd, yd) = (
+        values(&f.as_array().into_dyn()),
+        values(&y.as_array().into_dyn()),
+    );
     let est = py.detach(|| welch::frf_welch(&fd, nu, &yd, ny, &window, noverlap))?;
     let (h, c, s) = arrays(py, (ny, nu, est.lines), est.h, est.coherence, est.sigma);
     Ok((h, c, s, est.determined.into_pyarray(py), est.averages))
@@ -75,11 +77,12 @@ fn frf_multisine<'py>(
     patterns: usize,
     fs: f64,
 ) -> Result<Estimate<'py>> {
-    let (fv, yv) = (f.as_array(), y.as_array());
-    let (nexp, _, nu) = fv.dim();
-    let ny = yv.dim().2;
-    let fd: Vec<f64> = fv.iter().copied().collect();
-    let yd: Vec<f64> = yv.iter().copied().collect();
+    let (nexp, _, nu) = f.as_array().dim();
+    let ny = y.as_array().dim().2;
+    let (fd, yd) = (
+        values(&f.as_array().into_dyn()),
+        values(&y.as_array().into_dyn()),
+    );
     let ex: Vec<bool> = excited.as_array().iter().copied().collect();
     let design = Design {
         period,
