@@ -570,6 +570,8 @@ def test_shift_length_is_the_mahalanobis_length_against_the_builds():
     fixed = np.column_stack([x, np.full(500, 7.0)])
     assert shift_length(fixed, np.append(d, 0.0)) == pytest.approx(ref, rel=1e-9)
     assert shift_length(fixed, np.append(d, 0.01)) == np.inf
+    none = np.full((10, 2), 3.0)  # nothing spreads: no shift is 0, any shift ∞
+    assert shift_length(none, np.zeros(2)) == 0.0 and shift_length(none, [0.1, 0.0]) == np.inf
 
 
 def test_the_bond_head_mass_moves_theta_as_a_build_does():
@@ -649,6 +651,24 @@ def test_campaigns_with_commissioning_factors_learn_and_are_checked_in_the_fleet
     _, plain = _fleet_files(tmp_path / "plain")
     with pytest.raises(ValueError, match=r"m0\.milc: has none, .*c0\.milc has commissioning"):
         milc.FleetPrior.from_campaigns([*paths[:3], plain[0]])
+
+
+def test_factors_rescale_a_prior_that_lists_theta_in_another_order(tmp_path):
+    """The machine's prior is the fleet's rescaled parameter by parameter, by name: a prior
+    listing θ in another order than the basis gets each factor on its own parameter."""
+    J = milc.BlockToeplitz(_markov(), N)
+    names = ["mx", "kvx", "my"]
+    prior = prior_of(names, [2.0, 0.3, 1.5], np.diag([0.04, 0.01, 0.09]), order=[2, 0, 1])
+    assert list(prior.names) == ["my", "mx", "kvx"]
+    s = {"mx": 2.0, "kvx": 10.0, "my": 0.5}
+    c = milc.Campaign.create(tmp_path / "p.milc", J, BASIS, fs=FS, prior=prior, factors=s)
+    want = {"mx": 1.0, "kvx": 0.03, "my": 3.0}
+    assert c.theta.as_dict() == pytest.approx(want, rel=1e-14)
+    assert c.fleet_theta.as_dict() == pytest.approx({"mx": 2.0, "kvx": 0.3, "my": 1.5})
+    mine = milc.Campaign.open(c.path).learner.prior
+    assert mine.mean.as_dict() == pytest.approx(want, rel=1e-14)
+    sd = dict(zip(mine.names, np.sqrt(np.diag(mine.cov)), strict=True))
+    assert sd == pytest.approx({"mx": 0.1, "kvx": 0.01, "my": 0.6}, rel=1e-12)
 
 
 @pytest.mark.parametrize(

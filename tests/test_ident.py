@@ -108,6 +108,11 @@ def test_an_excitation_that_leaves_an_input_unexcited_is_named_at_its_line():
     with pytest.raises(ValueError, match=r"^data\.f: the excitation of inputs \[0, 1\] is zero "
                        r"or dependent at 5 Hz \(realisation 0\)"):  # fmt: skip
         ident.estimate_frf(bad)
+    # experiments or inputs other than the design's
+    for f in (np.concatenate([data.f, data.f]), data.f[:1], data.f[..., :1]):
+        y = np.concatenate([data.y, data.y])[: f.shape[0]]
+        with pytest.raises(ValueError, match=r"^data\.f: expected 2 experiments of 2 inputs"):
+            ident.estimate_frf(dataclasses.replace(data, f=f, y=y))
 
 
 def test_noisy_frf_matches_python_control_within_the_noise_bound():

@@ -143,6 +143,12 @@ def test_filter_ilc_bad_inputs():
         per_channel.apply(np.zeros((10, 3)), "e")
 
 
+def test_a_signal_without_channels_or_samples_filters_to_itself():
+    F = milc.Filter([1.0], [1.0, -0.5])
+    assert F.apply(np.zeros((5, 0))).shape == (5, 0)
+    assert milc.Filter([1.0], [1.0, -0.5], zero_phase=True).apply(np.zeros((5, 0))).shape == (5, 0)
+
+
 def test_unstable_filters_are_refused_with_their_poles():
     with pytest.raises(ValueError, match=r"^a: the filter is unstable: pole\(s\) 1\.5 "):
         milc.Filter([1.0], [1.0, -1.5])

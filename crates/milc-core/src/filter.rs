@@ -110,6 +110,9 @@ pub fn cascade(sections: &[Section], x: &[f64], n: usize, k: usize) -> Result<Ve
         ));
     }
     let mut y = x.to_vec();
+    if n == 0 || k == 0 {
+        return Ok(y);
+    }
     for s in sections {
         // monic, both padded to one length of at least 3
         let m = s.b.len().max(s.a.len()).max(3);
@@ -268,5 +271,9 @@ mod tests {
         assert!(check_section("a", None, &[1.0, 2.0], &[1.0, -0.5, 0.06]).is_ok());
         assert!(cascade(&[sec(&[1.0], &[1.0])], &[1.0; 5], 2, 2).is_err());
         assert!(cascade(&[sec(&[1.0], &[0.0, 1.0])], &[1.0; 4], 2, 2).is_err());
+        // no column, or no sample: nothing to filter
+        let lag = [sec(&[1.0], &[1.0, -0.5])];
+        assert!(cascade(&lag, &[], 5, 0).unwrap().is_empty());
+        assert!(cascade(&lag, &[], 0, 3).unwrap().is_empty());
     }
 }

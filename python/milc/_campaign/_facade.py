@@ -220,7 +220,8 @@ class Campaign:
                 raise TypeError(f"prior: expected a milc.FleetPrior, got {type(prior).__name__}")
             prior.check_spec_hash(basis_digest(spec))
         scale = _factors(factors, spec)
-        mine = prior if prior is None or scale is None else prior.scaled(1.0 / scale)
+        mine = (prior if prior is None or scale is None
+                else prior.scaled(Theta(1.0 / scale, spec.names)))  # fmt: skip
         learner = _learner(model, cfg.We, cfg.Wf, cfg.Wdf, cfg.unexcited, cfg.rtol,
                            mine, prior_weight)  # fmt: skip
         if len(spec.rows) != model.nu:

@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._builder import BasisSpec
+from .._theta import Theta
 from ._guards import Guards
 
 if TYPE_CHECKING:
@@ -289,7 +290,8 @@ class State:
         rescaled by ``1 / factors`` (the fleet's prior itself without factors)."""
         if self.prior is None or self.factors is None:
             return self.prior
-        return self.prior.scaled(1.0 / self.factors)
+        # by name: the prior may list θ in another order than the basis
+        return self.prior.scaled(Theta(1.0 / self.factors, self.spec.names))
 
     @property
     def theta(self) -> NDArray[np.float64]:

@@ -185,6 +185,8 @@ def shift_length(builds: NDArray[np.float64], shift: NDArray[np.float64]) -> flo
     fixed = sd <= 1e-12 * np.abs(x).max(axis=0)
     if np.any(np.abs(d[fixed]) > 1e-12 * np.abs(x[:, fixed]).max(axis=0, initial=0.0)):
         return float("inf")
+    if np.all(fixed):
+        return 0.0
     u = d[~fixed] / sd[~fixed]
     corr = np.atleast_2d(np.corrcoef(x[:, ~fixed], rowvar=False))
     w, v = np.linalg.eigh(corr)

@@ -166,6 +166,11 @@ def estimate_frf(data: ExperimentData) -> FRF:
     for name, a in (("data.f", data.f), ("data.y", data.y)):
         for e in range(a.shape[0]):
             check_finite(f"{name}[{e}]", a[e])
+    if (nexp, nu) != (ms.n_experiments, ms.nu):
+        raise ValueError(
+            f"data.f: expected {ms.n_experiments} experiments of {ms.nu} inputs for this "
+            f"design, got {nexp} of {nu}"
+        )
     P, T, N = ms.periods, ms.transient_periods, ms.n_period
     if n != N * (P + T):
         raise ValueError(
