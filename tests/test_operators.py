@@ -422,3 +422,13 @@ def test_frequency_response_names_bad_arguments():
         J.frequency_response([1.0], 0.0)
     with pytest.raises(milc.NonFiniteError, match="freqs"):
         J.frequency_response([1.0, np.nan], 100.0)
+
+
+def test_a_tap_beyond_the_trial_does_not_scale_the_fft_product():
+    """FFT products of coefficients far from 1 are scaled by the largest tap a product uses:
+    a huge Markov parameter at a lag beyond the trial (never used) must not push the used
+    tiny ones below the float range (the product was 0)."""
+    J = milc.BlockToeplitz(np.array([[[1.46537514e-289, 1e170]]]), 1, method="fft")
+    x = np.array([[0.125]])
+    np.testing.assert_allclose(J.apply(x), 1.46537514e-289 * x, rtol=1e-12)
+    np.testing.assert_allclose(J.apply_transpose(x), 1.46537514e-289 * x, rtol=1e-12)

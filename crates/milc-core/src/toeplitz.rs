@@ -241,8 +241,13 @@ impl BlockToeplitz {
         let (r2c, c2r) = real_plans(p);
         // Coefficients far from 1 (subnormal, or near overflow) are transformed divided by
         // their largest magnitude and the products multiplied back, so that neither the
-        // spectra (h/p) nor the products underflow or overflow where the result does not.
-        let peak = self.markov.iter().fold(0.0_f64, |m, h| m.max(h.abs()));
+        // spectra (h/p) nor the products underflow or overflow where the result does not;
+        // the largest of the lags a product uses (a tap beyond the trial scales nothing)
+        let peak = self
+            .kernels
+            .iter()
+            .flat_map(|k| &self.markov[k.offset..k.offset + k.len])
+            .fold(0.0_f64, |m, h| m.max(h.abs()));
         let unscale = if peak > 0.0 && !(FFT_SAFE_MIN..=FFT_SAFE_MAX).contains(&peak) {
             peak
         } else {
