@@ -74,8 +74,7 @@ def _check_section(name: str, b: NDArray[np.float64], a: NDArray[np.float64]) ->
     cb, ca = _channels_of(b), _channels_of(a)
     if cb is not None and ca is not None and cb != ca:
         raise ValueError(f"{name}: expected {cb} rows of a to match b, got {ca}")
-    rows = 1 if b.ndim == 1 and a.ndim == 1 else (cb or ca)
-    for ch in range(rows or 1):
+    for ch in range(cb or ca or 1):
         _milc.filter_check(name, None if a.ndim == 1 else ch, _row(b, ch).tolist(),
                            _row(a, ch).tolist())  # fmt: skip
 

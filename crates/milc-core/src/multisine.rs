@@ -55,9 +55,16 @@ pub struct MultisineFrf {
     pub coherence: Vec<f64>,
 }
 
-/// The per-period averages of one record's channels at the lines: `(mean, var of the mean)`,
-/// each `[channel][experiment][line]` flattened as `(c·nexp + e)·nl + k`.
-fn period_spectra(x: &[f64], nexp: usize, c: usize, d: &Design<'_>) -> (Vec<Complex64>, Vec<f64>) {
+/// The per-period averages of one record's channels at the lines and, with `variance`, the
+/// variance of each average (else empty), each `[channel][experiment][line]` flattened as
+/// `(c·nexp + e)·nl + k`.
+fn period_spectra(
+    x: &[f64],
+    nexp: usize,
+    c: usize,
+    d: &Design<'_>,
+    variance: bool,
+) -> (Vec<Complex64>, Vec<f64>) {
     let (n_per, p) = (d.period, d.periods);
     let n = n_per * (p + d.transient);
     let nl = d.lines.len();
@@ -66,7 +73,7 @@ fn period_spectra(x: &[f64], nexp: usize, c: usize, d: &Design<'_>) -> (Vec<Comp
     let mut buf = vec![0.0; n_per];
     let mut spec = vec![zero; n_per / 2 + 1];
     let mut mean = vec![zero; c * nexp * nl];
-    let mut var = vec![0.0; c * nexp * nl];
+    let mut var = vec![0.0; if variance { c * nexp * nl } else { 0 }];
     let mut per = vec![zero; p * nl];
     for e in 0..nexp {
         for ch in 0..c {
@@ -83,13 +90,15 @@ fn period_spectra(x: &[f64], nexp: usize, c: usize, d: &Design<'_>) -> (Vec<Comp
             }
             for k in 0..nl {
                 let m = (0..p).map(|q| per[q * nl + k]).sum::<Complex64>() / p as f64;
-                let v = (0..p)
-                    .map(|q| (per[q * nl + k] - m).norm_sqr())
-                    .sum::<f64>()
-                    / (p - 1) as f64;
                 let at = (ch * nexp + e) * nl + k;
                 mean[at] = m;
-                var[at] = v / p as f64;
+                if variance {
+                    let v = (0..p)
+                        .map(|q| (per[q * nl + k] - m).norm_sqr())
+                        .sum::<f64>()
+                        / (p - 1) as f64;
+                    var[at] = v / p as f64;
+                }
             }
         }
     }
@@ -140,8 +149,8 @@ pub fn frf_multisine(
             ),
         ));
     }
-    let (um, _) = period_spectra(f, nexp, nu, d);
-    let (ym, vy) = period_spectra(y, nexp, ny, d);
+    let (um, _) = period_spectra(f, nexp, nu, d, false);
+    let (ym, vy) = period_spectra(y, nexp, ny, d, true);
     let reals = nexp / d.patterns;
     let nmix = d.patterns;
     let zero = Complex64::new(0.0, 0.0);

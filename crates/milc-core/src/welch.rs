@@ -80,7 +80,6 @@ pub fn frf_welch(
     let zero = Complex64::new(0.0, 0.0);
     let (plan, _) = real_plans(m);
     let mut buf = vec![0.0; m];
-    let mut spec = vec![zero; lines];
     let mut fs_ = vec![zero; nu * lines];
     let mut ys_ = vec![zero; ny * lines];
     let (mut sff, mut syf) = (vec![zero; lines * nu * nu], vec![zero; lines * ny * nu]);
@@ -89,9 +88,9 @@ pub fn frf_welch(
         for (t, b) in buf.iter_mut().enumerate() {
             *b = x[(start + t) * c + ch] * w[t];
         }
-        plan.process(&mut buf, &mut spec)
+        // straight into the channel's row of spectra (`lines` bins: the plan's output)
+        plan.process(&mut buf, out)
             .expect("buffers of the plan's lengths");
-        out.copy_from_slice(&spec);
     };
     for s in 0..averages {
         let start = s * step;

@@ -1201,7 +1201,7 @@ def _current_theta(path: Path) -> tuple[Theta, str, bool]:
     """A campaign file's current θ in the fleet's units, its basis' spec hash and whether
     it has commissioning factors (for FleetPrior.from_campaigns)."""
     c = Campaign.open(path)
-    return c.fleet_theta, basis_digest(c.spec), c._s.factors is not None
+    return c.fleet_theta, basis_digest(c.spec), c.factors is not None
 
 
 def _factors(factors: Any, spec: BasisSpec) -> NDArray[np.float64] | None:

@@ -176,8 +176,6 @@ def estimate_frf(data: ExperimentData) -> FRF:
         raise ValueError(
             f"data: expected {N * (P + T)} samples per experiment for this design, got {n}"
         )
-    if P < 2:
-        raise ValueError(f"periods: at least 2 steady-state periods are needed, got {P}")
     ny, lines = data.y.shape[2], ms.lines
     # the period averages, their scatter and Ȳ·Ū⁺ per line and realisation: the core's
     H, sig, coh = _milc.frf_multisine(
